@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
 from dsest.cli.common import (
@@ -52,11 +54,17 @@ def estimate(trials: str, output: str, methods: str, eps: float | None, jobs: in
     A trial whose fit is degenerate (no displacement) gets a null k_hat and a
     warning; the others go on. Bad input exits 3 and writes nothing.
     """
+    from dsest.provenance import start_sha256
+
+    if trials != "-" and Path(trials).is_file():
+        start_sha256(trials)  # hashing the input (for the provenance) overlaps the imports
+    from dsest.allocator import tune_allocator
     from dsest.jobs.estimate import EstimateConfig, estimate_file
 
     chosen = tuple(m.strip() for m in methods.split(",") if m.strip())
     config = EstimateConfig(methods=chosen, jobs=jobs,
                             **({} if eps is None else {"eps_m": eps}))
+    tune_allocator()
     count = estimate_file(trials, output, config, command_line(),
                           progress=StderrProgress("estimate"), warn=warn)
     info(f"estimate: {count} trials x {len(chosen)} methods -> {output}", level=1)

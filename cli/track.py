@@ -75,9 +75,10 @@ def track(trials: str, output: str, tau: float | None, window: float | None, rat
     Bad input exits 3 and writes nothing (with --follow and -o -, rows already
     written stay written).
     """
+    from dsest.allocator import tune_allocator
     from dsest.estimators.nwls import DEFAULT_EPS_M
     from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M, DEFAULT_TAU_S
-    from dsest.jobs.track import TrackConfig, follow_stream, track_file, tune_allocator
+    from dsest.jobs.track import TrackConfig, follow_stream, track_file
 
     chosen = tuple(m.strip() for m in methods.split(",") if m.strip())
     if tau is None and window is None:

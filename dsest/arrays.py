@@ -8,6 +8,8 @@ build the arrays from their buffers instead, zero-copy where the layout allows.
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -62,3 +64,32 @@ def to_numpy(array: pa.Array | pa.ChunkedArray) -> np.ndarray:
     dtype = np.dtype(f"{kind}{array.type.bit_width // 8}")
     return np.frombuffer(array.buffers()[1], dtype=dtype, count=len(array),
                          offset=array.offset * dtype.itemsize)
+
+
+def from_pylist(values: Sequence[Any], type_: pa.DataType) -> pa.Array:
+    """Python floats, ints or strings (None is null) as an Arrow array of ``type_``.
+
+    ``type_`` is float64, int64 or string. ``pyarrow.array(list)`` would import pandas.
+    """
+    n = len(values)
+    present = np.fromiter((v is not None for v in values), dtype=bool, count=n)
+    nulls = n - int(present.sum())
+    validity = pa.py_buffer(np.packbits(present, bitorder="little")) if nulls else None
+    if type_ == pa.string():
+        data = [b"" if v is None else str(v).encode() for v in values]
+        offsets = np.zeros(n + 1, dtype=np.int32)
+        np.cumsum(np.fromiter(map(len, data), dtype=np.int64, count=n), out=offsets[1:])
+        return pa.StringArray.from_buffers(n, pa.py_buffer(offsets), pa.py_buffer(b"".join(data)),
+                                           validity, nulls)
+    if type_ == pa.float64() or type_ == pa.int64():
+        dtype = np.float64 if type_ == pa.float64() else np.int64
+        array = np.fromiter((0 if v is None else v for v in values), dtype=dtype, count=n)
+        return pa.Array.from_buffers(type_, n, [validity, pa.py_buffer(array)], null_count=nulls)
+    raise TypeError(f"from_pylist: unsupported type {type_}")
+
+
+def table_from_rows(rows: Sequence[dict[str, Any]], schema: pa.Schema) -> pa.Table:
+    """A table of ``schema`` from dicts keyed by its column names (missing keys are null),
+    built column by column without pandas (see :func:`from_pylist`)."""
+    columns = [from_pylist([row.get(f.name) for row in rows], f.type) for f in schema]
+    return pa.Table.from_arrays(columns, schema=schema)

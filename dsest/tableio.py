@@ -16,8 +16,7 @@ import io
 import os
 import sys
 import tempfile
-import threading
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +27,7 @@ import pyarrow as pa
 import pyarrow.ipc as ipc
 import pyarrow.parquet as pq
 
-from dsest import provenance
+from dsest import plainparquet, provenance
 from dsest.errors import ConfigError, InputError
 
 Format = Literal["parquet", "arrow_file", "arrow_stream"]
@@ -70,30 +69,6 @@ class _HashingReader(io.RawIOBase):
         return n
 
 
-class _BackgroundHash:
-    """SHA-256 of a file computed in a thread while the file is being read (hashlib
-    releases the GIL), so provenance costs no extra wall time."""
-
-    def __init__(self, path: Path) -> None:
-        self._value: str | None = None
-        self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, args=(path,), daemon=True)
-        self._thread.start()
-
-    def _run(self, path: Path) -> None:
-        try:
-            self._value = provenance.sha256_file(path)
-        except BaseException as exc:  # noqa: BLE001 - re-raised in result()
-            self._error = exc
-
-    def result(self) -> str:
-        self._thread.join()
-        if self._error is not None:
-            raise self._error
-        assert self._value is not None
-        return self._value
-
-
 @dataclass
 class TableSource:
     """An opened input table. Use :func:`open_source`; read with :meth:`iter_trials`.
@@ -111,11 +86,12 @@ class TableSource:
     _hasher: _HashingReader | None = None
     _path: Path | None = None
     _sha256: str | None = field(default=None, repr=False)
-    _hash_thread: _BackgroundHash | None = field(default=None, repr=False)
+    _digest: Callable[[], str] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
-        if self._path is not None and self._hash_thread is None:
-            self._hash_thread = _BackgroundHash(self._path)
+        if self._path is not None and self._digest is None:
+            # Hashed while the file is being read: provenance costs no extra wall time.
+            self._digest = provenance.start_sha256(self._path)
 
     @property
     def provenance(self) -> dict[str, Any] | None:
@@ -132,8 +108,8 @@ class TableSource:
             return self._sha256
         if self._hasher is not None:
             return self._hasher.digest.hexdigest()
-        assert self._hash_thread is not None
-        self._sha256 = self._hash_thread.result()
+        assert self._digest is not None
+        self._sha256 = self._digest()
         return self._sha256
 
     def input_record(self) -> dict[str, str]:
@@ -142,27 +118,48 @@ class TableSource:
 
     def _chunks(self, columns: Sequence[str] | None, jobs: int) -> Iterator[pa.Table]:
         if self._parquet is not None:
-            pf = self._parquet
-            cols = None if columns is None else list(columns)
-            groups = range(pf.num_row_groups)
-            # Read ahead in one background thread so that reading the next trials overlaps
-            # the caller's work on this one (pyarrow releases the GIL and decodes columns
-            # on its own thread pool). One thread only: a ParquetFile is not safe to read
-            # from several threads at once (it crashed). At most 2 * jobs row groups wait.
-            depth = 2 * max(jobs, 1)
-            with ThreadPoolExecutor(1) as pool:
-                pending = []
-                for i in groups:
-                    pending.append(pool.submit(pf.read_row_group, i, columns=cols))
-                    if len(pending) >= depth:
-                        yield pending.pop(0).result()
-                for fut in pending:
-                    yield fut.result()
+            yield from self._row_groups(self._parquet, columns, jobs)
             return
         assert self._batches is not None
         for batch in self._batches:
             table = pa.Table.from_batches([batch])
             yield table if columns is None else table.select(list(columns))
+
+    def _row_groups(self, pf: pq.ParquetFile, columns: Sequence[str] | None,
+                    jobs: int) -> Iterator[pa.Table]:
+        cols = list(pf.schema_arrow.names) if columns is None else list(columns)
+        # A file on disk in the subset plainparquet reads (dsest's own trials files) is read
+        # page by page straight into numpy; any other row group by pyarrow.
+        plan = (plainparquet.plan(pf, cols, _DICTIONARY_COLUMNS)
+                if self._path is not None else None)
+        fd = os.open(self._path, os.O_RDONLY) if plan is not None else None
+        metadata = pf.metadata
+
+        def read(i: int) -> pa.Table:
+            if plan is not None:
+                try:
+                    return plainparquet.read_row_group(fd, metadata.row_group(i), plan)
+                except plainparquet.NotPlain:
+                    pass
+            return pf.read_row_group(i, columns=cols)
+
+        # Read ahead in one background thread so that reading the next trials overlaps
+        # the caller's work on this one (os.preadv and pyarrow release the GIL). One
+        # thread only: a ParquetFile is not safe to read from several threads at once
+        # (it crashed). At most 2 * jobs row groups wait.
+        depth = 2 * max(jobs, 1)
+        try:
+            with ThreadPoolExecutor(1) as pool:
+                pending = []
+                for i in range(pf.num_row_groups):
+                    pending.append(pool.submit(read, i))
+                    if len(pending) >= depth:
+                        yield pending.pop(0).result()
+                for fut in pending:
+                    yield fut.result()
+        finally:
+            if fd is not None:
+                os.close(fd)
 
     def iter_trials(
         self, columns: Sequence[str] | None = None, jobs: int = 1
@@ -240,13 +237,13 @@ def split_trials(chunks: Iterable[pa.Table], name: str) -> Iterator[pa.Table]:
 
 
 def _all_equal(ids: pa.ChunkedArray, value: str) -> bool:
-    import pyarrow.compute as pc
-
     if ids.num_chunks == 1 and pa.types.is_dictionary(ids.type):
         chunk = ids.chunk(0)
         if len(chunk.dictionary) == 1:
             return True
         ids = chunk.dictionary_decode()
+    import pyarrow.compute as pc  # 70 ms to import: only where needed
+
     return bool(pc.all(pc.equal(ids, value)).as_py())
 
 

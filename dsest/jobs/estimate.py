@@ -11,6 +11,7 @@ import numpy as np
 import pyarrow as pa
 
 from dsest import provenance, tableio
+from dsest.arrays import table_from_rows
 from dsest.errors import ConfigError, InputError
 from dsest.estimators.driver import Trial, estimate_trial
 from dsest.estimators.nwls import DEFAULT_EPS_M
@@ -100,7 +101,7 @@ def estimate_file(
         progress(count, total, "trials")
     if count == 0:
         raise InputError("no trials (the table has no rows)", file=source.name)
-    results = pa.Table.from_pylist(rows, schema=RESULTS_SCHEMA)
+    results = table_from_rows(rows, RESULTS_SCHEMA)
     step = provenance.step(
         "estimate", command,
         {"methods": list(config.methods), "eps_m": config.eps_m, "jobs": config.jobs},
