@@ -116,9 +116,10 @@ class TableSource:
         """This input's entry in a provenance step."""
         return provenance.input_record(self.name, self.sha256())
 
-    def _chunks(self, columns: Sequence[str] | None, jobs: int) -> Iterator[pa.Table]:
+    def _chunks(self, columns: Sequence[str] | None, jobs: int,
+                readahead: int | None = None) -> Iterator[pa.Table]:
         if self._parquet is not None:
-            yield from self._row_groups(self._parquet, columns, jobs)
+            yield from self._row_groups(self._parquet, columns, jobs, readahead)
             return
         assert self._batches is not None
         for batch in self._batches:
@@ -126,7 +127,7 @@ class TableSource:
             yield table if columns is None else table.select(list(columns))
 
     def _row_groups(self, pf: pq.ParquetFile, columns: Sequence[str] | None,
-                    jobs: int) -> Iterator[pa.Table]:
+                    jobs: int, readahead: int | None) -> Iterator[pa.Table]:
         cols = list(pf.schema_arrow.names) if columns is None else list(columns)
         # A file on disk in the subset plainparquet reads (dsest's own trials files) is read
         # page by page straight into numpy; any other row group by pyarrow.
@@ -146,9 +147,13 @@ class TableSource:
         # Read ahead in one background thread so that reading the next trials overlaps
         # the caller's work on this one (os.preadv and pyarrow release the GIL). One
         # thread only: a ParquetFile is not safe to read from several threads at once
-        # (it crashed). At most 2 * jobs row groups wait.
-        depth = 2 * max(jobs, 1)
+        # (it crashed). At most ``readahead`` (default 2 * jobs) row groups wait.
+        depth = 2 * max(jobs, 1) if readahead is None else readahead
         try:
+            if depth == 0:
+                for i in range(pf.num_row_groups):
+                    yield read(i)
+                return
             with ThreadPoolExecutor(1) as pool:
                 pending = []
                 for i in range(pf.num_row_groups):
@@ -162,19 +167,23 @@ class TableSource:
                 os.close(fd)
 
     def iter_trials(
-        self, columns: Sequence[str] | None = None, jobs: int = 1
+        self, columns: Sequence[str] | None = None, jobs: int = 1,
+        readahead: int | None = None,
     ) -> Iterator[pa.Table]:
         """Yield one table per trial, in file order, reading only ``columns``.
 
-        Memory is bounded by the largest trial (times the read-ahead of
-        ``jobs``), not by the file. Rows of a trial must be contiguous; a trial
-        id that reappears after another trial is an :class:`InputError`.
-        ``columns`` must include ``trial_id``.
+        A Parquet file is read ahead by up to ``readahead`` row groups (default
+        ``2 * jobs``) in a background thread; 0 reads in the caller's thread,
+        which is faster when the caller's work on a trial is light (the trial
+        is then still in the CPU cache). Memory is bounded by the largest trial
+        times the read-ahead, not by the file. Rows of a trial must be
+        contiguous; a trial id that reappears after another trial is an
+        :class:`InputError`. ``columns`` must include ``trial_id``.
         """
         if columns is not None and TRIAL_KEY not in columns:
             columns = [TRIAL_KEY, *columns]
         try:
-            yield from split_trials(self._chunks(columns, jobs), self.name)
+            yield from split_trials(self._chunks(columns, jobs, readahead), self.name)
         except (pa.ArrowInvalid, OSError) as exc:
             raise InputError(f"cannot read table data: {_first_line(exc)}", file=self.name) from exc
 

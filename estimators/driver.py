@@ -9,11 +9,10 @@ from typing import Any
 import numpy as np
 
 from dsest.errors import DegenerateFitError
-from dsest.estimators.lsq import slope
-from dsest.estimators.nwls import DEFAULT_EPS_M, nwls_fit
-from dsest.estimators.ols import regressors
-from dsest.estimators.reference import reference
+from dsest.estimators.lsq import ratio
+from dsest.estimators.regressions import DEFAULT_EPS_M
 from dsest.estimators.schema import METHODS
+from dsest.estimators.sums import trial_sums
 from dsest.stats.ape import ape_pct
 
 
@@ -47,14 +46,6 @@ class Trial:
                 raise ValueError(f"{name} has shape {value.shape}, t has {n}")
 
 
-#: Each method from the trial's :class:`Regressors`, built once per trial.
-FITS = {
-    "naive": lambda trial, r, eps: slope(trial.f1, r.d),
-    "ols": lambda trial, r, eps: slope(r.y, r.phi),
-    "nwls": lambda trial, r, eps: nwls_fit(r, eps),
-}
-
-
 def estimate_trial(
     trial: Trial,
     methods: Sequence[str] = METHODS,
@@ -66,24 +57,27 @@ def estimate_trial(
     A degenerate fit gives ``k_hat = None``, a ``note`` and a call of ``warn``
     with a message naming the trial; the other methods still run.
     """
-    unknown = [m for m in methods if m not in FITS]
+    unknown = [m for m in methods if m not in METHODS]
     if unknown:
         raise ValueError(f"unknown method {unknown[0]!r}; expected one of {', '.join(METHODS)}")
     notes: list[str] = []
     k_ref: float | None = None
-    if trial.x2 is not None and trial.f2 is not None:
+    has_ref = trial.x2 is not None and trial.f2 is not None
+    sums = trial_sums((*methods, "reference") if has_ref else methods, f1=trial.f1,
+                      x1=trial.x1, x2_hat=trial.x2_hat, x1_tilde=trial.x1_tilde,
+                      f2=trial.f2, x2=trial.x2, eps_m=eps)
+    if has_ref:
         try:
-            k_ref = reference(trial.f2, trial.x2)
+            k_ref = ratio(*sums["reference"])
         except DegenerateFitError as exc:
             notes.append(f"reference: {exc}")
             if warn:
                 warn(f"trial {trial.trial_id!r}: no reference stiffness: {exc}")
-    r = regressors(trial.f1, trial.x1, trial.x2_hat, trial.x1_tilde)
     rows = []
     for method in methods:
         note = list(notes)
         try:
-            k_hat: float | None = FITS[method](trial, r, eps)
+            k_hat: float | None = ratio(*sums[method])
         except DegenerateFitError as exc:
             k_hat = None
             note.append(f"{method}: {exc}")

@@ -9,21 +9,27 @@ import numpy as np
 from dsest.errors import DegenerateFitError
 
 
-def slope(y: np.ndarray, phi: np.ndarray, w: np.ndarray | None = None) -> float:
-    """``argmin_k sum w (y - k phi)^2 = sum w phi y / sum w phi^2``.
+def weighted_sums(
+    y: np.ndarray, phi: np.ndarray, w: np.ndarray | None = None
+) -> tuple[float, float]:
+    """``(sum w phi y, sum w phi^2)``, the two sums of the fit ``y = k phi``.
 
     ``y``, ``phi`` and ``w`` are 1-D arrays of shape (n,); ``w`` defaults to ones.
-    The units of the result are those of ``y / phi``. Raises
-    :class:`DegenerateFitError` when the denominator is zero or not finite, or the
-    result is not finite.
     """
     y = np.asarray(y, dtype=np.float64)
     phi = np.asarray(phi, dtype=np.float64)
     # einsum rather than np.dot: the same single pass, but no BLAS threads, which spin
     # against the table reader's threads and made np.dot 100x slower in dsest estimate.
     wphi = phi if w is None else np.asarray(w, dtype=np.float64) * phi
-    num = float(np.einsum("i,i->", wphi, y))
-    den = float(np.einsum("i,i->", wphi, phi))
+    return float(np.einsum("i,i->", wphi, y)), float(np.einsum("i,i->", wphi, phi))
+
+
+def ratio(num: float, den: float) -> float:
+    """The slope ``num / den`` from the sums of :func:`weighted_sums`.
+
+    Raises :class:`DegenerateFitError` when the denominator is zero or not
+    finite, or the result is not finite.
+    """
     if not math.isfinite(den) or den <= 0.0:
         raise DegenerateFitError(
             f"denominator {den!r}: the regressor has no excitation (no displacement)"
@@ -32,3 +38,14 @@ def slope(y: np.ndarray, phi: np.ndarray, w: np.ndarray | None = None) -> float:
     if not math.isfinite(k):
         raise DegenerateFitError(f"estimate is not finite ({num!r} / {den!r})")
     return k
+
+
+def slope(y: np.ndarray, phi: np.ndarray, w: np.ndarray | None = None) -> float:
+    """``argmin_k sum w (y - k phi)^2 = sum w phi y / sum w phi^2``.
+
+    ``y``, ``phi`` and ``w`` are 1-D arrays of shape (n,); ``w`` defaults to ones.
+    The units of the result are those of ``y / phi``. Raises
+    :class:`DegenerateFitError` when the denominator is zero or not finite, or the
+    result is not finite.
+    """
+    return ratio(*weighted_sums(y, phi, w))

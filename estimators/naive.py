@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from dsest.estimators.lsq import slope
+from dsest.estimators.regressions import regression_terms
 
 
 def naive(f1: np.ndarray, x2_hat: np.ndarray) -> float:
@@ -15,4 +16,4 @@ def naive(f1: np.ndarray, x2_hat: np.ndarray) -> float:
     It ignores the delay, so under delay it misaligns force and position.
     """
     x2_hat = np.asarray(x2_hat, dtype=np.float64)
-    return slope(f1, x2_hat - x2_hat[0])
+    return slope(*regression_terms("naive", f1=f1, x2_hat=x2_hat, x2_hat_0=float(x2_hat[0])))

@@ -50,9 +50,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dsest.estimators.nwls import DEFAULT_EPS_M, weights
-from dsest.estimators.ols import regressors
-
 #: Degree in metres of the information term ``w Phi^2`` of each regression.
 DEGREE: dict[str, int] = {"naive": 2, "ols": 4, "nwls": 3, "reference": 2}
 
@@ -85,69 +82,6 @@ def tau_from_forgetting(lam: float, dt_s: float) -> float:
     if not 0 < lam <= 1:
         raise ValueError(f"the forgetting factor must be in (0, 1], got {lam!r}")
     return math.inf if lam == 1 else -dt_s / math.log(lam)
-
-
-def regression_terms(
-    method: str,
-    *,
-    f1: np.ndarray | None = None,
-    x1: np.ndarray | None = None,
-    x2_hat: np.ndarray | None = None,
-    x1_tilde: np.ndarray | None = None,
-    x2_hat_0: float | None = None,
-    f2: np.ndarray | None = None,
-    x2: np.ndarray | None = None,
-    x2_0: float | None = None,
-    eps_m: float = DEFAULT_EPS_M,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """``(Y, Phi, w)`` of one regression of DESIGN §2 for samples of one trial (shape (n,)).
-
-    ``x2_hat_0`` (``x2_0`` for the reference) is the trial's first received novice
-    position (m): passed explicitly so that a trial streamed in chunks uses its
-    first sample, not the chunk's. ``method`` is ``naive``, ``ols``, ``nwls`` or
-    ``reference`` (``Y = -f2``, ``Phi = x2 - x2_0``: the novice's own sensors).
-    ``w`` is None for unit weights.
-    """
-    if method == "reference":
-        x2 = np.asarray(x2, dtype=np.float64)
-        return -np.asarray(f2, dtype=np.float64), x2 - x2_0, None
-    if method not in DEGREE:
-        raise ValueError(f"unknown method {method!r}; expected one of {', '.join(DEGREE)}")
-    return regression_set((method,), f1=f1, x1=x1, x2_hat=x2_hat, x1_tilde=x1_tilde,
-                          x2_hat_0=x2_hat_0, eps_m=eps_m)[method]
-
-
-def regression_set(
-    methods: tuple[str, ...] | list[str],
-    *,
-    f1: np.ndarray,
-    x1: np.ndarray,
-    x2_hat: np.ndarray,
-    x1_tilde: np.ndarray,
-    x2_hat_0: float,
-    eps_m: float = DEFAULT_EPS_M,
-) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray | None]]:
-    """``{method: (Y, Phi, w)}`` for several expert-side methods, sharing their common terms.
-
-    Equal to :func:`regression_terms` per method; OLS and NWLS share ``Y`` and ``Phi``.
-    """
-    out: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray | None]] = {}
-    if "ols" in methods or "nwls" in methods:
-        r = regressors(f1, x1, x2_hat, x1_tilde, x2_hat_0=x2_hat_0)
-        d = r.d
-        if "ols" in methods:
-            out["ols"] = (r.y, r.phi, None)
-        if "nwls" in methods:
-            # geom and local are not needed afterwards: the weights may take their memory
-            out["nwls"] = (r.y, r.phi, weights(r.geom, r.local, eps_m, overwrite=True))
-    else:
-        d = np.subtract(np.asarray(x2_hat, dtype=np.float64), x2_hat_0)
-    if "naive" in methods:
-        out["naive"] = (np.asarray(f1, dtype=np.float64), d, None)
-    unknown = [m for m in methods if m not in ("naive", "ols", "nwls")]
-    if unknown:
-        raise ValueError(f"unknown method {unknown[0]!r}; expected naive, ols or nwls")
-    return {m: out[m] for m in methods}
 
 
 def information_terms(

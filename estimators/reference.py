@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from dsest.estimators.lsq import slope
+from dsest.estimators.regressions import regression_terms
 
 
 def reference(f2: np.ndarray, x2: np.ndarray) -> float:
@@ -15,4 +16,4 @@ def reference(f2: np.ndarray, x2: np.ndarray) -> float:
     slope of f2 against e is negative and the reference is its negation.
     """
     x2 = np.asarray(x2, dtype=np.float64)
-    return -slope(f2, x2 - x2[0])
+    return slope(*regression_terms("reference", f2=f2, x2=x2, x2_0=float(x2[0])))

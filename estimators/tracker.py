@@ -16,15 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dsest.estimators.nwls import DEFAULT_EPS_M
-from dsest.estimators.recursive import (
-    DEFAULT_MIN_EXCITATION_M,
-    DEGREE,
-    TrackState,
-    ew_track,
-    regression_set,
-    regression_terms,
-)
+from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M, DEGREE, TrackState, ew_track
+from dsest.estimators.regressions import DEFAULT_EPS_M, regression_set, regression_terms
 from dsest.estimators.window import window_track
 
 #: A grid time is covered by a sample at most this much later (s): timestamps

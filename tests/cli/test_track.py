@@ -17,7 +17,8 @@ import pytest
 from click.testing import CliRunner
 
 from dsest.cli.main import cli
-from dsest.estimators.recursive import DEGREE, ew_track, regression_terms
+from dsest.estimators.recursive import DEGREE, ew_track
+from dsest.estimators.regressions import regression_terms
 from dsest.estimators.tracks_schema import TRACKS_SCHEMA
 from dsest.ingest import schema
 from tests.builders import trial, write_trials

@@ -14,9 +14,9 @@ from dsest.estimators.recursive import (
     excited,
     forgetting_factor,
     information_terms,
-    regression_terms,
     tau_from_forgetting,
 )
+from dsest.estimators.regressions import regression_terms
 from dsest.estimators.tracker import TrialTracker
 from dsest.estimators.tracking_metrics import track_metrics
 from tests.estimators.dyad import dyad, step_k0
