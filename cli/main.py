@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 
@@ -63,5 +64,10 @@ def install_signal_handlers() -> None:
 def main() -> None:
     """Console-script entry point."""
     install_signal_handlers()
-    cli.main(prog_name="dsest")
+    try:
+        cli.main(prog_name="dsest")
+    finally:
+        # Everything is written by now: move all objects out of the collector's reach, so
+        # the interpreter's final collection does not traverse them (up to 0.1 s).
+        gc.freeze()
     sys.exit(0)

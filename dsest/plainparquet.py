@@ -17,6 +17,7 @@ pyarrow, so a file outside the subset is read correctly, only not faster.
 
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass
 from typing import Any
@@ -122,7 +123,9 @@ def _read_column(fd: int, meta: Any, n: int, col: ColumnPlan, arrow_type: pa.Dat
         raise NotPlain(f"{col.name}: compressed ({meta.compression})")
     start = meta.dictionary_page_offset if meta.has_dictionary_page else meta.data_page_offset
     end = start + meta.total_compressed_size
-    values = np.empty(n, dtype=col.dtype if col.dtype is not None else np.int32)
+    dtype = col.dtype if col.dtype is not None else np.dtype(np.int32)  # strings: indices
+    values: np.ndarray | None = None  # allocated once a page is not one repeated index
+    constant: int | None = None  # the dictionary index of every value so far, if one
     dictionary: Any = None
     filled = nulls = 0
     pos = start
@@ -146,6 +149,8 @@ def _read_column(fd: int, meta: Any, n: int, col: ColumnPlan, arrow_type: pa.Dat
         if filled + nulls + count > n:
             raise NotPlain(f"{col.name}: more values than rows")
         data = head[size_h:size_h + size]
+        if len(data) < min(size, 4):  # a header that filled the first read
+            data = os.pread(fd, min(size, _HEADER_READ), body)
         levels = 0
         if col.max_def:
             if page[3] != _RLE:
@@ -161,22 +166,23 @@ def _read_column(fd: int, meta: Any, n: int, col: ColumnPlan, arrow_type: pa.Dat
                 continue
         if encoding == _PLAIN and col.dtype is not None:
             nbytes = size - levels
-            if nbytes != count * col.dtype.itemsize:
+            if nbytes != count * dtype.itemsize:
                 raise NotPlain(f"{col.name}: page size does not match its values")
+            if values is None:
+                values = _materialise(n, dtype, filled, constant, dictionary, col)
             view = memoryview(values[filled:filled + count]).cast("B")
             if os.preadv(fd, [view], body + levels) != nbytes:
                 raise NotPlain(f"{col.name}: short read")
         elif encoding in (_PLAIN_DICTIONARY, _RLE_DICTIONARY) and dictionary is not None:
             if len(data) < size:
                 data = os.pread(fd, size, body)
-            width = data[levels]
-            indices = _rle_hybrid(data[levels + 1:size], width, count)
-            target = values[filled:filled + count]
-            if col.dtype is None:
-                target[...] = indices
+            indices = _rle_hybrid(data[levels + 1:size], data[levels], count)
+            if isinstance(indices, int) and values is None and constant in (None, indices):
+                constant = indices  # still one repeated index: nothing to write yet
             else:
-                target[...] = dictionary[indices] if isinstance(indices, int) else (
-                    np.take(dictionary, indices))
+                if values is None:
+                    values = _materialise(n, dtype, filled, constant, dictionary, col)
+                values[filled:filled + count] = _decode(indices, dictionary, col)
         else:
             raise NotPlain(f"{col.name}: encoding {encoding}")
         filled += count
@@ -186,12 +192,45 @@ def _read_column(fd: int, meta: Any, n: int, col: ColumnPlan, arrow_type: pa.Dat
         return pa.nulls(n, arrow_type)
     if filled != n:
         raise NotPlain(f"{col.name}: {filled} values for {n} rows")
-    if col.dtype is None:
-        if not (values.size == 0 or 0 <= values.min() and values.max() < len(dictionary)):
+    if values is None:  # one dictionary value throughout: the per-trial constants
+        if constant is None or not 0 <= constant < len(dictionary):
             raise NotPlain(f"{col.name}: dictionary index out of range")
-        return pa.DictionaryArray.from_arrays(
-            pa.Array.from_buffers(pa.int32(), n, [None, pa.py_buffer(values)]), dictionary)
-    return pa.Array.from_buffers(arrow_type, n, [None, pa.py_buffer(values)])
+        value = constant if col.dtype is None else dictionary[constant]
+        values = _constant_array(dtype.str, np.asarray(value, dtype=dtype).tobytes(), n)
+    elif col.dtype is None and n and not (0 <= values.min() and values.max() < len(dictionary)):
+        raise NotPlain(f"{col.name}: dictionary index out of range")
+    buffers = [None, pa.py_buffer(values)]
+    if col.dtype is None:
+        return pa.DictionaryArray.from_arrays(pa.Array.from_buffers(pa.int32(), n, buffers),
+                                              dictionary, safe=False)  # indices checked
+    return pa.Array.from_buffers(arrow_type, n, buffers)
+
+
+def _materialise(n: int, dtype: np.dtype, filled: int, constant: int | None,
+                 dictionary: Any, col: ColumnPlan) -> np.ndarray:
+    """The column's value array, its first ``filled`` rows set to the repeated index
+    ``constant`` seen so far (decoded)."""
+    values = np.empty(n, dtype=dtype)
+    if filled:
+        values[:filled] = _decode(constant, dictionary, col)
+    return values
+
+
+def _decode(indices: int | np.ndarray, dictionary: Any, col: ColumnPlan):
+    """Dictionary indices as the column's values (indices themselves for strings)."""
+    if col.dtype is None:
+        return indices
+    return dictionary[indices] if isinstance(indices, int) else np.take(dictionary, indices)
+
+
+@functools.lru_cache(maxsize=64)
+def _constant_array(dtype: str, value: bytes, n: int) -> np.ndarray:
+    """A read-only array of ``n`` copies of the value whose bytes are ``value``, shared by
+    every trial that needs it (a trial's constants repeat across trials: delays,
+    stiffnesses, repeat numbers). Keyed on the bytes, so -0.0 is not 0.0."""
+    out = np.full(n, np.frombuffer(value, dtype=np.dtype(dtype))[0], dtype=np.dtype(dtype))
+    out.setflags(write=False)
+    return out
 
 
 #: Recently parsed page headers by column name: (header bytes, decoded). A compact-protocol

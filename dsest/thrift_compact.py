@@ -16,6 +16,10 @@ _STOP, _TRUE, _FALSE, _BYTE, _I16, _I32, _I64, _DOUBLE, _BINARY, _LIST, _SET, _M
 )
 
 
+#: Deepest nesting of structs, lists and maps accepted (a Parquet page header nests 3).
+MAX_DEPTH = 64
+
+
 class ThriftError(ValueError):
     """The bytes are not a well-formed compact-protocol struct."""
 
@@ -41,11 +45,13 @@ def _zigzag(buf: bytes, pos: int) -> tuple[int, int]:
     return (value >> 1) ^ -(value & 1), pos
 
 
-def _value(buf: bytes, pos: int, kind: int) -> tuple[Any, int]:
+def _value(buf: bytes, pos: int, kind: int, depth: int) -> tuple[Any, int]:
+    if depth > MAX_DEPTH:
+        raise ThriftError(f"values nested deeper than {MAX_DEPTH}")
     if kind in (_I16, _I32, _I64):
         return _zigzag(buf, pos)
     if kind == _STRUCT:
-        return read_struct(buf, pos)
+        return read_struct(buf, pos, depth + 1)
     if kind == _BINARY:
         size, pos = read_varint(buf, pos)
         if pos + size > len(buf):
@@ -73,7 +79,7 @@ def _value(buf: bytes, pos: int, kind: int) -> tuple[Any, int]:
             size, pos = read_varint(buf, pos)
         items = []
         for _ in range(size):
-            item, pos = _value(buf, pos, element)
+            item, pos = _value(buf, pos, element, depth + 1)
             items.append(item)
         return items, pos
     if kind == _MAP:
@@ -86,17 +92,20 @@ def _value(buf: bytes, pos: int, kind: int) -> tuple[Any, int]:
         pos += 1
         out = {}
         for _ in range(size):
-            key, pos = _value(buf, pos, key_kind)
-            out[key], pos = _value(buf, pos, value_kind)
+            key, pos = _value(buf, pos, key_kind, depth + 1)
+            out[key], pos = _value(buf, pos, value_kind, depth + 1)
         return out, pos
     raise ThriftError(f"unknown compact type {kind}")
 
 
-def read_struct(buf: bytes, pos: int = 0) -> tuple[dict[int, Any], int]:
+def read_struct(buf: bytes, pos: int = 0, depth: int = 0) -> tuple[dict[int, Any], int]:
     """Decode the struct starting at ``buf[pos]``; returns ``({field id: value}, end)``.
 
-    Raises :class:`ThriftError` on truncated or malformed input.
+    Raises :class:`ThriftError` on truncated or malformed input, including
+    nesting deeper than :data:`MAX_DEPTH` (``depth`` is the current nesting).
     """
+    if depth > MAX_DEPTH:
+        raise ThriftError(f"structs nested deeper than {MAX_DEPTH}")
     fields: dict[int, Any] = {}
     last = 0
     while True:
@@ -115,4 +124,4 @@ def read_struct(buf: bytes, pos: int = 0) -> tuple[dict[int, Any], int]:
         if kind in (_TRUE, _FALSE):  # a bool field carries its value in the type nibble
             fields[field] = kind == _TRUE
         else:
-            fields[field], pos = _value(buf, pos, kind)
+            fields[field], pos = _value(buf, pos, kind, depth)

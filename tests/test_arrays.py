@@ -1,0 +1,98 @@
+"""Building Arrow arrays without pyarrow.array (dsest.arrays)."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from dsest.arrays import from_pylist, table_from_rows
+from dsest.estimators.schema import RESULTS_SCHEMA
+
+
+def _assert_same(got: pa.Array, expected: pa.Array) -> None:
+    got.validate(full=True)
+    assert got.type == expected.type
+    assert got.null_count == expected.null_count
+    assert got.to_pylist() == expected.to_pylist()
+    assert got.equals(expected)
+
+
+@pytest.mark.parametrize(("values", "type_"), [
+    ([1.5, None, -0.25, 1e308, float("inf"), -float("inf"), None], pa.float64()),
+    ([1, 2, 3], pa.float64()),                                   # ints into a float column
+    ([None] * 9, pa.float64()),
+    ([1, None, -(2**63), 2**63 - 1, 0], pa.int64()),
+    ([None, 7] * 9, pa.int64()),                                 # validity over 3 bytes
+    (["a", None, "", "naïve", "日本語", "🙂", None, "x" * 1000], pa.string()),
+    ([None] * 17, pa.string()),
+    ([""] * 5, pa.string()),
+    ([], pa.float64()),
+    ([], pa.int64()),
+    ([], pa.string()),
+])
+def test_from_pylist_equals_pa_array(values, type_):
+    _assert_same(from_pylist(values, type_), pa.array(values, type_))
+
+
+def test_from_pylist_nan_is_a_value_not_a_null():
+    got = from_pylist([float("nan"), None, 2.0], pa.float64())
+    got.validate(full=True)
+    assert got.null_count == 1 and got.is_null().to_pylist() == [False, True, False]
+    assert np.isnan(got[0].as_py()) and got[2].as_py() == 2.0
+
+
+def test_from_pylist_accepts_numpy_scalars_and_tuples():
+    _assert_same(from_pylist((np.float64(0.5), np.int64(3), None), pa.float64()),
+                 pa.array([0.5, 3.0, None], pa.float64()))
+    _assert_same(from_pylist([np.int64(4), None], pa.int64()), pa.array([4, None], pa.int64()))
+
+
+def test_from_pylist_string_offsets_count_utf8_bytes():
+    got = from_pylist(["é", "😀", "ab"], pa.string())
+    offsets = np.frombuffer(got.buffers()[1], np.int32, 4)
+    np.testing.assert_array_equal(offsets, [0, 2, 6, 8])
+
+
+@pytest.mark.parametrize("type_", [pa.int32(), pa.float32(), pa.bool_(), pa.large_string(),
+                                   pa.binary(), pa.timestamp("s")])
+def test_from_pylist_unsupported_type(type_):
+    with pytest.raises(TypeError, match="unsupported type"):
+        from_pylist([1], type_)
+
+
+def test_table_from_rows_missing_keys_are_null():
+    schema = pa.schema([pa.field("name", pa.string(), nullable=False),
+                        pa.field("k", pa.float64()), pa.field("n", pa.int64())])
+    rows = [{"name": "a", "k": 1.5, "n": 3}, {"name": "é", "n": None}, {"name": "", "k": -2.0,
+                                                                       "extra": "ignored"}]
+    table = table_from_rows(rows, schema)
+    table.validate(full=True)
+    assert table.schema.equals(schema)
+    assert table.to_pylist() == [{"name": "a", "k": 1.5, "n": 3},
+                                 {"name": "é", "k": None, "n": None},
+                                 {"name": "", "k": -2.0, "n": None}]
+    expected = pa.table({f.name: pa.array([r.get(f.name) for r in rows], f.type)
+                         for f in schema}, schema=schema)
+    assert table.equals(expected)
+
+
+def test_table_from_rows_empty_keeps_the_schema_and_its_metadata():
+    schema = RESULTS_SCHEMA.with_metadata({b"k": b"v"})
+    table = table_from_rows([], schema)
+    assert table.num_rows == 0
+    assert table.schema.equals(schema, check_metadata=True)
+
+
+def test_table_from_rows_does_not_import_pandas():
+    # pandas is installed here, and pyarrow.array imports it: the check is not vacuous.
+    code = ("import sys; from dsest.arrays import table_from_rows; "
+            "from dsest.estimators.schema import RESULTS_SCHEMA; "
+            "table_from_rows([], RESULTS_SCHEMA); "
+            "table_from_rows([{'trial_id': 'a', 'k_hat': 1.0, 'n': 3, 'note': None}], "
+            "RESULTS_SCHEMA); print('pandas' in sys.modules)")
+    control = "import sys, pyarrow as pa; pa.array([1.0]); print('pandas' in sys.modules)"
+    out = [subprocess.run([sys.executable, "-c", c], capture_output=True, text=True,
+                          check=True).stdout.strip() for c in (code, control)]
+    assert out == ["False", "True"]
