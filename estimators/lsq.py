@@ -18,10 +18,21 @@ def weighted_sums(
     """
     y = np.asarray(y, dtype=np.float64)
     phi = np.asarray(phi, dtype=np.float64)
-    # einsum rather than np.dot: the same single pass, but no BLAS threads, which spin
-    # against the table reader's threads and made np.dot 100x slower in dsest estimate.
     wphi = phi if w is None else np.asarray(w, dtype=np.float64) * phi
-    return float(np.einsum("i,i->", wphi, y)), float(np.einsum("i,i->", wphi, phi))
+    return _dot(wphi, y), _dot(wphi, phi)
+
+
+#: Longest array summed with BLAS's dot; OpenBLAS's ddot stays single-threaded up to 10 000.
+BLAS_MAX = 8192
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    # Long arrays: einsum, the same single pass as np.dot but without BLAS threads, which
+    # spin against the table reader's threads (np.dot was 100x slower in dsest estimate).
+    # Short ones (the blocked sums): np.dot, single-threaded there and 2x faster.
+    if len(a) <= BLAS_MAX:
+        return float(np.dot(a, b))
+    return float(np.einsum("i,i->", a, b))
 
 
 def ratio(num: float, den: float) -> float:

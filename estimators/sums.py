@@ -14,11 +14,12 @@ from collections.abc import Collection
 
 import numpy as np
 
-from dsest.estimators.lsq import weighted_sums
+from dsest.estimators.lsq import BLAS_MAX, weighted_sums
 from dsest.estimators.regressions import DEFAULT_EPS_M, FITS, regression_set, regression_terms
 
-#: Samples per block: 8192 float64 are 64 kB per array; a block's arrays fit in L2.
-BLOCK = 8192
+#: Samples per block: 8192 float64 are 64 kB per array, so a block's arrays fit in L2; at
+#: most BLAS_MAX, so that its sums use BLAS's dot.
+BLOCK = min(8192, BLAS_MAX)
 
 
 def trial_sums(
