@@ -27,10 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from dsest import provenance, tableio  # noqa: E402
-from dsest.ingest import schema  # noqa: E402
+from dsest import provenance, tableio
+from dsest.ingest import schema
 
 COLUMNS = ["trial_id", "axis", "delay_s", "k0_nominal", "repeat", "t", "x1", "f1", "x2_hat",
            "x1_tilde", "x2", "f2"]

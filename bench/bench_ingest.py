@@ -43,9 +43,6 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
 DSEST = shutil.which("dsest") or str(Path(sys.executable).parent / "dsest")
 
 CSV_BASELINE = """
