@@ -348,12 +348,17 @@ class ParquetOptions:
     per-trial constants are what pays for it, float signals only cost encoding
     time). ``statistics``: columns whose min/max go in the row-group metadata
     (None: all). ``compression``: a Parquet codec name or "none".
+    ``data_page_size`` (bytes) and ``max_rows_per_page`` bound a data page (None:
+    pyarrow's defaults, 1 MB and, from pyarrow 20 or so, 20 000 rows; the row
+    bound is left out on a pyarrow too old to know it).
     """
 
     compression: str = "zstd"
     dictionary: tuple[str, ...] | None = None
     statistics: tuple[str, ...] | None = None
     write_batch_size: int = 65536
+    data_page_size: int | None = None
+    max_rows_per_page: int | None = None
 
 
 class TableSink:
@@ -401,13 +406,19 @@ class TableSink:
              or pa.types.is_large_string(f.type)]
             if opts.dictionary is None else [c for c in opts.dictionary if c in names]
         )
-        self._writer = pq.ParquetWriter(
-            self._tmp, self.schema, compression=opts.compression,
-            use_dictionary=dictionary or False,
+        kwargs: dict[str, Any] = dict(
+            compression=opts.compression, use_dictionary=dictionary or False,
             write_statistics=True if opts.statistics is None
             else [c for c in opts.statistics if c in names] or False,
-            write_batch_size=opts.write_batch_size,
+            write_batch_size=opts.write_batch_size, data_page_size=opts.data_page_size,
         )
+        if opts.max_rows_per_page is not None:
+            kwargs["max_rows_per_page"] = opts.max_rows_per_page
+        try:
+            self._writer = pq.ParquetWriter(self._tmp, self.schema, **kwargs)
+        except TypeError:  # a pyarrow without max_rows_per_page (it has no such bound)
+            kwargs.pop("max_rows_per_page", None)
+            self._writer = pq.ParquetWriter(self._tmp, self.schema, **kwargs)
         return self
 
     def write(self, table: pa.Table) -> None:

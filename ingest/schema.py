@@ -103,8 +103,11 @@ TRIALS_SCHEMA = pa.schema([pa.field(c.name, c.type, nullable=c.nullable) for c i
 #: must be written in well under 2.5 s). The per-trial constants are dictionary-encoded
 #: (a few bytes per row group) and keep min/max statistics; so is the simulator's
 #: ``k0_true``, which takes a handful of values (Parquet falls back to plain if not).
+#: Pages hold up to 1 M values (8 MB), so a 60 s trial's column is one page, not three:
+#: fewer page headers for the readers (dsest.plainparquet reads the values in place).
 TRIALS_PARQUET = ParquetOptions(compression="none", dictionary=(*PER_TRIAL, "k0_true"),
-                                statistics=PER_TRIAL)
+                                statistics=PER_TRIAL, data_page_size=8 << 20,
+                                max_rows_per_page=1 << 20)
 
 _STRING_TYPES = (pa.string(), pa.large_string(), pa.string_view())
 

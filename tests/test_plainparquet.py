@@ -1,6 +1,7 @@
 """The fast reader of uncompressed Parquet (dsest.plainparquet) against pyarrow, and
 tableio's fallback to pyarrow for everything outside its subset."""
 
+import dataclasses
 import decimal
 import os
 import tempfile
@@ -45,7 +46,8 @@ def _trial(trial_id, n, seed=0, axis="x", delay_s=0.08, k0=60.0, repeat=1, refer
                "tick": np.arange(n, dtype=np.int64) * -7})
 
 
-def _write_trials(path: Path, tables: list[pa.Table]) -> Path:
+def _write_trials(path: Path, tables: list[pa.Table],
+                  options: tableio.ParquetOptions = schema.TRIALS_PARQUET) -> Path:
     """A trials file as dsest writes it (schema.TRIALS_PARQUET), one row group per table."""
     prov = provenance.build("trials", [provenance.step("test", "pytest", {})])
     table_schema = schema.output_schema(tables[0].schema)
@@ -53,7 +55,7 @@ def _write_trials(path: Path, tables: list[pa.Table]) -> Path:
         if name in table_schema.names:
             table_schema = table_schema.set(table_schema.get_field_index(name), EXTRA.field(i))
     with tableio.TableSink(path, table_schema, provenance.encode(prov),
-                           options=schema.TRIALS_PARQUET) as sink:
+                           options=options) as sink:
         for table in tables:
             sink.write(table)
     return path
@@ -177,9 +179,10 @@ def _assert_iter_trials_equal_pyarrow(path, columns=None):
 
 @pytest.fixture(scope="module")
 def trials_path(tmp_path_factory):
-    """Three row groups: a 50 000-sample trial (several pages per column), a trial without
-    reference signals nor k0_nominal / repeat (entirely null), and one row group mixing
-    three trials with empty and non-ASCII ids."""
+    """Three row groups: a 50 000-sample trial (several pages per column: pages of 20 000
+    rows, pyarrow's default, instead of TRIALS_PARQUET's 1 M), a trial without reference
+    signals nor k0_nominal / repeat (entirely null), and one row group mixing three trials
+    with empty and non-ASCII ids."""
     mixed = pa.concat_tables([
         _trial("", 700, seed=2, axis="y"),
         _trial("é-😀-ü", 500, seed=3, axis="x", delay_s=0.32, k0=120.0, repeat=7),
@@ -189,7 +192,8 @@ def trials_path(tmp_path_factory):
         _trial("t0", 50_000, seed=1),
         _trial("t1", 2000, seed=5, k0=None, repeat=None, reference=False),
         mixed,
-    ])
+    ], options=dataclasses.replace(schema.TRIALS_PARQUET, data_page_size=None,
+                                   max_rows_per_page=20_000))
 
 
 def test_trials_file_fixture_covers_the_cases(trials_path):
