@@ -113,7 +113,7 @@ def test_degenerate_trial_warns_and_continues(tmp_path):
     assert res.filter(pl.col("trial_id") == "ok")["k_hat"].null_count() == 0
 
 
-def _bad_files(tmp_path):
+def _bad_files(tmp_path, **write_options):
     good = trial("g", n=20)
 
     def with_col(name, values):
@@ -134,7 +134,7 @@ def _bad_files(tmp_path):
     files = {}
     for name, (table, message) in cases.items():
         path = tmp_path / (name.replace(" ", "_") + ".parquet")
-        pq.write_table(table, path)
+        pq.write_table(table, path, **write_options)
         files[name] = (path, message)
     text = tmp_path / "notes.txt"
     text.write_text("time,x1\n0,1\n")
@@ -148,10 +148,12 @@ def _bad_files(tmp_path):
     return files
 
 
-def test_every_bad_input_exits_3_with_one_line_and_no_output(tmp_path):
+# pyarrow's defaults (snappy: read by pyarrow) and uncompressed (read by dsest.plainparquet)
+@pytest.mark.parametrize("write_options", [{}, {"compression": "none"}])
+def test_every_bad_input_exits_3_with_one_line_and_no_output(tmp_path, write_options):
     out = tmp_path / "out" / "results.parquet"
     out.parent.mkdir()
-    for name, (path, message) in _bad_files(tmp_path).items():
+    for name, (path, message) in _bad_files(tmp_path, **write_options).items():
         result = CliRunner().invoke(cli, ["estimate", str(path), "-o", str(out)])
         assert result.exit_code == 3, (name, result.output)
         lines = result.stderr.strip().splitlines()
