@@ -21,6 +21,7 @@ from dsest.jobs.estimate import EstimateConfig, estimate_file
 from dsest.thrift_compact import read_struct, read_varint
 from tests.builders import spring_signals
 
+PYARROW_MAJOR = int(pa.__version__.split(".")[0])
 STRINGS = ("trial_id", "axis")  # the dictionary-read string columns of a trials file
 
 EXTRA = pa.schema([pa.field("k0_true", pa.float64()), pa.field("count32", pa.int32()),
@@ -179,8 +180,8 @@ def _assert_iter_trials_equal_pyarrow(path, columns=None):
 
 @pytest.fixture(scope="module")
 def trials_path(tmp_path_factory):
-    """Three row groups: a 50 000-sample trial (several pages per column: pages of 20 000
-    rows, pyarrow's default, instead of TRIALS_PARQUET's 1 M), a trial without reference
+    """Three row groups: a 50 000-sample trial (several pages per column: pages of 64 kB
+    instead of TRIALS_PARQUET's 8 MB), a trial without reference
     signals nor k0_nominal / repeat (entirely null), and one row group mixing three trials
     with empty and non-ASCII ids."""
     mixed = pa.concat_tables([
@@ -192,8 +193,8 @@ def trials_path(tmp_path_factory):
         _trial("t0", 50_000, seed=1),
         _trial("t1", 2000, seed=5, k0=None, repeat=None, reference=False),
         mixed,
-    ], options=dataclasses.replace(schema.TRIALS_PARQUET, data_page_size=None,
-                                   max_rows_per_page=20_000))
+    ], options=dataclasses.replace(schema.TRIALS_PARQUET, data_page_size=64 << 10,
+                                   write_batch_size=4096, max_rows_per_page=None))
 
 
 def test_trials_file_fixture_covers_the_cases(trials_path):
@@ -397,10 +398,15 @@ def test_pages_entirely_null_and_pages_entirely_present_in_one_chunk(tmp_path, s
     n = 6000
     rows = np.arange(n)
     x2 = pa.array(rows.astype(np.float64), mask=(rows < 2500) if null_first else rows >= 2500)
-    path = _write_with(tmp_path / "p.parquet", _small_trials_table(x2=x2),
-                       max_rows_per_page=100)
-    pages = _pages(path, 0, _column_index(path, "x2"))
-    assert [p[5][1] for p in pages if p[1] == 0] == [100] * 30
+    if PYARROW_MAJOR >= 20:  # max_rows_per_page: pages of exactly 100 rows
+        path = _write_with(tmp_path / "p.parquet", _small_trials_table(x2=x2),
+                           max_rows_per_page=100)
+        pages = _pages(path, 0, _column_index(path, "x2"))
+        assert [p[5][1] for p in pages if p[1] == 0] == [100] * 30
+    else:  # older pyarrow cuts a page after a write batch once it holds data_page_size bytes
+        path = _write_with(tmp_path / "p.parquet", _small_trials_table(x2=x2),
+                           write_batch_size=100, data_page_size=1)
+        assert len(_pages(path, 0, _column_index(path, "x2"))) > 1
     _assert_iter_trials_equal_pyarrow(path)
     assert (spy.fast, spy.not_plain) == (1, 1)
 
