@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import functools
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -67,6 +67,11 @@ class Plan:
 
     columns: tuple[ColumnPlan, ...]
     schema: pa.Schema
+    #: Per column, the last page header parsed ({"bytes", "header"}). A compact-protocol
+    #: struct is self-delimiting, so bytes that start with a known header's bytes decode
+    #: to it: a signal's pages have the same header in every trial, parsed once.
+    headers: dict[str, dict[str, Any]] = field(
+        default_factory=dict, compare=False, repr=False)
 
 
 def plan(pf: pq.ParquetFile, columns: list[str], dictionary: tuple[str, ...]) -> Plan | None:
@@ -111,14 +116,15 @@ def read_row_group(fd: int, row_group: pq.RowGroupMetaData, plan: Plan) -> pa.Ta
     """
     n = row_group.num_rows
     try:
-        arrays = [_read_column(fd, row_group.column(c.index), n, c, field.type)
-                  for c, field in zip(plan.columns, plan.schema, strict=True)]
+        arrays = [_read_column(fd, row_group.column(c.index), n, c, f.type, plan.headers)
+                  for c, f in zip(plan.columns, plan.schema, strict=True)]
     except (ThriftError, IndexError, ValueError, KeyError, TypeError) as exc:
         raise NotPlain(str(exc)) from exc
     return pa.Table.from_arrays(arrays, schema=plan.schema)
 
 
-def _read_column(fd: int, meta: Any, n: int, col: ColumnPlan, arrow_type: pa.DataType):
+def _read_column(fd: int, meta: Any, n: int, col: ColumnPlan, arrow_type: pa.DataType,
+                 headers: dict[str, dict[str, Any]]):
     if meta.compression != "UNCOMPRESSED":
         raise NotPlain(f"{col.name}: compressed ({meta.compression})")
     start = meta.dictionary_page_offset if meta.has_dictionary_page else meta.data_page_offset
@@ -131,7 +137,7 @@ def _read_column(fd: int, meta: Any, n: int, col: ColumnPlan, arrow_type: pa.Dat
     pos = start
     while pos < end:
         head = os.pread(fd, min(_HEADER_READ, end - pos), pos)
-        header, size_h = _page_header(fd, head, pos, end, col.name)
+        header, size_h = _page_header(fd, head, pos, end, headers.setdefault(col.name, {}))
         body, size = pos + size_h, header[3]
         pos = body + size
         if pos > end:
@@ -233,22 +239,18 @@ def _constant_array(dtype: str, value: bytes, n: int) -> np.ndarray:
     return out
 
 
-#: Recently parsed page headers by column name: (header bytes, decoded). A compact-protocol
-#: struct is self-delimiting, so bytes that start with a known header's bytes decode to it.
-#: Saves most of the parsing: pages of a signal have the same header in every trial.
-_HEADERS: dict[str, tuple[bytes, dict[int, Any]]] = {}
-
-
-def _page_header(fd: int, head: bytes, pos: int, end: int, name: str) -> tuple[dict, int]:
-    known = _HEADERS.get(name)
-    if known is not None and head.startswith(known[0]):
-        return known[1], len(known[0])
+def _page_header(fd: int, head: bytes, pos: int, end: int,
+                 known: dict[str, Any]) -> tuple[dict, int]:
+    """The page header at the start of ``head`` (read at ``pos``) and its length;
+    ``known`` holds the column's last header (see :attr:`Plan.headers`)."""
+    if known and head.startswith(known["bytes"]):
+        return known["header"], len(known["bytes"])
     try:
         header, size = read_struct(head)
     except ThriftError:  # a header longer than the first read (long statistics)
         head = os.pread(fd, end - pos, pos)
         header, size = read_struct(head)
-    _HEADERS[name] = (head[:size], header)
+    known["bytes"], known["header"] = head[:size], header
     return header, size
 
 
