@@ -93,3 +93,16 @@ def table_from_rows(rows: Sequence[dict[str, Any]], schema: pa.Schema) -> pa.Tab
     built column by column without pandas (see :func:`from_pylist`)."""
     columns = [from_pylist([row.get(f.name) for row in rows], f.type) for f in schema]
     return pa.Table.from_arrays(columns, schema=schema)
+
+
+def repeated(value: Any, type_: pa.DataType, n: int) -> pa.Array:
+    """``n`` copies of ``value`` (None: nulls) as an array of ``type_`` (string, float64 or
+    int64), without pandas (``pyarrow.repeat(pyarrow.scalar(...))`` imports it)."""
+    if value is None:
+        return pa.nulls(n, type_)
+    if type_ == pa.string():
+        return repeated_string(str(value), n)
+    if type_ == pa.float64() or type_ == pa.int64():
+        return from_numpy(np.full(n, value, dtype=np.float64 if type_ == pa.float64()
+                                  else np.int64))
+    raise TypeError(f"repeated: unsupported type {type_}")

@@ -7,7 +7,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from dsest.arrays import from_pylist, table_from_rows
+from dsest.arrays import from_pylist, repeated, table_from_rows
 from dsest.estimators.schema import RESULTS_SCHEMA
 
 
@@ -105,3 +105,18 @@ def test_table_from_rows_does_not_import_pandas():
                           check=True).stdout.strip() for c in (ours, control)]
     assert out == ["False", "True"]
 
+
+
+@pytest.mark.parametrize(("value", "type_"), [
+    ("trial-1", pa.string()), ("", pa.string()), (0.08, pa.float64()), (-0.0, pa.float64()),
+    (7, pa.int64()), (None, pa.string()), (None, pa.float64()), (None, pa.int64()),
+])
+def test_repeated_equals_pyarrow_repeat(value, type_):
+    expected = pa.repeat(pa.scalar(value, type_), 5)
+    got = repeated(value, type_, 5)
+    assert got.type == type_ and got.equals(expected)
+
+
+def test_repeated_rejects_other_types():
+    with pytest.raises(TypeError):
+        repeated(True, pa.bool_(), 3)

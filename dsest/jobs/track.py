@@ -35,7 +35,7 @@ import pyarrow as pa
 import pyarrow.ipc as ipc
 
 from dsest import provenance, tableio
-from dsest.arrays import from_numpy
+from dsest.arrays import from_numpy, repeated
 from dsest.errors import ConfigError, InputError
 from dsest.estimators.nwls import DEFAULT_EPS_M
 from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M, DEFAULT_TAU_S
@@ -169,23 +169,19 @@ def _tiled_strings(names: tuple[str, ...], repeats: int) -> pa.Array:
                                        pa.py_buffer(b"".join(data) * repeats))
 
 
-def _repeat(value, type_: pa.DataType, n: int) -> pa.Array:
-    return pa.repeat(pa.scalar(value, type_), n)
-
-
 def tracks_table(keys: TrialKeys, rows: GridRows, config: TrackConfig) -> pa.Table:
     """The tracks-schema rows of one trial's grid rows (t-major, one row per method)."""
     m = len(config.methods)
     n = rows.size * m
     columns = [
-        _repeat(keys.trial_id, pa.string(), n),
-        _repeat(keys.axis, pa.string(), n),
-        _repeat(keys.delay_s, pa.float64(), n),
-        _repeat(keys.k0_nominal, pa.float64(), n),
-        _repeat(keys.repeat, pa.int64(), n),
+        repeated(keys.trial_id, pa.string(), n),
+        repeated(keys.axis, pa.string(), n),
+        repeated(keys.delay_s, pa.float64(), n),
+        repeated(keys.k0_nominal, pa.float64(), n),
+        repeated(keys.repeat, pa.int64(), n),
         _tiled_strings(tuple(config.methods), rows.size),
-        _repeat(config.estimator, pa.string(), n),
-        _repeat(config.horizon_s, pa.float64(), n),
+        repeated(config.estimator, pa.string(), n),
+        repeated(config.horizon_s, pa.float64(), n),
         from_numpy(np.repeat(rows.t, m)),
         from_numpy(rows.k_hat.T.ravel(), nan_is_null=True),
         from_numpy(np.repeat(rows.k0_true, m), nan_is_null=True),
@@ -193,7 +189,7 @@ def tracks_table(keys: TrialKeys, rows: GridRows, config: TrackConfig) -> pa.Tab
         # A diagnostic: to the millisecond, which also lets Parquet compress it.
         from_numpy(np.round(rows.memory_s.T.ravel(), 3)),
         from_numpy(rows.stale_s.T.ravel(), nan_is_null=True),
-        _repeat(keys.k0_schedule, pa.string(), n),
+        repeated(keys.k0_schedule, pa.string(), n),
     ]
     return pa.Table.from_arrays(columns, schema=TRACKS_SCHEMA)
 
