@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import click
 
 from dsest.cli.common import (
@@ -13,6 +11,7 @@ from dsest.cli.common import (
     info,
     jobs_option,
     output_option,
+    start_input_hash,
     verbosity_options,
     warn,
 )
@@ -54,10 +53,7 @@ def estimate(trials: str, output: str, methods: str, eps: float | None, jobs: in
     A trial whose fit is degenerate (no displacement) gets a null k_hat and a
     warning; the others go on. Bad input exits 3 and writes nothing.
     """
-    from dsest.provenance import start_sha256
-
-    if trials != "-" and Path(trials).is_file():
-        start_sha256(trials)  # hashing the input (for the provenance) overlaps the imports
+    start_input_hash(trials)
     from dsest.allocator import tune_allocator
     from dsest.jobs.estimate import EstimateConfig, estimate_file
 

@@ -10,6 +10,7 @@ from dsest.cli.common import (
     handle_errors,
     jobs_option,
     output_option,
+    start_input_hash,
     verbosity_options,
     warn,
 )
@@ -75,6 +76,7 @@ def track(trials: str, output: str, tau: float | None, window: float | None, rat
     Bad input exits 3 and writes nothing (with --follow and -o -, rows already
     written stay written).
     """
+    start_input_hash(trials)
     from dsest.allocator import tune_allocator
     from dsest.estimators.nwls import DEFAULT_EPS_M
     from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M, DEFAULT_TAU_S
