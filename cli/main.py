@@ -68,6 +68,6 @@ def main() -> None:
         cli.main(prog_name="dsest")
     finally:
         # Everything is written by now: move all objects out of the collector's reach, so
-        # the interpreter's final collection does not traverse them (up to 0.1 s).
+        # the interpreter's final collection does not traverse them (10-25 ms after estimate).
         gc.freeze()
     sys.exit(0)
