@@ -52,6 +52,11 @@ def estimate(trials: str, output: str, methods: str, eps: float | None, jobs: in
 
     A trial whose fit is degenerate (no displacement) gets a null k_hat and a
     warning; the others go on. Bad input exits 3 and writes nothing.
+
+    --jobs: keep 1 for trials files written by dsest (uncompressed; the input's
+    SHA-256 already uses a second core, and 2 jobs were 1.3x slower); 2 helps
+    with compressed Parquet from elsewhere (zstd: 1.8 s instead of 2.3 s for the
+    paper protocol on 2 cores).
     """
     start_input_hash(trials)
     from dsest.allocator import tune_allocator
