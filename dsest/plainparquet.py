@@ -229,7 +229,7 @@ def _decode(indices: int | np.ndarray, dictionary: Any, col: ColumnPlan):
     return dictionary[indices] if isinstance(indices, int) else np.take(dictionary, indices)
 
 
-@functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=16)  # at most 16 trial-length columns held
 def _constant_array(dtype: str, value: bytes, n: int) -> np.ndarray:
     """A read-only array of ``n`` copies of the value whose bytes are ``value``, shared by
     every trial that needs it (a trial's constants repeat across trials: delays,
