@@ -139,6 +139,9 @@ class Track:
     k_hat: np.ndarray
     memory_s: np.ndarray
     stale_s: np.ndarray
+    #: The damping (N·s/m, shape (m,)) of a stiffness-and-damping fit (``x[1]`` the
+    #: damping regressor, see :func:`ew_track_offsets`); None for a stiffness-only track.
+    b_hat: np.ndarray | None = None
 
 
 def excitation_clock(t: np.ndarray, mask: np.ndarray, state: TrackState) -> np.ndarray:
@@ -350,7 +353,21 @@ def solve_rows(sums: np.ndarray, p: int) -> np.ndarray:
 
     ``sums`` are the rows of :func:`gram_rows`, filtered (r = p(p+1)/2 + p). NaN where
     the system is singular or ill-conditioned (the offsets not separable from k).
+    Returns shape (K,); :func:`solve_rows_leading` gives more coefficients.
     """
+    return solve_rows_leading(sums, p, 1)[0]
+
+
+def solve_rows_leading(sums: np.ndarray, p: int, count: int) -> np.ndarray:
+    """The first ``count`` coefficients of the normal equations of ``sums`` (r, K): (count, K).
+
+    As :func:`solve_rows` (of which it is the mechanism), ``1 <= count <= p``: with the
+    stiffness and damping regressors first (``--model kb``), ``count = 2`` gives k (N/m)
+    and b (N·s/m). NaN (every coefficient) where the system is singular or
+    ill-conditioned.
+    """
+    if not 1 <= count <= p:
+        raise ValueError(f"count must be between 1 and p = {p}, got {count!r}")
     k = sums.shape[1]
     a = np.empty((k, p, p))
     idx = 0
@@ -363,16 +380,26 @@ def solve_rows(sums: np.ndarray, p: int) -> np.ndarray:
     ok = np.all(scale > 0, axis=1)
     scale[~ok] = 1.0
     normed = a / (scale[:, :, None] * scale[:, None, :])
-    out = np.full(k, np.nan)
+    out = np.full((count, k), np.nan)
     if not ok.any():
         return out
     eig = np.linalg.eigvalsh(normed[ok])
     good = np.flatnonzero(ok)[(eig[:, 0] > eig[:, -1] * 1e-10) & np.isfinite(eig).all(axis=1)]
     if good.size:
         sol = np.linalg.solve(normed[good], (b[good] / scale[good])[:, :, None])[:, :, 0]
-        out[good] = sol[:, 0] / scale[good, 0]
+        out[:, good] = (sol[:, :count] / scale[good, :count]).T
     out[~np.isfinite(out)] = np.nan
     return out
+
+
+def leading_track(sums: np.ndarray, p: int, count: int, memory_s: np.ndarray,
+                  stale_s: np.ndarray) -> Track:
+    """The :class:`Track` of filtered normal-equation ``sums`` (r, K) of ``p`` regressors:
+    k (N/m) and, with ``count = 2``, b (N·s/m, the second regressor's coefficient);
+    ``memory_s`` and ``stale_s`` (s, shape (K,)) as given."""
+    coef = solve_rows_leading(sums, p, count)
+    return Track(k_hat=coef[0], memory_s=memory_s, stale_s=stale_s,
+                 b_hat=coef[1] if count > 1 else None)
 
 
 def ew_track_offsets(
@@ -386,13 +413,16 @@ def ew_track_offsets(
     min_excitation_m: float = DEFAULT_MIN_EXCITATION_M,
     at: np.ndarray | None = None,
     state: TrackState | None = None,
+    coefficients: int = 1,
 ) -> tuple[Track, TrackState]:
     """:func:`ew_track` for a fit with offsets: ``y = k x[0] + c . x[1:]``; k is reported.
 
     The same exponentially filtered sums, of every term of the normal equations
     (:func:`gram_rows`) instead of two, solved at each reported sample. The dead zone
     and the excitation clock are those of ``x[0]`` (the paper's regressor), so that a
-    pause holds the estimate as in :func:`ew_track`.
+    pause holds the estimate as in :func:`ew_track`. ``x`` holds p regressors of shape
+    (n,). ``coefficients = 2`` also reports the coefficient of ``x[1]`` as ``b_hat``
+    (the stiffness-and-damping fits, ``x[1]`` the damping regressor: b in N·s/m).
     """
     if not tau_s > 0:
         raise ValueError(f"tau_s must be > 0 s, got {tau_s!r}")
@@ -407,7 +437,6 @@ def ew_track_offsets(
     sums, last = _ew_sums_at(clock, rows, tau_s, state.sums, state.clock_s, at,
                              weight=mask.astype(np.float64))
     stale, last_t = stale_times(t, mask, at, state.last_excited_t)
-    track = Track(k_hat=solve_rows(sums, len(x)), memory_s=ew_memory(clock[at], tau_s),
-                  stale_s=stale)
+    track = leading_track(sums, len(x), coefficients, ew_memory(clock[at], tau_s), stale)
     return track, TrackState(sums=last, clock_s=float(clock[-1]), t_last=float(t[-1]),
                              last_excited_t=last_t)

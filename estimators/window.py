@@ -30,8 +30,8 @@ from dsest.estimators.recursive import (
     excited,
     gram_rows,
     information_terms,
+    leading_track,
     ratio,
-    solve_rows,
     stale_times,
 )
 
@@ -97,12 +97,14 @@ def window_track_offsets(
     min_excitation_m: float = DEFAULT_MIN_EXCITATION_M,
     at: np.ndarray | None = None,
     state: WindowState | None = None,
+    coefficients: int = 1,
 ) -> tuple[Track, WindowState]:
     """:func:`window_track` for a fit with offsets, ``y = k x[0] + c . x[1:]`` (k reported).
 
     Every term of the normal equations (:func:`~dsest.estimators.recursive.gram_rows`)
     is summed over the window and the system solved at each reported sample; the dead
-    zone is that of ``x[0]``.
+    zone is that of ``x[0]``. ``x`` holds p regressors of shape (n,); ``coefficients = 2``
+    also reports the coefficient of ``x[1]`` (the damping, N·s/m) as ``b_hat``.
     """
     if not window_s > 0:
         raise ValueError(f"window_s must be > 0 s, got {window_s!r}")
@@ -115,7 +117,7 @@ def window_track_offsets(
     rows = gram_rows(x, y, w)
     sums, rest, new = _window_sums(t, rows, excited(rows[0], degree, min_excitation_m),
                                    window_s, at, state)
-    return Track(k_hat=solve_rows(sums, len(x)), memory_s=rest[0], stale_s=rest[1]), new
+    return leading_track(sums, len(x), coefficients, rest[0], rest[1]), new
 
 
 def _window_sums(t: np.ndarray, rows: tuple[np.ndarray, ...], mask: np.ndarray,
