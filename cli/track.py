@@ -15,9 +15,9 @@ from dsest.cli.common import (
     verbosity_options,
     warn,
 )
-from dsest.cli.estimate import offsets_option
+from dsest.cli.estimate import MODEL_HELP, offsets_option
 from dsest.cli.study import study_options
-from dsest.estimators.methods import METHODS
+from dsest.estimators.methods import METHODS, MODELS
 
 
 @click.command()
@@ -50,6 +50,15 @@ from dsest.estimators.methods import METHODS
               help="Also track the reference fit on the novice's own sensors (k_ref, from "
                    "x2 and f2) [default: only when the trials have no k0_true].")
 @offsets_option
+@click.option("--model", "model", type=click.Choice(MODELS), default="k", show_default=True,
+              help=MODEL_HELP.replace("the results gain b_hat, b_ref and b's interval",
+                                      "the tracks gain b_hat, b_ref and b_true")
+              + " With kb the rows of --follow come half a velocity window (25 ms by "
+                "default) after their samples.")
+@click.option("--velocity-window", "velocity_window_s", type=float, default=None,
+              metavar="SECONDS",
+              help="With --model kb: window of the centred Savitzky-Golay differentiator "
+                   "(degree 2) that gives the velocities, in seconds [default: 0.05].")
 @jobs_option
 @study_options
 @verbosity_options
@@ -57,7 +66,7 @@ from dsest.estimators.methods import METHODS
 def track(trials: str, output: str, tau_s: float | None, window_s: float | None,
           rate_hz: float, methods: str, eps_m: float | None, min_excitation_m: float | None,
           follow: bool, idle_timeout_s: float | None, reference: bool | None, offsets: str,
-          jobs: int, **study: Any) -> None:
+          model: str, velocity_window_s: float | None, jobs: int, **study: Any) -> None:
     """Track the novice's stiffness over time in every trial of TRIALS.
 
     TRIALS is a trials file (Parquet, Arrow IPC file or stream; '-' for stdin), or a
@@ -81,16 +90,23 @@ def track(trials: str, output: str, tau_s: float | None, window_s: float | None,
       logger | dsest track - --follow -o - | viewer        (live)
 
     With --offsets fit the trackers fit the novice's rest position and the
-    force bias along with k, as 'dsest estimate --offsets fit' does.
+    force bias along with k, as 'dsest estimate --offsets fit' does. With
+    --model kb every method tracks stiffness and damping together (b_hat,
+    b_ref, b_true in N·s/m), as 'dsest estimate --model kb' fits them.
 
     Bad input exits 3 and writes nothing (with --follow and -o -, rows already
     written stay written).
     """
+    from dsest.errors import ConfigError
+    from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
     from dsest.estimators.nwls import DEFAULT_EPS_M
     from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M, DEFAULT_TAU_S
     from dsest.jobs.track import TrackConfig, follow_stream, track_file
 
     chosen = tuple(m.strip() for m in methods.split(",") if m.strip())
+    if velocity_window_s is not None and model != "kb":
+        raise ConfigError("the velocities are used by the stiffness-and-damping model (kb) "
+                          "only", key="velocity_window_s")
     if tau_s is None and window_s is None:
         tau_s = DEFAULT_TAU_S
     config = TrackConfig(
@@ -99,6 +115,8 @@ def track(trials: str, output: str, tau_s: float | None, window_s: float | None,
         min_excitation_m=DEFAULT_MIN_EXCITATION_M if min_excitation_m is None
         else min_excitation_m,
         jobs=jobs, idle_timeout_s=idle_timeout_s, reference=reference, offsets=offsets,
+        model=model, velocity_window_s=DEFAULT_VELOCITY_WINDOW_S if velocity_window_s is None
+        else velocity_window_s,
     )
     from dsest.cli.study import check_single_file, is_study, run_study
 

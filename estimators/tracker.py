@@ -6,6 +6,14 @@ the output grid. Feeding it the whole trial in one :meth:`TrialTracker.update`
 or in any number of chunks gives the same rows (to rounding): that is what lets
 ``dsest track --follow`` sit behind a live logger. Pure numpy: arrays in,
 arrays out.
+
+With ``model = "kb"`` every method tracks stiffness and damping together, with the
+regressors of :func:`dsest.estimators.damping.fit_terms` (the damping regressor is the
+delay-compensated velocity of ``x2_hat``; the reference's, the velocity of ``x2``). The
+velocities are the centred Savitzky–Golay derivative of
+:mod:`dsest.estimators.derivative` (no lag), computed chunk by chunk by
+:class:`dsest.estimators.velocity_stream.StreamVelocity`: a sample is tracked once the
+half window after it has arrived, and the last half window at :meth:`TrialTracker.finish`.
 """
 
 from __future__ import annotations
@@ -16,7 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dsest.estimators.methods import OFFSETS
+from dsest.estimators.damping import KB_GRAM_COLUMNS, fit_terms
+from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
+from dsest.estimators.methods import MODELS, OFFSETS
 from dsest.estimators.recursive import (
     DEFAULT_MIN_EXCITATION_M,
     DEGREE,
@@ -25,6 +35,7 @@ from dsest.estimators.recursive import (
     ew_track_offsets,
 )
 from dsest.estimators.regressions import DEFAULT_EPS_M, regression_set, regression_terms
+from dsest.estimators.velocity_stream import StreamVelocity
 from dsest.estimators.window import window_track, window_track_offsets
 
 #: A grid time is covered by a sample at most this much later (s): timestamps
@@ -38,7 +49,9 @@ class GridRows:
 
     ``t`` (K,) output times in s; ``k_hat``, ``memory_s``, ``stale_s`` (M, K) per
     method (NaN where undefined); ``k0_true`` and ``k_ref`` (K,) in N/m, NaN when
-    the trial has no ``k0_true`` or no novice sensors.
+    the trial has no ``k0_true`` or no novice sensors. With ``model = "kb"`` also
+    ``b_hat`` (M, K), ``b_ref`` and ``b_true`` (K,) in N·s/m (NaN where undefined or not
+    known); None for a stiffness-only track.
     """
 
     t: np.ndarray
@@ -47,6 +60,9 @@ class GridRows:
     stale_s: np.ndarray
     k0_true: np.ndarray
     k_ref: np.ndarray
+    b_hat: np.ndarray | None = None
+    b_ref: np.ndarray | None = None
+    b_true: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -64,6 +80,9 @@ class TrialTracker:
     known (each may be absent). ``offsets`` is ``start`` (the paper's form) or
     ``fit`` (the rest position and force bias fitted with k, as in ``dsest estimate``;
     ``delay_s``, the trial's one-way delay, says whether the two can be told apart).
+    ``model`` is ``k`` (stiffness) or ``kb`` (stiffness and damping; the signals may
+    then hold ``b_true``): kb rows lag the samples by half the velocity window
+    ``velocity_window_s`` (s), and :meth:`finish` returns the trial's last rows.
     """
 
     def __init__(
@@ -77,7 +96,16 @@ class TrialTracker:
         min_excitation_m: float = DEFAULT_MIN_EXCITATION_M,
         offsets: str = "start",
         delay_s: float | None = None,
+        model: str = "k",
+        velocity_window_s: float = DEFAULT_VELOCITY_WINDOW_S,
     ) -> None:
+        if model not in MODELS:
+            raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
+        self.model = model
+        # kb: the samples waiting for their velocity (the last half window).
+        self._velocity = StreamVelocity(("x2_hat", "x2"), velocity_window_s) \
+            if model == "kb" else None
+        self._pending: dict[str, np.ndarray | None] = {}
         if offsets not in OFFSETS:
             raise ValueError(f"offsets must be one of {', '.join(OFFSETS)}, got {offsets!r}")
         self.offsets = offsets
@@ -103,20 +131,23 @@ class TrialTracker:
         self._x2_0 = math.nan
         self._next_k = 0
         # Outputs at the last sample so far, for grid times between two chunks.
-        self._last: dict[str, tuple[float, float, float]] = {}
+        self._last: dict[str, tuple[float, ...]] = {}
+        self._ref = False
         self._last_k0 = math.nan
+        self._last_b0 = math.nan
         self.samples = 0
 
-    def _track(self, name: str, t, y, phi, w, at, extra=None):
+    def _track(self, name: str, t, y, phi, w, at, extra=None, coefficients: int = 1):
         kwargs = dict(degree=DEGREE[name], min_excitation_m=self.min_excitation_m, at=at,
                       state=self._states[name])
-        if extra is not None:  # offsets fitted: y = k phi + c . extra
+        if extra is not None:  # offsets fitted (or kb): y = k phi + c . extra
             x = [phi, *extra]
             if self.estimator == "ew":
-                track, state = ew_track_offsets(t, x, y, w, tau_s=self.horizon_s, **kwargs)
+                track, state = ew_track_offsets(t, x, y, w, tau_s=self.horizon_s,
+                                                coefficients=coefficients, **kwargs)
             else:
                 track, state = window_track_offsets(t, x, y, w, window_s=self.horizon_s,
-                                                    **kwargs)
+                                                    coefficients=coefficients, **kwargs)
         elif self.estimator == "ew":
             track, state = ew_track(t, y, phi, w, tau_s=self.horizon_s, **kwargs)
         else:
@@ -135,12 +166,78 @@ class TrialTracker:
         geom = np.asarray(signals["x1_tilde"], dtype=np.float64) - x2_hat
         return [local, geom] if self._separate else [local]
 
-    def update(self, signals: Mapping[str, np.ndarray]) -> GridRows:
+    def _kb_terms(self, method: str, signals: Mapping[str, np.ndarray | None],
+                  velocity: np.ndarray):
+        """``(y, phi, w, extra)`` of a kb fit: ``extra`` the damping regressor first, then
+        the offset regressors (under ``fit``), as :func:`dsest.estimators.damping.fit_kb`."""
+        if method == "reference":
+            z, w = fit_terms("reference", f2=signals["f2"], x2=signals["x2"], v2=velocity,
+                             origin=self._x2_0)
+        else:
+            z, w = fit_terms(method, f1=signals["f1"], x1=signals["x1"],
+                             x2_hat=signals["x2_hat"], x1_tilde=signals["x1_tilde"],
+                             v2_hat=velocity, origin=self._x2_hat_0, eps_m=self.eps_m)
+        cols = KB_GRAM_COLUMNS[method]
+        extra = [z[1]]
+        if self.offsets == "fit":
+            if "one" in cols and method in ("naive", "reference"):
+                extra.append(z[cols.index("one")])
+            else:
+                extra.append(z[cols.index("local")])
+                if self._separate:
+                    extra.append(z[cols.index("geom")])
+        return z[cols.index("y")], z[0], w, extra
+
+    def update(self, signals: Mapping[str, np.ndarray | None]) -> GridRows:
         """Add a chunk of samples (later than every sample so far); rows for the grid it covers.
 
         Returns the grid times ``t0 + k / rate_hz`` that fall at or before the
-        chunk's last sample and were not returned before.
+        chunk's last sample and were not returned before; with ``model = "kb"``, at or
+        before the last sample whose velocity is known (half a window earlier). Raises
+        :class:`~dsest.estimators.derivative.NonUniformSampling` (kb) when the samples
+        leave a uniform time grid.
         """
+        if self._velocity is None:
+            return self._process(signals)
+        t = np.asarray(signals["t"], dtype=np.float64)
+        if t.size == 0:
+            return self._empty()
+        if not self._pending:
+            self._ref = signals.get("x2") is not None and signals.get("f2") is not None
+            self._velocity = StreamVelocity(("x2_hat", "x2") if self._ref else ("x2_hat",),
+                                            self._velocity.window_s)
+            self._pending = {k: None if v is None else np.empty(0) for k, v in signals.items()}
+        for key in self._pending:
+            new = signals.get(key)
+            if self._pending[key] is not None and new is not None:
+                self._pending[key] = np.concatenate([self._pending[key],  # type: ignore[list-item]
+                                                     np.asarray(new, dtype=np.float64)])
+        v = self._velocity.update(t, {n: signals[n] for n in self._velocity.names})
+        return self._release(v)
+
+    def finish(self) -> GridRows:
+        """The trial's last rows: with ``model = "kb"``, those of the samples held back for
+        their velocity (the trial's last half window); none with ``model = "k"``."""
+        if self._velocity is None or not self._pending:
+            return self._empty()
+        return self._release(self._velocity.finish())
+
+    def _release(self, v: dict[str, np.ndarray]) -> GridRows:
+        """Track the first pending samples, whose velocities ``v`` are now known."""
+        n = v["x2_hat"].size
+        if n == 0:
+            return self._empty()
+        chunk: dict[str, np.ndarray | None] = {}
+        for key, arr in self._pending.items():
+            if arr is None:
+                chunk[key] = None
+            else:
+                chunk[key], self._pending[key] = arr[:n], arr[n:]
+        return self._process(chunk, v)
+
+    def _process(self, signals: Mapping[str, np.ndarray | None],
+                 velocities: Mapping[str, np.ndarray] | None = None) -> GridRows:
+        """Track samples (their velocities given with kb); rows for the grid they cover."""
         t = np.asarray(signals["t"], dtype=np.float64)
         n = t.size
         if n == 0:
@@ -163,21 +260,39 @@ class TrialTracker:
         k_hat = np.empty((m, ks.size))
         memory = np.empty((m, ks.size))
         stale = np.empty((m, ks.size))
-        terms = regression_set(self.methods, f1=signals["f1"], x1=signals["x1"],
-                               x2_hat=signals["x2_hat"], x1_tilde=signals["x1_tilde"],
-                               x2_hat_0=self._x2_hat_0, eps_m=self.eps_m)
+        kb = velocities is not None
+        b_hat = np.empty((m, ks.size)) if kb else None
+        if not kb:
+            terms = regression_set(self.methods, f1=signals["f1"], x1=signals["x1"],
+                                   x2_hat=signals["x2_hat"], x1_tilde=signals["x1_tilde"],
+                                   x2_hat_0=self._x2_hat_0, eps_m=self.eps_m)
         for i, method in enumerate(self.methods):
-            track = self._track(method, t, *terms[method], at,
-                                extra=self._extra(method, signals, n))
-            k_hat[i], memory[i], stale[i] = self._hold(method, track, pos, before)
+            if velocities is not None:
+                y, phi, w, extra = self._kb_terms(method, signals, velocities["x2_hat"])
+                track = self._track(method, t, y, phi, w, at, extra=extra, coefficients=2)
+            else:
+                track = self._track(method, t, *terms[method], at,
+                                    extra=self._extra(method, signals, n))
+            held = self._hold(method, track, pos, before)
+            k_hat[i], memory[i], stale[i] = held[:3]
+            if b_hat is not None:
+                b_hat[i] = held[3]
         k_ref = np.full(ks.size, np.nan)
+        b_ref = np.full(ks.size, np.nan) if kb else None
         if signals.get("x2") is not None and signals.get("f2") is not None:
-            y, phi, w = regression_terms("reference", f2=signals["f2"], x2=signals["x2"],
-                                         x2_0=self._x2_0)
-            k_ref = self._hold("reference", self._track("reference", t, y, phi, w, at,
-                                                        extra=self._extra("reference",
-                                                                          signals, n)),
-                               pos, before)[0]
+            if velocities is not None:
+                y, phi, w, extra = self._kb_terms("reference", signals, velocities["x2"])
+                held = self._hold("reference", self._track("reference", t, y, phi, w, at,
+                                                           extra=extra, coefficients=2),
+                                  pos, before)
+                k_ref, b_ref = held[0], held[3]
+            else:
+                y, phi, w = regression_terms("reference", f2=signals["f2"], x2=signals["x2"],
+                                             x2_0=self._x2_0)
+                k_ref = self._hold("reference", self._track("reference", t, y, phi, w, at,
+                                                            extra=self._extra("reference",
+                                                                              signals, n)),
+                                   pos, before)[0]
         k0 = signals.get("k0_true")
         if k0 is not None:
             k0 = np.asarray(k0, dtype=np.float64)
@@ -185,25 +300,42 @@ class TrialTracker:
             self._last_k0 = float(k0[-1])
         else:
             k0_true = np.full(ks.size, np.nan)
+        b_true = None
+        if kb:
+            b0 = signals.get("b_true")
+            if b0 is not None:
+                b0 = np.asarray(b0, dtype=np.float64)
+                b_true = np.where(before, self._last_b0, b0[np.maximum(idx, 0)])
+                self._last_b0 = float(b0[-1])
+            else:
+                b_true = np.full(ks.size, np.nan)
         self.samples += n
         return GridRows(t=grid, k_hat=k_hat, memory_s=memory, stale_s=stale,
-                        k0_true=k0_true, k_ref=k_ref)
+                        k0_true=k0_true, k_ref=k_ref, b_hat=b_hat, b_ref=b_ref, b_true=b_true)
 
     def _hold(self, name, track, pos, before):
-        """Values at the grid's samples; the previous chunk's last values where ``before``."""
+        """Values at the grid's samples; the previous chunk's last values where ``before``.
+
+        ``[k_hat, memory_s, stale_s]``, then ``b_hat`` for a kb track."""
+        arrays = [track.k_hat, track.memory_s, track.stale_s]
+        if track.b_hat is not None:
+            arrays.append(track.b_hat)
+        last = self._last.get(name, (math.nan,) * len(arrays))
         values = []
-        for j, arr in enumerate((track.k_hat, track.memory_s, track.stale_s)):
+        for j, arr in enumerate(arrays):
             v = arr[pos]
             if before.any():
-                v = np.where(before, self._last.get(name, (math.nan,) * 3)[j], v)
+                v = np.where(before, last[j], v)
             values.append(v)
-        self._last[name] = (float(track.k_hat[-1]), float(track.memory_s[-1]),
-                            float(track.stale_s[-1]))
+        self._last[name] = tuple(float(arr[-1]) for arr in arrays)
         return values
 
     def _empty(self) -> GridRows:
         m = len(self.methods)
         z = np.empty(0)
+        kb = self.model == "kb"
         return GridRows(t=z, k_hat=np.empty((m, 0)), memory_s=np.empty((m, 0)),
-                        stale_s=np.empty((m, 0)), k0_true=z, k_ref=z)
+                        stale_s=np.empty((m, 0)), k0_true=z, k_ref=z,
+                        b_hat=np.empty((m, 0)) if kb else None, b_ref=z if kb else None,
+                        b_true=z if kb else None)
 

@@ -5,19 +5,28 @@ Parquet row group per trial), sorted by ``t`` within a trial, and at each ``t``
 hold one row per method in the order the methods were asked for. ``t`` is a
 uniform grid (``--rate``) starting at the trial's first sample; each row holds
 the estimate of the last sample at or before ``t`` (sample and hold, causal).
+
+``dsest track --model kb`` (stiffness and damping) writes :data:`TRACKS_SCHEMA_KB`, with
+the damping columns :data:`DAMPING_COLUMNS`; a ``--model k`` tracks file
+(:data:`TRACKS_SCHEMA`, the default) has none of them, as ``--model k`` results have no
+damping columns (:mod:`dsest.estimators.schema`).
 """
 
 from __future__ import annotations
 
 import pyarrow as pa
 
+from dsest.estimators.methods import MODELS
 from dsest.estimators.schema import KEY_COLUMNS, METHOD_MEANING
 from dsest.ingest.schema import BY_NAME as TRIAL_COLUMNS
 
 #: How the past is weighted: exponential forgetting (``tau``) or a sliding window.
 ESTIMATORS: tuple[str, ...] = ("ew", "window")
 
-TRACKS_SCHEMA = pa.schema(
+#: The columns only ``--model kb`` writes.
+DAMPING_COLUMNS: tuple[str, ...] = ("b_hat", "b_ref", "b_true")
+
+TRACKS_SCHEMA_KB = pa.schema(
     [pa.field(n, TRIAL_COLUMNS[n].type, nullable=TRIAL_COLUMNS[n].nullable) for n in KEY_COLUMNS]
     + [
         pa.field("method", pa.string(), nullable=False),  # naive | ols | nwls
@@ -27,18 +36,35 @@ TRACKS_SCHEMA = pa.schema(
         pa.field("k_hat", pa.float64()),  # N/m, null before the first excited sample
         pa.field("k0_true", pa.float64()),  # N/m, true k0 at t when the trial has it
         pa.field("k_ref", pa.float64()),  # N/m, the same tracker on the novice's own sensors
+        pa.field("b_hat", pa.float64()),  # N·s/m, the tracked damping (kb only)
+        pa.field("b_ref", pa.float64()),  # N·s/m, b of the novice-side tracker (kb only)
+        pa.field("b_true", pa.float64()),  # N·s/m, the trial's b_true at t, if any (kb only)
         pa.field("memory_s", pa.float64(), nullable=False),  # s of excited motion behind k_hat
         pa.field("stale_s", pa.float64()),  # s since the method's last excited sample
         pa.field("k0_schedule", pa.string()),  # the trial's k0 schedule, when it has one
     ]
 )
 
+#: The tracks of the stiffness-only model (``k``, the default).
+TRACKS_SCHEMA = pa.schema([f for f in TRACKS_SCHEMA_KB if f.name not in DAMPING_COLUMNS])
+
 TRACK_NAMES: tuple[str, ...] = tuple(TRACKS_SCHEMA.names)
+TRACK_NAMES_KB: tuple[str, ...] = tuple(TRACKS_SCHEMA_KB.names)
+
+
+def tracks_schema(model: str) -> pa.Schema:
+    """The tracks schema of a model of :data:`~dsest.estimators.methods.MODELS`
+    (``k``: no damping columns)."""
+    if model not in MODELS:
+        raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
+    return TRACKS_SCHEMA if model == "k" else TRACKS_SCHEMA_KB
+
 
 #: Units of the numeric columns, for readers and figure labels.
 UNITS: dict[str, str] = {
     "delay_s": "s", "k0_nominal": "N/m", "horizon_s": "s", "t": "s", "k_hat": "N/m",
-    "k0_true": "N/m", "k_ref": "N/m", "memory_s": "s", "stale_s": "s",
+    "k0_true": "N/m", "k_ref": "N/m", "memory_s": "s", "stale_s": "s", "b_hat": "N·s/m",
+    "b_ref": "N·s/m", "b_true": "N·s/m",
 }
 
 #: What each column means, in a line.
@@ -52,6 +78,11 @@ MEANINGS: dict[str, str] = {
     "k_hat": "the tracked stiffness; null before the first excited sample",
     "k0_true": "true k0 at t, when the trial has it (simulator)",
     "k_ref": "the same tracker on the novice's own sensors",
+    "b_hat": "--model kb only: the tracked damping, fitted with k_hat; null before the "
+             "first excited sample",
+    "b_ref": "--model kb only: the damping of the same tracker on the novice's own sensors",
+    "b_true": "--model kb only: the trial's true damping at t, when it has b_true "
+              "(simulated limb)",
     "memory_s": "seconds of excited motion behind k_hat",
     "stale_s": "seconds since the method's last excited sample",
     "k0_schedule": "the trial's k0 schedule, when it has one",

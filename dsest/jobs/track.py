@@ -32,11 +32,12 @@ import pyarrow.ipc as ipc
 from dsest import provenance, tableio
 from dsest.arrays import from_numpy, repeated
 from dsest.errors import ConfigError, InputError
-from dsest.estimators.methods import METHODS, OFFSETS
+from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S, NonUniformSampling
+from dsest.estimators.methods import METHODS, MODELS, OFFSETS
 from dsest.estimators.nwls import DEFAULT_EPS_M
 from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M, DEFAULT_TAU_S
 from dsest.estimators.tracker import GridRows, TrialTracker
-from dsest.estimators.tracks_schema import TRACKS_SCHEMA
+from dsest.estimators.tracks_schema import tracks_schema
 from dsest.ingest import guards, schema
 from dsest.parallel import ordered_map
 from dsest.progress import Progress, no_progress
@@ -45,9 +46,11 @@ from dsest.progress import Progress, no_progress
 REQUIRED = ("trial_id", "axis", "delay_s", "k0_nominal", "repeat", "t", "x1", "f1", "x2_hat",
             "x1_tilde")
 OPTIONAL = ("x2", "f2", "k0_true", "k0_schedule")
-_SIGNALS = ("t", "x1", "f1", "x2_hat", "x1_tilde", "x2", "f2", "k0_true")
+#: Read when present with ``model = "kb"`` only.
+OPTIONAL_KB = ("b_true",)
+_SIGNALS = ("t", "x1", "f1", "x2_hat", "x1_tilde", "x2", "f2", "k0_true", "b_true")
 #: Signals a trial may leave unrecorded (all null).
-_RECORDED = ("x2", "f2", "k0_true")
+_RECORDED = ("x2", "f2", "k0_true", "b_true")
 DEFAULT_RATE_HZ = 50.0
 #: Columns of a tracks row, in float64 words (the tracks schema, strings as pointers).
 _GRID_COLUMNS = 16
@@ -65,7 +68,9 @@ class TrackConfig:
     ``reference``: also track the reference fit on the novice's own sensors
     (``k_ref``; reads ``x2``, ``f2``); None = only when the input has no ``k0_true``.
     ``offsets``: ``start`` (the paper's form) or ``fit`` (the novice's rest position
-    and the force bias fitted with k, as in ``dsest estimate``).
+    and the force bias fitted with k, as in ``dsest estimate``). ``model``: ``k``
+    (stiffness) or ``kb`` (stiffness and damping, as ``dsest estimate --model kb``),
+    with the velocities' centred differentiator over ``velocity_window_s`` seconds.
     """
 
     methods: tuple[str, ...] = METHODS
@@ -78,6 +83,8 @@ class TrackConfig:
     idle_timeout_s: float | None = None
     reference: bool | None = None
     offsets: str = "start"
+    model: str = "k"
+    velocity_window_s: float = DEFAULT_VELOCITY_WINDOW_S
 
     def __post_init__(self) -> None:
         unknown = [m for m in self.methods if m not in METHODS]
@@ -110,6 +117,12 @@ class TrackConfig:
         if self.offsets not in OFFSETS:
             raise ConfigError(f"must be one of {', '.join(OFFSETS)}, got {self.offsets!r}",
                               key="offsets")
+        if self.model not in MODELS:
+            raise ConfigError(f"must be one of {', '.join(MODELS)}, got {self.model!r}",
+                              key="model")
+        if not (math.isfinite(self.velocity_window_s) and self.velocity_window_s > 0):
+            raise ConfigError(f"must be a positive number of seconds, got "
+                              f"{self.velocity_window_s}", key="velocity_window_s")
 
     @property
     def estimator(self) -> str:
@@ -124,7 +137,13 @@ class TrackConfig:
         return TrialTracker(self.methods, estimator=self.estimator, horizon_s=self.horizon_s,
                             rate_hz=self.rate_hz, eps_m=self.eps_m,
                             min_excitation_m=self.min_excitation_m, offsets=self.offsets,
-                            delay_s=delay_s)
+                            delay_s=delay_s, model=self.model,
+                            velocity_window_s=self.velocity_window_s)
+
+    @property
+    def schema(self) -> pa.Schema:
+        """The tracks schema of this run (the damping columns only with ``kb``)."""
+        return tracks_schema(self.model)
 
     def check_grid(self, span_s: float, file: str, trial: str) -> None:
         """Refuse an output grid over ``span_s`` seconds that cannot fit in memory.
@@ -133,22 +152,26 @@ class TrackConfig:
         columns (float64); raises :class:`ConfigError` on ``rate_hz`` before allocating.
         """
         rows = (span_s * self.rate_hz + 1) * len(self.methods)
-        need = guards.grid_bytes(rows, columns=_GRID_COLUMNS)
+        need = guards.grid_bytes(rows, columns=_GRID_COLUMNS + 3 * (self.model == "kb"))
         problem = guards.memory_problem(need, f"the output grid of trial {trial!r} in {file} "
                                               f"({span_s:g} s at {self.rate_hz:g} Hz)")
         if problem is not None:
             raise ConfigError(f"{problem}; lower the output rate", key="rate_hz")
 
     def record(self, follow: bool) -> dict[str, Any]:
-        """The resolved configuration for the provenance (JSON-safe: inf as a string)."""
+        """The resolved configuration for the provenance (JSON-safe: inf as a string; the
+        model's keys only with kb, so that a stiffness-only run records what it always did)."""
         def num(v):
             return None if v is None else (str(v) if math.isinf(v) else v)
-        return {"methods": list(self.methods), "estimator": self.estimator,
-                "tau_s": num(self.tau_s), "window_s": num(self.window_s),
-                "rate_hz": self.rate_hz, "eps_m": self.eps_m,
-                "min_excitation_m": self.min_excitation_m, "jobs": self.jobs,
-                "follow": follow, "idle_timeout_s": self.idle_timeout_s,
-                "reference": self.reference, "offsets": self.offsets}
+        out = {"methods": list(self.methods), "estimator": self.estimator,
+               "tau_s": num(self.tau_s), "window_s": num(self.window_s),
+               "rate_hz": self.rate_hz, "eps_m": self.eps_m,
+               "min_excitation_m": self.min_excitation_m, "jobs": self.jobs,
+               "follow": follow, "idle_timeout_s": self.idle_timeout_s,
+               "reference": self.reference, "offsets": self.offsets}
+        if self.model != "k":
+            out.update(model=self.model, velocity_window_s=self.velocity_window_s)
+        return out
 
     def wants_reference(self, names: list[str]) -> bool:
         """Whether to track ``k_ref`` for an input with columns ``names``."""
@@ -205,12 +228,24 @@ def tracks_table(keys: TrialKeys, rows: GridRows, config: TrackConfig) -> pa.Tab
         from_numpy(rows.k_hat.T.ravel(), nan_is_null=True),
         from_numpy(np.repeat(rows.k0_true, m), nan_is_null=True),
         from_numpy(np.repeat(rows.k_ref, m), nan_is_null=True),
+    ]
+    if config.model == "kb":
+        none = np.full(rows.size, np.nan)
+        columns += [
+            from_numpy(rows.b_hat.T.ravel() if rows.b_hat is not None
+                       else np.full(n, np.nan), nan_is_null=True),
+            from_numpy(np.repeat(none if rows.b_ref is None else rows.b_ref, m),
+                       nan_is_null=True),
+            from_numpy(np.repeat(none if rows.b_true is None else rows.b_true, m),
+                       nan_is_null=True),
+        ]
+    columns += [
         # A diagnostic: to the millisecond, which also lets Parquet compress it.
         from_numpy(np.round(rows.memory_s.T.ravel(), 3)),
         from_numpy(rows.stale_s.T.ravel(), nan_is_null=True),
         repeated(keys.k0_schedule, pa.string(), n),
     ]
-    return pa.Table.from_arrays(columns, schema=TRACKS_SCHEMA)
+    return pa.Table.from_arrays(columns, schema=config.schema)
 
 
 def _signals(table: pa.Table) -> dict[str, np.ndarray | None]:
@@ -219,26 +254,59 @@ def _signals(table: pa.Table) -> dict[str, np.ndarray | None]:
 
 
 def _check_k0_true(table: pa.Table, file: str, trial: str) -> None:
-    if "k0_true" not in table.column_names:
+    """The per-sample truths (``k0_true``, and ``b_true`` when read): all null or finite."""
+    for column in ("k0_true", "b_true"):
+        _check_truth(table, file, trial, column)
+
+
+def _check_truth(table: pa.Table, file: str, trial: str, column: str) -> None:
+    if column not in table.column_names:
         return
-    data = table.column("k0_true")
+    data = table.column(column)
     if data.null_count == len(data):
         return
     if data.null_count:
         raise InputError(f"{data.null_count} null value(s)", file=file, trial=trial,
-                         column="k0_true")
-    values = schema.signal_array(table, "k0_true")
+                         column=column)
+    values = schema.signal_array(table, column)
     bad = ~np.isfinite(values)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise InputError(f"non-finite value {values[i]} at row {i} of the trial", file=file,
-                         trial=trial, column="k0_true")
+                         trial=trial, column=column)
 
 
 def _columns(names: list[str], config: TrackConfig) -> list[str]:
     """The columns to read from an input with columns ``names``."""
     skip = () if config.wants_reference(names) else ("x2", "f2")
-    return list(REQUIRED) + [c for c in OPTIONAL if c in names and c not in skip]
+    optional = OPTIONAL + (OPTIONAL_KB if config.model == "kb" else ())
+    return list(REQUIRED) + [c for c in optional if c in names and c not in skip]
+
+
+def _tracked_rows(tracker: TrialTracker, signals: dict[str, np.ndarray | None], file: str,
+                  trial: str, finish: bool = False) -> GridRows:
+    """``tracker.update(signals)`` (or ``tracker.finish()``), a non-uniform sampling of a kb
+    track's velocities raised as the trial's :class:`InputError` on ``t``."""
+    try:
+        with np.errstate(all="ignore"):
+            return tracker.finish() if finish else tracker.update(signals)
+    except NonUniformSampling as exc:
+        raise InputError(str(exc), file=file, trial=trial, column="t") from None
+
+
+def concat_rows(parts: list[GridRows]) -> GridRows:
+    """The grid rows of consecutive chunks of one trial as one :class:`GridRows`."""
+    if len(parts) == 1:
+        return parts[0]
+
+    def cat(name: str, axis: int) -> np.ndarray | None:
+        arrays = [getattr(p, name) for p in parts]
+        return None if arrays[0] is None else np.concatenate(arrays, axis=axis)
+
+    return GridRows(t=cat("t", 0), k_hat=cat("k_hat", 1), memory_s=cat("memory_s", 1),  # type: ignore[arg-type]
+                    stale_s=cat("stale_s", 1), k0_true=cat("k0_true", 0),  # type: ignore[arg-type]
+                    k_ref=cat("k_ref", 0), b_hat=cat("b_hat", 1),  # type: ignore[arg-type]
+                    b_ref=cat("b_ref", 0), b_true=cat("b_true", 0))
 
 
 def _track_trial(table: pa.Table, file: str, config: TrackConfig) -> pa.Table:
@@ -250,8 +318,10 @@ def _track_trial(table: pa.Table, file: str, config: TrackConfig) -> pa.Table:
     t = signals["t"]
     config.check_grid(float(t[-1] - t[0]), file, keys.trial_id)  # type: ignore[index]
     tracker = config.tracker(keys.delay_s)
-    with np.errstate(all="ignore"):
-        rows = tracker.update(signals)
+    rows = _tracked_rows(tracker, signals, file, keys.trial_id)
+    if config.model == "kb":
+        rows = concat_rows([rows, _tracked_rows(tracker, signals, file, keys.trial_id,
+                                                finish=True)])
     return tracks_table(keys, rows, config)
 
 
@@ -331,7 +401,7 @@ class _Output:
         sha = self.source.sha256()
         inputs = [provenance.input_record(self.source.name, sha)]
         meta = _metadata(self.source.provenance, self.command, self.config, inputs, False)
-        sink = tableio.TableSink(self.dest, TRACKS_SCHEMA, meta, stdout=self.stdout)
+        sink = tableio.TableSink(self.dest, self.config.schema, meta, stdout=self.stdout)
         sink.__enter__()
         self.sink = sink
         self.queue = queue.Queue(maxsize=8)
@@ -485,7 +555,7 @@ def follow_stream(
         prov = provenance.decode(dict(reader.schema.metadata or {}))
         inputs = [{"path": name, "sha256": None, "mode": "follow"}]
         meta = _metadata(prov, command, config, inputs, True)
-        with tableio.TableSink(dest, TRACKS_SCHEMA, meta, stdout=stdout) as sink:
+        with tableio.TableSink(dest, config.schema, meta, stdout=stdout) as sink:
             live_out = str(dest) == tableio.STDIO
             count = _follow(reader, name, config, sink, live_out, out_stream, progress)
         if live.timed_out and warn is not None:
@@ -507,11 +577,21 @@ def _follow(reader, name, config, sink, live_out, out_stream, progress) -> int:
             raise InputError(f"has {c.rows + (c.pending is not None)} sample(s); at least 2 "
                              "are needed", file=name, trial=c.keys.trial_id)
         _check_delay(c, name)
+        last = _tracked_rows(c.tracker, {}, name, c.keys.trial_id, finish=True)
+        if last.size:
+            write(tracks_table(c.keys, last, config))
         if held:
             sink.write(pa.concat_tables(held))
             held.clear()
         count += 1
         progress(count, None, "trials")
+
+    def write(out: pa.Table) -> None:
+        if live_out:
+            sink.write(out)
+            out_stream.flush()
+        else:
+            held.append(out)
 
     wanted = _columns(reader.schema.names, config)
     while True:
@@ -556,17 +636,11 @@ def _follow(reader, name, config, sink, live_out, out_stream, progress) -> int:
             t = signals["t"]
             config.check_grid(float(t[-1] - max(cur.t_last, t[0])), name,  # type: ignore[index]
                               cur.keys.trial_id)
-            with np.errstate(all="ignore"):
-                rows = cur.tracker.update(signals)
+            rows = _tracked_rows(cur.tracker, signals, name, cur.keys.trial_id)
             cur.t_last = float(signals["t"][-1])
             cur.rows += chunk.num_rows
             if rows.size:
-                out = tracks_table(cur.keys, rows, config)
-                if live_out:
-                    sink.write(out)
-                    out_stream.flush()
-                else:
-                    held.append(out)
+                write(tracks_table(cur.keys, rows, config))
     if cur is not None:
         finish(cur)
     if count == 0:
