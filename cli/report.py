@@ -49,7 +49,10 @@ def print_outcome(outcome) -> None:
     extra = f"; {notes} note(s), see summary.md" if notes else ""
     counts = outcome.trials
     if len(counts) > 1:
-        extra += "; per observer: " + ", ".join(f"{k} n = {v} trials" for k, v in counts.items())
+        shown = list(counts.items())
+        more = f", … ({len(shown) - 8} more)" if len(shown) > 8 else ""
+        extra += "; per group: " + ", ".join(f"{k} n = {v} trials"
+                                             for k, v in shown[:8]) + more
     info(f"report: {len(outcome.files)} files in {outcome.directory}/ "
          f"(open {outcome.directory / 'index.html'}){extra}")
 
@@ -57,11 +60,17 @@ def print_outcome(outcome) -> None:
 @click.command()
 @click.argument("results", metavar="RESULTS")
 @click.option("--samples", metavar="TRIALS", default=None,
-              help="The trials file the results were estimated from (for the regression "
-                   "figure; '-' for stdin). Without it the figure is skipped.")
+              help="The trials the results were estimated from (for the regression "
+                   "figure): a file ('-' for stdin), or with a results dataset the study "
+                   "(folder or quoted glob). Without it the figure is skipped.")
 @click.option("--tracks", metavar="TRACKS", default=None,
-              help="A tracks file of 'dsest track' (Parquet or Arrow; '-' for stdin): adds "
-                   "the tracking figure, tracking_metrics.csv and a tracking section.")
+              help="Tracks of 'dsest track' (a Parquet or Arrow file, '-' for stdin; or with "
+                   "a results dataset the tracks folder of 'dsest track STUDY/'): adds the "
+                   "tracking figure, tracking_metrics.csv and a tracking section.")
+@click.option("--by", "by", multiple=True, metavar="KEY",
+              help="With a results dataset: one report per value of this partition key "
+                   "(repeatable: per combination) in DIR/KEY=VALUE/, and the groups compared "
+                   "on the top page (groups.csv). Default: every partition pooled.")
 @click.option("-o", "--output", required=True, metavar="DIR",
               help="Report folder (created if needed; the report's files in it are replaced).")
 @report_options
@@ -70,11 +79,15 @@ def print_outcome(outcome) -> None:
 @handle_errors
 def report(results: str, samples: str | None, tracks: str | None, output: str, test: str,
            alpha: float, p_adjust: str, vector: str, dpi: int, free_y: bool,
-           observer: str | None, jobs: int) -> None:
-    """Figures, Wilcoxon statistics and an HTML page from a results file.
+           observer: str | None, by: tuple[str, ...], jobs: int) -> None:
+    """Figures, Wilcoxon statistics and an HTML page from results.
 
     RESULTS is a results file (Parquet or Arrow; '-' for stdin) as written by
-    'dsest estimate'. DIR receives:
+    'dsest estimate', or a results dataset: the folder 'dsest estimate STUDY/
+    -o RESULTS/' writes (read recursively; a quoted glob works too). Its
+    partition keys (subject=S01/session=3/...) become columns; a trial is
+    identified by its partition keys and its trial id; results made with
+    different estimate options are refused (exit 3). DIR receives:
 
     \b
       ape_boxplot.png/.pdf   APE per trial: panels axis x K0, boxes by delay and method,
@@ -98,6 +111,12 @@ def report(results: str, samples: str | None, tracks: str | None, output: str, t
       tracking_metrics.csv   per trial x method: settling time after a change of k0
                              (to within 10 %), steady-state APE and bias, lag
 
+    with --by KEY (a results dataset), one such report per value of KEY in
+    DIR/KEY=VALUE/ (with the results of that value alone), and on the top page
+    the groups compared: per condition x method the median APE of each group
+    side by side and a rank test between them (groups.csv). Without --by the
+    partitions are pooled; trials.csv carries the partition keys.
+
     Any subset of conditions works (one axis, two delays, unequal repeats); a
     group with fewer than 2 trials gets no test and a note instead. Only one
     of RESULTS, --samples and --tracks can be '-'.
@@ -109,11 +128,14 @@ def report(results: str, samples: str | None, tracks: str | None, output: str, t
       dsest report net/results.parquet --samples net/trials.parquet --observer echo -o echo/
       dsest report results.parquet --tracks tracks.parquet -o report/
       dsest estimate trials.parquet -o - | dsest report - --samples trials.parquet -o report/
+      dsest report results/ --samples study/ -o report/           # a study, pooled
+      dsest report results/ --samples study/ --by subject -o by_subject/
+      dsest report 'results/site=A/**/*.parquet' --by subject --by session -o site_A/
     """
     from dsest.jobs.report import ReportConfig, report_dir
 
     config = ReportConfig(test=test, alpha=alpha, vector=vector, dpi=dpi, jobs=jobs,
-                          p_adjust=p_adjust, free_y=free_y, observer=observer)
+                          p_adjust=p_adjust, free_y=free_y, observer=observer, by=tuple(by))
     outcome = report_dir(results, output, config, command_line(), samples=samples,
                          tracks=tracks, progress=StderrProgress("report"), warn=warn)
     print_outcome(outcome)

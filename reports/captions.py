@@ -180,3 +180,26 @@ def network_grid_caption(observers: Sequence[str]) -> str:
             "medians); vertical bars: the median of the per-condition quartiles. A line per "
             "packet-loss rate (darker: less loss) and observer (" + both + "; echo solid with "
             "dots, shift dashed with crosses). The vertical axis is shared along each row.")
+
+
+def pooled_text(results: pl.DataFrame, keys: Sequence[str], shown: int = 6) -> str | None:
+    """What a report on a dataset pooled: how many partitions (distinct combinations of
+    the partition ``keys``) and, per key, its values with their trials (the first
+    ``shown`` values); None without keys.
+
+    ``results``: one row per trial x method, with the key columns and a ``trial_id``
+    unique over the dataset."""
+    if not keys:
+        return None
+    per_trial = results.select("trial_id", *keys).unique("trial_id")
+    partitions = per_trial.select(list(keys)).unique().height
+    parts = []
+    for key in keys:
+        counts = per_trial.group_by(key).len().sort(key, nulls_last=True).rows()
+        listed = ", ".join(f"{'null' if v is None else v}: {n}" for v, n in counts[:shown])
+        more = f", … ({len(counts) - shown} more)" if len(counts) > shown else ""
+        parts.append(f"{key} ({len(counts)} value{'s' if len(counts) != 1 else ''}; trials "
+                     f"per value: {listed}{more})")
+    return (f"Pooled over {partitions} partition{'s' if partitions != 1 else ''} "
+            f"({per_trial.height} trials); partition keys: {'; '.join(parts)}. A trial is "
+            "identified by its partition keys and its trial id.")

@@ -17,8 +17,9 @@ signed-rank tests; ``ReportConfig.observer`` picks one observer instead.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
+from html import escape as _escape
 from pathlib import Path
 from typing import IO, Any
 
@@ -28,6 +29,7 @@ import polars as pl
 from dsest import __version__, provenance, publish, tableio
 from dsest.errors import ConfigError, InputError
 from dsest.ingest import schema
+from dsest.jobs.report_data import LOCAL_ID, Origin, ResultsInput, open_named
 from dsest.progress import Progress, no_progress
 
 BOXPLOT, SIGNED, REGRESSION, TRACKING, GRID = (
@@ -36,6 +38,8 @@ SUMMARY_CSV, METHODS_CSV, DELAYS_CSV = "summary.csv", "wilcoxon_methods.csv", "w
 TRIALS_CSV, OBSERVERS_CSV, TRACKING_CSV = "trials.csv", "wilcoxon_observers.csv", \
     "tracking_metrics.csv"
 GRID_CSV, GRID_MD = "network_grid.csv", "network_grid.md"
+#: The groups compared, on the top page of a report split by partition keys (``by``).
+GROUPS_CSV = "groups.csv"
 #: The velocity section of limb trials (docs/report.md, "Limb trials: velocity dependence").
 RESISTANCE, VDI_FIGURE = "velocity_resistance", "velocity_index"
 VDI_CSV, BINS_CSV, BINS_SUMMARY_CSV, SEPARATION_CSV = (
@@ -58,7 +62,8 @@ OWNED: frozenset[str] = frozenset(
                                   VDI_FIGURE)
      for ext in ("png", *VECTOR_FORMATS)}
     | {SUMMARY_CSV, METHODS_CSV, DELAYS_CSV, TRIALS_CSV, OBSERVERS_CSV, TRACKING_CSV, GRID_CSV,
-       GRID_MD, SUMMARY_MD, INDEX_HTML, VDI_CSV, BINS_CSV, BINS_SUMMARY_CSV, SEPARATION_CSV})
+       GRID_MD, SUMMARY_MD, INDEX_HTML, VDI_CSV, BINS_CSV, BINS_SUMMARY_CSV, SEPARATION_CSV,
+       GROUPS_CSV})
 
 
 @dataclass(frozen=True)
@@ -71,7 +76,9 @@ class ReportConfig:
     "holm"; ``vector``: format of the figures' vector copy; ``dpi``: PNG
     resolution; ``free_y``: each panel its own vertical scale (default: shared
     along a row); ``observer``: report only this observer of a file with several;
-    ``jobs``: readers of the trials file.
+    ``jobs``: readers of the trials file; ``by``: partition keys of a results dataset
+    to split the report by (one report per combination of their values, and the groups
+    compared on the top page).
     """
 
     test: str = "rank-sum"
@@ -82,6 +89,7 @@ class ReportConfig:
     p_adjust: str = "none"
     free_y: bool = False
     observer: str | None = None
+    by: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         from dsest.stats.compare import TESTS
@@ -122,13 +130,7 @@ class ReportOutcome:
 # ----------------------------------------------------------------------------- reading
 
 
-def _open(path: str | Path, stdin: IO[bytes] | None, names: Mapping[str, str]
-          ) -> tableio.TableSource:
-    source = tableio.open_source(path, stdin=stdin)
-    recorded = names.get(str(path))
-    if recorded is not None:
-        source.name = recorded
-    return source
+_open = open_named
 
 
 def read_results(source: tableio.TableSource) -> pl.DataFrame:
@@ -211,6 +213,13 @@ class _Velocity:
     trials: dict[str, dict[str, Any]] = field(default_factory=dict)
     no_robot: set[str] = field(default_factory=set)  # axes without robot dynamics
 
+    def restricted(self, trial_ids: set[str]) -> _Velocity:
+        """The measures of the trials ``trial_ids`` only (one group of a split report)."""
+        return _Velocity(self.spec, [r for r in self.index if r["trial_id"] in trial_ids],
+                         [r for r in self.bins if r["trial_id"] in trial_ids],
+                         {t: v for t, v in self.trials.items() if t in trial_ids},
+                         set(self.no_robot))
+
     def add(self, table: Any, file: str, info: Mapping[str, Any]) -> None:
         """Compute one trial's velocity index and bins (:func:`velocity_measures`)."""
         from dsest.estimators.velocity import velocity_measures
@@ -236,71 +245,113 @@ class _Velocity:
 @dataclass
 class _Samples:
     mode: str
-    densities: dict[str | None, Any]  # observer -> SampleDensity
+    densities: dict[tuple[str | None, str | None], Any]  # (group, observer) -> SampleDensity
     design: dict[str, dict[str, Any]]  # trial id -> observer, jitter_sd_s, loss_rate, limb, …
     notes: list[str]
-    source: tableio.TableSource
+    origin: Origin
     velocity: _Velocity | None = None  # limb trials only
 
 
-def read_samples(path: str | Path, results: pl.DataFrame, jobs: int, progress: Progress,
-                 stdin: IO[bytes] | None = None, names: Mapping[str, str] | None = None,
-                 velocity: VelocitySpec | None = None) -> _Samples:
-    """One pass over a trials file: the force–displacement density of every condition (per
-    observer when the trials have one), each trial's network cell and observer, and, when
+def read_samples(path: str | Path, results: pl.DataFrame | ResultsInput, jobs: int,
+                 progress: Progress, stdin: IO[bytes] | None = None,
+                 names: Mapping[str, str] | None = None,
+                 velocity: VelocitySpec | None = None,
+                 groups: Mapping[str, str] | None = None) -> _Samples:
+    """One pass over a trials file, or over the files of a trials dataset one at a time
+    (matched to the results by partition keys and trial id, see
+    :func:`dsest.jobs.report_data.sample_files`): the force–displacement density of every
+    condition (per group and observer), each trial's network cell and observer, and, when
     the trials are simulated limbs (a ``limb`` column) and ``velocity`` is given, each
-    trial's velocity index and bins computed as ``velocity`` says."""
+    trial's velocity index and bins computed as ``velocity`` says.
+
+    ``groups``: trial id -> the label of its ``--by`` group (the densities are kept per
+    group, so that each group's regression figure has its own trials). Memory: one file's
+    reader (a few trials) and the densities' fixed grids.
+    """
+    from dsest.jobs import report_data
     from dsest.reports.sample_density import SIGNALS, SampleDensity, mode_for
 
-    source = _open(path, stdin, names or {})
-    name = source.name
+    res = results if isinstance(results, ResultsInput) else ResultsInput(
+        results, Origin("results", None))
+    frame = res.frame
+    names = names or {}
+    shown, files = report_data.sample_files(path, res, stdin, names)
     keys = ("trial_id", "axis", "delay_s", "k0_nominal")
-    schema.validate_schema(source.schema, name, required=keys)
-    has = set(source.schema.names)
-    mode = mode_for(has)
-    signals = SIGNALS[mode]
-    schema.validate_schema(source.schema, name, required=signals)
-    design_cols = [c for c in DESIGN_COLUMNS if c in has]
-    vel = _Velocity(velocity) if velocity is not None and "limb" in has else None
-    columns = [*keys, *signals, *design_cols]
-    if vel is not None:  # the whole trial: every canonical column it has
-        columns += [c for c in schema.NAMES if c in has and c not in columns]
     result_obs: dict[str, str | None] = {}
-    if "observer" in results.columns:
-        result_obs = dict(results.select("trial_id", "observer").unique("trial_id").rows())
-    densities: dict[str | None, SampleDensity] = {}
+    if "observer" in frame.columns:
+        result_obs = dict(frame.select("trial_id", "observer").unique("trial_id").rows())
+    group_of = groups or {}
+    densities: dict[tuple[str | None, str | None], SampleDensity] = {}
     design: dict[str, dict[str, Any]] = {}
-    total = source.num_row_groups
-    seen = 0
-    probe = SampleDensity(results, mode)  # condition checks and the unmatched count
-    for table in source.iter_trials(columns, jobs=jobs):
-        seen += 1
-        progress(seen, total, "trials")
-        schema.validate_trial(table, name, required=(*keys, *signals))
-        tid = schema.trial_id_of(table)
-        first = {c: table.column(c)[0].as_py() for c in (*keys, *design_cols)}
-        if not probe.check_condition(tid, first, name):
-            continue
-        if design_cols:
-            design[tid] = {c: first[c] for c in design_cols}
-        obs = result_obs.get(tid, first.get("observer"))
-        density = densities.get(obs)
-        if density is None:
-            density = densities[obs] = SampleDensity(results, mode)
-        recorded = all(schema.has_signal(table, s) for s in signals)
-        a, b = ((schema.signal_array(table, s) for s in signals) if recorded else (None, None))
-        density.add(tid, a, b)
-        if vel is not None:
-            vel.add(table, name, {"axis": first["axis"], "delay_s": first["delay_s"],
-                                  "repeat": table.column("repeat")[0].as_py()
-                                  if "repeat" in table.column_names else None,
-                                  "limb": first.get("limb"), "profile": first.get("profile")})
+    records: list[dict[str, str]] = []
+    first_prov: dict[str, Any] | None = None
+    mode: str | None = None
+    vel: _Velocity | None = None
+    probe: SampleDensity | None = None
+    for i, (f, source) in enumerate(report_data.iter_sources(files, stdin, names), 1):
+        name = source.name
+        schema.validate_schema(source.schema, name, required=keys)
+        has = set(source.schema.names)
+        file_mode = mode_for(has)
+        if mode is None:
+            mode = file_mode
+            probe = SampleDensity(frame, mode)  # condition checks and the unmatched count
+            first_prov = source.provenance
+            if velocity is not None and "limb" in has:
+                vel = _Velocity(velocity)
+        elif file_mode != mode:
+            raise InputError(f"has {'the' if file_mode == 'novice' else 'no'} novice sensors (x2, "
+                             f"f2), unlike {files[0].name}: one regression figure cannot "
+                             "show both", file=name)
+        assert probe is not None
+        signals = SIGNALS[mode]
+        schema.validate_schema(source.schema, name, required=signals)
+        design_cols = [c for c in DESIGN_COLUMNS if c in has]
+        columns = [*keys, *signals, *design_cols]
+        if vel is not None:  # the whole trial: every canonical column it has
+            columns += [c for c in schema.NAMES if c in has and c not in columns]
+        total = source.num_row_groups
+        seen = 0
+        for table in source.iter_trials(columns, jobs=jobs):
+            seen += 1
+            if len(files) == 1:
+                progress(seen, total, "trials")
+            schema.validate_trial(table, name, required=(*keys, *signals))
+            table = report_data.qualified(table, f.prefix)
+            tid = schema.trial_id_of(table)
+            first = {c: table.column(c)[0].as_py() for c in (*keys, *design_cols)}
+            if not probe.check_condition(tid, first, name):
+                continue
+            if design_cols:
+                design[tid] = {c: first[c] for c in design_cols}
+            obs = result_obs.get(tid, first.get("observer"))
+            key = (group_of.get(tid), obs)
+            density = densities.get(key)
+            if density is None:
+                density = densities[key] = SampleDensity(frame, mode)
+            recorded = all(schema.has_signal(table, s) for s in signals)
+            a, b = ((schema.signal_array(table, s) for s in signals) if recorded
+                    else (None, None))
+            density.add(tid, a, b)
+            if vel is not None:
+                vel.add(table, name, {"axis": first["axis"], "delay_s": first["delay_s"],
+                                      "repeat": table.column("repeat")[0].as_py()
+                                      if "repeat" in table.column_names else None,
+                                      "limb": first.get("limb"),
+                                      "profile": first.get("profile")})
+        records.append(source.input_record())
+        if len(files) > 1:
+            progress(i, len(files), "files")
+    assert mode is not None and probe is not None
     if not densities:
-        probe.notes(name)  # raises: none of the results' trials is in the file
+        probe.notes(shown)  # raises: none of the results' trials is in the file
     notes = [] if not probe.unmatched else [
-        f"{name}: {probe.unmatched} trial(s) not in the results were left out of the "
+        f"{shown}: {probe.unmatched} trial(s) not in the results were left out of the "
         "regression figure"]
-    return _Samples(mode, dict(densities), design, notes, source, vel)
+    from dsest.dataset import is_dataset
+
+    origin = Origin(shown if is_dataset(path) else name, first_prov, records, len(files))
+    return _Samples(mode, dict(densities), design, notes, origin, vel)
 
 
 @dataclass
@@ -309,7 +360,7 @@ class _Tracks:
     metrics: pl.DataFrame
     summary: pl.DataFrame
     notes: list[str]
-    source: tableio.TableSource
+    origin: Origin
     labels: dict[str, str]  # k0 schedule -> label for people
 
 
@@ -332,15 +383,18 @@ def schedule_label(text: str) -> str:
     return f"{values} N/m at {times}"
 
 
-def read_tracks(path: str | Path, results: pl.DataFrame, stdin: IO[bytes] | None = None,
-                names: Mapping[str, str] | None = None) -> _Tracks:
-    """Read and check a tracks file (output of ``dsest track``) and compute its metrics.
+def read_tracks(path: str | Path, results: pl.DataFrame | ResultsInput,
+                stdin: IO[bytes] | None = None, names: Mapping[str, str] | None = None) -> _Tracks:
+    """Read and check a tracks file (output of ``dsest track``), or the files of a tracks
+    dataset (``dsest track STUDY/``, matched to the results as samples are, see
+    :func:`read_samples`), and compute the metrics.
 
     Raises :class:`InputError` (file, trial, column named) for a results or trials
     file given as tracks or a bad tracks table (see
     :func:`dsest.reports.input_checks.check_tracks`).
     """
     from dsest.estimators.tracks_schema import ESTIMATORS
+    from dsest.jobs import report_data
     from dsest.reports.captions import tracking_notes
     from dsest.reports.figures_tracking import tracking_metrics_table, tracking_summary
     from dsest.reports.input_checks import (
@@ -350,18 +404,36 @@ def read_tracks(path: str | Path, results: pl.DataFrame, stdin: IO[bytes] | None
         check_tracks_columns,
     )
 
-    source = _open(path, stdin, names or {})
-    present = set(source.schema.names)
-    check_tracks_columns(present, source.provenance, source.name)
-    wanted = [c for c in (*TRACKS_REQUIRED, *TRACKS_OPTIONAL) if c in present]
-    raw = pl.from_arrow(source.read_all(wanted))
-    assert isinstance(raw, pl.DataFrame)
-    frame, notes = check_tracks(raw, results, source.name, tuple(ESTIMATORS))
+    res = results if isinstance(results, ResultsInput) else ResultsInput(
+        results, Origin("results", None))
+    names = names or {}
+    shown, files = report_data.sample_files(path, res, stdin, names, what="tracks")
+    parts: list[pl.DataFrame] = []
+    records: list[dict[str, str]] = []
+    first_prov: dict[str, Any] | None = None
+    name = shown
+    for i, (f, source) in enumerate(report_data.iter_sources(files, stdin, names)):
+        name = source.name
+        present = set(source.schema.names)
+        check_tracks_columns(present, source.provenance, source.name)
+        wanted = [c for c in (*TRACKS_REQUIRED, *TRACKS_OPTIONAL) if c in present]
+        part = pl.from_arrow(report_data.qualified(source.read_all(wanted), f.prefix))
+        assert isinstance(part, pl.DataFrame)
+        parts.append(part)
+        records.append(source.input_record())
+        if i == 0:
+            first_prov = source.provenance
+    from dsest.dataset import is_dataset
+
+    shown = shown if is_dataset(path) else name
+    raw = pl.concat(parts, how="diagonal_relaxed")
+    frame, notes = check_tracks(raw, res.frame, shown, tuple(ESTIMATORS))
     labels = {s: schedule_label(s) for s in frame["k0_schedule"].drop_nulls().unique()
               } if "k0_schedule" in frame.columns else {}
     metrics = tracking_metrics_table(frame, schedule_labels=labels)
-    notes += tracking_notes(metrics, source.name)
-    return _Tracks(frame, metrics, tracking_summary(metrics), notes, source, labels)
+    notes += tracking_notes(metrics, shown)
+    origin = Origin(shown, first_prov, records, len(files))
+    return _Tracks(frame, metrics, tracking_summary(metrics), notes, origin, labels)
 
 
 def _attach_design(frame: pl.DataFrame, design: Mapping[str, Mapping[str, Any]]) -> pl.DataFrame:
@@ -394,30 +466,54 @@ def report_dir(
     stdin: IO[bytes] | None = None,
     names: Mapping[str, str] | None = None,
 ) -> ReportOutcome:
-    """Write the report of ``results`` (and ``samples``, a trials file) as folder ``dest``.
+    """Write the report of ``results`` (and ``samples``, its trials) as folder ``dest``.
 
-    ``tracks`` (a tracks file of ``dsest track``) adds the tracking figure, the
-    tracking metrics per trial x method (``tracking_metrics.csv``) and their
-    summary. ``names`` maps a path read to the name it gets in errors and the
-    provenance (see :func:`build_report`). The folder is built beside ``dest``
-    and swapped in when complete. Raises :class:`ConfigError` for a bad
-    destination before any work and :class:`InputError` for bad input; either
-    leaves ``dest`` as it was.
+    ``results``, ``samples`` and ``tracks`` are each a file (``-``: ``stdin``) or a
+    dataset (a folder, recursively, or a glob: see :mod:`dsest.jobs.report_data`).
+    ``tracks`` (of ``dsest track``) adds the tracking figure, the tracking metrics per
+    trial x method (``tracking_metrics.csv``) and their summary. ``names`` maps a path
+    read to the name it gets in errors and the provenance (see :func:`build_report`).
+    The folder is built beside ``dest`` and swapped in when complete. Raises
+    :class:`ConfigError` for a bad destination (also one that holds or is an input)
+    before any work and :class:`InputError` for bad input; either leaves ``dest`` as
+    it was.
     """
     _check_stdio(results, samples, tracks)
     dest = publish.check_folder_destination(dest)
+    check_not_input(dest, results, samples, tracks)
     with publish.staged_folder(dest, owned=owned_names(dest)) as staging:
         return build_report(results, staging, config, command, samples=samples,
                             tracks=tracks, progress=progress, warn=warn, stdin=stdin,
                             directory=dest, names=names)
 
 
+def check_not_input(dest: Path, *inputs: str | Path | None) -> None:
+    """Refuse a report folder that is an input, or holds one, or lies inside an input's
+    folder where it would be read as part of it (ConfigError naming ``output``)."""
+    from dsest.dataset import _glob_root, is_dataset
+
+    real = str(dest)
+    for given in inputs:
+        if given is None or str(given) == tableio.STDIO:
+            continue
+        text = str(given)
+        root = text if os.path.isdir(text) else (str(_glob_root(text)) if is_dataset(text)
+                                                  else os.path.dirname(text) or ".")
+        root_real = os.path.realpath(root)
+        path_real = os.path.realpath(text)
+        if (real == path_real or path_real.startswith(real + os.sep)
+                or (os.path.isdir(text) and real == root_real)):
+            raise ConfigError(f"{dest} holds the input {text}: the report would replace it; "
+                              "write the report to another folder", key="output")
+
+
 def owned_names(dest: Path) -> set[str]:
-    """The names in ``dest`` a new report replaces or drops: :data:`OWNED` and the
-    per-observer subfolders."""
-    names = set(OWNED)
+    """The names in ``dest`` a new report replaces or drops: :data:`OWNED`, the
+    per-observer subfolders and the per-group (``KEY=VALUE``) subfolders."""
+    names = set(OWNED) | {GROUPS_CSV}
     if dest.is_dir():
-        names |= {n for n in os.listdir(dest) if n.startswith(OBSERVER_DIR)}
+        names |= {n for n in os.listdir(dest) if n.startswith(OBSERVER_DIR)
+                  or ("=" in n and (dest / n).is_dir())}
     return names
 
 
@@ -429,6 +525,74 @@ def _check_stdio(*inputs: str | Path | None) -> None:
         flags = {"results": "RESULTS", "samples": "--samples", "tracks": "--tracks"}
         raise ConfigError(f"only one of {' and '.join(flags[s] for s in stdio)} can be read "
                           "from stdin", key=stdio[-1])
+
+
+@dataclass
+class _Job:
+    """What every part of one report shares: the inputs read, the provenance, the keys."""
+
+    config: ReportConfig
+    results: ResultsInput
+    sampled: _Samples | None
+    tracked: _Tracks | None
+    files_prov: list[tuple[str, str, Any]]
+    step: dict[str, Any]
+
+    @property
+    def name(self) -> str:
+        """The results as shown."""
+        return self.results.origin.name
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        """The results' partition keys (none for one file)."""
+        return tuple(self.results.keys)
+
+
+@dataclass
+class _Node:
+    """One report folder written (a standard report, a per-observer or a per-group report):
+    its files (relative to it), notes, claims' verdicts, trials per group, marks and what
+    the page above it shows of it."""
+
+    label: str | None
+    files: list[str]
+    notes: list[str]
+    verdicts: dict[str, str]
+    counts: dict[str | None, int]
+    marks: dict[str | None, list[tuple]]
+    skipped: list[str]
+    n_trials: int
+    std: _Standard | None = None  # a standard report (not split further)
+    flagged: list[list[str]] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class _Part:
+    """One part of a split: its label, its subfolder (relative), its rows, and the
+    observer and ``--by`` group it is (None where it is not split so)."""
+
+    label: str
+    path: str
+    frame: pl.DataFrame
+    observer: str | None = None
+    group: str | None = None
+
+
+def _split(folder: Path, parts: Sequence[_Part], build: Callable[[_Part, Path], _Node]
+           ) -> list[_Node]:
+    """The one mechanism of split reports (per observer, per ``--by`` group): each part's
+    report is built by ``build`` into its own subfolder ``folder/PART.path`` (created);
+    its files and skipped figures are then named from ``folder``."""
+    nodes = []
+    for part in parts:
+        sub = folder / part.path
+        sub.mkdir(parents=True)
+        node = build(part, sub)
+        node.files = [f"{part.path}/{f}" for f in node.files]
+        node.skipped = [f"{part.label}: {s}" for s in node.skipped]
+        nodes.append(node)
+    return nodes
 
 
 def build_report(
@@ -446,112 +610,208 @@ def build_report(
 ) -> ReportOutcome:
     """Write the report files into the existing folder ``folder`` (a staging folder).
 
-    ``directory``: where the folder will be published (for the outcome);
-    ``names``: path read -> name recorded in the provenance and the errors.
+    ``directory``: where the folder will be published (for the outcome; a dataset
+    input skips it); ``names``: path read -> name recorded in the provenance and the
+    errors. ``config.by``: partition keys to split the report by (ConfigError for a
+    key that is not one).
     """
+    from dsest.jobs import report_data
+    from dsest.reports import groups as groups_mod
     from dsest.reports import observers as obs_mod
 
     names = names or {}
     _check_stdio(results, samples, tracks)
-    source = _open(results, stdin, names)
-    frame = read_results(source)
+    exclude = [p for p in (directory, folder) if p is not None]
+    res = report_data.read_results_input(results, stdin, names, exclude=exclude)
+    by = report_data.check_by(config.by, res)
+    frame = res.frame
+    group_of: dict[str, str] = {}
+    if by:
+        for g in groups_mod.groups_of(frame, by):
+            ids = frame.filter(groups_mod.in_group(by, g))["trial_id"].unique().to_list()
+            group_of.update(dict.fromkeys(ids, g.label))
     sampled = None
     if samples is not None:
-        sampled = read_samples(samples, frame, config.jobs, progress, stdin=stdin, names=names,
-                               velocity=velocity_spec(source.provenance, frame, source.name))
+        sampled = read_samples(samples, res, config.jobs, progress, stdin=stdin, names=names,
+                               velocity=velocity_spec(res.origin.provenance, frame,
+                                                      res.origin.name), groups=group_of)
         frame = _attach_design(frame, sampled.design)
     tracked = None
     if tracks is not None:
-        tracked = read_tracks(tracks, frame, stdin=stdin, names=names)
-
-    groups = obs_mod.observers_in(frame)
+        tracked = read_tracks(tracks, ResultsInput(frame, res.origin, res.keys,
+                                                   res.partitions, res.root),
+                              stdin=stdin, names=names)
+    observers = obs_mod.observers_in(frame)
     if config.observer is not None:
-        if config.observer not in groups:
-            have = ", ".join(g for g in groups if g) or "none (the results have no observer)"
+        if config.observer not in observers:
+            have = ", ".join(g for g in observers if g) or "none (the results have no observer)"
             raise ConfigError(f"{config.observer!r} is not an observer of these results "
                               f"(observers: {have})", key="observer")
         frame = frame.filter(pl.col("observer") == config.observer)
-        groups = [config.observer]
-    inputs = [source]
-    if sampled is not None:
-        inputs.append(sampled.source)
-    if tracked is not None:
-        inputs.append(tracked.source)
+    records = list(res.origin.records)
+    for extra in (sampled, tracked):
+        if extra is not None:
+            records += extra.origin.records
     step = provenance.step("report", command, {
         **asdict(config), "samples": None if samples is None else names.get(str(samples),
                                                                             str(samples)),
-        "tracks": None if tracks is None else names.get(str(tracks), str(tracks))},
-        [s.input_record() for s in inputs])
-    files_prov = [("Results", source.name, source.provenance)]
+        "tracks": None if tracks is None else names.get(str(tracks), str(tracks))}, records)
+    files_prov = [("Results", _shown(res.origin), res.origin.provenance)]
     if sampled is not None:
-        files_prov.append(("Samples (trials)", sampled.source.name, sampled.source.provenance))
+        files_prov.append(("Samples (trials)", _shown(sampled.origin),
+                           sampled.origin.provenance))
     if tracked is not None:
-        files_prov.append(("Tracks", tracked.source.name, tracked.source.provenance))
+        files_prov.append(("Tracks", _shown(tracked.origin), tracked.origin.provenance))
+    job = _Job(config, res, sampled, tracked, files_prov, step)
+    if by:
+        node = _by_node(frame, folder, job, by)
+    else:
+        node = _node(frame, folder, job, group=None, tracked=tracked, up=None, label=None)
+    if warn is not None:
+        for s in node.skipped:
+            warn(s)
+    return ReportOutcome(directory or folder, node.files, node.notes, node.verdicts,
+                         node.counts, node.marks)
 
-    written: list[str] = []
-    skipped: list[str] = []
-    if len(groups) <= 1:
-        observer = groups[0] if groups else None
-        density = None if sampled is None else _density_for(sampled, frame, observer)
-        std = _standard(frame, folder, config, source.name, observer, sampled, density,
-                        tracked, skipped)
+
+def _shown(origin: Origin) -> str:
+    """An input as the provenance section shows it (a dataset: with its file count)."""
+    return origin.name if origin.files == 1 and not _is_dataset_name(origin.name) else \
+        f"{origin.name} ({origin.files} file{'s' if origin.files != 1 else ''})"
+
+
+def _is_dataset_name(name: str) -> bool:
+    from dsest.dataset import is_dataset
+
+    return is_dataset(name)
+
+
+def _node(frame: pl.DataFrame, folder: Path, job: _Job, group: str | None,
+          tracked: _Tracks | None, up: str | None, label: str | None) -> _Node:
+    """The report of ``frame`` into ``folder``: a standard report, or one per observer
+    (:func:`_split`) with the observers compared on this folder's page."""
+    from dsest.reports import observers as obs_mod
+    from dsest.reports import tables
+
+    config, sampled = job.config, job.sampled
+    observers = obs_mod.observers_in(frame)
+    if len(observers) <= 1:
+        observer = observers[0] if observers else None
+        written: list[str] = []
+        skipped: list[str] = []
+        density = None if sampled is None else _density_for(sampled, frame, group, observer)
+        std = _standard(frame, folder, job, observer, density, tracked, skipped, label)
         written += std.files
         grid = _network_grid(frame, folder, config, written)
         if sampled is not None and sampled.velocity is not None:
-            std.sections.insert(0, _velocity_section(sampled.velocity, folder, config,
-                                                     written))
-        page = _page(std, config, files_prov, step, grid=grid, skipped=skipped)
+            vel = sampled.velocity.restricted(set(frame["trial_id"].to_list()))
+            if vel.trials:
+                std.sections.insert(0, _velocity_section(vel, folder, config, written))
+        page = _page(std, config, job.files_prov, job.step, grid=grid, skipped=skipped, up=up)
         (folder / INDEX_HTML).write_text(page, encoding="utf-8")
         written.append(INDEX_HTML)
-        verdicts = {c.key: c.verdict for c in std.claims}
-        notes, counts = std.notes, {observer: std.n_trials}
-        marks = {observer: std.marks}
-    else:
-        per: list[_Standard] = []
-        for observer in groups:
-            sub = folder / f"{OBSERVER_DIR}{observer}"
-            sub.mkdir()
-            part = frame.filter(pl.col("observer") == observer)
-            density = None if sampled is None else _density_for(sampled, part, observer)
-            sub_skipped: list[str] = []
-            std = _standard(part, sub, config, source.name, observer, sampled, density, None,
-                            sub_skipped)
-            page = _page(std, config, files_prov, step, skipped=sub_skipped,
-                         up=f"../{INDEX_HTML}")
-            (sub / INDEX_HTML).write_text(page, encoding="utf-8")
-            written += [f"{sub.name}/{f}" for f in (*std.files, INDEX_HTML)]
-            skipped += [f"{observer}: {s}" for s in sub_skipped]
-            per.append(std)
-        paired = obs_mod.observer_tests(frame, config.alpha)
-        from dsest.reports import tables
+        return _Node(label, written, std.notes, {c.key: c.verdict for c in std.claims},
+                     {observer if label is None else label: std.n_trials},
+                     {observer if label is None else label: std.marks}, skipped,
+                     std.n_trials, std, std.flagged)
 
-        tables.write_csv(paired.table, folder / OBSERVERS_CSV)
-        tables.write_csv(_trial_table(frame), folder / TRIALS_CSV)
-        written += [OBSERVERS_CSV, TRIALS_CSV]
-        grid = _network_grid(frame, folder, config, written)
-        track_block = None if tracked is None else _write_tracking(tracked, folder, config,
-                                                                   written, skipped)
-        page, md = _overview_page(frame, per, paired, config, source.name, files_prov, step,
-                                  grid, track_block, skipped)
-        (folder / INDEX_HTML).write_text(page, encoding="utf-8")
-        (folder / SUMMARY_MD).write_text(md, encoding="utf-8")
-        written += [INDEX_HTML, SUMMARY_MD]
-        notes = [f"{s.observer}: {n}" for s in per for n in s.notes] + paired.notes
-        if tracked is not None:
-            notes += tracked.notes
-        verdicts = {f"{s.observer}:{c.key}": c.verdict for s in per for c in s.claims}
-        counts = {s.observer: s.n_trials for s in per}
-        marks = {s.observer: s.marks for s in per}
-    if warn is not None:
-        for s in skipped:
-            warn(s)
-    return ReportOutcome(directory or folder, written, notes, verdicts, counts, marks)
+    def build(part: _Part, sub: Path) -> _Node:
+        sub_skipped: list[str] = []
+        density = None if sampled is None else _density_for(sampled, part.frame, group,
+                                                             part.observer)
+        std = _standard(part.frame, sub, job, part.observer, density, None, sub_skipped, label)
+        page = _page(std, config, job.files_prov, job.step, skipped=sub_skipped,
+                     up=f"../{INDEX_HTML}")
+        (sub / INDEX_HTML).write_text(page, encoding="utf-8")
+        return _Node(part.observer, [*std.files, INDEX_HTML], std.notes, {}, {}, {},
+                     sub_skipped, std.n_trials, std, std.flagged)
+
+    parts = [_Part(o, f"{OBSERVER_DIR}{o}", frame.filter(pl.col("observer") == o), observer=o)
+             for o in observers]
+    nodes = _split(folder, parts, build)
+    per = [n.std for n in nodes if n.std is not None]
+    written = [f for n in nodes for f in n.files]
+    skipped = [s for n in nodes for s in n.skipped]
+    paired = obs_mod.observer_tests(frame, config.alpha)
+    tables.write_csv(paired.table, folder / OBSERVERS_CSV)
+    tables.write_csv(_trials_csv(frame, job.keys), folder / TRIALS_CSV)
+    written += [OBSERVERS_CSV, TRIALS_CSV]
+    grid = _network_grid(frame, folder, config, written)
+    track_block = None if tracked is None else _write_tracking(tracked, folder, config,
+                                                               written, skipped)
+    page, md = _overview_page(frame, per, paired, config, job.name, job.files_prov, job.step,
+                              grid, track_block, skipped, pooled=_pooled(frame, job),
+                              label=label, up=up)
+    (folder / INDEX_HTML).write_text(page, encoding="utf-8")
+    (folder / SUMMARY_MD).write_text(md, encoding="utf-8")
+    written += [INDEX_HTML, SUMMARY_MD]
+    notes = [f"{s.observer}: {n}" for s in per for n in s.notes] + paired.notes
+    if tracked is not None:
+        notes += tracked.notes
+    prefix = "" if label is None else f"{label}/"
+    return _Node(label, written, notes,
+                 {f"{s.observer}:{c.key}": c.verdict for s in per for c in s.claims},
+                 {f"{prefix}{s.observer}": s.n_trials for s in per},
+                 {f"{prefix}{s.observer}": s.marks for s in per}, skipped,
+                 frame["trial_id"].n_unique(), None, [r for s in per for r in s.flagged])
 
 
-def _density_for(sampled: _Samples, frame: pl.DataFrame, observer: str | None) -> Any:
-    density = sampled.densities.get(observer)
-    if density is None and len(sampled.densities) == 1 and observer is None:
-        density = next(iter(sampled.densities.values()))
+def _pooled(frame: pl.DataFrame, job: _Job) -> str | None:
+    from dsest.reports import captions
+
+    return captions.pooled_text(frame, job.keys) if job.results.is_dataset else None
+
+
+def _by_node(frame: pl.DataFrame, folder: Path, job: _Job, by: Sequence[str]) -> _Node:
+    """One report per combination of the ``by`` keys in ``folder/KEY=VALUE/…/`` (each the
+    report of that group's results alone, :func:`_node`), and on this folder's page the
+    groups compared (``groups.csv``)."""
+    from dsest.reports import groups as groups_mod
+    from dsest.reports import tables
+
+    config = job.config
+    groups = groups_mod.groups_of(frame, by)
+    up = "../" * len(by) + INDEX_HTML
+
+    def build(part: _Part, sub: Path) -> _Node:
+        return _node(part.frame, sub, job, group=part.group, tracked=None, up=up,
+                     label=part.label)
+
+    parts = [_Part(g.label, g.path, frame.filter(groups_mod.in_group(by, g)), group=g.label)
+             for g in groups]
+    nodes = _split(folder, parts, build)
+    written = [f for n in nodes for f in n.files]
+    skipped = [s for n in nodes for s in n.skipped]
+    table = groups_mod.comparison(frame, by, groups)
+    tables.write_csv(table, folder / GROUPS_CSV)
+    tables.write_csv(_trials_csv(frame, job.keys), folder / TRIALS_CSV)
+    written += [GROUPS_CSV, TRIALS_CSV]
+    track_block = None if job.tracked is None else _write_tracking(
+        job.tracked, folder, config, written, skipped)
+    page, md = _groups_page(frame, by, groups, nodes, table, job, track_block, skipped)
+    (folder / INDEX_HTML).write_text(page, encoding="utf-8")
+    (folder / SUMMARY_MD).write_text(md, encoding="utf-8")
+    written += [INDEX_HTML, SUMMARY_MD]
+    notes = [f"{n.label}: {x}" for n in nodes for x in n.notes]
+    if job.tracked is not None:
+        notes += job.tracked.notes
+    counts: dict[str | None, int] = {}
+    marks: dict[str | None, list[tuple]] = {}
+    verdicts: dict[str, str] = {}
+    for n in nodes:
+        counts.update(n.counts)
+        marks.update(n.marks)
+        verdicts.update({f"{n.label}:{k}": v for k, v in n.verdicts.items()})
+    return _Node(None, written, notes, verdicts, counts, marks, skipped,
+                 frame["trial_id"].n_unique(), None, [r for n in nodes for r in n.flagged])
+
+
+def _density_for(sampled: _Samples, frame: pl.DataFrame, group: str | None,
+                 observer: str | None) -> Any:
+    density = sampled.densities.get((group, observer))
+    mine = [d for (g, _), d in sampled.densities.items() if g == group]
+    if density is None and len(mine) == 1 and observer is None:
+        density = mine[0]
     if density is not None:
         density.restrict(frame)
     return density
@@ -572,6 +832,7 @@ class _Standard:
     n_trials: int
     flagged: list[list[str]]
     marks: list[tuple] = field(default_factory=list)
+    label: str | None = None  # the --by group
 
 
 def _trial_table(frame: pl.DataFrame) -> pl.DataFrame:
@@ -580,10 +841,24 @@ def _trial_table(frame: pl.DataFrame) -> pl.DataFrame:
     return per_trial_table(frame)
 
 
-def _standard(frame: pl.DataFrame, folder: Path, config: ReportConfig, source_name: str,
-              observer: str | None, sampled: _Samples | None, density: Any,
-              tracked: _Tracks | None, skipped: list[str]) -> _Standard:
-    """The standard report of one observer group into ``folder``: figures, CSVs, summary.md."""
+def _trials_csv(frame: pl.DataFrame, keys: Sequence[str],
+                trial_frame: pl.DataFrame | None = None) -> pl.DataFrame:
+    """trials.csv: the per-trial table with the partition keys in front and each trial's
+    id as its own file has it (the report's ``trial_id`` of a dataset is qualified)."""
+    table = _trial_table(frame) if trial_frame is None else trial_frame
+    if LOCAL_ID not in frame.columns:
+        return table
+    ids = frame.select("trial_id", *keys, LOCAL_ID).unique("trial_id")
+    out = table.with_row_index("_row").join(ids, on="trial_id", how="left").sort("_row")
+    out = out.with_columns(pl.col(LOCAL_ID).alias("trial_id"))
+    return out.select(*keys, *table.columns)
+
+
+def _standard(frame: pl.DataFrame, folder: Path, job: _Job, observer: str | None,
+              density: Any, tracked: _Tracks | None, skipped: list[str],
+              label: str | None = None) -> _Standard:
+    """The standard report of one observer (of one group) into ``folder``: figures, CSVs,
+    summary.md."""
     from dsest.reports import captions, html, tables
     from dsest.reports import claims as claims_mod
     from dsest.reports.figures_ape import ape_boxplot, signed_error_boxplot
@@ -592,6 +867,7 @@ def _standard(frame: pl.DataFrame, folder: Path, config: ReportConfig, source_na
     from dsest.stats.compare import delay_tests, method_tests
     from dsest.stats.summary import condition_summary
 
+    config, sampled, source_name = job.config, job.sampled, job.name
     notes = captions.data_notes(frame)
     summary = condition_summary(frame)
     meth = method_tests(frame, config.test, alpha=config.alpha)
@@ -601,7 +877,7 @@ def _standard(frame: pl.DataFrame, folder: Path, config: ReportConfig, source_na
     if sampled is not None:
         notes += sampled.notes
         if density is not None:
-            notes += density.notes(sampled.source.name)
+            notes += density.notes(sampled.origin.name)
     else:
         skipped.append("Regression figure skipped: it needs the trials' samples "
                        "(dsest report RESULTS --samples TRIALS -o DIR).")
@@ -648,16 +924,20 @@ def _standard(frame: pl.DataFrame, folder: Path, config: ReportConfig, source_na
     tables.write_csv(summary, folder / SUMMARY_CSV)
     tables.write_csv(meth.table, folder / METHODS_CSV)
     tables.write_csv(dels.table, folder / DELAYS_CSV)
-    tables.write_csv(trial_frame, folder / TRIALS_CSV)
+    tables.write_csv(_trials_csv(frame, job.keys, trial_frame), folder / TRIALS_CSV)
     files += [SUMMARY_CSV, METHODS_CSV, DELAYS_CSV, TRIALS_CSV]
-    context = captions.context(frame, source_name, config.test, config.alpha,
+    context = captions.context(frame, source_name if label is None else
+                               f"{source_name}, the group {label}", config.test, config.alpha,
                                tables.condition_count_text(summary), observer)
+    pooled = _pooled(frame, job)
+    if pooled:
+        context += " " + pooled
     t_head, t_rows = tables.trial_rows(trial_frame, ci_text)
     flagged = tables.flagged_rows(trial_frame)
     md = tables.summary_markdown(summary, meth, dels, claim_list, notes, config.alpha, context,
                                  tracking=None if tracked is None else
                                  (tracked.summary, captions.tracking_context(
-                                     tracked.frame, tracked.metrics, tracked.source.name)),
+                                     tracked.frame, tracked.metrics, tracked.origin.name)),
                                  flagged=flagged)
     (folder / SUMMARY_MD).write_text(md, encoding="utf-8")
     files.append(SUMMARY_MD)
@@ -669,7 +949,7 @@ def _standard(frame: pl.DataFrame, folder: Path, config: ReportConfig, source_na
         "%, and the estimator's flags when the results have them.", t_head, t_rows, TRIALS_CSV,
         collapsed=True, anchor="per-trial"))
     return _Standard(observer, files, claim_list, figures, blocks, sections, notes, context,
-                     frame["trial_id"].n_unique(), flagged, marks)
+                     frame["trial_id"].n_unique(), flagged, marks, label)
 
 
 def _table_blocks(summary: pl.DataFrame, meth: Any, dels: Any, config: ReportConfig
@@ -721,7 +1001,7 @@ def _write_tracking(tracked: _Tracks, folder: Path, config: ReportConfig, writte
     return html.SectionBlock(
         title="Tracking", anchor="tracking",
         paragraphs=[captions.tracking_context(tracked.frame, tracked.metrics,
-                                              tracked.source.name)],
+                                              tracked.origin.name)],
         figures=figures,
         tables=[
             html.TableBlock("Tracking metrics by condition",
@@ -732,8 +1012,8 @@ def _write_tracking(tracked: _Tracks, folder: Path, config: ReportConfig, writte
                             "as in the CSV (rounded).", t_head, t_rows, TRACKING_CSV,
                             collapsed=True),
         ],
-        extra_html=html.file_provenance_html("Tracks", tracked.source.name,
-                                             tracked.source.provenance))
+        extra_html=html.file_provenance_html("Tracks", tracked.origin.name,
+                                             tracked.origin.provenance))
 
 
 def _network_grid(frame: pl.DataFrame, folder: Path, config: ReportConfig,
@@ -851,7 +1131,8 @@ def _page(std: _Standard, config: ReportConfig, files_prov: list[tuple[str, str,
           up: str | None = None) -> str:
     from dsest.reports import html
 
-    title = "dsest report" + (f" — {std.observer} observer" if std.observer else "")
+    title = "dsest report" + (f" — {std.label}" if std.label else "") + (
+        f" — {std.observer} observer" if std.observer else "")
     sections = list(std.sections)
     if grid is not None:
         sections.insert(0, grid)
@@ -865,16 +1146,21 @@ def _page(std: _Standard, config: ReportConfig, files_prov: list[tuple[str, str,
 def _overview_page(frame: pl.DataFrame, per: list[_Standard], paired: Any,
                    config: ReportConfig, source_name: str,
                    files_prov: list[tuple[str, str, Any]], step: Mapping[str, Any], grid: Any,
-                   tracking: Any, skipped: list[str]) -> tuple[str, str]:
+                   tracking: Any, skipped: list[str], pooled: str | None = None,
+                   label: str | None = None, up: str | None = None) -> tuple[str, str]:
     """The overview page of a report per observer, and its summary.md."""
     from dsest.reports import html, observers, tables
 
     n = frame["trial_id"].n_unique()
+    if label is not None:
+        source_name = f"{source_name}, the group {label}"
     context = (f"Results: {source_name}, {n} trial rows = {len(per)} observers × the same "
                f"simulated trials ({', '.join(f'{s.observer}: {s.n_trials}' for s in per)}). "
                "Each observer gets its own standard report (statistics with n = the trials of "
                "that observer; a trial is never counted twice); the observers are compared "
                "with the Wilcoxon signed-rank test paired by simulated trial.")
+    if pooled:
+        context += " " + pooled
     sections = []
     if grid is not None:
         sections.append(grid)
@@ -906,12 +1192,13 @@ def _overview_page(frame: pl.DataFrame, per: list[_Standard], paired: Any,
     if tracking is not None:
         sections.append(tracking)
     notes = [f"{s.observer}: {x}" for s in per for x in s.notes] + paired.notes
+    title = "dsest report — " + (f"{label} — " if label else "") + "observers"
     page = html.render(
-        title="dsest report — observers", context=context, claims=[], figures=[],
+        title=title, context=context, claims=[], figures=[],
         skipped_figures=skipped, tables=[], notes=notes,
         provenance=html.provenance_html(files_prov, step), version=__version__,
-        sections=sections, flagged=[r for s in per for r in s.flagged])
-    md = ["# dsest report — observers", "", context, "",
+        sections=sections, flagged=[r for s in per for r in s.flagged], up=up)
+    md = [f"# {title}", "", context, "",
           "Each observer's full report: "
           + ", ".join(f"`{OBSERVER_DIR}{s.observer}/summary.md`" for s in per) + ".", "",
           "## Claims of the paper per observer", "", tables.md_table(claims_head, claims_rows),
@@ -923,3 +1210,83 @@ def _overview_page(frame: pl.DataFrame, per: list[_Standard], paired: Any,
         md += ["## Notes", "", *[f"- {n}" for n in notes], ""]
     return page, "\n".join(md)
 
+
+
+#: At most this many groups show their first figure on the top page (the others: a link).
+MAX_GROUP_FIGURES = 12
+
+
+def _groups_page(frame: pl.DataFrame, by: Sequence[str], groups: Sequence[Any],
+                 nodes: Sequence[_Node], table: pl.DataFrame, job: _Job, tracking: Any,
+                 skipped: list[str]) -> tuple[str, str]:
+    """The top page of a report split by partition keys, and its summary.md: the groups
+    compared (median APE side by side, rank tests), their claims, links to their reports."""
+    from dsest.reports import captions, html, tables
+    from dsest.reports import groups as groups_mod
+
+    config = job.config
+    n = frame["trial_id"].n_unique()
+    per = ", ".join(f"{g.label}: {node.n_trials}" for g, node in zip(groups, nodes,
+                                                                        strict=True))
+    context = (f"Results: {job.name}, {n} trials in {len(groups)} groups by "
+               f"{', '.join(by)} ({per}). Each group gets its own report, of its results alone "
+               "(statistics with n = the trials of that group), in its folder; here the groups "
+               "are compared.")
+    pooled = captions.pooled_text(frame, job.keys)
+    if pooled:
+        context += " " + pooled
+    description = groups_mod.DESCRIPTION.format(min_n=groups_mod.MIN_N,
+                                                tested=groups_mod.tested(table),
+                                                alpha=config.alpha)
+    head, rows = groups_mod.comparison_rows(table, groups, config.alpha)
+    sections = [html.SectionBlock(
+        title="Groups compared", anchor="groups", paragraphs=[description],
+        tables=[html.TableBlock(f"Median APE per group ({', '.join(by)})",
+                                f"{len(rows)} condition × method rows; {GROUPS_CSV} has the "
+                                "same numbers unrounded.", head, rows, GROUPS_CSV)])]
+    standard = [node.std for node in nodes if node.std is not None]
+    claims_head: list[str] = []
+    claims_rows: list[list[str]] = []
+    if len(standard) == len(nodes):
+        claims_head, claims_rows = groups_mod.claims_by_group(
+            [g.label for g in groups], [s.claims for s in standard])
+    figs = []
+    for g, node in zip(groups[:MAX_GROUP_FIGURES], nodes[:MAX_GROUP_FIGURES], strict=False):
+        if node.std is None:
+            continue
+        for f in node.std.figures[:1]:
+            figs.append(html.FigureBlock(title=f"{f.title} — {g.label}", caption=f.caption,
+                                         png=f.png, files=[f"{g.path}/{x}" for x in f.files],
+                                         css_px_per_in=f.css_px_per_in, dpi=f.dpi))
+    links = "".join(f'<li><a href="{_escape(g.path)}/{INDEX_HTML}">{_escape(g.label)}'
+                    f"</a>: {node.n_trials} trials</li>" for g, node in zip(groups, nodes,
+                                                                           strict=True))
+    more = (f" The first figure of the first {MAX_GROUP_FIGURES} groups is shown here."
+            if len(groups) > MAX_GROUP_FIGURES else "")
+    sections.append(html.SectionBlock(
+        title="Per group", anchor="per-group",
+        paragraphs=["The full report of each group (figures, tables, claims, per-trial "
+                    "table) is in its own folder:" + more],
+        tables=[html.TableBlock("Claims of the paper per group", "The verdict of each claim "
+                                "in each group's report.", claims_head, claims_rows, None)]
+        if claims_rows else [],
+        figures=figs, extra_html=f"<ul>{links}</ul>", first_html=True))
+    if tracking is not None:
+        sections.append(tracking)
+    notes = [f"{node.label}: {x}" for node in nodes for x in node.notes]
+    title = f"dsest report — by {', '.join(by)}"
+    page = html.render(
+        title=title, context=context, claims=[], figures=[], skipped_figures=skipped,
+        tables=[], notes=notes, provenance=html.provenance_html(job.files_prov, job.step),
+        version=__version__, sections=sections,
+        flagged=[r for node in nodes for r in node.flagged])
+    md = [f"# {title}", "", context, "",
+          "Each group's full report: "
+          + ", ".join(f"`{g.path}/summary.md`" for g in groups) + ".", "",
+          "## Groups compared", "", description, "", tables.md_table(head, rows), ""]
+    if claims_rows:
+        md += ["## Claims of the paper per group", "", tables.md_table(claims_head, claims_rows),
+               ""]
+    if notes:
+        md += ["## Notes", "", *[f"- {x}" for x in notes], ""]
+    return page, "\n".join(md)
