@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -105,7 +106,7 @@ class TrialTracker:
         # kb: the samples waiting for their velocity (the last half window).
         self._velocity = StreamVelocity(("x2_hat", "x2"), velocity_window_s) \
             if model == "kb" else None
-        self._pending: dict[str, np.ndarray | None] = {}
+        self._pending: dict[str, Any] = {}
         if offsets not in OFFSETS:
             raise ValueError(f"offsets must be one of {', '.join(OFFSETS)}, got {offsets!r}")
         self.offsets = offsets
@@ -166,7 +167,7 @@ class TrialTracker:
         geom = np.asarray(signals["x1_tilde"], dtype=np.float64) - x2_hat
         return [local, geom] if self._separate else [local]
 
-    def _kb_terms(self, method: str, signals: Mapping[str, np.ndarray | None],
+    def _kb_terms(self, method: str, signals: Mapping[str, Any],
                   velocity: np.ndarray):
         """``(y, phi, w, extra)`` of a kb fit: ``extra`` the damping regressor first, then
         the offset regressors (under ``fit``), as :func:`dsest.estimators.damping.fit_kb`."""
@@ -188,7 +189,7 @@ class TrialTracker:
                     extra.append(z[cols.index("geom")])
         return z[cols.index("y")], z[0], w, extra
 
-    def update(self, signals: Mapping[str, np.ndarray | None]) -> GridRows:
+    def update(self, signals: Mapping[str, Any]) -> GridRows:
         """Add a chunk of samples (later than every sample so far); rows for the grid it covers.
 
         Returns the grid times ``t0 + k / rate_hz`` that fall at or before the
@@ -210,7 +211,7 @@ class TrialTracker:
         for key in self._pending:
             new = signals.get(key)
             if self._pending[key] is not None and new is not None:
-                self._pending[key] = np.concatenate([self._pending[key],  # type: ignore[list-item]
+                self._pending[key] = np.concatenate([self._pending[key],
                                                      np.asarray(new, dtype=np.float64)])
         v = self._velocity.update(t, {n: signals[n] for n in self._velocity.names})
         return self._release(v)
@@ -227,7 +228,7 @@ class TrialTracker:
         n = v["x2_hat"].size
         if n == 0:
             return self._empty()
-        chunk: dict[str, np.ndarray | None] = {}
+        chunk: dict[str, Any] = {}
         for key, arr in self._pending.items():
             if arr is None:
                 chunk[key] = None
@@ -235,7 +236,7 @@ class TrialTracker:
                 chunk[key], self._pending[key] = arr[:n], arr[n:]
         return self._process(chunk, v)
 
-    def _process(self, signals: Mapping[str, np.ndarray | None],
+    def _process(self, signals: Mapping[str, Any],
                  velocities: Mapping[str, np.ndarray] | None = None) -> GridRows:
         """Track samples (their velocities given with kb); rows for the grid they cover."""
         t = np.asarray(signals["t"], dtype=np.float64)

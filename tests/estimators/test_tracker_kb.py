@@ -234,8 +234,8 @@ def test_k_model_finish_returns_nothing_and_kb_needs_a_known_model():
 @pytest.fixture(scope="module")
 def limb_trial(tmp_path_factory):
     from dsest.cli.main import cli
+    from dsest.jobs.track import TrackConfig, _signals
     from dsest.jobs.track import _columns as track_columns
-    from dsest.jobs.track import _signals, TrackConfig
     from dsest.tableio import open_source
 
     path = tmp_path_factory.mktemp("limb") / "limb.parquet"
