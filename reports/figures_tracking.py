@@ -4,7 +4,9 @@
 nominal k0, columns: delay); in each, per method the median k_hat(t) over the
 repeats as a line with a band from the smallest to the largest repeat, over
 the true k0(t) (black, dashed; the median over repeats) or, for trials without
-a true k0, the same tracker on the novice's own sensors (grey, dotted).
+a true k0, the same tracker on the novice's own sensors (grey, dotted). Tracks of
+``dsest track --model kb`` (a ``b_hat`` column) get a second row of panels under each,
+b_hat(t) drawn the same way over the true b (``b_true``) or the novice-side ``b_ref``.
 
 ``tracking_metrics_table``: one row per trial x method with the metrics of
 :mod:`dsest.estimators.tracking_metrics` (settling time after each change of
@@ -43,7 +45,8 @@ def _frame(tracks: pl.DataFrame | pa.Table,
     assert isinstance(frame, pl.DataFrame)
     if "k0_schedule" not in frame.columns:
         frame = frame.with_columns(pl.lit(None, pl.String).alias("k0_schedule"))
-    for name in ("k0_true", "k_ref"):
+    for name in ("k0_true", "k_ref", *(("b_true", "b_ref") if "b_hat" in frame.columns
+                                        else ())):
         if name not in frame.columns:
             frame = frame.with_columns(pl.lit(None, pl.Float64).alias(name))
     # Trials are labelled by their k0 schedule, else by the range of their true k0
@@ -158,16 +161,23 @@ def tracking_summary(metrics: pl.DataFrame) -> pl.DataFrame:
     )
 
 
-def _bands(frame: pl.DataFrame) -> pl.DataFrame:
-    """Per condition x method x t: median, min and max of k_hat over the repeats, and truth."""
+#: The quantities a tracks file can hold: (estimate, truth, reference) columns.
+QUANTITIES: dict[str, tuple[str, str, str]] = {"k": ("k_hat", "k0_true", "k_ref"),
+                                               "b": ("b_hat", "b_true", "b_ref")}
+
+
+def _bands(frame: pl.DataFrame, quantity: str = "k") -> pl.DataFrame:
+    """Per condition x method x t: median, min and max of the estimate over the repeats, and
+    the truth and reference (``quantity``: ``k`` for k_hat, ``b`` for b_hat)."""
+    estimate, truth, ref = QUANTITIES[quantity]
     return (
         frame.group_by([*CONDITION, "method", "t"])
         .agg(
-            pl.col("k_hat").median().alias("mid"),
-            pl.col("k_hat").min().alias("lo"),
-            pl.col("k_hat").max().alias("hi"),
-            pl.col("k0_true").median().alias("truth"),
-            pl.col("k_ref").median().alias("ref"),
+            pl.col(estimate).median().alias("mid"),
+            pl.col(estimate).min().alias("lo"),
+            pl.col(estimate).max().alias("hi"),
+            pl.col(truth).median().alias("truth"),
+            pl.col(ref).median().alias("ref"),
             pl.len().alias("n"),
         )
         .sort([*CONDITION, "method", "t"])
@@ -208,11 +218,14 @@ def tracking_figure(tracks: pl.DataFrame | pa.Table, out_base: Path, vector: str
     if frame.height == 0 or frame["k_hat"].null_count() == frame.height:
         raise ValueError("the tracks have no estimate to draw")
     methods = _methods(frame)
-    stats = thin(_bands(frame))
+    damping = "b_hat" in frame.columns and frame["b_hat"].null_count() < frame.height
+    quantities = ("k", "b") if damping else ("k",)
+    stats = {q: thin(_bands(frame, q)) for q in quantities}
     order = frame.group_by("axis", "k0_label").agg(pl.col("k0_nominal").first(),
                                                     pl.col("k0_true").drop_nulls().first())
-    rows = (order.sort(["axis", "k0_nominal", "k0_true", "k0_label"], nulls_last=True)
-            .select("axis", "k0_label").rows())
+    rows = [(axis, label, q) for axis, label in
+            order.sort(["axis", "k0_nominal", "k0_true", "k0_label"], nulls_last=True)
+            .select("axis", "k0_label").rows() for q in quantities]
     delays = sorted(frame["delay_s"].unique().to_list())
     nrows, ncols = len(rows), len(delays)
     panel_w, panel_h = 1.6, 1.1
@@ -236,19 +249,21 @@ def tracking_figure(tracks: pl.DataFrame | pa.Table, out_base: Path, vector: str
                          hspace=hgap, nrows=nrows, ncols=ncols)
         has_truth = has_ref = False
         clipped = False
-        for i, (axis, k0_label) in enumerate(rows):
+        for i, (axis, k0_label, quantity) in enumerate(rows):
             row_limits = []
             row_panels = []
             for j, delay in enumerate(delays):
                 ax = grid[i][j]
-                panel = stats.filter((pl.col("axis") == axis) & (pl.col("k0_label") == k0_label)
-                                     & (pl.col("delay_s") == delay))
+                panel = stats[quantity].filter((pl.col("axis") == axis)
+                                               & (pl.col("k0_label") == k0_label)
+                                               & (pl.col("delay_s") == delay))
                 if i == 0:
                     ax.set_title(f"δ = {delay * 1000:g} ms", pad=3)
                 if j == 0:
                     # The change times are on the truth line: the label keeps the levels.
                     short = k0_label.split(" at ")[0]
-                    ax.set_ylabel(f"{str(axis).upper()} axis, K0 {short}\nk̂ (N/m)",
+                    what_y = "k̂ (N/m)" if quantity == "k" else "b̂ (N·s/m)"
+                    ax.set_ylabel(f"{str(axis).upper()} axis, K0 {short}\n{what_y}",
                                   labelpad=2, linespacing=1.2)
                 if i == nrows - 1:
                     ax.set_xlabel("t (s)", labelpad=1)
@@ -261,7 +276,7 @@ def tracking_figure(tracks: pl.DataFrame | pa.Table, out_base: Path, vector: str
                 drew_truth, drew_ref = _draw_panel(ax, panel, methods)
                 has_truth |= drew_truth
                 has_ref |= drew_ref
-                row_limits.append(_limits(panel, t_r, v_r))
+                row_limits.append(_limits(panel, t_r, v_r, bounded=quantity == "k"))
                 row_panels.append((ax, panel))
             if row_limits:
                 lo = min(lo for lo, _ in row_limits)
@@ -273,7 +288,7 @@ def tracking_figure(tracks: pl.DataFrame | pa.Table, out_base: Path, vector: str
                                     alpha=0.6, label=style.label(m)) for m in methods]
         if has_truth:
             handles.append(Line2D([], [], color="black", linestyle="--", linewidth=0.9,
-                                  label="true k0(t)"))
+                                  label="true k0(t), b(t)" if damping else "true k0(t)"))
         if has_ref:
             handles.append(Line2D([], [], color="0.45", linestyle=":", linewidth=0.9,
                                   label="reference (novice sensors)"))
@@ -287,9 +302,10 @@ def tracking_figure(tracks: pl.DataFrame | pa.Table, out_base: Path, vector: str
                    bbox_to_anchor=(0.5, 1.0), handlelength=1.4 if ncols > 1 else 1.1,
                    columnspacing=0.9 if ncols > 1 else 0.6, handletextpad=0.4,
                    borderaxespad=0.15)
-        subtitle = (f"k̂(t): median over repeats, band from the smallest to the largest; {what}"
-                    if ncols > 1 else
-                    f"k̂(t): median over repeats, band: smallest to\nlargest repeat; {what}")
+        name = "k̂(t), b̂(t)" if damping else "k̂(t)"
+        subtitle = (f"{name}: median over repeats, band from the smallest to the largest; "
+                    f"{what}" if ncols > 1 else
+                    f"{name}: median over repeats, band: smallest to\nlargest repeat; {what}")
         fig.text(0.5, 1 - (0.20 if ncols > 1 else 0.24) / height, subtitle, ha="center",
                  va="top", fontsize=style.RC["legend.fontsize"], linespacing=1.15)
         style.save(fig, png, vec, dpi)
@@ -329,10 +345,13 @@ def _draw_panel(ax, panel: pl.DataFrame, methods: list[str]) -> tuple[bool, bool
     return False, False
 
 
-def _limits(panel: pl.DataFrame, t: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+def _limits(panel: pl.DataFrame, t: np.ndarray, truth: np.ndarray,
+            bounded: bool = True) -> tuple[float, float]:
     """y limits that show the truth and the median tracks after the start-up transient
     (the first 10 % of the trial): a method that stays far below the truth (naive at long
-    delays) stays in view; only the transient may leave."""
+    delays) stays in view; only the transient may leave. ``bounded`` (stiffness): within
+    0 .. twice the truth; a damping row is not bounded (the expert-side b̂ holds the
+    robots' damping too, several times the limb's)."""
     t_all = panel["t"].to_numpy()
     start = float(t_all.min()) + 0.1 * (float(t_all.max()) - float(t_all.min()))
     values = panel.filter(pl.col("t") >= start)["mid"].drop_nulls().to_numpy()
@@ -343,8 +362,10 @@ def _limits(panel: pl.DataFrame, t: np.ndarray, truth: np.ndarray) -> tuple[floa
         lo_hi += list(np.percentile(values, [1, 99]))
     if finite.size:
         lo_hi += [float(finite.min()), float(finite.max())]
+    if not lo_hi:  # nothing to show (an estimate that is null throughout)
+        return 0.0, 1.0
     lo, hi = min(lo_hi), max(lo_hi)
-    if finite.size:
+    if finite.size and bounded:
         lo = max(lo, 0.0)
         hi = min(hi, 2.0 * float(finite.max()))
     pad = 0.08 * max(hi - lo, 1e-9 + 0.05 * abs(hi))

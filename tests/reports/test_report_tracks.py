@@ -315,3 +315,29 @@ def test_thin_keeps_every_condition_the_ends_and_few_points():
         assert part["t"][0] == 0.0 and part["t"][-1] == t[-1]
         assert (part["mid"].to_numpy() == sign * part["t"].to_numpy()).all()
     assert thin(stats.head(100), max_points=600).height == 100
+
+
+def test_report_with_kb_tracks_and_the_damping_rows_of_the_figure(step, tmp_path):
+    """kb tracks (b_hat, b_ref, b_true) are accepted by dsest report; the figure drawn from
+    them directly gets a row of b̂(t) panels under each row of k̂(t)."""
+    from matplotlib.image import imread
+
+    from dsest.reports.figures_tracking import tracking_figure
+
+    trials, results, _ = step
+    kb = _track(trials, tmp_path / "kb.parquet", "--model", "kb")
+    rep = tmp_path / "rep"
+    out = report_dir(results, rep, FAST, "x", tracks=kb)
+    assert TRACKING_FILES <= set(out.files)
+    frame = pl.from_arrow(tableio.open_source(kb).read_all())
+    assert isinstance(frame, pl.DataFrame)
+    k_png = tracking_figure(frame.drop("b_hat", "b_ref", "b_true"), tmp_path / "k",
+                            vector=None, dpi=60)[0]
+    (kb_png, kb_svg) = tracking_figure(frame, tmp_path / "kb", vector="svg", dpi=60)
+    assert imread(kb_png).shape[0] > 1.6 * imread(k_png).shape[0]  # one row becomes two
+    svg = kb_svg.read_text()
+    assert "(N·s/m)" in svg and "b̂(t)" in svg and "true k0(t), b(t)" in svg
+    # b_hat null everywhere: the stiffness rows only
+    nulls = frame.with_columns(pl.lit(None, pl.Float64).alias("b_hat"))
+    png = tracking_figure(nulls, tmp_path / "nulls", vector=None, dpi=60)[0]
+    assert imread(png).shape == imread(k_png).shape
