@@ -201,3 +201,18 @@ def test_results_partitions_keep_their_records(study):
     _, results = study
     meta = pq.read_metadata(next(results.rglob("*.parquet"))).metadata
     assert b"dsest" in meta and b"dsest_partition" in meta
+
+
+def test_tracks_dataset_of_dsest_track(study, tmp_path):
+    root, results = study
+    tracks = tmp_path / "tracks"
+    r = invoke("track", root, "-o", tracks, "-q")
+    assert r.exit_code == 0, r.output
+    out = tmp_path / "rep"
+    outcome = report_dir(results, out, ReportConfig(dpi=50, by=("subject",)), "t",
+                         tracks=tracks)
+    assert "tracking_metrics.csv" in outcome.files
+    metrics = pl.read_csv(out / "tracking_metrics.csv")
+    # every trial of every session, told apart by its keys
+    assert metrics["trial_id"].n_unique() == 12
+    assert "subject=S02/session=3/c1" in set(metrics["trial_id"].to_list())
