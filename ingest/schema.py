@@ -7,8 +7,9 @@ docs: README "The files". Everything that names a trials column imports it from 
 
 from __future__ import annotations
 
+import dataclasses
 import functools
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -112,21 +113,43 @@ AXES: tuple[str, ...] = ("x", "y")
 #: The Arrow schema of the canonical columns (extra columns are appended after these).
 TRIALS_SCHEMA = pa.schema([pa.field(c.name, c.type, nullable=c.nullable) for c in TRIALS_COLUMNS])
 
-#: How trials files are encoded (the one place; log ingest and synth add their extras).
-#: zstd at level 1 on every column but the forces; times are written BYTE_STREAM_SPLIT
-#: first (their regular high bytes then stay apart from the low ones), positions plain
-#: (they are encoder-quantised, and the plain bytes repeat better). The forces are
-#: sensor noise in their low bytes: zstd shrank them by 15 % for 40 % of the write time,
-#: so they are written plain and uncompressed. A page holds up to
+#: How trials files are encoded (the one place; log ingest and synth add their extras
+#: through :func:`trials_parquet`). zstd at level 1 on every column but the forces; times
+#: are written BYTE_STREAM_SPLIT first (their regular high bytes then stay apart from the
+#: low ones), positions plain (they are encoder-quantised, and the plain bytes repeat
+#: better). The forces are sensor noise in their low bytes: zstd shrank them by 15 % for
+#: 40 % of the write time, so they are written plain and uncompressed. A page holds up to
 #: 1 M values (8 MB), so a 60 s trial's column is one page, which zstd compresses better
-#: than three. The per-trial constants are dictionary-encoded (a few bytes per row group)
-#: and keep min/max statistics; so is the simulator's ``k0_true``, which takes a handful
-#: of values (Parquet falls back to plain if not). The sizes and times of the choices:
-#: ``bench/bench_compression.py``.
+#: than three. The per-trial constants keep min/max statistics (row groups can be skipped
+#: by trial); the string ones are dictionary-encoded, which lets a reader check them as
+#: one dictionary value instead of 60 000 strings. The numeric ones are written plain: a
+#: repeated double compresses to a few bytes either way, and dictionary-encoding them
+#: cost a tenth of the network protocol's write time. The sizes and times of the
+#: choices: ``bench/bench_compression.py``.
 TRIALS_PARQUET = ParquetOptions(compression="zstd", compression_level=1,
-                                dictionary=(*PER_TRIAL, "k0_true"), statistics=PER_TRIAL,
+                                dictionary=tuple(c.name for c in TRIALS_COLUMNS
+                                                 if c.per_trial and c.type == pa.string()),
+                                statistics=PER_TRIAL,
                                 byte_stream_split=("t",), uncompressed=("f1", "f2"),
                                 data_page_size=8 << 20, max_rows_per_page=1 << 20)
+
+
+def trials_parquet(extra: Iterable[str] = ()) -> ParquetOptions:
+    """:data:`TRIALS_PARQUET` for a file that also has the :data:`EXTRA_COLUMNS` ``extra``.
+
+    Per-trial extras keep statistics, and the string ones are dictionary-encoded, as the
+    canonical columns are; per-sample extras get neither (dictionary pages and statistics
+    of 60 000 values cost a fifth of the write time for 0.4 % of the size). Names that are
+    not extra columns are ignored.
+    """
+    per_trial = [EXTRAS_BY_NAME[n] for n in extra
+                 if n in EXTRAS_BY_NAME and EXTRAS_BY_NAME[n].per_trial]
+    base = TRIALS_PARQUET
+    return dataclasses.replace(
+        base,
+        dictionary=(*(base.dictionary or ()),
+                    *(c.name for c in per_trial if c.type == pa.string())),
+        statistics=(*(base.statistics or ()), *(c.name for c in per_trial)))
 
 _STRING_TYPES = (pa.string(), pa.large_string(), pa.string_view())
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 import multiprocessing
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import IO, Any
 
@@ -148,11 +148,8 @@ class IngestedTrial:
     drift: drift.DriftEstimate | None = None
 
 
-#: The trials encoding of :mod:`dsest.ingest.schema`, with ``delay_nominal_s``, ``observer``
-#: and ``clock_drift_ppm`` (constant per trial) dictionary-encoded too.
-PARQUET = replace(schema.TRIALS_PARQUET,
-                  dictionary=(*schema.TRIALS_PARQUET.dictionary, *EXTRA_SCHEMA.names,
-                              DRIFT_FIELD.name))
+#: The trials encoding of :mod:`dsest.ingest.schema`, with the log ingest's extra columns.
+PARQUET = schema.trials_parquet((*EXTRA_SCHEMA.names, DRIFT_FIELD.name))
 
 
 def _file_of(spec: ManifestEntry, mapping: LogMapping, column: str | None) -> Path | None:

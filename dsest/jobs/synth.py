@@ -256,17 +256,7 @@ def synth_file(
     meta = provenance.encode(provenance.build("trials", [step]))
     count = 0
     table_schema = synth_schema(config)
-    options = schema.TRIALS_PARQUET
-    if table_schema is not SYNTH_SCHEMA:
-        # The per-trial network and schedule columns are dictionary-encoded (a few bytes
-        # per trial) and keep statistics. The per-sample ages are not: dictionary pages
-        # and statistics of 60 000 values cost 20 % of the write time for 0.4 % of size.
-        extra = tuple(n for n in table_schema.names if n not in SYNTH_SCHEMA.names
-                      and n in schema.EXTRAS_BY_NAME and schema.EXTRAS_BY_NAME[n].per_trial)
-        options = dataclasses.replace(
-            options,
-            dictionary=None if options.dictionary is None else (*options.dictionary, *extra),
-            statistics=None if options.statistics is None else (*options.statistics, *extra))
+    options = schema.trials_parquet(table_schema.names)
     with tableio.TableSink(dest, table_schema, meta, stdout=stdout,
                           options=options) as sink:
 
