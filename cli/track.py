@@ -15,7 +15,7 @@ from dsest.cli.common import (
     verbosity_options,
     warn,
 )
-from dsest.cli.estimate import MODEL_HELP, offsets_option
+from dsest.cli.estimate import MODEL_HELP, ROBOT_HELP, offsets_option
 from dsest.cli.study import study_options
 from dsest.estimators.methods import METHODS, MODELS
 
@@ -59,6 +59,7 @@ from dsest.estimators.methods import METHODS, MODELS
               metavar="SECONDS",
               help="With --model kb: window of the centred Savitzky-Golay differentiator "
                    "(degree 2) that gives the velocities, in seconds [default: 0.05].")
+@click.option("--robot", "robot", default=None, metavar="h-man|FILE", help=ROBOT_HELP)
 @jobs_option
 @study_options
 @verbosity_options
@@ -66,7 +67,8 @@ from dsest.estimators.methods import METHODS, MODELS
 def track(trials: str, output: str, tau_s: float | None, window_s: float | None,
           rate_hz: float, methods: str, eps_m: float | None, min_excitation_m: float | None,
           follow: bool, idle_timeout_s: float | None, reference: bool | None, offsets: str,
-          model: str, velocity_window_s: float | None, jobs: int, **study: Any) -> None:
+          model: str, velocity_window_s: float | None, robot: str | None, jobs: int,
+          **study: Any) -> None:
     """Track the novice's stiffness over time in every trial of TRIALS.
 
     TRIALS is a trials file (Parquet, Arrow IPC file or stream; '-' for stdin), or a
@@ -101,6 +103,7 @@ def track(trials: str, output: str, tau_s: float | None, window_s: float | None,
     from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
     from dsest.estimators.nwls import DEFAULT_EPS_M
     from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M, DEFAULT_TAU_S
+    from dsest.jobs.estimate import robot_dynamics
     from dsest.jobs.track import TrackConfig, follow_stream, track_file
 
     chosen = tuple(m.strip() for m in methods.split(",") if m.strip())
@@ -117,6 +120,7 @@ def track(trials: str, output: str, tau_s: float | None, window_s: float | None,
         jobs=jobs, idle_timeout_s=idle_timeout_s, reference=reference, offsets=offsets,
         model=model, velocity_window_s=DEFAULT_VELOCITY_WINDOW_S if velocity_window_s is None
         else velocity_window_s,
+        robot=None if robot is None else robot_dynamics(robot),
     )
     from dsest.cli.study import check_single_file, is_study, run_study
 

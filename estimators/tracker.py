@@ -36,7 +36,8 @@ from dsest.estimators.recursive import (
     ew_track_offsets,
 )
 from dsest.estimators.regressions import DEFAULT_EPS_M, regression_set, regression_terms
-from dsest.estimators.velocity_stream import StreamVelocity
+from dsest.estimators.robot import RobotDynamics
+from dsest.estimators.velocity_stream import ACCELERATION, StreamVelocity
 from dsest.estimators.window import window_track, window_track_offsets
 
 #: A grid time is covered by a sample at most this much later (s): timestamps
@@ -84,6 +85,10 @@ class TrialTracker:
     ``model`` is ``k`` (stiffness) or ``kb`` (stiffness and damping; the signals may
     then hold ``b_true``): kb rows lag the samples by half the velocity window
     ``velocity_window_s`` (s), and :meth:`finish` returns the trial's last rows.
+    ``robot`` (kb only): the robots' own dynamics on the trial's axis, taken off the
+    expert-side balance as ``dsest estimate --model kb --robot`` does
+    (:mod:`dsest.estimators.robot`; it needs the velocity and acceleration of ``x1`` and
+    ``x2_hat``, from the same streamed differentiator).
     """
 
     def __init__(
@@ -99,10 +104,15 @@ class TrialTracker:
         delay_s: float | None = None,
         model: str = "k",
         velocity_window_s: float = DEFAULT_VELOCITY_WINDOW_S,
+        robot: RobotDynamics | None = None,
     ) -> None:
         if model not in MODELS:
             raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
+        if robot is not None and model != "kb":
+            raise ValueError("robot needs model 'kb' (the robots' dynamics are removed from "
+                             "its fits only)")
         self.model = model
+        self.robot = robot
         # kb: the samples waiting for their velocity (the last half window).
         self._velocity = StreamVelocity(("x2_hat", "x2"), velocity_window_s) \
             if model == "kb" else None
@@ -168,16 +178,20 @@ class TrialTracker:
         return [local, geom] if self._separate else [local]
 
     def _kb_terms(self, method: str, signals: Mapping[str, Any],
-                  velocity: np.ndarray):
+                  velocity: np.ndarray, f1: np.ndarray | None = None,
+                  robot2: np.ndarray | None = None):
         """``(y, phi, w, extra)`` of a kb fit: ``extra`` the damping regressor first, then
-        the offset regressors (under ``fit``), as :func:`dsest.estimators.damping.fit_kb`."""
+        the offset regressors (under ``fit``), as :func:`dsest.estimators.damping.fit_kb`.
+        ``f1`` and ``robot2``: the force with the expert robot's dynamics taken off and the
+        novice robot's force (N, None without ``robot``)."""
         if method == "reference":
             z, w = fit_terms("reference", f2=signals["f2"], x2=signals["x2"], v2=velocity,
                              origin=self._x2_0)
         else:
-            z, w = fit_terms(method, f1=signals["f1"], x1=signals["x1"],
-                             x2_hat=signals["x2_hat"], x1_tilde=signals["x1_tilde"],
-                             v2_hat=velocity, origin=self._x2_hat_0, eps_m=self.eps_m)
+            z, w = fit_terms(method, f1=signals["f1"] if f1 is None else f1,
+                             x1=signals["x1"], x2_hat=signals["x2_hat"],
+                             x1_tilde=signals["x1_tilde"], v2_hat=velocity,
+                             origin=self._x2_hat_0, eps_m=self.eps_m, robot2=robot2)
         cols = KB_GRAM_COLUMNS[method]
         extra = [z[1]]
         if self.offsets == "fit":
@@ -205,8 +219,10 @@ class TrialTracker:
             return self._empty()
         if not self._pending:
             self._ref = signals.get("x2") is not None and signals.get("f2") is not None
-            self._velocity = StreamVelocity(("x2_hat", "x2") if self._ref else ("x2_hat",),
-                                            self._velocity.window_s)
+            own = ("x2_hat", "x1") if self.robot is not None else ()
+            self._velocity = StreamVelocity(
+                ("x2_hat", *own[1:], *(("x2",) if self._ref else ())),
+                self._velocity.window_s, accelerations=own)
             self._pending = {k: None if v is None else np.empty(0) for k, v in signals.items()}
         for key in self._pending:
             new = signals.get(key)
@@ -263,13 +279,15 @@ class TrialTracker:
         stale = np.empty((m, ks.size))
         kb = velocities is not None
         b_hat = np.empty((m, ks.size)) if kb else None
+        f1, robot2 = self._robot_forces(signals, velocities)
         if not kb:
             terms = regression_set(self.methods, f1=signals["f1"], x1=signals["x1"],
                                    x2_hat=signals["x2_hat"], x1_tilde=signals["x1_tilde"],
                                    x2_hat_0=self._x2_hat_0, eps_m=self.eps_m)
         for i, method in enumerate(self.methods):
             if velocities is not None:
-                y, phi, w, extra = self._kb_terms(method, signals, velocities["x2_hat"])
+                y, phi, w, extra = self._kb_terms(method, signals, velocities["x2_hat"], f1,
+                                                  robot2)
                 track = self._track(method, t, y, phi, w, at, extra=extra, coefficients=2)
             else:
                 track = self._track(method, t, *terms[method], at,
@@ -313,6 +331,21 @@ class TrialTracker:
         self.samples += n
         return GridRows(t=grid, k_hat=k_hat, memory_s=memory, stale_s=stale,
                         k0_true=k0_true, k_ref=k_ref, b_hat=b_hat, b_ref=b_ref, b_true=b_true)
+
+    def _robot_forces(self, signals: Mapping[str, Any],
+                      velocities: Mapping[str, np.ndarray] | None
+                      ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """``(f1 compensated, robot2)`` in N (shape (n,)) with ``robot``: (E') and (N') of
+        :mod:`dsest.estimators.robot` from the streamed derivatives; ``(None, None)``
+        without."""
+        if self.robot is None or velocities is None:
+            return None, None
+        r = self.robot
+        v1, a1 = velocities["x1"], velocities["x1" + ACCELERATION]
+        v2, a2 = velocities["x2_hat"], velocities["x2_hat" + ACCELERATION]
+        f1 = np.asarray(signals["f1"], dtype=np.float64) \
+            - (r.m1 * a1 + r.b1 * v1 + r.coulomb1 * np.sign(v1))
+        return f1, r.m2 * a2 + r.b2 * v2 + r.coulomb2 * np.sign(v2)
 
     def _hold(self, name, track, pos, before):
         """Values at the grid's samples; the previous chunk's last values where ``before``.

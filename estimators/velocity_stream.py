@@ -28,10 +28,14 @@ from dsest.estimators.derivative import (
     POLYORDER,
     UNIFORM_TOLERANCE,
     NonUniformSampling,
+    acceleration,
     sampling_step,
     velocity,
     window_samples,
 )
+
+#: The suffix of an acceleration's key in the output of :class:`StreamVelocity`.
+ACCELERATION = ":acc"
 
 
 class StreamVelocity:
@@ -39,13 +43,19 @@ class StreamVelocity:
 
     ``names``: the signals (e.g. ``("x2_hat", "x2")``), all sampled at the times ``t``
     given to :meth:`update`; ``window_s``: the differentiator's window (s), as
-    :func:`dsest.estimators.derivative.velocity`.
+    :func:`dsest.estimators.derivative.velocity`. ``accelerations``: those of ``names``
+    whose acceleration (m/s², :func:`dsest.estimators.derivative.acceleration`) is wanted
+    too, returned under ``name + ACCELERATION``.
     """
 
     def __init__(self, names: tuple[str, ...],
-                 window_s: float = DEFAULT_VELOCITY_WINDOW_S) -> None:
+                 window_s: float = DEFAULT_VELOCITY_WINDOW_S,
+                 accelerations: tuple[str, ...] = ()) -> None:
         window_samples(window_s, 1.0)  # validates window_s
+        if set(accelerations) - set(names):
+            raise ValueError("accelerations must be some of names")
         self.names = tuple(names)
+        self.accelerations = tuple(accelerations)
         self.window_s = float(window_s)
         self.step_s = math.nan
         self._w = 0  # window in samples, once the step is known
@@ -98,6 +108,8 @@ class StreamVelocity:
             step = sampling_step(self._t) if self.received >= 2 else 1.0
             self.step_s = step
             out = {n: velocity(self._x[n], step, self.window_s) for n in self.names}
+            for n in self.accelerations:
+                out[n + ACCELERATION] = acceleration(self._x[n], step, self.window_s)
             self.emitted = self.received
             return out
         return self._emit(self.received - 1, end=True)
@@ -113,10 +125,15 @@ class StreamVelocity:
         lo = max(min(self.emitted - self.half, self.received - self._w), self._start)
         seg = slice(lo - self._start, None)
         out = {}
+        part = slice(self.emitted - lo, last + 1 - lo)
         for n in self.names:
             v = savgol_filter(self._x[n][seg], self._w, POLYORDER, deriv=1, delta=self.step_s,
                               mode="interp")
-            out[n] = np.asarray(v[self.emitted - lo: last + 1 - lo])
+            out[n] = np.asarray(v[part])
+        for n in self.accelerations:
+            a = savgol_filter(self._x[n][seg], self._w, POLYORDER, deriv=2, delta=self.step_s,
+                              mode="interp")
+            out[n + ACCELERATION] = np.asarray(a[part])
         self.emitted = last + 1
         if not end:
             # Keep the context of the next emission and the trial's last full window.
@@ -146,4 +163,6 @@ class StreamVelocity:
                 f"grid (resample the trial)")
 
     def _none(self) -> dict[str, np.ndarray]:
-        return {n: np.empty(0) for n in self.names}
+        out = {n: np.empty(0) for n in self.names}
+        out.update({n + ACCELERATION: np.empty(0) for n in self.accelerations})
+        return out

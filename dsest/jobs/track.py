@@ -36,6 +36,7 @@ from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S, NonUniformSam
 from dsest.estimators.methods import METHODS, MODELS, OFFSETS
 from dsest.estimators.nwls import DEFAULT_EPS_M
 from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M, DEFAULT_TAU_S
+from dsest.estimators.robot import RobotDynamics
 from dsest.estimators.tracker import GridRows, TrialTracker
 from dsest.estimators.tracks_schema import tracks_schema
 from dsest.ingest import guards, schema
@@ -70,7 +71,9 @@ class TrackConfig:
     ``offsets``: ``start`` (the paper's form) or ``fit`` (the novice's rest position
     and the force bias fitted with k, as in ``dsest estimate``). ``model``: ``k``
     (stiffness) or ``kb`` (stiffness and damping, as ``dsest estimate --model kb``),
-    with the velocities' centred differentiator over ``velocity_window_s`` seconds.
+    with the velocities' centred differentiator over ``velocity_window_s`` seconds;
+    ``robot``: ``(axis, RobotDynamics)`` pairs, the robots' own dynamics taken off the kb
+    fits as ``dsest estimate --robot`` does (:func:`dsest.jobs.estimate.robot_dynamics`).
     """
 
     methods: tuple[str, ...] = METHODS
@@ -85,6 +88,7 @@ class TrackConfig:
     offsets: str = "start"
     model: str = "k"
     velocity_window_s: float = DEFAULT_VELOCITY_WINDOW_S
+    robot: tuple[tuple[str, RobotDynamics], ...] | None = None
 
     def __post_init__(self) -> None:
         unknown = [m for m in self.methods if m not in METHODS]
@@ -123,6 +127,9 @@ class TrackConfig:
         if not (math.isfinite(self.velocity_window_s) and self.velocity_window_s > 0):
             raise ConfigError(f"must be a positive number of seconds, got "
                               f"{self.velocity_window_s}", key="velocity_window_s")
+        if self.robot is not None and self.model != "kb":
+            raise ConfigError("needs the stiffness-and-damping model (kb): the robots' "
+                              "dynamics are removed from its fits only", key="robot")
 
     @property
     def estimator(self) -> str:
@@ -132,13 +139,23 @@ class TrackConfig:
     def horizon_s(self) -> float:
         return float(self.tau_s if self.window_s is None else self.window_s)
 
-    def tracker(self, delay_s: float | None = None) -> TrialTracker:
-        """A fresh tracker for one trial (``delay_s``: its one-way delay)."""
+    def tracker(self, delay_s: float | None = None, axis: str | None = None,
+                file: str = "", trial: str | None = None) -> TrialTracker:
+        """A fresh tracker for one trial (``delay_s``: its one-way delay; ``axis``: its
+        axis, for the robots' dynamics). Raises :class:`InputError` (``file``, ``trial``)
+        when ``robot`` has no dynamics for the axis."""
+        robot = None
+        if self.robot is not None:
+            robot = dict(self.robot).get(str(axis))
+            if robot is None:
+                raise InputError(f"no robot dynamics for axis {axis!r} (the robots given "
+                                 f"have {', '.join(a for a, _ in self.robot)})", file=file,
+                                 trial=trial, column="axis")
         return TrialTracker(self.methods, estimator=self.estimator, horizon_s=self.horizon_s,
                             rate_hz=self.rate_hz, eps_m=self.eps_m,
                             min_excitation_m=self.min_excitation_m, offsets=self.offsets,
                             delay_s=delay_s, model=self.model,
-                            velocity_window_s=self.velocity_window_s)
+                            velocity_window_s=self.velocity_window_s, robot=robot)
 
     @property
     def schema(self) -> pa.Schema:
@@ -171,6 +188,9 @@ class TrackConfig:
                "reference": self.reference, "offsets": self.offsets}
         if self.model != "k":
             out.update(model=self.model, velocity_window_s=self.velocity_window_s)
+        if self.robot is not None:
+            out["robot"] = {axis: {k: getattr(r, k) for k in RobotDynamics.keys()}
+                            for axis, r in self.robot}
         return out
 
     def wants_reference(self, names: list[str]) -> bool:
@@ -317,7 +337,7 @@ def _track_trial(table: pa.Table, file: str, config: TrackConfig) -> pa.Table:
     signals = _signals(table)
     t = signals["t"]
     config.check_grid(float(t[-1] - t[0]), file, keys.trial_id)  # type: ignore[index]
-    tracker = config.tracker(keys.delay_s)
+    tracker = config.tracker(keys.delay_s, keys.axis, file, keys.trial_id)
     rows = _tracked_rows(tracker, signals, file, keys.trial_id)
     if config.model == "kb":
         rows = concat_rows([rows, _tracked_rows(tracker, signals, file, keys.trial_id,
@@ -622,7 +642,8 @@ def _follow(reader, name, config, sink, live_out, out_stream, progress) -> int:
                     raise InputError(f"is {delay}; must be finite and >= 0", file=name,
                                      trial=tid, column="delay_s")
                 keys = TrialKeys.of(chunk)
-                cur = _Current(keys, config.tracker(keys.delay_s), first)
+                cur = _Current(keys, config.tracker(keys.delay_s, keys.axis, name, tid),
+                               first)
             checked = _checked(chunk, name, cur)
             if checked is None:
                 continue

@@ -115,3 +115,18 @@ def test_kb_tracks_info_lists_the_damping_columns_with_units(trials_file, tmp_pa
     for name in DAMPING_COLUMNS:
         assert cols[name].unit == "N·s/m"
     assert json.dumps(sorted(cols))  # every column listed
+
+
+def test_robot_option(trials_file, tmp_path):
+    result = _run([trials_file, "--robot", "h-man", "-o", tmp_path / "o.parquet"])
+    assert result.exit_code == 2 and "--robot" in result.stderr
+    kb = _track(trials_file, tmp_path / "r.parquet", "--model", "kb", "--robot", "h-man")
+    plain = _track(trials_file, tmp_path / "p.parquet", "--model", "kb")
+    assert kb.height == plain.height and not kb["b_hat"].equals(plain["b_hat"])
+    meta = provenance.decode(pq.read_schema(tmp_path / "r.parquet").metadata)
+    assert meta["steps"][-1]["config"]["robot"]["x"]["b1"] == 20.0
+    only_z = tmp_path / "z.toml"
+    only_z.write_text("[axis.z]\nm1 = 1\nb1 = 1\ncoulomb1 = 0\nm2 = 1\nb2 = 1\ncoulomb2 = 0\n")
+    result = _run([trials_file, "--model", "kb", "--robot", only_z, "-o", tmp_path / "z.parquet"])
+    assert result.exit_code == 3 and "no robot dynamics for axis" in result.stderr
+    assert not (tmp_path / "z.parquet").exists()

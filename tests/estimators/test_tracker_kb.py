@@ -14,11 +14,13 @@ from click.testing import CliRunner
 from dsest.estimators.damping import KB_GRAM_COLUMNS, fit_kb, fit_terms
 from dsest.estimators.derivative import NonUniformSampling, sampling_step, velocity
 from dsest.estimators.recursive import DEGREE, excited, solve_rows, solve_rows_leading
+from dsest.estimators.robot import RobotDynamics, compensated_force, novice_robot_force
 from dsest.estimators.sums import FitSums
 from dsest.estimators.tracker import TrialTracker
 from dsest.estimators.velocity_stream import StreamVelocity
 
 METHODS = ("naive", "ols", "nwls")
+ROBOT = RobotDynamics(m1=1.5, b1=20.0, coulomb1=0.03, m2=1.5, b2=20.0, coulomb2=0.03)
 DT = 1e-3
 DELAY = 0.08
 
@@ -61,13 +63,20 @@ def _run(tracker, signals, cuts=()):
     return cat
 
 
-def _columns(method, s, v):
-    """The kb regression of ``method`` over the whole trial: (z, w, cols)."""
+def _columns(method, s, v, robot=None):
+    """The kb regression of ``method`` over the whole trial: (z, w, cols); ``robot``: the
+    robots' dynamics taken off as dsest estimate --robot does (batch derivatives)."""
+    f1, robot2 = s["f1"], None
+    if robot is not None:
+        step = sampling_step(s["t"])
+        f1 = compensated_force(s["f1"], s["x1"], step, robot)
+        robot2 = novice_robot_force(s["x2_hat"], v, step, robot)
     if method == "reference":
         z, w = fit_terms("reference", f2=s["f2"], x2=s["x2"], v2=v, origin=s["x2"][0])
     else:
-        z, w = fit_terms(method, f1=s["f1"], x1=s["x1"], x2_hat=s["x2_hat"],
-                         x1_tilde=s["x1_tilde"], v2_hat=v, origin=s["x2_hat"][0])
+        z, w = fit_terms(method, f1=f1, x1=s["x1"], x2_hat=s["x2_hat"],
+                         x1_tilde=s["x1_tilde"], v2_hat=v, origin=s["x2_hat"][0],
+                         robot2=robot2)
     return z, (np.ones(z.shape[1]) if w is None else w), KB_GRAM_COLUMNS[method]
 
 
@@ -84,13 +93,13 @@ def _velocities(s):
     return velocity(s["x2_hat"], step), velocity(s["x2"], step)
 
 
-@pytest.mark.parametrize("offsets", ["start", "fit"])
-def test_tau_inf_ends_at_the_batch_kb_fit(offsets):
+@pytest.mark.parametrize("offsets,robot", [("start", None), ("fit", None), ("fit", ROBOT)])
+def test_tau_inf_ends_at_the_batch_kb_fit(offsets, robot):
     s = _trial()
-    out = _run(_tracker(offsets=offsets), s)
+    out = _run(_tracker(offsets=offsets, robot=robot), s)
     v2_hat, v2 = _velocities(s)
     for i, method in enumerate((*METHODS, "reference")):
-        z, w, cols = _columns(method, s, v2_hat if method != "reference" else v2)
+        z, w, cols = _columns(method, s, v2_hat if method != "reference" else v2, robot)
         # the batch fit over the tracker's samples: those whose stiffness regressor is
         # excited (with min_excitation 0: every sample but the trial's first, phi = 0)
         mask = excited(w * z[0] ** 2, DEGREE[method], 0.0)
@@ -153,12 +162,12 @@ def test_ew_track_is_exponentially_weighted_lstsq(offsets):
             assert out["b_hat"][i, j] == pytest.approx(b, rel=1e-7, abs=1e-9), (method, j)
 
 
-@pytest.mark.parametrize("estimator,horizon,offsets", [("ew", 0.5, "start"),
-                                                        ("ew", math.inf, "fit"),
-                                                        ("window", 1.0, "fit")])
-def test_any_chunking_gives_the_same_rows(estimator, horizon, offsets):
+@pytest.mark.parametrize("estimator,horizon,offsets,robot", [("ew", 0.5, "start", None),
+                                                              ("ew", math.inf, "fit", ROBOT),
+                                                              ("window", 1.0, "fit", None)])
+def test_any_chunking_gives_the_same_rows(estimator, horizon, offsets, robot):
     s = _trial(n=1501, seed=3)
-    whole = _run(_tracker(estimator, horizon, offsets, min_excitation_m=1e-3), s)
+    whole = _run(_tracker(estimator, horizon, offsets, min_excitation_m=1e-3, robot=robot), s)
     rng = np.random.default_rng(7)
     n = s["t"].size
     chunkings = [
@@ -170,7 +179,8 @@ def test_any_chunking_gives_the_same_rows(estimator, horizon, offsets):
     ]
     for cuts in chunkings:
         cuts = cuts[cuts < n]
-        part = _run(_tracker(estimator, horizon, offsets, min_excitation_m=1e-3), s, cuts)
+        part = _run(_tracker(estimator, horizon, offsets, min_excitation_m=1e-3, robot=robot),
+                    s, cuts)
         assert np.array_equal(part["t"], whole["t"])
         for name in ("k_hat", "b_hat", "k_ref", "b_ref", "memory_s", "stale_s", "b_true"):
             # to rounding (the first solves, before the motion separates k from b and
@@ -229,6 +239,27 @@ def test_k_model_finish_returns_nothing_and_kb_needs_a_known_model():
     assert rows.b_hat is None and tracker.finish().size == 0
     with pytest.raises(ValueError, match="model"):
         TrialTracker(METHODS, horizon_s=5.0, model="kx")
+    with pytest.raises(ValueError, match="robot needs model 'kb'"):
+        TrialTracker(METHODS, horizon_s=5.0, robot=ROBOT)
+
+
+def test_stream_accelerations_equal_the_batch_ones():
+    from dsest.estimators.derivative import acceleration
+    from dsest.estimators.velocity_stream import ACCELERATION
+
+    rng = np.random.default_rng(4)
+    n = 300
+    t = np.arange(n) * DT
+    x = np.sin(4 * t) + rng.normal(0, 1e-5, n)
+    stream = StreamVelocity(("x", "y"), accelerations=("x",))
+    parts = [stream.update(t[i], {"x": x[i], "y": -x[i]}) for i in
+             np.split(np.arange(n), [3, 4, 40, 41, 200])]
+    parts.append(stream.finish())
+    a = np.concatenate([p["x" + ACCELERATION] for p in parts])
+    np.testing.assert_allclose(a, acceleration(x, sampling_step(t)), rtol=0, atol=1e-9)
+    assert "y" + ACCELERATION not in parts[0]
+    with pytest.raises(ValueError, match="some of names"):
+        StreamVelocity(("x",), accelerations=("z",))
 
 
 @pytest.fixture(scope="module")
@@ -252,16 +283,23 @@ def limb_trial(tmp_path_factory):
 
 
 def test_limb_nwls_tracks_the_limb(limb_trial):
-    """The simulated limb (k 200 N/m, b 10 N·s/m, reflex off, 160 ms): NWLS's tracked k̂ at
-    the end within 6 % of k0_true (measured −4.6 %), the novice-side b̂ within 5 % of
-    b_true (+2.2 %); NWLS's b̂ also holds both robots' damping (b1 = b2 = 20 N·s/m and
-    their friction: 77 N·s/m measured), as 'dsest estimate --model kb' without --robot."""
+    """The simulated limb (k 200 N/m, b 10 N·s/m, reflex off, 160 ms, tau 5 s), with the
+    H-MAN robots' dynamics taken off: NWLS's tracked k̂ at the end within 2 % of k0_true
+    (measured −0.14 %) and b̂ within 20 % of b_true (+10.7 %); the novice-side tracker
+    within 2 % and 5 % (−0.2 %, +2.2 %). Without the robots' dynamics NWLS's b̂ also
+    holds both robots' damping (b1 = b2 = 20 N·s/m and their friction: 77 N·s/m)."""
+    from dsest.jobs.estimate import robot_dynamics
+
     s = limb_trial
-    tracker = TrialTracker(("nwls",), horizon_s=5.0, model="kb", delay_s=0.16)
-    out = _run(tracker, s)
+    robot = dict(robot_dynamics("h-man"))["x"]
+    out = _run(TrialTracker(("nwls",), horizon_s=5.0, model="kb", delay_s=0.16,
+                            robot=robot), s)
     k_true, b_true = s["k0_true"][-1], s["b_true"][-1]
-    assert out["k_hat"][0, -1] == pytest.approx(k_true, rel=0.06)
+    assert out["k_hat"][0, -1] == pytest.approx(k_true, rel=0.02)
+    assert out["b_hat"][0, -1] == pytest.approx(b_true, rel=0.20)
     assert out["k_ref"][-1] == pytest.approx(k_true, rel=0.02)
     assert out["b_ref"][-1] == pytest.approx(b_true, rel=0.05)
     assert out["b_true"][-1] == b_true
-    assert b_true + 40 < out["b_hat"][0, -1] < b_true + 90
+    raw = _run(TrialTracker(("nwls",), horizon_s=5.0, model="kb", delay_s=0.16), s)
+    assert b_true + 40 < raw["b_hat"][0, -1] < b_true + 90
+    assert raw["b_ref"][-1] == out["b_ref"][-1]  # the reference has no robot terms
