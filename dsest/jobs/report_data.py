@@ -34,12 +34,15 @@ import pyarrow as pa
 
 from dsest import dataset, tableio
 from dsest.errors import ConfigError, InputError
+from dsest.parallel import ordered_map
 
 #: Column holding a trial's id as its own file writes it (the frame's ``trial_id`` is
 #: qualified with the partition keys); only in frames read from a dataset.
 LOCAL_ID = "_trial_id_in_file"
 #: Estimate settings that do not change the results (left out of the comparison).
 NOT_OPTIONS = ("jobs",)
+#: Threads that read the files of a results dataset.
+READ_THREADS = 4
 #: The pseudo-option naming a results file's dsest version in the comparison.
 VERSION_OPTION = "dsest_version"
 
@@ -191,13 +194,19 @@ def read_results_input(path: str | Path, stdin: IO[bytes] | None = None,
     first_options: tuple[str, dict[str, Any] | None] | None = None
     first_prov: dict[str, Any] | None = None
     seen: dict[str, str] = {}
-    for f in data.files:
-        name = str(f.path)
+    def read(f: dataset.DatasetFile) -> tuple[dict[str, Any] | None, pa.Table,
+                                              dict[str, str]]:
         with tableio.open_source(f.path) as source:
             prov = source.provenance
-            check_results_columns(source.schema.names, prov, name)
-            table = source.read_all()
-            records.append(source.input_record())
+            check_results_columns(source.schema.names, prov, str(f.path))
+            return prov, source.read_all(), source.input_record()
+
+    # The files are read (and hashed) on a few threads: their I/O and hashing release the
+    # GIL; a small results file is mostly waiting otherwise.
+    for f, (prov, table, record) in zip(data.files, ordered_map(
+            read, data.files, min(READ_THREADS, len(data.files))), strict=True):
+        name = str(f.path)
+        records.append(record)
         options = (name, estimate_options(prov))
         if first_options is None:
             first_options, first_prov = options, prov
@@ -207,24 +216,48 @@ def read_results_input(path: str | Path, stdin: IO[bytes] | None = None,
         table = table.drop_columns([k for k in keys if k in table.column_names])
         frame = pl.from_arrow(dataset.with_keys(table, fields, values))
         assert isinstance(frame, pl.DataFrame)
-        frame = check_results(frame, name)
+        if frame.schema.get("trial_id") not in (pl.String, pl.Categorical):
+            check_results(frame, name)  # raises: the check names what is wrong
         prefix = trial_prefix(values, keys)
-        frame = frame.with_columns(pl.col("trial_id").alias(LOCAL_ID),
-                                   (pl.lit(prefix) + pl.col("trial_id")).alias("trial_id"))
-        ids = frame["trial_id"].unique().to_list()
+        ids = frame["trial_id"].cast(pl.String).unique().to_list()
         for tid in ids:
-            other = seen.get(tid)
+            other = seen.get(prefix + str(tid))
             if other is not None:
-                raise InputError(f"trial {tid[len(prefix):]!r} is also in {other}, which has "
-                                 "the same partition keys: a trial is identified by its "
-                                 "partition keys and its trial id", file=name)
-            seen[tid] = name
+                raise InputError(f"trial {tid!r} is also in {other}, which has the same "
+                                 "partition keys: a trial is identified by its partition keys "
+                                 "and its trial id", file=name)
+            seen[prefix + str(tid)] = name
         frames.append(frame)
         partitions.append(Partition(name, values, len(ids)))
-    frame = pl.concat(frames, how="diagonal_relaxed")
-    assert isinstance(frame, pl.DataFrame)
+    frame = _checked(frames, partitions, keys, data.source)
     origin = Origin(data.source, first_prov, records, len(data.files))
     return ResultsInput(frame, origin, dict(data.keys), partitions, data.root)
+
+
+def _checked(frames: Sequence[pl.DataFrame], partitions: Sequence[Partition],
+             keys: Sequence[str], source: str) -> pl.DataFrame:
+    """The files' frames checked and concatenated, trial ids qualified.
+
+    One check of the whole (a check per file costs ~6 ms each, most of a report on 200
+    sessions); when it fails, the files are checked one by one so that the error names
+    the file (and the trial as its file has it).
+    """
+    from dsest.reports.input_checks import check_results
+
+    qualified = [f.with_columns(pl.col("trial_id").cast(pl.String).alias(LOCAL_ID),
+                                (pl.lit(trial_prefix(p.values, keys))
+                                 + pl.col("trial_id").cast(pl.String)).alias("trial_id"))
+                 for f, p in zip(frames, partitions, strict=True)]
+    try:
+        whole = pl.concat(qualified, how="diagonal_relaxed")
+        assert isinstance(whole, pl.DataFrame)
+        return check_results(whole, source)
+    except (InputError, pl.exceptions.PolarsError) as exc:
+        for f, p in zip(frames, partitions, strict=True):
+            check_results(f, p.path)
+        if isinstance(exc, InputError):
+            raise
+        raise InputError(f"the files cannot be read as one table: {exc}", file=source) from exc
 
 
 def check_by(by: Sequence[str], results: ResultsInput) -> tuple[str, ...]:
