@@ -8,7 +8,8 @@ From Python (docs/python.md)::
     results = dsest.estimate(trials)                   # k_hat in N/m per trial x method
     dsest.report(results, trials, out_dir="report")    # figures, statistics, index.html
 
-``read``, ``simulate``, ``estimate``, ``track``, ``report``, ``provenance_of`` and
+``read``, ``simulate``, ``estimate``, ``track``, ``report``, ``sweep``, ``plan``,
+``provenance_of`` and
 ``DsestWarning`` live in :mod:`dsest.api` and are loaded on first use, so
 ``import dsest`` imports neither numpy, pyarrow nor polars (the command line's
 ``--help`` stays fast). The errors are :mod:`dsest.errors` (``dsest.InputError``,
@@ -31,7 +32,8 @@ __version__ = "0.1.0"
 #: The public names served from their modules on first access.
 _LAZY = {
     "read": "dsest.api", "simulate": "dsest.api", "estimate": "dsest.api",
-    "track": "dsest.api", "report": "dsest.api", "provenance_of": "dsest.api",
+    "track": "dsest.api", "report": "dsest.api", "sweep": "dsest.api", "plan": "dsest.api",
+    "provenance_of": "dsest.api",
     "DsestWarning": "dsest.api",
     "InputError": "dsest.errors", "ConfigError": "dsest.errors", "DsestError": "dsest.errors",
 }
@@ -44,10 +46,12 @@ if TYPE_CHECKING:
     from dsest import errors as errors
     from dsest.api import DsestWarning as DsestWarning
     from dsest.api import estimate as estimate
+    from dsest.api import plan as plan
     from dsest.api import provenance_of as provenance_of
     from dsest.api import read as read
     from dsest.api import report as report
     from dsest.api import simulate as simulate
+    from dsest.api import sweep as sweep
     from dsest.api import track as track
     from dsest.errors import ConfigError as ConfigError
     from dsest.errors import DsestError as DsestError

@@ -15,6 +15,8 @@ Python                                    command line
 ``estimate(trials, ...)``                 ``dsest estimate``
 ``track(trials, ...)``                    ``dsest track``
 ``report(results, samples, out_dir=…)``   ``dsest report``
+``sweep(grid, out_dir=…)``                ``dsest sweep``
+``plan(k_from=…, k_to=…, out_dir=…)``     ``dsest plan``
 ========================================  =========================================
 
 Units are SI throughout (s, m, N, N/m), as in the files (docs/files.md). The
@@ -51,7 +53,8 @@ from dsest.estimators.methods import METHODS
 from dsest.estimators.nwls import DEFAULT_EPS_M
 from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M
 
-__all__ = ["DsestWarning", "estimate", "provenance_of", "read", "report", "simulate", "track"]
+__all__ = ["DsestWarning", "estimate", "plan", "provenance_of", "read", "report", "simulate",
+           "sweep", "track"]
 
 #: A file name: a string or a path-like object.
 PathArg: TypeAlias = str | os.PathLike[str]
@@ -318,6 +321,40 @@ def read(path: PathArg) -> pl.DataFrame:
     return _frame(table)
 
 
+def _synth_config(config: PathArg | Mapping[str, Any] | None, protocol_preset: str,
+                  overrides: Mapping[str, Any]) -> tuple[Any, list[dict[str, str]], list[str]]:
+    """The simulator configuration of ``config`` (None, a TOML path or a dict) under
+    ``protocol_preset`` with ``overrides`` on top (validated; ConfigError by key); also
+    the input records (a file's path and SHA-256) and how ``config`` is shown in the
+    call."""
+    from dsest.ingest.synth import config as synth_config
+    from dsest.ingest.synth.preset import PROTOCOLS, hman, with_protocol
+
+    if not isinstance(protocol_preset, str) or protocol_preset not in PROTOCOLS:
+        raise ConfigError(f"must be one of {', '.join(PROTOCOLS)}, got {protocol_preset!r}",
+                          key="protocol_preset")
+    for key in overrides:
+        if "." in key:
+            section, _, rest = key.partition(".")
+            raise ConfigError(f"dotted keys are the command line's --set form; pass the "
+                              f"section as a dict: {section}={{{rest.split('.')[0]!r}: …}}",
+                              key=key)
+    base = with_protocol(hman(), protocol_preset)
+    inputs: list[dict[str, str]] = []
+    shown: list[str] = []
+    if config is None:
+        cfg = synth_config.validate(base)
+    elif isinstance(config, Mapping):
+        cfg = synth_config.validate(synth_config.merge(base, config))
+        shown.append(repr(dict(config)))
+    else:
+        path = _path(config, "config")
+        cfg = synth_config.load(path, base=base)
+        inputs.append(provenance.input_record(path))
+        shown.append(repr(path))
+    return synth_config.validate(synth_config.merge(cfg, overrides)), inputs, shown
+
+
 def simulate(config: PathArg | Mapping[str, Any] | None = None, *,
              protocol_preset: str = "paper", jobs: int = 1, **overrides: Any) -> pl.DataFrame:
     """Simulate trials with the built-in delayed dyad (``dsest ingest synth``).
@@ -342,34 +379,10 @@ def simulate(config: PathArg | Mapping[str, Any] | None = None, *,
     work), :class:`~dsest.errors.InputError` for an unstable dyad.
     """
     from dsest.ingest import guards
-    from dsest.ingest.synth import config as synth_config
-    from dsest.ingest.synth.preset import PROTOCOLS, hman, with_protocol
     from dsest.jobs.synth import protocol_size, synth_file
 
-    if not isinstance(protocol_preset, str) or protocol_preset not in PROTOCOLS:
-        raise ConfigError(f"must be one of {', '.join(PROTOCOLS)}, got {protocol_preset!r}",
-                          key="protocol_preset")
     jobs = _integer(jobs, "jobs")
-    for key in overrides:
-        if "." in key:
-            section, _, rest = key.partition(".")
-            raise ConfigError(f"dotted keys are the command line's --set form; pass the "
-                              f"section as a dict: {section}={{{rest.split('.')[0]!r}: …}}",
-                              key=key)
-    base = with_protocol(hman(), protocol_preset)
-    inputs: list[dict[str, str]] = []
-    shown: list[str] = []
-    if config is None:
-        cfg = synth_config.validate(base)
-    elif isinstance(config, Mapping):
-        cfg = synth_config.validate(synth_config.merge(base, config))
-        shown.append(repr(dict(config)))
-    else:
-        path = _path(config, "config")
-        cfg = synth_config.load(path, base=base)
-        inputs.append(provenance.input_record(path))
-        shown.append(repr(path))
-    cfg = synth_config.validate(synth_config.merge(cfg, overrides))
+    cfg, inputs, shown = _synth_config(config, protocol_preset, overrides)
     if protocol_preset != "paper":
         overrides = {"protocol_preset": protocol_preset, **overrides}
     size = protocol_size(cfg)
@@ -564,6 +577,99 @@ def report(results: TableArg, samples: TableArg | None = None, *, out_dir: PathA
                                  samples=paths.get("samples"), tracks=paths.get("tracks"),
                                  warn=_warn, stdin=stdin, names=names)
     return outcome.directory
+
+
+def _engine(scheduler: str, jobs: int) -> Any:
+    """The engine of ``scheduler`` (``local``, ``dask://HOST:PORT`` or ``slurm``) and ``jobs``."""
+    from dsest.engine import EngineSpec
+
+    return EngineSpec(scheduler=_choice(scheduler, "scheduler"), jobs=_integer(jobs, "jobs"))
+
+
+def sweep(grid: PathArg | Mapping[str, Any], *, out_dir: PathArg, scheduler: str = "local",
+          jobs: int = 1, chunk: int | None = None, force: bool = False,
+          dpi: int = 200) -> pl.DataFrame:
+    """Run a simulation study over simulator keys into ``out_dir`` (``dsest sweep``).
+
+    ``grid``: a grid file (TOML) or the same tables as a dict (``base``, ``grid``,
+    ``linked``, ``sample``, ``estimate``; docs/sweeps.md). ``out_dir``: the sweep folder;
+    a rerun computes only the configurations missing from its ``parts/`` (``force``:
+    all of them again). ``scheduler``: ``"local"`` (``jobs`` worker processes),
+    ``"dask://HOST:PORT"`` or ``"slurm"`` (``pip install 'dsest[cluster]'``; the SLURM
+    sizes take their defaults here, the command line sets them). ``chunk``:
+    configurations per task (None: about 1 s of work each). ``dpi``: the figures'.
+
+    Returns the sweep's results (``out_dir/results.parquet``): one row per configuration
+    x condition x method, the swept keys as columns, the median APE (%) and signed error
+    (N/m) of the condition's trials. Raises :class:`~dsest.errors.ConfigError` naming
+    the key for a bad grid or parameter, before any work.
+    """
+    from dsest.jobs.sweep import load_grid, parse_grid
+    from dsest.jobs.sweep import sweep as run
+
+    if isinstance(grid, Mapping):
+        spec, inputs, shown = parse_grid(grid, "<grid dict>"), None, repr(dict(grid))
+    else:
+        path = _path(grid, "grid")
+        spec, inputs, shown = load_grid(path), provenance.input_record(path), repr(path)
+    if chunk is not None:
+        chunk = _integer(chunk, "chunk")
+    if not isinstance(force, bool):
+        raise ConfigError(f"must be True or False, got {force!r}", key="force")
+    engine = _engine(scheduler, jobs)
+    command = _call("sweep", shown, out_dir=str(out_dir), scheduler=scheduler, chunk=chunk,
+                    force=force)
+    with _rekeyed("output", "out_dir"):
+        run(spec, _path(out_dir, "out_dir"), command, engine, chunk=chunk, force=force,
+            dpi=_integer(dpi, "dpi"), grid_record=inputs, warn=_warn)
+    return pl.read_parquet(Path(out_dir) / "results.parquet")
+
+
+def plan(*, k_from: float, k_to: float, out_dir: PathArg, delay_s: float = 0.0,
+         method: str = "nwls", power: float = 0.8, alpha: float = 0.05,
+         repeats: Sequence[int] = tuple(range(2, 21)), durations_s: Sequence[float] = (),
+         experiments: int = 200, axis: str = "x",
+         config: PathArg | Mapping[str, Any] | None = None, scheduler: str = "local",
+         jobs: int = 1, dpi: int = 200, **overrides: Any) -> pl.DataFrame:
+    """How many repeats (or how long a trial) detect ``k_from`` -> ``k_to`` (``dsest plan``).
+
+    Simulates ``experiments`` experiments of each repeat count of ``repeats`` at both
+    stiffnesses (N/m) with one-way delay ``delay_s`` (s) on ``axis``, fits every trial
+    with ``method``, compares the two groups' k_hat by the two-sided rank-sum test at
+    ``alpha`` and writes ``out_dir`` (power.csv, power.md, power.png,
+    estimates.parquet). ``durations_s``: trial lengths to try (s; empty: the
+    simulator's). ``config`` and ``overrides``: the simulator configuration, as for
+    :func:`simulate` (its protocol is replaced by the plan's). ``scheduler``/``jobs``:
+    as for :func:`sweep`.
+
+    Returns the power table: per trial length and repeat count the power reached
+    (``power``, with its 95 % Clopper-Pearson interval ``power_low``, ``power_high``).
+    Raises :class:`~dsest.errors.ConfigError` naming the key for a bad parameter and
+    :class:`~dsest.errors.InputError` for an unstable protocol, before any work.
+    """
+    from dsest.jobs.plan import PlanSpec, power_table
+    from dsest.jobs.plan import plan as run
+
+    base, inputs, shown = _synth_config(config, "paper", overrides)
+    with _rekeyed("target", "power"), _rekeyed("methods", "method"):
+        spec = PlanSpec(k_from=_number(k_from, "k_from"), k_to=_number(k_to, "k_to"),
+                        delay_s=_number(delay_s, "delay_s"), method=_choice(method, "method"),
+                        target=_number(power, "power"), alpha=_number(alpha, "alpha"),
+                        repeats=tuple(_integer(n, "repeats") for n in repeats),
+                        durations_s=tuple(_number(d, "durations_s") for d in durations_s),
+                        experiments=_integer(experiments, "experiments"),
+                        axis=_choice(axis, "axis"), base=base)
+        for d in spec.lengths:  # every simulator key checked before any work
+            spec.protocol_config(d)
+    command = _call("plan", *shown, k_from=spec.k_from, k_to=spec.k_to, delay_s=spec.delay_s,
+                    method=spec.method, power=spec.target, alpha=spec.alpha,
+                    repeats=list(spec.repeats), durations_s=list(spec.durations_s),
+                    experiments=spec.experiments, axis=spec.axis, out_dir=str(out_dir),
+                    **overrides)
+    with _rekeyed("output", "out_dir"):
+        outcome = run(spec, _path(out_dir, "out_dir"), command, _engine(scheduler, jobs),
+                      dpi=_integer(dpi, "dpi"), inputs=inputs, warn=_warn)
+    return power_table(outcome)
 
 
 class _Shown(str):

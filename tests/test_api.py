@@ -363,3 +363,74 @@ def test_report_errors_leave_the_folder_as_it_was(cli_files, tmp_path):
             dsest.report(cli_files["results"], out_dir=out, **kwargs)
         assert info.value.key == key
     assert json.dumps(os.listdir(out)) == '["notes.txt"]'
+
+
+# ----------------------------------------------------------------------------- sweep, plan
+
+#: Two seeds of a short protocol: a grid a test can sweep in seconds.
+GRID = {"base": {"duration_s": 6.0, "sample_rate_hz": 250,
+                 "protocol": {"axes": ["y"], "k0": [60.0], "delays_s": [0.0, 0.08],
+                              "repeats": 2}},
+        "grid": {"seed": [1, 2]}}
+GRID_TOML = """[base]
+duration_s = 6.0
+sample_rate_hz = 250
+[base.protocol]
+axes = ["y"]
+k0 = [60.0]
+delays_s = [0.0, 0.08]
+repeats = 2
+[grid]
+seed = [1, 2]
+"""
+
+
+def test_sweep_equals_the_command_line(tmp_path):
+    (tmp_path / "grid.toml").write_text(GRID_TOML)
+    _cli("sweep", "grid.toml", "-q", "-o", "cli", cwd=tmp_path)
+    from_dict = dsest.api.sweep(GRID, out_dir=tmp_path / "api")
+    from_file = dsest.api.sweep(tmp_path / "grid.toml", out_dir=tmp_path / "api2")
+    cli = pl.read_parquet(tmp_path / "cli" / "results.parquet")
+    assert set(cli["status"]) == {"ok"} and cli.height == 2 * 2 * 3  # seeds x delays x methods
+    assert_frame_equal(from_dict, cli)
+    assert_frame_equal(from_file, cli)
+    for name in ("summary.csv", "summary.md"):
+        assert (tmp_path / "api" / name).read_text() == (tmp_path / "cli" / name).read_text()
+
+
+def test_sweep_bad_parameters(tmp_path):
+    with pytest.raises(ConfigError) as err:
+        dsest.api.sweep({"grid": {"nope": [1, 2]}}, out_dir=tmp_path / "s")
+    assert err.value.key == "grid"
+    with pytest.raises(ConfigError) as err:
+        dsest.api.sweep(GRID, out_dir=tmp_path / "s", scheduler="yarn")
+    assert err.value.key == "scheduler"
+    with pytest.raises(ConfigError) as err:
+        dsest.api.sweep(GRID, out_dir=tmp_path / "s", chunk=1.5)
+    assert err.value.key == "chunk"
+    assert not (tmp_path / "s").exists()
+
+
+def test_plan_equals_the_command_line(tmp_path):
+    _cli("plan", "--from", "60", "--to", "75", "--delay", "80ms", "--repeats", "2,3",
+         "--experiments", "6", "--duration", "4", "--rate", "250", "-q", "-o", "cli",
+         cwd=tmp_path)
+    table = dsest.api.plan(k_from=60, k_to=75, delay_s=0.08, repeats=[2, 3], experiments=6,
+                           durations_s=[4.0], sample_rate_hz=250, out_dir=tmp_path / "api")
+    cli = pl.read_csv(tmp_path / "cli" / "power.csv")
+    assert table.height == 2
+    assert_frame_equal(table, cli, check_dtypes=False)
+    assert_frame_equal(pl.read_parquet(tmp_path / "api" / "estimates.parquet"),
+                       pl.read_parquet(tmp_path / "cli" / "estimates.parquet"))
+
+
+@pytest.mark.parametrize(("kwargs", "key"), [
+    ({"power": 1.5}, "power"), ({"method": "lasso"}, "method"), ({"k_to": 60}, "k_to"),
+    ({"repeats": [2, 2.5]}, "repeats"), ({"nope": 1}, "nope"),
+])
+def test_plan_bad_parameters(tmp_path, kwargs, key):
+    args = {"k_from": 60, "k_to": 72, "out_dir": tmp_path / "p", **kwargs}
+    with pytest.raises(ConfigError) as err:
+        dsest.api.plan(**args)
+    assert err.value.key == key
+    assert not (tmp_path / "p").exists()
