@@ -677,7 +677,8 @@ def build_report(
 def _shown(origin: Origin) -> str:
     """An input as the provenance section shows it (a dataset: with its file count)."""
     return origin.name if origin.files == 1 and not _is_dataset_name(origin.name) else \
-        f"{origin.name} ({origin.files} file{'s' if origin.files != 1 else ''})"
+        f"{origin.name} ({origin.files} file{'s' if origin.files != 1 else ''}; the first "
+        "file's provenance is shown, the report step lists every file)"
 
 
 def _is_dataset_name(name: str) -> bool:
