@@ -676,9 +676,10 @@ def build_report(
 
 def _shown(origin: Origin) -> str:
     """An input as the provenance section shows it (a dataset: with its file count)."""
-    return origin.name if origin.files == 1 and not _is_dataset_name(origin.name) else \
-        f"{origin.name} ({origin.files} file{'s' if origin.files != 1 else ''}; the first "
-        "file's provenance is shown, the report step lists every file)"
+    if origin.files == 1 and not _is_dataset_name(origin.name):
+        return origin.name
+    return (f"{origin.name} ({origin.files} file{'s' if origin.files != 1 else ''}; the "
+            "first file's provenance is shown, the report step lists every file)")
 
 
 def _is_dataset_name(name: str) -> bool:
