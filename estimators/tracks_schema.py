@@ -78,12 +78,18 @@ MEANINGS: dict[str, str] = {
     "k_hat": "the tracked stiffness; null before the first excited sample",
     "k0_true": "true k0 at t, when the trial has it (simulator)",
     "k_ref": "the same tracker on the novice's own sensors",
+    "memory_s": "seconds of excited motion behind k_hat",
+    "stale_s": "seconds since the method's last excited sample",
+    "k0_schedule": "the trial's k0 schedule, when it has one",
+}
+
+#: What each column of a kb tracks file means: :data:`MEANINGS` (the columns of every
+#: tracks file) and the damping columns.
+MEANINGS_KB: dict[str, str] = {
+    **MEANINGS,
     "b_hat": "--model kb only: the tracked damping, fitted with k_hat; null before the "
              "first excited sample",
     "b_ref": "--model kb only: the damping of the same tracker on the novice's own sensors",
     "b_true": "--model kb only: the trial's true damping at t, when it has b_true "
               "(simulated limb)",
-    "memory_s": "seconds of excited motion behind k_hat",
-    "stale_s": "seconds since the method's last excited sample",
-    "k0_schedule": "the trial's k0 schedule, when it has one",
 }

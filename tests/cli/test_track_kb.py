@@ -130,3 +130,16 @@ def test_robot_option(trials_file, tmp_path):
     result = _run([trials_file, "--model", "kb", "--robot", only_z, "-o", tmp_path / "z.parquet"])
     assert result.exit_code == 3 and "no robot dynamics for axis" in result.stderr
     assert not (tmp_path / "z.parquet").exists()
+
+
+def test_every_kb_tracks_column_has_a_meaning_and_the_damping_ones_a_unit():
+    from dsest.estimators import tracks_schema
+
+    assert set(tracks_schema.MEANINGS_KB) == set(tracks_schema.TRACK_NAMES_KB)
+    assert [n for n in TRACKS_SCHEMA_KB.names if n not in DAMPING_COLUMNS] == \
+        TRACKS_SCHEMA.names
+    assert all(tracks_schema.UNITS[c] == "N·s/m" for c in DAMPING_COLUMNS)
+    assert tracks_schema.tracks_schema("k") is TRACKS_SCHEMA
+    assert tracks_schema.tracks_schema("kb") is TRACKS_SCHEMA_KB
+    with pytest.raises(ValueError, match="model"):
+        tracks_schema.tracks_schema("b")
