@@ -95,13 +95,16 @@ def comparison(frame: pl.DataFrame, by: Sequence[str], groups: Sequence[Group]
     """The group comparison table (``groups.csv``): one row per condition x method.
 
     ``frame``: the checked results, one row per trial x method with ``ape_pct`` (%) and
-    the ``by`` columns. Columns: the condition, ``method``, then for each group (in
+    the ``by`` columns. Columns: the condition, ``method`` (and ``observer`` when the
+    results hold several observers of the same trials: they are never pooled), then for
+    each group (in
     order) ``n[LABEL]`` and ``ape_median[LABEL]`` (%), then ``groups_tested``, ``test``
     (:data:`RANK_SUM` or :data:`KRUSKAL`, null without a test), ``statistic``,
     ``p_value`` and ``p_holm``.
     """
-    conditions = sort_conditions(frame.select(*CONDITION, "method").unique(),
-                                 ["method"]).rows(named=True)
+    cells = [*CONDITION, "method", *_observer(frame)]
+    conditions = sort_conditions(frame.select(cells).unique(),
+                                 ["method", *_observer(frame)]).rows(named=True)
     parts = [frame.filter(in_group(by, g)) for g in groups]
     rows: list[dict[str, Any]] = []
     for cond in conditions:
@@ -109,7 +112,7 @@ def comparison(frame: pl.DataFrame, by: Sequence[str], groups: Sequence[Group]
         samples = []
         for g, part in zip(groups, parts, strict=True):
             sel = part
-            for c in (*CONDITION, "method"):
+            for c in cells:
                 sel = sel.filter(pl.col(c).is_null() if cond[c] is None else pl.col(c) == cond[c])
             ape = sel["ape_pct"].drop_nulls().to_numpy().astype(float)
             samples.append(ape)
@@ -123,6 +126,8 @@ def comparison(frame: pl.DataFrame, by: Sequence[str], groups: Sequence[Group]
         row["p_holm"] = adj
     schema: dict[str, Any] = {"axis": pl.String, "k0_nominal": pl.Float64,
                               "delay_s": pl.Float64, "method": pl.String}
+    if _observer(frame):
+        schema["observer"] = pl.String
     for g in groups:
         schema[f"n[{g.label}]"] = pl.Int64
         schema[f"ape_median[{g.label}]"] = pl.Float64
@@ -130,6 +135,13 @@ def comparison(frame: pl.DataFrame, by: Sequence[str], groups: Sequence[Group]
                    "p_value": pl.Float64, "p_holm": pl.Float64})
     return pl.DataFrame(rows, schema=schema, orient="row") if rows else pl.DataFrame(
         schema=schema)
+
+
+def _observer(frame: pl.DataFrame) -> list[str]:
+    """["observer"] when ``frame`` holds several observers of the same trials, else []."""
+    if "observer" not in frame.columns:
+        return []
+    return ["observer"] if frame["observer"].drop_nulls().n_unique() > 1 else []
 
 
 def tested(table: pl.DataFrame) -> int:
@@ -140,13 +152,14 @@ def tested(table: pl.DataFrame) -> int:
 def comparison_rows(table: pl.DataFrame, groups: Sequence[Group], alpha: float
                     ) -> tuple[list[str], list[list[str]]]:
     """The comparison table for people: one column of median APE (n) per group."""
-    header = ["Axis", "K0 (N/m)", "δ (s)", "Method",
+    observer = "observer" in table.columns
+    header = ["Axis", "K0 (N/m)", "δ (s)", "Method", *(["Observer"] if observer else []),
               *[f"{g.label}: median APE % (n)" for g in groups], "test", "p", "p (Holm)"]
     rows = []
     for r in table.iter_rows(named=True):
         p = fmt_p(r["p_value"])
         cells = [str(r["axis"]).upper(), fmt_k0(r["k0_nominal"]), fmt_s(r["delay_s"]),
-                 style.label(r["method"])]
+                 style.label(r["method"]), *([str(r["observer"])] if observer else [])]
         for g in groups:
             med = r[f"ape_median[{g.label}]"]
             cells.append(f"{'–' if med is None else f'{med:.1f}'} ({r[f'n[{g.label}]']})")

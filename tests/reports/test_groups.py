@@ -1,0 +1,62 @@
+"""The group comparison of a report split by partition keys (reports.groups), on small
+hand-made frames."""
+
+import numpy as np
+import polars as pl
+import pytest
+from scipy import stats as sps
+
+from dsest.reports import groups
+
+
+def frame(per_group, observers=(None,)):
+    """One row per trial x method (nwls only), APE given per group."""
+    rows = []
+    for subject, apes in per_group.items():
+        for i, ape in enumerate(apes):
+            for obs in observers:
+                rows.append({"subject": subject, "trial_id": f"{subject}/t{i}-{obs}",
+                             "axis": "x", "k0_nominal": 60.0, "delay_s": 0.08,
+                             "method": "nwls", "observer": obs, "ape_pct": ape})
+    return pl.DataFrame(rows)
+
+
+def test_kruskal_wallis_for_three_groups_rank_sum_for_two():
+    data = {"S01": [1.0, 2.0, 3.0, 4.0], "S02": [5.0, 6.0, 7.0], "S03": [2.5, 3.5, 9.0]}
+    f = frame(data)
+    gs = groups.groups_of(f, ["subject"])
+    assert [g.label for g in gs] == ["subject=S01", "subject=S02", "subject=S03"]
+    row = groups.comparison(f, ["subject"], gs).row(0, named=True)
+    h = sps.kruskal(*data.values())
+    assert row["test"] == "kruskal-wallis" and row["groups_tested"] == 3
+    assert row["statistic"] == pytest.approx(h.statistic)
+    assert row["p_value"] == pytest.approx(h.pvalue)
+    assert row["ape_median[subject=S02]"] == 6.0 and row["n[subject=S01]"] == 4
+    two = {k: data[k] for k in ("S01", "S02")}
+    f2 = frame(two)
+    row = groups.comparison(f2, ["subject"], groups.groups_of(f2, ["subject"])).row(
+        0, named=True)
+    u = sps.mannwhitneyu(*two.values(), alternative="two-sided")
+    assert row["test"] == "rank-sum" and row["p_value"] == pytest.approx(u.pvalue)
+
+
+def test_no_test_with_fewer_than_two_groups_of_two_trials():
+    f = frame({"S01": [1.0, 2.0], "S02": [3.0]})
+    row = groups.comparison(f, ["subject"], groups.groups_of(f, ["subject"])).row(
+        0, named=True)
+    assert row["groups_tested"] == 1 and row["test"] is None and row["p_value"] is None
+    assert row["n[subject=S02]"] == 1 and row["ape_median[subject=S02]"] == 3.0
+
+
+def test_observers_are_never_pooled():
+    f = frame({"S01": [1.0, 2.0, 3.0], "S02": [4.0, 5.0, 6.0]}, observers=("echo", "shift"))
+    table = groups.comparison(f, ["subject"], groups.groups_of(f, ["subject"]))
+    assert table["observer"].to_list() == ["echo", "shift"]
+    assert table["n[subject=S01]"].to_list() == [3, 3]  # not 6: a trial counted once
+
+
+def test_folder_names_are_hive_and_quoted():
+    f = pl.DataFrame({"site": ["a/b", None], "x": [1, 2]})
+    gs = groups.groups_of(f, ["site"])
+    assert [g.path for g in gs] == ["site=a%2Fb", "site=__HIVE_DEFAULT_PARTITION__"]
+    assert np.array_equal(f.filter(groups.in_group(["site"], gs[1]))["x"].to_numpy(), [2])
