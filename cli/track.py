@@ -15,7 +15,7 @@ from dsest.cli.common import (
     verbosity_options,
     warn,
 )
-from dsest.cli.estimate import MODEL_HELP, ROBOT_HELP, offsets_option
+from dsest.cli.estimate import ROBOT_HELP, offsets_option
 from dsest.cli.study import study_options
 from dsest.estimators.methods import METHODS, MODELS
 
@@ -51,10 +51,12 @@ from dsest.estimators.methods import METHODS, MODELS
                    "x2 and f2) [default: only when the trials have no k0_true].")
 @offsets_option
 @click.option("--model", "model", type=click.Choice(MODELS), default="k", show_default=True,
-              help=MODEL_HELP.replace("the results gain b_hat, b_ref and b's interval",
-                                      "the tracks gain b_hat, b_ref and b_true")
-              + " With kb the rows of --follow come half a velocity window (25 ms by "
-                "default) after their samples.")
+              help="What the novice is tracked as, as in 'dsest estimate --model'. 'k': a "
+                   "spring (stiffness only; today's tracks). 'kb': a spring and a damper: "
+                   "every method tracks stiffness and damping together (delay compensation "
+                   "carried to the velocity) and the tracks gain b_hat, b_ref and b_true, "
+                   "in N·s/m. With kb the rows of --follow come half a velocity window (25 "
+                   "ms by default) after their samples.")
 @click.option("--velocity-window", "velocity_window_s", type=float, default=None,
               metavar="SECONDS",
               help="With --model kb: window of the centred Savitzky-Golay differentiator "
