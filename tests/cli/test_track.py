@@ -317,7 +317,8 @@ def test_help_lists_the_options():
     result = CliRunner().invoke(cli, ["track", "--help"])
     assert result.exit_code == 0
     for option in ("--tau", "--window", "--rate", "--methods", "--follow", "--idle-timeout",
-                   "--min-excitation", "--reference"):
+                   "--min-excitation", "--reference", "--model", "--velocity-window",
+                   "--robot"):
         assert option in result.output
 
 
