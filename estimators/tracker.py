@@ -113,8 +113,9 @@ class TrialTracker:
                              "its fits only)")
         self.model = model
         self.robot = robot
-        # kb: the samples waiting for their velocity (the last half window).
-        self._velocity = StreamVelocity(("x2_hat", "x2"), velocity_window_s) \
+        # kb: the differentiator (its signals set at the first chunk; built here to check
+        # the window) and the samples waiting for their velocity (the last half window).
+        self._velocity = StreamVelocity(("x2_hat",), velocity_window_s) \
             if model == "kb" else None
         self._pending: dict[str, Any] = {}
         if offsets not in OFFSETS:
@@ -195,7 +196,7 @@ class TrialTracker:
         cols = KB_GRAM_COLUMNS[method]
         extra = [z[1]]
         if self.offsets == "fit":
-            if "one" in cols and method in ("naive", "reference"):
+            if method in ("naive", "reference"):
                 extra.append(z[cols.index("one")])
             else:
                 extra.append(z[cols.index("local")])
