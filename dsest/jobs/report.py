@@ -39,7 +39,7 @@ TRIALS_CSV, OBSERVERS_CSV, TRACKING_CSV = "trials.csv", "wilcoxon_observers.csv"
     "tracking_metrics.csv"
 GRID_CSV, GRID_MD = "network_grid.csv", "network_grid.md"
 #: The groups compared, on the top page of a report split by partition keys (``by``).
-GROUPS_CSV = "groups.csv"
+GROUPS_CSV, GROUPS_FIGURE = "groups.csv", "groups"
 #: The velocity section of limb trials (docs/report.md, "Limb trials: velocity dependence").
 RESISTANCE, VDI_FIGURE = "velocity_resistance", "velocity_index"
 VDI_CSV, BINS_CSV, BINS_SUMMARY_CSV, SEPARATION_CSV = (
@@ -59,7 +59,7 @@ DESIGN_COLUMNS = ("observer", "jitter_sd_s", "loss_rate", "limb", "profile")
 #: Every name a report may write: an old one the new report does not write is dropped.
 OWNED: frozenset[str] = frozenset(
     {f"{stem}.{ext}" for stem in (BOXPLOT, SIGNED, REGRESSION, TRACKING, GRID, RESISTANCE,
-                                  VDI_FIGURE)
+                                  VDI_FIGURE, GROUPS_FIGURE)
      for ext in ("png", *VECTOR_FORMATS)}
     | {SUMMARY_CSV, METHODS_CSV, DELAYS_CSV, TRIALS_CSV, OBSERVERS_CSV, TRACKING_CSV, GRID_CSV,
        GRID_MD, SUMMARY_MD, INDEX_HTML, VDI_CSV, BINS_CSV, BINS_SUMMARY_CSV, SEPARATION_CSV,
@@ -790,7 +790,22 @@ def _by_node(frame: pl.DataFrame, folder: Path, job: _Job, by: Sequence[str]) ->
     written += [GROUPS_CSV, TRIALS_CSV]
     track_block = None if job.tracked is None else _write_tracking(
         job.tracked, folder, config, written, skipped)
-    page, md = _groups_page(frame, by, groups, nodes, table, job, track_block, skipped)
+    figure = None
+    if table.height and frame["ape_pct"].is_not_null().any():
+        from dsest.reports import html
+        from dsest.reports.figures_groups import group_caption, group_figure
+
+        vec = config.vector
+        labels = [g.label for g in groups]
+        group_figure(table, labels, folder / f"{GROUPS_FIGURE}.png",
+                     folder / f"{GROUPS_FIGURE}.{vec}", config.dpi)
+        names = [f"{GROUPS_FIGURE}.png", f"{GROUPS_FIGURE}.{vec}"]
+        written += names
+        figure = html.FigureBlock(title="Median APE per group", caption=group_caption(labels, by),
+                                  png=(folder / names[0]).read_bytes(), files=names,
+                                  css_px_per_in=CSS_PX_PER_IN, dpi=config.dpi)
+    page, md = _groups_page(frame, by, groups, nodes, table, job, track_block, skipped,
+                            figure)
     (folder / INDEX_HTML).write_text(page, encoding="utf-8")
     (folder / SUMMARY_MD).write_text(md, encoding="utf-8")
     written += [INDEX_HTML, SUMMARY_MD]
@@ -1220,7 +1235,7 @@ MAX_GROUP_FIGURES = 12
 
 def _groups_page(frame: pl.DataFrame, by: Sequence[str], groups: Sequence[Any],
                  nodes: Sequence[_Node], table: pl.DataFrame, job: _Job, tracking: Any,
-                 skipped: list[str]) -> tuple[str, str]:
+                 skipped: list[str], figure: Any = None) -> tuple[str, str]:
     """The top page of a report split by partition keys, and its summary.md: the groups
     compared (median APE side by side, rank tests), their claims, links to their reports."""
     from dsest.reports import captions, html, tables
@@ -1243,6 +1258,7 @@ def _groups_page(frame: pl.DataFrame, by: Sequence[str], groups: Sequence[Any],
     head, rows = groups_mod.comparison_rows(table, groups, config.alpha)
     sections = [html.SectionBlock(
         title="Groups compared", anchor="groups", paragraphs=[description],
+        figures=[figure] if figure is not None else [],
         tables=[html.TableBlock(f"Median APE per group ({', '.join(by)})",
                                 f"{len(rows)} condition × method rows; {GROUPS_CSV} has the "
                                 "same numbers unrounded.", head, rows, GROUPS_CSV)])]
@@ -1286,6 +1302,8 @@ def _groups_page(frame: pl.DataFrame, by: Sequence[str], groups: Sequence[Any],
           "Each group's full report: "
           + ", ".join(f"`{g.path}/summary.md`" for g in groups) + ".", "",
           "## Groups compared", "", description, "", tables.md_table(head, rows), ""]
+    if figure is not None:
+        md += [f"![{figure.title}]({figure.files[0]})", "", figure.caption, ""]
     if claims_rows:
         md += ["## Claims of the paper per group", "", tables.md_table(claims_head, claims_rows),
                ""]

@@ -110,7 +110,10 @@ def test_by_subject_gives_the_report_of_each_subject_alone(study, tmp_path):
     assert row["test"] == "rank-sum"
     assert row["statistic"] == pytest.approx(expected.statistic)
     assert row["p_value"] == pytest.approx(expected.pvalue)
+    assert {"groups.png", "groups.pdf"} <= set(outcome.files)
+    assert (out / "groups.png").read_bytes().startswith(b"\x89PNG")
     page = (out / "index.html").read_text()
+    assert "Median APE per group" in page and "data:image/png;base64" in page
     assert "Groups compared" in page and 'href="subject=S01/index.html"' in page
     assert "subject=S01: median APE % (n)" in page
     assert "../index.html" in (out / "subject=S01" / "index.html").read_text()
