@@ -114,8 +114,9 @@ def report(results: str, samples: str | None, tracks: str | None, output: str, t
     with --by KEY (a results dataset), one such report per value of KEY in
     DIR/KEY=VALUE/ (with the results of that value alone), and on the top page
     the groups compared: per condition x method the median APE of each group
-    side by side and a rank test between them (groups.csv, groups.png). Without --by the
-    partitions are pooled; trials.csv carries the partition keys.
+    side by side and a rank test between them (groups.csv, groups.png).
+    Without --by the partitions are pooled; trials.csv carries the partition
+    keys.
 
     Any subset of conditions works (one axis, two delays, unequal repeats); a
     group with fewer than 2 trials gets no test and a note instead. Only one
