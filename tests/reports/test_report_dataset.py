@@ -219,3 +219,20 @@ def test_tracks_dataset_of_dsest_track(study, tmp_path):
     # every trial of every session, told apart by its keys
     assert metrics["trial_id"].n_unique() == 12
     assert "subject=S02/session=3/c1" in set(metrics["trial_id"].to_list())
+
+
+def test_a_partition_made_alone_with_the_same_options_mixes(study, tmp_path):
+    """What may differ between results files: how they were made (a study run or one
+    file's estimate, the command line) and their keys' columns; the keys then come from
+    the path."""
+    root, results = study
+    mixed = tmp_path / "mixed"
+    shutil.copytree(results, mixed)
+    target = mixed / "subject=S02" / "session=2" / "trials.parquet"
+    estimate_file(session_path(root, 2, 2), target, EstimateConfig(), "dsest estimate one")
+    assert "subject" not in pq.read_schema(target).names
+    report_dir(mixed, tmp_path / "a", CONFIG, "t")
+    report_dir(results, tmp_path / "b", CONFIG, "t")
+    assert pl.read_csv(tmp_path / "a" / SUMMARY).equals(pl.read_csv(tmp_path / "b" / SUMMARY))
+    trials = pl.read_csv(tmp_path / "a" / "trials.csv")
+    assert trials.filter((pl.col("subject") == "S02") & (pl.col("session") == 2)).height == 2
