@@ -450,8 +450,9 @@ def track(trials: TableArg, *, tau_s: float | None = None, window_s: float | Non
           rate_hz: float = 50.0, methods: str | Sequence[str] = METHODS,
           eps_m: float = DEFAULT_EPS_M, min_excitation_m: float = DEFAULT_MIN_EXCITATION_M,
           reference: bool | None = None, offsets: str = "start",
-          jobs: int = 1) -> pl.DataFrame:
-    """Track the stiffness over time in every trial (``dsest track``).
+          jobs: int = 1, model: str = "k", velocity_window_s: float | None = None,
+          robot: str | os.PathLike[str] | None = None) -> pl.DataFrame:
+    """Track the stiffness (and damping) over time in every trial (``dsest track``).
 
     ``trials``: a trials DataFrame or file. ``tau_s``: time constant of the
     exponential forgetting in s of motion (default 5; ``float("inf")`` = the
@@ -462,31 +463,48 @@ def track(trials: TableArg, *, tau_s: float | None = None, window_s: float | Non
     below it neither update nor age the estimate). ``reference``: also track
     ``k_ref`` on the novice's own sensors (None: only when the trials have no
     ``k0_true``). ``offsets``: ``"start"`` or ``"fit"``, as in :func:`estimate`.
+    ``model``: ``"k"`` or ``"kb"`` (stiffness and damping tracked together: ``b_hat``,
+    ``b_ref``, ``b_true`` in N·s/m too), with ``velocity_window_s`` the velocity's
+    centred differentiator window in s (None: the default, 0.05 s; ``"kb"`` only) and
+    ``robot`` the robots' own dynamics taken off (``"h-man"`` or a TOML file, as
+    ``--robot``; ``"kb"`` only).
 
     Returns the tracks: per trial, method and grid time ``t`` (s), ``k_hat`` in
     N/m with ``k0_true`` (N/m), ``memory_s`` and ``stale_s`` (s) (columns:
     docs/files.md; method: docs/tracking.md). Errors as :func:`estimate`. The
     command line's ``--follow`` (live streams) has no Python form.
     """
+    from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
     from dsest.estimators.recursive import DEFAULT_TAU_S
+    from dsest.jobs.estimate import robot_dynamics
     from dsest.jobs.track import TrackConfig, track_file
 
     if tau_s is None and window_s is None:
         tau_s = DEFAULT_TAU_S
     if reference is not None and not isinstance(reference, bool):
         raise ConfigError(f"must be True, False or None, got {reference!r}", key="reference")
+    if velocity_window_s is not None and model != "kb":
+        raise ConfigError("applies to the stiffness-and-damping model (model='kb') only",
+                          key="velocity_window_s")
     config = TrackConfig(
         methods=_methods(methods), tau_s=_optional_number(tau_s, "tau_s"),
         window_s=_optional_number(window_s, "window_s"),
         rate_hz=_number(rate_hz, "rate_hz"),
         eps_m=_number(eps_m, "eps_m"),
         min_excitation_m=_number(min_excitation_m, "min_excitation_m"),
-        reference=reference, offsets=_choice(offsets, "offsets"), jobs=_integer(jobs, "jobs"))
+        reference=reference, offsets=_choice(offsets, "offsets"), jobs=_integer(jobs, "jobs"),
+        model=_choice(model, "model"),
+        velocity_window_s=(DEFAULT_VELOCITY_WINDOW_S if velocity_window_s is None
+                           else _number(velocity_window_s, "velocity_window_s")),
+        robot=None if robot is None else robot_dynamics(robot))
     table = _table_of(trials, "trials")
+    kb: dict[str, Any] = {} if config.model == "k" else {
+        "model": config.model, "velocity_window_s": config.velocity_window_s,
+        **({} if robot is None else {"robot": str(robot)})}
     command = _call("track", _shown(trials, "trials"), methods=list(config.methods),
                     tau_s=config.tau_s, window_s=config.window_s, rate_hz=config.rate_hz,
                     eps_m=config.eps_m, min_excitation_m=config.min_excitation_m,
-                    reference=config.reference, offsets=config.offsets)
+                    reference=config.reference, offsets=config.offsets, **kb)
     out = io.BytesIO()
     if table is None:
         track_file(_path(trials, "trials"), tableio.STDIO, config, command, warn=_warn,

@@ -180,6 +180,23 @@ def test_track_equals_the_command_line(cli_files):
     assert_frame_equal(api, pl.read_parquet(d / "window.parquet"), check_exact=True)
 
 
+def test_track_kb_equals_the_command_line(cli_files):
+    d = cli_files["dir"]
+    _cli("track", "trials.parquet", "--model", "kb", "--velocity-window", "0.08", "--robot",
+         "h-man", "--rate", "10", "-q", "-o", "kb.parquet", cwd=d)
+    api = dsest.track(cli_files["trials"], model="kb", velocity_window_s=0.08, robot="h-man",
+                      rate_hz=10)
+    assert {"b_hat", "b_ref", "b_true"} <= set(api.columns)
+    assert api["b_hat"].is_not_null().any()
+    assert_frame_equal(api, pl.read_parquet(d / "kb.parquet"), check_exact=True)
+    with pytest.raises(ConfigError) as err:
+        dsest.track(cli_files["trials"], velocity_window_s=0.08)
+    assert err.value.key == "velocity_window_s"
+    with pytest.raises(ConfigError) as err:
+        dsest.track(cli_files["trials"], model="kbm")
+    assert err.value.key == "model"
+
+
 def test_simulate_equals_the_command_line(cli_files):
     trials = dsest.simulate(**SMALL)
     assert_frame_equal(trials, pl.read_parquet(cli_files["trials"]), check_exact=True)
