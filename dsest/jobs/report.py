@@ -338,7 +338,8 @@ def read_samples(path: str | Path, results: pl.DataFrame | ResultsInput, jobs: i
                                       "repeat": table.column("repeat")[0].as_py()
                                       if "repeat" in table.column_names else None,
                                       "limb": first.get("limb"),
-                                      "profile": first.get("profile")})
+                                      "profile": first.get("profile"),
+                                      "partition": f.prefix})
         records.append(source.input_record())
         if len(files) > 1:
             progress(i, len(files), "files")
@@ -1074,6 +1075,19 @@ def _network_grid(frame: pl.DataFrame, folder: Path, config: ReportConfig,
                     f'<a href="{GRID_CSV}">{GRID_CSV}</a>.</p>'))
 
 
+def _paired_within_partitions(index: pl.DataFrame, vel: _Velocity) -> pl.DataFrame:
+    """The velocity index with ``repeat`` made unique per partition, for the separation:
+    it pairs the two limbs' trials by repeat, and repeat 0 of one session is not repeat 0
+    of another (the CSV keeps the repeats as the trials have them)."""
+    part = {t: str(v.get("partition") or "") for t, v in vel.trials.items()}
+    if index.height == 0 or not any(part.values()):
+        return index
+    keyed = index.with_columns(pl.col("trial_id").replace_strict(
+        part, default="", return_dtype=pl.String).alias("_partition"))
+    return keyed.with_columns(pl.struct("_partition", "repeat").rank("dense").cast(
+        index.schema["repeat"]).alias("repeat")).drop("_partition")
+
+
 def _velocity_section(vel: _Velocity, folder: Path, config: ReportConfig,
                       written: list[str]) -> Any:
     """The velocity section of limb trials: velocity_index.csv, velocity_bins.csv,
@@ -1086,7 +1100,7 @@ def _velocity_section(vel: _Velocity, folder: Path, config: ReportConfig,
     index = vc.trial_frame(vel.index, vel.trials, vc.INDEX_TYPES)
     bins = vc.trial_frame(vel.bins, vel.trials, vc.BIN_TYPES)
     summary = fv.bins_summary(bins)
-    sep = vc.separation(index)
+    sep = vc.separation(_paired_within_partitions(index, vel))
     claim_list = vc.claims(sep)
     for frame, name in ((index, VDI_CSV), (bins, BINS_CSV), (summary, BINS_SUMMARY_CSV),
                         (sep, SEPARATION_CSV)):

@@ -236,3 +236,22 @@ def test_a_partition_made_alone_with_the_same_options_mixes(study, tmp_path):
     assert pl.read_csv(tmp_path / "a" / SUMMARY).equals(pl.read_csv(tmp_path / "b" / SUMMARY))
     trials = pl.read_csv(tmp_path / "a" / "trials.csv")
     assert trials.filter((pl.col("subject") == "S02") & (pl.col("session") == 2)).height == 2
+
+
+def test_limb_separation_pairs_limbs_within_a_session(tmp_path):
+    """The velocity section pairs the two limbs' trials by repeat: repeat 0 of one
+    session is not repeat 0 of another, so each pair stays within its partition."""
+    study = tmp_path / "study"
+    for subject in (1, 2):
+        out = study / f"subject=S0{subject}" / "trials.parquet"
+        out.parent.mkdir(parents=True)
+        r = invoke("ingest", "synth", "--protocol", "limb", "--delays", "0", "--repeats", 2,
+                   "--duration", 8, "--rate", 100, "--seed", subject, "-q", "-o", out)
+        assert r.exit_code == 0, r.output
+    results = tmp_path / "results"
+    estimate_study(study, results, EstimateConfig(), "t")
+    report_dir(results, tmp_path / "rep", CONFIG, "t", samples=study)
+    sep = pl.read_csv(tmp_path / "rep" / "velocity_separation.csv")
+    assert sep.height and sep["n_pairs"].to_list() == [4] * sep.height  # 2 subjects x 2
+    index = pl.read_csv(tmp_path / "rep" / "velocity_index.csv")
+    assert sorted(set(index["repeat"].to_list())) == [0, 1]  # as the trials have them
