@@ -44,6 +44,10 @@ NULL_VALUE = "__HIVE_DEFAULT_PARTITION__"
 #: The Arrow type of each kind of partition key.
 KEY_TYPES: dict[str, pa.DataType] = {"int64": pa.int64(), "float64": pa.float64(),
                                      "string": pa.string()}
+#: Column of a frame read from a dataset that holds each trial's id as its own file writes
+#: it (the frame's ``trial_id`` is then qualified with the partition keys:
+#: ``subject=S01/session=1/c0``; see :mod:`dsest.jobs.report_data`).
+LOCAL_ID = "_trial_id_in_file"
 _SKIPPED_PREFIXES = (".", "_")
 _INTEGER = re.compile(r"^[+-]?\d+$")
 _GLOB_MAGIC = re.compile(r"[*?[]")

@@ -16,6 +16,7 @@ from typing import Any
 
 import polars as pl
 
+from dsest.dataset import LOCAL_ID
 from dsest.estimators.methods import METHODS
 from dsest.reports import style
 from dsest.reports.tables import fmt_k0, fmt_num, fmt_p, fmt_s
@@ -48,13 +49,17 @@ def observers_in(results: pl.DataFrame) -> list[str]:
 
 def pair_ids(results: pl.DataFrame) -> pl.Expr:
     """An expression naming each row's simulated trial: its trial id without the observer
-    suffix (``…-echo`` → ``…``) when it has one, else its condition and pair keys."""
+    suffix (``…-echo`` → ``…``) when it has one, else its condition and pair keys (and,
+    read from a dataset, its partition)."""
     suffix = pl.lit("-") + pl.col("observer")
     stripped = pl.when(pl.col("trial_id").str.ends_with(suffix)).then(
         pl.col("trial_id").str.strip_suffix(suffix)).otherwise(None)
     keys = [c for c in (*CONDITION, *PAIR_KEYS) if c in results.columns]
-    fallback = pl.concat_str([pl.col(c).cast(pl.String).fill_null("∅") for c in keys],
-                             separator="|")
+    parts = [pl.col(c).cast(pl.String).fill_null("∅") for c in keys]
+    if LOCAL_ID in results.columns:  # a dataset: the trial's partition is part of it
+        parts.insert(0, pl.col("trial_id").str.slice(
+            0, pl.col("trial_id").str.len_chars() - pl.col(LOCAL_ID).str.len_chars()))
+    fallback = pl.concat_str(parts, separator="|")
     return pl.coalesce(stripped, fallback)
 
 

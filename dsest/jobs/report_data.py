@@ -38,7 +38,7 @@ from dsest.parallel import ordered_map
 
 #: Column holding a trial's id as its own file writes it (the frame's ``trial_id`` is
 #: qualified with the partition keys); only in frames read from a dataset.
-LOCAL_ID = "_trial_id_in_file"
+LOCAL_ID = dataset.LOCAL_ID
 #: Estimate settings that do not change the results (left out of the comparison).
 NOT_OPTIONS = ("jobs",)
 #: Threads that read the files of a results dataset.

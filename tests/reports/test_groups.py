@@ -60,3 +60,17 @@ def test_folder_names_are_hive_and_quoted():
     gs = groups.groups_of(f, ["site"])
     assert [g.path for g in gs] == ["site=a%2Fb", "site=__HIVE_DEFAULT_PARTITION__"]
     assert np.array_equal(f.filter(groups.in_group(["site"], gs[1]))["x"].to_numpy(), [2])
+
+
+def test_observer_pairs_stay_within_a_partition():
+    """Without an observer suffix, a simulated trial is its condition and repeat: read
+    from a dataset, its partition too (repeat 0 of two sessions is two trials)."""
+    from dsest.dataset import LOCAL_ID
+    from dsest.reports.observers import pair_ids
+
+    f = pl.DataFrame({"trial_id": ["s=1/a", "s=2/a", "s=1/b-echo"],
+                      LOCAL_ID: ["a", "a", "b-echo"], "observer": ["echo"] * 3,
+                      "axis": ["x"] * 3, "k0_nominal": [60.0] * 3, "delay_s": [0.0] * 3,
+                      "repeat": [0, 0, 0]})
+    ids = f.select(pair_ids(f))["trial_id"].to_list()
+    assert ids[0] != ids[1] and ids[2] == "s=1/b"
