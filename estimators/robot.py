@@ -53,6 +53,18 @@ class RobotDynamics:
         return tuple(f.name for f in fields(cls))
 
 
+def expert_own_force(v1: np.ndarray, a1: np.ndarray, robot: RobotDynamics) -> np.ndarray:
+    """The expert robot's own force ``m1 x1'' + b1 x1' + Fc1 sgn x1'`` (N, shape (n,)) from
+    its velocity ``v1`` (m/s) and acceleration ``a1`` (m/s²), shape (n,)."""
+    return robot.m1 * a1 + robot.b1 * v1 + robot.coulomb1 * np.sign(v1)
+
+
+def novice_own_force(v2: np.ndarray, a2: np.ndarray, robot: RobotDynamics) -> np.ndarray:
+    """The novice robot's own force ``m2 d'' + b2 d' + Fc2 sgn d'`` (N, shape (n,)) from the
+    velocity ``v2`` (m/s) and acceleration ``a2`` (m/s²) of the received position, (n,)."""
+    return robot.m2 * a2 + robot.b2 * v2 + robot.coulomb2 * np.sign(v2)
+
+
 def compensated_force(f1: np.ndarray, x1: np.ndarray, step_s: float, robot: RobotDynamics,
                       window_s: float = DEFAULT_VELOCITY_WINDOW_S) -> np.ndarray:
     """The coupling force at the expert robot (N, shape (n,)): ``f1`` minus the expert
@@ -61,9 +73,8 @@ def compensated_force(f1: np.ndarray, x1: np.ndarray, step_s: float, robot: Robo
     ``f1`` (N) and ``x1`` (m), shape (n,), sampled every ``step_s`` seconds; derivatives
     by :mod:`dsest.estimators.derivative` with window ``window_s`` (s).
     """
-    v1 = velocity(x1, step_s, window_s)
-    own = robot.m1 * acceleration(x1, step_s, window_s) + robot.b1 * v1 \
-        + robot.coulomb1 * np.sign(v1)
+    own = expert_own_force(velocity(x1, step_s, window_s),
+                           acceleration(x1, step_s, window_s), robot)
     return np.asarray(f1, dtype=np.float64) - own
 
 
@@ -74,5 +85,4 @@ def novice_robot_force(x2_hat: np.ndarray, v2_hat: np.ndarray, step_s: float,
 
     ``x2_hat`` (m) and its velocity ``v2_hat`` (m/s), shape (n,), every ``step_s`` s.
     """
-    return (robot.m2 * acceleration(x2_hat, step_s, window_s) + robot.b2 * v2_hat
-            + robot.coulomb2 * np.sign(v2_hat))
+    return novice_own_force(v2_hat, acceleration(x2_hat, step_s, window_s), robot)

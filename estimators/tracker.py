@@ -36,7 +36,7 @@ from dsest.estimators.recursive import (
     ew_track_offsets,
 )
 from dsest.estimators.regressions import DEFAULT_EPS_M, regression_set, regression_terms
-from dsest.estimators.robot import RobotDynamics
+from dsest.estimators.robot import RobotDynamics, expert_own_force, novice_own_force
 from dsest.estimators.velocity_stream import ACCELERATION, StreamVelocity
 from dsest.estimators.window import window_track, window_track_offsets
 
@@ -344,9 +344,8 @@ class TrialTracker:
         r = self.robot
         v1, a1 = velocities["x1"], velocities["x1" + ACCELERATION]
         v2, a2 = velocities["x2_hat"], velocities["x2_hat" + ACCELERATION]
-        f1 = np.asarray(signals["f1"], dtype=np.float64) \
-            - (r.m1 * a1 + r.b1 * v1 + r.coulomb1 * np.sign(v1))
-        return f1, r.m2 * a2 + r.b2 * v2 + r.coulomb2 * np.sign(v2)
+        f1 = np.asarray(signals["f1"], dtype=np.float64) - expert_own_force(v1, a1, r)
+        return f1, novice_own_force(v2, a2, r)
 
     def _hold(self, name, track, pos, before):
         """Values at the grid's samples; the previous chunk's last values where ``before``.

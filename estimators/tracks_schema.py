@@ -67,7 +67,7 @@ UNITS: dict[str, str] = {
     "b_ref": "N·s/m", "b_true": "N·s/m",
 }
 
-#: What each column means, in a line.
+#: What each column means, in a line (the damping ones are in kb tracks only).
 MEANINGS: dict[str, str] = {
     # the trial's identity, as in the trials file
     **{n: TRIAL_COLUMNS[n].meaning for n in KEY_COLUMNS},
@@ -81,12 +81,6 @@ MEANINGS: dict[str, str] = {
     "memory_s": "seconds of excited motion behind k_hat",
     "stale_s": "seconds since the method's last excited sample",
     "k0_schedule": "the trial's k0 schedule, when it has one",
-}
-
-#: What each column of a kb tracks file means: :data:`MEANINGS` (the columns of every
-#: tracks file) and the damping columns.
-MEANINGS_KB: dict[str, str] = {
-    **MEANINGS,
     "b_hat": "--model kb only: the tracked damping, fitted with k_hat; null before the "
              "first excited sample",
     "b_ref": "--model kb only: the damping of the same tracker on the novice's own sensors",

@@ -41,7 +41,7 @@ def render(name: str) -> str:
                         f"{'yes' if c.nullable else 'no'} | {_cell(c.meaning)} |")
     else:
         module = results if name == "results" else tracks
-        for f in module.RESULTS_SCHEMA_KB if name == "results" else module.TRACKS_SCHEMA:
+        for f in module.RESULTS_SCHEMA_KB if name == "results" else module.TRACKS_SCHEMA_KB:
             meaning = module.MEANINGS.get(f.name, "") if hasattr(module, "MEANINGS") else ""
             rows.append(f"| `{f.name}` | {_type(f.type)} | {module.UNITS.get(f.name, '')} | "
                         f"{'yes' if f.nullable else 'no'} | {_cell(meaning)} |")

@@ -135,7 +135,7 @@ def test_robot_option(trials_file, tmp_path):
 def test_every_kb_tracks_column_has_a_meaning_and_the_damping_ones_a_unit():
     from dsest.estimators import tracks_schema
 
-    assert set(tracks_schema.MEANINGS_KB) == set(tracks_schema.TRACK_NAMES_KB)
+    assert set(tracks_schema.MEANINGS) == set(tracks_schema.TRACK_NAMES_KB)
     assert [n for n in TRACKS_SCHEMA_KB.names if n not in DAMPING_COLUMNS] == \
         TRACKS_SCHEMA.names
     assert all(tracks_schema.UNITS[c] == "N·s/m" for c in DAMPING_COLUMNS)

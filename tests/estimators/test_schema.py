@@ -11,7 +11,10 @@ def test_every_results_column_has_a_meaning_and_numeric_ones_a_unit():
     for field in schema.RESULTS_SCHEMA_KB:
         if pa.types.is_floating(field.type):
             assert field.name in schema.UNITS, field.name
-    assert set(tracks_schema.MEANINGS) == set(tracks_schema.TRACK_NAMES)
+    assert set(tracks_schema.MEANINGS) == set(tracks_schema.TRACK_NAMES_KB)
+    for field in tracks_schema.TRACKS_SCHEMA_KB:
+        if pa.types.is_floating(field.type):
+            assert field.name in tracks_schema.UNITS, field.name
 
 
 def test_the_names_are_defined_once_and_re_exported():
