@@ -52,8 +52,8 @@ KEY_SETTINGS: dict[str, tuple[str, ...]] = {
     "ingest synth": ("seed", "preset", "ideal", "protocol.axes", "protocol.k0",
                      "protocol.delays_s", "protocol.repeats", "duration_s", "sample_rate_hz",
                      "network.enabled"),
-    "estimate": ("methods", "eps_m"),
-    "track": ("methods", "estimator", "tau_s", "window_s", "rate_hz", "eps_m"),
+    "estimate": ("methods", "eps_m", "model"),
+    "track": ("methods", "estimator", "tau_s", "window_s", "rate_hz", "eps_m", "model"),
 }
 
 _FORMAT_NAMES = {"parquet": "Parquet", "arrow_file": "Arrow IPC file",
@@ -189,7 +189,8 @@ def columns_of(schema: pa.Schema, kind: str) -> list[ColumnInfo]:
     units = units_of(kind)
     meanings = _meanings(kind)
     optional = {"trials": tuple(trials_schema.EXTRAS_BY_NAME),
-                "results": results_schema.DAMPING_COLUMNS}  # written only when asked for
+                "results": results_schema.DAMPING_COLUMNS,  # written only when asked for
+                "tracks": tracks_schema.DAMPING_COLUMNS}
     known = set(KINDS.get(kind, ())) | set(optional.get(kind, ()))
     return [ColumnInfo(f.name, _type_name(f.type), units.get(f.name, ""), f.nullable,
                        meanings.get(f.name, ""), f.name in known) for f in schema]

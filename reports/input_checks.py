@@ -21,6 +21,7 @@ import polars as pl
 
 from dsest.errors import InputError
 from dsest.estimators.methods import METHODS
+from dsest.estimators.tracks_schema import DAMPING_COLUMNS
 from dsest.ingest import schema
 from dsest.stats.summary import CONDITION, with_ape
 
@@ -36,9 +37,10 @@ _OPTIONAL_NUMERIC = ("se", "ci_low", "ci_high", "ci_level", "r2", "disp_range_m"
 #: Tracks columns the report needs; ``k0_true``, ``k_ref`` and ``k0_schedule`` are optional.
 TRACKS_REQUIRED = ("trial_id", "axis", "delay_s", "k0_nominal", "repeat", "method", "estimator",
                    "horizon_s", "t", "k_hat")
-TRACKS_OPTIONAL = ("k0_true", "k_ref", "k0_schedule")
+TRACKS_OPTIONAL = ("k0_true", "k_ref", "k0_schedule", *DAMPING_COLUMNS)
 _TRACKS_STRINGS = ("trial_id", "axis", "method", "estimator", "k0_schedule")
-_TRACKS_NUMERIC = ("delay_s", "k0_nominal", "horizon_s", "t", "k_hat", "k0_true", "k_ref")
+_TRACKS_NUMERIC = ("delay_s", "k0_nominal", "horizon_s", "t", "k_hat", "k0_true", "k_ref",
+                   *DAMPING_COLUMNS)
 #: Columns constant within a trial of a tracks file.
 _TRACKS_PER_TRIAL = ("axis", "delay_s", "k0_nominal", "repeat", "estimator", "horizon_s",
                      "k0_schedule")
@@ -197,7 +199,7 @@ def _check_track_values(frame: pl.DataFrame, file: str, estimators: tuple[str, .
     if row:
         raise InputError(f"is {row['horizon_s']}; must be > 0 s (or inf)", file=file,
                          trial=row["trial_id"], column="horizon_s")
-    for col in ("t", "k0_nominal", "k_hat", "k0_true", "k_ref"):
+    for col in ("t", "k0_nominal", "k_hat", "k0_true", "k_ref", *DAMPING_COLUMNS):
         if col not in frame.columns:
             continue
         row = first_bad(frame, pl.col(col).is_not_null() & ~pl.col(col).is_finite())

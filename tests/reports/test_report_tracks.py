@@ -341,3 +341,8 @@ def test_report_with_kb_tracks_and_the_damping_rows_of_the_figure(step, tmp_path
     nulls = frame.with_columns(pl.lit(None, pl.Float64).alias("b_hat"))
     png = tracking_figure(nulls, tmp_path / "nulls", vector=None, dpi=60)[0]
     assert imread(png).shape == imread(k_png).shape
+    # ... and the report's own figure is the kb one: the report keeps the damping columns.
+    k_rep = report_dir(results, tmp_path / "rep_k", FAST, "x", tracks=step[2])
+    assert TRACKING_FILES <= set(k_rep.files)
+    assert imread(rep / "tracking.png").shape[0] > 1.6 * imread(
+        tmp_path / "rep_k" / "tracking.png").shape[0]
