@@ -524,7 +524,7 @@ def track(trials: TableArg, *, tau_s: float | None = None, window_s: float | Non
 def report(results: TableArg, samples: TableArg | None = None, *, out_dir: PathArg,
            tracks: TableArg | None = None, test: str = "rank-sum", alpha: float = 0.05,
            p_adjust: str = "none", vector: str = "pdf", dpi: int = 300, free_y: bool = False,
-           observer: str | None = None, jobs: int = 1) -> Path:
+           observer: str | None = None, by: Sequence[str] = (), jobs: int = 1) -> Path:
     """Write the report folder of ``results`` (``dsest report``); returns its path.
 
     ``results``: a results DataFrame (from :func:`estimate`) or file.
@@ -537,7 +537,10 @@ def report(results: TableArg, samples: TableArg | None = None, *, out_dir: PathA
     significance level; ``p_adjust``: ``"none"`` or ``"holm"`` for the
     figures' marks; ``vector``: ``"pdf"`` or ``"svg"``; ``dpi``: PNG
     resolution (50–1200); ``free_y``: each panel its own vertical scale;
-    ``observer``: report only this observer of network trials.
+    ``observer``: report only this observer of network trials. ``results``, ``samples``
+    and ``tracks`` may also be datasets (a folder or a glob, as ``dsest estimate STUDY/``
+    writes them); ``by``: partition keys to split the report by (one report per group in
+    ``out_dir/KEY=VALUE/``, the groups compared on the top page).
 
     The folder holds the figures, ``summary.csv``, the Wilcoxon tables,
     ``trials.csv``, ``summary.md`` and ``index.html`` (docs/report.md). An
@@ -557,9 +560,11 @@ def report(results: TableArg, samples: TableArg | None = None, *, out_dir: PathA
         raise ConfigError(f"must be True or False, got {free_y!r}", key="free_y")
     if observer is not None:
         _choice(observer, "observer")
+    if isinstance(by, str) or not all(isinstance(k, str) for k in by):
+        raise ConfigError(f"must be a list of partition keys, got {by!r}", key="by")
     config = ReportConfig(test=test, alpha=_number(alpha, "alpha"),
                           vector=vector, dpi=_integer(dpi, "dpi"), jobs=_integer(jobs, "jobs"),
-                          p_adjust=p_adjust, free_y=free_y, observer=observer)
+                          p_adjust=p_adjust, free_y=free_y, observer=observer, by=tuple(by))
     with _rekeyed("output", "out_dir"):
         dest = publish.check_folder_destination(_path(out_dir, "out_dir"))
     given = {"results": results, "samples": samples, "tracks": tracks}
@@ -568,7 +573,8 @@ def report(results: TableArg, samples: TableArg | None = None, *, out_dir: PathA
     command = _call("report", shown["results"],
                     **{k: _Shown(v) for k, v in shown.items() if k != "results"},
                     out_dir=str(out_dir), test=test, alpha=config.alpha, p_adjust=p_adjust,
-                    vector=vector, dpi=dpi, free_y=free_y, observer=observer)
+                    vector=vector, dpi=dpi, free_y=free_y, observer=observer,
+                    **({"by": list(by)} if by else {}))
     # The largest in-memory input (the trials) is streamed as the job's one stdin; any
     # other one goes through a temporary Arrow IPC file.
     streamed = next((k for k in ("samples", "tracks", "results")

@@ -451,3 +451,22 @@ def test_plan_bad_parameters(tmp_path, kwargs, key):
         dsest.api.plan(**args)
     assert err.value.key == key
     assert not (tmp_path / "p").exists()
+
+
+def test_report_of_a_study_by_a_key_equals_the_command_line(tmp_path):
+    from tests.jobs.studies import write_study
+
+    write_study(tmp_path / "study", subjects=2, sessions=2, n=500)
+    _cli("estimate", "study", "-q", "-o", "results", cwd=tmp_path)
+    _cli("report", "results", "--by", "subject", "-q", "-o", "cli", cwd=tmp_path)
+    with pytest.warns(DsestWarning, match="Regression figure skipped"):
+        out = dsest.report(tmp_path / "results", out_dir=tmp_path / "api", by=["subject"])
+    assert out == tmp_path / "api"
+    for name in ("groups.csv", "subject=S01/summary.csv", "subject=S02/trials.csv"):
+        assert (out / name).read_text() == (tmp_path / "cli" / name).read_text(), name
+    with pytest.raises(ConfigError) as err:
+        dsest.report(tmp_path / "results", out_dir=tmp_path / "x", by="subject")
+    assert err.value.key == "by"
+    with pytest.raises(ConfigError) as err:
+        dsest.report(tmp_path / "results", out_dir=tmp_path / "x", by=["site"])
+    assert err.value.key == "by" and not (tmp_path / "x").exists()
