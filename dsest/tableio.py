@@ -24,7 +24,7 @@ import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, Literal
+from typing import IO, Any, Literal, NamedTuple
 
 import numpy as np
 import pyarrow as pa
@@ -86,6 +86,17 @@ def _identity(st: os.stat_result) -> tuple[int, int, int, int, int]:
     return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
 
 
+class FileIdentity(NamedTuple):
+    """What tells two versions of a file apart without reading it: its size (bytes),
+    modification time (ns) and inode, as :meth:`_PinnedFile.check_unchanged` compares
+    them (the device is left out: it differs between the machines of a cluster that
+    mount the same shared filesystem)."""
+
+    size: int
+    mtime_ns: int
+    inode: int
+
+
 class _PinnedFile:
     """One open file descriptor that both the reader and the SHA-256 use.
 
@@ -97,15 +108,22 @@ class _PinnedFile:
     after (size, modification time, inode).
     """
 
-    def __init__(self, name: str, fd: int) -> None:
+    def __init__(self, name: str, fd: int, hashing: bool = True) -> None:
         self.name = name
         self.fd = fd
         self._stat = os.fstat(fd)
         self._value: str | None = _DIGESTS.get(_identity(self._stat))
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._hash, daemon=True)
-        if self._value is None:
+        self._hashed = hashing
+        if self._value is None and hashing:
             self._thread.start()
+
+    @property
+    def identity(self) -> FileIdentity:
+        """Size, modification time and inode of the file when it was opened."""
+        st = self._stat
+        return FileIdentity(st.st_size, st.st_mtime_ns, st.st_ino)
 
     @property
     def hashing(self) -> bool:
@@ -142,6 +160,8 @@ class _PinnedFile:
             raise InputError(f"cannot read the file: {_first_line(self._error)}",
                              file=self.name)
         self.check_unchanged()
+        if self._value is None and not self._hashed:
+            raise ValueError(f"{self.name} was opened with hashing=False: no SHA-256")
         assert self._value is not None
         _DIGESTS[_identity(self._stat)] = self._value
         return self._value
@@ -197,6 +217,18 @@ class TableSource:
         assert self._file is not None
         return self._file.sha256()
 
+    def identity(self) -> FileIdentity | None:
+        """The file's :class:`FileIdentity` when it was opened (None for stdin or a pipe)."""
+        return None if self._file is None or self._hasher is not None else self._file.identity
+
+    def check_identity(self, expected: FileIdentity) -> None:
+        """Raise :class:`InputError` unless this is the version ``expected`` of the file
+        (the one the other parts of a file split across workers read)."""
+        if self.identity() != expected:
+            raise InputError("the file was modified while dsest was reading it (its trials "
+                             "were read from two versions of it); run again once whatever "
+                             "writes it has finished", file=self.name)
+
     def sha256_ready(self) -> bool:
         """Whether :meth:`sha256` would return at once (a file's hash runs in the background)."""
         return self._file is None or not self._file.hashing
@@ -216,10 +248,12 @@ class TableSource:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def _chunks(self, columns: Sequence[str] | None, jobs: int) -> Iterator[pa.Table]:
+    def _chunks(self, columns: Sequence[str] | None, jobs: int,
+                row_groups: range | None = None) -> Iterator[pa.Table]:
         if self._parquet is not None:
             pf = self._parquet
             cols = list(pf.schema_arrow.names) if columns is None else list(columns)
+            groups = range(pf.num_row_groups) if row_groups is None else row_groups
             # Row group by row group, read (and decompressed) by one background thread up
             # to two row groups ahead, so that it overlaps the caller's work on a trial:
             # memory stays bounded by a few trials. One reader thread only: a
@@ -227,8 +261,10 @@ class TableSource:
             def read(i: int) -> pa.Table:
                 return pf.read_row_group(i, columns=cols, use_threads=jobs > 1)
 
-            yield from background(read(i) for i in range(pf.num_row_groups))
+            yield from background(read(i) for i in groups)
             return
+        if row_groups is not None:
+            raise ValueError(f"{self.name} is not a Parquet file: it has no row groups")
         assert self._batches is not None
         for batch in self._batches:
             table = pa.Table.from_batches([batch])
@@ -236,6 +272,7 @@ class TableSource:
 
     def iter_trials(
         self, columns: Sequence[str] | None = None, jobs: int = 1,
+        row_groups: range | None = None,
     ) -> Iterator[pa.Table]:
         """Yield one table per trial, in file order, reading only ``columns``.
 
@@ -245,11 +282,13 @@ class TableSource:
         several threads. Rows of a
         trial must be contiguous; a trial id that reappears after another trial is
         an :class:`InputError`. ``columns`` must include ``trial_id`` (added if not).
+        ``row_groups``: read only these row groups of a Parquet file (a part of a file
+        split across workers; the trials must not cross its ends).
         """
         if columns is not None and TRIAL_KEY not in columns:
             columns = [TRIAL_KEY, *columns]
         try:
-            yield from split_trials(self._chunks(columns, jobs), self.name)
+            yield from split_trials(self._chunks(columns, jobs, row_groups), self.name)
         except (pa.ArrowException, OSError) as exc:
             raise InputError(f"cannot read table data: {_first_line(exc)}", file=self.name) from exc
         if self._file is not None:
@@ -322,12 +361,16 @@ def _first_line(exc: BaseException) -> str:
     return excerpt(text[0], 200) if text else type(exc).__name__
 
 
-def open_source(name: str | Path, stdin: IO[bytes] | None = None) -> TableSource:
+def open_source(name: str | Path, stdin: IO[bytes] | None = None, *,
+                hashing: bool = True) -> TableSource:
     """Open a Parquet file, Arrow IPC file or Arrow IPC stream; ``-`` reads stdin.
 
     The file is opened once: its samples, metadata and SHA-256 come from the same
     bytes. A named pipe (``<(command)``) is read like stdin. Raises
     :class:`InputError` (exit 3) for a missing, empty or non-table input.
+    ``hashing=False``: a file's SHA-256 is not computed (for a part of a file split
+    across workers: the process that gathers the parts hashes it, once);
+    :meth:`TableSource.sha256` then raises ValueError.
     """
     name = str(name)
     if name == STDIO:
@@ -346,7 +389,7 @@ def open_source(name: str | Path, stdin: IO[bytes] | None = None) -> TableSource
     if stat.S_ISDIR(mode):
         os.close(fd)
         raise InputError("is a folder, not a table file", file=name)
-    pinned = _PinnedFile(name, fd)
+    pinned = _PinnedFile(name, fd, hashing)
     try:
         return _open_pinned(pinned)
     except BaseException:

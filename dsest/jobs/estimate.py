@@ -190,6 +190,40 @@ def trial_fitter(config: EstimateConfig, file: str) -> Callable[[pa.Table], Tria
     return fit
 
 
+def _columns(names: Sequence[str]) -> list[str]:
+    """The columns an estimate reads from an input with columns ``names``."""
+    return list(REQUIRED) + [c for c in OPTIONAL if c in names]
+
+
+def fit_row_groups(
+    src: str | Path,
+    config: EstimateConfig,
+    row_groups: range,
+    *,
+    record_as: str | None = None,
+) -> tuple[list[TrialFit], tableio.FileIdentity]:
+    """Fit the trials of the row groups ``row_groups`` of the Parquet file ``src``: a part of
+    a file that a study splits across workers (:mod:`dsest.jobs.study`).
+
+    Returns the :func:`trial_fitter` outcomes of those trials, in file order, and the
+    :class:`~dsest.tableio.FileIdentity` of the file they were read from; the parts'
+    outcomes, concatenated, are what :func:`estimate_file` takes as ``fitted`` (with
+    that identity), and the results are those of the whole file estimated at once. The
+    file is not hashed here (the process that gathers the parts hashes it, once).
+    ``record_as`` as in :func:`estimate_file`. A bad trial raises :class:`InputError`.
+    """
+    with tableio.open_source(src, hashing=False) as source:
+        if record_as is not None:
+            source.name = record_as
+        schema.validate_schema(source.schema, source.name, required=REQUIRED)
+        trials = source.iter_trials(_columns(source.schema.names), jobs=config.jobs,
+                                    row_groups=row_groups)
+        fits = list(ordered_map(trial_fitter(config, source.name), trials, config.jobs))
+        identity = source.identity()
+    assert identity is not None  # a file, not a stream
+    return fits, identity
+
+
 def estimate_file(
     src: str | Path,
     dest: str | Path,
@@ -202,6 +236,7 @@ def estimate_file(
     *,
     record_as: str | None = None,
     fitted: Sequence[TrialFit] | None = None,
+    identity: tableio.FileIdentity | None = None,
 ) -> int:
     """Estimate every trial of ``src`` and write the results to ``dest``; returns the trial count.
 
@@ -211,16 +246,21 @@ def estimate_file(
     read (``dsest run`` reads DIR/trials.parquet from a staging folder).
     ``fitted``: the outcomes of :func:`trial_fitter` on every trial of ``src``, in
     file order, when they were computed as the file was written (``dsest run`` fits
-    each simulated trial while the next is encoded); ``src`` is then opened for its
-    schema, provenance and SHA-256 only, and the results are the same.
+    each simulated trial while the next is encoded, or a study fits the parts of a big
+    file on several workers: :func:`fit_row_groups`); ``src`` is then opened for its
+    schema, provenance and SHA-256 only, and the results are the same. ``identity``:
+    the :class:`~dsest.tableio.FileIdentity` of the file the ``fitted`` trials were read
+    from; :class:`InputError` if ``src`` is another version of it now.
     """
     tableio.check_output(dest, "results", inputs=[src], stdout=stdout)
     source = tableio.open_source(src, stdin=stdin)
     if record_as is not None:
         source.name = record_as
+    if identity is not None:
+        source.check_identity(identity)
     schema.validate_schema(source.schema, source.name, required=REQUIRED)
     if fitted is None:
-        columns = list(REQUIRED) + [c for c in OPTIONAL if c in source.schema.names]
+        columns = _columns(source.schema.names)
         # Each trial is read in this thread and fitted while it is still in the cache (the
         # input's hash takes the other core).
         trials = source.iter_trials(columns, jobs=config.jobs)

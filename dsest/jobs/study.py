@@ -33,7 +33,7 @@ import io
 import json
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path, PurePosixPath
 from typing import IO, Any
@@ -59,6 +59,9 @@ RESULTS_SUFFIX = ".parquet"
 NOT_OPTIONS = ("jobs",)
 #: Threads that check which partitions are up to date (reading footers, hashing inputs).
 _CHECK_THREADS = 4
+#: A file with more trials than this is split into groups of about this many trials, one
+#: task each (:func:`trial_groups`); a smaller file is one task.
+TRIALS_PER_TASK = 16
 
 
 @dataclass(frozen=True)
@@ -74,15 +77,34 @@ class Job:
     columns: tuple[str, ...]
 
     def run(self, src: str, config: Any, command: str, warn: Callable[[str], None],
-            stdout: IO[bytes], name: str) -> int:
+            stdout: IO[bytes], name: str, parts: Parts | None = None) -> int:
         """The job's own function on one file, its output as an Arrow stream on ``stdout``;
-        returns the trial count."""
+        returns the trial count. ``parts``: the per-trial outcomes of the whole file,
+        computed by its group tasks (:meth:`run_part`); the file is then read for its
+        schema, provenance and SHA-256 only."""
+        fitted = None if parts is None else parts.outcomes
+        identity = None if parts is None else parts.identity
         if self.name == "estimate":
             return estimate_file(src, tableio.STDIO, config, command, warn=warn,
-                                 stdout=stdout, record_as=name)
+                                 stdout=stdout, record_as=name, fitted=fitted,
+                                 identity=identity)
         from dsest.jobs.track import track_file
 
-        return track_file(src, tableio.STDIO, config, command, warn=warn, stdout=stdout)
+        return track_file(src, tableio.STDIO, config, command, warn=warn, stdout=stdout,
+                          tracked=fitted, identity=identity)
+
+    def run_part(self, src: str, config: Any, name: str,
+                 row_groups: range) -> tuple[list[Any], tableio.FileIdentity]:
+        """The job's per-trial step on the row groups ``row_groups`` of one file (a group
+        task): the trials' outcomes in file order, and the identity of the file read."""
+        if self.name == "estimate":
+            from dsest.jobs.estimate import fit_row_groups
+
+            return fit_row_groups(src, config, row_groups, record_as=name)
+        from dsest.jobs.track import track_row_groups
+
+        tables, identity = track_row_groups(src, config, row_groups)
+        return list(tables), identity
 
     def options(self, config: Any) -> dict[str, Any]:
         """The options that make a partition (the config's record without ``jobs``)."""
@@ -125,6 +147,43 @@ class PartitionTask:
     command: str
     force: bool = False
     job: str = "estimate"
+
+
+@dataclass(frozen=True)
+class GroupTask:
+    """One group of trials of a big input file (picklable: it goes to workers).
+
+    ``row_groups``: the Parquet row groups it reads (whole trials), ``part`` its index
+    among the file's ``parts`` groups, in file order. Its outcome is gathered with the
+    file's other groups into the one partition of ``task`` (:func:`gather_partition`).
+    """
+
+    task: PartitionTask
+    row_groups: range
+    part: int
+    parts: int
+
+
+@dataclass(frozen=True)
+class GroupOutcome:
+    """What a :class:`GroupTask` gives: the per-trial outcomes of its trials in file order
+    (the job's :meth:`Job.run_part`) and the identity of the file they were read from,
+    or the error of its first bad trial; ``seconds``: its time in the task."""
+
+    part: int
+    outcomes: list[Any] = field(default_factory=list)
+    identity: tableio.FileIdentity | None = None
+    seconds: float = 0.0
+    error: InputError | None = None
+
+
+@dataclass(frozen=True)
+class Parts:
+    """The gathered outcomes of every trial of a file, and the identity of the file they
+    were all read from (what :meth:`Job.run` takes instead of reading the samples)."""
+
+    outcomes: list[Any]
+    identity: tableio.FileIdentity
 
 
 @dataclass(frozen=True)
@@ -202,11 +261,12 @@ def up_to_date(task: PartitionTask) -> int | None:
     return int(record.get("trials", 0)) if record["input"].get("sha256") == sha else None
 
 
-def estimate_partition(task: PartitionTask) -> PartitionOutcome:
-    """Estimate (track) one input file into its partition: the task of every engine.
+def estimate_partition(task: PartitionTask, parts: Parts | None = None) -> PartitionOutcome:
+    """Estimate (track) one input file into its partition: the task of a file kept whole.
 
-    Bad input comes back as a ``failed`` outcome (the batch goes on); anything
-    else raises.
+    ``parts``: the outcomes of the file's group tasks, gathered (:func:`gather_partition`);
+    the partition is then written from them, the same bytes. Bad input comes back as a
+    ``failed`` outcome (the batch goes on); anything else raises.
     """
     start = time.perf_counter()
     messages: list[str] = []
@@ -214,7 +274,7 @@ def estimate_partition(task: PartitionTask) -> PartitionOutcome:
     work = job(task.job)
     try:
         count = work.run(task.input, task.config, task.command, messages.append, out,
-                         task.name)
+                         task.name, parts)
     except (InputError, DegenerateFitError) as exc:
         error = (exc.located(file=task.name) if isinstance(exc, InputError)
                  else InputError(str(exc), file=task.name))
@@ -241,6 +301,122 @@ def estimate_partition(task: PartitionTask) -> PartitionOutcome:
             sink.write(dataset.with_keys(pa.Table.from_batches([batch]), fields, values))
     return PartitionOutcome(task.relative, "estimated", count, time.perf_counter() - start,
                             tuple(messages))
+
+
+def estimate_group(group: GroupTask) -> GroupOutcome:
+    """Estimate (track) the trials of one group of a big file: the task of a file split
+    into groups. Nothing is written; a bad trial comes back as the outcome's ``error``."""
+    start = time.perf_counter()
+    task = group.task
+    try:
+        outcomes, identity = job(task.job).run_part(task.input, task.config, task.name,
+                                                    group.row_groups)
+    except (InputError, DegenerateFitError) as exc:
+        error = (exc.located(file=task.name) if isinstance(exc, InputError)
+                 else InputError(str(exc), file=task.name))
+        return GroupOutcome(group.part, seconds=time.perf_counter() - start, error=error)
+    return GroupOutcome(group.part, outcomes, identity, time.perf_counter() - start)
+
+
+def run_task(item: PartitionTask | GroupTask) -> PartitionOutcome | GroupOutcome:
+    """The one function every engine runs: a whole file (:func:`estimate_partition`) or a
+    group of a big file's trials (:func:`estimate_group`)."""
+    if isinstance(item, GroupTask):
+        return estimate_group(item)
+    return estimate_partition(item)
+
+
+def gather_partition(task: PartitionTask, groups: Sequence[GroupOutcome]) -> PartitionOutcome:
+    """Write the partition of a file split into groups, from its groups' outcomes (in
+    file order), as :func:`estimate_partition` writes a whole file's: the same rows, row
+    groups, schema, provenance and record. Runs in the process that gathers the groups;
+    the input is hashed here, once. A failed group fails the file (its first error); so
+    do groups read from different versions of the file, or a file that is another
+    version now than the one the groups read.
+    """
+    seconds = sum(g.seconds for g in groups)
+    failed = next((g for g in groups if g.error is not None), None)
+    if failed is not None:
+        return PartitionOutcome(task.relative, "failed", seconds=seconds, error=failed.error)
+    identities = {g.identity for g in groups}
+    if len(identities) != 1 or None in identities:
+        return PartitionOutcome(task.relative, "failed", seconds=seconds, error=InputError(
+            "the file was modified while dsest was reading it (its groups of trials were "
+            "read from different versions of it); run again once whatever writes it has "
+            "finished", file=task.name))
+    (identity,) = identities
+    assert identity is not None
+    parts = Parts([o for g in groups for o in g.outcomes], identity)
+    outcome = estimate_partition(task, parts)
+    return replace(outcome, seconds=outcome.seconds + seconds)
+
+
+def trial_groups(path: str | Path, trials_per_task: int | None) -> list[range] | None:
+    """The groups of row groups a file is split into, or None to keep it one task.
+
+    A Parquet file is split when its footer shows more than ``trials_per_task`` trials,
+    each in whole row groups (the ``trial_id`` statistics of every row group give one
+    value, and a trial's row groups are contiguous): into ``ceil(trials /
+    trials_per_task)`` groups of consecutive trials, of sizes that differ by one trial
+    at most. Anything else (another format, an unreadable footer, a row group of
+    several trials or without statistics, ``trials_per_task`` None) is kept whole (its
+    task reports what is wrong with it, as ever).
+    """
+    if trials_per_task is None:
+        return None
+    try:
+        meta = pq.read_metadata(path)
+        ids = _row_group_trials(meta)
+    except (OSError, pa.ArrowException, ValueError):
+        return None
+    if ids is None:
+        return None
+    starts = [i for i in range(len(ids)) if i == 0 or ids[i] != ids[i - 1]]
+    if len(set(ids)) != len(starts):  # a trial in two places: its task says so
+        return None
+    trials = len(starts)
+    if trials <= trials_per_task:
+        return None
+    count = -(-trials // trials_per_task)
+    base, extra = divmod(trials, count)
+    bounds = [*starts, len(ids)]
+    groups = []
+    first = 0
+    for g in range(count):
+        last = first + base + (g < extra)
+        groups.append(range(bounds[first], bounds[last]))
+        first = last
+    return groups
+
+
+def _row_group_trials(meta: pq.FileMetaData) -> list[Any] | None:
+    """The trial id of each row group from its statistics, or None if some row group
+    does not say it holds exactly one trial."""
+    if meta.num_row_groups == 0:
+        return None
+    first = meta.row_group(0)
+    column = next((j for j in range(first.num_columns)
+                   if first.column(j).path_in_schema == tableio.TRIAL_KEY), None)
+    if column is None:
+        return None
+    ids = []
+    for i in range(meta.num_row_groups):
+        rg = meta.row_group(i)
+        stats = rg.column(column).statistics
+        if (rg.num_rows == 0 or stats is None or not stats.has_min_max
+                or stats.null_count != 0 or stats.min != stats.max):
+            return None
+        ids.append(stats.min)
+    return ids
+
+
+def split(task: PartitionTask, trials_per_task: int | None) -> list[PartitionTask | GroupTask]:
+    """A stale file's tasks: itself, or one :class:`GroupTask` per group of its trials
+    (:func:`trial_groups`)."""
+    groups = trial_groups(task.input, trials_per_task)
+    if groups is None:
+        return [task]
+    return [GroupTask(task, rows, i, len(groups)) for i, rows in enumerate(groups)]
 
 
 def check_study_output(dest: str | Path, source: str | Path) -> Path:
@@ -300,18 +476,22 @@ def estimate_study(
     progress: Progress = no_progress,
     warn: Callable[[str], None] | None = None,
     error: Callable[[str], None] | None = None,
+    trials_per_task: int | None = TRIALS_PER_TASK,
 ) -> StudySummary:
     """Estimate every trials file of a study (folder or glob) into the results folder ``dest``.
 
     ``engine``: where the tasks run (None: inline on this machine). ``force``:
     estimate every file, even those whose results are up to date.
     ``warn`` gets the estimates' warnings (prefixed with their file), ``error``
-    each bad input file as it fails. Raises :class:`ConfigError` for a bad ``dest``
-    or engine before any work, :class:`InputError` for a study with no files or a
-    bad layout (before any work) and, after the batch, when some files failed.
+    each bad input file as it fails. ``trials_per_task``: a file with more trials is
+    split into tasks of groups of about that many trials (:func:`trial_groups`; None:
+    one task per file); the results are the same. Raises :class:`ConfigError` for a
+    bad ``dest``, engine or ``trials_per_task`` before any work, :class:`InputError`
+    for a study with no files or a bad layout (before any work) and, after the batch,
+    when some files failed.
     """
     return run_study("estimate", source, dest, config, command, engine, force, progress,
-                     warn, error)
+                     warn, error, trials_per_task)
 
 
 def track_study(
@@ -324,19 +504,24 @@ def track_study(
     progress: Progress = no_progress,
     warn: Callable[[str], None] | None = None,
     error: Callable[[str], None] | None = None,
+    trials_per_task: int | None = TRIALS_PER_TASK,
 ) -> StudySummary:
     """Track every trials file of a study into the tracks folder ``dest`` (``config``: a
     :class:`~dsest.jobs.track.TrackConfig`); otherwise as :func:`estimate_study`."""
     return run_study("track", source, dest, config, command, engine, force, progress,
-                     warn, error)
+                     warn, error, trials_per_task)
 
 
 def run_study(job_name: str, source: str | Path, dest: str | Path, config: Any,
               command: str, engine: EngineSpec | None = None, force: bool = False,
               progress: Progress = no_progress, warn: Callable[[str], None] | None = None,
-              error: Callable[[str], None] | None = None) -> StudySummary:
+              error: Callable[[str], None] | None = None,
+              trials_per_task: int | None = TRIALS_PER_TASK) -> StudySummary:
     """The job ``job_name`` (:func:`job`) over every trials file of a study."""
     started = time.perf_counter()
+    if trials_per_task is not None and trials_per_task < 1:
+        raise ConfigError(f"must be >= 1 (or None: one task per file), got {trials_per_task}",
+                          key="trials_per_task")
     out = check_study_output(dest, source)
     _, tasks = plan(source, out, config, command, force, job_name)
     spec = engine or EngineSpec()
@@ -351,14 +536,17 @@ def run_study(job_name: str, source: str | Path, dest: str | Path, config: Any,
         summary.skipped = len(tasks) - len(todo)
         summary.trials = sum(t for t in checked if t is not None)
         if todo:
-            if spec.kind == "local":  # never more processes than files
-                spec = replace(spec, jobs=min(spec.jobs, len(todo)))
+            # Big files become groups of trials (their footers read here, on a few
+            # threads); the tasks of a file are consecutive, in file order.
+            items = [item for tasks_of in ordered_map(lambda t: split(t, trials_per_task),
+                                                      todo, min(_CHECK_THREADS, len(todo)))
+                     for item in tasks_of]
+            if spec.kind == "local":  # never more processes than tasks
+                spec = replace(spec, jobs=min(spec.jobs, len(items)))
             with open_engine(spec) as runner:
                 out.mkdir(exist_ok=True)
-                outcomes = runner.map(estimate_partition, todo)
-                for done, (task, outcome) in enumerate(zip(todo, outcomes, strict=True), 1):
-                    _tally(summary, task, outcome, warn, error)
-                    progress(done, len(todo), "files")
+                _gather(runner.map(run_task, items), items, summary, progress, len(todo),
+                        warn, error)
     summary.orphans = orphans(out, {t.output for t in tasks})
     if warn is not None and summary.orphans:
         shown = ", ".join(summary.orphans[:3]) + (", …" if len(summary.orphans) > 3 else "")
@@ -371,6 +559,60 @@ def run_study(job_name: str, source: str | Path, dest: str | Path, config: Any,
                          f"(named above); the other {ok} have results; run again once they "
                          "are fixed: only those will be estimated", file=str(source))
     return summary
+
+
+def _gather(outcomes: Iterator[PartitionOutcome | GroupOutcome],
+            items: list[PartitionTask | GroupTask], summary: StudySummary,
+            progress: Progress, files: int, warn: Callable[[str], None] | None,
+            error: Callable[[str], None] | None) -> None:
+    """Tally the tasks' outcomes in order; a split file's partition is written here once
+    its last group is in (its hash started when its first group came in)."""
+    groups: list[GroupOutcome] = []
+    hashing: tableio.TableSource | None = None
+    done = 0
+    try:
+        for item, outcome in zip(items, outcomes, strict=True):
+            if isinstance(item, GroupTask):
+                assert isinstance(outcome, GroupOutcome)
+                if item.part == 0:
+                    hashing = _start_hash(item.task.input)
+                groups.append(outcome)
+                if item.part < item.parts - 1:
+                    continue
+                if hashing is not None:
+                    _finish_hash(hashing)
+                    hashing = None
+                task = item.task
+                outcome, groups = gather_partition(task, groups), []
+            else:
+                task = item
+            assert isinstance(outcome, PartitionOutcome)
+            _tally(summary, task, outcome, warn, error)
+            done += 1
+            progress(done, files, "files")
+    finally:
+        if hashing is not None:
+            hashing.close()
+
+
+def _start_hash(path: str) -> tableio.TableSource | None:
+    """Open a split file here, which starts its SHA-256 in a background thread while its
+    groups run (None if it cannot be opened: its gathering will say why)."""
+    try:
+        return tableio.open_source(path)
+    except InputError:
+        return None
+
+
+def _finish_hash(source: tableio.TableSource) -> None:
+    """Wait for the hash :func:`_start_hash` started (it is then known to the gathering's
+    own open of the same file version, which does not hash it again)."""
+    try:
+        source.sha256()
+    except InputError:  # modified meanwhile: the gathering hashes what it reads, and fails
+        pass
+    finally:
+        source.close()
 
 
 def _tally(summary: StudySummary, task: PartitionTask, outcome: PartitionOutcome,

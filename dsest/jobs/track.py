@@ -20,7 +20,7 @@ import queue
 import re
 import sys
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -360,6 +360,9 @@ def track_file(
     warn: Callable[[str], None] | None = None,
     stdin: IO[bytes] | None = None,
     stdout: IO[bytes] | None = None,
+    *,
+    tracked: Sequence[pa.Table] | None = None,
+    identity: tableio.FileIdentity | None = None,
 ) -> int:
     """Track every trial of ``src`` and write the tracks file ``dest``; returns the trial count.
 
@@ -367,25 +370,57 @@ def track_file(
     ``-`` output or a stdin input the tracks held until the input is fully read
     (the provenance needs its SHA-256 first, and a stream never gets partial
     output). Any bad trial raises :class:`InputError` before ``dest`` is
-    created or replaced.
+    created or replaced. ``tracked``: the tracks of every trial of ``src`` (one table
+    per trial, in file order), computed elsewhere (a study tracks the parts of a big
+    file on several workers: :func:`track_row_groups`); ``src`` is then opened for its
+    schema, provenance and SHA-256 only, and the output is the same. ``identity``: the
+    :class:`~dsest.tableio.FileIdentity` of the file ``tracked`` was read from;
+    :class:`InputError` if ``src`` is another version of it now.
     """
     tableio.check_output(dest, "tracks", inputs=[src], stdout=stdout)
     source = tableio.open_source(src, stdin=stdin)
+    if identity is not None:
+        source.check_identity(identity)
     schema.validate_schema(source.schema, source.name, required=REQUIRED)
     columns = _columns(source.schema.names, config)
-    total = source.num_row_groups
+    total = source.num_row_groups if tracked is None else len(tracked)
     from_file = str(src) != tableio.STDIO
     output = _Output(dest, source, command, config, stdout, hashing=from_file,
                      stream_early=from_file and str(dest) != tableio.STDIO)
     with output:
         count = 0
-        for table in _tracked(source, columns, config):
+        tables = _tracked(source, columns, config) if tracked is None else tracked
+        for table in tables:
             count += 1
             output.put(table)
             progress(count, total, "trials")
         if count == 0:
             raise InputError("no trials (the table has no rows)", file=source.name)
     return count
+
+
+def track_row_groups(
+    src: str | Path,
+    config: TrackConfig,
+    row_groups: range,
+) -> tuple[list[pa.Table], tableio.FileIdentity]:
+    """Track the trials of the row groups ``row_groups`` of the Parquet file ``src``: a part
+    of a file that a study splits across workers (:mod:`dsest.jobs.study`).
+
+    Returns the tracks of those trials (one table per trial, in file order, of
+    ``config.schema``) and the :class:`~dsest.tableio.FileIdentity` of the file they
+    were read from; the parts' tables, concatenated, are what :func:`track_file` takes
+    as ``tracked`` (with that identity), and the output is that of the whole file
+    tracked at once. The file is not hashed here (the process that gathers the parts
+    hashes it, once). A bad trial raises :class:`InputError`.
+    """
+    with tableio.open_source(src, hashing=False) as source:
+        schema.validate_schema(source.schema, source.name, required=REQUIRED)
+        columns = _columns(source.schema.names, config)
+        tables = list(_tracked(source, columns, config, row_groups))
+        identity = source.identity()
+    assert identity is not None  # a file, not a stream
+    return tables, identity
 
 
 class _Output:
@@ -467,13 +502,14 @@ class _Output:
             self.sink.__exit__(exc_type, exc, tb)
 
 
-def _tracked(source: tableio.TableSource, columns: list[str],
-             config: TrackConfig) -> Iterator[pa.Table]:
-    """Tracks per trial, in file order; ``jobs > 1`` tracks that many trials at once."""
+def _tracked(source: tableio.TableSource, columns: list[str], config: TrackConfig,
+             row_groups: range | None = None) -> Iterator[pa.Table]:
+    """Tracks per trial, in file order (of ``row_groups`` only, if given); ``jobs > 1``
+    tracks that many trials at once."""
     # One reading thread: concurrent read_row_group calls on one ParquetFile can fail
     # ("ReadRangeCache did not find matching cache entry"); the tracking is what runs on
     # ``jobs`` threads.
-    trials = source.iter_trials(columns, jobs=1)
+    trials = source.iter_trials(columns, jobs=1, row_groups=row_groups)
     yield from ordered_map(lambda table: _track_trial(table, source.name, config), trials,
                            config.jobs)
 
