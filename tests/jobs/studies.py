@@ -46,3 +46,30 @@ def write_study(root: Path, subjects: int, sessions: int, n: int = 1250) -> list
     """``subjects`` x ``sessions`` session files under ``root``; their paths."""
     return [write_session(root, s, k, n) for s in range(1, subjects + 1)
             for k in range(1, sessions + 1)]
+
+
+def long_session_trials(trials: int, n: int = 500, seed: int = 7,
+                        outlier: int | None = None) -> list[pa.Table]:
+    """``trials`` short trials (``n`` samples at 50 Hz) cycling over :data:`CONDITIONS`, as
+    repeats ``0, 1, …`` of each; trial ``outlier`` (an index) has a stiffness 1.6 times
+    its nominal one, so that its estimates are flagged ``outlier`` among its repeats."""
+    rng = np.random.default_rng(seed)
+    tables = []
+    for i in range(trials):
+        delay, k0 = CONDITIONS[i % len(CONDITIONS)]
+        s = spring_signals(k0=k0 * (1.6 if i == outlier else 1.0), delay_s=delay, n=n,
+                           rate_hz=50.0)
+        s = {k: v if k == "t" else v + rng.normal(scale=1e-2 if k.startswith("f") else 1e-4,
+                                                   size=v.size)
+             for k, v in s.items()}
+        tables.append(schema.trial_table(trial_id=f"t{i:03d}", axis="x", delay_s=delay,
+                                         k0_nominal=k0, repeat=i // len(CONDITIONS),
+                                         signals=s))
+    return tables
+
+
+def write_long_session(path: Path, trials: int, n: int = 500, seed: int = 7,
+                       outlier: int | None = None) -> Path:
+    """Write one session file of :func:`long_session_trials` (one row group per trial)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return write_trials(path, long_session_trials(trials, n, seed, outlier))
