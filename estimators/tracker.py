@@ -145,8 +145,8 @@ class TrialTracker:
         # Outputs at the last sample so far, for grid times between two chunks.
         self._last: dict[str, tuple[float, ...]] = {}
         self._ref = False
-        self._last_k0 = math.nan
-        self._last_b0 = math.nan
+        # The true values (k0_true, b_true) at the last sample so far.
+        self._last_truth: dict[str, float] = {}
         self.samples = 0
 
     def _track(self, name: str, t, y, phi, w, at, extra=None, coefficients: int = 1):
@@ -313,22 +313,8 @@ class TrialTracker:
                                                             extra=self._extra("reference",
                                                                               signals, n)),
                                    pos, before)[0]
-        k0 = signals.get("k0_true")
-        if k0 is not None:
-            k0 = np.asarray(k0, dtype=np.float64)
-            k0_true = np.where(before, self._last_k0, k0[np.maximum(idx, 0)])
-            self._last_k0 = float(k0[-1])
-        else:
-            k0_true = np.full(ks.size, np.nan)
-        b_true = None
-        if kb:
-            b0 = signals.get("b_true")
-            if b0 is not None:
-                b0 = np.asarray(b0, dtype=np.float64)
-                b_true = np.where(before, self._last_b0, b0[np.maximum(idx, 0)])
-                self._last_b0 = float(b0[-1])
-            else:
-                b_true = np.full(ks.size, np.nan)
+        k0_true = self._held_truth(signals, "k0_true", idx, before)
+        b_true = self._held_truth(signals, "b_true", idx, before) if kb else None
         self.samples += n
         return GridRows(t=grid, k_hat=k_hat, memory_s=memory, stale_s=stale,
                         k0_true=k0_true, k_ref=k_ref, b_hat=b_hat, b_ref=b_ref, b_true=b_true)
@@ -346,6 +332,19 @@ class TrialTracker:
         v2, a2 = velocities["x2_hat"], velocities["x2_hat" + ACCELERATION]
         f1 = np.asarray(signals["f1"], dtype=np.float64) - expert_own_force(v1, a1, r)
         return f1, novice_own_force(v2, a2, r)
+
+    def _held_truth(self, signals: Mapping[str, Any], name: str, idx: np.ndarray,
+                    before: np.ndarray) -> np.ndarray:
+        """The per-sample truth ``name`` (e.g. ``k0_true``) at the grid's samples, the
+        previous chunk's last value where ``before``; NaN when the trial has none."""
+        values = signals.get(name)
+        if values is None:
+            return np.full(idx.size, np.nan)
+        values = np.asarray(values, dtype=np.float64)
+        out = np.where(before, self._last_truth.get(name, math.nan),
+                       values[np.maximum(idx, 0)])
+        self._last_truth[name] = float(values[-1])
+        return out
 
     def _hold(self, name, track, pos, before):
         """Values at the grid's samples; the previous chunk's last values where ``before``.

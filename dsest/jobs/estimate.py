@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import numpy as np
 import pyarrow as pa
@@ -27,6 +27,21 @@ from dsest.progress import Progress, no_progress
 #: Columns an estimate reads; x2/f2 (reference) and k0_true are read when present.
 OPTIONAL = ("x2", "f2", "k0_true")
 REQUIRED = tuple(c for c in schema.NAMES if c not in OPTIONAL)
+
+
+def check_model(model: str, velocity_window_s: float, robot: Any) -> None:
+    """Check the model options shared by estimate and track: ``model`` one of
+    :data:`~dsest.estimators.methods.MODELS`, ``velocity_window_s`` a positive number of
+    seconds, ``robot`` (the robots' dynamics, or None) only with ``kb``. ConfigError by key.
+    """
+    if model not in MODELS:
+        raise ConfigError(f"must be one of {', '.join(MODELS)}, got {model!r}", key="model")
+    if not (np.isfinite(velocity_window_s) and velocity_window_s > 0):
+        raise ConfigError(f"must be a positive number of seconds, got {velocity_window_s}",
+                          key="velocity_window_s")
+    if robot is not None and model != "kb":
+        raise ConfigError("needs the stiffness-and-damping model (kb): the robots' "
+                          "dynamics are removed from its fits only", key="robot")
 
 
 @dataclass(frozen=True)
@@ -67,15 +82,7 @@ class EstimateConfig:
         if self.ci_level is not None and not 0 < self.ci_level < 1:
             raise ConfigError(f"must be between 0 and 1 (e.g. 0.95), got {self.ci_level}",
                               key="ci_level")
-        if self.model not in MODELS:
-            raise ConfigError(f"must be one of {', '.join(MODELS)}, got {self.model!r}",
-                              key="model")
-        if not (np.isfinite(self.velocity_window_s) and self.velocity_window_s > 0):
-            raise ConfigError(f"must be a positive number of seconds, got "
-                              f"{self.velocity_window_s}", key="velocity_window_s")
-        if self.robot is not None and self.model != "kb":
-            raise ConfigError("needs the stiffness-and-damping model (kb): the robots' "
-                              "dynamics are removed from its fits only", key="robot")
+        check_model(self.model, self.velocity_window_s, self.robot)
 
     def record(self) -> dict:
         """The resolved configuration for the provenance (the model's keys only with kb,

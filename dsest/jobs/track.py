@@ -33,13 +33,14 @@ from dsest import provenance, tableio
 from dsest.arrays import from_numpy, repeated
 from dsest.errors import ConfigError, InputError
 from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S, NonUniformSampling
-from dsest.estimators.methods import METHODS, MODELS, OFFSETS
+from dsest.estimators.methods import METHODS, OFFSETS
 from dsest.estimators.nwls import DEFAULT_EPS_M
 from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M, DEFAULT_TAU_S
 from dsest.estimators.robot import RobotDynamics
 from dsest.estimators.tracker import GridRows, TrialTracker
 from dsest.estimators.tracks_schema import tracks_schema
 from dsest.ingest import guards, schema
+from dsest.jobs.estimate import check_model
 from dsest.parallel import ordered_map
 from dsest.progress import Progress, no_progress
 
@@ -121,15 +122,7 @@ class TrackConfig:
         if self.offsets not in OFFSETS:
             raise ConfigError(f"must be one of {', '.join(OFFSETS)}, got {self.offsets!r}",
                               key="offsets")
-        if self.model not in MODELS:
-            raise ConfigError(f"must be one of {', '.join(MODELS)}, got {self.model!r}",
-                              key="model")
-        if not (math.isfinite(self.velocity_window_s) and self.velocity_window_s > 0):
-            raise ConfigError(f"must be a positive number of seconds, got "
-                              f"{self.velocity_window_s}", key="velocity_window_s")
-        if self.robot is not None and self.model != "kb":
-            raise ConfigError("needs the stiffness-and-damping model (kb): the robots' "
-                              "dynamics are removed from its fits only", key="robot")
+        check_model(self.model, self.velocity_window_s, self.robot)
 
     @property
     def estimator(self) -> str:
