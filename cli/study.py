@@ -32,10 +32,11 @@ def study_options(f: Callable) -> Callable:
     options: list[Callable[[Callable], Callable]] = [
         click.option("--scheduler", "scheduler", default="local", show_default=True,
                      metavar="local|dask://HOST:PORT|slurm",
-                     help="Where a study's files are processed, one task per file: 'local' "
-                          "(processes on this machine, --jobs of them), the workers of a "
-                          "running dask.distributed scheduler, or SLURM jobs (dask-jobqueue). "
-                          "The results do not depend on it."),
+                     help="Where a study's files are processed, one task per file (a file "
+                          "of more than 16 trials: one per group of about 16 of its trials): "
+                          "'local' (processes on this machine, --jobs of them), the workers "
+                          "of a running dask.distributed scheduler, or SLURM jobs "
+                          "(dask-jobqueue). The results do not depend on it."),
         click.option("--workers", "workers", type=click.IntRange(min=1), default=None,
                      help=f"{slurm}SLURM jobs to submit [default: {SLURM_DEFAULTS['workers']}]."),
         click.option("--cores-per-worker", "cores_per_worker", type=click.IntRange(min=1),

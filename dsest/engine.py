@@ -4,8 +4,8 @@
 Every engine has one operation, :meth:`Engine.map`: ``fn(item)`` for each item,
 results in input order. The task function and its items are the same whatever the
 engine (they are pickled to the workers), so the results are too, bit for bit;
-only where the work runs changes. A task should be coarse (one input file), not a
-sample: an engine costs milliseconds per task.
+only where the work runs changes. A task should be coarse (one input file, or a group
+of trials of a big one), not a sample: an engine costs milliseconds per task.
 
 * ``local`` (the default): ``jobs`` worker processes on this machine (``jobs = 1``
   runs inline, with no worker); needs nothing beyond dsest itself.

@@ -11,6 +11,7 @@ Binary is never written to a terminal.
 
 from __future__ import annotations
 
+import base64
 import contextlib
 import hashlib
 import io
@@ -32,6 +33,7 @@ import pyarrow.ipc as ipc
 import pyarrow.parquet as pq
 
 from dsest import provenance, publish
+from dsest.arrays import as_dictionary
 from dsest.errors import ConfigError, InputError, excerpt
 from dsest.parallel import background
 
@@ -96,6 +98,11 @@ class FileIdentity(NamedTuple):
     mtime_ns: int
     inode: int
 
+    @classmethod
+    def of(cls, st: os.stat_result) -> FileIdentity:
+        """The identity of a file from its ``os.stat``/``os.fstat``."""
+        return cls(st.st_size, st.st_mtime_ns, st.st_ino)
+
 
 class _PinnedFile:
     """One open file descriptor that both the reader and the SHA-256 use.
@@ -122,8 +129,7 @@ class _PinnedFile:
     @property
     def identity(self) -> FileIdentity:
         """Size, modification time and inode of the file when it was opened."""
-        st = self._stat
-        return FileIdentity(st.st_size, st.st_mtime_ns, st.st_ino)
+        return FileIdentity.of(self._stat)
 
     @property
     def hashing(self) -> bool:
@@ -592,6 +598,7 @@ class TableSink:
         self.dest = str(dest)
         self.schema = schema.with_metadata({**(schema.metadata or {}), **(metadata or {})})
         self._bare_schema = self.schema.remove_metadata()
+        self._dictionary_columns: list[str] = []  # Parquet: written from dictionary arrays
         self._stdout = stdout
         self.options = options
         # The kind's formats are checked by the job (check_output) before any work.
@@ -655,11 +662,27 @@ class TableSink:
         )
         if opts.max_rows_per_page is not None:
             kwargs["max_rows_per_page"] = opts.max_rows_per_page
+        # The dictionary-encoded string columns are handed to the writer as dictionary
+        # arrays (arrays.as_dictionary): a per-trial constant then costs one dictionary
+        # entry instead of hashing and comparing 60 000 strings, which was a quarter of the
+        # network protocol's write time. The file's Arrow schema (ARROW:schema) must still
+        # say string, so the writer does not store its own (it would say dictionary) and
+        # the declared schema is stored at the close, as pyarrow stores it (identical
+        # bytes; see __exit__).
+        self._dictionary_columns = [c for c in dictionary
+                                    if pa.types.is_string(self.schema.field(c).type)]
+        writer_schema = self.schema
+        for c in self._dictionary_columns:
+            i = writer_schema.get_field_index(c)
+            f = writer_schema.field(i)
+            writer_schema = writer_schema.set(i, f.with_type(pa.dictionary(pa.int32(), f.type)))
+        if self._dictionary_columns:
+            kwargs["store_schema"] = False
         try:
-            return pq.ParquetWriter(tmp, self.schema, **kwargs)
+            return pq.ParquetWriter(tmp, writer_schema, **kwargs)
         except TypeError:  # a pyarrow without max_rows_per_page (it has no such bound)
             kwargs.pop("max_rows_per_page", None)
-            return pq.ParquetWriter(tmp, self.schema, **kwargs)
+            return pq.ParquetWriter(tmp, writer_schema, **kwargs)
 
     def write(self, table: pa.Table) -> None:
         """Append ``table`` (cast to the sink's schema) as one row group / stream batch."""
@@ -669,6 +692,10 @@ class TableSink:
         if self.format == "csv":
             self._writer.write_table(_flat_table(table))
         elif self.format == "parquet":
+            for c in self._dictionary_columns:
+                i = table.schema.get_field_index(c)
+                table = table.set_column(i, table.schema.field(i).with_type(
+                    pa.dictionary(pa.int32(), pa.string())), as_dictionary(table.column(i)))
             table = table.replace_schema_metadata(self.schema.metadata)
             self._writer.write_table(table, row_group_size=max(table.num_rows, 1))
         else:
@@ -680,6 +707,8 @@ class TableSink:
         published, self._publish = self._publish, None
         try:
             if writer is not None:
+                if self.format == "parquet" and self._dictionary_columns:
+                    writer.add_key_value_metadata(_stored_schema(self.schema))
                 writer.close()
         except BaseException:
             if published is not None:
@@ -690,6 +719,14 @@ class TableSink:
         if self.format == "arrow_stream" and exc_type is None:
             out = self._stdout if self._stdout is not None else sys.stdout.buffer
             out.flush()
+
+
+def _stored_schema(schema: pa.Schema) -> dict[str, str]:
+    """The key-value metadata pyarrow's Parquet writer stores for ``schema``: its metadata
+    and ``ARROW:schema``, the schema (with its metadata) as a base64 IPC message."""
+    meta = {k.decode(): v.decode() for k, v in (schema.metadata or {}).items()}
+    meta["ARROW:schema"] = base64.b64encode(schema.serialize().to_pybytes()).decode("ascii")
+    return meta
 
 
 def _flat_schema(schema: pa.Schema) -> pa.Schema:

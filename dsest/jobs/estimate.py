@@ -208,6 +208,7 @@ def fit_row_groups(
     row_groups: range,
     *,
     record_as: str | None = None,
+    identity: tableio.FileIdentity | None = None,
 ) -> tuple[list[TrialFit], tableio.FileIdentity]:
     """Fit the trials of the row groups ``row_groups`` of the Parquet file ``src``: a part of
     a file that a study splits across workers (:mod:`dsest.jobs.study`).
@@ -217,11 +218,15 @@ def fit_row_groups(
     outcomes, concatenated, are what :func:`estimate_file` takes as ``fitted`` (with
     that identity), and the results are those of the whole file estimated at once. The
     file is not hashed here (the process that gathers the parts hashes it, once).
-    ``record_as`` as in :func:`estimate_file`. A bad trial raises :class:`InputError`.
+    ``record_as`` as in :func:`estimate_file`; ``identity``: the version of the file the
+    parts were cut from (:class:`InputError` if ``src`` is another one now). A bad trial
+    raises :class:`InputError`.
     """
     with tableio.open_source(src, hashing=False) as source:
         if record_as is not None:
             source.name = record_as
+        if identity is not None:
+            source.check_identity(identity)
         schema.validate_schema(source.schema, source.name, required=REQUIRED)
         trials = source.iter_trials(_columns(source.schema.names), jobs=config.jobs,
                                     row_groups=row_groups)

@@ -1,6 +1,7 @@
 """``dsest estimate STUDY/ -o RESULTS/`` (and ``dsest track STUDY/ -o TRACKS/``): a
 dataset of trials files in, a dataset of results (tracks) out, incrementally, one task
-per input file on an engine (:mod:`dsest.engine`).
+per input file on an engine (:mod:`dsest.engine`), or, for a file of more than
+:data:`TRIALS_PER_TASK` trials, one task per group of its trials (:func:`trial_groups`).
 
 Each input file ``STUDY/REL/NAME.EXT`` gives one results partition
 ``RESULTS/REL/NAME.parquet``: the very table ``dsest estimate`` (``dsest track``)
@@ -25,6 +26,14 @@ dsest version). So:
 A bad input file does not stop the batch: it is reported, keeps its old partition if
 it had one (which still says what content it came from), and the batch ends with an
 :class:`InputError` once the other files are done.
+
+A big file's groups run the job's per-trial step only (:meth:`Job.run_part`: the same
+fits, nothing written, the file not hashed); the process that gathers the outcomes (the
+one running the batch) hands them, in trial order, to the job's own function
+(:meth:`Job.run`), which hashes the file once and writes the partition as for a file
+kept whole: the same bytes but timestamps. The groups and that hash must have read one
+version of the file (size, modification time, inode), else the file fails. A file is
+up to date, stale, written or failed as a whole, never in part.
 """
 
 from __future__ import annotations
@@ -93,18 +102,19 @@ class Job:
         return track_file(src, tableio.STDIO, config, command, warn=warn, stdout=stdout,
                           tracked=fitted, identity=identity)
 
-    def run_part(self, src: str, config: Any, name: str,
-                 row_groups: range) -> tuple[list[Any], tableio.FileIdentity]:
+    def run_part(self, src: str, config: Any, name: str, row_groups: range,
+                 identity: tableio.FileIdentity) -> tuple[list[Any], tableio.FileIdentity]:
         """The job's per-trial step on the row groups ``row_groups`` of one file (a group
-        task): the trials' outcomes in file order, and the identity of the file read."""
+        task) of version ``identity``: the trials' outcomes in file order, and the identity
+        of the file read."""
         if self.name == "estimate":
             from dsest.jobs.estimate import fit_row_groups
 
-            return fit_row_groups(src, config, row_groups, record_as=name)
+            return fit_row_groups(src, config, row_groups, record_as=name, identity=identity)
         from dsest.jobs.track import track_row_groups
 
-        tables, identity = track_row_groups(src, config, row_groups)
-        return list(tables), identity
+        tables, read = track_row_groups(src, config, row_groups, identity)
+        return list(tables), read
 
     def options(self, config: Any) -> dict[str, Any]:
         """The options that make a partition (the config's record without ``jobs``)."""
@@ -154,14 +164,17 @@ class GroupTask:
     """One group of trials of a big input file (picklable: it goes to workers).
 
     ``row_groups``: the Parquet row groups it reads (whole trials), ``part`` its index
-    among the file's ``parts`` groups, in file order. Its outcome is gathered with the
-    file's other groups into the one partition of ``task`` (:func:`gather_partition`).
+    among the file's ``parts`` groups, in file order; ``identity``: the version of the
+    file whose footer made the groups (the group fails on another). Its outcome is
+    gathered with the file's other groups into the one partition of ``task``
+    (:func:`gather_partition`).
     """
 
     task: PartitionTask
     row_groups: range
     part: int
     parts: int
+    identity: tableio.FileIdentity
 
 
 @dataclass(frozen=True)
@@ -310,7 +323,7 @@ def estimate_group(group: GroupTask) -> GroupOutcome:
     task = group.task
     try:
         outcomes, identity = job(task.job).run_part(task.input, task.config, task.name,
-                                                    group.row_groups)
+                                                    group.row_groups, group.identity)
     except (InputError, DegenerateFitError) as exc:
         error = (exc.located(file=task.name) if isinstance(exc, InputError)
                  else InputError(str(exc), file=task.name))
@@ -339,7 +352,7 @@ def gather_partition(task: PartitionTask, groups: Sequence[GroupOutcome]) -> Par
     if failed is not None:
         return PartitionOutcome(task.relative, "failed", seconds=seconds, error=failed.error)
     identities = {g.identity for g in groups}
-    if len(identities) != 1 or None in identities:
+    if len(identities) != 1 or None in identities:  # (each group checked it already)
         return PartitionOutcome(task.relative, "failed", seconds=seconds, error=InputError(
             "the file was modified while dsest was reading it (its groups of trials were "
             "read from different versions of it); run again once whatever writes it has "
@@ -366,8 +379,16 @@ def trial_groups(path: str | Path, trials_per_task: int | None) -> list[range] |
         return None
     try:
         meta = pq.read_metadata(path)
-        ids = _row_group_trials(meta)
     except (OSError, pa.ArrowException, ValueError):
+        return None
+    return _groups(meta, trials_per_task)
+
+
+def _groups(meta: pq.FileMetaData, trials_per_task: int) -> list[range] | None:
+    """:func:`trial_groups` of a file's footer."""
+    try:
+        ids = _row_group_trials(meta)
+    except (pa.ArrowException, ValueError):
         return None
     if ids is None:
         return None
@@ -413,10 +434,18 @@ def _row_group_trials(meta: pq.FileMetaData) -> list[Any] | None:
 def split(task: PartitionTask, trials_per_task: int | None) -> list[PartitionTask | GroupTask]:
     """A stale file's tasks: itself, or one :class:`GroupTask` per group of its trials
     (:func:`trial_groups`)."""
-    groups = trial_groups(task.input, trials_per_task)
+    if trials_per_task is None:
+        return [task]
+    try:  # the footer and the version it is of, from one open file
+        with open(task.input, "rb") as fh:
+            st = os.fstat(fh.fileno())
+            groups = _groups(pq.read_metadata(fh), trials_per_task)
+    except (OSError, pa.ArrowException, ValueError):
+        return [task]
     if groups is None:
         return [task]
-    return [GroupTask(task, rows, i, len(groups)) for i, rows in enumerate(groups)]
+    identity = tableio.FileIdentity.of(st)
+    return [GroupTask(task, rows, i, len(groups), identity) for i, rows in enumerate(groups)]
 
 
 def check_study_output(dest: str | Path, source: str | Path) -> Path:

@@ -396,6 +396,7 @@ def track_row_groups(
     src: str | Path,
     config: TrackConfig,
     row_groups: range,
+    identity: tableio.FileIdentity | None = None,
 ) -> tuple[list[pa.Table], tableio.FileIdentity]:
     """Track the trials of the row groups ``row_groups`` of the Parquet file ``src``: a part
     of a file that a study splits across workers (:mod:`dsest.jobs.study`).
@@ -405,9 +406,13 @@ def track_row_groups(
     were read from; the parts' tables, concatenated, are what :func:`track_file` takes
     as ``tracked`` (with that identity), and the output is that of the whole file
     tracked at once. The file is not hashed here (the process that gathers the parts
-    hashes it, once). A bad trial raises :class:`InputError`.
+    hashes it, once). ``identity``: the version of the file the parts were cut from
+    (:class:`InputError` if ``src`` is another one now). A bad trial raises
+    :class:`InputError`.
     """
     with tableio.open_source(src, hashing=False) as source:
+        if identity is not None:
+            source.check_identity(identity)
         schema.validate_schema(source.schema, source.name, required=REQUIRED)
         columns = _columns(source.schema.names, config)
         tables = list(_tracked(source, columns, config, row_groups))

@@ -147,8 +147,15 @@ def test_a_split_file_is_hashed_once(study, tmp_path, monkeypatch):
 
 
 def _rewrite_after(monkeypatch, study, part):
-    """Replace the big file by another version once its group ``part`` has been read."""
-    real_group = study_mod.estimate_group
+    """Replace the big file by another version once its group ``part`` has been read
+    (-1: once it has been cut into groups, before any is read)."""
+    real_group, real_split = study_mod.estimate_group, study_mod.split
+
+    def split(task, per_task):
+        tasks = real_split(task, per_task)
+        if part == -1 and len(tasks) > 1:
+            write_long_session(study / BIG, 20, seed=99)
+        return tasks
 
     def group(g: GroupTask):
         outcome = real_group(g)
@@ -157,9 +164,11 @@ def _rewrite_after(monkeypatch, study, part):
         return outcome
 
     monkeypatch.setattr(study_mod, "estimate_group", group)
+    monkeypatch.setattr(study_mod, "split", split)
 
 
-@pytest.mark.parametrize("part", [0, 4])  # between two groups; after the last
+# before the first group, between two groups, after the last
+@pytest.mark.parametrize("part", [-1, 0, 4])
 def test_a_file_changed_between_groups_fails_alone(study, tmp_path, monkeypatch, part):
     out = tmp_path / "results"
     estimate_study(study, out, CONFIG, COMMAND, trials_per_task=None)
