@@ -47,6 +47,39 @@ def repeated_string(value: str, n: int) -> pa.Array:
     return pa.StringArray.from_buffers(n, _offsets(n, len(data)), pa.py_buffer(data * n))
 
 
+@functools.lru_cache(maxsize=16)
+def _zero_codes(n: int) -> pa.Array:
+    return pa.Array.from_buffers(pa.int32(), n, [None, pa.py_buffer(np.zeros(n, np.int32))])
+
+
+def as_dictionary(array: pa.Array | pa.ChunkedArray) -> pa.Array:
+    """A string column as a dictionary array (int32 codes), as a Parquet writer takes it.
+
+    A column that is one value throughout (a trial's id or axis: a per-trial constant) gets
+    a one-entry dictionary and shared zero codes, found by comparing its bytes, without
+    hashing each value; any other column (and one with nulls) is dictionary-encoded by
+    pyarrow. The values are unchanged either way.
+    """
+    if isinstance(array, pa.ChunkedArray):
+        array = array.chunk(0) if array.num_chunks == 1 else array.combine_chunks()
+    if pa.types.is_dictionary(array.type):
+        return array
+    n = len(array)
+    if n and array.null_count == 0 and array.type == pa.string():
+        first = array[0].as_py().encode()
+        width = len(first)
+        offsets = np.frombuffer(array.buffers()[1], dtype=np.int32, count=n + 1,
+                                offset=array.offset * 4)
+        if offsets[-1] - offsets[0] == n * width and (np.diff(offsets) == width).all():
+            data = np.frombuffer(array.buffers()[2], dtype=np.uint8,
+                                 count=n * width, offset=int(offsets[0]))
+            row = np.frombuffer(first, dtype=np.uint8)
+            if width == 0 or (data.reshape(n, width) == row).all():
+                return pa.DictionaryArray.from_arrays(_zero_codes(n),
+                                                     repeated_string(first.decode(), 1))
+    return array.dictionary_encode()
+
+
 def to_numpy(array: pa.Array | pa.ChunkedArray) -> np.ndarray:
     """A numpy view of a numeric Arrow array without nulls (zero-copy for one chunk).
 

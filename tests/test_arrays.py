@@ -7,7 +7,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from dsest.arrays import from_pylist, repeated, table_from_rows
+from dsest.arrays import as_dictionary, from_pylist, repeated, repeated_string, table_from_rows
 from dsest.estimators.schema import RESULTS_SCHEMA
 
 
@@ -120,3 +120,23 @@ def test_repeated_equals_pyarrow_repeat(value, type_):
 def test_repeated_rejects_other_types():
     with pytest.raises(TypeError):
         repeated(True, pa.bool_(), 3)
+
+
+@pytest.mark.parametrize("array", [
+    repeated_string("x-k060-d000-r00", 1000),                 # a per-trial constant
+    repeated_string("", 7),
+    repeated_string("abc", 50).slice(3, 20),                 # an offset into the buffers
+    pa.chunked_array([repeated_string("ab", 3), repeated_string("ab", 4)]),
+    pa.array(["ab", "ab", "ba", "ab"]),                      # same lengths, other bytes
+    pa.array(["a", "aa", "a"]),                              # other lengths
+    pa.array(["a", None, "a"]),                              # nulls
+    pa.array(["x"]).dictionary_encode(),                     # already a dictionary
+])
+def test_as_dictionary_keeps_the_values(array):
+    got = as_dictionary(array)
+    got.validate(full=True)
+    assert pa.types.is_dictionary(got.type) and got.type.value_type == pa.string()
+    values = array.to_pylist()
+    assert got.to_pylist() == values
+    if len(set(values)) == 1 and None not in values:
+        assert len(got.dictionary) == 1

@@ -121,3 +121,25 @@ def test_stream_to_stdout_round_trips():
     tableio.write_table("-", table, provenance.encode({"schema": "x"}), stdout=out)
     back = ipc.open_stream(out.getvalue()).read_all()
     assert back.num_rows == 7 and provenance.decode(back.schema.metadata) == {"schema": "x"}
+
+
+def test_parquet_dictionary_columns_keep_the_declared_schema(tmp_path):
+    """String columns go to the writer as dictionary arrays, but the file says string: its
+    ARROW:schema is the bytes pyarrow stores for the declared schema itself."""
+    schema = pa.schema([pa.field("trial_id", pa.string(), nullable=False),
+                        pa.field("method", pa.string()), pa.field("k", pa.float64())])
+    table = pa.table({"trial_id": ["a"] * 4, "method": ["naive", "ols", None, "ols"],
+                      "k": [1.0, 2.0, 3.0, 4.0]}, schema=schema)
+    out = tmp_path / "t.parquet"
+    with tableio.TableSink(out, schema, {"dsest": "{}"}) as sink:
+        sink.write(table)
+        sink.write(table.slice(1, 2))
+    ref = tmp_path / "ref.parquet"
+    pq.write_table(table.replace_schema_metadata({"dsest": "{}"}), ref)
+    got, want = pq.ParquetFile(out), pq.ParquetFile(ref)
+    assert got.metadata.metadata == want.metadata.metadata  # dsest and ARROW:schema
+    assert got.schema_arrow.equals(schema.with_metadata({"dsest": "{}"}), check_metadata=True)
+    assert got.read().equals(pa.concat_tables([table, table.slice(1, 2)]).replace_schema_metadata(
+        {"dsest": "{}"}))
+    chunk = got.metadata.row_group(0).column(0)
+    assert "RLE_DICTIONARY" in chunk.encodings and chunk.statistics.min == "a"
