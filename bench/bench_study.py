@@ -23,7 +23,8 @@ rerun with nothing to do and of one with one new session.
 Then a study of one big file: one paper-protocol session as ``dsest ingest synth -o
 study/session=1/trials.parquet`` writes it (160 trials, 200 MB), estimated (``force``),
 alternating, ``--repeats`` times each, whole (``trials_per_task=None``: one task) and
-split (the default rule: groups of 16 trials, 10 tasks), with ``local --jobs 2`` and on
+split (groups of 16 trials, 10 tasks; the default rule keeps a file this size whole),
+with ``local --jobs 2`` and on
 the 2-worker cluster, with the stiffness model and with ``--model kb`` (slower fits);
 prints the medians, the split/whole speed-ups, and the per-group
 overhead: inline (one process, no engine), the file as 160 groups of one trial against
@@ -196,7 +197,9 @@ def big_file(args: argparse.Namespace, tmp: Path, config: Any) -> None:
     from distributed import LocalCluster
 
     from dsest.engine import EngineSpec, open_engine
-    from dsest.jobs.study import TRIALS_PER_TASK, estimate_study, trial_groups
+    from dsest.jobs.study import estimate_study, trial_groups
+
+    per_group = 16  # trials per task: the default rule would keep this 9.6 M-sample file whole
 
     root = tmp / "big"
     trials = root / "study" / "session=1" / "trials.parquet"
@@ -205,7 +208,7 @@ def big_file(args: argparse.Namespace, tmp: Path, config: Any) -> None:
     seconds, _ = timed(subprocess.run, [dsest, "ingest", "synth", "-o", str(trials), "-q"],
                        check=True)
     n = pq.read_metadata(trials).num_row_groups
-    groups = trial_groups(trials, TRIALS_PER_TASK) or []
+    groups = trial_groups(trials, per_group) or []
     if args.dask_no_trim:  # the nanny's default environment but for the malloc setting
         import dask
 
@@ -226,9 +229,9 @@ def big_file(args: argparse.Namespace, tmp: Path, config: Any) -> None:
             list(runner.map(warm, list(range(8))))
         runs = {
             "local --jobs 2, whole": (EngineSpec(jobs=2), None),
-            "local --jobs 2, split": (EngineSpec(jobs=2), TRIALS_PER_TASK),
+            "local --jobs 2, split": (EngineSpec(jobs=2), per_group),
             "dask 2 workers, whole": (EngineSpec(scheduler=address), None),
-            "dask 2 workers, split": (EngineSpec(scheduler=address), TRIALS_PER_TASK),
+            "dask 2 workers, split": (EngineSpec(scheduler=address), per_group),
         }
         models = {"k": config, "kb": replace(config, model="kb")}  # kb: slower fits
         times: dict[str, list[float]] = {f"{m} {name}": [] for m in models for name in runs}

@@ -33,7 +33,8 @@ def study_options(f: Callable) -> Callable:
         click.option("--scheduler", "scheduler", default="local", show_default=True,
                      metavar="local|dask://HOST:PORT|slurm",
                      help="Where a study's files are processed, one task per file (a file "
-                          "of more than 16 trials: one per group of about 16 of its trials): "
+                          "of more than 10 M samples, about 200 MB: one per group of its "
+                          "trials of about 10 M samples): "
                           "'local' (processes on this machine, --jobs of them), the workers "
                           "of a running dask.distributed scheduler, or SLURM jobs "
                           "(dask-jobqueue). The results do not depend on it."),

@@ -1,7 +1,7 @@
 """``dsest estimate STUDY/ -o RESULTS/`` (and ``dsest track STUDY/ -o TRACKS/``): a
 dataset of trials files in, a dataset of results (tracks) out, incrementally, one task
 per input file on an engine (:mod:`dsest.engine`), or, for a file of more than
-:data:`TRIALS_PER_TASK` trials, one task per group of its trials (:func:`trial_groups`).
+:data:`SAMPLES_PER_TASK` samples, one task per group of its trials (:func:`trial_groups`).
 
 Each input file ``STUDY/REL/NAME.EXT`` gives one results partition
 ``RESULTS/REL/NAME.parquet``: the very table ``dsest estimate`` (``dsest track``)
@@ -68,9 +68,14 @@ RESULTS_SUFFIX = ".parquet"
 NOT_OPTIONS = ("jobs",)
 #: Threads that check which partitions are up to date (reading footers, hashing inputs).
 _CHECK_THREADS = 4
-#: A file with more trials than this is split into groups of about this many trials, one
-#: task each (:func:`trial_groups`); a smaller file is one task.
-TRIALS_PER_TASK = 16
+#: By default (``trials_per_task="auto"``) a file of more samples than this is split into
+#: groups of whole consecutive trials of about this many samples each, one task per group
+#: (:func:`trial_groups`): about 1 s of estimate work and 200 MB of trials, so a task is
+#: well above a worker's start-up and a group's overhead (3-6 ms). The paper protocol's
+#: file (9.6 M samples) is one task; the network protocol's (51.8 M) six.
+SAMPLES_PER_TASK = 10_000_000
+#: The default splitting rule: by samples (:data:`SAMPLES_PER_TASK`).
+AUTO = "auto"
 
 
 @dataclass(frozen=True)
@@ -364,10 +369,14 @@ def gather_partition(task: PartitionTask, groups: Sequence[GroupOutcome]) -> Par
     return replace(outcome, seconds=outcome.seconds + seconds)
 
 
-def trial_groups(path: str | Path, trials_per_task: int | None) -> list[range] | None:
+def trial_groups(path: str | Path, trials_per_task: int | str | None = AUTO
+                 ) -> list[range] | None:
     """The groups of row groups a file is split into, or None to keep it one task.
 
-    A Parquet file is split when its footer shows more than ``trials_per_task`` trials,
+    With ``trials_per_task="auto"`` (the default) a file of more than
+    :data:`SAMPLES_PER_TASK` samples is split into ``ceil(samples / SAMPLES_PER_TASK)``
+    groups, as if ``trials_per_task`` were ``ceil(trials / that)``. With a number,
+    a Parquet file is split when its footer shows more than ``trials_per_task`` trials,
     each in whole row groups (the ``trial_id`` statistics of every row group give one
     value, and a trial's row groups are contiguous): into ``ceil(trials /
     trials_per_task)`` groups of consecutive trials, of sizes that differ by one trial
@@ -384,8 +393,10 @@ def trial_groups(path: str | Path, trials_per_task: int | None) -> list[range] |
     return _groups(meta, trials_per_task)
 
 
-def _groups(meta: pq.FileMetaData, trials_per_task: int) -> list[range] | None:
+def _groups(meta: pq.FileMetaData, trials_per_task: int | str) -> list[range] | None:
     """:func:`trial_groups` of a file's footer."""
+    if trials_per_task == AUTO and meta.num_rows <= SAMPLES_PER_TASK:
+        return None
     try:
         ids = _row_group_trials(meta)
     except (pa.ArrowException, ValueError):
@@ -396,9 +407,14 @@ def _groups(meta: pq.FileMetaData, trials_per_task: int) -> list[range] | None:
     if len(set(ids)) != len(starts):  # a trial in two places: its task says so
         return None
     trials = len(starts)
-    if trials <= trials_per_task:
+    if trials_per_task == AUTO:
+        count = min(trials, -(-meta.num_rows // SAMPLES_PER_TASK))
+    elif trials <= int(trials_per_task):
         return None
-    count = -(-trials // trials_per_task)
+    else:
+        count = -(-trials // int(trials_per_task))
+    if count < 2:
+        return None
     base, extra = divmod(trials, count)
     bounds = [*starts, len(ids)]
     groups = []
@@ -431,7 +447,8 @@ def _row_group_trials(meta: pq.FileMetaData) -> list[Any] | None:
     return ids
 
 
-def split(task: PartitionTask, trials_per_task: int | None) -> list[PartitionTask | GroupTask]:
+def split(task: PartitionTask, trials_per_task: int | str | None
+          ) -> list[PartitionTask | GroupTask]:
     """A stale file's tasks: itself, or one :class:`GroupTask` per group of its trials
     (:func:`trial_groups`)."""
     if trials_per_task is None:
@@ -505,19 +522,20 @@ def estimate_study(
     progress: Progress = no_progress,
     warn: Callable[[str], None] | None = None,
     error: Callable[[str], None] | None = None,
-    trials_per_task: int | None = TRIALS_PER_TASK,
+    trials_per_task: int | str | None = AUTO,
 ) -> StudySummary:
     """Estimate every trials file of a study (folder or glob) into the results folder ``dest``.
 
     ``engine``: where the tasks run (None: inline on this machine). ``force``:
     estimate every file, even those whose results are up to date.
     ``warn`` gets the estimates' warnings (prefixed with their file), ``error``
-    each bad input file as it fails. ``trials_per_task``: a file with more trials is
-    split into tasks of groups of about that many trials (:func:`trial_groups`; None:
-    one task per file); the results are the same. Raises :class:`ConfigError` for a
-    bad ``dest``, engine or ``trials_per_task`` before any work, :class:`InputError`
-    for a study with no files or a bad layout (before any work) and, after the batch,
-    when some files failed.
+    each bad input file as it fails. ``trials_per_task``: ``"auto"`` splits a file of
+    more than :data:`SAMPLES_PER_TASK` samples into tasks of about that many samples; a
+    number, a file with more trials into tasks of groups of about that many trials
+    (:func:`trial_groups`); None: one task per file. The results are the same. Raises
+    :class:`ConfigError` for a bad ``dest``, engine or ``trials_per_task`` before any
+    work, :class:`InputError` for a study with no files or a bad layout (before any work)
+    and, after the batch, when some files failed.
     """
     return run_study("estimate", source, dest, config, command, engine, force, progress,
                      warn, error, trials_per_task)
@@ -533,7 +551,7 @@ def track_study(
     progress: Progress = no_progress,
     warn: Callable[[str], None] | None = None,
     error: Callable[[str], None] | None = None,
-    trials_per_task: int | None = TRIALS_PER_TASK,
+    trials_per_task: int | str | None = AUTO,
 ) -> StudySummary:
     """Track every trials file of a study into the tracks folder ``dest`` (``config``: a
     :class:`~dsest.jobs.track.TrackConfig`); otherwise as :func:`estimate_study`."""
@@ -545,12 +563,13 @@ def run_study(job_name: str, source: str | Path, dest: str | Path, config: Any,
               command: str, engine: EngineSpec | None = None, force: bool = False,
               progress: Progress = no_progress, warn: Callable[[str], None] | None = None,
               error: Callable[[str], None] | None = None,
-              trials_per_task: int | None = TRIALS_PER_TASK) -> StudySummary:
+              trials_per_task: int | str | None = AUTO) -> StudySummary:
     """The job ``job_name`` (:func:`job`) over every trials file of a study."""
     started = time.perf_counter()
-    if trials_per_task is not None and trials_per_task < 1:
-        raise ConfigError(f"must be >= 1 (or None: one task per file), got {trials_per_task}",
-                          key="trials_per_task")
+    if trials_per_task != AUTO and trials_per_task is not None and (
+            isinstance(trials_per_task, str) or trials_per_task < 1):
+        raise ConfigError(f"must be 'auto', >= 1 or None (one task per file), got "
+                          f"{trials_per_task!r}", key="trials_per_task")
     out = check_study_output(dest, source)
     _, tasks = plan(source, out, config, command, force, job_name)
     spec = engine or EngineSpec()

@@ -16,7 +16,7 @@ from distributed import LocalCluster
 from dsest.cli.main import cli
 from dsest.engine import EngineSpec
 from dsest.jobs.estimate import EstimateConfig
-from dsest.jobs.study import TRIALS_PER_TASK, estimate_study, trial_groups
+from dsest.jobs.study import SAMPLES_PER_TASK, estimate_study, trial_groups
 from tests.jobs.studies import session_path, write_long_session, write_study
 from tests.jobs.test_study import ipc_bytes, partitions
 
@@ -132,18 +132,21 @@ def test_help_teaches_studies():
                   "--cores-per-worker", "--memory", "--walltime", "--queue", "study/ -o results/"):
         assert words in text
     # the splitting rule, with the value the study uses
-    assert f"more than {TRIALS_PER_TASK} trials" in " ".join(text.split())
+    assert f"more than {SAMPLES_PER_TASK // 1_000_000} M samples" in " ".join(text.split())
 
 
-def test_a_big_file_on_the_command_line_is_split_and_gives_its_file_results(tmp_path):
-    # A study of one 20-trial file is estimated in two tasks, and its partition holds
-    # what `dsest estimate FILE` gives for the file alone (keys in front).
+def test_a_big_file_on_the_command_line_is_split_and_gives_its_file_results(tmp_path,
+                                                                             monkeypatch):
+    # A study of one 20-trial file (10 000 samples; "big" here) is estimated in two tasks,
+    # and its partition holds what `dsest estimate FILE` gives for the file alone (keys
+    # in front).
+    monkeypatch.setattr("dsest.jobs.study.SAMPLES_PER_TASK", 6_000)
     root = tmp_path / "study"
     trials = write_long_session(root / "session=1" / "trials.parquet", 20)
     result = _invoke(root, "-o", tmp_path / "results", "--jobs", "2")
     assert result.exit_code == 0, result.output
     assert "1 files (1 estimated, 0 up to date), 20 trials" in result.output
-    assert len(trial_groups(trials, TRIALS_PER_TASK)) == 2
+    assert len(trial_groups(trials)) == 2
     single = _invoke(trials, "-o", tmp_path / "single.parquet", "-q")
     assert single.exit_code == 0, single.output
     part = pq.read_table(tmp_path / "results" / "session=1" / "trials.parquet")

@@ -89,6 +89,25 @@ def test_the_rule_whole_trials_in_groups_of_about_equal_size(tmp_path):
     assert trial_groups(tmp_path / "junk.parquet", 1) is None
 
 
+def test_the_default_rule_splits_by_samples(tmp_path, monkeypatch):
+    """``"auto"``: a file of more than SAMPLES_PER_TASK samples, in groups of about that
+    many samples (whole trials); a smaller file, or one of a single trial, is one task."""
+    path = tmp_path / "f.parquet"
+    write_trials(path, long_session_trials(10, n=20))  # 200 samples
+    monkeypatch.setattr("dsest.jobs.study.SAMPLES_PER_TASK", 200)
+    assert trial_groups(path) is None
+    monkeypatch.setattr("dsest.jobs.study.SAMPLES_PER_TASK", 199)
+    assert [(g.start, g.stop) for g in trial_groups(path)] == [(0, 5), (5, 10)]
+    monkeypatch.setattr("dsest.jobs.study.SAMPLES_PER_TASK", 60)  # 4 groups of 2-3 trials
+    assert [(g.start, g.stop) for g in trial_groups(path)] == [(0, 3), (3, 6), (6, 8),
+                                                                (8, 10)]
+    monkeypatch.setattr("dsest.jobs.study.SAMPLES_PER_TASK", 1)  # never below one trial
+    assert len(trial_groups(path)) == 10
+    single = tmp_path / "one.parquet"
+    write_trials(single, long_session_trials(1, n=20))
+    assert trial_groups(single) is None
+
+
 @pytest.fixture(scope="module")
 def cluster():
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
@@ -228,7 +247,8 @@ def test_a_batch_stopped_mid_file_leaves_no_partition_of_it(study, tmp_path, mon
     assert outputs(out)[BIG] == contents(tmp_path / "results" / BIG)
 
 
-def test_a_bad_trials_per_task_is_refused_before_any_work(study, tmp_path):
+@pytest.mark.parametrize("bad", [0, "sometimes"])
+def test_a_bad_trials_per_task_is_refused_before_any_work(study, tmp_path, bad):
     with pytest.raises(ConfigError, match=">= 1") as err:
-        estimate_study(study, tmp_path / "results", CONFIG, COMMAND, trials_per_task=0)
+        estimate_study(study, tmp_path / "results", CONFIG, COMMAND, trials_per_task=bad)
     assert err.value.key == "trials_per_task" and not (tmp_path / "results").exists()
