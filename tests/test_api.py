@@ -458,9 +458,11 @@ def test_report_of_a_study_by_a_key_equals_the_command_line(tmp_path):
 
     write_study(tmp_path / "study", subjects=2, sessions=2, n=500)
     _cli("estimate", "study", "-q", "-o", "results", cwd=tmp_path)
-    _cli("report", "results", "--by", "subject", "-q", "-o", "cli", cwd=tmp_path)
+    _cli("report", "results", "--by", "subject", "--dpi", "50", "--vector", "svg", "-q", "-o",
+         "cli", cwd=tmp_path)
     with pytest.warns(DsestWarning, match="Regression figure skipped"):
-        out = dsest.report(tmp_path / "results", out_dir=tmp_path / "api", by=["subject"])
+        out = dsest.report(tmp_path / "results", out_dir=tmp_path / "api", by=["subject"],
+                           dpi=50, vector="svg")
     assert out == tmp_path / "api"
     for name in ("groups.csv", "subject=S01/summary.csv", "subject=S02/trials.csv"):
         assert (out / name).read_text() == (tmp_path / "cli" / name).read_text(), name

@@ -123,13 +123,14 @@ def test_by_subject_gives_the_report_of_each_subject_alone(study, tmp_path):
 def test_by_two_keys_nests_the_folders(study, tmp_path):
     _, results = study
     out = tmp_path / "by2"
-    outcome = report_dir(results, out, ReportConfig(dpi=50, by=("subject", "session")), "t")
+    outcome = report_dir(results, out,
+                         ReportConfig(dpi=50, vector="svg", by=("subject", "session")), "t")
     assert len(outcome.trials) == 6
     assert (out / "subject=S02" / "session=3" / SUMMARY).exists()
     head = pl.read_csv(out / "groups.csv").columns
     assert "ape_median[subject=S02, session=3]" in head
     # a rerun into the same folder with one key drops the old nested groups
-    report_dir(results, out, ReportConfig(dpi=50, by=("session",)), "t")
+    report_dir(results, out, ReportConfig(dpi=50, vector="svg", by=("session",)), "t")
     assert sorted(p.name for p in out.iterdir() if p.is_dir()) == [
         "session=1", "session=2", "session=3"]
 
