@@ -61,6 +61,7 @@ def group_figure(table: pl.DataFrame, labels: Sequence[str], png: Path,
                          hspace=gap, nrows=nrows, ncols=ncols)
         handles = []
         for i, (axis, k0) in enumerate(rows):
+            highest = 0.0  # the row's largest median, for its shared scale
             for j, (method, observer) in enumerate(cols):
                 ax = grid[i][j]
                 sel = table.filter((pl.col("axis") == axis) & (pl.col("method") == method)
@@ -71,6 +72,8 @@ def group_figure(table: pl.DataFrame, labels: Sequence[str], png: Path,
                 sel = sel.sort("delay_s")
                 for g, (lab, c) in enumerate(zip(labels, colours, strict=False)):
                     ys = sel[f"ape_median[{lab}]"].to_numpy().astype(float)
+                    if np.isfinite(ys).any():
+                        highest = max(highest, float(np.nanmax(ys)))
                     xs = np.array([x[d] for d in sel["delay_s"].to_list()], dtype=float)
                     xs = xs + (g - (len(labels) - 1) / 2) * min(0.04, 0.4 / len(labels))
                     (line,) = ax.plot(xs, ys, marker="o", markersize=2.5, linewidth=0.8,
@@ -86,7 +89,9 @@ def group_figure(table: pl.DataFrame, labels: Sequence[str], png: Path,
                 if j == 0:
                     ax.set_ylabel(f"{str(axis).upper()} axis, K0 {fmt_k0(k0)} N/m\n"
                                   "median APE (%)")
-                ax.set_ylim(bottom=0)
+            # Once per row, after every panel's points: limits set while drawing the row
+            # would freeze the shared scale at the first panels' values and hide the rest.
+            grid[i][0].set_ylim(0, highest * 1.08 if highest > 0 else 1.0)
         fig.supxlabel("Delay δ (ms)", y=0.01, fontsize=7)
         if legend and handles:
             fig.legend(handles=handles, loc="upper center", ncol=min(4, len(handles)),

@@ -74,3 +74,27 @@ def test_observer_pairs_stay_within_a_partition():
                       "repeat": [0, 0, 0]})
     ids = f.select(pair_ids(f))["trial_id"].to_list()
     assert ids[0] != ids[1] and ids[2] == "s=1/b"
+
+
+def test_the_group_figure_scale_holds_every_panels_points(tmp_path, monkeypatch):
+    """The panels of a row share one scale, which must reach the largest median of any of
+    them (a limit set while the row was drawn hid OLS and NWLS above naive's)."""
+    import polars as pl
+
+    from dsest.reports import figures_groups
+
+    drawn = []
+    monkeypatch.setattr(figures_groups.style, "save",
+                        lambda fig, png, vector, dpi: drawn.append(fig))
+    table = pl.DataFrame({"axis": ["x"] * 3, "k0_nominal": [120.0] * 3,
+                          "delay_s": [0.16] * 3, "method": ["naive", "ols", "nwls"],
+                          "ape_median[a]": [0.03, 4.6, 3.4],
+                          "ape_median[b]": [0.05, 4.5, 3.3]})
+    figures_groups.group_figure(table, ["a", "b"], tmp_path / "g.png", None, dpi=50)
+    (fig,) = drawn
+    for ax in fig.axes:
+        low, high = ax.get_ylim()
+        assert low == 0
+        for line in ax.lines:
+            assert (line.get_ydata() <= high).all()
+    assert fig.axes[0].get_ylim()[1] >= 4.6
