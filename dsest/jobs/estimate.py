@@ -44,6 +44,20 @@ def check_model(model: str, velocity_window_s: float, robot: Any) -> None:
                           "dynamics are removed from its fits only", key="robot")
 
 
+def model_record(model: str, velocity_window_s: float,
+                 robot: tuple[tuple[str, RobotDynamics], ...] | None) -> dict[str, Any]:
+    """The model's keys of a provenance record: none for ``k`` (so that a stiffness-only
+    run records what it always did); ``model`` and ``velocity_window_s`` (s) for ``kb``,
+    and ``robot`` (per axis, the dynamics in kg, N·s/m, N) when given."""
+    out: dict[str, Any] = {}
+    if model != "k":
+        out.update(model=model, velocity_window_s=velocity_window_s)
+    if robot is not None:
+        out["robot"] = {axis: {k: getattr(r, k) for k in RobotDynamics.keys()}
+                        for axis, r in robot}
+    return out
+
+
 @dataclass(frozen=True)
 class EstimateConfig:
     """Parameters of an estimate run (stored in the provenance).
@@ -89,12 +103,7 @@ class EstimateConfig:
         so that a stiffness-only run records what it always did)."""
         out = {"methods": list(self.methods), "eps_m": self.eps_m, "jobs": self.jobs,
                "offsets": self.offsets, "ci_level": self.ci_level}
-        if self.model != "k":
-            out.update(model=self.model, velocity_window_s=self.velocity_window_s)
-        if self.robot is not None:
-            out["robot"] = {axis: {k: getattr(r, k) for k in RobotDynamics.keys()}
-                            for axis, r in self.robot}
-        return out
+        return {**out, **model_record(self.model, self.velocity_window_s, self.robot)}
 
 
 #: The name of the built-in robots: the simulator's H-MAN preset (docs/simulator.md).

@@ -40,7 +40,7 @@ from dsest.estimators.robot import RobotDynamics
 from dsest.estimators.tracker import GridRows, TrialTracker
 from dsest.estimators.tracks_schema import tracks_schema
 from dsest.ingest import guards, schema
-from dsest.jobs.estimate import check_model
+from dsest.jobs.estimate import check_model, model_record
 from dsest.parallel import ordered_map
 from dsest.progress import Progress, no_progress
 
@@ -179,12 +179,7 @@ class TrackConfig:
                "min_excitation_m": self.min_excitation_m, "jobs": self.jobs,
                "follow": follow, "idle_timeout_s": self.idle_timeout_s,
                "reference": self.reference, "offsets": self.offsets}
-        if self.model != "k":
-            out.update(model=self.model, velocity_window_s=self.velocity_window_s)
-        if self.robot is not None:
-            out["robot"] = {axis: {k: getattr(r, k) for k in RobotDynamics.keys()}
-                            for axis, r in self.robot}
-        return out
+        return {**out, **model_record(self.model, self.velocity_window_s, self.robot)}
 
     def wants_reference(self, names: list[str]) -> bool:
         """Whether to track ``k_ref`` for an input with columns ``names``."""
