@@ -33,7 +33,7 @@ def offsets_option(f: Callable) -> Callable:
 
 
 MODEL_HELP = ("What the novice is fitted as. 'k': a spring (the paper's stiffness-only "
-              "estimators; today's results). 'kb': a spring and a damper: every method "
+              "estimators). 'kb': a spring and a damper: every method "
               "fits stiffness and damping together (delay compensation carried to the "
               "velocity) and the results gain b_hat, b_ref and b's interval, in N·s/m.")
 

@@ -52,7 +52,7 @@ from dsest.estimators.methods import METHODS, MODELS
 @offsets_option
 @click.option("--model", "model", type=click.Choice(MODELS), default="k", show_default=True,
               help="What the novice is tracked as, as in 'dsest estimate --model'. 'k': a "
-                   "spring (stiffness only; today's tracks). 'kb': a spring and a damper: "
+                   "spring (stiffness only, the paper's). 'kb': a spring and a damper: "
                    "every method tracks stiffness and damping together (delay compensation "
                    "carried to the velocity) and the tracks gain b_hat, b_ref and b_true, "
                    "in N·s/m. With kb the rows of --follow come half a velocity window (25 "
