@@ -31,16 +31,16 @@ from typing import IO, Any
 
 import polars as pl
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from dsest import dataset, tableio
 from dsest.errors import ConfigError, InputError
+from dsest.jobs.study import NOT_OPTIONS
 from dsest.parallel import ordered_map
 
 #: Column holding a trial's id as its own file writes it (the frame's ``trial_id`` is
 #: qualified with the partition keys); only in frames read from a dataset.
 LOCAL_ID = dataset.LOCAL_ID
-#: Estimate settings that do not change the results (left out of the comparison).
-NOT_OPTIONS = ("jobs",)
 #: Threads that read the files of a results dataset.
 READ_THREADS = 4
 #: The pseudo-option naming a results file's dsest version in the comparison.
@@ -158,11 +158,6 @@ def check_same_options(first: tuple[str, dict[str, Any] | None],
                      "set of options, or report the runs separately)", file=b_name)
 
 
-def discover(source: str | Path, exclude: Sequence[str | Path] = ()) -> dataset.Dataset:
-    """The dataset of ``source`` (a folder or glob), as :func:`dsest.dataset.discover`."""
-    return dataset.discover(source, exclude=exclude)
-
-
 def read_results_input(path: str | Path, stdin: IO[bytes] | None = None,
                        names: Mapping[str, str] | None = None,
                        exclude: Sequence[str | Path] = ()) -> ResultsInput:
@@ -185,7 +180,7 @@ def read_results_input(path: str | Path, stdin: IO[bytes] | None = None,
             frame = read_results(source)
             origin = Origin(source.name, source.provenance, [source.input_record()])
         return ResultsInput(frame, origin)
-    data = discover(path, exclude)
+    data = dataset.discover(path, exclude=exclude)
     fields = data.key_fields()
     keys = list(data.keys)
     frames: list[pl.DataFrame] = []
@@ -307,7 +302,7 @@ def sample_files(path: str | Path, results: ResultsInput, stdin: IO[bytes] | Non
     if not results.is_dataset:
         raise ConfigError(f"the results are one file: give the {what} as one file too "
                           "(or report on the results dataset)", key=what)
-    data = discover(path)
+    data = dataset.discover(path)
     keys = list(results.keys)
     missing = [k for k in keys if k not in data.keys]
     if missing:
@@ -334,7 +329,7 @@ def qualified(table: pa.Table, prefix: str) -> pa.Table:
     if not prefix:
         return table
     i = table.schema.get_field_index("trial_id")
-    ids = pa.array([prefix + str(v) for v in table.column(i).to_pylist()], pa.string())
+    ids = pc.binary_join_element_wise(pa.scalar(prefix), table.column(i).cast(pa.string()), "")
     return table.set_column(i, pa.field("trial_id", pa.string(), nullable=False), ids)
 
 
