@@ -118,8 +118,7 @@ class Job:
             return fit_row_groups(src, config, row_groups, record_as=name, identity=identity)
         from dsest.jobs.track import track_row_groups
 
-        tables, read = track_row_groups(src, config, row_groups, identity)
-        return list(tables), read
+        return track_row_groups(src, config, row_groups, identity)
 
     def options(self, config: Any) -> dict[str, Any]:
         """The options that make a partition (the config's record without ``jobs``)."""
@@ -279,6 +278,13 @@ def up_to_date(task: PartitionTask) -> int | None:
     return int(record.get("trials", 0)) if record["input"].get("sha256") == sha else None
 
 
+def _bad_input(exc: InputError | DegenerateFitError, task: PartitionTask) -> InputError:
+    """A task's bad input as the InputError of its file (named as the study shows it)."""
+    if isinstance(exc, InputError):
+        return exc.located(file=task.name)
+    return InputError(str(exc), file=task.name)
+
+
 def estimate_partition(task: PartitionTask, parts: Parts | None = None) -> PartitionOutcome:
     """Estimate (track) one input file into its partition: the task of a file kept whole.
 
@@ -294,9 +300,8 @@ def estimate_partition(task: PartitionTask, parts: Parts | None = None) -> Parti
         count = work.run(task.input, task.config, task.command, messages.append, out,
                          task.name, parts)
     except (InputError, DegenerateFitError) as exc:
-        error = (exc.located(file=task.name) if isinstance(exc, InputError)
-                 else InputError(str(exc), file=task.name))
-        return PartitionOutcome(task.relative, "failed", warnings=tuple(messages), error=error)
+        return PartitionOutcome(task.relative, "failed", warnings=tuple(messages),
+                                error=_bad_input(exc, task))
     reader = ipc.open_stream(out.getvalue())
     batches = list(reader)
     clash = [name for name, _, _ in task.keys if name in reader.schema.names]
@@ -330,9 +335,8 @@ def estimate_group(group: GroupTask) -> GroupOutcome:
         outcomes, identity = job(task.job).run_part(task.input, task.config, task.name,
                                                     group.row_groups, group.identity)
     except (InputError, DegenerateFitError) as exc:
-        error = (exc.located(file=task.name) if isinstance(exc, InputError)
-                 else InputError(str(exc), file=task.name))
-        return GroupOutcome(group.part, seconds=time.perf_counter() - start, error=error)
+        return GroupOutcome(group.part, seconds=time.perf_counter() - start,
+                            error=_bad_input(exc, task))
     return GroupOutcome(group.part, outcomes, identity, time.perf_counter() - start)
 
 
