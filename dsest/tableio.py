@@ -671,11 +671,10 @@ class TableSink:
         # bytes; see __exit__).
         self._dictionary_columns = [c for c in dictionary
                                     if pa.types.is_string(self.schema.field(c).type)]
-        writer_schema = self.schema
-        for c in self._dictionary_columns:
-            i = writer_schema.get_field_index(c)
-            f = writer_schema.field(i)
-            writer_schema = writer_schema.set(i, f.with_type(pa.dictionary(pa.int32(), f.type)))
+        writer_schema = self._writer_schema = pa.schema(
+            [f.with_type(pa.dictionary(pa.int32(), f.type))
+             if f.name in self._dictionary_columns else f for f in self.schema],
+            metadata=self.schema.metadata)
         if self._dictionary_columns:
             kwargs["store_schema"] = False
         try:
@@ -692,11 +691,13 @@ class TableSink:
         if self.format == "csv":
             self._writer.write_table(_flat_table(table))
         elif self.format == "parquet":
-            for c in self._dictionary_columns:
-                i = table.schema.get_field_index(c)
-                table = table.set_column(i, table.schema.field(i).with_type(
-                    pa.dictionary(pa.int32(), pa.string())), as_dictionary(table.column(i)))
-            table = table.replace_schema_metadata(self.schema.metadata)
+            if self._dictionary_columns:
+                table = pa.Table.from_arrays(
+                    [as_dictionary(table.column(f.name)) if f.name in self._dictionary_columns
+                     else table.column(f.name) for f in self._writer_schema],
+                    schema=self._writer_schema)
+            else:
+                table = table.replace_schema_metadata(self.schema.metadata)
             self._writer.write_table(table, row_group_size=max(table.num_rows, 1))
         else:
             self._writer.write_table(table.replace_schema_metadata(self.schema.metadata))
