@@ -285,34 +285,36 @@ class TrialTracker:
             terms = regression_set(self.methods, f1=signals["f1"], x1=signals["x1"],
                                    x2_hat=signals["x2_hat"], x1_tilde=signals["x1_tilde"],
                                    x2_hat_0=self._x2_hat_0, eps_m=self.eps_m)
-        for i, method in enumerate(self.methods):
-            if velocities is not None:
-                y, phi, w, extra = self._kb_terms(method, signals, velocities["x2_hat"], f1,
-                                                  robot2)
-                track = self._track(method, t, y, phi, w, at, extra=extra, coefficients=2)
+        def held(name: str, terms_of: tuple[Any, Any, Any] | None,
+                 velocity: np.ndarray | None) -> list[np.ndarray]:
+            """One fit's values at the grid: kb (``velocity`` given) or stiffness only
+            (``terms_of``: its ``(y, phi, w)``)."""
+            if velocity is not None:
+                y, phi, w, extra = self._kb_terms(name, signals, velocity, f1, robot2)
+                track = self._track(name, t, y, phi, w, at, extra=extra, coefficients=2)
             else:
-                track = self._track(method, t, *terms[method], at,
-                                    extra=self._extra(method, signals, n))
-            held = self._hold(method, track, pos, before)
-            k_hat[i], memory[i], stale[i] = held[:3]
+                assert terms_of is not None
+                y, phi, w = terms_of
+                track = self._track(name, t, y, phi, w, at,
+                                    extra=self._extra(name, signals, n))
+            return self._hold(name, track, pos, before)
+
+        for i, method in enumerate(self.methods):
+            values = held(method, None if kb else terms[method],
+                          velocities["x2_hat"] if velocities is not None else None)
+            k_hat[i], memory[i], stale[i] = values[:3]
             if b_hat is not None:
-                b_hat[i] = held[3]
+                b_hat[i] = values[3]
         k_ref = np.full(ks.size, np.nan)
         b_ref = np.full(ks.size, np.nan) if kb else None
         if signals.get("x2") is not None and signals.get("f2") is not None:
-            if velocities is not None:
-                y, phi, w, extra = self._kb_terms("reference", signals, velocities["x2"])
-                held = self._hold("reference", self._track("reference", t, y, phi, w, at,
-                                                           extra=extra, coefficients=2),
-                                  pos, before)
-                k_ref, b_ref = held[0], held[3]
-            else:
-                y, phi, w = regression_terms("reference", f2=signals["f2"], x2=signals["x2"],
-                                             x2_0=self._x2_0)
-                k_ref = self._hold("reference", self._track("reference", t, y, phi, w, at,
-                                                            extra=self._extra("reference",
-                                                                              signals, n)),
-                                   pos, before)[0]
+            reference = None if kb else regression_terms(
+                "reference", f2=signals["f2"], x2=signals["x2"], x2_0=self._x2_0)
+            values = held("reference", reference,
+                          velocities["x2"] if velocities is not None else None)
+            k_ref = values[0]
+            if kb:
+                b_ref = values[3]
         k0_true = self._held_truth(signals, "k0_true", idx, before)
         b_true = self._held_truth(signals, "b_true", idx, before) if kb else None
         self.samples += n
