@@ -261,7 +261,7 @@ def _signals(table: pa.Table) -> dict[str, np.ndarray | None]:
             for name in _SIGNALS if name in table.column_names}
 
 
-def _check_k0_true(table: pa.Table, file: str, trial: str) -> None:
+def _check_truths(table: pa.Table, file: str, trial: str) -> None:
     """The per-sample truths (``k0_true``, and ``b_true`` when read): all null or finite."""
     for column in ("k0_true", "b_true"):
         _check_truth(table, file, trial, column)
@@ -307,21 +307,23 @@ def concat_rows(parts: list[GridRows]) -> GridRows:
     if len(parts) == 1:
         return parts[0]
 
-    def cat(name: str, axis: int) -> np.ndarray | None:
-        arrays = [getattr(p, name) for p in parts]
-        return None if arrays[0] is None else np.concatenate(arrays, axis=axis)
+    def cat(name: str, axis: int) -> np.ndarray:
+        return np.concatenate([getattr(p, name) for p in parts], axis=axis)
 
-    return GridRows(t=cat("t", 0), k_hat=cat("k_hat", 1), memory_s=cat("memory_s", 1),  # type: ignore[arg-type]
-                    stale_s=cat("stale_s", 1), k0_true=cat("k0_true", 0),  # type: ignore[arg-type]
-                    k_ref=cat("k_ref", 0), b_hat=cat("b_hat", 1),  # type: ignore[arg-type]
-                    b_ref=cat("b_ref", 0), b_true=cat("b_true", 0))
+    def optional(name: str, axis: int) -> np.ndarray | None:
+        return None if getattr(parts[0], name) is None else cat(name, axis)
+
+    return GridRows(t=cat("t", 0), k_hat=cat("k_hat", 1), memory_s=cat("memory_s", 1),
+                    stale_s=cat("stale_s", 1), k0_true=cat("k0_true", 0),
+                    k_ref=cat("k_ref", 0), b_hat=optional("b_hat", 1),
+                    b_ref=optional("b_ref", 0), b_true=optional("b_true", 0))
 
 
 def _track_trial(table: pa.Table, file: str, config: TrackConfig) -> pa.Table:
     present = tuple(c for c in schema.NAMES if c in table.column_names)
     schema.validate_trial(table, file, required=present)
     keys = TrialKeys.of(table)
-    _check_k0_true(table, file, keys.trial_id)
+    _check_truths(table, file, keys.trial_id)
     signals = _signals(table)
     t = signals["t"]
     config.check_grid(float(t[-1] - t[0]), file, keys.trial_id)  # type: ignore[index]
@@ -546,7 +548,7 @@ def _checked(chunk: pa.Table, name: str, cur: _Current) -> pa.Table | None:
     present = tuple(c for c in schema.NAMES if c in probe.column_names and c != "delay_s")
     try:
         schema.validate_trial(probe, name, required=present)
-        _check_k0_true(probe, name, tid)
+        _check_truths(probe, name, tid)
     except InputError as exc:
         raise InputError(re.sub(r"at row (\d+)", lambda m: f"at row {int(m.group(1)) + offset}",
                                 exc.problem), file=exc.file, trial=exc.trial,
