@@ -86,17 +86,11 @@ def estimate_config(methods: str, eps_m: float | None, offsets: str, ci: str,
                     velocity_window_s: float | None = None, robot: str | None = None) -> Any:
     """The EstimateConfig of the options of :func:`estimate_options` (and
     :func:`model_options`)."""
-    from dsest.jobs.estimate import EstimateConfig, robot_dynamics
+    from dsest.jobs.estimate import EstimateConfig, robot_dynamics, velocity_window
 
     chosen = tuple(m.strip() for m in methods.split(",") if m.strip())
     extra: dict[str, Any] = {} if eps_m is None else {"eps_m": eps_m}
-    if velocity_window_s is not None:
-        if model != "kb":
-            from dsest.errors import ConfigError
-
-            raise ConfigError("the velocities are used by the stiffness-and-damping model "
-                              "(kb) only", key="velocity_window_s")
-        extra["velocity_window_s"] = velocity_window_s
+    extra["velocity_window_s"] = velocity_window(model, velocity_window_s)
     if robot is not None:
         extra["robot"] = robot_dynamics(robot)
     return EstimateConfig(methods=chosen, jobs=jobs, offsets=offsets,

@@ -101,17 +101,12 @@ def track(trials: str, output: str, tau_s: float | None, window_s: float | None,
     Bad input exits 3 and writes nothing (with --follow and -o -, rows already
     written stay written).
     """
-    from dsest.errors import ConfigError
-    from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
     from dsest.estimators.nwls import DEFAULT_EPS_M
     from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M, DEFAULT_TAU_S
-    from dsest.jobs.estimate import robot_dynamics
+    from dsest.jobs.estimate import robot_dynamics, velocity_window
     from dsest.jobs.track import TrackConfig, follow_stream, track_file
 
     chosen = tuple(m.strip() for m in methods.split(",") if m.strip())
-    if velocity_window_s is not None and model != "kb":
-        raise ConfigError("the velocities are used by the stiffness-and-damping model (kb) "
-                          "only", key="velocity_window_s")
     if tau_s is None and window_s is None:
         tau_s = DEFAULT_TAU_S
     config = TrackConfig(
@@ -120,8 +115,7 @@ def track(trials: str, output: str, tau_s: float | None, window_s: float | None,
         min_excitation_m=DEFAULT_MIN_EXCITATION_M if min_excitation_m is None
         else min_excitation_m,
         jobs=jobs, idle_timeout_s=idle_timeout_s, reference=reference, offsets=offsets,
-        model=model, velocity_window_s=DEFAULT_VELOCITY_WINDOW_S if velocity_window_s is None
-        else velocity_window_s,
+        model=model, velocity_window_s=velocity_window(model, velocity_window_s),
         robot=None if robot is None else robot_dynamics(robot),
     )
     from dsest.cli.study import check_single_file, is_study, run_study

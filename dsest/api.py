@@ -474,18 +474,14 @@ def track(trials: TableArg, *, tau_s: float | None = None, window_s: float | Non
     docs/files.md; method: docs/tracking.md). Errors as :func:`estimate`. The
     command line's ``--follow`` (live streams) has no Python form.
     """
-    from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
     from dsest.estimators.recursive import DEFAULT_TAU_S
-    from dsest.jobs.estimate import robot_dynamics
+    from dsest.jobs.estimate import robot_dynamics, velocity_window
     from dsest.jobs.track import TrackConfig, track_file
 
     if tau_s is None and window_s is None:
         tau_s = DEFAULT_TAU_S
     if reference is not None and not isinstance(reference, bool):
         raise ConfigError(f"must be True, False or None, got {reference!r}", key="reference")
-    if velocity_window_s is not None and model != "kb":
-        raise ConfigError("applies to the stiffness-and-damping model (model='kb') only",
-                          key="velocity_window_s")
     config = TrackConfig(
         methods=_methods(methods), tau_s=_optional_number(tau_s, "tau_s"),
         window_s=_optional_number(window_s, "window_s"),
@@ -494,8 +490,8 @@ def track(trials: TableArg, *, tau_s: float | None = None, window_s: float | Non
         min_excitation_m=_number(min_excitation_m, "min_excitation_m"),
         reference=reference, offsets=_choice(offsets, "offsets"), jobs=_integer(jobs, "jobs"),
         model=_choice(model, "model"),
-        velocity_window_s=(DEFAULT_VELOCITY_WINDOW_S if velocity_window_s is None
-                           else _number(velocity_window_s, "velocity_window_s")),
+        velocity_window_s=velocity_window(_choice(model, "model"), _optional_number(
+            velocity_window_s, "velocity_window_s")),
         robot=None if robot is None else robot_dynamics(robot))
     table = _table_of(trials, "trials")
     kb: dict[str, Any] = {} if config.model == "k" else {

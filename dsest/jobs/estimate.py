@@ -44,6 +44,18 @@ def check_model(model: str, velocity_window_s: float, robot: Any) -> None:
                           "dynamics are removed from its fits only", key="robot")
 
 
+def velocity_window(model: str, velocity_window_s: float | None) -> float:
+    """The differentiator's window (s) of a run: ``velocity_window_s``, or the default when
+    None; a window given for the stiffness-only model is refused (ConfigError naming
+    ``velocity_window_s``: only kb uses velocities)."""
+    if velocity_window_s is None:
+        return DEFAULT_VELOCITY_WINDOW_S
+    if model != "kb":
+        raise ConfigError("the velocities are used by the stiffness-and-damping model (kb) "
+                          "only", key="velocity_window_s")
+    return velocity_window_s
+
+
 def model_record(model: str, velocity_window_s: float,
                  robot: tuple[tuple[str, RobotDynamics], ...] | None) -> dict[str, Any]:
     """The model's keys of a provenance record: none for ``k`` (so that a stiffness-only
