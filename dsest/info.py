@@ -524,7 +524,9 @@ def _file_summary(path: str, relative: str) -> DatasetFileInfo:
     from dsest.tableio import open_source
 
     try:
-        with open_source(path) as source:
+        # Not hashed: a dataset's listing shows no SHA-256, and hashing would read every
+        # byte of every file.
+        with open_source(path, hashing=False) as source:
             names = list(source.schema.names)
             kind, _ = kind_of(names)
             if "trial_id" in names:
