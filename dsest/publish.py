@@ -243,7 +243,9 @@ def staged_folder(dest: str | Path, owned: Collection[str] = ()) -> Iterator[Pat
     the old ``dest`` that the staging folder does not hold are carried over (hard
     links; entries named in ``owned`` are outputs of this kind of run and are
     dropped instead: a report that no longer has a regression figure must not keep
-    the old one), then the staging folder and ``dest`` are exchanged in one atomic
+    the old one; an owned name that is a folder, a sub-report, is sorted by the same
+    rule inside, so the user's files in it are kept and its old outputs go), then the
+    staging folder and ``dest`` are exchanged in one atomic
     rename, and the old folder is removed. If the block raises, the staging folder
     is removed and ``dest`` is untouched. The folder is locked meanwhile.
     """
@@ -275,7 +277,19 @@ def staged_folder(dest: str | Path, owned: Collection[str] = ()) -> Iterator[Pat
 
 def _carry_over(old: Path, new: Path, owned: set[str]) -> None:
     for entry in os.scandir(old):
-        if entry.name in owned or (new / entry.name).exists():
+        target = new / entry.name
+        if entry.name in owned:
+            if entry.is_dir(follow_symlinks=False) and (target.is_dir() or not target.exists()):
+                # A folder this kind of run writes (a per-group or per-observer report):
+                # its outputs are judged by the same rule, the user's files in it stay.
+                created = not target.exists()
+                if created:
+                    os.mkdir(target)
+                _carry_over(Path(entry.path), target, owned)
+                if created and not any(target.iterdir()):
+                    target.rmdir()
+            continue
+        if target.exists():
             continue
         if entry.is_dir(follow_symlinks=False):
             shutil.copytree(entry.path, new / entry.name, symlinks=True, copy_function=_link)

@@ -70,6 +70,30 @@ def test_staged_folder_swaps_whole_and_keeps_foreign_files(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == [".report.lock", "report"]
 
 
+def test_staged_folder_sorts_owned_subfolders_and_keeps_the_users_files_in_them(tmp_path):
+    """An owned name that is a folder (a sub-report) is sorted by the same rule inside:
+    its old outputs go, the user's files in it stay, whether or not the new run writes
+    that folder; one left empty is not carried over."""
+    dest = tmp_path / "report"
+    for group in ("g=1", "g=2", "g=3"):
+        (dest / group / "h=1").mkdir(parents=True)
+        (dest / group / "summary.md").write_text("old")
+        (dest / group / "h=1" / "summary.md").write_text("old")
+    (dest / "g=1" / "notes.txt").write_text("mine")        # rewritten group, a user file
+    (dest / "g=2" / "h=1" / "notes.txt").write_text("mine")  # stale group, nested user file
+    owned = {"summary.md", "g=1", "g=2", "g=3", "h=1"}
+    with publish.staged_folder(dest, owned=owned) as staging:
+        (staging / "g=1").mkdir()
+        (staging / "g=1" / "summary.md").write_text("new")
+    assert (dest / "g=1" / "summary.md").read_text() == "new"
+    assert (dest / "g=1" / "notes.txt").read_text() == "mine"
+    assert not (dest / "g=1" / "h=1").exists()              # only old outputs in it
+    assert (dest / "g=2" / "h=1" / "notes.txt").read_text() == "mine"
+    assert not (dest / "g=2" / "summary.md").exists()
+    assert not (dest / "g=2" / "h=1" / "summary.md").exists()
+    assert not (dest / "g=3").exists()
+
+
 def test_staged_folder_failure_leaves_the_old_folder(tmp_path):
     dest = tmp_path / "report"
     dest.mkdir()

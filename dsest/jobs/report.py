@@ -510,11 +510,12 @@ def check_not_input(dest: Path, *inputs: str | Path | None) -> None:
 
 def owned_names(dest: Path) -> set[str]:
     """The names in ``dest`` a new report replaces or drops: :data:`OWNED`, the
-    per-observer subfolders and the per-group (``KEY=VALUE``) subfolders."""
+    per-observer subfolders and the per-group (``KEY=VALUE``) subfolders (sorted inside by
+    the same rule: a user's own files in them are kept, :func:`dsest.publish.staged_folder`)."""
     names = set(OWNED) | {GROUPS_CSV}
-    if dest.is_dir():
-        names |= {n for n in os.listdir(dest) if n.startswith(OBSERVER_DIR)
-                  or ("=" in n and (dest / n).is_dir())}
+    if dest.is_dir():  # sub-reports at any depth (--by two keys nests them)
+        for _, dirs, _ in os.walk(dest):
+            names |= {n for n in dirs if n.startswith(OBSERVER_DIR) or "=" in n}
     return names
 
 

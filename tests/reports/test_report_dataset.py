@@ -129,10 +129,15 @@ def test_by_two_keys_nests_the_folders(study, tmp_path):
     assert (out / "subject=S02" / "session=3" / SUMMARY).exists()
     head = pl.read_csv(out / "groups.csv").columns
     assert "ape_median[subject=S02, session=3]" in head
-    # a rerun into the same folder with one key drops the old nested groups
+    # a rerun into the same folder with one key drops the old nested groups, but not the
+    # user's own file in one of them
+    (out / "subject=S02" / "session=3" / "notes.txt").write_text("mine")
     report_dir(results, out, ReportConfig(dpi=50, vector="svg", by=("session",)), "t")
     assert sorted(p.name for p in out.iterdir() if p.is_dir()) == [
-        "session=1", "session=2", "session=3"]
+        "session=1", "session=2", "session=3", "subject=S02"]
+    kept = [p.relative_to(out).as_posix() for p in (out / "subject=S02").rglob("*")
+            if p.is_file()]
+    assert kept == ["subject=S02/session=3/notes.txt"]
 
 
 def test_by_an_unknown_key_exits_2_listing_the_keys(study, tmp_path):
