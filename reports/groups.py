@@ -25,6 +25,7 @@ from dsest.estimators.methods import METHODS
 from dsest.reports import style
 from dsest.reports.tables import fmt_k0, fmt_num, fmt_p, fmt_s
 from dsest.stats.holm import holm
+from dsest.stats.ranktests import rank_sum
 from dsest.stats.summary import CONDITION, sort_conditions
 
 #: Fewest trials with an APE for a group to take part in a test.
@@ -82,8 +83,8 @@ def _test(samples: list[np.ndarray]) -> tuple[str | None, float | None, float | 
     if len(usable) < 2:
         return None, None, None
     if len(usable) == 2:
-        res = sps.mannwhitneyu(usable[0], usable[1], alternative="two-sided")
-        return RANK_SUM, float(res.statistic), float(res.pvalue)
+        res = rank_sum(usable[0], usable[1])  # the report's own rank-sum test (R's rule)
+        return RANK_SUM, res.statistic, res.p_value
     if np.ptp(np.concatenate(usable)) == 0:  # all equal: Kruskal–Wallis is undefined
         return KRUSKAL, None, None
     h = sps.kruskal(*usable)

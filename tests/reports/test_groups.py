@@ -98,3 +98,19 @@ def test_the_group_figure_scale_holds_every_panels_points(tmp_path, monkeypatch)
         for line in ax.lines:
             assert (line.get_ydata() <= high).all()
     assert fig.axes[0].get_ylim()[1] >= 4.6
+
+
+def test_two_groups_use_the_reports_rank_sum_rule():
+    """Two groups are compared by the report's rank-sum test (exact below 50 trials without
+    ties, as R): 10 vs 12 trials, where scipy's own default would go asymptotic."""
+    from dsest.stats.ranktests import rank_sum
+
+    rng = np.random.default_rng(3)
+    data = {"S01": list(rng.normal(5, 1, 10)), "S02": list(rng.normal(6, 1, 12))}
+    f = frame(data)
+    row = groups.comparison(f, ["subject"], groups.groups_of(f, ["subject"])).row(
+        0, named=True)
+    exact = sps.mannwhitneyu(data["S01"], data["S02"], alternative="two-sided",
+                             method="exact")
+    assert row["p_value"] == pytest.approx(exact.pvalue, rel=1e-12)
+    assert row["p_value"] == rank_sum(data["S01"], data["S02"]).p_value
