@@ -37,8 +37,9 @@ def from_numpy(values: np.ndarray, nan_is_null: bool = False) -> pa.Array:
 
 
 @functools.lru_cache(maxsize=16)
-def _offsets(n: int, width: int) -> pa.Buffer:
-    return pa.py_buffer(np.arange(n + 1, dtype=np.int32) * width)
+def _offsets(n: int, width: int, start: int = 0) -> pa.Buffer:
+    """The offsets of ``n`` strings of ``width`` bytes, the first at byte ``start``."""
+    return pa.py_buffer(np.arange(n + 1, dtype=np.int32) * width + start)
 
 
 def repeated_string(value: str, n: int) -> pa.Array:
@@ -68,13 +69,14 @@ def as_dictionary(array: pa.Array | pa.ChunkedArray) -> pa.Array:
     if n and array.null_count == 0 and array.type == pa.string():
         first = array[0].as_py().encode()
         width = len(first)
-        offsets = np.frombuffer(array.buffers()[1], dtype=np.int32, count=n + 1,
-                                offset=array.offset * 4)
-        if offsets[-1] - offsets[0] == n * width and (np.diff(offsets) == width).all():
-            data = np.frombuffer(array.buffers()[2], dtype=np.uint8,
-                                 count=n * width, offset=int(offsets[0]))
-            row = np.frombuffer(first, dtype=np.uint8)
-            if width == 0 or (data.reshape(n, width) == row).all():
+        _, offsets, data = array.buffers()
+        start = int(np.frombuffer(offsets, dtype=np.int32, count=1, offset=array.offset * 4)[0])
+        # Both checks compare buffers with memcmp (pyarrow.Buffer.equals), without temporaries:
+        # equal-width offsets are those of one value repeated, and a run of one value equals
+        # itself shifted by one value.
+        if _offsets(n, width, start).equals(offsets.slice(array.offset * 4, (n + 1) * 4)):
+            values = data.slice(start, n * width) if width else None
+            if values is None or values.slice(width).equals(values.slice(0, (n - 1) * width)):
                 return pa.DictionaryArray.from_arrays(_zero_codes(n),
                                                      repeated_string(first.decode(), 1))
     return array.dictionary_encode()

@@ -46,6 +46,10 @@ LINE_STYLES: dict[str, Any] = {"naive": "-", "ols": (0, (3.0, 1.6)), "nwls": "-"
 LINE_ORDER = {"naive": 3, "nwls": 3, "ols": 4}
 
 
+#: Samples per step of :meth:`DensityGrid.add` (64 kB per float64 temporary).
+DENSITY_BLOCK = 8192
+
+
 @dataclass
 class DensityGrid:
     """Counts of samples on a regular grid over ``xlim`` x ``ylim`` (m, N); shape (ny, nx).
@@ -70,13 +74,34 @@ class DensityGrid:
         """Count the samples ``(x[i], y[i])``; shapes (n,) and (n,)."""
         x = np.asarray(x, dtype=float)
         y = np.asarray(y, dtype=float)
-        fx = (x - self.xlim[0]) / (self.xlim[1] - self.xlim[0]) * self.nx
-        fy = (y - self.ylim[0]) / (self.ylim[1] - self.ylim[0]) * self.ny
-        inside = (fx >= 0) & (fx < self.nx) & (fy >= 0) & (fy < self.ny)
-        idx = fy[inside].astype(np.int64) * self.nx + fx[inside].astype(np.int64)
-        self.counts += np.bincount(idx, minlength=self.nx * self.ny).reshape(self.ny, self.nx)
+        nx, ny = self.nx, self.ny
+        (x0, x1), (y0, y1) = self.xlim, self.ylim
+        cells = np.empty(x.size, dtype=np.int64)
+        kept = 0
+        # Block by block: a whole trial's temporaries (480 kB each at 60 000 samples) are
+        # above glibc's mmap threshold, so each is mapped and faulted in afresh, which made
+        # this four times slower; a block's stay in the heap (and in the cache).
+        for b in range(0, x.size, DENSITY_BLOCK):
+            fx = np.subtract(x[b:b + DENSITY_BLOCK], x0)
+            fx /= x1 - x0
+            fx *= nx
+            fy = np.subtract(y[b:b + DENSITY_BLOCK], y0)
+            fy /= y1 - y0
+            fy *= ny
+            if not (fx.min() >= 0 and fx.max() < nx and fy.min() >= 0 and fy.max() < ny):
+                inside = fx >= 0
+                inside &= fx < nx
+                inside &= fy >= 0
+                inside &= fy < ny
+                fx, fy = fx[inside], fy[inside]
+            cell = cells[kept:kept + fx.size]
+            cell[:] = fy  # truncates: the row of a sample inside the window
+            cell *= nx
+            cell += fx.astype(np.int64)
+            kept += fx.size
+        self.counts += np.bincount(cells[:kept], minlength=nx * ny).reshape(ny, nx)
         self.total += int(x.size)
-        self.outside += int(x.size - inside.sum())
+        self.outside += int(x.size) - kept
 
 
 def trial_xy(x2: np.ndarray, f2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

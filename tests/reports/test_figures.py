@@ -14,6 +14,7 @@ from dsest.reports.figures_ape import (
     signed_error_boxplot,
 )
 from dsest.reports.figures_regression import (
+    DENSITY_BLOCK,
     X_LIMIT_M,
     DensityGrid,
     Panel,
@@ -122,6 +123,20 @@ def test_density_grid_counts_like_histogram2d():
     # histogram2d includes the right edge; no sample lands exactly on it here
     np.testing.assert_array_equal(grid.counts, ref.astype(np.int64))
     assert grid.total == 5000 and grid.outside == 5000 - inside.sum()
+
+
+@pytest.mark.parametrize("spread", [0.003, 0.015])  # all inside the window, some outside
+def test_density_grid_counts_like_histogram2d_over_many_blocks(spread):
+    rng = np.random.default_rng(3)
+    n = 3 * DENSITY_BLOCK + 17  # blocks, then a short one
+    x, y = rng.normal(0, spread, n), rng.normal(0, spread * 50, n)
+    x[[5, DENSITY_BLOCK + 1]] = np.nan  # never counted inside
+    grid = DensityGrid((-0.02, 0.02), (-1.5, 1.5), nx=40, ny=30)
+    grid.add(x, y)
+    ref, _, _ = np.histogram2d(y, x, bins=[30, 40], range=[[-1.5, 1.5], [-0.02, 0.02]])
+    np.testing.assert_array_equal(grid.counts, ref.astype(np.int64))
+    assert grid.total == n and grid.outside == n - int(ref.sum())
+    assert (grid.outside > 2) == (spread > 0.01)
 
 
 def test_trial_xy_flips_the_novice_force():
