@@ -432,14 +432,35 @@ def _open_pinned(pinned: _PinnedFile) -> TableSource:
 
 def _parquet_file(source: Any) -> pq.ParquetFile:
     # String columns that are constant within a trial are read as dictionaries: a trial's
-    # row group then holds a one-entry dictionary, which makes the per-trial checks O(1).
+    # row group then holds a one-entry dictionary, which makes the per-trial checks O(1)
+    # and saves decoding 60 000 copies of a string per row group (1.3 ms for one column of
+    # a network-protocol trial, 0.1 ms as a dictionary). Those are the named key columns and
+    # any string column whose statistics say it is one value in every row group.
     probe = pq.ParquetFile(source)
     strings = [f.name for f in probe.schema_arrow
-               if f.name in _DICTIONARY_COLUMNS and (pa.types.is_string(f.type)
-                                                     or pa.types.is_large_string(f.type))]
+               if (pa.types.is_string(f.type) or pa.types.is_large_string(f.type))
+               and (f.name in _DICTIONARY_COLUMNS or _constant_per_row_group(probe.metadata,
+                                                                             f.name))]
     if not strings:
         return probe
     return pq.ParquetFile(source, metadata=probe.metadata, read_dictionary=strings)
+
+
+def _constant_per_row_group(meta: pq.FileMetaData, name: str) -> bool:
+    """Whether every row group's statistics of the top-level column ``name`` say one value
+    and no nulls (False without statistics)."""
+    try:
+        index = meta.schema.names.index(name)
+    except ValueError:
+        return False
+    if meta.schema.column(index).path != name or meta.num_row_groups == 0:
+        return False
+    for i in range(meta.num_row_groups):
+        stats = meta.row_group(i).column(index).statistics
+        if (stats is None or not stats.has_min_max or stats.min != stats.max
+                or stats.null_count):
+            return False
+    return True
 
 
 def _open_stream_input(raw: IO[bytes], name: str) -> TableSource:

@@ -143,3 +143,27 @@ def test_parquet_dictionary_columns_keep_the_declared_schema(tmp_path):
         {"dsest": "{}"}))
     chunk = got.metadata.row_group(0).column(0)
     assert "RLE_DICTIONARY" in chunk.encodings and chunk.statistics.min == "a"
+
+
+@pytest.mark.parametrize(("statistics", "as_dictionary"), [
+    (True, {"trial_id": True, "observer": True, "note": False}),
+    (False, {"trial_id": True, "observer": False, "note": False}),  # the named keys only
+])
+def test_string_constants_of_every_row_group_are_read_as_dictionaries(
+        tmp_path, statistics, as_dictionary):
+    """A string column that the statistics show is one value in each row group (a per-trial
+    constant such as observer) is read as a dictionary; one that varies in some row group,
+    or a file without statistics, is read as strings. The values are the same either way."""
+    out = tmp_path / "t.parquet"
+    rows = [("a", "echo", "x"), ("a", "echo", "x"), ("b", "shift", "x"), ("b", "shift", "y")]
+    table = pa.table({name: [r[i] for r in rows]
+                      for i, name in enumerate(("trial_id", "observer", "note"))})
+    with pq.ParquetWriter(out, table.schema, write_statistics=statistics) as writer:
+        writer.write_table(table.slice(0, 2))
+        writer.write_table(table.slice(2, 2))
+    with tableio.open_source(out) as source:
+        got = [t for t in source.iter_trials(["observer", "note"])]
+    assert {name: pa.types.is_dictionary(got[0].column(name).type)
+            for name in as_dictionary} == as_dictionary
+    assert [v for t in got for v in t.column("observer").to_pylist()] == [r[1] for r in rows]
+    assert [v for t in got for v in t.column("note").to_pylist()] == [r[2] for r in rows]
