@@ -53,6 +53,35 @@ def _zero_codes(n: int) -> pa.Array:
     return pa.Array.from_buffers(pa.int32(), n, [None, pa.py_buffer(np.zeros(n, np.int32))])
 
 
+def same_bytes_throughout(array: pa.Array) -> bool:
+    """Whether a string or fixed-width (float, int) array without nulls holds one value,
+    byte for byte, throughout (False for an empty array, one with nulls or another type).
+
+    Its buffers are compared with memcmp (``pyarrow.Buffer.equals``), without temporaries:
+    the values repeat one value iff they equal themselves shifted by one value, and the
+    offsets of a string array are then those of equal-width strings. A float column of
+    0.0 and -0.0, or of NaNs with different payloads, is not one value in bytes.
+    """
+    n = len(array)
+    if n == 0 or array.null_count:
+        return False
+    if array.type == pa.string():
+        _, offsets, data = array.buffers()
+        start, end = np.frombuffer(offsets, dtype=np.int32, count=n + 1,
+                                   offset=array.offset * 4)[[0, -1]]
+        width, rest = divmod(int(end - start), n)
+        if rest or not _offsets(n, width, int(start)).equals(
+                offsets.slice(array.offset * 4, (n + 1) * 4)):
+            return False
+        values = data.slice(int(start), n * width) if width else None
+    elif pa.types.is_integer(array.type) or pa.types.is_floating(array.type):
+        width = array.type.bit_width // 8
+        values = array.buffers()[1].slice(array.offset * width, n * width)
+    else:
+        return False
+    return values is None or values.slice(width).equals(values.slice(0, (n - 1) * width))
+
+
 def as_dictionary(array: pa.Array | pa.ChunkedArray) -> pa.Array:
     """A string column as a dictionary array (int32 codes), as a Parquet writer takes it.
 
@@ -65,20 +94,9 @@ def as_dictionary(array: pa.Array | pa.ChunkedArray) -> pa.Array:
         array = array.chunk(0) if array.num_chunks == 1 else array.combine_chunks()
     if pa.types.is_dictionary(array.type):
         return array
-    n = len(array)
-    if n and array.null_count == 0 and array.type == pa.string():
-        first = array[0].as_py().encode()
-        width = len(first)
-        _, offsets, data = array.buffers()
-        start = int(np.frombuffer(offsets, dtype=np.int32, count=1, offset=array.offset * 4)[0])
-        # Both checks compare buffers with memcmp (pyarrow.Buffer.equals), without temporaries:
-        # equal-width offsets are those of one value repeated, and a run of one value equals
-        # itself shifted by one value.
-        if _offsets(n, width, start).equals(offsets.slice(array.offset * 4, (n + 1) * 4)):
-            values = data.slice(start, n * width) if width else None
-            if values is None or values.slice(width).equals(values.slice(0, (n - 1) * width)):
-                return pa.DictionaryArray.from_arrays(_zero_codes(n),
-                                                     repeated_string(first.decode(), 1))
+    if array.type == pa.string() and same_bytes_throughout(array):
+        return pa.DictionaryArray.from_arrays(_zero_codes(len(array)),
+                                             repeated_string(array[0].as_py(), 1))
     return array.dictionary_encode()
 
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import pyarrow as pa
 
-from dsest.arrays import from_numpy, repeated, repeated_string, to_numpy
+from dsest.arrays import from_numpy, repeated, repeated_string, same_bytes_throughout, to_numpy
 from dsest.errors import InputError, excerpt
 from dsest.ingest.guards import clip, delay_problem
 from dsest.tableio import ParquetOptions
@@ -263,6 +263,8 @@ def _constant(data: pa.ChunkedArray) -> bool:
             if (codes == codes[0]).all():
                 return True
         data = pa.chunked_array([chunk.dictionary_decode()])
+    if data.num_chunks == 1 and same_bytes_throughout(data.chunk(0)):
+        return True  # the common case, without hashing strings or comparing floats
     if pa.types.is_floating(data.type) or pa.types.is_integer(data.type):
         if data.null_count:
             return False

@@ -7,7 +7,14 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from dsest.arrays import as_dictionary, from_pylist, repeated, repeated_string, table_from_rows
+from dsest.arrays import (
+    as_dictionary,
+    from_pylist,
+    repeated,
+    repeated_string,
+    same_bytes_throughout,
+    table_from_rows,
+)
 from dsest.estimators.schema import RESULTS_SCHEMA
 
 
@@ -140,3 +147,27 @@ def test_as_dictionary_keeps_the_values(array):
     assert got.to_pylist() == values
     if len(set(values)) == 1 and None not in values:
         assert len(got.dictionary) == 1
+
+
+@pytest.mark.parametrize(("array", "expected"), [
+    (repeated_string("x-k060-d000-r00", 1000), True),
+    (repeated_string("abc", 50).slice(3, 20), True),            # an offset into the buffers
+    (repeated_string("", 7), True),
+    (pa.array(["ab", "ab", "ba", "ab"]), False),                # same lengths, other bytes
+    (pa.array(["a", "aa", "a"]), False),                        # other lengths
+    (pa.array(["ab", "a", "b"]), False),                        # other lengths, same total
+    (pa.array(["a", None, "a"]), False),                        # nulls
+    (pa.array([2.5] * 9), True),
+    (pa.array([2.5] * 9 + [2.5000000000000004]), False),
+    (pa.array([0.0, -0.0]), False),                             # equal floats, other bytes
+    (pa.array([float("nan")] * 3), True),
+    (pa.array(np.full(12, 7, dtype=np.int64)).slice(2, 5), True),
+    (pa.array([7, 7, 8], pa.int32()), False),
+    (pa.array([], pa.float64()), False),
+    (pa.array([True, True]), False),                            # not a fixed-width number
+])
+def test_same_bytes_throughout(array, expected):
+    assert same_bytes_throughout(array) is expected
+    if expected:  # then the values are one value to Python too (NaN: all NaN)
+        values = array.to_pylist()
+        assert len({repr(v) for v in values}) == 1
