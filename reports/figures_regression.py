@@ -70,8 +70,14 @@ class DensityGrid:
             raise ValueError(f"empty window {self.xlim} x {self.ylim}")
         self.counts = np.zeros((self.ny, self.nx), dtype=np.int64)
 
-    def add(self, x: np.ndarray, y: np.ndarray) -> None:
-        """Count the samples ``(x[i], y[i])``; shapes (n,) and (n,)."""
+    def add(self, x: np.ndarray, y: np.ndarray, x_origin: float = 0.0,
+            y_sign: float = 1.0) -> None:
+        """Count the samples ``(x[i] - x_origin, y_sign * y[i])``; shapes (n,) and (n,).
+
+        ``x_origin`` and ``y_sign`` (1 or -1) give a trial's displacement and restoring force
+        (:func:`trial_xy`) without making them as whole arrays: the same values, counted
+        in the same cells.
+        """
         x = np.asarray(x, dtype=float)
         y = np.asarray(y, dtype=float)
         nx, ny = self.nx, self.ny
@@ -82,10 +88,12 @@ class DensityGrid:
         # above glibc's mmap threshold, so each is mapped and faulted in afresh, which made
         # this four times slower; a block's stay in the heap (and in the cache).
         for b in range(0, x.size, DENSITY_BLOCK):
-            fx = np.subtract(x[b:b + DENSITY_BLOCK], x0)
+            fx = np.subtract(x[b:b + DENSITY_BLOCK], x_origin)
+            fx -= x0
             fx /= x1 - x0
             fx *= nx
-            fy = np.subtract(y[b:b + DENSITY_BLOCK], y0)
+            fy = np.multiply(y[b:b + DENSITY_BLOCK], y_sign)
+            fy -= y0
             fy /= y1 - y0
             fy *= ny
             if not (fx.min() >= 0 and fx.max() < nx and fy.min() >= 0 and fy.max() < ny):

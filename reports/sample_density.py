@@ -24,7 +24,6 @@ from dsest.reports.figures_regression import (
     DensityGrid,
     Panel,
     force_limit,
-    trial_xy,
 )
 from dsest.stats.summary import CONDITION
 
@@ -137,9 +136,9 @@ class SampleDensity:
             self.unrecorded += 1
             return
         info = self.trials[trial_id]
-        x, y = trial_xy(a, b) if self.mode == NOVICE else (a - a[0], b)
         panel = self.panels[(info["axis"], info["k0_nominal"], info["delay_s"])]
-        panel.grid.add(x, y)
+        # the novice: trial_xy (displacement, restoring force); the expert: (a - a[0], b)
+        panel.grid.add(a, b, x_origin=float(a[0]), y_sign=-1.0 if self.mode == NOVICE else 1.0)
         panel.n_trials += 1
 
     def notes(self, file: str) -> list[str]:
