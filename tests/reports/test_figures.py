@@ -141,7 +141,8 @@ def test_density_grid_counts_like_histogram2d_over_many_blocks(spread):
 
 def test_density_grid_origin_and_sign_count_what_trial_xy_gives():
     rng = np.random.default_rng(4)
-    x2 = 0.003 + np.cumsum(rng.normal(0, 2e-4, 2 * DENSITY_BLOCK + 5))
+    n = 2 * DENSITY_BLOCK + 5
+    x2 = 0.003 + 0.012 * np.sin(np.arange(n) / 500) + rng.normal(0, 1e-4, n)
     f2 = rng.normal(0, 0.8, x2.size)
     direct = DensityGrid((-0.02, 0.02), (-1.5, 1.5), nx=40, ny=30)
     direct.add(x2, f2, x_origin=float(x2[0]), y_sign=-1.0)
@@ -149,7 +150,7 @@ def test_density_grid_origin_and_sign_count_what_trial_xy_gives():
     ref.add(*trial_xy(x2, f2))
     np.testing.assert_array_equal(direct.counts, ref.counts)
     assert (direct.total, direct.outside) == (ref.total, ref.outside)
-    assert direct.counts.sum() > 0.9 * x2.size
+    assert direct.counts.sum() > 0.9 * n
 
 
 def test_trial_xy_flips_the_novice_force():
