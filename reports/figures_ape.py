@@ -246,13 +246,26 @@ def _draw(ax, boxes: list, marks: Mapping[tuple, str], lo: float, hi: float,
     top = hi + 0.06 * span
     drawn: list[tuple] = []
     delays: list[float] = []
+    # One bxp call per method and median style (its boxes share their properties): a call
+    # per box cost more than drawing it.
+    groups: dict[tuple[str, bool], list[tuple[float, BoxStats]]] = {}
     for (pos, method, box, key, _), ds in boxes:
         delays = ds
+        thin = bool((box.q3 - box.q1) < 0.02 * span)
+        groups.setdefault((method, thin), []).append((pos, box))
+        direction = marks.get(key)
+        if direction is not None:
+            y = bottom + 0.055 * span if has_marks else box.low
+            ax.plot([pos], [y], linestyle="none",
+                    marker=BETTER_MARK if direction == "better" else WORSE_MARK,
+                    markersize=MARK_SIZE, color=MARK_COLOUR[direction], markeredgewidth=0)
+            drawn.append((*key, direction))
+    for (method, thin), members in groups.items():
         dark = style.shade(method)
-        thin = (box.q3 - box.q1) < 0.02 * span
         ax.bxp([{"med": box.median, "q1": box.q1, "q3": box.q3, "whislo": box.low,
-                 "whishi": box.high, "fliers": []}],
-               positions=[pos], widths=BOX_WIDTH, showfliers=False, patch_artist=True,
+                 "whishi": box.high, "fliers": []} for _, box in members],
+               positions=[pos for pos, _ in members], widths=BOX_WIDTH, showfliers=False,
+               patch_artist=True,
                boxprops={"facecolor": style.colour(method), "edgecolor": dark,
                          "linewidth": 0.6},
                medianprops={"color": style.colour(method) if thin else "black",
@@ -261,13 +274,6 @@ def _draw(ax, boxes: list, marks: Mapping[tuple, str], lo: float, hi: float,
                whiskerprops={"linewidth": 0.6, "color": dark},
                capprops={"linewidth": 0.6, "color": dark},
                manage_ticks=False)
-        direction = marks.get(key)
-        if direction is not None:
-            y = bottom + 0.055 * span if has_marks else box.low
-            ax.plot([pos], [y], linestyle="none",
-                    marker=BETTER_MARK if direction == "better" else WORSE_MARK,
-                    markersize=MARK_SIZE, color=MARK_COLOUR[direction], markeredgewidth=0)
-            drawn.append((*key, direction))
     if not zero_floor:
         ax.axhline(0, color="0.45", linewidth=0.6, zorder=0.5)
     ax.set_ylim(bottom, top)
