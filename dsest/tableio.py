@@ -33,7 +33,7 @@ import pyarrow.ipc as ipc
 import pyarrow.parquet as pq
 
 from dsest import provenance, publish
-from dsest.arrays import as_dictionary
+from dsest.arrays import as_dictionary, to_numpy
 from dsest.errors import ConfigError, InputError, excerpt
 from dsest.parallel import background
 
@@ -324,13 +324,13 @@ def trial_runs(chunk: pa.Table, name: str | None = None) -> Iterator[tuple[str, 
     if chunk.num_rows == 0:
         return
     # Work on integer dictionary codes: a string column to numpy makes Python objects,
-    # and pyarrow.compute imports pandas (0.25 s).
+    # and pyarrow.compute and Array.to_numpy import pandas (0.25-0.6 s) when it is installed.
     coded = ids if pa.types.is_dictionary(ids.type) else ids.dictionary_encode()
     if coded.num_chunks == 1 and len(coded.chunk(0).dictionary) == 1:
         yield str(coded.chunk(0).dictionary[0].as_py()), chunk
         return
     combined = coded.combine_chunks()
-    codes = combined.indices.to_numpy(zero_copy_only=False)
+    codes = to_numpy(combined.indices)
     labels = combined.dictionary.to_pylist()
     change = np.flatnonzero(codes[1:] != codes[:-1]) + 1
     starts = np.concatenate([[0], change])

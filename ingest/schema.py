@@ -259,7 +259,7 @@ def _constant(data: pa.ChunkedArray) -> bool:
                 return True
             # One code throughout (a row group holding several trials has a bigger
             # dictionary; decoding it to compare strings is ten times slower).
-            codes = chunk.indices.to_numpy(zero_copy_only=False)
+            codes = to_numpy(chunk.indices)
             if (codes == codes[0]).all():
                 return True
         data = pa.chunked_array([chunk.dictionary_decode()])

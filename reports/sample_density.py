@@ -104,8 +104,8 @@ class SampleDensity:
     def restrict(self, results: pl.DataFrame) -> None:
         """Keep only the trials and conditions of ``results`` (a subset of the results the
         density was made from, e.g. one observer); the force windows stay."""
-        self.trials = {t: v for t, v in self.trials.items()
-                       if t in set(results["trial_id"].to_list())}
+        kept = set(results["trial_id"].to_list())
+        self.trials = {t: v for t, v in self.trials.items() if t in kept}
         self._set_estimates(results)
 
     def condition(self, trial_id: str) -> dict[str, Any] | None:

@@ -64,3 +64,23 @@ def write_trials(path: Path, tables: list[pa.Table], steps: list | None = None) 
         for table in tables:
             sink.write(table)
     return path
+
+
+#: A meta-path finder that records every attempt to import pandas, whether it is installed
+#: or not (pyarrow's ``pyarrow.array`` and ``Array.to_numpy`` look for it: 0.3-0.6 s).
+_PANDAS_HOOK = ("import sys\n"
+                "class Hook:\n"
+                "    seen = False\n"
+                "    def find_spec(self, name, path=None, target=None):\n"
+                "        Hook.seen = Hook.seen or name == 'pandas'\n"
+                "sys.meta_path.insert(0, Hook())\n")
+
+
+def tries_to_import_pandas(code: str) -> bool:
+    """Whether running ``code`` in a fresh interpreter tries to import pandas."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _PANDAS_HOOK + code + "\nprint(Hook.seen)\n"],
+                         capture_output=True, text=True, check=True).stdout.strip()
+    return out.splitlines()[-1] == "True"

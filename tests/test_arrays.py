@@ -1,7 +1,5 @@
 """Building Arrow arrays without pyarrow.array (dsest.arrays)."""
 
-import subprocess
-import sys
 
 import numpy as np
 import pyarrow as pa
@@ -16,6 +14,7 @@ from dsest.arrays import (
     table_from_rows,
 )
 from dsest.estimators.schema import RESULTS_SCHEMA
+from tests.builders import tries_to_import_pandas
 
 
 def _assert_same(got: pa.Array, expected: pa.Array) -> None:
@@ -93,25 +92,14 @@ def test_table_from_rows_empty_keeps_the_schema_and_its_metadata():
 
 
 def test_table_from_rows_does_not_import_pandas():
-    # A finder that records every attempt to import pandas, whether it is installed or not
-    # (recent pyarrow's pyarrow.array looks for it); the control shows the hook sees one.
-    hook = ("import sys\n"
-            "class Hook:\n"
-            "    seen = False\n"
-            "    def find_spec(self, name, path=None, target=None):\n"
-            "        Hook.seen = Hook.seen or name == 'pandas'\n"
-            "sys.meta_path.insert(0, Hook())\n")
     ours = ("from dsest.arrays import table_from_rows\n"
             "from dsest.estimators.schema import RESULTS_SCHEMA\n"
             "table_from_rows([], RESULTS_SCHEMA)\n"
             "table_from_rows([{'trial_id': 'a', 'k_hat': 1.0, 'n': 3, 'note': None}], "
-            "RESULTS_SCHEMA)\n"
-            "print(Hook.seen)\n")
-    control = "try:\n    import pandas\nexcept ImportError:\n    pass\nprint(Hook.seen)\n"
-    out = [subprocess.run([sys.executable, "-c", hook + c], capture_output=True, text=True,
-                          check=True).stdout.strip() for c in (ours, control)]
-    assert out == ["False", "True"]
-
+            "RESULTS_SCHEMA)\n")
+    control = "try:\n    import pandas\nexcept ImportError:\n    pass\n"  # the hook sees one
+    assert not tries_to_import_pandas(ours)
+    assert tries_to_import_pandas(control)
 
 
 @pytest.mark.parametrize(("value", "type_"), [

@@ -9,7 +9,7 @@ import pytest
 
 from dsest import provenance, tableio
 from dsest.errors import ConfigError, InputError
-from tests.builders import trial, write_trials
+from tests.builders import trial, tries_to_import_pandas, write_trials
 
 
 @pytest.fixture
@@ -167,3 +167,18 @@ def test_string_constants_of_every_row_group_are_read_as_dictionaries(
             for name in as_dictionary} == as_dictionary
     assert [v for t in got for v in t.column("observer").to_pylist()] == [r[1] for r in rows]
     assert [v for t in got for v in t.column("note").to_pylist()] == [r[2] for r in rows]
+
+
+def test_reading_row_groups_of_several_trials_does_not_import_pandas(tmp_path):
+    """A file rewritten by another tool holds several trials per row group: they are split
+    and validated on integer codes, without pyarrow's to_numpy (which imports pandas)."""
+    out = tmp_path / "several.parquet"
+    tables = [trial(f"t{i}", n=50) for i in range(4)]
+    pq.write_table(pa.concat_tables(tables), out, row_group_size=120)
+    code = ("from dsest import tableio\n"
+            "from dsest.ingest import schema\n"
+            f"with tableio.open_source({str(out)!r}) as source:\n"
+            "    for table in source.iter_trials():\n"
+            "        schema.validate_trial(table, 'f')\n")
+    assert pq.ParquetFile(out).metadata.num_row_groups == 2
+    assert not tries_to_import_pandas(code)
