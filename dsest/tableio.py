@@ -203,6 +203,9 @@ class TableSource:
     _batches: Iterator[pa.RecordBatch] | None = None
     _hasher: _HashingReader | None = None
     _file: _PinnedFile | None = field(default=None, repr=False)
+    #: string columns read as dictionaries only because each row group holds one value of
+    #: them (see _parquet_file): read_all gives them back as strings, as the file has them
+    _constants: tuple[str, ...] = ()
 
     @property
     def provenance(self) -> dict[str, Any] | None:
@@ -307,10 +310,17 @@ class TableSource:
         except (pa.ArrowException, OSError) as exc:
             raise InputError(f"cannot read table data: {_first_line(exc)}", file=self.name) from exc
         if not tables:
-            return self.schema.empty_table() if columns is None else pa.table(
-                {c: pa.array([], self.schema.field(c).type) for c in columns}
-            )
-        return pa.concat_tables(tables)
+            table = self.schema.empty_table() if columns is None else pa.table(
+                {c: pa.array([], self.schema.field(c).type) for c in columns})
+        else:
+            table = pa.concat_tables(tables)
+        for name in self._constants:
+            if name in table.column_names:
+                i = table.schema.get_field_index(name)
+                column = table.column(i)
+                table = table.set_column(i, table.schema.field(i).with_type(
+                    column.type.value_type), column.cast(column.type.value_type))
+        return table
 
 
 def trial_runs(chunk: pa.Table, name: str | None = None) -> Iterator[tuple[str, pa.Table]]:
@@ -414,10 +424,11 @@ def _open_pinned(pinned: _PinnedFile) -> TableSource:
     try:
         mapped = pa.OSFile(pinned.reopen_path)
         if fmt == "parquet":
-            pf = _parquet_file(mapped)
+            pf, constants = _parquet_file(mapped)
             meta = dict(pf.schema_arrow.metadata or {})
             meta.update(pf.metadata.metadata or {})
-            return TableSource(name, fmt, pf.schema_arrow, meta, _parquet=pf, _file=pinned)
+            return TableSource(name, fmt, pf.schema_arrow, meta, _parquet=pf, _file=pinned,
+                               _constants=constants)
         if fmt == "arrow_file":
             reader = ipc.open_file(mapped)
             batches = (reader.get_batch(i) for i in range(reader.num_record_batches))
@@ -430,20 +441,26 @@ def _open_pinned(pinned: _PinnedFile) -> TableSource:
         raise InputError(f"not a readable {fmt} file: {_first_line(exc)}", file=name) from exc
 
 
-def _parquet_file(source: Any) -> pq.ParquetFile:
-    # String columns that are constant within a trial are read as dictionaries: a trial's
-    # row group then holds a one-entry dictionary, which makes the per-trial checks O(1)
-    # and saves decoding 60 000 copies of a string per row group (1.3 ms for one column of
-    # a network-protocol trial, 0.1 ms as a dictionary). Those are the named key columns and
-    # any string column whose statistics say it is one value in every row group.
+def _parquet_file(source: Any) -> tuple[pq.ParquetFile, tuple[str, ...]]:
+    """The ParquetFile of ``source`` and the string columns it reads as dictionaries only
+    because they are one value in every row group.
+
+    String columns that are constant within a trial are read as dictionaries: a trial's
+    row group then holds a one-entry dictionary, which makes the per-trial checks O(1)
+    and saves decoding 60 000 copies of a string per row group (1.3 ms for one column of
+    a network-protocol trial, 0.1 ms as a dictionary). Those are the named key columns and
+    any string column whose statistics say it is one value in every row group.
+    """
     probe = pq.ParquetFile(source)
     strings = [f.name for f in probe.schema_arrow
-               if (pa.types.is_string(f.type) or pa.types.is_large_string(f.type))
-               and (f.name in _DICTIONARY_COLUMNS or _constant_per_row_group(probe.metadata,
-                                                                             f.name))]
-    if not strings:
-        return probe
-    return pq.ParquetFile(source, metadata=probe.metadata, read_dictionary=strings)
+               if pa.types.is_string(f.type) or pa.types.is_large_string(f.type)]
+    named = [n for n in strings if n in _DICTIONARY_COLUMNS]
+    constants = tuple(n for n in strings
+                      if n not in named and _constant_per_row_group(probe.metadata, n))
+    if not named and not constants:
+        return probe, ()
+    return pq.ParquetFile(source, metadata=probe.metadata,
+                          read_dictionary=[*named, *constants]), constants
 
 
 def _constant_per_row_group(meta: pq.FileMetaData, name: str) -> bool:

@@ -182,3 +182,19 @@ def test_reading_row_groups_of_several_trials_does_not_import_pandas(tmp_path):
             "        schema.validate_trial(table, 'f')\n")
     assert pq.ParquetFile(out).metadata.num_row_groups == 2
     assert not tries_to_import_pandas(code)
+
+
+def test_read_all_gives_the_constant_string_columns_back_as_strings(tmp_path):
+    """A whole table (results, a small file) keeps the file's string columns as strings,
+    as polars and the report's joins expect; only the named keys stay dictionaries."""
+    out = tmp_path / "r.parquet"
+    table = pa.table({"trial_id": ["a", "a"], "observer": ["echo", "echo"], "k": [1.0, 2.0]})
+    pq.write_table(table, out)
+    with tableio.open_source(out) as source:
+        assert next(source.iter_trials(["observer"])).column("observer").type.equals(
+            pa.dictionary(pa.int32(), pa.string()))
+    with tableio.open_source(out) as source:
+        whole = source.read_all()
+    assert whole.column("observer").type == pa.string()
+    assert whole.schema.field("observer").type == pa.string()
+    assert whole.column("observer").to_pylist() == ["echo", "echo"]
