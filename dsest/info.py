@@ -518,10 +518,11 @@ class DatasetInfo:
 
 
 def _file_summary(path: str, relative: str) -> DatasetFileInfo:
-    """Kind, trials and rows of one file, read from its schema, its row count and its
-    ``trial_id`` column only; a file that cannot be read gives its problem instead."""
+    """Kind, trials and rows of one file, read from its schema, its footer (a row group
+    per trial: the row-group statistics name the trials) or else its ``trial_id`` column;
+    a file that cannot be read gives its problem instead."""
     from dsest.errors import InputError
-    from dsest.tableio import open_source
+    from dsest.tableio import TRIAL_KEY, open_source, row_group_values
 
     try:
         # Not hashed: a dataset's listing shows no SHA-256, and hashing would read every
@@ -529,7 +530,12 @@ def _file_summary(path: str, relative: str) -> DatasetFileInfo:
         with open_source(path, hashing=False) as source:
             names = list(source.schema.names)
             kind, _ = kind_of(names)
-            if "trial_id" in names:
+            meta = source.parquet_metadata
+            per_group = (row_group_values(meta, TRIAL_KEY)
+                         if meta is not None and TRIAL_KEY in names else None)
+            if meta is not None and per_group is not None:
+                rows, trials = meta.num_rows, len(set(per_group))
+            elif "trial_id" in names:
                 ids = source.read_all(["trial_id"]).column("trial_id")
                 rows, trials = len(ids), len(ids.unique())
             else:

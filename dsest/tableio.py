@@ -212,6 +212,11 @@ class TableSource:
         return provenance.decode(self.metadata)
 
     @property
+    def parquet_metadata(self) -> pq.FileMetaData | None:
+        """The Parquet footer (row groups, their statistics), None for Arrow inputs."""
+        return None if self._parquet is None else self._parquet.metadata
+
+    @property
     def num_row_groups(self) -> int | None:
         """Number of Parquet row groups (usually the number of trials), None for streams."""
         return None if self._parquet is None else self._parquet.num_row_groups
@@ -456,28 +461,37 @@ def _parquet_file(source: Any) -> tuple[pq.ParquetFile, tuple[str, ...]]:
                if pa.types.is_string(f.type) or pa.types.is_large_string(f.type)]
     named = [n for n in strings if n in _DICTIONARY_COLUMNS]
     constants = tuple(n for n in strings
-                      if n not in named and _constant_per_row_group(probe.metadata, n))
+                      if n not in named and row_group_values(probe.metadata, n) is not None)
     if not named and not constants:
         return probe, ()
     return pq.ParquetFile(source, metadata=probe.metadata,
                           read_dictionary=[*named, *constants]), constants
 
 
-def _constant_per_row_group(meta: pq.FileMetaData, name: str) -> bool:
-    """Whether every row group's statistics of the top-level column ``name`` say one value
-    and no nulls (False without statistics)."""
+def row_group_values(meta: pq.FileMetaData, name: str) -> list[Any] | None:
+    """The one value of the top-level column ``name`` in each row group, from the row-group
+    statistics (min equal to max, no nulls); None if the file has no row groups, no such
+    column, or a row group that is empty or whose statistics do not say one value (or
+    cannot be decoded)."""
+    if meta.num_row_groups == 0:
+        return None
+    first = meta.row_group(0)
+    index = next((j for j in range(first.num_columns)
+                  if first.column(j).path_in_schema == name), None)
+    if index is None:
+        return None
+    values = []
     try:
-        index = meta.schema.names.index(name)
-    except ValueError:
-        return False
-    if meta.schema.column(index).path != name or meta.num_row_groups == 0:
-        return False
-    for i in range(meta.num_row_groups):
-        stats = meta.row_group(i).column(index).statistics
-        if (stats is None or not stats.has_min_max or stats.min != stats.max
-                or stats.null_count):
-            return False
-    return True
+        for i in range(meta.num_row_groups):
+            rg = meta.row_group(i)
+            stats = rg.column(index).statistics
+            if (rg.num_rows == 0 or stats is None or not stats.has_min_max
+                    or stats.null_count != 0 or stats.min != stats.max):
+                return None
+            values.append(stats.min)
+    except (pa.ArrowException, ValueError):  # statistics pyarrow cannot decode
+        return None
+    return values
 
 
 def _open_stream_input(raw: IO[bytes], name: str) -> TableSource:

@@ -401,10 +401,7 @@ def _groups(meta: pq.FileMetaData, trials_per_task: int | str) -> list[range] | 
     """:func:`trial_groups` of a file's footer."""
     if trials_per_task == AUTO and meta.num_rows <= SAMPLES_PER_TASK:
         return None
-    try:
-        ids = _row_group_trials(meta)
-    except (pa.ArrowException, ValueError):
-        return None
+    ids = tableio.row_group_values(meta, tableio.TRIAL_KEY)  # one trial per row group
     if ids is None:
         return None
     starts = [i for i in range(len(ids)) if i == 0 or ids[i] != ids[i - 1]]
@@ -428,27 +425,6 @@ def _groups(meta: pq.FileMetaData, trials_per_task: int | str) -> list[range] | 
         groups.append(range(bounds[first], bounds[last]))
         first = last
     return groups
-
-
-def _row_group_trials(meta: pq.FileMetaData) -> list[Any] | None:
-    """The trial id of each row group from its statistics, or None if some row group
-    does not say it holds exactly one trial."""
-    if meta.num_row_groups == 0:
-        return None
-    first = meta.row_group(0)
-    column = next((j for j in range(first.num_columns)
-                   if first.column(j).path_in_schema == tableio.TRIAL_KEY), None)
-    if column is None:
-        return None
-    ids = []
-    for i in range(meta.num_row_groups):
-        rg = meta.row_group(i)
-        stats = rg.column(column).statistics
-        if (rg.num_rows == 0 or stats is None or not stats.has_min_max
-                or stats.null_count != 0 or stats.min != stats.max):
-            return None
-        ids.append(stats.min)
-    return ids
 
 
 def split(task: PartitionTask, trials_per_task: int | str | None

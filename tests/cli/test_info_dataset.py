@@ -99,3 +99,22 @@ def test_an_unreadable_file_is_a_problem_not_an_abort(study, tmp_path):
 def test_an_empty_folder_exits_3(tmp_path):
     r = run("info", tmp_path)
     assert r.exit_code == 3 and "no table files" in r.stderr
+
+
+def test_counts_from_the_footer_equal_those_of_the_trial_ids(study, tmp_path):
+    """A file of one trial per row group is counted from its footer; the same trials
+    re-written with several per row group (no per-trial statistics to go by) are counted
+    from the trial_id column: the same numbers."""
+    import pyarrow.parquet as pq
+
+    root, _ = study
+    table = pq.read_table(root / FILES[0])
+    flat = tmp_path / "flat"
+    (flat / "a=1").mkdir(parents=True)
+    (flat / "a=2").mkdir()
+    pq.write_table(table, flat / "a=1" / "trials.parquet")  # one row group, two trials
+    (flat / "a=2" / "trials.parquet").write_bytes((root / FILES[0]).read_bytes())
+    entries = {e.path: e for e in describe_dataset(str(flat)).entries}
+    assert pq.ParquetFile(flat / "a=1" / "trials.parquet").metadata.num_row_groups == 1
+    assert (entries["a=1/trials.parquet"].trials, entries["a=1/trials.parquet"].rows) == (2, 600)
+    assert (entries["a=2/trials.parquet"].trials, entries["a=2/trials.parquet"].rows) == (2, 600)
