@@ -70,6 +70,21 @@ def model_record(model: str, velocity_window_s: float,
     return out
 
 
+def robot_of_axis(robot: tuple[tuple[str, RobotDynamics], ...] | None, axis: str | None,
+                  file: str, trial: str | None) -> RobotDynamics | None:
+    """The dynamics of ``axis`` among the ``(axis, RobotDynamics)`` pairs ``robot`` (None
+    when no robot was given); :class:`InputError` naming ``file``, ``trial`` and the
+    column ``axis`` when the robots given have none for it."""
+    if robot is None:
+        return None
+    found = dict(robot).get(str(axis))
+    if found is None:
+        raise InputError(f"no robot dynamics for axis {axis!r} (the robots given have "
+                         f"{', '.join(a for a, _ in robot)})", file=file, trial=trial,
+                         column="axis")
+    return found
+
+
 @dataclass(frozen=True)
 class EstimateConfig:
     """Parameters of an estimate run (stored in the provenance).
@@ -197,13 +212,7 @@ def trial_fitter(config: EstimateConfig, file: str) -> Callable[[pa.Table], Tria
     def fit(table: pa.Table) -> TrialFit:
         messages: list[str] = []
         trial = trial_from_table(table, file)
-        robot = None
-        if config.robot is not None:
-            robot = dict(config.robot).get(trial.axis)
-            if robot is None:
-                raise InputError(f"no robot dynamics for axis {trial.axis!r} (the robots "
-                                 f"given have {', '.join(a for a, _ in config.robot)})",
-                                 file=file, trial=trial.trial_id, column="axis")
+        robot = robot_of_axis(config.robot, trial.axis, file, trial.trial_id)
         try:
             trial_rows = estimate_trial(trial, config.methods, config.eps_m, messages.append,
                                         offsets=config.offsets, ci_level=config.ci_level,
@@ -252,9 +261,9 @@ def fit_row_groups(
         trials = source.iter_trials(_columns(source.schema.names), jobs=config.jobs,
                                     row_groups=row_groups)
         fits = list(ordered_map(trial_fitter(config, source.name), trials, config.jobs))
-        identity = source.identity()
-    assert identity is not None  # a file, not a stream
-    return fits, identity
+        read_from = source.identity()
+    assert read_from is not None  # a file, not a stream
+    return fits, read_from
 
 
 def estimate_file(

@@ -40,7 +40,7 @@ from dsest.estimators.robot import RobotDynamics
 from dsest.estimators.tracker import GridRows, TrialTracker
 from dsest.estimators.tracks_schema import tracks_schema
 from dsest.ingest import guards, schema
-from dsest.jobs.estimate import check_model, model_record
+from dsest.jobs.estimate import check_model, model_record, robot_of_axis
 from dsest.parallel import ordered_map
 from dsest.progress import Progress, no_progress
 
@@ -137,13 +137,7 @@ class TrackConfig:
         """A fresh tracker for one trial (``delay_s``: its one-way delay; ``axis``: its
         axis, for the robots' dynamics). Raises :class:`InputError` (``file``, ``trial``)
         when ``robot`` has no dynamics for the axis."""
-        robot = None
-        if self.robot is not None:
-            robot = dict(self.robot).get(str(axis))
-            if robot is None:
-                raise InputError(f"no robot dynamics for axis {axis!r} (the robots given "
-                                 f"have {', '.join(a for a, _ in self.robot)})", file=file,
-                                 trial=trial, column="axis")
+        robot = robot_of_axis(self.robot, axis, file, trial)
         return TrialTracker(self.methods, estimator=self.estimator, horizon_s=self.horizon_s,
                             rate_hz=self.rate_hz, eps_m=self.eps_m,
                             min_excitation_m=self.min_excitation_m, offsets=self.offsets,
@@ -413,9 +407,9 @@ def track_row_groups(
         schema.validate_schema(source.schema, source.name, required=REQUIRED)
         columns = _columns(source.schema.names, config)
         tables = list(_tracked(source, columns, config, row_groups))
-        identity = source.identity()
-    assert identity is not None  # a file, not a stream
-    return tables, identity
+        read_from = source.identity()
+    assert read_from is not None  # a file, not a stream
+    return tables, read_from
 
 
 class _Output:
