@@ -388,13 +388,22 @@ def trial_groups(path: str | Path, trials_per_task: int | str | None = AUTO
     several trials or without statistics, ``trials_per_task`` None) is kept whole (its
     task reports what is wrong with it, as ever).
     """
+    return _footer_groups(path, trials_per_task)[0]
+
+
+def _footer_groups(path: str | Path, trials_per_task: int | str | None
+                   ) -> tuple[list[range] | None, tableio.FileIdentity | None]:
+    """:func:`trial_groups` of ``path`` and the version of the file whose footer made them,
+    both from one open file (None, None when the file is kept whole or unreadable)."""
     if trials_per_task is None:
-        return None
+        return None, None
     try:
-        meta = pq.read_metadata(path)
+        with open(path, "rb") as fh:
+            st = os.fstat(fh.fileno())
+            groups = _groups(pq.read_metadata(fh), trials_per_task)
     except (OSError, pa.ArrowException, ValueError):
-        return None
-    return _groups(meta, trials_per_task)
+        return None, None
+    return groups, tableio.FileIdentity.of(st)
 
 
 def _groups(meta: pq.FileMetaData, trials_per_task: int | str) -> list[range] | None:
@@ -431,17 +440,9 @@ def split(task: PartitionTask, trials_per_task: int | str | None
           ) -> list[PartitionTask | GroupTask]:
     """A stale file's tasks: itself, or one :class:`GroupTask` per group of its trials
     (:func:`trial_groups`)."""
-    if trials_per_task is None:
+    groups, identity = _footer_groups(task.input, trials_per_task)
+    if groups is None or identity is None:
         return [task]
-    try:  # the footer and the version it is of, from one open file
-        with open(task.input, "rb") as fh:
-            st = os.fstat(fh.fileno())
-            groups = _groups(pq.read_metadata(fh), trials_per_task)
-    except (OSError, pa.ArrowException, ValueError):
-        return [task]
-    if groups is None:
-        return [task]
-    identity = tableio.FileIdentity.of(st)
     return [GroupTask(task, rows, i, len(groups), identity) for i, rows in enumerate(groups)]
 
 
