@@ -118,7 +118,7 @@ def discover(source: str | Path, exclude: Iterable[str | Path] = ()) -> Dataset:
         found = _walk(root)
         looked = f"no table files ({', '.join('*' + s for s in TABLE_SUFFIXES)}) in this folder"
     elif _GLOB_MAGIC.search(text):
-        root = _glob_root(text)
+        root = glob_root(text)
         found = (Path(p) for p in glob.glob(text, recursive=True) if os.path.isfile(p))
         looked = "no files match this pattern"
     else:
@@ -146,7 +146,7 @@ def _walk(root: Path) -> Iterator[Path]:
                 yield Path(folder) / name
 
 
-def _glob_root(pattern: str) -> Path:
+def glob_root(pattern: str) -> Path:
     """The folders of a glob pattern before its first wildcard (``.`` when there are none)."""
     parts = Path(pattern).parts
     fixed: list[str] = []

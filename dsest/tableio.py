@@ -338,8 +338,9 @@ def trial_runs(chunk: pa.Table, name: str | None = None) -> Iterator[tuple[str, 
         raise InputError("trial_id is null in some rows", file=name, column=TRIAL_KEY)
     if chunk.num_rows == 0:
         return
-    # Work on integer dictionary codes: a string column to numpy makes Python objects,
-    # and pyarrow.compute and Array.to_numpy import pandas (0.25-0.6 s) when it is installed.
+    # Work on integer dictionary codes: a string column to numpy makes Python objects, and
+    # pyarrow's Array.to_numpy imports pandas when it is installed (0.6 s); arrays.to_numpy
+    # does not.
     coded = ids if pa.types.is_dictionary(ids.type) else ids.dictionary_encode()
     if coded.num_chunks == 1 and len(coded.chunk(0).dictionary) == 1:
         yield str(coded.chunk(0).dictionary[0].as_py()), chunk

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from html import escape as _escape
 from pathlib import Path
 from typing import IO, Any
@@ -27,6 +27,7 @@ import numpy as np
 import polars as pl
 
 from dsest import __version__, provenance, publish, tableio
+from dsest.dataset import glob_root, is_dataset
 from dsest.errors import ConfigError, InputError
 from dsest.ingest import schema
 from dsest.jobs.report_data import LOCAL_ID, Origin, ResultsInput, open_named
@@ -271,8 +272,7 @@ def read_samples(path: str | Path, results: pl.DataFrame | ResultsInput, jobs: i
     from dsest.jobs import report_data
     from dsest.reports.sample_density import SIGNALS, SampleDensity, mode_for
 
-    res = results if isinstance(results, ResultsInput) else ResultsInput(
-        results, Origin("results", None))
+    res = report_data.as_results_input(results)
     frame = res.frame
     names = names or {}
     shown, files = report_data.sample_files(path, res, stdin, names)
@@ -349,8 +349,6 @@ def read_samples(path: str | Path, results: pl.DataFrame | ResultsInput, jobs: i
     notes = [] if not probe.unmatched else [
         f"{shown}: {probe.unmatched} trial(s) not in the results were left out of the "
         "regression figure"]
-    from dsest.dataset import is_dataset
-
     origin = Origin(shown if is_dataset(path) else name, first_prov, records, len(files))
     return _Samples(mode, dict(densities), design, notes, origin, vel)
 
@@ -405,8 +403,7 @@ def read_tracks(path: str | Path, results: pl.DataFrame | ResultsInput,
         check_tracks_columns,
     )
 
-    res = results if isinstance(results, ResultsInput) else ResultsInput(
-        results, Origin("results", None))
+    res = report_data.as_results_input(results)
     names = names or {}
     shown, files = report_data.sample_files(path, res, stdin, names, what="tracks")
     parts: list[pl.DataFrame] = []
@@ -424,8 +421,6 @@ def read_tracks(path: str | Path, results: pl.DataFrame | ResultsInput,
         records.append(source.input_record())
         if i == 0:
             first_prov = source.provenance
-    from dsest.dataset import is_dataset
-
     shown = shown if is_dataset(path) else name
     raw = pl.concat(parts, how="diagonal_relaxed")
     frame, notes = check_tracks(raw, res.frame, shown, tuple(ESTIMATORS))
@@ -491,14 +486,12 @@ def report_dir(
 def check_not_input(dest: Path, *inputs: str | Path | None) -> None:
     """Refuse a report folder that is an input, or holds one, or lies inside an input's
     folder where it would be read as part of it (ConfigError naming ``output``)."""
-    from dsest.dataset import _glob_root, is_dataset
-
     real = str(dest)
     for given in inputs:
         if given is None or str(given) == tableio.STDIO:
             continue
         text = str(given)
-        root = text if os.path.isdir(text) else (str(_glob_root(text)) if is_dataset(text)
+        root = text if os.path.isdir(text) else (str(glob_root(text)) if is_dataset(text)
                                                   else os.path.dirname(text) or ".")
         root_real = os.path.realpath(root)
         path_real = os.path.realpath(text)
@@ -640,9 +633,8 @@ def build_report(
         frame = _attach_design(frame, sampled.design)
     tracked = None
     if tracks is not None:
-        tracked = read_tracks(tracks, ResultsInput(frame, res.origin, res.keys,
-                                                   res.partitions, res.root),
-                              stdin=stdin, names=names)
+        tracked = read_tracks(tracks, replace(res, frame=frame), stdin=stdin,
+                              names=names)
     observers = obs_mod.observers_in(frame)
     if config.observer is not None:
         if config.observer not in observers:
@@ -678,16 +670,10 @@ def build_report(
 
 def _shown(origin: Origin) -> str:
     """An input as the provenance section shows it (a dataset: with its file count)."""
-    if origin.files == 1 and not _is_dataset_name(origin.name):
+    if origin.files == 1 and not is_dataset(origin.name):
         return origin.name
     return (f"{origin.name} ({origin.files} file{'s' if origin.files != 1 else ''}; the "
             "first file's provenance is shown, the report step lists every file)")
-
-
-def _is_dataset_name(name: str) -> bool:
-    from dsest.dataset import is_dataset
-
-    return is_dataset(name)
 
 
 def _node(frame: pl.DataFrame, folder: Path, job: _Job, group: str | None,

@@ -90,6 +90,13 @@ class ResultsInput:
         return self.root is not None
 
 
+def as_results_input(results: pl.DataFrame | ResultsInput) -> ResultsInput:
+    """``results`` as a :class:`ResultsInput` (a bare frame: one input named "results")."""
+    if isinstance(results, ResultsInput):
+        return results
+    return ResultsInput(results, Origin("results", None))
+
+
 def open_named(path: str | Path, stdin: IO[bytes] | None,
                names: Mapping[str, str]) -> tableio.TableSource:
     """Open a table file (``-``: ``stdin``), shown under ``names[path]`` when given."""
@@ -297,8 +304,8 @@ def sample_files(path: str | Path, results: ResultsInput, stdin: IO[bytes] | Non
             raise ConfigError(f"the results are a dataset with partition keys "
                               f"({', '.join(results.keys)}): give the {what} as the dataset "
                               f"(folder or glob) they came from, not one file", key=what)
-        return names.get(str(path), str(path)), [SampleFile(str(path), names.get(
-            str(path), str(path)), "")]
+        shown = names.get(str(path), str(path))
+        return shown, [SampleFile(str(path), shown, "")]
     if not results.is_dataset:
         raise ConfigError(f"the results are one file: give the {what} as one file too "
                           "(or report on the results dataset)", key=what)
