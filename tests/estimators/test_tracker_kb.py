@@ -123,41 +123,37 @@ def _lstsq(x, y, weights):
     return coef[0], coef[1]
 
 
+def _window_weight(t, n, w, mask, window):
+    """The window's samples (those within ``window`` s up to sample n), each of weight w."""
+    inside = (t > t[n] - window + 1e-9) & (np.arange(t.size) <= n) & mask
+    return np.where(inside, w, 0.0)
+
+
+def _ew_weight(t, n, w, mask, tau):
+    """Every sample up to n, weighted w exp(-(t_n - t) / tau)."""
+    return np.where((np.arange(t.size) <= n) & mask, w * np.exp(-(t[n] - t) / tau), 0.0)
+
+
 @pytest.mark.parametrize("offsets", ["start", "fit"])
-def test_window_track_is_lstsq_on_the_window(offsets):
+@pytest.mark.parametrize(("estimator", "horizon", "rows", "weighting"), [
+    ("window", 2.0, (150, 220, -1), _window_weight),   # lstsq on the window's samples
+    ("ew", 1.5, (100, 260, -1), _ew_weight),           # exponentially weighted lstsq
+])
+def test_track_is_the_weighted_lstsq_of_its_samples(offsets, estimator, horizon, rows,
+                                                    weighting):
     s = _trial()
-    window = 2.0
-    out = _run(_tracker("window", window, offsets), s)
+    out = _run(_tracker(estimator, horizon, offsets), s)
     v2_hat, _ = _velocities(s)
     t = s["t"]
     for i, method in enumerate(METHODS):
         z, w, cols = _columns(method, s, v2_hat)
         mask = excited(w * z[0] ** 2, DEGREE[method], 0.0)
         x, y = _design(method, z, cols, offsets)
-        for j in (150, 220, out["t"].size - 1):
+        for j in (r % out["t"].size for r in rows):
             n = int(np.searchsorted(t, out["t"][j] + 1e-9, side="right")) - 1
-            inside = (t > t[n] - window + 1e-9) & (np.arange(t.size) <= n) & mask
-            k, b = _lstsq(x[:, inside], y[inside], w[inside])
-            assert out["k_hat"][i, j] == pytest.approx(k, rel=1e-8), (method, j)
-            assert out["b_hat"][i, j] == pytest.approx(b, rel=1e-7, abs=1e-9), (method, j)
-
-
-@pytest.mark.parametrize("offsets", ["start", "fit"])
-def test_ew_track_is_exponentially_weighted_lstsq(offsets):
-    s = _trial()
-    tau = 1.5
-    out = _run(_tracker("ew", tau, offsets), s)
-    v2_hat, _ = _velocities(s)
-    t = s["t"]
-    for i, method in enumerate(METHODS):
-        z, w, cols = _columns(method, s, v2_hat)
-        mask = excited(w * z[0] ** 2, DEGREE[method], 0.0)
-        x, y = _design(method, z, cols, offsets)
-        for j in (100, 260, out["t"].size - 1):
-            n = int(np.searchsorted(t, out["t"][j] + 1e-9, side="right")) - 1
-            upto = np.arange(t.size) <= n
-            weight = np.where(upto & mask, w * np.exp(-(t[n] - t) / tau), 0.0)
-            k, b = _lstsq(x[:, upto], y[upto], weight[upto])
+            weight = weighting(t, n, w, mask, horizon)
+            used = weight > 0  # a sample of weight 0 is no row of the fit
+            k, b = _lstsq(x[:, used], y[used], weight[used])
             assert out["k_hat"][i, j] == pytest.approx(k, rel=1e-8), (method, j)
             assert out["b_hat"][i, j] == pytest.approx(b, rel=1e-7, abs=1e-9), (method, j)
 
