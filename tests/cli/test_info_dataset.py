@@ -8,9 +8,7 @@ from click.testing import CliRunner
 
 from dsest.cli.main import cli
 from dsest.info import describe_dataset
-from dsest.jobs.estimate import EstimateConfig
-from dsest.jobs.study import estimate_study
-from tests.jobs.studies import write_study
+from tests.jobs.studies import estimated_study
 
 FILES = ["subject=S01/session=1/trials.parquet", "subject=S01/session=2/trials.parquet",
          "subject=S02/session=1/trials.parquet", "subject=S02/session=2/trials.parquet"]
@@ -22,12 +20,8 @@ def run(*args):
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("info-dataset")
-    root = tmp / "study"
-    write_study(root, subjects=2, sessions=2, n=300)
-    results = tmp / "results"
-    estimate_study(root, results, EstimateConfig(), "t")
-    return root, results
+    return estimated_study(tmp_path_factory.mktemp("info-dataset"), subjects=2, sessions=2,
+                           n=300)
 
 
 def test_text_summary_of_a_study(study):

@@ -15,6 +15,14 @@ from tests.builders import spring_signals, write_trials
 CONDITIONS = ((0.0, 60.0), (0.16, 120.0))
 
 
+def _with_noise(signals: dict[str, np.ndarray], rng: np.random.Generator
+                ) -> dict[str, np.ndarray]:
+    """The signals with 0.1 mm of noise on the positions and 0.01 N on the forces (not t)."""
+    return {k: v if k == "t" else v + rng.normal(scale=1e-2 if k.startswith("f") else 1e-4,
+                                                 size=v.size)
+            for k, v in signals.items()}
+
+
 def session_trials(seed: int, n: int = 1250) -> list[pa.Table]:
     """The trials of one session: one per condition, 25 s at 50 Hz (two movement cycles),
     positions with 0.1 mm and forces with 0.01 N of noise drawn from ``seed``."""
@@ -22,9 +30,7 @@ def session_trials(seed: int, n: int = 1250) -> list[pa.Table]:
     tables = []
     for i, (delay, k0) in enumerate(CONDITIONS):
         s = spring_signals(k0=k0, delay_s=delay, n=n, rate_hz=50.0)
-        s = {k: v if k == "t" else v + rng.normal(scale=1e-2 if k.startswith("f") else 1e-4,
-                                                   size=v.size)
-             for k, v in s.items()}
+        s = _with_noise(s, rng)
         tables.append(schema.trial_table(trial_id=f"c{i}", axis="x", delay_s=delay,
                                          k0_nominal=k0, repeat=0, signals=s))
     return tables
@@ -48,6 +54,19 @@ def write_study(root: Path, subjects: int, sessions: int, n: int = 1250) -> list
             for k in range(1, sessions + 1)]
 
 
+def estimated_study(tmp: Path, subjects: int, sessions: int, n: int = 1250
+                    ) -> tuple[Path, Path]:
+    """:func:`write_study` into ``tmp/study`` and its estimate (default options) into the
+    results dataset ``tmp/results``; the two folders."""
+    from dsest.jobs.estimate import EstimateConfig
+    from dsest.jobs.study import estimate_study
+
+    root, results = tmp / "study", tmp / "results"
+    write_study(root, subjects, sessions, n)
+    estimate_study(root, results, EstimateConfig(), "dsest estimate study/ -o results/")
+    return root, results
+
+
 def long_session_trials(trials: int, n: int = 500, seed: int = 7,
                         outlier: int | None = None) -> list[pa.Table]:
     """``trials`` short trials (``n`` samples at 50 Hz) cycling over :data:`CONDITIONS`, as
@@ -59,9 +78,7 @@ def long_session_trials(trials: int, n: int = 500, seed: int = 7,
         delay, k0 = CONDITIONS[i % len(CONDITIONS)]
         s = spring_signals(k0=k0 * (1.6 if i == outlier else 1.0), delay_s=delay, n=n,
                            rate_hz=50.0)
-        s = {k: v if k == "t" else v + rng.normal(scale=1e-2 if k.startswith("f") else 1e-4,
-                                                   size=v.size)
-             for k, v in s.items()}
+        s = _with_noise(s, rng)
         tables.append(schema.trial_table(trial_id=f"t{i:03d}", axis="x", delay_s=delay,
                                          k0_nominal=k0, repeat=i // len(CONDITIONS),
                                          signals=s))

@@ -15,7 +15,7 @@ from dsest.errors import ConfigError, InputError
 from dsest.jobs.estimate import EstimateConfig, estimate_file
 from dsest.jobs.report import ReportConfig, report_dir
 from dsest.jobs.study import estimate_study
-from tests.jobs.studies import session_path, write_study
+from tests.jobs.studies import estimated_study, session_path
 
 CONFIG = ReportConfig(dpi=50)
 SUMMARY = "summary.csv"
@@ -25,12 +25,8 @@ SUMMARY = "summary.csv"
 def study(tmp_path_factory):
     """2 subjects x 3 sessions, each session the trials c0 and c1 (the same ids in every
     session), estimated into a results dataset."""
-    tmp = tmp_path_factory.mktemp("report-dataset")
-    root = tmp / "study"
-    write_study(root, subjects=2, sessions=3, n=600)
-    results = tmp / "results"
-    estimate_study(root, results, EstimateConfig(), "dsest estimate study/ -o results/")
-    return root, results
+    return estimated_study(tmp_path_factory.mktemp("report-dataset"), subjects=2, sessions=3,
+                           n=600)
 
 
 def invoke(*args):
