@@ -45,18 +45,25 @@ ROBOT_HELP = ("With --model kb: remove the robots' own inertia, damping and dry 
               "Without it b_hat also holds both robots' damping.")
 
 
-def model_options(f: Callable) -> Callable:
-    """Add ``--model k|kb``, ``--velocity-window`` and ``--robot`` (parameters ``model``,
-    ``velocity_window_s``, ``robot``)."""
-    f = click.option("--robot", "robot", default=None, metavar="h-man|FILE",
-                     help=ROBOT_HELP)(f)
-    f = click.option("--velocity-window", "velocity_window_s", type=float, default=None,
-                     metavar="SECONDS",
-                     help="With --model kb: window of the centred Savitzky-Golay "
-                          "differentiator (degree 2) that gives the velocities, in "
-                          "seconds [default: 0.05].")(f)
-    return click.option("--model", "model", type=click.Choice(MODELS), default="k",
-                        show_default=True, help=MODEL_HELP)(f)
+def model_options_for(model_help: str) -> Callable[[Callable], Callable]:
+    """``--model k|kb`` (with ``model_help``), ``--velocity-window`` and ``--robot``
+    (parameters ``model``, ``velocity_window_s``, ``robot``): what estimate, run and track
+    share of the model."""
+    def add(f: Callable) -> Callable:
+        f = click.option("--robot", "robot", default=None, metavar="h-man|FILE",
+                         help=ROBOT_HELP)(f)
+        f = click.option("--velocity-window", "velocity_window_s", type=float, default=None,
+                         metavar="SECONDS",
+                         help="With --model kb: window of the centred Savitzky-Golay "
+                              "differentiator (degree 2) that gives the velocities, in "
+                              "seconds [default: 0.05].")(f)
+        return click.option("--model", "model", type=click.Choice(MODELS), default="k",
+                            show_default=True, help=model_help)(f)
+    return add
+
+
+#: The model options of estimate and run.
+model_options = model_options_for(MODEL_HELP)
 
 
 def estimate_options(f: Callable) -> Callable:

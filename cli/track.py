@@ -15,9 +15,9 @@ from dsest.cli.common import (
     verbosity_options,
     warn,
 )
-from dsest.cli.estimate import ROBOT_HELP, offsets_option
+from dsest.cli.estimate import model_options_for, offsets_option
 from dsest.cli.study import study_options
-from dsest.estimators.methods import METHODS, MODELS
+from dsest.estimators.methods import METHODS
 
 
 @click.command()
@@ -50,18 +50,12 @@ from dsest.estimators.methods import METHODS, MODELS
               help="Also track the reference fit on the novice's own sensors (k_ref, from "
                    "x2 and f2) [default: only when the trials have no k0_true].")
 @offsets_option
-@click.option("--model", "model", type=click.Choice(MODELS), default="k", show_default=True,
-              help="What the novice is tracked as, as in 'dsest estimate --model'. 'k': a "
-                   "spring (stiffness only, the paper's). 'kb': a spring and a damper: "
-                   "every method tracks stiffness and damping together (delay compensation "
-                   "carried to the velocity) and the tracks gain b_hat, b_ref and b_true, "
-                   "in N·s/m. With kb the rows of --follow come half a velocity window (25 "
-                   "ms by default) after their samples.")
-@click.option("--velocity-window", "velocity_window_s", type=float, default=None,
-              metavar="SECONDS",
-              help="With --model kb: window of the centred Savitzky-Golay differentiator "
-                   "(degree 2) that gives the velocities, in seconds [default: 0.05].")
-@click.option("--robot", "robot", default=None, metavar="h-man|FILE", help=ROBOT_HELP)
+@model_options_for(
+    "What the novice is tracked as, as in 'dsest estimate --model'. 'k': a spring (stiffness "
+    "only, the paper's). 'kb': a spring and a damper: every method tracks stiffness and "
+    "damping together (delay compensation carried to the velocity) and the tracks gain "
+    "b_hat, b_ref and b_true, in N·s/m. With kb the rows of --follow come half a velocity "
+    "window (25 ms by default) after their samples.")
 @jobs_option
 @study_options
 @verbosity_options
