@@ -348,23 +348,14 @@ def gram_rows(x: list[np.ndarray], y: np.ndarray,
     return tuple(rows)
 
 
-def solve_rows(sums: np.ndarray, p: int) -> np.ndarray:
-    """The first coefficient (k) of the normal equations whose sums are ``sums`` (r, K).
-
-    ``sums`` are the rows of :func:`gram_rows`, filtered (r = p(p+1)/2 + p). NaN where
-    the system is singular or ill-conditioned (the offsets not separable from k).
-    Returns shape (K,); :func:`solve_rows_leading` gives more coefficients.
-    """
-    return solve_rows_leading(sums, p, 1)[0]
-
-
 def solve_rows_leading(sums: np.ndarray, p: int, count: int) -> np.ndarray:
-    """The first ``count`` coefficients of the normal equations of ``sums`` (r, K): (count, K).
+    """The first ``count`` coefficients of the normal equations whose sums are ``sums``
+    (r, K): shape (count, K), ``1 <= count <= p``.
 
-    As :func:`solve_rows` (of which it is the mechanism), ``1 <= count <= p``: with the
-    stiffness and damping regressors first (``--model kb``), ``count = 2`` gives k (N/m)
-    and b (N·s/m). NaN (every coefficient) where the system is singular or
-    ill-conditioned.
+    ``sums`` are the rows of :func:`gram_rows`, filtered (r = p(p+1)/2 + p). The first
+    coefficient is k (N/m); with the stiffness and damping regressors first (``--model
+    kb``), ``count = 2`` also gives b (N·s/m). NaN (every coefficient) where the system is
+    singular or ill-conditioned (the offsets not separable from k).
     """
     if not 1 <= count <= p:
         raise ValueError(f"count must be between 1 and p = {p}, got {count!r}")

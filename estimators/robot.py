@@ -53,16 +53,21 @@ class RobotDynamics:
         return tuple(f.name for f in fields(cls))
 
 
+def _own_force(v: np.ndarray, a: np.ndarray, mass: float, damping: float,
+               coulomb: float) -> np.ndarray:
+    return mass * a + damping * v + coulomb * np.sign(v)
+
+
 def expert_own_force(v1: np.ndarray, a1: np.ndarray, robot: RobotDynamics) -> np.ndarray:
     """The expert robot's own force ``m1 x1'' + b1 x1' + Fc1 sgn x1'`` (N, shape (n,)) from
     its velocity ``v1`` (m/s) and acceleration ``a1`` (m/s²), shape (n,)."""
-    return robot.m1 * a1 + robot.b1 * v1 + robot.coulomb1 * np.sign(v1)
+    return _own_force(v1, a1, robot.m1, robot.b1, robot.coulomb1)
 
 
 def novice_own_force(v2: np.ndarray, a2: np.ndarray, robot: RobotDynamics) -> np.ndarray:
     """The novice robot's own force ``m2 d'' + b2 d' + Fc2 sgn d'`` (N, shape (n,)) from the
     velocity ``v2`` (m/s) and acceleration ``a2`` (m/s²) of the received position, (n,)."""
-    return robot.m2 * a2 + robot.b2 * v2 + robot.coulomb2 * np.sign(v2)
+    return _own_force(v2, a2, robot.m2, robot.b2, robot.coulomb2)
 
 
 def compensated_force(f1: np.ndarray, x1: np.ndarray, step_s: float, robot: RobotDynamics,

@@ -13,7 +13,7 @@ from click.testing import CliRunner
 
 from dsest.estimators.damping import KB_GRAM_COLUMNS, fit_kb, fit_terms
 from dsest.estimators.derivative import NonUniformSampling, sampling_step, velocity
-from dsest.estimators.recursive import DEGREE, excited, solve_rows, solve_rows_leading
+from dsest.estimators.recursive import DEGREE, excited, solve_rows_leading
 from dsest.estimators.robot import RobotDynamics, compensated_force, novice_robot_force
 from dsest.estimators.sums import FitSums
 from dsest.estimators.tracker import TrialTracker
@@ -213,7 +213,7 @@ def test_non_uniform_sampling_is_refused():
         tracker.update({k: v[:350] for k, v in s.items()})
 
 
-def test_solve_rows_leading_first_row_is_solve_rows():
+def test_solve_rows_leading_first_coefficient_does_not_depend_on_the_count():
     rng = np.random.default_rng(2)
     x = [rng.normal(size=200) for _ in range(3)]
     y = 2 * x[0] - 0.5 * x[1] + 0.1 * x[2]
@@ -222,7 +222,7 @@ def test_solve_rows_leading_first_row_is_solve_rows():
     sums = np.array([r.sum() for r in gram_rows(x, y)])[:, None]
     coef = solve_rows_leading(sums, 3, 2)
     assert coef.shape == (2, 1)
-    assert coef[0, 0] == solve_rows(sums, 3)[0]
+    assert coef[0, 0] == solve_rows_leading(sums, 3, 1)[0, 0]
     np.testing.assert_allclose(coef[:, 0], [2, -0.5], rtol=1e-12)
     with pytest.raises(ValueError, match="count"):
         solve_rows_leading(sums, 3, 4)
