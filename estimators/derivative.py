@@ -81,6 +81,17 @@ def _fitted_window(n: int, window_s: float, step_s: float) -> int:
     return w if w <= n else (n if n % 2 == 1 else n - 1)
 
 
+def savgol_derivative(x: np.ndarray, window: int, step_s: float, deriv: int) -> np.ndarray:
+    """The ``deriv``-th derivative (1: m/s, 2: m/s²; shape (n,)) of positions ``x`` (m,
+    shape (n,)) every ``step_s`` s by the centred degree-:data:`POLYORDER` Savitzky–Golay
+    filter of ``window`` samples (odd, > POLYORDER): the one filter of this module and of
+    :mod:`dsest.estimators.velocity_stream`."""
+    from scipy.signal import savgol_filter
+
+    return np.asarray(savgol_filter(x, window, POLYORDER, deriv=deriv, delta=step_s,
+                                    mode="interp"))
+
+
 def velocity(x: np.ndarray, step_s: float,
              window_s: float = DEFAULT_VELOCITY_WINDOW_S) -> np.ndarray:
     """The velocity (m/s, shape (n,)) of positions ``x`` (m, shape (n,)) sampled every ``step_s`` s.
@@ -89,13 +100,11 @@ def velocity(x: np.ndarray, step_s: float,
     is differentiated with a window of all its samples (odd), or, below ``POLYORDER + 1``
     samples, by finite differences (``numpy.gradient``).
     """
-    from scipy.signal import savgol_filter
-
     x = np.asarray(x, dtype=np.float64)
     n, w = x.size, _fitted_window(x.size, window_s, step_s)
     if w <= POLYORDER:
         return np.gradient(x, step_s) if n >= 2 else np.zeros(n)
-    return np.asarray(savgol_filter(x, w, POLYORDER, deriv=1, delta=step_s, mode="interp"))
+    return savgol_derivative(x, w, step_s, 1)
 
 
 def acceleration(x: np.ndarray, step_s: float,
@@ -107,10 +116,8 @@ def acceleration(x: np.ndarray, step_s: float,
     a sinusoid's at 1 rad/s, 0.04 % at 3 rad/s and 0.7 % at 2 Hz. Below
     ``POLYORDER + 1`` samples it is 0 (too few samples for a curvature).
     """
-    from scipy.signal import savgol_filter
-
     x = np.asarray(x, dtype=np.float64)
     n, w = x.size, _fitted_window(x.size, window_s, step_s)
     if w <= POLYORDER:
         return np.zeros(n)
-    return np.asarray(savgol_filter(x, w, POLYORDER, deriv=2, delta=step_s, mode="interp"))
+    return savgol_derivative(x, w, step_s, 2)

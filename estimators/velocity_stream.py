@@ -25,11 +25,11 @@ import numpy as np
 
 from dsest.estimators.derivative import (
     DEFAULT_VELOCITY_WINDOW_S,
-    POLYORDER,
     UNIFORM_TOLERANCE,
     NonUniformSampling,
     acceleration,
     sampling_step,
+    savgol_derivative,
     velocity,
     window_samples,
 )
@@ -116,8 +116,6 @@ class StreamVelocity:
 
     def _emit(self, last: int, end: bool = False) -> dict[str, np.ndarray]:
         """Velocities of samples ``emitted .. last`` from the kept samples; trims them."""
-        from scipy.signal import savgol_filter
-
         if last < self.emitted:
             return self._none()
         # The segment: h samples of context before the first sample to emit, every sample
@@ -127,13 +125,10 @@ class StreamVelocity:
         out = {}
         part = slice(self.emitted - lo, last + 1 - lo)
         for n in self.names:
-            v = savgol_filter(self._x[n][seg], self._w, POLYORDER, deriv=1, delta=self.step_s,
-                              mode="interp")
-            out[n] = np.asarray(v[part])
+            out[n] = savgol_derivative(self._x[n][seg], self._w, self.step_s, 1)[part]
         for n in self.accelerations:
-            a = savgol_filter(self._x[n][seg], self._w, POLYORDER, deriv=2, delta=self.step_s,
-                              mode="interp")
-            out[n + ACCELERATION] = np.asarray(a[part])
+            out[n + ACCELERATION] = savgol_derivative(self._x[n][seg], self._w, self.step_s,
+                                                      2)[part]
         self.emitted = last + 1
         if not end:
             # Keep the context of the next emission and the trial's last full window.
