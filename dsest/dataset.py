@@ -200,6 +200,14 @@ def _finite_float(text: str) -> bool:
         return False
 
 
+def value_text(value: KeyValue) -> str:
+    """A typed partition value as its folder level writes it (the inverse of
+    :func:`typed_value`): None as :data:`NULL_VALUE`, a float by its shortest repr."""
+    if value is None:
+        return NULL_VALUE
+    return repr(value) if isinstance(value, float) else str(value)
+
+
 def key_field(name: str, kind: str) -> pa.Field:
     """The (nullable) Arrow field of a partition key of type ``kind`` (:data:`KEY_TYPES`)."""
     return pa.field(name, KEY_TYPES[kind], nullable=True)

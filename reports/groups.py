@@ -21,7 +21,7 @@ import numpy as np
 import polars as pl
 from scipy import stats as sps
 
-from dsest.estimators.methods import METHODS
+from dsest.dataset import value_text
 from dsest.reports import style
 from dsest.reports.tables import fmt_k0, fmt_num, fmt_p, fmt_s
 from dsest.stats.holm import holm
@@ -51,19 +51,13 @@ class Group:
     values: tuple[Any, ...]
 
 
-def _text(value: Any) -> str:
-    if value is None:
-        return "__HIVE_DEFAULT_PARTITION__"
-    return repr(value) if isinstance(value, float) else str(value)
-
-
 def groups_of(frame: pl.DataFrame, by: Sequence[str]) -> list[Group]:
     """The groups of ``frame`` by the columns ``by``, sorted by their values (nulls last)."""
     combos = frame.select(list(by)).unique().sort(list(by), nulls_last=True).rows()
     out = []
     for values in combos:
-        label = ", ".join(f"{k}={_text(v)}" for k, v in zip(by, values, strict=True))
-        path = "/".join(f"{quote(k, safe='')}={quote(_text(v), safe=' ')}"
+        label = ", ".join(f"{k}={value_text(v)}" for k, v in zip(by, values, strict=True))
+        path = "/".join(f"{quote(k, safe='')}={quote(value_text(v), safe=' ')}"
                         for k, v in zip(by, values, strict=True))
         out.append(Group(label, path, tuple(values)))
     return out
@@ -187,9 +181,3 @@ def claims_by_group(labels: Sequence[str], claim_lists: Sequence[Sequence[Any]]
         rows.append([f"{c.key}: {c.title}", *[f"{cl[i].verdict} ({cl[i].holds})"
                                                for cl in claim_lists]])
     return header, rows
-
-
-def methods_present(frame: pl.DataFrame) -> list[str]:
-    """The methods of ``frame`` in the report's order."""
-    have = set(frame["method"].to_list())
-    return [m for m in METHODS if m in have]

@@ -158,3 +158,13 @@ def test_with_keys_puts_typed_constant_columns_in_front():
     assert keyed.to_pydict() == {"subject": ["S01"] * 3, "session": [None] * 3,
                                  "delay": [0.5] * 3, "k_hat": [1.0, 2.0, 3.0]}
     assert keyed.schema.metadata == {b"dsest": b"{}"}
+
+
+@pytest.mark.parametrize(("value", "kind"), [
+    (None, "string"), ("S01", "string"), (3, "int64"), (-2, "int64"), (0.1, "float64"),
+    (1e-07, "float64"), (2.0, "float64"),
+])
+def test_value_text_is_what_typed_value_reads_back(value, kind):
+    from dsest.dataset import typed_value, value_text
+
+    assert typed_value(value_text(value), kind) == value

@@ -107,17 +107,10 @@ def open_named(path: str | Path, stdin: IO[bytes] | None,
     return source
 
 
-def value_text(value: dataset.KeyValue) -> str:
-    """A typed partition value as text (``None`` as Hive's null value)."""
-    if value is None:
-        return dataset.NULL_VALUE
-    return repr(value) if isinstance(value, float) else str(value)
-
-
 def trial_prefix(values: Mapping[str, dataset.KeyValue], keys: Sequence[str]) -> str:
     """The prefix that qualifies a trial id with its partition keys: ``k=v/…/`` in the
     order of ``keys`` ("" without keys)."""
-    return "".join(f"{k}={value_text(values.get(k))}/" for k in keys)
+    return "".join(f"{k}={dataset.value_text(values.get(k))}/" for k in keys)
 
 
 def estimate_options(prov: Mapping[str, Any] | None) -> dict[str, Any] | None:
@@ -324,7 +317,7 @@ def sample_files(path: str | Path, results: ResultsInput, stdin: IO[bytes] | Non
         prefix = trial_prefix(part.values, keys)
         found = by_keys.get(prefix)
         if not found:
-            shown = ", ".join(f"{k}={value_text(part.values.get(k))}" for k in keys)
+            shown = ", ".join(f"{k}={dataset.value_text(part.values.get(k))}" for k in keys)
             raise InputError(f"no {what} file in {data.source} has this partition's keys "
                              f"({shown})", file=part.path)
         files.extend(f for f in found if f not in files)
