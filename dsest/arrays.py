@@ -61,6 +61,8 @@ def same_bytes_throughout(array: pa.Array) -> bool:
     the values repeat one value iff they equal themselves shifted by one value, and the
     offsets of a string array are then those of equal-width strings. A float column of
     0.0 and -0.0, or of NaNs with different payloads, is not one value in bytes.
+    (``pyarrow.compute.min_max`` or ``count_distinct`` answer too, but take ten times as
+    long on a trial's 60 000 ids: 690 or 820 µs against 65 µs, on the writer's path.)
     """
     n = len(array)
     if n == 0 or array.null_count:
