@@ -15,11 +15,14 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from dsest.errors import ConfigError
 from dsest.ingest.guards import delay_problem
 from dsest.ingest.schema import AXES
+
+if TYPE_CHECKING:
+    from dsest.ingest.synth.schedule import K0Schedule
 
 
 @dataclass(frozen=True)
@@ -447,6 +450,12 @@ def _non_negative(value: float, key: str, unit: str) -> None:
 #: Most internal steps one trial may take (its position history: 16 bytes per step).
 MAX_STEPS = 50_000_000
 
+#: Largest reference amplitude and position noise (m). No planar rehabilitation robot's
+#: workspace and no human arm's reach (about 0.7 m at the hand) spans ±1 m, and the stepper
+#: treats a position beyond ±1 m as having left the physical range (its divergence guard,
+#: docs/simulator.md, "Stability and failure").
+MAX_AMPLITUDE_M = 1.0
+
 
 def validate(c: SynthConfig) -> SynthConfig:
     """Check every value; returns ``c`` or raises :class:`ConfigError` naming the key."""
@@ -478,7 +487,9 @@ def validate(c: SynthConfig) -> SynthConfig:
     levels: list[float] = []
     for v in p.k0:
         if isinstance(v, str):
-            levels.extend(k0_schedules(replace(p, k0=(v,)))[0].values)
+            schedule = k0_schedules(replace(p, k0=(v,)))[0]
+            _schedule_in_trial(c, schedule, "protocol.k0", "stiffness")
+            levels.extend(schedule.values)
         else:
             _positive(v, "protocol.k0", " N/m")
             levels.append(float(v))
@@ -496,6 +507,10 @@ def validate(c: SynthConfig) -> SynthConfig:
     _positive(c.coupling.k, "coupling.k", " N/m")
     _positive(c.expert.kc, "expert.kc", " N/m")
     _positive(c.expert.amplitude_m, "expert.amplitude_m", " m")
+    if c.expert.amplitude_m > MAX_AMPLITUDE_M:
+        raise ConfigError(f"must be <= {MAX_AMPLITUDE_M:g} m (a reference of ±"
+                          f"{c.expert.amplitude_m:g} m is beyond any robot's workspace or arm's "
+                          f"reach), got {c.expert.amplitude_m!r}", key="expert.amplitude_m")
     _positive(c.expert.omega_rad_s, "expert.omega_rad_s", " rad/s")
     _validate_profiles(c.expert)
     for name, a in c.axis.items():
@@ -512,9 +527,18 @@ def validate(c: SynthConfig) -> SynthConfig:
     if n.k0_spread > 1 or n.friction_spread > 2 or n.b_spread > 1:
         raise ConfigError("spreads are relative (log-normal σ): k0_spread <= 1, "
                           "friction_spread <= 2, b_spread <= 1", key="noise")
+    if n.position_sd >= MAX_AMPLITUDE_M:
+        raise ConfigError(f"must be < {MAX_AMPLITUDE_M:g} m (noise of that size is beyond any "
+                          f"robot's workspace), got {n.position_sd!r}", key="noise.position_sd")
+    if n.encoder_resolution_m >= c.expert.amplitude_m:
+        raise ConfigError(f"must be < expert.amplitude_m = {c.expert.amplitude_m:g} m (a "
+                          "quantum as coarse as the whole motion reads it as a few levels or "
+                          f"all zeros), got {n.encoder_resolution_m!r}",
+                          key="noise.encoder_resolution_m")
     _validate_network(c)
     _positive(c.solver.max_step_s, "solver.max_step_s", " s")
     _validate_novice(c)  # after the solver: a reflex delay is checked against the step
+    _validate_reference(c)  # after the solver: the reference is checked against the step
     # A plant too stiff for the step is an impossible plant, not a bad key: the simulator
     # refuses it with the unstable ones (dsest.ingest.synth.simulator.check_stability).
     if c.n_samples * c.substeps > MAX_STEPS:
@@ -525,6 +549,77 @@ def validate(c: SynthConfig) -> SynthConfig:
                           f"{c.n_samples * c.substeps:.3g} internal steps per trial; at most "
                           f"{MAX_STEPS:.3g} are simulated", key=key)
     return c
+
+
+def _schedule_in_trial(c: SynthConfig, schedule: K0Schedule, key: str, what: str) -> None:
+    """Refuse a change of ``schedule`` that the trial never renders (docs/simulator.md,
+    "Physics the simulator cannot render"): a step must come after 0 s and by the last
+    sample; a ramp must start before the last sample and end by the end of the trial.
+    ``what`` names the scheduled quantity in the message."""
+    last = (c.n_samples - 1) / c.sample_rate_hz
+    for change in schedule.changes:
+        if change.start_s == change.end_s:
+            if not 0 < change.start_s <= last:
+                raise ConfigError(
+                    f"the {what} step at {change.start_s:g} s in {schedule.text!r} is outside "
+                    f"the {c.duration_s:g} s trial (duration_s): a step must come after 0 s (a "
+                    f"step at 0 s is a constant {what}) and by the last sample at {last:g} s",
+                    key=key)
+        elif change.start_s >= last or change.end_s > c.duration_s:
+            raise ConfigError(
+                f"the {what} ramp over {change.start_s:g}-{change.end_s:g} s in "
+                f"{schedule.text!r} does not fit the {c.duration_s:g} s trial (duration_s): a "
+                f"ramp must start before the last sample at {last:g} s and end by "
+                f"{c.duration_s:g} s", key=key)
+
+
+def _renderable(c: SynthConfig, omega: float, key: str, what: str) -> None:
+    """Refuse an angular frequency ``omega`` (rad/s) that the samples cannot carry (at or
+    above the Nyquist frequency π × sample_rate_hz) or that the internal step cannot
+    resolve (step × ω above the scheme's limit,
+    :data:`dsest.ingest.synth.simulator.MAX_STEP_FREQUENCY`). ``what`` opens the message."""
+    from dsest.ingest.synth.simulator import MAX_STEP_FREQUENCY
+
+    nyquist = math.pi * c.sample_rate_hz
+    if omega >= nyquist:
+        raise ConfigError(f"{what} is not below the Nyquist frequency of {c.sample_rate_hz:g} Hz "
+                          f"sampling (π × sample_rate_hz = {nyquist:.4g} rad/s): the samples "
+                          "alias it (at Nyquist itself they all read 0); lower it or raise "
+                          "sample_rate_hz", key=key)
+    fastest = MAX_STEP_FREQUENCY / c.step_s
+    if omega > fastest:
+        raise ConfigError(f"{what} is too fast for the internal step of {c.step_s:g} s: the "
+                          f"scheme resolves step × ω <= {MAX_STEP_FREQUENCY:g}, i.e. up to "
+                          f"{fastest:.4g} rad/s; lower it or set solver.max_step_s smaller",
+                          key=key)
+
+
+def _validate_reference(c: SynthConfig) -> None:
+    """The expert reference of each profile the protocol runs must move within the trial,
+    at frequencies the samples and the internal step render (docs/simulator.md, "Physics the
+    simulator cannot render"). A ramp or a reach lasting T seconds counts as half a cycle of
+    ω = π / T."""
+    e = c.expert
+    if "sine" in e.profile:
+        _renderable(c, e.omega_rad_s, "expert.omega_rad_s", f"ω = {e.omega_rad_s:g} rad/s")
+    if "ramps" in e.profile:
+        if e.ramp_hold_s >= c.duration_s:
+            raise ConfigError(f"must be shorter than the {c.duration_s:g} s trial (the ramps "
+                              "start after a hold at rest: the reference would never move), "
+                              f"got {e.ramp_hold_s!r}", key="expert.ramp_hold_s")
+        speed = max(e.ramp_speeds_m_s)
+        ramp = e.amplitude_m / speed
+        _renderable(c, math.pi / ramp, "expert.ramp_speeds_m_s",
+                    f"a ramp at {speed:g} m/s (A / v = {ramp:.3g} s, half a cycle of "
+                    f"{math.pi / ramp:.4g} rad/s)")
+    if "human" in e.profile:
+        if e.reach_pause_s[0] >= c.duration_s:
+            raise ConfigError(f"the shortest pause, {e.reach_pause_s[0]:g} s, must be shorter "
+                              f"than the {c.duration_s:g} s trial (no reach would start), got "
+                              f"{list(e.reach_pause_s)}", key="expert.reach_pause_s")
+        reach = e.reach_duration_s[0]
+        _renderable(c, math.pi / reach, "expert.reach_duration_s",
+                    f"a reach of {reach:g} s (half a cycle of {math.pi / reach:.4g} rad/s)")
 
 
 def _validate_profiles(e: ExpertConfig) -> None:
@@ -572,6 +667,27 @@ def _validate_novice(c: SynthConfig) -> None:
         if name not in c.limb:
             raise ConfigError(f"limb {name!r} has no [limb.{name}] table (known: "
                               f"{', '.join(sorted(c.limb)) or 'none'})", key="protocol.limbs")
+    for name in p.limbs:
+        _limb_in_trial(c, name, c.limb[name])
+
+
+def _limb_in_trial(c: SynthConfig, name: str, limb: LimbConfig) -> None:
+    """The limits of a limb the protocol runs that depend on the trial: its reflex acts and
+    its tone changes within the trial, its tremor is resolved by the internal step."""
+    from dsest.ingest.synth.schedule import parse_schedule
+
+    key = f"limb.{name}"
+    if limb.reflex_delay_s >= c.duration_s:
+        raise ConfigError(f"must be shorter than the {c.duration_s:g} s trial (a reflex that "
+                          f"late never acts), got {limb.reflex_delay_s!r}",
+                          key=f"{key}.reflex_delay_s")
+    if isinstance(limb.tone, str):
+        tone = parse_schedule(limb.tone, key=f"{key}.tone", what="tone factor", unit="")
+        _schedule_in_trial(c, tone, f"{key}.tone", "tone")
+    if limb.tremor_amplitude_n > 0:
+        omega = 2.0 * math.pi * limb.tremor_frequency_hz
+        _renderable(c, omega, f"{key}.tremor_frequency_hz",
+                    f"a tremor at {limb.tremor_frequency_hz:g} Hz (ω = {omega:.4g} rad/s)")
 
 
 def _validate_limb(c: SynthConfig, name: str, limb: LimbConfig) -> None:
@@ -647,6 +763,18 @@ def _validate_network(c: SynthConfig) -> None:
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise ConfigError(f"must be a whole number of output periods (1/{c.sample_rate_hz:g}"
                               f" s), got {n.packet_period_s!r}", key="network.packet_period_s")
+    if n.packet_period_s >= c.duration_s:
+        raise ConfigError(f"must be shorter than the {c.duration_s:g} s trial (only the packet "
+                          f"at 0 s would be sent), got {n.packet_period_s!r}",
+                          key="network.packet_period_s")
+    if n.loss_model == "gilbert-elliott" and any(v > 0 for v in n.loss_rate):
+        period = n.packet_period_s or 1.0 / c.sample_rate_hz
+        packets = c.duration_s / period
+        if n.burst_length >= packets:
+            raise ConfigError(f"must be shorter than the trial: {packets:.6g} packets of "
+                              f"{period:g} s make the {c.duration_s:g} s trial, a mean burst of "
+                              f"{n.burst_length:g} would last {n.burst_length * period:g} s, got "
+                              f"{n.burst_length!r}", key="network.burst_length")
     if len(n.delay_12_s) != len(n.delay_21_s):
         raise ConfigError(f"delay_12_s has {len(n.delay_12_s)} values, delay_21_s "
                           f"{len(n.delay_21_s)}: they pair up element by element",
@@ -661,3 +789,12 @@ def _validate_network(c: SynthConfig) -> None:
             or any(o not in ("echo", "shift") for o in n.observers):
         raise ConfigError(f"must be distinct values of 'echo', 'shift', got {list(n.observers)}",
                           key="network.observers")
+    for d12, d21 in base_delays(c):
+        for sd in n.jitter_sd_s:
+            trip = d12 + d21 + 2.0 * sd
+            if sd > 0 and trip >= c.duration_s:
+                raise ConfigError(
+                    f"jitter sd {sd:g} s on a {(d12 + d21) / 2:g} s delay is too large for a "
+                    f"{c.duration_s:g} s trial: the round trip at one sd, d12 + d21 + 2 sd = "
+                    f"{trip:g} s, must be shorter than the trial (jitter is in seconds)",
+                    key="network.jitter_sd_s")
