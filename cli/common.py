@@ -3,14 +3,17 @@ the command line for provenance, and the mapping of errors to exit codes."""
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import os
+import re
 import shlex
 import signal
 import sys
 import time
 import traceback
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -110,17 +113,73 @@ def command_line() -> str:
     return shlex.join(["dsest", *(sys.argv[1:] if args is None else args)])
 
 
+# ------------------------------------------------------------------------ stderr
+
+#: The stderr stream that could not be written (a closed pipe, a full disk): nothing more
+#: is written to it, and the work goes on.
+_CLOSED: list[Any] = []
+
+
+def echo_err(text: str, nl: bool = True) -> None:
+    """Write ``text`` to stderr. A stderr that cannot be written (``2>&1 | head -1``: the
+    pipe's reader is gone) never stops the work: writing to it stops, the command goes
+    on (in the ``dsest`` process, stderr then goes to /dev/null, so that nothing else,
+    the interpreter's last flush included, trips over it)."""
+    stream = sys.stderr
+    if stream is None or any(stream is closed for closed in _CLOSED):
+        return
+    try:
+        click.echo(text, err=True, nl=nl)
+    except (OSError, ValueError):  # EPIPE, ENOSPC, EIO; ValueError: a closed file
+        _CLOSED[:] = [stream]
+        ctx = click.get_current_context(silent=True)
+        root = ctx.find_root().obj if ctx is not None else None
+        if isinstance(root, Settings) and root.process_exits:
+            silence_stderr()
+
+
+def silence_stderr() -> None:
+    """Point file descriptor 2 at /dev/null (the ``dsest`` process, once stderr is gone)."""
+    with contextlib.suppress(OSError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 2)
+        os.close(devnull)
+
+
+def line(text: str) -> str:
+    """``text`` as the one line dsest writes on stderr: the paths as the user gave them
+    (a hidden temporary shown as its destination, the resolved ``-o`` folder as typed),
+    line breaks as spaces, control characters escaped (``\\x07``)."""
+    from dsest.errors import one_line, user_path
+
+    return one_line(_as_given(user_path(text)))
+
+
+def _as_given(text: str) -> str:
+    """``text`` with the absolute, resolved form of this command's ``-o`` path (as the
+    library reports a folder output) replaced by the path as typed."""
+    ctx = click.get_current_context(silent=True)
+    given = ctx.params.get("output") if ctx is not None else None
+    if not isinstance(given, str) or given in ("", "-"):
+        return text
+    shown = given.rstrip("/") or given
+    for full in dict.fromkeys((os.path.realpath(given), os.path.abspath(given))):
+        if full != shown and full in text:
+            text = re.sub(re.escape(full) + r"(?=/|$|[\s'\":;,)])", lambda m: shown, text)
+    return text
+
+
 def info(message: str, level: int = 0) -> None:
     """A message on stderr, unless ``-q``; ``level`` 1+ needs ``-v``."""
     s = settings()
     if not s.quiet and s.verbose >= level:
-        click.echo(message, err=True)
+        echo_err(line(message))
 
 
 def warn(message: str) -> None:
     """A warning on stderr, unless ``-q``."""
     if not settings().quiet:
-        click.echo(f"warning: {message}", err=True)
+        echo_err(line(f"warning: {message}"))
 
 
 class StderrProgress:
@@ -149,15 +208,15 @@ class StderrProgress:
             if finished or now - self._last >= self.min_interval_s:
                 self._last = now
                 end = "\n" if finished else ""
-                click.echo(f"\r{text} ({now - self._start:.1f} s)", err=True, nl=False)
+                echo_err(f"\r{line(text)} ({now - self._start:.1f} s)", nl=False)
                 if end:
-                    click.echo("", err=True)
+                    echo_err("")
             return
         decile = (10 * done // total) if total else -1
         if total and (decile > self._last_decile or finished):
             self._last_decile = decile
             if decile % 2 == 0 or finished:
-                click.echo(f"{text} ({now - self._start:.1f} s)", err=True)
+                echo_err(f"{line(text)} ({now - self._start:.1f} s)")
 
 
 def handle_errors(f: Callable) -> Callable:
@@ -195,8 +254,11 @@ def _run(f: Callable, args: Any, kwargs: Any) -> int:
     try:
         with warnings.catch_warnings():
             # A library warning that escaped (numpy, pyarrow, scipy) becomes one
-            # "warning:" line without source paths, silent with -q.
+            # "warning:" line without source paths, silent with -q; numpy's floating-point
+            # warnings are not shown at all (the result or the error says what matters).
             warnings.showwarning = _show_warning
+            if not settings().debug:
+                ignore_float_warnings()
             f(*args, **kwargs)
         return EXIT_OK
     except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
@@ -205,7 +267,9 @@ def _run(f: Callable, args: Any, kwargs: Any) -> int:
         if _output_published():
             return EXIT_OK  # the signal came after the final rename: the output is whole
         return _interrupted_exit()
-    except BrokenPipeError:
+    except BrokenPipeError:  # stdout (-o -) is a pipe whose reader is gone: end quietly
+        if settings().process_exits:
+            _silence_stdout()
         return EXIT_ERROR
     except (InputError, DegenerateFitError) as exc:
         _report(exc, f"error: {exc.one_line() if isinstance(exc, InputError) else exc}")
@@ -220,19 +284,63 @@ def _run(f: Callable, args: Any, kwargs: Any) -> int:
     except Exception as exc:  # noqa: BLE001 - the last line of defence
         if interrupted():  # the signal surfaced as another error (see on_interrupt)
             return EXIT_OK if _output_published() else _interrupted_exit()
+        from dsest.errors import os_problem
+
+        # Permissions, a full disk, a name too long, a read-only file system: the user's
+        # to fix (exit 2), said in words, with the path as the user knows it (an error
+        # that names no path is about the output being written).
+        problem = os_problem(exc, _output_param())
+        if problem is not None:
+            _report(exc, f"error: {problem}")
+            return EXIT_USAGE
         _report(exc, f"error: {type(exc).__name__}: {exc} (rerun with --debug for details)")
         return EXIT_ERROR
 
 
+def _output_param() -> str | None:
+    """This command's ``-o`` path, as typed (None without one, or for stdout)."""
+    ctx = click.get_current_context(silent=True)
+    output = ctx.params.get("output") if ctx is not None else None
+    return output if isinstance(output, str) and output != "-" else None
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null once its reader is gone, so that the interpreter's last
+    flush does not fail on it (exit code 120 and a message)."""
+    with contextlib.suppress(OSError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 1)
+        os.close(devnull)
+
+
 def _interrupted_exit() -> int:
-    click.echo("dsest: interrupted", err=True)
+    echo_err("dsest: interrupted")
     return 130
+
+
+#: numpy's floating-point warnings (``overflow encountered in reduce``, ...) and those of
+#: its NaN-aware reductions: never shown (with --debug they are). The values they are about
+#: end as a clear error (a non-finite sample) or a null estimate with its own warning.
+FLOAT_WARNINGS = ("overflow encountered", "underflow encountered", "invalid value encountered",
+                  "divide by zero encountered", "Mean of empty slice", "All-NaN slice",
+                  "All-NaN axis", "Degrees of freedom <= 0")
+
+
+def ignore_float_warnings() -> None:
+    """Filter :data:`FLOAT_WARNINGS` out in this process (inside a ``catch_warnings``)."""
+    pattern = "|".join(re.escape(m) for m in FLOAT_WARNINGS)
+    warnings.filterwarnings("ignore", message=f"(?:{pattern})", category=RuntimeWarning)
+
+
+def float_warning_options() -> str:
+    """:data:`FLOAT_WARNINGS` as ``PYTHONWARNINGS`` entries, for worker processes."""
+    return ",".join(f"ignore:{m}:RuntimeWarning" for m in FLOAT_WARNINGS)
 
 
 def _show_warning(message: Warning | str, category: type[Warning], filename: str,
                   lineno: int, file: Any = None, line: str | None = None) -> None:
     if settings().debug:
-        click.echo(f"warning: {category.__name__}: {message} ({filename}:{lineno})", err=True)
+        echo_err(_line(f"warning: {category.__name__}: {message} ({filename}:{lineno})"))
     else:
         warn(str(message).splitlines()[0] if str(message) else category.__name__)
 
@@ -266,7 +374,68 @@ def flag_for(key: str) -> str:
     return key
 
 
-def _report(exc: BaseException, line: str) -> None:
+def _report(exc: BaseException, text: str) -> None:
     if settings().debug:
-        traceback.print_exception(exc, file=sys.stderr)
-    click.echo(line.replace("\n", " "), err=True)
+        with contextlib.suppress(OSError, ValueError):
+            traceback.print_exception(exc, file=sys.stderr)
+    echo_err(_line(text))
+
+
+_line = line  # the module-level name, for the functions whose parameter is called "line"
+
+
+# ------------------------------------------------------------------- usage errors
+
+
+class OneLineError(click.ClickException):
+    """A click error (a bad option value, a missing argument, an unknown command) shown
+    the dsest way: one ``error:`` line on stderr, with the same exit code (2 for usage)."""
+
+    def __init__(self, text: str, exit_code: int) -> None:
+        super().__init__(text)
+        setattr(self, "exit_code", exit_code)  # noqa: B010 - a class variable in click's stubs
+
+    def show(self, file: Any = None) -> None:
+        echo_err(line(self.message))
+
+
+def click_error_line(exc: click.ClickException) -> str:
+    """The one line of a click error, as dsest's own usage errors read: a bad value names
+    the option's flag first (``error: --jobs: 0 is not in the range x>=1``), an unknown
+    or missing option, argument or command points to the help (``error: No such option
+    '--bogus'; see 'dsest estimate --help'``)."""
+    value = (isinstance(exc, click.BadParameter)
+             and not isinstance(exc, click.MissingParameter))
+    if (isinstance(exc, click.BadParameter) and value and exc.param is not None
+            and exc.param_hint is None):
+        param = exc.param
+        name = (max(param.opts, key=len) if isinstance(param, click.Option)
+                else param.human_readable_name)
+        what = f"{name}: {exc.message}"
+    else:
+        what = exc.format_message()
+    what = what.strip().replace(". (", " (")
+    if what.endswith(".") and not what.endswith(".."):
+        what = what[:-1]
+    ctx = getattr(exc, "ctx", None)
+    if isinstance(exc, click.UsageError) and not value and ctx is not None:
+        what += f"; see '{ctx.command_path} --help'"
+    return f"error: {what}"
+
+
+#: What click raises to show a group's help when it is given no command (click >= 8.2).
+_HELP_ERRORS: tuple[type[Exception], ...] = tuple(
+    e for e in (getattr(click.exceptions, "NoArgsIsHelpError", None),) if e is not None)
+
+
+@contextlib.contextmanager
+def one_line_errors() -> Iterator[None]:
+    """Turn click's errors raised inside the block into :class:`OneLineError` (its
+    three-line usage output becomes one ``error:`` line). The help that click shows for a
+    group given no command (``dsest``, ``dsest ingest``) is left as it is."""
+    try:
+        yield
+    except click.ClickException as exc:
+        if isinstance(exc, (OneLineError, *_HELP_ERRORS)):
+            raise
+        raise OneLineError(click_error_line(exc), exc.exit_code) from exc

@@ -72,16 +72,28 @@ _EXT = {"csv": "csv", "mcap": "mcap", "mat": "mat", "rosbag": "bag"}
 _NAME = {"csv": "CSV", "mcap": "MCAP", "mat": "MATLAB .mat", "rosbag": "ROS bag"}
 
 
-def _delay(ctx: click.Context, param: click.Parameter, value: str | None):
+def _delay(ctx: click.Context, param: click.Parameter, value: str | None) -> float | str | None:
+    """``--delay``: seconds, ms (``80ms``) or ``auto``, read by dsest.units as every delay."""
     if value is None or value.strip().lower() == "auto":
         return None if value is None else "auto"
+    from dsest.errors import ConfigError
+    from dsest.units import parse_delay
+
     try:
-        seconds = float(value)
-    except ValueError:
-        raise click.BadParameter("must be a number of seconds or 'auto'") from None
-    if not (seconds >= 0 and seconds != float("inf")):
-        raise click.BadParameter("must be a finite number of seconds >= 0")
-    return seconds
+        return parse_delay(value, param.name or "delay_s", auto=True)
+    except ConfigError as exc:
+        raise click.BadParameter(exc.problem) from None
+
+
+def _max_delay(ctx: click.Context, param: click.Parameter, value: str) -> float:
+    """``--max-delay``: seconds or ms, as every delay."""
+    from dsest.errors import ConfigError
+    from dsest.units import parse_delay
+
+    try:
+        return parse_delay(str(value), param.name or "max_delay_s")
+    except ConfigError as exc:
+        raise click.BadParameter(exc.problem) from None
 
 
 def log_options(f: Callable) -> Callable:
@@ -97,10 +109,10 @@ def log_options(f: Callable) -> Callable:
                      help="Trial id for FILES [default: the first file's name]."),
         click.option("--axis", type=click.Choice(["x", "y"]),
                      help="Axis of the trial (FILES), or for manifest rows without one."),
-        click.option("--delay", "delay_s", callback=_delay, metavar="SECONDS|auto",
-                     help="One-way delay δ (FILES, or manifest rows without one); 'auto' "
-                          "estimates it from x2 and x2_hat for every trial and keeps the "
-                          "given value in delay_nominal_s."),
+        click.option("--delay", "delay_s", callback=_delay, metavar="DELAY|auto",
+                     help="One-way delay δ in s or ms, e.g. 0.08 or 80ms (FILES, or manifest "
+                          "rows without one); 'auto' estimates it from x2 and x2_hat for "
+                          "every trial and keeps the given value in delay_nominal_s."),
         click.option("--k0", type=float, metavar="N/m", help="Nominal novice stiffness."),
         click.option("--repeat", type=int, help="Repeat index within the condition."),
         click.option("--rate", "rate_hz", type=float, metavar="HZ",
@@ -109,8 +121,9 @@ def log_options(f: Callable) -> Callable:
                      metavar="SECONDS",
                      help="Longest interval between samples that is interpolated over; "
                           "a longer gap is an error."),
-        click.option("--max-delay", "max_delay_s", type=float, default=1.0, show_default=True,
-                     metavar="SECONDS", help="Largest delay searched by --delay auto."),
+        click.option("--max-delay", "max_delay_s", callback=_max_delay, default="1",
+                     show_default=True, metavar="DELAY",
+                     help="Largest delay searched by --delay auto, in s or ms."),
         click.option("--drift", "drift", default="none", show_default=True,
                      metavar="none|auto|PPM",
                      help="Clock drift of the novice's loggers against the expert's "

@@ -45,7 +45,7 @@ def synth_options(f: Callable) -> Callable:
                      help="Commanded novice stiffnesses in N/m, e.g. 60,120, or schedules: "
                           "60>120@30 (a step at 30 s), 60>120@20:40 (a ramp)."),
         click.option("--delays", metavar="LIST",
-                     help="One-way delays in seconds, e.g. 0,0.08,0.16,0.32 (or 0,80ms,160ms)."),
+                     help="One-way delays in s or ms, e.g. 0,0.08,0.16,0.32 or 0,80ms,160ms."),
         click.option("--repeats", type=int, metavar="N", help="Repeats per condition."),
         click.option("--duration", type=float, metavar="SECONDS", help="Trial length in s."),
         click.option("--rate", type=float, metavar="HZ", help="Output sample rate in Hz."),
@@ -58,26 +58,6 @@ def synth_options(f: Callable) -> Callable:
     for decorator in reversed(decorators):
         f = decorator(f)
     return f
-
-
-def _list(text: str, key: str, unit_ms: bool = False) -> list[Any]:
-    from dsest.errors import ConfigError
-
-    items = [item.strip() for item in text.split(",") if item.strip()]
-    if not items:
-        raise ConfigError("needs at least one value", key=key)
-    out: list[Any] = []
-    for item in items:
-        scale = 1.0
-        if unit_ms and item.endswith("ms"):
-            item, scale = item[:-2], 1e-3
-        elif unit_ms and item.endswith("s"):
-            item = item[:-1]
-        try:
-            out.append(float(item) * scale)
-        except ValueError:
-            raise ConfigError(f"{item!r} is not a number", key=key) from None
-    return out
 
 
 def _k0_list(text: str) -> list[Any]:
@@ -133,7 +113,9 @@ def config_from_options(**options: Any):
     if options.get("k0") is not None:
         protocol["k0"] = _k0_list(options["k0"])
     if options.get("delays") is not None:
-        protocol["delays_s"] = _list(options["delays"], "delays", unit_ms=True)
+        from dsest.units import parse_delays
+
+        protocol["delays_s"] = parse_delays(options["delays"], "delays")
     if options.get("repeats") is not None:
         protocol["repeats"] = options["repeats"]
     if protocol:

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import gc
+import os
 import signal
 import sys
+from typing import Any
 
 import click
 
 from dsest import __version__
-from dsest.cli.common import verbosity_options
+from dsest.cli.common import one_line_errors, verbosity_options
 from dsest.cli.lazy import LazyGroup
 
 COMMANDS = {
@@ -29,7 +31,24 @@ COMMANDS = {
 }
 
 
-@click.group(cls=LazyGroup, lazy=COMMANDS, context_settings={"help_option_names": ["-h", "--help"]})
+class DsestGroup(LazyGroup):
+    """The ``dsest`` group: every usage error of every command (a bad option value, a
+    missing argument, an unknown command or option) is one ``error:`` line, exit 2, in
+    one place (:func:`dsest.cli.common.one_line_errors`), whether the group runs as the
+    ``dsest`` program or under click's test runner."""
+
+    def make_context(self, info_name: str | None, args: list[str],
+                     parent: click.Context | None = None, **extra: Any) -> click.Context:
+        with one_line_errors():
+            return super().make_context(info_name, args, parent, **extra)
+
+    def invoke(self, ctx: click.Context) -> Any:
+        with one_line_errors():  # the subcommands' options are parsed in here
+            return super().invoke(ctx)
+
+
+@click.group(cls=DsestGroup, lazy=COMMANDS,
+             context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="dsest")
 @verbosity_options
 def cli() -> None:
@@ -52,23 +71,40 @@ def cli() -> None:
 
 def install_signal_handlers() -> None:
     """SIGINT and SIGTERM unwind as KeyboardInterrupt (so temporary outputs are removed)
-    and are recorded, so an error they caused is reported as the interruption it is;
-    SIGPIPE ends quietly."""
+    and are recorded, so an error they caused is reported as the interruption it is.
+
+    SIGPIPE stays ignored (Python's own setting): a write to a pipe whose reader is gone
+    fails instead of killing the process. On stderr (``dsest … 2>&1 | head -1``) the work
+    goes on without messages (:func:`dsest.cli.common.echo_err`); on stdout (``-o -``)
+    the command ends quietly, its output unwritten."""
     from dsest.cli.common import on_interrupt
 
     signal.signal(signal.SIGINT, on_interrupt)
     signal.signal(signal.SIGTERM, on_interrupt)
     try:
-        signal.signal(signal.SIGPIPE, signal.SIG_DFL)
+        signal.signal(signal.SIGPIPE, signal.SIG_IGN)
     except (AttributeError, ValueError):  # pragma: no cover - not on every platform
         pass
 
 
+def quiet_workers() -> None:
+    """Worker processes (local pools, spawned ingest workers) inherit the filter of numpy's
+    floating-point warnings through ``PYTHONWARNINGS``: nothing of theirs reaches stderr
+    either."""
+    from dsest.cli.common import float_warning_options
+
+    if "--debug" in sys.argv[1:]:
+        return
+    entries = [e for e in os.environ.get("PYTHONWARNINGS", "").split(",") if e]
+    os.environ["PYTHONWARNINGS"] = ",".join([*entries, float_warning_options()])
+
+
 def main() -> None:
     """Console-script entry point."""
-    from dsest.cli.common import Settings, interrupted
+    from dsest.cli.common import Settings, echo_err, interrupted
 
     install_signal_handlers()
+    quiet_workers()
     code = 0
     try:
         cli.main(prog_name="dsest", obj=Settings(process_exits=True), standalone_mode=False)
@@ -79,13 +115,13 @@ def main() -> None:
         code = exc.exit_code
     except (click.exceptions.Abort, KeyboardInterrupt):
         # Interrupted outside a command's body (while parsing or importing): nothing begun.
-        click.echo("dsest: interrupted", err=True)
+        echo_err("dsest: interrupted")
         code = 130
     except Exception:
         if not interrupted():
             raise
         # The signal surfaced as another error while a command module was imported.
-        click.echo("dsest: interrupted", err=True)
+        echo_err("dsest: interrupted")
         code = 130
     finally:
         # Everything is written by now: move all objects out of the collector's reach, so

@@ -9,7 +9,7 @@ from typing import Any
 
 import click
 
-from dsest.cli.common import StderrProgress, command_line, info, warn
+from dsest.cli.common import StderrProgress, command_line, echo_err, info, line, warn
 from dsest.engine import SLURM_DEFAULTS, EngineSpec
 
 #: The options :func:`study_options` adds (parameter names, as in EngineSpec, plus force).
@@ -95,7 +95,7 @@ def run_study(job: str, trials: str, output: str, config: Any, jobs: int,
     spec = engine_spec(jobs, study)
 
     def error(message: str) -> None:
-        click.echo(f"error: {message}", err=True)
+        echo_err(line(f"error: {message}"))  # escaped, and a closed stderr is no stop
 
     summary = run(job, trials, output, config, command_line(), spec,
                   force=bool(study.get("force")), progress=StderrProgress(job), warn=warn,

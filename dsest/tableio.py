@@ -34,7 +34,15 @@ import pyarrow.parquet as pq
 
 from dsest import provenance, publish
 from dsest.arrays import as_dictionary, to_numpy
-from dsest.errors import ConfigError, InputError, excerpt
+from dsest.errors import (
+    ConfigError,
+    InputError,
+    excerpt,
+    name_limits,
+    name_os_error,
+    os_problem,
+    short_path,
+)
 from dsest.parallel import background
 
 Format = Literal["parquet", "arrow_file", "arrow_stream"]
@@ -82,6 +90,11 @@ class _HashingReader(io.RawIOBase):
 #: The change time cannot be set by a user and moves with every write, so a file
 #: rewritten in between never matches its old entry.
 _DIGESTS: dict[tuple[int, int, int, int, int], str] = {}
+
+#: The problem of a file that changed while it was read (its size, modification time or
+#: inode moved): reported instead of whatever decoding error the new bytes gave.
+MODIFIED = ("the file was modified while dsest was reading it; run again once whatever "
+            "writes it has finished")
 
 
 def _identity(st: os.stat_result) -> tuple[int, int, int, int, int]:
@@ -172,13 +185,20 @@ class _PinnedFile:
         _DIGESTS[_identity(self._stat)] = self._value
         return self._value
 
-    def check_unchanged(self) -> None:
-        now = os.fstat(self.fd)
+    def changed(self) -> bool:
+        """Whether the file's size, modification time or inode differ from when it was
+        opened (it was rewritten in place meanwhile)."""
+        try:
+            now = os.fstat(self.fd)
+        except OSError:
+            return False
         before = self._stat
-        if (now.st_size, now.st_mtime_ns, now.st_ino) != (
-                before.st_size, before.st_mtime_ns, before.st_ino):
-            raise InputError("the file was modified while dsest was reading it; run again "
-                             "once whatever writes it has finished", file=self.name)
+        return (now.st_size, now.st_mtime_ns, now.st_ino) != (
+            before.st_size, before.st_mtime_ns, before.st_ino)
+
+    def check_unchanged(self) -> None:
+        if self.changed():
+            raise InputError(MODIFIED, file=self.name)
 
     def close(self) -> None:
         self._join()
@@ -303,16 +323,26 @@ class TableSource:
             columns = [TRIAL_KEY, *columns]
         try:
             yield from split_trials(self._chunks(columns, jobs, row_groups), self.name)
-        except (pa.ArrowException, OSError) as exc:
+        except (pa.ArrowException, OSError, InputError) as exc:
+            self._check_unchanged(exc)
+            if isinstance(exc, InputError):
+                raise
             raise InputError(f"cannot read table data: {_first_line(exc)}", file=self.name) from exc
         if self._file is not None:
             self._file.check_unchanged()
+
+    def _check_unchanged(self, exc: BaseException) -> None:
+        """Raise the "modified while being read" error, from ``exc`` (a decoding error),
+        if the file changed since it was opened: its new bytes are why it did not decode."""
+        if self._file is not None and self._hasher is None and self._file.changed():
+            raise InputError(MODIFIED, file=self.name) from exc
 
     def read_all(self, columns: Sequence[str] | None = None) -> pa.Table:
         """The whole table (for small files such as results)."""
         try:
             tables = list(self._chunks(columns, 1))
         except (pa.ArrowException, OSError) as exc:
+            self._check_unchanged(exc)
             raise InputError(f"cannot read table data: {_first_line(exc)}", file=self.name) from exc
         if not tables:
             table = self.schema.empty_table() if columns is None else pa.table(
@@ -444,6 +474,8 @@ def _open_pinned(pinned: _PinnedFile) -> TableSource:
         return TableSource(name, fmt, stream.schema, dict(stream.schema.metadata or {}),
                            _batches=iter(stream), _file=pinned)
     except (pa.ArrowException, OSError) as exc:
+        if pinned.changed():
+            raise InputError(MODIFIED, file=name) from exc
         raise InputError(f"not a readable {fmt} file: {_first_line(exc)}", file=name) from exc
 
 
@@ -594,9 +626,9 @@ def check_output(
     """Refuse an output before any work is done (ConfigError, exit 2); returns its format.
 
     Refused: an extension that says no format ``kind`` can be written in; ``-`` on
-    a terminal; a folder given as a file; a missing output folder; an output that
-    is one of ``inputs`` (the same path, a symlink to it or a hard link: same
-    device and inode).
+    a terminal; a folder given as a file; a missing output folder; an output the file
+    system would refuse (:func:`check_writable`); an output that is one of ``inputs``
+    (the same path, a symlink to it or a hard link: same device and inode).
     """
     if str(dest) != STDIO and Path(dest).is_dir():
         raise ConfigError(f"{str(dest)!r} is a folder; give a file name", key="output")
@@ -608,6 +640,7 @@ def check_output(
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise ConfigError(f"the output folder {str(folder)!r} does not exist", key="output")
+    check_writable(dest)
     try:
         out = os.stat(path)
     except OSError:
@@ -623,6 +656,68 @@ def check_output(
             raise ConfigError(f"{str(dest)!r} is the input {str(name)!r}; writing it would "
                               "destroy the input; choose another output", key="output")
     return fmt
+
+
+#: Free space under which an output is refused before any work (:func:`check_writable`):
+#: no dsest output fits in less.
+MIN_FREE_BYTES = 16 * 1024
+
+
+def check_writable(dest: str | Path, key: str = "output") -> None:
+    """Refuse (ConfigError naming ``key``, exit 2), before any work, an output that the file
+    system would refuse once the work is done.
+
+    ``dest`` is a file or a folder output (a report, a sweep); its folder must exist (the
+    callers check it). Refused: a name or a path too long for the file system (NAME_MAX,
+    PATH_MAX), counting the hidden temporary that is written beside it
+    (``.NAME.PID.HEX.staging``); a folder where no file can be created (a real check: a
+    temporary file is created there and removed, which catches permissions, a read-only
+    file system and a file system without free inodes, for root too); a file system with
+    less than :data:`MIN_FREE_BYTES` free. ``-`` (stdout) is not checked. A disk that
+    fills up during the work is reported when it does (``dsest.errors.os_problem``).
+    """
+    if str(dest) == STDIO:
+        return
+    given = str(dest)
+    path = os.path.abspath(given)
+    folder = os.path.dirname(path)
+    name_max, path_max = name_limits(folder)
+    extra = len(publish.temp_name(path, "staging").name) - len(os.path.basename(path))
+    name = os.path.basename(path)
+    if len(os.fsencode(name)) + extra > name_max:
+        raise ConfigError(f"{short_path(given)}: the name is too long for the file system "
+                          f"({len(os.fsencode(name))} bytes; at most {name_max - extra} here); "
+                          "choose a shorter name", key=key)
+    if len(os.fsencode(path)) + extra >= path_max:
+        raise ConfigError(f"{short_path(given)}: the path is too long for the file system "
+                          f"({len(os.fsencode(path))} bytes; at most {path_max - 1 - extra}); "
+                          "choose a shorter path", key=key)
+    probe = publish.temp_name(given.rstrip("/") or given)
+    try:
+        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+    except OSError as exc:
+        problem = os_problem(exc) or f"{short_path(given)}: cannot be written: {exc.strerror}"
+        raise ConfigError(problem, key=key) from None
+    try:
+        os.unlink(probe)
+    except OSError as exc:  # a sticky folder of someone else's, say: it cannot be replaced
+        problem = os_problem(exc) or f"{short_path(given)}: cannot be written: {exc.strerror}"
+        raise ConfigError(problem, key=key) from None
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return
+    free = (st.f_bfree if os.geteuid() == 0 else st.f_bavail) * st.f_frsize
+    if st.f_blocks and free < MIN_FREE_BYTES:  # f_blocks 0: a file system that does not say
+        raise ConfigError(f"{short_path(given)}: the file system is full ({free // 1024} KiB "
+                          "free); free some space, or choose a folder on another file system",
+                          key=key)
+
+
+def _name_output(exc: OSError, dest: str) -> None:
+    """Let an OSError of a writer name the output it was writing (pyarrow's say no path)."""
+    if dest != STDIO:
+        name_os_error(exc, dest)
 
 
 class TableSink:
@@ -681,7 +776,9 @@ class TableSink:
                 self._writer = pacsv.CSVWriter(tmp, _flat_schema(self._bare_schema))
             else:
                 self._writer = _MatWriter(tmp, self.schema)
-        except BaseException:
+        except BaseException as exc:
+            if isinstance(exc, OSError):
+                _name_output(exc, self.dest)
             self._publish.__exit__(*sys.exc_info())
             self._publish = None
             raise
@@ -741,6 +838,14 @@ class TableSink:
         assert self._writer is not None, "use TableSink as a context manager"
         if not table.schema.equals(self._bare_schema, check_metadata=False):
             table = table.select(self.schema.names).cast(self._bare_schema)
+        try:
+            self._write(table)
+        except OSError as exc:  # a full disk, say: the error names the output
+            _name_output(exc, self.dest)
+            raise
+        self.rows += table.num_rows
+
+    def _write(self, table: pa.Table) -> None:
         if self.format == "csv":
             self._writer.write_table(_flat_table(table))
         elif self.format == "parquet":
@@ -754,7 +859,6 @@ class TableSink:
             self._writer.write_table(table, row_group_size=max(table.num_rows, 1))
         else:
             self._writer.write_table(table.replace_schema_metadata(self.schema.metadata))
-        self.rows += table.num_rows
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
         writer, self._writer = self._writer, None
@@ -764,12 +868,18 @@ class TableSink:
                 if self.format == "parquet" and self._dictionary_columns:
                     writer.add_key_value_metadata(_stored_schema(self.schema))
                 writer.close()
-        except BaseException:
+        except BaseException as error:
+            if isinstance(error, OSError):
+                _name_output(error, self.dest)
             if published is not None:
                 published.__exit__(*sys.exc_info())
             raise
         if published is not None:
-            published.__exit__(exc_type, exc, tb)
+            try:
+                published.__exit__(exc_type, exc, tb)
+            except OSError as error:
+                _name_output(error, self.dest)
+                raise
         if self.format == "arrow_stream" and exc_type is None:
             out = self._stdout if self._stdout is not None else sys.stdout.buffer
             out.flush()

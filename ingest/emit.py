@@ -58,7 +58,7 @@ import numpy as np
 import pyarrow as pa
 
 from dsest import publish
-from dsest.errors import ConfigError
+from dsest.errors import ConfigError, name_os_error
 from dsest.ingest import schema
 from dsest.ingest.drift import MAX_DRIFT_PPM, PPM
 
@@ -175,7 +175,11 @@ def _write_csv_frame(frame: Any, tmp: str) -> None:
 
 def _atomic(path: Path, write: Callable[[str], None]) -> None:
     with publish.atomic_file(path) as tmp:
-        write(str(tmp))
+        try:
+            write(str(tmp))
+        except OSError as exc:  # a full disk: the error names the log, not "os error 28"
+            name_os_error(exc, path)
+            raise
 
 
 # -- CSV ---------------------------------------------------------------------------------

@@ -18,6 +18,8 @@ import shutil
 from collections.abc import Iterable
 from pathlib import Path
 
+from dsest.errors import printable
+
 #: Bytes of one float64 sample.
 SAMPLE_BYTES = 8
 #: Share of the available memory a single run may plan to use.
@@ -103,6 +105,31 @@ def delay_problem(delay_s: float, duration_s: float) -> str | None:
     return None
 
 
+#: A round trip 2δ longer than this fraction of a trial is warned about when logs are
+#: ingested (``dsest ingest csv|mcap|mat|rosbag``): most likely a delay in the wrong unit
+#: (``--delay 10`` meant as 10 ms on a 40 s trial). The fraction at which ``dsest estimate``
+#: flags the same trial ``delay_vs_duration``; 2δ >= the trial stays an error
+#: (:func:`delay_problem`).
+DELAY_WARN_FRACTION = 0.1
+
+
+def delay_warning(delay_s: float, duration_s: float) -> str | None:
+    """Why a usable one-way delay ``delay_s`` (s) is suspicious in a trial of ``duration_s``
+    (s): its round trip is over :data:`DELAY_WARN_FRACTION` of the trial. None when not."""
+    if not (math.isfinite(delay_s) and math.isfinite(duration_s) and duration_s > 0):
+        return None
+    trip = 2.0 * delay_s
+    if trip <= DELAY_WARN_FRACTION * duration_s:
+        return None
+    text = (f"the round trip 2δ = {trip:.4g} s of the delay {delay_s:.4g} s is "
+            f"{100.0 * trip / duration_s:.0f} % of the {duration_s:.3g} s trial (over "
+            f"{100 * DELAY_WARN_FRACTION:g} %)")
+    if delay_s >= 1.0:
+        return text + (f"; delays are in seconds: a delay of {delay_s:.4g} ms is written "
+                       f"{delay_s:.4g}ms")
+    return text + "; is the delay right?"
+
+
 #: Columns of float64 samples a trial holds while it is aligned and written (the trials
 #: columns, the realised delays and the interpolation's temporaries).
 GRID_COLUMNS = 20
@@ -120,11 +147,6 @@ def clip(text: str, limit: int = 60) -> str:
     return text if len(text) <= limit else text[:limit] + "…"
 
 
-def _printable(text: str) -> str:
-    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii")
-                   for ch in text)
-
-
 def name_list(items: Iterable[object], limit: int = 100, each: int = 40) -> str:
     """Names read from a file (columns, topics, fields), comma-separated for an error
     message: each escaped and cut to ``each`` characters, the list cut after about
@@ -133,7 +155,7 @@ def name_list(items: Iterable[object], limit: int = 100, each: int = 40) -> str:
     out: list[str] = []
     total = 0
     for i, name in enumerate(names):
-        text = _printable(name[:each]) + ("…" if len(name) > each else "")
+        text = printable(name[:each]) + ("…" if len(name) > each else "")
         if out and total + len(text) > limit:
             out.append(f"… ({len(names) - i} more)")
             break

@@ -198,3 +198,124 @@ def test_read_all_gives_the_constant_string_columns_back_as_strings(tmp_path):
     assert whole.column("observer").type == pa.string()
     assert whole.schema.field("observer").type == pa.string()
     assert whole.column("observer").to_pylist() == ["echo", "echo"]
+
+
+# ------------------------------------------------------------- a file rewritten in place
+
+
+def _rewrite_in_place(path, data: bytes) -> None:
+    """What a logger that rewrites its file does: same inode, new bytes."""
+    with open(path, "r+b") as fh:
+        fh.truncate(0)
+        fh.write(data)
+
+
+@pytest.mark.parametrize("cut", [0.5, 0.9, 1.0])
+def test_a_file_rewritten_in_place_while_read_is_reported_as_modified(trials_file, tmp_path,
+                                                                      cut):
+    """#22: the decoding error of the new bytes (``Couldn't deserialize thrift``, ``File
+    too short``) is reported as what happened: the file changed while it was read."""
+    other = write_trials(tmp_path / "other.parquet",
+                         [trial(f"o{i}", n=500) for i in range(4)]).read_bytes()
+    source = tableio.open_source(trials_file)
+    _rewrite_in_place(trials_file, other[:int(len(other) * cut)])
+    with pytest.raises(InputError) as info:
+        for _ in source.iter_trials():
+            pass
+    assert "modified while dsest was reading it" in str(info.value)
+    assert info.value.file == str(trials_file)
+    source.close()
+
+
+def test_a_file_rewritten_before_its_footer_is_read_is_reported_as_modified(
+        trials_file, tmp_path, monkeypatch):
+    other = write_trials(tmp_path / "other.parquet", [trial("o", n=400)]).read_bytes()
+    real = tableio._parquet_file
+
+    def rewritten_first(source):
+        _rewrite_in_place(trials_file, other[: len(other) // 2])
+        return real(source)
+
+    monkeypatch.setattr(tableio, "_parquet_file", rewritten_first)
+    with pytest.raises(InputError, match="modified while dsest was reading it"):
+        tableio.open_source(trials_file)
+
+
+def test_a_corrupt_file_that_did_not_change_is_still_a_decoding_error(tmp_path):
+    bad = tmp_path / "bad.parquet"
+    bad.write_bytes(b"PAR1" + b"\x00" * 64 + b"PAR1")
+    with pytest.raises(InputError) as info:
+        tableio.open_source(bad)
+    assert "modified" not in str(info.value) and "not a readable parquet file" in str(info.value)
+
+
+# ------------------------------------------------------------------- output checks
+
+
+def test_check_writable_refuses_names_the_file_system_cannot_hold(tmp_path):
+    from dsest.errors import name_limits
+
+    name_max, _ = name_limits(tmp_path)
+    fits = tmp_path / ("a" * (name_max - 40) + ".parquet")
+    tableio.check_writable(fits)  # its temporary .NAME.PID.HEX.staging fits too
+    for name in ("b" * (name_max - 12) + ".parquet", "c" * 600 + ".parquet"):
+        with pytest.raises(ConfigError) as info:
+            tableio.check_writable(tmp_path / name)
+        assert info.value.key == "output" and "name is too long" in info.value.problem
+        assert "…" in info.value.problem and len(info.value.problem) < 250
+    deep = tmp_path / "/".join(["d" * 200] * 25) / "x.parquet"
+    with pytest.raises(ConfigError, match="path is too long"):
+        tableio.check_writable(deep)
+    assert list(tmp_path.iterdir()) == []  # the probe is gone
+
+
+def test_check_writable_tries_a_real_file_and_leaves_nothing(tmp_path, monkeypatch):
+    import errno
+    import os
+
+    tableio.check_writable(tmp_path / "out.parquet")
+    assert list(tmp_path.iterdir()) == []
+    real = os.open
+
+    def denied(path, flags, *args):
+        if os.path.dirname(os.fspath(path)) == str(tmp_path) and flags & os.O_CREAT:
+            raise PermissionError(errno.EACCES, "Permission denied", os.fspath(path))
+        return real(path, flags, *args)
+
+    monkeypatch.setattr(os, "open", denied)  # root's chmod 0555 would not stop root
+    with pytest.raises(ConfigError) as info:
+        tableio.check_output(tmp_path / "out.parquet")
+    assert info.value.problem == (f"{tmp_path / 'out.parquet'}: permission denied; check its "
+                                  "permissions, or choose another folder")
+
+
+def test_check_writable_refuses_a_full_file_system(tmp_path, monkeypatch):
+    import os
+
+    class Full:
+        f_bavail = f_bfree = 1
+        f_frsize = 4096
+        f_blocks = 1000
+
+    monkeypatch.setattr(os, "statvfs", lambda path: Full())
+    with pytest.raises(ConfigError, match="the file system is full .4 KiB free."):
+        tableio.check_writable(tmp_path / "r.parquet")
+    Full.f_blocks = 0  # a file system that does not report its size: not refused
+    tableio.check_writable(tmp_path / "r.parquet")
+
+
+def test_a_failed_write_names_the_output_not_its_temporary(tmp_path, monkeypatch):
+    import errno
+
+    dest = tmp_path / "out.parquet"
+
+    def full(self, *args, **kwargs):
+        raise OSError(errno.ENOSPC, "Error writing bytes to file. Detail: [errno 28] No space "
+                                    "left on device")
+
+    monkeypatch.setattr(pq.ParquetWriter, "write_table", full)
+    table = pa.table({"trial_id": ["a"], "x": [1.0]})
+    with pytest.raises(OSError) as info:
+        tableio.write_table(dest, table)
+    assert info.value.filename == str(dest)
+    assert list(tmp_path.iterdir()) == []  # the temporary is removed

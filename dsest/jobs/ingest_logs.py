@@ -435,6 +435,9 @@ def ingest_logs(
             if problem is not None:
                 raise ConfigError(problem, key="output")
             sink.write(trial.table)
+            if warn is not None and (note := guards.delay_warning(
+                    trial.delay_s, trial.table.num_rows / trial.rate_hz)) is not None:
+                warn(f"trial {schema.trial_id_of(trial.table)!r}: {note}")
             if (warn is not None and trial.delay_nominal_s is not None
                     and abs(trial.delay_s - trial.delay_nominal_s) > 2.0 / trial.rate_hz):
                 warn(f"trial {schema.trial_id_of(trial.table)!r}: estimated delay "

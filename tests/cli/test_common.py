@@ -1,4 +1,9 @@
-"""cli.common: a signal that surfaces as another error still ends as an interruption."""
+"""cli.common: a signal that surfaces as another error still ends as an interruption; a
+closed stderr never stops the work; click's errors are one line."""
+
+import errno
+import io
+import sys
 
 import click
 from click.testing import CliRunner
@@ -58,3 +63,57 @@ def test_the_defaults_the_help_states_are_the_librarys():
         assert stated(command, "--eps") == DEFAULT_EPS_M
     assert stated("track", "--tau") == DEFAULT_TAU_S
     assert stated("track", "--min-excitation") == DEFAULT_MIN_EXCITATION_M
+
+
+class _ClosedPipe(io.TextIOBase):
+    """A stderr whose reader is gone (``2>&1 | head -1``)."""
+
+    writes = 0
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, text: str) -> int:
+        if text:  # (click probes a stream with empty writes)
+            type(self).writes += 1
+        raise BrokenPipeError(errno.EPIPE, "Broken pipe")
+
+
+@click.command()
+@click.argument("out")
+@common.handle_errors
+def _talkative(out: str) -> None:
+    sys.stderr = _ClosedPipe()
+    common.warn("first")
+    common.info("second")
+    progress = common.StderrProgress("work")
+    for i in range(1, 11):
+        progress(i, 10)
+    with open(out, "w") as fh:  # the work goes on
+        fh.write("done")
+
+
+def test_a_closed_stderr_stops_the_messages_not_the_work(tmp_path):
+    _ClosedPipe.writes = 0
+    out = tmp_path / "out.txt"
+    result = CliRunner().invoke(_talkative, [str(out)])
+    assert result.exit_code == 0, result.output
+    assert out.read_text() == "done"
+    assert _ClosedPipe.writes == 1  # tried once, then left alone
+
+
+def test_click_errors_become_one_line():
+    @click.command()
+    @click.option("--jobs", type=click.IntRange(min=1))
+    @click.argument("name", required=False)
+    def command(jobs: int, name: str) -> None:
+        pass
+
+    ctx = click.Context(command, info_name="dsest estimate")
+    param = command.params[0]
+    bad = click.BadParameter("0 is not in the range x>=1.", ctx=ctx, param=param)
+    assert common.click_error_line(bad) == "error: --jobs: 0 is not in the range x>=1"
+    missing = click.MissingParameter(ctx=ctx, param=command.params[1])
+    assert common.click_error_line(missing) == (
+        "error: Missing argument '[NAME]'; see 'dsest estimate --help'")
+    assert common.click_error_line(click.ClickException("plain.")) == "error: plain"
