@@ -13,6 +13,10 @@ a file's repeats). The flags (:data:`dsest.estimators.methods.FLAGS`):
   offsets fitted differ by more than the interval (and by more than
   :data:`OFFSET_TOLERANCE` of k̂): the trial did not start at rest or its force
   sensor is biased, so the paper's form is not to be trusted.
+* ``k0_varies``: the trial's true stiffness (``k0_true``, simulated trials) changes within
+  it (a step or ramp schedule, a limb's tone): k̂ is one stiffness fitted over the whole
+  trial and its APE is against the whole-trial reference fit, not a score of k0 at each
+  moment (:func:`k0_range`; ``dsest track`` follows the change).
 * ``outlier``: far from the other repeats of its condition (a robust z-score,
   :func:`outlier_flags`).
 """
@@ -44,6 +48,9 @@ OUTLIER_Z = 3.5
 OUTLIER_MIN_REPEATS = 5
 #: Hysteresis of the cycle counter, as a fraction of the displacement range.
 HYSTERESIS = 0.25
+#: A ``k0_true`` whose range exceeds this fraction of its largest magnitude flags
+#: ``k0_varies`` (the truth is exact: a constant trial repeats one value).
+K0_VARIES_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -112,6 +119,33 @@ def trial_flags(k_hat: float | None, *, cycles: float, range_m: float, delay_s: 
     return flags
 
 
+def k0_range(k0_true: np.ndarray | None) -> tuple[float, float] | None:
+    """The lowest and highest true stiffness (N/m) of a trial whose ``k0_true`` (shape (n,),
+    finite) changes within it (by more than :data:`K0_VARIES_TOLERANCE` of its magnitude);
+    None for a constant or unknown (None, empty) truth."""
+    if k0_true is None or not len(k0_true):
+        return None
+    lo, hi = float(np.min(k0_true)), float(np.max(k0_true))
+    if not hi - lo > K0_VARIES_TOLERANCE * max(abs(lo), abs(hi)):
+        return None
+    return lo, hi
+
+
+def k0_varies_note(lo: float, hi: float) -> str:
+    """The results ``note`` of an estimate flagged ``k0_varies`` (``lo``, ``hi``: the range of
+    the trial's true stiffness, N/m)."""
+    return (f"k0_varies: k0_true goes from {lo:.4g} to {hi:.4g} N/m within the trial; k_hat is "
+            "one stiffness fitted over the whole trial and ape_pct is against the whole-trial "
+            "reference fit k_ref, not against k0 at each moment (dsest track follows the "
+            "change)")
+
+
+def null_warning(trial_id: str, method: str, why: str) -> str:
+    """The warning line of a null estimate (``dsest estimate``) or a null track (``dsest
+    track``): ``why`` says what made it null."""
+    return f"trial {trial_id!r}: {method} estimate is null: {why}"
+
+
 def outlier_flags(keys: Sequence[Hashable], k_hat: Sequence[float | None]) -> list[bool]:
     """Which estimates are outliers among those with the same key (a condition x method).
 
@@ -155,6 +189,13 @@ def describe(flag: str, row: dict) -> str:
                 "rest or a force sensor is biased: fit the offsets)"
                 if row.get("offsets") == "start" else
                 "the estimate changes with the offsets mode (start vs fit)")
+    if flag == "k0_varies":
+        mean, ref = row.get("k0_true"), row.get("k_ref")
+        what = f" (mean k0_true {mean:.4g} N/m)" if mean is not None else ""
+        against = f" = {ref:.4g} N/m" if ref is not None else ""
+        return (f"the stiffness changes within the trial{what}: k_hat is one fit over the "
+                f"whole trial, scored against the whole-trial reference fit k_ref{against} "
+                "(dsest track follows the change)")
     if flag == "outlier":
         return "far from the other repeats of its condition"
     return flag

@@ -24,7 +24,7 @@ from dsest.estimators.derivative import (
     sampling_step,
     velocity,
 )
-from dsest.estimators.diagnostics import movement_cycles, trial_flags
+from dsest.estimators.diagnostics import movement_cycles, null_warning, trial_flags
 from dsest.estimators.inference import GramFit, fit_gram, interval
 from dsest.estimators.lsq import ratio
 from dsest.estimators.methods import METHODS, MODELS, OFFSETS
@@ -212,7 +212,7 @@ def estimate_trial(
             except DegenerateFitError as exc:
                 note.append(f"{method}: {exc}")
                 if warn:
-                    warn(f"trial {trial.trial_id!r}: {method} estimate is null: {exc}")
+                    warn(null_warning(trial.trial_id, method, str(exc)))
             other: Estimate | DampedEstimate | None = None
             if est is not None:
                 try:

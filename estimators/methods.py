@@ -22,4 +22,4 @@ MODELS: tuple[str, ...] = ("k", "kb")
 
 #: Diagnostic flags of one estimate (see :mod:`dsest.estimators.diagnostics`).
 FLAGS: tuple[str, ...] = ("negative", "low_excitation", "delay_vs_duration", "offset_suspect",
-                          "outlier")
+                          "k0_varies", "outlier")

@@ -55,7 +55,7 @@ RESULTS_SCHEMA_KB = pa.schema(
         pa.field("k0_true", pa.float64()),  # N/m, realised k0 when the trial has it (simulator)
         pa.field("eps_m", pa.float64()),  # m, NWLS regularisation (null for other methods)
         pa.field("duration_s", pa.float64()),  # s, t[-1] - t[0]
-        pa.field("note", pa.string()),  # why k_hat or k_ref is null, if it is
+        pa.field("note", pa.string()),  # why k_hat or k_ref is null; what k0_varies means
     ]
 )
 
@@ -108,9 +108,9 @@ MEANINGS: dict[str, str] = {
     "disp_range_m": "peak-to-peak received novice displacement",
     "cycles": "movement cycles in the trial",
     "flags": "comma-separated: negative, low_excitation, delay_vs_duration, "
-             "offset_suspect, outlier",
+             "offset_suspect, k0_varies, outlier",
     "k0_true": "realised novice stiffness, when the trial has it (simulator)",
     "eps_m": "NWLS weight regularisation (nwls rows)",
     "duration_s": "t[-1] - t[0]",
-    "note": "why k_hat or k_ref is null, if it is",
+    "note": "why k_hat or k_ref is null, if it is; how to read a k_hat flagged k0_varies",
 }

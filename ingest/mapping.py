@@ -41,7 +41,9 @@ source whose clock offset applies; default: the novice source holding ``x2``
 ``monotonic`` (default true: the stamps may not go backwards, as with a
 receiver that keeps the newest packet).
 ``x1`` and ``f1`` are required, and so is ``x2_hat`` or ``x2`` (from which
-alignment derives ``x2_hat``). ``{axis}`` in any name is replaced by the
+alignment derives ``x2_hat``). A position or force channel whose log values are integers
+(millimetres, counts) is read only with an explicit ``scale``
+(:meth:`ChannelSpec.integer_problem`). ``{axis}`` in any name is replaced by the
 trial's axis (``x`` or ``y``). Every key is checked: an unknown key, a wrong
 type or a channel mapped twice is an :class:`InputError` naming the key and
 the mapping file.
@@ -160,10 +162,38 @@ class ChannelSpec:
     unit: str | None = None
     clock: str | None = None
     monotonic: bool = True
+    #: Whether the mapping gives ``scale`` (an integer log column is converted only then).
+    scaled: bool = False
 
     @property
     def is_stamp(self) -> bool:
         return self.name in STAMPS
+
+    @property
+    def location(self) -> str:
+        """Where the channel is in its log, for messages (``column 'pos_x_mm'``)."""
+        if self.column is not None:
+            return f"column {self.column!r}"
+        if self.variable is not None:
+            return f"variable {self.variable!r}"
+        joint = f" of joint {self.joint!r}" if self.joint else ""
+        return f"topic {self.topic!r} field {self.field!r}{joint}"
+
+    def integer_problem(self) -> str | None:
+        """Why the channel's log values cannot be read when they are integers, or None when
+        they can: a position or force held as integers (millimetres, encoder or ADC counts,
+        most likely) is converted to SI units only with an explicit ``scale`` (a packet
+        timestamp is a time, converted by its unit)."""
+        if self.is_stamp or self.scaled:
+            return None
+        position = self.name not in ("f1", "f2")
+        unit = "metres" if position else "newtons"
+        likely = "millimetres or encoder counts" if position else "ADC counts or millinewtons"
+        per = ("0.001 for millimetres, the metres per count for an encoder" if position
+               else "0.001 for millinewtons, the newtons per count for an ADC")
+        return (f"mapping key {self.key}: {self.location} holds integers ({likely}, most "
+                f"likely), not float {unit}; say how to convert them: add scale = ... to "
+                f"{self.key} ({per}; scale = 1 if they are {unit})")
 
     def for_axis(self, axis: str) -> ChannelSpec:
         """The spec with ``{axis}`` replaced in its names."""
@@ -514,6 +544,7 @@ def _parse_channel(check: _Checker, key: str, fmt: str, name: str, value: Any) -
     spec: dict[str, Any] = {"name": name, "key": ckey}
     if "scale" in value:
         spec["scale"] = check.number(value["scale"], f"{ckey}.scale")
+        spec["scaled"] = True
         if spec["scale"] == 0:
             raise check.fail(f"{ckey}.scale", "must not be 0")
     if "offset" in value:

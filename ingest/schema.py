@@ -153,6 +153,12 @@ def trials_parquet(extra: Iterable[str] = ()) -> ParquetOptions:
 
 _STRING_TYPES = (pa.string(), pa.large_string(), pa.string_view())
 
+#: The signals that must be stored as floats, by unit: an integer position or force column
+#: is a unit mistake (millimetres, encoder counts, ADC counts) that would otherwise be read
+#: as metres or newtons and give a k_hat off by orders of magnitude.
+FLOAT_ONLY: dict[str, str] = {"m": "positions are float metres",
+                              "N": "forces are float newtons"}
+
 
 def _type_ok(column: Column, actual: pa.DataType) -> bool:
     if pa.types.is_dictionary(actual):
@@ -193,10 +199,12 @@ def validate_trial(table: pa.Table, file: str, required: tuple[str, ...] = NAMES
     """Check one trial's rows against the contract; raises :class:`InputError`.
 
     Checks: at least 2 samples; no null in a non-nullable column; per-trial
-    columns constant; ``axis`` is "x" or "y"; ``delay_s`` finite and >= 0; every
-    present signal finite; ``t`` strictly increasing; the round trip 2 ``delay_s``
-    shorter than the trial (:func:`dsest.ingest.guards.delay_problem`). A nullable signal may be
-    entirely null (not recorded), but not partly.
+    columns constant; positions and forces stored as floats (:data:`FLOAT_ONLY`: an
+    integer column is millimetres or counts, not metres or newtons); ``axis`` is "x" or
+    "y"; ``delay_s`` finite and >= 0; every present signal finite; ``t`` strictly
+    increasing; the round trip 2 ``delay_s`` shorter than the trial
+    (:func:`dsest.ingest.guards.delay_problem`). A nullable signal may be entirely null
+    (not recorded), but not partly.
     """
     trial = clip(trial_id_of(table))
     if table.num_rows < 2:
@@ -208,6 +216,12 @@ def validate_trial(table: pa.Table, file: str, required: tuple[str, ...] = NAMES
         nulls = data.null_count
         if nulls and not (column.nullable and (nulls == len(data) or column.per_trial)):
             raise InputError(f"{nulls} null value(s)", file=file, trial=trial, column=name)
+        kind = data.type.value_type if pa.types.is_dictionary(data.type) else data.type
+        if column.unit in FLOAT_ONLY and pa.types.is_integer(kind) and nulls < len(data):
+            raise InputError(f"has type {kind}: {FLOAT_ONLY[column.unit]} (an integer column "
+                             "holds millimetres or counts, most likely); write it as float64 "
+                             f"in {'metres' if column.unit == 'm' else 'newtons'}",
+                             file=file, trial=trial, column=name)
         if column.per_trial and nulls < len(data) and not _constant(data):
             raise InputError(f"not constant within the trial (first value "
                              f"{excerpt(str(data[0].as_py()))})",

@@ -71,24 +71,33 @@ def context(results: pl.DataFrame, source_name: str, test: str, alpha: float,
             "table.")
 
 
-def boxplot_caption(test: str, alpha: float, p_adjust: str) -> str:
-    """Caption of ape_boxplot."""
+#: What the error figures say of a panel whose trials' stiffness changes within them.
+VARIES_CAPTION = (" A panel whose K0 is a schedule (→) holds trials whose stiffness changes "
+                  "within the trial (flag k0_varies): their k̂ is one fit over the whole trial "
+                  "and their error is against the whole-trial reference fit k_ref, not against "
+                  "k0 at each moment (the tracking figure follows the change).")
+
+
+def boxplot_caption(test: str, alpha: float, p_adjust: str, varies: bool = False) -> str:
+    """Caption of ape_boxplot (``varies``: a condition's trials' stiffness varies)."""
     return ("Absolute percentage error of each trial's estimate against the reference, per axis "
             "and commanded stiffness K0, by delay: naive (blue), OLS (red), NWLS (yellow). "
             "Boxes: quartiles and median; whiskers: furthest trial within 1.5 IQR; outliers "
             "omitted. ▼ below an OLS or NWLS box: lower APE than naive in the same condition "
             "(better); ▲: higher APE (worse); by the sign of the difference of the medians, "
             f"where the two-sided Wilcoxon {test_words(test)} test gives {p_words(p_adjust)} "
-            f"< {alpha:g}. The vertical axis is shared along each row.")
+            f"< {alpha:g}. The vertical axis is shared along each row."
+            + (VARIES_CAPTION if varies else ""))
 
 
-def signed_caption() -> str:
-    """Caption of signed_error."""
+def signed_caption(varies: bool = False) -> str:
+    """Caption of signed_error (``varies``: a condition's trials' stiffness varies)."""
     return ("Signed error (k̂ − k_ref) / k_ref × 100 of each trial, per axis and K0, by delay: "
             "naive (blue), OLS (red), NWLS (yellow); boxes as in the APE figure. Below zero: the "
             "method underestimates the stiffness (naive, more so with delay); above zero: it "
             "overestimates (OLS and NWLS, which also carry the novice robot's friction and "
-            "damping). The vertical axis is shared along each row.")
+            "damping). The vertical axis is shared along each row."
+            + (VARIES_CAPTION if varies else ""))
 
 
 def regression_caption(mode: str, with_intervals: bool, ci_text: str = "95 %") -> str:

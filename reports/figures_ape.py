@@ -8,13 +8,16 @@ mark under an OLS or NWLS box says how it compares with naive in the same
 condition, by the sign of the difference of the medians where the
 methods-family test gives p < alpha: ▼ lower APE (better), ▲ higher (worse);
 ``p_adjust`` says whether that p is unadjusted (the paper's rule) or Holm's.
-The vertical axis is shared along each row unless ``share_y`` is false.
+The vertical axis is shared along each row unless ``share_y`` is false. A panel whose
+trials' stiffness changes within them (the results flag ``k0_varies``) is titled with
+their k0 schedule (:class:`~dsest.reports.k0_labels.K0Labels`), and the figure says that
+their error is against the whole-trial reference.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -22,9 +25,11 @@ import polars as pl
 
 from dsest.estimators.methods import METHODS
 from dsest.reports import style
-from dsest.stats.compare import condition_label
+from dsest.reports.k0_labels import K0Labels
 
 BOX_WIDTH = 0.22
+#: The figure's line on panels whose trials' stiffness varies within them.
+VARIES_NOTE = "→: k0 varies in the trial; error vs the whole-trial k_ref"
 #: Marks: matplotlib markers, the same in the panels and the legend.
 BETTER_MARK, WORSE_MARK, MARK_SIZE = "v", "^", 3.2
 MARK_COLOUR = {"better": "#1b7837", "worse": "#b2182b"}
@@ -34,13 +39,14 @@ TEST_WORDS = {"rank-sum": "rank-sum", "signed-rank": "signed-rank"}
 @dataclass(frozen=True)
 class BoxplotInfo:
     """What was drawn: the panel grid, each mark as (axis, k0, delay_s, method, direction),
-    the figure size (in) and the y limits per panel (axis, k0)."""
+    the figure size (in), the y limits and the title per panel (axis, k0)."""
 
     nrows: int
     ncols: int
     stars: list[tuple]
     size_in: tuple[float, float]
     ylims: dict[tuple, tuple[float, float]]
+    titles: dict[tuple, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -99,12 +105,14 @@ def ape_boxplot(
     test_name: str = "rank-sum",
     p_adjust: str = "none",
     share_y: bool = True,
+    k0_labels: K0Labels | None = None,
 ) -> BoxplotInfo:
     """Draw the APE boxplot figure to ``png`` (and ``vector``); returns what was drawn.
 
     ``results``: one row per trial x method with axis, k0_nominal, delay_s, method,
     ape_pct (%; nulls are left out). ``method_tests``: the methods-family table;
-    its ``X vs naive`` rows give the marks (:func:`marks_from_tests`). Raises
+    its ``X vs naive`` rows give the marks (:func:`marks_from_tests`). ``k0_labels``: the
+    names of conditions whose trials' stiffness varies (their panel titles). Raises
     ValueError when no APE is available.
     """
     from matplotlib.lines import Line2D
@@ -120,30 +128,41 @@ def ape_boxplot(
     ]
     note = f"marks: Wilcoxon {test}, {p_text} < {alpha:g}, two-sided"
     return _boxplot(results, "ape_pct", "APE (%)", png, vector, dpi, marks, legend_marks,
-                    note, share_y, zero_floor=True)
+                    note, share_y, zero_floor=True, k0_labels=k0_labels)
 
 
 def signed_error_boxplot(results: pl.DataFrame, png: Path, vector: Path | None,
-                         dpi: int = 300, share_y: bool = True) -> BoxplotInfo:
+                         dpi: int = 300, share_y: bool = True,
+                         k0_labels: K0Labels | None = None) -> BoxplotInfo:
     """Draw the signed-error figure (``signed_pct``, %: below 0 an underestimate) like the
     APE boxplot, with a line at zero and no marks."""
     return _boxplot(results, "signed_pct", "Signed error (%)", png, vector, dpi, {}, [],
-                    "below 0: k̂ too low; above 0: too high", share_y, zero_floor=False)
+                    "below 0: k̂ too low; above 0: too high", share_y, zero_floor=False,
+                    k0_labels=k0_labels)
 
 
 def _boxplot(results: pl.DataFrame, value: str, ylabel: str, png: Path, vector: Path | None,
              dpi: int, marks: Mapping[tuple, str], legend_marks: list, note: str,
-             share_y: bool, zero_floor: bool) -> BoxplotInfo:
+             share_y: bool, zero_floor: bool, k0_labels: K0Labels | None = None
+             ) -> BoxplotInfo:
     from matplotlib.patches import Patch
 
     data = results.filter(pl.col(value).is_not_null())
     if data.height == 0:
         raise ValueError("no trial has an APE (no reference stiffness)")
+    labels = k0_labels or K0Labels()
     axes_keys = _keys(data, "axis")
     k0_keys = _keys(data, "k0_nominal")
     methods = [m for m in METHODS if m in set(data["method"].to_list())]
     n_methods = len(methods)
     offsets = (np.arange(n_methods) - (n_methods - 1) / 2) * (BOX_WIDTH + 0.04)
+    varies = any(labels.varies(a, k) for a in axes_keys for k in k0_keys)
+    if varies:
+        note = f"{note}\n{VARIES_NOTE}"
+    # A K0 that pools a constant stiffness with a schedule is titled on two lines.
+    titles = {(a, k): labels.title(a, k).replace(" + ", "\n+ ")
+              for a in axes_keys for k in k0_keys}
+    wrapped = any("\n" in t for t in titles.values())
 
     nrows, ncols = len(axes_keys), len(k0_keys)
     width = 3.4 if ncols <= 2 else min(7.0, 1.7 * ncols)
@@ -153,8 +172,8 @@ def _boxplot(results: pl.DataFrame, value: str, ylabel: str, png: Path, vector: 
     if ncols == 1:
         width = 3.0
     legend_rows = 1 if width >= 3.4 or len(handles) <= 3 else 2
-    top = 0.22 + 0.13 * legend_rows + 0.14
-    bottom, row_h, gap = 0.34, 1.22, 0.36
+    top = 0.22 + 0.13 * legend_rows + 0.14 + 0.12 * varies + 0.13 * wrapped
+    bottom, row_h, gap = 0.34, 1.22, 0.36 + 0.13 * wrapped
     with style.rc_context():
         fig = style.new_figure(width, top + bottom + nrows * row_h + (nrows - 1) * gap)
         grid = fig.subplots(nrows, ncols, squeeze=False)
@@ -170,12 +189,12 @@ def _boxplot(results: pl.DataFrame, value: str, ylabel: str, png: Path, vector: 
                     pl.col("k0_nominal").is_null() if k0 is None else pl.col("k0_nominal") == k0))
                 if panel.height == 0:
                     ax.set_axis_off()
-                    ax.text(0.5, 0.5, f"{condition_label(axis, k0)}:\nno trials",
+                    ax.text(0.5, 0.5, f"{titles[(axis, k0)]}:\nno trials",
                             ha="center", va="center", transform=ax.transAxes)
                     continue
                 lo, hi, boxes = _panel_boxes(panel, value, methods, offsets, axis, k0)
                 row_axes.append((ax, lo, hi, boxes, k0))
-                ax.set_title(condition_label(axis, k0), pad=2, y=1.0)
+                ax.set_title(titles[(axis, k0)], pad=2, y=1.0)
                 if j == 0:
                     ax.set_ylabel(ylabel, labelpad=2)
             if not row_axes:
@@ -209,7 +228,7 @@ def _boxplot(results: pl.DataFrame, value: str, ylabel: str, png: Path, vector: 
                  color="0.25")
         style.save(fig, png, vector, dpi)
         size = (fig.get_figwidth(), fig.get_figheight())
-    return BoxplotInfo(nrows, ncols, sorted(drawn, key=str), size, ylims)
+    return BoxplotInfo(nrows, ncols, sorted(drawn, key=str), size, ylims, titles)
 
 
 def _panel_boxes(panel: pl.DataFrame, value: str, methods: list[str], offsets: np.ndarray,

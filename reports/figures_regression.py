@@ -29,6 +29,7 @@ import numpy as np
 
 from dsest.estimators.methods import METHODS
 from dsest.reports import style
+from dsest.reports.k0_labels import K0Labels
 from dsest.stats.compare import condition_label
 
 #: Displacement window (m) of every panel, as in the paper.
@@ -148,11 +149,23 @@ class RegressionInfo:
     size_in: tuple[float, float]
 
 
+def _title(axis: str, k0: float | None, delay: float, k0_labels: K0Labels | None) -> str:
+    """A panel's title: ``X, K0 = 60 N/m, δ = 80 ms``; a K0 whose trials' stiffness varies
+    goes on lines of its own (``X, δ = 80 ms`` / ``K0 = 60→120 N/m at 30 s``)."""
+    if k0_labels is None or not k0_labels.varies(axis, k0):
+        return condition_label(axis, k0, delay).replace(" axis", "")
+    label = k0_labels.k0(axis, k0).replace(" + ", "\n+ ")
+    return f"{str(axis).upper()}, δ = {delay * 1000:g} ms\nK0 = {label}"
+
+
 def regression_figure(panels: list[Panel], png: Path, vector: Path | None, dpi: int = 300,
-                      mode: str = NOVICE, ci_text: str = "95 %") -> RegressionInfo:
+                      mode: str = NOVICE, ci_text: str = "95 %",
+                      k0_labels: K0Labels | None = None) -> RegressionInfo:
     """Draw the regression figure; returns what was drawn.
 
-    ``ci_text`` names the intervals' confidence level in the legend (:func:`style.ci_label`).
+    ``ci_text`` names the intervals' confidence level in the legend (:func:`style.ci_label`);
+    ``k0_labels``: the names of the conditions whose trials' stiffness varies (their
+    panel titles).
 
     Rows are the axis x K0 combinations, columns the delays, both sorted (null K0
     last); a combination without trials is left blank.
@@ -172,6 +185,10 @@ def regression_figure(panels: list[Panel], png: Path, vector: Path | None, dpi: 
     ncols, nrows = len(cols), len(rows)
     width = {1: 3.0, 2: 3.6}.get(ncols, 7.0)
     top, bottom, row_h, gap = 0.50, 0.36, 1.12, 0.20
+    titles = {(axis, k0, delay): _title(axis, k0, delay, k0_labels)
+              for axis, k0 in rows for delay in cols}
+    extra = max(t.count("\n") for t in titles.values())  # lines beyond one per title
+    top, gap = top + 0.13 * extra, gap + 0.13 * extra
     with style.rc_context():
         fig = style.new_figure(width, top + bottom + nrows * row_h + (nrows - 1) * gap)
         grid = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey="row")
@@ -185,7 +202,7 @@ def regression_figure(panels: list[Panel], png: Path, vector: Path | None, dpi: 
                     ax.set_axis_off()
                     continue
                 _draw_panel(ax, panel, methods)
-                ax.set_title(condition_label(axis, k0, delay).replace(" axis", ""), pad=2, y=1.0)
+                ax.set_title(titles[(axis, k0, delay)], pad=2, y=1.0)
                 ax.tick_params(labelleft=j == 0 or (axis, k0, cols[j - 1]) not in by_key,
                                labelbottom=i == nrows - 1 or (*rows[i + 1], delay) not in by_key)
         fig.supxlabel(xlabel, y=0.0, va="bottom", fontsize=style.RC["axes.labelsize"])

@@ -3,7 +3,9 @@
 CSV: comma-separated, header row, floats at full precision (round-trip
 exact), empty field for a missing value (a comparison that was not tested).
 summary.md: the same numbers rounded for a person, as Markdown tables that
-paste into a lab notebook.
+paste into a lab notebook. The tables for people name a condition whose trials'
+stiffness changes within them by its k0 schedule (``k0``:
+:class:`~dsest.reports.k0_labels.K0Labels`); the CSV files keep ``k0_nominal``.
 """
 
 from __future__ import annotations
@@ -17,7 +19,11 @@ import polars as pl
 from dsest.estimators.methods import METHODS
 from dsest.reports import style
 from dsest.reports.claims import Claim
+from dsest.reports.k0_labels import K0Labels
 from dsest.stats.compare import Family
+
+#: No condition's trials have a varying stiffness: every K0 is its commanded value.
+_NO_LABELS = K0Labels()
 
 
 def write_csv(frame: pl.DataFrame, path: Path) -> None:
@@ -99,7 +105,8 @@ def md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join(lines)
 
 
-def summary_rows(summary: pl.DataFrame) -> tuple[list[str], list[list[str]]]:
+def summary_rows(summary: pl.DataFrame, k0: K0Labels = _NO_LABELS
+                 ) -> tuple[list[str], list[list[str]]]:
     """Wide view of summary.csv: one row per condition; per method ``median [q1, q3] (n)`` of
     the APE and the median signed error, then the mean k_ref."""
     methods = [m for m in METHODS if m in set(summary["method"].to_list())]
@@ -109,8 +116,8 @@ def summary_rows(summary: pl.DataFrame) -> tuple[list[str], list[list[str]]]:
     keyed: dict[tuple, dict[str, dict]] = {}
     for r in summary.iter_rows(named=True):
         keyed.setdefault((r["axis"], r["k0_nominal"], r["delay_s"]), {})[r["method"]] = r
-    for (axis, k0, delay), by_method in keyed.items():
-        cells = [str(axis).upper(), fmt_k0(k0), fmt_s(delay)]
+    for (axis, k0_nominal, delay), by_method in keyed.items():
+        cells = [str(axis).upper(), k0.cell(axis, k0_nominal), fmt_s(delay)]
         signed = []
         k_ref = None
         for m in methods:
@@ -129,7 +136,8 @@ def summary_rows(summary: pl.DataFrame) -> tuple[list[str], list[list[str]]]:
     return header, rows
 
 
-def method_rows(family: Family, alpha: float) -> tuple[list[str], list[list[str]]]:
+def method_rows(family: Family, alpha: float, k0: K0Labels = _NO_LABELS
+                ) -> tuple[list[str], list[list[str]]]:
     """Rows of the methods family for people (the table with ``direction``)."""
     stat = "V" if family.test == "signed-rank" else "U"
     header = ["Axis", "K0 (N/m)", "δ (s)", "Comparison", "a is", "n", stat, "p", "p (Holm)",
@@ -137,7 +145,7 @@ def method_rows(family: Family, alpha: float) -> tuple[list[str], list[list[str]
     rows = []
     for r in family.table.iter_rows(named=True):
         rows.append([
-            str(r["axis"]).upper(), fmt_k0(r["k0_nominal"]), fmt_s(r["delay_s"]),
+            str(r["axis"]).upper(), k0.cell(r["axis"], r["k0_nominal"]), fmt_s(r["delay_s"]),
             f"{style.label(r['method_a'])} vs {style.label(r['method_b'])}",
             str(r.get("direction") or "–"),
             f"{r['n_a']} / {r['n_b']}", fmt_num(r["u"], 4), _p_cell(r["p_value"], alpha),
@@ -147,14 +155,16 @@ def method_rows(family: Family, alpha: float) -> tuple[list[str], list[list[str]
     return header, rows
 
 
-def delay_rows(family: Family, alpha: float) -> tuple[list[str], list[list[str]]]:
+def delay_rows(family: Family, alpha: float, k0: K0Labels = _NO_LABELS
+               ) -> tuple[list[str], list[list[str]]]:
     """Rows of the delays family for people."""
     header = ["Axis", "K0 (N/m)", "Method", "δ a vs b (s)", "n", "U", "p", "p (Holm)",
               "effect r", "median APE % (a / b)"]
     rows = []
     for r in family.table.iter_rows(named=True):
         rows.append([
-            str(r["axis"]).upper(), fmt_k0(r["k0_nominal"]), style.label(r["method"]),
+            str(r["axis"]).upper(), k0.cell(r["axis"], r["k0_nominal"]),
+            style.label(r["method"]),
             f"{fmt_s(r['delay_a_s'])} vs {fmt_s(r['delay_b_s'])}",
             f"{r['n_a']} / {r['n_b']}", fmt_num(r["u"], 4), _p_cell(r["p_value"], alpha),
             _p_cell(r["p_holm"], alpha), fmt_num(r["effect_size"], 2),
@@ -163,11 +173,12 @@ def delay_rows(family: Family, alpha: float) -> tuple[list[str], list[list[str]]
     return header, rows
 
 
-def trial_rows(trials: pl.DataFrame, ci_text: str = "95 %"
+def trial_rows(trials: pl.DataFrame, ci_text: str = "95 %", k0: K0Labels = _NO_LABELS
                ) -> tuple[list[str], list[list[str]]]:
     """The per-trial table (trials.csv) for people: trial, condition, per method k̂ [interval],
     then k_ref, per method APE and signed error, and the flags when there are any.
-    ``ci_text`` names the intervals' level in the header (e.g. "95 %")."""
+    ``ci_text`` names the intervals' level in the header (e.g. "95 %"); a trial whose
+    stiffness varies is named by its schedule (``k0``)."""
     methods = [m for m in METHODS if f"k_hat_{m}" in trials.columns]
     has_ci = (bool(methods) and all(f"ci_low_{m}" in trials.columns for m in methods)
               and any(trials[f"ci_low_{m}"].is_not_null().any() for m in methods))
@@ -184,7 +195,8 @@ def trial_rows(trials: pl.DataFrame, ci_text: str = "95 %"
               *(["flags"] if has_flags else [])]
     rows = []
     for r in trials.iter_rows(named=True):
-        cells = [str(r["trial_id"]), str(r["axis"]).upper(), fmt_k0(r["k0_nominal"]),
+        cells = [str(r["trial_id"]), str(r["axis"]).upper(),
+                 k0.trial_cell(r["trial_id"], r["k0_nominal"]),
                  fmt_s(r["delay_s"]), *[str(r[c]) for c in extra]]
         cells += [f"{r[c]:g}" if r[c] is not None else "–" for c in net]
         for m in methods:
@@ -210,16 +222,18 @@ def _flags_text(row: dict, methods: Sequence[str]) -> str:
     return "; ".join(parts)
 
 
-def flagged_rows(trials: pl.DataFrame) -> list[list[str]]:
+def flagged_rows(trials: pl.DataFrame, k0: K0Labels = _NO_LABELS) -> list[list[str]]:
     """[trial, condition, flags] of every trial with a flag on any method (empty without
-    a flags column)."""
+    a flags column); a trial whose stiffness varies is named by its schedule (``k0``)."""
     methods = [m for m in METHODS if f"flags_{m}" in trials.columns]
     out = []
     for r in trials.iter_rows(named=True):
         text = _flags_text(r, methods)
         if text:
+            name = k0.trials.get(str(r["trial_id"]))
+            k0_text = name if name is not None else f"{fmt_k0(r['k0_nominal'])} N/m"
             out.append([str(r["trial_id"]), f"{str(r['axis']).upper()}, K0 "
-                        f"{fmt_k0(r['k0_nominal'])} N/m, δ {fmt_s(r['delay_s'])} s", text])
+                        f"{k0_text}, δ {fmt_s(r['delay_s'])} s", text])
     return out
 
 
@@ -320,10 +334,12 @@ def summary_markdown(
     context: str,
     tracking: tuple[pl.DataFrame, str] | None = None,
     flagged: Sequence[Sequence[str]] = (),
+    k0: K0Labels = _NO_LABELS,
 ) -> str:
     """The text of summary.md; ``tracking``: (tracking summary, its context) for its section;
-    ``flagged``: rows of :func:`flagged_rows`."""
-    head, rows = summary_rows(summary)
+    ``flagged``: rows of :func:`flagged_rows`; ``k0``: the names of the conditions whose
+    trials' stiffness varies."""
+    head, rows = summary_rows(summary, k0)
     parts = [
         "# dsest report",
         "",
@@ -351,14 +367,14 @@ def summary_markdown(
         + f"Bold: p < {alpha:g}. Holm: adjusted over the {methods.tested} tests of this table."
         + " Negative r: a has the lower APE.",
         "",
-        md_table(*method_rows(methods, alpha)),
+        md_table(*method_rows(methods, alpha, k0)),
         "",
         "## Delays compared within each axis × K0 × method",
         "",
         f"Wilcoxon rank-sum test (two-sided). Bold: p < {alpha:g}. Holm: adjusted over the "
         f"{delays.tested} tests of this table. Negative r: the shorter delay has the lower APE.",
         "",
-        md_table(*delay_rows(delays, alpha)),
+        md_table(*delay_rows(delays, alpha, k0)),
         "",
     ]
     if flagged:
@@ -373,14 +389,22 @@ def summary_markdown(
     return "\n".join(parts)
 
 
-def condition_count_text(summary: pl.DataFrame) -> str:
-    """'16 conditions (X, Y axis; K0 60, 120 N/m; δ 0, 80, 160, 320 ms)'."""
+def condition_count_text(summary: pl.DataFrame, k0: K0Labels = _NO_LABELS) -> str:
+    """'16 conditions (X, Y axis; K0 60, 120 N/m; δ 0, 80, 160, 320 ms)'; a K0 whose
+    trials' stiffness varies is named by its schedule (``k0``: '60 N/m, 60→120 N/m at
+    30 s')."""
     cond = summary.select("axis", "k0_nominal", "delay_s").unique()
     axes = sorted({str(a).upper() for a in cond["axis"].to_list()})
-    k0s = sorted({k for k in cond["k0_nominal"].to_list() if k is not None})
-    k0_text = ", ".join(f"{k:g}" for k in k0s) + (" N/m" if k0s else "")
-    if None in cond["k0_nominal"].to_list():
-        k0_text = (k0_text + ", " if k0s else "") + "n/a"
+    pairs = {(str(r["axis"]), r["k0_nominal"]) for r in cond.iter_rows(named=True)}
+    k0s = sorted({k for _, k in pairs if k is not None})
+    if any(k0.varies(a, k) for a, k in pairs):  # each K0 with its unit, by value
+        names = [k0.k0(a, k) for k in [*k0s, None] for a in sorted({a for a, _ in pairs})
+                 if (a, k) in pairs]
+        k0_text = ", ".join(dict.fromkeys(names))
+    else:
+        k0_text = ", ".join(f"{k:g}" for k in k0s) + (" N/m" if k0s else "")
+        if None in cond["k0_nominal"].to_list():
+            k0_text = (k0_text + ", " if k0s else "") + "n/a"
     delays = sorted(set(cond["delay_s"].to_list()))
     return (f"{cond.height} condition{'s' if cond.height != 1 else ''} "
             f"({', '.join(axes)} axis; K0 {k0_text}; "

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -14,7 +14,7 @@ from dsest import provenance, tableio
 from dsest.arrays import table_from_rows
 from dsest.errors import ConfigError, InputError
 from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
-from dsest.estimators.diagnostics import describe, outlier_flags
+from dsest.estimators.diagnostics import describe, k0_range, k0_varies_note, outlier_flags
 from dsest.estimators.driver import DEFAULT_CI_LEVEL, Trial, estimate_trial
 from dsest.estimators.methods import METHODS, MODELS, OFFSETS
 from dsest.estimators.nwls import DEFAULT_EPS_M
@@ -221,10 +221,40 @@ def trial_fitter(config: EstimateConfig, file: str) -> Callable[[pa.Table], Tria
                                         robot=robot)
         except InputError as exc:
             raise exc.located(file=file) from None
-        _warn_flags(trial_rows, messages.append, skip=("outlier",))
+        varies = k0_range(schema.signal_array(table, "k0_true")
+                          if schema.has_signal(table, "k0_true") else None)
+        if varies is not None:
+            _mark_k0_varies(trial_rows, *varies)
+        messages += flag_warnings(trial_rows, skip=("outlier",))
         return trial_rows, messages
 
     return fit
+
+
+def _mark_k0_varies(rows: list[dict], lo: float, hi: float) -> None:
+    """Flag the rows of a trial whose true stiffness goes from ``lo`` to ``hi`` N/m within
+    it ``k0_varies``, with the note that says how to read their k_hat and APE (in place)."""
+    note = k0_varies_note(lo, hi)
+    for row in rows:
+        row["flags"] = ",".join([f for f in row["flags"].split(",") if f] + ["k0_varies"])
+        row["note"] = note if not row["note"] else f"{row['note']}; {note}"
+
+
+def trial_total(source: tableio.TableSource) -> int | None:
+    """How many trials ``source`` holds, when its footer says so: the row groups' statistics
+    name one trial each (consecutive row groups of one trial count once); None otherwise
+    (a stream, or row groups that hold several trials: the count is known at the end).
+
+    A progress line counts trials, not row groups (``track: 2/1 trials`` was a file whose
+    one row group held two trials).
+    """
+    meta = source.parquet_metadata
+    if meta is None:
+        return None
+    ids = tableio.row_group_values(meta, tableio.TRIAL_KEY)
+    if ids is None:
+        return None
+    return sum(1 for i, tid in enumerate(ids) if i == 0 or tid != ids[i - 1])
 
 
 def _columns(names: Sequence[str]) -> list[str]:
@@ -283,7 +313,10 @@ def estimate_file(
     """Estimate every trial of ``src`` and write the results to ``dest``; returns the trial count.
 
     Reads one trial (row group) at a time. Any bad trial raises
-    :class:`InputError` before ``dest`` is created or replaced. ``record_as``: the
+    :class:`InputError` before ``dest`` is created or replaced. ``warn`` gets the
+    trials' warnings (null estimates, flags), in trial order, once ``dest`` is written
+    (a refused run gives its one error only); ``progress`` counts trials (their total
+    when the file's footer says it, :func:`trial_total`). ``record_as``: the
     name of ``src`` in errors and in the provenance, when it differs from the path
     read (``dsest run`` reads DIR/trials.parquet from a staging folder).
     ``fitted``: the outcomes of :func:`trial_fitter` on every trial of ``src``, in
@@ -308,45 +341,54 @@ def estimate_file(
         trials = source.iter_trials(columns, jobs=config.jobs)
         outcomes: Iterable[TrialFit] = ordered_map(trial_fitter(config, source.name), trials,
                                                    config.jobs)
-        total = source.num_row_groups
+        total = trial_total(source)
     else:
         outcomes, total = fitted, len(fitted)
     rows: list[dict] = []
+    warnings: list[str] = []
     count = 0
     for trial_rows, messages in outcomes:
         rows.extend(trial_rows)
-        if warn is not None:
-            for message in messages:
-                warn(message)
+        warnings += messages
         count += 1
         progress(count, total, "trials")
     if count == 0:
         raise InputError("no trials (the table has no rows)", file=source.name)
-    _flag_outliers(rows, warn)
+    if total != count:  # the count was not known: say what was done
+        progress(count, count, "trials")
+    _flag_outliers(rows, warnings.append)
     results = table_from_rows(rows, results_schema(config.model))
     step = provenance.step("estimate", command, config.record(), [source.input_record()])
     meta = provenance.encode(provenance.extend(source.provenance, "results", step))
     tableio.write_table(dest, results, meta, stdout=stdout)
+    # Given once the results are written: a refused run prints its one error line only.
+    if warn is not None:
+        for message in warnings:
+            warn(message)
     return count
 
 
-def _flag_outliers(rows: list[dict], warn: Callable[[str], None] | None) -> None:
+def _flag_outliers(rows: list[dict], warn: Callable[[str], None]) -> None:
     """Add the ``outlier`` flag across the repeats of each condition x method (in place)."""
     keys = [(r["axis"], r["k0_nominal"], r["delay_s"], r["method"]) for r in rows]
     for row, out in zip(rows, outlier_flags(keys, [r["k_hat"] for r in rows]), strict=True):
         if out:
             row["flags"] = ",".join([f for f in row["flags"].split(",") if f] + ["outlier"])
-            _warn_flags([row], warn, only=("outlier",))
+            for message in flag_warnings([row], only=("outlier",)):
+                warn(message)
 
 
-def _warn_flags(rows: list[dict], warn: Callable[[str], None] | None,
-                skip: tuple[str, ...] = (), only: tuple[str, ...] | None = None) -> None:
-    """One warning line per flagged estimate, naming the trial, the method and the flags."""
-    if warn is None:
-        return
+def flag_warnings(rows: Iterable[Mapping[str, Any]], skip: tuple[str, ...] = (),
+                  only: tuple[str, ...] | None = None) -> list[str]:
+    """One warning line per flagged estimate, naming the trial, the method and the flags
+    (of ``only``, if given, but not of ``skip``); ``dsest track`` words its trials' flags
+    with it too. ``rows``: results rows, or rows with at least ``trial_id``, ``method``,
+    ``flags`` and the columns :func:`~dsest.estimators.diagnostics.describe` reads."""
+    out = []
     for row in rows:
         flags = [f for f in row["flags"].split(",") if f and f not in skip
                  and (only is None or f in only)]
         if flags:
-            why = "; ".join(f"{f}: {describe(f, row)}" for f in flags)
-            warn(f"trial {row['trial_id']!r}: {row['method']} k_hat flagged {why}")
+            why = "; ".join(f"{f}: {describe(f, dict(row))}" for f in flags)
+            out.append(f"trial {row['trial_id']!r}: {row['method']} k_hat flagged {why}")
+    return out

@@ -33,6 +33,7 @@ from dsest import provenance, tableio
 from dsest.arrays import from_numpy, repeated
 from dsest.errors import ConfigError, InputError
 from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S, NonUniformSampling
+from dsest.estimators.diagnostics import movement_cycles, null_warning, trial_flags
 from dsest.estimators.methods import METHODS, OFFSETS
 from dsest.estimators.nwls import DEFAULT_EPS_M
 from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M, DEFAULT_TAU_S
@@ -40,7 +41,13 @@ from dsest.estimators.robot import RobotDynamics
 from dsest.estimators.tracker import GridRows, TrialTracker
 from dsest.estimators.tracks_schema import tracks_schema
 from dsest.ingest import guards, schema
-from dsest.jobs.estimate import check_model, model_record, robot_of_axis
+from dsest.jobs.estimate import (
+    check_model,
+    flag_warnings,
+    model_record,
+    robot_of_axis,
+    trial_total,
+)
 from dsest.parallel import ordered_map
 from dsest.progress import Progress, no_progress
 
@@ -56,6 +63,9 @@ _RECORDED = ("x2", "f2", "k0_true", "b_true")
 DEFAULT_RATE_HZ = 50.0
 #: Columns of a tracks row, in float64 words (the tracks schema, strings as pointers).
 _GRID_COLUMNS = 16
+#: What tracking one trial gives: its tracks (a table of the tracks schema) and its
+#: warnings, in order (handed on by the caller, in trial order, from one thread).
+TrialTrack = tuple[pa.Table, list[str]]
 
 
 @dataclass(frozen=True)
@@ -313,20 +323,56 @@ def concat_rows(parts: list[GridRows]) -> GridRows:
                     b_ref=optional("b_ref", 0), b_true=optional("b_true", 0))
 
 
-def _track_trial(table: pa.Table, file: str, config: TrackConfig) -> pa.Table:
+def _track_trial(table: pa.Table, file: str, config: TrackConfig) -> TrialTrack:
     present = tuple(c for c in schema.NAMES if c in table.column_names)
     schema.validate_trial(table, file, required=present)
     keys = TrialKeys.of(table)
     _check_truths(table, file, keys.trial_id)
     signals = _signals(table)
     t = signals["t"]
-    config.check_grid(float(t[-1] - t[0]), file, keys.trial_id)  # type: ignore[index]
+    assert t is not None
+    config.check_grid(float(t[-1] - t[0]), file, keys.trial_id)
     tracker = config.tracker(keys.delay_s, keys.axis, file, keys.trial_id)
     rows = _tracked_rows(tracker, signals, file, keys.trial_id)
     if config.model == "kb":
         rows = concat_rows([rows, _tracked_rows(tracker, signals, file, keys.trial_id,
                                                 finish=True)])
-    return tracks_table(keys, rows, config)
+    x2_hat = signals["x2_hat"]
+    assert x2_hat is not None
+    messages = null_track_warnings(keys.trial_id, config, rows.size,
+                                   np.count_nonzero(np.isfinite(rows.k_hat), axis=1))
+    messages += motion_warnings(keys.trial_id, config.methods, x2_hat, keys.delay_s,
+                                float(t[-1] - t[0]))
+    return tracks_table(keys, rows, config), messages
+
+
+def null_track_warnings(trial_id: str, config: TrackConfig, times: int,
+                        estimated: Sequence[int] | np.ndarray) -> list[str]:
+    """The warnings of a trial whose track is null throughout, per method, worded as
+    ``dsest estimate`` words a null estimate (:func:`~dsest.estimators.diagnostics.
+    null_warning`). ``times``: the output times of the trial; ``estimated``: per method of
+    ``config.methods``, how many of them have a k_hat."""
+    return [null_warning(trial_id, method, f"k_hat(t) is null at all {times} output times: "
+                         "its regressor never reached the excitation threshold "
+                         f"min_excitation_m = {config.min_excitation_m:g} m (--min-excitation):"
+                         " too little motion")
+            for method, n in zip(config.methods, estimated, strict=True)
+            if times and not n]
+
+
+def motion_warnings(trial_id: str, methods: Sequence[str], x2_hat: np.ndarray,
+                    delay_s: float, duration_s: float) -> list[str]:
+    """The warnings of ``dsest estimate``'s motion flags of a trial (``low_excitation``,
+    ``delay_vs_duration``: :func:`~dsest.estimators.diagnostics.trial_flags` on the whole
+    trial's ``x2_hat``, m), one line per method, in its wording
+    (:func:`dsest.jobs.estimate.flag_warnings`)."""
+    with np.errstate(all="ignore"):
+        motion = movement_cycles(x2_hat)
+    flags = ",".join(trial_flags(None, cycles=motion.count, range_m=motion.range_m,
+                                 delay_s=delay_s, duration_s=duration_s))
+    return flag_warnings({"trial_id": trial_id, "method": method, "flags": flags,
+                          "cycles": motion.count, "disp_range_m": motion.range_m,
+                          "delay_s": delay_s, "duration_s": duration_s} for method in methods)
 
 
 def _metadata(source_prov: dict | None, command: str, config: TrackConfig,
@@ -345,7 +391,7 @@ def track_file(
     stdin: IO[bytes] | None = None,
     stdout: IO[bytes] | None = None,
     *,
-    tracked: Sequence[pa.Table] | None = None,
+    tracked: Sequence[TrialTrack] | None = None,
     identity: tableio.FileIdentity | None = None,
 ) -> int:
     """Track every trial of ``src`` and write the tracks file ``dest``; returns the trial count.
@@ -354,11 +400,14 @@ def track_file(
     ``-`` output or a stdin input the tracks held until the input is fully read
     (the provenance needs its SHA-256 first, and a stream never gets partial
     output). Any bad trial raises :class:`InputError` before ``dest`` is
-    created or replaced. ``tracked``: the tracks of every trial of ``src`` (one table
-    per trial, in file order), computed elsewhere (a study tracks the parts of a big
-    file on several workers: :func:`track_row_groups`); ``src`` is then opened for its
-    schema, provenance and SHA-256 only, and the output is the same. ``identity``: the
-    :class:`~dsest.tableio.FileIdentity` of the file ``tracked`` was read from;
+    created or replaced. ``warn`` gets, in trial order once the output is written, the
+    warnings ``dsest estimate`` gives: a method whose k_hat(t) is null throughout, and the
+    motion flags (``low_excitation``, ``delay_vs_duration``). ``progress`` counts trials (their
+    total when the file's footer says it). ``tracked``: the :data:`TrialTrack` of every
+    trial of ``src`` (in file order), computed elsewhere (a study tracks the parts of a
+    big file on several workers: :func:`track_row_groups`); ``src`` is then opened for
+    its schema, provenance and SHA-256 only, and the output is the same. ``identity``:
+    the :class:`~dsest.tableio.FileIdentity` of the file ``tracked`` was read from;
     :class:`InputError` if ``src`` is another version of it now.
     """
     tableio.check_output(dest, "tracks", inputs=[src], stdout=stdout)
@@ -367,19 +416,27 @@ def track_file(
         source.check_identity(identity)
     schema.validate_schema(source.schema, source.name, required=REQUIRED)
     columns = _columns(source.schema.names, config)
-    total = source.num_row_groups if tracked is None else len(tracked)
+    total = trial_total(source) if tracked is None else len(tracked)
     from_file = str(src) != tableio.STDIO
     output = _Output(dest, source, command, config, stdout, hashing=from_file,
                      stream_early=from_file and str(dest) != tableio.STDIO)
+    warnings: list[str] = []
     with output:
         count = 0
-        tables = _tracked(source, columns, config) if tracked is None else tracked
-        for table in tables:
+        tracks = _tracked(source, columns, config) if tracked is None else tracked
+        for table, messages in tracks:
             count += 1
             output.put(table)
+            warnings += messages
             progress(count, total, "trials")
         if count == 0:
             raise InputError("no trials (the table has no rows)", file=source.name)
+    if total != count:  # the count was not known: say what was done
+        progress(count, count, "trials")
+    # Given once the output is written: a refused run prints its one error line only.
+    if warn is not None:
+        for message in warnings:
+            warn(message)
     return count
 
 
@@ -388,28 +445,28 @@ def track_row_groups(
     config: TrackConfig,
     row_groups: range,
     identity: tableio.FileIdentity | None = None,
-) -> tuple[list[pa.Table], tableio.FileIdentity]:
+) -> tuple[list[TrialTrack], tableio.FileIdentity]:
     """Track the trials of the row groups ``row_groups`` of the Parquet file ``src``: a part
     of a file that a study splits across workers (:mod:`dsest.jobs.study`).
 
-    Returns the tracks of those trials (one table per trial, in file order, of
-    ``config.schema``) and the :class:`~dsest.tableio.FileIdentity` of the file they
-    were read from; the parts' tables, concatenated, are what :func:`track_file` takes
-    as ``tracked`` (with that identity), and the output is that of the whole file
-    tracked at once. The file is not hashed here (the process that gathers the parts
-    hashes it, once). ``identity``: the version of the file the parts were cut from
-    (:class:`InputError` if ``src`` is another one now). A bad trial raises
-    :class:`InputError`.
+    Returns the :data:`TrialTrack` of those trials (its tracks, a table of
+    ``config.schema``, and its warnings; in file order) and the
+    :class:`~dsest.tableio.FileIdentity` of the file they were read from; the parts'
+    outcomes, concatenated, are what :func:`track_file` takes as ``tracked`` (with that
+    identity), and the output is that of the whole file tracked at once. The file is not
+    hashed here (the process that gathers the parts hashes it, once). ``identity``: the
+    version of the file the parts were cut from (:class:`InputError` if ``src`` is another
+    one now). A bad trial raises :class:`InputError`.
     """
     with tableio.open_source(src, hashing=False) as source:
         if identity is not None:
             source.check_identity(identity)
         schema.validate_schema(source.schema, source.name, required=REQUIRED)
         columns = _columns(source.schema.names, config)
-        tables = list(_tracked(source, columns, config, row_groups))
+        tracks = list(_tracked(source, columns, config, row_groups))
         read_from = source.identity()
     assert read_from is not None  # a file, not a stream
-    return tables, read_from
+    return tracks, read_from
 
 
 class _Output:
@@ -492,9 +549,9 @@ class _Output:
 
 
 def _tracked(source: tableio.TableSource, columns: list[str], config: TrackConfig,
-             row_groups: range | None = None) -> Iterator[pa.Table]:
-    """Tracks per trial, in file order (of ``row_groups`` only, if given); ``jobs > 1``
-    tracks that many trials at once."""
+             row_groups: range | None = None) -> Iterator[TrialTrack]:
+    """Tracks and warnings per trial, in file order (of ``row_groups`` only, if given);
+    ``jobs > 1`` tracks that many trials at once."""
     # One reading thread: concurrent read_row_group calls on one ParquetFile can fail
     # ("ReadRangeCache did not find matching cache entry"); the tracking is what runs on
     # ``jobs`` threads.
@@ -519,6 +576,15 @@ class _Current:
     t_first: float = math.nan
     last: pa.Table | None = None
     pending: pa.Table | None = None
+    #: output times so far, and per method how many of them have a k_hat
+    times: int = 0
+    estimated: np.ndarray | None = None
+
+    def count(self, rows: GridRows) -> None:
+        """Count the output rows ``rows`` of this trial (for the null-track warning)."""
+        found = np.count_nonzero(np.isfinite(rows.k_hat), axis=1)
+        self.estimated = found if self.estimated is None else self.estimated + found
+        self.times += rows.size
 
 
 def _checked(chunk: pa.Table, name: str, cur: _Current) -> pa.Table | None:
@@ -579,7 +645,9 @@ def follow_stream(
     With ``dest = -`` the rows of every input batch are written and flushed at
     once (a live consumer sees them); with a file they are written per trial
     and the file appears when the stream ends. The input's SHA-256 is not known
-    when the output starts, so its provenance records ``sha256: null``.
+    when the output starts, so its provenance records ``sha256: null``. ``warn`` gets,
+    as each trial ends, a line per method whose k_hat(t) was null throughout (the motion
+    flags of :func:`track_file` need the whole trial, which a stream does not keep).
     """
     out_stream = stdout if stdout is not None else sys.stdout.buffer
     tableio.check_output(dest, "tracks", inputs=[src], stdout=out_stream)
@@ -602,7 +670,7 @@ def follow_stream(
         meta = _metadata(prov, command, config, inputs, True)
         with tableio.TableSink(dest, config.schema, meta, stdout=stdout) as sink:
             live_out = str(dest) == tableio.STDIO
-            count = _follow(reader, name, config, sink, live_out, out_stream, progress)
+            count = _follow(reader, name, config, sink, live_out, out_stream, progress, warn)
         if live.timed_out and warn is not None:
             warn(f"{name}: no new data for {config.idle_timeout_s} s; stopped following")
         return count
@@ -610,7 +678,7 @@ def follow_stream(
         live.close()
 
 
-def _follow(reader, name, config, sink, live_out, out_stream, progress) -> int:
+def _follow(reader, name, config, sink, live_out, out_stream, progress, warn) -> int:
     seen: set[str] = set()
     cur: _Current | None = None
     held: list[pa.Table] = []
@@ -624,10 +692,14 @@ def _follow(reader, name, config, sink, live_out, out_stream, progress) -> int:
         _check_delay(c, name)
         last = _tracked_rows(c.tracker, {}, name, c.keys.trial_id, finish=True)
         if last.size:
+            c.count(last)
             write(tracks_table(c.keys, last, config))
         if held:
             sink.write(pa.concat_tables(held))
             held.clear()
+        if warn is not None and c.estimated is not None:
+            for message in null_track_warnings(c.keys.trial_id, config, c.times, c.estimated):
+                warn(message)
         count += 1
         progress(count, None, "trials")
 
@@ -686,6 +758,7 @@ def _follow(reader, name, config, sink, live_out, out_stream, progress) -> int:
             cur.t_last = float(signals["t"][-1])
             cur.rows += chunk.num_rows
             if rows.size:
+                cur.count(rows)
                 write(tracks_table(cur.keys, rows, config))
     if cur is not None:
         finish(cur)

@@ -92,9 +92,23 @@ def _check_span(t: np.ndarray, steps: np.ndarray, file: str, key: str,
 
 
 def check_values(values: np.ndarray, spec: ChannelSpec, file: str,
-                 describe: Callable[[int], str] | None = None) -> np.ndarray:
-    """Check that a channel's raw values are finite and convert them to SI units."""
+                 describe: Callable[[int], str] | None = None,
+                 integer: bool | None = None) -> np.ndarray:
+    """Check that a channel's raw values are finite and convert them to SI units (float64).
+
+    Integer values (``integer``: whether the log holds the channel as integers; None: from
+    the dtype of ``values``) of a position or force are an :class:`InputError` unless the
+    mapping gives the channel's ``scale`` (:meth:`ChannelSpec.integer_problem`).
+    """
     describe = describe or (lambda i: f"sample {i + 1}")
+    values = np.asarray(values)
+    if integer is None:
+        integer = values.dtype.kind in "iu"
+    if integer:
+        problem = spec.integer_problem()
+        if problem is not None:
+            raise InputError(problem, file=file)
+    values = values.astype(np.float64, copy=False)
     bad = ~np.isfinite(values)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])

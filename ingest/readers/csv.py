@@ -120,10 +120,32 @@ def read(path: Path, source: SourceSpec) -> dict[str, Series]:
     raw_t = frame[source.time.column].to_numpy()
     t, _ = check_times(raw_t * source.time.seconds_per_unit, str(path), source.time.key,
                        describe=_row)
+    integers = _integer_columns(path, source, frame.height)
     out: dict[str, Series] = {}
     for name, spec in source.channels.items():
         assert spec.column is not None
         values = frame[spec.column].to_numpy()
         out[name] = Series(t, check_values(np.asarray(values, dtype=np.float64), spec,
-                                           str(path), _row))
+                                           str(path), _row, integer=spec.column in integers))
     return out
+
+
+#: A CSV cell that holds an integer (no decimal point, no exponent).
+_INTEGER = r"^\s*[+-]?[0-9]+\s*$"
+
+
+def _integer_columns(path: Path, source: SourceSpec, rows: int) -> set[str]:
+    """The columns of the channels that may not be integers (positions and forces without a
+    ``scale``: :meth:`~dsest.ingest.mapping.ChannelSpec.integer_problem`) whose first
+    ``rows`` cells are all written as integers. Read as text again: a float64 column
+    cannot tell ``12`` from ``12.0``."""
+    columns = sorted({spec.column for spec in source.channels.values()
+                      if spec.column is not None and spec.integer_problem() is not None})
+    if not columns:
+        return set()
+    try:
+        text = pl.read_csv(path, columns=columns, n_rows=rows,
+                           schema_overrides={c: pl.String for c in columns}, **_options(source))
+    except (pl.exceptions.PolarsError, OSError) as exc:
+        raise InputError(f"cannot read the CSV file: {_first_line(exc)}", file=path) from exc
+    return {c for c in columns if text[c].str.contains(_INTEGER).all()}

@@ -109,7 +109,10 @@ def _walk(data: dict[str, Any], text: str, key: str, path: Path) -> Any:
     return obj
 
 
-def _numeric(value: Any, key: str, what: str, path: Path) -> np.ndarray:
+def _numeric(value: Any, key: str, what: str, path: Path,
+             keep_integers: bool = False) -> np.ndarray:
+    """``value`` as a float64 array (``keep_integers``: an integer array stays one, so that
+    :func:`check_values` can tell); InputError for a struct or a non-numeric array."""
     if isinstance(value, dict):
         raise _fail(key, f"{what} is a struct (fields: {_names(value)}); name a numeric "
                          "field", path)
@@ -118,6 +121,8 @@ def _numeric(value: Any, key: str, what: str, path: Path) -> np.ndarray:
         kind = {"U": "text", "S": "text", "b": "logical", "c": "complex", "O": "a cell array"}
         raise _fail(key, f"{what} is not numeric ({kind.get(arr.dtype.kind, str(arr.dtype))})",
                     path)
+    if keep_integers and arr.dtype.kind in "iu":
+        return arr
     return arr.astype(np.float64, copy=False)
 
 
@@ -225,8 +230,8 @@ def read(path: Path, source: SourceSpec) -> dict[str, Series]:
                                  else (obj["time"], _scope_signal(obj, spec, path)))
             t = _column(_numeric(t_obj, key, f"{spec.variable} time", path), None, None, key,
                         f"{spec.variable} time", path) * unit
-        values = _column(_numeric(values_obj, key, spec.variable, path), spec.index, t.size,
-                         key, spec.variable, path)
+        values = _column(_numeric(values_obj, key, spec.variable, path, keep_integers=True),
+                         spec.index, t.size, key, spec.variable, path)
         if values.size != t.size:
             raise _fail(key, f"{spec.variable} has {values.size} samples but its time has "
                              f"{t.size}", path)

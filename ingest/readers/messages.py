@@ -158,14 +158,18 @@ def extract(messages: list[Any], path_text: str, key: str, topic: str, file: str
     return out
 
 
-def numbers(values: list[Any], key: str, topic: str, what: str, file: str) -> np.ndarray:
-    """``values`` as a float64 array; a value that is not a real number (bool, text,
-    a message, a sequence, None) is an :class:`InputError` naming the message."""
+def numbers(values: list[Any], key: str, topic: str, what: str, file: str,
+            keep_integers: bool = False) -> np.ndarray:
+    """``values`` as a float64 array (``keep_integers``: an integer array when every value is
+    an integer, so that :func:`check_values` can tell); a value that is not a real number
+    (bool, text, a message, a sequence, None) is an :class:`InputError` naming the message."""
     try:
         arr = np.array(values)
     except (ValueError, TypeError):
         arr = None
     if arr is not None and arr.ndim == 1 and arr.dtype.kind in "iuf":
+        if keep_integers and arr.dtype.kind in "iu":
+            return arr
         return arr.astype(np.float64, copy=False)
     for i, v in enumerate(values):
         if not is_number(v):
@@ -238,7 +242,8 @@ def channel_values(messages: list[Any], spec: ChannelSpec, topic: str, file: str
         # A ROS time is seconds whatever the stamp's unit: only its offset_s applies.
         return check_values(seconds, replace(spec, scale=1.0) if is_time else spec, file,
                             describe)
-    return check_values(numbers(values, key, topic, what, file), spec, file, describe)
+    return check_values(numbers(values, key, topic, what, file, keep_integers=True), spec,
+                        file, describe)
 
 
 def topic_series(source: SourceSpec, topic: str, specs: Sequence[ChannelSpec],

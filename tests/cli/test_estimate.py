@@ -437,3 +437,47 @@ def test_robot_option(tmp_path):
         else:
             assert lines[0].startswith(f"error: {path}: trial 'damped': column 'axis': no robot")
         assert not out.exists()
+
+
+# --- #22: nothing hidden -----------------------------------------------------------------
+
+
+def test_a_trial_whose_stiffness_changes_is_flagged_k0_varies(tmp_path):
+    from tests.estimators.dyad import dyad_trial, step_k0
+
+    t = np.arange(6000) / 500.0
+    step = dyad_trial("step", delay_s=0.16, k0=step_k0(t, at_s=6.0), duration_s=12.0,
+                      rate_hz=500.0)
+    flat = dyad_trial("flat", delay_s=0.16, k0=60.0, duration_s=12.0, rate_hz=500.0)
+    path = write_trials(tmp_path / "t.parquet", [flat, step])
+    out = tmp_path / "r.parquet"
+    result = CliRunner().invoke(cli, ["estimate", str(path), "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    rows = {(r["trial_id"], r["method"]): r for r in pl.read_parquet(out).to_dicts()}
+    for method in ("naive", "ols", "nwls"):
+        varies = rows[("step", method)]
+        assert "k0_varies" in varies["flags"].split(","), varies["flags"]
+        assert "k0_true goes from 60 to 120 N/m" in varies["note"]
+        assert "whole-trial reference fit k_ref" in varies["note"]
+        assert "k0_varies" not in rows[("flat", method)]["flags"]
+        line = [x for x in result.stderr.splitlines()
+                if x.startswith(f"warning: trial 'step': {method} k_hat flagged ")]
+        assert len(line) == 1 and "k0_varies: the stiffness changes within the trial" in line[0]
+    assert "'flat'" not in "".join(x for x in result.stderr.splitlines() if "k0_varies" in x)
+
+
+def test_a_refused_file_prints_its_error_only_not_the_earlier_trials_warnings(tmp_path):
+    short = trial("short", n=300)  # 3 s: too few cycles, flagged low_excitation
+    bad = trial("bad", n=300)
+    bad = bad.set_column(bad.schema.get_field_index("axis"), "axis", pa.array(["z"] * 300))
+    path = write_trials(tmp_path / "t.parquet", [short, bad])
+    out = tmp_path / "r.parquet"
+    result = CliRunner().invoke(cli, ["estimate", str(path), "-o", str(out)])
+    assert result.exit_code == 3, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "trial 'bad': column 'axis'" in lines[0], lines
+    assert not out.exists()
+    # The same file without the bad trial: its warnings are given.
+    ok = CliRunner().invoke(cli, ["estimate", str(write_trials(tmp_path / "ok.parquet",
+                                                               [short])), "-o", str(out)])
+    assert ok.exit_code == 0 and "trial 'short': naive k_hat flagged low_excitation" in ok.stderr

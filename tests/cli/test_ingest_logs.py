@@ -672,3 +672,34 @@ def test_an_output_that_does_not_fit_on_the_disk_exits_2(logs, tmp_path, monkeyp
     line = result.output.strip()
     assert line.startswith("error: --output: trial 'x-k060-d080-r00_expert' would write")
     assert not out.exists()
+
+
+def test_integer_log_columns_need_an_explicit_scale(logs, tmp_path):
+    """An H-MAN logger that writes positions in whole micrometres and forces in ADC counts."""
+    expert = logs / "logs" / "x-k060-d080-r00_expert.csv"
+    frame = pl.read_csv(expert)
+    frame.with_columns(pl.col("force_x").mul(1000).round().cast(pl.Int64),
+                       pl.col("pos_x_mm").mul(1000).round().cast(pl.Int64)
+                       .alias("pos_x_um")).write_csv(expert)
+    mapping = tmp_path / "um.toml"
+    mapping.write_text(CSV_MAPPING.replace('x1 = { column = "pos_{axis}_mm", scale = 0.001 }',
+                                           'x1 = { column = "pos_{axis}_um" }'))
+    args = ["ingest", "csv", expert, logs / "logs" / "x-k060-d080-r00_novice.csv",
+            "--axis", "x", "--delay", "0.08", "--k0", "60"]
+    line = _bad([*args, "--mapping", mapping], tmp_path / "o.parquet", expert)
+    assert ("mapping key source 'expert'.x1: column 'pos_x_um' holds integers (millimetres or "
+            "encoder counts, most likely), not float metres") in line
+    assert "add scale = ... to source 'expert'.x1" in line
+    mapping.write_text(CSV_MAPPING.replace('x1 = { column = "pos_{axis}_mm", scale = 0.001 }',
+                                           'x1 = { column = "pos_{axis}_um", scale = 1e-6 }'))
+    line = _bad([*args, "--mapping", mapping], tmp_path / "o.parquet", expert)
+    assert "source 'expert'.f1: column 'force_x' holds integers" in line
+    assert "not float newtons" in line
+    mapping.write_text(mapping.read_text().replace('f1 = { column = "force_{axis}" }',
+                                                   'f1 = { column = "force_{axis}", '
+                                                   'scale = 0.001 }'))
+    out = tmp_path / "ok.parquet"
+    _ok([*args, "--mapping", mapping, "-o", out])
+    got = pq.read_table(out)
+    assert got.schema.field("x1").type == pa.float64()
+    assert 0.001 < np.ptp(got.column("x1").to_numpy()) < 1.0  # metres, not micrometres

@@ -433,3 +433,100 @@ def test_follow_checks_the_round_trip_against_the_whole_trial(tmp_path):
     result, out = _follow_chunks(tmp_path, [short.slice(0, 50), short.slice(50)])
     assert result.exit_code == 3 and "column 'delay_s'" in result.stderr
     assert "too long" in result.stderr
+
+
+# --- #22: nothing hidden -----------------------------------------------------------------
+
+
+def _with_column(table: pa.Table, name: str, values) -> pa.Table:
+    array = values if isinstance(values, pa.Array) else pa.array(values)
+    return table.set_column(table.schema.get_field_index(name), name, array)
+
+
+def test_a_trial_without_motion_warns_as_estimate_does(tmp_path):
+    still = _with_column(trial("still", n=400), "x2_hat", np.zeros(400))
+    path = write_trials(tmp_path / "still.parquet", [trial("moving", n=400), still])
+    result = _run([path, "-o", tmp_path / "tracks.parquet"])
+    assert result.exit_code == 0, result.output
+    lines = result.stderr.splitlines()
+    for method in METHODS:
+        null = [x for x in lines if x.startswith(f"warning: trial 'still': {method} estimate "
+                                                 "is null: k_hat(t) is null at all ")]
+        assert len(null) == 1 and "min_excitation_m = 0.001 m" in null[0], lines
+    assert not any("'moving'" in x and "is null" in x for x in lines)
+    tracks = pl.read_parquet(tmp_path / "tracks.parquet")
+    assert tracks.filter(pl.col("trial_id") == "still")["k_hat"].null_count() > 0
+    # The flags' lines are dsest estimate's, word for word (one helper).
+    est = CliRunner().invoke(cli, ["estimate", str(path), "-o", str(tmp_path / "r.parquet")])
+    assert est.exit_code == 0, est.output
+
+    def flagged(text):
+        return sorted(x for x in text.splitlines() if "k_hat flagged" in x
+                      and "offset_suspect" not in x)
+
+    want = [x for x in flagged(est.stderr) if "'still'" in x]
+    assert want and [x for x in flagged(result.stderr) if "'still'" in x] == want
+    # -q: nothing.
+    quiet = _run([path, "-o", tmp_path / "q.parquet", "-q"])
+    assert quiet.exit_code == 0 and quiet.stderr == ""
+
+
+def test_follow_warns_of_a_track_that_is_null_throughout(tmp_path):
+    still = _with_column(trial("still", n=400), "x2_hat", np.zeros(400))
+    stream = tmp_path / "still.arrows"
+    stream.write_bytes(_stream_bytes([still.slice(0, 150), still.slice(150)]))
+    result = _run([stream, "--follow", "-o", tmp_path / "f.parquet"])
+    assert result.exit_code == 0, result.output
+    for method in METHODS:
+        assert (f"warning: trial 'still': {method} estimate is null: k_hat(t) is null at all "
+                in result.stderr), result.stderr
+
+
+def _progress_lines(stderr: str, label: str) -> list[str]:
+    return [x for x in stderr.splitlines() if x.startswith(f"{label}: ")]
+
+
+@pytest.mark.parametrize("command", ["track", "estimate"])
+def test_progress_counts_trials_not_row_groups(tmp_path, command):
+    tables = [trial("a", n=300), trial("b", n=300), trial("c", n=300)]
+    whole = pa.concat_tables(tables)
+    meta = pq.read_schema(write_trials(tmp_path / "w.parquet", tables)).metadata
+    one_group = tmp_path / "one_group.parquet"  # three trials in one row group
+    pq.write_table(whole.replace_schema_metadata(meta), one_group)
+    split = tmp_path / "split.parquet"  # one trial over three row groups
+    pq.write_table(tables[0].replace_schema_metadata(meta), split, row_group_size=100)
+    for path, n in ((one_group, 3), (split, 1), (tmp_path / "w.parquet", 3)):
+        result = CliRunner().invoke(cli, [command, str(path), "-o", str(tmp_path / "o.parquet")])
+        assert result.exit_code == 0, result.output
+        lines = _progress_lines(result.stderr, command)
+        assert lines and lines[-1].startswith(f"{command}: {n}/{n} trials"), (path.name, lines)
+        for line in lines:  # never more trials done than the total it gives
+            done, total = line.split()[1].split("/")
+            assert int(done) <= int(total), (path.name, lines)
+
+
+@pytest.mark.parametrize("column, dtype, words", [
+    ("x1", pa.int32(), "positions are float metres"),
+    ("x2_hat", pa.int64(), "positions are float metres"),
+    ("f1", pa.int16(), "forces are float newtons"),
+])
+def test_an_integer_position_or_force_column_is_refused(tmp_path, column, dtype, words):
+    mm = trial("mm", n=300)
+    values = np.round(mm.column(column).to_numpy() * 1000)  # millimetres (mN), say
+    bad = _with_column(mm, column, pa.array(values.astype(np.int64), dtype))
+    path = tmp_path / "int.parquet"  # the column's type is the file's: every trial has it
+    pq.write_table(bad, path)
+    for command in ("track", "estimate"):
+        out = tmp_path / f"{command}.parquet"
+        result = CliRunner().invoke(cli, [command, str(path), "-o", str(out)])
+        assert result.exit_code == 3, (command, result.output)
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1, (command, lines)
+        assert lines[0].startswith(f"error: {path}: trial 'mm': column '{column}': has type "
+                                   f"{dtype}: {words}"), lines
+        assert not out.exists()
+    stream = tmp_path / "int.arrows"
+    with ipc.new_stream(str(stream), bad.schema) as writer:  # as the file has it: integers
+        writer.write_table(bad)
+    result = _run([stream, "--follow", "-o", tmp_path / "f.parquet"])
+    assert result.exit_code == 3 and f"column '{column}': has type {dtype}" in result.stderr

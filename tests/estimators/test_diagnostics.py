@@ -5,7 +5,15 @@ import warnings
 import numpy as np
 import pytest
 
-from dsest.estimators.diagnostics import movement_cycles, outlier_flags, trial_flags
+from dsest.estimators.diagnostics import (
+    describe,
+    k0_range,
+    k0_varies_note,
+    movement_cycles,
+    null_warning,
+    outlier_flags,
+    trial_flags,
+)
 from dsest.estimators.driver import Trial, estimate_trial
 from dsest.estimators.methods import FLAGS, METHODS
 from tests.estimators.dyad import dyad
@@ -89,7 +97,7 @@ def test_outlier_is_robust_and_per_condition():
 
 def test_every_flag_is_known():
     assert set(FLAGS) == {"negative", "low_excitation", "delay_vs_duration", "offset_suspect",
-                          "outlier"}
+                          "k0_varies", "outlier"}
 
 
 def test_overflow_is_a_null_estimate_with_a_note_and_no_warning():
@@ -104,3 +112,30 @@ def test_overflow_is_a_null_estimate_with_a_note_and_no_warning():
                 assert r["k_hat"] is None, (offsets, r["method"])
                 assert "overflow" in r["note"] and "no excitation" not in r["note"]
     assert len(messages) >= 2 * len(METHODS)
+
+
+def test_k0_range_is_the_span_of_a_truth_that_changes_within_the_trial():
+    t = np.arange(1000) / 100.0
+    assert k0_range(np.where(t < 5, 60.0, 120.0)) == (60.0, 120.0)
+    assert k0_range(np.clip(60 + 10 * (t - 2), 60, 120)) == (60.0, 120.0)  # a ramp
+    assert k0_range(np.full(1000, 59.864)) is None  # a constant (realised) stiffness
+    assert k0_range(np.full(3, 60.0) + [0, 1e-13, 0]) is None  # rounding is not a change
+    assert k0_range(None) is None and k0_range(np.zeros(0)) is None
+
+
+def test_the_k0_varies_note_and_warning_say_what_the_ape_is_scored_against():
+    note = k0_varies_note(60.0, 120.0)
+    assert note.startswith("k0_varies: k0_true goes from 60 to 120 N/m within the trial")
+    assert "whole-trial reference fit k_ref" in note and "dsest track" in note
+    why = describe("k0_varies", {"k0_true": 90.0, "k_ref": 80.81})
+    assert "mean k0_true 90 N/m" in why and "k_ref = 80.81 N/m" in why
+    assert "k0_varies" in FLAGS and FLAGS.index("k0_varies") < FLAGS.index("outlier")
+
+
+def test_a_null_estimate_is_worded_once_for_estimate_and_track():
+    assert null_warning("a", "ols", "why") == "trial 'a': ols estimate is null: why"
+    flat = dyad(60.0, delay_s=0.16, duration_s=20.0)
+    still = {**flat, "x2_hat": np.zeros_like(flat["x2_hat"])}
+    messages: list[str] = []
+    estimate_trial(_trial(still), warn=messages.append)
+    assert [m for m in messages if m.startswith("trial 't': naive estimate is null: ")]

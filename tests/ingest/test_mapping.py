@@ -169,3 +169,26 @@ def test_parse_mapping_takes_a_document():
     src = m.sources[0]
     assert src.time.variable == "log.t" and src.time.seconds_per_unit == 1e-3
     assert src.channels["x1"].index == 1 and src.channels["f1"].signal == "F"
+
+
+def test_a_given_scale_is_what_lets_an_integer_channel_be_read(tmp_path):
+    m = load_mapping(_write(tmp_path, DESIGN_EXAMPLE))
+    expert, novice = m.sources
+    assert expert.channels["x1"].scaled and expert.channels["x1"].integer_problem() is None
+    assert novice.channels["f2"].scaled
+    # No scale: integers are refused, with the key and what to add.
+    problem = expert.channels["x2_hat"].integer_problem()
+    assert problem.startswith("mapping key source 'expert'.x2_hat: column 'remote_x' holds "
+                              "integers")
+    assert "not float metres" in problem and "add scale = ... to source 'expert'.x2_hat" in problem
+    assert "topic '/novice/pose' field 'pose.position.x'" in novice.channels["x2"].integer_problem()
+    forces = parse_mapping({"source": [{"role": "expert", "format": "mat",
+                                        "x1": {"variable": "x", "scale": 1e-3},
+                                        "f1": {"variable": "adc"},
+                                        "x2_hat": {"variable": "r", "scale": 1e-3},
+                                        "x2_hat_sent": {"variable": "sent"}}]}, "m.toml")
+    channels = forces.sources[0].channels
+    assert "variable 'adc' holds integers (ADC counts or millinewtons" in (
+        channels["f1"].integer_problem())
+    assert "not float newtons" in channels["f1"].integer_problem()
+    assert channels["x2_hat_sent"].integer_problem() is None  # a time: its unit converts it

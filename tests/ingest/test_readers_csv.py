@@ -49,15 +49,18 @@ def test_semicolon_delimiter_comments_and_preamble(tmp_path):
     path = tmp_path / "hebi.csv"
     path.write_text("HEBI log export v2\n# units: ms, mm, N\ntime_ms;pos_x_mm;force_x;remote_mm\n"
                     "0;1;2;3\n# a comment line\n5;2;3;4\n")
-    data = read(path, _source(delimiter=";", comment="#", skip_rows=1))
+    data = read(path, _source(delimiter=";", comment="#", skip_rows=1,
+                              f1={"column": "force_{axis}", "scale": 1.0}))
     assert list(data["x1"].t) == [0.0, 0.005]
     assert list(data["f1"].v) == [2.0, 3.0]
 
 
 def test_integer_columns_time_in_seconds_and_trailing_blank_lines(tmp_path):
     path = _csv(tmp_path, ["0,1,2,3,a", "1,2,3,4,b", "", ""])
-    data = read(path, _source(time={"column": "time_ms", "unit": "s"}))
+    data = read(path, _source(time={"column": "time_ms", "unit": "s"},
+                              f1={"column": "force_{axis}", "scale": 1}))
     assert data["x1"].t.dtype == np.float64 and list(data["x1"].t) == [0.0, 1.0]
+    assert data["f1"].v.dtype == np.float64 and list(data["x1"].v) == [0.001, 0.002]
 
 
 def _fails(path, source=None) -> str:
@@ -77,7 +80,7 @@ def test_text_in_a_numeric_column_names_column_key_and_row(tmp_path):
 
 
 def test_text_in_a_column_that_is_not_mapped_is_fine(tmp_path):
-    rows = [f"{5 * i},{i},{i},{i},{'x' if i % 2 else 3.5}" for i in range(10)]
+    rows = [f"{5 * i},{i},{i / 2},{i},{'x' if i % 2 else 3.5}" for i in range(10)]
     assert read(_csv(tmp_path, rows), _source())["x1"].v.size == 10
 
 
@@ -126,3 +129,28 @@ def test_values_that_overflow_in_si_units_are_bad_input_without_warnings(tmp_pat
         read(_csv(tmp_path, rows, name="far.csv"), _source(time={"column": "time_ms",
                                                                  "unit": "s"}))
     assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+
+
+def test_an_integer_position_or_force_column_needs_an_explicit_scale(tmp_path):
+    rows = [f"{5 * i},{10 * i},{i},{i / 4},n" for i in range(20)]  # force_x: whole newtons?
+    path = _csv(tmp_path, rows)
+    message = _fails(path)
+    assert ("mapping key source 'expert'.f1: column 'force_x' holds integers (ADC counts or "
+            "millinewtons, most likely), not float newtons") in message
+    assert "add scale = ... to source 'expert'.f1" in message and "scale = 1 if" in message
+    data = read(path, _source(f1={"column": "force_{axis}", "scale": 1}))
+    assert list(data["f1"].v[:3]) == [0.0, 1.0, 2.0]
+    # A position in whole millimetres without its scale: named, with what to add.
+    message = _fails(path, _source(x1={"column": "pos_{axis}_mm"},
+                                   f1={"column": "force_{axis}", "scale": 1}))
+    assert "source 'expert'.x1: column 'pos_x_mm' holds integers" in message
+    assert "not float metres" in message and "0.001 for millimetres" in message
+    # Values written as floats are floats, whatever they are; stamps and times may be
+    # integers (their unit converts them).
+    floats = _csv(tmp_path, [f"{5 * i},{10 * i},{i}.0,{i / 4},n" for i in range(20)],
+                  name="floats.csv")
+    assert list(read(floats, _source())["f1"].v[:2]) == [0.0, 1.0]
+    stamps = _csv(tmp_path, [f"{5 * i},{10 * i},{i}.5,{i / 4},{5 * i - 3}" for i in range(20)],
+                  header="time_ms,pos_x_mm,force_x,remote_mm,sent_ms", name="stamps.csv")
+    data = read(stamps, _source(x2_hat_sent={"column": "sent_ms", "unit": "ms"}))
+    assert np.allclose(data["x2_hat_sent"].v, (5 * np.arange(20) - 3) * 1e-3)

@@ -144,3 +144,15 @@ def test_damaged_v73_and_garbage_files(tmp_path):
                                                               "x1": {"variable": "x"}})
     assert "no such file" in _fails(tmp_path / "absent.mat", {"time": {"variable": "t"},
                                                               "x1": {"variable": "x"}})
+
+
+def test_an_integer_variable_needs_an_explicit_scale(tmp_path):
+    path = tmp_path / "counts.mat"
+    counts = np.round(X * 1e5).astype(np.int32)  # encoder counts of 10 um
+    savemat(path, {"t": T[:, None], "counts": counts[:, None], "f": 3 * X[:, None]})
+    doc = {"time": {"variable": "t"}, "x1": {"variable": "counts"}}
+    message = _fails(path, doc)
+    assert ("mapping key source 'expert'.x1: variable 'counts' holds integers (millimetres "
+            "or encoder counts, most likely), not float metres") in message
+    log = read(path, _source({**doc, "x1": {"variable": "counts", "scale": 1e-5}}))
+    assert log["x1"].v.dtype == np.float64 and np.allclose(log["x1"].v, 1e-5 * counts)

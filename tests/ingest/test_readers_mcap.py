@@ -278,9 +278,39 @@ def test_duplicate_timestamps_on_a_topic(tmp_path):
         w.start()
         cid = w.register_channel("/x", "json", 0)
         for i, t in enumerate([0, 10, 10, 20]):
-            w.add_message(cid, log_time=t, publish_time=t, data=json.dumps({"x": i}).encode())
+            w.add_message(cid, log_time=t, publish_time=t,
+                          data=json.dumps({"x": float(i)}).encode())
         w.finish()
     message = _fails(path, {"x1": {"topic": "/x", "field": "x"},
                             "f1": {"topic": "/x", "field": "x"},
                             "x2_hat": {"topic": "/x", "field": "x"}})
     assert "topic '/x': duplicate timestamp" in message
+
+
+def _int_file(path, n=50):
+    """/p: an encoder's integer counts and a float force, JSON, one message per 5 ms."""
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        w.start()
+        cid = w.register_channel("/p", "json", 0)
+        for i in range(n):
+            ns = T0_NS + i * 5_000_000
+            w.add_message(cid, log_time=ns, publish_time=ns, data=json.dumps(
+                {"counts": int(1000 * np.sin(i / 10)), "force": 0.5 * i + 0.25}).encode())
+        w.finish()
+    return path
+
+
+def test_integer_positions_need_an_explicit_scale(tmp_path):
+    path = _int_file(tmp_path / "int.mcap")
+    doc = {"x1": {"topic": "/p", "field": "counts"}, "f1": {"topic": "/p", "field": "force"},
+           "x2_hat": {"topic": "/p", "field": "force"}}
+    message = _fails(path, doc)
+    assert ("mapping key source 'expert'.x1: topic '/p' field 'counts' holds integers "
+            "(millimetres or encoder counts, most likely), not float metres") in message
+    assert "add scale = ... to source 'expert'.x1" in message
+    doc["x1"]["scale"] = 1e-5  # metres per count
+    log = read(path, _source(doc))
+    assert log["x1"].v.dtype == np.float64
+    assert np.allclose(log["x1"].v, 1e-5 * np.array([int(1000 * np.sin(i / 10))
+                                                      for i in range(50)]))

@@ -138,3 +138,40 @@ def test_trial_table_without_a_schema_infers_the_extras():
     assert table.column_names[-3:] == ["k0_true", "note", "count"]
     assert table.schema.field("count").type == pa.int64()
     assert table.column("note").to_pylist() == ["n"] * 4
+
+
+@pytest.mark.parametrize(("column", "kind", "words"), [
+    ("x1", pa.int32(), "positions are float metres"),
+    ("x2_hat", pa.int64(), "positions are float metres"),
+    ("x1_tilde", pa.int16(), "positions are float metres"),
+    ("x2", pa.uint32(), "positions are float metres"),
+    ("f1", pa.int64(), "forces are float newtons"),
+    ("f2", pa.int8(), "forces are float newtons"),
+])
+def test_an_integer_position_or_force_column_is_refused(column, kind, words):
+    table = trial("mm")
+    values = np.abs(np.round(table.column(column).to_numpy() * 1000))  # millimetres, say
+    table = table.set_column(table.schema.get_field_index(column), column,
+                             pa.array(values, pa.float64()).cast(kind, safe=False))
+    schema.validate_schema(table.schema, "f.parquet")  # the schema allows any number
+    with pytest.raises(InputError) as info:
+        schema.validate_trial(table, "f.parquet")
+    err = info.value
+    assert (err.file, err.trial, err.column) == ("f.parquet", "mm", column)
+    assert err.problem.startswith(f"has type {kind}: {words}")
+    # Read as a dictionary, the same.
+    coded = table.set_column(table.schema.get_field_index(column), column,
+                             table.column(column).dictionary_encode())
+    with pytest.raises(InputError, match=words):
+        schema.validate_trial(coded, "f.parquet")
+
+
+def test_integer_times_per_trial_numbers_and_unrecorded_sensors_are_accepted():
+    table = trial("ok")
+    n = table.num_rows
+    table = _replace(table, "k0_nominal", np.full(n, 60, dtype=np.int64))
+    table = _replace(table, "repeat", np.zeros(n, dtype=np.int32))
+    table = _replace(table, "t", np.arange(n, dtype=np.int64))  # seconds, whole ones
+    table = table.set_column(table.schema.get_field_index("x2"), "x2", pa.nulls(n, pa.int32()))
+    table = table.set_column(table.schema.get_field_index("f2"), "f2", pa.nulls(n, pa.int64()))
+    schema.validate_trial(table, "f")
