@@ -169,4 +169,4 @@ def test_two_runs_into_one_folder_never_mix(tmp_path):
         assert code == 0 or (code == 2 and "another dsest run" in err), (code, err)
     # Whichever run published last, the folder holds one run's files, never a mix.
     _check_run_folder(dest, _seed_of(dest / "trials.parquet"))
-    assert sorted(os.listdir(tmp_path)) == [".report.lock", "report"]
+    assert sorted(os.listdir(tmp_path)) == ["report"]  # no lock file left

@@ -32,6 +32,7 @@ from dsest.errors import ConfigError, InputError
 from dsest.ingest import schema
 from dsest.jobs.report_data import LOCAL_ID, Origin, ResultsInput, open_named
 from dsest.progress import Progress, no_progress
+from dsest.reports.k0_labels import K0Labels, schedule_label
 
 BOXPLOT, SIGNED, REGRESSION, TRACKING, GRID = (
     "ape_boxplot", "signed_error", "regression", "tracking", "network_grid")
@@ -53,9 +54,10 @@ P_ADJUST = ("none", "holm")
 CSS_PX_PER_IN = 160
 #: Prefix of the per-observer subfolders.
 OBSERVER_DIR = "observer_"
-#: Columns of a trials file that describe a trial's network cell and observer, and a
-#: simulated limb trial's limb and expert profile.
-DESIGN_COLUMNS = ("observer", "jitter_sd_s", "loss_rate", "limb", "profile")
+#: Columns of a trials file that describe a trial's network cell and observer, a
+#: simulated limb trial's limb and expert profile, and a simulated trial's k0 schedule (the
+#: name of its K0 when its stiffness varies: :mod:`dsest.reports.k0_labels`).
+DESIGN_COLUMNS = ("observer", "jitter_sd_s", "loss_rate", "limb", "profile", "k0_schedule")
 
 #: Every name a report may write: an old one the new report does not write is dropped.
 OWNED: frozenset[str] = frozenset(
@@ -310,7 +312,9 @@ def read_samples(path: str | Path, results: pl.DataFrame | ResultsInput, jobs: i
         columns = [*keys, *signals, *design_cols]
         if vel is not None:  # the whole trial: every canonical column it has
             columns += [c for c in schema.NAMES if c in has and c not in columns]
-        total = source.num_row_groups
+        from dsest.jobs.estimate import trial_total
+
+        total = trial_total(source)  # trials, not row groups (None: known at the end)
         seen = 0
         for table in source.iter_trials(columns, jobs=jobs):
             seen += 1
@@ -340,6 +344,8 @@ def read_samples(path: str | Path, results: pl.DataFrame | ResultsInput, jobs: i
                                       "limb": first.get("limb"),
                                       "profile": first.get("profile"),
                                       "partition": f.prefix})
+        if len(files) == 1 and total != seen:
+            progress(seen, seen, "trials")
         records.append(source.input_record())
         if len(files) > 1:
             progress(i, len(files), "files")
@@ -361,25 +367,6 @@ class _Tracks:
     notes: list[str]
     origin: Origin
     labels: dict[str, str]  # k0 schedule -> label for people
-
-
-def schedule_label(text: str) -> str:
-    """A k0 schedule for people: ``60>120@30`` -> ``60→120 N/m at 30 s``.
-
-    Ramps show their span (``at 20–40 s``); text that is not a schedule is kept.
-    """
-    from dsest.ingest.synth.schedule import parse_schedule
-
-    try:
-        sched = parse_schedule(text, key="k0_schedule")
-    except ConfigError:
-        return text
-    if sched.constant:
-        return f"{sched.initial:g} N/m"
-    values = "→".join(f"{v:g}" for v in sched.values)
-    times = ", ".join(f"{c.start_s:g} s" if c.start_s == c.end_s else
-                      f"{c.start_s:g}–{c.end_s:g} s" for c in sched.changes)
-    return f"{values} N/m at {times}"
 
 
 def read_tracks(path: str | Path, results: pl.DataFrame | ResultsInput,
@@ -432,6 +419,15 @@ def read_tracks(path: str | Path, results: pl.DataFrame | ResultsInput,
     return _Tracks(frame, metrics, tracking_summary(metrics), notes, origin, labels)
 
 
+def _schedules(tracks: pl.DataFrame) -> dict[str, str | None]:
+    """trial id -> k0 schedule of a tracks frame (for the names of the trials whose
+    stiffness varies, :func:`dsest.reports.k0_labels.k0_labels`)."""
+    if "k0_schedule" not in tracks.columns:
+        return {}
+    per = tracks.select("trial_id", "k0_schedule").unique("trial_id", keep="first")
+    return dict(zip(per["trial_id"].to_list(), per["k0_schedule"].to_list(), strict=True))
+
+
 def _attach_design(frame: pl.DataFrame, design: Mapping[str, Mapping[str, Any]]) -> pl.DataFrame:
     """The results with the samples' observer / network cell per trial (when not there yet)."""
     if not design:
@@ -442,7 +438,8 @@ def _attach_design(frame: pl.DataFrame, design: Mapping[str, Mapping[str, Any]])
         return frame
     rows = [{"trial_id": t, **{c: d.get(c) for c in cols}} for t, d in design.items()]
     types = {"trial_id": pl.String, "observer": pl.String, "jitter_sd_s": pl.Float64,
-             "loss_rate": pl.Float64, "limb": pl.String, "profile": pl.String}
+             "loss_rate": pl.Float64, "limb": pl.String, "profile": pl.String,
+             "k0_schedule": pl.String}
     table = pl.DataFrame(rows, schema={c: types[c] for c in ("trial_id", *cols)})
     return frame.join(table, on="trial_id", how="left")
 
@@ -477,7 +474,7 @@ def report_dir(
     _check_stdio(results, samples, tracks)
     dest = publish.check_folder_destination(dest)
     check_not_input(dest, results, samples, tracks)
-    with publish.staged_folder(dest, owned=owned_names(dest)) as staging:
+    with publish.staged_folder(dest, REPORT_WRITES) as staging:
         return build_report(results, staging, config, command, samples=samples,
                             tracks=tracks, progress=progress, warn=warn, stdin=stdin,
                             directory=dest, names=names)
@@ -501,15 +498,13 @@ def check_not_input(dest: Path, *inputs: str | Path | None) -> None:
                               "write the report to another folder", key="output")
 
 
-def owned_names(dest: Path) -> set[str]:
-    """The names in ``dest`` a new report replaces or drops: :data:`OWNED`, the
-    per-observer subfolders and the per-group (``KEY=VALUE``) subfolders (sorted inside by
-    the same rule: a user's own files in them are kept, :func:`dsest.publish.staged_folder`)."""
-    names = set(OWNED) | {GROUPS_CSV}
-    if dest.is_dir():  # sub-reports at any depth (--by two keys nests them)
-        for _, dirs, _ in os.walk(dest):
-            names |= {n for n in dirs if n.startswith(OBSERVER_DIR) or "=" in n}
-    return names
+#: Where a report writes in its folder (:class:`dsest.publish.Layout`): the names of
+#: :data:`OWNED` at the top and inside its sub-reports, which are the per-observer
+#: (``observer_*``) and per-group (``KEY=VALUE``, nested for several ``by`` keys)
+#: sub-folders. A file there that dsest did not write is refused before any work; a
+#: user's file anywhere else, in the folder or in a sub-report, is kept
+#: (:func:`dsest.publish.staged_folder`).
+REPORT_WRITES = publish.Layout(files=OWNED, folders=(f"{OBSERVER_DIR}*", "*=*"), sub_files=OWNED)
 
 
 def _check_stdio(*inputs: str | Path | None) -> None:
@@ -868,12 +863,18 @@ def _standard(frame: pl.DataFrame, folder: Path, job: _Job, observer: str | None
     from dsest.reports import claims as claims_mod
     from dsest.reports.figures_ape import ape_boxplot, signed_error_boxplot
     from dsest.reports.figures_regression import regression_figure
+    from dsest.reports.k0_labels import k0_labels
     from dsest.reports.style import ci_label
     from dsest.stats.compare import delay_tests, method_tests
     from dsest.stats.summary import condition_summary
 
     config, sampled, source_name = job.config, job.sampled, job.name
     notes = captions.data_notes(frame)
+    # Trials whose stiffness varies are named by their k0 schedule (the samples' column, or
+    # the tracks'), and a note says what their APE is scored against.
+    k0 = k0_labels(frame, None if job.tracked is None else _schedules(job.tracked.frame))
+    if k0:
+        notes.append(str(k0.note()))
     summary = condition_summary(frame)
     meth = method_tests(frame, config.test, alpha=config.alpha)
     meth.table = tables.with_direction(meth.table)
@@ -886,7 +887,7 @@ def _standard(frame: pl.DataFrame, folder: Path, job: _Job, observer: str | None
     else:
         skipped.append("Regression figure skipped: it needs the trials' samples "
                        "(dsest report RESULTS --samples TRIALS -o DIR).")
-    notes += meth.notes + dels.notes
+    notes += [k0.relabel(n) for n in meth.notes + dels.notes]
     if tracked is not None:
         notes += tracked.notes
     vec = config.vector
@@ -906,19 +907,20 @@ def _standard(frame: pl.DataFrame, folder: Path, job: _Job, observer: str | None
         marks = ape_boxplot(frame, meth.table, folder / f"{BOXPLOT}.png",
                             folder / f"{BOXPLOT}.{vec}", config.alpha, config.dpi,
                             test_name=config.test, p_adjust=config.p_adjust,
-                            share_y=share).stars
+                            share_y=share, k0_labels=k0).stars
         figure(BOXPLOT, "APE per trial",
-               captions.boxplot_caption(config.test, config.alpha, config.p_adjust))
+               captions.boxplot_caption(config.test, config.alpha, config.p_adjust, bool(k0)))
         signed_error_boxplot(frame, folder / f"{SIGNED}.png", folder / f"{SIGNED}.{vec}",
-                             config.dpi, share_y=share)
-        figure(SIGNED, "Signed error per trial", captions.signed_caption())
+                             config.dpi, share_y=share, k0_labels=k0)
+        figure(SIGNED, "Signed error per trial", captions.signed_caption(bool(k0)))
     else:
         skipped.append("APE and signed-error figures skipped: no trial has an APE (no "
                        "reference stiffness).")
     ci_text = ci_label(frame["ci_level"].to_list() if "ci_level" in frame.columns else [])
     if density is not None:
         regression_figure(density.sorted_panels(), folder / f"{REGRESSION}.png",
-                          folder / f"{REGRESSION}.{vec}", config.dpi, density.mode, ci_text)
+                          folder / f"{REGRESSION}.{vec}", config.dpi, density.mode, ci_text,
+                          k0_labels=k0)
         figure(REGRESSION, "Force–displacement regression",
                captions.regression_caption(density.mode, density.has_intervals, ci_text))
     sections = []
@@ -933,20 +935,20 @@ def _standard(frame: pl.DataFrame, folder: Path, job: _Job, observer: str | None
     files += [SUMMARY_CSV, METHODS_CSV, DELAYS_CSV, TRIALS_CSV]
     context = captions.context(frame, source_name if label is None else
                                f"{source_name}, the group {label}", config.test, config.alpha,
-                               tables.condition_count_text(summary), observer)
+                               tables.condition_count_text(summary, k0), observer)
     pooled = _pooled(frame, job)
     if pooled:
         context += " " + pooled
-    t_head, t_rows = tables.trial_rows(trial_frame, ci_text)
-    flagged = tables.flagged_rows(trial_frame)
+    t_head, t_rows = tables.trial_rows(trial_frame, ci_text, k0)
+    flagged = tables.flagged_rows(trial_frame, k0)
     md = tables.summary_markdown(summary, meth, dels, claim_list, notes, config.alpha, context,
                                  tracking=None if tracked is None else
                                  (tracked.summary, captions.tracking_context(
                                      tracked.frame, tracked.metrics, tracked.origin.name)),
-                                 flagged=flagged)
+                                 flagged=flagged, k0=k0)
     (folder / SUMMARY_MD).write_text(md, encoding="utf-8")
     files.append(SUMMARY_MD)
-    blocks = _table_blocks(summary, meth, dels, config)
+    blocks = _table_blocks(summary, meth, dels, config, k0)
     blocks.append(html.TableBlock(
         "Per trial", f"{len(t_rows)} trials: the estimate of each method (with its "
         f"{ci_text or 'confidence'} interval when the results have one), the reference, the "
@@ -957,11 +959,12 @@ def _standard(frame: pl.DataFrame, folder: Path, job: _Job, observer: str | None
                      frame["trial_id"].n_unique(), flagged, marks, label)
 
 
-def _table_blocks(summary: pl.DataFrame, meth: Any, dels: Any, config: ReportConfig
-                  ) -> list[Any]:
+def _table_blocks(summary: pl.DataFrame, meth: Any, dels: Any, config: ReportConfig,
+                  k0: K0Labels | None = None) -> list[Any]:
     from dsest.reports import html, tables
 
-    head, rows = tables.summary_rows(summary)
+    k0 = k0 or K0Labels()
+    head, rows = tables.summary_rows(summary, k0)
     return [
         html.TableBlock("Error by condition", "Median [q1, q3] (n trials) of the APE and the "
                         "median signed error in percent, and the mean reference stiffness.",
@@ -970,11 +973,12 @@ def _table_blocks(summary: pl.DataFrame, meth: Any, dels: Any, config: ReportCon
                         tables.test_description(meth.test) + f"Bold: p < {config.alpha:g}. Holm: "
                         f"over the {meth.tested} tests of this table. Negative r: a has the "
                         "lower APE; direction: a is better (lower median APE) or worse than b.",
-                        *tables.method_rows(meth, config.alpha), METHODS_CSV, anchor="methods"),
+                        *tables.method_rows(meth, config.alpha, k0), METHODS_CSV,
+                        anchor="methods"),
         html.TableBlock("Delays compared within each axis × K0 × method",
                         f"Wilcoxon rank-sum test, two-sided. Bold: p < {config.alpha:g}. Holm: "
                         f"over the {dels.tested} tests of this table. Negative r: the shorter "
-                        "delay has the lower APE.", *tables.delay_rows(dels, config.alpha),
+                        "delay has the lower APE.", *tables.delay_rows(dels, config.alpha, k0),
                         DELAYS_CSV, anchor="delays"),
     ]
 

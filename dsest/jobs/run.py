@@ -24,23 +24,26 @@ the velocity-dependence index and the separation of the spastic limb from the no
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from dsest import publish
+from dsest import manifest, publish
 from dsest.estimators.robot import RobotDynamics
 from dsest.jobs.estimate import EstimateConfig, TrialFit, estimate_file, trial_fitter
 from dsest.jobs.report import (
     GRID,
+    OWNED,
+    REPORT_WRITES,
     ReportConfig,
     ReportOutcome,
     build_report,
-    owned_names,
 )
 from dsest.progress import Progress, no_progress
 
 TRIALS, RESULTS = "trials.parquet", "results.parquet"
+#: Where a run writes in its folder: the report's places, and the trials and results.
+RUN_WRITES = replace(REPORT_WRITES, files=OWNED | {TRIALS, RESULTS})
 
 
 @dataclass
@@ -95,7 +98,7 @@ def run_dir(
     report_config = report_config or ReportConfig(jobs=jobs)
     dest = publish.check_folder_destination(dest)
     final_trials, final_results = dest / TRIALS, dest / RESULTS
-    with publish.staged_folder(dest, owned=owned_names(dest) | {TRIALS, RESULTS}) as staging:
+    with publish.staged_folder(dest, RUN_WRITES) as staging:
         trials, results = staging / TRIALS, staging / RESULTS
         # Each trial is fitted in the simulation's thread as it is made, while the writer
         # encodes the previous ones (the encoding is the slower of the two), instead of
@@ -107,6 +110,7 @@ def run_dir(
                        tap=lambda table: fitted.append(fit(table)))
         estimate_file(trials, results, estimate_config, command, progress=progress("estimate"),
                       warn=warn, record_as=str(final_trials), fitted=fitted)
+        manifest.hash_ahead(trials)  # the biggest file, for the manifest: hashed meanwhile
         outcome = build_report(results, staging, report_config, command, samples=trials,
                                progress=progress("report"), warn=warn, directory=dest,
                                names={str(trials): str(final_trials),

@@ -448,7 +448,9 @@ def split(task: PartitionTask, trials_per_task: int | str | None
 
 def check_study_output(dest: str | Path, source: str | Path) -> Path:
     """The results folder, resolved; ConfigError (before any work) for ``-``, a file, a
-    missing parent, or the study's own folder."""
+    missing parent, the study's own folder, a folder inside the study (its results would
+    be read as part of it) or one that holds the study (results among the inputs). A
+    glob's study folder is its root (:func:`dsest.dataset.glob_root`)."""
     if str(dest) == tableio.STDIO:
         raise ConfigError("the results of a study are a folder; give a folder name, not -",
                           key="output")
@@ -463,7 +465,43 @@ def check_study_output(dest: str | Path, source: str | Path) -> Path:
     if os.path.isdir(source) and os.path.realpath(source) == str(out):
         raise ConfigError(f"{str(dest)!r} is the study folder itself; write the results to "
                           "another folder", key="output")
+    text = str(source)
+    if os.path.isdir(text):
+        root = os.path.realpath(text)
+    elif any(c in text for c in "*?["):
+        root = os.path.realpath(dataset.glob_root(text))
+    else:
+        return out  # no such study: its discovery says so
+    if str(out) == root or str(out).startswith(root + os.sep):
+        raise ConfigError(f"{str(dest)!r} is inside the study {text!r}: its results would be "
+                          "read as part of the study, and the study's files in it skipped; "
+                          "write the results to a folder outside the study", key="output")
+    if root.startswith(str(out) + os.sep):
+        raise ConfigError(f"the study {text!r} is inside {str(dest)!r}: its results would "
+                          "land among the study's files; write the results to a folder "
+                          "outside the study", key="output")
     return out
+
+
+def check_partitions(out: Path, tasks: Sequence[PartitionTask]) -> None:
+    """Refuse (ConfigError naming the path, before any work) a task whose results path is
+    taken by something that is not a dsest partition (a file without the partition record
+    in its metadata, a folder) or lies below a file: dsest never replaces it."""
+    def taken(task: PartitionTask) -> str | None:
+        path = Path(task.output)
+        for parent in reversed(path.relative_to(out).parents[:-1]):
+            if os.path.lexists(out / parent) and not (out / parent).is_dir():
+                return str(out / parent)
+        if os.path.lexists(path) and (not path.is_file() or read_record(path) is None):
+            return str(path)
+        return None
+
+    for problem in ordered_map(taken, tasks, max(1, min(_CHECK_THREADS, len(tasks)))):
+        if problem is not None:
+            raise ConfigError(f"{problem} is not a results file of dsest (no partition record "
+                              f"in its metadata) and this run would write there; nothing was "
+                              f"written: move it out of {out}, or choose another output "
+                              "folder", key="output")
 
 
 def plan(source: str | Path, out: Path, config: Any, command: str,
@@ -555,8 +593,13 @@ def run_study(job_name: str, source: str | Path, dest: str | Path, config: Any,
     _, tasks = plan(source, out, config, command, force, job_name)
     spec = engine or EngineSpec()
     check_engine(spec)
+    check_partitions(out, tasks)
     summary = StudySummary(files=len(tasks))
     with publish.FolderLock(out):
+        # Temporaries of killed runs, next to any partition (the up-to-date ones too,
+        # which no task rewrites): removed before the tasks start.
+        if out.is_dir():
+            publish.remove_dead_temporaries(out)
         # Which partitions are up to date: footers and hashes read here, on a few threads
         # (hashing releases the GIL), so that only stale files become tasks and a rerun
         # with nothing to do starts no worker (and submits no SLURM job).

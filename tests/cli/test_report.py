@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
+from dsest import manifest
 from dsest.cli.main import cli
 from dsest.jobs.estimate import EstimateConfig, estimate_file
 from tests.reports import fake
@@ -36,7 +37,7 @@ def test_report_with_samples(files, tmp_path):
     assert {"ape_boxplot.png", "ape_boxplot.pdf", "signed_error.png", "signed_error.pdf",
             "regression.png", "regression.pdf", "summary.csv", "wilcoxon_methods.csv",
             "wilcoxon_delays.csv", "trials.csv", "summary.md",
-            "index.html"} == {p.name for p in out.iterdir()}
+            "index.html", manifest.NAME} == {p.name for p in out.iterdir()}
     assert "index.html" in r.stderr
 
 
@@ -183,3 +184,42 @@ def test_the_report_names_the_intervals_level_the_results_were_made_with(tmp_pat
     page = html.unescape(re.sub(r"data:image[^\"]+", "", (out / "index.html").read_text()))
     assert "[90 % CI]" in page and "upper 90 % confidence bound" in page
     assert "95 %" not in page
+
+
+def test_samples_with_an_integer_position_column_exit_3_naming_trial_and_column(files, tmp_path):
+    import numpy as np
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    trials, results = files
+    table = pq.read_table(trials)
+    i = table.schema.get_field_index("x2")
+    mm = np.round(table.column("x2").to_numpy() * 1000).astype(np.int32)  # millimetres
+    bad = tmp_path / "mm.parquet"
+    pq.write_table(table.set_column(i, pa.field("x2", pa.int32()), pa.array(mm)), bad)
+    out = tmp_path / "rep"
+    r = invoke("report", results, "--samples", bad, "-o", out)
+    assert r.exit_code == 3, r.output
+    lines = [x for x in r.stderr.strip().splitlines() if not x.startswith("report: ")]
+    first = table.column("trial_id")[0].as_py()
+    assert len(lines) == 1 and lines[0].startswith(
+        f"error: {bad}: trial '{first}': column 'x2': has type int32: positions are float "
+        "metres"), lines
+    assert not out.exists()
+
+
+def test_the_samples_progress_counts_trials_not_row_groups(files, tmp_path):
+    import pyarrow.parquet as pq
+
+    trials, results = files
+    one_group = tmp_path / "one_group.parquet"  # every trial in one row group
+    table = pq.read_table(trials)
+    pq.write_table(table, one_group)
+    n = len(set(table.column("trial_id").to_pylist()))
+    r = invoke("report", results, "--samples", one_group, "-o", tmp_path / "rep", "--dpi", 60)
+    assert r.exit_code == 0, r.output
+    lines = [x for x in r.stderr.splitlines() if x.startswith("report: ") and "trials" in x]
+    assert lines and lines[-1].startswith(f"report: {n}/{n} trials"), lines
+    for line in lines:
+        done, total = line.split()[1].split("/")
+        assert int(done) <= int(total), lines

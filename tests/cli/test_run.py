@@ -9,7 +9,7 @@ from pathlib import Path
 import polars as pl
 from click.testing import CliRunner
 
-from dsest import tableio
+from dsest import manifest, tableio
 from dsest.cli.main import cli
 
 DSEST = shutil.which("dsest") or str(Path(sys.executable).parent / "dsest")
@@ -28,7 +28,8 @@ def test_small_run_keeps_trials_results_and_report(tmp_path):
     out = tmp_path / "out"
     r = invoke("run", *SMALL, "--seed", "5", "--test", "signed-rank", "-o", out)
     assert r.exit_code == 0, r.output
-    assert {p.name for p in out.iterdir()} == REPORT | {"trials.parquet", "results.parquet"}
+    assert {p.name for p in out.iterdir()} == REPORT | {"trials.parquet", "results.parquet",
+                                                        manifest.NAME}
     trials = tableio.open_source(out / "trials.parquet")
     assert trials.num_row_groups == 6  # 1 axis x 1 k0 x 2 delays x 3 repeats
     steps = tableio.open_source(out / "results.parquet").provenance["steps"]
@@ -116,7 +117,8 @@ def test_paper_protocol_end_to_end(tmp_path):
     proc = subprocess.run([DSEST, "run", "-o", str(out), "-q"], capture_output=True)
     elapsed = time.perf_counter() - start
     assert proc.returncode == 0, proc.stderr
-    assert {p.name for p in out.iterdir()} == REPORT | {"trials.parquet", "results.parquet"}
+    assert {p.name for p in out.iterdir()} == REPORT | {"trials.parquet", "results.parquet",
+                                                        manifest.NAME}
     assert tableio.open_source(out / "trials.parquet").num_row_groups == 160
     summary = pl.read_csv(out / "summary.csv")
     assert summary.height == 16 * 3 and set(summary["n"].to_list()) == {10}

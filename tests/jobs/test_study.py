@@ -3,7 +3,10 @@
 import json
 import os
 import shutil
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import polars as pl
 import pyarrow as pa
@@ -168,10 +171,15 @@ def test_what_changed_is_estimated_again(study, tmp_path):
     now = partitions(out)
     changed = {k for k in bits if now[k] != bits[k]}
     assert changed == {"subject=S01/session=2/trials.parquet"}
-    # A deleted or damaged partition is made again; the others are not touched.
+    # A deleted partition is made again; a damaged one (no partition record to read) is
+    # refused, named, until it is removed: dsest replaces only its own results files.
     (out / "subject=S02" / "session=2" / "trials.parquet").unlink()
     damaged = out / "subject=S02" / "session=1" / "trials.parquet"
     damaged.write_bytes(damaged.read_bytes()[:100])
+    with pytest.raises(ConfigError, match="no partition record") as refused:
+        _run(study, out)
+    assert str(damaged) in str(refused.value) and len(damaged.read_bytes()) == 100
+    damaged.unlink()
     stamps = _stamps(out)
     redo = _run(study, out)
     assert (redo.estimated, redo.skipped) == (2, 2)
@@ -257,10 +265,9 @@ def test_bad_outputs_are_refused(study, tmp_path, monkeypatch, dest, problem):
     assert err.value.key == "output"
 
 
-def test_results_inside_the_study_and_orphans(study, tmp_path):
-    out = study / "results"
+def test_orphans_are_kept_and_named(study, tmp_path):
+    out = tmp_path / "results"
     assert _run(study, out).files == 4
-    assert _run(study, out).skipped == 4  # its own results are not inputs
     session_path(study, 2, 2).unlink()
     warnings = []
     summary = _run(study, out, warn=warnings.append)
@@ -327,3 +334,56 @@ def test_track_a_study_like_one_file(study, tmp_path):
     # estimate into the tracks folder: another job, every partition is made again
     assert _run(study, out).estimated == 4
     assert read_record(out / "subject=S02" / "session=1" / "trials.parquet")["job"] == "estimate"
+
+
+def _tree(root: Path) -> dict[str, bytes | None]:
+    """Every path under ``root`` (hidden ones too) with a file's bytes."""
+    return {p.relative_to(root).as_posix(): p.read_bytes() if p.is_file() else None
+            for p in sorted(root.rglob("*"))}
+
+
+def test_results_inside_the_study_or_the_study_inside_the_results_is_refused(study, tmp_path):
+    """Refused before any work (exit 2): results inside the study (here S01's sessions would
+    be skipped, and the results read as the study's), or the study inside the results."""
+    before = _tree(tmp_path)
+    cases = [(study, study / "subject=S01"), (study, study / "results"),
+             (study / "subject=S01", study), (str(study / "**" / "*.parquet"), study / "res"),
+             (str(study / "subject=S01" / "*" / "*.parquet"), study)]
+    for source, out in cases:
+        with pytest.raises(ConfigError, match="inside") as refused:
+            _run(source, out)
+        assert "outside the study" in str(refused.value), (source, out)
+    assert _tree(tmp_path) == before  # nothing written, no lock file
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_a_file_at_a_results_path_that_is_not_a_partition_is_refused(study, tmp_path, force):
+    """The user's own file (here a copy of a trials file, so readable Parquet) where a
+    partition would go: refused before any work, naming it, even with force; never
+    replaced. So is a file where a partition's folder would go."""
+    out = tmp_path / "results"
+    mine = out / "subject=S01" / "session=2" / "trials.parquet"
+    mine.parent.mkdir(parents=True)
+    shutil.copy(session_path(study, 1, 2), mine)
+    before = _tree(tmp_path)
+    with pytest.raises(ConfigError, match="no partition record") as refused:
+        _run(study, out, force=force)
+    assert str(mine) in str(refused.value)
+    assert _tree(tmp_path) == before
+    mine.unlink()
+    (out / "subject=S02").write_text("the user's")
+    with pytest.raises(ConfigError, match="subject=S02"):
+        _run(study, out, force=force)
+    assert (out / "subject=S02").read_text() == "the user's"
+
+
+def test_dead_runs_temporaries_beside_up_to_date_partitions_are_removed(study, tmp_path):
+    out = tmp_path / "results"
+    _run(study, out)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    stale = out / "subject=S01" / "session=1" / f".trials.parquet.{dead}.0123abcd.tmp"
+    stale.write_bytes(b"half a partition")
+    again = _run(study, out)
+    assert again.skipped == 4 and not stale.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results", "study"]  # no lock file

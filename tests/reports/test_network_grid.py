@@ -4,13 +4,16 @@ per-observer reports (each trial counted once), paired observer tests, dsest run
 from __future__ import annotations
 
 import csv
+from pathlib import PurePosixPath
 
 import numpy as np
 import polars as pl
 import pytest
 from click.testing import CliRunner
 
+from dsest import manifest
 from dsest.cli.main import cli
+from dsest.jobs.run import RUN_WRITES
 from dsest.reports.network_grid import grid_rows, headline, headline_table, markdown
 from dsest.reports.observers import observer_tests, pair_ids
 
@@ -106,7 +109,11 @@ def test_dsest_run_protocol_network_reports_per_observer(tmp_path):
     assert {"network_grid.csv", "network_grid.md", "network_grid.png", "network_grid.pdf",
             "index.html", "results.parquet", "trials.parquet", "wilcoxon_observers.csv",
             "trials.csv", "observer_echo", "observer_shift"} <= names
-    assert not any(n.startswith(".") for n in names)  # no temporary file left
+    assert not any(n.startswith(".") for n in names - {manifest.NAME})  # no temporary left
+    # Every file the run wrote (per observer too) is at a place a run declares it writes.
+    written = manifest.Manifest.read(out)
+    assert written is not None and "observer_echo/index.html" in written.files
+    assert all(RUN_WRITES.writes(PurePosixPath(f)) for f in written.files)
     # 2 delays x 3 jitters x 3 losses x 2 repeats = 36 simulated trials per observer
     assert "echo n = 36 trials" in r.stderr and "shift n = 36 trials" in r.stderr
     results = pl.read_parquet(out / "results.parquet")

@@ -7,7 +7,7 @@ import pyarrow as pa
 import pyarrow.compute  # noqa: F401  (pa.compute)
 import pytest
 
-from dsest import provenance, tableio
+from dsest import manifest, provenance, tableio
 from dsest.errors import ConfigError, InputError
 from dsest.jobs.estimate import EstimateConfig, estimate_file
 from dsest.jobs.report import ReportConfig, report_dir
@@ -44,7 +44,8 @@ def test_full_report(paper, tmp_path):
     out = report_dir(results, tmp_path / "rep", ReportConfig(), "dsest report r",
                      samples=trials)
     rep = tmp_path / "rep"
-    assert {p.name for p in rep.iterdir()} == FILES == set(out.files)
+    assert {p.name for p in rep.iterdir()} == FILES | {manifest.NAME}
+    assert set(manifest.Manifest.read(rep).files) == FILES == set(out.files)
     assert (rep / "wilcoxon_methods.csv").read_text().splitlines()[0] == METHOD_COLUMNS
     assert (rep / "wilcoxon_delays.csv").read_text().splitlines()[0] == DELAY_COLUMNS
     assert (rep / "summary.csv").read_text().splitlines()[0] == (
@@ -196,9 +197,8 @@ def test_bad_inputs_leave_the_destination_alone(paper, tmp_path):
         report_dir(results, rep, FAST, "x", samples=tmp_path / "nope.parquet")
 
     assert {p.name: p.read_bytes() for p in rep.iterdir()} == before
-    # no staging folder or temporary left (the lock file .rep.lock stays, empty of meaning)
-    assert not [p for p in tmp_path.iterdir()
-                if p.name.startswith(".rep.") and p.name != ".rep.lock"]
+    # no staging folder, temporary or lock file left
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".rep.")]
 
 
 def test_bad_parameters(paper, tmp_path):

@@ -10,7 +10,7 @@ import pyarrow as pa
 import pytest
 from click.testing import CliRunner
 
-from dsest import provenance, tableio
+from dsest import manifest, provenance, tableio
 from dsest.cli.main import cli
 from dsest.errors import ConfigError, InputError
 from dsest.jobs.estimate import EstimateConfig, estimate_file
@@ -74,9 +74,9 @@ def test_report_with_tracks(step, tmp_path):
     rep = tmp_path / "rep"
     out = report_dir(results, rep, FAST, "dsest report r --tracks t", samples=trials,
                      tracks=tracks)
-    names = {p.name for p in rep.iterdir()}
+    names = {p.name for p in rep.iterdir()} - {manifest.NAME}
     assert TRACKING_FILES <= names and TRACKING_FILES <= set(out.files)
-    assert names == set(out.files)
+    assert names == set(out.files) == set(manifest.Manifest.read(rep).files)
 
     # The metrics CSV: one row per trial x method, exactly what the metrics module computes.
     csv_text = (rep / "tracking_metrics.csv").read_text()
@@ -245,7 +245,7 @@ def test_bad_tracks_are_refused_and_leave_the_report_as_it_was(step, tmp_path, c
     if column:
         assert f"column '{column}'" in text or f"column {column}" in text, text
     assert {p.name: p.read_bytes() for p in rep.iterdir()} == before
-    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == [".rep.lock"]
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
 
 
 def test_wrong_kind_of_file_as_tracks(step, tmp_path):
