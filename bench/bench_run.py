@@ -58,7 +58,9 @@ def stages() -> dict[str, float]:
         estimate_file(d / "trials.parquet", d / "results.parquet", EstimateConfig(), "bench")
         out["estimate"] = time.perf_counter() - start
         start = time.perf_counter()
-        report_dir(d / "results.parquet", d, ReportConfig(), "bench", samples=d / "trials.parquet")
+        # the report in a folder of its own: a report folder that holds its inputs is refused
+        report_dir(d / "results.parquet", d / "report", ReportConfig(), "bench",
+                   samples=d / "trials.parquet")
         out["report"] = time.perf_counter() - start
     return out
 
