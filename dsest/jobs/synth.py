@@ -7,6 +7,7 @@ the full resolved configuration (seed included) in the provenance.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -16,7 +17,7 @@ from typing import IO, Any
 import numpy as np
 import pyarrow as pa
 
-from dsest import provenance, tableio
+from dsest import provenance, publish, tableio
 from dsest.arrays import from_numpy
 from dsest.errors import ConfigError
 from dsest.ingest import guards, schema
@@ -202,6 +203,12 @@ def _tapped(tables: Iterable[pa.Table], tap: Callable[[pa.Table], object]
         yield table
 
 
+#: Where ``--emit-logs DIR`` writes: each trial's expert and novice logs, the mappings and
+#: the manifests that read them back (:func:`dsest.ingest.emit.emit_logs`).
+LOGS_LAYOUT = publish.Layout(patterns=("*_expert.*", "*_novice.*", "mapping*.toml",
+                                       "manifest*.csv"))
+
+
 def synth_file(
     config: SynthConfig,
     dest: str | Path,
@@ -257,8 +264,14 @@ def synth_file(
     count = 0
     table_schema = synth_schema(config)
     options = schema.trials_parquet(table_schema.names)
-    with tableio.TableSink(dest, table_schema, meta, stdout=stdout,
-                          options=options) as sink:
+    # The logs are built in a staging folder and published with their manifest after the
+    # trials file: a failure leaves neither, and a user's file where a log would go is
+    # refused here, before the simulation starts.
+    with contextlib.ExitStack() as stack:
+        logs = (None if emit is None
+                else stack.enter_context(publish.staged_folder(logs_dir, LOGS_LAYOUT)))
+        sink = stack.enter_context(tableio.TableSink(dest, table_schema, meta, stdout=stdout,
+                                                     options=options))
 
         def written(tables: Iterable[pa.Table]) -> Iterator[pa.Table]:
             nonlocal count
@@ -272,12 +285,12 @@ def synth_file(
         if tap is not None:
             simulated = _tapped(simulated, tap)
         tables = written(background(simulated))
-        if emit is None:
+        if emit is None or logs is None:
             for _ in tables:
                 pass
         else:
             drift = {"novice_drift_ppm": log_drift_ppm} if log_drift_ppm else {}
-            emit(tables, Path(logs_dir), log_format, config.seed, **drift)
+            emit(tables, logs, log_format, config.seed, **drift)
             for _ in tables:  # whatever the emitter did not consume still goes to the file
                 pass
     return count
