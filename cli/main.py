@@ -10,7 +10,6 @@ from typing import Any
 
 import click
 
-from dsest import __version__
 from dsest.cli.common import one_line_errors, verbosity_options
 from dsest.cli.lazy import LazyGroup
 
@@ -49,7 +48,7 @@ class DsestGroup(LazyGroup):
 
 @click.group(cls=DsestGroup, lazy=COMMANDS,
              context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(__version__, prog_name="dsest")
+@click.version_option(package_name="dsest", prog_name="dsest")
 @verbosity_options
 def cli() -> None:
     """Delay-compensated stiffness estimation for robot-mediated dyadic interaction.

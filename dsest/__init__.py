@@ -27,7 +27,18 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING
 
-__version__ = "0.1.0"
+
+def _version() -> str:
+    """The installed distribution's version (its one source is pyproject.toml), read from
+    the package metadata on first use of ``dsest.__version__``: importlib.metadata takes
+    about 40 ms to import, which ``import dsest`` and ``dsest --help`` need not pay."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("dsest")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "0+unknown"
+
 
 #: The public names served from their modules on first access.
 _LAZY = {
@@ -43,6 +54,7 @@ _SUBMODULES = ("errors",)
 __all__ = ["__version__", *_LAZY]
 
 if TYPE_CHECKING:
+    __version__: str
     from dsest import errors as errors
     from dsest.api import DsestWarning as DsestWarning
     from dsest.api import estimate as estimate
@@ -60,6 +72,9 @@ if TYPE_CHECKING:
 
 def __getattr__(name: str) -> object:
     """Load a public name of :data:`_LAZY` (or a light submodule) when it is first used."""
+    if name == "__version__":
+        globals()[name] = value = _version()
+        return value
     module = _LAZY.get(name)
     if module is not None:
         value = getattr(importlib.import_module(module), name)

@@ -42,10 +42,14 @@ def test_wheel_installs_only_dsest(tmp_path):
     shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
         ".git", ".venv", "build", "*.egg-info", "__pycache__", ".*_cache", ".hypothesis"))
     proc = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-v",
          "-w", str(tmp_path), str(src)], capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr
+    # The project's own metadata is current: no deprecation warning from setuptools.
+    assert "Deprecat" not in proc.stdout + proc.stderr, proc.stdout + proc.stderr
     (wheel,) = tmp_path.glob("dsest-*.whl")
+    meta = zipfile.ZipFile(wheel).read(wheel.name.split("-py3")[0] + ".dist-info/METADATA")
+    assert b"License-Expression: MIT" in meta and b"License-File: LICENSE" in meta
     tops = {name.split("/")[0] for name in zipfile.ZipFile(wheel).namelist()}
     assert tops == {"dsest", wheel.name.split("-py3")[0] + ".dist-info"}
     names = set(zipfile.ZipFile(wheel).namelist())
@@ -62,6 +66,8 @@ def test_wheel_installs_only_dsest(tmp_path):
         "from click.testing import CliRunner\n"
         "from dsest.cli.main import cli\n"
         "assert CliRunner().invoke(cli, ['estimate', '--help']).exit_code == 0\n"
+        "from importlib.metadata import version\n"
+        "assert dsest.__version__ == version('dsest'), dsest.__version__\n"
         "print(dsest.__file__, len(mods))\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
