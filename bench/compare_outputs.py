@@ -99,13 +99,17 @@ RUN_AT = Path(tempfile.gettempdir()) / "dsest-compare-run"
 
 
 def run(protocol: str, out: Path, pythonpath: str | None) -> None:
+    import fcntl
     import shutil
 
-    shutil.rmtree(RUN_AT, ignore_errors=True)
     shutil.rmtree(out, ignore_errors=True)
-    wall, _, peak = measure(["-q", "run", "--protocol", protocol, "-o", str(RUN_AT)],
-                            pythonpath)
-    RUN_AT.rename(out)
+    # One comparison at a time on this machine may use the shared path.
+    with open(f"{RUN_AT}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        shutil.rmtree(RUN_AT, ignore_errors=True)
+        wall, _, peak = measure(["-q", "run", "--protocol", protocol, "-o", str(RUN_AT)],
+                                pythonpath)
+        RUN_AT.rename(out)
     print(f"{'old' if pythonpath else 'new'}: {wall:.1f} s, {peak / 1e6:.0f} MB",
           file=sys.stderr)
 
