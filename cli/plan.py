@@ -27,21 +27,31 @@ def engine_options(f: Callable) -> Callable:
     return f
 
 
-def parse_counts(text: str, key: str = "repeats") -> tuple[int, ...]:
-    """``2..20`` (every count from 2 to 20) or ``2,4,8``; ConfigError naming ``key``."""
+def parse_counts(text: str, key: str = "repeats",
+                 check: Callable[[int, int], None] | None = None) -> tuple[int, ...]:
+    """``2..20`` (every count from 2 to 20) or ``2,4,8``; ConfigError naming ``key``.
+
+    ``check(count, largest)`` is called with how many counts the text gives and the
+    largest before any list is made (the plan's size guard: ``2..1000000000`` is refused
+    there, not after a billion integers).
+    """
     from dsest.errors import ConfigError
 
-    out: list[int] = []
+    spans: list[range] = []
     for item in (i.strip() for i in text.split(",") if i.strip()):
         low, sep, high = item.partition("..")
         try:
-            out.extend(range(int(low), int(high) + 1) if sep else [int(item)])
+            spans.append(range(int(low), int(high) + 1) if sep else range(int(item),
+                                                                           int(item) + 1))
         except ValueError:
             raise ConfigError(f"expected counts like 2..20 or 2,4,8, got {text!r}",
                               key=key) from None
-    if not out:
+    spans = [r for r in spans if len(r)]
+    if not spans:
         raise ConfigError(f"expected counts like 2..20 or 2,4,8, got {text!r}", key=key)
-    return tuple(out)
+    if check is not None:
+        check(sum(len(r) for r in spans), max(r[-1] for r in spans))
+    return tuple(n for r in spans for n in r)
 
 
 @click.command()
@@ -102,21 +112,27 @@ def plan(k_from: float, k_to: float, delay_s: str, method: str, target: float, a
       dsest plan --from 60 --to 63 --delay 320ms --duration 10,20,40 --repeats 5 \\
                  --rate 200 -o length/
     """
-    from dsest.cli.ingest_synth import _list, config_from_options
-    from dsest.jobs.plan import PlanSpec, answer
+    from dsest.ingest.synth.options import config_from_options
+    from dsest.jobs.plan import PlanSpec, answer, check_size
     from dsest.jobs.plan import plan as run
+    from dsest.units import parse_delays, parse_durations
 
     base = config_from_options(config=config, set_values=set_values, seed=seed, rate=rate)
-    delay = _list(delay_s, "delay_s", unit_ms=True)
+    delay = parse_delays(delay_s, "delay_s")
     if len(delay) != 1:
         from dsest.errors import ConfigError
 
         raise ConfigError(f"one delay, got {delay_s!r}", key="delay_s")
-    lengths = () if durations_s is None else tuple(_list(durations_s, "durations_s",
-                                                         unit_ms=True))
+    lengths = () if durations_s is None else tuple(parse_durations(durations_s, "durations_s"))
+    engine = engine_spec(jobs, study)
+
+    def sized(count: int, largest: int) -> None:
+        check_size(counts=count, n_max=largest, experiments=experiments, durations_s=lengths,
+                   base=base, engine=engine)
+
     spec = PlanSpec(k_from=k_from, k_to=k_to, delay_s=delay[0], method=method, target=target,
-                    alpha=alpha, repeats=parse_counts(repeats), durations_s=lengths,
-                    experiments=experiments, axis=axis, base=base)
+                    alpha=alpha, repeats=parse_counts(repeats, check=sized),
+                    durations_s=lengths, experiments=experiments, axis=axis, base=base)
     for d in spec.lengths:  # every simulator key checked before any work
         spec.protocol_config(d)
     inputs = []
@@ -124,7 +140,7 @@ def plan(k_from: float, k_to: float, delay_s: str, method: str, target: float, a
         from dsest.provenance import input_record
 
         inputs.append(input_record(config))
-    outcome = run(spec, output, command_line(), engine_spec(jobs, study), dpi=dpi,
+    outcome = run(spec, output, command_line(), engine, dpi=dpi,
                   inputs=inputs, progress=StderrProgress("plan"), warn=warn)
     for duration in outcome.points:
         info(f"plan: {answer(spec, outcome, duration)}")

@@ -65,7 +65,7 @@ def sweep(grid: str, output: str, chunk: int | None, dpi: int, jobs: int, **stud
     Examples:
       dsest sweep docs/examples/sensitivity_grid.toml -o sensitivity/
       dsest sweep grid.toml -o sweep/ --jobs 2
-      dsest sweep grid.toml -o sweep/ --scheduler dask://head:8786
+      dsest sweep grid.toml -o sweep/ --scheduler dask://scheduler.example.org:8786
     """
     from dsest.jobs.sweep import load_grid
     from dsest.jobs.sweep import sweep as run

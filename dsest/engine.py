@@ -12,6 +12,10 @@ of trials of a big one), not a sample: an engine costs milliseconds per task.
 * ``dask://HOST:PORT``: the workers of a running ``dask.distributed`` scheduler
   (``dask scheduler`` plus ``dask worker`` processes, or a cluster a site runs).
   The workers must import the same dsest and see the files at the same paths.
+  :func:`check_engine` makes sure the address is one before any work: within
+  :data:`PROBE_TIMEOUT_S` the name must resolve, the port accept and the peer greet
+  with dask's handshake (:func:`probe_scheduler`); anything else (nothing listening,
+  another protocol, an HTTP server, silence) is a :class:`ConfigError` naming it.
 * ``slurm``: a ``dask_jobqueue.SLURMCluster`` started here (its scheduler runs in
   this process), which submits ``workers`` SLURM jobs; each job has
   ``cores_per_worker`` cores and ``memory`` and runs one single-threaded dask worker
@@ -26,14 +30,18 @@ from __future__ import annotations
 
 import abc
 import contextlib
+import math
 import multiprocessing
 import os
 import re
 import select
 import shutil
 import signal
+import socket
+import struct
 import sys
 import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass
@@ -56,6 +64,12 @@ _DASK = re.compile(r"^dask://(?P<host>[^:/\s]+|\[[0-9a-fA-F:]+\]):(?P<port>\d{1,
 _WALLTIME = re.compile(r"^(\d+-)?\d+(:\d{1,2}){0,2}$")
 _MEMORY = re.compile(r"^\d+(\.\d+)?\s*([kKMGTP]i?B?|B)?$")
 _CONNECT_TIMEOUT_S = 10
+#: Longest the check of a ``dask://`` address takes (name lookup, connection and the
+#: scheduler's handshake, together), s: a scheduler greets a new connection at once.
+PROBE_TIMEOUT_S = 5.0
+#: Largest greeting a dask scheduler sends (its handshake is about 60 bytes): a longer
+#: frame is another protocol.
+MAX_HANDSHAKE_BYTES = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -122,6 +136,49 @@ class EngineSpec:
         """A SLURM option: the value given, else its default."""
         value = getattr(self, key)
         return SLURM_DEFAULTS[key] if value is None else value
+
+    @property
+    def parallelism(self) -> int | None:
+        """How many tasks run at once: ``jobs`` (local), SLURM jobs x cores per job (slurm);
+        None for a dask scheduler (its workers can come and go)."""
+        if self.kind == "local":
+            return self.jobs
+        if self.kind == "slurm":
+            return int(self.slurm("workers")) * int(self.slurm("cores_per_worker"))
+        return None
+
+
+#: Longest projected run a sweep or a plan starts, s (30 days on the engine's workers): a
+#: longer one is refused before any work, saying what would fit.
+MAX_RUN_S = 30 * 86400.0
+
+
+def duration_text(seconds: float) -> str:
+    """``seconds`` for a message: ``40 s``, ``12 min``, ``5.2 h``, ``3.1 days``, ``3.17e+04
+    years`` (a unit once there are two of it)."""
+    if not math.isfinite(seconds):
+        return "forever"
+    for unit, size in (("years", 365 * 86400.0), ("days", 86400.0), ("h", 3600.0),
+                       ("min", 60.0)):
+        if seconds >= 2 * size:
+            return f"{seconds / size:.3g} {unit}"
+    return f"{seconds:.3g} s"
+
+
+def run_time_problem(serial_s: float, parallel_s: float, spec: EngineSpec, what: str
+                     ) -> str | None:
+    """Why a run of ``what`` projected at ``serial_s`` seconds in this process plus
+    ``parallel_s`` seconds of tasks (one worker's time) is too long for
+    :data:`MAX_RUN_S` on ``spec``'s workers, or None (a dask scheduler's workers are not
+    known: only ``serial_s`` counts there)."""
+    workers = spec.parallelism
+    total = serial_s + (parallel_s / workers if workers else 0.0)
+    if math.isfinite(total) and total <= MAX_RUN_S:
+        return None
+    where = (f"on {workers} worker{'s' if workers != 1 else ''}" if workers
+             else "in this process")
+    return (f"{what} would take about {duration_text(total)} {where}, more than the "
+            f"{duration_text(MAX_RUN_S)} a run may take")
 
 
 class Engine(abc.ABC):
@@ -261,12 +318,145 @@ def slurm_cluster(spec: EngineSpec) -> Any:
     return jobqueue.SLURMCluster(**slurm_cluster_options(spec))
 
 
+def _not_a_scheduler(spec: EngineSpec, why: str) -> ConfigError:
+    return ConfigError(f"{spec.scheduler} is not a dask scheduler: {why}; give the port "
+                       "'dask scheduler' listens on (8786 by default; 8787 is its dashboard)",
+                       key="scheduler")
+
+
+def _resolve(host: str, port: int, timeout_s: float) -> list[tuple[Any, ...]]:
+    """``socket.getaddrinfo`` of ``host`` within ``timeout_s`` (a lookup that hangs is left
+    to finish in its own thread); raises ``TimeoutError`` or ``socket.gaierror``."""
+    found: list[Any] = []
+
+    def lookup() -> None:
+        try:
+            found.append(socket.getaddrinfo(host, port, type=socket.SOCK_STREAM))
+        except OSError as exc:  # gaierror included
+            found.append(exc)
+
+    thread = threading.Thread(target=lookup, name="dask-lookup", daemon=True)
+    thread.start()
+    thread.join(timeout_s)
+    if not found:
+        raise TimeoutError
+    if isinstance(found[0], OSError):
+        raise found[0]
+    return list(found[0])
+
+
+def _receive(sock: socket.socket, size: int, deadline: float) -> bytes:
+    """Exactly ``size`` bytes from ``sock`` before ``deadline`` (``time.monotonic``), or
+    fewer if the peer closes; ``TimeoutError`` when the deadline passes."""
+    data = bytearray()
+    while len(data) < size:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError
+        sock.settimeout(left)
+        chunk = sock.recv(size - len(data))
+        if not chunk:
+            break
+        data += chunk
+    return bytes(data)
+
+
+def _is_handshake(payload: bytes) -> bool:
+    """Whether ``payload`` (one frame group of dask's TCP protocol) is a dask handshake: a
+    message with the ``python`` and ``pickle-protocol`` a scheduler announces."""
+    try:
+        from distributed.protocol import loads
+        from distributed.protocol.utils import unpack_frames
+
+        frames, _ = unpack_frames(payload, partial=True)
+        message = loads(frames, deserialize=False)
+    except Exception:  # noqa: BLE001 - whatever does not decode is not dask's protocol
+        return False
+    return isinstance(message, dict) and "python" in message and "pickle-protocol" in message
+
+
+def probe_scheduler(spec: EngineSpec, timeout_s: float | None = None) -> None:
+    """Raise :class:`ConfigError` (key ``scheduler``, naming the address) unless a dask
+    scheduler answers at ``spec``'s ``dask://`` address within ``timeout_s`` seconds
+    (None: :data:`PROBE_TIMEOUT_S`).
+
+    A dask scheduler greets every new connection with its handshake (8 bytes of length,
+    then a small msgpack message), so the check needs no request: a name that does not
+    resolve, a port nothing listens on, a peer that closes, sends nothing (an HTTP
+    server waits for a request) or sends anything else are refused, in at most
+    ``timeout_s`` in all, and nothing larger than :data:`MAX_HANDSHAKE_BYTES` is read.
+    The greeting is sent back (a valid handshake), so the scheduler logs nothing.
+    """
+    m = _DASK.match(spec.scheduler)
+    if m is None:
+        raise ValueError(f"{spec.scheduler!r} is not a dask:// scheduler")
+    host, port = m["host"].strip("[]"), int(m["port"])
+    timeout_s = PROBE_TIMEOUT_S if timeout_s is None else timeout_s
+    deadline = time.monotonic() + timeout_s
+    try:
+        addresses = _resolve(host, port, timeout_s)
+    except TimeoutError:
+        raise ConfigError(f"cannot reach the dask scheduler at {spec.scheduler}: looking up "
+                          f"{host!r} took more than {timeout_s:g} s", key="scheduler") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot reach the dask scheduler at {spec.scheduler}: unknown host "
+                          f"{host!r} ({exc.strerror or exc})", key="scheduler") from None
+    problem = "no address to connect to"
+    for family, kind, proto, _, where in addresses:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            problem = f"no connection within {timeout_s:g} s"
+            break
+        sock = socket.socket(family, kind, proto)
+        try:
+            sock.settimeout(left)
+            try:
+                sock.connect(where)
+            except TimeoutError:
+                problem = f"no connection within {timeout_s:g} s"
+                continue
+            except OSError as exc:
+                problem = ("nothing listens on that port (connection refused)"
+                           if isinstance(exc, ConnectionRefusedError)
+                           else exc.strerror or str(exc))
+                continue
+            try:
+                head = _receive(sock, 8, deadline)
+                if len(head) < 8:
+                    raise _not_a_scheduler(spec, "it closed the connection without dask's "
+                                                 "handshake")
+                (size,) = struct.unpack("Q", head)  # dask's frame length, native order
+                if not 0 < size <= MAX_HANDSHAKE_BYTES:
+                    raise _not_a_scheduler(spec, "it answers in another protocol")
+                payload = _receive(sock, size, deadline)
+            except TimeoutError:
+                raise _not_a_scheduler(spec, f"it sent nothing within {timeout_s:g} s (a "
+                                             "dask scheduler greets at once)") from None
+            except OSError as exc:
+                raise _not_a_scheduler(spec, f"the connection failed "
+                                             f"({exc.strerror or exc})") from None
+            if len(payload) < size or not _is_handshake(payload):
+                raise _not_a_scheduler(spec, "it answers in another protocol")
+            with contextlib.suppress(OSError):
+                sock.settimeout(max(0.1, deadline - time.monotonic()))
+                sock.sendall(head + payload)
+            return
+        finally:
+            sock.close()
+    raise ConfigError(f"cannot reach the dask scheduler at {spec.scheduler}: {problem}",
+                      key="scheduler")
+
+
 def check_engine(spec: EngineSpec) -> None:
     """Raise :class:`ConfigError` (key ``scheduler``) now if ``spec``'s engine cannot start
-    here: the cluster extra is missing, or SLURM's ``sbatch`` is not on the PATH."""
+    here: the cluster extra is missing, a ``dask://`` address is not a dask scheduler
+    that answers (:func:`probe_scheduler`, within :data:`PROBE_TIMEOUT_S`), or SLURM's
+    ``sbatch`` is not on the PATH. Nothing is created: call it before the outputs."""
     if spec.kind == "local":
         return
     require_cluster(spec, "distributed")
+    if spec.kind == "dask":
+        probe_scheduler(spec)
     if spec.kind == "slurm":
         require_cluster(spec, "dask_jobqueue")
         if shutil.which("sbatch") is None:
@@ -278,7 +468,8 @@ def open_engine(spec: EngineSpec) -> Engine:
     """The engine ``spec`` describes, ready to :meth:`~Engine.map` (use as a context manager).
 
     Raises :class:`ConfigError` (key ``scheduler``) when the cluster extra is missing,
-    the dask scheduler cannot be reached, or SLURM's ``sbatch`` is not on the PATH.
+    the dask scheduler cannot be reached or is not one (:func:`check_engine`), or
+    SLURM's ``sbatch`` is not on the PATH.
     """
     if spec.kind == "local":
         return LocalEngine(spec.jobs)
@@ -287,9 +478,9 @@ def open_engine(spec: EngineSpec) -> Engine:
     if spec.kind == "dask":
         try:
             client = distributed.Client(spec.address, timeout=_CONNECT_TIMEOUT_S)
-        except (OSError, TimeoutError) as exc:
-            raise ConfigError(f"cannot reach the dask scheduler at {spec.address}: "
-                              f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}",
+        except Exception as exc:  # noqa: BLE001 - it answered the probe, then failed: say so
+            text = str(exc).splitlines()[0] if str(exc) else "the connection failed"
+            raise ConfigError(f"cannot reach the dask scheduler at {spec.scheduler}: {text}",
                               key="scheduler") from None
         workers = len(client.scheduler_info().get("workers", {}))
         return DaskEngine(client, description=f"dask scheduler {spec.address}, "

@@ -6,12 +6,20 @@ band (or bar) from their first to their third quartile (the levels of
 :func:`dsest.stats.sweep_summary.level_bins`). A numeric key is drawn on its own scale as
 lines (a sampled key also shows every configuration as a dot), a text key (a named
 linked group's labels) as points at evenly spaced positions, the methods side by side.
+
+Failed configurations are drawn, never left out silently: each one is an ``x`` on the
+axis at its level (its value, for a sampled key), one legend entry per reason (``failed
+(unstable)``); a level where every configuration failed has no point and breaks the
+line, and every level where some failed says how many ran (``1/2`` above it). With
+failures the legend stands beside the axes.
 """
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import polars as pl
@@ -21,6 +29,8 @@ from dsest.stats.sweep_summary import MAX_LEVELS, is_numeric, marginal_summary
 
 #: The file names of :func:`figure_name`, as a glob (the figures a sweep folder may hold).
 FIGURE_GLOB = "ape_*.png"
+#: Colours of the failed configurations' markers, one per reason (in order of the reasons).
+FAILED_COLOURS = ("#8B0000", "#4D4D4D", "#000000", "#7F3F00")
 
 
 def figure_name(key: str) -> str:
@@ -32,8 +42,9 @@ def sweep_figure(rows: pl.DataFrame, key: str, methods: Sequence[str], png: str 
                  dpi: int = 200) -> None:
     """Draw the APE per method against the swept ``key`` into ``png`` (PNG at ``dpi``).
 
-    ``rows``: a sweep's results rows of the configurations that ran (one per configuration
-    x condition x method; ``ape_median`` in %, a column named ``key``).
+    ``rows``: a sweep's results rows (one per configuration x condition x method;
+    ``ape_median`` in %, a column named ``key``); a failed configuration's rows have a
+    ``reason`` and no APE (they are drawn as failures, see the module's doc).
     """
     summary = marginal_summary(rows, [key]) if rows.height else None
     numeric = rows.height > 0 and is_numeric(rows[key])
@@ -41,11 +52,14 @@ def sweep_figure(rows: pl.DataFrame, key: str, methods: Sequence[str], png: str 
     longest = 0 if numeric or summary is None else max(len(v) for v in summary["level"])
     tilted = longest > 6
     bottom = 0.45 + (0.036 * longest if tilted else 0.0)  # inches: room for tilted labels
+    failures = "reason" in rows.columns and rows["reason"].is_not_null().any()
+    side = 1.45 if failures else 0.0  # inches: the legend beside the axes, clear of the data
     with style.rc_context():
         fig = style.new_figure(max(3.4, 0.35 * (summary["level"].n_unique() if tilted and
-                                                summary is not None else 0)), 1.95 + bottom)
-        style.place_grid(fig, left=0.5, right=0.1, bottom=bottom, top=0.2, wspace=0.1,
-                         hspace=0.1, nrows=1, ncols=1)
+                                                summary is not None else 0)) + side,
+                               1.95 + bottom)
+        style.place_grid(fig, left=0.5, right=0.1 + side, bottom=bottom, top=0.2,
+                         wspace=0.1, hspace=0.1, nrows=1, ncols=1)
         ax = fig.add_subplot(1, 1, 1)
         labels: list[str] = []
         for i, method in enumerate(methods):
@@ -76,11 +90,59 @@ def sweep_figure(rows: pl.DataFrame, key: str, methods: Sequence[str], png: str 
         if not numeric and labels:
             ax.set_xticks(np.arange(len(labels)), labels, rotation=40 if tilted else 0,
                           ha="right" if tilted else "center", rotation_mode="anchor")
+        ax.set_ylim(bottom=0)
+        if summary is not None:
+            _draw_failures(ax, rows, summary, key, numeric, labels)
         ax.set_xlabel(key)
         ax.set_ylabel("median APE (%)")
-        ax.set_ylim(bottom=0)
         if summary is None:
             ax.set_title("no configuration ran")
+        elif failures:
+            if not summary["rows"].sum():
+                ax.set_title("every configuration failed")
+            handles, names = ax.get_legend_handles_labels()
+            shown = {style.label(m) for m in methods}  # the methods first, then the failures
+            order = sorted(range(len(names)), key=lambda i: names[i] not in shown)
+            ax.legend([handles[i] for i in order], [names[i] for i in order], frameon=False,
+                      loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
         else:
             ax.legend(frameon=False, loc="best")
         style.save(fig, Path(png), None, dpi)
+
+
+def _draw_failures(ax: Any, rows: pl.DataFrame, summary: pl.DataFrame, key: str,
+                   numeric: bool, labels: Sequence[str]) -> None:
+    """Mark the failed configurations of ``rows`` (those with a ``reason``): an ``x`` on the
+    axis at each one's level (a numeric key: its value), a legend entry per reason, and
+    ``ran/all`` above every level where some (not all) failed."""
+    if "reason" not in rows.columns or "failed" not in summary.columns:
+        return
+    failed = rows.filter(pl.col("reason").is_not_null()).unique(subset=["config"],
+                                                                maintain_order=True)
+    if failed.height == 0:
+        return
+    position = {level: float(i) for i, level in enumerate(labels)}
+    for colour, ((reason,), part) in zip(itertools.cycle(FAILED_COLOURS),
+                                         failed.group_by("reason", maintain_order=True)):
+        if numeric:
+            x = part[key].cast(pl.Float64).to_numpy()
+        else:
+            x = np.array([position.get(str(v), np.nan) for v in part[key].cast(pl.String)])
+        ax.plot(x, np.zeros(len(x)), "x", color=colour, markersize=5.0, markeredgewidth=1.2,
+                clip_on=False, zorder=5, label=f"failed ({reason})")
+    levels = summary.group_by("level", maintain_order=True).agg(
+        pl.col("level_low").first(), pl.col("level_high").first(),
+        pl.col("configurations").max(), pl.col("failed").max()).filter(
+        (pl.col("failed") > 0) & (pl.col("failed") < pl.col("configurations")))
+    if levels.height:  # a level where all failed has its x marks and no point to qualify
+        first = levels.row(0, named=True)
+        ax.plot([], [], " ", label=f"{first['configurations'] - first['failed']}/"
+                                   f"{first['configurations']} above a level:\nconfigurations "
+                                   "that ran")
+    for r in levels.iter_rows(named=True):
+        at = ((r["level_low"] + r["level_high"]) / 2 if numeric
+              else position.get(str(r["level"]), np.nan))
+        ax.annotate(f"{r['configurations'] - r['failed']}/{r['configurations']}", (at, 1.0),
+                    xycoords=("data", "axes fraction"), xytext=(0, 1.5),
+                    textcoords="offset points", ha="center", va="bottom", fontsize=5.5,
+                    color=FAILED_COLOURS[0])

@@ -7,6 +7,11 @@ levels and the conditions pooled) give the median and quartiles of the configura
 median APE and the median of their median signed error. A numeric key with more than
 :data:`MAX_LEVELS` distinct values (a random sample) is cut into :data:`BINS` bins of
 equal counts (quantiles of its values). Quantiles are linear (numpy's default).
+
+A configuration that failed (the simulator refused it, its fits had no excitation) has
+rows with a ``reason`` and no APE: it counts among the level's ``configurations`` and
+``failed``, never in the medians, and the level's ``status`` says so (``ok``, ``failed
+(unstable)`` when every configuration at the level failed, ``1 of 2 failed (unstable)``).
 """
 
 from __future__ import annotations
@@ -24,7 +29,8 @@ MAX_LEVELS = 12
 BINS = 10
 #: Columns of summary.csv: APE and signed error in %.
 MARGINAL_COLUMNS = ("parameter", "level", "level_low", "level_high", "configurations",
-                    "method", "rows", "ape_median", "ape_q1", "ape_q3", "signed_median")
+                    "method", "rows", "ape_median", "ape_q1", "ape_q3", "signed_median",
+                    "failed", "status")
 
 
 def is_numeric(series: pl.Series) -> bool:
@@ -57,19 +63,35 @@ def level_bins(values: pl.Series) -> tuple[pl.Series, pl.Series, pl.Series]:
             pl.Series(high, dtype=pl.Float64))
 
 
+def level_status(configurations: int, failed: int, reasons: Sequence[str]) -> str:
+    """A level's ``status``: ``ok``, ``failed (REASONS)`` when all its configurations
+    failed, ``FAILED of CONFIGURATIONS failed (REASONS)`` when some did."""
+    if not failed:
+        return "ok"
+    why = f" ({'; '.join(sorted(set(reasons)))})" if reasons else ""
+    return f"failed{why}" if failed >= configurations else (
+        f"{failed} of {configurations} failed{why}")
+
+
 def marginal_summary(rows: pl.DataFrame, keys: Sequence[str]) -> pl.DataFrame:
     """summary.csv: per swept key x level x method, the configurations and rows at that
     level, the median and quartiles of their ``ape_median`` and the median of their
-    ``signed_median`` (%). Levels in order of value (numbers) or first appearance (text)."""
+    ``signed_median`` (%), the configurations that failed and the level's ``status``
+    (:func:`level_status`; a failed configuration's rows carry its ``reason``). Levels in
+    order of value (numbers) or first appearance (text)."""
     frames = []
+    if "reason" not in rows.columns:
+        rows = rows.with_columns(pl.lit(None, pl.String).alias("reason"))
     for key in keys:
         label, low, high = level_bins(rows[key]) if rows.height else (
             pl.Series([], dtype=pl.String), pl.Series([], dtype=pl.Float64),
             pl.Series([], dtype=pl.Float64))
-        frame = rows.select("config", "method", "ape_median", "signed_median").with_columns(
+        frame = rows.select("config", "method", "ape_median", "signed_median",
+                            "reason").with_columns(
             label.alias("level"), low.alias("level_low"), high.alias("level_high"),
             pl.lit(key).alias("parameter"), pl.int_range(pl.len()).alias("_first"))
         ape = pl.col("ape_median").drop_nulls()
+        failing = pl.col("reason").is_not_null()
         agg = frame.group_by("parameter", "level", "method").agg(
             pl.col("level_low").first(), pl.col("level_high").first(),
             pl.col("config").n_unique().cast(pl.Int64).alias("configurations"),
@@ -78,7 +100,12 @@ def marginal_summary(rows: pl.DataFrame, keys: Sequence[str]) -> pl.DataFrame:
             ape.quantile(0.25, interpolation="linear").alias("ape_q1"),
             ape.quantile(0.75, interpolation="linear").alias("ape_q3"),
             pl.col("signed_median").drop_nulls().median().alias("signed_median"),
+            pl.col("config").filter(failing).n_unique().cast(pl.Int64).alias("failed"),
+            pl.col("reason").drop_nulls().unique().sort().alias("_reasons"),
             pl.col("_first").min())
+        agg = agg.with_columns(pl.struct("configurations", "failed", "_reasons").map_elements(
+            lambda r: level_status(r["configurations"], r["failed"], r["_reasons"]),
+            return_dtype=pl.String).alias("status"))
         order = "level_low" if is_numeric(rows[key]) else "_first"
         frames.append(agg.sort([order, method_order(pl.col("method"))], nulls_last=True)
                       .select(MARGINAL_COLUMNS))
@@ -94,9 +121,11 @@ def markdown_table(summary: pl.DataFrame) -> str:
     for (key,), part in summary.group_by("parameter", maintain_order=True):
         methods = part["method"].unique(maintain_order=True).to_list()
         out.append(f"### {key}\n")
+        status = "status" in part.columns
         out.append("| " + " | ".join([str(key), "configurations",
-                                       *[f"{m} median APE % [q1, q3]" for m in methods]]) + " |")
-        out.append("|" + "---|" * (2 + len(methods)))
+                                       *[f"{m} median APE % [q1, q3]" for m in methods],
+                                       *(["status"] if status else [])]) + " |")
+        out.append("|" + "---|" * (2 + len(methods) + status))
         for (level,), rows in part.group_by("level", maintain_order=True):
             cells = [str(level), str(rows["configurations"].max())]
             for m in methods:
@@ -106,6 +135,8 @@ def markdown_table(summary: pl.DataFrame) -> str:
                 else:
                     cells.append(f"{r['ape_median'][0]:.2f} [{r['ape_q1'][0]:.2f}, "
                                  f"{r['ape_q3'][0]:.2f}]")
+            if status:
+                cells.append(str(rows["status"][0]))
             out.append("| " + " | ".join(cells) + " |")
         out.append("")
     return "\n".join(out)

@@ -13,6 +13,7 @@ from distributed import Client, LocalCluster
 from dsest import engine
 from dsest.engine import EngineSpec
 from dsest.errors import ConfigError
+from tests.fakeservers import closed_port, fake_server
 
 
 def square_and_pid(x: int) -> tuple[int, int]:
@@ -26,15 +27,16 @@ def fail_on_three(x: int) -> int:
 
 
 @pytest.mark.parametrize("scheduler, kind", [
-    ("local", "local"), ("slurm", "slurm"), ("dask://10.0.0.5:8786", "dask"),
-    ("dask://sched.lab.org:8786/", "dask"), ("dask://[::1]:8786", "dask"),
+    ("local", "local"), ("slurm", "slurm"), ("dask://192.0.2.5:8786", "dask"),
+    ("dask://scheduler.example.org:8786/", "dask"), ("dask://[::1]:8786", "dask"),
 ])
 def test_scheduler_kinds(scheduler, kind):
     assert EngineSpec(scheduler=scheduler).kind == kind
 
 
 def test_dask_address():
-    assert EngineSpec(scheduler="dask://sched.lab.org:8786").address == "tcp://sched.lab.org:8786"
+    assert EngineSpec(scheduler="dask://scheduler.example.org:8786").address == (
+        "tcp://scheduler.example.org:8786")
 
 
 @pytest.mark.parametrize("kwargs, key, problem", [
@@ -211,3 +213,69 @@ def test_dask_client_is_released(monkeypatch):
         with runner:
             pass
         assert runner.client.status == "closed"
+
+
+@pytest.mark.parametrize("kind, why", [
+    ("garbage", "it answers in another protocol"),
+    ("http", "it sent nothing within 1 s"),
+    ("silent", "it sent nothing within 1 s"),
+    ("closes", "it closed the connection without dask's handshake"),
+])
+def test_an_address_that_is_not_a_dask_scheduler_is_refused_in_bounded_time(monkeypatch, kind,
+                                                                            why):
+    # Before: another protocol gave "MemoryError: Unable to allocate 2.82 EiB", an HTTP
+    # server hung until killed (here: until the fake server drops the connection).
+    monkeypatch.setattr(engine, "PROBE_TIMEOUT_S", 1.0, raising=False)
+    with fake_server(kind, hold_s=4.0) as address:
+        spec = EngineSpec(scheduler=address)
+        for step in (engine.check_engine, engine.open_engine):  # check_engine: before outputs
+            start = time.monotonic()
+            with pytest.raises(ConfigError) as err:
+                step(spec)
+            assert time.monotonic() - start < 2.0, step
+            assert err.value.key == "scheduler"
+            assert err.value.problem.startswith(f"{address} is not a dask scheduler: {why}")
+            assert "8786" in err.value.problem and "\n" not in err.value.problem
+
+
+def test_a_port_nothing_listens_on_is_refused_at_once():
+    address = closed_port()
+    start = time.monotonic()
+    with pytest.raises(ConfigError) as err:
+        engine.check_engine(EngineSpec(scheduler=address))
+    assert time.monotonic() - start < 1.0  # before: retried for 10 s
+    assert err.value.key == "scheduler"
+    assert err.value.problem == (f"cannot reach the dask scheduler at {address}: nothing "
+                                 "listens on that port (connection refused)")
+
+
+def test_a_dask_scheduler_passes_the_check_and_sees_a_whole_handshake(caplog):
+    import logging
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
+                      dashboard_address=None) as cluster:
+        spec = EngineSpec(scheduler=cluster.scheduler_address.replace("tcp://", "dask://"))
+        with caplog.at_level(logging.INFO, logger="distributed"):
+            start = time.monotonic()
+            engine.probe_scheduler(spec)
+            assert time.monotonic() - start < 1.0
+            time.sleep(0.2)  # the scheduler's side of the closed connection
+        with engine.open_engine(spec) as runner:
+            assert [r for r, _ in runner.map(square_and_pid, [2, 3])] == [4, 9]
+    assert not [r for r in caplog.records if "before handshake" in r.getMessage()]
+
+
+def test_run_time_limit_and_its_text():
+    assert [engine.duration_text(s) for s in (40, 130, 5 * 3600, 3 * 86400, 1e12)] == [
+        "40 s", "2.17 min", "5 h", "3 days", "3.17e+04 years"]
+    assert EngineSpec(jobs=3).parallelism == 3
+    assert EngineSpec(scheduler="slurm", workers=4, cores_per_worker=2).parallelism == 8
+    assert EngineSpec(scheduler="dask://scheduler.example.org:8786").parallelism is None
+    assert engine.run_time_problem(10.0, 29 * 86400.0, EngineSpec(), "it") is None
+    assert engine.run_time_problem(0.0, 60 * 86400.0, EngineSpec(), "it") == (
+        "it would take about 60 days on 1 worker, more than the 30 days a run may take")
+    assert engine.run_time_problem(0.0, 60 * 86400.0, EngineSpec(jobs=2), "it") is None
+    # with a dask scheduler only the time spent here counts (its workers are not known)
+    dask = EngineSpec(scheduler="dask://scheduler.example.org:8786")
+    assert engine.run_time_problem(0.0, 1e12, dask, "it") is None
+    assert "in this process" in engine.run_time_problem(31 * 86400.0, 0.0, dask, "it")

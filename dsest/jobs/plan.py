@@ -30,9 +30,11 @@ from typing import Any
 import numpy as np
 import polars as pl
 
+from dsest import engine as engines
 from dsest import provenance, publish, tableio
-from dsest.engine import EngineSpec, check_engine, open_engine
+from dsest.engine import EngineSpec, check_engine, open_engine, run_time_problem
 from dsest.errors import ConfigError
+from dsest.ingest import guards
 from dsest.ingest.synth import config as synth_config
 from dsest.ingest.synth.config import SynthConfig
 from dsest.ingest.synth.protocol import SimTrialSpec
@@ -50,6 +52,15 @@ POWER_COLUMNS = ("duration_s", "repeats", "experiments", "detected", "power", "p
 #: the NWLS fit a 6 s trial at 100 Hz costs 2.7 ms in a task of 40 trials, 1.6-2.2 ms in
 #: tasks of 400-800 (bench/bench_sweep.py); a dask task costs about 3 ms more.
 MIN_TASK_TRIALS = 200
+#: What a planned trial holds in this process, bytes: its entry in the trial list (and in
+#: its task), its fitted row, its cells of the estimate matrices and its row of
+#: estimates.parquet while that is built.
+PLAN_TRIAL_BYTES = 1536
+#: One rank-sum test (one experiment at one repeat count, exact p-values), s (measured
+#: 1.1-1.3 ms for 2 to 1000 repeats): the power curve is computed here, after the trials.
+TEST_S = 1.1e-3
+#: Trials the simulator steps together in a task, for the projected cost per trial.
+STEPPED_TOGETHER = 40
 
 
 @dataclass(frozen=True)
@@ -108,6 +119,85 @@ class PlanSpec:
             "axes": [self.axis], "k0": [self.k_from, self.k_to], "delays_s": [self.delay_s],
             "repeats": self.experiments * n_max}}
         return synth_config.validate(synth_config.merge(self.base, data))
+
+
+def _trial_seconds(config: SynthConfig) -> float:
+    """Projected seconds to simulate and fit one trial of ``config`` with one method
+    (the sweep's measured costs, :mod:`dsest.jobs.sweep`, the trials of a task stepped
+    together)."""
+    from dsest.jobs.sweep import FIT_S, FIT_SAMPLE_S, STEP_S
+
+    fit = (FIT_S + config.n_samples * FIT_SAMPLE_S) / 3  # the sweep's cost is of 3 methods
+    return fit + config.n_samples * config.substeps * STEP_S / STEPPED_TOGETHER
+
+
+def check_size(*, counts: int, n_max: int, experiments: int, durations_s: Sequence[float],
+               base: SynthConfig, engine: EngineSpec | None = None) -> None:
+    """Refuse (:class:`ConfigError`) a plan that would not fit, before anything is built:
+    ``counts`` repeat counts up to ``n_max``, ``experiments`` experiments, a trial length of
+    each of ``durations_s`` (s) over ``base``, on ``engine`` (None: inline).
+
+    Its trials (2 stiffnesses x experiments x n_max per length) in this process' memory
+    (:func:`dsest.ingest.guards.memory_problem`), a task's simulation per local worker,
+    and its projected time (the trials on the engine's workers, the rank-sum tests here)
+    beyond :data:`dsest.engine.MAX_RUN_S`. The error names what to lower (``repeats``,
+    ``experiments`` or ``durations_s``) and says the estimate and what would fit; it is
+    what ``dsest plan --repeats 2..1000000000`` gets, in well under a second.
+    """
+    from dsest.ingest.synth import simulator
+    from dsest.jobs.synth import SPEC_BYTES, TABLES_IN_FLIGHT
+
+    engine = engine or EngineSpec()
+    lengths = tuple(durations_s) or (base.duration_s,)
+    configs = [dataclasses.replace(base, duration_s=float(d)) for d in lengths]
+    per_length = 2 * experiments * n_max
+    trials = per_length * len(configs)
+    samples = max(c.n_samples for c in configs)
+    what = (f"the plan ({len(configs)} trial length{'s' if len(configs) > 1 else ''} x 2 "
+            f"stiffnesses x {experiments:,} experiments x {n_max:,} repeats = {trials:,} "
+            f"trials of up to {samples:,} samples, {counts:,} repeat counts to test)")
+    # what is too big: the larger of repeats and experiments against their defaults
+    key, value, name = (("repeats", n_max, "repeats") if n_max / 20 >= experiments / 200
+                        else ("experiments", experiments, "experiments"))
+    other = (f"at {experiments:,} experiments" if key == "repeats"
+             else f"at {n_max:,} repeats")
+    need = float(trials) * PLAN_TRIAL_BYTES + float(counts) * experiments * len(configs) * 64
+    problem = guards.memory_problem(need, what)
+    if problem is not None:
+        fit = int(value * guards.MEMORY_SHARE * guards.available_memory() / need)
+        raise ConfigError(f"{problem}; at most about {fit:,} {name} fit {other}", key=key)
+    if engine.kind == "local":  # a task's trials stepped in each worker at once
+        workers = engine.jobs
+        experiments_per_task = min(experiments, max(math.ceil(MIN_TASK_TRIALS / (2 * n_max)),
+                                                    math.ceil(experiments / (4 * workers))))
+        task = experiments_per_task * 2 * n_max
+        alone = worst = 0
+        for c in configs:
+            one = simulator.batch_bytes(c, 1)
+            table = TABLES_IN_FLIGHT * c.n_samples * 20 * guards.SAMPLE_BYTES
+            alone = max(alone, one + table)
+            worst = max(worst, task * SPEC_BYTES + min(max(int(simulator.BATCH_BYTES), one),
+                                                       task * one) + table)
+        at_once = f" ({workers} at once)" if workers > 1 else ""
+        problem = guards.memory_problem(float(alone) * workers,
+                                        f"a trial of {samples:,} samples{at_once}")
+        if problem is not None:
+            raise ConfigError(f"{problem}; shorten the trials or lower the sample rate",
+                              key="durations_s" if durations_s else "duration_s")
+        problem = guards.memory_problem(float(worst) * workers + need,
+                                        f"{what}, in tasks of {task:,} trials{at_once}")
+        if problem is not None:
+            raise ConfigError(f"{problem}; lower {name}" + (" or --jobs" if workers > 1
+                                                            else ""), key=key)
+    work = sum(per_length * _trial_seconds(c) for c in configs)
+    tests = float(counts) * experiments * len(configs) * TEST_S
+    problem = run_time_problem(tests, work, engine, what)
+    if problem is not None:
+        parallel = engine.parallelism
+        total = tests + (work / parallel if parallel else 0.0)
+        fit = int(value * engines.MAX_RUN_S / total)
+        raise ConfigError(f"{problem}; at most about {fit:,} {name} fit in that time "
+                          f"{other} (or run on more workers: --jobs, --scheduler)", key=key)
 
 
 @dataclass(frozen=True)
@@ -191,16 +281,19 @@ def plan(
 ) -> PlanOutcome:
     """Estimate the power curve of ``spec`` by simulation and write the plan folder ``dest``.
 
-    Raises :class:`ConfigError` for a bad ``dest``, engine or simulator key before any
-    work, :class:`~dsest.errors.InputError` for a protocol the simulator cannot run
-    (unstable) before any work.
+    Raises :class:`ConfigError` for a bad ``dest``, engine or simulator key, or a plan too
+    big for the memory or the time (:func:`check_size`), before any work,
+    :class:`~dsest.errors.InputError` for a protocol the simulator cannot run (unstable)
+    before any work.
     """
     from dsest.ingest.synth.simulator import check_stability
     from dsest.jobs.synth import specs_of
 
     started = time.perf_counter()
-    out = publish.check_folder_destination(dest)
+    out = publish.check_folder_destination(dest, OUTPUTS)
     run_spec = engine or EngineSpec()
+    check_size(counts=len(spec.repeats), n_max=max(spec.repeats), experiments=spec.experiments,
+               durations_s=spec.durations_s, base=spec.base, engine=run_spec)
     check_engine(run_spec)
     configs = {d: spec.protocol_config(d) for d in spec.lengths}
     for config in configs.values():
@@ -245,7 +338,7 @@ def plan(
     record = plan_record(spec)
     step = provenance.step("plan", command, record, inputs)
     meta = provenance.encode(provenance.build("plan", [step]))
-    with publish.staged_folder(out, owned=OUTPUTS) as staging:
+    with publish.staged_folder(out, OUTPUTS) as staging:
         table.write_csv(staging / POWER_CSV)
         (staging / POWER_MD).write_text(power_markdown(spec, outcome, table), encoding="utf-8")
         power_figure(spec, outcome, staging / POWER_PNG, dpi)

@@ -43,9 +43,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 import dsest
+from dsest import engine as engines
 from dsest import provenance, publish, tableio
-from dsest.engine import EngineSpec, check_engine, open_engine
+from dsest.engine import EngineSpec, check_engine, open_engine, run_time_problem
 from dsest.errors import ConfigError, DegenerateFitError, InputError
+from dsest.ingest import guards
 from dsest.ingest.synth import config as synth_config
 from dsest.ingest.synth.config import SynthConfig
 from dsest.jobs.estimate import EstimateConfig, trial_fitter
@@ -78,6 +80,17 @@ FIT_SAMPLE_S = 1.4e-7
 #: about 1-10 ms: 1 s keeps that below 1 % and a kill loses at most a second per worker).
 TASK_TARGET_S = 1.0
 MAX_CHUNK = 256
+#: What a configuration holds in this process, bytes: resolved, hashed, its swept values
+#: and its row of the key frame (measured 0.9 KiB resolved, sharing the base's tables).
+CONFIG_BYTES = 2048
+#: A results row (configuration x condition x method) in the parts read back, the results
+#: frame and the summary's working copies, bytes.
+ROW_BYTES = 1024
+#: Resolving, validating and hashing one configuration in this process, s (measured 0.95 ms).
+RESOLVE_S = 1e-3
+#: Configurations whose simulation is projected before any work (the size guard): each
+#: factor's levels (at most this many each) and as many spread over the whole grid.
+PROBES = 32
 
 #: Names a linked group may not take (the results table's own columns).
 RESERVED = ("config", "config_hash", "status", "error", *SUMMARY_COLUMNS)
@@ -287,7 +300,9 @@ def parse_grid(data: Mapping[str, Any], source: str = "grid") -> SweepSpec:
 
     Raises :class:`ConfigError` (key ``grid``) for an unknown table, a key the simulator
     does not know, a level it refuses, empty or repeated levels, linked lists of unequal
-    length, a key swept twice, a bad range, or a sweep with no factor.
+    length, a key swept twice, a bad range, a sweep with no factor, or more
+    configurations than the memory holds (:func:`check_count`: counted from the lists'
+    lengths and ``[sample] n`` before any level is checked or drawn).
     """
     unknown = [k for k in data if k not in GRID_TABLES]
     if unknown:
@@ -299,6 +314,7 @@ def parse_grid(data: Mapping[str, Any], source: str = "grid") -> SweepSpec:
         synth_config.validate(resolved_base(base))
     except ConfigError as exc:
         raise _grid_error(source, "[base]", str(exc)) from None
+    _precount(data, source, base)
     factors: list[Factor] = []
     grid = data.get("grid", {})
     if not isinstance(grid, Mapping):
@@ -347,8 +363,34 @@ def parse_grid(data: Mapping[str, Any], source: str = "grid") -> SweepSpec:
     if not factors:
         raise _grid_error(source, "[grid]", "no key to sweep: give [grid], [[linked]] or "
                                             "[sample] keys")
-    return SweepSpec(base, tuple(factors), _estimate_options(source, data.get("estimate", {})),
-                     source)
+    estimate = _estimate_options(source, data.get("estimate", {}))
+    spec = SweepSpec(base, tuple(factors), estimate, source)
+    check_count(spec)
+    return spec
+
+
+def _precount(data: Mapping[str, Any], source: str, base: Mapping[str, Any]) -> None:
+    """The size guard on the grid file's tables as given: the product of the ``[grid]``
+    lists' and ``[[linked]]`` groups' lengths and ``[sample] n`` (whatever is malformed is
+    left to the checks that name it)."""
+    counts: list[int] = []
+    grid = data.get("grid", {})
+    if isinstance(grid, Mapping):
+        counts += [len(v) for v in _flatten(grid).values() if isinstance(v, list) and v]
+    linked = data.get("linked", [])
+    for table in linked if isinstance(linked, list) else []:
+        if isinstance(table, Mapping):
+            lists = [v for k, v in _flatten(table).items()
+                     if k not in ("name", "labels") and isinstance(v, list) and v]
+            counts += [min(len(v) for v in lists)] if lists else []
+    sample = data.get("sample")
+    n = sample.get("n") if isinstance(sample, Mapping) else None
+    if isinstance(n, int) and not isinstance(n, bool) and n >= 1:
+        counts.append(n)
+    if counts:
+        _check_configurations(source, "[sample] n" if isinstance(n, int) and len(counts) == 1
+                              else "[grid]", math.prod(counts), resolved_base(base),
+                              " x ".join(f"{c:,}" for c in counts) + " levels")
 
 
 def _group_labels(source: str, where: str, name: Any, labels: Any, levels: int
@@ -408,6 +450,145 @@ def _estimate_options(source: str, table: Any) -> EstimateConfig:
         return EstimateConfig(ci_level=None, **options)
     except (ConfigError, TypeError) as exc:
         raise _grid_error(source, "[estimate]", str(exc)) from None
+
+
+def _rows_per_configuration(config: SynthConfig, methods: int = 3) -> int:
+    """Results rows of a configuration like ``config``: its conditions x methods."""
+    p = config.protocol
+    novices = len(p.limbs) if config.limb_model else len(p.k0)
+    return len(p.axes) * novices * len(p.delays_s) * methods
+
+
+def _check_configurations(source: str, where: str, count: int, base: SynthConfig,
+                          product: str, methods: int = 3) -> None:
+    """Refuse (ConfigError naming ``where`` in the grid file) ``count`` configurations
+    whose bookkeeping in this process would not fit in the available memory
+    (:func:`dsest.ingest.guards.memory_problem`), before any of them exists."""
+    each = CONFIG_BYTES + _rows_per_configuration(base, methods) * ROW_BYTES
+    problem = guards.memory_problem(float(count) * each,
+                                    f"{count:,} configurations ({product})")
+    if problem is not None:
+        fit = int(guards.MEMORY_SHARE * guards.available_memory() // each)
+        raise _grid_error(source, where, f"{problem}; at most about {fit:,} configurations "
+                                         "fit: sweep fewer levels or a smaller [sample] n")
+
+
+def _size_key(spec: SweepSpec) -> str:
+    """Where a grid's size is set, for its errors: ``[sample] n`` for a sample alone."""
+    return "[sample] n" if [f.kind for f in spec.factors] == ["sample"] else "[grid]"
+
+
+def check_count(spec: SweepSpec) -> None:
+    """Refuse (ConfigError, key ``grid``) a grid whose configurations would not fit in the
+    available memory: counted as the product of the factors' level counts, nothing built."""
+    counts = [len(f.levels) for f in spec.factors]
+    _check_configurations(spec.source, _size_key(spec), spec.size, resolved_base(spec.base),
+                          " x ".join(f"{c:,}" for c in counts) + " levels",
+                          len(spec.estimate.methods))
+
+
+def assignment_at(spec: SweepSpec, index: int) -> dict[str, Any]:
+    """The swept values of configuration ``index`` (as :meth:`SweepSpec.assignments`
+    gives them, without going through the others)."""
+    levels = []
+    for f in reversed(spec.factors):
+        index, level = divmod(index, len(f.levels))
+        levels.append((f, level))
+    values: dict[str, Any] = {}
+    for f, level in reversed(levels):
+        values.update(zip(f.keys, f.levels[level], strict=True))
+    return values
+
+
+def configuration_at(spec: SweepSpec, index: int) -> SynthConfig:
+    """Configuration ``index`` of ``spec``, resolved and validated, without building the
+    others (ConfigError as :func:`configurations`)."""
+    return synth_config.validate(synth_config.merge(resolved_base(spec.base),
+                                                    _nest(assignment_at(spec, index))))
+
+
+def simulation_bytes(config: SynthConfig) -> int:
+    """Peak memory of simulating and fitting one configuration in a worker, bytes: its
+    trial list, the batch of trials stepped together (at most the simulator's batch) and
+    the trial tables alive at once (:func:`dsest.jobs.synth.protocol_size`'s terms)."""
+    from dsest.ingest.synth import simulator
+    from dsest.jobs.synth import SPEC_BYTES, TABLES_IN_FLIGHT, protocol_size
+
+    size = protocol_size(config)
+    one = simulator.batch_bytes(config, 1)
+    batch = min(max(int(simulator.BATCH_BYTES), one), size.trials * one)
+    return (size.trials * SPEC_BYTES + batch
+            + TABLES_IN_FLIGHT * size.samples * size.columns * guards.SAMPLE_BYTES)
+
+
+def _probe_indices(spec: SweepSpec) -> tuple[list[int], list[int]]:
+    """Configurations to project: (every level of each factor, at most :data:`PROBES`
+    each, with the other factors at their first level; :data:`PROBES` spread evenly over
+    the whole grid, for the mean cost)."""
+    sizes = [len(f.levels) for f in spec.factors]
+    strides = [math.prod(sizes[i + 1:]) for i in range(len(sizes))]
+    extremes = sorted({stride * level for size, stride in zip(sizes, strides, strict=True)
+                       for level in np.unique(np.linspace(0, size - 1, min(size, PROBES))
+                                              .round().astype(np.int64)).tolist()})
+    spread = np.unique(np.linspace(0, spec.size - 1, min(spec.size, PROBES)).round()
+                       .astype(np.int64)).tolist()
+    return extremes, [min(int(i), spec.size - 1) for i in spread]
+
+
+def _held_configurations(parts: Path) -> int:
+    """How many configuration hashes the parts in ``parts`` hold (read-only; an upper
+    bound of this grid's configurations already done)."""
+    if not parts.is_dir():
+        return 0
+    return sum(len(read_part_record(p) or ()) for p in parts.glob("part-*.parquet"))
+
+
+def check_resources(spec: SweepSpec, engine: EngineSpec, done: int = 0) -> None:
+    """Refuse (ConfigError, key ``grid``) a sweep that would not fit, before any work:
+    its configurations in this process' memory (:func:`check_count`), one configuration's
+    simulation per local worker in memory (the largest of the probed configurations), or
+    its projected time (:func:`estimated_seconds` of the probed configurations, the ``done``
+    ones left out) beyond :data:`dsest.engine.MAX_RUN_S` on the engine's workers. Each
+    message says the estimate and what would fit."""
+    from dsest.jobs.synth import protocol_size
+
+    check_count(spec)
+    extremes, spread = _probe_indices(spec)
+    probed: dict[int, SynthConfig] = {}
+    for index in (*extremes, *spread):
+        if index not in probed:
+            try:
+                probed[index] = configuration_at(spec, index)
+            except ConfigError:  # configurations() names it, with its values
+                continue
+    if not probed:
+        return
+    if engine.kind == "local":  # elsewhere the workers' memory is not this machine's
+        index, worst = max(((i, simulation_bytes(c)) for i, c in probed.items()),
+                           key=lambda item: item[1])
+        size = protocol_size(probed[index])
+        what = (f"simulating it ({size.trials:,} trials of {size.samples:,} samples) on "
+                f"{engine.jobs} worker{'s' if engine.jobs > 1 else ''} at once")
+        problem = guards.memory_problem(float(worst) * engine.jobs, what)
+        if problem is not None:
+            raise _grid_error(spec.source, f"configuration {index} "
+                              f"{json.dumps(assignment_at(spec, index))}",
+                              f"{problem}; lower duration_s, sample_rate_hz or "
+                              "protocol.repeats" + (", or --jobs" if engine.jobs > 1 else ""))
+    costs = [estimated_seconds(probed[i], spec.estimate) for i in spread if i in probed]
+    each = float(np.mean(costs)) if costs else 0.0
+    todo = max(0, spec.size - done)
+    what = (f"the sweep ({spec.size:,} configurations"
+            + (f", {todo:,} of them to compute" if done else "")
+            + f", about {each:.3g} s of work each)")
+    problem = run_time_problem(spec.size * RESOLVE_S, todo * each, engine, what)
+    if problem is not None:
+        workers = engine.parallelism
+        per = RESOLVE_S + (each / workers if workers else 0.0)
+        fit = int(engines.MAX_RUN_S // per)
+        raise _grid_error(spec.source, _size_key(spec), f"{problem}; at most about {fit:,} "
+                          "configurations fit in that time: sweep fewer levels or a smaller "
+                          "[sample] n, or run on more workers (--jobs, --scheduler)")
 
 
 def load_grid(path: str | Path) -> SweepSpec:
@@ -574,7 +755,21 @@ def check_sweep_output(dest: str | Path) -> Path:
     if Path(dest).suffix.lower() in tableio.EXTENSIONS:
         raise ConfigError(f"a sweep is a folder (parts, results, summary, figures), not one "
                           f"{Path(dest).suffix} file; give a folder name", key="output")
-    return publish.check_folder_destination(dest)
+    out = publish.check_folder_destination(dest, sweep_writes())
+    if os.path.lexists(out / PARTS) and not (out / PARTS).is_dir():
+        raise ConfigError(f"{out / PARTS} is not a folder, where a sweep keeps its parts; "
+                          f"move it out of {out}, or choose another output folder",
+                          key="output")
+    return out
+
+
+def sweep_writes() -> publish.Layout:
+    """Where a sweep writes in its folder, besides its parts: the results, the summaries
+    and the figures (a file there that dsest did not write is refused, any other kept)."""
+    from dsest.reports.figures_sweep import FIGURE_GLOB
+
+    return publish.Layout(files=frozenset({RESULTS, SUMMARY_CSV, SUMMARY_MD}),
+                          patterns=(FIGURE_GLOB,))
 
 
 def sweep(
@@ -596,14 +791,17 @@ def sweep(
     (None: :func:`auto_chunk`). ``force``: compute every configuration again.
     ``grid_record``: the grid file's provenance record (path, SHA-256). ``progress`` is
     told the configurations done; ``warn`` gets one line per failed configuration (the
-    first few) and a count. Raises :class:`ConfigError` for a bad ``dest``, chunk or
-    engine before any work.
+    first few) and a count. Raises :class:`ConfigError` before any work, and before
+    anything is created, for a bad ``dest`` or chunk, a sweep that would not fit in the
+    memory or the time (:func:`check_resources`), or an engine that cannot start (a
+    ``dask://`` address that is not a dask scheduler: :func:`dsest.engine.check_engine`).
     """
     started = time.perf_counter()
     out = check_sweep_output(dest)
     if chunk is not None and chunk < 1:
         raise ConfigError(f"must be >= 1, got {chunk}", key="chunk")
     spec_engine = engine or EngineSpec()
+    check_resources(spec, spec_engine, done=0 if force else _held_configurations(out / PARTS))
     check_engine(spec_engine)
     configs = configurations(spec)
     summary = SweepSummary(configurations=len(configs))
@@ -612,11 +810,8 @@ def sweep(
     # resumes from them); the results, summaries and figures are built in a staging
     # folder and swapped in together with the parts (hard links), so an interrupted
     # finish never leaves new results beside an old summary. The swap holds the lock.
-    from dsest.reports.figures_sweep import FIGURE_GLOB
-
     out.mkdir(exist_ok=True)
-    owned = {RESULTS, SUMMARY_CSV, SUMMARY_MD} | {p.name for p in out.glob(FIGURE_GLOB)}
-    with publish.staged_folder(out, owned=owned) as staging:
+    with publish.staged_folder(out, sweep_writes()) as staging:
         parts = existing_parts(parts_dir)
         wanted = {c.digest for c in configs}
         if force:
@@ -638,10 +833,10 @@ def sweep(
             run_spec = spec_engine
             if run_spec.kind == "local":  # never more processes than tasks
                 run_spec = replace(run_spec, jobs=min(run_spec.jobs, len(tasks)))
-            parts_dir.mkdir(parents=True, exist_ok=True)
             progress(0, len(todo), "configurations")
             count = 0
             with open_engine(run_spec) as runner:
+                parts_dir.mkdir(parents=True, exist_ok=True)  # once the engine is up
                 for outcome in runner.map(run_chunk, tasks):
                     count += outcome.configurations
                     summary.computed += outcome.configurations
@@ -714,7 +909,7 @@ def finish(spec: SweepSpec, configs: Sequence[Configuration], out: Path, command
     from ``parts_dir`` (default ``out/parts``). Returns the file names written.
     """
     from dsest.reports.figures_sweep import figure_name, sweep_figure
-    from dsest.stats.sweep_summary import marginal_summary, markdown_table
+    from dsest.stats.sweep_summary import marginal_summary
 
     results = results_frame(spec, configs, out / PARTS if parts_dir is None else parts_dir)
     failed = results.filter(pl.col("status") == "failed")
@@ -725,8 +920,9 @@ def finish(spec: SweepSpec, configs: Sequence[Configuration], out: Path, command
     if warn is not None and failed.height:
         for line in (summary.failures if summary is not None else []):
             warn(line)
-        warn(f"{failed.height} of {len(configs)} configurations failed (status 'failed' in "
-             f"{RESULTS}, with the simulator's message)")
+        warn(f"{failed.height} of {len(configs)} configurations failed (listed in "
+             f"{SUMMARY_MD}, marked in the figures; status 'failed' in {RESULTS}, with the "
+             "simulator's message)")
     record = {"grid": dict(grid_record) if grid_record else {"path": spec.source},
               "configurations": len(configs), "keys": list(spec.keys),
               "estimate": {k: v for k, v in spec.estimate.record().items() if k != "jobs"},
@@ -736,22 +932,94 @@ def finish(spec: SweepSpec, configs: Sequence[Configuration], out: Path, command
     meta = provenance.encode(provenance.build("sweep", [step]))
     tableio.write_table(out / RESULTS, results.to_arrow(), meta)
     written = [RESULTS]
-    ok = results.filter(pl.col("status") == "ok")
-    table = marginal_summary(ok, spec.summary_keys)
+    methods = [m for m in spec.estimate.methods]
+    rows = summary_rows(results, methods)
+    table = marginal_summary(rows, spec.summary_keys)
     with publish.atomic_file(out / SUMMARY_CSV) as tmp:
         table.write_csv(tmp)
     with publish.atomic_file(out / SUMMARY_MD) as tmp:
-        Path(tmp).write_text(markdown_table(table), encoding="utf-8")
+        Path(tmp).write_text(summary_markdown(spec, table, failed, len(configs)),
+                             encoding="utf-8")
     written += [SUMMARY_CSV, SUMMARY_MD]
-    methods = [m for m in spec.estimate.methods]
     for key in spec.summary_keys:
         name = figure_name(key)
         with publish.atomic_file(out / name) as tmp:
-            sweep_figure(ok, key, methods, tmp, dpi=dpi)
+            sweep_figure(rows, key, methods, tmp, dpi=dpi)
         written.append(name)
     return written
 
 
+#: Failed configurations summary.md lists one by one (the others: results.parquet).
+MAX_LISTED_FAILURES = 100
+
+
+def failure_reason(message: str | None) -> str:
+    """A failed configuration's reason in a word or two, from its message: ``unstable``
+    (the dyad diverges), ``too stiff to simulate``, ``no excitation``, ``fit not finite``,
+    else the message's first clause."""
+    text = (message or "").strip()
+    lower = text.lower()
+    if "diverge" in lower or "unstable" in lower or "non-finite" in lower:
+        return "unstable"
+    if "too stiff" in lower:
+        return "too stiff to simulate"
+    if "excitation" in lower or "collinear" in lower:
+        return "no excitation"
+    if "not finite" in lower or "overflow" in lower:
+        return "fit not finite"
+    first = text.split(":")[0].split(";")[0].split(" (")[0].strip()
+    return (first[:40] + "…" if len(first) > 40 else first) or "failed"
+
+
+def summary_rows(results: pl.DataFrame, methods: Sequence[str]) -> pl.DataFrame:
+    """The rows the summary and the figures are made of: every ``ok`` row, and for each
+    failed configuration one row per method with its ``reason`` (:func:`failure_reason`)
+    and no APE, so that it counts at its levels (``failed``, ``status``) and is drawn."""
+    ok = results.filter(pl.col("status") == "ok").with_columns(
+        pl.lit(None, pl.String).alias("reason"))
+    failed = results.filter(pl.col("status") == "failed")
+    if failed.height == 0:
+        return ok
+    reasons = failed.with_columns(pl.col("error").map_elements(
+        failure_reason, return_dtype=pl.String).alias("reason")).drop("method")
+    expanded = reasons.join(pl.DataFrame({"method": list(methods)}, schema={
+        "method": pl.String}), how="cross")
+    return pl.concat([ok, expanded.select(ok.columns)], how="vertical_relaxed")
+
+
+def _cell(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    return "" if value is None else str(value).replace("|", "\\|").replace("\n", " ")
+
+
+def summary_markdown(spec: SweepSpec, table: pl.DataFrame, failed: pl.DataFrame,
+                     total: int) -> str:
+    """summary.md: a line saying how many configurations failed (when any did), the
+    tables of :func:`dsest.stats.sweep_summary.markdown_table` (with each level's
+    ``status``) and a section naming every failed configuration (its swept values, the
+    reason and the message; the first :data:`MAX_LISTED_FAILURES`)."""
+    from dsest.stats.sweep_summary import markdown_table
+
+    if failed.height == 0:
+        return markdown_table(table)
+    lines = [f"**{failed.height} of {total} configurations failed** and are not in the "
+             "medians below: the status column says at which levels, \"Failed "
+             "configurations\" at the end names them.", "", markdown_table(table),
+             "### Failed configurations", "",
+             "| " + " | ".join(["config", *spec.summary_keys, "reason", "message"]) + " |",
+             "|" + "---|" * (3 + len(spec.summary_keys))]
+    for r in failed.head(MAX_LISTED_FAILURES).iter_rows(named=True):
+        cells = [str(r["config"]), *(_cell(r[k]) for k in spec.summary_keys),
+                 failure_reason(r["error"]), _cell(r["error"])]
+        lines.append("| " + " | ".join(cells) + " |")
+    if failed.height > MAX_LISTED_FAILURES:
+        lines += ["", f"… and {failed.height - MAX_LISTED_FAILURES} more: status 'failed' "
+                      f"in {RESULTS}."]
+    return "\n".join(lines) + "\n"
+
+
 __all__ = ["ChunkTask", "Configuration", "Factor", "SweepSpec", "SweepSummary", "auto_chunk",
-           "config_hash", "configurations", "evaluate", "finish", "load_grid", "parse_grid",
-           "run_chunk", "sweep"]
+           "check_count", "check_resources", "config_hash", "configurations", "evaluate",
+           "failure_reason", "finish", "load_grid", "parse_grid", "run_chunk", "summary_rows",
+           "sweep"]

@@ -4,6 +4,7 @@ import polars as pl
 from click.testing import CliRunner
 from distributed import LocalCluster
 
+from dsest import manifest
 from dsest.cli.main import cli
 
 FAST = ("--rate", "100", "--experiments", "8")
@@ -25,8 +26,8 @@ def test_plan_writes_the_power_table_per_trial_length(tmp_path):
     assert table.select("duration_s", "repeats").rows() == [(3.0, 3), (3.0, 4), (5.0, 3),
                                                             (5.0, 4)]
     assert table["power"].to_list() == [0.0, 1.0, 0.0, 1.0]
-    assert sorted(p.name for p in out.iterdir()) == ["estimates.parquet", "power.csv",
-                                                     "power.md", "power.png"]
+    assert sorted(p.name for p in out.iterdir()) == [manifest.NAME, "estimates.parquet",
+                                                     "power.csv", "power.md", "power.png"]
     quiet = _invoke("--from", 60, "--to", 72, "--delay", "0.16", "--repeats", "4",
                     "--duration", "3", *FAST, "-o", out, "-q")
     assert quiet.exit_code == 0 and quiet.output == ""
@@ -66,4 +67,32 @@ def test_bad_parameters_exit_2_and_unstable_plants_exit_3_in_one_line(tmp_path):
         assert "Traceback" not in result.output
         if code == 3:
             assert len(result.output.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_absurd_sizes_are_refused_at_once_with_the_estimate(tmp_path):
+    """Before: ``--repeats 2..1000000000`` made a billion counts and ended in a MemoryError
+    (exit 1) after 25 s and 5.4 GB; here the child has 3 GiB and 30 s at most."""
+    import shutil
+    import sys
+    from pathlib import Path
+
+    from tests.bounded import bounded_run
+
+    dsest = shutil.which("dsest") or str(Path(sys.executable).parent / "dsest")
+    cases = [
+        (("--repeats", "2..1000000000"), "error: --repeats: the plan (1 trial length x 2 "
+         "stiffnesses x 200 experiments x 1,000,000,000 repeats = 400,000,000,000 trials"),
+        (("--repeats", "2,4..8,1000000000"), "error: --repeats: "),
+        (("--experiments", "1000000000"), "error: --experiments: the plan (1 trial length x "
+         "2 stiffnesses x 1,000,000,000 experiments x 20 repeats"),
+    ]
+    for args, start in cases:
+        done = bounded_run([dsest, "plan", "--from", "60", "--to", "72", *args, "-o",
+                            str(tmp_path / "plan")])
+        assert done.returncode == 2, (args, done.returncode, done.stderr[-300:])
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(start), (args, lines)
+        assert "would need" in lines[0] and "at most about" in lines[0]
+        assert done.seconds < 10  # the guard itself: well under a second (tests/jobs)
     assert list(tmp_path.iterdir()) == []

@@ -12,6 +12,7 @@ import polars as pl
 from click.testing import CliRunner
 from distributed import LocalCluster
 
+from dsest import manifest
 from dsest.cli.main import cli
 from dsest.jobs.sweep import PARTS, RESULTS, load_grid, sweep
 
@@ -110,6 +111,10 @@ def test_sigkill_mid_sweep_then_rerun_equals_an_uninterrupted_sweep(tmp_path):
     reference = tmp_path / "reference"
     sweep(load_grid(grid), reference, "test", chunk=1)
     out = tmp_path / "sweep"
+    mine = {"notes.txt": b"mine", f"{PARTS}/notes.txt": b"mine", "index.html": b"mine"}
+    for name, data in mine.items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_bytes(data)
     proc = subprocess.Popen([DSEST, "sweep", str(grid), "-o", str(out), "--chunk", "1",
                              "--jobs", "2"], stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
@@ -138,4 +143,52 @@ def test_sigkill_mid_sweep_then_rerun_equals_an_uninterrupted_sweep(tmp_path):
     assert f"{96 - at_kill} computed" in rerun.stderr
     assert f"{at_kill} already done" in rerun.stderr
     assert pl.read_parquet(out / RESULTS).equals(pl.read_parquet(reference / RESULTS))
-    assert [p for p in out.rglob(".*") if p.is_file()] == []  # no temporaries left
+    assert {name: (out / name).read_bytes() for name in mine} == mine  # the user's files
+    # no temporaries left (the manifest, the record of what dsest wrote, is no temporary)
+    assert [p.name for p in out.rglob(".*") if p.is_file()] == [manifest.NAME]
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no lock
+
+
+def test_absurd_grids_are_refused_at_once_with_the_estimate(tmp_path):
+    """Before: a 10**10-configuration grid ran on, ``[sample] n = 10**12`` ended in a
+    MemoryError (exit 1); here the child has 3 GiB and 30 s at most."""
+    from tests.bounded import bounded_run
+
+    keys = ["noise.force_sd", "noise.k0_spread", "noise.friction_spread", "axis.x.coulomb1",
+            "axis.x.coulomb2", "axis.y.coulomb1", "axis.y.coulomb2", "noise.position_sd",
+            "axis.x.m1", "axis.y.m1"]
+
+    def levels(key: str) -> str:
+        return ", ".join(f"{(1.0 if '.m1' in key else 0.0) + 0.01 * i:g}" for i in range(1, 11))
+
+    huge = BASE.replace("DURATION", "2.0") + "[grid]\n" + "".join(
+        f'"{k}" = [{levels(k)}]\n' for k in keys)
+    sample = BASE.replace("DURATION", "2.0") + (
+        '[sample]\nn = 1000000000000\n[sample.ranges]\n"noise.force_sd" = [0.0, 0.5]\n')
+    for name, text, start in (
+            ("huge.toml", huge, "[grid]: 10,000,000,000 configurations (10 x 10 x"),
+            ("sample.toml", sample, "[sample] n: 1,000,000,000,000 configurations")):
+        grid = tmp_path / name
+        grid.write_text(text)
+        done = bounded_run([DSEST, "sweep", str(grid), "-o", str(tmp_path / "sweep")])
+        assert done.returncode == 2, (name, done.returncode, done.stderr[-300:])
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"error: grid: {grid}: {start}"), lines
+        assert "would need" in lines[0] and "at most about" in lines[0]
+        assert done.seconds < 10
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["huge.toml", "sample.toml"]
+
+
+def test_failed_configurations_are_counted_and_pointed_to(tmp_path):
+    grid = tmp_path / "g.toml"
+    grid.write_text(BASE.replace("DURATION", "4.0").replace("delays_s = [0.16]\n", "") + """
+[grid]
+"protocol.delays_s" = [0.0, 0.16]
+"coupling.k" = [100.0, 400.0]
+""")
+    result = _invoke(grid, "-o", tmp_path / "sweep")
+    assert result.exit_code == 0, result.output
+    assert ("warning: 1 of 4 configurations failed (listed in summary.md, marked in the "
+            "figures; status 'failed' in results.parquet") in result.output
+    assert "1 failed" in result.output
+    assert "| 400 | 2 | " in (tmp_path / "sweep" / "summary.md").read_text()

@@ -104,3 +104,77 @@ def test_an_unstable_protocol_is_refused_before_any_work(tmp_path):
     with pytest.raises(InputError, match="unstable"):
         plan(spec, tmp_path / "plan", "test")
     assert not (tmp_path / "plan").exists()
+
+
+# -- size guards: the plan's trials counted before any is built -----------------------------
+
+@pytest.fixture
+def memory_16gib(monkeypatch):
+    """The guards see 16 GiB available, whatever the machine has now."""
+    from dsest.ingest import guards
+
+    monkeypatch.setattr(guards, "available_memory", lambda: 16 << 30)
+
+
+PRESET = synth_config.load()  # 60 s trials at 1 kHz
+
+
+@pytest.mark.parametrize("size, key, start, fit", [
+    ({"counts": 999_999_999, "n_max": 10 ** 9}, "repeats",
+     "the plan (1 trial length x 2 stiffnesses x 200 experiments x 1,000,000,000 repeats = "
+     "400,000,000,000 trials of up to 60,000 samples, 999,999,999 repeat counts to test) "
+     "would need ", "repeats fit at 200 experiments"),
+    ({"counts": 19, "n_max": 20, "experiments": 10 ** 9}, "experiments",
+     "the plan (1 trial length x 2 stiffnesses x 1,000,000,000 experiments x 20 repeats = "
+     "40,000,000,000 trials", "experiments fit at 20 repeats"),
+    ({"counts": 19, "n_max": 20, "durations_s": (10.0, 1e7)}, "durations_s",
+     "a trial of 10,000,000,000 samples would need ", "shorten the trials"),
+])
+def test_a_plan_too_big_for_the_memory_is_refused_before_anything_exists(memory_16gib, size,
+                                                                         key, start, fit):
+    import time
+
+    from dsest.jobs.plan import check_size
+
+    args = {"experiments": 200, "durations_s": (), "base": PRESET, **size}
+    begin = time.monotonic()
+    with pytest.raises(ConfigError) as err:
+        check_size(**args)
+    assert time.monotonic() - begin < 2.0
+    assert err.value.key == key
+    assert err.value.problem.startswith(start) and "16 GiB is available" in err.value.problem
+    assert err.value.problem.endswith(fit) or fit in err.value.problem
+    if key == "repeats":  # what it says fits, fits
+        most = int(err.value.problem.split("at most about ")[1].split()[0].replace(",", ""))
+        assert 5_000 < most < 50_000
+        check_size(**{**args, "counts": 1, "n_max": most // 2})
+
+
+def test_a_plan_that_would_take_too_long_is_refused_with_the_estimate(monkeypatch):
+    from dsest.ingest import guards
+    from dsest.jobs.plan import check_size
+
+    monkeypatch.setattr(guards, "available_memory", lambda: 1 << 42)
+    args = {"counts": 1, "n_max": 600_000, "experiments": 200, "durations_s": (),
+            "base": PRESET}
+    with pytest.raises(ConfigError) as err:
+        check_size(**args)
+    assert err.value.key == "repeats"
+    assert " days on 1 worker, more than the 30 days a run may take; at most about " in (
+        err.value.problem)
+    assert err.value.problem.endswith("repeats fit in that time at 200 experiments (or run "
+                                      "on more workers: --jobs, --scheduler)")
+    check_size(**args, engine=EngineSpec(jobs=4))  # 4 workers: a week
+    check_size(counts=19, n_max=20, experiments=200, durations_s=(), base=PRESET)  # default
+
+
+def test_plan_checks_its_size_before_any_work(monkeypatch, tmp_path):
+    from dsest import engine
+
+    monkeypatch.setattr(engine, "MAX_RUN_S", 0.01, raising=False)
+    spec = PlanSpec(k_from=60.0, k_to=72.0, delay_s=0.16, repeats=(2, 3), experiments=2,
+                    base=BASE)
+    with pytest.raises(ConfigError, match="more than the 0.01 s a run may take") as err:
+        plan(spec, tmp_path / "plan", "test")
+    assert err.value.key == "repeats"
+    assert list(tmp_path.iterdir()) == []

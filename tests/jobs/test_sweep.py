@@ -310,5 +310,208 @@ def test_an_interrupted_finish_keeps_the_old_outputs_whole_and_the_new_parts(tmp
     assert "ape_axis.x.coulomb1.png" in names
     assert "ape_noise.force_sd.png" not in names  # the old grid's figure went with it
     assert (out / "notes.txt").read_text() == "mine"
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".sweep.")
-                and not p.name.endswith(".lock")]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".sweep.")]  # nor a lock
+
+
+def test_the_users_files_in_a_sweep_folder_survive_runs_reruns_and_force(tmp_path):
+    """Whatever their names (a report's, KEY=VALUE, observer_x), in the folder or in
+    ``parts/`` (a file there without a part record is not a part), the user's files stay;
+    only a file in the sweep's own places (results, summaries, figures) is refused."""
+    out = tmp_path / "sweep"
+    (out / PARTS / "subject=S01").mkdir(parents=True)
+    mine = {"notes.txt": "mine", "index.html": "mine", "observer_x": "mine",
+            "subject=S01/session=1/trials.parquet": "mine", f"{PARTS}/notes.parquet": "mine",
+            f"{PARTS}/subject=S01/part-0.parquet": "mine"}
+    for name, text in mine.items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_text(text)
+    spec = parse_grid(grid(grid={"noise.force_sd": [0.05, 0.3]}))
+    for force in (False, False, True):
+        done = sweep(spec, out, "test", force=force)
+        assert done.computed == (0 if done.skipped else 2)
+        assert {name: (out / name).read_text() for name in mine} == mine
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep"]  # no lock file
+
+
+@pytest.mark.parametrize("name", ["summary.md", "ape_noise.force_sd.png", RESULTS])
+def test_a_file_dsest_did_not_write_in_a_sweeps_place_is_refused_before_any_work(tmp_path,
+                                                                                  name):
+    out = tmp_path / "sweep"
+    out.mkdir()
+    (out / name).write_text("the user's")
+    with pytest.raises(ConfigError, match="move it out") as refused:
+        sweep(parse_grid(grid(grid={"noise.force_sd": [0.05, 0.3]})), out, "test")
+    assert str(out / name) in str(refused.value)
+    assert sorted(p.name for p in out.iterdir()) == [name]  # no part computed
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep"]
+    (out / name).unlink()
+    (out / PARTS).write_text("the user's")
+    with pytest.raises(ConfigError, match="not a folder"):
+        sweep(parse_grid(grid(grid={"noise.force_sd": [0.05, 0.3]})), out, "test")
+
+
+# -- size guards: counted before anything is built, refused with the estimate ---------------
+
+#: Ten keys of ten levels: 10**10 configurations.
+HUGE = {key: [round(0.01 * i, 2) for i in range(1, 11)] for key in (
+    "noise.force_sd", "noise.k0_spread", "noise.friction_spread", "axis.x.coulomb1",
+    "axis.x.coulomb2", "axis.y.coulomb1", "axis.y.coulomb2", "noise.position_sd")}
+HUGE.update({"seed": list(range(10)), "axis.x.m1": [1.0 + 0.1 * i for i in range(10)]})
+
+
+@pytest.fixture
+def memory_16gib(monkeypatch):
+    """The guards see 16 GiB available, whatever the machine has now."""
+    from dsest.ingest import guards
+
+    monkeypatch.setattr(guards, "available_memory", lambda: 16 << 30)
+
+
+@pytest.mark.parametrize("tables, where, count", [
+    (grid(grid=HUGE), "[grid]", "10,000,000,000 configurations"),
+    (grid(sample={"n": 10 ** 12, "ranges": {"noise.force_sd": [0.0, 0.5]}}), "[sample] n",
+     "1,000,000,000,000 configurations"),
+    (grid(grid={"seed": [0, 1]}, sample={"n": 10 ** 12,
+                                         "ranges": {"noise.force_sd": [0.0, 0.5]}}),
+     "[grid]", "2,000,000,000,000 configurations"),
+    (grid(grid={"seed": list(range(100_000)), "noise.force_sd": [0.01 * i for i in
+                                                                 range(1, 101)]}),
+     "[grid]", "10,000,000 configurations (100,000 x 100 levels)"),
+])
+def test_a_grid_too_big_for_the_memory_is_refused_before_any_configuration_exists(
+        memory_16gib, tables, where, count):
+    # Before: the 10**10 grid ran on, [sample] n = 10**12 ended in a MemoryError
+    import time
+
+    start = time.monotonic()
+    with pytest.raises(ConfigError) as err:
+        parse_grid(tables, "g.toml")
+    assert time.monotonic() - start < 2.0
+    assert err.value.key == "grid"
+    message = str(err.value)
+    assert message.startswith(f"grid: g.toml: {where}: {count}")
+    assert "of memory; 16 GiB is available; at most about " in message
+    fit = int(message.split("at most about ")[1].split()[0].replace(",", ""))
+    # what fits, fits: a grid of that many configurations passes the guard
+    assert 100_000 < fit < 10_000_000
+    parse_grid(grid(sample={"n": fit, "ranges": {"noise.force_sd": [0.0, 0.5]}}), "g.toml")
+
+
+def test_a_sweep_that_would_take_too_long_is_refused_with_the_estimate(monkeypatch, tmp_path):
+    from dsest.engine import EngineSpec
+    from dsest.ingest import guards
+    from dsest.jobs.sweep import check_resources
+
+    monkeypatch.setattr(guards, "available_memory", lambda: 1 << 40)
+    # 500 000 configurations of one 1000 s trial at 1 kHz: about 6.6 s each, 38 days
+    spec = parse_grid({"base": {"duration_s": 1000.0, "protocol": {
+        "axes": ["x"], "k0": [60.0], "delays_s": [0.16], "repeats": 1}},
+        "sample": {"n": 500_000, "ranges": {"noise.force_sd": [0.0, 0.5]}},
+        "estimate": {"methods": ["nwls"]}}, "g.toml")
+    with pytest.raises(ConfigError) as err:
+        check_resources(spec, EngineSpec())
+    message = str(err.value)
+    assert message.startswith("grid: g.toml: [sample] n: the sweep (500,000 configurations, "
+                              "about ")
+    assert " days on 1 worker, more than the 30 days a run may take; at most about " in message
+    fit = int(message.split("at most about ")[1].split()[0].replace(",", ""))
+    assert 300_000 < fit < 500_000
+    # on 2 workers it fits; the parts already done are left out of the estimate
+    check_resources(spec, EngineSpec(jobs=2))
+    check_resources(spec, EngineSpec(), done=200_000)
+
+
+def test_a_sweep_over_the_time_limit_creates_nothing(monkeypatch, tmp_path):
+    from dsest import engine
+
+    monkeypatch.setattr(engine, "MAX_RUN_S", 0.01, raising=False)
+    spec = parse_grid(grid(grid={"noise.force_sd": [0.05, 0.3]}))
+    with pytest.raises(ConfigError, match="more than the 0.01 s a run may take"):
+        sweep(spec, tmp_path / "sweep", "test")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_configuration_whose_simulation_does_not_fit_is_refused_naming_it(monkeypatch):
+    from dsest.engine import EngineSpec
+    from dsest.ingest import guards
+    from dsest.jobs.sweep import check_resources
+
+    monkeypatch.setattr(guards, "available_memory", lambda: 32 << 20)
+    spec = parse_grid(grid(grid={"protocol.repeats": [2, 4000]}), "g.toml")
+    with pytest.raises(ConfigError) as err:
+        check_resources(spec, EngineSpec(jobs=2))
+    assert str(err.value).startswith('grid: g.toml: configuration 1 {"protocol.repeats": '
+                                     '4000}: simulating it (4,000 trials of 300 samples) on '
+                                     "2 workers at once would need ")
+
+
+# -- failed configurations are shown, never hidden ------------------------------------------
+
+#: Delay x coupling stiffness: at 160 ms the dyad is unstable from about 290 N/m on.
+COUPLING = {"duration_s": 4.0, "sample_rate_hz": 100.0,
+            "protocol": {"axes": ["x"], "k0": [60.0], "repeats": 1}}
+
+
+def test_failed_configurations_are_in_the_summary_table_and_summary_md(tmp_path):
+    spec = parse_grid({"base": COUPLING, "grid": {"protocol.delays_s": [0.0, 0.16],
+                                                  "coupling.k": [100.0, 200.0, 300.0, 400.0]}})
+    out = tmp_path / "s"
+    summary = sweep(spec, out, "test")
+    assert summary.failed == 2
+    table = pl.read_csv(out / "summary.csv", schema_overrides={"level": pl.String})
+    status = {(r["parameter"], r["level"]): (r["configurations"], r["failed"], r["status"])
+              for r in table.filter(pl.col("method") == "nwls").iter_rows(named=True)}
+    assert status == {
+        ("protocol.delays_s", "0"): (4, 0, "ok"),
+        ("protocol.delays_s", "0.16"): (4, 2, "2 of 4 failed (unstable)"),
+        ("coupling.k", "100"): (2, 0, "ok"), ("coupling.k", "200"): (2, 0, "ok"),
+        ("coupling.k", "300"): (2, 1, "1 of 2 failed (unstable)"),
+        ("coupling.k", "400"): (2, 1, "1 of 2 failed (unstable)")}
+    # the medians are of the configurations that ran: one row per method at k = 300
+    assert table.filter((pl.col("level") == "300") & (pl.col("method") == "nwls"))[
+        "rows"].to_list() == [1]
+    md = (out / "summary.md").read_text()
+    assert md.startswith("**2 of 8 configurations failed** and are not in the medians")
+    assert "| 300 | 2 | " in md and md.count("| 1 of 2 failed (unstable) |") == 2
+    failures = md.split("### Failed configurations\n")[1].strip().splitlines()
+    assert failures[0] == "| config | protocol.delays_s | coupling.k | reason | message |"
+    assert [line.split(" | ")[:4] for line in failures[2:]] == [
+        ["| 6", "0.16", "300", "unstable"], ["| 7", "0.16", "400", "unstable"]]
+    assert "the dyad diverges" in failures[2]
+
+
+def test_a_level_where_every_configuration_failed_says_so_and_has_no_median(tmp_path):
+    spec = parse_grid({"base": {**COUPLING, "protocol": {**COUPLING["protocol"],
+                                                         "delays_s": [0.16]}},
+                       "grid": {"coupling.k": [100.0, 350.0]}})
+    sweep(spec, tmp_path / "s", "test")
+    table = pl.read_csv(tmp_path / "s" / "summary.csv", schema_overrides={"level": pl.String})
+    failed = table.filter(pl.col("level") == "350")
+    assert failed["status"].to_list() == ["failed (unstable)"] * 3
+    assert failed["ape_median"].null_count() == 3 and failed["configurations"].to_list() == [1] * 3
+    assert "| 350 | 1 | – | – | – | failed (unstable) |" in (
+        tmp_path / "s" / "summary.md").read_text()
+
+
+def test_a_sweep_without_failures_says_ok_everywhere(tmp_path):
+    sweep(parse_grid(grid(grid={"noise.force_sd": [0.05, 0.3]})), tmp_path / "s", "test")
+    table = pl.read_csv(tmp_path / "s" / "summary.csv")
+    assert set(table["status"]) == {"ok"} and set(table["failed"]) == {0}
+    md = (tmp_path / "s" / "summary.md").read_text()
+    assert md.startswith("### noise.force_sd") and "Failed configurations" not in md
+
+
+@pytest.mark.parametrize("message, reason", [
+    ("the dyad diverges on axis x at k0 = 60 N/m, delay 160 ms (the linearised plant has 2 "
+     "unstable modes): add damping", "unstable"),
+    ("the simulation produced non-finite x2; the dyad diverges", "unstable"),
+    ("the plant on axis x at k0 = 1e+06 N/m is too stiff to simulate: its natural",
+     "too stiff to simulate"),
+    ("a regressor is zero throughout (no excitation)", "no excitation"),
+    ("estimate is not finite (nan / 0.0)", "fit not finite"),
+    ("something else entirely: with details", "something else entirely"),
+])
+def test_failure_reasons(message, reason):
+    from dsest.jobs.sweep import failure_reason
+
+    assert failure_reason(message) == reason
