@@ -60,6 +60,22 @@ from typing import Any
 
 from dsest.errors import InputError, excerpt
 from dsest.ingest.guards import clip
+from dsest.tomlschema import (
+    CHAR,
+    FLAG,
+    NUMBER,
+    TABLE,
+    Array,
+    At,
+    Choice,
+    Dialect,
+    Integer,
+    Key,
+    Kind,
+    Number,
+    Table,
+    Text,
+)
 
 FORMATS: tuple[str, ...] = ("csv", "mcap", "mat", "rosbag")
 #: Formats of decoded messages: channels are ``topic`` + ``field`` (+ ``joint``).
@@ -82,28 +98,134 @@ TIME_UNITS: dict[str, float] = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 RECORD_TIMES: dict[str, tuple[str, ...]] = {"mcap": ("log_time", "publish_time"),
                                             "rosbag": ("log_time",)}
 
-#: Keys of a channel's inline table, per format (besides ``scale`` and ``offset``).
-CHANNEL_KEYS: dict[str, tuple[str, ...]] = {
-    "csv": ("column",),
-    "mcap": ("topic", "field", "joint"),
-    "mat": ("variable", "index", "signal"),
-    "rosbag": ("topic", "field", "joint"),
-}
-#: Keys of a source's ``time`` table, per format (besides ``unit`` and ``offset_s``).
-TIME_KEYS: dict[str, tuple[str, ...]] = {
-    "csv": ("column",),
-    "mcap": ("field", "record"),
-    "mat": ("variable", "index"),
-    "rosbag": ("field", "record"),
-}
+#: How a mapping file's problems read (:mod:`dsest.tomlschema`): ``mapping key source
+#: 'expert'.x1.index: must be >= 0, got -1``.
+_WORDS = {"unknown": "unknown key; expected one of {known}", "finite": "must be finite",
+          "minimum": "must be >= {minimum}, got {value}",
+          "choice": "is {quoted}; expected one of {choices}", "char": "must be one character"}
+
+
+def _kind(value: Any) -> str:
+    if isinstance(value, MappingABC):
+        return "a table"
+    if isinstance(value, list):
+        return "an array"
+    return f"{type(value).__name__} {excerpt(repr(value))}"
+
+
+def _dialect(file: str) -> Dialect:
+    """The mapping file ``file``'s wording: an InputError naming the file and the key."""
+    return Dialect(lambda key, problem: InputError(f"mapping key {clip(key, 120)}: {problem}",
+                                                   file=file),
+                   words=_WORDS, got=_kind, quote=lambda value: excerpt(str(value)))
+
+
+class _Name(Text):
+    """A non-empty name in a log (a column, a topic, a field); ``{axis}`` in it is the
+    trial's axis, and no other placeholder is allowed (none at all without ``axis``)."""
+
+    def __init__(self, axis: bool = True) -> None:
+        self.axis = axis
+
+    def read(self, value: object, at: At) -> str:
+        text = super().read(value, at)
+        try:
+            fields = [f for _, f, _, _ in string.Formatter().parse(text) if f is not None]
+        except ValueError as exc:
+            raise at.error(f"bad braces in {excerpt(str(text))}: {exc}") from exc
+        bad = [f for f in fields if f != "axis" or not self.axis]
+        if bad:
+            what = "only {axis} is" if self.axis else "no placeholder is"
+            raise at.error(f"unknown placeholder {{{clip(str(bad[0]))}}} in "
+                           f"{excerpt(str(text))}; {what} allowed")
+        return text
+
+
+class _Signal(Kind[int | str]):
+    """A Simulink signal of a .mat log: its name, or its number from 1."""
+
+    def read(self, value: object, at: At) -> int | str:
+        return NAME.read(value, at) if isinstance(value, str) else _SIGNAL_NUMBER.read(value, at)
+
+
+#: A name in a log, ``{axis}`` allowed; a name of the mapping's own (a source, a comment).
+NAME, LABEL = _Name(), _Name(axis=False)
+_SIGNAL_NUMBER = Integer(minimum=1)
+#: A column or element index (from 0).
+INDEX = Integer(minimum=0)
+_UNITS = Choice(tuple(TIME_UNITS))
+
+#: The keys of a ``[[source]]`` table every format has (its channels besides:
+#: :data:`ROLE_CHANNELS`); ``name`` and ``format`` have defaults of their own.
+SOURCE = Table(
+    Key("name", LABEL, help="the manifest column of its log file (default: the role)"),
+    Key("role", Choice(ROLES), help="expert or novice: the channels it may hold"),
+    Key("format", Choice(FORMATS), help="the log's format (default: the subcommand's)"),
+    Key("time", TABLE, help="the time base: the format's location keys, unit, offset_s"),
+)
 #: Source keys specific to a format.
-SOURCE_OPTIONS: dict[str, tuple[str, ...]] = {
-    "csv": ("delimiter", "comment", "skip_rows"),
-    "mcap": (),
-    "mat": (),
-    "rosbag": (),
+SOURCE_FORMAT: dict[str, Table] = {
+    "csv": Table(Key("delimiter", CHAR, help="the separator (default: ,)"),
+                 Key("comment", LABEL, help="the prefix of comment lines"),
+                 Key("skip_rows", Integer(minimum=0), help="preamble lines before the header")),
+    "mcap": Table(),
+    "mat": Table(),
+    "rosbag": Table(),
 }
-_COMMON_SOURCE_KEYS = ("name", "role", "format", "time")
+#: A time table's keys every format has (besides the format's location keys).
+TIME_BASE = Table(
+    Key("unit", _UNITS, help="the unit of the raw times: s, ms, us or ns (default: s)"),
+    Key("offset_s", NUMBER, unit=" s", help="added after the unit: onto the expert's clock"),
+)
+#: Where a source's times are, per format.
+TIME_LOCATION: dict[str, Table] = {
+    "csv": Table(Key("column", NAME, required="missing: the CSV column holding the time")),
+    "mcap": Table(Key("field", NAME, help="a message field (default: the record time)"),
+                  Key("record", Choice(RECORD_TIMES["mcap"]), help="the record time used")),
+    # Without a variable, every channel must carry its own time (timeseries, scope).
+    "mat": Table(Key("variable", NAME, help="the time variable (default: each channel's)"),
+                 Key("index", INDEX, help="its column in a matrix (0-based)")),
+    "rosbag": Table(Key("field", NAME, help="a message field (default: the record time)"),
+                    Key("record", Choice(RECORD_TIMES["rosbag"]), help="the record time used")),
+}
+#: A channel's conversion to SI units, every format: ``si = raw * scale + offset``.
+CONVERSION = Table(
+    Key("scale", Number(nonzero=True), help="SI units per log unit (integers need it)"),
+    Key("offset", NUMBER, help="added after the scale, in SI units"),
+)
+#: Where a channel is in its log, per format.
+LOCATION: dict[str, Table] = {
+    "csv": Table(Key("column", NAME, required="missing: the CSV column holding this channel")),
+    "mcap": Table(Key("topic", NAME, required="missing: the MCAP topic holding this channel"),
+                  Key("field", NAME, required="missing: the MCAP field holding this channel"),
+                  Key("joint", NAME, help="the element at this joint's place in name")),
+    "mat": Table(Key("variable", NAME,
+                     required="missing: the .mat variable holding this channel"),
+                 Key("index", INDEX, help="its column in a matrix (0-based)"),
+                 Key("signal", _Signal(), help="a scope layout's signal: number or label")),
+    "rosbag": Table(Key("topic", NAME, required="missing: the bag topic holding this channel"),
+                    Key("field", NAME, required="missing: the bag field holding this channel"),
+                    Key("joint", NAME, help="the element at this joint's place in name")),
+}
+#: A packet timestamp's keys besides the format's location keys (converted like a time).
+STAMP = Table(
+    Key("unit", _UNITS, help="the unit of the raw stamps (default: the source's time unit)"),
+    Key("offset_s", NUMBER, unit=" s", help="added after the unit"),
+    Key("clock", LABEL, help="the source whose clock offset applies"),
+    Key("monotonic", FLAG, default=True, help="the stamps may not go backwards"),
+)
+#: The mapping file's one key.
+DOCUMENT = Table(Key("source", Array(nonempty=True), wrong="must be an array of tables "
+                     "([[source]])", help="one table per log file of a trial"))
+
+#: Keys of a channel's inline table, per format (besides ``scale`` and ``offset``).
+CHANNEL_KEYS: dict[str, tuple[str, ...]] = {f: t.names for f, t in LOCATION.items()}
+#: Keys of a source's ``time`` table, per format (besides ``unit`` and ``offset_s``).
+TIME_KEYS: dict[str, tuple[str, ...]] = {f: t.names for f, t in TIME_LOCATION.items()}
+#: Source keys specific to a format.
+SOURCE_OPTIONS: dict[str, tuple[str, ...]] = {f: t.names for f, t in SOURCE_FORMAT.items()}
+#: Keys of a packet timestamp's table (besides the format's location keys).
+STAMP_KEYS: tuple[str, ...] = STAMP.names
 #: Source names that would clash with manifest columns.
 RESERVED_NAMES = ("trial_id", "axis", "delay_s", "k0_nominal", "repeat", "start_s", "end_s")
 
@@ -277,73 +399,6 @@ def _substituted(spec: Any, names: tuple[str, ...], axis: str) -> dict[str, Any]
     return out
 
 
-class _Checker:
-    """Type checks that raise an InputError naming the mapping key and file."""
-
-    def __init__(self, file: str) -> None:
-        self.file = file
-
-    def fail(self, key: str, problem: str) -> InputError:
-        return InputError(f"mapping key {clip(key, 120)}: {problem}", file=self.file)
-
-    def table(self, value: Any, key: str) -> dict[str, Any]:
-        if not isinstance(value, MappingABC):
-            raise self.fail(key, f"must be a table, got {_kind(value)}")
-        return dict(value)
-
-    def string(self, value: Any, key: str, placeholders: bool = True) -> str:
-        if not isinstance(value, str) or not value:
-            raise self.fail(key, f"must be a non-empty string, got {_kind(value)}")
-        self._placeholders(value, key, placeholders)
-        return value
-
-    def number(self, value: Any, key: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.fail(key, f"must be a number, got {_kind(value)}")
-        value = float(value)
-        if value != value or value in (float("inf"), float("-inf")):
-            raise self.fail(key, "must be finite")
-        return value
-
-    def integer(self, value: Any, key: str, minimum: int = 0) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(key, f"must be an integer, got {_kind(value)}")
-        if value < minimum:
-            raise self.fail(key, f"must be >= {minimum}, got {value}")
-        return value
-
-    def choice(self, value: Any, key: str, choices: tuple[str, ...]) -> str:
-        if value not in choices:
-            raise self.fail(key, f"is {excerpt(str(value))}; expected one of {', '.join(choices)}")
-        return value
-
-    def known(self, table: dict[str, Any], key: str, allowed: tuple[str, ...]) -> None:
-        for k in table:
-            if k not in allowed:
-                raise self.fail(f"{key}.{k}" if key else k,
-                                f"unknown key; expected one of {', '.join(allowed)}")
-
-    def _placeholders(self, value: str, key: str, allowed: bool) -> None:
-        try:
-            fields = [f for _, f, _, _ in string.Formatter().parse(value) if f is not None]
-        except ValueError as exc:
-            raise self.fail(key, f"bad braces in {excerpt(str(value))}: {exc}") from exc
-        bad = [f for f in fields if f != "axis" or not allowed]
-        if bad:
-            what = "only {axis} is" if allowed else "no placeholder is"
-            shown = excerpt(str(value))
-            raise self.fail(key, f"unknown placeholder {{{clip(str(bad[0]))}}} in {shown}; "
-                                 f"{what} allowed")
-
-
-def _kind(value: Any) -> str:
-    if isinstance(value, MappingABC):
-        return "a table"
-    if isinstance(value, list):
-        return "an array"
-    return f"{type(value).__name__} {excerpt(repr(value))}"
-
-
 def load_mapping(path: str | Path, default_format: str | None = None) -> LogMapping:
     """Read and validate a mapping file; ``default_format`` applies to sources without one.
 
@@ -367,41 +422,38 @@ def load_mapping(path: str | Path, default_format: str | None = None) -> LogMapp
 def parse_mapping(document: dict[str, Any], file: str,
                   default_format: str | None = None) -> LogMapping:
     """Validate a mapping already parsed from TOML (see :func:`load_mapping`)."""
-    check = _Checker(file)
-    check.known(document, "", ("source",))
-    sources_doc = document.get("source")
-    if sources_doc is None:
-        raise check.fail("source", "missing: add one [[source]] table per log file")
-    if not isinstance(sources_doc, list) or not sources_doc:
-        raise check.fail("source", "must be an array of tables ([[source]])")
-    sources: list[SourceSpec] = []
-    for i, entry in enumerate(sources_doc):
-        sources.append(_parse_source(check, i, entry, default_format))
+    dialect = _dialect(file)
+    DOCUMENT.check_known(document, "", dialect)
+    if document.get("source") is None:  # absent (or None, from Python)
+        raise dialect.fail("source", "missing: add one [[source]] table per log file")
+    sources_doc: list[Any] = DOCUMENT["source"].get(document, "", dialect)
+    sources = [_parse_source(dialect, i, entry, default_format)
+               for i, entry in enumerate(sources_doc)]
     names = [s.name for s in sources]
     for s in sources:
         if names.count(s.name) > 1:
-            raise check.fail(f"source {s.name!r}.name",
-                             "two sources share this name; give each [[source]] a unique "
-                             "name (the manifest column of its file)")
+            raise dialect.fail(f"source {s.name!r}.name",
+                               "two sources share this name; give each [[source]] a unique "
+                               "name (the manifest column of its file)")
     owner: dict[str, str] = {}
     for s in sources:
         for ch in s.channels:
             if ch in owner:
-                raise check.fail(f"{s.key}.{ch}",
-                                 f"channel {ch} is already mapped in source {owner[ch]!r}")
+                raise dialect.fail(f"{s.key}.{ch}",
+                                   f"channel {ch} is already mapped in source {owner[ch]!r}")
             owner[ch] = s.name
     for required in ("x1", "f1"):
         if required not in owner:
-            raise check.fail(required, "missing: the expert's position x1 and force f1 are "
-                                       "required")
+            raise dialect.fail(required, "missing: the expert's position x1 and force f1 are "
+                                         "required")
     if "x2_hat" not in owner and "x2" not in owner:
-        raise check.fail("x2_hat", "missing: map the received novice position x2_hat, or the "
-                                   "novice's own x2 to derive it from")
-    sources = [_resolve_clocks(check, s, sources, owner) for s in sources]
+        raise dialect.fail("x2_hat", "missing: map the received novice position x2_hat, or "
+                                     "the novice's own x2 to derive it from")
+    sources = [_resolve_clocks(dialect, s, sources, owner) for s in sources]
     return LogMapping(file, tuple(sources), document)
 
 
-def _resolve_clocks(check: _Checker, source: SourceSpec, sources: list[SourceSpec],
+def _resolve_clocks(dialect: Dialect, source: SourceSpec, sources: list[SourceSpec],
                     owner: dict[str, str]) -> SourceSpec:
     """Fill in (and check) the ``clock`` of each packet timestamp of ``source``."""
     changed = {}
@@ -410,8 +462,8 @@ def _resolve_clocks(check: _Checker, source: SourceSpec, sources: list[SourceSpe
             continue
         if spec.clock is not None:
             if all(s.name != spec.clock for s in sources):
-                raise check.fail(f"{spec.key}.clock", f"no source is named {spec.clock!r} "
-                                 f"(sources: {', '.join(s.name for s in sources)})")
+                raise dialect.fail(f"{spec.key}.clock", f"no source is named {spec.clock!r} "
+                                   f"(sources: {', '.join(s.name for s in sources)})")
             continue
         if name == "x2_hat_sent":  # the novice's send time: the novice's clock
             clock = owner.get("x2", owner.get("f2"))
@@ -423,155 +475,88 @@ def _resolve_clocks(check: _Checker, source: SourceSpec, sources: list[SourceSpe
     return replace(source, channels={**source.channels, **changed})
 
 
-def _parse_source(check: _Checker, i: int, entry: Any, default_format: str | None
+def _parse_source(dialect: Dialect, i: int, entry: Any, default_format: str | None
                   ) -> SourceSpec:
+    """Source ``i`` (from 0): named ``source #N`` until its name is known, then by it."""
     where = f"source #{i + 1}"
-    entry = check.table(entry, where)
+    entry = TABLE.read(entry, At(where, dialect))
     role = entry.get("role")
-    if role is None:
-        raise check.fail(f"{where}.role", f"missing; expected one of {', '.join(ROLES)}")
-    role = check.choice(role, f"{where}.role", ROLES)
-    name = check.string(entry.get("name", role), f"{where}.name", placeholders=False)
+    if role is None:  # absent (or None, from Python)
+        raise dialect.fail(f"{where}.role", f"missing; expected one of {', '.join(ROLES)}")
+    role = SOURCE["role"].check(role, where, dialect)
+    name: str = SOURCE["name"].check(entry.get("name", role), where, dialect)
     if name in RESERVED_NAMES or name.endswith("_offset_s"):
-        raise check.fail(f"{where}.name", f"{name!r} is reserved (a manifest column)")
+        raise dialect.fail(f"{where}.name", f"{name!r} is reserved (a manifest column)")
     key = f"source {name!r}"
     fmt = entry.get("format", default_format)
     if fmt is None:
-        raise check.fail(f"{key}.format", f"missing; expected one of {', '.join(FORMATS)}")
-    fmt = check.choice(fmt, f"{key}.format", FORMATS)
-    allowed = _COMMON_SOURCE_KEYS + SOURCE_OPTIONS[fmt] + CHANNELS
-    check.known(entry, key, allowed)
+        raise dialect.fail(f"{key}.format", f"missing; expected one of {', '.join(FORMATS)}")
+    fmt = SOURCE["format"].check(fmt, key, dialect)
+    (SOURCE + SOURCE_FORMAT[fmt]).check_known(entry, key, dialect, also=CHANNELS)
     for k in entry:
         if k in CHANNELS and k not in ROLE_CHANNELS[role]:
             other = "novice" if role == "expert" else "expert"
-            raise check.fail(f"{key}.{k}", f"{k} is a {other} channel; it cannot be in "
-                                           f"an {role} source")
-    options: dict[str, Any] = {}
-    if "delimiter" in entry:
-        delim = entry["delimiter"]
-        if not isinstance(delim, str) or len(delim) != 1:
-            raise check.fail(f"{key}.delimiter", "must be one character")
-        options["delimiter"] = delim
-    if "comment" in entry:
-        options["comment"] = check.string(entry["comment"], f"{key}.comment",
-                                          placeholders=False)
-    if "skip_rows" in entry:
-        options["skip_rows"] = check.integer(entry["skip_rows"], f"{key}.skip_rows")
-    time = _parse_time(check, key, fmt, entry.get("time"))
+            raise dialect.fail(f"{key}.{k}", f"{k} is a {other} channel; it cannot be in "
+                                             f"an {role} source")
+    options = SOURCE_FORMAT[fmt].read(entry, key, dialect, known=False)
+    time = _parse_time(dialect, key, fmt, entry.get("time"))
     channels: dict[str, ChannelSpec] = {}
     for ch in ROLE_CHANNELS[role]:
         if ch in entry:
             if ch in STAMPS:
                 unit = time.unit if time is not None else "s"
-                channels[ch] = _parse_stamp(check, key, fmt, ch, entry[ch], unit)
+                channels[ch] = _parse_stamp(dialect, key, fmt, ch, entry[ch], unit)
             else:
-                channels[ch] = _parse_channel(check, key, fmt, ch, entry[ch])
+                channels[ch] = _parse_channel(dialect, key, fmt, ch, entry[ch])
     if not channels:
-        raise check.fail(key, f"maps no channel; an {role} source holds some of "
-                              f"{', '.join(ROLE_CHANNELS[role])}")
+        raise dialect.fail(key, f"maps no channel; an {role} source holds some of "
+                                f"{', '.join(ROLE_CHANNELS[role])}")
     if fmt == "csv" and time is None:
-        raise check.fail(f"{key}.time", "missing; a CSV source needs time = { column = ... }")
+        raise dialect.fail(f"{key}.time", "missing; a CSV source needs time = { column = ... }")
     return SourceSpec(i, name, role, fmt, time, channels, options)
 
 
-def _parse_time(check: _Checker, key: str, fmt: str, value: Any) -> TimeSpec | None:
+def _parse_time(dialect: Dialect, key: str, fmt: str, value: Any) -> TimeSpec | None:
+    """A source's ``time`` table (None: absent; a message format's default: the record
+    time)."""
     if value is None:
         return TimeSpec(key=f"{key}.time") if fmt in MESSAGE_FORMATS else None
     tkey = f"{key}.time"
-    value = check.table(value, tkey)
-    check.known(value, tkey, TIME_KEYS[fmt] + ("unit", "offset_s"))
-    spec: dict[str, Any] = {"key": tkey}
-    if "unit" in value:
-        spec["unit"] = check.choice(value["unit"], f"{tkey}.unit", tuple(TIME_UNITS))
-    if "offset_s" in value:
-        spec["offset_s"] = check.number(value["offset_s"], f"{tkey}.offset_s")
-    if fmt == "csv":
-        if "column" not in value:
-            raise check.fail(f"{tkey}.column", "missing: the CSV column holding the time")
-        spec["column"] = check.string(value["column"], f"{tkey}.column")
-    elif fmt in MESSAGE_FORMATS:
-        if "field" in value and "record" in value:
-            raise check.fail(tkey, "give either field (a message field) or record "
-                                   "(log_time/publish_time), not both")
-        if "field" in value:
-            spec["field"] = check.string(value["field"], f"{tkey}.field")
-        if "record" in value:
-            spec["record"] = check.choice(value["record"], f"{tkey}.record",
-                                          RECORD_TIMES[fmt])
-            if "unit" in value and value["unit"] != "ns":
-                raise check.fail(f"{tkey}.unit", "record times are nanoseconds; leave "
-                                                 "unit out")
-    else:
-        # Without a variable, every channel must carry its own time (timeseries, scope).
-        if "variable" in value:
-            spec["variable"] = check.string(value["variable"], f"{tkey}.variable")
-        if "index" in value:
-            spec["index"] = check.integer(value["index"], f"{tkey}.index")
+    value = SOURCE["time"].check(value, key, dialect)
+    (TIME_LOCATION[fmt] + TIME_BASE).check_known(value, tkey, dialect)
+    spec: dict[str, Any] = {"key": tkey, **TIME_BASE.read(value, tkey, dialect, known=False)}
+    if fmt in MESSAGE_FORMATS and "field" in value and "record" in value:
+        raise dialect.fail(tkey, "give either field (a message field) or record "
+                                 "(log_time/publish_time), not both")
+    spec.update(TIME_LOCATION[fmt].read(value, tkey, dialect, known=False))
+    if "record" in spec and "unit" in value and value["unit"] != "ns":
+        raise dialect.fail(f"{tkey}.unit", "record times are nanoseconds; leave unit out")
     return TimeSpec(**spec)
 
 
-#: Keys of a packet timestamp's table (besides the format's location keys).
-STAMP_KEYS: tuple[str, ...] = ("unit", "offset_s", "clock", "monotonic")
-
-
-def _parse_stamp(check: _Checker, key: str, fmt: str, name: str, value: Any,
+def _parse_stamp(dialect: Dialect, key: str, fmt: str, name: str, value: Any,
                  default_unit: str) -> ChannelSpec:
     """A packet timestamp: located like a channel, converted like a time (``raw * unit +
     offset_s`` seconds, then the ``clock`` source's clock offset, added by the job)."""
     ckey = f"{key}.{name}"
-    table = check.table(value, ckey)
-    check.known(table, ckey, CHANNEL_KEYS[fmt] + STAMP_KEYS)
-    location = {k: v for k, v in table.items() if k not in STAMP_KEYS}
-    spec = _parse_channel(check, key, fmt, name, location)
-    unit = default_unit
-    if "unit" in table:
-        unit = check.choice(table["unit"], f"{ckey}.unit", tuple(TIME_UNITS))
-    offset = check.number(table["offset_s"], f"{ckey}.offset_s") if "offset_s" in table else 0.0
-    clock = None
-    if "clock" in table:
-        clock = check.string(table["clock"], f"{ckey}.clock", placeholders=False)
-    monotonic = table.get("monotonic", True)
-    if not isinstance(monotonic, bool):
-        raise check.fail(f"{ckey}.monotonic", f"must be true or false, got {_kind(monotonic)}")
-    return replace(spec, scale=TIME_UNITS[unit], offset=offset, unit=unit, clock=clock,
-                   monotonic=monotonic)
+    table = TABLE.read(value, At(ckey, dialect))
+    (LOCATION[fmt] + STAMP).check_known(table, ckey, dialect)
+    location = {k: v for k, v in table.items() if k not in STAMP.names}
+    spec = _parse_channel(dialect, key, fmt, name, location)
+    stamp: dict[str, Any] = {"unit": default_unit, "offset_s": 0.0, "clock": None,
+                             **STAMP.read(table, ckey, dialect, known=False)}
+    return replace(spec, scale=TIME_UNITS[stamp["unit"]], offset=stamp["offset_s"],
+                   unit=stamp["unit"], clock=stamp["clock"], monotonic=stamp["monotonic"])
 
 
-def _parse_channel(check: _Checker, key: str, fmt: str, name: str, value: Any) -> ChannelSpec:
+def _parse_channel(dialect: Dialect, key: str, fmt: str, name: str, value: Any
+                   ) -> ChannelSpec:
+    """A channel's inline table: where it is in the log and its conversion to SI units."""
     ckey = f"{key}.{name}"
-    value = check.table(value, ckey)
-    check.known(value, ckey, CHANNEL_KEYS[fmt] + ("scale", "offset"))
-    spec: dict[str, Any] = {"name": name, "key": ckey}
-    if "scale" in value:
-        spec["scale"] = check.number(value["scale"], f"{ckey}.scale")
-        spec["scaled"] = True
-        if spec["scale"] == 0:
-            raise check.fail(f"{ckey}.scale", "must not be 0")
-    if "offset" in value:
-        spec["offset"] = check.number(value["offset"], f"{ckey}.offset")
-    if fmt == "csv":
-        if "column" not in value:
-            raise check.fail(f"{ckey}.column", "missing: the CSV column holding this channel")
-        spec["column"] = check.string(value["column"], f"{ckey}.column")
-    elif fmt in MESSAGE_FORMATS:
-        for k in ("topic", "field"):
-            if k not in value:
-                what = "MCAP" if fmt == "mcap" else "bag"
-                raise check.fail(f"{ckey}.{k}", f"missing: the {what} {k} holding this channel")
-            spec[k] = check.string(value[k], f"{ckey}.{k}")
-        if "joint" in value:
-            spec["joint"] = check.string(value["joint"], f"{ckey}.joint")
-    else:
-        if "variable" not in value:
-            raise check.fail(f"{ckey}.variable", "missing: the .mat variable holding this "
-                                                 "channel")
-        spec["variable"] = check.string(value["variable"], f"{ckey}.variable")
-        if "index" in value:
-            spec["index"] = check.integer(value["index"], f"{ckey}.index")
-        if "signal" in value:
-            sig = value["signal"]
-            if isinstance(sig, str):
-                spec["signal"] = check.string(sig, f"{ckey}.signal")
-            else:
-                spec["signal"] = check.integer(sig, f"{ckey}.signal", minimum=1)
+    value = TABLE.read(value, At(ckey, dialect))
+    (LOCATION[fmt] + CONVERSION).check_known(value, ckey, dialect)
+    spec: dict[str, Any] = {"name": name, "key": ckey,
+                            **CONVERSION.read(value, ckey, dialect, known=False)}
+    spec["scaled"] = "scale" in spec
+    spec.update(LOCATION[fmt].read(value, ckey, dialect, known=False))
     return ChannelSpec(**spec)

@@ -13,7 +13,8 @@ that detect the change, with its Clopper–Pearson interval.
 
 Outputs (a folder, published at once): ``power.csv`` (per trial length x repeats: the
 experiments, detections, power and interval), ``power.md`` (the same and the answer),
-``power.png`` (the power curve) and ``estimates.parquet`` (every trial's ``k_hat``).
+``power.png`` (the power curve, :func:`dsest.reports.figures_power.power_figure`) and
+``estimates.parquet`` (every trial's ``k_hat``).
 """
 
 from __future__ import annotations
@@ -36,10 +37,16 @@ from dsest.engine import EngineSpec, check_engine, open_engine, run_time_problem
 from dsest.errors import ConfigError
 from dsest.ingest import guards
 from dsest.ingest.synth import config as synth_config
+from dsest.ingest.synth import simulator
 from dsest.ingest.synth.config import SynthConfig
 from dsest.ingest.synth.protocol import SimTrialSpec
+from dsest.ingest.synth.simulator import check_stability
 from dsest.jobs.estimate import EstimateConfig, trial_fitter
+from dsest.jobs.sweep_costs import FIT_S, FIT_SAMPLE_S, STEP_S
+from dsest.jobs.synth import SPEC_BYTES, TABLES_IN_FLIGHT, iter_synth_trials, specs_of
 from dsest.progress import Progress, no_progress
+from dsest.reports.figures_power import power_figure
+from dsest.reports.tables import md_table
 from dsest.stats.power import POWER_CI_LEVEL, PowerPoint, power_curve, smallest_n
 
 POWER_CSV, POWER_MD, POWER_PNG, ESTIMATES = ("power.csv", "power.md", "power.png",
@@ -123,10 +130,8 @@ class PlanSpec:
 
 def _trial_seconds(config: SynthConfig) -> float:
     """Projected seconds to simulate and fit one trial of ``config`` with one method
-    (the sweep's measured costs, :mod:`dsest.jobs.sweep`, the trials of a task stepped
-    together)."""
-    from dsest.jobs.sweep import FIT_S, FIT_SAMPLE_S, STEP_S
-
+    (the sweep's measured costs, :mod:`dsest.jobs.sweep_costs`, the trials of a task
+    stepped together)."""
     fit = (FIT_S + config.n_samples * FIT_SAMPLE_S) / 3  # the sweep's cost is of 3 methods
     return fit + config.n_samples * config.substeps * STEP_S / STEPPED_TOGETHER
 
@@ -144,9 +149,6 @@ def check_size(*, counts: int, n_max: int, experiments: int, durations_s: Sequen
     ``experiments`` or ``durations_s``) and says the estimate and what would fit; it is
     what ``dsest plan --repeats 2..1000000000`` gets, in well under a second.
     """
-    from dsest.ingest.synth import simulator
-    from dsest.jobs.synth import SPEC_BYTES, TABLES_IN_FLIGHT
-
     engine = engine or EngineSpec()
     lengths = tuple(durations_s) or (base.duration_s,)
     configs = [dataclasses.replace(base, duration_s=float(d)) for d in lengths]
@@ -225,8 +227,6 @@ class PlanOutcome:
 
 def fit_trials(task: PlanTask) -> list[tuple[float, int, float | None, float | None]]:
     """Simulate and fit one task's trials: (k0_nominal N/m, repeat, k_hat, k_ref N/m) each."""
-    from dsest.jobs.synth import iter_synth_trials
-
     fit = trial_fitter(task.estimate, "plan")
     out = []
     for table in iter_synth_trials(task.config, specs=task.specs):
@@ -239,8 +239,6 @@ def fit_trials(task: PlanTask) -> list[tuple[float, int, float | None, float | N
 def tasks_of(spec: PlanSpec, config: SynthConfig, workers: int) -> list[PlanTask]:
     """The protocol's trials in tasks of whole experiments: at least :data:`MIN_TASK_TRIALS`
     trials each, and at least 4 tasks per worker when there are enough experiments."""
-    from dsest.jobs.synth import specs_of
-
     n_max = max(spec.repeats)
     per_experiment = 2 * n_max
     size = max(math.ceil(MIN_TASK_TRIALS / per_experiment),
@@ -286,9 +284,6 @@ def plan(
     :class:`~dsest.errors.InputError` for a protocol the simulator cannot run (unstable)
     before any work.
     """
-    from dsest.ingest.synth.simulator import check_stability
-    from dsest.jobs.synth import specs_of
-
     started = time.perf_counter()
     out = publish.check_folder_destination(dest, OUTPUTS)
     run_spec = engine or EngineSpec()
@@ -341,7 +336,7 @@ def plan(
     with publish.staged_folder(out, OUTPUTS) as staging:
         table.write_csv(staging / POWER_CSV)
         (staging / POWER_MD).write_text(power_markdown(spec, outcome, table), encoding="utf-8")
-        power_figure(spec, outcome, staging / POWER_PNG, dpi)
+        power_figure(spec, outcome.points, staging / POWER_PNG, dpi)
         tableio.write_table(staging / ESTIMATES, pl.concat(estimates).to_arrow(), meta)
     outcome.files = list(OUTPUTS)
     outcome.seconds = time.perf_counter() - started
@@ -391,49 +386,9 @@ def power_markdown(spec: PlanSpec, outcome: PlanOutcome, table: pl.DataFrame) ->
              f"experiments per point; power with its {POWER_CI_LEVEL * 100:g} % "
              "Clopper–Pearson interval.", ""]
     lines += [f"- {answer(spec, outcome, d)}" for d in outcome.points]
-    lines += ["", "| trial length (s) | repeats | detected | power [95 % interval] |",
-              "|---|---|---|---|"]
-    for r in table.iter_rows(named=True):
-        lines.append(f"| {r['duration_s']:g} | {r['repeats']} | {r['detected']}/"
-                     f"{r['experiments']} | {r['power']:.3f} [{r['power_low']:.3f}, "
-                     f"{r['power_high']:.3f}] |")
+    rows = [[f"{r['duration_s']:g}", str(r["repeats"]), f"{r['detected']}/{r['experiments']}",
+             f"{r['power']:.3f} [{r['power_low']:.3f}, {r['power_high']:.3f}]"]
+            for r in table.iter_rows(named=True)]
+    lines += ["", md_table(["trial length (s)", "repeats", "detected", "power [95 % interval]"],
+                           rows)]
     return "\n".join(lines) + "\n"
-
-
-def power_figure(spec: PlanSpec, outcome: PlanOutcome, png: Path, dpi: int) -> None:
-    """power.png: power against repeats per stiffness, one line per trial length (against the
-    trial length when one repeat count is tried), the interval as error bars, the target
-    as a dashed line."""
-    from dsest.reports import style
-
-    with style.rc_context():
-        fig = style.new_figure(3.4, 2.4)
-        style.place_grid(fig, left=0.5, right=0.1, bottom=0.45, top=0.25, wspace=0.1,
-                         hspace=0.1, nrows=1, ncols=1)
-        ax = fig.add_subplot(1, 1, 1)
-        colour = style.colour(spec.method)
-        by_length = len(spec.repeats) == 1 and len(outcome.points) > 1
-        if by_length:
-            x = list(outcome.points)
-            ps = [outcome.points[d][0] for d in x]
-            ax.errorbar(x, [p.power for p in ps], yerr=_bars(ps), fmt="o-", color=colour,
-                        capsize=2, markersize=3, label=f"{spec.repeats[0]} repeats")
-            ax.set_xlabel("trial length (s)")
-        else:
-            shades = np.linspace(0.0, 0.5, len(outcome.points))
-            for amount, (duration, ps) in zip(shades, outcome.points.items(), strict=True):
-                ax.errorbar([p.n for p in ps], [p.power for p in ps], yerr=_bars(ps), fmt="o-",
-                            color=style.shade(spec.method, float(amount)), capsize=2,
-                            markersize=3, label=f"{duration:g} s trials")
-            ax.set_xlabel("repeats per stiffness")
-        ax.axhline(spec.target, color="#7F7F7F", linestyle="--", linewidth=0.8)
-        ax.set_ylim(-0.02, 1.02)
-        ax.set_ylabel(f"power (rank-sum, alpha {spec.alpha:g})")
-        ax.set_title(f"{spec.k_from:g} -> {spec.k_to:g} N/m, {spec.delay_s * 1000:g} ms, "
-                     f"{style.label(spec.method)}")
-        ax.legend(frameon=False, loc="lower right")
-        style.save(fig, png, None, dpi)
-
-
-def _bars(points: Sequence[PowerPoint]) -> np.ndarray:
-    return np.array([[p.power - p.low for p in points], [p.high - p.power for p in points]])
