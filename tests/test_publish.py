@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from dsest import publish
+from dsest import folderlock, publish
 
 
 def test_atomic_file_replaces_only_on_success(tmp_path):
@@ -369,7 +369,7 @@ def test_a_lock_removed_between_open_and_flock_is_taken_again(tmp_path, monkeypa
     dest = tmp_path / "rep"
     lock = publish.FolderLock(dest)
     calls = []
-    flock = publish.fcntl.flock
+    flock = folderlock.fcntl.flock
 
     def racing(fd: int, op: int) -> None:
         if not calls:
@@ -378,7 +378,7 @@ def test_a_lock_removed_between_open_and_flock_is_taken_again(tmp_path, monkeypa
         calls.append(fd)
         flock(fd, op)
 
-    monkeypatch.setattr(publish.fcntl, "flock", racing)
+    monkeypatch.setattr(folderlock.fcntl, "flock", racing)
     with lock:
         assert len(calls) == 2
         assert os.stat(lock.path).st_ino == os.fstat(lock._fd).st_ino

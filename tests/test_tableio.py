@@ -7,7 +7,7 @@ import pyarrow.ipc as ipc
 import pyarrow.parquet as pq
 import pytest
 
-from dsest import provenance, tableio
+from dsest import provenance, tableio, tableread
 from dsest.errors import ConfigError, InputError
 from tests.builders import trial, tries_to_import_pandas, write_trials
 
@@ -230,13 +230,13 @@ def test_a_file_rewritten_in_place_while_read_is_reported_as_modified(trials_fil
 def test_a_file_rewritten_before_its_footer_is_read_is_reported_as_modified(
         trials_file, tmp_path, monkeypatch):
     other = write_trials(tmp_path / "other.parquet", [trial("o", n=400)]).read_bytes()
-    real = tableio._parquet_file
+    real = tableread._parquet_file
 
     def rewritten_first(source):
         _rewrite_in_place(trials_file, other[: len(other) // 2])
         return real(source)
 
-    monkeypatch.setattr(tableio, "_parquet_file", rewritten_first)
+    monkeypatch.setattr(tableread, "_parquet_file", rewritten_first)
     with pytest.raises(InputError, match="modified while dsest was reading it"):
         tableio.open_source(trials_file)
 

@@ -7,7 +7,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from dsest import tableio
+from dsest import pinnedfile, tableio
 from dsest.errors import InputError
 
 
@@ -58,12 +58,12 @@ def test_a_named_pipe_is_read_as_a_stream(tmp_path):
 
 
 def test_a_file_read_twice_is_hashed_once_and_a_rewrite_is_hashed_again(tmp_path, monkeypatch):
-    monkeypatch.setattr(tableio, "_DIGESTS", {})
+    monkeypatch.setattr(pinnedfile, "_DIGESTS", {})
     path = tmp_path / "trials.parquet"
     old = _write(path, 1.0, "old")
     hashed = []
-    real = tableio._PinnedFile._hash
-    monkeypatch.setattr(tableio._PinnedFile, "_hash", lambda self: (hashed.append(1), real(self)))
+    real = pinnedfile.PinnedFile._hash
+    monkeypatch.setattr(pinnedfile.PinnedFile, "_hash", lambda self: (hashed.append(1), real(self)))
     for _ in range(2):  # estimate, then report, in one ``dsest run``
         source = tableio.open_source(path)
         assert source.sha256() == hashlib.sha256(old).hexdigest()

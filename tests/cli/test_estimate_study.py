@@ -140,7 +140,7 @@ def test_a_big_file_on_the_command_line_is_split_and_gives_its_file_results(tmp_
     # A study of one 20-trial file (10 000 samples; "big" here) is estimated in two tasks,
     # and its partition holds what `dsest estimate FILE` gives for the file alone (keys
     # in front).
-    monkeypatch.setattr("dsest.jobs.study.SAMPLES_PER_TASK", 6_000)
+    monkeypatch.setattr("dsest.jobs.study_split.SAMPLES_PER_TASK", 6_000)
     root = tmp_path / "study"
     trials = write_long_session(root / "session=1" / "trials.parquet", 20)
     result = _invoke(root, "-o", tmp_path / "results", "--jobs", "2")

@@ -10,10 +10,11 @@ import pyarrow.parquet as pq
 import pytest
 from distributed import LocalCluster
 
-from dsest import tableio
+from dsest import pinnedfile
 from dsest.engine import EngineSpec
 from dsest.errors import ConfigError, InputError
 from dsest.jobs import study as study_mod
+from dsest.jobs import study_worker
 from dsest.jobs.estimate import EstimateConfig
 from dsest.jobs.study import GroupTask, estimate_study, read_record, track_study, trial_groups
 from dsest.jobs.track import TrackConfig
@@ -94,14 +95,14 @@ def test_the_default_rule_splits_by_samples(tmp_path, monkeypatch):
     many samples (whole trials); a smaller file, or one of a single trial, is one task."""
     path = tmp_path / "f.parquet"
     write_trials(path, long_session_trials(10, n=20))  # 200 samples
-    monkeypatch.setattr("dsest.jobs.study.SAMPLES_PER_TASK", 200)
+    monkeypatch.setattr("dsest.jobs.study_split.SAMPLES_PER_TASK", 200)
     assert trial_groups(path) is None
-    monkeypatch.setattr("dsest.jobs.study.SAMPLES_PER_TASK", 199)
+    monkeypatch.setattr("dsest.jobs.study_split.SAMPLES_PER_TASK", 199)
     assert [(g.start, g.stop) for g in trial_groups(path)] == [(0, 5), (5, 10)]
-    monkeypatch.setattr("dsest.jobs.study.SAMPLES_PER_TASK", 60)  # 4 groups of 2-3 trials
+    monkeypatch.setattr("dsest.jobs.study_split.SAMPLES_PER_TASK", 60)  # 4 groups of 2-3 trials
     assert [(g.start, g.stop) for g in trial_groups(path)] == [(0, 3), (3, 6), (6, 8),
                                                                 (8, 10)]
-    monkeypatch.setattr("dsest.jobs.study.SAMPLES_PER_TASK", 1)  # never below one trial
+    monkeypatch.setattr("dsest.jobs.study_split.SAMPLES_PER_TASK", 1)  # never below one trial
     assert len(trial_groups(path)) == 10
     single = tmp_path / "one.parquet"
     write_trials(single, long_session_trials(1, n=20))
@@ -143,17 +144,17 @@ def test_track_split_is_the_unsplit_partition(study, tmp_path, cluster):
 
 def test_a_split_file_is_hashed_once(study, tmp_path, monkeypatch):
     calls = []
-    real = tableio._PinnedFile._hash
+    real = pinnedfile.PinnedFile._hash
 
     def counted(self):
         calls.append(self.name)
         real(self)
 
-    monkeypatch.setattr(tableio._PinnedFile, "_hash", counted)
-    monkeypatch.setattr(tableio, "_DIGESTS", {})
+    monkeypatch.setattr(pinnedfile.PinnedFile, "_hash", counted)
+    monkeypatch.setattr(pinnedfile, "_DIGESTS", {})
     groups = []
-    real_group = study_mod.estimate_group
-    monkeypatch.setattr(study_mod, "estimate_group",
+    real_group = study_worker.estimate_group
+    monkeypatch.setattr(study_worker, "estimate_group",
                         lambda g: groups.append(g.part) or real_group(g))
     estimate_study(study, tmp_path / "results", CONFIG, COMMAND, trials_per_task=4)
     assert groups == [0, 1, 2, 3, 4]  # the big file in 5 tasks, the small one whole
@@ -168,7 +169,7 @@ def test_a_split_file_is_hashed_once(study, tmp_path, monkeypatch):
 def _rewrite_after(monkeypatch, study, part):
     """Replace the big file by another version once its group ``part`` has been read
     (-1: once it has been cut into groups, before any is read)."""
-    real_group, real_split = study_mod.estimate_group, study_mod.split
+    real_group, real_split = study_worker.estimate_group, study_mod.split
 
     def split(task, per_task):
         tasks = real_split(task, per_task)
@@ -182,7 +183,7 @@ def _rewrite_after(monkeypatch, study, part):
             write_long_session(study / BIG, 20, seed=99)
         return outcome
 
-    monkeypatch.setattr(study_mod, "estimate_group", group)
+    monkeypatch.setattr(study_worker, "estimate_group", group)
     monkeypatch.setattr(study_mod, "split", split)
 
 
@@ -228,14 +229,14 @@ def test_a_bad_trial_in_one_group_fails_the_file_only(study, tmp_path):
 
 def test_a_batch_stopped_mid_file_leaves_no_partition_of_it(study, tmp_path, monkeypatch):
     out = tmp_path / "results"
-    real_group = study_mod.estimate_group
+    real_group = study_worker.estimate_group
 
     def group(g: GroupTask):
         if g.part == 3:
             raise KeyboardInterrupt
         return real_group(g)
 
-    monkeypatch.setattr(study_mod, "estimate_group", group)
+    monkeypatch.setattr(study_worker, "estimate_group", group)
     with pytest.raises(KeyboardInterrupt):
         estimate_study(study, out, CONFIG, COMMAND, trials_per_task=4)
     assert [p.name for p in out.rglob("*") if p.is_file()] == []  # nothing, not a part
