@@ -53,7 +53,10 @@ def parquet_same(a: Path, b: Path) -> bool:
               if k != b"ARROW:schema"}
     if meta_a != meta_b or fa.metadata.num_row_groups != fb.metadata.num_row_groups:
         return False
-    return bool(fa.read().equals(fb.read()))
+    # Row group by row group: a network protocol's trials file is 1.1 GB on disk and
+    # tens of GB in memory.
+    return all(fa.read_row_group(i).equals(fb.read_row_group(i))
+               for i in range(fa.metadata.num_row_groups))
 
 
 def files_of(folder: Path) -> dict[str, Path]:
