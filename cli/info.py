@@ -55,14 +55,8 @@ def info(files: tuple[str, ...], as_json: bool) -> None:
 
     from dsest.dataset import is_dataset
     from dsest.errors import InputError
-    from dsest.info import (
-        dataset_json,
-        describe,
-        describe_dataset,
-        format_dataset_text,
-        format_text,
-        to_json,
-    )
+    from dsest.jobs.info import describe, format_text, to_json
+    from dsest.jobs.info_dataset import dataset_json, describe_dataset, format_dataset_text
     from dsest.tableio import open_source
 
     described = []

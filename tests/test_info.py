@@ -9,10 +9,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from dsest import info, provenance, tableio
+from dsest import provenance, tableio
 from dsest.estimators import schema as results_schema
 from dsest.estimators import tracks_schema
 from dsest.ingest import schema as trials_schema
+from dsest.jobs import info
 from dsest.jobs.estimate import EstimateConfig, estimate_file
 from tests.builders import trial, write_trials
 

@@ -17,8 +17,10 @@ RESULTS/`` writes it) or a glob. For a dataset:
   id, the same qualification; a results partition with no trials file of the same
   keys is refused.
 
-Only reading and checking happens here; what the report computes from the frames is
-in :mod:`dsest.jobs.report`.
+Only reading and checking the results, and finding the files of the other inputs, happen
+here. The one pass over the trials is :mod:`dsest.jobs.report_samples`, the tracks are
+:mod:`dsest.jobs.report_tracks`; what the report computes from the frames is in the
+section and page modules that :mod:`dsest.jobs.report` assembles.
 """
 
 from __future__ import annotations
@@ -37,6 +39,14 @@ from dsest import dataset, tableio
 from dsest.errors import ConfigError, InputError
 from dsest.jobs.study import NOT_OPTIONS
 from dsest.parallel import ordered_map
+from dsest.reports.input_checks import check_results, check_results_columns
+
+__all__ = [
+    "LOCAL_ID", "READ_THREADS", "VERSION_OPTION", "Origin", "Partition", "ResultsInput",
+    "SampleFile", "as_results_input", "check_by", "check_same_options", "estimate_options",
+    "iter_sources", "open_named", "qualified", "read_results", "read_results_input",
+    "sample_files", "trial_prefix",
+]
 
 #: Column holding a trial's id as its own file writes it (the frame's ``trial_id`` is
 #: qualified with the partition keys); only in frames read from a dataset.
@@ -107,6 +117,14 @@ def open_named(path: str | Path, stdin: IO[bytes] | None,
     return source
 
 
+def read_results(source: tableio.TableSource) -> pl.DataFrame:
+    """The checked results of ``source`` (see :func:`dsest.reports.input_checks.check_results`)."""
+    check_results_columns(source.schema.names, source.provenance, source.name)
+    frame = pl.from_arrow(source.read_all())
+    assert isinstance(frame, pl.DataFrame)
+    return check_results(frame, source.name)
+
+
 def trial_prefix(values: Mapping[str, dataset.KeyValue], keys: Sequence[str]) -> str:
     """The prefix that qualifies a trial id with its partition keys: ``k=v/…/`` in the
     order of ``keys`` ("" without keys)."""
@@ -169,12 +187,8 @@ def read_results_input(path: str | Path, stdin: IO[bytes] | None = None,
     must have been made with the same estimate options. ``exclude``: folders left
     out of the dataset (the report's own folder). Raises :class:`InputError`.
     """
-    from dsest.reports.input_checks import check_results, check_results_columns
-
     names = names or {}
     if not dataset.is_dataset(path):
-        from dsest.jobs.report import read_results
-
         source = open_named(path, stdin, names)
         with source:
             frame = read_results(source)
@@ -209,12 +223,12 @@ def read_results_input(path: str | Path, stdin: IO[bytes] | None = None,
             check_same_options(first_options, options)
         values = data.values(f)
         table = table.drop_columns([k for k in keys if k in table.column_names])
-        frame = pl.from_arrow(dataset.with_keys(table, fields, values))
-        assert isinstance(frame, pl.DataFrame)
-        if frame.schema.get("trial_id") not in (pl.String, pl.Categorical):
-            check_results(frame, name)  # raises: the check names what is wrong
+        read_frame = pl.from_arrow(dataset.with_keys(table, fields, values))
+        assert isinstance(read_frame, pl.DataFrame)
+        if read_frame.schema.get("trial_id") not in (pl.String, pl.Categorical):
+            check_results(read_frame, name)  # raises: the check names what is wrong
         prefix = trial_prefix(values, keys)
-        ids = frame["trial_id"].cast(pl.String).unique().to_list()
+        ids = read_frame["trial_id"].cast(pl.String).unique().to_list()
         for tid in ids:
             other = seen.get(prefix + str(tid))
             if other is not None:
@@ -222,7 +236,7 @@ def read_results_input(path: str | Path, stdin: IO[bytes] | None = None,
                                  "partition keys: a trial is identified by its partition keys "
                                  "and its trial id", file=name)
             seen[prefix + str(tid)] = name
-        frames.append(frame)
+        frames.append(read_frame)
         partitions.append(Partition(name, values, len(ids)))
     frame = _checked(frames, partitions, keys, data.source)
     origin = Origin(data.source, first_prov, records, len(data.files))
@@ -237,8 +251,6 @@ def _checked(frames: Sequence[pl.DataFrame], partitions: Sequence[Partition],
     sessions); when it fails, the files are checked one by one so that the error names
     the file (and the trial as its file has it).
     """
-    from dsest.reports.input_checks import check_results
-
     qualified = [f.with_columns(pl.col("trial_id").cast(pl.String).alias(LOCAL_ID),
                                 (pl.lit(trial_prefix(p.values, keys))
                                  + pl.col("trial_id").cast(pl.String)).alias("trial_id"))

@@ -7,7 +7,7 @@ import pytest
 from click.testing import CliRunner
 
 from dsest.cli.main import cli
-from dsest.info import describe_dataset
+from dsest.jobs.info_dataset import describe_dataset
 from tests.jobs.studies import estimated_study
 
 FILES = ["subject=S01/session=1/trials.parquet", "subject=S01/session=2/trials.parquet",

@@ -62,7 +62,7 @@ def test_interrupted_run_leaves_the_old_folder_complete(tmp_path, monkeypatch):
         # process already published out/, so the CLI would take it for "after the rename")
         raise RuntimeError("stopped")
 
-    monkeypatch.setattr(job, "_network_grid", boom)
+    monkeypatch.setattr(job, "network_grid_section", boom)
     r = invoke("run", *SMALL, "--seed", "9", "-o", out, "-q")
     assert r.exit_code != 0
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before

@@ -109,7 +109,7 @@ def test_non_uniform_sampling_exits_3_naming_file_trial_and_t(tmp_path):
 
 def test_kb_tracks_info_lists_the_damping_columns_with_units(trials_file, tmp_path):
     _track(trials_file, tmp_path / "kb.parquet", "--model", "kb")
-    from dsest.info import columns_of
+    from dsest.jobs.info import columns_of
 
     cols = {c.name: c for c in columns_of(pq.read_schema(tmp_path / "kb.parquet"), "tracks")}
     for name in DAMPING_COLUMNS:

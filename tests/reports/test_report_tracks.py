@@ -14,12 +14,13 @@ from dsest import manifest, provenance, tableio
 from dsest.cli.main import cli
 from dsest.errors import ConfigError, InputError
 from dsest.jobs.estimate import EstimateConfig, estimate_file
-from dsest.jobs.report import ReportConfig, report_dir, schedule_label
+from dsest.jobs.report import ReportConfig, report_dir
 from dsest.reports import tables
 from dsest.reports.figures_tracking import (
     tracking_metrics_table,
     tracking_summary,
 )
+from dsest.reports.k0_labels import schedule_label
 from tests.builders import write_trials
 from tests.estimators.dyad import dyad_trial, step_k0
 

@@ -6,11 +6,13 @@
 columns, against the schema modules, which are also the only source of units.
 A Parquet file is read one row group at a time and only its per-trial columns,
 so describing a large trials file costs a fraction of reading it.
+
+A dataset (a folder or glob of such files) is :mod:`dsest.jobs.info_dataset`; the
+pieces of text both print with are :mod:`dsest.jobs.info_format`.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import textwrap
 from collections import Counter
@@ -24,7 +26,14 @@ from dsest import provenance
 from dsest.estimators import schema as results_schema
 from dsest.estimators import tracks_schema
 from dsest.ingest import schema as trials_schema
+from dsest.jobs.info_format import flatten, is_plain, strict, text_table, value_text, wrapped
 from dsest.tableio import TableSource
+
+__all__ = [
+    "CONDITION_COLUMNS", "KEY_SETTINGS", "KINDS", "SIGNATURES", "ColumnInfo", "Condition",
+    "FileInfo", "StepInfo", "columns_of", "describe", "format_text", "key_settings", "kind_of",
+    "to_json", "units_of",
+]
 
 #: The kinds of dsest table and every column of each (from its schema module).
 KINDS: dict[str, tuple[str, ...]] = {
@@ -196,6 +205,7 @@ def columns_of(schema: pa.Schema, kind: str) -> list[ColumnInfo]:
                        meanings.get(f.name, ""), f.name in known) for f in schema]
 
 
+
 def _scalar(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
@@ -211,12 +221,6 @@ def _lookup(config: Mapping[str, Any], path: str) -> tuple[bool, Any]:
     return True, node
 
 
-def _is_plain(value: Any) -> bool:
-    scalar = (str, int, float, bool, type(None))
-    return isinstance(value, scalar) or (
-        isinstance(value, list) and len(value) <= 12 and all(isinstance(v, scalar) for v in value))
-
-
 def key_settings(step: str, config: Mapping[str, Any]) -> dict[str, Any]:
     """The settings of a step worth showing by default: dotted path -> value.
 
@@ -225,7 +229,7 @@ def key_settings(step: str, config: Mapping[str, Any]) -> dict[str, Any]:
     """
     paths = KEY_SETTINGS.get(step)
     if paths is None:
-        paths = tuple(k for k, v in config.items() if _is_plain(v) and k not in _NOT_KEY)
+        paths = tuple(k for k, v in config.items() if is_plain(v) and k not in _NOT_KEY)
     out: dict[str, Any] = {}
     for path in ("seed", *paths):
         found, value = _lookup(config, path)
@@ -323,72 +327,17 @@ def describe(source: TableSource) -> FileInfo:
     )
 
 
-def _strict(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)  # "inf", "-inf", "nan": strict JSON has no such numbers
-    if isinstance(value, Mapping):
-        return {str(k): _strict(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_strict(v) for v in value]
-    return value
-
-
 def to_json(infos: Sequence[FileInfo]) -> dict[str, Any]:
     """The JSON document of ``dsest info --json``: ``{"files": [one object per file]}``.
 
     Strict JSON: a non-finite number in a configuration (``tau_s = inf``) becomes the
     string "inf", "-inf" or "nan".
     """
-    return {"files": [_strict(asdict(i)) for i in infos]}
+    return {"files": [strict(asdict(i)) for i in infos]}
+
 
 
 # --- text ------------------------------------------------------------------------------
-
-def _value(value: Any) -> str:
-    if isinstance(value, bool) or value is None:
-        return json.dumps(value)
-    if isinstance(value, float):
-        text = repr(value)  # shortest round trip: what the file holds
-        return text[:-2] if text.endswith(".0") else text
-    if isinstance(value, list) and _is_plain(value):
-        return "[" + ", ".join(_value(v) for v in value) + "]"
-    if isinstance(value, str):
-        return value
-    return json.dumps(value, sort_keys=True)
-
-
-def _flatten(config: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
-    out: list[tuple[str, Any]] = []
-    for key in sorted(config):
-        value = config[key]
-        path = f"{prefix}{key}"
-        if isinstance(value, Mapping) and value:
-            out.extend(_flatten(value, f"{path}."))
-        else:
-            out.append((path, value))
-    return out
-
-
-def _table(header: Sequence[str], rows: Sequence[Sequence[str]], indent: str) -> list[str]:
-    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
-              for i, h in enumerate(header)]
-    lines = [indent + "  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True))]
-    lines += [indent + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True))
-              for r in rows]
-    return [line.rstrip() for line in lines]
-
-
-def _wrap(label: str, items: Sequence[str], width: int = 100) -> list[str]:
-    """``label`` then the items joined by ", ", wrapped to ``width`` under the first one."""
-    pieces = [item + ("," if i < len(items) - 1 else "") for i, item in enumerate(items)]
-    lines = [label + pieces[0]]
-    for piece in pieces[1:]:
-        if len(lines[-1]) + 1 + len(piece) > width:
-            lines.append(" " * len(label) + piece)
-        else:
-            lines[-1] += " " + piece
-    return lines
-
 
 def _unit_label(name: str, units: Mapping[str, str]) -> str:
     unit = units.get(name, "")
@@ -415,9 +364,9 @@ def format_text(info: FileInfo, verbose: int = 0) -> str:
         units = units_of(info.kind if info.kind != "unknown" else "trials")
         lines.append(f"  conditions  {len(info.conditions)}")
         header = [*(_unit_label(c, units) for c in CONDITION_COLUMNS), "trials"]
-        rows = [[_value(c.axis), _value(c.k0_nominal), _value(c.delay_s), str(c.trials)]
+        rows = [[value_text(c.axis), value_text(c.k0_nominal), value_text(c.delay_s), str(c.trials)]
                 for c in info.conditions]
-        lines += _table(header, rows, "    ")
+        lines += text_table(header, rows, "    ")
     lines.append(f"  columns     {len(info.columns)}")
     header = ["name", "type", "unit", "null"] + (["meaning"] if verbose else [])
     rows = []
@@ -428,7 +377,7 @@ def format_text(info: FileInfo, verbose: int = 0) -> str:
         elif not col.known:
             row[-1] += "  (extra)"
         rows.append(row)
-    lines += _table(header, rows, "    ")
+    lines += text_table(header, rows, "    ")
     if info.steps:
         version = f", dsest {info.dsest_version}" if info.dsest_version else ""
         lines.append(f"  provenance  {len(info.steps)} step{'s' if len(info.steps) != 1 else ''}"
@@ -438,12 +387,12 @@ def format_text(info: FileInfo, verbose: int = 0) -> str:
             lines.append(f"    {i}. {step.step}{when}")
             lines.append(f"       command   {step.command}")
             if verbose:
-                flat = _flatten(step.config)
+                flat = flatten(step.config)
                 lines.append(f"       config    {len(flat)} settings")
-                lines += [f"         {k} = {_value(v)}" for k, v in flat]
+                lines += [f"         {k} = {value_text(v)}" for k, v in flat]
             else:
-                shown = [f"{k} {_value(v)}" for k, v in step.key_settings.items()]
-                lines += _wrap("       settings  ", shown or ["-"])
+                shown = [f"{k} {value_text(v)}" for k, v in step.key_settings.items()]
+                lines += wrapped("       settings  ", shown or ["-"])
             if not step.inputs:
                 lines.append("       inputs    none")
             width = max((len(rec["path"]) for rec in step.inputs), default=0)
@@ -453,161 +402,4 @@ def format_text(info: FileInfo, verbose: int = 0) -> str:
     for note in info.notes:
         lines += textwrap.wrap(note, 100, initial_indent="  note        ",
                                subsequent_indent=" " * 14, break_on_hyphens=False)
-    return "\n".join(lines)
-
-
-
-# --- datasets --------------------------------------------------------------------------
-
-#: How many distinct values of a partition key the summary lists.
-SHOWN_VALUES = 5
-
-
-@dataclass(frozen=True)
-class KeyInfo:
-    """One partition key of a dataset: its type (``int64``, ``float64``, ``string``), its
-    number of distinct non-null values, the first :data:`SHOWN_VALUES` of them (sorted) and
-    how many files have no value (null)."""
-
-    name: str
-    type: str
-    distinct: int
-    first_values: list[Any]
-    nulls: int
-
-
-@dataclass(frozen=True)
-class DatasetFileInfo:
-    """One file of a dataset: its path below the root, its kind, trials and rows, or the
-    ``problem`` that kept it from being read (then kind is "unreadable", trials and rows
-    None)."""
-
-    path: str
-    kind: str
-    trials: int | None
-    rows: int | None
-    problem: str | None = None
-
-
-@dataclass(frozen=True)
-class KindTotals:
-    """Files of one kind in a dataset, and their trials and rows in total."""
-
-    kind: str
-    files: int
-    trials: int
-    rows: int
-
-
-@dataclass
-class DatasetInfo:
-    """What :func:`describe_dataset` found: the dataset as given, its root, its files,
-    partition keys, totals per kind and one entry per file (sorted by path)."""
-
-    source: str
-    root: str
-    files: int
-    keys: list[KeyInfo]
-    kinds: list[KindTotals]
-    entries: list[DatasetFileInfo]
-
-    @property
-    def problems(self) -> list[DatasetFileInfo]:
-        """The files that could not be read."""
-        return [e for e in self.entries if e.problem is not None]
-
-
-def _file_summary(path: str, relative: str) -> DatasetFileInfo:
-    """Kind, trials and rows of one file, read from its schema, its footer (a row group
-    per trial: the row-group statistics name the trials) or else its ``trial_id`` column;
-    a file that cannot be read gives its problem instead."""
-    from dsest.errors import InputError
-    from dsest.tableio import TRIAL_KEY, open_source, row_group_values
-
-    try:
-        # Not hashed: a dataset's listing shows no SHA-256, and hashing would read every
-        # byte of every file.
-        with open_source(path, hashing=False) as source:
-            names = list(source.schema.names)
-            kind, _ = kind_of(names)
-            meta = source.parquet_metadata
-            per_group = (row_group_values(meta, TRIAL_KEY)
-                         if meta is not None and TRIAL_KEY in names else None)
-            if meta is not None and per_group is not None:
-                rows, trials = meta.num_rows, len(set(per_group))
-            elif "trial_id" in names:
-                ids = source.read_all(["trial_id"]).column("trial_id")
-                rows, trials = len(ids), len(ids.unique())
-            else:
-                rows, trials = source.read_all(names[:1]).num_rows if names else 0, None
-    except InputError as exc:
-        return DatasetFileInfo(relative, "unreadable", None, None, exc.problem)
-    except (OSError, pa.ArrowException) as exc:
-        return DatasetFileInfo(relative, "unreadable", None, None, str(exc).splitlines()[0])
-    return DatasetFileInfo(relative, kind, trials, rows)
-
-
-def describe_dataset(source: str, exclude: Sequence[str] = ()) -> DatasetInfo:
-    """Describe a dataset (a folder, recursively, or a glob; see :mod:`dsest.dataset`).
-
-    Reads each file's schema and its ``trial_id`` column (not its samples). A file
-    that cannot be read is an entry with its ``problem``, not an error; a source that
-    holds no table file raises :class:`~dsest.errors.InputError`.
-    """
-    from dsest import dataset
-
-    data = dataset.discover(source, exclude=exclude)
-    entries = [_file_summary(str(f.path), f.relative.as_posix()) for f in data.files]
-    keys = []
-    for name, kind in data.keys.items():
-        values = [data.values(f)[name] for f in data.files]
-        present = sorted({v for v in values if v is not None}, key=lambda v: (str(type(v)), v))
-        keys.append(KeyInfo(name, kind, len(present), present[:SHOWN_VALUES],
-                            sum(1 for v in values if v is None)))
-    kinds = []
-    for kind in (*KINDS, "unknown"):
-        mine = [e for e in entries if e.kind == kind]
-        if mine:
-            kinds.append(KindTotals(kind, len(mine), sum(e.trials or 0 for e in mine),
-                                    sum(e.rows or 0 for e in mine)))
-    return DatasetInfo(data.source, str(data.root), len(entries), keys, kinds, entries)
-
-
-def dataset_json(info: DatasetInfo) -> dict[str, Any]:
-    """One dataset of ``dsest info --json`` (the ``datasets`` list): the fields of
-    :class:`DatasetInfo` and ``problems``, the count of unreadable files."""
-    out = _strict(asdict(info))
-    out["problems"] = len(info.problems)
-    return out
-
-
-def format_dataset_text(info: DatasetInfo) -> str:
-    """A dataset for people: root and files, the partition keys, totals per kind, one
-    line per file, and the files that could not be read."""
-    lines = [f"{info.source}: dataset, {info.files} file{'s' if info.files != 1 else ''} "
-             f"under {info.root}"]
-    if info.keys:
-        lines.append(f"  partition keys  {len(info.keys)}")
-        rows = [[k.name, k.type, str(k.distinct),
-                 ", ".join(_value(v) for v in k.first_values)
-                 + (", …" if k.distinct > len(k.first_values) else "")
-                 + (f" (+ null in {k.nulls} file{'s' if k.nulls != 1 else ''})"
-                    if k.nulls else "")] for k in info.keys]
-        lines += _table(["name", "type", "values", "first values"], rows, "    ")
-    else:
-        lines.append("  partition keys  none (no key=value folder levels)")
-    lines.append("  kinds")
-    lines += _table(["kind", "files", "trials", "rows"],
-                    [[k.kind, str(k.files), str(k.trials), str(k.rows)] for k in info.kinds],
-                    "    ")
-    lines.append("  files")
-    lines += _table(["path", "kind", "trials", "rows"],
-                    [[e.path, e.kind, "-" if e.trials is None else str(e.trials),
-                      "-" if e.rows is None else str(e.rows)] for e in info.entries], "    ")
-    if info.problems:
-        lines.append(f"  problems  {len(info.problems)} file"
-                     f"{'s' if len(info.problems) != 1 else ''} could not be read")
-        for e in info.problems:
-            lines += textwrap.wrap(f"{e.path}: {e.problem}", 100, initial_indent="    ",
-                                   subsequent_indent="      ", break_on_hyphens=False)
     return "\n".join(lines)

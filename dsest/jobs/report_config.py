@@ -1,0 +1,129 @@
+"""What a report is asked for and what it writes: :class:`ReportConfig`, the names of the
+files of a report folder, where it may write (:data:`REPORT_WRITES`) and what it tells
+its caller (:class:`ReportOutcome`).
+
+The other report modules (reading the inputs, building the sections and the pages,
+assembling the folder: :mod:`dsest.jobs.report`) take their names from here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dsest import publish
+from dsest.errors import ConfigError
+from dsest.stats.compare import TESTS
+
+__all__ = [
+    "BINS_CSV", "BINS_SUMMARY_CSV", "BOXPLOT", "CSS_PX_PER_IN", "DELAYS_CSV", "DESIGN_COLUMNS",
+    "GRID", "GRID_CSV", "GRID_MD", "GROUPS_CSV", "GROUPS_FIGURE", "INDEX_HTML", "METHODS_CSV",
+    "OBSERVERS_CSV", "OBSERVER_DIR", "OWNED", "P_ADJUST", "REGRESSION", "REPORT_WRITES",
+    "RESISTANCE", "SEPARATION_CSV", "SIGNED", "SUMMARY_CSV", "SUMMARY_MD", "TRACKING",
+    "TRACKING_CSV", "TRIALS_CSV", "VDI_CSV", "VDI_FIGURE", "VECTOR_FORMATS", "ReportConfig",
+    "ReportOutcome",
+]
+
+BOXPLOT, SIGNED, REGRESSION, TRACKING, GRID = (
+    "ape_boxplot", "signed_error", "regression", "tracking", "network_grid")
+SUMMARY_CSV, METHODS_CSV, DELAYS_CSV = "summary.csv", "wilcoxon_methods.csv", "wilcoxon_delays.csv"
+TRIALS_CSV, OBSERVERS_CSV, TRACKING_CSV = "trials.csv", "wilcoxon_observers.csv", \
+    "tracking_metrics.csv"
+GRID_CSV, GRID_MD = "network_grid.csv", "network_grid.md"
+#: The groups compared, on the top page of a report split by partition keys (``by``).
+GROUPS_CSV, GROUPS_FIGURE = "groups.csv", "groups"
+#: The velocity section of limb trials (docs/report.md, "Limb trials: velocity dependence").
+RESISTANCE, VDI_FIGURE = "velocity_resistance", "velocity_index"
+VDI_CSV, BINS_CSV, BINS_SUMMARY_CSV, SEPARATION_CSV = (
+    "velocity_index.csv", "velocity_bins.csv", "velocity_bins_summary.csv",
+    "velocity_separation.csv")
+SUMMARY_MD, INDEX_HTML = "summary.md", "index.html"
+VECTOR_FORMATS = ("pdf", "svg")
+P_ADJUST = ("none", "holm")
+#: CSS pixels per inch of figure in index.html (a 3.4 in column shows 540 px wide).
+CSS_PX_PER_IN = 160
+#: Prefix of the per-observer subfolders.
+OBSERVER_DIR = "observer_"
+#: Columns of a trials file that describe a trial's network cell and observer, a
+#: simulated limb trial's limb and expert profile, and a simulated trial's k0 schedule (the
+#: name of its K0 when its stiffness varies: :mod:`dsest.reports.k0_labels`).
+DESIGN_COLUMNS = ("observer", "jitter_sd_s", "loss_rate", "limb", "profile", "k0_schedule")
+
+#: Every name a report may write: an old one the new report does not write is dropped.
+OWNED: frozenset[str] = frozenset(
+    {f"{stem}.{ext}" for stem in (BOXPLOT, SIGNED, REGRESSION, TRACKING, GRID, RESISTANCE,
+                                  VDI_FIGURE, GROUPS_FIGURE)
+     for ext in ("png", *VECTOR_FORMATS)}
+    | {SUMMARY_CSV, METHODS_CSV, DELAYS_CSV, TRIALS_CSV, OBSERVERS_CSV, TRACKING_CSV, GRID_CSV,
+       GRID_MD, SUMMARY_MD, INDEX_HTML, VDI_CSV, BINS_CSV, BINS_SUMMARY_CSV, SEPARATION_CSV,
+       GROUPS_CSV})
+
+#: Where a report writes in its folder (:class:`dsest.publish.Layout`): the names of
+#: :data:`OWNED` at the top and inside its sub-reports, which are the per-observer
+#: (``observer_*``) and per-group (``KEY=VALUE``, nested for several ``by`` keys)
+#: sub-folders. A file there that dsest did not write is refused before any work; a
+#: user's file anywhere else, in the folder or in a sub-report, is kept
+#: (:func:`dsest.publish.staged_folder`).
+REPORT_WRITES = publish.Layout(files=OWNED, folders=(f"{OBSERVER_DIR}*", "*=*"), sub_files=OWNED)
+
+
+@dataclass(frozen=True)
+class ReportConfig:
+    """Parameters of a report (stored in the provenance of the report step).
+
+    ``test``: the methods family's test, "rank-sum" (the paper's) or "signed-rank"
+    (paired by trial); ``alpha``: significance level of the marks and claims;
+    ``p_adjust``: which p the figures' marks use, "none" (the paper's rule) or
+    "holm"; ``vector``: format of the figures' vector copy; ``dpi``: PNG
+    resolution; ``free_y``: each panel its own vertical scale (default: shared
+    along a row); ``observer``: report only this observer of a file with several;
+    ``jobs``: readers of the trials file; ``by``: partition keys of a results dataset
+    to split the report by (one report per combination of their values, and the groups
+    compared on the top page).
+    """
+
+    test: str = "rank-sum"
+    alpha: float = 0.05
+    vector: str = "pdf"
+    dpi: int = 300
+    jobs: int = 1
+    p_adjust: str = "none"
+    free_y: bool = False
+    observer: str | None = None
+    by: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.test not in TESTS:
+            raise ConfigError(f"unknown test {self.test!r}; choose from {', '.join(TESTS)}",
+                              key="test")
+        if not (np.isfinite(self.alpha) and 0 < self.alpha < 1):
+            raise ConfigError(f"must be between 0 and 1, got {self.alpha}", key="alpha")
+        if self.vector not in VECTOR_FORMATS:
+            raise ConfigError(f"must be one of {', '.join(VECTOR_FORMATS)}, got {self.vector!r}",
+                              key="vector")
+        if not 50 <= self.dpi <= 1200:
+            raise ConfigError(f"must be between 50 and 1200, got {self.dpi}", key="dpi")
+        if self.jobs < 1:
+            raise ConfigError(f"must be >= 1, got {self.jobs}", key="jobs")
+        if self.p_adjust not in P_ADJUST:
+            raise ConfigError(f"must be one of {', '.join(P_ADJUST)}, got {self.p_adjust!r}",
+                              key="p_adjust")
+
+
+@dataclass
+class ReportOutcome:
+    """What a report wrote: the folder, the file names, the notes, the claims' verdicts.
+
+    ``trials``: trials per observer group (one group, key None, without observers);
+    ``marks``: per group the boxplot's marks, (axis, k0, delay_s, method, direction).
+    """
+
+    directory: Path
+    files: list[str]
+    notes: list[str] = field(default_factory=list)
+    verdicts: dict[str, str] = field(default_factory=dict)
+    trials: dict[str | None, int] = field(default_factory=dict)
+    marks: dict[str | None, list[tuple]] = field(default_factory=dict)
+
