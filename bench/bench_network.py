@@ -24,9 +24,9 @@ from collections import defaultdict
 
 import numpy as np
 
-from dsest.cli.ingest_synth import config_from_options
 from dsest.estimators.driver import estimate_trial
 from dsest.estimators.methods import METHODS
+from dsest.ingest.synth.options import config_from_options
 from dsest.jobs.estimate import trial_from_table
 from dsest.jobs.synth import iter_synth_trials
 

@@ -43,7 +43,7 @@ def end_to_end(runs: int) -> list[float]:
 
 
 def stages() -> dict[str, float]:
-    from dsest.cli.ingest_synth import config_from_options
+    from dsest.ingest.synth.options import config_from_options
     from dsest.jobs.estimate import EstimateConfig, estimate_file
     from dsest.jobs.report import ReportConfig, report_dir
     from dsest.jobs.synth import synth_file

@@ -24,13 +24,13 @@ from collections import defaultdict
 import numpy as np
 import polars as pl
 
-from dsest.cli.ingest_synth import config_from_options
 from dsest.estimators.methods import METHODS
 from dsest.estimators.naive import naive
 from dsest.estimators.nwls import nwls
 from dsest.estimators.ols import ols
 from dsest.estimators.reference import reference
 from dsest.ingest.schema import signal_array
+from dsest.ingest.synth.options import config_from_options
 from dsest.jobs.synth import iter_synth_trials
 from dsest.reports.claims import Claim, evaluate
 from dsest.stats.compare import delay_tests, method_tests

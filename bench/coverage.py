@@ -33,9 +33,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from dsest.cli.ingest_synth import config_from_options  # noqa: E402
 from dsest.estimators.driver import Trial, estimate_trial  # noqa: E402
 from dsest.estimators.methods import METHODS, OFFSETS  # noqa: E402
+from dsest.ingest.synth.options import config_from_options  # noqa: E402
 from dsest.jobs.estimate import trial_from_table  # noqa: E402
 from dsest.jobs.synth import iter_synth_trials  # noqa: E402
 from tests.estimators.dyad import dyad  # noqa: E402

@@ -17,6 +17,7 @@ from dsest.cli.common import (
     warn,
 )
 from dsest.cli.study import output_option, study_options
+from dsest.estimators.defaults import DEFAULT_CI_LEVEL, DEFAULT_VELOCITY_WINDOW_S
 from dsest.estimators.methods import METHODS, MODELS, OFFSETS
 
 OFFSETS_HELP = ("Where displacement and force are measured from. 'start' (the paper's "
@@ -26,7 +27,7 @@ OFFSETS_HELP = ("Where displacement and force are measured from. 'start' (the pa
                 "longer recordings or sensors with an offset.")
 
 
-def offsets_option(f: Callable) -> Callable:
+def offsets_option(f: Callable[..., Any]) -> Callable[..., Any]:
     """Add ``--offsets start|fit`` (parameter ``offsets``)."""
     return click.option("--offsets", "offsets", type=click.Choice(OFFSETS), default="start",
                         show_default=True, help=OFFSETS_HELP)(f)
@@ -45,18 +46,18 @@ ROBOT_HELP = ("With --model kb: remove the robots' own inertia, damping and dry 
               "Without it b_hat also holds both robots' damping.")
 
 
-def model_options_for(model_help: str) -> Callable[[Callable], Callable]:
+def model_options_for(model_help: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     """``--model k|kb`` (with ``model_help``), ``--velocity-window`` and ``--robot``
     (parameters ``model``, ``velocity_window_s``, ``robot``): what estimate, run and track
     share of the model."""
-    def add(f: Callable) -> Callable:
+    def add(f: Callable[..., Any]) -> Callable[..., Any]:
         f = click.option("--robot", "robot", default=None, metavar="h-man|FILE",
                          help=ROBOT_HELP)(f)
         f = click.option("--velocity-window", "velocity_window_s", type=float, default=None,
                          metavar="SECONDS",
                          help="With --model kb: window of the centred Savitzky-Golay "
                               "differentiator (degree 2) that gives the velocities, in "
-                              "seconds [default: 0.05].")(f)
+                              f"seconds [default: {DEFAULT_VELOCITY_WINDOW_S:g}].")(f)
         return click.option("--model", "model", type=click.Choice(MODELS), default="k",
                             show_default=True, help=model_help)(f)
     return add
@@ -66,10 +67,10 @@ def model_options_for(model_help: str) -> Callable[[Callable], Callable]:
 model_options = model_options_for(MODEL_HELP)
 
 
-def estimate_options(f: Callable) -> Callable:
+def estimate_options(f: Callable[..., Any]) -> Callable[..., Any]:
     """The options of ``dsest estimate`` that ``dsest run`` shares: ``--methods``, ``--eps``,
     ``--offsets``, ``--ci``, ``--ci-level`` (parameters named as in EstimateConfig)."""
-    options: list[Callable[[Callable], Callable]] = [
+    options: list[Callable[[Callable[..., Any]], Callable[..., Any]]] = [
         click.option("--methods", "methods", default=",".join(METHODS), show_default=True,
                      help="Comma-separated estimators to run: naive, ols, nwls."),
         click.option("--eps", "eps_m", type=float, default=None, metavar="METRES",
@@ -80,7 +81,8 @@ def estimate_options(f: Callable) -> Callable:
                      help="Confidence intervals of k_hat: 'cycles' (robust to the samples' "
                           "autocorrelation: the half-swings of the movement are the "
                           "independent units) or 'none'."),
-        click.option("--ci-level", "ci_level", type=float, default=0.95, show_default=True,
+        click.option("--ci-level", "ci_level", type=float, default=DEFAULT_CI_LEVEL,
+                     show_default=True,
                      metavar="LEVEL", help="Confidence level of the intervals, in (0, 1)."),
     ]
     for option in reversed(options):
@@ -187,7 +189,7 @@ def estimate(trials: str, output: str, methods: str, eps_m: float | None, offset
       dsest estimate limb_trials.parquet --model kb --robot h-man -o damped.parquet
       dsest estimate study/ -o results/ --jobs 2
       dsest estimate 'study/site=A/**/*.parquet' -o results_A/
-      dsest estimate study/ -o results/ --scheduler dask://10.0.0.5:8786
+      dsest estimate study/ -o results/ --scheduler dask://scheduler.example.org:8786
       dsest estimate study/ -o results/ --scheduler slurm --workers 8 --walltime 02:00:00
 
     A trial whose fit is degenerate (no displacement) gets a null k_hat and a

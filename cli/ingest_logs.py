@@ -7,6 +7,7 @@ the default ``format`` of the mapping's sources.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import click
 
@@ -19,6 +20,7 @@ from dsest.cli.common import (
     verbosity_options,
     warn,
 )
+from dsest.ingest.defaults import DEFAULT_MAX_DELAY_S, DEFAULT_MAX_GAP_S
 
 _FORMAT_NOTES = {
     "csv": "CSV logs (H-MAN MATLAB/.NET loggers, HEBI exports), read with polars.",
@@ -96,9 +98,9 @@ def _max_delay(ctx: click.Context, param: click.Parameter, value: str) -> float:
         raise click.BadParameter(exc.problem) from None
 
 
-def log_options(f: Callable) -> Callable:
+def log_options(f: Callable[..., Any]) -> Callable[..., Any]:
     """The option set shared by ``dsest ingest csv``, ``mcap`` and ``mat``."""
-    decorators: list[Callable[[Callable], Callable]] = [
+    decorators: list[Callable[[Callable[..., Any]], Callable[..., Any]]] = [
         click.argument("files", nargs=-1, type=click.Path()),  # rosbag2 logs are folders
         click.option("--mapping", "-m", "mapping", required=True, metavar="MAP.toml",
                      type=click.Path(dir_okay=False),
@@ -117,12 +119,13 @@ def log_options(f: Callable) -> Callable:
         click.option("--repeat", type=int, help="Repeat index within the condition."),
         click.option("--rate", "rate_hz", type=float, metavar="HZ",
                      help="Output grid rate [default: from the median interval of x1]."),
-        click.option("--max-gap", "max_gap_s", type=float, default=0.1, show_default=True,
+        click.option("--max-gap", "max_gap_s", type=float, default=DEFAULT_MAX_GAP_S,
+                     show_default=True,
                      metavar="SECONDS",
                      help="Longest interval between samples that is interpolated over; "
                           "a longer gap is an error."),
-        click.option("--max-delay", "max_delay_s", callback=_max_delay, default="1",
-                     show_default=True, metavar="DELAY",
+        click.option("--max-delay", "max_delay_s", callback=_max_delay,
+                     default=f"{DEFAULT_MAX_DELAY_S:g}", show_default=True, metavar="DELAY",
                      help="Largest delay searched by --delay auto, in s or ms."),
         click.option("--drift", "drift", default="none", show_default=True,
                      metavar="none|auto|PPM",

@@ -21,14 +21,12 @@ from dsest.cli.common import (
     verbosity_options,
 )
 
-#: The option names synth_options adds (the keyword arguments config_from_options reads).
-SYNTH_OPTION_NAMES = ("protocol", "config", "axes", "k0", "delays", "repeats", "duration",
-                      "rate", "seed", "ideal", "set_values")
 
-
-def synth_options(f: Callable) -> Callable:
+def synth_options(f: Callable[..., Any]) -> Callable[..., Any]:
     """Add every simulator option: ``--protocol --config --axes --k0 --delays --repeats --duration
-    --rate --seed --ideal/--no-ideal --set``. Read them back with :func:`config_from_options`."""
+    --rate --seed --ideal/--no-ideal --set``, with the parameter names of
+    :data:`dsest.ingest.synth.options.OPTION_NAMES`; read them back with its
+    :func:`~dsest.ingest.synth.options.config_from_options`."""
     decorators = [
         click.option("--protocol", "protocol",
                      type=click.Choice(["paper", "network", "limb"]), default=None,
@@ -58,73 +56,6 @@ def synth_options(f: Callable) -> Callable:
     for decorator in reversed(decorators):
         f = decorator(f)
     return f
-
-
-def _k0_list(text: str) -> list[Any]:
-    """``--k0``: numbers or schedules (``60>120@30``), comma-separated; checked by the config."""
-    from dsest.errors import ConfigError
-    from dsest.ingest.synth.schedule import parse_schedule
-
-    items = [item.strip() for item in text.split(",") if item.strip()]
-    if not items:
-        raise ConfigError("needs at least one value", key="k0")
-    out: list[Any] = []
-    for item in items:
-        schedule = parse_schedule(item, key="k0")
-        out.append(schedule.initial if schedule.constant else schedule.text)
-    return out
-
-
-def _set_value(data: dict[str, Any], assignment: str) -> None:
-    import tomllib
-
-    from dsest.errors import ConfigError
-    from dsest.ingest.synth.config import set_key
-
-    key, sep, text = assignment.partition("=")
-    key = key.strip()
-    if not sep or not key:
-        raise ConfigError(f"expected KEY=VALUE, got {assignment!r}", key="set_values")
-    try:
-        value = tomllib.loads(f"v = {text.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = text.strip()
-    set_key(data, key, value)
-
-
-def config_from_options(**options: Any):
-    """The simulator configuration of the command line: preset, then ``--config``, then
-    ``--set``, then the dedicated options. Validated (ConfigError naming the key).
-
-    Accepts the keywords of :data:`SYNTH_OPTION_NAMES`; other keywords are ignored.
-    """
-    from dsest.ingest.synth import config as synth_config
-    from dsest.ingest.synth.preset import hman, with_protocol
-
-    preset = with_protocol(hman(), options.get("protocol") or "paper")
-    base = synth_config.load(options.get("config"), base=preset) if options.get("config") \
-        else preset
-    data: dict[str, Any] = {}
-    for assignment in options.get("set_values") or ():
-        _set_value(data, assignment)
-    protocol: dict[str, Any] = dict(data.pop("protocol", {}) or {})
-    if options.get("axes") is not None:
-        protocol["axes"] = [a.strip() for a in options["axes"].split(",") if a.strip()]
-    if options.get("k0") is not None:
-        protocol["k0"] = _k0_list(options["k0"])
-    if options.get("delays") is not None:
-        from dsest.units import parse_delays
-
-        protocol["delays_s"] = parse_delays(options["delays"], "delays")
-    if options.get("repeats") is not None:
-        protocol["repeats"] = options["repeats"]
-    if protocol:
-        data["protocol"] = protocol
-    for option, key in (("duration", "duration_s"), ("rate", "sample_rate_hz"),
-                        ("seed", "seed"), ("ideal", "ideal")):
-        if options.get(option) is not None:
-            data[key] = options[option]
-    return synth_config.validate(synth_config.merge(base, data))
 
 
 @click.command()
@@ -164,6 +95,8 @@ def synth(output: str, emit_logs: str | None, log_format: str, jobs: int, **opti
     delay and what to change; invalid parameters exit 2 naming the key.
     Nothing is written in either case.
     """
+    # (imported here: the simulator's modules load numpy, which --help need not pay)
+    from dsest.ingest.synth.options import config_from_options
     from dsest.jobs.synth import synth_file
 
     config = config_from_options(**options)

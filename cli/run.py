@@ -16,7 +16,7 @@ from dsest.cli.common import (
     warn,
 )
 from dsest.cli.estimate import estimate_config, estimate_options, model_options
-from dsest.cli.ingest_synth import SYNTH_OPTION_NAMES, synth_options
+from dsest.cli.ingest_synth import synth_options
 from dsest.cli.report import print_outcome, report_options
 
 
@@ -81,24 +81,20 @@ def run(output: str, emit_logs: str | None, log_format: str, methods: str, eps_m
       dsest run --axes y --delays 0,320ms --repeats 5 -o quick/
       dsest run --config lab.toml --seed 3 --test signed-rank -o out/
     """
-    from dataclasses import replace
-
     from click.core import ParameterSource
 
-    from dsest.cli.ingest_synth import config_from_options
+    from dsest.ingest.synth.options import OPTION_NAMES, config_from_options
     from dsest.jobs.report import ReportConfig
-    from dsest.jobs.run import run_dir, simulated_robots
+    from dsest.jobs.run import run_dir, run_model, with_simulated_robots
 
-    synth = {k: v for k, v in options.items() if k in SYNTH_OPTION_NAMES}
+    synth = {k: v for k, v in options.items() if k in OPTION_NAMES}
     config = config_from_options(**synth)
-    limb = config.limb_model
-    if limb and click.get_current_context().get_parameter_source("model") \
-            is ParameterSource.DEFAULT:
-        model = "kb"  # limbs: stiffness and damping unless --model says otherwise
+    given = click.get_current_context().get_parameter_source("model") \
+        is not ParameterSource.DEFAULT
+    model = run_model(config, model if given else None)
     estimate_cfg = estimate_config(methods, eps_m, offsets, ci, ci_level, jobs, model=model,
                                    velocity_window_s=velocity_window_s, robot=robot)
-    if limb and model == "kb" and robot is None:
-        estimate_cfg = replace(estimate_cfg, robot=simulated_robots(config))
+    estimate_cfg = with_simulated_robots(config, estimate_cfg)
     report_config = ReportConfig(test=test, alpha=alpha, vector=vector, dpi=dpi, jobs=jobs,
                                  p_adjust=p_adjust, free_y=free_y, observer=observer)
     inputs = []

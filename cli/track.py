@@ -17,6 +17,12 @@ from dsest.cli.common import (
 )
 from dsest.cli.estimate import model_options_for, offsets_option
 from dsest.cli.study import study_options
+from dsest.estimators.defaults import (
+    DEFAULT_EPS_M,
+    DEFAULT_MIN_EXCITATION_M,
+    DEFAULT_RATE_HZ,
+    DEFAULT_TAU_S,
+)
 from dsest.estimators.methods import METHODS
 
 
@@ -26,11 +32,12 @@ from dsest.estimators.methods import METHODS
 @click.option("--tau", "tau_s", type=float, default=None, metavar="SECONDS",
               help="Time constant of the exponential forgetting, in seconds of motion "
                    "(forgetting factor exp(-dt/tau); 'inf' = running batch estimate) "
-                   "[default: 5].")
+                   f"[default: {DEFAULT_TAU_S:g}].")
 @click.option("--window", "window_s", type=float, default=None, metavar="SECONDS",
               help="Use a sliding-window batch fit of this length instead of forgetting "
                    "(the reference; W = 2 tau has the same memory).")
-@click.option("--rate", "rate_hz", type=float, default=50.0, show_default=True, metavar="HZ",
+@click.option("--rate", "rate_hz", type=float, default=DEFAULT_RATE_HZ, show_default=True,
+              metavar="HZ",
               help="Output rate: one row per method every 1/HZ seconds.")
 @click.option("--methods", "methods", default=",".join(METHODS), show_default=True,
               help="Comma-separated estimators to track: naive, ols, nwls.")
@@ -95,8 +102,6 @@ def track(trials: str, output: str, tau_s: float | None, window_s: float | None,
     Bad input exits 3 and writes nothing (with --follow and -o -, rows already
     written stay written).
     """
-    from dsest.estimators.nwls import DEFAULT_EPS_M
-    from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M, DEFAULT_TAU_S
     from dsest.jobs.estimate import robot_dynamics, velocity_window
     from dsest.jobs.track import TrackConfig, follow_stream, track_file
 

@@ -8,7 +8,7 @@ From Python (docs/python.md)::
     results = dsest.estimate(trials)                   # k_hat in N/m per trial x method
     dsest.report(results, trials, out_dir="report")    # figures, statistics, index.html
 
-``read``, ``simulate``, ``estimate``, ``track``, ``report``, ``sweep``, ``plan``,
+``read``, ``simulate``, ``estimate``, ``track``, ``report``, ``run``, ``sweep``, ``plan``,
 ``provenance_of`` and
 ``DsestWarning`` live in :mod:`dsest.api` and are loaded on first use, so
 ``import dsest`` imports neither numpy, pyarrow nor polars (the command line's
@@ -43,8 +43,8 @@ def _version() -> str:
 #: The public names served from their modules on first access.
 _LAZY = {
     "read": "dsest.api", "simulate": "dsest.api", "estimate": "dsest.api",
-    "track": "dsest.api", "report": "dsest.api", "sweep": "dsest.api", "plan": "dsest.api",
-    "provenance_of": "dsest.api",
+    "track": "dsest.api", "report": "dsest.api", "run": "dsest.api", "sweep": "dsest.api",
+    "plan": "dsest.api", "provenance_of": "dsest.api",
     "DsestWarning": "dsest.api",
     "InputError": "dsest.errors", "ConfigError": "dsest.errors", "DsestError": "dsest.errors",
 }
@@ -62,6 +62,7 @@ if TYPE_CHECKING:
     from dsest.api import provenance_of as provenance_of
     from dsest.api import read as read
     from dsest.api import report as report
+    from dsest.api import run as run
     from dsest.api import simulate as simulate
     from dsest.api import sweep as sweep
     from dsest.api import track as track

@@ -10,11 +10,12 @@ in-memory Arrow stream:
 ========================================  =========================================
 Python                                    command line
 ========================================  =========================================
-``read(path)``                            (any dsest reader)
+``read(path)``                            (a Parquet or Arrow IPC table file)
 ``simulate(config, **overrides)``         ``dsest ingest synth``
 ``estimate(trials, ...)``                 ``dsest estimate``
 ``track(trials, ...)``                    ``dsest track``
 ``report(results, samples, out_dir=…)``   ``dsest report``
+``run(config, out_dir=…, **overrides)``   ``dsest run``
 ``sweep(grid, out_dir=…)``                ``dsest sweep``
 ``plan(k_from=…, k_to=…, out_dir=…)``     ``dsest plan``
 ========================================  =========================================
@@ -40,7 +41,7 @@ import warnings
 import weakref
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any, TypeAlias
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import polars as pl
 import pyarrow as pa
@@ -48,13 +49,22 @@ import pyarrow.ipc as ipc
 
 from dsest import provenance, publish, tableio
 from dsest.errors import ConfigError, InputError
-from dsest.estimators.driver import DEFAULT_CI_LEVEL
+from dsest.estimators.defaults import (
+    DEFAULT_CI_LEVEL,
+    DEFAULT_EPS_M,
+    DEFAULT_MIN_EXCITATION_M,
+    DEFAULT_RATE_HZ,
+    DEFAULT_TAU_S,
+)
 from dsest.estimators.methods import METHODS
-from dsest.estimators.nwls import DEFAULT_EPS_M
-from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M
 
-__all__ = ["DsestWarning", "estimate", "plan", "provenance_of", "read", "report", "simulate",
-           "sweep", "track"]
+if TYPE_CHECKING:  # (the job modules are imported by the calls that run them)
+    from dsest.ingest.synth.config import SynthConfig
+    from dsest.jobs.estimate import EstimateConfig
+    from dsest.jobs.report import ReportConfig
+
+__all__ = ["DsestWarning", "estimate", "plan", "provenance_of", "read", "report", "run",
+           "simulate", "sweep", "track"]
 
 #: A file name: a string or a path-like object.
 PathArg: TypeAlias = str | os.PathLike[str]
@@ -209,6 +219,41 @@ def _rekeyed(old: str, new: str) -> Iterator[None]:
         raise type(exc)(exc.problem, key=new) from None
 
 
+def _estimate_config(methods: str | Sequence[str], offsets: str, ci_level: float | None,
+                     eps_m: float, jobs: int, model: str,
+                     robot: str | os.PathLike[str] | None,
+                     velocity_window_s: float | None = None) -> EstimateConfig:
+    """The EstimateConfig of :func:`estimate`'s (and :func:`run`'s) keywords, each checked."""
+    from dsest.jobs.estimate import EstimateConfig, robot_dynamics, velocity_window
+
+    return EstimateConfig(methods=_methods(methods), offsets=_choice(offsets, "offsets"),
+                          ci_level=_optional_number(ci_level, "ci_level"),
+                          eps_m=_number(eps_m, "eps_m"),
+                          jobs=_integer(jobs, "jobs"), model=_choice(model, "model"),
+                          velocity_window_s=velocity_window(model, _optional_number(
+                              velocity_window_s, "velocity_window_s")),
+                          robot=None if robot is None else robot_dynamics(robot))
+
+
+def _report_config(test: str, alpha: float, p_adjust: str, vector: str, dpi: int,
+                   free_y: bool, observer: str | None, jobs: int,
+                   by: Sequence[str] = ()) -> ReportConfig:
+    """The ReportConfig of :func:`report`'s (and :func:`run`'s) keywords, each checked."""
+    from dsest.jobs.report import ReportConfig
+
+    for key, choice in (("test", test), ("p_adjust", p_adjust), ("vector", vector)):
+        _choice(choice, key)
+    if not isinstance(free_y, bool):
+        raise ConfigError(f"must be True or False, got {free_y!r}", key="free_y")
+    if observer is not None:
+        _choice(observer, "observer")
+    if isinstance(by, str) or not all(isinstance(k, str) for k in by):
+        raise ConfigError(f"must be a list of partition keys, got {by!r}", key="by")
+    return ReportConfig(test=test, alpha=_number(alpha, "alpha"),
+                        vector=vector, dpi=_integer(dpi, "dpi"), jobs=_integer(jobs, "jobs"),
+                        p_adjust=p_adjust, free_y=free_y, observer=observer, by=tuple(by))
+
+
 # ----------------------------------------------------------------------------- transport
 
 
@@ -304,16 +349,20 @@ def _write_temp(table: pa.Table, path: Path) -> None:
 
 
 def read(path: PathArg) -> pl.DataFrame:
-    """Read any table dsest reads (Parquet, Arrow IPC file or stream; ``"-"``: stdin).
+    """Read a table file: Parquet, or Arrow IPC file or stream (``"-"``: stdin).
 
-    The format is recognised by its magic bytes, as on the command line. Returns
+    The format is recognised by its magic bytes, as on the command line. A results or
+    tracks file written as ``.csv`` or ``.mat`` (exports for other tools), the report's
+    CSV tables, hardware logs (``dsest ingest`` turns those into a trials file) and
+    dataset folders are not table files and are refused. Returns
     the whole table as a DataFrame with the file's columns and SI units
     (docs/files.md); string columns stored dictionary-encoded come back as
     ``pl.String``. A trials file keeps one chunk per trial. The file's
     provenance is available as ``dsest.provenance_of(frame)`` (or of the path).
 
     Raises :class:`~dsest.errors.InputError` naming the file for a missing,
-    empty, damaged or non-table file, or one modified while it was read.
+    empty, damaged or non-table file (a folder, a CSV, a .mat file), or one modified while
+    it was read.
     """
     with tableio.open_source(_path(path, "path")) as source:
         table = source.read_all()
@@ -322,13 +371,14 @@ def read(path: PathArg) -> pl.DataFrame:
 
 
 def _synth_config(config: PathArg | Mapping[str, Any] | None, protocol_preset: str,
-                  overrides: Mapping[str, Any]) -> tuple[Any, list[dict[str, str]], list[str]]:
+                  overrides: Mapping[str, Any]) -> tuple[SynthConfig, list[dict[str, str]],
+                                                         list[str]]:
     """The simulator configuration of ``config`` (None, a TOML path or a dict) under
-    ``protocol_preset`` with ``overrides`` on top (validated; ConfigError by key); also
-    the input records (a file's path and SHA-256) and how ``config`` is shown in the
-    call."""
-    from dsest.ingest.synth import config as synth_config
-    from dsest.ingest.synth.preset import PROTOCOLS, hman, with_protocol
+    ``protocol_preset`` with ``overrides`` on top (validated; ConfigError by key), by the
+    one merge of :func:`dsest.ingest.synth.options.configure`; also the input records (a
+    file's path and SHA-256) and how ``config`` is shown in the call."""
+    from dsest.ingest.synth.options import configure
+    from dsest.ingest.synth.preset import PROTOCOLS
 
     if not isinstance(protocol_preset, str) or protocol_preset not in PROTOCOLS:
         raise ConfigError(f"must be one of {', '.join(PROTOCOLS)}, got {protocol_preset!r}",
@@ -339,20 +389,13 @@ def _synth_config(config: PathArg | Mapping[str, Any] | None, protocol_preset: s
             raise ConfigError(f"dotted keys are the command line's --set form; pass the "
                               f"section as a dict: {section}={{{rest.split('.')[0]!r}: …}}",
                               key=key)
-    base = with_protocol(hman(), protocol_preset)
-    inputs: list[dict[str, str]] = []
-    shown: list[str] = []
     if config is None:
-        cfg = synth_config.validate(base)
-    elif isinstance(config, Mapping):
-        cfg = synth_config.validate(synth_config.merge(base, config))
-        shown.append(repr(dict(config)))
-    else:
-        path = _path(config, "config")
-        cfg = synth_config.load(path, base=base)
-        inputs.append(provenance.input_record(path))
-        shown.append(repr(path))
-    return synth_config.validate(synth_config.merge(cfg, overrides)), inputs, shown
+        return configure(protocol_preset, None, overrides), [], []
+    if isinstance(config, Mapping):
+        return configure(protocol_preset, config, overrides), [], [repr(dict(config))]
+    path = _path(config, "config")
+    cfg = configure(protocol_preset, path, overrides)
+    return cfg, [provenance.input_record(path)], [repr(path)]
 
 
 def simulate(config: PathArg | Mapping[str, Any] | None = None, *,
@@ -367,9 +410,9 @@ def simulate(config: PathArg | Mapping[str, Any] | None = None, *,
     only the keys it names (``protocol={"repeats": 1, "delays_s": [0, 0.32]}``,
     ``axis={"y": {"b1": 30.0}}``). The CLI's ``--set protocol.repeats=1`` is
     ``protocol={"repeats": 1}`` here. ``protocol_preset``: ``"paper"`` (2 axes
-    × 2 k0 × 4 delays × 10 repeats) or ``"network"`` (``--protocol network``),
-    applied before ``config``. ``jobs``: accepted as ``--jobs`` (the samples do
-    not depend on it).
+    × 2 k0 × 4 delays × 10 repeats), ``"network"`` (``--protocol network``) or
+    ``"limb"`` (``--protocol limb``), applied before ``config``. ``jobs``: accepted
+    as ``--jobs`` (the samples do not depend on it).
 
     Returns the trials table: one row per sample, one chunk per trial, in
     trial-id order; positions in m, forces in N, ``t`` and ``delay_s`` in s,
@@ -424,13 +467,9 @@ def estimate(trials: TableArg, *, methods: str | Sequence[str] = METHODS,
     ``<trials DataFrame>``, the trial and the column) and
     :class:`~dsest.errors.ConfigError` for a bad parameter.
     """
-    from dsest.jobs.estimate import EstimateConfig, estimate_file, robot_dynamics
+    from dsest.jobs.estimate import estimate_file
 
-    config = EstimateConfig(methods=_methods(methods), offsets=_choice(offsets, "offsets"),
-                            ci_level=_optional_number(ci_level, "ci_level"),
-                            eps_m=_number(eps_m, "eps_m"),
-                            jobs=_integer(jobs, "jobs"), model=_choice(model, "model"),
-                            robot=None if robot is None else robot_dynamics(robot))
+    config = _estimate_config(methods, offsets, ci_level, eps_m, jobs, model, robot)
     table = _table_of(trials, "trials")
     command = _call("estimate", _shown(trials, "trials"), methods=list(config.methods),
                     offsets=config.offsets, ci_level=config.ci_level, eps_m=config.eps_m,
@@ -447,7 +486,7 @@ def estimate(trials: TableArg, *, methods: str | Sequence[str] = METHODS,
 
 
 def track(trials: TableArg, *, tau_s: float | None = None, window_s: float | None = None,
-          rate_hz: float = 50.0, methods: str | Sequence[str] = METHODS,
+          rate_hz: float = DEFAULT_RATE_HZ, methods: str | Sequence[str] = METHODS,
           eps_m: float = DEFAULT_EPS_M, min_excitation_m: float = DEFAULT_MIN_EXCITATION_M,
           reference: bool | None = None, offsets: str = "start",
           jobs: int = 1, model: str = "k", velocity_window_s: float | None = None,
@@ -474,7 +513,6 @@ def track(trials: TableArg, *, tau_s: float | None = None, window_s: float | Non
     docs/files.md; method: docs/tracking.md). Errors as :func:`estimate`. The
     command line's ``--follow`` (live streams) has no Python form.
     """
-    from dsest.estimators.recursive import DEFAULT_TAU_S
     from dsest.jobs.estimate import robot_dynamics, velocity_window
     from dsest.jobs.track import TrackConfig, track_file
 
@@ -548,19 +586,9 @@ def report(results: TableArg, samples: TableArg | None = None, *, out_dir: PathA
     (before any work) and :class:`~dsest.errors.InputError` for bad input;
     either leaves ``out_dir`` as it was.
     """
-    from dsest.jobs.report import ReportConfig, report_dir
+    from dsest.jobs.report import report_dir
 
-    for key, choice in (("test", test), ("p_adjust", p_adjust), ("vector", vector)):
-        _choice(choice, key)
-    if not isinstance(free_y, bool):
-        raise ConfigError(f"must be True or False, got {free_y!r}", key="free_y")
-    if observer is not None:
-        _choice(observer, "observer")
-    if isinstance(by, str) or not all(isinstance(k, str) for k in by):
-        raise ConfigError(f"must be a list of partition keys, got {by!r}", key="by")
-    config = ReportConfig(test=test, alpha=_number(alpha, "alpha"),
-                          vector=vector, dpi=_integer(dpi, "dpi"), jobs=_integer(jobs, "jobs"),
-                          p_adjust=p_adjust, free_y=free_y, observer=observer, by=tuple(by))
+    config = _report_config(test, alpha, p_adjust, vector, dpi, free_y, observer, jobs, by)
     with _rekeyed("output", "out_dir"):
         dest = publish.check_folder_destination(_path(out_dir, "out_dir"))
     given = {"results": results, "samples": samples, "tracks": tracks}
@@ -599,6 +627,64 @@ def report(results: TableArg, samples: TableArg | None = None, *, out_dir: PathA
     return outcome.directory
 
 
+def run(config: PathArg | Mapping[str, Any] | None = None, *, out_dir: PathArg,
+        protocol_preset: str = "paper", methods: str | Sequence[str] = METHODS,
+        offsets: str = "start", ci_level: float | None = DEFAULT_CI_LEVEL,
+        eps_m: float = DEFAULT_EPS_M, model: str | None = None,
+        velocity_window_s: float | None = None, robot: str | os.PathLike[str] | None = None,
+        test: str = "rank-sum", alpha: float = 0.05, p_adjust: str = "none",
+        vector: str = "pdf", dpi: int = 300, free_y: bool = False, observer: str | None = None,
+        emit_logs: PathArg | None = None, log_format: str = "csv", jobs: int = 1,
+        **overrides: Any) -> pl.DataFrame:
+    """Simulate, estimate and report into the folder ``out_dir`` (``dsest run``).
+
+    ``config``, ``protocol_preset`` and ``overrides``: the simulator configuration, as for
+    :func:`simulate` (``protocol_preset="limb"``: ``--protocol limb``). The estimate's keywords
+    are :func:`estimate`'s, with ``velocity_window_s`` (s, ``"kb"`` only, as for
+    :func:`track`); ``model`` None is the run's policy (:func:`dsest.jobs.run.run_model`):
+    ``"kb"`` for simulated limbs, ``"k"`` otherwise, and a ``"kb"`` fit of simulated limbs
+    without ``robot`` takes the simulated robots' own dynamics off. The report's keywords
+    are :func:`report`'s. ``emit_logs``: also write per-trial hardware-style logs (and a
+    manifest) into this folder, in ``log_format`` (``"csv"``, ``"mcap"`` or ``"mat"``).
+
+    ``out_dir`` gets ``trials.parquet``, ``results.parquet`` and the report, built beside it
+    and swapped in whole, as on the command line (files of yours in it are kept). Returns
+    the results (``out_dir/results.parquet``, with its provenance). Raises
+    :class:`~dsest.errors.ConfigError` naming the keyword for a bad parameter (before any
+    work) and :class:`~dsest.errors.InputError` for an unstable dyad; either leaves
+    ``out_dir`` as it was.
+    """
+    from dsest.jobs.run import run_dir, run_model, with_simulated_robots
+
+    jobs = _integer(jobs, "jobs")
+    cfg, inputs, shown = _synth_config(config, protocol_preset, overrides)
+    chosen = run_model(cfg, None if model is None else _choice(model, "model"))
+    estimate_config = with_simulated_robots(cfg, _estimate_config(
+        methods, offsets, ci_level, eps_m, jobs, chosen, robot, velocity_window_s))
+    report_config = _report_config(test, alpha, p_adjust, vector, dpi, free_y, observer, jobs)
+    if emit_logs is not None:
+        emit_logs = _path(emit_logs, "emit_logs")
+    log_format = _choice(log_format, "log_format")
+    preset = {"protocol_preset": protocol_preset} if protocol_preset != "paper" else {}
+    model_keys: dict[str, Any] = {} if model is None else {"model": model}
+    if velocity_window_s is not None:
+        model_keys["velocity_window_s"] = estimate_config.velocity_window_s
+    if robot is not None:
+        model_keys["robot"] = str(robot)
+    logs = {} if emit_logs is None else {"emit_logs": emit_logs, "log_format": log_format}
+    command = _call("run", *shown, out_dir=str(out_dir), **preset,
+                    methods=list(estimate_config.methods), offsets=estimate_config.offsets,
+                    ci_level=estimate_config.ci_level, eps_m=estimate_config.eps_m,
+                    **model_keys,
+                    test=test, alpha=report_config.alpha, p_adjust=p_adjust, vector=vector,
+                    dpi=dpi, free_y=free_y, observer=observer, **logs, **overrides)
+    with _rekeyed("output", "out_dir"):
+        outcome = run_dir(cfg, _path(out_dir, "out_dir"), command, estimate_config,
+                          report_config, warn=_warn, synth_inputs=inputs, logs_dir=emit_logs,
+                          log_format=log_format, jobs=jobs)
+    return read(outcome.results)
+
+
 def _engine(scheduler: str, jobs: int) -> Any:
     """The engine of ``scheduler`` (``local``, ``dask://HOST:PORT`` or ``slurm``) and ``jobs``."""
     from dsest.engine import EngineSpec
@@ -622,7 +708,9 @@ def sweep(grid: PathArg | Mapping[str, Any], *, out_dir: PathArg, scheduler: str
     Returns the sweep's results (``out_dir/results.parquet``): one row per configuration
     x condition x method, the swept keys as columns, the median APE (%) and signed error
     (N/m) of the condition's trials. Raises :class:`~dsest.errors.ConfigError` naming
-    the key for a bad grid or parameter, before any work.
+    the key for a bad grid or parameter, a grid too big for the memory or the time (the
+    configurations are counted, not built), or a ``scheduler`` that is not one, before
+    any work.
     """
     from dsest.jobs.sweep import load_grid, parse_grid
     from dsest.jobs.sweep import sweep as run
@@ -664,13 +752,27 @@ def plan(*, k_from: float, k_to: float, out_dir: PathArg, delay_s: float = 0.0,
 
     Returns the power table: per trial length and repeat count the power reached
     (``power``, with its 95 % Clopper-Pearson interval ``power_low``, ``power_high``).
-    Raises :class:`~dsest.errors.ConfigError` naming the key for a bad parameter and
-    :class:`~dsest.errors.InputError` for an unstable protocol, before any work.
+    Raises :class:`~dsest.errors.ConfigError` naming the key for a bad parameter (a plan
+    too big for the memory or the time: ``repeats``, ``experiments`` or ``durations_s``,
+    a range of repeats counted, not listed) and :class:`~dsest.errors.InputError` for an
+    unstable protocol, before any work.
     """
-    from dsest.jobs.plan import PlanSpec, power_table
+    from dsest.jobs.plan import PlanSpec, check_size, power_table
     from dsest.jobs.plan import plan as run
 
     base, inputs, shown = _synth_config(config, "paper", overrides)
+    engine = _engine(scheduler, jobs)
+    if isinstance(repeats, range) and len(repeats) or (
+            isinstance(repeats, Sequence) and len(repeats) > 100_000):
+        # the size guard before a long sequence is copied (a short one is checked by
+        # plan()): a range's largest count is its end; any other's is at least its length
+        # (the counts are distinct and >= 1)
+        largest = (max(repeats[0], repeats[-1]) if isinstance(repeats, range)
+                   else len(repeats))
+        check_size(counts=len(repeats), n_max=largest,
+                   experiments=_integer(experiments, "experiments"),
+                   durations_s=tuple(_number(d, "durations_s") for d in durations_s),
+                   base=base, engine=engine)
     with _rekeyed("target", "power"), _rekeyed("methods", "method"):
         spec = PlanSpec(k_from=_number(k_from, "k_from"), k_to=_number(k_to, "k_to"),
                         delay_s=_number(delay_s, "delay_s"), method=_choice(method, "method"),
@@ -687,7 +789,7 @@ def plan(*, k_from: float, k_to: float, out_dir: PathArg, delay_s: float = 0.0,
                     experiments=spec.experiments, axis=spec.axis, out_dir=str(out_dir),
                     **overrides)
     with _rekeyed("output", "out_dir"):
-        outcome = run(spec, _path(out_dir, "out_dir"), command, _engine(scheduler, jobs),
+        outcome = run(spec, _path(out_dir, "out_dir"), command, engine,
                       dpi=_integer(dpi, "dpi"), inputs=inputs, warn=_warn)
     return power_table(outcome)
 

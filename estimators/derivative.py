@@ -23,9 +23,9 @@ import math
 
 import numpy as np
 
-#: Default length of the differentiator's window, in seconds (the window holds the
-#: samples within ± half of it, rounded to an odd number of samples).
-DEFAULT_VELOCITY_WINDOW_S = 0.05
+from dsest.estimators.defaults import (  # re-exported
+    DEFAULT_VELOCITY_WINDOW_S as DEFAULT_VELOCITY_WINDOW_S,
+)
 
 #: Degree of the local polynomial (2: exact for quadratics; the centred slope of a
 #: degree-2 fit equals that of a degree-1 fit, the least noisy choice).

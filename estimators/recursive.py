@@ -50,18 +50,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dsest.estimators.defaults import (  # re-exported
+    DEFAULT_MIN_EXCITATION_M as DEFAULT_MIN_EXCITATION_M,
+)
+from dsest.estimators.defaults import DEFAULT_TAU_S as DEFAULT_TAU_S  # re-exported
+
 #: Degree in metres of the information term ``w Phi^2`` of each regression.
 DEGREE: dict[str, int] = {"naive": 2, "ols": 4, "nwls": 3, "reference": 2}
-
-#: Default excitation threshold (m): a sample whose regressor amplitude
-#: ``(w Phi^2)^(1/p)`` is below it neither updates nor ages the estimate.
-#: 1 mm is 20-50x below the displacements and deflections of the paper's
-#: protocol (x2 amplitude ~2-3 cm, coupling deflection ~1 cm) and 100x above the
-#: H-MAN's position noise (~10 um), so noise at rest never drives the estimate.
-DEFAULT_MIN_EXCITATION_M = 1e-3
-
-#: Default time constant (s) of the exponential forgetting.
-DEFAULT_TAU_S = 5.0
 
 #: Largest span of a cumulative-sum block, in time constants (keeps factors <= e^50).
 BLOCK_EFOLDS = 50.0

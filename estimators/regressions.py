@@ -13,19 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dsest.estimators.defaults import DEFAULT_EPS_M
 from dsest.estimators.methods import FITS
 
 __all__ = ["DEFAULT_EPS_M", "FITS", "Regressors", "regression_set", "regression_terms",
            "regressors", "weights"]
 
-#: Default regularisation ε of the NWLS weights, in metres.
-#:
-#: 0.1 mm: an order of magnitude below the deflections that carry the fit
-#: (|x1 - x2_hat| is about 1–3 cm in the paper's protocol) and about the
-#: resolution of the H-MAN's position sensing, so it only changes the weight of
-#: samples whose deflection is at the noise floor, where the weight 1/|deflection|
-#: would otherwise blow up. It keeps weights bounded by 1e4 /m.
-DEFAULT_EPS_M = 1e-4
 
 
 def weights(geom: np.ndarray, local: np.ndarray, eps: float = DEFAULT_EPS_M,

@@ -1,4 +1,5 @@
-"""The Python API (``dsest.read``, ``simulate``, ``estimate``, ``track``, ``report``).
+"""The Python API (``dsest.read``, ``simulate``, ``estimate``, ``track``, ``report``, ``run``,
+``sweep``, ``plan``).
 
 It must give the command line's numbers value for value (it runs the same job code),
 keep and pass on the provenance, raise dsest's own errors naming the keyword, keep
@@ -451,6 +452,49 @@ def test_plan_bad_parameters(tmp_path, kwargs, key):
         dsest.api.plan(**args)
     assert err.value.key == key
     assert not (tmp_path / "p").exists()
+
+
+#: 2 trials of the limb protocol (its 2 limbs; ramps only, no delay), 30 s at 250 Hz.
+LIMB_CLI = ["--protocol", "limb", "--repeats", "1", "--delays", "0", "--duration", "30",
+            "--rate", "250", "--set", 'expert.profile=["ramps"]', "--dpi", "50"]
+LIMB = {"protocol_preset": "limb", "protocol": {"repeats": 1, "delays_s": [0.0]},
+        "duration_s": 30.0, "sample_rate_hz": 250.0, "expert": {"profile": ["ramps"]},
+        "dpi": 50}
+
+
+def test_run_of_the_limb_protocol_equals_the_command_line(tmp_path):
+    """``dsest.run`` follows the run policy of ``dsest run``: a limb protocol fits
+    stiffness and damping with the simulated robots taken off, and every file is the same."""
+    _cli("run", *LIMB_CLI, "-q", "-o", "cli", cwd=tmp_path)
+    results = dsest.run(out_dir=tmp_path / "api", **LIMB)
+    cli, api = tmp_path / "cli", tmp_path / "api"
+    assert_frame_equal(results, pl.read_parquet(cli / "results.parquet"))
+    assert_frame_equal(pl.read_parquet(api / "trials.parquet"),
+                       pl.read_parquet(cli / "trials.parquet"))
+    assert results["b_hat"].is_not_null().all()
+    steps = dsest.provenance_of(results)["steps"]
+    assert [s["config"] for s in steps] == [
+        s["config"] for s in dsest.provenance_of(cli / "results.parquet")["steps"]]
+    assert steps[-1]["config"]["model"] == "kb" and steps[-1]["config"]["robot"]["x"][
+        "b1"] == 20.0
+    assert steps[-1]["command"].startswith("dsest.run(out_dir=")
+    assert sorted(p.name for p in api.iterdir()) == sorted(p.name for p in cli.iterdir())
+    for name in ("summary.csv", "trials.csv", "velocity_index.csv", "velocity_separation.csv"):
+        assert (api / name).read_text() == (cli / name).read_text(), name
+
+
+@pytest.mark.parametrize(("kwargs", "key"), [
+    ({"protocol_preset": "lab"}, "protocol_preset"), ({"model": "kbm"}, "model"),
+    ({"model": "k", "robot": "h-man"}, "robot"), ({"velocity_window_s": 0.1}, "velocity_window_s"),
+    ({"test": "t"}, "test"), ({"log_format": "xml", "emit_logs": "logs"}, "log_format"),
+    ({"protocol": {"repeats": 0}}, "protocol.repeats"), ({"out_dir": "-"}, "out_dir"),
+])
+def test_run_bad_parameters(tmp_path, kwargs, key):
+    args = {"out_dir": tmp_path / "r", "protocol": {"repeats": 1}, **kwargs}
+    with pytest.raises(ConfigError) as err:
+        dsest.run(**args)
+    assert err.value.key == key
+    assert sorted(tmp_path.iterdir()) == []
 
 
 def test_report_of_a_study_by_a_key_equals_the_command_line(tmp_path):

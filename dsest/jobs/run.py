@@ -19,6 +19,8 @@ default estimate fits stiffness and damping (``--model kb``) with the simulated 
 dynamics taken off (``--robot``: the run's ``axis.*`` values, the H-MAN preset's unless
 changed), and the report gains the velocity section (resistance against stretch velocity,
 the velocity-dependence index and the separation of the spastic limb from the non-spastic).
+That policy is :func:`run_model` and :func:`with_simulated_robots`, which ``dsest run``
+and :func:`dsest.run` both follow.
 """
 
 from __future__ import annotations
@@ -26,10 +28,11 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TypeAlias
 
 from dsest import manifest, publish
 from dsest.estimators.robot import RobotDynamics
+from dsest.ingest.synth.config import SynthConfig
 from dsest.jobs.estimate import EstimateConfig, TrialFit, estimate_file, trial_fitter
 from dsest.jobs.report import (
     GRID,
@@ -57,23 +60,50 @@ class RunOutcome:
     grid: list[str] = field(default_factory=list)  # network grid files (network runs)
 
 
-def simulated_robots(synth_config: Any) -> tuple[tuple[str, RobotDynamics], ...]:
-    """The robots' dynamics the trials of ``synth_config`` (a SynthConfig) are simulated with,
-    per axis of its ``axis`` tables (kg, N·s/m, N), as :class:`EstimateConfig` takes them."""
+#: The robots' dynamics per axis, ``(axis, RobotDynamics)`` pairs, as EstimateConfig takes them.
+Robots: TypeAlias = tuple[tuple[str, RobotDynamics], ...]
+
+
+def simulated_robots(synth_config: SynthConfig) -> Robots:
+    """The robots' dynamics the trials of ``synth_config`` are simulated with, per axis of
+    its ``axis`` tables (kg, N·s/m, N), as :class:`EstimateConfig` takes them."""
     return tuple((axis, RobotDynamics(**{k: float(getattr(c, k)) for k in RobotDynamics.keys()}))
                  for axis, c in sorted(synth_config.axis.items()))
 
 
-def default_estimate_config(synth_config: Any, jobs: int = 1) -> EstimateConfig:
-    """The estimate of a run given none: the paper's (stiffness only), or for simulated limbs
-    stiffness and damping with the simulated robots taken off (:func:`simulated_robots`)."""
-    if getattr(synth_config, "limb_model", False):
-        return EstimateConfig(jobs=jobs, model="kb", robot=simulated_robots(synth_config))
-    return EstimateConfig(jobs=jobs)
+# The run policy: what a protocol implies for the estimate unless the caller says otherwise
+# (``dsest run`` and ``dsest.run`` both ask here).
+
+
+def run_model(synth_config: SynthConfig, model: str | None = None) -> str:
+    """The model a run of ``synth_config`` fits: ``model`` when given; else ``kb`` (stiffness
+    and damping) when the novice is a simulated limb, ``k`` (the paper's) otherwise."""
+    if model is not None:
+        return model
+    return "kb" if synth_config.limb_model else "k"
+
+
+def with_simulated_robots(synth_config: SynthConfig, estimate_config: EstimateConfig
+                          ) -> EstimateConfig:
+    """``estimate_config`` for a run of ``synth_config``: a kb fit of simulated limbs that
+    names no robots takes the simulated robots' own dynamics off (:func:`simulated_robots`);
+    any other is returned as it is."""
+    if estimate_config.robot is None and estimate_config.model == "kb" \
+            and synth_config.limb_model:
+        return replace(estimate_config, robot=simulated_robots(synth_config))
+    return estimate_config
+
+
+def default_estimate_config(synth_config: SynthConfig, jobs: int = 1) -> EstimateConfig:
+    """The estimate of a run given none: the defaults under the run policy
+    (:func:`run_model`, :func:`with_simulated_robots`): the paper's stiffness-only fit, or
+    for simulated limbs stiffness and damping with the simulated robots taken off."""
+    return with_simulated_robots(synth_config,
+                                 EstimateConfig(jobs=jobs, model=run_model(synth_config)))
 
 
 def run_dir(
-    synth_config: Any,
+    synth_config: SynthConfig,
     dest: str | Path,
     command: str,
     estimate_config: EstimateConfig | None = None,

@@ -32,6 +32,7 @@ import pyarrow.ipc as ipc
 from dsest import provenance, tableio
 from dsest.arrays import from_numpy, repeated
 from dsest.errors import ConfigError, InputError
+from dsest.estimators.defaults import DEFAULT_RATE_HZ as DEFAULT_RATE_HZ  # re-exported
 from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S, NonUniformSampling
 from dsest.estimators.diagnostics import movement_cycles, null_warning, trial_flags
 from dsest.estimators.methods import METHODS, OFFSETS
@@ -60,7 +61,6 @@ OPTIONAL_KB = ("b_true",)
 _SIGNALS = ("t", "x1", "f1", "x2_hat", "x1_tilde", "x2", "f2", "k0_true", "b_true")
 #: Signals a trial may leave unrecorded (all null).
 _RECORDED = ("x2", "f2", "k0_true", "b_true")
-DEFAULT_RATE_HZ = 50.0
 #: Columns of a tracks row, in float64 words (the tracks schema, strings as pointers).
 _GRID_COLUMNS = 16
 #: What tracking one trial gives: its tracks (a table of the tracks schema) and its

@@ -45,26 +45,6 @@ def test_the_same_error_without_a_signal_is_an_error(monkeypatch):
     assert "error: ImportError: a real missing module" in result.output
 
 
-def test_the_defaults_the_help_states_are_the_librarys():
-    """The command line states some defaults in its help text (it does not import the
-    numerical modules to start fast): they must be the library's own."""
-    from dsest.cli.main import cli
-    from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
-    from dsest.estimators.nwls import DEFAULT_EPS_M
-    from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M, DEFAULT_TAU_S
-
-    def stated(command: str, option: str) -> float:
-        cmd = cli.get_command(click.Context(cli), command)  # the commands load lazily
-        param = next(p for p in cmd.params if option in getattr(p, "opts", ()))
-        return float(param.help.rsplit("[default: ", 1)[1].split("]")[0])
-
-    for command in ("estimate", "track", "run"):
-        assert stated(command, "--velocity-window") == DEFAULT_VELOCITY_WINDOW_S
-        assert stated(command, "--eps") == DEFAULT_EPS_M
-    assert stated("track", "--tau") == DEFAULT_TAU_S
-    assert stated("track", "--min-excitation") == DEFAULT_MIN_EXCITATION_M
-
-
 class _ClosedPipe(io.TextIOBase):
     """A stderr whose reader is gone (``2>&1 | head -1``)."""
 

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from dsest.cli.ingest_synth import config_from_options
 from dsest.estimators.driver import Trial, estimate_trial
 from dsest.estimators.lsq import ratio
 from dsest.estimators.methods import METHODS
 from dsest.estimators.sums import BLOCK, trial_grams
+from dsest.ingest.synth.options import config_from_options
 from dsest.jobs.estimate import trial_from_table
 from dsest.jobs.synth import iter_synth_trials
 from tests.estimators.blocked_sums import trial_sums

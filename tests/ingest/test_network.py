@@ -12,7 +12,6 @@ from click.testing import CliRunner
 from scipy import stats
 
 from dsest import tableio
-from dsest.cli.ingest_synth import config_from_options
 from dsest.cli.main import cli
 from dsest.ingest.synth.channel import (
     packet_delays,
@@ -20,6 +19,7 @@ from dsest.ingest.synth.channel import (
     packet_losses,
     received_source,
 )
+from dsest.ingest.synth.options import config_from_options
 from dsest.jobs.synth import iter_synth_trials
 
 SIGNALS = ("t", "x1", "f1", "x2_hat", "x1_tilde", "x2", "f2", "k0_true")

@@ -11,9 +11,9 @@ import pytest
 from click.testing import CliRunner
 
 from dsest import provenance, tableio
-from dsest.cli.ingest_synth import config_from_options
 from dsest.cli.main import cli
 from dsest.ingest import schema
+from dsest.ingest.synth.options import config_from_options
 
 SMALL = ["--duration", "3", "--axes", "x", "--k0", "60", "--delays", "0,80ms", "--repeats",
          "2"]

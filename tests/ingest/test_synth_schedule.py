@@ -8,10 +8,10 @@ import pytest
 from click.testing import CliRunner
 
 from dsest import tableio
-from dsest.cli.ingest_synth import config_from_options
 from dsest.cli.main import cli
 from dsest.errors import ConfigError
 from dsest.estimators.tracking_metrics import changes
+from dsest.ingest.synth.options import config_from_options
 from dsest.jobs.synth import iter_synth_trials
 
 

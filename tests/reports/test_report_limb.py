@@ -8,7 +8,7 @@ import polars as pl
 import pytest
 
 from dsest import tableio
-from dsest.cli.ingest_synth import config_from_options
+from dsest.ingest.synth.options import config_from_options
 from dsest.jobs.estimate import EstimateConfig, estimate_file, robot_dynamics
 from dsest.jobs.report import (
     BINS_CSV,

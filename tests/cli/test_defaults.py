@@ -1,0 +1,238 @@
+"""Every default of the command line is the library's: each option's default, and each
+default its help states (``[default: 1e-4]``: the command line does not import the
+numerical modules to start fast), equals the library constant or configuration default it
+stands for. The map below names that value for every option of every command; an option
+with a default it does not cover fails the test."""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import re
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import click
+
+from dsest.cli.main import cli
+
+#: click's marker of an option declared without a default (click >= 8.3; None before).
+UNSET = click.Option(["--probe"]).default
+
+
+@dataclasses.dataclass(frozen=True)
+class Lib:
+    """The library's ``value``, which ``read`` of the option's default must give."""
+
+    value: Any
+    read: Callable[[Any], Any] = lambda shown: shown
+
+
+@dataclasses.dataclass(frozen=True)
+class Words:
+    """A default the help describes in words: the option passes None on, and the library's
+    own default (``value``) applies."""
+
+    value: Any
+
+
+def _field(cls: type, name: str) -> Any:
+    """The default of the dataclass field ``name`` of ``cls``."""
+    (found,) = [f for f in dataclasses.fields(cls) if f.name == name]
+    if found.default_factory is not dataclasses.MISSING:
+        return found.default_factory()
+    return found.default
+
+
+def _parameter(function: Callable[..., Any], name: str) -> Any:
+    """The default of ``function``'s parameter ``name``."""
+    return inspect.signature(function).parameters[name].default
+
+
+def _split(text: str) -> tuple[str, ...]:
+    return tuple(m.strip() for m in text.split(",") if m.strip())
+
+
+def library_defaults() -> dict[str, dict[str, Lib | Words]]:
+    """Per command, per option (its parameter name): the library value of its default."""
+    from dsest import api
+    from dsest.cli.plan import parse_counts
+    from dsest.engine import SLURM_DEFAULTS, EngineSpec
+    from dsest.jobs.estimate import EstimateConfig
+    from dsest.jobs.ingest_logs import IngestConfig, ingest_files
+    from dsest.jobs.plan import PlanSpec
+    from dsest.jobs.plan import plan as plan_job
+    from dsest.jobs.report import ReportConfig
+    from dsest.jobs.run import run_dir
+    from dsest.jobs.sweep import sweep as sweep_job
+    from dsest.jobs.synth import synth_file
+    from dsest.jobs.track import TrackConfig
+    from dsest.units import parse_delay
+
+    engine = {
+        "scheduler": Lib(EngineSpec().scheduler),
+        "workers": Lib(SLURM_DEFAULTS["workers"]),
+        "cores_per_worker": Lib(SLURM_DEFAULTS["cores_per_worker"]),
+        "memory": Lib(SLURM_DEFAULTS["memory"]),
+        "walltime": Lib(SLURM_DEFAULTS["walltime"]),
+        "queue": Words(EngineSpec().queue),
+    }
+    estimate = {
+        "methods": Lib(_field(EstimateConfig, "methods"), _split),
+        "eps_m": Lib(_field(EstimateConfig, "eps_m")),
+        "offsets": Lib(_field(EstimateConfig, "offsets")),
+        # --ci cycles|none: intervals or not; the library gives them unless ci_level is None
+        "ci": Lib(_field(EstimateConfig, "ci_level") is not None,
+                  lambda ci: {"cycles": True, "none": False}[ci]),
+        "ci_level": Lib(_field(EstimateConfig, "ci_level")),
+        "model": Lib(_field(EstimateConfig, "model")),
+        "velocity_window_s": Lib(_field(EstimateConfig, "velocity_window_s")),
+    }
+    report = {
+        "test": Lib(_field(ReportConfig, "test")),
+        "alpha": Lib(_field(ReportConfig, "alpha")),
+        "p_adjust": Lib(_field(ReportConfig, "p_adjust")),
+        "vector": Lib(_field(ReportConfig, "vector")),
+        "dpi": Lib(_field(ReportConfig, "dpi")),
+        "free_y": Lib(_field(ReportConfig, "free_y")),
+        "observer": Words(_field(ReportConfig, "observer")),
+    }
+    logs = {
+        "trial_id": Words(_parameter(ingest_files, "trial_id")),
+        "rate_hz": Words(_field(IngestConfig, "rate_hz")),
+        "max_gap_s": Lib(_field(IngestConfig, "max_gap_s")),
+        "max_delay_s": Lib(_field(IngestConfig, "max_delay_s"),
+                           lambda text: parse_delay(text, "max_delay_s")),
+        "drift": Lib(_field(IngestConfig, "drift")),
+        "history": Lib(_field(IngestConfig, "history")),
+        "jobs": Lib(_field(IngestConfig, "jobs")),
+    }
+    return {
+        "estimate": {**estimate, **engine, "jobs": Lib(_field(EstimateConfig, "jobs"))},
+        "track": {
+            "tau_s": Lib(_field(TrackConfig, "tau_s")),
+            "rate_hz": Lib(_field(TrackConfig, "rate_hz")),
+            "methods": Lib(_field(TrackConfig, "methods"), _split),
+            "eps_m": Lib(_field(TrackConfig, "eps_m")),
+            "min_excitation_m": Lib(_field(TrackConfig, "min_excitation_m")),
+            "idle_timeout_s": Words(_field(TrackConfig, "idle_timeout_s")),
+            "reference": Words(_field(TrackConfig, "reference")),
+            "offsets": Lib(_field(TrackConfig, "offsets")),
+            "model": Lib(_field(TrackConfig, "model")),
+            "velocity_window_s": Lib(_field(TrackConfig, "velocity_window_s")),
+            "jobs": Lib(_field(TrackConfig, "jobs")),
+            **engine,
+        },
+        "run": {
+            "log_format": Lib(_parameter(run_dir, "log_format")),
+            **estimate,
+            **report,
+            "jobs": Lib(_parameter(run_dir, "jobs")),
+        },
+        "report": {**report, "jobs": Lib(_field(ReportConfig, "jobs"))},
+        "ingest synth": {
+            "log_format": Lib(_parameter(synth_file, "log_format")),
+            "jobs": Lib(_parameter(synth_file, "jobs")),
+        },
+        **{f"ingest {fmt}": logs for fmt in ("csv", "mcap", "mat", "rosbag")},
+        "plan": {
+            "delay_s": Lib(_parameter(api.plan, "delay_s"), lambda text: parse_delay(
+                text, "delay_s")),
+            "method": Lib(_field(PlanSpec, "method")),
+            "target": Lib(_field(PlanSpec, "target")),
+            "alpha": Lib(_field(PlanSpec, "alpha")),
+            "repeats": Lib(_field(PlanSpec, "repeats"), parse_counts),
+            "durations_s": Words(_field(PlanSpec, "durations_s")),
+            "experiments": Lib(_field(PlanSpec, "experiments")),
+            "axis": Lib(_field(PlanSpec, "axis")),
+            "dpi": Lib(_parameter(plan_job, "dpi")),
+            "jobs": Lib(EngineSpec().jobs),
+            **engine,
+        },
+        "sweep": {
+            "chunk": Words(_parameter(sweep_job, "chunk")),
+            "dpi": Lib(_parameter(sweep_job, "dpi")),
+            "jobs": Lib(EngineSpec().jobs),
+            **engine,
+        },
+        "info": {},
+    }
+
+
+def commands(group: click.Group = cli, path: str = "") -> Iterator[tuple[str, click.Command]]:
+    """Every command of the ``dsest`` group, by its path (``ingest csv``)."""
+    ctx = click.Context(group)
+    for name in group.list_commands(ctx):
+        command = group.get_command(ctx, name)  # the commands load lazily
+        assert command is not None
+        full = f"{path} {name}".strip()
+        if isinstance(command, click.Group):
+            yield from commands(command, full)
+        else:
+            yield full, command
+
+
+def stated(option: click.Option) -> str | None:
+    """The default the help of ``option`` states (``[default: 1e-4]``), or None."""
+    found = re.search(r"\[default: ([^\]]+)\]", option.help or "")
+    return None if found is None else found.group(1)
+
+
+def _value(text: str) -> Any:
+    """A default stated in the help as the value it names: a number, else the text."""
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def test_every_default_of_every_command_is_the_librarys() -> None:
+    library = library_defaults()
+    seen = set()
+    problems = []
+    for name, command in commands():
+        seen.add(name)
+        assert name in library, f"dsest {name}: no entry in the map of library defaults"
+        for option in command.params:
+            if not isinstance(option, click.Option) or not option.expose_value:
+                continue
+            default = None if option.default is UNSET else option.default
+            text = stated(option)
+            if default is None and text is None:
+                continue  # no default: the option is not given unless the user gives it
+            where = f"dsest {name} {max(option.opts, key=len)}"
+            entry = library[name].get(option.name or "")
+            if entry is None:
+                problems.append(f"{where}: default {default if text is None else text!r} "
+                                "not in the map of library defaults")
+            elif isinstance(entry, Words):
+                if default is not None or text is None or " " not in text:
+                    problems.append(f"{where}: mapped as a default in words, but it has the "
+                                    f"default {default!r} (help: {text!r})")
+            else:
+                shown = default if default is not None else _value(text)
+                if entry.read(shown) != entry.value:
+                    problems.append(f"{where}: default {shown!r} reads as "
+                                    f"{entry.read(shown)!r}; the library's is {entry.value!r}")
+    assert seen == set(library), f"commands in the map but not in dsest: {set(library) - seen}"
+    assert problems == []
+
+
+def test_the_map_holds_no_option_that_has_gone() -> None:
+    """An option removed from a command (or renamed) is removed from the map too."""
+    library = library_defaults()
+    for name, command in commands():
+        names = {p.name for p in command.params if isinstance(p, click.Option)}
+        assert set(library[name]) <= names, (name, set(library[name]) - names)
+
+
+def test_the_simulator_options_are_the_ones_the_library_reads() -> None:
+    """``dsest ingest synth`` and ``dsest run`` add the simulator options whose values
+    :func:`dsest.ingest.synth.options.config_from_options` reads, under its names."""
+    from dsest.ingest.synth.options import OPTION_NAMES, config_from_options
+
+    keywords = set(inspect.signature(config_from_options).parameters)
+    assert keywords == set(OPTION_NAMES)
+    for name, command in commands():
+        if name in ("ingest synth", "run"):
+            assert set(OPTION_NAMES) <= {p.name for p in command.params}, name
