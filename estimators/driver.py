@@ -17,7 +17,9 @@ from typing import Any
 import numpy as np
 
 from dsest.errors import DegenerateFitError, InputError
+from dsest.estimators.ape import ape_pct
 from dsest.estimators.damping import DampedEstimate, fit_kb, trial_grams_kb
+from dsest.estimators.defaults import DEFAULT_CI_LEVEL as DEFAULT_CI_LEVEL  # re-exported
 from dsest.estimators.derivative import (
     DEFAULT_VELOCITY_WINDOW_S,
     NonUniformSampling,
@@ -31,10 +33,6 @@ from dsest.estimators.methods import METHODS, MODELS, OFFSETS
 from dsest.estimators.regressions import DEFAULT_EPS_M
 from dsest.estimators.robot import RobotDynamics, compensated_force, novice_robot_force
 from dsest.estimators.sums import GRAM_COLUMNS, FitSums, trial_grams
-from dsest.stats.ape import ape_pct
-
-#: Default confidence level of the intervals.
-DEFAULT_CI_LEVEL = 0.95
 
 
 @dataclass(frozen=True)

@@ -161,6 +161,13 @@ def t_quantile(p: float, df: int) -> float:
 
     Bisection on the elementary closed form of the t distribution for integer degrees
     of freedom (Abramowitz & Stegun 26.7.3-4), to 1e-12; no scipy import.
+
+    Ours, not ``scipy.special.stdtrit``, for two measured reasons (#23): stdtrit agrees
+    to 5e-13 (relative; df 1..1000, levels 0.5..0.999) but not to the bit, and on the
+    paper protocol 6 of 480 interval ends then move by one ulp (the results files would
+    change); and importing scipy.special takes 0.12 s, which ``dsest estimate`` (no
+    scipy otherwise; 0.4 s for 16 one-minute trials) would pay. A call takes 0.1-0.4 ms
+    (df 17-120), once per (p, df): the cache.
     """
     if not (0.5 < p < 1) or df < 1:
         raise ValueError(f"need 0.5 < p < 1 and df >= 1, got p={p!r}, df={df!r}")

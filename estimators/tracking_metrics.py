@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dsest.correlation import lagged_correlation
+
 #: Relative change below which the truth counts as constant.
 REL_TOL = 1e-6
 #: Default half-width of the settling band, relative to the new value (10 %).
@@ -174,37 +176,11 @@ def lag(t: np.ndarray, k_hat: np.ndarray, k_true: np.ndarray,
     if max_shift < 0:
         return None
     shifts = np.arange(max_shift + 1)
-    m = n - shifts  # overlap length at each shift: x[L:] against y[:n-L]
-    # Covariances do not depend on an offset: centre first so the sums keep their precision.
-    x = x - x.mean()
-    y = y - y.mean()
-    cx = np.concatenate([[0.0], np.cumsum(x)])
-    cxx = np.concatenate([[0.0], np.cumsum(x * x)])
-    cy = np.concatenate([[0.0], np.cumsum(y)])
-    cyy = np.concatenate([[0.0], np.cumsum(y * y)])
-    sxy = _cross(x, y, max_shift)
-    sx = cx[n] - cx[shifts]
-    sy = cy[m]
-    vx = (cxx[n] - cxx[shifts]) - sx * sx / m
-    vy = cyy[m] - sy * sy / m
-    cov = sxy - sx * sy / m
-    # Overlaps over which either series is constant (to rounding) have no correlation.
-    tiny = 1e-12 * max(float(cxx[n]), float(cyy[n]), 1e-300)
-    ok = (vx > tiny) & (vy > tiny)
-    if not ok.any():
+    # Overlaps over which either series is constant (to rounding) have no correlation (-inf).
+    r = lagged_correlation(x, y, shifts, floor=1e-12)
+    if np.isneginf(r).all():
         return None
-    r = np.full(shifts.size, -np.inf)
-    r[ok] = cov[ok] / np.sqrt(vx[ok] * vy[ok])
     return float(shifts[int(np.argmax(r))] * dt)
-
-
-def _cross(x: np.ndarray, y: np.ndarray, max_shift: int) -> np.ndarray:
-    """``sum_i x[i + L] y[i]`` for ``L = 0..max_shift`` (FFT, O(n log n))."""
-    from scipy.signal import fftconvolve
-
-    full = fftconvolve(x, y[::-1], mode="full")  # index n-1+L holds sum x[i+L] y[i]
-    n = x.size
-    return full[n - 1: n + max_shift]
 
 
 @dataclass(frozen=True)

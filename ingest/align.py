@@ -1,7 +1,8 @@
 """Alignment of hardware-log channels into one trial on a uniform expert-side time grid.
 
-Pure numerics (numpy, scipy.fft): channels in (timestamps already on the expert clock, values in SI
-units), the trial's signals (the trials-file columns) out.
+Pure numerics (numpy; the delay search: :mod:`dsest.correlation`): channels in
+(timestamps already on the expert clock, values in SI units), the trial's signals (the
+trials-file columns) out.
 
 - The grid is uniform at ``rate_hz`` (default: 1 / the median interval of the
   expert's ``x1`` stream). It starts at the latest first sample of the expert
@@ -27,7 +28,8 @@ units), the trial's signals (the trials-file columns) out.
   (beyond one grid step: a clock offset is wrong) and, unless allowed, must not
   go backwards.
 - :func:`estimate_delay` finds δ from the novice's own ``x2`` and the received
-  ``x2_hat`` by normalised cross-correlation with parabolic sub-sample refinement
+  ``x2_hat`` by overlap-normalised cross-correlation
+  (:func:`dsest.correlation.lagged_correlation`) with parabolic sub-sample refinement
   (:func:`correlation_lag`, which :mod:`dsest.ingest.drift` also uses per window).
 """
 
@@ -38,7 +40,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dsest.correlation import lagged_correlation
 from dsest.errors import ConfigError, InputError
+from dsest.ingest.defaults import DEFAULT_MAX_DELAY_S as DEFAULT_MAX_DELAY_S  # re-exported
+from dsest.ingest.defaults import DEFAULT_MAX_GAP_S as DEFAULT_MAX_GAP_S  # re-exported
 from dsest.ingest.guards import GRID_COLUMNS, delay_problem, grid_bytes, memory_problem
 
 HISTORIES: tuple[str, ...] = ("zero", "hold")
@@ -51,10 +56,6 @@ STAMPED: dict[str, tuple[str, str, str]] = {
     "x1_tilde_sent": ("x1_tilde", "x1", "delay_x1_tilde_s"),
 }
 NOVICE_CHANNELS: tuple[str, ...] = ("x2", "f2")
-#: Default longest interval between two samples that is interpolated over (s).
-DEFAULT_MAX_GAP_S = 0.1
-#: Default largest delay searched by :func:`estimate_delay` (s).
-DEFAULT_MAX_DELAY_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -141,35 +142,11 @@ def correlation_lag(received: np.ndarray, own: np.ndarray, dt: float,
     n = received.size
     if own.size != n or n < 8:
         raise ValueError("received and own must have the same length (at least 8)")
-    a = received - received.mean()
-    b = own - own.mean()
-    if not (np.ptp(a) > 0 and np.ptp(b) > 0):
+    if not (np.ptp(received) > 0 and np.ptp(own) > 0):
         raise InputError("cannot estimate the delay: x2 or x2_hat is constant", column="delay_s")
     m = min(int(np.ceil(max_lag_s / dt)) + 1, n // 2)
-    from scipy import fft
-
-    nfft = fft.next_fast_len(2 * n, real=True)
-    cc = fft.irfft(fft.rfft(a, nfft) * np.conj(fft.rfft(b, nfft)), nfft)
     lags = np.arange(-m, m + 1)
-    # sum_j a[j] b[j - L] for L >= 0 is cc[L]; for L < 0 it is cc[nfft + L].
-    cross = cc[lags % nfft]
-    ca = np.concatenate([[0.0], np.cumsum(a)])
-    ca2 = np.concatenate([[0.0], np.cumsum(a * a)])
-    cb = np.concatenate([[0.0], np.cumsum(b)])
-    cb2 = np.concatenate([[0.0], np.cumsum(b * b)])
-    pos = lags >= 0
-    # overlap of a: [max(L,0), n + min(L,0)); of b: [max(-L,0), n - max(L,0))
-    a_lo = np.where(pos, lags, 0)
-    a_hi = np.where(pos, n, n + lags)
-    b_lo = np.where(pos, 0, -lags)
-    b_hi = np.where(pos, n - lags, n)
-    count = (n - np.abs(lags)).astype(np.float64)
-    sa, sa2 = ca[a_hi] - ca[a_lo], ca2[a_hi] - ca2[a_lo]
-    sb, sb2 = cb[b_hi] - cb[b_lo], cb2[b_hi] - cb2[b_lo]
-    cov = cross - sa * sb / count
-    var = np.maximum(sa2 - sa * sa / count, 0.0) * np.maximum(sb2 - sb * sb / count, 0.0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        r = np.where(var > 0, cov / np.sqrt(var), -np.inf)
+    r = lagged_correlation(received, own, lags)
     k = int(np.argmax(r))
     if k == 0 or k == r.size - 1:
         raise InputError(f"cannot estimate the delay: the best lag is at the search limit "

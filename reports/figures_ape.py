@@ -16,9 +16,10 @@ their error is against the whole-trial reference.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import polars as pl
@@ -27,6 +28,9 @@ from dsest.estimators.methods import METHODS
 from dsest.reports import style
 from dsest.reports.k0_labels import K0Labels
 
+if TYPE_CHECKING:
+    from matplotlib.artist import Artist
+
 BOX_WIDTH = 0.22
 #: The figure's line on panels whose trials' stiffness varies within them.
 VARIES_NOTE = "→: k0 varies in the trial; error vs the whole-trial k_ref"
@@ -34,6 +38,8 @@ VARIES_NOTE = "→: k0 varies in the trial; error vs the whole-trial k_ref"
 BETTER_MARK, WORSE_MARK, MARK_SIZE = "v", "^", 3.2
 MARK_COLOUR = {"better": "#1b7837", "worse": "#b2182b"}
 TEST_WORDS = {"rank-sum": "rank-sum", "signed-rank": "signed-rank"}
+#: A box's condition and method: (axis, k0_nominal in N/m, delay_s in s, method).
+MarkKey = tuple[str, float | None, float, str]
 
 
 @dataclass(frozen=True)
@@ -63,12 +69,14 @@ class BoxStats:
 
 def box_stats(values: np.ndarray, whis: float = 1.5) -> BoxStats:
     """Tukey box of ``values`` (shape (n,), n >= 1): linear quartiles, whiskers at the
-    furthest values within ``whis`` IQR of the box (what matplotlib draws)."""
-    q1, med, q3 = np.percentile(values, [25, 50, 75])
-    iqr = q3 - q1
-    inside = values[(values >= q1 - whis * iqr) & (values <= q3 + whis * iqr)]
-    return BoxStats(float(q1), float(med), float(q3), float(inside.min()), float(inside.max()),
-                    int(values.size))
+    furthest values within ``whis`` IQR of the box, as matplotlib draws it
+    (:func:`matplotlib.cbook.boxplot_stats`)."""
+    # matplotlib loads when a figure is drawn, not when the module is imported.
+    from matplotlib.cbook import boxplot_stats
+
+    box = boxplot_stats(values, whis=whis)[0]
+    return BoxStats(float(box["q1"]), float(box["med"]), float(box["q3"]),
+                    float(box["whislo"]), float(box["whishi"]), int(values.size))
 
 
 def _keys(frame: pl.DataFrame, column: str) -> list:
@@ -77,13 +85,13 @@ def _keys(frame: pl.DataFrame, column: str) -> list:
 
 
 def marks_from_tests(method_tests: pl.DataFrame, alpha: float = 0.05,
-                     p_adjust: str = "none") -> dict[tuple, str]:
+                     p_adjust: str = "none") -> dict[MarkKey, str]:
     """(axis, k0, delay_s, method) -> "better" / "worse" for every ``method vs naive`` row of
     the methods table (wilcoxon_methods.csv) with p < ``alpha``; p is ``p_value``
     (``p_adjust`` "none") or ``p_holm`` ("holm"); the direction is the sign of
     ``median_a - median_b`` (no mark for equal medians)."""
     col = "p_holm" if p_adjust == "holm" else "p_value"
-    out = {}
+    out: dict[MarkKey, str] = {}
     for r in method_tests.iter_rows(named=True):
         p = r[col]
         if r["method_b"] != "naive" or p is None or not p < alpha:
@@ -115,6 +123,7 @@ def ape_boxplot(
     names of conditions whose trials' stiffness varies (their panel titles). Raises
     ValueError when no APE is available.
     """
+    # matplotlib loads when a figure is drawn, not when the module is imported.
     from matplotlib.lines import Line2D
 
     marks = marks_from_tests(method_tests, alpha, p_adjust)
@@ -142,9 +151,10 @@ def signed_error_boxplot(results: pl.DataFrame, png: Path, vector: Path | None,
 
 
 def _boxplot(results: pl.DataFrame, value: str, ylabel: str, png: Path, vector: Path | None,
-             dpi: int, marks: Mapping[tuple, str], legend_marks: list, note: str,
+             dpi: int, marks: Mapping[MarkKey, str], legend_marks: Sequence[Artist], note: str,
              share_y: bool, zero_floor: bool, k0_labels: K0Labels | None = None
              ) -> BoxplotInfo:
+    # matplotlib loads when a figure is drawn, not when the module is imported.
     from matplotlib.patches import Patch
 
     data = results.filter(pl.col(value).is_not_null())
@@ -167,7 +177,7 @@ def _boxplot(results: pl.DataFrame, value: str, ylabel: str, png: Path, vector: 
     nrows, ncols = len(axes_keys), len(k0_keys)
     width = 3.4 if ncols <= 2 else min(7.0, 1.7 * ncols)
     handles = [Patch(facecolor=style.colour(m), edgecolor=style.shade(m), linewidth=0.6,
-                     label=style.label(m)) for m in methods] + legend_marks
+                     label=style.label(m)) for m in methods] + list(legend_marks)
     # one legend row when it fits the width, else two
     if ncols == 1:
         width = 3.0

@@ -35,6 +35,8 @@ import numpy as np
 import polars as pl
 
 from dsest.estimators.methods import METHODS
+from dsest.reports import style
+from dsest.reports.tables import md_table
 
 OBSERVERS = ("echo", "shift")
 #: Columns of network_grid.csv.
@@ -85,6 +87,9 @@ def grid_rows(results: Iterable[Mapping[str, Any]],
                float(cond["jitter_sd_s"]), float(cond["loss_rate"]), str(cond["observer"]),
                str(row["method"]))
         ape[key].append(float(row["ape_pct"]))
+        # Not dsest.estimators.ape's signed error, (k_hat - k_ref) / |k_ref| * 100: measured
+        # (#23), its other order of operations changes the last bits of 820 of the 2592
+        # rows of the network protocol, so network_grid.csv would change.
         signed[key].append(100.0 * (row["k_hat"] - row["k_ref"]) / row["k_ref"])
     out: list[dict[str, Any]] = []
     for key in sorted(ape, key=lambda k: (k[0], k[1], k[2], k[3], k[4],
@@ -169,21 +174,23 @@ def markdown(rows: Sequence[Mapping[str, Any]]) -> str:
                   "observer's degradation, whichever way it goes. A fixed shift that "
                   "lowers the APE does so by cancelling the estimator's own bias with a "
                   "misaligned x1_tilde, not by measuring better.", ""]
-        lines += ["| axis | k0 N/m | echo APE | within "
-                  f"{HEADLINE_RATIO:g}× | shift APE | signed echo | moved echo | "
-                  "signed shift | moved shift |", "|---|---|---|---|---|---|---|---|---|"]
+        header = ["axis", "k0 N/m", "echo APE", f"within {HEADLINE_RATIO:g}×", "shift APE",
+                  "signed echo", "moved echo", "signed shift", "moved shift"]
+        cells = []
         for h in head:
             ok = h.get("echo_ratio") is not None and h["echo_ratio"] <= HEADLINE_RATIO
-            lines.append(
-                f"| {h['axis']} | {h['k0_nominal']:g} | {_f(h.get('echo_constant'), 2)} → "
-                f"{_f(h.get('echo_jitter'), 2)} ({_f(h.get('echo_ratio'), 2)}) | "
-                f"{'yes' if ok else 'no'} | {_f(h.get('shift_constant'), 2)} → "
-                f"{_f(h.get('shift_jitter'), 2)} ({_f(h.get('shift_ratio'), 2)}) | "
-                f"{_f(h.get('echo_signed_constant'), 1)} → {_f(h.get('echo_signed_jitter'), 1)} | "
-                f"{_f(h.get('echo_moved'), 1)} | "
+            cells.append([
+                h["axis"], f"{h['k0_nominal']:g}",
+                f"{_f(h.get('echo_constant'), 2)} → {_f(h.get('echo_jitter'), 2)} "
+                f"({_f(h.get('echo_ratio'), 2)})", "yes" if ok else "no",
+                f"{_f(h.get('shift_constant'), 2)} → {_f(h.get('shift_jitter'), 2)} "
+                f"({_f(h.get('shift_ratio'), 2)})",
+                f"{_f(h.get('echo_signed_constant'), 1)} → {_f(h.get('echo_signed_jitter'), 1)}",
+                _f(h.get("echo_moved"), 1),
                 f"{_f(h.get('shift_signed_constant'), 1)} → "
-                f"{_f(h.get('shift_signed_jitter'), 1)} | {_f(h.get('shift_moved'), 1)} |")
-        lines.append("")
+                f"{_f(h.get('shift_signed_jitter'), 1)}",
+                _f(h.get("shift_moved"), 1)])
+        lines += [md_table(header, cells), ""]
     index = {(r["axis"], r["k0_nominal"], r["delay_s"], r["jitter_sd_s"], r["loss_rate"],
               r["observer"], r["method"]): r for r in rows}
     groups = sorted({(r["axis"], r["k0_nominal"]) for r in rows})
@@ -193,19 +200,15 @@ def markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         lines += [f"## Axis {axis}, k0 = {k0:g} N/m", ""]
         cols = [f"{m} {o}" for m in methods for o in observers]
         signed_cols = [f"signed nwls {o}" for o in observers] if "nwls" in methods else []
-        lines.append("| delay ms | jitter ms | loss % | " + " | ".join(cols + signed_cols)
-                     + " |")
-        lines.append("|---" * (3 + len(cols) + len(signed_cols)) + "|")
-        cells = sorted({(r["delay_s"], r["jitter_sd_s"], r["loss_rate"]) for r in rows
-                        if r["axis"] == axis and r["k0_nominal"] == k0})
-        for d, j, loss in cells:
+        table = []
+        for d, j, loss in sorted({(r["delay_s"], r["jitter_sd_s"], r["loss_rate"]) for r in rows
+                                  if r["axis"] == axis and r["k0_nominal"] == k0}):
             values = [_f(index.get((axis, k0, d, j, loss, o, m), {}).get("median_ape_pct"))
                       for m in methods for o in observers]
             values += [_f(index.get((axis, k0, d, j, loss, o, "nwls"), {})
                           .get("median_signed_pct")) for o in (observers if signed_cols else [])]
-            lines.append(f"| {d * 1e3:g} | {j * 1e3:g} | {loss * 100:g} | "
-                         + " | ".join(values) + " |")
-        lines.append("")
+            table.append([f"{d * 1e3:g}", f"{j * 1e3:g}", f"{loss * 100:g}", *values])
+        lines += [md_table(["delay ms", "jitter ms", "loss %", *cols, *signed_cols], table), ""]
     return "\n".join(lines)
 
 
@@ -232,8 +235,6 @@ def headline_table(rows: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[l
 
 def _shades(method: str, n: int) -> list[str]:
     """``n`` shades of the method's colour, full for the first (no loss), lighter after."""
-    from dsest.reports import style
-
     base = style.colour(method)
     rgb = [int(base[i:i + 2], 16) for i in (1, 3, 5)]
     out = []
@@ -253,15 +254,16 @@ def figure(rows: Sequence[Mapping[str, Any]], png: Path, vector: Path | None = N
     both show); vertical bars: the median of the cells' quartiles. Each row has a
     legend of its own colours; the vertical axis is shared along a row.
     """
+    # matplotlib loads when a figure is drawn, not when the module is imported.
     from matplotlib.lines import Line2D
-
-    from dsest.reports import style
 
     methods = [m for m in METHODS if any(r["method"] == m for r in rows)]
     jitters = sorted({r["jitter_sd_s"] for r in rows})
     losses = sorted({r["loss_rate"] for r in rows})
     observers = [o for o in OBSERVERS if any(r["observer"] == o for r in rows)]
-    pooled: dict[tuple, list[tuple[float, float, float]]] = defaultdict(list)
+    # (method, jitter, loss, observer, delay) -> (median, q1, q3) of each cell
+    pooled: dict[tuple[str, float, float, str, float], list[tuple[float, float, float]]] = (
+        defaultdict(list))
     for r in rows:
         pooled[(r["method"], r["jitter_sd_s"], r["loss_rate"], r["observer"],
                 r["delay_s"])].append((r["median_ape_pct"], r["q1_ape_pct"], r["q3_ape_pct"]))
@@ -318,8 +320,6 @@ def figure(rows: Sequence[Mapping[str, Any]], png: Path, vector: Path | None = N
         style.save(fig, png, vector, dpi)
 
 
-def style_rc():
+def style_rc() -> Any:
     """The report's matplotlib rc settings as a context manager."""
-    from dsest.reports import style
-
     return style.rc_context()

@@ -13,14 +13,17 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import polars as pl
 
 from dsest.estimators.methods import METHODS
 from dsest.reports import style
-from dsest.reports.claims import Claim
 from dsest.reports.k0_labels import K0Labels
-from dsest.stats.compare import Family
+
+if TYPE_CHECKING:  # types only: at run time they would import scipy.stats (0.5 s)
+    from dsest.reports.claims import Claim
+    from dsest.stats.compare import Family
 
 #: No condition's trials have a varying stiffness: every K0 is its commanded value.
 _NO_LABELS = K0Labels()

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import polars as pl
 
-from dsest.estimators.schema import METHODS
+from dsest.estimators.methods import METHODS
 from dsest.stats import ranktests
 from dsest.stats.holm import holm
 from dsest.stats.summary import CONDITION

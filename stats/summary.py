@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import polars as pl
 
+from dsest.estimators.ape import percent_errors
 from dsest.estimators.methods import METHODS
 
 CONDITION: tuple[str, ...] = ("axis", "k0_nominal", "delay_s")
@@ -31,20 +32,14 @@ TRIAL_PER_METHOD: tuple[str, ...] = ("k_hat", "ci_low", "ci_high", "ape_pct", "s
 
 def with_ape(results: pl.DataFrame) -> pl.DataFrame:
     """``results`` with ``ape_pct`` and ``signed_pct`` (percent) recomputed from ``k_hat`` and
-    ``k_ref`` (N/m); ``signed_pct = (k_hat - k_ref) / |k_ref| * 100`` (negative: an
-    underestimate).
-
-    ``|k_hat - k_ref| / |k_ref| * 100``, null when either is null or not finite or
-    ``k_ref`` is 0 (the same rule as :func:`dsest.stats.ape.ape_pct`), so the
+    ``k_ref`` (N/m) by the rule of :func:`dsest.estimators.ape.percent_errors` (null where
+    it leaves them undefined: either is null or not finite, or ``k_ref`` is 0), so the
     report does not depend on whoever wrote the column.
     """
-    k_hat, k_ref = pl.col("k_hat"), pl.col("k_ref")
-    valid = (k_hat.is_not_null() & k_ref.is_not_null() & k_hat.is_finite()
-             & k_ref.is_finite() & (k_ref != 0))
-    ape = pl.when(valid).then((k_hat - k_ref).abs() / k_ref.abs() * 100.0).otherwise(None)
-    signed = pl.when(valid).then((k_hat - k_ref) / k_ref.abs() * 100.0).otherwise(None)
-    return results.with_columns(ape.cast(pl.Float64).alias("ape_pct"),
-                                signed.cast(pl.Float64).alias("signed_pct"))
+    ape, signed = percent_errors(results["k_hat"].cast(pl.Float64).to_numpy(),
+                                 results["k_ref"].cast(pl.Float64).to_numpy())
+    return results.with_columns(pl.Series("ape_pct", ape, nan_to_null=True),
+                                pl.Series("signed_pct", signed, nan_to_null=True))
 
 
 def method_order(expr: pl.Expr) -> pl.Expr:

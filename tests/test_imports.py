@@ -29,9 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 KNOWN_MODULE_CYCLES: tuple[tuple[frozenset[str], str], ...] = ()
 
 #: Cycles between packages through module-level imports: none.
-KNOWN_PACKAGE_CYCLES: tuple[tuple[frozenset[str], str], ...] = (
-    (frozenset({"dsest.estimators", "dsest.stats"}), "#23"),  # driver <-> compare: ape_pct
-)
+KNOWN_PACKAGE_CYCLES: tuple[tuple[frozenset[str], str], ...] = ()
 
 #: Cycles between modules once function-local imports count, each with its issue.
 KNOWN_FUNCTION_CYCLES: tuple[tuple[frozenset[str], str], ...] = (

@@ -22,9 +22,9 @@ the samples are sorted by time per topic.
 
 from __future__ import annotations
 
-import keyword
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from operator import attrgetter, itemgetter
 from typing import Any
 
 import numpy as np
@@ -62,38 +62,46 @@ def ns_to_seconds(ns: Sequence[int]) -> np.ndarray:
 
 
 def getter(path: tuple[str | int, ...], sample: Any = None) -> Callable[[Any], Any]:
-    """A fast accessor for ``path``, compiled for messages shaped like ``sample``.
+    """An accessor for ``path``, built for messages shaped like ``sample``.
 
-    For dicts (JSON) and attribute objects (ROS 2) whose path parts are plain
-    names, the accessor is one generated expression (``m['pose']['position']['x']``
-    or ``m.pose.position.x``), faster than a loop over the parts.
-    Keys are inserted as ``repr`` literals and attributes only when they are
-    identifiers, so the generated code can only index and read attributes. A
-    message of another shape makes the accessor raise (KeyError, AttributeError,
-    IndexError or TypeError); callers then diagnose with :func:`resolve`.
+    Each part is read the way ``sample`` holds it: an index or a dict (JSON) key by
+    :func:`operator.itemgetter`, a run of attributes (ROS 1 and ROS 2 messages) by one
+    dotted :func:`operator.attrgetter`. A message of another shape makes the accessor
+    raise (KeyError, AttributeError, IndexError or TypeError); callers then diagnose
+    with :func:`resolve`. Without a ``sample`` that has the path, the accessor walks the
+    path in every message (an index for ints and in dicts, else an attribute).
     """
-    expr, obj = "m", sample
+    steps: list[Callable[[Any], Any]] = []
+    names: list[str] = []  # attributes not yet in a step
+    obj = sample
     try:
         for part in path:
-            if isinstance(part, int):
-                expr += f"[{part}]"
+            if isinstance(part, int) or isinstance(obj, dict):
                 obj = obj[part]
-            elif isinstance(obj, dict):
-                expr += f"[{part!r}]"
-                obj = obj[part]
-            elif part.isidentifier() and not keyword.iskeyword(part):
-                expr += f".{part}"
-                obj = getattr(obj, part)
+                if names:
+                    steps.append(attrgetter(".".join(names)))
+                    names = []
+                steps.append(itemgetter(part))
             else:
-                raise TypeError(part)
+                obj = getattr(obj, part)
+                names.append(part)
     except (KeyError, AttributeError, IndexError, TypeError):
-        def get(obj: Any) -> Any:
+        def walk(obj: Any) -> Any:
             for part in path:
                 obj = obj[part] if isinstance(part, int) or isinstance(obj, dict) \
                     else getattr(obj, part)
             return obj
-        return get
-    return eval(f"lambda m: {expr}", {"__builtins__": {}})  # noqa: S307 - see docstring
+        return walk
+    if names:
+        steps.append(attrgetter(".".join(names)))
+    if len(steps) == 1:
+        return steps[0]
+
+    def chain(obj: Any) -> Any:
+        for step in steps:
+            obj = step(obj)
+        return obj
+    return chain
 
 
 def _path_error(exc: PathError, key: str, topic: str, path: str, i: int, file: str

@@ -4,7 +4,7 @@ import numpy as np
 import polars as pl
 import pytest
 
-from dsest.stats.ape import ape_pct
+from dsest.estimators.ape import ape_pct
 from dsest.stats.summary import SUMMARY_COLUMNS, condition_summary, with_ape
 
 
