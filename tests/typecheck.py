@@ -18,12 +18,22 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _folder(package: str, package_dir: dict[str, str]) -> str:
+    """The work-tree folder of ``package``: its own ``package-dir`` entry, else its parent's."""
+    head, _, tail = package.rpartition(".")
+    if package in package_dir or not head:
+        return package_dir.get(package, package)
+    return f"{_folder(head, package_dir)}/{tail}"
+
+
 def shadow_tree(dest: Path) -> dict[str, str]:
     """Symlink every package folder into ``dest`` as it installs; {shadow path: source}."""
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())
-    package_dir: dict[str, str] = config["tool"]["setuptools"]["package-dir"]
+    setuptools = config["tool"]["setuptools"]
+    package_dir: dict[str, str] = setuptools["package-dir"]
     back: dict[str, str] = {}
-    for package, folder in package_dir.items():
+    for package in setuptools["packages"]:
+        folder = _folder(package, package_dir)
         target = dest.joinpath(*package.split("."))
         target.mkdir(parents=True, exist_ok=True)
         for src in sorted((ROOT / folder).glob("*.py")):
