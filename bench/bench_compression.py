@@ -30,24 +30,62 @@ SIGNALS = ["t", "x1", "f1", "x2_hat", "x1_tilde", "x2", "f2"]
 #: name -> the :class:`dsest.tableio.ParquetOptions` fields that differ from TRIALS_PARQUET
 VARIANTS: dict[str, dict] = {
     # what dsest wrote before: plain, uncompressed, one page per trial column
-    "none": {"compression": "none", "compression_level": None, "byte_stream_split": [],
-             "data_page_size": 8 << 20, "max_rows_per_page": 1 << 20},
-    "none-default-pages": {"compression": "none", "compression_level": None,
-                           "byte_stream_split": [],
-                           "data_page_size": None, "max_rows_per_page": None},
-    "zstd": {"compression": "zstd", "compression_level": 1, "byte_stream_split": [],
-             "data_page_size": None, "max_rows_per_page": None},
-    "zstd-big-pages": {"compression": "zstd", "compression_level": 1, "byte_stream_split": [],
-                       "data_page_size": 8 << 20, "max_rows_per_page": 1 << 20},
-    "zstd+bss": {"compression": "zstd", "compression_level": 1, "byte_stream_split": SIGNALS,
-                 "data_page_size": None, "max_rows_per_page": None},
-    "zstd3+bss": {"compression": "zstd", "compression_level": 3, "byte_stream_split": SIGNALS,
-                  "data_page_size": None, "max_rows_per_page": None},
-    "zstd+bss-forces-big-pages": {"compression": "zstd", "compression_level": 1,
-                                  "byte_stream_split": ["t", "f1", "f2"],
-                                  "data_page_size": 8 << 20, "max_rows_per_page": 1 << 20},
-    "lz4+bss": {"compression": "lz4", "compression_level": None, "byte_stream_split": SIGNALS,
-                "data_page_size": None, "max_rows_per_page": None},
+    "none": {
+        "compression": "none",
+        "compression_level": None,
+        "byte_stream_split": [],
+        "data_page_size": 8 << 20,
+        "max_rows_per_page": 1 << 20,
+    },
+    "none-default-pages": {
+        "compression": "none",
+        "compression_level": None,
+        "byte_stream_split": [],
+        "data_page_size": None,
+        "max_rows_per_page": None,
+    },
+    "zstd": {
+        "compression": "zstd",
+        "compression_level": 1,
+        "byte_stream_split": [],
+        "data_page_size": None,
+        "max_rows_per_page": None,
+    },
+    "zstd-big-pages": {
+        "compression": "zstd",
+        "compression_level": 1,
+        "byte_stream_split": [],
+        "data_page_size": 8 << 20,
+        "max_rows_per_page": 1 << 20,
+    },
+    "zstd+bss": {
+        "compression": "zstd",
+        "compression_level": 1,
+        "byte_stream_split": SIGNALS,
+        "data_page_size": None,
+        "max_rows_per_page": None,
+    },
+    "zstd3+bss": {
+        "compression": "zstd",
+        "compression_level": 3,
+        "byte_stream_split": SIGNALS,
+        "data_page_size": None,
+        "max_rows_per_page": None,
+    },
+    "zstd+bss-forces-big-pages": {
+        "compression": "zstd",
+        "compression_level": 1,
+        "byte_stream_split": ["t", "f1", "f2"],
+        "data_page_size": 8 << 20,
+        "max_rows_per_page": 1 << 20,
+    },
+    "lz4+bss": {
+        "compression": "lz4",
+        "compression_level": None,
+        "byte_stream_split": SIGNALS,
+        "data_page_size": None,
+        "max_rows_per_page": None,
+    },
     # whatever TRIALS_PARQUET is in the working tree
     "current": {},
 }
@@ -107,8 +145,9 @@ def main() -> None:
             for v in variants:
                 out = Path(tmp) / f"{v}.parquet"
                 out.unlink(missing_ok=True)  # a new file each time (no rename over a big one)
-                seconds, rss, cpu = timed(["-q", "ingest", "synth", "--protocol",
-                                           args.protocol, "-o", str(out)], v)
+                seconds, rss, cpu = timed(
+                    ["-q", "ingest", "synth", "--protocol", args.protocol, "-o", str(out)], v
+                )
                 write[v].append(seconds)
                 write_cpu[v].append(cpu)
                 rss_w[v] = max(rss_w[v], rss)
@@ -120,32 +159,42 @@ def main() -> None:
                     read[v].append(seconds)
                     read_cpu[v].append(cpu)
                     rss_r[v] = max(rss_r[v], rss)
-                print(f"round {r + 1}: {v}: write {write[v][-1]:.2f} s"
-                      + ("" if args.no_estimate else f", estimate {read[v][-1]:.2f} s"),
-                      file=sys.stderr)
+                print(
+                    f"round {r + 1}: {v}: write {write[v][-1]:.2f} s"
+                    + ("" if args.no_estimate else f", estimate {read[v][-1]:.2f} s"),
+                    file=sys.stderr,
+                )
             if r + 1 < args.rounds:
                 for v in variants:
                     (Path(tmp) / f"{v}.parquet").unlink(missing_ok=True)
     first = variants[0]
-    print(f"\n{args.protocol} protocol, {args.rounds} round(s), medians; ratios against "
-          f"{first}\n")
-    print("| variant | ingest synth s | ratio | CPU s | file MB | ratio | peak RSS MB | "
-          "estimate s | ratio | CPU s | estimate peak RSS MB |")
+    print(f"\n{args.protocol} protocol, {args.rounds} round(s), medians; ratios against {first}\n")
+    print(
+        "| variant | ingest synth s | ratio | CPU s | file MB | ratio | peak RSS MB | "
+        "estimate s | ratio | CPU s | estimate peak RSS MB |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     med = statistics.median
     for v in variants:
         w, w0 = med(write[v]), med(write[first])
-        line = (f"| {v} | {w:.2f} | {w / w0:.2f} | {med(write_cpu[v]):.2f} | "
-                f"{size[v] / 1e6:.0f} | {size[v] / size[first]:.2f} | {rss_w[v] / 1e6:.0f} | ")
+        line = (
+            f"| {v} | {w:.2f} | {w / w0:.2f} | {med(write_cpu[v]):.2f} | "
+            f"{size[v] / 1e6:.0f} | {size[v] / size[first]:.2f} | {rss_w[v] / 1e6:.0f} | "
+        )
         if read[v]:
             e, e0 = med(read[v]), med(read[first])
             line += f"{e:.2f} | {e / e0:.2f} | {med(read_cpu[v]):.2f} | {rss_r[v] / 1e6:.0f} |"
         else:
             line += "– | – | – | – |"
         print(line)
-    print("\nruns (s): " + "; ".join(f"{v}: write {', '.join(f'{x:.2f}' for x in write[v])}"
-                                     + (f" / estimate {', '.join(f'{x:.2f}' for x in read[v])}"
-                                        if read[v] else "") for v in variants))
+    print(
+        "\nruns (s): "
+        + "; ".join(
+            f"{v}: write {', '.join(f'{x:.2f}' for x in write[v])}"
+            + (f" / estimate {', '.join(f'{x:.2f}' for x in read[v])}" if read[v] else "")
+            for v in variants
+        )
+    )
 
 
 if __name__ == "__main__":

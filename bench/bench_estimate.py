@@ -27,8 +27,20 @@ import tempfile
 import time
 from pathlib import Path
 
-COLUMNS = ["trial_id", "axis", "delay_s", "k0_nominal", "repeat", "t", "x1", "f1", "x2_hat",
-           "x1_tilde", "x2", "f2"]
+COLUMNS = [
+    "trial_id",
+    "axis",
+    "delay_s",
+    "k0_nominal",
+    "repeat",
+    "t",
+    "x1",
+    "f1",
+    "x2_hat",
+    "x1_tilde",
+    "x2",
+    "f2",
+]
 
 FLOOR = """
 import sys, polars as pl
@@ -57,14 +69,22 @@ pl.DataFrame(out, schema=["trial_id", "naive", "ols", "nwls", "k_ref"], orient="
 def make_files(tmp: Path, dsest: str, repeats: int) -> dict[str, Path]:
     """The synth trials file and its polars re-write (default compression)."""
     synth = tmp / "synth.parquet"
-    subprocess.run([dsest, "ingest", "synth", "--repeats", str(repeats), "-q", "-o",
-                    str(synth)], check=True)
+    subprocess.run(
+        [dsest, "ingest", "synth", "--repeats", str(repeats), "-q", "-o", str(synth)], check=True
+    )
     rewritten = tmp / "polars.parquet"
     # In a child process: a parent that held the table would pass its peak RSS on to every
     # timed child (fork copies the high-water mark).
-    subprocess.run([sys.executable, "-c", "import sys, polars as pl; "
-                    "pl.read_parquet(sys.argv[1]).write_parquet(sys.argv[2])",
-                    str(synth), str(rewritten)], check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys, polars as pl; pl.read_parquet(sys.argv[1]).write_parquet(sys.argv[2])",
+            str(synth),
+            str(rewritten),
+        ],
+        check=True,
+    )
     return {"synth": synth, "polars-zstd": rewritten}
 
 
@@ -79,19 +99,21 @@ def run(cmd: list[str]) -> tuple[float, float]:
     return elapsed, usage.ru_maxrss / 1024.0
 
 
-def bench_file(label: str, data: Path, tmp: Path, dsest: str, repeats: int,
-               baseline: bool) -> None:
+def bench_file(label: str, data: Path, tmp: Path, dsest: str, repeats: int, baseline: bool) -> None:
     size_mb = data.stat().st_size / 1e6
     print(f"\n== {label}: {data.name}, {size_mb:.0f} MB")
     cases = {
         "dsest estimate": [dsest, "estimate", str(data), "-o", str(tmp / "r.parquet"), "-q"],
-        "I/O floor (polars read)": [sys.executable, "-c", FLOOR.format(columns=COLUMNS),
-                                    str(data)],
+        "I/O floor (polars read)": [sys.executable, "-c", FLOOR.format(columns=COLUMNS), str(data)],
     }
     if baseline:
-        cases["statsmodels baseline"] = [sys.executable, "-c",
-                                         BASELINE.format(columns=COLUMNS), str(data),
-                                         str(tmp / "b.parquet")]
+        cases["statsmodels baseline"] = [
+            sys.executable,
+            "-c",
+            BASELINE.format(columns=COLUMNS),
+            str(data),
+            str(tmp / "b.parquet"),
+        ]
     times: dict[str, list[float]] = {k: [] for k in cases}
     rss: dict[str, list[float]] = {k: [] for k in cases}
     for _ in range(repeats):
@@ -108,15 +130,21 @@ def bench_file(label: str, data: Path, tmp: Path, dsest: str, repeats: int,
     if "statsmodels baseline" in med:
         ratio = med["statsmodels baseline"] / med["dsest estimate"]
         print(f"statsmodels / dsest   = {ratio:.2f}x  (target >= 3)")
-    print(f"dsest end to end      = {med['dsest estimate']:.3f} s  (target <= 1.5 s), "
-          f"peak RSS {max(rss['dsest estimate']):.0f} MB (target <= 600)")
+    print(
+        f"dsest end to end      = {med['dsest estimate']:.3f} s  (target <= 1.5 s), "
+        f"peak RSS {max(rss['dsest estimate']):.0f} MB (target <= 600)"
+    )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5, help="timed runs per case")
-    parser.add_argument("--synth-repeats", type=int, default=10,
-                        help="repeats per condition of the simulated protocol (paper: 10)")
+    parser.add_argument(
+        "--synth-repeats",
+        type=int,
+        default=10,
+        help="repeats per condition of the simulated protocol (paper: 10)",
+    )
     parser.add_argument("--no-baseline", action="store_true", help="skip statsmodels")
     args = parser.parse_args()
     dsest = shutil.which("dsest") or str(Path(sys.executable).parent / "dsest")

@@ -148,9 +148,25 @@ f2 = { topic = "/novice/state", field = "effort" }
 def _synth(folder: Path, trials: int, duration: float, fmt: str) -> Path:
     """Simulated trials (axes x2 x k0 x2 x 4 delays x repeats) emitted as ``fmt`` logs."""
     repeats = max(1, trials // 16)
-    subprocess.run([DSEST, "-q", "ingest", "synth", "--repeats", str(repeats), "--duration",
-                    str(duration), "--emit-logs", str(folder / fmt), "--log-format", fmt,
-                    "-o", str(folder / f"direct_{fmt}.parquet")], check=True)
+    subprocess.run(
+        [
+            DSEST,
+            "-q",
+            "ingest",
+            "synth",
+            "--repeats",
+            str(repeats),
+            "--duration",
+            str(duration),
+            "--emit-logs",
+            str(folder / fmt),
+            "--log-format",
+            fmt,
+            "-o",
+            str(folder / f"direct_{fmt}.parquet"),
+        ],
+        check=True,
+    )
     return folder / fmt / "manifest.csv"
 
 
@@ -166,9 +182,15 @@ def _json_logs(folder: Path, csv_manifest: Path) -> Path:
         e = pl.read_csv(csv_manifest.parent / row["expert"])
         n = pl.read_csv(csv_manifest.parent / row["novice"])
         for name, frame, topics in (
-            ("expert", e, {"/expert/pose": ("pose", "position", f"pos_{ax}_mm", 1e-3),
-                           "/expert/wrench": ("wrench", "force", f"force_{ax}_N", 1.0),
-                           "/expert/remote": ("point", None, f"remote_pos_{ax}_mm", 1e-3)}),
+            (
+                "expert",
+                e,
+                {
+                    "/expert/pose": ("pose", "position", f"pos_{ax}_mm", 1e-3),
+                    "/expert/wrench": ("wrench", "force", f"force_{ax}_N", 1.0),
+                    "/expert/remote": ("point", None, f"remote_pos_{ax}_mm", 1e-3),
+                },
+            ),
             ("novice", n, {"/novice/state": None}),
         ):
             path = out / f"{row['trial_id']}_{name}.mcap"
@@ -179,20 +201,25 @@ def _json_logs(folder: Path, csv_manifest: Path) -> Path:
                 stamps = (frame["time_ms"].to_numpy() * 1e6).astype(np.int64) + 1_700 * 10**15
                 columns = {c: frame[c].to_numpy() for c in frame.columns}
                 for i, ns in enumerate(stamps.tolist()):
-                    header = {"stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9},
-                              "frame_id": "base"}
+                    header = {
+                        "stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9},
+                        "frame_id": "base",
+                    }
                     for topic, spec in topics.items():
                         if spec is None:
-                            msg = {"header": header,
-                                   "position": columns[f"pos_{ax}_mm"][i] * 1e-3,
-                                   "effort": -columns[f"sensor_force_{ax}_N"][i]}
+                            msg = {
+                                "header": header,
+                                "position": columns[f"pos_{ax}_mm"][i] * 1e-3,
+                                "effort": -columns[f"sensor_force_{ax}_N"][i],
+                            }
                         else:
                             outer, inner, col, scale = spec
                             vec = {"x": 0.0, "y": 0.0, "z": 0.0}
                             vec[ax] = columns[col][i] * scale
                             msg = {"header": header, outer: {inner: vec} if inner else vec}
-                        w.add_message(ids[topic], log_time=ns, publish_time=ns,
-                                      data=json.dumps(msg).encode())
+                        w.add_message(
+                            ids[topic], log_time=ns, publish_time=ns, data=json.dumps(msg).encode()
+                        )
                 w.finish()
             row[name] = path.name
     pl.DataFrame(rows).write_csv(out / "manifest.csv")
@@ -202,8 +229,10 @@ def _json_logs(folder: Path, csv_manifest: Path) -> Path:
 
 def _rows(manifest: Path) -> int:
     m = pl.read_csv(manifest)
-    return sum(pl.read_csv(manifest.parent / f, columns=[0]).height
-               for f in m["expert"].to_list() + m["novice"].to_list())
+    return sum(
+        pl.read_csv(manifest.parent / f, columns=[0]).height
+        for f in m["expert"].to_list() + m["novice"].to_list()
+    )
 
 
 def _messages(manifest: Path) -> int:
@@ -230,10 +259,15 @@ def _time(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--trials", type=int, default=160,
-                        help="CSV trials (a multiple of 16; 160 = the paper's protocol)")
-    parser.add_argument("--mcap-trials", type=int, default=32,
-                        help="MCAP trials (JSON and ROS 2; a multiple of 16)")
+    parser.add_argument(
+        "--trials",
+        type=int,
+        default=160,
+        help="CSV trials (a multiple of 16; 160 = the paper's protocol)",
+    )
+    parser.add_argument(
+        "--mcap-trials", type=int, default=32, help="MCAP trials (JSON and ROS 2; a multiple of 16)"
+    )
     parser.add_argument("--duration", type=float, default=60.0, help="trial length, s")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--skip-ros2", action="store_true")
@@ -249,10 +283,14 @@ def main() -> None:
         subset.mkdir()
         pl.read_csv(csv_manifest).head(args.mcap_trials).with_columns(
             (pl.lit(str(csv_manifest.parent) + "/") + pl.col(c)).alias(c)
-            for c in ("expert", "novice")).write_csv(subset / "manifest.csv")
+            for c in ("expert", "novice")
+        ).write_csv(subset / "manifest.csv")
         json_manifest = None if args.csv_only else _json_logs(folder, subset / "manifest.csv")
-        ros_manifest = None if args.skip_ros2 or args.csv_only else _synth(
-            folder / "subset", args.mcap_trials, args.duration, "mcap")
+        ros_manifest = (
+            None
+            if args.skip_ros2 or args.csv_only
+            else _synth(folder / "subset", args.mcap_trials, args.duration, "mcap")
+        )
         print(f"generated logs in {time.perf_counter() - t0:.1f} s")
         n_rows = _rows(csv_manifest)
         n_json = 0 if json_manifest is None else _messages(json_manifest)
@@ -262,32 +300,56 @@ def main() -> None:
         out = str(folder / "out.parquet")
 
         def ingest(fmt, manifest, jobs):
-            return [DSEST, "-q", "ingest", fmt, "--manifest", str(manifest), "--mapping",
-                    str(manifest.parent / "mapping.toml"), "--jobs", str(jobs), "-o", out]
+            return [
+                DSEST,
+                "-q",
+                "ingest",
+                fmt,
+                "--manifest",
+                str(manifest),
+                "--mapping",
+                str(manifest.parent / "mapping.toml"),
+                "--jobs",
+                str(jobs),
+                "-o",
+                out,
+            ]
 
         runs = {
             "(a) dsest ingest csv, 1 core": (ingest("csv", csv_manifest, 1), one_core, n_rows),
             "(b) dsest ingest csv --jobs 2": (ingest("csv", csv_manifest, 2), machine, n_rows),
             "(c) baseline csv module + numpy": (
                 [sys.executable, str(folder / "csv_baseline.py"), str(csv_manifest), out],
-                one_core, n_rows),
+                one_core,
+                n_rows,
+            ),
         }
         if json_manifest is not None:
-            runs["(d) dsest ingest mcap (JSON), 1 core"] = (ingest("mcap", json_manifest, 1),
-                                                           one_core, n_json)
+            runs["(d) dsest ingest mcap (JSON), 1 core"] = (
+                ingest("mcap", json_manifest, 1),
+                one_core,
+                n_json,
+            )
             runs["(e) baseline mcap iter_decoded_messages"] = (
                 [sys.executable, str(folder / "mcap_baseline.py"), str(json_manifest), out],
-                one_core, n_json)
+                one_core,
+                n_json,
+            )
         if ros_manifest is not None:
             runs["(f) dsest ingest mcap (ROS 2 CDR), 1 core"] = (
-                ingest("mcap", ros_manifest, 1), one_core, n_ros)
+                ingest("mcap", ros_manifest, 1),
+                one_core,
+                n_ros,
+            )
         times: dict[str, list[tuple[float, float]]] = {k: [] for k in runs}
         for _ in range(args.repeats):
             for name, (cmd, env, _) in runs.items():
                 times[name].append(_time(cmd, env))
-        print(f"{args.trials} CSV / {args.mcap_trials} MCAP trials x {args.duration:g} s: "
-              f"{n_rows:,} CSV rows, {n_json:,} JSON messages, {n_ros:,} ROS 2 messages; "
-              f"median of {args.repeats}, fresh process each (startup included)")
+        print(
+            f"{args.trials} CSV / {args.mcap_trials} MCAP trials x {args.duration:g} s: "
+            f"{n_rows:,} CSV rows, {n_json:,} JSON messages, {n_ros:,} ROS 2 messages; "
+            f"median of {args.repeats}, fresh process each (startup included)"
+        )
         print(f"  {'':44s} {'wall':>7s}   {'CPU':>6s}   per wall s   per CPU s (= per core)")
         med: dict[str, tuple[float, float]] = {}
         for name, (_, _, count) in runs.items():
@@ -295,28 +357,46 @@ def main() -> None:
             cpu = statistics.median(c for _, c in times[name])
             med[name] = (wall, cpu)
             unit = "samples" if "csv" in name else "messages"
-            print(f"  {name:44s} {wall:6.2f} s {cpu:6.2f} s   {count / wall / 1e6:6.3f} M   "
-                  f"{count / cpu / 1e6:6.3f} M {unit}/s")
+            print(
+                f"  {name:44s} {wall:6.2f} s {cpu:6.2f} s   {count / wall / 1e6:6.3f} M   "
+                f"{count / cpu / 1e6:6.3f} M {unit}/s"
+            )
         a = med["(a) dsest ingest csv, 1 core"]
         c = med["(c) baseline csv module + numpy"]
-        steady = sorted(float(subprocess.run(
-            [sys.executable, "-c", STEADY, "csv", str(csv_manifest), out], env=one_core,
-            check=True, capture_output=True, text=True).stdout) for _ in range(args.repeats))
+        steady = sorted(
+            float(
+                subprocess.run(
+                    [sys.executable, "-c", STEADY, "csv", str(csv_manifest), out],
+                    env=one_core,
+                    check=True,
+                    capture_output=True,
+                    text=True,
+                ).stdout
+            )
+            for _ in range(args.repeats)
+        )
         s_cpu = statistics.median(steady)
-        print(f"  {'(s) ingest job in-process, warm, 1 core':44s} {'':8s} {s_cpu:6.2f} s   "
-              f"{'':10s} {n_rows / s_cpu / 1e6:6.3f} M samples/s")
-        print(f"  CSV: dsest {c[0] / a[0]:.1f}x faster than the baseline; per core "
-              f"{n_rows / a[1] / 1e6:.2f} M samples/s end to end, {n_rows / s_cpu / 1e6:.2f} M "
-              f"steady state (target >= 2): end to end "
-              f"{'met' if n_rows / a[1] >= 2e6 else 'NOT met'}, steady state "
-              f"{'met' if n_rows / s_cpu >= 2e6 else 'NOT met'}")
+        print(
+            f"  {'(s) ingest job in-process, warm, 1 core':44s} {'':8s} {s_cpu:6.2f} s   "
+            f"{'':10s} {n_rows / s_cpu / 1e6:6.3f} M samples/s"
+        )
+        print(
+            f"  CSV: dsest {c[0] / a[0]:.1f}x faster than the baseline; per core "
+            f"{n_rows / a[1] / 1e6:.2f} M samples/s end to end, {n_rows / s_cpu / 1e6:.2f} M "
+            f"steady state (target >= 2): end to end "
+            f"{'met' if n_rows / a[1] >= 2e6 else 'NOT met'}, steady state "
+            f"{'met' if n_rows / s_cpu >= 2e6 else 'NOT met'}"
+        )
         if json_manifest is None:
             return
         d = med["(d) dsest ingest mcap (JSON), 1 core"]
         e = med["(e) baseline mcap iter_decoded_messages"]
-        print(f"  JSON MCAP: dsest {e[0] / d[0]:.1f}x faster than the baseline; "
-              f"{n_json / d[0] / 1e3:.0f} k messages/s wall, {n_json / d[1] / 1e3:.0f} k per "
-              f"CPU s (target >= 100 k): {'met' if n_json / d[0] >= 1e5 else 'NOT met'}")
+        print(
+            f"  JSON MCAP: dsest {e[0] / d[0]:.1f}x faster than the baseline; "
+            f"{n_json / d[0] / 1e3:.0f} k messages/s wall, {n_json / d[1] / 1e3:.0f} k per "
+            f"CPU s (target >= 100 k): {'met' if n_json / d[0] >= 1e5 else 'NOT met'}"
+        )
+
 
 if __name__ == "__main__":
     main()

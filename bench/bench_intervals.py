@@ -60,14 +60,17 @@ def main() -> None:
             for name, extra in VARIANTS.items():
                 times[name].append(timed(base + extra))
     med = {name: statistics.median(v) for name, v in times.items()}
-    print(f"dsest estimate on {trials.name if args.trials else 'the paper protocol'}, "
-          f"medians of {args.repeats} alternating runs:")
+    print(
+        f"dsest estimate on {trials.name if args.trials else 'the paper protocol'}, "
+        f"medians of {args.repeats} alternating runs:"
+    )
     for name, m in med.items():
-        print(f"  {name:26s} {m:6.2f} s   (min {min(times[name]):.2f}, "
-              f"max {max(times[name]):.2f})")
+        print(f"  {name:26s} {m:6.2f} s   (min {min(times[name]):.2f}, max {max(times[name]):.2f})")
     none = med["--ci none"]
-    print(f"  intervals + diagnostics / --ci none: {med['intervals + diagnostics'] / none:.2f}x "
-          "(target <= 2x; <= 2.5 s)")
+    print(
+        f"  intervals + diagnostics / --ci none: {med['intervals + diagnostics'] / none:.2f}x "
+        "(target <= 2x; <= 2.5 s)"
+    )
     print(f"  --offsets fit / --ci none:           {med['--offsets fit'] / none:.2f}x")
 
 

@@ -39,15 +39,23 @@ def run(options: dict, sets: list[str]) -> tuple[dict, float]:
     t0 = time.perf_counter()
     for table in iter_synth_trials(config):
         trial = trial_from_table(table, "bench")
-        cell = (trial.axis, trial.k0_nominal, trial.delay_s,
-                table["jitter_sd_s"][0].as_py(), table["loss_rate"][0].as_py(),
-                table["observer"][0].as_py())
+        cell = (
+            trial.axis,
+            trial.k0_nominal,
+            trial.delay_s,
+            table["jitter_sd_s"][0].as_py(),
+            table["loss_rate"][0].as_py(),
+            table["observer"][0].as_py(),
+        )
         for row in estimate_trial(trial):
             ape[cell + (row["method"],)].append(row["ape_pct"])
             signed[cell + (row["method"],)].append(
-                100 * (row["k_hat"] - row["k_ref"]) / row["k_ref"])
-    return ({k: (float(np.median(v)), float(np.median(signed[k]))) for k, v in ape.items()},
-            time.perf_counter() - t0)
+                100 * (row["k_hat"] - row["k_ref"]) / row["k_ref"]
+            )
+    return (
+        {k: (float(np.median(v)), float(np.median(signed[k]))) for k, v in ape.items()},
+        time.perf_counter() - t0,
+    )
 
 
 def main() -> None:
@@ -56,10 +64,15 @@ def main() -> None:
     ap.add_argument("--delays", default="0,0.16,0.32")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    options = dict(axes="x,y", k0="60,120", delays=args.delays, repeats=args.repeats,
-                   seed=args.seed)
-    grid = ["network.enabled=true", "network.jitter_sd_s=[0, 0.01, 0.03]",
-            "network.loss_rate=[0, 0.05, 0.2]", "network.observers=['echo','shift']"]
+    options = dict(
+        axes="x,y", k0="60,120", delays=args.delays, repeats=args.repeats, seed=args.seed
+    )
+    grid = [
+        "network.enabled=true",
+        "network.jitter_sd_s=[0, 0.01, 0.03]",
+        "network.loss_rate=[0, 0.05, 0.2]",
+        "network.observers=['echo','shift']",
+    ]
     res, seconds = run(options, grid)
     n_trials = len({k[:6] for k in res}) * args.repeats
     print(f"grid: {n_trials} trials simulated and estimated in {seconds:.1f} s\n")
@@ -68,8 +81,11 @@ def main() -> None:
     print("median APE % (echo / shift); last column: NWLS median signed error % (echo / shift)")
     for axis, k0, delay in groups:
         print(f"\naxis {axis}, k0 {k0:g} N/m, delay {delay * 1e3:g} ms")
-        print(f"{'jitter ms':>9} {'loss %':>6} " + " ".join(f"{m:>13}" for m in METHODS)
-              + f" {'nwls signed':>15}")
+        print(
+            f"{'jitter ms':>9} {'loss %':>6} "
+            + " ".join(f"{m:>13}" for m in METHODS)
+            + f" {'nwls signed':>15}"
+        )
         for j, loss in cells:
             vals = []
             for m in METHODS:
@@ -78,10 +94,15 @@ def main() -> None:
                 vals.append(f"{e:6.2f}/{s:6.2f}")
             se = res[(axis, k0, delay, j, loss, "echo", "nwls")][1]
             ss = res[(axis, k0, delay, j, loss, "shift", "nwls")][1]
-            print(f"{j * 1e3:9g} {loss * 100:6g} " + " ".join(f"{v:>13}" for v in vals)
-                  + f" {se:+7.2f}/{ss:+7.2f}")
-    print("\nheadline: NWLS at 160 ms, jitter 30 ms, no loss (ratio to constant delay; "
-          "moved = |change of median signed error|, points)")
+            print(
+                f"{j * 1e3:9g} {loss * 100:6g} "
+                + " ".join(f"{v:>13}" for v in vals)
+                + f" {se:+7.2f}/{ss:+7.2f}"
+            )
+    print(
+        "\nheadline: NWLS at 160 ms, jitter 30 ms, no loss (ratio to constant delay; "
+        "moved = |change of median signed error|, points)"
+    )
     for axis, k0, delay in groups:
         if abs(delay - 0.16) > 1e-9:
             continue
@@ -89,20 +110,26 @@ def main() -> None:
         for obs in ("echo", "shift"):
             c_ape, c_sgn = res[(axis, k0, delay, 0.0, 0.0, obs, "nwls")]
             j_ape, j_sgn = res[(axis, k0, delay, 0.03, 0.0, obs, "nwls")]
-            line += (f"  {obs} {c_ape:.2f} -> {j_ape:.2f} (x{j_ape / c_ape:.2f}, moved "
-                     f"{abs(j_sgn - c_sgn):.1f})")
+            line += (
+                f"  {obs} {c_ape:.2f} -> {j_ape:.2f} (x{j_ape / c_ape:.2f}, moved "
+                f"{abs(j_sgn - c_sgn):.1f})"
+            )
         print(line)
 
-    print("\nvariants at 160 ms, jitter 30 ms, loss 20 % (NWLS median APE %, echo / shift; "
-          "naive)")
-    base = ["network.jitter_sd_s=[0.03]", "network.loss_rate=[0.2]",
-            "network.observers=['echo','shift']"]
+    print("\nvariants at 160 ms, jitter 30 ms, loss 20 % (NWLS median APE %, echo / shift; naive)")
+    base = [
+        "network.jitter_sd_s=[0.03]",
+        "network.loss_rate=[0.2]",
+        "network.observers=['echo','shift']",
+    ]
     variants = {
         "gaussian jitter, independent loss": [],
         "shifted-gamma jitter (shape 2)": ["network.jitter='gamma'"],
         "bursty loss (Gilbert-Elliott, bursts of 4)": ["network.loss_model='gilbert-elliott'"],
-        "bursty loss, bursts of 50 packets": ["network.loss_model='gilbert-elliott'",
-                                              "network.burst_length=50"],
+        "bursty loss, bursts of 50 packets": [
+            "network.loss_model='gilbert-elliott'",
+            "network.burst_length=50",
+        ],
         "200 Hz packets": ["network.packet_period_s=0.005"],
         "out of order: last arrival": ["network.out_of_order='arrival'"],
     }
@@ -119,9 +146,13 @@ def main() -> None:
 
     print("\ntiming (same 16 trials x 60 s at 1 kHz, generation only, median of 3):")
     topts = dict(axes="x,y", k0="60,120", delays="0.16,0.32", repeats=2, seed=args.seed)
-    for name, sets in (("constant-delay channel", []),
-                       ("packet network, jitter 30 ms, loss 20 %",
-                        ["network.jitter_sd_s=0.03", "network.loss_rate=0.2"])):
+    for name, sets in (
+        ("constant-delay channel", []),
+        (
+            "packet network, jitter 30 ms, loss 20 %",
+            ["network.jitter_sd_s=0.03", "network.loss_rate=0.2"],
+        ),
+    ):
         cfg = config_from_options(**topts, set_values=sets)
         times = []
         for _ in range(3):
@@ -129,8 +160,11 @@ def main() -> None:
             for _table in iter_synth_trials(cfg):
                 pass
             times.append(time.perf_counter() - t0)
-        print(f"  {name:42s} {np.median(times):.2f} s  (runs: "
-              + ", ".join(f"{t:.2f}" for t in times) + ")")
+        print(
+            f"  {name:42s} {np.median(times):.2f} s  (runs: "
+            + ", ".join(f"{t:.2f}" for t in times)
+            + ")"
+        )
 
 
 if __name__ == "__main__":

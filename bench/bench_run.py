@@ -59,8 +59,13 @@ def stages() -> dict[str, float]:
         out["estimate"] = time.perf_counter() - start
         start = time.perf_counter()
         # the report in a folder of its own: a report folder that holds its inputs is refused
-        report_dir(d / "results.parquet", d / "report", ReportConfig(), "bench",
-                   samples=d / "trials.parquet")
+        report_dir(
+            d / "results.parquet",
+            d / "report",
+            ReportConfig(),
+            "bench",
+            samples=d / "trials.parquet",
+        )
         out["report"] = time.perf_counter() - start
     return out
 
@@ -84,8 +89,12 @@ def density_vs_scatter(n_panels: int = 16) -> dict[str, tuple[float, int]]:
 
     rng = np.random.default_rng(0)
     data = [panel_data(rng) for _ in range(n_panels)]
-    keys = [(axis, k0, delay) for axis in "xy" for k0 in (60.0, 120.0)
-            for delay in (0.0, 0.08, 0.16, 0.32)][:n_panels]
+    keys = [
+        (axis, k0, delay)
+        for axis in "xy"
+        for k0 in (60.0, 120.0)
+        for delay in (0.0, 0.08, 0.16, 0.32)
+    ][:n_panels]
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
@@ -96,8 +105,10 @@ def density_vs_scatter(n_panels: int = 16) -> dict[str, tuple[float, int]]:
             grid.add(x, y)
             panels.append(Panel(axis, k0, delay, grid, {"naive": np.array([58.0, 61.0])}))
         regression_figure(panels, d / "h.png", d / "h.pdf")
-        results["2-D histogram (report)"] = (time.perf_counter() - start,
-                                             (d / "h.pdf").stat().st_size)
+        results["2-D histogram (report)"] = (
+            time.perf_counter() - start,
+            (d / "h.pdf").stat().st_size,
+        )
         start = time.perf_counter()
         with matplotlib.rc_context(style.RC):
             fig = style.new_figure(7.0, 5.7)
@@ -107,8 +118,7 @@ def density_vs_scatter(n_panels: int = 16) -> dict[str, tuple[float, int]]:
                 ax.plot([-0.02, 0.02], [-1.16, 1.16], color="#0072BD")
                 ax.set_xlim(-0.02, 0.02)
             style.save(fig, d / "s.png", d / "s.pdf", 300)
-        results["rasterised scatter"] = (time.perf_counter() - start,
-                                         (d / "s.pdf").stat().st_size)
+        results["rasterised scatter"] = (time.perf_counter() - start, (d / "s.pdf").stat().st_size)
     return results
 
 
@@ -118,9 +128,11 @@ def main() -> None:
     args = parser.parse_args()
 
     times = end_to_end(args.runs)
-    print(f"dsest run (paper protocol, 160 trials), {args.runs} runs: median "
-          f"{statistics.median(times):.2f} s, min {min(times):.2f} s, max {max(times):.2f} s "
-          f"(target <= 15 s)")
+    print(
+        f"dsest run (paper protocol, 160 trials), {args.runs} runs: median "
+        f"{statistics.median(times):.2f} s, min {min(times):.2f} s, max {max(times):.2f} s "
+        f"(target <= 15 s)"
+    )
     st = [stages() for _ in range(args.runs)]
     print("stages in one process (median of runs):")
     for name in ("synth", "estimate", "report"):

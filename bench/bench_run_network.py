@@ -65,8 +65,7 @@ def measure(args: list[str], pythonpath: str | None) -> tuple[float, float, int]
     start = time.perf_counter()
     # Not from the repository's root: there ``-c`` puts the work tree first on sys.path
     # (its dsest/ folder), ahead of the old checkout's shadow tree on PYTHONPATH.
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True,
-                          cwd=tempfile.gettempdir())
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=tempfile.gettempdir())
     wall = time.perf_counter() - start
     status, kib, cpu = proc.stdout.split()
     if int(status) != 0:
@@ -81,15 +80,22 @@ def main() -> None:
     ap.add_argument("--stages", action="store_true", help="also time synth, estimate, report")
     ap.add_argument("--protocol", default="network")
     args = ap.parse_args()
-    rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", args.old],
-                         capture_output=True, text=True, check=True).stdout.strip()
+    rev = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "--short", args.old],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
     rows: dict[str, dict[str, list[tuple[float, float, int]]]] = {"old": {}, "new": {}}
     sizes: dict[str, int] = {}
     with tempfile.TemporaryDirectory(prefix="dsest-bench-") as tmp_name:
         tmp = Path(tmp_name)
         checkout = tmp / "checkout"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(checkout),
-                        rev], check=True, capture_output=True)
+        subprocess.run(
+            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(checkout), rev],
+            check=True,
+            capture_output=True,
+        )
         try:
             shadow_tree(checkout, tmp / "shadow")
             paths = {"old": str(tmp / "shadow"), "new": None}
@@ -101,11 +107,31 @@ def main() -> None:
                     if args.stages:
                         trials, results = tmp / f"{who}-t.parquet", tmp / f"{who}-r.parquet"
                         steps += [
-                            ("ingest synth", ["-q", "ingest", "synth", "--protocol",
-                                              args.protocol, "-o", str(trials)]),
+                            (
+                                "ingest synth",
+                                [
+                                    "-q",
+                                    "ingest",
+                                    "synth",
+                                    "--protocol",
+                                    args.protocol,
+                                    "-o",
+                                    str(trials),
+                                ],
+                            ),
                             ("estimate", ["-q", "estimate", str(trials), "-o", str(results)]),
-                            ("report", ["-q", "report", str(results), "--samples", str(trials),
-                                        "-o", str(tmp / f"{who}-report")]),
+                            (
+                                "report",
+                                [
+                                    "-q",
+                                    "report",
+                                    str(results),
+                                    "--samples",
+                                    str(trials),
+                                    "-o",
+                                    str(tmp / f"{who}-report"),
+                                ],
+                            ),
                         ]
                     for name, cmd in steps:
                         for p in (tmp / f"{who}-t.parquet", tmp / f"{who}-r.parquet"):
@@ -114,24 +140,35 @@ def main() -> None:
                         shutil.rmtree(tmp / f"{who}-report", ignore_errors=True)
                         result = measure(cmd, paths[who])
                         rows[who].setdefault(name, []).append(result)
-                        print(f"{who} {name}: {result[0]:.1f} s wall, {result[1]:.1f} s CPU, "
-                              f"{result[2] / 1e6:.0f} MB", file=sys.stderr)
+                        print(
+                            f"{who} {name}: {result[0]:.1f} s wall, {result[1]:.1f} s CPU, "
+                            f"{result[2] / 1e6:.0f} MB",
+                            file=sys.stderr,
+                        )
                     sizes[who] = (out / "trials.parquet").stat().st_size
         finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
-                            str(checkout)], capture_output=True)
-    print(f"\ndsest run --protocol {args.protocol}: {rev} (old) against the working tree "
-          f"(new), {args.rounds} round(s), medians\n")
-    print("| step | old wall s | new wall s | ratio | old CPU s | new CPU s | old peak MB | "
-          "new peak MB |")
+            subprocess.run(
+                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(checkout)],
+                capture_output=True,
+            )
+    print(
+        f"\ndsest run --protocol {args.protocol}: {rev} (old) against the working tree "
+        f"(new), {args.rounds} round(s), medians\n"
+    )
+    print(
+        "| step | old wall s | new wall s | ratio | old CPU s | new CPU s | old peak MB | "
+        "new peak MB |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     med = statistics.median
     for name in rows["new"]:
         o, n = rows["old"][name], rows["new"][name]
         ow, nw = med(r[0] for r in o), med(r[0] for r in n)
-        print(f"| {name} | {ow:.1f} | {nw:.1f} | {nw / ow:.2f} | {med(r[1] for r in o):.1f} | "
-              f"{med(r[1] for r in n):.1f} | {max(r[2] for r in o) / 1e6:.0f} | "
-              f"{max(r[2] for r in n) / 1e6:.0f} |")
+        print(
+            f"| {name} | {ow:.1f} | {nw:.1f} | {nw / ow:.2f} | {med(r[1] for r in o):.1f} | "
+            f"{med(r[1] for r in n):.1f} | {max(r[2] for r in o) / 1e6:.0f} | "
+            f"{max(r[2] for r in n) / 1e6:.0f} |"
+        )
     print(f"\ntrials.parquet: old {sizes['old'] / 1e9:.2f} GB, new {sizes['new'] / 1e9:.2f} GB")
 
 

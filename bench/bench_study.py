@@ -72,9 +72,17 @@ def make_study(root: Path, sessions: int, distinct: int) -> list[Path]:
         path = root / f"subject=S{subject + 1:02d}" / f"session={session + 1}" / "trials.parquet"
         path.parent.mkdir(parents=True)
         if i < distinct:
-            cfg = synth_config.validate(synth_config.merge(base, {
-                "seed": i, "duration_s": 30.0, "sample_rate_hz": 500.0,
-                "protocol": {"repeats": 1}}))
+            cfg = synth_config.validate(
+                synth_config.merge(
+                    base,
+                    {
+                        "seed": i,
+                        "duration_s": 30.0,
+                        "sample_rate_hz": 500.0,
+                        "protocol": {"repeats": 1},
+                    },
+                )
+            )
             synth_file(cfg, path, f"bench_study session {i}")
         else:
             shutil.copyfile(made[i % distinct], path)
@@ -94,13 +102,18 @@ def main() -> None:
     parser.add_argument("--distinct", type=int, default=4)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--noop", type=int, default=2000)
-    parser.add_argument("--skip-sessions", action="store_true",
-                        help="only the study of one big file")
-    parser.add_argument("--skip-big", action="store_true",
-                        help="only the study of many session files")
-    parser.add_argument("--dask-no-trim", action="store_true",
-                        help="start the big file's cluster without dask's default "
-                             "MALLOC_TRIM_THRESHOLD_=65536 in the workers' environment")
+    parser.add_argument(
+        "--skip-sessions", action="store_true", help="only the study of one big file"
+    )
+    parser.add_argument(
+        "--skip-big", action="store_true", help="only the study of many session files"
+    )
+    parser.add_argument(
+        "--dask-no-trim",
+        action="store_true",
+        help="start the big file's cluster without dask's default "
+        "MALLOC_TRIM_THRESHOLD_=65536 in the workers' environment",
+    )
     args = parser.parse_args()
 
     from dsest.jobs.estimate import EstimateConfig
@@ -123,16 +136,21 @@ def sessions(args: argparse.Namespace, tmp: Path, config: Any) -> None:
 
     seconds, files = timed(make_study, tmp / "study", args.sessions, args.distinct)
     size = sum(p.stat().st_size for p in files) / 1e6
-    print(f"study: {len(files)} session files, {size:.0f} MB, 16 trials each "
-          f"(made in {seconds:.1f} s)")
-    start, cluster = timed(LocalCluster, n_workers=2, threads_per_worker=1,
-                           processes=True, dashboard_address=None)
-    print(f"dask LocalCluster, 2 workers x 1 thread: started in {start:.1f} s "
-          "(not counted below)")
+    print(
+        f"study: {len(files)} session files, {size:.0f} MB, 16 trials each "
+        f"(made in {seconds:.1f} s)"
+    )
+    start, cluster = timed(
+        LocalCluster, n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    )
+    print(f"dask LocalCluster, 2 workers x 1 thread: started in {start:.1f} s (not counted below)")
     try:
-        engines = {"local --jobs 2": EngineSpec(jobs=2),
-                   "dask 2 workers": EngineSpec(
-                       scheduler=cluster.scheduler_address.replace("tcp://", "dask://"))}
+        engines = {
+            "local --jobs 2": EngineSpec(jobs=2),
+            "dask 2 workers": EngineSpec(
+                scheduler=cluster.scheduler_address.replace("tcp://", "dask://")
+            ),
+        }
         with open_engine(engines["dask 2 workers"]) as runner:
             t, _ = timed(lambda r=runner: list(r.map(warm, list(range(8)))))
         print(f"dask workers' first import of dsest: {t:.1f} s (not counted below)")
@@ -141,47 +159,58 @@ def sessions(args: argparse.Namespace, tmp: Path, config: Any) -> None:
         for _ in range(args.repeats):
             for name, spec in engines.items():
                 out = tmp / name.split()[0]
-                t, summary = timed(estimate_study, tmp / "study", out, config, "bench",
-                                   spec, force=True)
+                t, summary = timed(
+                    estimate_study, tmp / "study", out, config, "bench", spec, force=True
+                )
                 assert summary.estimated == len(files)
                 times[name].append(t)
                 # the share of the two workers' wall time spent inside the tasks
                 busy[name].append(summary.estimate_seconds / (2 * t))
-        t_inline, _ = timed(estimate_study, tmp / "study", tmp / "inline", config, "bench",
-                            EngineSpec(), force=True)
+        t_inline, _ = timed(
+            estimate_study, tmp / "study", tmp / "inline", config, "bench", EngineSpec(), force=True
+        )
 
         print(f"\n{'engine':<18}{'median s':>10}{'files/s':>10}{'in tasks':>10}  (runs: s)")
         rate = {}
         for name, ts in [*times.items(), ("local inline", [t_inline])]:
             med = statistics.median(ts)
             rate[name] = len(files) / med
-            share = (f"{statistics.median(busy[name]):>9.0%}" if name in busy
-                     else f"{'':>9}")
-            print(f"{name:<18}{med:>10.2f}{rate[name]:>10.1f} {share}  "
-                  f"({', '.join(f'{t:.2f}' for t in ts)})")
+            share = f"{statistics.median(busy[name]):>9.0%}" if name in busy else f"{'':>9}"
+            print(
+                f"{name:<18}{med:>10.2f}{rate[name]:>10.1f} {share}  "
+                f"({', '.join(f'{t:.2f}' for t in ts)})"
+            )
         ratio = rate["dask 2 workers"] / rate["local --jobs 2"]
         print(f"\ndask / local throughput: {ratio:.2f} (target >= 0.80)")
-        print(f"per-worker throughput (inline, one process): {rate['local inline']:.1f} "
-              f"files/s = {rate['local inline'] * 16:.0f} trials/s")
+        print(
+            f"per-worker throughput (inline, one process): {rate['local inline']:.1f} "
+            f"files/s = {rate['local inline'] * 16:.0f} trials/s"
+        )
 
         print(f"\nper-task overhead ({args.noop} tasks that do nothing, 2 workers):")
         items = list(range(args.noop))
         for name, spec in engines.items():
             with open_engine(spec) as runner:
                 t, _ = timed(lambda r=runner: list(r.map(noop, items)))
-            print(f"  {name:<18}{t / args.noop * 1e3:8.3f} ms per task "
-                  f"(including the pool's start for local)")
+            print(
+                f"  {name:<18}{t / args.noop * 1e3:8.3f} ms per task "
+                f"(including the pool's start for local)"
+            )
 
-        t_skip, summary = timed(estimate_study, tmp / "study", tmp / "local", config,
-                                "bench", engines["local --jobs 2"])
+        t_skip, summary = timed(
+            estimate_study, tmp / "study", tmp / "local", config, "bench", engines["local --jobs 2"]
+        )
         assert summary.estimated == 0
-        print(f"\nrerun, nothing to do: {t_skip:.2f} s for {len(files)} files "
-              f"({t_skip / len(files) * 1e3:.1f} ms per file: footer + SHA-256)")
+        print(
+            f"\nrerun, nothing to do: {t_skip:.2f} s for {len(files)} files "
+            f"({t_skip / len(files) * 1e3:.1f} ms per file: footer + SHA-256)"
+        )
         extra = tmp / "study" / "subject=S99" / "session=1" / "trials.parquet"
         extra.parent.mkdir(parents=True)
         shutil.copyfile(files[0], extra)
-        t_one, summary = timed(estimate_study, tmp / "study", tmp / "local", config,
-                               "bench", engines["local --jobs 2"])
+        t_one, summary = timed(
+            estimate_study, tmp / "study", tmp / "local", config, "bench", engines["local --jobs 2"]
+        )
         assert summary.estimated == 1
         print(f"rerun with one new session: {t_one:.2f} s")
     finally:
@@ -205,8 +234,9 @@ def big_file(args: argparse.Namespace, tmp: Path, config: Any) -> None:
     trials = root / "study" / "session=1" / "trials.parquet"
     trials.parent.mkdir(parents=True)
     dsest = str(Path(sys.executable).parent / "dsest")
-    seconds, _ = timed(subprocess.run, [dsest, "ingest", "synth", "-o", str(trials), "-q"],
-                       check=True)
+    seconds, _ = timed(
+        subprocess.run, [dsest, "ingest", "synth", "-o", str(trials), "-q"], check=True
+    )
     n = pq.read_metadata(trials).num_row_groups
     groups = trial_groups(trials, per_group) or []
     if args.dask_no_trim:  # the nanny's default environment but for the malloc setting
@@ -216,13 +246,18 @@ def big_file(args: argparse.Namespace, tmp: Path, config: Any) -> None:
         environ.pop("MALLOC_TRIM_THRESHOLD_", None)
         dask.config.set({"distributed.nanny.pre-spawn-environ": environ})
         print("dask workers without MALLOC_TRIM_THRESHOLD_")
-    print(f"\nbig file: {n} trials, {trials.stat().st_size / 1e6:.0f} MB (made in "
-          f"{seconds:.1f} s); split into {len(groups)} groups of "
-          f"{sorted({len(g) for g in groups})} trials")
-    start, cluster = timed(LocalCluster, n_workers=2, threads_per_worker=1, processes=True,
-                           dashboard_address=None)
-    print(f"dask LocalCluster, 2 workers x 1 thread: started in {start:.1f} s "
-          f"(not counted below); load average (1 min) {os.getloadavg()[0]:.1f}")
+    print(
+        f"\nbig file: {n} trials, {trials.stat().st_size / 1e6:.0f} MB (made in "
+        f"{seconds:.1f} s); split into {len(groups)} groups of "
+        f"{sorted({len(g) for g in groups})} trials"
+    )
+    start, cluster = timed(
+        LocalCluster, n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    )
+    print(
+        f"dask LocalCluster, 2 workers x 1 thread: started in {start:.1f} s "
+        f"(not counted below); load average (1 min) {os.getloadavg()[0]:.1f}"
+    )
     try:
         address = cluster.scheduler_address.replace("tcp://", "dask://")
         with open_engine(EngineSpec(scheduler=address)) as runner:
@@ -238,33 +273,55 @@ def big_file(args: argparse.Namespace, tmp: Path, config: Any) -> None:
         for _ in range(args.repeats):
             for m, model_config in models.items():
                 for name, (spec, per_task) in runs.items():
-                    t, summary = timed(estimate_study, root / "study", root / "out",
-                                       model_config, "bench", spec, force=True,
-                                       trials_per_task=per_task)
+                    t, summary = timed(
+                        estimate_study,
+                        root / "study",
+                        root / "out",
+                        model_config,
+                        "bench",
+                        spec,
+                        force=True,
+                        trials_per_task=per_task,
+                    )
                     assert summary.trials == n
                     times[f"{m} {name}"].append(t)
         print(f"\n{'model, engine, file':<28}{'median s':>10}{'trials/s':>10}  (runs: s)")
         med = {name: statistics.median(ts) for name, ts in times.items()}
         for name, ts in times.items():
-            print(f"{name:<28}{med[name]:>10.2f}{n / med[name]:>10.0f}  "
-                  f"({', '.join(f'{t:.2f}' for t in ts)})")
+            print(
+                f"{name:<28}{med[name]:>10.2f}{n / med[name]:>10.0f}  "
+                f"({', '.join(f'{t:.2f}' for t in ts)})"
+            )
         for m in models:
             for engine in ("local --jobs 2", "dask 2 workers"):
-                print(f"speed-up of splitting, --model {m}, {engine}: "
-                      f"{med[f'{m} {engine}, whole'] / med[f'{m} {engine}, split']:.2f}x")
+                print(
+                    f"speed-up of splitting, --model {m}, {engine}: "
+                    f"{med[f'{m} {engine}, whole'] / med[f'{m} {engine}, split']:.2f}x"
+                )
         # The cost of a group: inline (no engine), 160 groups of one trial against one task.
         inline: dict[str, list[float]] = {"whole": [], "groups of 1": []}
         for _ in range(args.repeats):
             for name, per_task in (("whole", None), ("groups of 1", 1)):
-                t, _ = timed(estimate_study, root / "study", root / "inline", config, "bench",
-                             EngineSpec(), force=True, trials_per_task=per_task)
+                t, _ = timed(
+                    estimate_study,
+                    root / "study",
+                    root / "inline",
+                    config,
+                    "bench",
+                    EngineSpec(),
+                    force=True,
+                    trials_per_task=per_task,
+                )
                 inline[name].append(t)
         whole, ones = (statistics.median(inline[k]) for k in ("whole", "groups of 1"))
-        print(f"inline, one task {whole:.2f} s, {n} groups of one trial {ones:.2f} s: "
-              f"{(ones - whole) / (n - 1) * 1e3:.1f} ms per extra group (opening the file "
-              "and its footer, handing the fits back), plus the engine's per-task cost")
-        print(f"load average (1 min) at the end: {os.getloadavg()[0]:.1f} on "
-              f"{os.cpu_count()} cores")
+        print(
+            f"inline, one task {whole:.2f} s, {n} groups of one trial {ones:.2f} s: "
+            f"{(ones - whole) / (n - 1) * 1e3:.1f} ms per extra group (opening the file "
+            "and its footer, handing the fits back), plus the engine's per-task cost"
+        )
+        print(
+            f"load average (1 min) at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
+        )
     finally:
         cluster.close()
 

@@ -49,20 +49,48 @@ def cost_model() -> None:
     estimate = EstimateConfig(ci_level=None)
     print("1. one configuration (x axis, one k0 and delay), 3 methods:")
     print(f"   {'length':>7} {'trials':>6} {'steps':>7} {'measured':>9} {'model':>7}")
-    evaluate(synth_config.validate(synth_config.merge(resolved_base({}), {
-        "duration_s": 1.0, "protocol": {"axes": ["x"], "k0": [60.0], "delays_s": [0.16],
-                                        "repeats": 1}})), estimate)  # warm up
-    for duration, repeats, rate in ((1.0, 1, 100.0), (4.0, 1, 100.0), (4.0, 8, 100.0),
-                                    (16.0, 2, 100.0), (16.0, 16, 100.0), (60.0, 10, 1000.0)):
-        config = synth_config.validate(synth_config.merge(resolved_base({}), {
-            "duration_s": duration, "sample_rate_hz": rate,
-            "protocol": {"axes": ["x"], "k0": [60.0], "delays_s": [0.16],
-                         "repeats": repeats}}))
+    evaluate(
+        synth_config.validate(
+            synth_config.merge(
+                resolved_base({}),
+                {
+                    "duration_s": 1.0,
+                    "protocol": {"axes": ["x"], "k0": [60.0], "delays_s": [0.16], "repeats": 1},
+                },
+            )
+        ),
+        estimate,
+    )  # warm up
+    for duration, repeats, rate in (
+        (1.0, 1, 100.0),
+        (4.0, 1, 100.0),
+        (4.0, 8, 100.0),
+        (16.0, 2, 100.0),
+        (16.0, 16, 100.0),
+        (60.0, 10, 1000.0),
+    ):
+        config = synth_config.validate(
+            synth_config.merge(
+                resolved_base({}),
+                {
+                    "duration_s": duration,
+                    "sample_rate_hz": rate,
+                    "protocol": {
+                        "axes": ["x"],
+                        "k0": [60.0],
+                        "delays_s": [0.16],
+                        "repeats": repeats,
+                    },
+                },
+            )
+        )
         times = [timed(evaluate, config, estimate)[0] for _ in range(3)]
         steps = config.n_samples * config.substeps
         model = estimated_seconds(config, estimate)
-        print(f"   {duration:6.0f}s {repeats:6d} {steps:7d} {statistics.median(times):8.3f}s "
-              f"{model:6.3f}s")
+        print(
+            f"   {duration:6.0f}s {repeats:6d} {steps:7d} {statistics.median(times):8.3f}s "
+            f"{model:6.3f}s"
+        )
 
 
 def overhead(n: int) -> None:
@@ -75,14 +103,14 @@ def overhead(n: int) -> None:
     logging.getLogger("distributed").setLevel(logging.CRITICAL)  # the cluster's shutdown noise
     items = list(range(n))
     print(f"2. per-task overhead ({n} tasks that do nothing):")
-    for name, spec in (("local inline", EngineSpec()), ("local, 2 processes",
-                                                        EngineSpec(jobs=2))):
+    for name, spec in (("local inline", EngineSpec()), ("local, 2 processes", EngineSpec(jobs=2))):
         with open_engine(spec) as runner:
             list(runner.map(noop, items[:10]))
             t, _ = timed(lambda r=runner: list(r.map(noop, items)))
         print(f"   {name:<22}{t / n * 1e3:8.3f} ms per task")
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
         address = cluster.scheduler_address.replace("tcp://", "dask://")
         with open_engine(EngineSpec(scheduler=address)) as runner:
             list(runner.map(noop, items[:10]))
@@ -121,12 +149,17 @@ def kill_and_resume(configs: int, kill_at: int) -> None:
         grid.write_text(grid_text(configs))
         total = load_grid(grid).size
         out = root / "sweep"
-        print(f"3. dsest sweep of {total} configurations (1 s at 100 Hz, one trial, 3 methods), "
-              "--jobs 2:")
+        print(
+            f"3. dsest sweep of {total} configurations (1 s at 100 Hz, one trial, 3 methods), "
+            "--jobs 2:"
+        )
         start = time.perf_counter()
-        proc = subprocess.Popen([dsest, "sweep", str(grid), "-o", str(out), "--jobs", "2",
-                                 "--chunk", "4"], stdout=subprocess.DEVNULL,
-                                stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(
+            [dsest, "sweep", str(grid), "-o", str(out), "--jobs", "2", "--chunk", "4"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         parts = out / PARTS
         while proc.poll() is None:
             n = len(list(parts.glob("part-*.parquet"))) if parts.exists() else 0
@@ -138,14 +171,19 @@ def kill_and_resume(configs: int, kill_at: int) -> None:
         killed = time.perf_counter() - start
         done = len(list(parts.glob("part-*.parquet")))
         progress = [line for line in proc.stderr.read().splitlines() if "configurations" in line]
-        print(f"   killed after {killed:.1f} s with {done} parts ({done * 4} configurations); "
-              f"its last progress line: {progress[-1] if progress else '(none)'}")
-        t, rerun = timed(subprocess.run, [dsest, "sweep", str(grid), "-o", str(out),
-                                          "--jobs", "2"], capture_output=True, text=True)
+        print(
+            f"   killed after {killed:.1f} s with {done} parts ({done * 4} configurations); "
+            f"its last progress line: {progress[-1] if progress else '(none)'}"
+        )
+        t, rerun = timed(
+            subprocess.run,
+            [dsest, "sweep", str(grid), "-o", str(out), "--jobs", "2"],
+            capture_output=True,
+            text=True,
+        )
         print(f"   rerun: exit {rerun.returncode} in {t:.1f} s: {rerun.stderr.splitlines()[-1]}")
         t_ref, _ = timed(sweep, load_grid(grid), root / "reference", "bench", chunk=16)
-        same = pl.read_parquet(out / RESULTS).equals(pl.read_parquet(root / "reference" /
-                                                                     RESULTS))
+        same = pl.read_parquet(out / RESULTS).equals(pl.read_parquet(root / "reference" / RESULTS))
         print(f"   uninterrupted in-process sweep (inline): {t_ref:.1f} s; results equal: {same}")
 
 
@@ -155,15 +193,18 @@ def plan_batches() -> None:
     from dsest.jobs.plan import PlanSpec, PlanTask, fit_trials
     from dsest.jobs.synth import specs_of
 
-    base = synth_config.validate(synth_config.merge(synth_config.load(), {
-        "duration_s": 6.0, "sample_rate_hz": 100.0}))
+    base = synth_config.validate(
+        synth_config.merge(synth_config.load(), {"duration_s": 6.0, "sample_rate_hz": 100.0})
+    )
     print("4. plan tasks, 6 s trials at 100 Hz, nwls:")
     for experiments in (2, 5, 20, 40):
-        spec = PlanSpec(k_from=60.0, k_to=72.0, delay_s=0.16, repeats=(10,),
-                        experiments=experiments, base=base)
+        spec = PlanSpec(
+            k_from=60.0, k_to=72.0, delay_s=0.16, repeats=(10,), experiments=experiments, base=base
+        )
         config = spec.protocol_config(6.0)
-        task = PlanTask(config, tuple(specs_of(config)),
-                        EstimateConfig(methods=("nwls",), ci_level=None))
+        task = PlanTask(
+            config, tuple(specs_of(config)), EstimateConfig(methods=("nwls",), ci_level=None)
+        )
         t, rows = timed(fit_trials, task)
         print(f"   {len(rows):4d} trials per task: {t / len(rows) * 1e3:6.2f} ms per trial")
 

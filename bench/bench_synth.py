@@ -52,11 +52,17 @@ def batch_params(config, specs):
         return np.asarray(list(values), dtype=np.float64)
 
     return DyadParams(
-        m1=arr(a.m1 for a in axes), b1=arr(a.b1 for a in axes), m2=arr(a.m2 for a in axes),
-        b2=arr(a.b2 for a in axes), coulomb1=arr(r.coulomb1 for r in real),
-        coulomb2=arr(r.coulomb2 for r in real), k=np.full(n, config.coupling.k),
-        kc=np.full(n, config.expert.kc), amplitude=np.full(n, config.expert.amplitude_m),
-        omega=config.expert.omega_rad_s, k0=arr(r.k0_true for r in real),
+        m1=arr(a.m1 for a in axes),
+        b1=arr(a.b1 for a in axes),
+        m2=arr(a.m2 for a in axes),
+        b2=arr(a.b2 for a in axes),
+        coulomb1=arr(r.coulomb1 for r in real),
+        coulomb2=arr(r.coulomb2 for r in real),
+        k=np.full(n, config.coupling.k),
+        kc=np.full(n, config.expert.kc),
+        amplitude=np.full(n, config.expert.amplitude_m),
+        omega=config.expert.omega_rad_s,
+        k0=arr(r.k0_true for r in real),
     )
 
 
@@ -110,8 +116,12 @@ def median_time(fn, runs: int) -> tuple[float, list[float]]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=3)
-    parser.add_argument("--baseline-trials", type=int, default=16,
-                        help="Trials the plain loop runs (scaled to 160). Default 16.")
+    parser.add_argument(
+        "--baseline-trials",
+        type=int,
+        default=16,
+        help="Trials the plain loop runs (scaled to 160). Default 16.",
+    )
     parser.add_argument("--skip-cli", action="store_true")
     args = parser.parse_args(argv)
 
@@ -124,24 +134,29 @@ def main(argv: list[str] | None = None) -> int:
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
 
     vec, vec_times = median_time(lambda: simulate(params, delays, h, n_steps), args.runs)
-    print(f"vectorised stepper, 160 trials x {n_steps} steps: median {vec:.3f} s "
-          f"(runs: {', '.join(f'{t:.3f}' for t in vec_times)})")
+    print(
+        f"vectorised stepper, 160 trials x {n_steps} steps: median {vec:.3f} s "
+        f"(runs: {', '.join(f'{t:.3f}' for t in vec_times)})"
+    )
 
     # The baseline: one trial per condition first, then more, in the same run.
     order = sorted(range(len(specs)), key=lambda i: (specs[i].repeat, specs[i].trial_id))
-    chosen = order[:args.baseline_trials]
+    chosen = order[: args.baseline_trials]
     traj = simulate(params, delays, h, n_steps)
     t0 = time.perf_counter()
     worst = 0.0
     for i in chosen:
-        p = [float(np.asarray(getattr(params, f))[i]) for f in
-             ("m1", "b1", "m2", "b2", "coulomb1", "coulomb2", "k", "kc", "amplitude")]
-        x1, x2 = python_loop(*p, params.omega, float(params.k0[i]), specs[i].delay_s, h,
-                             n_steps)
+        p = [
+            float(np.asarray(getattr(params, f))[i])
+            for f in ("m1", "b1", "m2", "b2", "coulomb1", "coulomb2", "k", "kc", "amplitude")
+        ]
+        x1, x2 = python_loop(*p, params.omega, float(params.k0[i]), specs[i].delay_s, h, n_steps)
         worst = max(worst, np.abs(x1 - traj.x1(i)).max(), np.abs(x2 - traj.x2(i)).max())
     loop = (time.perf_counter() - t0) / len(chosen) * len(specs)
-    print(f"plain Python loop + ring buffer: {loop:.1f} s for 160 trials (measured on "
-          f"{len(chosen)}, scaled); max |difference| from the vectorised run {worst:.1e} m")
+    print(
+        f"plain Python loop + ring buffer: {loop:.1f} s for 160 trials (measured on "
+        f"{len(chosen)}, scaled); max |difference| from the vectorised run {worst:.1e} m"
+    )
     print(f"speed-up of the vectorised stepper: {loop / vec:.0f}x (target >= 10x)")
 
     if not args.skip_cli:
@@ -160,12 +175,16 @@ def main(argv: list[str] | None = None) -> int:
             subprocess.run(cmd, check=True)  # replacing the existing 0.5 GB file
             overwrite = time.perf_counter() - t0
         peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-        print(f"dsest ingest synth -o FILE (paper protocol, 9.6 M samples, {size / 1e6:.0f} MB): "
-              f"median {statistics.median(walls):.2f} s (runs: "
-              f"{', '.join(f'{w:.2f}' for w in walls)}; target <= 2.5 s); peak RSS "
-              f"{peak:.0f} MB (target < 2048 MB)")
-        print(f"  the same over the existing file: {overwrite:.2f} s (the atomic rename over "
-              f"a 0.5 GB file costs ext4 a flush)")
+        print(
+            f"dsest ingest synth -o FILE (paper protocol, 9.6 M samples, {size / 1e6:.0f} MB): "
+            f"median {statistics.median(walls):.2f} s (runs: "
+            f"{', '.join(f'{w:.2f}' for w in walls)}; target <= 2.5 s); peak RSS "
+            f"{peak:.0f} MB (target < 2048 MB)"
+        )
+        print(
+            f"  the same over the existing file: {overwrite:.2f} s (the atomic rename over "
+            f"a 0.5 GB file costs ext4 a flush)"
+        )
         print(f"load average {os.getloadavg()[0]:.2f} at the end")
     return 0
 

@@ -43,8 +43,19 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-READ = ["trial_id", "axis", "delay_s", "k0_nominal", "repeat", "t", "x1", "f1", "x2_hat",
-        "x1_tilde", "k0_true"]
+READ = [
+    "trial_id",
+    "axis",
+    "delay_s",
+    "k0_nominal",
+    "repeat",
+    "t",
+    "x1",
+    "f1",
+    "x2_hat",
+    "x1_tilde",
+    "k0_true",
+]
 
 FLOOR = """
 import sys, pyarrow.parquet as pq
@@ -164,18 +175,29 @@ def speed(args, dsest: str, tmp: Path) -> None:
     trials = tmp / "trials.parquet"
     t0 = time.perf_counter()
     subprocess.run([dsest, "ingest", "synth", "-o", str(trials), "-q"], check=True)
-    print(f"paper protocol from dsest ingest synth: {trials.stat().st_size / 1e6:.0f} MB "
-          f"({time.perf_counter() - t0:.1f} s)")
+    print(
+        f"paper protocol from dsest ingest synth: {trials.stat().st_size / 1e6:.0f} MB "
+        f"({time.perf_counter() - t0:.1f} s)"
+    )
     tracks = tmp / "tracks.parquet"
     cases = {
         "dsest track": [dsest, "track", str(trials), "-o", str(tracks), "-q"],
-        "I/O floor (pyarrow read)": [sys.executable, "-c", FLOOR.format(columns=READ),
-                                     str(trials)],
+        "I/O floor (pyarrow read)": [sys.executable, "-c", FLOOR.format(columns=READ), str(trials)],
         f"plain Python loop ({args.loop_trials} trials)": [
-            sys.executable, "-c", PLAIN_LOOP, str(trials), str(args.loop_trials),
-            str(tmp / "plain.npy")],
-        "numpy loop over samples": [sys.executable, "-c", NUMPY_LOOP, str(trials),
-                                    str(tmp / "numpy.npy")],
+            sys.executable,
+            "-c",
+            PLAIN_LOOP,
+            str(trials),
+            str(args.loop_trials),
+            str(tmp / "plain.npy"),
+        ],
+        "numpy loop over samples": [
+            sys.executable,
+            "-c",
+            NUMPY_LOOP,
+            str(trials),
+            str(tmp / "numpy.npy"),
+        ],
     }
     times: dict[str, list[float]] = {k: [] for k in cases}
     compute: dict[str, list[float]] = {k: [] for k in cases}
@@ -198,18 +220,24 @@ def speed(args, dsest: str, tmp: Path) -> None:
     floor = med["I/O floor (pyarrow read)"]
     print(f"plain loop, recursion only, extrapolated to {total} trials: {plain_all:.1f} s")
     print(f"numpy loop, recursion only (all trials):            {numpy_compute:.2f} s")
-    print(f"plain loop (extrapolated, + I/O floor) / dsest   = "
-          f"{(plain_all + floor) / med['dsest track']:.0f}x")
-    print(f"numpy loop (end to end) / dsest                   = "
-          f"{med['numpy loop over samples'] / med['dsest track']:.2f}x")
-    print(f"dsest / I/O floor                                 = "
-          f"{med['dsest track'] / floor:.2f}x")
-    print(f"dsest track end to end = {med['dsest track']:.2f} s (target <= 3 s), "
-          f"peak RSS {max(rss['dsest track']):.0f} MB")
+    print(
+        f"plain loop (extrapolated, + I/O floor) / dsest   = "
+        f"{(plain_all + floor) / med['dsest track']:.0f}x"
+    )
+    print(
+        f"numpy loop (end to end) / dsest                   = "
+        f"{med['numpy loop over samples'] / med['dsest track']:.2f}x"
+    )
+    print(f"dsest / I/O floor                                 = {med['dsest track'] / floor:.2f}x")
+    print(
+        f"dsest track end to end = {med['dsest track']:.2f} s (target <= 3 s), "
+        f"peak RSS {max(rss['dsest track']):.0f} MB"
+    )
     # The baselines compute what dsest computes (without its dead zone).
     ref = tmp / "ref.parquet"
-    subprocess.run([dsest, "track", str(trials), "-o", str(ref), "-q", "--min-excitation", "0"],
-                   check=True)
+    subprocess.run(
+        [dsest, "track", str(trials), "-o", str(ref), "-q", "--min-excitation", "0"], check=True
+    )
     got = pl.read_parquet(ref)
     ids = got["trial_id"].unique(maintain_order=True).to_list()
     loop = np.load(tmp / "plain.npy")
@@ -229,8 +257,10 @@ def speed(args, dsest: str, tmp: Path) -> None:
             a = mine.filter(pl.col("method") == method)["k_hat"].fill_null(np.nan).to_numpy()
             b = grid[:, m, g]
             worst_np = max(worst_np, float(np.nanmax(np.abs(a[50:] / b[50:] - 1))))
-    print(f"agreement with dsest (--min-excitation 0), after 1 s: plain loop "
-          f"{worst:.1e}, numpy loop {worst_np:.1e} (relative)")
+    print(
+        f"agreement with dsest (--min-excitation 0), after 1 s: plain loop "
+        f"{worst:.1e}, numpy loop {worst_np:.1e} (relative)"
+    )
 
 
 def simulate_step_trials(schedule_text: str, repeats: int):
@@ -250,8 +280,10 @@ def simulate_step_trials(schedule_text: str, repeats: int):
     for axis in ("x", "y"):
         for delay in (0.0, 0.08, 0.16, 0.32):
             label = f"{axis}-k{schedule.id_label()}-d{int(delay * 1000):03d}"
-            specs = [SimTrialSpec(f"{label}-r{r:02d}", axis, schedule.initial, delay, r)
-                     for r in range(repeats)]
+            specs = [
+                SimTrialSpec(f"{label}-r{r:02d}", axis, schedule.initial, delay, r)
+                for r in range(repeats)
+            ]
             for k0 in schedule.values:
                 check_stability(config, [SimTrialSpec("check", axis, k0, delay, 0)])
             realised = [realise(config, s) for s in specs]
@@ -260,17 +292,27 @@ def simulate_step_trials(schedule_text: str, repeats: int):
             n = len(specs)
             n_out, sub = config.n_samples, config.substeps
             params = DyadParams(
-                m1=np.full(n, a.m1), b1=np.full(n, a.b1), m2=np.full(n, a.m2),
-                b2=np.full(n, a.b2), coulomb1=np.array([r.coulomb1 for r in realised]),
+                m1=np.full(n, a.m1),
+                b1=np.full(n, a.b1),
+                m2=np.full(n, a.m2),
+                b2=np.full(n, a.b2),
+                coulomb1=np.array([r.coulomb1 for r in realised]),
                 coulomb2=np.array([r.coulomb2 for r in realised]),
-                k=np.full(n, config.coupling.k), kc=np.full(n, config.expert.kc),
+                k=np.full(n, config.coupling.k),
+                kc=np.full(n, config.expert.kc),
                 amplitude=np.full(n, config.expert.amplitude_m),
                 omega=config.expert.omega_rad_s,
                 k0=per_step([schedule] * n, scale, config.step_s, n_out * sub),
             )
             channel = ConstantDelay(np.full(n, delay))
-            traj = simulate(params, channel.plan(), config.step_s, n_out * sub,
-                            record_every=sub, divergence_limit_m=1.0)
+            traj = simulate(
+                params,
+                channel.plan(),
+                config.step_s,
+                n_out * sub,
+                record_every=sub,
+                divergence_limit_m=1.0,
+            )
             period = 1.0 / config.sample_rate_hz
             t = np.arange(n_out) * period
             drive = config.expert.amplitude_m * np.sin(config.expert.omega_rad_s * t)
@@ -281,17 +323,26 @@ def simulate_step_trials(schedule_text: str, repeats: int):
                 rng = trial_streams(config.seed, spec.trial_id).sensors
                 x1_m = sensors.position(x1, rng, noise.position_sd, noise.encoder_resolution_m)
                 x2_m = sensors.position(x2, rng, noise.position_sd, noise.encoder_resolution_m)
-                sim = SimulatedTrial(spec=spec, realised=realised[i], signals={
-                    "t": t, "x1": x1_m,
-                    "f1": sensors.force(config.expert.kc * (drive - x1), rng, noise.force_sd),
-                    "x2_hat": channel.transmit(i, x2_m, period),
-                    "x1_tilde": channel.round_trip(i, x1_m, period),
-                    "x2": x2_m,
-                    "f2": sensors.force(-k0_t * x2, rng, noise.force_sd),
-                }, k0_true=k0_t)
+                sim = SimulatedTrial(
+                    spec=spec,
+                    realised=realised[i],
+                    signals={
+                        "t": t,
+                        "x1": x1_m,
+                        "f1": sensors.force(config.expert.kc * (drive - x1), rng, noise.force_sd),
+                        "x2_hat": channel.transmit(i, x2_m, period),
+                        "x1_tilde": channel.round_trip(i, x1_m, period),
+                        "x2": x2_m,
+                        "f2": sensors.force(-k0_t * x2, rng, noise.force_sd),
+                    },
+                    k0_true=k0_t,
+                )
                 table = simulated_table(sim)
-                tables.append(table.append_column(
-                    "k0_schedule", pa.array([schedule.text] * table.num_rows, pa.string())))
+                tables.append(
+                    table.append_column(
+                        "k0_schedule", pa.array([schedule.text] * table.num_rows, pa.string())
+                    )
+                )
     return tables
 
 
@@ -309,14 +360,23 @@ def step_scenario(args, dsest: str, tmp: Path, out_dir: Path) -> bool:
     t0 = time.perf_counter()
     tables = simulate_step_trials("60>120@30", args.step_repeats)
     trials = tmp / "step.parquet"
-    prov = provenance.build("trials", [provenance.step(
-        "bench step", "bench/bench_track.py", {"k0": "60>120@30", "preset": "h-man"})])
-    with tableio.TableSink(trials, schema.output_schema(tables[0].schema),
-                           provenance.encode(prov)) as sink:
+    prov = provenance.build(
+        "trials",
+        [
+            provenance.step(
+                "bench step", "bench/bench_track.py", {"k0": "60>120@30", "preset": "h-man"}
+            )
+        ],
+    )
+    with tableio.TableSink(
+        trials, schema.output_schema(tables[0].schema), provenance.encode(prov)
+    ) as sink:
         for table in tables:
             sink.write(table)
-    print(f"\nstep trials (H-MAN preset, k0 60>120@30): {len(tables)} trials "
-          f"({time.perf_counter() - t0:.1f} s)")
+    print(
+        f"\nstep trials (H-MAN preset, k0 60>120@30): {len(tables)} trials "
+        f"({time.perf_counter() - t0:.1f} s)"
+    )
     tracks = out_dir / "step_tracks.parquet"
     elapsed, _, _ = timed([dsest, "track", str(trials), "-o", str(tracks), "-q"])
     print(f"dsest track: {elapsed:.2f} s")
@@ -336,15 +396,18 @@ def step_scenario(args, dsest: str, tmp: Path, out_dir: Path) -> bool:
         naive = sel.filter(pl.col("method") == "naive")
         settled = bool(nwls["settled"].all()) and nwls["settling_s"].max() <= 20.0
         # Naive keeps its delay error: it never holds the band, and its bias is the larger.
-        biased = (naive["settled"].sum() == 0 and abs(naive["ss_bias_pct"].median())
-                  > abs(nwls["ss_bias_pct"].median()))
-        print(f"done-when, axis {axis}, 160 ms: NWLS settles within 20 s and stays within 10 % "
-              f"in {nwls.filter(pl.col('settling_s') <= 20.0).height}/{nwls.height} repeats "
-              f"(median {nwls['settling_s'].median():.1f} s, worst "
-              f"{nwls['settling_s'].max():.1f} s): {'PASS' if settled else 'FAIL'}; naive "
-              f"holds the band in {naive['settled'].sum()}/{naive.height}, bias "
-              f"{naive['ss_bias_pct'].median():.1f} % vs NWLS "
-              f"{nwls['ss_bias_pct'].median():.1f} %: {'PASS' if biased else 'FAIL'}")
+        biased = naive["settled"].sum() == 0 and abs(naive["ss_bias_pct"].median()) > abs(
+            nwls["ss_bias_pct"].median()
+        )
+        print(
+            f"done-when, axis {axis}, 160 ms: NWLS settles within 20 s and stays within 10 % "
+            f"in {nwls.filter(pl.col('settling_s') <= 20.0).height}/{nwls.height} repeats "
+            f"(median {nwls['settling_s'].median():.1f} s, worst "
+            f"{nwls['settling_s'].max():.1f} s): {'PASS' if settled else 'FAIL'}; naive "
+            f"holds the band in {naive['settled'].sum()}/{naive.height}, bias "
+            f"{naive['ss_bias_pct'].median():.1f} % vs NWLS "
+            f"{nwls['ss_bias_pct'].median():.1f} %: {'PASS' if biased else 'FAIL'}"
+        )
         ok &= bool(settled and biased)
     return ok
 

@@ -43,19 +43,31 @@ def estimate_protocol(config) -> tuple[dict[tuple, dict[str, list[float]]], pl.D
     out: dict[tuple, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
     rows: list[dict] = []
     for table in iter_synth_trials(config):
-        f1, x1, x2h, x1t, f2, x2, k0t = (signal_array(table, c) for c in (
-            "f1", "x1", "x2_hat", "x1_tilde", "f2", "x2", "k0_true"))
+        f1, x1, x2h, x1t, f2, x2, k0t = (
+            signal_array(table, c)
+            for c in ("f1", "x1", "x2_hat", "x1_tilde", "f2", "x2", "k0_true")
+        )
         k_ref = reference(f2, x2)
         k_true = float(k0t[0])
-        key = (table.column("axis")[0].as_py(), table.column("k0_nominal")[0].as_py(),
-               table.column("delay_s")[0].as_py())
-        k = {"naive": naive(f1, x2h), "ols": ols(f1, x1, x2h, x1t),
-             "nwls": nwls(f1, x1, x2h, x1t)}
+        key = (
+            table.column("axis")[0].as_py(),
+            table.column("k0_nominal")[0].as_py(),
+            table.column("delay_s")[0].as_py(),
+        )
+        k = {"naive": naive(f1, x2h), "ols": ols(f1, x1, x2h, x1t), "nwls": nwls(f1, x1, x2h, x1t)}
         tid = table.column("trial_id")[0].as_py()
         for m in METHODS:
-            rows.append({"trial_id": tid, "axis": key[0], "k0_nominal": float(key[1]),
-                         "delay_s": float(key[2]), "method": m, "k_hat": float(k[m]),
-                         "k_ref": float(k_ref)})
+            rows.append(
+                {
+                    "trial_id": tid,
+                    "axis": key[0],
+                    "k0_nominal": float(key[1]),
+                    "delay_s": float(key[2]),
+                    "method": m,
+                    "k_hat": float(k[m]),
+                    "k_ref": float(k_ref),
+                }
+            )
             out[key][m].append(abs(k[m] - k_ref) / k_ref * 100)
             out[key][m + "_signed"].append((k[m] - k_ref) / k_ref * 100)
             out[key][m + "_true"].append(abs(k[m] - k_true) / k_true * 100)
@@ -76,16 +88,20 @@ def claims(results: pl.DataFrame, alpha: float = 0.05) -> list[Claim]:
 
 def summary(ape: dict) -> list[str]:
     """Median APE (vs reference) and median signed error per condition and method."""
-    lines = ["| axis | k0 | delay ms | naive | OLS | NWLS | signed naive / OLS / NWLS % |"
-             " NWLS vs k0_true | k_ref vs k0_true % |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| axis | k0 | delay ms | naive | OLS | NWLS | signed naive / OLS / NWLS % |"
+        " NWLS vs k0_true | k_ref vs k0_true % |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for key in sorted(ape):
         g = ape[key]
         lines.append(
             f"| {key[0]} | {key[1]:g} | {key[2] * 1e3:g} | "
             + " | ".join(f"{med(g[m]):.1f}" for m in METHODS)
-            + " | " + " / ".join(f"{med(g[m + '_signed']):+.1f}" for m in METHODS)
-            + f" | {med(g['nwls_true']):.1f} | {med(g['ref_vs_true']):+.2f} |")
+            + " | "
+            + " / ".join(f"{med(g[m + '_signed']):+.1f}" for m in METHODS)
+            + f" | {med(g['nwls_true']):.1f} | {med(g['ref_vs_true']):+.2f} |"
+        )
     return lines
 
 
@@ -93,16 +109,23 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", default=None, help="Comma-separated seeds (default: config's).")
     parser.add_argument("--markdown", action="store_true", help="Print markdown tables.")
-    parser.add_argument("--set", dest="set_values", action="append", default=[],
-                        metavar="KEY=VALUE", help="Any simulator key (repeatable).")
+    parser.add_argument(
+        "--set",
+        dest="set_values",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="Any simulator key (repeatable).",
+    )
     parser.add_argument("--config", default=None, help="Simulator TOML configuration.")
     args = parser.parse_args(argv)
     base = config_from_options(config=args.config, set_values=tuple(args.set_values))
     seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else [base.seed]
     tally: dict[str, list[str]] = defaultdict(list)
     for seed in seeds:
-        config = config_from_options(config=args.config, set_values=tuple(args.set_values),
-                                     seed=seed)
+        config = config_from_options(
+            config=args.config, set_values=tuple(args.set_values), seed=seed
+        )
         t0 = time.perf_counter()
         ape, results = estimate_protocol(config)
         elapsed = time.perf_counter() - t0
@@ -115,13 +138,17 @@ def main(argv: list[str] | None = None) -> int:
             if args.markdown:
                 print(f"| {c.key} | {c.title} | {c.holds} | {c.rule} | {c.text} |")
             else:
-                print(f"{c.key} {c.holds:>5}  {c.title} ({c.verdict})\n      rule: {c.rule}"
-                      f"\n      {c.text}")
+                print(
+                    f"{c.key} {c.holds:>5}  {c.title} ({c.verdict})\n      rule: {c.rule}"
+                    f"\n      {c.text}"
+                )
         print()
         print("\n".join(summary(ape)))
     if len(seeds) > 1:
-        print(f"\nholds, seed by seed ({', '.join(map(str, seeds))}): "
-              + "; ".join(f"{c} {' '.join(tally[c])}" for c in sorted(tally)))
+        print(
+            f"\nholds, seed by seed ({', '.join(map(str, seeds))}): "
+            + "; ".join(f"{c} {' '.join(tally[c])}" for c in sorted(tally))
+        )
     return 0
 
 

@@ -47,21 +47,19 @@ def parquet_same(a: Path, b: Path) -> bool:
     """The same table and the same metadata but the timestamps."""
     fa, fb = pq.ParquetFile(a), pq.ParquetFile(b)
     # ARROW:schema is the schema with this metadata inside, base64-encoded: derived.
-    meta_a = {k: masked(v) for k, v in (fa.metadata.metadata or {}).items()
-              if k != b"ARROW:schema"}
-    meta_b = {k: masked(v) for k, v in (fb.metadata.metadata or {}).items()
-              if k != b"ARROW:schema"}
+    meta_a = {k: masked(v) for k, v in (fa.metadata.metadata or {}).items() if k != b"ARROW:schema"}
+    meta_b = {k: masked(v) for k, v in (fb.metadata.metadata or {}).items() if k != b"ARROW:schema"}
     if meta_a != meta_b or fa.metadata.num_row_groups != fb.metadata.num_row_groups:
         return False
     # Row group by row group: a network protocol's trials file is 1.1 GB on disk and
     # tens of GB in memory.
-    return all(fa.read_row_group(i).equals(fb.read_row_group(i))
-               for i in range(fa.metadata.num_row_groups))
+    return all(
+        fa.read_row_group(i).equals(fb.read_row_group(i)) for i in range(fa.metadata.num_row_groups)
+    )
 
 
 def files_of(folder: Path) -> dict[str, Path]:
-    return {p.relative_to(folder).as_posix(): p for p in sorted(folder.rglob("*"))
-            if p.is_file()}
+    return {p.relative_to(folder).as_posix(): p for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 def compare(old: Path, new: Path) -> list[str]:
@@ -110,11 +108,11 @@ def run(protocol: str, out: Path, pythonpath: str | None) -> None:
     with open(f"{RUN_AT}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         shutil.rmtree(RUN_AT, ignore_errors=True)
-        wall, _, peak = measure(["-q", "run", "--protocol", protocol, "-o", str(RUN_AT)],
-                                pythonpath)
+        wall, _, peak = measure(
+            ["-q", "run", "--protocol", protocol, "-o", str(RUN_AT)], pythonpath
+        )
         RUN_AT.rename(out)
-    print(f"{'old' if pythonpath else 'new'}: {wall:.1f} s, {peak / 1e6:.0f} MB",
-          file=sys.stderr)
+    print(f"{'old' if pythonpath else 'new'}: {wall:.1f} s, {peak / 1e6:.0f} MB", file=sys.stderr)
 
 
 def main() -> None:
@@ -130,14 +128,19 @@ def main() -> None:
         old = args.reference or tmp / f"old-{args.protocol}"
         if args.reference is None:
             checkout = Path(tmp_name) / "checkout"
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach",
-                            str(checkout), args.old], check=True, capture_output=True)
+            subprocess.run(
+                ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(checkout), args.old],
+                check=True,
+                capture_output=True,
+            )
             try:
                 shadow_tree(checkout, Path(tmp_name) / "shadow")
                 run(args.protocol, old, str(Path(tmp_name) / "shadow"))
             finally:
-                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
-                                str(checkout)], capture_output=True)
+                subprocess.run(
+                    ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(checkout)],
+                    capture_output=True,
+                )
         new = tmp / f"new-{args.protocol}"
         run(args.protocol, new, None)
         differences = compare(old, new)

@@ -45,17 +45,34 @@ DELAYS = (0.0, 0.16)
 
 def exact_trials(delay: float, repeats: int, duration: float):
     for r in range(repeats):
-        s = dyad(60.0, delay_s=delay, duration_s=duration, noise_m=1e-5, noise_n=0.05,
-                 seed=1000 + r)
-        yield Trial(trial_id=f"exact-{r}", axis="x", delay_s=delay, k0_nominal=60.0,
-                    repeat=r, t=s["t"], x1=s["x1"], f1=s["f1"], x2_hat=s["x2_hat"],
-                    x1_tilde=s["x1_tilde"], x2=s["x2"], f2=s["f2"])
+        s = dyad(
+            60.0, delay_s=delay, duration_s=duration, noise_m=1e-5, noise_n=0.05, seed=1000 + r
+        )
+        yield Trial(
+            trial_id=f"exact-{r}",
+            axis="x",
+            delay_s=delay,
+            k0_nominal=60.0,
+            repeat=r,
+            t=s["t"],
+            x1=s["x1"],
+            f1=s["f1"],
+            x2_hat=s["x2_hat"],
+            x1_tilde=s["x1_tilde"],
+            x2=s["x2"],
+            f2=s["f2"],
+        )
 
 
 def hman_trials(delay: float, repeats: int, duration: float):
-    config = config_from_options(axes="x", k0="60", delays=str(delay), repeats=repeats,
-                                 duration=duration,
-                                 set_values=["noise.k0_spread=0", "noise.friction_spread=0"])
+    config = config_from_options(
+        axes="x",
+        k0="60",
+        delays=str(delay),
+        repeats=repeats,
+        duration=duration,
+        set_values=["noise.k0_spread=0", "noise.friction_spread=0"],
+    )
     for table in iter_synth_trials(config):
         yield trial_from_table(table, "<synth>")
 
@@ -90,9 +107,11 @@ def main() -> None:
     parser.add_argument("--level", type=float, default=0.95)
     args = parser.parse_args()
     t0 = time.perf_counter()
-    print(f"{args.repeats} repeats of {args.duration:g} s per row; coverage of the "
-          f"{100 * args.level:g} % interval against the mean k_hat; se/sd = mean se over "
-          "the sd of k_hat across repeats\n")
+    print(
+        f"{args.repeats} repeats of {args.duration:g} s per row; coverage of the "
+        f"{100 * args.level:g} % interval against the mean k_hat; se/sd = mean se over "
+        "the sd of k_hat across repeats\n"
+    )
     print("| case | delay | offsets | method | coverage | se/sd | mean k_hat (N/m) |")
     print("|---|---|---|---|---|---|---|")
     for case, make in (("exact", exact_trials), ("hman", hman_trials)):
@@ -101,8 +120,11 @@ def main() -> None:
             for offsets in OFFSETS:
                 for method in METHODS:
                     cov, ratio, mean = result[(offsets, method)]
-                    print(f"| {case} | {1000 * delay:g} ms | {offsets} | {method} | "
-                          f"{cov:.3f} | {ratio:.2f} | {mean:.3f} |", flush=True)
+                    print(
+                        f"| {case} | {1000 * delay:g} ms | {offsets} | {method} | "
+                        f"{cov:.3f} | {ratio:.2f} | {mean:.3f} |",
+                        flush=True,
+                    )
     print(f"\n({time.perf_counter() - t0:.0f} s)")
 
 

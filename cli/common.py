@@ -82,28 +82,56 @@ def _set_debug(ctx, param, value):
 
 def verbosity_options(f: Callable) -> Callable:
     """Add ``-q``, ``-v`` and ``--debug`` to a command (also accepted before the command)."""
-    f = click.option("--debug", is_flag=True, expose_value=False, is_eager=True,
-                     callback=_set_debug,
-                     help="Show a traceback on errors.")(f)
-    f = click.option("-v", "--verbose", count=True, expose_value=False, is_eager=True,
-                     callback=_set_verbose, help="More messages on stderr (repeatable).")(f)
-    f = click.option("-q", "--quiet", is_flag=True, expose_value=False, is_eager=True,
-                     callback=_set_quiet,
-                     help="No progress or warnings on stderr; errors only.")(f)
+    f = click.option(
+        "--debug",
+        is_flag=True,
+        expose_value=False,
+        is_eager=True,
+        callback=_set_debug,
+        help="Show a traceback on errors.",
+    )(f)
+    f = click.option(
+        "-v",
+        "--verbose",
+        count=True,
+        expose_value=False,
+        is_eager=True,
+        callback=_set_verbose,
+        help="More messages on stderr (repeatable).",
+    )(f)
+    f = click.option(
+        "-q",
+        "--quiet",
+        is_flag=True,
+        expose_value=False,
+        is_eager=True,
+        callback=_set_quiet,
+        help="No progress or warnings on stderr; errors only.",
+    )(f)
     return f
 
 
 def jobs_option(f: Callable) -> Callable:
     """Add ``--jobs N`` (parallel workers; the output does not depend on N)."""
-    return click.option("--jobs", "-j", type=click.IntRange(min=1), default=1, show_default=True,
-                        help="Parallel workers. The output does not depend on it.")(f)
+    return click.option(
+        "--jobs",
+        "-j",
+        type=click.IntRange(min=1),
+        default=1,
+        show_default=True,
+        help="Parallel workers. The output does not depend on it.",
+    )(f)
 
 
 def output_option(f: Callable, required: bool = True) -> Callable:
     """Add ``-o/--output`` (a file path, or ``-`` for an Arrow IPC stream on stdout)."""
-    return click.option("-o", "--output", required=required, metavar="PATH",
-                        help="Output Parquet file, or - for an Arrow IPC stream on stdout "
-                             "(never to a terminal).")(f)
+    return click.option(
+        "-o",
+        "--output",
+        required=required,
+        metavar="PATH",
+        help="Output Parquet file, or - for an Arrow IPC stream on stdout (never to a terminal).",
+    )(f)
 
 
 def command_line() -> str:
@@ -321,9 +349,16 @@ def _interrupted_exit() -> int:
 #: numpy's floating-point warnings (``overflow encountered in reduce``, ...) and those of
 #: its NaN-aware reductions: never shown (with --debug they are). The values they are about
 #: end as a clear error (a non-finite sample) or a null estimate with its own warning.
-FLOAT_WARNINGS = ("overflow encountered", "underflow encountered", "invalid value encountered",
-                  "divide by zero encountered", "Mean of empty slice", "All-NaN slice",
-                  "All-NaN axis", "Degrees of freedom <= 0")
+FLOAT_WARNINGS = (
+    "overflow encountered",
+    "underflow encountered",
+    "invalid value encountered",
+    "divide by zero encountered",
+    "Mean of empty slice",
+    "All-NaN slice",
+    "All-NaN axis",
+    "Degrees of freedom <= 0",
+)
 
 
 def ignore_float_warnings() -> None:
@@ -337,8 +372,14 @@ def float_warning_options() -> str:
     return ",".join(f"ignore:{m}:RuntimeWarning" for m in FLOAT_WARNINGS)
 
 
-def _show_warning(message: Warning | str, category: type[Warning], filename: str,
-                  lineno: int, file: Any = None, line: str | None = None) -> None:
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: Any = None,
+    line: str | None = None,
+) -> None:
     if settings().debug:
         echo_err(_line(f"warning: {category.__name__}: {message} ({filename}:{lineno})"))
     else:
@@ -404,13 +445,19 @@ def click_error_line(exc: click.ClickException) -> str:
     the option's flag first (``error: --jobs: 0 is not in the range x>=1``), an unknown
     or missing option, argument or command points to the help (``error: No such option
     '--bogus'; see 'dsest estimate --help'``)."""
-    value = (isinstance(exc, click.BadParameter)
-             and not isinstance(exc, click.MissingParameter))
-    if (isinstance(exc, click.BadParameter) and value and exc.param is not None
-            and exc.param_hint is None):
+    value = isinstance(exc, click.BadParameter) and not isinstance(exc, click.MissingParameter)
+    if (
+        isinstance(exc, click.BadParameter)
+        and value
+        and exc.param is not None
+        and exc.param_hint is None
+    ):
         param = exc.param
-        name = (max(param.opts, key=len) if isinstance(param, click.Option)
-                else param.human_readable_name)
+        name = (
+            max(param.opts, key=len)
+            if isinstance(param, click.Option)
+            else param.human_readable_name
+        )
         what = f"{name}: {exc.message}"
     else:
         what = exc.format_message()
@@ -425,7 +472,8 @@ def click_error_line(exc: click.ClickException) -> str:
 
 #: What click raises to show a group's help when it is given no command (click >= 8.2).
 _HELP_ERRORS: tuple[type[Exception], ...] = tuple(
-    e for e in (getattr(click.exceptions, "NoArgsIsHelpError", None),) if e is not None)
+    e for e in (getattr(click.exceptions, "NoArgsIsHelpError", None),) if e is not None
+)
 
 
 @contextlib.contextmanager

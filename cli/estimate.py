@@ -20,46 +20,70 @@ from dsest.cli.study import output_option, study_options
 from dsest.estimators.defaults import DEFAULT_CI_LEVEL, DEFAULT_VELOCITY_WINDOW_S
 from dsest.estimators.methods import METHODS, MODELS, OFFSETS
 
-OFFSETS_HELP = ("Where displacement and force are measured from. 'start' (the paper's "
-                "form): the novice rests at the trial's first sample and the force "
-                "sensors read 0 there. 'fit': the novice's rest position and the force "
-                "sensors' bias are estimated with the stiffness, for trials cut out of "
-                "longer recordings or sensors with an offset.")
+OFFSETS_HELP = (
+    "Where displacement and force are measured from. 'start' (the paper's "
+    "form): the novice rests at the trial's first sample and the force "
+    "sensors read 0 there. 'fit': the novice's rest position and the force "
+    "sensors' bias are estimated with the stiffness, for trials cut out of "
+    "longer recordings or sensors with an offset."
+)
 
 
 def offsets_option(f: Callable[..., Any]) -> Callable[..., Any]:
     """Add ``--offsets start|fit`` (parameter ``offsets``)."""
-    return click.option("--offsets", "offsets", type=click.Choice(OFFSETS), default="start",
-                        show_default=True, help=OFFSETS_HELP)(f)
+    return click.option(
+        "--offsets",
+        "offsets",
+        type=click.Choice(OFFSETS),
+        default="start",
+        show_default=True,
+        help=OFFSETS_HELP,
+    )(f)
 
 
-MODEL_HELP = ("What the novice is fitted as. 'k': a spring (the paper's stiffness-only "
-              "estimators). 'kb': a spring and a damper: every method "
-              "fits stiffness and damping together (delay compensation carried to the "
-              "velocity) and the results gain b_hat, b_ref and b's interval, in N·s/m.")
+MODEL_HELP = (
+    "What the novice is fitted as. 'k': a spring (the paper's stiffness-only "
+    "estimators). 'kb': a spring and a damper: every method "
+    "fits stiffness and damping together (delay compensation carried to the "
+    "velocity) and the results gain b_hat, b_ref and b's interval, in N·s/m."
+)
 
 
-ROBOT_HELP = ("With --model kb: remove the robots' own inertia, damping and dry friction "
-              "from the fits, so that b_hat is the limb's. 'h-man' for the simulator's "
-              "H-MAN preset, or a TOML file with an [axis.x] (and [axis.y]) table of m1, "
-              "b1, coulomb1, m2, b2, coulomb2 in kg, N·s/m and N (the simulator's keys). "
-              "Without it b_hat also holds both robots' damping.")
+ROBOT_HELP = (
+    "With --model kb: remove the robots' own inertia, damping and dry friction "
+    "from the fits, so that b_hat is the limb's. 'h-man' for the simulator's "
+    "H-MAN preset, or a TOML file with an [axis.x] (and [axis.y]) table of m1, "
+    "b1, coulomb1, m2, b2, coulomb2 in kg, N·s/m and N (the simulator's keys). "
+    "Without it b_hat also holds both robots' damping."
+)
 
 
 def model_options_for(model_help: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     """``--model k|kb`` (with ``model_help``), ``--velocity-window`` and ``--robot``
     (parameters ``model``, ``velocity_window_s``, ``robot``): what estimate, run and track
     share of the model."""
+
     def add(f: Callable[..., Any]) -> Callable[..., Any]:
-        f = click.option("--robot", "robot", default=None, metavar="h-man|FILE",
-                         help=ROBOT_HELP)(f)
-        f = click.option("--velocity-window", "velocity_window_s", type=float, default=None,
-                         metavar="SECONDS",
-                         help="With --model kb: window of the centred Savitzky-Golay "
-                              "differentiator (degree 2) that gives the velocities, in "
-                              f"seconds [default: {DEFAULT_VELOCITY_WINDOW_S:g}].")(f)
-        return click.option("--model", "model", type=click.Choice(MODELS), default="k",
-                            show_default=True, help=model_help)(f)
+        f = click.option("--robot", "robot", default=None, metavar="h-man|FILE", help=ROBOT_HELP)(f)
+        f = click.option(
+            "--velocity-window",
+            "velocity_window_s",
+            type=float,
+            default=None,
+            metavar="SECONDS",
+            help="With --model kb: window of the centred Savitzky-Golay "
+            "differentiator (degree 2) that gives the velocities, in "
+            f"seconds [default: {DEFAULT_VELOCITY_WINDOW_S:g}].",
+        )(f)
+        return click.option(
+            "--model",
+            "model",
+            type=click.Choice(MODELS),
+            default="k",
+            show_default=True,
+            help=model_help,
+        )(f)
+
     return add
 
 
@@ -71,28 +95,59 @@ def estimate_options(f: Callable[..., Any]) -> Callable[..., Any]:
     """The options of ``dsest estimate`` that ``dsest run`` shares: ``--methods``, ``--eps``,
     ``--offsets``, ``--ci``, ``--ci-level`` (parameters named as in EstimateConfig)."""
     options: list[Callable[[Callable[..., Any]], Callable[..., Any]]] = [
-        click.option("--methods", "methods", default=",".join(METHODS), show_default=True,
-                     help="Comma-separated estimators to run: naive, ols, nwls."),
-        click.option("--eps", "eps_m", type=float, default=None, metavar="METRES",
-                     help="NWLS weight regularisation epsilon in metres [default: 1e-4]."),
+        click.option(
+            "--methods",
+            "methods",
+            default=",".join(METHODS),
+            show_default=True,
+            help="Comma-separated estimators to run: naive, ols, nwls.",
+        ),
+        click.option(
+            "--eps",
+            "eps_m",
+            type=float,
+            default=None,
+            metavar="METRES",
+            help="NWLS weight regularisation epsilon in metres [default: 1e-4].",
+        ),
         offsets_option,
-        click.option("--ci", "ci", type=click.Choice(["cycles", "none"]), default="cycles",
-                     show_default=True,
-                     help="Confidence intervals of k_hat: 'cycles' (robust to the samples' "
-                          "autocorrelation: the half-swings of the movement are the "
-                          "independent units) or 'none'."),
-        click.option("--ci-level", "ci_level", type=float, default=DEFAULT_CI_LEVEL,
-                     show_default=True,
-                     metavar="LEVEL", help="Confidence level of the intervals, in (0, 1)."),
+        click.option(
+            "--ci",
+            "ci",
+            type=click.Choice(["cycles", "none"]),
+            default="cycles",
+            show_default=True,
+            help="Confidence intervals of k_hat: 'cycles' (robust to the samples' "
+            "autocorrelation: the half-swings of the movement are the "
+            "independent units) or 'none'.",
+        ),
+        click.option(
+            "--ci-level",
+            "ci_level",
+            type=float,
+            default=DEFAULT_CI_LEVEL,
+            show_default=True,
+            metavar="LEVEL",
+            help="Confidence level of the intervals, in (0, 1).",
+        ),
     ]
     for option in reversed(options):
         f = option(f)
     return f
 
 
-def estimate_config(methods: str, eps_m: float | None, offsets: str, ci: str,
-                    ci_level: float, jobs: int, *, model: str = "k",
-                    velocity_window_s: float | None = None, robot: str | None = None) -> Any:
+def estimate_config(
+    methods: str,
+    eps_m: float | None,
+    offsets: str,
+    ci: str,
+    ci_level: float,
+    jobs: int,
+    *,
+    model: str = "k",
+    velocity_window_s: float | None = None,
+    robot: str | None = None,
+) -> Any:
     """The EstimateConfig of the options of :func:`estimate_options` (and
     :func:`model_options`)."""
     from dsest.jobs.estimate import EstimateConfig, robot_dynamics, velocity_window
@@ -102,8 +157,14 @@ def estimate_config(methods: str, eps_m: float | None, offsets: str, ci: str,
     extra["velocity_window_s"] = velocity_window(model, velocity_window_s)
     if robot is not None:
         extra["robot"] = robot_dynamics(robot)
-    return EstimateConfig(methods=chosen, jobs=jobs, offsets=offsets,
-                          ci_level=None if ci == "none" else ci_level, model=model, **extra)
+    return EstimateConfig(
+        methods=chosen,
+        jobs=jobs,
+        offsets=offsets,
+        ci_level=None if ci == "none" else ci_level,
+        model=model,
+        **extra,
+    )
 
 
 @click.command()
@@ -115,9 +176,20 @@ def estimate_config(methods: str, eps_m: float | None, offsets: str, ci: str,
 @study_options
 @verbosity_options
 @handle_errors
-def estimate(trials: str, output: str, methods: str, eps_m: float | None, offsets: str,
-             ci: str, ci_level: float, model: str, velocity_window_s: float | None,
-             robot: str | None, jobs: int, **study: Any) -> None:
+def estimate(
+    trials: str,
+    output: str,
+    methods: str,
+    eps_m: float | None,
+    offsets: str,
+    ci: str,
+    ci_level: float,
+    model: str,
+    velocity_window_s: float | None,
+    robot: str | None,
+    jobs: int,
+    **study: Any,
+) -> None:
     """Estimate the novice's stiffness in every trial of TRIALS.
 
     TRIALS is a trials file (Parquet, Arrow IPC file or stream; '-' for stdin),
@@ -195,8 +267,17 @@ def estimate(trials: str, output: str, methods: str, eps_m: float | None, offset
     A trial whose fit is degenerate (no displacement) gets a null k_hat and a
     warning; the others go on. Bad input exits 3 and writes nothing.
     """
-    config = estimate_config(methods, eps_m, offsets, ci, ci_level, jobs, model=model,
-                             velocity_window_s=velocity_window_s, robot=robot)
+    config = estimate_config(
+        methods,
+        eps_m,
+        offsets,
+        ci,
+        ci_level,
+        jobs,
+        model=model,
+        velocity_window_s=velocity_window_s,
+        robot=robot,
+    )
     from dsest.cli.study import check_single_file, is_study, run_study
 
     if is_study(trials):
@@ -205,6 +286,7 @@ def estimate(trials: str, output: str, methods: str, eps_m: float | None, offset
     check_single_file(study)
     from dsest.jobs.estimate import estimate_file
 
-    count = estimate_file(trials, output, config, command_line(),
-                          progress=StderrProgress("estimate"), warn=warn)
+    count = estimate_file(
+        trials, output, config, command_line(), progress=StderrProgress("estimate"), warn=warn
+    )
     info(f"estimate: {count} trials x {len(config.methods)} methods -> {output}", level=1)

@@ -9,9 +9,13 @@ from dsest.cli.common import handle_errors, settings, verbosity_options
 
 @click.command()
 @click.argument("files", nargs=-1, required=True, metavar="FILE|DATASET…")
-@click.option("--json", "as_json", is_flag=True,
-              help="Print one JSON document ({\"files\": [...]}, and \"datasets\": [...] "
-                   "for folders and globs) instead of text.")
+@click.option(
+    "--json",
+    "as_json",
+    is_flag=True,
+    help='Print one JSON document ({"files": [...]}, and "datasets": [...] '
+    "for folders and globs) instead of text.",
+)
 @verbosity_options
 @handle_errors
 def info(files: tuple[str, ...], as_json: bool) -> None:
@@ -82,5 +86,6 @@ def info(files: tuple[str, ...], as_json: bool) -> None:
     bad = [(d, len(d.problems)) for d in datasets if d.problems]
     if bad:
         d, n = bad[0]
-        raise InputError(f"{n} of {d.files} files could not be read (listed as problems "
-                         "above)", file=d.source)
+        raise InputError(
+            f"{n} of {d.files} files could not be read (listed as problems above)", file=d.source
+        )

@@ -8,16 +8,31 @@ from dsest.cli.common import verbosity_options
 from dsest.cli.lazy import LazyGroup
 
 SOURCES = {
-    "synth": ("dsest.cli.ingest_synth", "synth",
-              "Simulate trials with the built-in delayed dyad (the paper's protocol)."),
-    "csv": ("dsest.cli.ingest_logs", "csv_command",
-            "Read CSV logs (H-MAN, HEBI exports) through a mapping file."),
-    "mcap": ("dsest.cli.ingest_logs", "mcap_command",
-             "Read MCAP recordings (ROS 2 CDR or JSON) through a mapping file."),
-    "mat": ("dsest.cli.ingest_logs", "mat_command",
-            "Read MATLAB .mat logs (v5/v7/v7.3) through a mapping file."),
-    "rosbag": ("dsest.cli.ingest_logs", "rosbag_command",
-               "Read ROS bags (rosbag2 folders, ROS 1 .bag) through a mapping file."),
+    "synth": (
+        "dsest.cli.ingest_synth",
+        "synth",
+        "Simulate trials with the built-in delayed dyad (the paper's protocol).",
+    ),
+    "csv": (
+        "dsest.cli.ingest_logs",
+        "csv_command",
+        "Read CSV logs (H-MAN, HEBI exports) through a mapping file.",
+    ),
+    "mcap": (
+        "dsest.cli.ingest_logs",
+        "mcap_command",
+        "Read MCAP recordings (ROS 2 CDR or JSON) through a mapping file.",
+    ),
+    "mat": (
+        "dsest.cli.ingest_logs",
+        "mat_command",
+        "Read MATLAB .mat logs (v5/v7/v7.3) through a mapping file.",
+    ),
+    "rosbag": (
+        "dsest.cli.ingest_logs",
+        "rosbag_command",
+        "Read ROS bags (rosbag2 folders, ROS 1 .bag) through a mapping file.",
+    ),
 }
 
 

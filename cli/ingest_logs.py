@@ -25,13 +25,13 @@ from dsest.ingest.defaults import DEFAULT_MAX_DELAY_S, DEFAULT_MAX_GAP_S
 _FORMAT_NOTES = {
     "csv": "CSV logs (H-MAN MATLAB/.NET loggers, HEBI exports), read with polars.",
     "mcap": "MCAP recordings: ROS 2 CDR messages decoded from the schemas in the file "
-            "(PoseStamped, PointStamped, WrenchStamped, JointState ...) or JSON messages.",
+    "(PoseStamped, PointStamped, WrenchStamped, JointState ...) or JSON messages.",
     "mat": "MATLAB .mat logs, v5/v7 and v7.3 (HDF5; pip install 'dsest[mat73]'): plain\n"
-           "arrays, struct fields, timeseries (Time, Data) and Simulink scope structs.",
+    "arrays, struct fields, timeseries (Time, Data) and Simulink scope structs.",
     "rosbag": "ROS bags (pip install 'dsest[rosbag]'), decoded from the message definitions\n"
-              "in the bag: rosbag2 folders (metadata.yaml + .db3 or .mcap storage), one\n"
-              "storage file, or ROS 1 .bag files. Mapping keys as for MCAP (topic, field,\n"
-              "joint); time: the bag's receive time, or a field such as header.stamp.",
+    "in the bag: rosbag2 folders (metadata.yaml + .db3 or .mcap storage), one\n"
+    "storage file, or ROS 1 .bag files. Mapping keys as for MCAP (topic, field,\n"
+    "joint); time: the bag's receive time, or a field such as header.stamp.",
 }
 
 _HELP = """Read {name} hardware logs into a trials file.
@@ -102,45 +102,89 @@ def log_options(f: Callable[..., Any]) -> Callable[..., Any]:
     """The option set shared by ``dsest ingest csv``, ``mcap`` and ``mat``."""
     decorators: list[Callable[[Callable[..., Any]], Callable[..., Any]]] = [
         click.argument("files", nargs=-1, type=click.Path()),  # rosbag2 logs are folders
-        click.option("--mapping", "-m", "mapping", required=True, metavar="MAP.toml",
-                     type=click.Path(dir_okay=False),
-                     help="Mapping file: where each channel lives in each log (TOML)."),
-        click.option("--manifest", metavar="TRIALS.csv", type=click.Path(dir_okay=False),
-                     help="CSV with one row per trial (instead of FILES)."),
-        click.option("--trial-id", metavar="ID",
-                     help="Trial id for FILES [default: the first file's name]."),
-        click.option("--axis", type=click.Choice(["x", "y"]),
-                     help="Axis of the trial (FILES), or for manifest rows without one."),
-        click.option("--delay", "delay_s", callback=_delay, metavar="DELAY|auto",
-                     help="One-way delay δ in s or ms, e.g. 0.08 or 80ms (FILES, or manifest "
-                          "rows without one); 'auto' estimates it from x2 and x2_hat for "
-                          "every trial and keeps the given value in delay_nominal_s."),
+        click.option(
+            "--mapping",
+            "-m",
+            "mapping",
+            required=True,
+            metavar="MAP.toml",
+            type=click.Path(dir_okay=False),
+            help="Mapping file: where each channel lives in each log (TOML).",
+        ),
+        click.option(
+            "--manifest",
+            metavar="TRIALS.csv",
+            type=click.Path(dir_okay=False),
+            help="CSV with one row per trial (instead of FILES).",
+        ),
+        click.option(
+            "--trial-id", metavar="ID", help="Trial id for FILES [default: the first file's name]."
+        ),
+        click.option(
+            "--axis",
+            type=click.Choice(["x", "y"]),
+            help="Axis of the trial (FILES), or for manifest rows without one.",
+        ),
+        click.option(
+            "--delay",
+            "delay_s",
+            callback=_delay,
+            metavar="DELAY|auto",
+            help="One-way delay δ in s or ms, e.g. 0.08 or 80ms (FILES, or manifest "
+            "rows without one); 'auto' estimates it from x2 and x2_hat for "
+            "every trial and keeps the given value in delay_nominal_s.",
+        ),
         click.option("--k0", type=float, metavar="N/m", help="Nominal novice stiffness."),
         click.option("--repeat", type=int, help="Repeat index within the condition."),
-        click.option("--rate", "rate_hz", type=float, metavar="HZ",
-                     help="Output grid rate [default: from the median interval of x1]."),
-        click.option("--max-gap", "max_gap_s", type=float, default=DEFAULT_MAX_GAP_S,
-                     show_default=True,
-                     metavar="SECONDS",
-                     help="Longest interval between samples that is interpolated over; "
-                          "a longer gap is an error."),
-        click.option("--max-delay", "max_delay_s", callback=_max_delay,
-                     default=f"{DEFAULT_MAX_DELAY_S:g}", show_default=True, metavar="DELAY",
-                     help="Largest delay searched by --delay auto, in s or ms."),
-        click.option("--drift", "drift", default="none", show_default=True,
-                     metavar="none|auto|PPM",
-                     help="Clock drift of the novice's loggers against the expert's "
-                          "(t_novice = (1 + drift) t_expert + offset), corrected before "
-                          "alignment: none; auto, estimated per trial from the packet "
-                          "stamps x2_hat_sent, else from the cross-correlation of x2 and "
-                          "x2_hat over 5 s windows; or a known drift in ppm (e.g. from a "
-                          "clock calibration). The drift used goes to the clock_drift_ppm "
-                          "column."),
-        click.option("--history", type=click.Choice(["zero", "hold"]), default="zero",
-                     show_default=True,
-                     help="Value before a channel's first sample when shifting by the delay: "
-                          "zero (the dyad rests at 0) or hold the first sample "
-                          "(logs whose positions do not start at 0)."),
+        click.option(
+            "--rate",
+            "rate_hz",
+            type=float,
+            metavar="HZ",
+            help="Output grid rate [default: from the median interval of x1].",
+        ),
+        click.option(
+            "--max-gap",
+            "max_gap_s",
+            type=float,
+            default=DEFAULT_MAX_GAP_S,
+            show_default=True,
+            metavar="SECONDS",
+            help="Longest interval between samples that is interpolated over; "
+            "a longer gap is an error.",
+        ),
+        click.option(
+            "--max-delay",
+            "max_delay_s",
+            callback=_max_delay,
+            default=f"{DEFAULT_MAX_DELAY_S:g}",
+            show_default=True,
+            metavar="DELAY",
+            help="Largest delay searched by --delay auto, in s or ms.",
+        ),
+        click.option(
+            "--drift",
+            "drift",
+            default="none",
+            show_default=True,
+            metavar="none|auto|PPM",
+            help="Clock drift of the novice's loggers against the expert's "
+            "(t_novice = (1 + drift) t_expert + offset), corrected before "
+            "alignment: none; auto, estimated per trial from the packet "
+            "stamps x2_hat_sent, else from the cross-correlation of x2 and "
+            "x2_hat over 5 s windows; or a known drift in ppm (e.g. from a "
+            "clock calibration). The drift used goes to the clock_drift_ppm "
+            "column.",
+        ),
+        click.option(
+            "--history",
+            type=click.Choice(["zero", "hold"]),
+            default="zero",
+            show_default=True,
+            help="Value before a channel's first sample when shifting by the delay: "
+            "zero (the dyad rests at 0) or hold the first sample "
+            "(logs whose positions do not start at 0).",
+        ),
         jobs_option,
         output_option,
         verbosity_options,
@@ -152,24 +196,50 @@ def log_options(f: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def _make(fmt: str) -> click.Command:
-    def command(files: tuple[str, ...], mapping: str, manifest: str | None,
-                trial_id: str | None, axis: str | None, delay_s: float | str | None,
-                k0: float | None, repeat: int | None, rate_hz: float | None,
-                max_gap_s: float, max_delay_s: float, drift: str, history: str, jobs: int,
-                output: str) -> None:
+    def command(
+        files: tuple[str, ...],
+        mapping: str,
+        manifest: str | None,
+        trial_id: str | None,
+        axis: str | None,
+        delay_s: float | str | None,
+        k0: float | None,
+        repeat: int | None,
+        rate_hz: float | None,
+        max_gap_s: float,
+        max_delay_s: float,
+        drift: str,
+        history: str,
+        jobs: int,
+        output: str,
+    ) -> None:
         from dsest.ingest.manifest import TrialDefaults
         from dsest.jobs.ingest_logs import IngestConfig, ingest_files
 
-        config = IngestConfig(default_format=fmt, rate_hz=rate_hz, max_gap_s=max_gap_s,
-                              max_delay_s=max_delay_s, history=history, jobs=jobs,
-                              drift=drift)
+        config = IngestConfig(
+            default_format=fmt,
+            rate_hz=rate_hz,
+            max_gap_s=max_gap_s,
+            max_delay_s=max_delay_s,
+            history=history,
+            jobs=jobs,
+            drift=drift,
+        )
         defaults = TrialDefaults(axis=axis, delay_s=delay_s, k0_nominal=k0, repeat=repeat)
-        ingest_files(mapping, output, config, command_line(), files=files, manifest=manifest,
-                     defaults=defaults, trial_id=trial_id,
-                     progress=StderrProgress(f"ingest {fmt}"), warn=warn)
+        ingest_files(
+            mapping,
+            output,
+            config,
+            command_line(),
+            files=files,
+            manifest=manifest,
+            defaults=defaults,
+            trial_id=trial_id,
+            progress=StderrProgress(f"ingest {fmt}"),
+            warn=warn,
+        )
 
-    command.__doc__ = _HELP.format(fmt=fmt, name=_NAME[fmt], note=_FORMAT_NOTES[fmt],
-                                   ext=_EXT[fmt])
+    command.__doc__ = _HELP.format(fmt=fmt, name=_NAME[fmt], note=_FORMAT_NOTES[fmt], ext=_EXT[fmt])
     return click.command(name=fmt, help=command.__doc__)(log_options(command))
 
 

@@ -28,30 +28,53 @@ def synth_options(f: Callable[..., Any]) -> Callable[..., Any]:
     :data:`dsest.ingest.synth.options.OPTION_NAMES`; read them back with its
     :func:`~dsest.ingest.synth.options.config_from_options`."""
     decorators = [
-        click.option("--protocol", "protocol",
-                     type=click.Choice(["paper", "network", "limb"]), default=None,
-                     help="Protocol preset: paper (default: 2 axes x 2 k0 x 4 delays x 10 "
-                          "repeats), network (the paper's delays x jitter 0/10/30 ms x loss "
-                          "0/5/20 %, echo and fixed-shift observers, 3 repeats) or limb (a "
-                          "human arm holds the novice handle: non-spastic and spastic limbs x "
-                          "delays 0/80/160 ms x expert profiles sine/ramps/human, 10 repeats)."),
-        click.option("--config", "config", metavar="FILE",
-                     help="Simulator configuration (TOML; keys in docs/simulator.md); the "
-                          "options below override it."),
+        click.option(
+            "--protocol",
+            "protocol",
+            type=click.Choice(["paper", "network", "limb"]),
+            default=None,
+            help="Protocol preset: paper (default: 2 axes x 2 k0 x 4 delays x 10 "
+            "repeats), network (the paper's delays x jitter 0/10/30 ms x loss "
+            "0/5/20 %, echo and fixed-shift observers, 3 repeats) or limb (a "
+            "human arm holds the novice handle: non-spastic and spastic limbs x "
+            "delays 0/80/160 ms x expert profiles sine/ramps/human, 10 repeats).",
+        ),
+        click.option(
+            "--config",
+            "config",
+            metavar="FILE",
+            help="Simulator configuration (TOML; keys in docs/simulator.md); the "
+            "options below override it.",
+        ),
         click.option("--axes", metavar="LIST", help="Axes to simulate, e.g. x,y."),
-        click.option("--k0", metavar="LIST",
-                     help="Commanded novice stiffnesses in N/m, e.g. 60,120, or schedules: "
-                          "60>120@30 (a step at 30 s), 60>120@20:40 (a ramp)."),
-        click.option("--delays", metavar="LIST",
-                     help="One-way delays in s or ms, e.g. 0,0.08,0.16,0.32 or 0,80ms,160ms."),
+        click.option(
+            "--k0",
+            metavar="LIST",
+            help="Commanded novice stiffnesses in N/m, e.g. 60,120, or schedules: "
+            "60>120@30 (a step at 30 s), 60>120@20:40 (a ramp).",
+        ),
+        click.option(
+            "--delays",
+            metavar="LIST",
+            help="One-way delays in s or ms, e.g. 0,0.08,0.16,0.32 or 0,80ms,160ms.",
+        ),
         click.option("--repeats", type=int, metavar="N", help="Repeats per condition."),
         click.option("--duration", type=float, metavar="SECONDS", help="Trial length in s."),
         click.option("--rate", type=float, metavar="HZ", help="Output sample rate in Hz."),
         click.option("--seed", type=int, metavar="N", help="Seed of every random draw."),
-        click.option("--ideal/--no-ideal", "ideal", default=None,
-                     help="Turn off all noise, friction and spread (the deterministic model)."),
-        click.option("--set", "set_values", multiple=True, metavar="KEY=VALUE",
-                     help="Set any configuration key, e.g. --set axis.y.b1=30 (repeatable)."),
+        click.option(
+            "--ideal/--no-ideal",
+            "ideal",
+            default=None,
+            help="Turn off all noise, friction and spread (the deterministic model).",
+        ),
+        click.option(
+            "--set",
+            "set_values",
+            multiple=True,
+            metavar="KEY=VALUE",
+            help="Set any configuration key, e.g. --set axis.y.b1=30 (repeatable).",
+        ),
     ]
     for decorator in reversed(decorators):
         f = decorator(f)
@@ -61,10 +84,19 @@ def synth_options(f: Callable[..., Any]) -> Callable[..., Any]:
 @click.command()
 @output_option
 @synth_options
-@click.option("--emit-logs", "emit_logs", metavar="DIR",
-              help="Also write per-trial hardware-style logs (and a manifest) into DIR.")
-@click.option("--log-format", type=click.Choice(["csv", "mcap", "mat"]), default="csv",
-              show_default=True, help="Format of the --emit-logs files.")
+@click.option(
+    "--emit-logs",
+    "emit_logs",
+    metavar="DIR",
+    help="Also write per-trial hardware-style logs (and a manifest) into DIR.",
+)
+@click.option(
+    "--log-format",
+    type=click.Choice(["csv", "mcap", "mat"]),
+    default="csv",
+    show_default=True,
+    help="Format of the --emit-logs files.",
+)
 @jobs_option
 @verbosity_options
 @handle_errors
@@ -105,6 +137,14 @@ def synth(output: str, emit_logs: str | None, log_format: str, jobs: int, **opti
         from dsest.provenance import input_record
 
         inputs.append(input_record(options["config"]))
-    n = synth_file(config, output, command_line(), progress=StderrProgress("synth"),
-                   jobs=jobs, inputs=inputs, logs_dir=emit_logs, log_format=log_format)
+    n = synth_file(
+        config,
+        output,
+        command_line(),
+        progress=StderrProgress("synth"),
+        jobs=jobs,
+        inputs=inputs,
+        logs_dir=emit_logs,
+        log_format=log_format,
+    )
     info(f"synth: wrote {n} trials to {output}", level=1)

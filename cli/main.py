@@ -14,16 +14,31 @@ from dsest.cli.common import one_line_errors, verbosity_options
 from dsest.cli.lazy import LazyGroup
 
 COMMANDS = {
-    "ingest": ("dsest.cli.ingest", "ingest",
-               "Make a trials file: simulate (synth) or read robot logs (csv, mcap, mat, rosbag)."),
-    "estimate": ("dsest.cli.estimate", "estimate",
-                 "Estimate stiffness per trial (naive, OLS, NWLS) -> results file."),
-    "report": ("dsest.cli.report", "report",
-               "Figures, Wilcoxon statistics and an HTML page from a results file."),
-    "run": ("dsest.cli.run", "run",
-            "Simulate, estimate and report in one go (the paper's protocol by default)."),
-    "track": ("dsest.cli.track", "track",
-              "Track a time-varying stiffness with recursive estimators -> tracks file."),
+    "ingest": (
+        "dsest.cli.ingest",
+        "ingest",
+        "Make a trials file: simulate (synth) or read robot logs (csv, mcap, mat, rosbag).",
+    ),
+    "estimate": (
+        "dsest.cli.estimate",
+        "estimate",
+        "Estimate stiffness per trial (naive, OLS, NWLS) -> results file.",
+    ),
+    "report": (
+        "dsest.cli.report",
+        "report",
+        "Figures, Wilcoxon statistics and an HTML page from a results file.",
+    ),
+    "run": (
+        "dsest.cli.run",
+        "run",
+        "Simulate, estimate and report in one go (the paper's protocol by default).",
+    ),
+    "track": (
+        "dsest.cli.track",
+        "track",
+        "Track a time-varying stiffness with recursive estimators -> tracks file.",
+    ),
     "info": ("dsest.cli.info", "info", "What a table file holds and how it was made."),
     "sweep": ("dsest.cli.sweep", "sweep", "Simulation study over a grid of simulator keys."),
     "plan": ("dsest.cli.plan", "plan", "Repeats needed to detect a stiffness change (power)."),
@@ -36,8 +51,13 @@ class DsestGroup(LazyGroup):
     one place (:func:`dsest.cli.common.one_line_errors`), whether the group runs as the
     ``dsest`` program or under click's test runner."""
 
-    def make_context(self, info_name: str | None, args: list[str],
-                     parent: click.Context | None = None, **extra: Any) -> click.Context:
+    def make_context(
+        self,
+        info_name: str | None,
+        args: list[str],
+        parent: click.Context | None = None,
+        **extra: Any,
+    ) -> click.Context:
         with one_line_errors():
             return super().make_context(info_name, args, parent, **extra)
 
@@ -46,8 +66,9 @@ class DsestGroup(LazyGroup):
             return super().invoke(ctx)
 
 
-@click.group(cls=DsestGroup, lazy=COMMANDS,
-             context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(
+    cls=DsestGroup, lazy=COMMANDS, context_settings={"help_option_names": ["-h", "--help"]}
+)
 @click.version_option(package_name="dsest", prog_name="dsest")
 @verbosity_options
 def cli() -> None:

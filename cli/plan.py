@@ -27,8 +27,9 @@ def engine_options(f: Callable) -> Callable:
     return f
 
 
-def parse_counts(text: str, key: str = "repeats",
-                 check: Callable[[int, int], None] | None = None) -> tuple[int, ...]:
+def parse_counts(
+    text: str, key: str = "repeats", check: Callable[[int, int], None] | None = None
+) -> tuple[int, ...]:
     """``2..20`` (every count from 2 to 20) or ``2,4,8``; ConfigError naming ``key``.
 
     ``check(count, largest)`` is called with how many counts the text gives and the
@@ -41,11 +42,11 @@ def parse_counts(text: str, key: str = "repeats",
     for item in (i.strip() for i in text.split(",") if i.strip()):
         low, sep, high = item.partition("..")
         try:
-            spans.append(range(int(low), int(high) + 1) if sep else range(int(item),
-                                                                           int(item) + 1))
+            spans.append(range(int(low), int(high) + 1) if sep else range(int(item), int(item) + 1))
         except ValueError:
-            raise ConfigError(f"expected counts like 2..20 or 2,4,8, got {text!r}",
-                              key=key) from None
+            raise ConfigError(
+                f"expected counts like 2..20 or 2,4,8, got {text!r}", key=key
+            ) from None
     spans = [r for r in spans if len(r)]
     if not spans:
         raise ConfigError(f"expected counts like 2..20 or 2,4,8, got {text!r}", key=key)
@@ -55,47 +56,140 @@ def parse_counts(text: str, key: str = "repeats",
 
 
 @click.command()
-@click.option("--from", "k_from", type=float, required=True, metavar="N/M",
-              help="Stiffness before the change, N/m (e.g. 60).")
-@click.option("--to", "k_to", type=float, required=True, metavar="N/M",
-              help="Stiffness after the change, N/m (e.g. 72).")
-@click.option("--delay", "delay_s", default="0", show_default=True, metavar="DELAY",
-              help="One-way delay, in s or with ms (e.g. 160ms).")
-@click.option("--method", "method", type=click.Choice(["naive", "ols", "nwls"]),
-              default="nwls", show_default=True, help="Estimator whose k_hat is compared.")
-@click.option("--power", "target", type=float, default=0.8, show_default=True,
-              help="Power to reach, in (0, 1).")
-@click.option("--alpha", "alpha", type=float, default=0.05, show_default=True,
-              help="Level of the two-sided rank-sum test.")
-@click.option("--repeats", "repeats", default="2..20", show_default=True, metavar="COUNTS",
-              help="Repeats per stiffness to try: a range 2..20 or a list 2,4,8.")
-@click.option("--duration", "durations_s", default=None, metavar="SECONDS",
-              help="Trial length(s) in s, e.g. 30 or 10,20,40 [default: the simulator's, "
-                   "60 s, or --config's].")
-@click.option("--experiments", "experiments", type=click.IntRange(min=2), default=200,
-              show_default=True,
-              help="Simulated experiments per point (the power's Monte Carlo sample).")
-@click.option("--axis", "axis", type=click.Choice(["x", "y"]), default="x", show_default=True,
-              help="Axis of the H-MAN the trials use.")
-@click.option("--config", "config", metavar="FILE",
-              help="Simulator configuration (TOML, docs/simulator.md); its protocol is "
-                   "replaced by the plan's.")
-@click.option("--set", "set_values", multiple=True, metavar="KEY=VALUE",
-              help="Set any simulator key, e.g. --set sample_rate_hz=200 (repeatable).")
+@click.option(
+    "--from",
+    "k_from",
+    type=float,
+    required=True,
+    metavar="N/M",
+    help="Stiffness before the change, N/m (e.g. 60).",
+)
+@click.option(
+    "--to",
+    "k_to",
+    type=float,
+    required=True,
+    metavar="N/M",
+    help="Stiffness after the change, N/m (e.g. 72).",
+)
+@click.option(
+    "--delay",
+    "delay_s",
+    default="0",
+    show_default=True,
+    metavar="DELAY",
+    help="One-way delay, in s or with ms (e.g. 160ms).",
+)
+@click.option(
+    "--method",
+    "method",
+    type=click.Choice(["naive", "ols", "nwls"]),
+    default="nwls",
+    show_default=True,
+    help="Estimator whose k_hat is compared.",
+)
+@click.option(
+    "--power",
+    "target",
+    type=float,
+    default=0.8,
+    show_default=True,
+    help="Power to reach, in (0, 1).",
+)
+@click.option(
+    "--alpha",
+    "alpha",
+    type=float,
+    default=0.05,
+    show_default=True,
+    help="Level of the two-sided rank-sum test.",
+)
+@click.option(
+    "--repeats",
+    "repeats",
+    default="2..20",
+    show_default=True,
+    metavar="COUNTS",
+    help="Repeats per stiffness to try: a range 2..20 or a list 2,4,8.",
+)
+@click.option(
+    "--duration",
+    "durations_s",
+    default=None,
+    metavar="SECONDS",
+    help="Trial length(s) in s, e.g. 30 or 10,20,40 [default: the simulator's, "
+    "60 s, or --config's].",
+)
+@click.option(
+    "--experiments",
+    "experiments",
+    type=click.IntRange(min=2),
+    default=200,
+    show_default=True,
+    help="Simulated experiments per point (the power's Monte Carlo sample).",
+)
+@click.option(
+    "--axis",
+    "axis",
+    type=click.Choice(["x", "y"]),
+    default="x",
+    show_default=True,
+    help="Axis of the H-MAN the trials use.",
+)
+@click.option(
+    "--config",
+    "config",
+    metavar="FILE",
+    help="Simulator configuration (TOML, docs/simulator.md); its protocol is "
+    "replaced by the plan's.",
+)
+@click.option(
+    "--set",
+    "set_values",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Set any simulator key, e.g. --set sample_rate_hz=200 (repeatable).",
+)
 @click.option("--seed", type=int, metavar="N", help="Seed of every random draw.")
 @click.option("--rate", type=float, metavar="HZ", help="Output sample rate in Hz.")
-@click.option("-o", "--output", required=True, metavar="DIR",
-              help="Plan folder: power.csv, power.md, power.png, estimates.parquet.")
-@click.option("--dpi", type=click.IntRange(50, 1200), default=200, show_default=True,
-              help="Resolution of the figure.")
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    metavar="DIR",
+    help="Plan folder: power.csv, power.md, power.png, estimates.parquet.",
+)
+@click.option(
+    "--dpi",
+    type=click.IntRange(50, 1200),
+    default=200,
+    show_default=True,
+    help="Resolution of the figure.",
+)
 @jobs_option
 @engine_options
 @verbosity_options
 @handle_errors
-def plan(k_from: float, k_to: float, delay_s: str, method: str, target: float, alpha: float,
-         repeats: str, durations_s: str | None, experiments: int, axis: str,
-         config: str | None, set_values: tuple[str, ...], seed: int | None,
-         rate: float | None, output: str, dpi: int, jobs: int, **study: Any) -> None:
+def plan(
+    k_from: float,
+    k_to: float,
+    delay_s: str,
+    method: str,
+    target: float,
+    alpha: float,
+    repeats: str,
+    durations_s: str | None,
+    experiments: int,
+    axis: str,
+    config: str | None,
+    set_values: tuple[str, ...],
+    seed: int | None,
+    rate: float | None,
+    output: str,
+    dpi: int,
+    jobs: int,
+    **study: Any,
+) -> None:
     """How many repeats (or how long a trial) detect a stiffness change at a power.
 
     Simulates EXPERIMENTS independent experiments of each repeat count at both
@@ -127,12 +221,28 @@ def plan(k_from: float, k_to: float, delay_s: str, method: str, target: float, a
     engine = engine_spec(jobs, study)
 
     def sized(count: int, largest: int) -> None:
-        check_size(counts=count, n_max=largest, experiments=experiments, durations_s=lengths,
-                   base=base, engine=engine)
+        check_size(
+            counts=count,
+            n_max=largest,
+            experiments=experiments,
+            durations_s=lengths,
+            base=base,
+            engine=engine,
+        )
 
-    spec = PlanSpec(k_from=k_from, k_to=k_to, delay_s=delay[0], method=method, target=target,
-                    alpha=alpha, repeats=parse_counts(repeats, check=sized),
-                    durations_s=lengths, experiments=experiments, axis=axis, base=base)
+    spec = PlanSpec(
+        k_from=k_from,
+        k_to=k_to,
+        delay_s=delay[0],
+        method=method,
+        target=target,
+        alpha=alpha,
+        repeats=parse_counts(repeats, check=sized),
+        durations_s=lengths,
+        experiments=experiments,
+        axis=axis,
+        base=base,
+    )
     for d in spec.lengths:  # every simulator key checked before any work
         spec.protocol_config(d)
     inputs = []
@@ -140,9 +250,19 @@ def plan(k_from: float, k_to: float, delay_s: str, method: str, target: float, a
         from dsest.provenance import input_record
 
         inputs.append(input_record(config))
-    outcome = run(spec, output, command_line(), engine, dpi=dpi,
-                  inputs=inputs, progress=StderrProgress("plan"), warn=warn)
+    outcome = run(
+        spec,
+        output,
+        command_line(),
+        engine,
+        dpi=dpi,
+        inputs=inputs,
+        progress=StderrProgress("plan"),
+        warn=warn,
+    )
     for duration in outcome.points:
         info(f"plan: {answer(spec, outcome, duration)}")
-    info(f"plan: {outcome.trials} trials in {outcome.tasks} tasks -> {output} "
-         f"({outcome.seconds:.1f} s)")
+    info(
+        f"plan: {outcome.trials} trials in {outcome.tasks} tasks -> {output} "
+        f"({outcome.seconds:.1f} s)"
+    )

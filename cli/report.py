@@ -17,29 +17,63 @@ from dsest.cli.common import (
 
 def report_options(f):
     """The options shared by ``dsest report`` and ``dsest run`` (test, alpha, marks, figures)."""
-    f = click.option("--observer", "observer", default=None, metavar="NAME",
-                     help="With several observers of the same trials (the network protocol's "
-                          "echo and shift): report only this one [default: one report per "
-                          "observer].")(f)
-    f = click.option("--free-y", "free_y", is_flag=True, default=False,
-                     help="Give every panel its own vertical scale (default: shared along "
-                          "each row of panels that compare the same quantity).")(f)
-    f = click.option("--dpi", type=click.IntRange(50, 1200), default=300, show_default=True,
-                     help="Resolution of the PNG figures.")(f)
-    f = click.option("--vector", type=click.Choice(["pdf", "svg"]), default="pdf",
-                     show_default=True, help="Format of the figures' vector copy.")(f)
-    f = click.option("--alpha", type=click.FloatRange(0, 1, min_open=True, max_open=True),
-                     default=0.05, show_default=True,
-                     help="Significance level of the marks and the claims.")(f)
-    f = click.option("--p-adjust", "p_adjust", type=click.Choice(["none", "holm"]),
-                     default="none", show_default=True,
-                     help="Which p the boxplot's better/worse marks use: unadjusted (the "
-                          "paper's rule) or Holm-adjusted over the methods table. The CSV "
-                          "files keep both.")(f)
-    f = click.option("--test", "test", type=click.Choice(["rank-sum", "signed-rank"]),
-                     default="rank-sum", show_default=True,
-                     help="Test between estimators within a condition: the paper's rank-sum "
-                          "test, or the signed-rank test paired by trial.")(f)
+    f = click.option(
+        "--observer",
+        "observer",
+        default=None,
+        metavar="NAME",
+        help="With several observers of the same trials (the network protocol's "
+        "echo and shift): report only this one [default: one report per "
+        "observer].",
+    )(f)
+    f = click.option(
+        "--free-y",
+        "free_y",
+        is_flag=True,
+        default=False,
+        help="Give every panel its own vertical scale (default: shared along "
+        "each row of panels that compare the same quantity).",
+    )(f)
+    f = click.option(
+        "--dpi",
+        type=click.IntRange(50, 1200),
+        default=300,
+        show_default=True,
+        help="Resolution of the PNG figures.",
+    )(f)
+    f = click.option(
+        "--vector",
+        type=click.Choice(["pdf", "svg"]),
+        default="pdf",
+        show_default=True,
+        help="Format of the figures' vector copy.",
+    )(f)
+    f = click.option(
+        "--alpha",
+        type=click.FloatRange(0, 1, min_open=True, max_open=True),
+        default=0.05,
+        show_default=True,
+        help="Significance level of the marks and the claims.",
+    )(f)
+    f = click.option(
+        "--p-adjust",
+        "p_adjust",
+        type=click.Choice(["none", "holm"]),
+        default="none",
+        show_default=True,
+        help="Which p the boxplot's better/worse marks use: unadjusted (the "
+        "paper's rule) or Holm-adjusted over the methods table. The CSV "
+        "files keep both.",
+    )(f)
+    f = click.option(
+        "--test",
+        "test",
+        type=click.Choice(["rank-sum", "signed-rank"]),
+        default="rank-sum",
+        show_default=True,
+        help="Test between estimators within a condition: the paper's rank-sum "
+        "test, or the signed-rank test paired by trial.",
+    )(f)
     return f
 
 
@@ -51,35 +85,66 @@ def print_outcome(outcome) -> None:
     if len(counts) > 1:
         shown = list(counts.items())
         more = f", … ({len(shown) - 8} more)" if len(shown) > 8 else ""
-        extra += "; per group: " + ", ".join(f"{k} n = {v} trials"
-                                             for k, v in shown[:8]) + more
-    info(f"report: {len(outcome.files)} files in {outcome.directory}/ "
-         f"(open {outcome.directory / 'index.html'}){extra}")
+        extra += "; per group: " + ", ".join(f"{k} n = {v} trials" for k, v in shown[:8]) + more
+    info(
+        f"report: {len(outcome.files)} files in {outcome.directory}/ "
+        f"(open {outcome.directory / 'index.html'}){extra}"
+    )
 
 
 @click.command()
 @click.argument("results", metavar="RESULTS")
-@click.option("--samples", metavar="TRIALS", default=None,
-              help="The trials the results were estimated from (for the regression "
-                   "figure): a file ('-' for stdin), or with a results dataset the study "
-                   "(folder or quoted glob). Without it the figure is skipped.")
-@click.option("--tracks", metavar="TRACKS", default=None,
-              help="Tracks of 'dsest track' (a Parquet or Arrow file, '-' for stdin; or with "
-                   "a results dataset the tracks folder of 'dsest track STUDY/'): adds the "
-                   "tracking figure, tracking_metrics.csv and a tracking section.")
-@click.option("--by", "by", multiple=True, metavar="KEY",
-              help="With a results dataset: one report per value of this partition key "
-                   "(repeatable: per combination) in DIR/KEY=VALUE/, and the groups compared "
-                   "on the top page (groups.csv). Default: every partition pooled.")
-@click.option("-o", "--output", required=True, metavar="DIR",
-              help="Report folder (created if needed; the report's files in it are replaced).")
+@click.option(
+    "--samples",
+    metavar="TRIALS",
+    default=None,
+    help="The trials the results were estimated from (for the regression "
+    "figure): a file ('-' for stdin), or with a results dataset the study "
+    "(folder or quoted glob). Without it the figure is skipped.",
+)
+@click.option(
+    "--tracks",
+    metavar="TRACKS",
+    default=None,
+    help="Tracks of 'dsest track' (a Parquet or Arrow file, '-' for stdin; or with "
+    "a results dataset the tracks folder of 'dsest track STUDY/'): adds the "
+    "tracking figure, tracking_metrics.csv and a tracking section.",
+)
+@click.option(
+    "--by",
+    "by",
+    multiple=True,
+    metavar="KEY",
+    help="With a results dataset: one report per value of this partition key "
+    "(repeatable: per combination) in DIR/KEY=VALUE/, and the groups compared "
+    "on the top page (groups.csv). Default: every partition pooled.",
+)
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    metavar="DIR",
+    help="Report folder (created if needed; the report's files in it are replaced).",
+)
 @report_options
 @jobs_option
 @verbosity_options
 @handle_errors
-def report(results: str, samples: str | None, tracks: str | None, output: str, test: str,
-           alpha: float, p_adjust: str, vector: str, dpi: int, free_y: bool,
-           observer: str | None, by: tuple[str, ...], jobs: int) -> None:
+def report(
+    results: str,
+    samples: str | None,
+    tracks: str | None,
+    output: str,
+    test: str,
+    alpha: float,
+    p_adjust: str,
+    vector: str,
+    dpi: int,
+    free_y: bool,
+    observer: str | None,
+    by: tuple[str, ...],
+    jobs: int,
+) -> None:
     """Figures, Wilcoxon statistics and an HTML page from results.
 
     RESULTS is a results file (Parquet or Arrow; '-' for stdin) as written by
@@ -135,8 +200,25 @@ def report(results: str, samples: str | None, tracks: str | None, output: str, t
     """
     from dsest.jobs.report import ReportConfig, report_dir
 
-    config = ReportConfig(test=test, alpha=alpha, vector=vector, dpi=dpi, jobs=jobs,
-                          p_adjust=p_adjust, free_y=free_y, observer=observer, by=tuple(by))
-    outcome = report_dir(results, output, config, command_line(), samples=samples,
-                         tracks=tracks, progress=StderrProgress("report"), warn=warn)
+    config = ReportConfig(
+        test=test,
+        alpha=alpha,
+        vector=vector,
+        dpi=dpi,
+        jobs=jobs,
+        p_adjust=p_adjust,
+        free_y=free_y,
+        observer=observer,
+        by=tuple(by),
+    )
+    outcome = report_dir(
+        results,
+        output,
+        config,
+        command_line(),
+        samples=samples,
+        tracks=tracks,
+        progress=StderrProgress("report"),
+        warn=warn,
+    )
     print_outcome(outcome)

@@ -21,24 +21,57 @@ from dsest.cli.report import print_outcome, report_options
 
 
 @click.command()
-@click.option("-o", "--output", "output", required=True, metavar="DIR",
-              help="Folder for trials.parquet, results.parquet and the report (created if "
-                   "needed; these files in it are replaced, others kept).")
+@click.option(
+    "-o",
+    "--output",
+    "output",
+    required=True,
+    metavar="DIR",
+    help="Folder for trials.parquet, results.parquet and the report (created if "
+    "needed; these files in it are replaced, others kept).",
+)
 @synth_options
-@click.option("--emit-logs", "emit_logs", metavar="DIR",
-              help="Also write per-trial hardware-style logs (and a manifest) into DIR.")
-@click.option("--log-format", type=click.Choice(["csv", "mcap", "mat"]), default="csv",
-              show_default=True, help="Format of the --emit-logs files.")
+@click.option(
+    "--emit-logs",
+    "emit_logs",
+    metavar="DIR",
+    help="Also write per-trial hardware-style logs (and a manifest) into DIR.",
+)
+@click.option(
+    "--log-format",
+    type=click.Choice(["csv", "mcap", "mat"]),
+    default="csv",
+    show_default=True,
+    help="Format of the --emit-logs files.",
+)
 @estimate_options
 @model_options
 @report_options
 @jobs_option
 @verbosity_options
 @handle_errors
-def run(output: str, emit_logs: str | None, log_format: str, methods: str, eps_m: float | None,
-        offsets: str, ci: str, ci_level: float, model: str, velocity_window_s: float | None,
-        robot: str | None, test: str, alpha: float, p_adjust: str, vector: str, dpi: int,
-        free_y: bool, observer: str | None, jobs: int, **options: Any) -> None:
+def run(
+    output: str,
+    emit_logs: str | None,
+    log_format: str,
+    methods: str,
+    eps_m: float | None,
+    offsets: str,
+    ci: str,
+    ci_level: float,
+    model: str,
+    velocity_window_s: float | None,
+    robot: str | None,
+    test: str,
+    alpha: float,
+    p_adjust: str,
+    vector: str,
+    dpi: int,
+    free_y: bool,
+    observer: str | None,
+    jobs: int,
+    **options: Any,
+) -> None:
     """Simulate, estimate and report in one go (the paper's protocol by default).
 
     The same as
@@ -89,22 +122,48 @@ def run(output: str, emit_logs: str | None, log_format: str, methods: str, eps_m
 
     synth = {k: v for k, v in options.items() if k in OPTION_NAMES}
     config = config_from_options(**synth)
-    given = click.get_current_context().get_parameter_source("model") \
-        is not ParameterSource.DEFAULT
+    given = click.get_current_context().get_parameter_source("model") is not ParameterSource.DEFAULT
     model = run_model(config, model if given else None)
-    estimate_cfg = estimate_config(methods, eps_m, offsets, ci, ci_level, jobs, model=model,
-                                   velocity_window_s=velocity_window_s, robot=robot)
+    estimate_cfg = estimate_config(
+        methods,
+        eps_m,
+        offsets,
+        ci,
+        ci_level,
+        jobs,
+        model=model,
+        velocity_window_s=velocity_window_s,
+        robot=robot,
+    )
     estimate_cfg = with_simulated_robots(config, estimate_cfg)
-    report_config = ReportConfig(test=test, alpha=alpha, vector=vector, dpi=dpi, jobs=jobs,
-                                 p_adjust=p_adjust, free_y=free_y, observer=observer)
+    report_config = ReportConfig(
+        test=test,
+        alpha=alpha,
+        vector=vector,
+        dpi=dpi,
+        jobs=jobs,
+        p_adjust=p_adjust,
+        free_y=free_y,
+        observer=observer,
+    )
     inputs = []
     if synth.get("config"):
         from dsest.provenance import input_record
 
         inputs.append(input_record(synth["config"]))
-    outcome = run_dir(config, output, command_line(), estimate_cfg, report_config,
-                      progress=StderrProgress, warn=warn, synth_inputs=inputs,
-                      logs_dir=emit_logs, log_format=log_format, jobs=jobs)
+    outcome = run_dir(
+        config,
+        output,
+        command_line(),
+        estimate_cfg,
+        report_config,
+        progress=StderrProgress,
+        warn=warn,
+        synth_inputs=inputs,
+        logs_dir=emit_logs,
+        log_format=log_format,
+        jobs=jobs,
+    )
     info(f"run: {outcome.n_trials} trials in {outcome.trials}, results in {outcome.results}")
     print_outcome(outcome.report)
     if outcome.grid:

@@ -13,47 +13,89 @@ from dsest.cli.common import StderrProgress, command_line, echo_err, info, line,
 from dsest.engine import SLURM_DEFAULTS, EngineSpec
 
 #: The options :func:`study_options` adds (parameter names, as in EngineSpec, plus force).
-STUDY_PARAMETERS = ("scheduler", "workers", "cores_per_worker", "memory", "walltime",
-                    "queue", "force")
+STUDY_PARAMETERS = (
+    "scheduler",
+    "workers",
+    "cores_per_worker",
+    "memory",
+    "walltime",
+    "queue",
+    "force",
+)
 
 
 def output_option(f: Callable) -> Callable:
     """``-o/--output``: a results file for one trials file, a results folder for a study."""
     return click.option(
-        "-o", "--output", required=True, metavar="PATH",
+        "-o",
+        "--output",
+        required=True,
+        metavar="PATH",
         help="Results file (format by extension: .parquet, .arrow, .csv, .mat; - for an "
-             "Arrow IPC stream on stdout, never to a terminal); a results folder when "
-             "TRIALS is a folder or a glob.")(f)
+        "Arrow IPC stream on stdout, never to a terminal); a results folder when "
+        "TRIALS is a folder or a glob.",
+    )(f)
 
 
 def study_options(f: Callable) -> Callable:
     """Add ``--scheduler``, the SLURM options and ``--force`` (for a folder or glob)."""
     slurm = "With --scheduler slurm: "
     options: list[Callable[[Callable], Callable]] = [
-        click.option("--scheduler", "scheduler", default="local", show_default=True,
-                     metavar="local|dask://HOST:PORT|slurm",
-                     help="Where a study's files are processed, one task per file (a file "
-                          "of more than 10 M samples, about 200 MB: one per group of its "
-                          "trials of about 10 M samples): "
-                          "'local' (processes on this machine, --jobs of them), the workers "
-                          "of a running dask.distributed scheduler, or SLURM jobs "
-                          "(dask-jobqueue). The results do not depend on it."),
-        click.option("--workers", "workers", type=click.IntRange(min=1), default=None,
-                     help=f"{slurm}SLURM jobs to submit [default: {SLURM_DEFAULTS['workers']}]."),
-        click.option("--cores-per-worker", "cores_per_worker", type=click.IntRange(min=1),
-                     default=None,
-                     help=f"{slurm}cores per job, one task at a time on each "
-                          f"[default: {SLURM_DEFAULTS['cores_per_worker']}]."),
-        click.option("--memory", "memory", default=None, metavar="SIZE",
-                     help=f"{slurm}memory per job, e.g. 4GB or 500MB "
-                          f"[default: {SLURM_DEFAULTS['memory']}]."),
-        click.option("--walltime", "walltime", default=None, metavar="HH:MM:SS",
-                     help=f"{slurm}time limit per job [default: {SLURM_DEFAULTS['walltime']}]."),
-        click.option("--queue", "queue", default=None, metavar="PARTITION",
-                     help=f"{slurm}the SLURM partition [default: the site's]."),
-        click.option("--force", "force", is_flag=True,
-                     help="Process every file of the study again, even those whose output "
-                          "is up to date."),
+        click.option(
+            "--scheduler",
+            "scheduler",
+            default="local",
+            show_default=True,
+            metavar="local|dask://HOST:PORT|slurm",
+            help="Where a study's files are processed, one task per file (a file "
+            "of more than 10 M samples, about 200 MB: one per group of its "
+            "trials of about 10 M samples): "
+            "'local' (processes on this machine, --jobs of them), the workers "
+            "of a running dask.distributed scheduler, or SLURM jobs "
+            "(dask-jobqueue). The results do not depend on it.",
+        ),
+        click.option(
+            "--workers",
+            "workers",
+            type=click.IntRange(min=1),
+            default=None,
+            help=f"{slurm}SLURM jobs to submit [default: {SLURM_DEFAULTS['workers']}].",
+        ),
+        click.option(
+            "--cores-per-worker",
+            "cores_per_worker",
+            type=click.IntRange(min=1),
+            default=None,
+            help=f"{slurm}cores per job, one task at a time on each "
+            f"[default: {SLURM_DEFAULTS['cores_per_worker']}].",
+        ),
+        click.option(
+            "--memory",
+            "memory",
+            default=None,
+            metavar="SIZE",
+            help=f"{slurm}memory per job, e.g. 4GB or 500MB [default: {SLURM_DEFAULTS['memory']}].",
+        ),
+        click.option(
+            "--walltime",
+            "walltime",
+            default=None,
+            metavar="HH:MM:SS",
+            help=f"{slurm}time limit per job [default: {SLURM_DEFAULTS['walltime']}].",
+        ),
+        click.option(
+            "--queue",
+            "queue",
+            default=None,
+            metavar="PARTITION",
+            help=f"{slurm}the SLURM partition [default: the site's].",
+        ),
+        click.option(
+            "--force",
+            "force",
+            is_flag=True,
+            help="Process every file of the study again, even those whose output is up to date.",
+        ),
     ]
     for option in reversed(options):
         f = option(f)
@@ -76,16 +118,28 @@ def check_single_file(study: dict[str, Any]) -> None:
     """Refuse the study options for one trials file (they would do nothing)."""
     from dsest.errors import ConfigError
 
-    given = [k for k in STUDY_PARAMETERS
-             if study.get(k) not in (None, False) and not (k == "scheduler"
-                                                           and study[k] == "local")]
+    given = [
+        k
+        for k in STUDY_PARAMETERS
+        if study.get(k) not in (None, False) and not (k == "scheduler" and study[k] == "local")
+    ]
     if given:
-        raise ConfigError("applies to a study (TRIALS a folder or a glob of trials files); "
-                          "one file is processed here, and always in full", key=given[0])
+        raise ConfigError(
+            "applies to a study (TRIALS a folder or a glob of trials files); "
+            "one file is processed here, and always in full",
+            key=given[0],
+        )
 
 
-def run_study(job: str, trials: str, output: str, config: Any, jobs: int,
-              study: dict[str, Any], follow: bool = False) -> None:
+def run_study(
+    job: str,
+    trials: str,
+    output: str,
+    config: Any,
+    jobs: int,
+    study: dict[str, Any],
+    follow: bool = False,
+) -> None:
     """Run ``dsest JOB STUDY -o FOLDER/`` (``estimate`` or ``track``) and say what it did."""
     from dsest.errors import ConfigError
     from dsest.jobs.study import run_study as run
@@ -97,10 +151,21 @@ def run_study(job: str, trials: str, output: str, config: Any, jobs: int,
     def error(message: str) -> None:
         echo_err(line(f"error: {message}"))  # escaped, and a closed stderr is no stop
 
-    summary = run(job, trials, output, config, command_line(), spec,
-                  force=bool(study.get("force")), progress=StderrProgress(job), warn=warn,
-                  error=error)
+    summary = run(
+        job,
+        trials,
+        output,
+        config,
+        command_line(),
+        spec,
+        force=bool(study.get("force")),
+        progress=StderrProgress(job),
+        warn=warn,
+        error=error,
+    )
     done = "estimated" if job == "estimate" else "tracked"
-    info(f"{job}: {summary.files} files ({summary.estimated} {done}, "
-         f"{summary.skipped} up to date), {summary.trials} trials x "
-         f"{len(config.methods)} methods -> {output} ({summary.seconds:.1f} s)")
+    info(
+        f"{job}: {summary.files} files ({summary.estimated} {done}, "
+        f"{summary.skipped} up to date), {summary.trials} trials x "
+        f"{len(config.methods)} methods -> {output} ({summary.seconds:.1f} s)"
+    )

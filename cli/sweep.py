@@ -18,8 +18,7 @@ from dsest.cli.common import (
 )
 from dsest.cli.study import engine_spec, study_options
 
-FORCE_HELP = ("Compute every configuration again, even those whose results are in the "
-              "sweep folder.")
+FORCE_HELP = "Compute every configuration again, even those whose results are in the sweep folder."
 
 
 def engine_options(f: Callable) -> Callable:
@@ -33,14 +32,29 @@ def engine_options(f: Callable) -> Callable:
 
 @click.command()
 @click.argument("grid", metavar="GRID.toml")
-@click.option("-o", "--output", required=True, metavar="DIR",
-              help="Sweep folder: parts/ (kept between runs), results.parquet, summary.csv, "
-                   "summary.md and a figure per swept key.")
-@click.option("--chunk", "chunk", type=click.IntRange(min=1), default=None, metavar="N",
-              help="Configurations per engine task and per part [default: about 1 s of work "
-                   "per task].")
-@click.option("--dpi", type=click.IntRange(50, 1200), default=200, show_default=True,
-              help="Resolution of the figures.")
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    metavar="DIR",
+    help="Sweep folder: parts/ (kept between runs), results.parquet, summary.csv, "
+    "summary.md and a figure per swept key.",
+)
+@click.option(
+    "--chunk",
+    "chunk",
+    type=click.IntRange(min=1),
+    default=None,
+    metavar="N",
+    help="Configurations per engine task and per part [default: about 1 s of work per task].",
+)
+@click.option(
+    "--dpi",
+    type=click.IntRange(50, 1200),
+    default=200,
+    show_default=True,
+    help="Resolution of the figures.",
+)
 @jobs_option
 @engine_options
 @verbosity_options
@@ -73,10 +87,21 @@ def sweep(grid: str, output: str, chunk: int | None, dpi: int, jobs: int, **stud
 
     spec = load_grid(grid)
     engine = engine_spec(jobs, study)
-    summary = run(spec, output, command_line(), engine, chunk=chunk,
-                  force=bool(study.get("force")), dpi=dpi, grid_record=input_record(grid),
-                  progress=StderrProgress("sweep"), warn=warn)
+    summary = run(
+        spec,
+        output,
+        command_line(),
+        engine,
+        chunk=chunk,
+        force=bool(study.get("force")),
+        dpi=dpi,
+        grid_record=input_record(grid),
+        progress=StderrProgress("sweep"),
+        warn=warn,
+    )
     tasks = f" in {summary.tasks} tasks of up to {summary.chunk}" if summary.tasks else ""
-    info(f"sweep: {summary.configurations} configurations ({summary.computed} computed{tasks}, "
-         f"{summary.skipped} already done, {summary.failed} failed), {summary.trials} trials "
-         f"-> {output} ({summary.seconds:.1f} s)")
+    info(
+        f"sweep: {summary.configurations} configurations ({summary.computed} computed{tasks}, "
+        f"{summary.skipped} already done, {summary.failed} failed), {summary.trials} trials "
+        f"-> {output} ({summary.seconds:.1f} s)"
+    )

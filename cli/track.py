@@ -29,49 +29,111 @@ from dsest.estimators.methods import METHODS
 @click.command()
 @click.argument("trials", metavar="TRIALS")
 @output_option
-@click.option("--tau", "tau_s", type=float, default=None, metavar="SECONDS",
-              help="Time constant of the exponential forgetting, in seconds of motion "
-                   "(forgetting factor exp(-dt/tau); 'inf' = running batch estimate) "
-                   f"[default: {DEFAULT_TAU_S:g}].")
-@click.option("--window", "window_s", type=float, default=None, metavar="SECONDS",
-              help="Use a sliding-window batch fit of this length instead of forgetting "
-                   "(the reference; W = 2 tau has the same memory).")
-@click.option("--rate", "rate_hz", type=float, default=DEFAULT_RATE_HZ, show_default=True,
-              metavar="HZ",
-              help="Output rate: one row per method every 1/HZ seconds.")
-@click.option("--methods", "methods", default=",".join(METHODS), show_default=True,
-              help="Comma-separated estimators to track: naive, ols, nwls.")
-@click.option("--eps", "eps_m", type=float, default=None, metavar="METRES",
-              help="NWLS weight regularisation epsilon in metres [default: 1e-4].")
-@click.option("--min-excitation", "min_excitation_m", type=float, default=None, metavar="METRES",
-              help="Dead zone: samples whose regressor amplitude is below this neither "
-                   "update nor age the estimate, so it holds while the robot rests "
-                   "[default: 1e-3].")
-@click.option("--follow", is_flag=True,
-              help="Stream mode: read an Arrow IPC stream (stdin, a FIFO, or a file a "
-                   "logger is still writing) and write rows as samples arrive.")
-@click.option("--idle-timeout", "idle_timeout_s", type=float, default=None, metavar="SECONDS",
-              help="With --follow on a file: stop after this long without new data "
-                   "[default: wait for the stream's end].")
-@click.option("--reference/--no-reference", default=None,
-              help="Also track the reference fit on the novice's own sensors (k_ref, from "
-                   "x2 and f2) [default: only when the trials have no k0_true].")
+@click.option(
+    "--tau",
+    "tau_s",
+    type=float,
+    default=None,
+    metavar="SECONDS",
+    help="Time constant of the exponential forgetting, in seconds of motion "
+    "(forgetting factor exp(-dt/tau); 'inf' = running batch estimate) "
+    f"[default: {DEFAULT_TAU_S:g}].",
+)
+@click.option(
+    "--window",
+    "window_s",
+    type=float,
+    default=None,
+    metavar="SECONDS",
+    help="Use a sliding-window batch fit of this length instead of forgetting "
+    "(the reference; W = 2 tau has the same memory).",
+)
+@click.option(
+    "--rate",
+    "rate_hz",
+    type=float,
+    default=DEFAULT_RATE_HZ,
+    show_default=True,
+    metavar="HZ",
+    help="Output rate: one row per method every 1/HZ seconds.",
+)
+@click.option(
+    "--methods",
+    "methods",
+    default=",".join(METHODS),
+    show_default=True,
+    help="Comma-separated estimators to track: naive, ols, nwls.",
+)
+@click.option(
+    "--eps",
+    "eps_m",
+    type=float,
+    default=None,
+    metavar="METRES",
+    help="NWLS weight regularisation epsilon in metres [default: 1e-4].",
+)
+@click.option(
+    "--min-excitation",
+    "min_excitation_m",
+    type=float,
+    default=None,
+    metavar="METRES",
+    help="Dead zone: samples whose regressor amplitude is below this neither "
+    "update nor age the estimate, so it holds while the robot rests "
+    "[default: 1e-3].",
+)
+@click.option(
+    "--follow",
+    is_flag=True,
+    help="Stream mode: read an Arrow IPC stream (stdin, a FIFO, or a file a "
+    "logger is still writing) and write rows as samples arrive.",
+)
+@click.option(
+    "--idle-timeout",
+    "idle_timeout_s",
+    type=float,
+    default=None,
+    metavar="SECONDS",
+    help="With --follow on a file: stop after this long without new data "
+    "[default: wait for the stream's end].",
+)
+@click.option(
+    "--reference/--no-reference",
+    default=None,
+    help="Also track the reference fit on the novice's own sensors (k_ref, from "
+    "x2 and f2) [default: only when the trials have no k0_true].",
+)
 @offsets_option
 @model_options_for(
     "What the novice is tracked as, as in 'dsest estimate --model'. 'k': a spring (stiffness "
     "only, the paper's). 'kb': a spring and a damper: every method tracks stiffness and "
     "damping together (delay compensation carried to the velocity) and the tracks gain "
     "b_hat, b_ref and b_true, in N·s/m. With kb the rows of --follow come half a velocity "
-    "window (25 ms by default) after their samples.")
+    "window (25 ms by default) after their samples."
+)
 @jobs_option
 @study_options
 @verbosity_options
 @handle_errors
-def track(trials: str, output: str, tau_s: float | None, window_s: float | None,
-          rate_hz: float, methods: str, eps_m: float | None, min_excitation_m: float | None,
-          follow: bool, idle_timeout_s: float | None, reference: bool | None, offsets: str,
-          model: str, velocity_window_s: float | None, robot: str | None, jobs: int,
-          **study: Any) -> None:
+def track(
+    trials: str,
+    output: str,
+    tau_s: float | None,
+    window_s: float | None,
+    rate_hz: float,
+    methods: str,
+    eps_m: float | None,
+    min_excitation_m: float | None,
+    follow: bool,
+    idle_timeout_s: float | None,
+    reference: bool | None,
+    offsets: str,
+    model: str,
+    velocity_window_s: float | None,
+    robot: str | None,
+    jobs: int,
+    **study: Any,
+) -> None:
     """Track the novice's stiffness over time in every trial of TRIALS.
 
     TRIALS is a trials file (Parquet, Arrow IPC file or stream; '-' for stdin), or a
@@ -109,12 +171,18 @@ def track(trials: str, output: str, tau_s: float | None, window_s: float | None,
     if tau_s is None and window_s is None:
         tau_s = DEFAULT_TAU_S
     config = TrackConfig(
-        methods=chosen, tau_s=tau_s, window_s=window_s, rate_hz=rate_hz,
+        methods=chosen,
+        tau_s=tau_s,
+        window_s=window_s,
+        rate_hz=rate_hz,
         eps_m=DEFAULT_EPS_M if eps_m is None else eps_m,
-        min_excitation_m=DEFAULT_MIN_EXCITATION_M if min_excitation_m is None
-        else min_excitation_m,
-        jobs=jobs, idle_timeout_s=idle_timeout_s, reference=reference, offsets=offsets,
-        model=model, velocity_window_s=velocity_window(model, velocity_window_s),
+        min_excitation_m=DEFAULT_MIN_EXCITATION_M if min_excitation_m is None else min_excitation_m,
+        jobs=jobs,
+        idle_timeout_s=idle_timeout_s,
+        reference=reference,
+        offsets=offsets,
+        model=model,
+        velocity_window_s=velocity_window(model, velocity_window_s),
         robot=None if robot is None else robot_dynamics(robot),
     )
     from dsest.cli.study import check_single_file, is_study, run_study

@@ -42,11 +42,19 @@ def _version() -> str:
 
 #: The public names served from their modules on first access.
 _LAZY = {
-    "read": "dsest.api", "simulate": "dsest.api", "estimate": "dsest.api",
-    "track": "dsest.api", "report": "dsest.api", "run": "dsest.api", "sweep": "dsest.api",
-    "plan": "dsest.api", "provenance_of": "dsest.api",
+    "read": "dsest.api",
+    "simulate": "dsest.api",
+    "estimate": "dsest.api",
+    "track": "dsest.api",
+    "report": "dsest.api",
+    "run": "dsest.api",
+    "sweep": "dsest.api",
+    "plan": "dsest.api",
+    "provenance_of": "dsest.api",
     "DsestWarning": "dsest.api",
-    "InputError": "dsest.errors", "ConfigError": "dsest.errors", "DsestError": "dsest.errors",
+    "InputError": "dsest.errors",
+    "ConfigError": "dsest.errors",
+    "DsestError": "dsest.errors",
 }
 #: Light submodules that ``dsest.NAME`` imports on first access (``dsest.errors.InputError``).
 _SUBMODULES = ("errors",)

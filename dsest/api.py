@@ -63,8 +63,18 @@ if TYPE_CHECKING:  # (the job modules are imported by the calls that run them)
     from dsest.jobs.estimate import EstimateConfig
     from dsest.jobs.report import ReportConfig
 
-__all__ = ["DsestWarning", "estimate", "plan", "provenance_of", "read", "report", "run",
-           "simulate", "sweep", "track"]
+__all__ = [
+    "DsestWarning",
+    "estimate",
+    "plan",
+    "provenance_of",
+    "read",
+    "report",
+    "run",
+    "simulate",
+    "sweep",
+    "track",
+]
 
 #: A file name: a string or a path-like object.
 PathArg: TypeAlias = str | os.PathLike[str]
@@ -91,8 +101,10 @@ class DsestWarning(UserWarning):
 def _warn(message: str) -> None:
     """Warn at the caller's line: the first frame outside dsest (the job calls this)."""
     level, frame = 2, sys._getframe(1)
-    while frame.f_back is not None and frame.f_globals.get("__name__", "").partition(".")[0] \
-            == "dsest":
+    while (
+        frame.f_back is not None
+        and frame.f_globals.get("__name__", "").partition(".")[0] == "dsest"
+    ):
         frame, level = frame.f_back, level + 1
     warnings.warn(message, DsestWarning, stacklevel=level)
 
@@ -144,8 +156,9 @@ def provenance_of(source: TableArg) -> dict[str, Any] | None:
 def _path(value: Any, key: str) -> str:
     if isinstance(value, str | os.PathLike):
         return os.fspath(value)
-    raise ConfigError(f"must be a file name (str or pathlib.Path), got {type(value).__name__}",
-                      key=key)
+    raise ConfigError(
+        f"must be a file name (str or pathlib.Path), got {type(value).__name__}", key=key
+    )
 
 
 def _table_of(value: Any, key: str) -> pa.Table | None:
@@ -160,9 +173,15 @@ def _table_of(value: Any, key: str) -> pa.Table | None:
         return value
     if isinstance(value, str | os.PathLike):
         return None
-    raise ConfigError(f"must be a polars DataFrame or a file name, got {type(value).__name__}"
-                      + (" (convert it with polars.from_pandas)"
-                         if type(value).__module__.startswith("pandas") else ""), key=key)
+    raise ConfigError(
+        f"must be a polars DataFrame or a file name, got {type(value).__name__}"
+        + (
+            " (convert it with polars.from_pandas)"
+            if type(value).__module__.startswith("pandas")
+            else ""
+        ),
+        key=key,
+    )
 
 
 def _number(value: Any, key: str) -> float:
@@ -193,8 +212,7 @@ def _methods(value: Any) -> tuple[str, ...]:
         return tuple(m.strip() for m in value.split(",") if m.strip())
     if isinstance(value, Sequence) and all(isinstance(m, str) for m in value):
         return tuple(value)
-    raise ConfigError(f"must be method names (e.g. ['ols', 'nwls']), got {value!r}",
-                      key="methods")
+    raise ConfigError(f"must be method names (e.g. ['ols', 'nwls']), got {value!r}", key="methods")
 
 
 def _call(name: str, *args: str, **kwargs: Any) -> str:
@@ -204,8 +222,9 @@ def _call(name: str, *args: str, **kwargs: Any) -> str:
 
 
 def _shown(value: Any, key: str) -> str:
-    return _LABEL.format(key) if isinstance(value, pl.DataFrame | pa.Table) else repr(
-        os.fspath(value))
+    return (
+        _LABEL.format(key) if isinstance(value, pl.DataFrame | pa.Table) else repr(os.fspath(value))
+    )
 
 
 @contextlib.contextmanager
@@ -219,25 +238,44 @@ def _rekeyed(old: str, new: str) -> Iterator[None]:
         raise type(exc)(exc.problem, key=new) from None
 
 
-def _estimate_config(methods: str | Sequence[str], offsets: str, ci_level: float | None,
-                     eps_m: float, jobs: int, model: str,
-                     robot: str | os.PathLike[str] | None,
-                     velocity_window_s: float | None = None) -> EstimateConfig:
+def _estimate_config(
+    methods: str | Sequence[str],
+    offsets: str,
+    ci_level: float | None,
+    eps_m: float,
+    jobs: int,
+    model: str,
+    robot: str | os.PathLike[str] | None,
+    velocity_window_s: float | None = None,
+) -> EstimateConfig:
     """The EstimateConfig of :func:`estimate`'s (and :func:`run`'s) keywords, each checked."""
     from dsest.jobs.estimate import EstimateConfig, robot_dynamics, velocity_window
 
-    return EstimateConfig(methods=_methods(methods), offsets=_choice(offsets, "offsets"),
-                          ci_level=_optional_number(ci_level, "ci_level"),
-                          eps_m=_number(eps_m, "eps_m"),
-                          jobs=_integer(jobs, "jobs"), model=_choice(model, "model"),
-                          velocity_window_s=velocity_window(model, _optional_number(
-                              velocity_window_s, "velocity_window_s")),
-                          robot=None if robot is None else robot_dynamics(robot))
+    return EstimateConfig(
+        methods=_methods(methods),
+        offsets=_choice(offsets, "offsets"),
+        ci_level=_optional_number(ci_level, "ci_level"),
+        eps_m=_number(eps_m, "eps_m"),
+        jobs=_integer(jobs, "jobs"),
+        model=_choice(model, "model"),
+        velocity_window_s=velocity_window(
+            model, _optional_number(velocity_window_s, "velocity_window_s")
+        ),
+        robot=None if robot is None else robot_dynamics(robot),
+    )
 
 
-def _report_config(test: str, alpha: float, p_adjust: str, vector: str, dpi: int,
-                   free_y: bool, observer: str | None, jobs: int,
-                   by: Sequence[str] = ()) -> ReportConfig:
+def _report_config(
+    test: str,
+    alpha: float,
+    p_adjust: str,
+    vector: str,
+    dpi: int,
+    free_y: bool,
+    observer: str | None,
+    jobs: int,
+    by: Sequence[str] = (),
+) -> ReportConfig:
     """The ReportConfig of :func:`report`'s (and :func:`run`'s) keywords, each checked."""
     from dsest.jobs.report import ReportConfig
 
@@ -249,9 +287,17 @@ def _report_config(test: str, alpha: float, p_adjust: str, vector: str, dpi: int
         _choice(observer, "observer")
     if isinstance(by, str) or not all(isinstance(k, str) for k in by):
         raise ConfigError(f"must be a list of partition keys, got {by!r}", key="by")
-    return ReportConfig(test=test, alpha=_number(alpha, "alpha"),
-                        vector=vector, dpi=_integer(dpi, "dpi"), jobs=_integer(jobs, "jobs"),
-                        p_adjust=p_adjust, free_y=free_y, observer=observer, by=tuple(by))
+    return ReportConfig(
+        test=test,
+        alpha=_number(alpha, "alpha"),
+        vector=vector,
+        dpi=_integer(dpi, "dpi"),
+        jobs=_integer(jobs, "jobs"),
+        p_adjust=p_adjust,
+        free_y=free_y,
+        observer=observer,
+        by=tuple(by),
+    )
 
 
 # ----------------------------------------------------------------------------- transport
@@ -300,10 +346,12 @@ def _plain_strings(table: pa.Table) -> pa.Table:
     """``table`` with dictionary columns decoded (polars would make them Categorical)."""
     if not any(pa.types.is_dictionary(f.type) for f in table.schema):
         return table
-    columns = [c.cast(c.type.value_type) if pa.types.is_dictionary(c.type) else c
-               for c in table.columns]
-    fields = [pa.field(f.name, c.type, f.nullable)
-              for f, c in zip(table.schema, columns, strict=True)]
+    columns = [
+        c.cast(c.type.value_type) if pa.types.is_dictionary(c.type) else c for c in table.columns
+    ]
+    fields = [
+        pa.field(f.name, c.type, f.nullable) for f, c in zip(table.schema, columns, strict=True)
+    ]
     return pa.table(columns, schema=pa.schema(fields, metadata=table.schema.metadata))
 
 
@@ -370,9 +418,9 @@ def read(path: PathArg) -> pl.DataFrame:
     return _frame(table)
 
 
-def _synth_config(config: PathArg | Mapping[str, Any] | None, protocol_preset: str,
-                  overrides: Mapping[str, Any]) -> tuple[SynthConfig, list[dict[str, str]],
-                                                         list[str]]:
+def _synth_config(
+    config: PathArg | Mapping[str, Any] | None, protocol_preset: str, overrides: Mapping[str, Any]
+) -> tuple[SynthConfig, list[dict[str, str]], list[str]]:
     """The simulator configuration of ``config`` (None, a TOML path or a dict) under
     ``protocol_preset`` with ``overrides`` on top (validated; ConfigError by key), by the
     one merge of :func:`dsest.ingest.synth.options.configure`; also the input records (a
@@ -381,14 +429,17 @@ def _synth_config(config: PathArg | Mapping[str, Any] | None, protocol_preset: s
     from dsest.ingest.synth.preset import PROTOCOLS
 
     if not isinstance(protocol_preset, str) or protocol_preset not in PROTOCOLS:
-        raise ConfigError(f"must be one of {', '.join(PROTOCOLS)}, got {protocol_preset!r}",
-                          key="protocol_preset")
+        raise ConfigError(
+            f"must be one of {', '.join(PROTOCOLS)}, got {protocol_preset!r}", key="protocol_preset"
+        )
     for key in overrides:
         if "." in key:
             section, _, rest = key.partition(".")
-            raise ConfigError(f"dotted keys are the command line's --set form; pass the "
-                              f"section as a dict: {section}={{{rest.split('.')[0]!r}: …}}",
-                              key=key)
+            raise ConfigError(
+                f"dotted keys are the command line's --set form; pass the "
+                f"section as a dict: {section}={{{rest.split('.')[0]!r}: …}}",
+                key=key,
+            )
     if config is None:
         return configure(protocol_preset, None, overrides), [], []
     if isinstance(config, Mapping):
@@ -398,8 +449,13 @@ def _synth_config(config: PathArg | Mapping[str, Any] | None, protocol_preset: s
     return cfg, [provenance.input_record(path)], [repr(path)]
 
 
-def simulate(config: PathArg | Mapping[str, Any] | None = None, *,
-             protocol_preset: str = "paper", jobs: int = 1, **overrides: Any) -> pl.DataFrame:
+def simulate(
+    config: PathArg | Mapping[str, Any] | None = None,
+    *,
+    protocol_preset: str = "paper",
+    jobs: int = 1,
+    **overrides: Any,
+) -> pl.DataFrame:
     """Simulate trials with the built-in delayed dyad (``dsest ingest synth``).
 
     ``config``: None for the built-in H-MAN preset, the path of a TOML
@@ -429,22 +485,36 @@ def simulate(config: PathArg | Mapping[str, Any] | None = None, *,
     if protocol_preset != "paper":
         overrides = {"protocol_preset": protocol_preset, **overrides}
     size = protocol_size(cfg)
-    what = (f"the simulated trials in memory ({size.tables:,} trials of {size.samples:,} "
-            "samples)")
+    what = f"the simulated trials in memory ({size.tables:,} trials of {size.samples:,} samples)"
     problem = guards.memory_problem(size.output_bytes + size.memory_bytes(cfg), what)
     if problem is not None:
-        raise ConfigError(f"{problem}; lower protocol.repeats, duration_s or sample_rate_hz, "
-                          "or write a file with dsest ingest synth")
+        raise ConfigError(
+            f"{problem}; lower protocol.repeats, duration_s or sample_rate_hz, "
+            "or write a file with dsest ingest synth"
+        )
     out = io.BytesIO()
-    synth_file(cfg, tableio.STDIO, _call("simulate", *shown, **overrides), stdout=out,
-               jobs=jobs, inputs=inputs)
+    synth_file(
+        cfg,
+        tableio.STDIO,
+        _call("simulate", *shown, **overrides),
+        stdout=out,
+        jobs=jobs,
+        inputs=inputs,
+    )
     return _captured(out)
 
 
-def estimate(trials: TableArg, *, methods: str | Sequence[str] = METHODS,
-             offsets: str = "start", ci_level: float | None = DEFAULT_CI_LEVEL,
-             eps_m: float = DEFAULT_EPS_M, jobs: int = 1, model: str = "k",
-             robot: str | os.PathLike[str] | None = None) -> pl.DataFrame:
+def estimate(
+    trials: TableArg,
+    *,
+    methods: str | Sequence[str] = METHODS,
+    offsets: str = "start",
+    ci_level: float | None = DEFAULT_CI_LEVEL,
+    eps_m: float = DEFAULT_EPS_M,
+    jobs: int = 1,
+    model: str = "k",
+    robot: str | os.PathLike[str] | None = None,
+) -> pl.DataFrame:
     """Estimate the novice's stiffness in every trial (``dsest estimate``).
 
     ``trials``: a trials DataFrame (from :func:`simulate` or :func:`read`) or a
@@ -471,26 +541,51 @@ def estimate(trials: TableArg, *, methods: str | Sequence[str] = METHODS,
 
     config = _estimate_config(methods, offsets, ci_level, eps_m, jobs, model, robot)
     table = _table_of(trials, "trials")
-    command = _call("estimate", _shown(trials, "trials"), methods=list(config.methods),
-                    offsets=config.offsets, ci_level=config.ci_level, eps_m=config.eps_m,
-                    **({} if config.model == "k" else {"model": config.model}),
-                    **({} if robot is None else {"robot": str(robot)}))
+    command = _call(
+        "estimate",
+        _shown(trials, "trials"),
+        methods=list(config.methods),
+        offsets=config.offsets,
+        ci_level=config.ci_level,
+        eps_m=config.eps_m,
+        **({} if config.model == "k" else {"model": config.model}),
+        **({} if robot is None else {"robot": str(robot)}),
+    )
     out = io.BytesIO()
     if table is None:
-        estimate_file(_path(trials, "trials"), tableio.STDIO, config, command, warn=_warn,
-                      stdout=out)
+        estimate_file(
+            _path(trials, "trials"), tableio.STDIO, config, command, warn=_warn, stdout=out
+        )
     else:
-        estimate_file(tableio.STDIO, tableio.STDIO, config, command, warn=_warn,
-                      stdin=_ArrowStream(table), stdout=out, record_as=_LABEL.format("trials"))
+        estimate_file(
+            tableio.STDIO,
+            tableio.STDIO,
+            config,
+            command,
+            warn=_warn,
+            stdin=_ArrowStream(table),
+            stdout=out,
+            record_as=_LABEL.format("trials"),
+        )
     return _captured(out)
 
 
-def track(trials: TableArg, *, tau_s: float | None = None, window_s: float | None = None,
-          rate_hz: float = DEFAULT_RATE_HZ, methods: str | Sequence[str] = METHODS,
-          eps_m: float = DEFAULT_EPS_M, min_excitation_m: float = DEFAULT_MIN_EXCITATION_M,
-          reference: bool | None = None, offsets: str = "start",
-          jobs: int = 1, model: str = "k", velocity_window_s: float | None = None,
-          robot: str | os.PathLike[str] | None = None) -> pl.DataFrame:
+def track(
+    trials: TableArg,
+    *,
+    tau_s: float | None = None,
+    window_s: float | None = None,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    methods: str | Sequence[str] = METHODS,
+    eps_m: float = DEFAULT_EPS_M,
+    min_excitation_m: float = DEFAULT_MIN_EXCITATION_M,
+    reference: bool | None = None,
+    offsets: str = "start",
+    jobs: int = 1,
+    model: str = "k",
+    velocity_window_s: float | None = None,
+    robot: str | os.PathLike[str] | None = None,
+) -> pl.DataFrame:
     """Track the stiffness (and damping) over time in every trial (``dsest track``).
 
     ``trials``: a trials DataFrame or file. ``tau_s``: time constant of the
@@ -521,33 +616,59 @@ def track(trials: TableArg, *, tau_s: float | None = None, window_s: float | Non
     if reference is not None and not isinstance(reference, bool):
         raise ConfigError(f"must be True, False or None, got {reference!r}", key="reference")
     config = TrackConfig(
-        methods=_methods(methods), tau_s=_optional_number(tau_s, "tau_s"),
+        methods=_methods(methods),
+        tau_s=_optional_number(tau_s, "tau_s"),
         window_s=_optional_number(window_s, "window_s"),
         rate_hz=_number(rate_hz, "rate_hz"),
         eps_m=_number(eps_m, "eps_m"),
         min_excitation_m=_number(min_excitation_m, "min_excitation_m"),
-        reference=reference, offsets=_choice(offsets, "offsets"), jobs=_integer(jobs, "jobs"),
+        reference=reference,
+        offsets=_choice(offsets, "offsets"),
+        jobs=_integer(jobs, "jobs"),
         model=_choice(model, "model"),
-        velocity_window_s=velocity_window(_choice(model, "model"), _optional_number(
-            velocity_window_s, "velocity_window_s")),
-        robot=None if robot is None else robot_dynamics(robot))
+        velocity_window_s=velocity_window(
+            _choice(model, "model"), _optional_number(velocity_window_s, "velocity_window_s")
+        ),
+        robot=None if robot is None else robot_dynamics(robot),
+    )
     table = _table_of(trials, "trials")
-    kb: dict[str, Any] = {} if config.model == "k" else {
-        "model": config.model, "velocity_window_s": config.velocity_window_s,
-        **({} if robot is None else {"robot": str(robot)})}
-    command = _call("track", _shown(trials, "trials"), methods=list(config.methods),
-                    tau_s=config.tau_s, window_s=config.window_s, rate_hz=config.rate_hz,
-                    eps_m=config.eps_m, min_excitation_m=config.min_excitation_m,
-                    reference=config.reference, offsets=config.offsets, **kb)
+    kb: dict[str, Any] = (
+        {}
+        if config.model == "k"
+        else {
+            "model": config.model,
+            "velocity_window_s": config.velocity_window_s,
+            **({} if robot is None else {"robot": str(robot)}),
+        }
+    )
+    command = _call(
+        "track",
+        _shown(trials, "trials"),
+        methods=list(config.methods),
+        tau_s=config.tau_s,
+        window_s=config.window_s,
+        rate_hz=config.rate_hz,
+        eps_m=config.eps_m,
+        min_excitation_m=config.min_excitation_m,
+        reference=config.reference,
+        offsets=config.offsets,
+        **kb,
+    )
     out = io.BytesIO()
     if table is None:
-        track_file(_path(trials, "trials"), tableio.STDIO, config, command, warn=_warn,
-                   stdout=out)
+        track_file(_path(trials, "trials"), tableio.STDIO, config, command, warn=_warn, stdout=out)
         return _captured(out)
     label = _LABEL.format("trials")
     try:
-        track_file(tableio.STDIO, tableio.STDIO, config, command, warn=_warn,
-                   stdin=_ArrowStream(table), stdout=out)
+        track_file(
+            tableio.STDIO,
+            tableio.STDIO,
+            config,
+            command,
+            warn=_warn,
+            stdin=_ArrowStream(table),
+            stdout=out,
+        )
     except InputError as exc:
         raise _stdin_label(exc, label) from None
     frame = _captured(out)
@@ -555,10 +676,22 @@ def track(trials: TableArg, *, tau_s: float | None = None, window_s: float | Non
     return frame
 
 
-def report(results: TableArg, samples: TableArg | None = None, *, out_dir: PathArg,
-           tracks: TableArg | None = None, test: str = "rank-sum", alpha: float = 0.05,
-           p_adjust: str = "none", vector: str = "pdf", dpi: int = 300, free_y: bool = False,
-           observer: str | None = None, by: Sequence[str] = (), jobs: int = 1) -> Path:
+def report(
+    results: TableArg,
+    samples: TableArg | None = None,
+    *,
+    out_dir: PathArg,
+    tracks: TableArg | None = None,
+    test: str = "rank-sum",
+    alpha: float = 0.05,
+    p_adjust: str = "none",
+    vector: str = "pdf",
+    dpi: int = 300,
+    free_y: bool = False,
+    observer: str | None = None,
+    by: Sequence[str] = (),
+    jobs: int = 1,
+) -> Path:
     """Write the report folder of ``results`` (``dsest report``); returns its path.
 
     ``results``: a results DataFrame (from :func:`estimate`) or file.
@@ -594,15 +727,25 @@ def report(results: TableArg, samples: TableArg | None = None, *, out_dir: PathA
     given = {"results": results, "samples": samples, "tracks": tracks}
     tables = {k: _table_of(v, k) for k, v in given.items() if v is not None}
     shown = {k: _shown(v, k) for k, v in given.items() if v is not None}
-    command = _call("report", shown["results"],
-                    **{k: _Shown(v) for k, v in shown.items() if k != "results"},
-                    out_dir=str(out_dir), test=test, alpha=config.alpha, p_adjust=p_adjust,
-                    vector=vector, dpi=dpi, free_y=free_y, observer=observer,
-                    **({"by": list(by)} if by else {}))
+    command = _call(
+        "report",
+        shown["results"],
+        **{k: _Shown(v) for k, v in shown.items() if k != "results"},
+        out_dir=str(out_dir),
+        test=test,
+        alpha=config.alpha,
+        p_adjust=p_adjust,
+        vector=vector,
+        dpi=dpi,
+        free_y=free_y,
+        observer=observer,
+        **({"by": list(by)} if by else {}),
+    )
     # The largest in-memory input (the trials) is streamed as the job's one stdin; any
     # other one goes through a temporary Arrow IPC file.
-    streamed = next((k for k in ("samples", "tracks", "results")
-                     if tables.get(k) is not None), None)
+    streamed = next(
+        (k for k in ("samples", "tracks", "results") if tables.get(k) is not None), None
+    )
     with tempfile.TemporaryDirectory(prefix="dsest-") as tmp:
         paths: dict[str, str] = {}
         names: dict[str, str] = {}  # path read -> name in errors and provenance
@@ -621,21 +764,44 @@ def report(results: TableArg, samples: TableArg | None = None, *, out_dir: PathA
                 _write_temp(table, Path(paths[key]))
             names[paths[key]] = _LABEL.format(key)
         with _rekeyed("output", "out_dir"):
-            outcome = report_dir(paths["results"], dest, config, command,
-                                 samples=paths.get("samples"), tracks=paths.get("tracks"),
-                                 warn=_warn, stdin=stdin, names=names)
+            outcome = report_dir(
+                paths["results"],
+                dest,
+                config,
+                command,
+                samples=paths.get("samples"),
+                tracks=paths.get("tracks"),
+                warn=_warn,
+                stdin=stdin,
+                names=names,
+            )
     return outcome.directory
 
 
-def run(config: PathArg | Mapping[str, Any] | None = None, *, out_dir: PathArg,
-        protocol_preset: str = "paper", methods: str | Sequence[str] = METHODS,
-        offsets: str = "start", ci_level: float | None = DEFAULT_CI_LEVEL,
-        eps_m: float = DEFAULT_EPS_M, model: str | None = None,
-        velocity_window_s: float | None = None, robot: str | os.PathLike[str] | None = None,
-        test: str = "rank-sum", alpha: float = 0.05, p_adjust: str = "none",
-        vector: str = "pdf", dpi: int = 300, free_y: bool = False, observer: str | None = None,
-        emit_logs: PathArg | None = None, log_format: str = "csv", jobs: int = 1,
-        **overrides: Any) -> pl.DataFrame:
+def run(
+    config: PathArg | Mapping[str, Any] | None = None,
+    *,
+    out_dir: PathArg,
+    protocol_preset: str = "paper",
+    methods: str | Sequence[str] = METHODS,
+    offsets: str = "start",
+    ci_level: float | None = DEFAULT_CI_LEVEL,
+    eps_m: float = DEFAULT_EPS_M,
+    model: str | None = None,
+    velocity_window_s: float | None = None,
+    robot: str | os.PathLike[str] | None = None,
+    test: str = "rank-sum",
+    alpha: float = 0.05,
+    p_adjust: str = "none",
+    vector: str = "pdf",
+    dpi: int = 300,
+    free_y: bool = False,
+    observer: str | None = None,
+    emit_logs: PathArg | None = None,
+    log_format: str = "csv",
+    jobs: int = 1,
+    **overrides: Any,
+) -> pl.DataFrame:
     """Simulate, estimate and report into the folder ``out_dir`` (``dsest run``).
 
     ``config``, ``protocol_preset`` and ``overrides``: the simulator configuration, as for
@@ -659,8 +825,10 @@ def run(config: PathArg | Mapping[str, Any] | None = None, *, out_dir: PathArg,
     jobs = _integer(jobs, "jobs")
     cfg, inputs, shown = _synth_config(config, protocol_preset, overrides)
     chosen = run_model(cfg, None if model is None else _choice(model, "model"))
-    estimate_config = with_simulated_robots(cfg, _estimate_config(
-        methods, offsets, ci_level, eps_m, jobs, chosen, robot, velocity_window_s))
+    estimate_config = with_simulated_robots(
+        cfg,
+        _estimate_config(methods, offsets, ci_level, eps_m, jobs, chosen, robot, velocity_window_s),
+    )
     report_config = _report_config(test, alpha, p_adjust, vector, dpi, free_y, observer, jobs)
     if emit_logs is not None:
         emit_logs = _path(emit_logs, "emit_logs")
@@ -672,16 +840,39 @@ def run(config: PathArg | Mapping[str, Any] | None = None, *, out_dir: PathArg,
     if robot is not None:
         model_keys["robot"] = str(robot)
     logs = {} if emit_logs is None else {"emit_logs": emit_logs, "log_format": log_format}
-    command = _call("run", *shown, out_dir=str(out_dir), **preset,
-                    methods=list(estimate_config.methods), offsets=estimate_config.offsets,
-                    ci_level=estimate_config.ci_level, eps_m=estimate_config.eps_m,
-                    **model_keys,
-                    test=test, alpha=report_config.alpha, p_adjust=p_adjust, vector=vector,
-                    dpi=dpi, free_y=free_y, observer=observer, **logs, **overrides)
+    command = _call(
+        "run",
+        *shown,
+        out_dir=str(out_dir),
+        **preset,
+        methods=list(estimate_config.methods),
+        offsets=estimate_config.offsets,
+        ci_level=estimate_config.ci_level,
+        eps_m=estimate_config.eps_m,
+        **model_keys,
+        test=test,
+        alpha=report_config.alpha,
+        p_adjust=p_adjust,
+        vector=vector,
+        dpi=dpi,
+        free_y=free_y,
+        observer=observer,
+        **logs,
+        **overrides,
+    )
     with _rekeyed("output", "out_dir"):
-        outcome = run_dir(cfg, _path(out_dir, "out_dir"), command, estimate_config,
-                          report_config, warn=_warn, synth_inputs=inputs, logs_dir=emit_logs,
-                          log_format=log_format, jobs=jobs)
+        outcome = run_dir(
+            cfg,
+            _path(out_dir, "out_dir"),
+            command,
+            estimate_config,
+            report_config,
+            warn=_warn,
+            synth_inputs=inputs,
+            logs_dir=emit_logs,
+            log_format=log_format,
+            jobs=jobs,
+        )
     return read(outcome.results)
 
 
@@ -692,9 +883,16 @@ def _engine(scheduler: str, jobs: int) -> Any:
     return EngineSpec(scheduler=_choice(scheduler, "scheduler"), jobs=_integer(jobs, "jobs"))
 
 
-def sweep(grid: PathArg | Mapping[str, Any], *, out_dir: PathArg, scheduler: str = "local",
-          jobs: int = 1, chunk: int | None = None, force: bool = False,
-          dpi: int = 200) -> pl.DataFrame:
+def sweep(
+    grid: PathArg | Mapping[str, Any],
+    *,
+    out_dir: PathArg,
+    scheduler: str = "local",
+    jobs: int = 1,
+    chunk: int | None = None,
+    force: bool = False,
+    dpi: int = 200,
+) -> pl.DataFrame:
     """Run a simulation study over simulator keys into ``out_dir`` (``dsest sweep``).
 
     ``grid``: a grid file (TOML) or the same tables as a dict (``base``, ``grid``,
@@ -725,20 +923,43 @@ def sweep(grid: PathArg | Mapping[str, Any], *, out_dir: PathArg, scheduler: str
     if not isinstance(force, bool):
         raise ConfigError(f"must be True or False, got {force!r}", key="force")
     engine = _engine(scheduler, jobs)
-    command = _call("sweep", shown, out_dir=str(out_dir), scheduler=scheduler, chunk=chunk,
-                    force=force)
+    command = _call(
+        "sweep", shown, out_dir=str(out_dir), scheduler=scheduler, chunk=chunk, force=force
+    )
     with _rekeyed("output", "out_dir"):
-        run(spec, _path(out_dir, "out_dir"), command, engine, chunk=chunk, force=force,
-            dpi=_integer(dpi, "dpi"), grid_record=inputs, warn=_warn)
+        run(
+            spec,
+            _path(out_dir, "out_dir"),
+            command,
+            engine,
+            chunk=chunk,
+            force=force,
+            dpi=_integer(dpi, "dpi"),
+            grid_record=inputs,
+            warn=_warn,
+        )
     return pl.read_parquet(Path(out_dir) / "results.parquet")
 
 
-def plan(*, k_from: float, k_to: float, out_dir: PathArg, delay_s: float = 0.0,
-         method: str = "nwls", power: float = 0.8, alpha: float = 0.05,
-         repeats: Sequence[int] = tuple(range(2, 21)), durations_s: Sequence[float] = (),
-         experiments: int = 200, axis: str = "x",
-         config: PathArg | Mapping[str, Any] | None = None, scheduler: str = "local",
-         jobs: int = 1, dpi: int = 200, **overrides: Any) -> pl.DataFrame:
+def plan(
+    *,
+    k_from: float,
+    k_to: float,
+    out_dir: PathArg,
+    delay_s: float = 0.0,
+    method: str = "nwls",
+    power: float = 0.8,
+    alpha: float = 0.05,
+    repeats: Sequence[int] = tuple(range(2, 21)),
+    durations_s: Sequence[float] = (),
+    experiments: int = 200,
+    axis: str = "x",
+    config: PathArg | Mapping[str, Any] | None = None,
+    scheduler: str = "local",
+    jobs: int = 1,
+    dpi: int = 200,
+    **overrides: Any,
+) -> pl.DataFrame:
     """How many repeats (or how long a trial) detect ``k_from`` -> ``k_to`` (``dsest plan``).
 
     Simulates ``experiments`` experiments of each repeat count of ``repeats`` at both
@@ -762,35 +983,65 @@ def plan(*, k_from: float, k_to: float, out_dir: PathArg, delay_s: float = 0.0,
 
     base, inputs, shown = _synth_config(config, "paper", overrides)
     engine = _engine(scheduler, jobs)
-    if isinstance(repeats, range) and len(repeats) or (
-            isinstance(repeats, Sequence) and len(repeats) > 100_000):
+    if (
+        isinstance(repeats, range)
+        and len(repeats)
+        or (isinstance(repeats, Sequence) and len(repeats) > 100_000)
+    ):
         # the size guard before a long sequence is copied (a short one is checked by
         # plan()): a range's largest count is its end; any other's is at least its length
         # (the counts are distinct and >= 1)
-        largest = (max(repeats[0], repeats[-1]) if isinstance(repeats, range)
-                   else len(repeats))
-        check_size(counts=len(repeats), n_max=largest,
-                   experiments=_integer(experiments, "experiments"),
-                   durations_s=tuple(_number(d, "durations_s") for d in durations_s),
-                   base=base, engine=engine)
+        largest = max(repeats[0], repeats[-1]) if isinstance(repeats, range) else len(repeats)
+        check_size(
+            counts=len(repeats),
+            n_max=largest,
+            experiments=_integer(experiments, "experiments"),
+            durations_s=tuple(_number(d, "durations_s") for d in durations_s),
+            base=base,
+            engine=engine,
+        )
     with _rekeyed("target", "power"), _rekeyed("methods", "method"):
-        spec = PlanSpec(k_from=_number(k_from, "k_from"), k_to=_number(k_to, "k_to"),
-                        delay_s=_number(delay_s, "delay_s"), method=_choice(method, "method"),
-                        target=_number(power, "power"), alpha=_number(alpha, "alpha"),
-                        repeats=tuple(_integer(n, "repeats") for n in repeats),
-                        durations_s=tuple(_number(d, "durations_s") for d in durations_s),
-                        experiments=_integer(experiments, "experiments"),
-                        axis=_choice(axis, "axis"), base=base)
+        spec = PlanSpec(
+            k_from=_number(k_from, "k_from"),
+            k_to=_number(k_to, "k_to"),
+            delay_s=_number(delay_s, "delay_s"),
+            method=_choice(method, "method"),
+            target=_number(power, "power"),
+            alpha=_number(alpha, "alpha"),
+            repeats=tuple(_integer(n, "repeats") for n in repeats),
+            durations_s=tuple(_number(d, "durations_s") for d in durations_s),
+            experiments=_integer(experiments, "experiments"),
+            axis=_choice(axis, "axis"),
+            base=base,
+        )
         for d in spec.lengths:  # every simulator key checked before any work
             spec.protocol_config(d)
-    command = _call("plan", *shown, k_from=spec.k_from, k_to=spec.k_to, delay_s=spec.delay_s,
-                    method=spec.method, power=spec.target, alpha=spec.alpha,
-                    repeats=list(spec.repeats), durations_s=list(spec.durations_s),
-                    experiments=spec.experiments, axis=spec.axis, out_dir=str(out_dir),
-                    **overrides)
+    command = _call(
+        "plan",
+        *shown,
+        k_from=spec.k_from,
+        k_to=spec.k_to,
+        delay_s=spec.delay_s,
+        method=spec.method,
+        power=spec.target,
+        alpha=spec.alpha,
+        repeats=list(spec.repeats),
+        durations_s=list(spec.durations_s),
+        experiments=spec.experiments,
+        axis=spec.axis,
+        out_dir=str(out_dir),
+        **overrides,
+    )
     with _rekeyed("output", "out_dir"):
-        outcome = run(spec, _path(out_dir, "out_dir"), command, engine,
-                      dpi=_integer(dpi, "dpi"), inputs=inputs, warn=_warn)
+        outcome = run(
+            spec,
+            _path(out_dir, "out_dir"),
+            command,
+            engine,
+            dpi=_integer(dpi, "dpi"),
+            inputs=inputs,
+            warn=_warn,
+        )
     return power_table(outcome)
 
 

@@ -32,8 +32,9 @@ def from_numpy(values: np.ndarray, nan_is_null: bool = False) -> pa.Array:
         if nulls:
             validity = pa.py_buffer(np.packbits(~missing, bitorder="little"))
             values = np.where(missing, 0.0, values)
-    return pa.Array.from_buffers(kind, len(values), [validity, pa.py_buffer(values)],
-                                 null_count=nulls)
+    return pa.Array.from_buffers(
+        kind, len(values), [validity, pa.py_buffer(values)], null_count=nulls
+    )
 
 
 @functools.lru_cache(maxsize=16)
@@ -69,11 +70,13 @@ def same_bytes_throughout(array: pa.Array) -> bool:
         return False
     if array.type == pa.string():
         _, offsets, data = array.buffers()
-        start, end = np.frombuffer(offsets, dtype=np.int32, count=n + 1,
-                                   offset=array.offset * 4)[[0, -1]]
+        start, end = np.frombuffer(offsets, dtype=np.int32, count=n + 1, offset=array.offset * 4)[
+            [0, -1]
+        ]
         width, rest = divmod(int(end - start), n)
         if rest or not _offsets(n, width, int(start)).equals(
-                offsets.slice(array.offset * 4, (n + 1) * 4)):
+            offsets.slice(array.offset * 4, (n + 1) * 4)
+        ):
             return False
         values = data.slice(int(start), n * width) if width else None
     elif pa.types.is_integer(array.type) or pa.types.is_floating(array.type):
@@ -97,8 +100,9 @@ def as_dictionary(array: pa.Array | pa.ChunkedArray) -> pa.Array:
     if pa.types.is_dictionary(array.type):
         return array
     if array.type == pa.string() and same_bytes_throughout(array):
-        return pa.DictionaryArray.from_arrays(_zero_codes(len(array)),
-                                             repeated_string(array[0].as_py(), 1))
+        return pa.DictionaryArray.from_arrays(
+            _zero_codes(len(array)), repeated_string(array[0].as_py(), 1)
+        )
     return array.dictionary_encode()
 
 
@@ -111,14 +115,21 @@ def to_numpy(array: pa.Array | pa.ChunkedArray) -> np.ndarray:
         array = array.chunk(0) if array.num_chunks == 1 else array.combine_chunks()
     if pa.types.is_dictionary(array.type):
         array = array.dictionary_decode()
-    if array.null_count or not (pa.types.is_integer(array.type)
-                                or pa.types.is_floating(array.type)):
+    if array.null_count or not (
+        pa.types.is_integer(array.type) or pa.types.is_floating(array.type)
+    ):
         return array.to_numpy(zero_copy_only=False)
-    kind = ("f" if pa.types.is_floating(array.type)
-            else "i" if pa.types.is_signed_integer(array.type) else "u")
+    kind = (
+        "f"
+        if pa.types.is_floating(array.type)
+        else "i"
+        if pa.types.is_signed_integer(array.type)
+        else "u"
+    )
     dtype = np.dtype(f"{kind}{array.type.bit_width // 8}")
-    return np.frombuffer(array.buffers()[1], dtype=dtype, count=len(array),
-                         offset=array.offset * dtype.itemsize)
+    return np.frombuffer(
+        array.buffers()[1], dtype=dtype, count=len(array), offset=array.offset * dtype.itemsize
+    )
 
 
 def from_pylist(values: Sequence[Any], type_: pa.DataType) -> pa.Array:
@@ -134,8 +145,9 @@ def from_pylist(values: Sequence[Any], type_: pa.DataType) -> pa.Array:
         data = [b"" if v is None else str(v).encode() for v in values]
         offsets = np.zeros(n + 1, dtype=np.int32)
         np.cumsum(np.fromiter(map(len, data), dtype=np.int64, count=n), out=offsets[1:])
-        return pa.StringArray.from_buffers(n, pa.py_buffer(offsets), pa.py_buffer(b"".join(data)),
-                                           validity, nulls)
+        return pa.StringArray.from_buffers(
+            n, pa.py_buffer(offsets), pa.py_buffer(b"".join(data)), validity, nulls
+        )
     if type_ == pa.float64() or type_ == pa.int64():
         dtype = np.float64 if type_ == pa.float64() else np.int64
         array = np.fromiter((0 if v is None else v for v in values), dtype=dtype, count=n)
@@ -158,6 +170,7 @@ def repeated(value: Any, type_: pa.DataType, n: int) -> pa.Array:
     if type_ == pa.string():
         return repeated_string(str(value), n)
     if type_ == pa.float64() or type_ == pa.int64():
-        return from_numpy(np.full(n, value, dtype=np.float64 if type_ == pa.float64()
-                                  else np.int64))
+        return from_numpy(
+            np.full(n, value, dtype=np.float64 if type_ == pa.float64() else np.int64)
+        )
     raise TypeError(f"repeated: unsupported type {type_}")

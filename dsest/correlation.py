@@ -12,8 +12,9 @@ import numpy as np
 __all__ = ["lagged_correlation"]
 
 
-def lagged_correlation(a: np.ndarray, b: np.ndarray, lags: np.ndarray, *,
-                       floor: float = 0.0) -> np.ndarray:
+def lagged_correlation(
+    a: np.ndarray, b: np.ndarray, lags: np.ndarray, *, floor: float = 0.0
+) -> np.ndarray:
     """Pearson correlation of ``a[j]`` with ``b[j - L]`` over their overlap, for each lag L.
 
     ``a`` and ``b`` are sampled on one uniform grid, shape (n,), in any (matching or

@@ -38,12 +38,16 @@ from dsest.errors import InputError
 
 #: The file names a dataset is made of: the extensions a trials table can be read from.
 TABLE_SUFFIXES: tuple[str, ...] = tuple(
-    ext for ext, fmt in tableio.EXTENSIONS.items() if fmt in tableio.KIND_FORMATS["trials"])
+    ext for ext, fmt in tableio.EXTENSIONS.items() if fmt in tableio.KIND_FORMATS["trials"]
+)
 #: How Hive (and pyarrow) write a null partition value.
 NULL_VALUE = "__HIVE_DEFAULT_PARTITION__"
 #: The Arrow type of each kind of partition key.
-KEY_TYPES: dict[str, pa.DataType] = {"int64": pa.int64(), "float64": pa.float64(),
-                                     "string": pa.string()}
+KEY_TYPES: dict[str, pa.DataType] = {
+    "int64": pa.int64(),
+    "float64": pa.float64(),
+    "string": pa.string(),
+}
 #: Column of a frame read from a dataset that holds each trial's id as its own file writes
 #: it (the frame's ``trial_id`` is then qualified with the partition keys:
 #: ``subject=S01/session=1/c0``; see :mod:`dsest.jobs.report_data`).
@@ -186,7 +190,7 @@ def infer_keys(raws: Iterable[Sequence[tuple[str, str]]]) -> dict[str, str]:
 
 def infer_type(values: Sequence[str]) -> str:
     """The narrowest of ``int64``, ``float64``, ``string`` that holds every value."""
-    if values and all(_INTEGER.match(v) and -2**63 <= int(v) < 2**63 for v in values):
+    if values and all(_INTEGER.match(v) and -(2**63) <= int(v) < 2**63 for v in values):
         return "int64"
     if values and all(_finite_float(v) for v in values):
         return "float64"
@@ -224,11 +228,13 @@ def typed_value(raw: str | None, kind: str) -> KeyValue:
     return raw
 
 
-def with_keys(table: pa.Table, fields: Sequence[pa.Field],
-              values: Mapping[str, KeyValue]) -> pa.Table:
+def with_keys(
+    table: pa.Table, fields: Sequence[pa.Field], values: Mapping[str, KeyValue]
+) -> pa.Table:
     """``table`` with one constant column per partition key in front (types from ``fields``)."""
     n = table.num_rows
     columns = [repeated(values[f.name], f.type, n) for f in fields]
-    keyed = pa.Table.from_arrays([*columns, *table.columns],
-                                 schema=pa.schema([*fields, *table.schema]))
+    keyed = pa.Table.from_arrays(
+        [*columns, *table.columns], schema=pa.schema([*fields, *table.schema])
+    )
     return keyed.replace_schema_metadata(table.schema.metadata)

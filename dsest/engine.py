@@ -57,8 +57,13 @@ R = TypeVar("R")
 SCHEDULERS = ("local", "dask://HOST:PORT", "slurm")
 CLUSTER_EXTRA = "pip install 'dsest[cluster]'"
 #: SLURM defaults: one job of one core and 4 GB for an hour, in the site's default partition.
-SLURM_DEFAULTS: dict[str, Any] = {"workers": 1, "cores_per_worker": 1, "memory": "4GB",
-                                  "walltime": "01:00:00", "queue": None}
+SLURM_DEFAULTS: dict[str, Any] = {
+    "workers": 1,
+    "cores_per_worker": 1,
+    "memory": "4GB",
+    "walltime": "01:00:00",
+    "queue": None,
+}
 _SLURM_ONLY = tuple(SLURM_DEFAULTS)
 _DASK = re.compile(r"^dask://(?P<host>[^:/\s]+|\[[0-9a-fA-F:]+\]):(?P<port>\d{1,5})/?$")
 _WALLTIME = re.compile(r"^(\d+-)?\d+(:\d{1,2}){0,2}$")
@@ -93,29 +98,38 @@ class EngineSpec:
 
     def __post_init__(self) -> None:
         if self.kind == "unknown":
-            raise ConfigError(f"must be local, dask://HOST:PORT or slurm, got {self.scheduler!r}",
-                              key="scheduler")
+            raise ConfigError(
+                f"must be local, dask://HOST:PORT or slurm, got {self.scheduler!r}", key="scheduler"
+            )
         if self.jobs < 1:
             raise ConfigError(f"must be >= 1, got {self.jobs}", key="jobs")
         if self.jobs > 1 and self.kind != "local":
-            raise ConfigError(f"applies to the local scheduler only (with {self.scheduler} "
-                              "the scheduler's workers run the tasks)", key="jobs")
+            raise ConfigError(
+                f"applies to the local scheduler only (with {self.scheduler} "
+                "the scheduler's workers run the tasks)",
+                key="jobs",
+            )
         if self.kind != "slurm":
             for key in _SLURM_ONLY:
                 if getattr(self, key) is not None:
-                    raise ConfigError(f"applies to the slurm scheduler only (this run's is "
-                                      f"{self.scheduler})", key=key)
+                    raise ConfigError(
+                        f"applies to the slurm scheduler only (this run's is {self.scheduler})",
+                        key=key,
+                    )
             return
         for key in ("workers", "cores_per_worker"):
             value = getattr(self, key)
             if value is not None and value < 1:
                 raise ConfigError(f"must be >= 1, got {value}", key=key)
         if self.memory is not None and not _MEMORY.match(self.memory.strip()):
-            raise ConfigError(f"must be an amount such as 4GB or 500MB, got {self.memory!r}",
-                              key="memory")
+            raise ConfigError(
+                f"must be an amount such as 4GB or 500MB, got {self.memory!r}", key="memory"
+            )
         if self.walltime is not None and not _WALLTIME.match(self.walltime.strip()):
-            raise ConfigError(f"must be SLURM's HH:MM:SS, D-HH:MM:SS or minutes, got "
-                              f"{self.walltime!r}", key="walltime")
+            raise ConfigError(
+                f"must be SLURM's HH:MM:SS, D-HH:MM:SS or minutes, got {self.walltime!r}",
+                key="walltime",
+            )
 
     @property
     def kind(self) -> str:
@@ -158,15 +172,13 @@ def duration_text(seconds: float) -> str:
     years`` (a unit once there are two of it)."""
     if not math.isfinite(seconds):
         return "forever"
-    for unit, size in (("years", 365 * 86400.0), ("days", 86400.0), ("h", 3600.0),
-                       ("min", 60.0)):
+    for unit, size in (("years", 365 * 86400.0), ("days", 86400.0), ("h", 3600.0), ("min", 60.0)):
         if seconds >= 2 * size:
             return f"{seconds / size:.3g} {unit}"
     return f"{seconds:.3g} s"
 
 
-def run_time_problem(serial_s: float, parallel_s: float, spec: EngineSpec, what: str
-                     ) -> str | None:
+def run_time_problem(serial_s: float, parallel_s: float, spec: EngineSpec, what: str) -> str | None:
     """Why a run of ``what`` projected at ``serial_s`` seconds in this process plus
     ``parallel_s`` seconds of tasks (one worker's time) is too long for
     :data:`MAX_RUN_S` on ``spec``'s workers, or None (a dask scheduler's workers are not
@@ -175,10 +187,11 @@ def run_time_problem(serial_s: float, parallel_s: float, spec: EngineSpec, what:
     total = serial_s + (parallel_s / workers if workers else 0.0)
     if math.isfinite(total) and total <= MAX_RUN_S:
         return None
-    where = (f"on {workers} worker{'s' if workers != 1 else ''}" if workers
-             else "in this process")
-    return (f"{what} would take about {duration_text(total)} {where}, more than the "
-            f"{duration_text(MAX_RUN_S)} a run may take")
+    where = f"on {workers} worker{'s' if workers != 1 else ''}" if workers else "in this process"
+    return (
+        f"{what} would take about {duration_text(total)} {where}, more than the "
+        f"{duration_text(MAX_RUN_S)} a run may take"
+    )
 
 
 class Engine(abc.ABC):
@@ -206,8 +219,7 @@ class LocalEngine(Engine):
 
     def __init__(self, jobs: int = 1) -> None:
         self.jobs = jobs
-        self.description = ("local, inline" if jobs == 1
-                            else f"local, {jobs} worker processes")
+        self.description = "local, inline" if jobs == 1 else f"local, {jobs} worker processes"
 
     def map(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[R]:
         if self.jobs == 1:
@@ -219,11 +231,14 @@ def _process_pool(preload: str) -> Callable[[int], Executor]:
     """A maker of process pools for ``ordered_map``: ``forkserver`` children (forking this
     process would copy pyarrow's and the hash's threads mid-flight), with the task's
     module imported once in the server, not in every child."""
+
     def make(jobs: int) -> Executor:
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload([preload])
-        return ProcessPoolExecutor(jobs, mp_context=context, initializer=_worker_start,
-                                   initargs=(os.getpid(),))
+        return ProcessPoolExecutor(
+            jobs, mp_context=context, initializer=_worker_start, initargs=(os.getpid(),)
+        )
+
     return make
 
 
@@ -285,9 +300,11 @@ def require_cluster(spec: EngineSpec, module: str = "distributed") -> Any:
     try:
         return importlib.import_module(module)
     except ImportError:
-        raise ConfigError(f"{spec.scheduler} needs {module} (the cluster extra): "
-                          f"{CLUSTER_EXTRA}; --scheduler local needs nothing more",
-                          key="scheduler") from None
+        raise ConfigError(
+            f"{spec.scheduler} needs {module} (the cluster extra): "
+            f"{CLUSTER_EXTRA}; --scheduler local needs nothing more",
+            key="scheduler",
+        ) from None
 
 
 def slurm_cluster_options(spec: EngineSpec) -> dict[str, Any]:
@@ -301,8 +318,11 @@ def slurm_cluster_options(spec: EngineSpec) -> dict[str, Any]:
     """
     cores = int(spec.slurm("cores_per_worker"))
     options: dict[str, Any] = {
-        "cores": cores, "processes": cores, "memory": str(spec.slurm("memory")).strip(),
-        "walltime": str(spec.slurm("walltime")).strip(), "job_name": "dsest",
+        "cores": cores,
+        "processes": cores,
+        "memory": str(spec.slurm("memory")).strip(),
+        "walltime": str(spec.slurm("walltime")).strip(),
+        "job_name": "dsest",
         "python": sys.executable,
     }
     if spec.queue is not None:
@@ -319,9 +339,11 @@ def slurm_cluster(spec: EngineSpec) -> Any:
 
 
 def _not_a_scheduler(spec: EngineSpec, why: str) -> ConfigError:
-    return ConfigError(f"{spec.scheduler} is not a dask scheduler: {why}; give the port "
-                       "'dask scheduler' listens on (8786 by default; 8787 is its dashboard)",
-                       key="scheduler")
+    return ConfigError(
+        f"{spec.scheduler} is not a dask scheduler: {why}; give the port "
+        "'dask scheduler' listens on (8786 by default; 8787 is its dashboard)",
+        key="scheduler",
+    )
 
 
 def _resolve(host: str, port: int, timeout_s: float) -> list[tuple[Any, ...]]:
@@ -396,11 +418,17 @@ def probe_scheduler(spec: EngineSpec, timeout_s: float | None = None) -> None:
     try:
         addresses = _resolve(host, port, timeout_s)
     except TimeoutError:
-        raise ConfigError(f"cannot reach the dask scheduler at {spec.scheduler}: looking up "
-                          f"{host!r} took more than {timeout_s:g} s", key="scheduler") from None
+        raise ConfigError(
+            f"cannot reach the dask scheduler at {spec.scheduler}: looking up "
+            f"{host!r} took more than {timeout_s:g} s",
+            key="scheduler",
+        ) from None
     except OSError as exc:
-        raise ConfigError(f"cannot reach the dask scheduler at {spec.scheduler}: unknown host "
-                          f"{host!r} ({exc.strerror or exc})", key="scheduler") from None
+        raise ConfigError(
+            f"cannot reach the dask scheduler at {spec.scheduler}: unknown host "
+            f"{host!r} ({exc.strerror or exc})",
+            key="scheduler",
+        ) from None
     problem = "no address to connect to"
     for family, kind, proto, _, where in addresses:
         left = deadline - time.monotonic()
@@ -416,25 +444,31 @@ def probe_scheduler(spec: EngineSpec, timeout_s: float | None = None) -> None:
                 problem = f"no connection within {timeout_s:g} s"
                 continue
             except OSError as exc:
-                problem = ("nothing listens on that port (connection refused)"
-                           if isinstance(exc, ConnectionRefusedError)
-                           else exc.strerror or str(exc))
+                problem = (
+                    "nothing listens on that port (connection refused)"
+                    if isinstance(exc, ConnectionRefusedError)
+                    else exc.strerror or str(exc)
+                )
                 continue
             try:
                 head = _receive(sock, 8, deadline)
                 if len(head) < 8:
-                    raise _not_a_scheduler(spec, "it closed the connection without dask's "
-                                                 "handshake")
+                    raise _not_a_scheduler(
+                        spec, "it closed the connection without dask's handshake"
+                    )
                 (size,) = struct.unpack("Q", head)  # dask's frame length, native order
                 if not 0 < size <= MAX_HANDSHAKE_BYTES:
                     raise _not_a_scheduler(spec, "it answers in another protocol")
                 payload = _receive(sock, size, deadline)
             except TimeoutError:
-                raise _not_a_scheduler(spec, f"it sent nothing within {timeout_s:g} s (a "
-                                             "dask scheduler greets at once)") from None
+                raise _not_a_scheduler(
+                    spec,
+                    f"it sent nothing within {timeout_s:g} s (a dask scheduler greets at once)",
+                ) from None
             except OSError as exc:
-                raise _not_a_scheduler(spec, f"the connection failed "
-                                             f"({exc.strerror or exc})") from None
+                raise _not_a_scheduler(
+                    spec, f"the connection failed ({exc.strerror or exc})"
+                ) from None
             if len(payload) < size or not _is_handshake(payload):
                 raise _not_a_scheduler(spec, "it answers in another protocol")
             with contextlib.suppress(OSError):
@@ -443,8 +477,9 @@ def probe_scheduler(spec: EngineSpec, timeout_s: float | None = None) -> None:
             return
         finally:
             sock.close()
-    raise ConfigError(f"cannot reach the dask scheduler at {spec.scheduler}: {problem}",
-                      key="scheduler")
+    raise ConfigError(
+        f"cannot reach the dask scheduler at {spec.scheduler}: {problem}", key="scheduler"
+    )
 
 
 def check_engine(spec: EngineSpec) -> None:
@@ -460,8 +495,11 @@ def check_engine(spec: EngineSpec) -> None:
     if spec.kind == "slurm":
         require_cluster(spec, "dask_jobqueue")
         if shutil.which("sbatch") is None:
-            raise ConfigError("SLURM's sbatch is not on the PATH: run on a SLURM login node, "
-                              "or use --scheduler local", key="scheduler")
+            raise ConfigError(
+                "SLURM's sbatch is not on the PATH: run on a SLURM login node, "
+                "or use --scheduler local",
+                key="scheduler",
+            )
 
 
 def open_engine(spec: EngineSpec) -> Engine:
@@ -480,11 +518,13 @@ def open_engine(spec: EngineSpec) -> Engine:
             client = distributed.Client(spec.address, timeout=_CONNECT_TIMEOUT_S)
         except Exception as exc:  # noqa: BLE001 - it answered the probe, then failed: say so
             text = str(exc).splitlines()[0] if str(exc) else "the connection failed"
-            raise ConfigError(f"cannot reach the dask scheduler at {spec.scheduler}: {text}",
-                              key="scheduler") from None
+            raise ConfigError(
+                f"cannot reach the dask scheduler at {spec.scheduler}: {text}", key="scheduler"
+            ) from None
         workers = len(client.scheduler_info().get("workers", {}))
-        return DaskEngine(client, description=f"dask scheduler {spec.address}, "
-                                              f"{workers} workers now")
+        return DaskEngine(
+            client, description=f"dask scheduler {spec.address}, {workers} workers now"
+        )
     cluster = slurm_cluster(spec)
     try:
         cluster.scale(jobs=int(spec.slurm("workers")))
@@ -492,7 +532,11 @@ def open_engine(spec: EngineSpec) -> Engine:
     except BaseException:
         cluster.close()
         raise
-    return DaskEngine(client, cluster, description=(
-        f"slurm, {spec.slurm('workers')} jobs x {spec.slurm('cores_per_worker')} cores "
-        f"(they start when SLURM schedules them)"))
-
+    return DaskEngine(
+        client,
+        cluster,
+        description=(
+            f"slurm, {spec.slurm('workers')} jobs x {spec.slurm('cores_per_worker')} cores "
+            f"(they start when SLURM schedules them)"
+        ),
+    )

@@ -62,9 +62,7 @@ class InputError(DsestError):
         parts.append(self.problem)
         return ": ".join(parts).replace("\n", " ")
 
-    def located(
-        self, *, file: str | Path | None = None, trial: str | None = None
-    ) -> InputError:
+    def located(self, *, file: str | Path | None = None, trial: str | None = None) -> InputError:
         """The same error with the file and/or trial filled in where they were unknown."""
         return InputError(
             self.problem,
@@ -149,24 +147,36 @@ def excerpt(data: str | bytes, limit: int = 60) -> str:
 
 #: A hidden temporary of :mod:`dsest.publish` (``.NAME.PID.HEX.tmp`` or ``.staging``) at the
 #: start of a path component: what the user knows of it is NAME, its destination.
-_HIDDEN = re.compile(r"(?<![^/'\"\s(])\.(?P<name>[^/\x00]+?)\.\d+\.[0-9a-f]{8}\."
-                     r"(?:tmp|staging)(?=$|[/'\"\s:;,)])")
+_HIDDEN = re.compile(
+    r"(?<![^/'\"\s(])\.(?P<name>[^/\x00]+?)\.\d+\.[0-9a-f]{8}\."
+    r"(?:tmp|staging)(?=$|[/'\"\s:;,)])"
+)
 
 #: What went wrong and what to do, for the errors of the OS that are the user's to fix
 #: (permissions, space, names, file systems): the CLI exits 2 with them, not 1.
 OS_PROBLEMS: dict[int, tuple[str, str]] = {
     errno.EACCES: ("permission denied", "check its permissions, or choose another folder"),
     errno.EPERM: ("operation not permitted", "check its permissions, or choose another folder"),
-    errno.EROFS: ("the file system is read-only",
-                  "choose a folder on a file system that can be written"),
-    errno.ENOSPC: ("no space left on the device",
-                   "free some space, or choose a folder on another file system"),
-    errno.EDQUOT: ("the disk quota is exceeded",
-                   "free some space, or choose a folder on another file system"),
-    errno.EFBIG: ("the file is too large for the file system",
-                  "choose a folder on another file system"),
-    errno.ENAMETOOLONG: ("the name is too long for the file system",
-                         "choose a shorter name or a shorter path"),
+    errno.EROFS: (
+        "the file system is read-only",
+        "choose a folder on a file system that can be written",
+    ),
+    errno.ENOSPC: (
+        "no space left on the device",
+        "free some space, or choose a folder on another file system",
+    ),
+    errno.EDQUOT: (
+        "the disk quota is exceeded",
+        "free some space, or choose a folder on another file system",
+    ),
+    errno.EFBIG: (
+        "the file is too large for the file system",
+        "choose a folder on another file system",
+    ),
+    errno.ENAMETOOLONG: (
+        "the name is too long for the file system",
+        "choose a shorter name or a shorter path",
+    ),
     errno.EISDIR: ("is a folder, not a file", "give a file name"),
     errno.ENOTDIR: ("a part of the path is not a folder", "check the path"),
     errno.ENOENT: ("no such file or folder", "check the path"),
@@ -174,13 +184,11 @@ OS_PROBLEMS: dict[int, tuple[str, str]] = {
     errno.ELOOP: ("too many levels of symbolic links", "check the path"),
     errno.EMLINK: ("too many links", "choose another folder"),
     errno.ETXTBSY: ("the file is busy", "run again when whatever uses it has finished"),
-    errno.EBUSY: ("the file or device is busy",
-                  "run again when whatever uses it has finished"),
+    errno.EBUSY: ("the file or device is busy", "run again when whatever uses it has finished"),
     errno.EIO: ("input/output error", "check the disk or the network share, then run again"),
     errno.ESTALE: ("stale file handle (a network share changed under dsest)", "run again"),
     errno.EMFILE: ("too many open files", "raise the limit (ulimit -n) or use fewer --jobs"),
-    errno.ENFILE: ("too many open files in the system",
-                   "close other programs or use fewer --jobs"),
+    errno.ENFILE: ("too many open files in the system", "close other programs or use fewer --jobs"),
 }
 
 #: A path quoted in pyarrow's OSError messages (``Failed to open local file 'PATH'``).
@@ -208,8 +216,7 @@ def _text(exc: OSError) -> str:
 def name_os_error(exc: BaseException, path: str | Path) -> None:
     """Let an OSError of a writer that says no path (pyarrow's, polars', a plain write on a
     full disk) name ``path``, the file it was writing (as the user knows it)."""
-    if (isinstance(exc, OSError) and exc.filename is None
-            and not _ARROW_PATH.search(_text(exc))):
+    if isinstance(exc, OSError) and exc.filename is None and not _ARROW_PATH.search(_text(exc)):
         if exc.errno is None and (number := os_errno(exc)) is not None:
             exc.errno, exc.strerror = number, _text(exc)  # so that str() still says it
         exc.filename = str(path)
@@ -229,11 +236,12 @@ def short_path(path: str, each: int = 60, limit: int = 200) -> str:
     parts = path.split("/")
     if len(path) <= limit and all(len(p) <= each for p in parts):
         return path
-    text = "/".join(p if len(p) <= each
-                    else f"{p[:each - 20]}…({len(os.fsencode(p))} bytes)" for p in parts)
+    text = "/".join(
+        p if len(p) <= each else f"{p[: each - 20]}…({len(os.fsencode(p))} bytes)" for p in parts
+    )
     if len(text) > limit:
         size = len(os.fsencode(path))
-        text = f"{text[:limit // 3]}…{text[-limit // 2:]} (a path of {size} bytes)"
+        text = f"{text[: limit // 3]}…{text[-limit // 2 :]} (a path of {size} bytes)"
     return text
 
 

@@ -49,9 +49,11 @@ class FolderLock:
             except BlockingIOError:
                 holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
                 os.close(fd)
-                raise FolderBusy(f"another dsest run (PID {holder}) is writing {self.folder}; "
-                                 "wait for it to finish or choose another folder",
-                                 key="output") from None
+                raise FolderBusy(
+                    f"another dsest run (PID {holder}) is writing {self.folder}; "
+                    "wait for it to finish or choose another folder",
+                    key="output",
+                ) from None
             except OSError as exc:  # no locks on this filesystem
                 os.close(fd)
                 if created:
@@ -101,18 +103,26 @@ class FolderLock:
         """The ConfigError of a lock path that cannot hold a lock file."""
         where = f"where dsest keeps the lock of {self.folder} while it writes it"
         if exc.errno == errno.EISDIR:
-            problem = (f"{self.path} is a folder, {where}; remove or rename it, or choose "
-                       "another output folder")
+            problem = (
+                f"{self.path} is a folder, {where}; remove or rename it, or choose "
+                "another output folder"
+            )
         elif exc.errno == errno.ELOOP:
-            problem = (f"{self.path} is a symbolic link, {where}; remove it, or choose "
-                       "another output folder")
+            problem = (
+                f"{self.path} is a symbolic link, {where}; remove it, or choose "
+                "another output folder"
+            )
         elif exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
-            problem = (f"cannot create the lock file {self.path} ({exc.strerror}): "
-                       f"{self.path.parent} is not writable; make it writable, or choose "
-                       "another output folder")
+            problem = (
+                f"cannot create the lock file {self.path} ({exc.strerror}): "
+                f"{self.path.parent} is not writable; make it writable, or choose "
+                "another output folder"
+            )
         else:
-            problem = (f"cannot use the lock file {self.path} ({exc.strerror}), {where}; "
-                       "choose another output folder")
+            problem = (
+                f"cannot use the lock file {self.path} ({exc.strerror}), {where}; "
+                "choose another output folder"
+            )
         return ConfigError(problem, key="output")
 
 

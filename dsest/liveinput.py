@@ -25,8 +25,13 @@ class LiveInput(io.RawIOBase):
     byte read is hashed (``digest``).
     """
 
-    def __init__(self, fd: int, idle_timeout_s: float | None = None, poll_s: float = 0.02,
-                 close_fd: bool = False) -> None:
+    def __init__(
+        self,
+        fd: int,
+        idle_timeout_s: float | None = None,
+        poll_s: float = 0.02,
+        close_fd: bool = False,
+    ) -> None:
         super().__init__()
         self.fd = fd
         self.regular = stat.S_ISREG(os.fstat(fd).st_mode)
@@ -101,8 +106,9 @@ class PrefixedInput(io.RawIOBase):
         return len(data)
 
 
-def open_live(src: str | Path, idle_timeout_s: float | None = None,
-              stdin: IO[bytes] | None = None) -> tuple[str, LiveInput]:
+def open_live(
+    src: str | Path, idle_timeout_s: float | None = None, stdin: IO[bytes] | None = None
+) -> tuple[str, LiveInput]:
     """Open a file that may still grow, or stdin, for following (``dsest track --follow``).
 
     Returns the input's name and its :class:`LiveInput`.
@@ -113,8 +119,9 @@ def open_live(src: str | Path, idle_timeout_s: float | None = None,
         try:
             fd = stream.fileno()
         except (AttributeError, OSError, io.UnsupportedOperation):
-            raise ConfigError("--follow needs a real stdin (a pipe or a file)",
-                              key="follow") from None
+            raise ConfigError(
+                "--follow needs a real stdin (a pipe or a file)", key="follow"
+            ) from None
         return "<stdin>", LiveInput(fd, idle_timeout_s)
     path = Path(name)
     if not path.exists():

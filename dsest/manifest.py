@@ -144,8 +144,7 @@ class Manifest:
     files: dict[str, Entry] = field(default_factory=dict)
     folders: set[str] = field(default_factory=set)
     dsest_version: str = dsest.__version__
-    _known: tuple[int, set[str]] | None = field(default=None, init=False, repr=False,
-                                                compare=False)
+    _known: tuple[int, set[str]] | None = field(default=None, init=False, repr=False, compare=False)
 
     @classmethod
     def read(cls, folder: str | Path) -> Manifest | None:
@@ -159,10 +158,14 @@ class Manifest:
             data = json.loads(path.read_text(encoding="utf-8"))
             if data.get("format") != FORMAT or int(data.get("version", 0)) > VERSION:
                 return None
-            files = {str(rel): Entry(int(e["size"]), str(e["sha256"]),
-                                     (int(e["stamp"][0]), int(e["stamp"][1]),
-                                      int(e["stamp"][2])))
-                     for rel, e in data["files"].items()}
+            files = {
+                str(rel): Entry(
+                    int(e["size"]),
+                    str(e["sha256"]),
+                    (int(e["stamp"][0]), int(e["stamp"][1]), int(e["stamp"][2])),
+                )
+                for rel, e in data["files"].items()
+            }
             folders = {str(rel) for rel in data.get("folders", [])}
         except (OSError, ValueError, TypeError, KeyError, IndexError, AttributeError):
             return None
@@ -171,10 +174,15 @@ class Manifest:
     def to_json(self) -> str:
         """The manifest as its file holds it."""
         data: dict[str, Any] = {
-            "format": FORMAT, "version": VERSION, "dsest_version": self.dsest_version,
-            "files": {rel: {"size": e.size, "sha256": e.sha256, "stamp": list(e.stamp)}
-                      for rel, e in sorted(self.files.items())},
-            "folders": sorted(self.folders)}
+            "format": FORMAT,
+            "version": VERSION,
+            "dsest_version": self.dsest_version,
+            "files": {
+                rel: {"size": e.size, "sha256": e.sha256, "stamp": list(e.stamp)}
+                for rel, e in sorted(self.files.items())
+            },
+            "folders": sorted(self.folders),
+        }
         return json.dumps(data, indent=1) + "\n"
 
     def write(self, folder: str | Path) -> None:
@@ -217,10 +225,10 @@ def record(folder: str | Path) -> Manifest:
     the files hashed."""
     root = Path(folder)
     found = [(rel.as_posix(), is_dir) for rel, is_dir in walk(root)]
-    return Manifest({rel: Entry.of(root / rel) for rel, is_dir in found
-                     if not is_dir and rel != NAME},
-                    {rel for rel, is_dir in found if is_dir})
+    return Manifest(
+        {rel: Entry.of(root / rel) for rel, is_dir in found if not is_dir and rel != NAME},
+        {rel for rel, is_dir in found if is_dir},
+    )
 
 
-__all__ = ["NAME", "Entry", "Manifest", "hash_ahead", "record", "sha256_of", "stamp_of",
-           "walk"]
+__all__ = ["NAME", "Entry", "Manifest", "hash_ahead", "record", "sha256_of", "stamp_of", "walk"]

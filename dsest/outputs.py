@@ -51,8 +51,11 @@ def check_output(
         except OSError:
             continue
         if (st.st_dev, st.st_ino) == (out.st_dev, out.st_ino):
-            raise ConfigError(f"{str(dest)!r} is the input {str(name)!r}; writing it would "
-                              "destroy the input; choose another output", key="output")
+            raise ConfigError(
+                f"{str(dest)!r} is the input {str(name)!r}; writing it would "
+                "destroy the input; choose another output",
+                key="output",
+            )
     return fmt
 
 
@@ -83,13 +86,19 @@ def check_writable(dest: str | Path, key: str = "output") -> None:
     extra = len(temp_name(path, "staging").name) - len(os.path.basename(path))
     name = os.path.basename(path)
     if len(os.fsencode(name)) + extra > name_max:
-        raise ConfigError(f"{short_path(given)}: the name is too long for the file system "
-                          f"({len(os.fsencode(name))} bytes; at most {name_max - extra} here); "
-                          "choose a shorter name", key=key)
+        raise ConfigError(
+            f"{short_path(given)}: the name is too long for the file system "
+            f"({len(os.fsencode(name))} bytes; at most {name_max - extra} here); "
+            "choose a shorter name",
+            key=key,
+        )
     if len(os.fsencode(path)) + extra >= path_max:
-        raise ConfigError(f"{short_path(given)}: the path is too long for the file system "
-                          f"({len(os.fsencode(path))} bytes; at most {path_max - 1 - extra}); "
-                          "choose a shorter path", key=key)
+        raise ConfigError(
+            f"{short_path(given)}: the path is too long for the file system "
+            f"({len(os.fsencode(path))} bytes; at most {path_max - 1 - extra}); "
+            "choose a shorter path",
+            key=key,
+        )
     probe = temp_name(given.rstrip("/") or given)
     try:
         os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
@@ -107,9 +116,11 @@ def check_writable(dest: str | Path, key: str = "output") -> None:
         return
     free = (st.f_bfree if os.geteuid() == 0 else st.f_bavail) * st.f_frsize
     if st.f_blocks and free < MIN_FREE_BYTES:  # f_blocks 0: a file system that does not say
-        raise ConfigError(f"{short_path(given)}: the file system is full ({free // 1024} KiB "
-                          "free); free some space, or choose a folder on another file system",
-                          key=key)
+        raise ConfigError(
+            f"{short_path(given)}: the file system is full ({free // 1024} KiB "
+            "free); free some space, or choose a folder on another file system",
+            key=key,
+        )
 
 
 def check_not_terminal(stream: IO[bytes]) -> None:

@@ -53,37 +53,48 @@ class Layout:
         if self._folder_name(name):
             return True
         if not parents:
-            return name in self.files or any(fnmatch.fnmatchcase(name, p)
-                                             for p in self.patterns)
+            return name in self.files or any(fnmatch.fnmatchcase(name, p) for p in self.patterns)
         return name in self.sub_files
 
     def _folder_name(self, name: str) -> bool:
         return any(fnmatch.fnmatchcase(name, p) for p in self.folders)
 
 
-def _in_the_way(dest: Path, rel: PurePosixPath, found: Manifest | None,
-                folder: PurePosixPath | None = None, layout: Layout | None = None
-                ) -> ConfigError:
+def _in_the_way(
+    dest: Path,
+    rel: PurePosixPath,
+    found: Manifest | None,
+    folder: PurePosixPath | None = None,
+    layout: Layout | None = None,
+) -> ConfigError:
     """The refusal of the file ``dest/rel``, at a place this kind of run writes, that dsest
     did not write (or that changed since); ``folder``: the sub-folder it is in when that
     whole sub-folder is not dsest's (of a name of ``layout.folders``)."""
     move = f"move it out of {dest}"
     if folder is not None:
-        names = ", ".join(p.replace("*=*", "KEY=VALUE") for p in layout.folders) \
-            if layout is not None else "its sub-folders"
+        names = (
+            ", ".join(p.replace("*=*", "KEY=VALUE") for p in layout.folders)
+            if layout is not None
+            else "its sub-folders"
+        )
         where = f"this command writes sub-folders named like {dest / folder} ({names})"
         move = f"move {dest / folder} out of {dest}"
     else:
         where = "this command writes a file of that name"
     if found is None:
-        what = (f"dsest did not write this file ({dest} has no {manifest.NAME}: a folder made "
-                "by another program or by an older dsest)")
+        what = (
+            f"dsest did not write this file ({dest} has no {manifest.NAME}: a folder made "
+            "by another program or by an older dsest)"
+        )
     elif folder is None and str(rel) in found.files:
         what = "this file changed since dsest wrote it"
     else:
         what = f"dsest did not write this file ({manifest.NAME} does not list it)"
-    return ConfigError(f"{dest / rel}: {what}, and {where}; nothing was written: {move}, "
-                       "or choose another output folder", key="output")
+    return ConfigError(
+        f"{dest / rel}: {what}, and {where}; nothing was written: {move}, "
+        "or choose another output folder",
+        key="output",
+    )
 
 
 def _first_file(folder: Path) -> PurePosixPath | None:
@@ -111,8 +122,9 @@ def check_outputs(dest: str | Path, writes: Layout | Collection[str]) -> None:
         raise _in_the_way(dest, problem[0], found, problem[1], layout)
 
 
-def _foreign(dest: Path, here: PurePosixPath, layout: Layout, found: Manifest | None
-             ) -> tuple[PurePosixPath, PurePosixPath | None] | None:
+def _foreign(
+    dest: Path, here: PurePosixPath, layout: Layout, found: Manifest | None
+) -> tuple[PurePosixPath, PurePosixPath | None] | None:
     """The first file below ``dest/here`` that :func:`check_outputs` refuses, and the
     sub-folder it is in when that whole sub-folder is the user's; None if there is none."""
     try:
@@ -144,8 +156,7 @@ class Sorting:
     listed in ``record``) and the user's (carried over); what was decided is kept, so that
     a file that appears in the old folder after the sorting is not lost (:meth:`rescue`)."""
 
-    def __init__(self, dest: Path, layout: Layout, old: Manifest | None,
-                 record: Manifest) -> None:
+    def __init__(self, dest: Path, layout: Layout, old: Manifest | None, record: Manifest) -> None:
         self.dest, self.layout, self.old, self.record = dest, layout, old, record
         self.decided: set[str] = set()
 

@@ -14,9 +14,13 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 
-def ordered_map(fn: Callable[[T], R], items: Iterable[T], jobs: int = 1,
-                depth: int | None = None,
-                executor: Callable[[int], Executor] | None = None) -> Iterator[R]:
+def ordered_map(
+    fn: Callable[[T], R],
+    items: Iterable[T],
+    jobs: int = 1,
+    depth: int | None = None,
+    executor: Callable[[int], Executor] | None = None,
+) -> Iterator[R]:
     """``fn(item)`` for every item, in input order, on ``jobs`` workers.
 
     At most ``depth`` (default ``2 * jobs``) items are in flight, so memory stays

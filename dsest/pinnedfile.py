@@ -44,8 +44,10 @@ _DIGESTS: dict[tuple[int, int, int, int, int], str] = {}
 
 #: The problem of a file that changed while it was read (its size, modification time or
 #: inode moved): reported instead of whatever decoding error the new bytes gave.
-MODIFIED = ("the file was modified while dsest was reading it; run again once whatever "
-            "writes it has finished")
+MODIFIED = (
+    "the file was modified while dsest was reading it; run again once whatever "
+    "writes it has finished"
+)
 
 
 def _identity(st: os.stat_result) -> tuple[int, int, int, int, int]:
@@ -127,8 +129,7 @@ class PinnedFile:
         """The digest, after checking that the file did not change while it was read."""
         self._join()
         if self._error is not None:
-            raise InputError(f"cannot read the file: {first_line(self._error)}",
-                             file=self.name)
+            raise InputError(f"cannot read the file: {first_line(self._error)}", file=self.name)
         self.check_unchanged()
         if self._value is None and not self._hashed:
             raise ValueError(f"{self.name} was opened with hashing=False: no SHA-256")
@@ -145,7 +146,10 @@ class PinnedFile:
             return False
         before = self._stat
         return (now.st_size, now.st_mtime_ns, now.st_ino) != (
-            before.st_size, before.st_mtime_ns, before.st_ino)
+            before.st_size,
+            before.st_mtime_ns,
+            before.st_ino,
+        )
 
     def check_unchanged(self) -> None:
         if self.changed():

@@ -135,8 +135,9 @@ def _default_mode() -> int:
     return 0o666 & ~umask
 
 
-def check_folder_destination(dest: str | Path, writes: Layout | Collection[str] | None = None
-                             ) -> Path:
+def check_folder_destination(
+    dest: str | Path, writes: Layout | Collection[str] | None = None
+) -> Path:
     """The folder destination as an absolute, resolved path; ConfigError for one that
     cannot be a report folder: ``-``, a file, the root, a missing parent; and, given
     ``writes`` (the run's :class:`Layout`), for one that holds a file in the run's way
@@ -151,13 +152,13 @@ def check_folder_destination(dest: str | Path, writes: Layout | Collection[str] 
     given = str(dest)
     dest = Path(os.path.realpath(dest))
     if dest.parent == dest:
-        raise ConfigError(f"cannot write a report folder over {given!r} (the root)",
-                          key="output")
+        raise ConfigError(f"cannot write a report folder over {given!r} (the root)", key="output")
     if dest.exists() and not dest.is_dir():
         raise ConfigError(f"{dest} exists and is not a folder", key="output")
     if not dest.parent.is_dir():
-        raise ConfigError(f"the folder {dest.parent} (where {dest.name} would go) does not "
-                          "exist", key="output")
+        raise ConfigError(
+            f"the folder {dest.parent} (where {dest.name} would go) does not exist", key="output"
+        )
     check_writable(dest)
     if writes is not None:
         check_outputs(dest, writes)
@@ -228,8 +229,7 @@ def _exchange(a: Path, b: Path) -> None:
     libc = ctypes.CDLL(None, use_errno=True)
     fn = getattr(libc, "renameat2", None)
     if fn is not None:
-        fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
-                       ctypes.c_uint]
+        fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
         if fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
             return
         err = ctypes.get_errno()
@@ -243,6 +243,18 @@ def _exchange(a: Path, b: Path) -> None:
     os.rename(aside, a)
 
 
-__all__ = ["FolderBusy", "FolderLock", "Layout", "atomic_file", "check_folder_destination",
-           "check_outputs", "forget", "pid_alive", "remove_dead_temporaries", "remove_stale",
-           "staged_folder", "temp_name", "was_published"]
+__all__ = [
+    "FolderBusy",
+    "FolderLock",
+    "Layout",
+    "atomic_file",
+    "check_folder_destination",
+    "check_outputs",
+    "forget",
+    "pid_alive",
+    "remove_dead_temporaries",
+    "remove_stale",
+    "staged_folder",
+    "temp_name",
+    "was_published",
+]

@@ -31,8 +31,11 @@ def sniff(head: bytes) -> Format | None:
 
 #: Output formats by file extension; ``-`` is an Arrow IPC stream on stdout.
 EXTENSIONS: dict[str, OutputFormat] = {
-    ".parquet": "parquet", ".arrow": "arrow_file", ".ipc": "arrow_file",
-    ".csv": "csv", ".mat": "mat",
+    ".parquet": "parquet",
+    ".arrow": "arrow_file",
+    ".ipc": "arrow_file",
+    ".csv": "csv",
+    ".mat": "mat",
 }
 #: What each kind of table may be written as: trials are long (one row per sample) and
 #: go to Parquet or Arrow; results and tracks are flat tables that also go to CSV and
@@ -52,11 +55,21 @@ def output_format(dest: str | Path, kind: str = "results") -> OutputFormat:
     fmt = EXTENSIONS.get(Path(dest).suffix.lower())
     if fmt is None or fmt not in allowed:
         names = ", ".join(e for e, f in EXTENSIONS.items() if f in allowed)
-        raise ConfigError(f"cannot tell the format of {str(dest)!r} from its extension; "
-                          f"a {kind} file is written as {names} (or - for an Arrow IPC "
-                          "stream on stdout)", key="output")
+        raise ConfigError(
+            f"cannot tell the format of {str(dest)!r} from its extension; "
+            f"a {kind} file is written as {names} (or - for an Arrow IPC "
+            "stream on stdout)",
+            key="output",
+        )
     return fmt
 
 
-__all__ = ["EXTENSIONS", "KIND_FORMATS", "STDIO", "Format", "OutputFormat", "output_format",
-           "sniff"]
+__all__ = [
+    "EXTENSIONS",
+    "KIND_FORMATS",
+    "STDIO",
+    "Format",
+    "OutputFormat",
+    "output_format",
+    "sniff",
+]

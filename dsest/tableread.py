@@ -87,9 +87,12 @@ class TableSource:
         """Raise :class:`InputError` unless this is the version ``expected`` of the file
         (the one the other parts of a file split across workers read)."""
         if self.identity() != expected:
-            raise InputError("the file was modified while dsest was reading it (its trials "
-                             "were read from two versions of it); run again once whatever "
-                             "writes it has finished", file=self.name)
+            raise InputError(
+                "the file was modified while dsest was reading it (its trials "
+                "were read from two versions of it); run again once whatever "
+                "writes it has finished",
+                file=self.name,
+            )
 
     def sha256_ready(self) -> bool:
         """Whether :meth:`sha256` would return at once (a file's hash runs in the background)."""
@@ -110,12 +113,14 @@ class TableSource:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def _chunks(self, columns: Sequence[str] | None, jobs: int,
-                row_groups: range | None = None) -> Iterator[pa.Table]:
+    def _chunks(
+        self, columns: Sequence[str] | None, jobs: int, row_groups: range | None = None
+    ) -> Iterator[pa.Table]:
         if self._parquet is not None:
             pf = self._parquet
             cols = list(pf.schema_arrow.names) if columns is None else list(columns)
             groups = range(pf.num_row_groups) if row_groups is None else row_groups
+
             # Row group by row group, read (and decompressed) by one background thread up
             # to two row groups ahead, so that it overlaps the caller's work on a trial:
             # memory stays bounded by a few trials. One reader thread only: a
@@ -133,7 +138,9 @@ class TableSource:
             yield table if columns is None else table.select(list(columns))
 
     def iter_trials(
-        self, columns: Sequence[str] | None = None, jobs: int = 1,
+        self,
+        columns: Sequence[str] | None = None,
+        jobs: int = 1,
         row_groups: range | None = None,
     ) -> Iterator[pa.Table]:
         """Yield one table per trial, in file order, reading only ``columns``.
@@ -173,16 +180,22 @@ class TableSource:
             self._check_unchanged(exc)
             raise InputError(f"cannot read table data: {first_line(exc)}", file=self.name) from exc
         if not tables:
-            table = self.schema.empty_table() if columns is None else pa.table(
-                {c: pa.array([], self.schema.field(c).type) for c in columns})
+            table = (
+                self.schema.empty_table()
+                if columns is None
+                else pa.table({c: pa.array([], self.schema.field(c).type) for c in columns})
+            )
         else:
             table = pa.concat_tables(tables)
         for name in self._constants:
             if name in table.column_names:
                 i = table.schema.get_field_index(name)
                 column = table.column(i)
-                table = table.set_column(i, table.schema.field(i).with_type(
-                    column.type.value_type), column.cast(column.type.value_type))
+                table = table.set_column(
+                    i,
+                    table.schema.field(i).with_type(column.type.value_type),
+                    column.cast(column.type.value_type),
+                )
         return table
 
 
@@ -228,7 +241,9 @@ def split_trials(chunks: Iterable[pa.Table], name: str) -> Iterator[pa.Table]:
             if tid in seen:
                 raise InputError(
                     "rows of this trial are not contiguous (sort by trial_id, then t)",
-                    file=name, trial=tid, column=TRIAL_KEY,
+                    file=name,
+                    trial=tid,
+                    column=TRIAL_KEY,
                 )
             seen.add(tid)
             pending, pending_id = [part], tid
@@ -236,8 +251,9 @@ def split_trials(chunks: Iterable[pa.Table], name: str) -> Iterator[pa.Table]:
         yield pa.concat_tables(pending) if len(pending) > 1 else pending[0]
 
 
-def open_source(name: str | Path, stdin: IO[bytes] | None = None, *,
-                hashing: bool = True) -> TableSource:
+def open_source(
+    name: str | Path, stdin: IO[bytes] | None = None, *, hashing: bool = True
+) -> TableSource:
     """Open a Parquet file, Arrow IPC file or Arrow IPC stream; ``-`` reads stdin.
 
     The file is opened once: its samples, metadata and SHA-256 come from the same
@@ -286,16 +302,29 @@ def _open_pinned(pinned: PinnedFile) -> TableSource:
             pf, constants = _parquet_file(mapped)
             meta = dict(pf.schema_arrow.metadata or {})
             meta.update(pf.metadata.metadata or {})
-            return TableSource(name, fmt, pf.schema_arrow, meta, _parquet=pf, _file=pinned,
-                               _constants=constants)
+            return TableSource(
+                name, fmt, pf.schema_arrow, meta, _parquet=pf, _file=pinned, _constants=constants
+            )
         if fmt == "arrow_file":
             reader = ipc.open_file(mapped)
             batches = (reader.get_batch(i) for i in range(reader.num_record_batches))
-            return TableSource(name, fmt, reader.schema, dict(reader.schema.metadata or {}),
-                               _batches=batches, _file=pinned)
+            return TableSource(
+                name,
+                fmt,
+                reader.schema,
+                dict(reader.schema.metadata or {}),
+                _batches=batches,
+                _file=pinned,
+            )
         stream = ipc.open_stream(mapped)
-        return TableSource(name, fmt, stream.schema, dict(stream.schema.metadata or {}),
-                           _batches=iter(stream), _file=pinned)
+        return TableSource(
+            name,
+            fmt,
+            stream.schema,
+            dict(stream.schema.metadata or {}),
+            _batches=iter(stream),
+            _file=pinned,
+        )
     except (pa.ArrowException, OSError) as exc:
         if pinned.changed():
             raise InputError(MODIFIED, file=name) from exc
@@ -313,15 +342,20 @@ def _parquet_file(source: Any) -> tuple[pq.ParquetFile, tuple[str, ...]]:
     any string column whose statistics say it is one value in every row group.
     """
     probe = pq.ParquetFile(source)
-    strings = [f.name for f in probe.schema_arrow
-               if pa.types.is_string(f.type) or pa.types.is_large_string(f.type)]
+    strings = [
+        f.name
+        for f in probe.schema_arrow
+        if pa.types.is_string(f.type) or pa.types.is_large_string(f.type)
+    ]
     named = [n for n in strings if n in _DICTIONARY_COLUMNS]
-    constants = tuple(n for n in strings
-                      if n not in named and row_group_values(probe.metadata, n) is not None)
+    constants = tuple(
+        n for n in strings if n not in named and row_group_values(probe.metadata, n) is not None
+    )
     if not named and not constants:
         return probe, ()
-    return pq.ParquetFile(source, metadata=probe.metadata,
-                          read_dictionary=[*named, *constants]), constants
+    return pq.ParquetFile(
+        source, metadata=probe.metadata, read_dictionary=[*named, *constants]
+    ), constants
 
 
 def row_group_values(meta: pq.FileMetaData, name: str) -> list[Any] | None:
@@ -332,8 +366,9 @@ def row_group_values(meta: pq.FileMetaData, name: str) -> list[Any] | None:
     if meta.num_row_groups == 0:
         return None
     first = meta.row_group(0)
-    index = next((j for j in range(first.num_columns)
-                  if first.column(j).path_in_schema == name), None)
+    index = next(
+        (j for j in range(first.num_columns) if first.column(j).path_in_schema == name), None
+    )
     if index is None:
         return None
     values = []
@@ -341,8 +376,13 @@ def row_group_values(meta: pq.FileMetaData, name: str) -> list[Any] | None:
         for i in range(meta.num_row_groups):
             rg = meta.row_group(i)
             stats = rg.column(index).statistics
-            if (rg.num_rows == 0 or stats is None or not stats.has_min_max
-                    or stats.null_count != 0 or stats.min != stats.max):
+            if (
+                rg.num_rows == 0
+                or stats is None
+                or not stats.has_min_max
+                or stats.null_count != 0
+                or stats.min != stats.max
+            ):
                 return None
             values.append(stats.min)
     except (pa.ArrowException, ValueError):  # statistics pyarrow cannot decode
@@ -360,8 +400,14 @@ def _open_stream_input(raw: IO[bytes], name: str) -> TableSource:
     try:
         if fmt == "arrow_stream":
             reader = ipc.open_stream(buffered)
-            return TableSource(name, fmt, reader.schema, dict(reader.schema.metadata or {}),
-                               _batches=iter(reader), _hasher=hasher)
+            return TableSource(
+                name,
+                fmt,
+                reader.schema,
+                dict(reader.schema.metadata or {}),
+                _batches=iter(reader),
+                _hasher=hasher,
+            )
         if fmt in ("parquet", "arrow_file"):
             # Both need random access: spool the input to an unnamed temporary file (memory
             # stays bounded by a trial, as for a file) and read it as a file.
@@ -382,5 +428,11 @@ def _open_stream_input(raw: IO[bytes], name: str) -> TableSource:
     raise InputError("not a Parquet or Arrow IPC stream (unknown magic bytes)", file=name)
 
 
-__all__ = ["TRIAL_KEY", "TableSource", "open_source", "row_group_values", "split_trials",
-           "trial_runs"]
+__all__ = [
+    "TRIAL_KEY",
+    "TableSource",
+    "open_source",
+    "row_group_values",
+    "split_trials",
+    "trial_runs",
+]

@@ -129,14 +129,21 @@ class TableSink:
         opts = self.options
         names = self.schema.names
         dictionary = (
-            [f.name for f in self.schema if pa.types.is_string(f.type)
-             or pa.types.is_large_string(f.type)]
-            if opts.dictionary is None else [c for c in opts.dictionary if c in names]
+            [
+                f.name
+                for f in self.schema
+                if pa.types.is_string(f.type) or pa.types.is_large_string(f.type)
+            ]
+            if opts.dictionary is None
+            else [c for c in opts.dictionary if c in names]
         )
         plain = [c for c in opts.uncompressed if c in names]
         # Byte-stream split only helps a codec: not for the columns written without one.
-        split = [c for c in opts.byte_stream_split
-                 if c in names and c not in dictionary and c not in plain]
+        split = [
+            c
+            for c in opts.byte_stream_split
+            if c in names and c not in dictionary and c not in plain
+        ]
         compression: str | dict[str, str] = opts.compression
         level: int | dict[str, int] | None = opts.compression_level
         if plain and opts.compression != "none":
@@ -144,12 +151,15 @@ class TableSink:
             if opts.compression_level is not None:  # a level is refused for "none" columns
                 level = {c: opts.compression_level for c in names if c not in plain}
         kwargs: dict[str, Any] = dict(
-            compression=compression, compression_level=level,
+            compression=compression,
+            compression_level=level,
             use_dictionary=dictionary or False,
-            write_statistics=True if opts.statistics is None
+            write_statistics=True
+            if opts.statistics is None
             else [c for c in opts.statistics if c in names] or False,
             use_byte_stream_split=split or False,
-            write_batch_size=opts.write_batch_size, data_page_size=opts.data_page_size,
+            write_batch_size=opts.write_batch_size,
+            data_page_size=opts.data_page_size,
         )
         if opts.max_rows_per_page is not None:
             kwargs["max_rows_per_page"] = opts.max_rows_per_page
@@ -160,12 +170,18 @@ class TableSink:
         # say string, so the writer does not store its own (it would say dictionary) and
         # the declared schema is stored at the close, as pyarrow stores it (identical
         # bytes; see __exit__).
-        self._dictionary_columns = [c for c in dictionary
-                                    if pa.types.is_string(self.schema.field(c).type)]
+        self._dictionary_columns = [
+            c for c in dictionary if pa.types.is_string(self.schema.field(c).type)
+        ]
         writer_schema = self._writer_schema = pa.schema(
-            [f.with_type(pa.dictionary(pa.int32(), f.type))
-             if f.name in self._dictionary_columns else f for f in self.schema],
-            metadata=self.schema.metadata)
+            [
+                f.with_type(pa.dictionary(pa.int32(), f.type))
+                if f.name in self._dictionary_columns
+                else f
+                for f in self.schema
+            ],
+            metadata=self.schema.metadata,
+        )
         if self._dictionary_columns:
             kwargs["store_schema"] = False
         try:
@@ -192,17 +208,26 @@ class TableSink:
         elif self.format == "parquet":
             if self._dictionary_columns:
                 table = pa.Table.from_arrays(
-                    [as_dictionary(table.column(f.name)) if f.name in self._dictionary_columns
-                     else table.column(f.name) for f in self._writer_schema],
-                    schema=self._writer_schema)
+                    [
+                        as_dictionary(table.column(f.name))
+                        if f.name in self._dictionary_columns
+                        else table.column(f.name)
+                        for f in self._writer_schema
+                    ],
+                    schema=self._writer_schema,
+                )
             else:
                 table = table.replace_schema_metadata(self.schema.metadata)
             self._writer.write_table(table, row_group_size=max(table.num_rows, 1))
         else:
             self._writer.write_table(table.replace_schema_metadata(self.schema.metadata))
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         writer, self._writer = self._writer, None
         published, self._publish = self._publish, None
         try:
@@ -254,8 +279,9 @@ def _flat_table(table: pa.Table) -> pa.Table:
         if pa.types.is_dictionary(col.type):
             col = col.cast(col.type.value_type)
         if pa.types.is_list(col.type) or pa.types.is_large_list(col.type):
-            col = pa.array([None if v is None else ";".join(map(str, v))
-                            for v in col.to_pylist()], pa.string())
+            col = pa.array(
+                [None if v is None else ";".join(map(str, v)) for v in col.to_pylist()], pa.string()
+            )
         columns.append(col)
     return pa.table(columns, schema=_flat_schema(table.schema.remove_metadata()))
 
@@ -274,8 +300,7 @@ class _MatWriter:
     def close(self) -> None:
         from scipy.io import savemat  # start-up time: 0.6 s, for .mat outputs only
 
-        table = (pa.concat_tables(self.tables) if self.tables
-                 else self.schema.empty_table())
+        table = pa.concat_tables(self.tables) if self.tables else self.schema.empty_table()
         struct: dict[str, np.ndarray] = {}
         for name, col in zip(table.column_names, _flat_table(table).columns, strict=True):
             if pa.types.is_string(col.type) or pa.types.is_large_string(col.type):

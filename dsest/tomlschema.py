@@ -118,8 +118,13 @@ class At:
         return self.dialect.fail(self.path, text)
 
     def _say(self, template: str, value: object, fields: Mapping[str, object]) -> str:
-        return template.format(got=self.dialect.got(value), quoted=self.dialect.quote(value),
-                               value=value, unit=self.unit, **fields)
+        return template.format(
+            got=self.dialect.got(value),
+            quoted=self.dialect.quote(value),
+            value=value,
+            unit=self.unit,
+            **fields,
+        )
 
 
 class Kind(ABC, Generic[T]):
@@ -154,8 +159,11 @@ class Array(Kind[list[Any]]):
     tables: bool = False
 
     def read(self, value: object, at: At) -> list[Any]:
-        if (not isinstance(value, list) or (self.nonempty and not value)
-                or (self.tables and not all(isinstance(v, Mapping) for v in value))):
+        if (
+            not isinstance(value, list)
+            or (self.nonempty and not value)
+            or (self.tables and not all(isinstance(v, Mapping) for v in value))
+        ):
             raise at.refuse_kind("array", value)
         return list(value)
 
@@ -204,8 +212,11 @@ class Integer(Kind[int]):
 
     def read(self, value: object, at: At) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise at.refuse_kind("integer" if self.minimum is None else "integer_minimum",
-                                 value, minimum=self.minimum)
+            raise at.refuse_kind(
+                "integer" if self.minimum is None else "integer_minimum",
+                value,
+                minimum=self.minimum,
+            )
         if self.minimum is not None and value < self.minimum:
             raise at.refuse("minimum", value, minimum=self.minimum)
         return value
@@ -296,19 +307,22 @@ class Table:
     def __add__(self, other: Table) -> Table:
         return Table(*self.keys, *other.keys, unknown=self.unknown)
 
-    def check_known(self, table: Mapping[str, object], where: str, dialect: Dialect,
-                    also: Sequence[str] = ()) -> None:
+    def check_known(
+        self, table: Mapping[str, object], where: str, dialect: Dialect, also: Sequence[str] = ()
+    ) -> None:
         """Refuse the first key of ``table`` that is neither this table's nor in
         ``also`` (names read by other code, listed after this table's)."""
         known = (*self.names, *also)
         for name in table:
             if name not in known:
                 template = self.unknown or dialect.word("unknown")
-                raise dialect.fail(dialect.path(where, name),
-                                   template.format(known=", ".join(known)))
+                raise dialect.fail(
+                    dialect.path(where, name), template.format(known=", ".join(known))
+                )
 
-    def read(self, table: Mapping[str, object], where: str, dialect: Dialect, *,
-             known: bool = True) -> dict[str, object]:
+    def read(
+        self, table: Mapping[str, object], where: str, dialect: Dialect, *, known: bool = True
+    ) -> dict[str, object]:
         """The keys of ``table`` (the table at ``where``) checked and converted, in this
         table's order, with the defaults of the absent ones (absent ones without a
         default left out); ``known``: refuse keys this table does not list first."""
@@ -330,6 +344,27 @@ CHAR: Final = Char()
 NUMBER: Final = Number()
 FLAG: Final = Flag()
 
-__all__ = ["ANYTHING", "CHAR", "FLAG", "MISSING", "NUMBER", "TABLE", "TEXT", "WORDS", "Anything",
-           "Array", "At", "Char", "Choice", "Dialect", "Flag", "Integer", "Key", "Kind",
-           "Number", "Subtable", "Table", "Text"]
+__all__ = [
+    "ANYTHING",
+    "CHAR",
+    "FLAG",
+    "MISSING",
+    "NUMBER",
+    "TABLE",
+    "TEXT",
+    "WORDS",
+    "Anything",
+    "Array",
+    "At",
+    "Char",
+    "Choice",
+    "Dialect",
+    "Flag",
+    "Integer",
+    "Key",
+    "Kind",
+    "Number",
+    "Subtable",
+    "Table",
+    "Text",
+]

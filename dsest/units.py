@@ -28,7 +28,7 @@ def _seconds(text: str) -> float | None:
     number, per_second = text.strip().lower(), 1.0
     for unit, count in UNITS.items():
         if number.endswith(unit):
-            number, per_second = number[:-len(unit)].rstrip(), count
+            number, per_second = number[: -len(unit)].rstrip(), count
             break
     try:
         return float(number) / per_second
@@ -45,12 +45,16 @@ def parse_delay(text: str, key: str, *, auto: bool = False) -> float:
     """
     value = _seconds(text)
     if value is None:
-        choices = "a number of seconds or 'auto' (e.g. 0.08, 80ms or auto)" if auto \
+        choices = (
+            "a number of seconds or 'auto' (e.g. 0.08, 80ms or auto)"
+            if auto
             else f"a number of seconds ({FORM})"
+        )
         raise ConfigError(f"must be {choices}, got {text!r}", key=key)
     if not (math.isfinite(value) and value >= 0):
-        raise ConfigError(f"must be a finite number of seconds >= 0 ({FORM}), got {text!r}",
-                          key=key)
+        raise ConfigError(
+            f"must be a finite number of seconds >= 0 ({FORM}), got {text!r}", key=key
+        )
     return value + 0.0  # -0.0 -> 0.0
 
 
@@ -74,7 +78,8 @@ def parse_durations(text: str, key: str) -> list[float]:
         if value is None:
             raise ConfigError(f"must be a number of seconds ({FORM}), got {item!r}", key=key)
         if not (math.isfinite(value) and value > 0):
-            raise ConfigError(f"must be a finite number of seconds > 0 ({FORM}), got "
-                              f"{item!r}", key=key)
+            raise ConfigError(
+                f"must be a finite number of seconds > 0 ({FORM}), got {item!r}", key=key
+            )
         out.append(value)
     return out

@@ -61,13 +61,21 @@ class DampedEstimate:
     f_bias_n: float | None = None
 
 
-def fit_terms(fit: str, *, f1: np.ndarray | None = None, x1: np.ndarray | None = None,
-              x2_hat: np.ndarray | None = None, x1_tilde: np.ndarray | None = None,
-              v2_hat: np.ndarray | None = None, f2: np.ndarray | None = None,
-              x2: np.ndarray | None = None, v2: np.ndarray | None = None,
-              origin: float = 0.0, eps_m: float = DEFAULT_EPS_M,
-              robot2: np.ndarray | None = None,
-              ) -> tuple[np.ndarray, np.ndarray | None]:
+def fit_terms(
+    fit: str,
+    *,
+    f1: np.ndarray | None = None,
+    x1: np.ndarray | None = None,
+    x2_hat: np.ndarray | None = None,
+    x1_tilde: np.ndarray | None = None,
+    v2_hat: np.ndarray | None = None,
+    f2: np.ndarray | None = None,
+    x2: np.ndarray | None = None,
+    v2: np.ndarray | None = None,
+    origin: float = 0.0,
+    eps_m: float = DEFAULT_EPS_M,
+    robot2: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray | None]:
     """The columns :data:`KB_GRAM_COLUMNS` of one fit over some samples, and its weights.
 
     Returns ``(z, w)``: ``z`` of shape (q, m) in the order of the fit's columns (units:
@@ -162,17 +170,28 @@ def trial_grams_kb(
             def cut(a: np.ndarray | None, part: slice = part) -> np.ndarray | None:
                 return None if a is None else np.asarray(a, dtype=np.float64)[part]
 
-            z, w = fit_terms(fit, f1=cut(f1), x1=cut(x1), x2_hat=cut(x2_hat),
-                             x1_tilde=cut(x1_tilde), v2_hat=cut(v2_hat), f2=cut(f2),
-                             x2=cut(x2), v2=cut(v2), origin=origin, eps_m=eps_m,
-                             robot2=None if ref else cut(robot2))
+            z, w = fit_terms(
+                fit,
+                f1=cut(f1),
+                x1=cut(x1),
+                x2_hat=cut(x2_hat),
+                x1_tilde=cut(x1_tilde),
+                v2_hat=cut(v2_hat),
+                f2=cut(f2),
+                x2=cut(x2),
+                v2=cut(v2),
+                origin=origin,
+                eps_m=eps_m,
+                robot2=None if ref else cut(robot2),
+            )
             _add_grams(grams, starts, part.start, part.stop, z, z if w is None else z * w)
         out[fit] = FitSums(start=(float("nan"), float("nan")), grams=grams, origin=origin)
     return out
 
 
-def fit_kb(fit: str, sums: FitSums, offsets: str, ci_level: float | None,
-           lengths: np.ndarray | None = None) -> DampedEstimate:
+def fit_kb(
+    fit: str, sums: FitSums, offsets: str, ci_level: float | None, lengths: np.ndarray | None = None
+) -> DampedEstimate:
     """The kb estimate of one fit in one offsets mode (``start`` or ``fit``).
 
     ``sums`` from :func:`trial_grams_kb`; ``lengths`` the samples of each batch (for the
@@ -203,17 +222,26 @@ def fit_kb(fit: str, sums: FitSums, offsets: str, ci_level: float | None,
         rest = sums.origin - float(g.coef[2]) / k
         bias = float(g.coef[3]) if separate else None
     se, ci, b_se, b_ci = _intervals(g, sums.grams, x, y, lengths, ci_level)
-    return DampedEstimate(k=k, b=b, se=se, ci=ci, b_se=b_se, b_ci=b_ci, r2=g.r2, rest_m=rest,
-                          f_bias_n=bias)
+    return DampedEstimate(
+        k=k, b=b, se=se, ci=ci, b_se=b_se, b_ci=b_ci, r2=g.r2, rest_m=rest, f_bias_n=bias
+    )
 
 
-def _intervals(g: GramFit, grams: np.ndarray, x: list[int], y: int,
-               lengths: np.ndarray | None, ci_level: float | None,
-               ) -> tuple[float | None, tuple[float, float] | None, float | None,
-                          tuple[float, float] | None]:
+def _intervals(
+    g: GramFit,
+    grams: np.ndarray,
+    x: list[int],
+    y: int,
+    lengths: np.ndarray | None,
+    ci_level: float | None,
+) -> tuple[float | None, tuple[float, float] | None, float | None, tuple[float, float] | None]:
     """``(se_k, ci_k, se_b, ci_b)`` by batch means over the half-swings (None without)."""
     if ci_level is None or lengths is None or g.se is None:
         return None, None, None, None
     b_se, df = batch_means_se(influences(grams, x, y, g.coef)[:, 1], np.asarray(lengths))
-    return (g.se, interval(float(g.coef[0]), g.se, g.df, ci_level), b_se,
-            None if b_se is None else interval(float(g.coef[1]), b_se, df, ci_level))
+    return (
+        g.se,
+        interval(float(g.coef[0]), g.se, g.df, ci_level),
+        b_se,
+        None if b_se is None else interval(float(g.coef[1]), b_se, df, ci_level),
+    )

@@ -10,8 +10,14 @@ tracks' rate).
 
 from __future__ import annotations
 
-__all__ = ["DEFAULT_CI_LEVEL", "DEFAULT_EPS_M", "DEFAULT_MIN_EXCITATION_M", "DEFAULT_RATE_HZ",
-           "DEFAULT_TAU_S", "DEFAULT_VELOCITY_WINDOW_S"]
+__all__ = [
+    "DEFAULT_CI_LEVEL",
+    "DEFAULT_EPS_M",
+    "DEFAULT_MIN_EXCITATION_M",
+    "DEFAULT_RATE_HZ",
+    "DEFAULT_TAU_S",
+    "DEFAULT_VELOCITY_WINDOW_S",
+]
 
 #: Default regularisation ε of the NWLS weights, in metres.
 #:

@@ -47,8 +47,9 @@ def window_samples(window_s: float, step_s: float) -> int:
     window), and at least ``POLYORDER + 1`` (odd), so that the polynomial is determined.
     """
     if not (math.isfinite(window_s) and window_s > 0):
-        raise ValueError(f"the velocity window must be a positive number of seconds, "
-                         f"got {window_s!r}")
+        raise ValueError(
+            f"the velocity window must be a positive number of seconds, got {window_s!r}"
+        )
     samples = int(round(window_s / step_s))
     return max(2 * (samples // 2) + 1, POLYORDER + 1 + (POLYORDER % 2 == 1))
 
@@ -70,7 +71,8 @@ def sampling_step(t: np.ndarray) -> float:
         raise NonUniformSampling(
             f"the samples are not uniformly spaced (step {steps[i]:.6g} s at t = {t[i]:.6g} s "
             f"against the median {h:.6g} s): the velocity needs a uniform grid (resample "
-            f"the trial)")
+            f"the trial)"
+        )
     return h
 
 
@@ -88,12 +90,12 @@ def savgol_derivative(x: np.ndarray, window: int, step_s: float, deriv: int) -> 
     :mod:`dsest.estimators.velocity_stream`."""
     from scipy.signal import savgol_filter
 
-    return np.asarray(savgol_filter(x, window, POLYORDER, deriv=deriv, delta=step_s,
-                                    mode="interp"))
+    return np.asarray(savgol_filter(x, window, POLYORDER, deriv=deriv, delta=step_s, mode="interp"))
 
 
-def velocity(x: np.ndarray, step_s: float,
-             window_s: float = DEFAULT_VELOCITY_WINDOW_S) -> np.ndarray:
+def velocity(
+    x: np.ndarray, step_s: float, window_s: float = DEFAULT_VELOCITY_WINDOW_S
+) -> np.ndarray:
     """The velocity (m/s, shape (n,)) of positions ``x`` (m, shape (n,)) sampled every ``step_s`` s.
 
     Centred Savitzky–Golay derivative (module docstring); a trial shorter than the window
@@ -107,8 +109,9 @@ def velocity(x: np.ndarray, step_s: float,
     return savgol_derivative(x, w, step_s, 1)
 
 
-def acceleration(x: np.ndarray, step_s: float,
-                 window_s: float = DEFAULT_VELOCITY_WINDOW_S) -> np.ndarray:
+def acceleration(
+    x: np.ndarray, step_s: float, window_s: float = DEFAULT_VELOCITY_WINDOW_S
+) -> np.ndarray:
     """The acceleration (m/s², shape (n,)) of positions ``x`` (m, shape (n,)), every ``step_s`` s.
 
     The second derivative of the same centred degree-2 polynomials as :func:`velocity`

@@ -95,9 +95,16 @@ def movement_cycles(x: np.ndarray) -> Cycles:
     return Cycles(runs / 2, np.concatenate([[0], crossings]).astype(np.intp), span)
 
 
-def trial_flags(k_hat: float | None, *, cycles: float, range_m: float, delay_s: float,
-                duration_s: float, other_k: float | None = None,
-                half_width: float | None = None) -> list[str]:
+def trial_flags(
+    k_hat: float | None,
+    *,
+    cycles: float,
+    range_m: float,
+    delay_s: float,
+    duration_s: float,
+    other_k: float | None = None,
+    half_width: float | None = None,
+) -> list[str]:
     """The flags of one estimate (all but ``outlier``, which needs the other repeats).
 
     ``k_hat`` and ``other_k``: the estimate and the one with the other offsets mode
@@ -134,10 +141,12 @@ def k0_range(k0_true: np.ndarray | None) -> tuple[float, float] | None:
 def k0_varies_note(lo: float, hi: float) -> str:
     """The results ``note`` of an estimate flagged ``k0_varies`` (``lo``, ``hi``: the range of
     the trial's true stiffness, N/m)."""
-    return (f"k0_varies: k0_true goes from {lo:.4g} to {hi:.4g} N/m within the trial; k_hat is "
-            "one stiffness fitted over the whole trial and ape_pct is against the whole-trial "
-            "reference fit k_ref, not against k0 at each moment (dsest track follows the "
-            "change)")
+    return (
+        f"k0_varies: k0_true goes from {lo:.4g} to {hi:.4g} N/m within the trial; k_hat is "
+        "one stiffness fitted over the whole trial and ape_pct is against the whole-trial "
+        "reference fit k_ref, not against k0 at each moment (dsest track follows the "
+        "change)"
+    )
 
 
 def null_warning(trial_id: str, method: str, why: str) -> str:
@@ -179,23 +188,31 @@ def describe(flag: str, row: dict) -> str:
     if flag == "negative":
         return f"k_hat = {k:.4g} N/m is not positive"
     if flag == "low_excitation":
-        return (f"{row.get('cycles', 0):.1f} movement cycles, displacement range "
-                f"{1e3 * (row.get('disp_range_m') or 0):.3g} mm: too little motion")
+        return (
+            f"{row.get('cycles', 0):.1f} movement cycles, displacement range "
+            f"{1e3 * (row.get('disp_range_m') or 0):.3g} mm: too little motion"
+        )
     if flag == "delay_vs_duration":
-        return (f"the round trip 2 x {row['delay_s']:.4g} s is long against the "
-                f"{row['duration_s']:.4g} s trial (is the delay in the right unit?)")
+        return (
+            f"the round trip 2 x {row['delay_s']:.4g} s is long against the "
+            f"{row['duration_s']:.4g} s trial (is the delay in the right unit?)"
+        )
     if flag == "offset_suspect":
-        return ("the estimate changes with the offsets mode (the trial did not start at "
-                "rest or a force sensor is biased: fit the offsets)"
-                if row.get("offsets") == "start" else
-                "the estimate changes with the offsets mode (start vs fit)")
+        return (
+            "the estimate changes with the offsets mode (the trial did not start at "
+            "rest or a force sensor is biased: fit the offsets)"
+            if row.get("offsets") == "start"
+            else "the estimate changes with the offsets mode (start vs fit)"
+        )
     if flag == "k0_varies":
         mean, ref = row.get("k0_true"), row.get("k_ref")
         what = f" (mean k0_true {mean:.4g} N/m)" if mean is not None else ""
         against = f" = {ref:.4g} N/m" if ref is not None else ""
-        return (f"the stiffness changes within the trial{what}: k_hat is one fit over the "
-                f"whole trial, scored against the whole-trial reference fit k_ref{against} "
-                "(dsest track follows the change)")
+        return (
+            f"the stiffness changes within the trial{what}: k_hat is one fit over the "
+            f"whole trial, scored against the whole-trial reference fit k_ref{against} "
+            "(dsest track follows the change)"
+        )
     if flag == "outlier":
         return "far from the other repeats of its condition"
     return flag

@@ -78,8 +78,9 @@ class Estimate:
     f_bias_n: float | None = None
 
 
-def fit_one(fit: str, sums: FitSums, offsets: str, ci_level: float | None,
-            lengths: np.ndarray | None = None) -> Estimate:
+def fit_one(
+    fit: str, sums: FitSums, offsets: str, ci_level: float | None, lengths: np.ndarray | None = None
+) -> Estimate:
     """The estimate of one fit (``naive``, ``ols``, ``nwls``, ``reference``) in one mode.
 
     ``lengths``: the samples of each batch of ``sums.grams`` (for the interval).
@@ -89,9 +90,11 @@ def fit_one(fit: str, sums: FitSums, offsets: str, ci_level: float | None,
     y, one = cols.index("y"), cols.index("one")
     if offsets == "start":
         if not all(math.isfinite(v) for v in sums.start):
-            raise DegenerateFitError("the regression sums overflowed (values too large "
-                                     "for float64: check the units of the positions and "
-                                     "forces)")
+            raise DegenerateFitError(
+                "the regression sums overflowed (values too large "
+                "for float64: check the units of the positions and "
+                "forces)"
+            )
         k = ratio(*sums.start)
         g = fit_gram(sums.grams, [0], y, one, coef=np.array([k]), lengths=lengths)
         rest = bias = None
@@ -111,8 +114,9 @@ def fit_one(fit: str, sums: FitSums, offsets: str, ci_level: float | None,
         k = float(g.coef[0])
         rest, bias = _offsets(g, sums.origin, separate)
     ci = interval(k, g.se, g.df, ci_level) if ci_level is not None else None
-    return Estimate(k=k, se=g.se if ci_level is not None else None, ci=ci, r2=g.r2,
-                    rest_m=rest, f_bias_n=bias)
+    return Estimate(
+        k=k, se=g.se if ci_level is not None else None, ci=ci, r2=g.r2, rest_m=rest, f_bias_n=bias
+    )
 
 
 def _offsets(g: GramFit, origin: float, separate: bool) -> tuple[float | None, float | None]:
@@ -181,9 +185,16 @@ def estimate_trial(
         fit: Callable[..., Estimate | DampedEstimate]
         if model == "k":
             sums = trial_grams(
-                fits, f1=trial.f1, x1=trial.x1,
-                x2_hat=trial.x2_hat, x1_tilde=trial.x1_tilde, f2=trial.f2, x2=trial.x2,
-                eps_m=eps, clusters=clusters)
+                fits,
+                f1=trial.f1,
+                x1=trial.x1,
+                x2_hat=trial.x2_hat,
+                x1_tilde=trial.x1_tilde,
+                f2=trial.f2,
+                x2=trial.x2,
+                eps_m=eps,
+                clusters=clusters,
+            )
             fit = fit_one
         else:
             sums = _kb_sums(trial, fits, eps, clusters, velocity_window_s, robot)
@@ -219,48 +230,58 @@ def estimate_trial(
                     other = None
             k_hat = None if est is None else est.k
             widths = [(e.ci[1] - e.ci[0]) / 2 for e in (est, other) if e and e.ci]
-            flags = trial_flags(k_hat, cycles=motion.count, range_m=motion.range_m,
-                                delay_s=trial.delay_s, duration_s=duration,
-                                other_k=None if other is None else other.k,
-                                half_width=max(widths) if widths else None)
-            row: dict[str, Any] = (
-                {
-                    "trial_id": trial.trial_id,
-                    "axis": trial.axis,
-                    "delay_s": trial.delay_s,
-                    "k0_nominal": trial.k0_nominal,
-                    "repeat": trial.repeat,
-                    "method": method,
-                    "k_hat": k_hat,
-                    "k_ref": k_ref,
-                    "ape_pct": ape_pct(k_hat, k_ref),
-                    "n": int(len(trial.t)),
-                    "offsets": offsets,
-                    "rest_m": None if est is None else est.rest_m,
-                    "f_bias_n": None if est is None else est.f_bias_n,
-                    "se": None if est is None else est.se,
-                    "ci_low": None if est is None or est.ci is None else est.ci[0],
-                    "ci_high": None if est is None or est.ci is None else est.ci[1],
-                    "ci_level": ci_level if est is not None and est.ci is not None else None,
-                    "r2": None if est is None else est.r2,
-                    "disp_range_m": motion.range_m,
-                    "cycles": motion.count,
-                    "flags": ",".join(flags),
-                    "k0_true": trial.k0_true,
-                    "eps_m": eps if method == "nwls" else None,
-                    "duration_s": duration,
-                    "note": "; ".join(note) or None,
-                }
+            flags = trial_flags(
+                k_hat,
+                cycles=motion.count,
+                range_m=motion.range_m,
+                delay_s=trial.delay_s,
+                duration_s=duration,
+                other_k=None if other is None else other.k,
+                half_width=max(widths) if widths else None,
             )
+            row: dict[str, Any] = {
+                "trial_id": trial.trial_id,
+                "axis": trial.axis,
+                "delay_s": trial.delay_s,
+                "k0_nominal": trial.k0_nominal,
+                "repeat": trial.repeat,
+                "method": method,
+                "k_hat": k_hat,
+                "k_ref": k_ref,
+                "ape_pct": ape_pct(k_hat, k_ref),
+                "n": int(len(trial.t)),
+                "offsets": offsets,
+                "rest_m": None if est is None else est.rest_m,
+                "f_bias_n": None if est is None else est.f_bias_n,
+                "se": None if est is None else est.se,
+                "ci_low": None if est is None or est.ci is None else est.ci[0],
+                "ci_high": None if est is None or est.ci is None else est.ci[1],
+                "ci_level": ci_level if est is not None and est.ci is not None else None,
+                "r2": None if est is None else est.r2,
+                "disp_range_m": motion.range_m,
+                "cycles": motion.count,
+                "flags": ",".join(flags),
+                "k0_true": trial.k0_true,
+                "eps_m": eps if method == "nwls" else None,
+                "duration_s": duration,
+                "note": "; ".join(note) or None,
+            }
             if model == "kb":
-                row.update(_damping_columns(est if isinstance(est, DampedEstimate) else None,
-                                            b_ref))
+                row.update(
+                    _damping_columns(est if isinstance(est, DampedEstimate) else None, b_ref)
+                )
             rows.append(row)
     return rows
 
 
-def _kb_sums(trial: Trial, fits: tuple[str, ...], eps: float, clusters: np.ndarray | None,
-             window_s: float, robot: RobotDynamics | None) -> dict[str, FitSums]:
+def _kb_sums(
+    trial: Trial,
+    fits: tuple[str, ...],
+    eps: float,
+    clusters: np.ndarray | None,
+    window_s: float,
+    robot: RobotDynamics | None,
+) -> dict[str, FitSums]:
     """The kb Gram sums of a trial, with the velocities of its received and own positions
     (and, given ``robot``, the robots' own forces taken off the expert-side balance)."""
     try:
@@ -274,10 +295,20 @@ def _kb_sums(trial: Trial, fits: tuple[str, ...], eps: float, clusters: np.ndarr
         f1 = compensated_force(trial.f1, trial.x1, step, robot, window_s)
         robot2 = novice_robot_force(trial.x2_hat, v2_hat, step, robot, window_s)
     return trial_grams_kb(
-        fits, f1=f1, x1=trial.x1, x2_hat=trial.x2_hat, x1_tilde=trial.x1_tilde,
-        v2_hat=v2_hat, f2=trial.f2, x2=trial.x2,
+        fits,
+        f1=f1,
+        x1=trial.x1,
+        x2_hat=trial.x2_hat,
+        x1_tilde=trial.x1_tilde,
+        v2_hat=v2_hat,
+        f2=trial.f2,
+        x2=trial.x2,
         v2=velocity(trial.x2, step, window_s) if has_ref and trial.x2 is not None else None,
-        robot2=robot2, eps_m=eps, clusters=clusters, reference_clusters=None)
+        robot2=robot2,
+        eps_m=eps,
+        clusters=clusters,
+        reference_clusters=None,
+    )
 
 
 def _damping_columns(est: DampedEstimate | None, b_ref: float | None) -> dict[str, Any]:

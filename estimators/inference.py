@@ -53,8 +53,14 @@ class GramFit:
     r2: float | None
 
 
-def fit_gram(grams: np.ndarray, x: Sequence[int], y: int, one: int | None = None,
-             coef: np.ndarray | None = None, lengths: np.ndarray | None = None) -> GramFit:
+def fit_gram(
+    grams: np.ndarray,
+    x: Sequence[int],
+    y: int,
+    one: int | None = None,
+    coef: np.ndarray | None = None,
+    lengths: np.ndarray | None = None,
+) -> GramFit:
     """Fit column ``y`` on the columns ``x`` of per-batch Gram matrices (B, q, q).
 
     ``one`` is the index of the unit column (for the centred R²), ``coef`` the
@@ -70,8 +76,10 @@ def fit_gram(grams: np.ndarray, x: Sequence[int], y: int, one: int | None = None
     axx = total[np.ix_(xi, xi)]
     axy = total[xi, y]
     if not (math.isfinite(float(axx.sum())) and math.isfinite(float(axy.sum()))):
-        raise DegenerateFitError("the regression sums overflowed (values too large for "
-                                 "float64: check the units of the positions and forces)")
+        raise DegenerateFitError(
+            "the regression sums overflowed (values too large for "
+            "float64: check the units of the positions and forces)"
+        )
     inv = normal_inverse(axx)
     if coef is None:
         coef = inv @ axy
@@ -107,8 +115,10 @@ def normal_inverse(axx: np.ndarray) -> np.ndarray:
     if axx.shape[0] > 1:
         eig = np.linalg.eigvalsh(normed)  # ascending; the condition number of a Gram matrix
         if not eig[0] > eig[-1] / MAX_CONDITION:
-            raise DegenerateFitError("the regressors are collinear: the motion does not "
-                                     "separate the stiffness from the offsets")
+            raise DegenerateFitError(
+                "the regressors are collinear: the motion does not "
+                "separate the stiffness from the offsets"
+            )
     return np.linalg.inv(normed) / np.outer(scale, scale)
 
 

@@ -42,9 +42,11 @@ def ratio(num: float, den: float) -> float:
     finite, or the result is not finite.
     """
     if not (math.isfinite(den) and math.isfinite(num)):
-        raise DegenerateFitError("the regression sums are not finite (an overflow: values "
-                                 "too large for float64; check the units of the positions "
-                                 "and forces)")
+        raise DegenerateFitError(
+            "the regression sums are not finite (an overflow: values "
+            "too large for float64; check the units of the positions "
+            "and forces)"
+        )
     if den <= 0.0:
         raise DegenerateFitError(
             f"denominator {den!r}: the regressor has no excitation (no displacement)"

@@ -21,5 +21,11 @@ OFFSETS: tuple[str, ...] = ("start", "fit")
 MODELS: tuple[str, ...] = ("k", "kb")
 
 #: Diagnostic flags of one estimate (see :mod:`dsest.estimators.diagnostics`).
-FLAGS: tuple[str, ...] = ("negative", "low_excitation", "delay_vs_duration", "offset_suspect",
-                          "k0_varies", "outlier")
+FLAGS: tuple[str, ...] = (
+    "negative",
+    "low_excitation",
+    "delay_vs_duration",
+    "offset_suspect",
+    "k0_varies",
+    "outlier",
+)

@@ -18,8 +18,11 @@ def nwls_weights(
     Positions in m, 1-D arrays of shape (n,); ``eps`` in m, > 0. Shape (n,).
     """
     x2_hat = np.asarray(x2_hat, dtype=np.float64)
-    return weights(np.asarray(x1_tilde, dtype=np.float64) - x2_hat,
-                   np.asarray(x1, dtype=np.float64) - x2_hat, eps)
+    return weights(
+        np.asarray(x1_tilde, dtype=np.float64) - x2_hat,
+        np.asarray(x1, dtype=np.float64) - x2_hat,
+        eps,
+    )
 
 
 def nwls(
@@ -36,5 +39,14 @@ def nwls(
     As ``eps`` grows the weights become uniform and the estimate tends to OLS.
     """
     x2_hat = np.asarray(x2_hat, dtype=np.float64)
-    return slope(*regression_terms("nwls", f1=f1, x1=x1, x2_hat=x2_hat, x1_tilde=x1_tilde,
-                                   x2_hat_0=float(x2_hat[0]), eps_m=eps))
+    return slope(
+        *regression_terms(
+            "nwls",
+            f1=f1,
+            x1=x1,
+            x2_hat=x2_hat,
+            x1_tilde=x1_tilde,
+            x2_hat_0=float(x2_hat[0]),
+            eps_m=eps,
+        )
+    )

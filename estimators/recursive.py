@@ -165,8 +165,7 @@ def stale_times(
     """
     hits = np.flatnonzero(mask)
     pos = np.searchsorted(hits, at, side="right") - 1
-    when = np.where(pos >= 0, t[hits[np.maximum(pos, 0)]] if hits.size else 0.0,
-                    last_excited_t)
+    when = np.where(pos >= 0, t[hits[np.maximum(pos, 0)]] if hits.size else 0.0, last_excited_t)
     new_last = float(t[hits[-1]]) if hits.size else last_excited_t
     return t[at] - when, new_last
 
@@ -299,13 +298,16 @@ def ew_track(
     num, den = information_terms(y, phi, w)
     mask = excited(den, degree, min_excitation_m)
     clock = excitation_clock(t, mask, state)
-    sums, last = _ew_sums_at(clock, (num, den), tau_s, state.sums, state.clock_s, at,
-                             weight=mask.astype(np.float64))
+    sums, last = _ew_sums_at(
+        clock, (num, den), tau_s, state.sums, state.clock_s, at, weight=mask.astype(np.float64)
+    )
     stale, last_t = stale_times(t, mask, at, state.last_excited_t)
-    track = Track(k_hat=ratio(sums[_NUM], sums[_DEN]), memory_s=ew_memory(clock[at], tau_s),
-                  stale_s=stale)
-    return track, TrackState(sums=last, clock_s=float(clock[-1]), t_last=float(t[-1]),
-                             last_excited_t=last_t)
+    track = Track(
+        k_hat=ratio(sums[_NUM], sums[_DEN]), memory_s=ew_memory(clock[at], tau_s), stale_s=stale
+    )
+    return track, TrackState(
+        sums=last, clock_s=float(clock[-1]), t_last=float(t[-1]), last_excited_t=last_t
+    )
 
 
 def ew_memory(clock_s: np.ndarray, tau_s: float) -> np.ndarray:
@@ -329,8 +331,9 @@ def ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
     return out
 
 
-def gram_rows(x: list[np.ndarray], y: np.ndarray,
-              w: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+def gram_rows(
+    x: list[np.ndarray], y: np.ndarray, w: np.ndarray | None = None
+) -> tuple[np.ndarray, ...]:
     """The per-sample terms of the normal equations of ``y = x^T beta`` (weights ``w``).
 
     ``x`` holds p regressors (each shape (n,)); returns the p(p+1)/2 products
@@ -361,7 +364,7 @@ def solve_rows_leading(sums: np.ndarray, p: int, count: int) -> np.ndarray:
         for j in range(i, p):
             a[:, i, j] = a[:, j, i] = sums[idx]
             idx += 1
-    b = sums[idx: idx + p].T
+    b = sums[idx : idx + p].T
     scale = np.sqrt(np.abs(np.einsum("kii->ki", a)))
     ok = np.all(scale > 0, axis=1)
     scale[~ok] = 1.0
@@ -378,14 +381,16 @@ def solve_rows_leading(sums: np.ndarray, p: int, count: int) -> np.ndarray:
     return out
 
 
-def leading_track(sums: np.ndarray, p: int, count: int, memory_s: np.ndarray,
-                  stale_s: np.ndarray) -> Track:
+def leading_track(
+    sums: np.ndarray, p: int, count: int, memory_s: np.ndarray, stale_s: np.ndarray
+) -> Track:
     """The :class:`Track` of filtered normal-equation ``sums`` (r, K) of ``p`` regressors:
     k (N/m) and, with ``count = 2``, b (N·s/m, the second regressor's coefficient);
     ``memory_s`` and ``stale_s`` (s, shape (K,)) as given."""
     coef = solve_rows_leading(sums, p, count)
-    return Track(k_hat=coef[0], memory_s=memory_s, stale_s=stale_s,
-                 b_hat=coef[1] if count > 1 else None)
+    return Track(
+        k_hat=coef[0], memory_s=memory_s, stale_s=stale_s, b_hat=coef[1] if count > 1 else None
+    )
 
 
 def ew_track_offsets(
@@ -420,9 +425,11 @@ def ew_track_offsets(
     state = TrackState(sums=np.zeros(len(rows))) if state is None else state
     mask = excited(rows[0], degree, min_excitation_m)
     clock = excitation_clock(t, mask, state)
-    sums, last = _ew_sums_at(clock, rows, tau_s, state.sums, state.clock_s, at,
-                             weight=mask.astype(np.float64))
+    sums, last = _ew_sums_at(
+        clock, rows, tau_s, state.sums, state.clock_s, at, weight=mask.astype(np.float64)
+    )
     stale, last_t = stale_times(t, mask, at, state.last_excited_t)
     track = leading_track(sums, len(x), coefficients, ew_memory(clock[at], tau_s), stale)
-    return track, TrackState(sums=last, clock_s=float(clock[-1]), t_last=float(t[-1]),
-                             last_excited_t=last_t)
+    return track, TrackState(
+        sums=last, clock_s=float(clock[-1]), t_last=float(t[-1]), last_excited_t=last_t
+    )

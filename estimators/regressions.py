@@ -16,13 +16,20 @@ import numpy as np
 from dsest.estimators.defaults import DEFAULT_EPS_M
 from dsest.estimators.methods import FITS
 
-__all__ = ["DEFAULT_EPS_M", "FITS", "Regressors", "regression_set", "regression_terms",
-           "regressors", "weights"]
+__all__ = [
+    "DEFAULT_EPS_M",
+    "FITS",
+    "Regressors",
+    "regression_set",
+    "regression_terms",
+    "regressors",
+    "weights",
+]
 
 
-
-def weights(geom: np.ndarray, local: np.ndarray, eps: float = DEFAULT_EPS_M,
-            overwrite: bool = False) -> np.ndarray:
+def weights(
+    geom: np.ndarray, local: np.ndarray, eps: float = DEFAULT_EPS_M, overwrite: bool = False
+) -> np.ndarray:
     """NWLS weights in 1/m from the deflections ``geom`` and ``local`` (m, shape (n,)).
 
     ``1 / (sqrt(geom^2 + local^2) + eps)``, ``eps`` in m, > 0. With ``overwrite`` the
@@ -57,7 +64,10 @@ class Regressors:
 
 
 def regressors(
-    f1: np.ndarray, x1: np.ndarray, x2_hat: np.ndarray, x1_tilde: np.ndarray,
+    f1: np.ndarray,
+    x1: np.ndarray,
+    x2_hat: np.ndarray,
+    x1_tilde: np.ndarray,
     x2_hat_0: float | None = None,
 ) -> Regressors:
     """Build :class:`Regressors` from a trial's signals.
@@ -71,8 +81,9 @@ def regressors(
     d = x2_hat - (x2_hat[0] if x2_hat_0 is None else x2_hat_0)
     geom = np.asarray(x1_tilde, dtype=np.float64) - x2_hat
     local = np.asarray(x1, dtype=np.float64) - x2_hat
-    return Regressors(d=d, geom=geom, local=local,
-                      y=np.asarray(f1, dtype=np.float64) * geom, phi=local * d)
+    return Regressors(
+        d=d, geom=geom, local=local, y=np.asarray(f1, dtype=np.float64) * geom, phi=local * d
+    )
 
 
 def regression_terms(
@@ -106,9 +117,15 @@ def regression_terms(
     if f1 is None or x2_hat is None:
         raise ValueError(f"{method} needs f1 and x2_hat")
     x2_hat = np.asarray(x2_hat, dtype=np.float64)
-    return regression_set((method,), f1=f1, x1=x1, x2_hat=x2_hat, x1_tilde=x1_tilde,
-                          x2_hat_0=float(x2_hat[0]) if x2_hat_0 is None else x2_hat_0,
-                          eps_m=eps_m)[method]
+    return regression_set(
+        (method,),
+        f1=f1,
+        x1=x1,
+        x2_hat=x2_hat,
+        x1_tilde=x1_tilde,
+        x2_hat_0=float(x2_hat[0]) if x2_hat_0 is None else x2_hat_0,
+        eps_m=eps_m,
+    )[method]
 
 
 def regression_set(

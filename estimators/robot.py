@@ -53,8 +53,9 @@ class RobotDynamics:
         return tuple(f.name for f in fields(cls))
 
 
-def _own_force(v: np.ndarray, a: np.ndarray, mass: float, damping: float,
-               coulomb: float) -> np.ndarray:
+def _own_force(
+    v: np.ndarray, a: np.ndarray, mass: float, damping: float, coulomb: float
+) -> np.ndarray:
     return mass * a + damping * v + coulomb * np.sign(v)
 
 
@@ -70,22 +71,32 @@ def novice_own_force(v2: np.ndarray, a2: np.ndarray, robot: RobotDynamics) -> np
     return _own_force(v2, a2, robot.m2, robot.b2, robot.coulomb2)
 
 
-def compensated_force(f1: np.ndarray, x1: np.ndarray, step_s: float, robot: RobotDynamics,
-                      window_s: float = DEFAULT_VELOCITY_WINDOW_S) -> np.ndarray:
+def compensated_force(
+    f1: np.ndarray,
+    x1: np.ndarray,
+    step_s: float,
+    robot: RobotDynamics,
+    window_s: float = DEFAULT_VELOCITY_WINDOW_S,
+) -> np.ndarray:
     """The coupling force at the expert robot (N, shape (n,)): ``f1`` minus the expert
     robot's inertia, damping and Coulomb friction (left side of (E')).
 
     ``f1`` (N) and ``x1`` (m), shape (n,), sampled every ``step_s`` seconds; derivatives
     by :mod:`dsest.estimators.derivative` with window ``window_s`` (s).
     """
-    own = expert_own_force(velocity(x1, step_s, window_s),
-                           acceleration(x1, step_s, window_s), robot)
+    own = expert_own_force(
+        velocity(x1, step_s, window_s), acceleration(x1, step_s, window_s), robot
+    )
     return np.asarray(f1, dtype=np.float64) - own
 
 
-def novice_robot_force(x2_hat: np.ndarray, v2_hat: np.ndarray, step_s: float,
-                       robot: RobotDynamics,
-                       window_s: float = DEFAULT_VELOCITY_WINDOW_S) -> np.ndarray:
+def novice_robot_force(
+    x2_hat: np.ndarray,
+    v2_hat: np.ndarray,
+    step_s: float,
+    robot: RobotDynamics,
+    window_s: float = DEFAULT_VELOCITY_WINDOW_S,
+) -> np.ndarray:
     """The novice robot's own force in (N'), ``m2 d'' + b2 d' + Fc2 sgn d'`` (N, shape (n,)).
 
     ``x2_hat`` (m) and its velocity ``v2_hat`` (m/s), shape (n,), every ``step_s`` s.

@@ -11,9 +11,21 @@ import pyarrow as pa
 from dsest.estimators.methods import FLAGS, METHODS, MODELS, OFFSETS
 from dsest.ingest.schema import BY_NAME as TRIAL_COLUMNS
 
-__all__ = ["DAMPING_COLUMNS", "FLAGS", "KEY_COLUMNS", "MEANINGS", "METHODS", "MODELS",
-           "OFFSETS", "RESULTS_SCHEMA", "RESULTS_SCHEMA_KB", "RESULT_NAMES",
-           "RESULT_NAMES_KB", "UNITS", "results_schema"]
+__all__ = [
+    "DAMPING_COLUMNS",
+    "FLAGS",
+    "KEY_COLUMNS",
+    "MEANINGS",
+    "METHODS",
+    "MODELS",
+    "OFFSETS",
+    "RESULTS_SCHEMA",
+    "RESULTS_SCHEMA_KB",
+    "RESULT_NAMES",
+    "RESULT_NAMES_KB",
+    "UNITS",
+    "results_schema",
+]
 
 #: Columns copied from the trial (types from the trials schema), in results and tracks.
 KEY_COLUMNS: tuple[str, ...] = ("trial_id", "axis", "delay_s", "k0_nominal", "repeat")
@@ -72,13 +84,32 @@ def results_schema(model: str) -> pa.Schema:
         raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
     return RESULTS_SCHEMA if model == "k" else RESULTS_SCHEMA_KB
 
+
 #: Units of the numeric columns (for readers and labels; "" = dimensionless).
 UNITS: dict[str, str] = {
-    "delay_s": "s", "k0_nominal": "N/m", "k_hat": "N/m", "k_ref": "N/m", "ape_pct": "%",
-    "n": "", "rest_m": "m", "f_bias_n": "N", "se": "N/m", "ci_low": "N/m", "ci_high": "N/m",
-    "ci_level": "", "r2": "", "disp_range_m": "m", "cycles": "", "k0_true": "N/m",
-    "eps_m": "m", "duration_s": "s", "b_hat": "N·s/m", "b_ref": "N·s/m", "b_se": "N·s/m",
-    "b_ci_low": "N·s/m", "b_ci_high": "N·s/m",
+    "delay_s": "s",
+    "k0_nominal": "N/m",
+    "k_hat": "N/m",
+    "k_ref": "N/m",
+    "ape_pct": "%",
+    "n": "",
+    "rest_m": "m",
+    "f_bias_n": "N",
+    "se": "N/m",
+    "ci_low": "N/m",
+    "ci_high": "N/m",
+    "ci_level": "",
+    "r2": "",
+    "disp_range_m": "m",
+    "cycles": "",
+    "k0_true": "N/m",
+    "eps_m": "m",
+    "duration_s": "s",
+    "b_hat": "N·s/m",
+    "b_ref": "N·s/m",
+    "b_se": "N·s/m",
+    "b_ci_low": "N·s/m",
+    "b_ci_high": "N·s/m",
 }
 
 #: What each column means, in a line (docs/estimators.md has the formulas).
@@ -90,7 +121,7 @@ MEANINGS: dict[str, str] = {
     "k_ref": "reference stiffness from the novice's own sensors (x2, f2)",
     "ape_pct": "|k_hat - k_ref| / |k_ref| x 100",
     "b_hat": "--model kb only: the damping estimate, fitted with k_hat; null when the fit "
-             "is degenerate",
+    "is degenerate",
     "b_ref": "--model kb only: reference damping from the novice's own sensors (x2, f2)",
     "b_se": "--model kb only: standard error of b_hat (as se)",
     "b_ci_low": "--model kb only: lower end of the interval of b_hat",
@@ -98,7 +129,7 @@ MEANINGS: dict[str, str] = {
     "n": "samples used",
     "offsets": "start (displacement from the first sample, unbiased forces) or fit",
     "rest_m": "fitted rest position of the novice (fit; the zero-force position where "
-              "bias and rest cannot be told apart)",
+    "bias and rest cannot be told apart)",
     "f_bias_n": "fitted bias of f1 (fit, ols/nwls with delay)",
     "se": "standard error of k_hat (batch means over the movement's half-swings)",
     "ci_low": "lower end of the interval of k_hat",
@@ -108,7 +139,7 @@ MEANINGS: dict[str, str] = {
     "disp_range_m": "peak-to-peak received novice displacement",
     "cycles": "movement cycles in the trial",
     "flags": "comma-separated: negative, low_excitation, delay_vs_duration, "
-             "offset_suspect, k0_varies, outlier",
+    "offset_suspect, k0_varies, outlier",
     "k0_true": "realised novice stiffness, when the trial has it (simulator)",
     "eps_m": "NWLS weight regularisation (nwls rows)",
     "duration_s": "t[-1] - t[0]",

@@ -91,10 +91,12 @@ def trial_grams(
     expert = [f for f in wanted if f != "reference"]
     delay_comp = [f for f in expert if f in ("ols", "nwls")]
     n = len(x2_hat) if expert else len(x2)  # type: ignore[arg-type]
-    starts = {f: _cluster_starts(reference_clusters if f == "reference" else clusters, n)
-              for f in wanted}
-    grams = {f: np.zeros((len(starts[f]), len(GRAM_COLUMNS[f]), len(GRAM_COLUMNS[f])))
-             for f in wanted}
+    starts = {
+        f: _cluster_starts(reference_clusters if f == "reference" else clusters, n) for f in wanted
+    }
+    grams = {
+        f: np.zeros((len(starts[f]), len(GRAM_COLUMNS[f]), len(GRAM_COLUMNS[f]))) for f in wanted
+    }
     totals = {f: np.zeros(2) for f in wanted}
     x2_hat_0 = float(x2_hat[0]) if expert and n else math.nan  # type: ignore[index]
     x2_0 = float(x2[0]) if "reference" in wanted and n else math.nan  # type: ignore[index]
@@ -156,8 +158,14 @@ def trial_grams(
             terms["reference"] = (z, z)
         for fit, (z, zwf) in terms.items():
             _add_grams(grams[fit], starts[fit], b, e, z, zwf)
-    return {f: FitSums(start=(float(totals[f][0]), float(totals[f][1])), grams=grams[f],
-                       origin=x2_0 if f == "reference" else x2_hat_0) for f in wanted}
+    return {
+        f: FitSums(
+            start=(float(totals[f][0]), float(totals[f][1])),
+            grams=grams[f],
+            origin=x2_0 if f == "reference" else x2_hat_0,
+        )
+        for f in wanted
+    }
 
 
 def _cluster_starts(clusters: np.ndarray | None, n: int) -> np.ndarray:
@@ -169,8 +177,9 @@ def _cluster_starts(clusters: np.ndarray | None, n: int) -> np.ndarray:
     return starts
 
 
-def _add_grams(grams: np.ndarray, starts: np.ndarray, b: int, e: int, z: np.ndarray,
-               zw: np.ndarray) -> None:
+def _add_grams(
+    grams: np.ndarray, starts: np.ndarray, b: int, e: int, z: np.ndarray, zw: np.ndarray
+) -> None:
     """Add the Gram matrices of samples b..e (columns of ``z``) to their clusters."""
     # One (q, m) x (m, q) product per cluster segment: a third of the time of one dot per
     # matrix entry, which pays numpy's call overhead q (q + 1) / 2 times.

@@ -109,14 +109,14 @@ class TrialTracker:
         if model not in MODELS:
             raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
         if robot is not None and model != "kb":
-            raise ValueError("robot needs model 'kb' (the robots' dynamics are removed from "
-                             "its fits only)")
+            raise ValueError(
+                "robot needs model 'kb' (the robots' dynamics are removed from its fits only)"
+            )
         self.model = model
         self.robot = robot
         # kb: the differentiator (its signals set at the first chunk; built here to check
         # the window) and the samples waiting for their velocity (the last half window).
-        self._velocity = StreamVelocity(("x2_hat",), velocity_window_s) \
-            if model == "kb" else None
+        self._velocity = StreamVelocity(("x2_hat",), velocity_window_s) if model == "kb" else None
         self._pending: dict[str, Any] = {}
         if offsets not in OFFSETS:
             raise ValueError(f"offsets must be one of {', '.join(OFFSETS)}, got {offsets!r}")
@@ -136,8 +136,7 @@ class TrialTracker:
         self.rate_hz = float(rate_hz)
         self.eps_m = eps_m
         self.min_excitation_m = min_excitation_m
-        self._states: dict[str, TrackState | None] = {m: None for m in (*self.methods,
-                                                                          "reference")}
+        self._states: dict[str, TrackState | None] = {m: None for m in (*self.methods, "reference")}
         self._t0: float | None = None
         self._x2_hat_0 = math.nan
         self._x2_0 = math.nan
@@ -150,16 +149,22 @@ class TrialTracker:
         self.samples = 0
 
     def _track(self, name: str, t, y, phi, w, at, extra=None, coefficients: int = 1):
-        kwargs = dict(degree=DEGREE[name], min_excitation_m=self.min_excitation_m, at=at,
-                      state=self._states[name])
+        kwargs = dict(
+            degree=DEGREE[name],
+            min_excitation_m=self.min_excitation_m,
+            at=at,
+            state=self._states[name],
+        )
         if extra is not None:  # offsets fitted (or kb): y = k phi + c . extra
             x = [phi, *extra]
             if self.estimator == "ew":
-                track, state = ew_track_offsets(t, x, y, w, tau_s=self.horizon_s,
-                                                coefficients=coefficients, **kwargs)
+                track, state = ew_track_offsets(
+                    t, x, y, w, tau_s=self.horizon_s, coefficients=coefficients, **kwargs
+                )
             else:
-                track, state = window_track_offsets(t, x, y, w, window_s=self.horizon_s,
-                                                    coefficients=coefficients, **kwargs)
+                track, state = window_track_offsets(
+                    t, x, y, w, window_s=self.horizon_s, coefficients=coefficients, **kwargs
+                )
         elif self.estimator == "ew":
             track, state = ew_track(t, y, phi, w, tau_s=self.horizon_s, **kwargs)
         else:
@@ -178,21 +183,34 @@ class TrialTracker:
         geom = np.asarray(signals["x1_tilde"], dtype=np.float64) - x2_hat
         return [local, geom] if self._separate else [local]
 
-    def _kb_terms(self, method: str, signals: Mapping[str, Any],
-                  velocity: np.ndarray, f1: np.ndarray | None = None,
-                  robot2: np.ndarray | None = None):
+    def _kb_terms(
+        self,
+        method: str,
+        signals: Mapping[str, Any],
+        velocity: np.ndarray,
+        f1: np.ndarray | None = None,
+        robot2: np.ndarray | None = None,
+    ):
         """``(y, phi, w, extra)`` of a kb fit: ``extra`` the damping regressor first, then
         the offset regressors (under ``fit``), as :func:`dsest.estimators.damping.fit_kb`.
         ``f1`` and ``robot2``: the force with the expert robot's dynamics taken off and the
         novice robot's force (N, None without ``robot``)."""
         if method == "reference":
-            z, w = fit_terms("reference", f2=signals["f2"], x2=signals["x2"], v2=velocity,
-                             origin=self._x2_0)
+            z, w = fit_terms(
+                "reference", f2=signals["f2"], x2=signals["x2"], v2=velocity, origin=self._x2_0
+            )
         else:
-            z, w = fit_terms(method, f1=signals["f1"] if f1 is None else f1,
-                             x1=signals["x1"], x2_hat=signals["x2_hat"],
-                             x1_tilde=signals["x1_tilde"], v2_hat=velocity,
-                             origin=self._x2_hat_0, eps_m=self.eps_m, robot2=robot2)
+            z, w = fit_terms(
+                method,
+                f1=signals["f1"] if f1 is None else f1,
+                x1=signals["x1"],
+                x2_hat=signals["x2_hat"],
+                x1_tilde=signals["x1_tilde"],
+                v2_hat=velocity,
+                origin=self._x2_hat_0,
+                eps_m=self.eps_m,
+                robot2=robot2,
+            )
         cols = KB_GRAM_COLUMNS[method]
         extra = [z[1]]
         if self.offsets == "fit":
@@ -223,13 +241,16 @@ class TrialTracker:
             own = ("x2_hat", "x1") if self.robot is not None else ()
             self._velocity = StreamVelocity(
                 ("x2_hat", *own[1:], *(("x2",) if self._ref else ())),
-                self._velocity.window_s, accelerations=own)
+                self._velocity.window_s,
+                accelerations=own,
+            )
             self._pending = {k: None if v is None else np.empty(0) for k, v in signals.items()}
         for key in self._pending:
             new = signals.get(key)
             if self._pending[key] is not None and new is not None:
-                self._pending[key] = np.concatenate([self._pending[key],
-                                                     np.asarray(new, dtype=np.float64)])
+                self._pending[key] = np.concatenate(
+                    [self._pending[key], np.asarray(new, dtype=np.float64)]
+                )
         v = self._velocity.update(t, {n: signals[n] for n in self._velocity.names})
         return self._release(v)
 
@@ -253,8 +274,9 @@ class TrialTracker:
                 chunk[key], self._pending[key] = arr[:n], arr[n:]
         return self._process(chunk, v)
 
-    def _process(self, signals: Mapping[str, Any],
-                 velocities: Mapping[str, np.ndarray] | None = None) -> GridRows:
+    def _process(
+        self, signals: Mapping[str, Any], velocities: Mapping[str, np.ndarray] | None = None
+    ) -> GridRows:
         """Track samples (their velocities given with kb); rows for the grid they cover."""
         t = np.asarray(signals["t"], dtype=np.float64)
         n = t.size
@@ -282,11 +304,19 @@ class TrialTracker:
         b_hat = np.empty((m, ks.size)) if kb else None
         f1, robot2 = self._robot_forces(signals, velocities)
         if not kb:
-            terms = regression_set(self.methods, f1=signals["f1"], x1=signals["x1"],
-                                   x2_hat=signals["x2_hat"], x1_tilde=signals["x1_tilde"],
-                                   x2_hat_0=self._x2_hat_0, eps_m=self.eps_m)
-        def held(name: str, terms_of: tuple[Any, Any, Any] | None,
-                 velocity: np.ndarray | None) -> list[np.ndarray]:
+            terms = regression_set(
+                self.methods,
+                f1=signals["f1"],
+                x1=signals["x1"],
+                x2_hat=signals["x2_hat"],
+                x1_tilde=signals["x1_tilde"],
+                x2_hat_0=self._x2_hat_0,
+                eps_m=self.eps_m,
+            )
+
+        def held(
+            name: str, terms_of: tuple[Any, Any, Any] | None, velocity: np.ndarray | None
+        ) -> list[np.ndarray]:
             """One fit's values at the grid: kb (``velocity`` given) or stiffness only
             (``terms_of``: its ``(y, phi, w)``)."""
             if velocity is not None:
@@ -295,35 +325,52 @@ class TrialTracker:
             else:
                 assert terms_of is not None
                 y, phi, w = terms_of
-                track = self._track(name, t, y, phi, w, at,
-                                    extra=self._extra(name, signals, n))
+                track = self._track(name, t, y, phi, w, at, extra=self._extra(name, signals, n))
             return self._hold(name, track, pos, before)
 
         for i, method in enumerate(self.methods):
-            values = held(method, None if kb else terms[method],
-                          velocities["x2_hat"] if velocities is not None else None)
+            values = held(
+                method,
+                None if kb else terms[method],
+                velocities["x2_hat"] if velocities is not None else None,
+            )
             k_hat[i], memory[i], stale[i] = values[:3]
             if b_hat is not None:
                 b_hat[i] = values[3]
         k_ref = np.full(ks.size, np.nan)
         b_ref = np.full(ks.size, np.nan) if kb else None
         if signals.get("x2") is not None and signals.get("f2") is not None:
-            reference = None if kb else regression_terms(
-                "reference", f2=signals["f2"], x2=signals["x2"], x2_0=self._x2_0)
-            values = held("reference", reference,
-                          velocities["x2"] if velocities is not None else None)
+            reference = (
+                None
+                if kb
+                else regression_terms(
+                    "reference", f2=signals["f2"], x2=signals["x2"], x2_0=self._x2_0
+                )
+            )
+            values = held(
+                "reference", reference, velocities["x2"] if velocities is not None else None
+            )
             k_ref = values[0]
             if kb:
                 b_ref = values[3]
         k0_true = self._held_truth(signals, "k0_true", idx, before)
         b_true = self._held_truth(signals, "b_true", idx, before) if kb else None
         self.samples += n
-        return GridRows(t=grid, k_hat=k_hat, memory_s=memory, stale_s=stale,
-                        k0_true=k0_true, k_ref=k_ref, b_hat=b_hat, b_ref=b_ref, b_true=b_true)
+        return GridRows(
+            t=grid,
+            k_hat=k_hat,
+            memory_s=memory,
+            stale_s=stale,
+            k0_true=k0_true,
+            k_ref=k_ref,
+            b_hat=b_hat,
+            b_ref=b_ref,
+            b_true=b_true,
+        )
 
-    def _robot_forces(self, signals: Mapping[str, Any],
-                      velocities: Mapping[str, np.ndarray] | None
-                      ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    def _robot_forces(
+        self, signals: Mapping[str, Any], velocities: Mapping[str, np.ndarray] | None
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
         """``(f1 compensated, robot2)`` in N (shape (n,)) with ``robot``: (E') and (N') of
         :mod:`dsest.estimators.robot` from the streamed derivatives; ``(None, None)``
         without."""
@@ -335,16 +382,16 @@ class TrialTracker:
         f1 = np.asarray(signals["f1"], dtype=np.float64) - expert_own_force(v1, a1, r)
         return f1, novice_own_force(v2, a2, r)
 
-    def _held_truth(self, signals: Mapping[str, Any], name: str, idx: np.ndarray,
-                    before: np.ndarray) -> np.ndarray:
+    def _held_truth(
+        self, signals: Mapping[str, Any], name: str, idx: np.ndarray, before: np.ndarray
+    ) -> np.ndarray:
         """The per-sample truth ``name`` (e.g. ``k0_true``) at the grid's samples, the
         previous chunk's last value where ``before``; NaN when the trial has none."""
         values = signals.get(name)
         if values is None:
             return np.full(idx.size, np.nan)
         values = np.asarray(values, dtype=np.float64)
-        out = np.where(before, self._last_truth.get(name, math.nan),
-                       values[np.maximum(idx, 0)])
+        out = np.where(before, self._last_truth.get(name, math.nan), values[np.maximum(idx, 0)])
         self._last_truth[name] = float(values[-1])
         return out
 
@@ -369,8 +416,14 @@ class TrialTracker:
         m = len(self.methods)
         z = np.empty(0)
         kb = self.model == "kb"
-        return GridRows(t=z, k_hat=np.empty((m, 0)), memory_s=np.empty((m, 0)),
-                        stale_s=np.empty((m, 0)), k0_true=z, k_ref=z,
-                        b_hat=np.empty((m, 0)) if kb else None, b_ref=z if kb else None,
-                        b_true=z if kb else None)
-
+        return GridRows(
+            t=z,
+            k_hat=np.empty((m, 0)),
+            memory_s=np.empty((m, 0)),
+            stale_s=np.empty((m, 0)),
+            k0_true=z,
+            k_ref=z,
+            b_hat=np.empty((m, 0)) if kb else None,
+            b_ref=z if kb else None,
+            b_true=z if kb else None,
+        )

@@ -68,8 +68,9 @@ def segments(k_true: np.ndarray, rel_tol: float = REL_TOL) -> list[Segment]:
     return out
 
 
-def settling_index(k_hat: np.ndarray, value: float, start: int, stop: int,
-                   band: float = DEFAULT_BAND) -> int | None:
+def settling_index(
+    k_hat: np.ndarray, value: float, start: int, stop: int, band: float = DEFAULT_BAND
+) -> int | None:
     """First index in ``start..stop-1`` from which ``k_hat`` stays within ``band`` of ``value``.
 
     NaN counts as outside the band. None when the last sample is outside.
@@ -97,21 +98,37 @@ class Change:
     settling_s: float | None
 
 
-def changes(t: np.ndarray, k_hat: np.ndarray, k_true: np.ndarray,
-            band: float = DEFAULT_BAND, rel_tol: float = REL_TOL) -> list[Change]:
+def changes(
+    t: np.ndarray,
+    k_hat: np.ndarray,
+    k_true: np.ndarray,
+    band: float = DEFAULT_BAND,
+    rel_tol: float = REL_TOL,
+) -> list[Change]:
     """Every transition of ``k_true`` with the settling time of ``k_hat`` after it."""
     t = np.asarray(t, dtype=np.float64)
     segs = segments(k_true, rel_tol)
     out = []
     for prev, seg in zip(segs, segs[1:], strict=False):
         i = settling_index(k_hat, seg.value, seg.start, seg.stop, band)
-        out.append(Change(t_s=float(t[seg.start]), k_before=prev.value, k_after=seg.value,
-                          settling_s=None if i is None else float(t[i] - t[seg.start])))
+        out.append(
+            Change(
+                t_s=float(t[seg.start]),
+                k_before=prev.value,
+                k_after=seg.value,
+                settling_s=None if i is None else float(t[i] - t[seg.start]),
+            )
+        )
     return out
 
 
-def convergence_time(t: np.ndarray, k_hat: np.ndarray, k_true: np.ndarray,
-                     band: float = DEFAULT_BAND, rel_tol: float = REL_TOL) -> float | None:
+def convergence_time(
+    t: np.ndarray,
+    k_hat: np.ndarray,
+    k_true: np.ndarray,
+    band: float = DEFAULT_BAND,
+    rel_tol: float = REL_TOL,
+) -> float | None:
     """Time (s) from the track's start until ``k_hat`` stays within ``band`` of the first value.
 
     "Stays" means until the truth first changes (or the track ends); None if never.
@@ -124,20 +141,25 @@ def convergence_time(t: np.ndarray, k_hat: np.ndarray, k_true: np.ndarray,
     return None if i is None else float(t[i] - t[0])
 
 
-def steady_mask(t: np.ndarray, k_true: np.ndarray, steady_after_s: float,
-                rel_tol: float = REL_TOL) -> np.ndarray:
+def steady_mask(
+    t: np.ndarray, k_true: np.ndarray, steady_after_s: float, rel_tol: float = REL_TOL
+) -> np.ndarray:
     """Samples at least ``steady_after_s`` after the start of their constant segment."""
     t = np.asarray(t, dtype=np.float64)
     mask = np.zeros(t.size, dtype=bool)
     for seg in segments(k_true, rel_tol):
         begin = t[0] if seg.start == 0 else t[seg.start]
-        mask[seg.start:seg.stop] = t[seg.start:seg.stop] >= begin + steady_after_s
+        mask[seg.start : seg.stop] = t[seg.start : seg.stop] >= begin + steady_after_s
     return mask
 
 
-def steady_state_error(t: np.ndarray, k_hat: np.ndarray, k_true: np.ndarray,
-                       steady_after_s: float,
-                       rel_tol: float = REL_TOL) -> tuple[float | None, float | None]:
+def steady_state_error(
+    t: np.ndarray,
+    k_hat: np.ndarray,
+    k_true: np.ndarray,
+    steady_after_s: float,
+    rel_tol: float = REL_TOL,
+) -> tuple[float | None, float | None]:
     """``(APE %, bias %)``: mean absolute and signed relative error over the steady samples.
 
     Samples without an estimate are left out; None when no sample is steady.
@@ -152,8 +174,9 @@ def steady_state_error(t: np.ndarray, k_hat: np.ndarray, k_true: np.ndarray,
     return float(np.mean(np.abs(rel))), float(np.mean(rel))
 
 
-def lag(t: np.ndarray, k_hat: np.ndarray, k_true: np.ndarray,
-        max_lag_s: float | None = None) -> float | None:
+def lag(
+    t: np.ndarray, k_hat: np.ndarray, k_true: np.ndarray, max_lag_s: float | None = None
+) -> float | None:
     """The lag ``L >= 0`` (s) maximising ``corr(k_hat(t), k_true(t - L))`` on a uniform grid.
 
     ``t`` must be uniformly spaced (a track's output grid). Only the samples
@@ -199,9 +222,15 @@ class TrackMetrics:
     lag_s: float | None
 
 
-def track_metrics(t: np.ndarray, k_hat: np.ndarray, k_true: np.ndarray, *,
-                  steady_after_s: float, band: float = DEFAULT_BAND,
-                  max_lag_s: float | None = None) -> TrackMetrics:
+def track_metrics(
+    t: np.ndarray,
+    k_hat: np.ndarray,
+    k_true: np.ndarray,
+    *,
+    steady_after_s: float,
+    band: float = DEFAULT_BAND,
+    max_lag_s: float | None = None,
+) -> TrackMetrics:
     """All metrics of one track (arrays of shape (n,) on a uniform grid).
 
     ``change_t_s``, ``k_before`` and ``k_after`` describe the first transition;
@@ -235,8 +264,14 @@ def track_metrics(t: np.ndarray, k_hat: np.ndarray, k_true: np.ndarray, *,
     )
 
 
-def reference_metrics(t: np.ndarray, k_hat: np.ndarray, k_ref: np.ndarray, *,
-                      steady_after_s: float, max_lag_s: float | None = None) -> TrackMetrics:
+def reference_metrics(
+    t: np.ndarray,
+    k_hat: np.ndarray,
+    k_ref: np.ndarray,
+    *,
+    steady_after_s: float,
+    max_lag_s: float | None = None,
+) -> TrackMetrics:
     """Metrics against a *measured* reference track (no piecewise-constant truth).
 
     A reference such as the novice-side fit is a continuous, noisy track, so it
@@ -252,9 +287,18 @@ def reference_metrics(t: np.ndarray, k_hat: np.ndarray, k_ref: np.ndarray, *,
     if ok.any():
         rel = (k_hat[ok] - k_ref[ok]) / np.abs(k_ref[ok]) * 100.0
         ape, bias = float(np.mean(np.abs(rel))), float(np.mean(rel))
-    return TrackMetrics(n_changes=None, change_t_s=None, k_before=None, k_after=None,
-                        settling_s=None, settled=None, converge_s=None, ss_ape_pct=ape,
-                        ss_bias_pct=bias, lag_s=lag(t, k_hat, k_ref, max_lag_s))
+    return TrackMetrics(
+        n_changes=None,
+        change_t_s=None,
+        k_before=None,
+        k_after=None,
+        settling_s=None,
+        settled=None,
+        converge_s=None,
+        ss_ape_pct=ape,
+        ss_bias_pct=bias,
+        lag_s=lag(t, k_hat, k_ref, max_lag_s),
+    )
 
 
 def default_steady_after(estimator: str, horizon_s: float, delay_s: float) -> float:

@@ -62,9 +62,18 @@ def tracks_schema(model: str) -> pa.Schema:
 
 #: Units of the numeric columns, for readers and figure labels.
 UNITS: dict[str, str] = {
-    "delay_s": "s", "k0_nominal": "N/m", "horizon_s": "s", "t": "s", "k_hat": "N/m",
-    "k0_true": "N/m", "k_ref": "N/m", "memory_s": "s", "stale_s": "s", "b_hat": "N·s/m",
-    "b_ref": "N·s/m", "b_true": "N·s/m",
+    "delay_s": "s",
+    "k0_nominal": "N/m",
+    "horizon_s": "s",
+    "t": "s",
+    "k_hat": "N/m",
+    "k0_true": "N/m",
+    "k_ref": "N/m",
+    "memory_s": "s",
+    "stale_s": "s",
+    "b_hat": "N·s/m",
+    "b_ref": "N·s/m",
+    "b_true": "N·s/m",
 }
 
 #: What each column means, in a line (the damping ones are in kb tracks only).
@@ -82,8 +91,7 @@ MEANINGS: dict[str, str] = {
     "stale_s": "seconds since the method's last excited sample",
     "k0_schedule": "the trial's k0 schedule, when it has one",
     "b_hat": "--model kb only: the tracked damping, fitted with k_hat; null before the "
-             "first excited sample",
+    "first excited sample",
     "b_ref": "--model kb only: the damping of the same tracker on the novice's own sensors",
-    "b_true": "--model kb only: the trial's true damping at t, when it has b_true "
-              "(simulated limb)",
+    "b_true": "--model kb only: the trial's true damping at t, when it has b_true (simulated limb)",
 }

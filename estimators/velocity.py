@@ -71,21 +71,38 @@ REFERENCE_QUANTILE = 0.95
 
 #: Columns of :func:`velocity_bins` rows and their units ("" = none).
 BIN_UNITS: dict[str, str] = {
-    "trial_id": "", "method": "", "bin": "", "s_low_m_s": "m/s", "s_high_m_s": "m/s",
-    "s_median_m_s": "m/s", "n": "", "k_hat": "N/m", "se": "N/m", "ci_low": "N/m",
-    "ci_high": "N/m", "ci_level": "",
+    "trial_id": "",
+    "method": "",
+    "bin": "",
+    "s_low_m_s": "m/s",
+    "s_high_m_s": "m/s",
+    "s_median_m_s": "m/s",
+    "n": "",
+    "k_hat": "N/m",
+    "se": "N/m",
+    "ci_low": "N/m",
+    "ci_high": "N/m",
+    "ci_level": "",
 }
 
 #: Columns of :func:`velocity_index` rows and their units.
 INDEX_UNITS: dict[str, str] = {
-    "trial_id": "", "method": "", "vdi": "", "vdi_se": "", "vdi_ci_low": "",
-    "vdi_ci_high": "", "ci_level": "", "k_hat": "N/m", "b_hat": "N·s/m",
-    "c_hat": "N·s²/m²", "v95_m_s": "m/s", "d95_m": "m",
+    "trial_id": "",
+    "method": "",
+    "vdi": "",
+    "vdi_se": "",
+    "vdi_ci_low": "",
+    "vdi_ci_high": "",
+    "ci_level": "",
+    "k_hat": "N/m",
+    "b_hat": "N·s/m",
+    "c_hat": "N·s²/m²",
+    "v95_m_s": "m/s",
+    "d95_m": "m",
 }
 
 
-def _signals(trial: Trial, fit: str, window_s: float) -> tuple[np.ndarray, np.ndarray,
-                                                                  np.ndarray]:
+def _signals(trial: Trial, fit: str, window_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(d, v, batches)`` of the fit's position: displacement (m), velocity (m/s), and
     the first samples of its half-swings."""
     pos = trial.x2 if fit == "reference" else trial.x2_hat
@@ -144,9 +161,17 @@ def velocity_bins(
     return rows
 
 
-def _bin_rows(trial_id: str, fit: str, d: np.ndarray, v: np.ndarray, batches: np.ndarray,
-              terms: np.ndarray, w: np.ndarray | None, bins: int | Sequence[float],
-              ci_level: float | None) -> list[dict[str, Any]]:
+def _bin_rows(
+    trial_id: str,
+    fit: str,
+    d: np.ndarray,
+    v: np.ndarray,
+    batches: np.ndarray,
+    terms: np.ndarray,
+    w: np.ndarray | None,
+    bins: int | Sequence[float],
+    ci_level: float | None,
+) -> list[dict[str, Any]]:
     """One method's rows of :func:`velocity_bins` from its displacement, velocity,
     half-swings and regression columns."""
     s = stretch_velocity(d, v)
@@ -155,8 +180,22 @@ def _bin_rows(trial_id: str, fit: str, d: np.ndarray, v: np.ndarray, batches: np
     # the stiffness-only regression: the stiffness column, the unit column, Y
     z = terms[[0, -2, -1]]
     lengths = np.diff(np.append(batches, z.shape[1]))
-    return [_bin_row(trial_id, fit, j, edges, s, stretch & (s > edges[j]) & (s <= edges[j + 1]),
-                     z, w, batches, lengths, ci_level) for j in range(len(edges) - 1)]
+    return [
+        _bin_row(
+            trial_id,
+            fit,
+            j,
+            edges,
+            s,
+            stretch & (s > edges[j]) & (s <= edges[j + 1]),
+            z,
+            w,
+            batches,
+            lengths,
+            ci_level,
+        )
+        for j in range(len(edges) - 1)
+    ]
 
 
 def _edges(s: np.ndarray, bins: int | Sequence[float]) -> np.ndarray:
@@ -171,22 +210,43 @@ def _edges(s: np.ndarray, bins: int | Sequence[float]) -> np.ndarray:
         edges[0] = MIN_STRETCH_M_S
         return edges
     edges = np.asarray(bins, dtype=np.float64)
-    if edges.ndim != 1 or edges.size < 2 or not bool(np.all(np.diff(edges) > 0)) \
-            or not edges[0] >= 0:
-        raise ValueError("bin edges must be at least two increasing stretch velocities "
-                         ">= 0 m/s")
+    if (
+        edges.ndim != 1
+        or edges.size < 2
+        or not bool(np.all(np.diff(edges) > 0))
+        or not edges[0] >= 0
+    ):
+        raise ValueError("bin edges must be at least two increasing stretch velocities >= 0 m/s")
     return edges
 
 
-def _bin_row(trial_id: str, fit: str, j: int, edges: np.ndarray, s: np.ndarray,
-             inside: np.ndarray, z: np.ndarray, w: np.ndarray | None, batches: np.ndarray,
-             lengths: np.ndarray, ci_level: float | None) -> dict[str, Any]:
+def _bin_row(
+    trial_id: str,
+    fit: str,
+    j: int,
+    edges: np.ndarray,
+    s: np.ndarray,
+    inside: np.ndarray,
+    z: np.ndarray,
+    w: np.ndarray | None,
+    batches: np.ndarray,
+    lengths: np.ndarray,
+    ci_level: float | None,
+) -> dict[str, Any]:
     n = int(inside.sum())
     row: dict[str, Any] = {
-        "trial_id": trial_id, "method": fit, "bin": j, "s_low_m_s": float(edges[j]),
+        "trial_id": trial_id,
+        "method": fit,
+        "bin": j,
+        "s_low_m_s": float(edges[j]),
         "s_high_m_s": float(edges[j + 1]),
-        "s_median_m_s": float(np.median(s[inside])) if n else None, "n": n,
-        "k_hat": None, "se": None, "ci_low": None, "ci_high": None, "ci_level": None,
+        "s_median_m_s": float(np.median(s[inside])) if n else None,
+        "n": n,
+        "k_hat": None,
+        "se": None,
+        "ci_low": None,
+        "ci_high": None,
+        "ci_level": None,
     }
     if n < MIN_BIN_SAMPLES:
         return row
@@ -233,9 +293,15 @@ def velocity_index(
     return rows
 
 
-def _terms(trial: Trial, fit: str, v: np.ndarray, eps: float, robot: RobotDynamics | None,
-           window_s: float, forces: dict[str, np.ndarray] | None = None
-           ) -> tuple[np.ndarray, np.ndarray | None]:
+def _terms(
+    trial: Trial,
+    fit: str,
+    v: np.ndarray,
+    eps: float,
+    robot: RobotDynamics | None,
+    window_s: float,
+    forces: dict[str, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray | None]:
     """The kb columns of :func:`dsest.estimators.damping.fit_terms` for the whole trial
     (``v``: the velocity of the fit's position), the robots' dynamics taken off if given.
     ``forces``: a dict kept by the caller for the expert-side robot forces (the same for
@@ -252,10 +318,20 @@ def _terms(trial: Trial, fit: str, v: np.ndarray, eps: float, robot: RobotDynami
                 forces.update(f1=f1, robot2=robot2)
         else:
             f1, robot2 = forces["f1"], forces["robot2"]
-    return fit_terms(fit, f1=f1, x1=trial.x1, x2_hat=trial.x2_hat, x1_tilde=trial.x1_tilde,
-                     v2_hat=None if ref else v, f2=trial.f2, x2=trial.x2,
-                     v2=v if ref else None, origin=float(np.asarray(pos)[0]), eps_m=eps,
-                     robot2=robot2)
+    return fit_terms(
+        fit,
+        f1=f1,
+        x1=trial.x1,
+        x2_hat=trial.x2_hat,
+        x1_tilde=trial.x1_tilde,
+        v2_hat=None if ref else v,
+        f2=trial.f2,
+        x2=trial.x2,
+        v2=v if ref else None,
+        origin=float(np.asarray(pos)[0]),
+        eps_m=eps,
+        robot2=robot2,
+    )
 
 
 def velocity_measures(
@@ -283,16 +359,27 @@ def velocity_measures(
                 signals[ref] = _signals(trial, fit, window_s)
             d, v, batches = signals[ref]
             terms, w = _terms(trial, fit, v, eps, robot, window_s, forces)
-            index.append(_index_row(trial, fit, d, v, batches, eps, ci_level, robot, window_s,
-                                    terms=(terms, w)))
+            index.append(
+                _index_row(
+                    trial, fit, d, v, batches, eps, ci_level, robot, window_s, terms=(terms, w)
+                )
+            )
             binned += _bin_rows(trial.trial_id, fit, d, v, batches, terms, w, bins, ci_level)
     return index, binned
 
 
-def _index_row(trial: Trial, fit: str, d: np.ndarray, v: np.ndarray, batches: np.ndarray,
-               eps: float, ci_level: float | None, robot: RobotDynamics | None,
-               window_s: float, terms: tuple[np.ndarray, np.ndarray | None] | None = None
-               ) -> dict[str, Any]:
+def _index_row(
+    trial: Trial,
+    fit: str,
+    d: np.ndarray,
+    v: np.ndarray,
+    batches: np.ndarray,
+    eps: float,
+    ci_level: float | None,
+    robot: RobotDynamics | None,
+    window_s: float,
+    terms: tuple[np.ndarray, np.ndarray | None] | None = None,
+) -> dict[str, Any]:
     v95 = float(np.quantile(np.abs(v), REFERENCE_QUANTILE))
     d95 = float(np.quantile(np.abs(d), REFERENCE_QUANTILE))
     row: dict[str, Any] = dict.fromkeys(INDEX_UNITS)

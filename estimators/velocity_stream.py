@@ -48,9 +48,12 @@ class StreamVelocity:
     too, returned under ``name + ACCELERATION``.
     """
 
-    def __init__(self, names: tuple[str, ...],
-                 window_s: float = DEFAULT_VELOCITY_WINDOW_S,
-                 accelerations: tuple[str, ...] = ()) -> None:
+    def __init__(
+        self,
+        names: tuple[str, ...],
+        window_s: float = DEFAULT_VELOCITY_WINDOW_S,
+        accelerations: tuple[str, ...] = (),
+    ) -> None:
         window_samples(window_s, 1.0)  # validates window_s
         if set(accelerations) - set(names):
             raise ValueError("accelerations must be some of names")
@@ -127,8 +130,9 @@ class StreamVelocity:
         for n in self.names:
             out[n] = savgol_derivative(self._x[n][seg], self._w, self.step_s, 1)[part]
         for n in self.accelerations:
-            out[n + ACCELERATION] = savgol_derivative(self._x[n][seg], self._w, self.step_s,
-                                                      2)[part]
+            out[n + ACCELERATION] = savgol_derivative(self._x[n][seg], self._w, self.step_s, 2)[
+                part
+            ]
         self.emitted = last + 1
         if not end:
             # Keep the context of the next emission and the trial's last full window.
@@ -155,7 +159,8 @@ class StreamVelocity:
             raise NonUniformSampling(
                 f"the samples are not uniformly spaced (step {steps[i]:.6g} s at t = {at:.6g} "
                 f"s against the trial's {self.step_s:.6g} s): the velocity needs a uniform "
-                f"grid (resample the trial)")
+                f"grid (resample the trial)"
+            )
 
     def _none(self) -> dict[str, np.ndarray]:
         out = {n: np.empty(0) for n in self.names}

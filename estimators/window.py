@@ -79,10 +79,12 @@ def window_track(
         raise ValueError("t, y and phi must be non-empty 1-D arrays of one shape")
     at = np.arange(t.size) if at is None else np.asarray(at, dtype=np.intp)
     num, den = information_terms(y, phi, w)
-    sums, track_rest, new = _window_sums(t, (num, den), excited(den, degree, min_excitation_m),
-                                         window_s, at, state)
-    track = Track(k_hat=ratio(sums[_NUM], sums[_DEN]), memory_s=track_rest[0],
-                  stale_s=track_rest[1])
+    sums, track_rest, new = _window_sums(
+        t, (num, den), excited(den, degree, min_excitation_m), window_s, at, state
+    )
+    track = Track(
+        k_hat=ratio(sums[_NUM], sums[_DEN]), memory_s=track_rest[0], stale_s=track_rest[1]
+    )
     return track, new
 
 
@@ -115,14 +117,20 @@ def window_track_offsets(
         raise ValueError("t, y and x must be non-empty 1-D arrays of one shape")
     at = np.arange(t.size) if at is None else np.asarray(at, dtype=np.intp)
     rows = gram_rows(x, y, w)
-    sums, rest, new = _window_sums(t, rows, excited(rows[0], degree, min_excitation_m),
-                                   window_s, at, state)
+    sums, rest, new = _window_sums(
+        t, rows, excited(rows[0], degree, min_excitation_m), window_s, at, state
+    )
     return leading_track(sums, len(x), coefficients, rest[0], rest[1]), new
 
 
-def _window_sums(t: np.ndarray, rows: tuple[np.ndarray, ...], mask: np.ndarray,
-                 window_s: float, at: np.ndarray, state: WindowState | None,
-                 ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], WindowState]:
+def _window_sums(
+    t: np.ndarray,
+    rows: tuple[np.ndarray, ...],
+    mask: np.ndarray,
+    window_s: float,
+    at: np.ndarray,
+    state: WindowState | None,
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], WindowState]:
     """Window sums of ``rows`` at ``at`` (r, len(at)); (memory_s, stale_s); the new state."""
     r = len(rows)
     if state is None:
@@ -153,6 +161,12 @@ def _window_sums(t: np.ndarray, rows: tuple[np.ndarray, ...], mask: np.ndarray,
     else:
         keep = max(int(np.searchsorted(all_clock, end_clock - reach, side="right")) - 1, 0)
         tail_clock, tail_sums = all_clock[keep:].copy(), all_cum[:, keep:].copy()
-    new = WindowState(sums=np.zeros(r), clock_s=end_clock, t_last=float(t[-1]),
-                      last_excited_t=last_t, tail_clock=tail_clock, tail_sums=tail_sums)
+    new = WindowState(
+        sums=np.zeros(r),
+        clock_s=end_clock,
+        t_last=float(t[-1]),
+        last_excited_t=last_t,
+        tail_clock=tail_clock,
+        tail_sums=tail_sums,
+    )
     return sums, (memory, stale), new

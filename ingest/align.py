@@ -47,8 +47,14 @@ from dsest.ingest.defaults import DEFAULT_MAX_GAP_S as DEFAULT_MAX_GAP_S  # re-e
 from dsest.ingest.guards import GRID_COLUMNS, delay_problem, grid_bytes, memory_problem
 
 HISTORIES: tuple[str, ...] = ("zero", "hold")
-EXPERT_CHANNELS: tuple[str, ...] = ("x1", "f1", "x2_hat", "x1_tilde", "x2_hat_sent",
-                                     "x1_tilde_sent")
+EXPERT_CHANNELS: tuple[str, ...] = (
+    "x1",
+    "f1",
+    "x2_hat",
+    "x1_tilde",
+    "x2_hat_sent",
+    "x1_tilde_sent",
+)
 #: Packet timestamps -> (the channel they stamp, the own channel it is sampled from,
 #: the realised-delay column they give).
 STAMPED: dict[str, tuple[str, str, str]] = {
@@ -111,8 +117,7 @@ def sample(t: np.ndarray, v: np.ndarray, at: np.ndarray, history: str = "zero") 
     return np.interp(at, t, v, left=history_value(v, history), right=float(v[-1]))
 
 
-def find_gap(t: np.ndarray, lo: float, hi: float, max_gap_s: float
-             ) -> tuple[float, float] | None:
+def find_gap(t: np.ndarray, lo: float, hi: float, max_gap_s: float) -> tuple[float, float] | None:
     """The first interval between consecutive samples longer than ``max_gap_s`` that
     overlaps ``[lo, hi]`` (s), as (from, to), or None. Time before the first sample
     is history, not a gap."""
@@ -120,7 +125,7 @@ def find_gap(t: np.ndarray, lo: float, hi: float, max_gap_s: float
     i1 = min(int(np.searchsorted(t, hi, side="left")), t.size - 1)
     if i1 <= i0:
         return None
-    steps = np.diff(t[i0:i1 + 1])
+    steps = np.diff(t[i0 : i1 + 1])
     long = np.flatnonzero(steps > max_gap_s)
     if long.size == 0:
         return None
@@ -128,8 +133,9 @@ def find_gap(t: np.ndarray, lo: float, hi: float, max_gap_s: float
     return float(t[k]), float(t[k + 1])
 
 
-def correlation_lag(received: np.ndarray, own: np.ndarray, dt: float,
-                    max_lag_s: float = DEFAULT_MAX_DELAY_S) -> float:
+def correlation_lag(
+    received: np.ndarray, own: np.ndarray, dt: float, max_lag_s: float = DEFAULT_MAX_DELAY_S
+) -> float:
     """The signed lag L (s) that best fits ``received(t) ≈ own(t - L)``.
 
     Both are sampled on the same uniform grid of step ``dt`` (s), shape (n,).
@@ -149,16 +155,20 @@ def correlation_lag(received: np.ndarray, own: np.ndarray, dt: float,
     r = lagged_correlation(received, own, lags)
     k = int(np.argmax(r))
     if k == 0 or k == r.size - 1:
-        raise InputError(f"cannot estimate the delay: the best lag is at the search limit "
-                         f"±{max_lag_s:g} s; raise --max-delay", column="delay_s")
+        raise InputError(
+            f"cannot estimate the delay: the best lag is at the search limit "
+            f"±{max_lag_s:g} s; raise --max-delay",
+            column="delay_s",
+        )
     y0, y1, y2 = r[k - 1], r[k], r[k + 1]
     denom = y0 - 2 * y1 + y2
     frac = 0.5 * (y0 - y2) / denom if denom < 0 else 0.0
     return float((lags[k] + float(np.clip(frac, -0.5, 0.5))) * dt)
 
 
-def estimate_delay(received: np.ndarray, own: np.ndarray, dt: float,
-                   max_delay_s: float = DEFAULT_MAX_DELAY_S) -> float:
+def estimate_delay(
+    received: np.ndarray, own: np.ndarray, dt: float, max_delay_s: float = DEFAULT_MAX_DELAY_S
+) -> float:
     """The delay δ (s) by which ``received`` lags ``own``: ``received(t) ≈ own(t - δ)``.
 
     The lag of :func:`correlation_lag` (same grid, shapes and errors), which
@@ -168,24 +178,31 @@ def estimate_delay(received: np.ndarray, own: np.ndarray, dt: float,
     """
     delay = correlation_lag(received, own, dt, max_delay_s)
     if delay < -dt:
-        raise InputError(f"x2_hat leads x2 by {-delay:.4f} s: the received signal cannot come "
-                         "before the novice's own; check the sources' clock offsets",
-                         column="delay_s")
+        raise InputError(
+            f"x2_hat leads x2 by {-delay:.4f} s: the received signal cannot come "
+            "before the novice's own; check the sources' clock offsets",
+            column="delay_s",
+        )
     return max(delay, 0.0)
 
 
-def _check_gaps(name: str, t: np.ndarray, lo: float, hi: float, start: float,
-                max_gap_s: float) -> None:
+def _check_gaps(
+    name: str, t: np.ndarray, lo: float, hi: float, start: float, max_gap_s: float
+) -> None:
     gap = find_gap(t, lo, hi, max_gap_s)
     if gap is not None:
         a, b = gap[0] - start, gap[1] - start
-        raise InputError(f"no samples for {b - a:.3f} s, from t = {a:.3f} s to {b:.3f} s "
-                         f"(trial time), longer than the gap limit {max_gap_s:g} s; raise "
-                         "--max-gap to interpolate over it", column=name)
+        raise InputError(
+            f"no samples for {b - a:.3f} s, from t = {a:.3f} s to {b:.3f} s "
+            f"(trial time), longer than the gap limit {max_gap_s:g} s; raise "
+            "--max-gap to interpolate over it",
+            column=name,
+        )
 
 
-def check_stamps(name: str, t: np.ndarray, sent: np.ndarray, tolerance_s: float,
-                 monotonic: bool = True) -> None:
+def check_stamps(
+    name: str, t: np.ndarray, sent: np.ndarray, tolerance_s: float, monotonic: bool = True
+) -> None:
     """Check packet timestamps ``sent`` (s, shape (n,)) of the rows at times ``t`` (s,
     expert clock, shape (n,)): a packet cannot be received before it was sent (by more
     than ``tolerance_s``), and with ``monotonic`` the stamps may not go backwards.
@@ -193,18 +210,24 @@ def check_stamps(name: str, t: np.ndarray, sent: np.ndarray, tolerance_s: float,
     early = np.flatnonzero(sent - t > tolerance_s)
     if early.size:
         i = int(early[0])
-        raise InputError(f"sample {i + 1}: sent at {sent[i]:.6f} s, {sent[i] - t[i]:.6f} s after "
-                         f"it was logged as received ({t[i]:.6f} s, expert clock); a packet "
-                         "cannot arrive before it is sent: check the clock offsets and the "
-                         "stamp's unit", column=name)
+        raise InputError(
+            f"sample {i + 1}: sent at {sent[i]:.6f} s, {sent[i] - t[i]:.6f} s after "
+            f"it was logged as received ({t[i]:.6f} s, expert clock); a packet "
+            "cannot arrive before it is sent: check the clock offsets and the "
+            "stamp's unit",
+            column=name,
+        )
     if monotonic:
         back = np.flatnonzero(np.diff(sent) < 0)
         if back.size:
             i = int(back[0]) + 1
-            raise InputError(f"sample {i + 1}: the stamps go backwards ({sent[i]:.6f} s after "
-                             f"{sent[i - 1]:.6f} s); a receiver that keeps the newest packet "
-                             "never does this (set monotonic = false for one that keeps the "
-                             "last arrival)", column=name)
+            raise InputError(
+                f"sample {i + 1}: the stamps go backwards ({sent[i]:.6f} s after "
+                f"{sent[i - 1]:.6f} s); a receiver that keeps the newest packet "
+                "never does this (set monotonic = false for one that keeps the "
+                "last arrival)",
+                column=name,
+            )
 
 
 def align(
@@ -248,32 +271,45 @@ def align(
     w0, w1 = window
     if w0 is not None:
         if w0 < start - max_gap_s:
-            raise InputError(f"the trial window starts at {w0:g} s, before the expert logs "
-                             f"({start:g} s on the expert clock)", column="start_s")
+            raise InputError(
+                f"the trial window starts at {w0:g} s, before the expert logs "
+                f"({start:g} s on the expert clock)",
+                column="start_s",
+            )
         start = max(start, w0)
     if w1 is not None:
         if w1 > end + max_gap_s:
-            raise InputError(f"the trial window ends at {w1:g} s, after the logs end "
-                             f"({end:g} s on the expert clock, {last})", column="end_s")
+            raise InputError(
+                f"the trial window ends at {w1:g} s, after the logs end "
+                f"({end:g} s on the expert clock, {last})",
+                column="end_s",
+            )
         end = min(end, w1)
     if end - start < 1.0 / rate:
-        raise InputError(f"the channels do not overlap in time: the expert channels start at "
-                         f"{start:.6g} s ({first}) and {last} ends at {end:.6g} s (expert "
-                         "clock); check the clock offsets", column=last)
+        raise InputError(
+            f"the channels do not overlap in time: the expert channels start at "
+            f"{start:.6g} s ({first}) and {last} ends at {end:.6g} s (expert "
+            "clock); check the clock offsets",
+            column=last,
+        )
     for c in STAMPED:
         if c in channels:
             check_stamps(c, *channels[c], 1.0 / rate, monotonic=c not in unordered)
     for c in novice:
         t0 = float(channels[c][0][0])
         if t0 > start + max_gap_s:
-            raise InputError(f"starts {t0 - start:.3f} s after the trial start (longer than the "
-                             f"gap limit {max_gap_s:g} s); check the clock offsets", column=c)
+            raise InputError(
+                f"starts {t0 - start:.3f} s after the trial start (longer than the "
+                f"gap limit {max_gap_s:g} s); check the clock offsets",
+                column=c,
+            )
     for c in expert + novice:  # before the grid exists: a far timestamp is a gap
         _check_gaps(c, channels[c][0], start, end, start, max_gap_s)
     n_grid = (end - start) * rate + 1
-    problem = memory_problem(grid_bytes(n_grid, GRID_COLUMNS),
-                             f"a grid of {n_grid:.4g} samples ({end - start:.6g} s at "
-                             f"{rate:.6g} Hz)")
+    problem = memory_problem(
+        grid_bytes(n_grid, GRID_COLUMNS),
+        f"a grid of {n_grid:.4g} samples ({end - start:.6g} s at {rate:.6g} Hz)",
+    )
     if problem is not None:
         if rate_hz is not None:
             raise ConfigError(problem + "; lower the grid rate", key="rate_hz")
@@ -292,9 +328,12 @@ def align(
     if delay_s is None:
         if "x2" not in channels or "x2_hat" not in channels:
             missing = "x2_hat" if "x2" in channels else "x2"
-            raise InputError(f"the delay cannot be estimated without a logged {missing}: "
-                             "--delay auto needs both the novice's own x2 and the received "
-                             "x2_hat", column="delay_s")
+            raise InputError(
+                f"the delay cannot be estimated without a logged {missing}: "
+                "--delay auto needs both the novice's own x2 and the received "
+                "x2_hat",
+                column="delay_s",
+            )
         delay = estimate_delay(signals["x2_hat"], signals["x2"], 1.0 / rate, max_delay_s)
     else:
         delay = float(delay_s)
@@ -317,5 +356,13 @@ def align(
         signals[target] = sample(t, v, at, history)
         (stamped if stamp in sent else derived).append(target)
     observer = "shift" if "x1_tilde" in derived else "echo"
-    return Aligned(signals, delay, rate, start, tuple(derived), tuple(stamped), observer,
-                   delays if sent else None)
+    return Aligned(
+        signals,
+        delay,
+        rate,
+        start,
+        tuple(derived),
+        tuple(stamped),
+        observer,
+        delays if sent else None,
+    )

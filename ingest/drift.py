@@ -83,15 +83,18 @@ def parse_drift(value: str | float | None) -> DriftSetting:
         try:
             ppm = float(number)
         except ValueError:
-            raise ConfigError(f"must be none, auto or a clock drift in ppm (e.g. 35 or "
-                              f"-12.5), got {value!r}", key="drift") from None
+            raise ConfigError(
+                f"must be none, auto or a clock drift in ppm (e.g. 35 or -12.5), got {value!r}",
+                key="drift",
+            ) from None
     elif isinstance(value, bool):
         raise ConfigError(f"must be none, auto or a number of ppm, got {value!r}", key="drift")
     else:
         ppm = float(value)
     if not (np.isfinite(ppm) and abs(ppm) <= MAX_DRIFT_PPM):
-        raise ConfigError(f"must be a finite drift of at most ±{MAX_DRIFT_PPM:g} ppm, got "
-                          f"{ppm:g}", key="drift")
+        raise ConfigError(
+            f"must be a finite drift of at most ±{MAX_DRIFT_PPM:g} ppm, got {ppm:g}", key="drift"
+        )
     return DriftSetting("given", ppm)
 
 
@@ -128,8 +131,9 @@ def _weighted_line(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, 
     return slope, ym - slope * xm
 
 
-def robust_line(x: np.ndarray, y: np.ndarray, *, max_iterations: int = 50,
-                tol: float = 1e-10) -> LineFit:
+def robust_line(
+    x: np.ndarray, y: np.ndarray, *, max_iterations: int = 50, tol: float = 1e-10
+) -> LineFit:
     """Huber M-estimate of a straight line through ``(x, y)`` (shapes (n,), n >= 3).
 
     Iteratively reweighted least squares from the ordinary fit: weights
@@ -174,9 +178,12 @@ class DriftEstimate:
 
 def _checked(ppm: float, method: str, column: str) -> float:
     if not (np.isfinite(ppm) and abs(ppm) <= MAX_DRIFT_PPM):
-        raise InputError(f"the clock drift estimated from the {method} is {ppm:.4g} ppm, "
-                         f"beyond ±{MAX_DRIFT_PPM:g} ppm: check the clocks' units and "
-                         "offsets, or give the drift", column=column)
+        raise InputError(
+            f"the clock drift estimated from the {method} is {ppm:.4g} ppm, "
+            f"beyond ±{MAX_DRIFT_PPM:g} ppm: check the clocks' units and "
+            "offsets, or give the drift",
+            column=column,
+        )
     return ppm
 
 
@@ -190,15 +197,17 @@ def drift_from_stamps(t_recv: np.ndarray, sent: np.ndarray, t0: float) -> DriftE
     """
     t_recv = np.asarray(t_recv, dtype=np.float64)
     if t_recv.size < 3:
-        raise InputError("needs at least 3 stamped rows to estimate the clock drift",
-                         column="x2_hat_sent")
+        raise InputError(
+            "needs at least 3 stamped rows to estimate the clock drift", column="x2_hat_sent"
+        )
     fit = robust_line(t_recv - t0, np.asarray(sent, dtype=np.float64) - t_recv)
     ppm = _checked(fit.slope / PPM, "packet stamps", "x2_hat_sent")
     return DriftEstimate(ppm, "packet stamps", fit.n, fit.scale)
 
 
-def refine_lag(received: np.ndarray, own: np.ndarray, dt: float, part: slice, lag_s: float,
-               iterations: int = 8) -> tuple[float, float]:
+def refine_lag(
+    received: np.ndarray, own: np.ndarray, dt: float, part: slice, lag_s: float, iterations: int = 8
+) -> tuple[float, float]:
     """Least-squares refinement of the lag ``lag_s`` (s) of the window ``part`` of
     ``received`` behind ``own`` (one uniform grid of step ``dt`` s, shapes (n,)):
     Gauss-Newton on ``received(t) ≈ c + own(t - L)`` (``own`` interpolated linearly, so
@@ -237,8 +246,9 @@ def refine_lag(received: np.ndarray, own: np.ndarray, dt: float, part: slice, la
     return lag, centre
 
 
-def window_lags(received: np.ndarray, own: np.ndarray, dt: float, window_s: float,
-                max_lag_s: float) -> tuple[np.ndarray, np.ndarray]:
+def window_lags(
+    received: np.ndarray, own: np.ndarray, dt: float, window_s: float, max_lag_s: float
+) -> tuple[np.ndarray, np.ndarray]:
     """The lag (s) of ``received`` behind ``own`` (same uniform grid of step ``dt`` s,
     shape (n,)) in consecutive windows of ``window_s``: found by cross-correlation
     (:func:`dsest.ingest.align.correlation_lag`) and refined by least squares
@@ -248,9 +258,12 @@ def window_lags(received: np.ndarray, own: np.ndarray, dt: float, window_s: floa
     """
     per = int(round(window_s / dt))
     if per * dt < 4 * max_lag_s:
-        raise InputError(f"windows of {window_s:g} s are too short for lags up to "
-                         f"{max_lag_s:g} s (at least 4 times longer are needed); lower "
-                         "the largest delay searched", column="x2_hat")
+        raise InputError(
+            f"windows of {window_s:g} s are too short for lags up to "
+            f"{max_lag_s:g} s (at least 4 times longer are needed); lower "
+            "the largest delay searched",
+            column="x2_hat",
+        )
     count = received.size // per
     lo = (received.size - count * per) // 2  # centre the windows in the span
     from dsest.ingest.align import correlation_lag
@@ -262,17 +275,27 @@ def window_lags(received: np.ndarray, own: np.ndarray, dt: float, window_s: floa
         try:
             coarse = correlation_lag(received[part], own[part], dt, max_lag_s)
         except InputError as exc:
-            raise InputError(f"cannot estimate the clock drift: in the window from "
-                             f"{(lo + i * per) * dt:.3f} s to {(lo + (i + 1) * per) * dt:.3f} s "
-                             f"(expert clock, from the first sample of x2_hat): "
-                             f"{exc.problem}", column="x2_hat") from exc
+            raise InputError(
+                f"cannot estimate the clock drift: in the window from "
+                f"{(lo + i * per) * dt:.3f} s to {(lo + (i + 1) * per) * dt:.3f} s "
+                f"(expert clock, from the first sample of x2_hat): "
+                f"{exc.problem}",
+                column="x2_hat",
+            ) from exc
         lags[i], centres[i] = refine_lag(received, own, dt, part, coarse)
     return centres, lags
 
 
-def drift_from_lags(t_recv: np.ndarray, received: np.ndarray, t_own: np.ndarray,
-                    own: np.ndarray, t0: float, *, max_lag_s: float,
-                    window_s: float = DEFAULT_WINDOW_S) -> DriftEstimate:
+def drift_from_lags(
+    t_recv: np.ndarray,
+    received: np.ndarray,
+    t_own: np.ndarray,
+    own: np.ndarray,
+    t0: float,
+    *,
+    max_lag_s: float,
+    window_s: float = DEFAULT_WINDOW_S,
+) -> DriftEstimate:
     """The drift of the novice's clock from its own samples ``own`` at ``t_own`` (s, novice
     clock with its offset added) and the received ones ``received`` at ``t_recv`` (s, expert
     clock): both sampled on one uniform grid over their common span (the median interval
@@ -287,10 +310,12 @@ def drift_from_lags(t_recv: np.ndarray, received: np.ndarray, t_own: np.ndarray,
     end = min(float(t_recv[-1]), float(t_own[-1]))
     dt = float(np.median(np.diff(t_recv)))
     if not (dt > 0 and end - start >= MIN_WINDOWS * window_s):
-        raise InputError(f"cannot estimate the clock drift by cross-correlation: x2 and "
-                         f"x2_hat overlap for {max(end - start, 0.0):.3g} s, fewer than "
-                         f"{MIN_WINDOWS} windows of {window_s:g} s; give the drift instead",
-                         column="x2_hat")
+        raise InputError(
+            f"cannot estimate the clock drift by cross-correlation: x2 and "
+            f"x2_hat overlap for {max(end - start, 0.0):.3g} s, fewer than "
+            f"{MIN_WINDOWS} windows of {window_s:g} s; give the drift instead",
+            column="x2_hat",
+        )
     grid = start + np.arange(int(np.floor((end - start) / dt)) + 1) * dt
     a = np.interp(grid, t_recv, received)
     b = np.interp(grid, t_own, own)

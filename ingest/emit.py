@@ -102,8 +102,9 @@ def _held(table: pa.Table, t: np.ndarray, instants: np.ndarray, name: str) -> np
     return schema.signal_array(table, name)[i]
 
 
-def _sent(table: pa.Table, t: np.ndarray, instants: np.ndarray, age: str, base_s: float
-          ) -> tuple[np.ndarray, bool]:
+def _sent(
+    table: pa.Table, t: np.ndarray, instants: np.ndarray, age: str, base_s: float
+) -> tuple[np.ndarray, bool]:
     """Send times (s, simulation time) of the packets held at ``instants`` from the age
     column ``age``; before the first arrival, the rest's (``min(t - base, 0)``). Also
     whether they never go backwards."""
@@ -125,8 +126,9 @@ def observer_of(table: pa.Table) -> str | None:
     return str(table.column("observer")[0].as_py())
 
 
-def _logs(table: pa.Table, rng: np.random.Generator, fmt: str, drift_ppm: float = 0.0
-          ) -> tuple[_Log, _Log, float, bool]:
+def _logs(
+    table: pa.Table, rng: np.random.Generator, fmt: str, drift_ppm: float = 0.0
+) -> tuple[_Log, _Log, float, bool]:
     """The expert and novice logs of one trial, the novice's clock offset (s) at the trial
     start and whether the packet stamps never go backwards. The novice's clock runs at
     ``1 + drift_ppm`` ppm of the expert's."""
@@ -164,8 +166,7 @@ def _logs(table: pa.Table, rng: np.random.Generator, fmt: str, drift_ppm: float 
     else:
         values["x2_hat"] = at("x2_hat", expert_at)
     expert = _Log(expert_at + expert_clock0, values)
-    novice = _Log(novice_clock0 + rate * novice_at,
-                  {c: at(c, novice_at) for c in ("x2", "f2")})
+    novice = _Log(novice_clock0 + rate * novice_at, {c: at(c, novice_at) for c in ("x2", "f2")})
     return expert, novice, expert_clock0 - novice_clock0, monotonic
 
 
@@ -208,8 +209,7 @@ f2 = { column = "sensor_force_{axis}_N", scale = -1.0 }    # the sensor's sign
 """
 
 
-def _write_csv(folder: Path, tid: str, axis: str, expert: _Log, novice: _Log
-               ) -> tuple[str, str]:
+def _write_csv(folder: Path, tid: str, axis: str, expert: _Log, novice: _Log) -> tuple[str, str]:
     import polars as pl
 
     names = (f"{tid}_expert.csv", f"{tid}_novice.csv")
@@ -228,11 +228,13 @@ def _write_csv(folder: Path, tid: str, axis: str, expert: _Log, novice: _Log
         columns["echo_sent_ms"] = np.round(v["x1_tilde_sent"] * 1e3, 3)
     frames = (
         pl.DataFrame(columns),
-        pl.DataFrame({
-            "time_ms": np.round(novice.clock_s * 1e3, 3),
-            f"pos_{axis}_mm": np.round(novice.values["x2"] * 1e3, 5),
-            f"sensor_force_{axis}_N": np.round(-novice.values["f2"], 5),
-        }),
+        pl.DataFrame(
+            {
+                "time_ms": np.round(novice.clock_s * 1e3, 3),
+                f"pos_{axis}_mm": np.round(novice.values["x2"] * 1e3, 5),
+                f"sensor_force_{axis}_N": np.round(-novice.values["f2"], 5),
+            }
+        ),
     )
     for name, frame in zip(names, frames, strict=True):
         _atomic(folder / name, functools.partial(_write_csv_frame, frame))
@@ -342,8 +344,9 @@ def _vec(axis: str, value: float) -> dict[str, float]:
     return v
 
 
-def _write_mcap(folder: Path, tid: str, axis: str, expert: _Log, novice: _Log,
-                rng: np.random.Generator) -> tuple[str, str]:
+def _write_mcap(
+    folder: Path, tid: str, axis: str, expert: _Log, novice: _Log, rng: np.random.Generator
+) -> tuple[str, str]:
     from mcap_ros2.writer import Writer
 
     names = (f"{tid}_expert.mcap", f"{tid}_novice.mcap")
@@ -351,55 +354,82 @@ def _write_mcap(folder: Path, tid: str, axis: str, expert: _Log, novice: _Log,
     def write_expert(tmp: str) -> None:
         with open(tmp, "wb") as fh:
             writer = Writer(fh)
-            pose = writer.register_msgdef("geometry_msgs/msg/PoseStamped",
-                                          ROS2_MSGDEFS["geometry_msgs/msg/PoseStamped"])
-            wrench = writer.register_msgdef("geometry_msgs/msg/WrenchStamped",
-                                            ROS2_MSGDEFS["geometry_msgs/msg/WrenchStamped"])
+            pose = writer.register_msgdef(
+                "geometry_msgs/msg/PoseStamped", ROS2_MSGDEFS["geometry_msgs/msg/PoseStamped"]
+            )
+            wrench = writer.register_msgdef(
+                "geometry_msgs/msg/WrenchStamped", ROS2_MSGDEFS["geometry_msgs/msg/WrenchStamped"]
+            )
             v = expert.values
             packets = "x2_hat_sent" in v  # a network trial: the held packets with stamps
             kind = "dsest_msgs/msg/Packet" if packets else "geometry_msgs/msg/PointStamped"
             point = writer.register_msgdef(kind, ROS2_MSGDEFS[kind])
             latency = rng.uniform(2e-4, 2e-3, size=(expert.clock_s.size, 3))
-            echo_latency = (rng.uniform(2e-4, 2e-3, size=expert.clock_s.size)
-                            if "x1_tilde" in v else None)
+            echo_latency = (
+                rng.uniform(2e-4, 2e-3, size=expert.clock_s.size) if "x1_tilde" in v else None
+            )
             x1, f1, x2h = (v[c] for c in ("x1", "f1", "x2_hat"))
             zero = _vec("z", 0.0)
             for i, clock in enumerate(expert.clock_s):
                 stamp, ns = _stamp(clock)
                 header = {"stamp": stamp, "frame_id": "hman_base"}
                 writer.write_message(
-                    "/expert/pose", pose,
-                    {"header": header, "pose": {"position": _vec(axis, x1[i]),
-                                                "orientation": {"w": 1.0}}},
-                    log_time=ns + int(latency[i, 0] * 1e9), publish_time=ns)
+                    "/expert/pose",
+                    pose,
+                    {
+                        "header": header,
+                        "pose": {"position": _vec(axis, x1[i]), "orientation": {"w": 1.0}},
+                    },
+                    log_time=ns + int(latency[i, 0] * 1e9),
+                    publish_time=ns,
+                )
                 writer.write_message(
-                    "/expert/wrench", wrench,
+                    "/expert/wrench",
+                    wrench,
                     {"header": header, "wrench": {"force": _vec(axis, f1[i]), "torque": zero}},
-                    log_time=ns + int(latency[i, 1] * 1e9), publish_time=ns)
+                    log_time=ns + int(latency[i, 1] * 1e9),
+                    publish_time=ns,
+                )
                 if packets:
                     writer.write_message(
-                        "/expert/remote_packet", point,
-                        {"header": header, "position": _vec(axis, x2h[i]),
-                         "sent": float(v["x2_hat_sent"][i])},
-                        log_time=ns + int(latency[i, 2] * 1e9), publish_time=ns)
+                        "/expert/remote_packet",
+                        point,
+                        {
+                            "header": header,
+                            "position": _vec(axis, x2h[i]),
+                            "sent": float(v["x2_hat_sent"][i]),
+                        },
+                        log_time=ns + int(latency[i, 2] * 1e9),
+                        publish_time=ns,
+                    )
                 else:
                     writer.write_message(
-                        "/expert/remote_point", point,
+                        "/expert/remote_point",
+                        point,
                         {"header": header, "point": _vec(axis, x2h[i])},
-                        log_time=ns + int(latency[i, 2] * 1e9), publish_time=ns)
+                        log_time=ns + int(latency[i, 2] * 1e9),
+                        publish_time=ns,
+                    )
                 if echo_latency is not None:
                     writer.write_message(
-                        "/expert/echo_packet", point,
-                        {"header": header, "position": _vec(axis, v["x1_tilde"][i]),
-                         "sent": float(v["x1_tilde_sent"][i])},
-                        log_time=ns + int(echo_latency[i] * 1e9), publish_time=ns)
+                        "/expert/echo_packet",
+                        point,
+                        {
+                            "header": header,
+                            "position": _vec(axis, v["x1_tilde"][i]),
+                            "sent": float(v["x1_tilde_sent"][i]),
+                        },
+                        log_time=ns + int(echo_latency[i] * 1e9),
+                        publish_time=ns,
+                    )
             writer.finish()
 
     def write_novice(tmp: str) -> None:
         with open(tmp, "wb") as fh:
             writer = Writer(fh)
-            joints = writer.register_msgdef("sensor_msgs/msg/JointState",
-                                            ROS2_MSGDEFS["sensor_msgs/msg/JointState"])
+            joints = writer.register_msgdef(
+                "sensor_msgs/msg/JointState", ROS2_MSGDEFS["sensor_msgs/msg/JointState"]
+            )
             latency = rng.uniform(2e-4, 2e-3, size=novice.clock_s.size)
             x2, f2 = novice.values["x2"], novice.values["f2"]
             k = 0 if axis == "x" else 1
@@ -408,10 +438,18 @@ def _write_mcap(folder: Path, tid: str, axis: str, expert: _Log, novice: _Log,
                 position, effort = [0.0, 0.0], [0.0, 0.0]
                 position[k], effort[k] = float(x2[i]), float(f2[i])
                 writer.write_message(
-                    "/novice/joint_states", joints,
-                    {"header": {"stamp": stamp, "frame_id": ""}, "name": ["axis_x", "axis_y"],
-                     "position": position, "velocity": [], "effort": effort},
-                    log_time=ns + int(latency[i] * 1e9), publish_time=ns)
+                    "/novice/joint_states",
+                    joints,
+                    {
+                        "header": {"stamp": stamp, "frame_id": ""},
+                        "name": ["axis_x", "axis_y"],
+                        "position": position,
+                        "velocity": [],
+                        "effort": effort,
+                    },
+                    log_time=ns + int(latency[i] * 1e9),
+                    publish_time=ns,
+                )
             writer.finish()
 
     _atomic(folder / names[0], write_expert)
@@ -447,16 +485,17 @@ f2 = { variable = "novice_scope", signal = "force" }
 """
 
 
-def _write_mat(folder: Path, tid: str, axis: str, expert: _Log, novice: _Log
-               ) -> tuple[str, str]:
+def _write_mat(folder: Path, tid: str, axis: str, expert: _Log, novice: _Log) -> tuple[str, str]:
     from scipy.io import savemat
 
     names = (f"{tid}_expert.mat", f"{tid}_novice.mat")
     col = np.ascontiguousarray
     v = expert.values
-    struct = {"time": col(expert.clock_s[:, None]),
-              f"pos_{axis}": col(v["x1"][:, None]),
-              f"force_{axis}": col(v["f1"][:, None])}
+    struct = {
+        "time": col(expert.clock_s[:, None]),
+        f"pos_{axis}": col(v["x1"][:, None]),
+        f"force_{axis}": col(v["f1"][:, None]),
+    }
     if "x2_hat_sent" in v:
         struct["remote_sent"] = col(v["x2_hat_sent"][:, None])
     if "x1_tilde" in v:
@@ -464,15 +503,23 @@ def _write_mat(folder: Path, tid: str, axis: str, expert: _Log, novice: _Log
         struct["echo_sent"] = col(v["x1_tilde_sent"][:, None])
     expert_vars = {
         "expert": struct,
-        f"received_{axis}": {"Time": col(expert.clock_s[:, None]),
-                             "Data": col(v["x2_hat"][:, None])},
+        f"received_{axis}": {
+            "Time": col(expert.clock_s[:, None]),
+            "Data": col(v["x2_hat"][:, None]),
+        },
     }
-    signals = np.empty((1, 2), dtype=[("values", object), ("label", object),
-                                      ("dimensions", object)])
+    signals = np.empty(
+        (1, 2), dtype=[("values", object), ("label", object), ("dimensions", object)]
+    )
     signals[0, 0] = (col(novice.values["x2"][:, None]), "position", 1.0)
     signals[0, 1] = (col(novice.values["f2"][:, None]), "force", 1.0)
-    novice_vars = {"novice_scope": {"time": col(novice.clock_s[:, None]), "signals": signals,
-                                    "blockName": "novice/Scope"}}
+    novice_vars = {
+        "novice_scope": {
+            "time": col(novice.clock_s[:, None]),
+            "signals": signals,
+            "blockName": "novice/Scope",
+        }
+    }
     _atomic(folder / names[0], lambda tmp: savemat(tmp, expert_vars, format="5"))
     _atomic(folder / names[1], lambda tmp: savemat(tmp, novice_vars, format="5"))
     return names
@@ -482,29 +529,37 @@ _MAPPINGS = {"csv": CSV_MAPPING, "mcap": MCAP_MAPPING, "mat": MAT_MAPPING}
 #: Where the mappings of network trials put the packet stamps and the echo (``{axis}``
 #: stays for the mapping; ``{monotonic}`` is filled in).
 _STAMP_LINES: dict[str, tuple[str, str]] = {
-    "csv": ('x2_hat_sent = { column = "remote_sent_ms", unit = "ms"{monotonic} }'
-            "   # the novice's clock\n",
-            'x1_tilde = { column = "echo_pos_{axis}_mm", scale = 0.001 }   # the echo copy\n'
-            'x1_tilde_sent = { column = "echo_sent_ms", unit = "ms"{monotonic} }'
-            "   # the expert's own clock\n"),
-    "mcap": ('x2_hat_sent = { topic = "/expert/remote_packet", field = "sent", unit = "s"'
-             "{monotonic} }   # the novice's clock\n",
-             'x1_tilde = { topic = "/expert/echo_packet", field = "position.{axis}" }'
-             "   # the echo copy\n"
-             'x1_tilde_sent = { topic = "/expert/echo_packet", field = "sent", unit = "s"'
-             "{monotonic} }   # the expert's own clock\n"),
-    "mat": ('x2_hat_sent = { variable = "expert.remote_sent", unit = "s"{monotonic} }'
-            "   # the novice's clock\n",
-            'x1_tilde = { variable = "expert.echo_{axis}" }   # the echo copy\n'
-            'x1_tilde_sent = { variable = "expert.echo_sent", unit = "s"{monotonic} }'
-            "   # the expert's own clock\n"),
+    "csv": (
+        'x2_hat_sent = { column = "remote_sent_ms", unit = "ms"{monotonic} }'
+        "   # the novice's clock\n",
+        'x1_tilde = { column = "echo_pos_{axis}_mm", scale = 0.001 }   # the echo copy\n'
+        'x1_tilde_sent = { column = "echo_sent_ms", unit = "ms"{monotonic} }'
+        "   # the expert's own clock\n",
+    ),
+    "mcap": (
+        'x2_hat_sent = { topic = "/expert/remote_packet", field = "sent", unit = "s"'
+        "{monotonic} }   # the novice's clock\n",
+        'x1_tilde = { topic = "/expert/echo_packet", field = "position.{axis}" }'
+        "   # the echo copy\n"
+        'x1_tilde_sent = { topic = "/expert/echo_packet", field = "sent", unit = "s"'
+        "{monotonic} }   # the expert's own clock\n",
+    ),
+    "mat": (
+        'x2_hat_sent = { variable = "expert.remote_sent", unit = "s"{monotonic} }'
+        "   # the novice's clock\n",
+        'x1_tilde = { variable = "expert.echo_{axis}" }   # the echo copy\n'
+        'x1_tilde_sent = { variable = "expert.echo_sent", unit = "s"{monotonic} }'
+        "   # the expert's own clock\n",
+    ),
 }
-_MCAP_PACKET_X2_HAT = ('x2_hat = { topic = "/expert/remote_packet", field = "position.{axis}" }'
-                       "   # the packet held\n")
+_MCAP_PACKET_X2_HAT = (
+    'x2_hat = { topic = "/expert/remote_packet", field = "position.{axis}" }   # the packet held\n'
+)
 
 
-def mapping_text(log_format: str, network: bool = False, echo: bool = False,
-                 monotonic: bool = True) -> str:
+def mapping_text(
+    log_format: str, network: bool = False, echo: bool = False, monotonic: bool = True
+) -> str:
     """The mapping of emitted logs in ``log_format``: with ``network``, the packet stamps
     (``monotonic = false`` unless ``monotonic``) and, with ``echo``, the echo copy."""
     text = _MAPPINGS[log_format]
@@ -512,15 +567,22 @@ def mapping_text(log_format: str, network: bool = False, echo: bool = False,
         return text.replace("{network}\n", "")
     lines = _STAMP_LINES[log_format]
     extra = (lines[0] + (lines[1] if echo else "")).replace(
-        "{monotonic}", "" if monotonic else ", monotonic = false")
+        "{monotonic}", "" if monotonic else ", monotonic = false"
+    )
     if log_format == "mcap":
         start = text.index("x2_hat = ")
-        text = text[:start] + _MCAP_PACKET_X2_HAT + text[text.index("\n", start) + 1:]
+        text = text[:start] + _MCAP_PACKET_X2_HAT + text[text.index("\n", start) + 1 :]
     return text.replace("{network}\n", extra)
 
 
-def emit_logs(trials: Iterable[pa.Table], folder: Path, log_format: str, seed: int, *,
-              novice_drift_ppm: float = 0.0) -> Path:
+def emit_logs(
+    trials: Iterable[pa.Table],
+    folder: Path,
+    log_format: str,
+    seed: int,
+    *,
+    novice_drift_ppm: float = 0.0,
+) -> Path:
     """Write hardware-style logs of ``trials`` into ``folder``; return the manifest's path.
 
     ``trials`` are trials-schema tables (with ``x2`` and ``f2``; network trials
@@ -536,11 +598,14 @@ def emit_logs(trials: Iterable[pa.Table], folder: Path, log_format: str, seed: i
     import polars as pl
 
     if log_format not in LOG_FORMATS:
-        raise ConfigError(f"must be one of {', '.join(LOG_FORMATS)}, got {log_format!r}",
-                          key="log_format")
+        raise ConfigError(
+            f"must be one of {', '.join(LOG_FORMATS)}, got {log_format!r}", key="log_format"
+        )
     if not (np.isfinite(novice_drift_ppm) and abs(novice_drift_ppm) <= MAX_DRIFT_PPM):
-        raise ConfigError(f"must be a finite drift of at most ±{MAX_DRIFT_PPM:g} ppm, got "
-                          f"{novice_drift_ppm!r}", key="novice_drift_ppm")
+        raise ConfigError(
+            f"must be a finite drift of at most ±{MAX_DRIFT_PPM:g} ppm, got {novice_drift_ppm!r}",
+            key="novice_drift_ppm",
+        )
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise ConfigError("exists and is not a folder", key=str(folder))
@@ -551,8 +616,7 @@ def emit_logs(trials: Iterable[pa.Table], folder: Path, log_format: str, seed: i
         tid = schema.trial_id_of(table)
         for name in ("x2", "f2"):
             if not schema.has_signal(table, name):
-                raise ValueError(f"trial {tid!r} has no {name}; logs need the novice's "
-                                 "own sensors")
+                raise ValueError(f"trial {tid!r} has no {name}; logs need the novice's own sensors")
         axis = str(table.column("axis")[0].as_py())
         rng = _rng(seed, tid)
         expert, novice, offset, ordered = _logs(table, rng, log_format, novice_drift_ppm)
@@ -563,28 +627,42 @@ def emit_logs(trials: Iterable[pa.Table], folder: Path, log_format: str, seed: i
             files = _write_mcap(folder, tid, axis, expert, novice, rng)
         else:
             files = _write_mat(folder, tid, axis, expert, novice)
-        rows.setdefault(observer_of(table), []).append({
-            "trial_id": tid, "expert": files[0], "novice": files[1], "axis": axis,
-            "delay_s": float(table.column("delay_s")[0].as_py()),
-            "k0_nominal": table.column("k0_nominal")[0].as_py(),
-            "repeat": table.column("repeat")[0].as_py(),
-            "novice_offset_s": f"{offset:.9f}",  # ns, without 9 decimals on other numbers
-        })
+        rows.setdefault(observer_of(table), []).append(
+            {
+                "trial_id": tid,
+                "expert": files[0],
+                "novice": files[1],
+                "axis": axis,
+                "delay_s": float(table.column("delay_s")[0].as_py()),
+                "k0_nominal": table.column("k0_nominal")[0].as_py(),
+                "repeat": table.column("repeat")[0].as_py(),
+                "novice_offset_s": f"{offset:.9f}",  # ns, without 9 decimals on other numbers
+            }
+        )
     groups = list(rows) or [None]
     main = "echo" if "echo" in groups else groups[0]
     for observer in sorted(groups, key=lambda g: g == main):  # the main manifest last
         suffix = "" if observer == main else f"_{observer}"
-        text = mapping_text(log_format, network=observer is not None, echo=observer == "echo",
-                            monotonic=monotonic)
+        text = mapping_text(
+            log_format, network=observer is not None, echo=observer == "echo", monotonic=monotonic
+        )
 
         def write_mapping(tmp: str, text: str = text) -> None:
             Path(tmp).write_text(text, encoding="utf-8")
 
-        frame = pl.DataFrame(rows.get(observer, []), schema={
-            "trial_id": pl.String, "expert": pl.String, "novice": pl.String,
-            "axis": pl.String, "delay_s": pl.Float64, "k0_nominal": pl.Float64,
-            "repeat": pl.Int64, "novice_offset_s": pl.String,
-        })
+        frame = pl.DataFrame(
+            rows.get(observer, []),
+            schema={
+                "trial_id": pl.String,
+                "expert": pl.String,
+                "novice": pl.String,
+                "axis": pl.String,
+                "delay_s": pl.Float64,
+                "k0_nominal": pl.Float64,
+                "repeat": pl.Int64,
+                "novice_offset_s": pl.String,
+            },
+        )
         _atomic(folder / f"mapping{suffix}.toml", write_mapping)
         _atomic(folder / f"manifest{suffix}.csv", functools.partial(_write_csv_frame, frame))
     return folder / "manifest.csv"

@@ -70,8 +70,9 @@ def memory_problem(need_bytes: float, what: str) -> str | None:
     """Why ``need_bytes`` of memory for ``what`` cannot be allocated, or None if it can."""
     have = available_memory()
     if not math.isfinite(need_bytes) or need_bytes > MEMORY_SHARE * have:
-        return (f"{what} would need {size_text(need_bytes)} of memory; "
-                f"{size_text(have)} is available")
+        return (
+            f"{what} would need {size_text(need_bytes)} of memory; {size_text(have)} is available"
+        )
     return None
 
 
@@ -85,8 +86,10 @@ def disk_problem(need_bytes: float, dest: str | Path, what: str) -> str | None:
     if free is None:
         return None
     if not math.isfinite(need_bytes) or need_bytes > free:
-        return (f"{what} would write up to {size_text(need_bytes)}; the file system of "
-                f"{dest} has {size_text(free)} free")
+        return (
+            f"{what} would write up to {size_text(need_bytes)}; the file system of "
+            f"{dest} has {size_text(free)} free"
+        )
     return None
 
 
@@ -99,9 +102,11 @@ def delay_problem(delay_s: float, duration_s: float) -> str | None:
     if not (math.isfinite(delay_s) and delay_s >= 0):
         return f"delay {delay_s!r} s must be finite and >= 0"
     if 2.0 * delay_s >= duration_s:
-        return (f"delay {delay_s:g} s is too long for a {duration_s:g} s trial: the round trip "
-                f"2δ = {2.0 * delay_s:g} s must be shorter than the trial (delays are in "
-                "seconds)")
+        return (
+            f"delay {delay_s:g} s is too long for a {duration_s:g} s trial: the round trip "
+            f"2δ = {2.0 * delay_s:g} s must be shorter than the trial (delays are in "
+            "seconds)"
+        )
     return None
 
 
@@ -121,12 +126,15 @@ def delay_warning(delay_s: float, duration_s: float) -> str | None:
     trip = 2.0 * delay_s
     if trip <= DELAY_WARN_FRACTION * duration_s:
         return None
-    text = (f"the round trip 2δ = {trip:.4g} s of the delay {delay_s:.4g} s is "
-            f"{100.0 * trip / duration_s:.0f} % of the {duration_s:.3g} s trial (over "
-            f"{100 * DELAY_WARN_FRACTION:g} %)")
+    text = (
+        f"the round trip 2δ = {trip:.4g} s of the delay {delay_s:.4g} s is "
+        f"{100.0 * trip / duration_s:.0f} % of the {duration_s:.3g} s trial (over "
+        f"{100 * DELAY_WARN_FRACTION:g} %)"
+    )
     if delay_s >= 1.0:
-        return text + (f"; delays are in seconds: a delay of {delay_s:.4g} ms is written "
-                       f"{delay_s:.4g}ms")
+        return text + (
+            f"; delays are in seconds: a delay of {delay_s:.4g} ms is written {delay_s:.4g}ms"
+        )
     return text + "; is the delay right?"
 
 

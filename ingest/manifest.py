@@ -74,8 +74,15 @@ class ManifestEntry:
 
 def _columns(mapping: LogMapping) -> tuple[tuple[str, ...], tuple[str, ...]]:
     required = ("trial_id", *mapping.names)
-    optional = ("axis", "delay_s", "k0_nominal", "repeat", "start_s", "end_s",
-                *(f"{n}_offset_s" for n in mapping.names))
+    optional = (
+        "axis",
+        "delay_s",
+        "k0_nominal",
+        "repeat",
+        "start_s",
+        "end_s",
+        *(f"{n}_offset_s" for n in mapping.names),
+    )
     return required, optional
 
 
@@ -102,9 +109,18 @@ def _delay(value: float | str | None, fail) -> tuple[float | None, float | None]
     return float(value), float(value)
 
 
-def _finish(trial_id: str, axis: str | None, delay: float | str | None, k0: float | None,
-            repeat: int | None, files: dict[str, Path], offsets: dict[str, float],
-            window: tuple[float | None, float | None], delay_auto: bool, fail_for) -> ManifestEntry:
+def _finish(
+    trial_id: str,
+    axis: str | None,
+    delay: float | str | None,
+    k0: float | None,
+    repeat: int | None,
+    files: dict[str, Path],
+    offsets: dict[str, float],
+    window: tuple[float | None, float | None],
+    delay_auto: bool,
+    fail_for,
+) -> ManifestEntry:
     if axis is None:
         raise fail_for("axis")("is missing: give an axis column or --axis")
     if axis not in AXES:
@@ -115,8 +131,9 @@ def _finish(trial_id: str, axis: str | None, delay: float | str | None, k0: floa
     return ManifestEntry(trial_id, axis, used, nominal, k0, repeat, files, offsets, window)
 
 
-def read_manifest(path: str | Path, mapping: LogMapping,
-                  defaults: TrialDefaults = TrialDefaults()) -> list[ManifestEntry]:
+def read_manifest(
+    path: str | Path, mapping: LogMapping, defaults: TrialDefaults = TrialDefaults()
+) -> list[ManifestEntry]:
     """The trials of a manifest CSV (see module docstring), in file order.
 
     ``defaults.delay_s == "auto"`` estimates every trial's delay and keeps the
@@ -136,17 +153,25 @@ def read_manifest(path: str | Path, mapping: LogMapping,
         raise InputError("the manifest is empty", file=name) from exc
     except (pl.exceptions.PolarsError, OSError) as exc:
         lines = str(exc).strip().splitlines()
-        raise InputError(f"not a readable CSV file: {excerpt(lines[0] if lines else str(exc))}",
-                         file=name) from exc
+        raise InputError(
+            f"not a readable CSV file: {excerpt(lines[0] if lines else str(exc))}", file=name
+        ) from exc
     required, optional = _columns(mapping)
     for column in frame.columns:
         if column not in required + optional:
-            raise InputError(f"unknown manifest column; expected {', '.join(required)} and "
-                             f"optionally {', '.join(optional)}", file=name, column=clip(column))
+            raise InputError(
+                f"unknown manifest column; expected {', '.join(required)} and "
+                f"optionally {', '.join(optional)}",
+                file=name,
+                column=clip(column),
+            )
     for column in required:
         if column not in frame.columns:
-            what = "the trial id" if column == "trial_id" else \
-                f"the file of source {column!r} of the mapping"
+            what = (
+                "the trial id"
+                if column == "trial_id"
+                else f"the file of source {column!r} of the mapping"
+            )
             raise InputError(f"missing manifest column ({what})", file=name, column=column)
     if frame.height == 0:
         raise InputError("the manifest has no trials", file=name)
@@ -160,13 +185,19 @@ def read_manifest(path: str | Path, mapping: LogMapping,
 
         def fail_for(column: str, tid=tid, row_no=row_no):
             def fail(problem: str) -> InputError:
-                return InputError(f"{problem} (manifest row {row_no})", file=name,
-                                  trial=None if tid is None else clip(tid), column=column)
+                return InputError(
+                    f"{problem} (manifest row {row_no})",
+                    file=name,
+                    trial=None if tid is None else clip(tid),
+                    column=column,
+                )
+
             return fail
 
         if tid is None or not tid.strip():
-            raise InputError(f"empty trial_id (manifest row {row_no})", file=name,
-                             column="trial_id")
+            raise InputError(
+                f"empty trial_id (manifest row {row_no})", file=name, column="trial_id"
+            )
         if tid in seen:
             raise fail_for("trial_id")(f"duplicate trial id (also in row {seen[tid]})")
         seen[tid] = row_no
@@ -185,8 +216,10 @@ def read_manifest(path: str | Path, mapping: LogMapping,
             col = f"{source}_offset_s"
             if row.get(col) is not None:
                 offsets[source] = _number(row[col], col, fail_for(col))
-        start, end = (None if row.get(c) is None else _number(row[c], c, fail_for(c))
-                      for c in ("start_s", "end_s"))
+        start, end = (
+            None if row.get(c) is None else _number(row[c], c, fail_for(c))
+            for c in ("start_s", "end_s")
+        )
         window = (start, end)
         if window[0] is not None and window[1] is not None and window[1] <= window[0]:
             raise fail_for("end_s")(f"is {window[1]:g} s, not after start_s {window[0]:g} s")
@@ -202,14 +235,28 @@ def read_manifest(path: str | Path, mapping: LogMapping,
                 repeat = int(text)
             except ValueError:
                 raise fail_for("repeat")(f"is {excerpt(text)}, not an integer") from None
-        entry = _finish(tid.strip(), axis.strip() if axis else axis, delay, k0, repeat,
-                        files, offsets, window, delay_auto, fail_for)
+        entry = _finish(
+            tid.strip(),
+            axis.strip() if axis else axis,
+            delay,
+            k0,
+            repeat,
+            files,
+            offsets,
+            window,
+            delay_auto,
+            fail_for,
+        )
         trials.append(replace(entry, manifest=path))
     return trials
 
 
-def single_trial(files: Sequence[str | Path], mapping: LogMapping, defaults: TrialDefaults,
-                 trial_id: str | None = None) -> ManifestEntry:
+def single_trial(
+    files: Sequence[str | Path],
+    mapping: LogMapping,
+    defaults: TrialDefaults,
+    trial_id: str | None = None,
+) -> ManifestEntry:
     """One trial from files given on the command line, one per mapping source in order.
 
     Raises :class:`ConfigError` (a usage error) for a wrong number of files or a
@@ -217,9 +264,11 @@ def single_trial(files: Sequence[str | Path], mapping: LogMapping, defaults: Tri
     """
     names = mapping.names
     if len(files) != len(names):
-        raise ConfigError(f"the mapping has {len(names)} source(s) ({', '.join(names)}), so "
-                          f"give {len(names)} file(s) in that order; got {len(files)}",
-                          key="files")
+        raise ConfigError(
+            f"the mapping has {len(names)} source(s) ({', '.join(names)}), so "
+            f"give {len(names)} file(s) in that order; got {len(files)}",
+            key="files",
+        )
     paths = {n: Path(f) for n, f in zip(names, files, strict=True)}
     for n, p in paths.items():
         if not mapping.source(n).log_exists(p):
@@ -229,7 +278,18 @@ def single_trial(files: Sequence[str | Path], mapping: LogMapping, defaults: Tri
     def fail_for(column: str):
         def fail(problem: str) -> ConfigError:
             return ConfigError(problem, key=column)
+
         return fail
 
-    return _finish(tid, defaults.axis, defaults.delay_s, defaults.k0_nominal, defaults.repeat,
-                   paths, {}, (None, None), defaults.delay_s == AUTO, fail_for)
+    return _finish(
+        tid,
+        defaults.axis,
+        defaults.delay_s,
+        defaults.k0_nominal,
+        defaults.repeat,
+        paths,
+        {},
+        (None, None),
+        defaults.delay_s == AUTO,
+        fail_for,
+    )

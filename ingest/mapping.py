@@ -95,14 +95,20 @@ CHANNELS: tuple[str, ...] = ROLE_CHANNELS["expert"] + ROLE_CHANNELS["novice"]
 TIME_UNITS: dict[str, float] = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 #: Record times of a message, per format (ns): MCAP keeps both; a bag keeps one, the
 #: time the recorder received the message, called ``log_time`` as in MCAP.
-RECORD_TIMES: dict[str, tuple[str, ...]] = {"mcap": ("log_time", "publish_time"),
-                                            "rosbag": ("log_time",)}
+RECORD_TIMES: dict[str, tuple[str, ...]] = {
+    "mcap": ("log_time", "publish_time"),
+    "rosbag": ("log_time",),
+}
 
 #: How a mapping file's problems read (:mod:`dsest.tomlschema`): ``mapping key source
 #: 'expert'.x1.index: must be >= 0, got -1``.
-_WORDS = {"unknown": "unknown key; expected one of {known}", "finite": "must be finite",
-          "minimum": "must be >= {minimum}, got {value}",
-          "choice": "is {quoted}; expected one of {choices}", "char": "must be one character"}
+_WORDS = {
+    "unknown": "unknown key; expected one of {known}",
+    "finite": "must be finite",
+    "minimum": "must be >= {minimum}, got {value}",
+    "choice": "is {quoted}; expected one of {choices}",
+    "char": "must be one character",
+}
 
 
 def _kind(value: Any) -> str:
@@ -115,9 +121,12 @@ def _kind(value: Any) -> str:
 
 def _dialect(file: str) -> Dialect:
     """The mapping file ``file``'s wording: an InputError naming the file and the key."""
-    return Dialect(lambda key, problem: InputError(f"mapping key {clip(key, 120)}: {problem}",
-                                                   file=file),
-                   words=_WORDS, got=_kind, quote=lambda value: excerpt(str(value)))
+    return Dialect(
+        lambda key, problem: InputError(f"mapping key {clip(key, 120)}: {problem}", file=file),
+        words=_WORDS,
+        got=_kind,
+        quote=lambda value: excerpt(str(value)),
+    )
 
 
 class _Name(Text):
@@ -136,8 +145,10 @@ class _Name(Text):
         bad = [f for f in fields if f != "axis" or not self.axis]
         if bad:
             what = "only {axis} is" if self.axis else "no placeholder is"
-            raise at.error(f"unknown placeholder {{{clip(str(bad[0]))}}} in "
-                           f"{excerpt(str(text))}; {what} allowed")
+            raise at.error(
+                f"unknown placeholder {{{clip(str(bad[0]))}}} in "
+                f"{excerpt(str(text))}; {what} allowed"
+            )
         return text
 
 
@@ -165,9 +176,11 @@ SOURCE = Table(
 )
 #: Source keys specific to a format.
 SOURCE_FORMAT: dict[str, Table] = {
-    "csv": Table(Key("delimiter", CHAR, help="the separator (default: ,)"),
-                 Key("comment", LABEL, help="the prefix of comment lines"),
-                 Key("skip_rows", Integer(minimum=0), help="preamble lines before the header")),
+    "csv": Table(
+        Key("delimiter", CHAR, help="the separator (default: ,)"),
+        Key("comment", LABEL, help="the prefix of comment lines"),
+        Key("skip_rows", Integer(minimum=0), help="preamble lines before the header"),
+    ),
     "mcap": Table(),
     "mat": Table(),
     "rosbag": Table(),
@@ -180,13 +193,19 @@ TIME_BASE = Table(
 #: Where a source's times are, per format.
 TIME_LOCATION: dict[str, Table] = {
     "csv": Table(Key("column", NAME, required="missing: the CSV column holding the time")),
-    "mcap": Table(Key("field", NAME, help="a message field (default: the record time)"),
-                  Key("record", Choice(RECORD_TIMES["mcap"]), help="the record time used")),
+    "mcap": Table(
+        Key("field", NAME, help="a message field (default: the record time)"),
+        Key("record", Choice(RECORD_TIMES["mcap"]), help="the record time used"),
+    ),
     # Without a variable, every channel must carry its own time (timeseries, scope).
-    "mat": Table(Key("variable", NAME, help="the time variable (default: each channel's)"),
-                 Key("index", INDEX, help="its column in a matrix (0-based)")),
-    "rosbag": Table(Key("field", NAME, help="a message field (default: the record time)"),
-                    Key("record", Choice(RECORD_TIMES["rosbag"]), help="the record time used")),
+    "mat": Table(
+        Key("variable", NAME, help="the time variable (default: each channel's)"),
+        Key("index", INDEX, help="its column in a matrix (0-based)"),
+    ),
+    "rosbag": Table(
+        Key("field", NAME, help="a message field (default: the record time)"),
+        Key("record", Choice(RECORD_TIMES["rosbag"]), help="the record time used"),
+    ),
 }
 #: A channel's conversion to SI units, every format: ``si = raw * scale + offset``.
 CONVERSION = Table(
@@ -196,16 +215,21 @@ CONVERSION = Table(
 #: Where a channel is in its log, per format.
 LOCATION: dict[str, Table] = {
     "csv": Table(Key("column", NAME, required="missing: the CSV column holding this channel")),
-    "mcap": Table(Key("topic", NAME, required="missing: the MCAP topic holding this channel"),
-                  Key("field", NAME, required="missing: the MCAP field holding this channel"),
-                  Key("joint", NAME, help="the element at this joint's place in name")),
-    "mat": Table(Key("variable", NAME,
-                     required="missing: the .mat variable holding this channel"),
-                 Key("index", INDEX, help="its column in a matrix (0-based)"),
-                 Key("signal", _Signal(), help="a scope layout's signal: number or label")),
-    "rosbag": Table(Key("topic", NAME, required="missing: the bag topic holding this channel"),
-                    Key("field", NAME, required="missing: the bag field holding this channel"),
-                    Key("joint", NAME, help="the element at this joint's place in name")),
+    "mcap": Table(
+        Key("topic", NAME, required="missing: the MCAP topic holding this channel"),
+        Key("field", NAME, required="missing: the MCAP field holding this channel"),
+        Key("joint", NAME, help="the element at this joint's place in name"),
+    ),
+    "mat": Table(
+        Key("variable", NAME, required="missing: the .mat variable holding this channel"),
+        Key("index", INDEX, help="its column in a matrix (0-based)"),
+        Key("signal", _Signal(), help="a scope layout's signal: number or label"),
+    ),
+    "rosbag": Table(
+        Key("topic", NAME, required="missing: the bag topic holding this channel"),
+        Key("field", NAME, required="missing: the bag field holding this channel"),
+        Key("joint", NAME, help="the element at this joint's place in name"),
+    ),
 }
 #: A packet timestamp's keys besides the format's location keys (converted like a time).
 STAMP = Table(
@@ -215,8 +239,14 @@ STAMP = Table(
     Key("monotonic", FLAG, default=True, help="the stamps may not go backwards"),
 )
 #: The mapping file's one key.
-DOCUMENT = Table(Key("source", Array(nonempty=True), wrong="must be an array of tables "
-                     "([[source]])", help="one table per log file of a trial"))
+DOCUMENT = Table(
+    Key(
+        "source",
+        Array(nonempty=True),
+        wrong="must be an array of tables ([[source]])",
+        help="one table per log file of a trial",
+    )
+)
 
 #: Keys of a channel's inline table, per format (besides ``scale`` and ``offset``).
 CHANNEL_KEYS: dict[str, tuple[str, ...]] = {f: t.names for f, t in LOCATION.items()}
@@ -311,16 +341,23 @@ class ChannelSpec:
         position = self.name not in ("f1", "f2")
         unit = "metres" if position else "newtons"
         likely = "millimetres or encoder counts" if position else "ADC counts or millinewtons"
-        per = ("0.001 for millimetres, the metres per count for an encoder" if position
-               else "0.001 for millinewtons, the newtons per count for an ADC")
-        return (f"mapping key {self.key}: {self.location} holds integers ({likely}, most "
-                f"likely), not float {unit}; say how to convert them: add scale = ... to "
-                f"{self.key} ({per}; scale = 1 if they are {unit})")
+        per = (
+            "0.001 for millimetres, the metres per count for an encoder"
+            if position
+            else "0.001 for millinewtons, the newtons per count for an ADC"
+        )
+        return (
+            f"mapping key {self.key}: {self.location} holds integers ({likely}, most "
+            f"likely), not float {unit}; say how to convert them: add scale = ... to "
+            f"{self.key} ({per}; scale = 1 if they are {unit})"
+        )
 
     def for_axis(self, axis: str) -> ChannelSpec:
         """The spec with ``{axis}`` replaced in its names."""
-        return replace(self, **_substituted(
-            self, ("column", "topic", "field", "joint", "variable", "signal"), axis))
+        return replace(
+            self,
+            **_substituted(self, ("column", "topic", "field", "joint", "variable", "signal"), axis),
+        )
 
     def to_si(self, values):
         """Raw values (array) to SI units: ``values * scale + offset``."""
@@ -419,42 +456,52 @@ def load_mapping(path: str | Path, default_format: str | None = None) -> LogMapp
     return parse_mapping(document, name, default_format)
 
 
-def parse_mapping(document: dict[str, Any], file: str,
-                  default_format: str | None = None) -> LogMapping:
+def parse_mapping(
+    document: dict[str, Any], file: str, default_format: str | None = None
+) -> LogMapping:
     """Validate a mapping already parsed from TOML (see :func:`load_mapping`)."""
     dialect = _dialect(file)
     DOCUMENT.check_known(document, "", dialect)
     if document.get("source") is None:  # absent (or None, from Python)
         raise dialect.fail("source", "missing: add one [[source]] table per log file")
     sources_doc: list[Any] = DOCUMENT["source"].get(document, "", dialect)
-    sources = [_parse_source(dialect, i, entry, default_format)
-               for i, entry in enumerate(sources_doc)]
+    sources = [
+        _parse_source(dialect, i, entry, default_format) for i, entry in enumerate(sources_doc)
+    ]
     names = [s.name for s in sources]
     for s in sources:
         if names.count(s.name) > 1:
-            raise dialect.fail(f"source {s.name!r}.name",
-                               "two sources share this name; give each [[source]] a unique "
-                               "name (the manifest column of its file)")
+            raise dialect.fail(
+                f"source {s.name!r}.name",
+                "two sources share this name; give each [[source]] a unique "
+                "name (the manifest column of its file)",
+            )
     owner: dict[str, str] = {}
     for s in sources:
         for ch in s.channels:
             if ch in owner:
-                raise dialect.fail(f"{s.key}.{ch}",
-                                   f"channel {ch} is already mapped in source {owner[ch]!r}")
+                raise dialect.fail(
+                    f"{s.key}.{ch}", f"channel {ch} is already mapped in source {owner[ch]!r}"
+                )
             owner[ch] = s.name
     for required in ("x1", "f1"):
         if required not in owner:
-            raise dialect.fail(required, "missing: the expert's position x1 and force f1 are "
-                                         "required")
+            raise dialect.fail(
+                required, "missing: the expert's position x1 and force f1 are required"
+            )
     if "x2_hat" not in owner and "x2" not in owner:
-        raise dialect.fail("x2_hat", "missing: map the received novice position x2_hat, or "
-                                     "the novice's own x2 to derive it from")
+        raise dialect.fail(
+            "x2_hat",
+            "missing: map the received novice position x2_hat, or "
+            "the novice's own x2 to derive it from",
+        )
     sources = [_resolve_clocks(dialect, s, sources, owner) for s in sources]
     return LogMapping(file, tuple(sources), document)
 
 
-def _resolve_clocks(dialect: Dialect, source: SourceSpec, sources: list[SourceSpec],
-                    owner: dict[str, str]) -> SourceSpec:
+def _resolve_clocks(
+    dialect: Dialect, source: SourceSpec, sources: list[SourceSpec], owner: dict[str, str]
+) -> SourceSpec:
     """Fill in (and check) the ``clock`` of each packet timestamp of ``source``."""
     changed = {}
     for name, spec in source.channels.items():
@@ -462,8 +509,11 @@ def _resolve_clocks(dialect: Dialect, source: SourceSpec, sources: list[SourceSp
             continue
         if spec.clock is not None:
             if all(s.name != spec.clock for s in sources):
-                raise dialect.fail(f"{spec.key}.clock", f"no source is named {spec.clock!r} "
-                                   f"(sources: {', '.join(s.name for s in sources)})")
+                raise dialect.fail(
+                    f"{spec.key}.clock",
+                    f"no source is named {spec.clock!r} "
+                    f"(sources: {', '.join(s.name for s in sources)})",
+                )
             continue
         if name == "x2_hat_sent":  # the novice's send time: the novice's clock
             clock = owner.get("x2", owner.get("f2"))
@@ -475,8 +525,7 @@ def _resolve_clocks(dialect: Dialect, source: SourceSpec, sources: list[SourceSp
     return replace(source, channels={**source.channels, **changed})
 
 
-def _parse_source(dialect: Dialect, i: int, entry: Any, default_format: str | None
-                  ) -> SourceSpec:
+def _parse_source(dialect: Dialect, i: int, entry: Any, default_format: str | None) -> SourceSpec:
     """Source ``i`` (from 0): named ``source #N`` until its name is known, then by it."""
     where = f"source #{i + 1}"
     entry = TABLE.read(entry, At(where, dialect))
@@ -496,8 +545,9 @@ def _parse_source(dialect: Dialect, i: int, entry: Any, default_format: str | No
     for k in entry:
         if k in CHANNELS and k not in ROLE_CHANNELS[role]:
             other = "novice" if role == "expert" else "expert"
-            raise dialect.fail(f"{key}.{k}", f"{k} is a {other} channel; it cannot be in "
-                                             f"an {role} source")
+            raise dialect.fail(
+                f"{key}.{k}", f"{k} is a {other} channel; it cannot be in an {role} source"
+            )
     options = SOURCE_FORMAT[fmt].read(entry, key, dialect, known=False)
     time = _parse_time(dialect, key, fmt, entry.get("time"))
     channels: dict[str, ChannelSpec] = {}
@@ -509,8 +559,9 @@ def _parse_source(dialect: Dialect, i: int, entry: Any, default_format: str | No
             else:
                 channels[ch] = _parse_channel(dialect, key, fmt, ch, entry[ch])
     if not channels:
-        raise dialect.fail(key, f"maps no channel; an {role} source holds some of "
-                                f"{', '.join(ROLE_CHANNELS[role])}")
+        raise dialect.fail(
+            key, f"maps no channel; an {role} source holds some of {', '.join(ROLE_CHANNELS[role])}"
+        )
     if fmt == "csv" and time is None:
         raise dialect.fail(f"{key}.time", "missing; a CSV source needs time = { column = ... }")
     return SourceSpec(i, name, role, fmt, time, channels, options)
@@ -526,16 +577,18 @@ def _parse_time(dialect: Dialect, key: str, fmt: str, value: Any) -> TimeSpec | 
     (TIME_LOCATION[fmt] + TIME_BASE).check_known(value, tkey, dialect)
     spec: dict[str, Any] = {"key": tkey, **TIME_BASE.read(value, tkey, dialect, known=False)}
     if fmt in MESSAGE_FORMATS and "field" in value and "record" in value:
-        raise dialect.fail(tkey, "give either field (a message field) or record "
-                                 "(log_time/publish_time), not both")
+        raise dialect.fail(
+            tkey, "give either field (a message field) or record (log_time/publish_time), not both"
+        )
     spec.update(TIME_LOCATION[fmt].read(value, tkey, dialect, known=False))
     if "record" in spec and "unit" in value and value["unit"] != "ns":
         raise dialect.fail(f"{tkey}.unit", "record times are nanoseconds; leave unit out")
     return TimeSpec(**spec)
 
 
-def _parse_stamp(dialect: Dialect, key: str, fmt: str, name: str, value: Any,
-                 default_unit: str) -> ChannelSpec:
+def _parse_stamp(
+    dialect: Dialect, key: str, fmt: str, name: str, value: Any, default_unit: str
+) -> ChannelSpec:
     """A packet timestamp: located like a channel, converted like a time (``raw * unit +
     offset_s`` seconds, then the ``clock`` source's clock offset, added by the job)."""
     ckey = f"{key}.{name}"
@@ -543,20 +596,32 @@ def _parse_stamp(dialect: Dialect, key: str, fmt: str, name: str, value: Any,
     (LOCATION[fmt] + STAMP).check_known(table, ckey, dialect)
     location = {k: v for k, v in table.items() if k not in STAMP.names}
     spec = _parse_channel(dialect, key, fmt, name, location)
-    stamp: dict[str, Any] = {"unit": default_unit, "offset_s": 0.0, "clock": None,
-                             **STAMP.read(table, ckey, dialect, known=False)}
-    return replace(spec, scale=TIME_UNITS[stamp["unit"]], offset=stamp["offset_s"],
-                   unit=stamp["unit"], clock=stamp["clock"], monotonic=stamp["monotonic"])
+    stamp: dict[str, Any] = {
+        "unit": default_unit,
+        "offset_s": 0.0,
+        "clock": None,
+        **STAMP.read(table, ckey, dialect, known=False),
+    }
+    return replace(
+        spec,
+        scale=TIME_UNITS[stamp["unit"]],
+        offset=stamp["offset_s"],
+        unit=stamp["unit"],
+        clock=stamp["clock"],
+        monotonic=stamp["monotonic"],
+    )
 
 
-def _parse_channel(dialect: Dialect, key: str, fmt: str, name: str, value: Any
-                   ) -> ChannelSpec:
+def _parse_channel(dialect: Dialect, key: str, fmt: str, name: str, value: Any) -> ChannelSpec:
     """A channel's inline table: where it is in the log and its conversion to SI units."""
     ckey = f"{key}.{name}"
     value = TABLE.read(value, At(ckey, dialect))
     (LOCATION[fmt] + CONVERSION).check_known(value, ckey, dialect)
-    spec: dict[str, Any] = {"name": name, "key": ckey,
-                            **CONVERSION.read(value, ckey, dialect, known=False)}
+    spec: dict[str, Any] = {
+        "name": name,
+        "key": ckey,
+        **CONVERSION.read(value, ckey, dialect, known=False),
+    }
     spec["scaled"] = "scale" in spec
     spec.update(LOCATION[fmt].read(value, ckey, dialect, known=False))
     return ChannelSpec(**spec)

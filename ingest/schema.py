@@ -41,60 +41,129 @@ class Column:
 TRIALS_COLUMNS: tuple[Column, ...] = (
     Column("trial_id", pa.string(), "", False, "unique within the file", per_trial=True),
     Column("axis", pa.string(), "", False, '"x" or "y"', per_trial=True),
-    Column("delay_s", pa.float64(), "s", False, "one-way delay used for alignment",
-           per_trial=True),
-    Column("k0_nominal", pa.float64(), "N/m", True, "commanded novice stiffness",
-           per_trial=True),
+    Column("delay_s", pa.float64(), "s", False, "one-way delay used for alignment", per_trial=True),
+    Column("k0_nominal", pa.float64(), "N/m", True, "commanded novice stiffness", per_trial=True),
     Column("repeat", pa.int64(), "", True, "repeat index within a condition", per_trial=True),
-    Column("t", pa.float64(), "s", False, "expert-side time from trial start, strictly "
-           "increasing", signal=True),
+    Column(
+        "t",
+        pa.float64(),
+        "s",
+        False,
+        "expert-side time from trial start, strictly increasing",
+        signal=True,
+    ),
     Column("x1", pa.float64(), "m", False, "expert position", signal=True),
     Column("f1", pa.float64(), "N", False, "force at the expert interface", signal=True),
-    Column("x2_hat", pa.float64(), "m", False, "x2(t - delay), as received by the expert",
-           signal=True),
-    Column("x1_tilde", pa.float64(), "m", False, "x1(t - 2 delay), the round-trip observer",
-           signal=True),
-    Column("x2", pa.float64(), "m", True, "novice position at t (novice sensors)",
-           signal=True),
+    Column(
+        "x2_hat", pa.float64(), "m", False, "x2(t - delay), as received by the expert", signal=True
+    ),
+    Column(
+        "x1_tilde",
+        pa.float64(),
+        "m",
+        False,
+        "x1(t - 2 delay), the round-trip observer",
+        signal=True,
+    ),
+    Column("x2", pa.float64(), "m", True, "novice position at t (novice sensors)", signal=True),
     Column("f2", pa.float64(), "N", True, "novice force at t (novice sensors)", signal=True),
 )
 
 #: Extra columns that dsest itself writes next to the canonical ones (optional, kept by
 #: every reader). Listed here so that their names, units and meanings have one home.
 EXTRA_COLUMNS: tuple[Column, ...] = (
-    Column("k0_true", pa.float64(), "N/m", True,
-           "realised novice stiffness at t (simulator ground truth)", signal=True),
-    Column("b_true", pa.float64(), "N·s/m", True,
-           "realised novice damping at t (simulator ground truth; simulated limbs only)",
-           signal=True),
-    Column("limb", pa.string(), "", True,
-           "the simulated limb holding the novice handle (its [limb.<name>], e.g. 'spastic'; "
-           "limb trials only)", per_trial=True),
-    Column("profile", pa.string(), "", True,
-           "the expert's movement profile of a simulated trial: 'sine', 'ramps' or 'human' "
-           "(limb trials, or a protocol with another profile than the sine)", per_trial=True),
-    Column("k0_schedule", pa.string(), "", True,
-           "the k0 schedule of a simulated trial, e.g. '60>120@30'", per_trial=True),
-    Column("delay_nominal_s", pa.float64(), "s", True,
-           "delay given by the manifest or --delay, when delay_s was estimated", per_trial=True),
-    Column("observer", pa.string(), "", True,
-           "how x1_tilde was obtained: 'echo' (returned by the novice) or 'shift' (x1 shifted "
-           "by the round trip)", per_trial=True),
-    Column("delay_x2_hat_s", pa.float64(), "s", True,
-           "realised age of each received x2_hat sample: x2_hat(t) = x2(t - d)"),
-    Column("delay_x1_tilde_s", pa.float64(), "s", True,
-           "realised round trip of each x1_tilde sample: x1_tilde(t) = x1(t - d)"),
-    Column("delay_12_s", pa.float64(), "s", True, "base one-way delay expert -> novice",
-           per_trial=True),
-    Column("delay_21_s", pa.float64(), "s", True, "base one-way delay novice -> expert",
-           per_trial=True),
-    Column("jitter_sd_s", pa.float64(), "s", True, "network jitter standard deviation",
-           per_trial=True),
-    Column("loss_rate", pa.float64(), "", True, "network packet loss rate (0-1)",
-           per_trial=True),
-    Column("clock_drift_ppm", pa.float64(), "ppm", True,
-           "drift of the novice's clock from the expert's, t_n = (1 + drift) t_e + c, "
-           "corrected before alignment (estimated or given)", per_trial=True),
+    Column(
+        "k0_true",
+        pa.float64(),
+        "N/m",
+        True,
+        "realised novice stiffness at t (simulator ground truth)",
+        signal=True,
+    ),
+    Column(
+        "b_true",
+        pa.float64(),
+        "N·s/m",
+        True,
+        "realised novice damping at t (simulator ground truth; simulated limbs only)",
+        signal=True,
+    ),
+    Column(
+        "limb",
+        pa.string(),
+        "",
+        True,
+        "the simulated limb holding the novice handle (its [limb.<name>], e.g. 'spastic'; "
+        "limb trials only)",
+        per_trial=True,
+    ),
+    Column(
+        "profile",
+        pa.string(),
+        "",
+        True,
+        "the expert's movement profile of a simulated trial: 'sine', 'ramps' or 'human' "
+        "(limb trials, or a protocol with another profile than the sine)",
+        per_trial=True,
+    ),
+    Column(
+        "k0_schedule",
+        pa.string(),
+        "",
+        True,
+        "the k0 schedule of a simulated trial, e.g. '60>120@30'",
+        per_trial=True,
+    ),
+    Column(
+        "delay_nominal_s",
+        pa.float64(),
+        "s",
+        True,
+        "delay given by the manifest or --delay, when delay_s was estimated",
+        per_trial=True,
+    ),
+    Column(
+        "observer",
+        pa.string(),
+        "",
+        True,
+        "how x1_tilde was obtained: 'echo' (returned by the novice) or 'shift' (x1 shifted "
+        "by the round trip)",
+        per_trial=True,
+    ),
+    Column(
+        "delay_x2_hat_s",
+        pa.float64(),
+        "s",
+        True,
+        "realised age of each received x2_hat sample: x2_hat(t) = x2(t - d)",
+    ),
+    Column(
+        "delay_x1_tilde_s",
+        pa.float64(),
+        "s",
+        True,
+        "realised round trip of each x1_tilde sample: x1_tilde(t) = x1(t - d)",
+    ),
+    Column(
+        "delay_12_s", pa.float64(), "s", True, "base one-way delay expert -> novice", per_trial=True
+    ),
+    Column(
+        "delay_21_s", pa.float64(), "s", True, "base one-way delay novice -> expert", per_trial=True
+    ),
+    Column(
+        "jitter_sd_s", pa.float64(), "s", True, "network jitter standard deviation", per_trial=True
+    ),
+    Column("loss_rate", pa.float64(), "", True, "network packet loss rate (0-1)", per_trial=True),
+    Column(
+        "clock_drift_ppm",
+        pa.float64(),
+        "ppm",
+        True,
+        "drift of the novice's clock from the expert's, t_n = (1 + drift) t_e + c, "
+        "corrected before alignment (estimated or given)",
+        per_trial=True,
+    ),
 )
 
 BY_NAME: dict[str, Column] = {c.name: c for c in TRIALS_COLUMNS}
@@ -104,6 +173,7 @@ EXTRAS_BY_NAME: dict[str, Column] = {c.name: c for c in EXTRA_COLUMNS}
 def extra_field(name: str, nullable: bool = True) -> pa.Field:
     """The Arrow field of one of :data:`EXTRA_COLUMNS` (unknown names raise KeyError)."""
     return pa.field(name, EXTRAS_BY_NAME[name].type, nullable=nullable)
+
 
 NAMES: tuple[str, ...] = tuple(c.name for c in TRIALS_COLUMNS)
 PER_TRIAL: tuple[str, ...] = tuple(c.name for c in TRIALS_COLUMNS if c.per_trial)
@@ -126,12 +196,16 @@ TRIALS_SCHEMA = pa.schema([pa.field(c.name, c.type, nullable=c.nullable) for c i
 #: repeated double compresses to a few bytes either way, and dictionary-encoding them
 #: cost a tenth of the network protocol's write time. The sizes and times of the
 #: choices: ``bench/bench_compression.py``.
-TRIALS_PARQUET = ParquetOptions(compression="zstd", compression_level=1,
-                                dictionary=tuple(c.name for c in TRIALS_COLUMNS
-                                                 if c.per_trial and c.type == pa.string()),
-                                statistics=PER_TRIAL,
-                                byte_stream_split=("t",), uncompressed=("f1", "f2"),
-                                data_page_size=8 << 20, max_rows_per_page=1 << 20)
+TRIALS_PARQUET = ParquetOptions(
+    compression="zstd",
+    compression_level=1,
+    dictionary=tuple(c.name for c in TRIALS_COLUMNS if c.per_trial and c.type == pa.string()),
+    statistics=PER_TRIAL,
+    byte_stream_split=("t",),
+    uncompressed=("f1", "f2"),
+    data_page_size=8 << 20,
+    max_rows_per_page=1 << 20,
+)
 
 
 def trials_parquet(extra: Iterable[str] = ()) -> ParquetOptions:
@@ -142,22 +216,26 @@ def trials_parquet(extra: Iterable[str] = ()) -> ParquetOptions:
     of 60 000 values cost a fifth of the write time for 0.4 % of the size). Names that are
     not extra columns are ignored.
     """
-    per_trial = [EXTRAS_BY_NAME[n] for n in extra
-                 if n in EXTRAS_BY_NAME and EXTRAS_BY_NAME[n].per_trial]
+    per_trial = [
+        EXTRAS_BY_NAME[n] for n in extra if n in EXTRAS_BY_NAME and EXTRAS_BY_NAME[n].per_trial
+    ]
     base = TRIALS_PARQUET
     return dataclasses.replace(
         base,
-        dictionary=(*(base.dictionary or ()),
-                    *(c.name for c in per_trial if c.type == pa.string())),
-        statistics=(*(base.statistics or ()), *(c.name for c in per_trial)))
+        dictionary=(
+            *(base.dictionary or ()),
+            *(c.name for c in per_trial if c.type == pa.string()),
+        ),
+        statistics=(*(base.statistics or ()), *(c.name for c in per_trial)),
+    )
+
 
 _STRING_TYPES = (pa.string(), pa.large_string(), pa.string_view())
 
 #: The signals that must be stored as floats, by unit: an integer position or force column
 #: is a unit mistake (millimetres, encoder counts, ADC counts) that would otherwise be read
 #: as metres or newtons and give a k_hat off by orders of magnitude.
-FLOAT_ONLY: dict[str, str] = {"m": "positions are float metres",
-                              "N": "forces are float newtons"}
+FLOAT_ONLY: dict[str, str] = {"m": "positions are float metres", "N": "forces are float newtons"}
 
 
 def _type_ok(column: Column, actual: pa.DataType) -> bool:
@@ -168,8 +246,12 @@ def _type_ok(column: Column, actual: pa.DataType) -> bool:
     if column.type == pa.int64():
         return pa.types.is_integer(actual) or pa.types.is_null(actual) and column.nullable
     if column.type == pa.float64():
-        return (pa.types.is_floating(actual) or pa.types.is_integer(actual)
-                or pa.types.is_null(actual) and column.nullable)
+        return (
+            pa.types.is_floating(actual)
+            or pa.types.is_integer(actual)
+            or pa.types.is_null(actual)
+            and column.nullable
+        )
     return actual == column.type
 
 
@@ -185,9 +267,7 @@ def validate_schema(schema: pa.Schema, file: str, required: tuple[str, ...] = NA
             raise InputError("missing column", file=file, column=name)
         actual = schema.field(idx).type
         if not _type_ok(column, actual):
-            raise InputError(
-                f"has type {actual}, expected {column.type}", file=file, column=name
-            )
+            raise InputError(f"has type {actual}, expected {column.type}", file=file, column=name)
 
 
 def trial_id_of(table: pa.Table) -> str:
@@ -208,8 +288,9 @@ def validate_trial(table: pa.Table, file: str, required: tuple[str, ...] = NAMES
     """
     trial = clip(trial_id_of(table))
     if table.num_rows < 2:
-        raise InputError(f"has {table.num_rows} sample(s); at least 2 are needed",
-                         file=file, trial=trial)
+        raise InputError(
+            f"has {table.num_rows} sample(s); at least 2 are needed", file=file, trial=trial
+        )
     for name in required:
         column = BY_NAME[name]
         data = table.column(name)
@@ -218,23 +299,35 @@ def validate_trial(table: pa.Table, file: str, required: tuple[str, ...] = NAMES
             raise InputError(f"{nulls} null value(s)", file=file, trial=trial, column=name)
         kind = data.type.value_type if pa.types.is_dictionary(data.type) else data.type
         if column.unit in FLOAT_ONLY and pa.types.is_integer(kind) and nulls < len(data):
-            raise InputError(f"has type {kind}: {FLOAT_ONLY[column.unit]} (an integer column "
-                             "holds millimetres or counts, most likely); write it as float64 "
-                             f"in {'metres' if column.unit == 'm' else 'newtons'}",
-                             file=file, trial=trial, column=name)
+            raise InputError(
+                f"has type {kind}: {FLOAT_ONLY[column.unit]} (an integer column "
+                "holds millimetres or counts, most likely); write it as float64 "
+                f"in {'metres' if column.unit == 'm' else 'newtons'}",
+                file=file,
+                trial=trial,
+                column=name,
+            )
         if column.per_trial and nulls < len(data) and not _constant(data):
-            raise InputError(f"not constant within the trial (first value "
-                             f"{excerpt(str(data[0].as_py()))})",
-                             file=file, trial=trial, column=name)
+            raise InputError(
+                f"not constant within the trial (first value {excerpt(str(data[0].as_py()))})",
+                file=file,
+                trial=trial,
+                column=name,
+            )
     axis = table.column("axis")[0].as_py()
     if "axis" in required and axis not in AXES:
-        raise InputError(f"is {excerpt(str(axis))}; expected one of {', '.join(AXES)}",
-                         file=file, trial=trial, column="axis")
+        raise InputError(
+            f"is {excerpt(str(axis))}; expected one of {', '.join(AXES)}",
+            file=file,
+            trial=trial,
+            column="axis",
+        )
     if "delay_s" in required:
         delay = table.column("delay_s")[0].as_py()
         if not (np.isfinite(delay) and delay >= 0):
-            raise InputError(f"is {delay}; must be finite and >= 0",
-                             file=file, trial=trial, column="delay_s")
+            raise InputError(
+                f"is {delay}; must be finite and >= 0", file=file, trial=trial, column="delay_s"
+            )
     for name in required:
         if not BY_NAME[name].signal:
             continue
@@ -247,15 +340,23 @@ def validate_trial(table: pa.Table, file: str, required: tuple[str, ...] = NAMES
             bad = np.flatnonzero(~np.isfinite(values))
             if bad.size:
                 i = int(bad[0])
-                raise InputError(f"non-finite value {values[i]} at row {i} of the trial",
-                                 file=file, trial=trial, column=name)
+                raise InputError(
+                    f"non-finite value {values[i]} at row {i} of the trial",
+                    file=file,
+                    trial=trial,
+                    column=name,
+                )
     if "t" in required:
         t = signal_array(table, "t")
         increasing = t[1:] > t[:-1]
         if not increasing.all():
             i = int(np.flatnonzero(~increasing)[0])
-            raise InputError(f"not strictly increasing at row {i + 1} (t={t[i + 1]!r} after "
-                             f"{t[i]!r})", file=file, trial=trial, column="t")
+            raise InputError(
+                f"not strictly increasing at row {i + 1} (t={t[i + 1]!r} after {t[i]!r})",
+                file=file,
+                trial=trial,
+                column="t",
+            )
         if "delay_s" in required:
             # The trial lasts n sampling intervals (t[0] is the first of them).
             duration = float(t[-1] - t[0]) * t.size / (t.size - 1)
@@ -309,8 +410,9 @@ def _shared(value: float | int | str, n: int, kind: pa.DataType) -> pa.Array:
     return repeated(value, kind, n)
 
 
-def _column(value: pa.Array | np.ndarray | float | int | str | None, n: int,
-            kind: pa.DataType, name: str) -> pa.Array:
+def _column(
+    value: pa.Array | np.ndarray | float | int | str | None, n: int, kind: pa.DataType, name: str
+) -> pa.Array:
     if isinstance(value, pa.Array | pa.ChunkedArray):
         array = value
     elif isinstance(value, np.ndarray):

@@ -25,8 +25,11 @@ def test_words(test: str) -> str:
 
 def p_words(p_adjust: str) -> str:
     """Which p the figures' marks use."""
-    return ("Holm-adjusted p (over the methods table)" if p_adjust == "holm"
-            else "unadjusted p (the paper's rule)")
+    return (
+        "Holm-adjusted p (over the methods table)"
+        if p_adjust == "holm"
+        else "unadjusted p (the paper's rule)"
+    )
 
 
 def data_notes(results: pl.DataFrame) -> list[str]:
@@ -41,76 +44,104 @@ def data_notes(results: pl.DataFrame) -> list[str]:
             parts.append(f"{no_ref} trial(s) without a reference stiffness k_ref")
         if no_hat:
             parts.append(f"{no_hat} null estimate(s) (degenerate fits)")
-        other = no_ape.height - no_ape.filter(
-            pl.col("k_ref").is_null() | pl.col("k_hat").is_null()).height
+        other = (
+            no_ape.height
+            - no_ape.filter(pl.col("k_ref").is_null() | pl.col("k_hat").is_null()).height
+        )
         if other:
             parts.append(f"{other} with k_ref = 0")
-        notes.append(f"{no_ape.height} trial × method row(s) have no APE and are left out of the "
-                     f"statistics: {'; '.join(parts)}")
-    counts = results.filter(pl.col("method") == results["method"][0]).group_by(
-        list(CONDITION)).len()
+        notes.append(
+            f"{no_ape.height} trial × method row(s) have no APE and are left out of the "
+            f"statistics: {'; '.join(parts)}"
+        )
+    counts = (
+        results.filter(pl.col("method") == results["method"][0]).group_by(list(CONDITION)).len()
+    )
     if counts.height > 1 and counts["len"].n_unique() > 1:
         lo, hi = counts["len"].min(), counts["len"].max()
         notes.append(f"unequal repeat counts: {lo!s} to {hi!s} trials per condition")
     return notes
 
 
-def context(results: pl.DataFrame, source_name: str, test: str, alpha: float,
-            conditions_text: str, observer: str | None = None) -> str:
+def context(
+    results: pl.DataFrame,
+    source_name: str,
+    test: str,
+    alpha: float,
+    conditions_text: str,
+    observer: str | None = None,
+) -> str:
     """The paragraph at the top of the report: data, methods, APE, tests."""
     methods = [m for m in METHODS if m in set(results["method"].to_list())]
-    tests = ("Wilcoxon rank-sum (Mann–Whitney U) tests" if test == RANK_SUM else
-             "Wilcoxon signed-rank tests paired by trial (methods) and rank-sum tests (delays)")
+    tests = (
+        "Wilcoxon rank-sum (Mann–Whitney U) tests"
+        if test == RANK_SUM
+        else "Wilcoxon signed-rank tests paired by trial (methods) and rank-sum tests (delays)"
+    )
     who = f" with the {observer} observer" if observer else ""
-    return (f"Results: {source_name}, {results['trial_id'].n_unique()} trials{who} × "
-            f"{len(methods)} method(s) ({', '.join(label(m) for m in methods)}) in "
-            f"{conditions_text}. APE = |k̂ − k_ref| / |k_ref| × 100 and signed error = "
-            "(k̂ − k_ref) / k_ref × 100 against the reference fitted on the novice's own "
-            f"sensors. Statistics: two-sided {tests}, exact p without ties (normal approximation "
-            f"with continuity correction otherwise), α = {alpha:g}, Holm-adjusted p within each "
-            "table.")
+    return (
+        f"Results: {source_name}, {results['trial_id'].n_unique()} trials{who} × "
+        f"{len(methods)} method(s) ({', '.join(label(m) for m in methods)}) in "
+        f"{conditions_text}. APE = |k̂ − k_ref| / |k_ref| × 100 and signed error = "
+        "(k̂ − k_ref) / k_ref × 100 against the reference fitted on the novice's own "
+        f"sensors. Statistics: two-sided {tests}, exact p without ties (normal approximation "
+        f"with continuity correction otherwise), α = {alpha:g}, Holm-adjusted p within each "
+        "table."
+    )
 
 
 #: What the error figures say of a panel whose trials' stiffness changes within them.
-VARIES_CAPTION = (" A panel whose K0 is a schedule (→) holds trials whose stiffness changes "
-                  "within the trial (flag k0_varies): their k̂ is one fit over the whole trial "
-                  "and their error is against the whole-trial reference fit k_ref, not against "
-                  "k0 at each moment (the tracking figure follows the change).")
+VARIES_CAPTION = (
+    " A panel whose K0 is a schedule (→) holds trials whose stiffness changes "
+    "within the trial (flag k0_varies): their k̂ is one fit over the whole trial "
+    "and their error is against the whole-trial reference fit k_ref, not against "
+    "k0 at each moment (the tracking figure follows the change)."
+)
 
 
 def boxplot_caption(test: str, alpha: float, p_adjust: str, varies: bool = False) -> str:
     """Caption of ape_boxplot (``varies``: a condition's trials' stiffness varies)."""
-    return ("Absolute percentage error of each trial's estimate against the reference, per axis "
-            "and commanded stiffness K0, by delay: naive (blue), OLS (red), NWLS (yellow). "
-            "Boxes: quartiles and median; whiskers: furthest trial within 1.5 IQR; outliers "
-            "omitted. ▼ below an OLS or NWLS box: lower APE than naive in the same condition "
-            "(better); ▲: higher APE (worse); by the sign of the difference of the medians, "
-            f"where the two-sided Wilcoxon {test_words(test)} test gives {p_words(p_adjust)} "
-            f"< {alpha:g}. The vertical axis is shared along each row."
-            + (VARIES_CAPTION if varies else ""))
+    return (
+        "Absolute percentage error of each trial's estimate against the reference, per axis "
+        "and commanded stiffness K0, by delay: naive (blue), OLS (red), NWLS (yellow). "
+        "Boxes: quartiles and median; whiskers: furthest trial within 1.5 IQR; outliers "
+        "omitted. ▼ below an OLS or NWLS box: lower APE than naive in the same condition "
+        "(better); ▲: higher APE (worse); by the sign of the difference of the medians, "
+        f"where the two-sided Wilcoxon {test_words(test)} test gives {p_words(p_adjust)} "
+        f"< {alpha:g}. The vertical axis is shared along each row."
+        + (VARIES_CAPTION if varies else "")
+    )
 
 
 def signed_caption(varies: bool = False) -> str:
     """Caption of signed_error (``varies``: a condition's trials' stiffness varies)."""
-    return ("Signed error (k̂ − k_ref) / k_ref × 100 of each trial, per axis and K0, by delay: "
-            "naive (blue), OLS (red), NWLS (yellow); boxes as in the APE figure. Below zero: the "
-            "method underestimates the stiffness (naive, more so with delay); above zero: it "
-            "overestimates (OLS and NWLS, which also carry the novice robot's friction and "
-            "damping). The vertical axis is shared along each row."
-            + (VARIES_CAPTION if varies else ""))
+    return (
+        "Signed error (k̂ − k_ref) / k_ref × 100 of each trial, per axis and K0, by delay: "
+        "naive (blue), OLS (red), NWLS (yellow); boxes as in the APE figure. Below zero: the "
+        "method underestimates the stiffness (naive, more so with delay); above zero: it "
+        "overestimates (OLS and NWLS, which also carry the novice robot's friction and "
+        "damping). The vertical axis is shared along each row." + (VARIES_CAPTION if varies else "")
+    )
 
 
 def regression_caption(mode: str, with_intervals: bool, ci_text: str = "95 %") -> str:
     """Caption of the regression figure (``ci_text``: the intervals' level, e.g. "95 %")."""
-    what = ("novice restoring force −f2 against novice displacement x2 − x2(0)" if mode ==
-            "novice" else "expert force f1 against received displacement x̂2 − x̂2(0)")
-    band = (f"from the lowest lower to the highest upper {ci_text} confidence bound over the "
-            "repeats"
-            if with_intervals else "smallest to largest estimated stiffness over the repeats")
-    return (f"Per condition: {what} of every repeat (grey, 2-D histogram: darker = more "
-            f"samples). Bands: {band}, per method (naive blue, OLS red dashed, NWLS yellow); "
-            "lines: the mean estimate. Displacement axis fixed to ±20 mm; force axis shared "
-            "along each row.")
+    what = (
+        "novice restoring force −f2 against novice displacement x2 − x2(0)"
+        if mode == "novice"
+        else "expert force f1 against received displacement x̂2 − x̂2(0)"
+    )
+    band = (
+        f"from the lowest lower to the highest upper {ci_text} confidence bound over the repeats"
+        if with_intervals
+        else "smallest to largest estimated stiffness over the repeats"
+    )
+    return (
+        f"Per condition: {what} of every repeat (grey, 2-D histogram: darker = more "
+        f"samples). Bands: {band}, per method (naive blue, OLS red dashed, NWLS yellow); "
+        "lines: the mean estimate. Displacement axis fixed to ±20 mm; force axis shared "
+        "along each row."
+    )
 
 
 def tracking_context(frame: pl.DataFrame, metrics: pl.DataFrame, source_name: str) -> str:
@@ -118,31 +149,46 @@ def tracking_context(frame: pl.DataFrame, metrics: pl.DataFrame, source_name: st
     methods = [m for m in METHODS if m in set(frame["method"].unique().to_list())]
     estimator = sorted(set(frame["estimator"].unique().to_list()))
     horizons = sorted(set(frame["horizon_s"].unique().to_list()))
-    what = ("exponentially weighted recursive least squares, τ = " if estimator == ["ew"] else
-            "a sliding-window fit, window = " if estimator == ["window"] else
-            "exponential forgetting / sliding windows, τ or window = ")
+    what = (
+        "exponentially weighted recursive least squares, τ = "
+        if estimator == ["ew"]
+        else "a sliding-window fit, window = "
+        if estimator == ["window"]
+        else "exponential forgetting / sliding windows, τ or window = "
+    )
     what += ", ".join(f"{h:g} s" if np.isfinite(h) else "∞" for h in horizons)
-    first = frame.filter((pl.col("trial_id") == frame["trial_id"][0])
-                         & (pl.col("method") == frame["method"][0]))
+    first = frame.filter(
+        (pl.col("trial_id") == frame["trial_id"][0]) & (pl.col("method") == frame["method"][0])
+    )
     step = first["t"].diff().median() if first.height > 1 else None
-    grid = (f", one estimate every {float(step) * 1000:g} ms"  # type: ignore[arg-type]
-            if step is not None else "")
+    grid = (
+        f", one estimate every {float(step) * 1000:g} ms"  # type: ignore[arg-type]
+        if step is not None
+        else ""
+    )
     truth = metrics.group_by("trial_id").agg(pl.col("truth").first())["truth"]
     against = []
     if (truth == "k0_true").sum():
         against.append(f"the true k0(t) ({(truth == 'k0_true').sum()} trial(s))")
     if (truth == "k_ref").sum():
-        against.append(f"the same tracker on the novice's own sensors, k_ref "
-                       f"({(truth == 'k_ref').sum()} trial(s))")
-    scored = ("Scored against " + " and ".join(against) + ". ") if against else (
-        "No trial has a true k0(t) or a reference track: no metrics. ")
-    return (f"Tracks: {source_name}, {truth.len()} trial(s) × {len(methods)} method(s) "
-            f"({', '.join(label(m) for m in methods)}): k̂(t) by {what}{grid}. {scored}"
-            "Settling time: from a change of k0 until k̂ enters ±10 % of the new value and stays "
-            "there until the next change (worst over the changes). Steady-state APE and bias: "
-            "mean absolute and signed error in % over the samples at least 3τ (or one window) "
-            "+ 2δ into a stretch of constant k0. Lag: the delay L ≥ 0 that best aligns k̂(t) "
-            "with k0(t − L) (correlation; needs a change of k0).")
+        against.append(
+            f"the same tracker on the novice's own sensors, k_ref "
+            f"({(truth == 'k_ref').sum()} trial(s))"
+        )
+    scored = (
+        ("Scored against " + " and ".join(against) + ". ")
+        if against
+        else ("No trial has a true k0(t) or a reference track: no metrics. ")
+    )
+    return (
+        f"Tracks: {source_name}, {truth.len()} trial(s) × {len(methods)} method(s) "
+        f"({', '.join(label(m) for m in methods)}): k̂(t) by {what}{grid}. {scored}"
+        "Settling time: from a change of k0 until k̂ enters ±10 % of the new value and stays "
+        "there until the next change (worst over the changes). Steady-state APE and bias: "
+        "mean absolute and signed error in % over the samples at least 3τ (or one window) "
+        "+ 2δ into a stretch of constant k0. Lag: the delay L ≥ 0 that best aligns k̂(t) "
+        "with k0(t − L) (correlation; needs a change of k0)."
+    )
 
 
 def tracking_notes(metrics: pl.DataFrame, source_name: str) -> list[str]:
@@ -152,20 +198,27 @@ def tracking_notes(metrics: pl.DataFrame, source_name: str) -> list[str]:
     n_true, n_ref = (truth == "k0_true").sum(), (truth == "k_ref").sum()
     n_none = truth.null_count()
     if n_ref:
-        notes.append(f"{source_name}: {n_ref} trial(s) have no true k0(t) (k0_true); their "
-                     "tracks are scored against the novice-side reference track k_ref, a "
-                     "measured track: steady-state error and lag only, no settling time")
+        notes.append(
+            f"{source_name}: {n_ref} trial(s) have no true k0(t) (k0_true); their "
+            "tracks are scored against the novice-side reference track k_ref, a "
+            "measured track: steady-state error and lag only, no settling time"
+        )
     if n_none:
-        notes.append(f"{source_name}: {n_none} trial(s) have neither k0_true nor k_ref; they are "
-                     "drawn but get no tracking metrics")
+        notes.append(
+            f"{source_name}: {n_none} trial(s) have neither k0_true nor k_ref; they are "
+            "drawn but get no tracking metrics"
+        )
     if n_true and not metrics.filter(pl.col("truth") == "k0_true")["n_changes"].gt(0).any():
-        notes.append(f"{source_name}: the true k0 of every trial is constant: no settling time "
-                     "or lag (those need a step or a ramp of k0 during the trial)")
+        notes.append(
+            f"{source_name}: the true k0 of every trial is constant: no settling time "
+            "or lag (those need a step or a ramp of k0 during the trial)"
+        )
     return notes
 
 
 def tracking_caption(frame: pl.DataFrame) -> str:
     """Caption of the tracking figure."""
+
     def has(col: str) -> bool:
         return col in frame.columns and bool(frame[col].is_not_null().any())
 
@@ -174,21 +227,25 @@ def tracking_caption(frame: pl.DataFrame) -> str:
         ref = "the reference track on the novice's own sensors (grey, dotted)"
         truth = f"{truth} or {ref}" if truth else ref
     over = f", over {truth}" if truth else ""
-    return ("Per condition (rows: axis × K0, columns: delay): the estimated stiffness k̂(t) of "
-            "each method, median over the repeats (line) and smallest to largest repeat (band): "
-            f"naive blue, OLS red, NWLS yellow{over}. The vertical axis is shared along a row "
-            "and set by the truth and the tracks after their start-up transient; a median "
-            "line that leaves it is marked at the edge with a triangle pointing where it went.")
+    return (
+        "Per condition (rows: axis × K0, columns: delay): the estimated stiffness k̂(t) of "
+        "each method, median over the repeats (line) and smallest to largest repeat (band): "
+        f"naive blue, OLS red, NWLS yellow{over}. The vertical axis is shared along a row "
+        "and set by the truth and the tracks after their start-up transient; a median "
+        "line that leaves it is marked at the edge with a triangle pointing where it went."
+    )
 
 
 def network_grid_caption(observers: Sequence[str]) -> str:
     """Caption of the network grid figure."""
     both = " and ".join(observers)
-    return ("Median APE of each method against the base one-way delay, one panel per method "
-            "(rows) × jitter (columns), pooled over axes and K0 (the median of the per-condition "
-            "medians); vertical bars: the median of the per-condition quartiles. A line per "
-            "packet-loss rate (darker: less loss) and observer (" + both + "; echo solid with "
-            "dots, shift dashed with crosses). The vertical axis is shared along each row.")
+    return (
+        "Median APE of each method against the base one-way delay, one panel per method "
+        "(rows) × jitter (columns), pooled over axes and K0 (the median of the per-condition "
+        "medians); vertical bars: the median of the per-condition quartiles. A line per "
+        "packet-loss rate (darker: less loss) and observer (" + both + "; echo solid with "
+        "dots, shift dashed with crosses). The vertical axis is shared along each row."
+    )
 
 
 def pooled_text(results: pl.DataFrame, keys: Sequence[str], shown: int = 6) -> str | None:
@@ -207,8 +264,12 @@ def pooled_text(results: pl.DataFrame, keys: Sequence[str], shown: int = 6) -> s
         counts = per_trial.group_by(key).len().sort(key, nulls_last=True).rows()
         listed = ", ".join(f"{'null' if v is None else v}: {n}" for v, n in counts[:shown])
         more = f", … ({len(counts) - shown} more)" if len(counts) > shown else ""
-        parts.append(f"{key} ({len(counts)} value{'s' if len(counts) != 1 else ''}; trials "
-                     f"per value: {listed}{more})")
-    return (f"Pooled over {partitions} partition{'s' if partitions != 1 else ''} "
-            f"({per_trial.height} trials); partition keys: {'; '.join(parts)}. A trial is "
-            "identified by its partition keys and its trial id.")
+        parts.append(
+            f"{key} ({len(counts)} value{'s' if len(counts) != 1 else ''}; trials "
+            f"per value: {listed}{more})"
+        )
+    return (
+        f"Pooled over {partitions} partition{'s' if partitions != 1 else ''} "
+        f"({per_trial.height} trials); partition keys: {'; '.join(parts)}. A trial is "
+        "identified by its partition keys and its trial id."
+    )

@@ -75,8 +75,14 @@ def box_stats(values: np.ndarray, whis: float = 1.5) -> BoxStats:
     from matplotlib.cbook import boxplot_stats
 
     box = boxplot_stats(values, whis=whis)[0]
-    return BoxStats(float(box["q1"]), float(box["med"]), float(box["q3"]),
-                    float(box["whislo"]), float(box["whishi"]), int(values.size))
+    return BoxStats(
+        float(box["q1"]),
+        float(box["med"]),
+        float(box["q3"]),
+        float(box["whislo"]),
+        float(box["whishi"]),
+        int(values.size),
+    )
 
 
 def _keys(frame: pl.DataFrame, column: str) -> list:
@@ -84,8 +90,9 @@ def _keys(frame: pl.DataFrame, column: str) -> list:
     return sorted([v for v in values if v is not None]) + ([None] if None in values else [])
 
 
-def marks_from_tests(method_tests: pl.DataFrame, alpha: float = 0.05,
-                     p_adjust: str = "none") -> dict[MarkKey, str]:
+def marks_from_tests(
+    method_tests: pl.DataFrame, alpha: float = 0.05, p_adjust: str = "none"
+) -> dict[MarkKey, str]:
     """(axis, k0, delay_s, method) -> "better" / "worse" for every ``method vs naive`` row of
     the methods table (wilcoxon_methods.csv) with p < ``alpha``; p is ``p_value``
     (``p_adjust`` "none") or ``p_holm`` ("holm"); the direction is the sign of
@@ -130,30 +137,82 @@ def ape_boxplot(
     p_text = "Holm-adjusted p" if p_adjust == "holm" else "unadjusted p"
     test = TEST_WORDS.get(test_name, test_name)
     legend_marks = [
-        Line2D([], [], linestyle="none", marker=BETTER_MARK, markersize=MARK_SIZE + 0.6,
-               color=MARK_COLOUR["better"], label="better,"),
-        Line2D([], [], linestyle="none", marker=WORSE_MARK, markersize=MARK_SIZE + 0.6,
-               color=MARK_COLOUR["worse"], label="worse than naive"),
+        Line2D(
+            [],
+            [],
+            linestyle="none",
+            marker=BETTER_MARK,
+            markersize=MARK_SIZE + 0.6,
+            color=MARK_COLOUR["better"],
+            label="better,",
+        ),
+        Line2D(
+            [],
+            [],
+            linestyle="none",
+            marker=WORSE_MARK,
+            markersize=MARK_SIZE + 0.6,
+            color=MARK_COLOUR["worse"],
+            label="worse than naive",
+        ),
     ]
     note = f"marks: Wilcoxon {test}, {p_text} < {alpha:g}, two-sided"
-    return _boxplot(results, "ape_pct", "APE (%)", png, vector, dpi, marks, legend_marks,
-                    note, share_y, zero_floor=True, k0_labels=k0_labels)
+    return _boxplot(
+        results,
+        "ape_pct",
+        "APE (%)",
+        png,
+        vector,
+        dpi,
+        marks,
+        legend_marks,
+        note,
+        share_y,
+        zero_floor=True,
+        k0_labels=k0_labels,
+    )
 
 
-def signed_error_boxplot(results: pl.DataFrame, png: Path, vector: Path | None,
-                         dpi: int = 300, share_y: bool = True,
-                         k0_labels: K0Labels | None = None) -> BoxplotInfo:
+def signed_error_boxplot(
+    results: pl.DataFrame,
+    png: Path,
+    vector: Path | None,
+    dpi: int = 300,
+    share_y: bool = True,
+    k0_labels: K0Labels | None = None,
+) -> BoxplotInfo:
     """Draw the signed-error figure (``signed_pct``, %: below 0 an underestimate) like the
     APE boxplot, with a line at zero and no marks."""
-    return _boxplot(results, "signed_pct", "Signed error (%)", png, vector, dpi, {}, [],
-                    "below 0: k̂ too low; above 0: too high", share_y, zero_floor=False,
-                    k0_labels=k0_labels)
+    return _boxplot(
+        results,
+        "signed_pct",
+        "Signed error (%)",
+        png,
+        vector,
+        dpi,
+        {},
+        [],
+        "below 0: k̂ too low; above 0: too high",
+        share_y,
+        zero_floor=False,
+        k0_labels=k0_labels,
+    )
 
 
-def _boxplot(results: pl.DataFrame, value: str, ylabel: str, png: Path, vector: Path | None,
-             dpi: int, marks: Mapping[MarkKey, str], legend_marks: Sequence[Artist], note: str,
-             share_y: bool, zero_floor: bool, k0_labels: K0Labels | None = None
-             ) -> BoxplotInfo:
+def _boxplot(
+    results: pl.DataFrame,
+    value: str,
+    ylabel: str,
+    png: Path,
+    vector: Path | None,
+    dpi: int,
+    marks: Mapping[MarkKey, str],
+    legend_marks: Sequence[Artist],
+    note: str,
+    share_y: bool,
+    zero_floor: bool,
+    k0_labels: K0Labels | None = None,
+) -> BoxplotInfo:
     # matplotlib loads when a figure is drawn, not when the module is imported.
     from matplotlib.patches import Patch
 
@@ -170,14 +229,17 @@ def _boxplot(results: pl.DataFrame, value: str, ylabel: str, png: Path, vector: 
     if varies:
         note = f"{note}\n{VARIES_NOTE}"
     # A K0 that pools a constant stiffness with a schedule is titled on two lines.
-    titles = {(a, k): labels.title(a, k).replace(" + ", "\n+ ")
-              for a in axes_keys for k in k0_keys}
+    titles = {(a, k): labels.title(a, k).replace(" + ", "\n+ ") for a in axes_keys for k in k0_keys}
     wrapped = any("\n" in t for t in titles.values())
 
     nrows, ncols = len(axes_keys), len(k0_keys)
     width = 3.4 if ncols <= 2 else min(7.0, 1.7 * ncols)
-    handles = [Patch(facecolor=style.colour(m), edgecolor=style.shade(m), linewidth=0.6,
-                     label=style.label(m)) for m in methods] + list(legend_marks)
+    handles = [
+        Patch(
+            facecolor=style.colour(m), edgecolor=style.shade(m), linewidth=0.6, label=style.label(m)
+        )
+        for m in methods
+    ] + list(legend_marks)
     # one legend row when it fits the width, else two
     if ncols == 1:
         width = 3.0
@@ -189,18 +251,35 @@ def _boxplot(results: pl.DataFrame, value: str, ylabel: str, png: Path, vector: 
         grid = fig.subplots(nrows, ncols, squeeze=False)
         drawn: list[tuple] = []
         ylims: dict[tuple, tuple[float, float]] = {}
-        style.place_grid(fig, left=0.42, right=0.06, bottom=bottom, top=top, wspace=0.30,
-                         hspace=gap, nrows=nrows, ncols=ncols)
+        style.place_grid(
+            fig,
+            left=0.42,
+            right=0.06,
+            bottom=bottom,
+            top=top,
+            wspace=0.30,
+            hspace=gap,
+            nrows=nrows,
+            ncols=ncols,
+        )
         for i, axis in enumerate(axes_keys):
             row_axes = []
             for j, k0 in enumerate(k0_keys):
                 ax = grid[i][j]
-                panel = data.filter((pl.col("axis") == axis) & (
-                    pl.col("k0_nominal").is_null() if k0 is None else pl.col("k0_nominal") == k0))
+                panel = data.filter(
+                    (pl.col("axis") == axis)
+                    & (pl.col("k0_nominal").is_null() if k0 is None else pl.col("k0_nominal") == k0)
+                )
                 if panel.height == 0:
                     ax.set_axis_off()
-                    ax.text(0.5, 0.5, f"{titles[(axis, k0)]}:\nno trials",
-                            ha="center", va="center", transform=ax.transAxes)
+                    ax.text(
+                        0.5,
+                        0.5,
+                        f"{titles[(axis, k0)]}:\nno trials",
+                        ha="center",
+                        va="center",
+                        transform=ax.transAxes,
+                    )
                     continue
                 lo, hi, boxes = _panel_boxes(panel, value, methods, offsets, axis, k0)
                 row_axes.append((ax, lo, hi, boxes, k0))
@@ -220,46 +299,83 @@ def _boxplot(results: pl.DataFrame, value: str, ylabel: str, png: Path, vector: 
                 ylims[(axis, k0)] = ax.get_ylim()
         fig.supxlabel("Delay δ (ms)", y=0.0, va="bottom", fontsize=style.RC["axes.labelsize"])
         if legend_rows == 1:
-            fig.legend(handles=handles, loc="upper center", ncol=len(handles),
-                       frameon=False, bbox_to_anchor=(0.5, 1.0), handlelength=1.1,
-                       columnspacing=0.8, handletextpad=0.3, borderaxespad=0.15)
+            fig.legend(
+                handles=handles,
+                loc="upper center",
+                ncol=len(handles),
+                frameon=False,
+                bbox_to_anchor=(0.5, 1.0),
+                handlelength=1.1,
+                columnspacing=0.8,
+                handletextpad=0.3,
+                borderaxespad=0.15,
+            )
         else:  # the methods on one line, the marks on the next
             y2 = 1 - 0.15 / fig.get_figheight()
-            fig.legend(handles=handles[:len(methods)], loc="upper center",
-                       ncol=len(methods), frameon=False, bbox_to_anchor=(0.5, 1.0),
-                       handlelength=1.1, columnspacing=0.8, handletextpad=0.3,
-                       borderaxespad=0.15)
-            fig.legend(handles=handles[len(methods):], loc="upper center",
-                       ncol=max(1, len(handles) - len(methods)), frameon=False,
-                       bbox_to_anchor=(0.5, y2), handlelength=1.1, columnspacing=0.8,
-                       handletextpad=0.3, borderaxespad=0.15)
-        fig.text(0.5, 1 - (0.10 + 0.13 * legend_rows + 0.06) / fig.get_figheight(), note,
-                 ha="center", va="top", fontsize=style.RC["legend.fontsize"] - 0.5,
-                 color="0.25")
+            fig.legend(
+                handles=handles[: len(methods)],
+                loc="upper center",
+                ncol=len(methods),
+                frameon=False,
+                bbox_to_anchor=(0.5, 1.0),
+                handlelength=1.1,
+                columnspacing=0.8,
+                handletextpad=0.3,
+                borderaxespad=0.15,
+            )
+            fig.legend(
+                handles=handles[len(methods) :],
+                loc="upper center",
+                ncol=max(1, len(handles) - len(methods)),
+                frameon=False,
+                bbox_to_anchor=(0.5, y2),
+                handlelength=1.1,
+                columnspacing=0.8,
+                handletextpad=0.3,
+                borderaxespad=0.15,
+            )
+        fig.text(
+            0.5,
+            1 - (0.10 + 0.13 * legend_rows + 0.06) / fig.get_figheight(),
+            note,
+            ha="center",
+            va="top",
+            fontsize=style.RC["legend.fontsize"] - 0.5,
+            color="0.25",
+        )
         style.save(fig, png, vector, dpi)
         size = (fig.get_figwidth(), fig.get_figheight())
     return BoxplotInfo(nrows, ncols, sorted(drawn, key=str), size, ylims, titles)
 
 
-def _panel_boxes(panel: pl.DataFrame, value: str, methods: list[str], offsets: np.ndarray,
-                 axis: str, k0: float | None) -> tuple[float, float, list]:
+def _panel_boxes(
+    panel: pl.DataFrame,
+    value: str,
+    methods: list[str],
+    offsets: np.ndarray,
+    axis: str,
+    k0: float | None,
+) -> tuple[float, float, list]:
     """The boxes of one panel and the range their whiskers span."""
     delays = sorted(set(panel["delay_s"].to_list()))
     boxes: list[tuple[float, str, BoxStats, tuple, int]] = []
     for i, delay in enumerate(delays):
         for method, off in zip(methods, offsets, strict=True):
             values = panel.filter((pl.col("delay_s") == delay) & (pl.col("method") == method))[
-                value].to_numpy()
+                value
+            ].to_numpy()
             if values.size:
-                boxes.append((i + off, method, box_stats(values), (axis, k0, delay, method),
-                              len(delays)))
+                boxes.append(
+                    (i + off, method, box_stats(values), (axis, k0, delay, method), len(delays))
+                )
     lo = min((b.low for _, _, b, _, _ in boxes), default=0.0)
     hi = max((b.high for _, _, b, _, _ in boxes), default=1.0)
     return lo, hi, [(b, delays) for b in boxes]
 
 
-def _draw(ax, boxes: list, marks: Mapping[tuple, str], lo: float, hi: float,
-          zero_floor: bool) -> list[tuple]:
+def _draw(
+    ax, boxes: list, marks: Mapping[tuple, str], lo: float, hi: float, zero_floor: bool
+) -> list[tuple]:
     """Draw one panel's boxes and marks within the limits ``lo``..``hi``; returns the marks.
 
     Box outlines and whiskers are a dark shade of the method's colour, so that a
@@ -285,24 +401,44 @@ def _draw(ax, boxes: list, marks: Mapping[tuple, str], lo: float, hi: float,
         direction = marks.get(key)
         if direction is not None:
             y = bottom + 0.055 * span if has_marks else box.low
-            ax.plot([pos], [y], linestyle="none",
-                    marker=BETTER_MARK if direction == "better" else WORSE_MARK,
-                    markersize=MARK_SIZE, color=MARK_COLOUR[direction], markeredgewidth=0)
+            ax.plot(
+                [pos],
+                [y],
+                linestyle="none",
+                marker=BETTER_MARK if direction == "better" else WORSE_MARK,
+                markersize=MARK_SIZE,
+                color=MARK_COLOUR[direction],
+                markeredgewidth=0,
+            )
             drawn.append((*key, direction))
     for (method, thin), members in groups.items():
         dark = style.shade(method)
-        ax.bxp([{"med": box.median, "q1": box.q1, "q3": box.q3, "whislo": box.low,
-                 "whishi": box.high, "fliers": []} for _, box in members],
-               positions=[pos for pos, _ in members], widths=BOX_WIDTH, showfliers=False,
-               patch_artist=True,
-               boxprops={"facecolor": style.colour(method), "edgecolor": dark,
-                         "linewidth": 0.6},
-               medianprops={"color": style.colour(method) if thin else "black",
-                            "linewidth": 1.6 if thin else 0.9,
-                            "solid_capstyle": "butt"},
-               whiskerprops={"linewidth": 0.6, "color": dark},
-               capprops={"linewidth": 0.6, "color": dark},
-               manage_ticks=False)
+        ax.bxp(
+            [
+                {
+                    "med": box.median,
+                    "q1": box.q1,
+                    "q3": box.q3,
+                    "whislo": box.low,
+                    "whishi": box.high,
+                    "fliers": [],
+                }
+                for _, box in members
+            ],
+            positions=[pos for pos, _ in members],
+            widths=BOX_WIDTH,
+            showfliers=False,
+            patch_artist=True,
+            boxprops={"facecolor": style.colour(method), "edgecolor": dark, "linewidth": 0.6},
+            medianprops={
+                "color": style.colour(method) if thin else "black",
+                "linewidth": 1.6 if thin else 0.9,
+                "solid_capstyle": "butt",
+            },
+            whiskerprops={"linewidth": 0.6, "color": dark},
+            capprops={"linewidth": 0.6, "color": dark},
+            manage_ticks=False,
+        )
     if not zero_floor:
         ax.axhline(0, color="0.45", linewidth=0.6, zorder=0.5)
     ax.set_ylim(bottom, top)

@@ -34,14 +34,19 @@ def _cols(table: pl.DataFrame) -> list[tuple[str, Any]]:
     return [(m, o) for m in methods for o in observers]
 
 
-def group_figure(table: pl.DataFrame, labels: Sequence[str], png: Path,
-                 vector: Path | None, dpi: int = 300) -> None:
+def group_figure(
+    table: pl.DataFrame, labels: Sequence[str], png: Path, vector: Path | None, dpi: int = 300
+) -> None:
     """Draw the median APE (%) of each group (``labels``, in the table's order) per
     condition x method from the comparison table ``table`` (``groups.csv``: ``axis``,
     ``k0_nominal`` in N/m, ``delay_s`` in s, ``method``, ``ape_median[LABEL]``); writes
     ``png`` at ``dpi`` and the vector copy ``vector``."""
-    rows = table.select("axis", "k0_nominal").unique().sort(
-        "axis", "k0_nominal", nulls_last=True).rows()
+    rows = (
+        table.select("axis", "k0_nominal")
+        .unique()
+        .sort("axis", "k0_nominal", nulls_last=True)
+        .rows()
+    )
     cols = _cols(table)
     delays = sorted(set(table["delay_s"].to_list()))
     x = {d: i for i, d in enumerate(delays)}
@@ -57,16 +62,27 @@ def group_figure(table: pl.DataFrame, labels: Sequence[str], png: Path,
     with style.rc_context():
         fig = style.new_figure(width, top + bottom + nrows * row_h + (nrows - 1) * gap)
         grid = fig.subplots(nrows, ncols, squeeze=False, sharey="row")
-        style.place_grid(fig, left=0.72, right=0.06, bottom=bottom, top=top, wspace=0.12,
-                         hspace=gap, nrows=nrows, ncols=ncols)
+        style.place_grid(
+            fig,
+            left=0.72,
+            right=0.06,
+            bottom=bottom,
+            top=top,
+            wspace=0.12,
+            hspace=gap,
+            nrows=nrows,
+            ncols=ncols,
+        )
         handles = []
         for i, (axis, k0) in enumerate(rows):
             highest = 0.0  # the row's largest median, for its shared scale
             for j, (method, observer) in enumerate(cols):
                 ax = grid[i][j]
-                sel = table.filter((pl.col("axis") == axis) & (pl.col("method") == method)
-                                   & (pl.col("k0_nominal").is_null() if k0 is None
-                                      else pl.col("k0_nominal") == k0))
+                sel = table.filter(
+                    (pl.col("axis") == axis)
+                    & (pl.col("method") == method)
+                    & (pl.col("k0_nominal").is_null() if k0 is None else pl.col("k0_nominal") == k0)
+                )
                 if observer is not None:
                     sel = sel.filter(pl.col("observer") == observer)
                 sel = sel.sort("delay_s")
@@ -76,8 +92,9 @@ def group_figure(table: pl.DataFrame, labels: Sequence[str], png: Path,
                         highest = max(highest, float(np.nanmax(ys)))
                     xs = np.array([x[d] for d in sel["delay_s"].to_list()], dtype=float)
                     xs = xs + (g - (len(labels) - 1) / 2) * min(0.04, 0.4 / len(labels))
-                    (line,) = ax.plot(xs, ys, marker="o", markersize=2.5, linewidth=0.8,
-                                      color=c, label=lab)
+                    (line,) = ax.plot(
+                        xs, ys, marker="o", markersize=2.5, linewidth=0.8, color=c, label=lab
+                    )
                     if i == 0 and j == 0:
                         handles.append(line)
                 ax.set_xticks(range(len(delays)))
@@ -87,24 +104,33 @@ def group_figure(table: pl.DataFrame, labels: Sequence[str], png: Path,
                 if i == 0:
                     ax.set_title(style.label(method) + (f", {observer}" if observer else ""))
                 if j == 0:
-                    ax.set_ylabel(f"{str(axis).upper()} axis, K0 {fmt_k0(k0)} N/m\n"
-                                  "median APE (%)")
+                    ax.set_ylabel(f"{str(axis).upper()} axis, K0 {fmt_k0(k0)} N/m\nmedian APE (%)")
             # Once per row, after every panel's points: limits set while drawing the row
             # would freeze the shared scale at the first panels' values and hide the rest.
             grid[i][0].set_ylim(0, highest * 1.08 if highest > 0 else 1.0)
         fig.supxlabel("Delay δ (ms)", y=0.01, fontsize=7)
         if legend and handles:
-            fig.legend(handles=handles, loc="upper center", ncol=min(4, len(handles)),
-                       frameon=False, bbox_to_anchor=(0.5, 1.0))
+            fig.legend(
+                handles=handles,
+                loc="upper center",
+                ncol=min(4, len(handles)),
+                frameon=False,
+                bbox_to_anchor=(0.5, 1.0),
+            )
         style.save(fig, png, vector, dpi)
 
 
 def group_caption(labels: Sequence[str], by: Sequence[str]) -> str:
     """Caption of the group figure."""
-    shown = ("Legend: the groups in order." if len(labels) <= MAX_LEGEND else
-             f"{len(labels)} groups: no legend (colours in the order of the table, dark to "
-             "light); see groups.csv.")
-    return (f"Median APE of each group by {', '.join(by)} (one line per group, the same "
-            "colour in every panel) against the delay, per axis × K0 (rows) and method "
-            "(columns); points set a little apart along the delay axis. The rank tests "
-            f"between the groups are in the table. {shown}")
+    shown = (
+        "Legend: the groups in order."
+        if len(labels) <= MAX_LEGEND
+        else f"{len(labels)} groups: no legend (colours in the order of the table, dark to "
+        "light); see groups.csv."
+    )
+    return (
+        f"Median APE of each group by {', '.join(by)} (one line per group, the same "
+        "colour in every panel) against the delay, per axis × K0 (rows) and method "
+        "(columns); points set a little apart along the delay axis. The rank tests "
+        f"between the groups are in the table. {shown}"
+    )

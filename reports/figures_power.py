@@ -39,37 +39,64 @@ class PowerQuestion(Protocol):
     def alpha(self) -> float: ...
 
 
-def power_figure(question: PowerQuestion, points: Mapping[float, Sequence[PowerPoint]],
-                 png: Path, dpi: int) -> None:
+def power_figure(
+    question: PowerQuestion, points: Mapping[float, Sequence[PowerPoint]], png: Path, dpi: int
+) -> None:
     """power.png: power against repeats per stiffness, one line per trial length (against the
     trial length when one repeat count is tried), the interval as error bars, the target
     as a dashed line. ``points``: the power points per trial length (s), in the order
     drawn."""
     with style.rc_context():
         fig = style.new_figure(3.4, 2.4)
-        style.place_grid(fig, left=0.5, right=0.1, bottom=0.45, top=0.25, wspace=0.1,
-                         hspace=0.1, nrows=1, ncols=1)
+        style.place_grid(
+            fig,
+            left=0.5,
+            right=0.1,
+            bottom=0.45,
+            top=0.25,
+            wspace=0.1,
+            hspace=0.1,
+            nrows=1,
+            ncols=1,
+        )
         ax = fig.add_subplot(1, 1, 1)
         colour = style.colour(question.method)
         by_length = len(question.repeats) == 1 and len(points) > 1
         if by_length:
             x = list(points)
             ps = [points[d][0] for d in x]
-            ax.errorbar(x, [p.power for p in ps], yerr=_bars(ps), fmt="o-", color=colour,
-                        capsize=2, markersize=3, label=f"{question.repeats[0]} repeats")
+            ax.errorbar(
+                x,
+                [p.power for p in ps],
+                yerr=_bars(ps),
+                fmt="o-",
+                color=colour,
+                capsize=2,
+                markersize=3,
+                label=f"{question.repeats[0]} repeats",
+            )
             ax.set_xlabel("trial length (s)")
         else:
             shades = np.linspace(0.0, 0.5, len(points))
             for amount, (duration, curve) in zip(shades, points.items(), strict=True):
-                ax.errorbar([p.n for p in curve], [p.power for p in curve], yerr=_bars(curve),
-                            fmt="o-", color=style.shade(question.method, float(amount)),
-                            capsize=2, markersize=3, label=f"{duration:g} s trials")
+                ax.errorbar(
+                    [p.n for p in curve],
+                    [p.power for p in curve],
+                    yerr=_bars(curve),
+                    fmt="o-",
+                    color=style.shade(question.method, float(amount)),
+                    capsize=2,
+                    markersize=3,
+                    label=f"{duration:g} s trials",
+                )
             ax.set_xlabel("repeats per stiffness")
         ax.axhline(question.target, color="#7F7F7F", linestyle="--", linewidth=0.8)
         ax.set_ylim(-0.02, 1.02)
         ax.set_ylabel(f"power (rank-sum, alpha {question.alpha:g})")
-        ax.set_title(f"{question.k_from:g} -> {question.k_to:g} N/m, "
-                     f"{question.delay_s * 1000:g} ms, {style.label(question.method)}")
+        ax.set_title(
+            f"{question.k_from:g} -> {question.k_to:g} N/m, "
+            f"{question.delay_s * 1000:g} ms, {style.label(question.method)}"
+        )
         ax.legend(frameon=False, loc="lower right")
         style.save(fig, png, None, dpi)
 

@@ -71,8 +71,7 @@ class DensityGrid:
             raise ValueError(f"empty window {self.xlim} x {self.ylim}")
         self.counts = np.zeros((self.ny, self.nx), dtype=np.int64)
 
-    def add(self, x: np.ndarray, y: np.ndarray, x_origin: float = 0.0,
-            y_sign: float = 1.0) -> None:
+    def add(self, x: np.ndarray, y: np.ndarray, x_origin: float = 0.0, y_sign: float = 1.0) -> None:
         """Count the samples ``(x[i] - x_origin, y_sign * y[i])``; shapes (n,) and (n,).
 
         ``x_origin`` and ``y_sign`` (1 or -1) give a trial's displacement and restoring force
@@ -89,11 +88,11 @@ class DensityGrid:
         # above glibc's mmap threshold, so each is mapped and faulted in afresh, which made
         # this four times slower; a block's stay in the heap (and in the cache).
         for b in range(0, x.size, DENSITY_BLOCK):
-            fx = np.subtract(x[b:b + DENSITY_BLOCK], x_origin)
+            fx = np.subtract(x[b : b + DENSITY_BLOCK], x_origin)
             fx -= x0
             fx /= x1 - x0
             fx *= nx
-            fy = np.multiply(y[b:b + DENSITY_BLOCK], y_sign)
+            fy = np.multiply(y[b : b + DENSITY_BLOCK], y_sign)
             fy -= y0
             fy /= y1 - y0
             fy *= ny
@@ -103,7 +102,7 @@ class DensityGrid:
                 inside &= fy >= 0
                 inside &= fy < ny
                 fx, fy = fx[inside], fy[inside]
-            cell = cells[kept:kept + fx.size]
+            cell = cells[kept : kept + fx.size]
             cell[:] = fy  # truncates: the row of a sample inside the window
             cell *= nx
             cell += fx.astype(np.int64)
@@ -158,9 +157,15 @@ def _title(axis: str, k0: float | None, delay: float, k0_labels: K0Labels | None
     return f"{str(axis).upper()}, δ = {delay * 1000:g} ms\nK0 = {label}"
 
 
-def regression_figure(panels: list[Panel], png: Path, vector: Path | None, dpi: int = 300,
-                      mode: str = NOVICE, ci_text: str = "95 %",
-                      k0_labels: K0Labels | None = None) -> RegressionInfo:
+def regression_figure(
+    panels: list[Panel],
+    png: Path,
+    vector: Path | None,
+    dpi: int = 300,
+    mode: str = NOVICE,
+    ci_text: str = "95 %",
+    k0_labels: K0Labels | None = None,
+) -> RegressionInfo:
     """Draw the regression figure; returns what was drawn.
 
     ``ci_text`` names the intervals' confidence level in the legend (:func:`style.ci_label`);
@@ -176,8 +181,9 @@ def regression_figure(panels: list[Panel], png: Path, vector: Path | None, dpi: 
 
     if not panels:
         raise ValueError("no panels")
-    rows = sorted({(p.axis, p.k0_nominal) for p in panels},
-                  key=lambda r: (r[0], r[1] is None, r[1] or 0.0))
+    rows = sorted(
+        {(p.axis, p.k0_nominal) for p in panels}, key=lambda r: (r[0], r[1] is None, r[1] or 0.0)
+    )
     cols = sorted({p.delay_s for p in panels})
     by_key = {(p.axis, p.k0_nominal, p.delay_s): p for p in panels}
     methods = [m for m in METHODS if any(m in p.estimates for p in panels)]
@@ -185,15 +191,25 @@ def regression_figure(panels: list[Panel], png: Path, vector: Path | None, dpi: 
     ncols, nrows = len(cols), len(rows)
     width = {1: 3.0, 2: 3.6}.get(ncols, 7.0)
     top, bottom, row_h, gap = 0.50, 0.36, 1.12, 0.20
-    titles = {(axis, k0, delay): _title(axis, k0, delay, k0_labels)
-              for axis, k0 in rows for delay in cols}
+    titles = {
+        (axis, k0, delay): _title(axis, k0, delay, k0_labels) for axis, k0 in rows for delay in cols
+    }
     extra = max(t.count("\n") for t in titles.values())  # lines beyond one per title
     top, gap = top + 0.13 * extra, gap + 0.13 * extra
     with style.rc_context():
         fig = style.new_figure(width, top + bottom + nrows * row_h + (nrows - 1) * gap)
         grid = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey="row")
-        style.place_grid(fig, left=0.48, right=0.06, bottom=bottom, top=top, wspace=0.10,
-                         hspace=gap, nrows=nrows, ncols=ncols)
+        style.place_grid(
+            fig,
+            left=0.48,
+            right=0.06,
+            bottom=bottom,
+            top=top,
+            wspace=0.10,
+            hspace=gap,
+            nrows=nrows,
+            ncols=ncols,
+        )
         for i, (axis, k0) in enumerate(rows):
             for j, delay in enumerate(cols):
                 ax = grid[i][j]
@@ -203,29 +219,62 @@ def regression_figure(panels: list[Panel], png: Path, vector: Path | None, dpi: 
                     continue
                 _draw_panel(ax, panel, methods)
                 ax.set_title(titles[(axis, k0, delay)], pad=2, y=1.0)
-                ax.tick_params(labelleft=j == 0 or (axis, k0, cols[j - 1]) not in by_key,
-                               labelbottom=i == nrows - 1 or (*rows[i + 1], delay) not in by_key)
+                ax.tick_params(
+                    labelleft=j == 0 or (axis, k0, cols[j - 1]) not in by_key,
+                    labelbottom=i == nrows - 1 or (*rows[i + 1], delay) not in by_key,
+                )
         fig.supxlabel(xlabel, y=0.0, va="bottom", fontsize=style.RC["axes.labelsize"])
         fig.supylabel(ylabel, x=0.0, ha="left", fontsize=style.RC["axes.labelsize"])
         handles: list = [Patch(facecolor=DENSITY_COLOURS[1], edgecolor="none")]
         for m in methods:
-            handles.append((Patch(facecolor=style.colour(m), alpha=BAND_ALPHA, edgecolor="none"),
-                            Line2D([], [], color=style.colour(m), linewidth=1.2,
-                                   linestyle=LINE_STYLES.get(m, "-"))))
+            handles.append(
+                (
+                    Patch(facecolor=style.colour(m), alpha=BAND_ALPHA, edgecolor="none"),
+                    Line2D(
+                        [],
+                        [],
+                        color=style.colour(m),
+                        linewidth=1.2,
+                        linestyle=LINE_STYLES.get(m, "-"),
+                    ),
+                )
+            )
         with_ci = any(p.intervals for p in panels)
         labels = ["samples (all repeats)", *[style.label(m) for m in methods]]
-        band = (f"band: lowest to highest {ci_text} bound over the repeats; line: mean" if with_ci
-                else "band: min–max of the repeats' estimates; line: mean")
-        fig.legend(handles, labels, loc="upper center", ncol=len(handles), frameon=False,
-                   bbox_to_anchor=(0.5, 1.0), handler_map={tuple: HandlerTuple(ndivide=1)},
-                   handlelength=1.6, columnspacing=1.0 if ncols > 1 else 0.6,
-                   handletextpad=0.4, borderaxespad=0.15,
-                   fontsize=style.RC["legend.fontsize"] - (0.8 if ncols == 1 else 0))
-        fig.text(0.5, 1 - 0.27 / fig.get_figheight(), band, ha="center", va="top",
-                 fontsize=style.RC["legend.fontsize"] - 0.5, color="0.25")
-        limits = {key: (grid[i][j].get_xlim(), grid[i][j].get_ylim())
-                  for i, (axis, k0) in enumerate(rows) for j, delay in enumerate(cols)
-                  if (key := (axis, k0, delay)) in by_key}
+        band = (
+            f"band: lowest to highest {ci_text} bound over the repeats; line: mean"
+            if with_ci
+            else "band: min–max of the repeats' estimates; line: mean"
+        )
+        fig.legend(
+            handles,
+            labels,
+            loc="upper center",
+            ncol=len(handles),
+            frameon=False,
+            bbox_to_anchor=(0.5, 1.0),
+            handler_map={tuple: HandlerTuple(ndivide=1)},
+            handlelength=1.6,
+            columnspacing=1.0 if ncols > 1 else 0.6,
+            handletextpad=0.4,
+            borderaxespad=0.15,
+            fontsize=style.RC["legend.fontsize"] - (0.8 if ncols == 1 else 0),
+        )
+        fig.text(
+            0.5,
+            1 - 0.27 / fig.get_figheight(),
+            band,
+            ha="center",
+            va="top",
+            fontsize=style.RC["legend.fontsize"] - 0.5,
+            color="0.25",
+        )
+        limits = {
+            key: (grid[i][j].get_xlim(), grid[i][j].get_ylim())
+            for i, (axis, k0) in enumerate(rows)
+            for j, delay in enumerate(cols)
+            if (key := (axis, k0, delay)) in by_key
+        }
         style.save(fig, png, vector, dpi)
         size = (fig.get_figwidth(), fig.get_figheight())
     return RegressionInfo(nrows, ncols, limits, size)
@@ -241,8 +290,16 @@ def _draw_panel(ax, panel: Panel, methods: list[str]) -> None:
         # light grey for one sample, mid grey for the densest bin: the bands stay visible on top
         cmap = mcolors.LinearSegmentedColormap.from_list("density", DENSITY_COLOURS)
         norm = mcolors.Normalize(vmin=float(shade.min()), vmax=max(float(shade.max()), 1.0))
-        ax.imshow(shade, extent=(*grid.xlim, *grid.ylim), origin="lower", aspect="auto",
-                  cmap=cmap, norm=norm, interpolation="none", zorder=1)
+        ax.imshow(
+            shade,
+            extent=(*grid.xlim, *grid.ylim),
+            origin="lower",
+            aspect="auto",
+            cmap=cmap,
+            norm=norm,
+            interpolation="none",
+            zorder=1,
+        )
     x = np.array([grid.xlim[0], grid.xlim[1]])
     for m in methods:
         k = panel.estimates.get(m)
@@ -250,11 +307,20 @@ def _draw_panel(ax, panel: Panel, methods: list[str]) -> None:
             continue
         c = style.colour(m)
         ci = panel.intervals.get(m)
-        lo, hi = (float(ci[:, 0].min()), float(ci[:, 1].max())) if ci is not None and ci.size \
+        lo, hi = (
+            (float(ci[:, 0].min()), float(ci[:, 1].max()))
+            if ci is not None and ci.size
             else (float(k.min()), float(k.max()))
+        )
         ax.fill_between(x, lo * x, hi * x, color=c, alpha=BAND_ALPHA, linewidth=0, zorder=2)
-        ax.plot(x, k.mean() * x, color=c, linewidth=1.0, zorder=LINE_ORDER.get(m, 3),
-                linestyle=LINE_STYLES.get(m, "-"))
+        ax.plot(
+            x,
+            k.mean() * x,
+            color=c,
+            linewidth=1.0,
+            zorder=LINE_ORDER.get(m, 3),
+            linestyle=LINE_STYLES.get(m, "-"),
+        )
     ax.set_xlim(*grid.xlim)
     ax.set_ylim(*grid.ylim)
     # ticks inside the window so neighbouring panels' labels cannot collide; the window

@@ -38,8 +38,9 @@ def figure_name(key: str) -> str:
     return f"ape_{key.replace('/', '_')}.png"
 
 
-def sweep_figure(rows: pl.DataFrame, key: str, methods: Sequence[str], png: str | Path,
-                 dpi: int = 200) -> None:
+def sweep_figure(
+    rows: pl.DataFrame, key: str, methods: Sequence[str], png: str | Path, dpi: int = 200
+) -> None:
     """Draw the APE per method against the swept ``key`` into ``png`` (PNG at ``dpi``).
 
     ``rows``: a sweep's results rows (one per configuration x condition x method;
@@ -55,16 +56,26 @@ def sweep_figure(rows: pl.DataFrame, key: str, methods: Sequence[str], png: str 
     failures = "reason" in rows.columns and rows["reason"].is_not_null().any()
     side = 1.45 if failures else 0.0  # inches: the legend beside the axes, clear of the data
     with style.rc_context():
-        fig = style.new_figure(max(3.4, 0.35 * (summary["level"].n_unique() if tilted and
-                                                summary is not None else 0)) + side,
-                               1.95 + bottom)
-        style.place_grid(fig, left=0.5, right=0.1 + side, bottom=bottom, top=0.2,
-                         wspace=0.1, hspace=0.1, nrows=1, ncols=1)
+        fig = style.new_figure(
+            max(3.4, 0.35 * (summary["level"].n_unique() if tilted and summary is not None else 0))
+            + side,
+            1.95 + bottom,
+        )
+        style.place_grid(
+            fig,
+            left=0.5,
+            right=0.1 + side,
+            bottom=bottom,
+            top=0.2,
+            wspace=0.1,
+            hspace=0.1,
+            nrows=1,
+            ncols=1,
+        )
         ax = fig.add_subplot(1, 1, 1)
         labels: list[str] = []
         for i, method in enumerate(methods):
-            part = (summary.filter(pl.col("method") == method) if summary is not None
-                    else None)
+            part = summary.filter(pl.col("method") == method) if summary is not None else None
             if part is None or part.height == 0:
                 continue
             if numeric:
@@ -73,23 +84,56 @@ def sweep_figure(rows: pl.DataFrame, key: str, methods: Sequence[str], png: str 
                 labels = part["level"].to_list()
                 x = np.arange(part.height, dtype=float) + 0.18 * (i - (len(methods) - 1) / 2)
                 median = part["ape_median"].to_numpy()
-                ax.errorbar(x, median, yerr=[median - part["ape_q1"].to_numpy(),
-                                             part["ape_q3"].to_numpy() - median],
-                            fmt="o", color=style.shade(method, 0.2), ecolor=style.colour(method),
-                            markersize=3.0, capsize=0, label=style.label(method))
+                ax.errorbar(
+                    x,
+                    median,
+                    yerr=[median - part["ape_q1"].to_numpy(), part["ape_q3"].to_numpy() - median],
+                    fmt="o",
+                    color=style.shade(method, 0.2),
+                    ecolor=style.colour(method),
+                    markersize=3.0,
+                    capsize=0,
+                    label=style.label(method),
+                )
                 continue
             colour = style.colour(method)
             if many:
                 dots = rows.filter(pl.col("method") == method)
-                ax.plot(dots[key].to_numpy(), dots["ape_median"].to_numpy(), ".",
-                        color=colour, alpha=0.25, markersize=2.0, zorder=1)
-            ax.fill_between(x, part["ape_q1"].to_numpy(), part["ape_q3"].to_numpy(),
-                            color=colour, alpha=0.2, linewidth=0, zorder=2)
-            ax.plot(x, part["ape_median"].to_numpy(), "o-", color=style.shade(method, 0.2),
-                    markersize=3.0, label=style.label(method), zorder=3)
+                ax.plot(
+                    dots[key].to_numpy(),
+                    dots["ape_median"].to_numpy(),
+                    ".",
+                    color=colour,
+                    alpha=0.25,
+                    markersize=2.0,
+                    zorder=1,
+                )
+            ax.fill_between(
+                x,
+                part["ape_q1"].to_numpy(),
+                part["ape_q3"].to_numpy(),
+                color=colour,
+                alpha=0.2,
+                linewidth=0,
+                zorder=2,
+            )
+            ax.plot(
+                x,
+                part["ape_median"].to_numpy(),
+                "o-",
+                color=style.shade(method, 0.2),
+                markersize=3.0,
+                label=style.label(method),
+                zorder=3,
+            )
         if not numeric and labels:
-            ax.set_xticks(np.arange(len(labels)), labels, rotation=40 if tilted else 0,
-                          ha="right" if tilted else "center", rotation_mode="anchor")
+            ax.set_xticks(
+                np.arange(len(labels)),
+                labels,
+                rotation=40 if tilted else 0,
+                ha="right" if tilted else "center",
+                rotation_mode="anchor",
+            )
         ax.set_ylim(bottom=0)
         if summary is not None:
             _draw_failures(ax, rows, summary, key, numeric, labels)
@@ -103,46 +147,90 @@ def sweep_figure(rows: pl.DataFrame, key: str, methods: Sequence[str], png: str 
             handles, names = ax.get_legend_handles_labels()
             shown = {style.label(m) for m in methods}  # the methods first, then the failures
             order = sorted(range(len(names)), key=lambda i: names[i] not in shown)
-            ax.legend([handles[i] for i in order], [names[i] for i in order], frameon=False,
-                      loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+            ax.legend(
+                [handles[i] for i in order],
+                [names[i] for i in order],
+                frameon=False,
+                loc="upper left",
+                bbox_to_anchor=(1.02, 1.0),
+                borderaxespad=0.0,
+            )
         else:
             ax.legend(frameon=False, loc="best")
         style.save(fig, Path(png), None, dpi)
 
 
-def _draw_failures(ax: Any, rows: pl.DataFrame, summary: pl.DataFrame, key: str,
-                   numeric: bool, labels: Sequence[str]) -> None:
+def _draw_failures(
+    ax: Any,
+    rows: pl.DataFrame,
+    summary: pl.DataFrame,
+    key: str,
+    numeric: bool,
+    labels: Sequence[str],
+) -> None:
     """Mark the failed configurations of ``rows`` (those with a ``reason``): an ``x`` on the
     axis at each one's level (a numeric key: its value), a legend entry per reason, and
     ``ran/all`` above every level where some (not all) failed."""
     if "reason" not in rows.columns or "failed" not in summary.columns:
         return
-    failed = rows.filter(pl.col("reason").is_not_null()).unique(subset=["config"],
-                                                                maintain_order=True)
+    failed = rows.filter(pl.col("reason").is_not_null()).unique(
+        subset=["config"], maintain_order=True
+    )
     if failed.height == 0:
         return
     position = {level: float(i) for i, level in enumerate(labels)}
-    for colour, ((reason,), part) in zip(itertools.cycle(FAILED_COLOURS),
-                                         failed.group_by("reason", maintain_order=True)):
+    for colour, ((reason,), part) in zip(
+        itertools.cycle(FAILED_COLOURS), failed.group_by("reason", maintain_order=True)
+    ):
         if numeric:
             x = part[key].cast(pl.Float64).to_numpy()
         else:
             x = np.array([position.get(str(v), np.nan) for v in part[key].cast(pl.String)])
-        ax.plot(x, np.zeros(len(x)), "x", color=colour, markersize=5.0, markeredgewidth=1.2,
-                clip_on=False, zorder=5, label=f"failed ({reason})")
-    levels = summary.group_by("level", maintain_order=True).agg(
-        pl.col("level_low").first(), pl.col("level_high").first(),
-        pl.col("configurations").max(), pl.col("failed").max()).filter(
-        (pl.col("failed") > 0) & (pl.col("failed") < pl.col("configurations")))
+        ax.plot(
+            x,
+            np.zeros(len(x)),
+            "x",
+            color=colour,
+            markersize=5.0,
+            markeredgewidth=1.2,
+            clip_on=False,
+            zorder=5,
+            label=f"failed ({reason})",
+        )
+    levels = (
+        summary.group_by("level", maintain_order=True)
+        .agg(
+            pl.col("level_low").first(),
+            pl.col("level_high").first(),
+            pl.col("configurations").max(),
+            pl.col("failed").max(),
+        )
+        .filter((pl.col("failed") > 0) & (pl.col("failed") < pl.col("configurations")))
+    )
     if levels.height:  # a level where all failed has its x marks and no point to qualify
         first = levels.row(0, named=True)
-        ax.plot([], [], " ", label=f"{first['configurations'] - first['failed']}/"
-                                   f"{first['configurations']} above a level:\nconfigurations "
-                                   "that ran")
+        ax.plot(
+            [],
+            [],
+            " ",
+            label=f"{first['configurations'] - first['failed']}/"
+            f"{first['configurations']} above a level:\nconfigurations "
+            "that ran",
+        )
     for r in levels.iter_rows(named=True):
-        at = ((r["level_low"] + r["level_high"]) / 2 if numeric
-              else position.get(str(r["level"]), np.nan))
-        ax.annotate(f"{r['configurations'] - r['failed']}/{r['configurations']}", (at, 1.0),
-                    xycoords=("data", "axes fraction"), xytext=(0, 1.5),
-                    textcoords="offset points", ha="center", va="bottom", fontsize=5.5,
-                    color=FAILED_COLOURS[0])
+        at = (
+            (r["level_low"] + r["level_high"]) / 2
+            if numeric
+            else position.get(str(r["level"]), np.nan)
+        )
+        ax.annotate(
+            f"{r['configurations'] - r['failed']}/{r['configurations']}",
+            (at, 1.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(0, 1.5),
+            textcoords="offset points",
+            ha="center",
+            va="bottom",
+            fontsize=5.5,
+            color=FAILED_COLOURS[0],
+        )

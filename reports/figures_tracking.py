@@ -39,28 +39,30 @@ CONDITION = ("axis", "k0_label", "delay_s")
 MAX_POINTS = 600
 
 
-def _frame(tracks: pl.DataFrame | pa.Table,
-           schedule_labels: Mapping[str, str] | None = None) -> pl.DataFrame:
+def _frame(
+    tracks: pl.DataFrame | pa.Table, schedule_labels: Mapping[str, str] | None = None
+) -> pl.DataFrame:
     frame = tracks if isinstance(tracks, pl.DataFrame) else pl.from_arrow(tracks)
     assert isinstance(frame, pl.DataFrame)
     if "k0_schedule" not in frame.columns:
         frame = frame.with_columns(pl.lit(None, pl.String).alias("k0_schedule"))
-    for name in ("k0_true", "k_ref", *(("b_true", "b_ref") if "b_hat" in frame.columns
-                                        else ())):
+    for name in ("k0_true", "k_ref", *(("b_true", "b_ref") if "b_hat" in frame.columns else ())):
         if name not in frame.columns:
             frame = frame.with_columns(pl.lit(None, pl.Float64).alias(name))
     # Trials are labelled by their k0 schedule, else by the range of their true k0
     # ("60→120 N/m" for a change, "60 N/m" for a constant), else by the nominal k0.
     per_trial = frame.group_by("trial_id", maintain_order=True).agg(
-        pl.col("k0_schedule").first(), pl.col("k0_nominal").first(),
+        pl.col("k0_schedule").first(),
+        pl.col("k0_nominal").first(),
         pl.col("k0_true").drop_nulls().first().alias("first"),
         pl.col("k0_true").drop_nulls().last().alias("last"),
         pl.col("k0_true").drop_nulls().n_unique().alias("n"),
     )
     names = schedule_labels or {}
     labels = {r["trial_id"]: _k0_label(r, names) for r in per_trial.iter_rows(named=True)}
-    return frame.with_columns(pl.col("trial_id").replace_strict(labels, return_dtype=pl.String)
-                              .alias("k0_label"))
+    return frame.with_columns(
+        pl.col("trial_id").replace_strict(labels, return_dtype=pl.String).alias("k0_label")
+    )
 
 
 def _k0_label(r: dict, schedule_labels: Mapping[str, str]) -> str:
@@ -81,8 +83,11 @@ def _methods(frame: pl.DataFrame) -> list[str]:
     return [m for m in METHODS if m in present] + sorted(present - set(METHODS))
 
 
-def tracking_metrics_table(tracks: pl.DataFrame | pa.Table, band: float = DEFAULT_BAND,
-                           schedule_labels: Mapping[str, str] | None = None) -> pl.DataFrame:
+def tracking_metrics_table(
+    tracks: pl.DataFrame | pa.Table,
+    band: float = DEFAULT_BAND,
+    schedule_labels: Mapping[str, str] | None = None,
+) -> pl.DataFrame:
     """One row per trial x method: the tracking metrics of its k_hat(t).
 
     The truth is ``k0_true`` when the trial has it (simulated trials), else
@@ -112,9 +117,21 @@ def tracking_metrics_table(tracks: pl.DataFrame | pa.Table, band: float = DEFAUL
                 truth_name, truth = "k_ref", k_ref
                 t, k_hat, truth = t[start:], k_hat[start:], k_ref[start:]
         after = default_steady_after(first["estimator"], first["horizon_s"], first["delay_s"])
-        row = {c: first[c] for c in ("trial_id", "axis", "delay_s", "k0_nominal", "repeat",
-                                     "k0_schedule", "k0_label", "method", "estimator",
-                                     "horizon_s")}
+        row = {
+            c: first[c]
+            for c in (
+                "trial_id",
+                "axis",
+                "delay_s",
+                "k0_nominal",
+                "repeat",
+                "k0_schedule",
+                "k0_label",
+                "method",
+                "estimator",
+                "horizon_s",
+            )
+        }
         row.update(truth=truth_name, steady_after_s=after)
         if truth_name == "k0_true" and truth is not None:
             row.update(track_metrics(t, k_hat, truth, steady_after_s=after, band=band).__dict__)
@@ -122,13 +139,27 @@ def tracking_metrics_table(tracks: pl.DataFrame | pa.Table, band: float = DEFAUL
             row.update(reference_metrics(t, k_hat, truth, steady_after_s=after).__dict__)
         rows.append(row)
     schema = {
-        "trial_id": pl.String, "axis": pl.String, "delay_s": pl.Float64,
-        "k0_nominal": pl.Float64, "repeat": pl.Int64, "k0_schedule": pl.String,
-        "k0_label": pl.String, "method": pl.String, "estimator": pl.String,
-        "horizon_s": pl.Float64, "truth": pl.String, "steady_after_s": pl.Float64,
-        "n_changes": pl.Int64, "change_t_s": pl.Float64, "k_before": pl.Float64,
-        "k_after": pl.Float64, "settling_s": pl.Float64, "settled": pl.Boolean,
-        "converge_s": pl.Float64, "ss_ape_pct": pl.Float64, "ss_bias_pct": pl.Float64,
+        "trial_id": pl.String,
+        "axis": pl.String,
+        "delay_s": pl.Float64,
+        "k0_nominal": pl.Float64,
+        "repeat": pl.Int64,
+        "k0_schedule": pl.String,
+        "k0_label": pl.String,
+        "method": pl.String,
+        "estimator": pl.String,
+        "horizon_s": pl.Float64,
+        "truth": pl.String,
+        "steady_after_s": pl.Float64,
+        "n_changes": pl.Int64,
+        "change_t_s": pl.Float64,
+        "k_before": pl.Float64,
+        "k_after": pl.Float64,
+        "settling_s": pl.Float64,
+        "settled": pl.Boolean,
+        "converge_s": pl.Float64,
+        "ss_ape_pct": pl.Float64,
+        "ss_bias_pct": pl.Float64,
         "lag_s": pl.Float64,
     }
     return pl.DataFrame(rows, schema=schema, orient="row" if not rows else None)
@@ -154,16 +185,21 @@ def tracking_summary(metrics: pl.DataFrame) -> pl.DataFrame:
             pl.col("ss_bias_pct").median().alias("ss_bias_pct_median"),
             pl.col("lag_s").median().alias("lag_s_median"),
         )
-        .with_columns(pl.col("method").replace_strict(order, default=len(order),
-                                                      return_dtype=pl.Int64).alias("_o"))
+        .with_columns(
+            pl.col("method")
+            .replace_strict(order, default=len(order), return_dtype=pl.Int64)
+            .alias("_o")
+        )
         .sort(["axis", "k0_label", "delay_s", "_o"])
         .drop("_o")
     )
 
 
 #: The quantities a tracks file can hold: (estimate, truth, reference) columns.
-QUANTITIES: dict[str, tuple[str, str, str]] = {"k": ("k_hat", "k0_true", "k_ref"),
-                                               "b": ("b_hat", "b_true", "b_ref")}
+QUANTITIES: dict[str, tuple[str, str, str]] = {
+    "k": ("k_hat", "k0_true", "k_ref"),
+    "b": ("b_hat", "b_true", "b_ref"),
+}
 
 
 def _bands(frame: pl.DataFrame, quantity: str = "k") -> pl.DataFrame:
@@ -200,9 +236,13 @@ def thin(stats: pl.DataFrame, max_points: int = MAX_POINTS) -> pl.DataFrame:
     return stats.filter((idx % step == 0) | (idx == pl.len().over(by) - 1))
 
 
-def tracking_figure(tracks: pl.DataFrame | pa.Table, out_base: Path, vector: str | None = "pdf",
-                    dpi: int = 300, schedule_labels: Mapping[str, str] | None = None
-                    ) -> list[Path]:
+def tracking_figure(
+    tracks: pl.DataFrame | pa.Table,
+    out_base: Path,
+    vector: str | None = "pdf",
+    dpi: int = 300,
+    schedule_labels: Mapping[str, str] | None = None,
+) -> list[Path]:
     """Draw the tracking figure to ``out_base``.png (and .pdf/.svg); returns the files written.
 
     ``tracks``: a tracks file's rows (polars or Arrow; see
@@ -221,11 +261,18 @@ def tracking_figure(tracks: pl.DataFrame | pa.Table, out_base: Path, vector: str
     damping = "b_hat" in frame.columns and frame["b_hat"].null_count() < frame.height
     quantities = ("k", "b") if damping else ("k",)
     stats = {q: thin(_bands(frame, q)) for q in quantities}
-    order = frame.group_by("axis", "k0_label").agg(pl.col("k0_nominal").first(),
-                                                    pl.col("k0_true").drop_nulls().first())
-    rows = [(axis, label, q) for axis, label in
-            order.sort(["axis", "k0_nominal", "k0_true", "k0_label"], nulls_last=True)
-            .select("axis", "k0_label").rows() for q in quantities]
+    order = frame.group_by("axis", "k0_label").agg(
+        pl.col("k0_nominal").first(), pl.col("k0_true").drop_nulls().first()
+    )
+    rows = [
+        (axis, label, q)
+        for axis, label in order.sort(
+            ["axis", "k0_nominal", "k0_true", "k0_label"], nulls_last=True
+        )
+        .select("axis", "k0_label")
+        .rows()
+        for q in quantities
+    ]
     delays = sorted(frame["delay_s"].unique().to_list())
     nrows, ncols = len(rows), len(delays)
     panel_w, panel_h = 1.6, 1.1
@@ -245,8 +292,17 @@ def tracking_figure(tracks: pl.DataFrame | pa.Table, out_base: Path, vector: str
     with style.rc_context():
         fig = style.new_figure(width, height)
         grid = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey="row")
-        style.place_grid(fig, left=left, right=right, bottom=bottom, top=top, wspace=wgap,
-                         hspace=hgap, nrows=nrows, ncols=ncols)
+        style.place_grid(
+            fig,
+            left=left,
+            right=right,
+            bottom=bottom,
+            top=top,
+            wspace=wgap,
+            hspace=hgap,
+            nrows=nrows,
+            ncols=ncols,
+        )
         has_truth = has_ref = False
         clipped = False
         for i, (axis, k0_label, quantity) in enumerate(rows):
@@ -254,23 +310,27 @@ def tracking_figure(tracks: pl.DataFrame | pa.Table, out_base: Path, vector: str
             row_panels = []
             for j, delay in enumerate(delays):
                 ax = grid[i][j]
-                panel = stats[quantity].filter((pl.col("axis") == axis)
-                                               & (pl.col("k0_label") == k0_label)
-                                               & (pl.col("delay_s") == delay))
+                panel = stats[quantity].filter(
+                    (pl.col("axis") == axis)
+                    & (pl.col("k0_label") == k0_label)
+                    & (pl.col("delay_s") == delay)
+                )
                 if i == 0:
                     ax.set_title(f"δ = {delay * 1000:g} ms", pad=3)
                 if j == 0:
                     # The change times are on the truth line: the label keeps the levels.
                     short = k0_label.split(" at ")[0]
                     what_y = "k̂ (N/m)" if quantity == "k" else "b̂ (N·s/m)"
-                    ax.set_ylabel(f"{str(axis).upper()} axis, K0 {short}\n{what_y}",
-                                  labelpad=2, linespacing=1.2)
+                    ax.set_ylabel(
+                        f"{str(axis).upper()} axis, K0 {short}\n{what_y}",
+                        labelpad=2,
+                        linespacing=1.2,
+                    )
                 if i == nrows - 1:
                     ax.set_xlabel("t (s)", labelpad=1)
                 ax.grid(True, linewidth=0.3, alpha=0.5)
                 if panel.height == 0:
-                    ax.text(0.5, 0.5, "no trials", ha="center", va="center",
-                            transform=ax.transAxes)
+                    ax.text(0.5, 0.5, "no trials", ha="center", va="center", transform=ax.transAxes)
                     continue
                 t_r, v_r = _truth(panel)
                 drew_truth, drew_ref = _draw_panel(ax, panel, methods)
@@ -284,30 +344,78 @@ def tracking_figure(tracks: pl.DataFrame | pa.Table, out_base: Path, vector: str
                 grid[i][0].set_ylim(lo, hi)
                 for ax, panel in row_panels:
                     clipped |= _mark_clipped(ax, panel, methods, lo, hi)
-        handles: list[Any] = [Patch(facecolor=style.colour(m), edgecolor=style.colour(m),
-                                    alpha=0.6, label=style.label(m)) for m in methods]
+        handles: list[Any] = [
+            Patch(
+                facecolor=style.colour(m),
+                edgecolor=style.colour(m),
+                alpha=0.6,
+                label=style.label(m),
+            )
+            for m in methods
+        ]
         if has_truth:
-            handles.append(Line2D([], [], color="black", linestyle="--", linewidth=0.9,
-                                  label="true k0(t), b(t)" if damping else "true k0(t)"))
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    color="black",
+                    linestyle="--",
+                    linewidth=0.9,
+                    label="true k0(t), b(t)" if damping else "true k0(t)",
+                )
+            )
         if has_ref:
-            handles.append(Line2D([], [], color="0.45", linestyle=":", linewidth=0.9,
-                                  label="reference (novice sensors)"))
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    color="0.45",
+                    linestyle=":",
+                    linewidth=0.9,
+                    label="reference (novice sensors)",
+                )
+            )
         if clipped:
-            handles.append(Line2D([], [], linestyle="none", marker="v", markersize=3.5,
-                                  color="0.3", label="off scale"))
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    linestyle="none",
+                    marker="v",
+                    markersize=3.5,
+                    color="0.3",
+                    label="off scale",
+                )
+            )
         what = ("τ = " if estimator == ["ew"] else "window = ") + ", ".join(
-            f"{h:g} s" if math.isfinite(h) else "∞" for h in sorted(horizon))
-        fig.legend(handles=handles, loc="upper center",
-                   ncol=len(handles) if ncols > 1 or len(handles) <= 4 else 3, frameon=False,
-                   bbox_to_anchor=(0.5, 1.0), handlelength=1.4 if ncols > 1 else 1.1,
-                   columnspacing=0.9 if ncols > 1 else 0.6, handletextpad=0.4,
-                   borderaxespad=0.15)
+            f"{h:g} s" if math.isfinite(h) else "∞" for h in sorted(horizon)
+        )
+        fig.legend(
+            handles=handles,
+            loc="upper center",
+            ncol=len(handles) if ncols > 1 or len(handles) <= 4 else 3,
+            frameon=False,
+            bbox_to_anchor=(0.5, 1.0),
+            handlelength=1.4 if ncols > 1 else 1.1,
+            columnspacing=0.9 if ncols > 1 else 0.6,
+            handletextpad=0.4,
+            borderaxespad=0.15,
+        )
         name = "k̂(t), b̂(t)" if damping else "k̂(t)"
-        subtitle = (f"{name}: median over repeats, band from the smallest to the largest; "
-                    f"{what}" if ncols > 1 else
-                    f"{name}: median over repeats, band: smallest to\nlargest repeat; {what}")
-        fig.text(0.5, 1 - (0.20 if ncols > 1 else 0.24) / height, subtitle, ha="center",
-                 va="top", fontsize=style.RC["legend.fontsize"], linespacing=1.15)
+        subtitle = (
+            f"{name}: median over repeats, band from the smallest to the largest; {what}"
+            if ncols > 1
+            else f"{name}: median over repeats, band: smallest to\nlargest repeat; {what}"
+        )
+        fig.text(
+            0.5,
+            1 - (0.20 if ncols > 1 else 0.24) / height,
+            subtitle,
+            ha="center",
+            va="top",
+            fontsize=style.RC["legend.fontsize"],
+            linespacing=1.15,
+        )
         style.save(fig, png, vec, dpi)
     return [png] if vec is None else [png, vec]
 
@@ -335,18 +443,25 @@ def _draw_panel(ax, panel: pl.DataFrame, methods: list[str]) -> tuple[bool, bool
     first = panel.filter(pl.col("method") == panel["method"][0])
     t = first["t"].to_numpy()
     if first["truth"].null_count() < first.height:
-        ax.plot(t, first["truth"].fill_null(np.nan).to_numpy(), color="black",
-                linestyle="--", linewidth=0.9)
+        ax.plot(
+            t,
+            first["truth"].fill_null(np.nan).to_numpy(),
+            color="black",
+            linestyle="--",
+            linewidth=0.9,
+        )
         return True, False
     if first["ref"].null_count() < first.height:
-        ax.plot(t, first["ref"].fill_null(np.nan).to_numpy(), color="0.45", linestyle=":",
-                linewidth=0.9)
+        ax.plot(
+            t, first["ref"].fill_null(np.nan).to_numpy(), color="0.45", linestyle=":", linewidth=0.9
+        )
         return False, True
     return False, False
 
 
-def _limits(panel: pl.DataFrame, t: np.ndarray, truth: np.ndarray,
-            bounded: bool = True) -> tuple[float, float]:
+def _limits(
+    panel: pl.DataFrame, t: np.ndarray, truth: np.ndarray, bounded: bool = True
+) -> tuple[float, float]:
     """y limits that show the truth and the median tracks after the start-up transient
     (the first 10 % of the trial): a method that stays far below the truth (naive at long
     delays) stays in view; only the transient may leave. ``bounded`` (stiffness): within
@@ -385,8 +500,15 @@ def _mark_clipped(ax, panel: pl.DataFrame, methods: list[str], lo: float, hi: fl
         for sel, y, marker, va in ((mid < lo, lo, "v", 0.02), (mid > hi, hi, "^", -0.02)):
             if sel.any():
                 x = float(t[np.flatnonzero(sel)[0]])
-                ax.plot([x], [y + va * (hi - lo)], marker=marker, markersize=3.5,
-                        color=style.shade(method, 0.2), linestyle="none", clip_on=False,
-                        zorder=5)
+                ax.plot(
+                    [x],
+                    [y + va * (hi - lo)],
+                    marker=marker,
+                    markersize=3.5,
+                    color=style.shade(method, 0.2),
+                    linestyle="none",
+                    clip_on=False,
+                    zorder=5,
+                )
                 marked = True
     return marked

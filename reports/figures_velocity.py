@@ -20,9 +20,17 @@ REFERENCE_COLOUR = "#000000"
 
 #: Columns of the bins' summary over repeats (velocity_bins_summary.csv), in order.
 BINS_SUMMARY_TYPES: dict[str, pl.DataType | type] = {
-    "axis": pl.String, "profile": pl.String, "limb": pl.String, "delay_s": pl.Float64,
-    "method": pl.String, "bin": pl.Int64, "n_trials": pl.Int64, "s_median_m_s": pl.Float64,
-    "k_median": pl.Float64, "k_q1": pl.Float64, "k_q3": pl.Float64,
+    "axis": pl.String,
+    "profile": pl.String,
+    "limb": pl.String,
+    "delay_s": pl.Float64,
+    "method": pl.String,
+    "bin": pl.Int64,
+    "n_trials": pl.Int64,
+    "s_median_m_s": pl.Float64,
+    "k_median": pl.Float64,
+    "k_q1": pl.Float64,
+    "k_q3": pl.Float64,
 }
 
 
@@ -60,21 +68,29 @@ def bins_summary(bins: pl.DataFrame) -> pl.DataFrame:
         pl.col("k_hat").quantile(0.25, "linear").alias("k_q1"),
         pl.col("k_hat").quantile(0.75, "linear").alias("k_q3"),
     )
-    rank = pl.col("method").replace_strict(list(FITS), list(range(len(FITS))),
-                                           default=len(FITS), return_dtype=pl.Int64)
-    return out.sort([pl.col("axis"), pl.col("profile"), pl.col("limb"), pl.col("delay_s"),
-                     rank, pl.col("bin")], nulls_last=True).select(list(BINS_SUMMARY_TYPES))
+    rank = pl.col("method").replace_strict(
+        list(FITS), list(range(len(FITS))), default=len(FITS), return_dtype=pl.Int64
+    )
+    return out.sort(
+        [pl.col("axis"), pl.col("profile"), pl.col("limb"), pl.col("delay_s"), rank, pl.col("bin")],
+        nulls_last=True,
+    ).select(list(BINS_SUMMARY_TYPES))
 
 
 def _rows_of(frame: pl.DataFrame) -> list[tuple[str, str]]:
-    return sorted({(a, p) for a, p in frame.select("axis", "profile").unique().rows()},
-                  key=lambda ap: (str(ap[0]), str(ap[1])))
+    return sorted(
+        {(a, p) for a, p in frame.select("axis", "profile").unique().rows()},
+        key=lambda ap: (str(ap[0]), str(ap[1])),
+    )
 
 
 def _limb_style(limb: str, limbs: list[str]) -> dict:
     i = limbs.index(limb)
-    return {"linestyle": ("--", "-", ":", "-.")[i % 4], "marker": ("o", "s", "^", "D")[i % 4],
-            "filled": limb == REFLEX_ON or (REFLEX_ON not in limbs and i > 0)}
+    return {
+        "linestyle": ("--", "-", ":", "-.")[i % 4],
+        "marker": ("o", "s", "^", "D")[i % 4],
+        "filled": limb == REFLEX_ON or (REFLEX_ON not in limbs and i > 0),
+    }
 
 
 def resistance_figure(summary: pl.DataFrame, png: Path, vector: Path | None, dpi: int) -> None:
@@ -90,18 +106,31 @@ def resistance_figure(summary: pl.DataFrame, png: Path, vector: Path | None, dpi
     multi_axis = len({a for a, _ in rows}) > 1
     with style.rc_context():
         fig = style.new_figure(7.0, 0.6 + 1.75 * len(rows))
-        style.place_grid(fig, left=0.55, right=0.1, bottom=0.75, top=0.25, wspace=0.12,
-                         hspace=0.42, nrows=len(rows), ncols=len(delays))
+        style.place_grid(
+            fig,
+            left=0.55,
+            right=0.1,
+            bottom=0.75,
+            top=0.25,
+            wspace=0.12,
+            hspace=0.42,
+            nrows=len(rows),
+            ncols=len(delays),
+        )
         axes = fig.subplots(len(rows), len(delays), squeeze=False, sharey="row", sharex="row")
         for i, (axis, profile) in enumerate(rows):
             for j, delay in enumerate(delays):
                 ax = axes[i][j]
-                cell = summary.filter((pl.col("axis") == axis) & (pl.col("profile") == profile)
-                                      & (pl.col("delay_s") == delay))
+                cell = summary.filter(
+                    (pl.col("axis") == axis)
+                    & (pl.col("profile") == profile)
+                    & (pl.col("delay_s") == delay)
+                )
                 for m_i, method in enumerate(methods):
                     for limb in limbs:
-                        g = cell.filter((pl.col("method") == method)
-                                        & (pl.col("limb") == limb)).sort("bin")
+                        g = cell.filter(
+                            (pl.col("method") == method) & (pl.col("limb") == limb)
+                        ).sort("bin")
                         if g.height == 0:
                             continue
                         st = _limb_style(limb, limbs)
@@ -112,11 +141,20 @@ def resistance_figure(summary: pl.DataFrame, png: Path, vector: Path | None, dpi
                         hi = g["k_q3"].to_numpy() - y
                         # methods side by side by a few % of the bin's speed: bars stay apart
                         xs = x * (1 + 0.025 * (m_i - (len(methods) - 1) / 2))
-                        ax.errorbar(xs, y, yerr=np.vstack([lo, hi]), color=c,
-                                    linestyle=st["linestyle"], marker=st["marker"],
-                                    markersize=3.0, linewidth=0.9, elinewidth=0.6, capsize=1.2,
-                                    markerfacecolor=c if st["filled"] else "white",
-                                    markeredgewidth=0.7)
+                        ax.errorbar(
+                            xs,
+                            y,
+                            yerr=np.vstack([lo, hi]),
+                            color=c,
+                            linestyle=st["linestyle"],
+                            marker=st["marker"],
+                            markersize=3.0,
+                            linewidth=0.9,
+                            elinewidth=0.6,
+                            capsize=1.2,
+                            markerfacecolor=c if st["filled"] else "white",
+                            markeredgewidth=0.7,
+                        )
                 if i == 0:
                     ax.set_title(f"δ = {delay * 1000:g} ms")
                 if j == 0:
@@ -127,16 +165,31 @@ def resistance_figure(summary: pl.DataFrame, png: Path, vector: Path | None, dpi
                 ax.grid(True, linewidth=0.3, alpha=0.5)
         from matplotlib.lines import Line2D
 
-        handles = [Line2D([], [], color=method_colour(m), linewidth=1.2, label=method_label(m))
-                   for m in methods]
+        handles = [
+            Line2D([], [], color=method_colour(m), linewidth=1.2, label=method_label(m))
+            for m in methods
+        ]
         for limb in limbs:
             st = _limb_style(limb, limbs)
-            handles.append(Line2D([], [], color="#555555", linestyle=st["linestyle"],
-                                  marker=st["marker"], markersize=3.5,
-                                  markerfacecolor="#555555" if st["filled"] else "white",
-                                  label=limb))
-        fig.legend(handles=handles, loc="lower center", ncol=len(handles), frameon=False,
-                   bbox_to_anchor=(0.5, 0.0))
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    color="#555555",
+                    linestyle=st["linestyle"],
+                    marker=st["marker"],
+                    markersize=3.5,
+                    markerfacecolor="#555555" if st["filled"] else "white",
+                    label=limb,
+                )
+            )
+        fig.legend(
+            handles=handles,
+            loc="lower center",
+            ncol=len(handles),
+            frameon=False,
+            bbox_to_anchor=(0.5, 0.0),
+        )
         style.save(fig, png, vector, dpi)
 
 
@@ -171,8 +224,17 @@ def index_figure(index: pl.DataFrame, png: Path, vector: Path | None, dpi: int) 
     rng = np.random.default_rng(0)  # fixed: the same data give the same bytes
     with style.rc_context():
         fig = style.new_figure(7.0, 0.75 + 1.6 * len(panels))
-        style.place_grid(fig, left=0.75, right=0.1, bottom=0.7, top=0.25, wspace=0.42,
-                         hspace=0.38, nrows=len(panels), ncols=len(methods))
+        style.place_grid(
+            fig,
+            left=0.75,
+            right=0.1,
+            bottom=0.7,
+            top=0.25,
+            wspace=0.42,
+            hspace=0.38,
+            nrows=len(panels),
+            ncols=len(methods),
+        )
         axes = fig.subplots(len(panels), len(methods), squeeze=False)
         for i, (axis, profile) in enumerate(panels):
             row = data.filter((pl.col("axis") == axis) & (pl.col("profile") == profile))
@@ -195,21 +257,38 @@ def index_figure(index: pl.DataFrame, png: Path, vector: Path | None, dpi: int) 
                     ok = np.isfinite(lo) & np.isfinite(hi)
                     ax.vlines(x[ok], lo[ok], hi[ok], color=c, linewidth=0.4, alpha=0.55)
                     filled = _limb_style(limb, limbs)["filled"]
-                    ax.plot(x, y, linestyle="none", marker="o", markersize=2.2, color=c,
-                            markerfacecolor=c if filled else "white", markeredgewidth=0.5)
+                    ax.plot(
+                        x,
+                        y,
+                        linestyle="none",
+                        marker="o",
+                        markersize=2.2,
+                        color=c,
+                        markerfacecolor=c if filled else "white",
+                        markeredgewidth=0.5,
+                    )
                     for k in np.unique(d_i):
                         centre = k + (l_i - (len(limbs) - 1) / 2) * slot
                         medians.append((centre, float(np.median(y[d_i == k]))))
                 if medians:
                     xm, ym = np.array(medians).T
-                    ax.hlines(ym, xm - 0.35 * slot, xm + 0.35 * slot, color="#333333",
-                              linewidth=1.2, zorder=3)
+                    ax.hlines(
+                        ym,
+                        xm - 0.35 * slot,
+                        xm + 0.35 * slot,
+                        color="#333333",
+                        linewidth=1.2,
+                        zorder=3,
+                    )
                 scale = panel if method == "naive" or shared.height == 0 else shared
                 if scale.height:
-                    ax.set_ylim(*_ylim(
-                        scale["vdi"].to_numpy(),
-                        scale["vdi_ci_low"].cast(pl.Float64).fill_null(np.nan).to_numpy(),
-                        scale["vdi_ci_high"].cast(pl.Float64).fill_null(np.nan).to_numpy()))
+                    ax.set_ylim(
+                        *_ylim(
+                            scale["vdi"].to_numpy(),
+                            scale["vdi_ci_low"].cast(pl.Float64).fill_null(np.nan).to_numpy(),
+                            scale["vdi_ci_high"].cast(pl.Float64).fill_null(np.nan).to_numpy(),
+                        )
+                    )
                 ax.axhline(0.0, color="#999999", linewidth=0.5, zorder=0)
                 ax.set_xticks(range(len(delays)))
                 ax.set_xticklabels([f"{d * 1000:g}" for d in delays])
@@ -224,35 +303,53 @@ def index_figure(index: pl.DataFrame, png: Path, vector: Path | None, dpi: int) 
                 ax.grid(True, axis="y", linewidth=0.3, alpha=0.5)
         from matplotlib.lines import Line2D
 
-        handles = [Line2D([], [], color="#555555", marker="o", markersize=3.5, linestyle="none",
-                          markerfacecolor="#555555" if _limb_style(x, limbs)["filled"]
-                          else "white", label=x) for x in limbs]
-        handles.append(Line2D([], [], color="#333333", linewidth=1.2,
-                              label="median over repeats"))
-        fig.legend(handles=handles, loc="lower center", ncol=len(handles), frameon=False,
-                   bbox_to_anchor=(0.5, 0.0))
+        handles = [
+            Line2D(
+                [],
+                [],
+                color="#555555",
+                marker="o",
+                markersize=3.5,
+                linestyle="none",
+                markerfacecolor="#555555" if _limb_style(x, limbs)["filled"] else "white",
+                label=x,
+            )
+            for x in limbs
+        ]
+        handles.append(Line2D([], [], color="#333333", linewidth=1.2, label="median over repeats"))
+        fig.legend(
+            handles=handles,
+            loc="lower center",
+            ncol=len(handles),
+            frameon=False,
+            bbox_to_anchor=(0.5, 0.0),
+        )
         style.save(fig, png, vector, dpi)
 
 
 def resistance_caption() -> str:
     """The caption of :func:`resistance_figure`."""
-    return ("Stiffness estimated in each of five stretch-velocity bins (equal sample counts "
-            "per trial) against the bin's stretch velocity: the median over the repeats of "
-            "the bin's k̂ at the median of its median stretch velocity; the vertical bars are "
-            "the interquartile range of k̂ over the repeats (not the bins' own intervals, "
-            "which are in velocity_bins.csv). A spring resists the same at every speed; "
-            "viscosity makes the resistance rise linearly, a stretch reflex faster above its "
-            "threshold. Solid, filled: spastic; dashed, open: non-spastic. Methods are "
-            "offset by a few percent along x so that their bars stay apart.")
+    return (
+        "Stiffness estimated in each of five stretch-velocity bins (equal sample counts "
+        "per trial) against the bin's stretch velocity: the median over the repeats of "
+        "the bin's k̂ at the median of its median stretch velocity; the vertical bars are "
+        "the interquartile range of k̂ over the repeats (not the bins' own intervals, "
+        "which are in velocity_bins.csv). A spring resists the same at every speed; "
+        "viscosity makes the resistance rise linearly, a stretch reflex faster above its "
+        "threshold. Solid, filled: spastic; dashed, open: non-spastic. Methods are "
+        "offset by a few percent along x so that their bars stay apart."
+    )
 
 
 def index_caption(ci_level: float) -> str:
     """The caption of :func:`index_figure` (``ci_level``: the intervals' level, a fraction)."""
-    return ("The velocity-dependence index of every trial (points) with its "
-            f"{ci_level * 100:g} % interval (vertical lines; batch means over half-swings, "
-            "delta method) and the median over the repeats (bar), per method (columns), "
-            "limb (open: non-spastic, filled: spastic) and delay. 0: a spring and a linear "
-            "damper; above 0: resistance that grows faster than linearly with the stretch "
-            "velocity. OLS, NWLS and the reference share each row's scale; naive, which "
-            "ignores the delay, has its own. An interval much longer than the others is cut "
-            "at the panel's edge.")
+    return (
+        "The velocity-dependence index of every trial (points) with its "
+        f"{ci_level * 100:g} % interval (vertical lines; batch means over half-swings, "
+        "delta method) and the median over the repeats (bar), per method (columns), "
+        "limb (open: non-spastic, filled: spastic) and delay. 0: a spring and a linear "
+        "damper; above 0: resistance that grows faster than linearly with the stretch "
+        "velocity. OLS, NWLS and the reference share each row's scale; naive, which "
+        "ignores the delay, has its own. An interval much longer than the others is cut "
+        "at the panel's edge."
+    )

@@ -38,7 +38,8 @@ DESCRIPTION = (
     "test for two groups (statistic U of the first group), the Kruskal–Wallis H test for "
     "more (statistic H), two-sided, over the groups with at least {min_n} trials there; "
     "Holm: over the {tested} tests of this table. Bold: p < {alpha:g}. The groups hold "
-    "different trials, so the tests are unpaired.")
+    "different trials, so the tests are unpaired."
+)
 
 
 @dataclass(frozen=True)
@@ -57,8 +58,10 @@ def groups_of(frame: pl.DataFrame, by: Sequence[str]) -> list[Group]:
     out = []
     for values in combos:
         label = ", ".join(f"{k}={value_text(v)}" for k, v in zip(by, values, strict=True))
-        path = "/".join(f"{quote(k, safe='')}={quote(value_text(v), safe=' ')}"
-                        for k, v in zip(by, values, strict=True))
+        path = "/".join(
+            f"{quote(k, safe='')}={quote(value_text(v), safe=' ')}"
+            for k, v in zip(by, values, strict=True)
+        )
         out.append(Group(label, path, tuple(values)))
     return out
 
@@ -85,8 +88,7 @@ def _test(samples: list[np.ndarray]) -> tuple[str | None, float | None, float | 
     return KRUSKAL, float(h.statistic), float(h.pvalue)
 
 
-def comparison(frame: pl.DataFrame, by: Sequence[str], groups: Sequence[Group]
-               ) -> pl.DataFrame:
+def comparison(frame: pl.DataFrame, by: Sequence[str], groups: Sequence[Group]) -> pl.DataFrame:
     """The group comparison table (``groups.csv``): one row per condition x method.
 
     ``frame``: the checked results, one row per trial x method with ``ape_pct`` (%) and
@@ -98,8 +100,9 @@ def comparison(frame: pl.DataFrame, by: Sequence[str], groups: Sequence[Group]
     ``p_value`` and ``p_holm``.
     """
     cells = [*CONDITION, "method", *_observer(frame)]
-    conditions = sort_conditions(frame.select(cells).unique(),
-                                 ["method", *_observer(frame)]).rows(named=True)
+    conditions = sort_conditions(frame.select(cells).unique(), ["method", *_observer(frame)]).rows(
+        named=True
+    )
     parts = [frame.filter(in_group(by, g)) for g in groups]
     rows: list[dict[str, Any]] = []
     for cond in conditions:
@@ -114,22 +117,38 @@ def comparison(frame: pl.DataFrame, by: Sequence[str], groups: Sequence[Group]
             row[f"n[{g.label}]"] = int(ape.size)
             row[f"ape_median[{g.label}]"] = float(np.median(ape)) if ape.size else None
         test, stat, p = _test(samples)
-        row.update({"groups_tested": sum(1 for s in samples if s.size >= MIN_N),
-                    "test": test, "statistic": stat, "p_value": p})
+        row.update(
+            {
+                "groups_tested": sum(1 for s in samples if s.size >= MIN_N),
+                "test": test,
+                "statistic": stat,
+                "p_value": p,
+            }
+        )
         rows.append(row)
     for row, adj in zip(rows, holm([r["p_value"] for r in rows]), strict=True):
         row["p_holm"] = adj
-    schema: dict[str, Any] = {"axis": pl.String, "k0_nominal": pl.Float64,
-                              "delay_s": pl.Float64, "method": pl.String}
+    schema: dict[str, Any] = {
+        "axis": pl.String,
+        "k0_nominal": pl.Float64,
+        "delay_s": pl.Float64,
+        "method": pl.String,
+    }
     if _observer(frame):
         schema["observer"] = pl.String
     for g in groups:
         schema[f"n[{g.label}]"] = pl.Int64
         schema[f"ape_median[{g.label}]"] = pl.Float64
-    schema.update({"groups_tested": pl.Int64, "test": pl.String, "statistic": pl.Float64,
-                   "p_value": pl.Float64, "p_holm": pl.Float64})
-    return pl.DataFrame(rows, schema=schema, orient="row") if rows else pl.DataFrame(
-        schema=schema)
+    schema.update(
+        {
+            "groups_tested": pl.Int64,
+            "test": pl.String,
+            "statistic": pl.Float64,
+            "p_value": pl.Float64,
+            "p_holm": pl.Float64,
+        }
+    )
+    return pl.DataFrame(rows, schema=schema, orient="row") if rows else pl.DataFrame(schema=schema)
 
 
 def _observer(frame: pl.DataFrame) -> list[str]:
@@ -144,31 +163,48 @@ def tested(table: pl.DataFrame) -> int:
     return int(table["p_value"].is_not_null().sum())
 
 
-def comparison_rows(table: pl.DataFrame, groups: Sequence[Group], alpha: float
-                    ) -> tuple[list[str], list[list[str]]]:
+def comparison_rows(
+    table: pl.DataFrame, groups: Sequence[Group], alpha: float
+) -> tuple[list[str], list[list[str]]]:
     """The comparison table for people: one column of median APE (n) per group."""
     observer = "observer" in table.columns
-    header = ["Axis", "K0 (N/m)", "δ (s)", "Method", *(["Observer"] if observer else []),
-              *[f"{g.label}: median APE % (n)" for g in groups], "test", "p", "p (Holm)"]
+    header = [
+        "Axis",
+        "K0 (N/m)",
+        "δ (s)",
+        "Method",
+        *(["Observer"] if observer else []),
+        *[f"{g.label}: median APE % (n)" for g in groups],
+        "test",
+        "p",
+        "p (Holm)",
+    ]
     rows = []
     for r in table.iter_rows(named=True):
         p = fmt_p(r["p_value"])
-        cells = [str(r["axis"]).upper(), fmt_k0(r["k0_nominal"]), fmt_s(r["delay_s"]),
-                 style.label(r["method"]), *([str(r["observer"])] if observer else [])]
+        cells = [
+            str(r["axis"]).upper(),
+            fmt_k0(r["k0_nominal"]),
+            fmt_s(r["delay_s"]),
+            style.label(r["method"]),
+            *([str(r["observer"])] if observer else []),
+        ]
         for g in groups:
             med = r[f"ape_median[{g.label}]"]
             cells.append(f"{'–' if med is None else f'{med:.1f}'} ({r[f'n[{g.label}]']})")
         what = {RANK_SUM: "U", KRUSKAL: "H"}.get(r["test"] or "", "")
-        cells += [f"{what} = {fmt_num(r['statistic'], 4)}" if r["statistic"] is not None
-                  else "–",
-                  f"**{p}**" if r["p_value"] is not None and r["p_value"] < alpha else p,
-                  fmt_p(r["p_holm"])]
+        cells += [
+            f"{what} = {fmt_num(r['statistic'], 4)}" if r["statistic"] is not None else "–",
+            f"**{p}**" if r["p_value"] is not None and r["p_value"] < alpha else p,
+            fmt_p(r["p_holm"]),
+        ]
         rows.append(cells)
     return header, rows
 
 
-def claims_by_group(labels: Sequence[str], claim_lists: Sequence[Sequence[Any]]
-                    ) -> tuple[list[str], list[list[str]]]:
+def claims_by_group(
+    labels: Sequence[str], claim_lists: Sequence[Sequence[Any]]
+) -> tuple[list[str], list[list[str]]]:
     """A table: one row per claim, one column per group (its verdict and how it holds).
 
     ``claim_lists``: per group its claims (:class:`dsest.reports.claims.Claim`), all in
@@ -178,6 +214,7 @@ def claims_by_group(labels: Sequence[str], claim_lists: Sequence[Sequence[Any]]
     if not claim_lists:
         return header, rows
     for i, c in enumerate(claim_lists[0]):
-        rows.append([f"{c.key}: {c.title}", *[f"{cl[i].verdict} ({cl[i].holds})"
-                                               for cl in claim_lists]])
+        rows.append(
+            [f"{c.key}: {c.title}", *[f"{cl[i].verdict} ({cl[i].holds})" for cl in claim_lists]]
+        )
     return header, rows

@@ -99,22 +99,24 @@ def _cell(text: str) -> str:
 def table_html(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     """An HTML table of string cells."""
     head = "".join(f"<th>{escape(str(h))}</th>" for h in header)
-    body = "\n".join("<tr>" + "".join(f"<td>{_cell(c)}</td>" for c in row) + "</tr>"
-                     for row in rows)
-    return (f'<div class="scroll"><table><thead><tr>{head}</tr></thead>'
-            f"<tbody>\n{body}\n</tbody></table></div>")
+    body = "\n".join(
+        "<tr>" + "".join(f"<td>{_cell(c)}</td>" for c in row) + "</tr>" for row in rows
+    )
+    return (
+        f'<div class="scroll"><table><thead><tr>{head}</tr></thead>'
+        f"<tbody>\n{body}\n</tbody></table></div>"
+    )
 
 
 def _table_block_html(t: TableBlock) -> str:
-    csv = (f' (<a href="{escape(t.csv)}"><code>{escape(t.csv)}</code></a>)' if t.csv else "")
+    csv = f' (<a href="{escape(t.csv)}"><code>{escape(t.csv)}</code></a>)' if t.csv else ""
     anchor = f' id="{escape(t.anchor)}"' if t.anchor else ""
     head = f"<h3{anchor}>{escape(t.title)}{csv}</h3><p>{escape(t.intro)}</p>"
     if not t.rows:
         return head + '<p class="note">No rows.</p>'
     table = table_html(t.header, t.rows)
     if t.collapsed:
-        table = (f"<details><summary>Show the {len(t.rows)} rows</summary>{table}"
-                 "</details>")
+        table = f"<details><summary>Show the {len(t.rows)} rows</summary>{table}</details>"
     return head + table
 
 
@@ -136,10 +138,12 @@ def _section_html(s: SectionBlock) -> str:
 
 def _claim_html(c: Claim) -> str:
     cls = _VERDICT_CLASS.get(c.verdict, "untestable")
-    return (f'<h3 id="claim-{escape(c.key.lower())}">{escape(c.key)}. {escape(c.title)} '
-            f'<span class="verdict {cls}">{escape(c.verdict)}</span></h3>\n'
-            f'<p class="rule">Rule: {escape(c.rule)}. Holds: {escape(c.holds)}.</p>'
-            f"\n<p>{escape(c.text)}</p>")
+    return (
+        f'<h3 id="claim-{escape(c.key.lower())}">{escape(c.key)}. {escape(c.title)} '
+        f'<span class="verdict {cls}">{escape(c.verdict)}</span></h3>\n'
+        f'<p class="rule">Rule: {escape(c.rule)}. Holds: {escape(c.holds)}.</p>'
+        f"\n<p>{escape(c.text)}</p>"
+    )
 
 
 def png_width(png: bytes) -> int | None:
@@ -158,10 +162,12 @@ def _figure_html(f: FigureBlock) -> str:
     files = ""
     if f.files:
         files = " Files: " + ", ".join(f"<code>{escape(n)}</code>" for n in f.files) + "."
-    return (f"<figure><img alt=\"{escape(f.title)}\"{size} "
-            f"src=\"data:image/png;base64,{data}\">"
-            f"<figcaption><strong>{escape(f.title)}.</strong> {escape(f.caption)}{files}"
-            f"</figcaption></figure>")
+    return (
+        f'<figure><img alt="{escape(f.title)}"{size} '
+        f'src="data:image/png;base64,{data}">'
+        f"<figcaption><strong>{escape(f.title)}.</strong> {escape(f.caption)}{files}"
+        f"</figcaption></figure>"
+    )
 
 
 def _steps_html(steps: Sequence[Mapping[str, Any]]) -> str:
@@ -180,19 +186,21 @@ def _steps_html(steps: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(out)
 
 
-def provenance_html(files: Sequence[tuple[str, str, Mapping[str, Any] | None]],
-                    report_step: Mapping[str, Any]) -> str:
+def provenance_html(
+    files: Sequence[tuple[str, str, Mapping[str, Any] | None]], report_step: Mapping[str, Any]
+) -> str:
     """The provenance section: per input ``(role, path, decoded provenance)``, then the report."""
     parts = []
     for role, path, prov in files:
-        parts.append(f'<h3 id="{_anchor(role)}">{escape(role)}: <code>{escape(path)}</code>'
-                     "</h3>")
+        parts.append(f'<h3 id="{_anchor(role)}">{escape(role)}: <code>{escape(path)}</code></h3>')
         if not prov:
             parts.append('<p class="note">This file carries no dsest provenance.</p>')
             continue
-        parts.append(f"<p>Kind: {escape(str(prov.get('schema', '?')))}, schema version "
-                     f"{escape(str(prov.get('schema_version', '?')))}, written by dsest "
-                     f"{escape(str(prov.get('dsest_version', '?')))}.</p>")
+        parts.append(
+            f"<p>Kind: {escape(str(prov.get('schema', '?')))}, schema version "
+            f"{escape(str(prov.get('schema_version', '?')))}, written by dsest "
+            f"{escape(str(prov.get('dsest_version', '?')))}.</p>"
+        )
         parts.append(_steps_html(prov.get("steps", [])))
     parts.append("<h3>This report</h3>")
     parts.append(_steps_html([report_step]))
@@ -204,19 +212,22 @@ def file_provenance_html(role: str, path: str, prov: Mapping[str, Any] | None) -
     head = f"<h3>Provenance of the {escape(role.lower())} file</h3>"
     steps = (prov or {}).get("steps") or []
     if not steps:
-        return head + (f'<p class="note"><code>{escape(path)}</code> carries no dsest '
-                       "provenance.</p>")
+        return head + (
+            f'<p class="note"><code>{escape(path)}</code> carries no dsest provenance.</p>'
+        )
     assert prov is not None
     last = steps[-1]
     inputs = last.get("inputs") or []
     rows = [[str(x.get("path", "")), str(x.get("sha256", ""))] for x in inputs]
     before = " → ".join(escape(str(s.get("step", "?"))) for s in steps)
-    return (head + f"<p><code>{escape(path)}</code> was written by dsest "
-            f"{escape(str(prov.get('dsest_version', '?')))} (steps: {before}); last step: "
-            f"<code>{escape(str(last.get('command', '')))}</code>, created (UTC) "
-            f"{escape(str(last.get('created_utc', 'unknown')))}. "
-            f'All steps and configurations: <a href="#{_anchor(role)}">provenance</a>.</p>'
-            + (table_html(["input", "SHA-256"], rows) if rows else ""))
+    return (
+        head + f"<p><code>{escape(path)}</code> was written by dsest "
+        f"{escape(str(prov.get('dsest_version', '?')))} (steps: {before}); last step: "
+        f"<code>{escape(str(last.get('command', '')))}</code>, created (UTC) "
+        f"{escape(str(last.get('created_utc', 'unknown')))}. "
+        f'All steps and configurations: <a href="#{_anchor(role)}">provenance</a>.</p>'
+        + (table_html(["input", "SHA-256"], rows) if rows else "")
+    )
 
 
 def _toc(entries: Sequence[tuple[str, str, Sequence[tuple[str, str]]]]) -> str:
@@ -224,8 +235,11 @@ def _toc(entries: Sequence[tuple[str, str, Sequence[tuple[str, str]]]]) -> str:
     for anchor, title, subs in entries:
         sub = ""
         if subs:
-            sub = "<ul>" + "".join(f'<li><a href="#{escape(a)}">{escape(t)}</a></li>'
-                                   for a, t in subs) + "</ul>"
+            sub = (
+                "<ul>"
+                + "".join(f'<li><a href="#{escape(a)}">{escape(t)}</a></li>' for a, t in subs)
+                + "</ul>"
+            )
         items.append(f'<li><a href="#{escape(anchor)}">{escape(title)}</a>{sub}</li>')
     return f'<nav class="toc"><strong>Contents</strong><ol>{"".join(items)}</ol></nav>'
 
@@ -254,13 +268,20 @@ def render(
     toc: list[tuple[str, str, list[tuple[str, str]]]] = []
     body: list[str] = []
     if claims:
-        toc.append(("claims", "Claims of the paper",
-                    [(f"claim-{c.key.lower()}", f"{c.key} {c.title}") for c in claims]))
-        body += ['<h2 id="claims">Claims of the paper</h2>',
-                 "<p class=\"note\">Each claim is checked with the paper's rule (two-sided "
-                 "Wilcoxon test, unadjusted p &lt; α unless the claim says otherwise); the "
-                 "paragraph gives the numbers and how many results survive Holm's adjustment. "
-                 "Holds: yes, no, or how many of the conditions tested agree.</p>"]
+        toc.append(
+            (
+                "claims",
+                "Claims of the paper",
+                [(f"claim-{c.key.lower()}", f"{c.key} {c.title}") for c in claims],
+            )
+        )
+        body += [
+            '<h2 id="claims">Claims of the paper</h2>',
+            '<p class="note">Each claim is checked with the paper\'s rule (two-sided '
+            "Wilcoxon test, unadjusted p &lt; α unless the claim says otherwise); the "
+            "paragraph gives the numbers and how many results survive Holm's adjustment. "
+            "Holds: yes, no, or how many of the conditions tested agree.</p>",
+        ]
         body += [_claim_html(c) for c in claims]
     if figures or skipped_figures:
         toc.append(("figures", "Figures", []))
@@ -276,13 +297,18 @@ def render(
         body.append(_section_html(s))
     if flagged:
         toc.append(("flagged", "Flagged trials", []))
-        body.append('<h2 id="flagged">Flagged trials</h2>'
-                    f"<p>{len(flagged)} trial(s) with a diagnostic flag of the estimator.</p>"
-                    + table_html(["Trial", "Condition", "flags"], flagged))
+        body.append(
+            '<h2 id="flagged">Flagged trials</h2>'
+            f"<p>{len(flagged)} trial(s) with a diagnostic flag of the estimator.</p>"
+            + table_html(["Trial", "Condition", "flags"], flagged)
+        )
     if notes:
         toc.append(("notes", "Notes", []))
-        body.append('<h2 id="notes">Notes</h2><ul>'
-                    + "".join(f"<li>{escape(n)}</li>" for n in notes) + "</ul>")
+        body.append(
+            '<h2 id="notes">Notes</h2><ul>'
+            + "".join(f"<li>{escape(n)}</li>" for n in notes)
+            + "</ul>"
+        )
     toc.append(("provenance", "Provenance", []))
     body.append('<h2 id="provenance">Provenance</h2>')
     body.append(provenance)
@@ -291,7 +317,10 @@ def render(
     if up:
         head.append(f'<p><a href="{escape(up)}">← overview of all observers</a></p>')
     head += [f"<p>{escape(context)}</p>", _toc(toc)]
-    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-            f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
-            f"<title>{escape(title)}</title><style>{_CSS}</style></head><body>\n"
-            + "\n".join(head + body) + "\n</body></html>\n")
+    return (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f'<meta name="viewport" content="width=device-width, initial-scale=1">'
+        f"<title>{escape(title)}</title><style>{_CSS}</style></head><body>\n"
+        + "\n".join(head + body)
+        + "\n</body></html>\n"
+    )

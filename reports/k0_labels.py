@@ -34,8 +34,10 @@ def schedule_label(text: str) -> str:
     if sched.constant:
         return f"{sched.initial:g} N/m"
     values = "→".join(f"{v:g}" for v in sched.values)
-    times = ", ".join(f"{c.start_s:g} s" if c.start_s == c.end_s else
-                      f"{c.start_s:g}–{c.end_s:g} s" for c in sched.changes)
+    times = ", ".join(
+        f"{c.start_s:g} s" if c.start_s == c.end_s else f"{c.start_s:g}–{c.end_s:g} s"
+        for c in sched.changes
+    )
     return f"{values} N/m at {times}"
 
 
@@ -113,17 +115,24 @@ class K0Labels:
         if not self.trials:
             return None
         names = sorted(set(self.trials.values()))
-        text = (f"{len(self.trials)} trial(s) have a stiffness that changes within the trial "
-                f"(flag {K0_VARIES}: {'; '.join(names)}); the report names their K0 by it. "
-                "Their k̂ is one stiffness fitted over the whole trial and their APE and "
-                "signed error are against the whole-trial reference fit k_ref, not against "
-                "k0 at each moment: dsest track, then dsest report --tracks, follows the "
-                "change")
-        mixed = [f"{condition_label(axis, k0)} ({n} constant)"
-                 for (axis, k0), n in self.constant.items() if n]
+        text = (
+            f"{len(self.trials)} trial(s) have a stiffness that changes within the trial "
+            f"(flag {K0_VARIES}: {'; '.join(names)}); the report names their K0 by it. "
+            "Their k̂ is one stiffness fitted over the whole trial and their APE and "
+            "signed error are against the whole-trial reference fit k_ref, not against "
+            "k0 at each moment: dsest track, then dsest report --tracks, follows the "
+            "change"
+        )
+        mixed = [
+            f"{condition_label(axis, k0)} ({n} constant)"
+            for (axis, k0), n in self.constant.items()
+            if n
+        ]
         if mixed:
-            text += ("; pooled in the statistics with trials of constant stiffness of the "
-                     f"same axis and initial K0: {', '.join(mixed)}")
+            text += (
+                "; pooled in the statistics with trials of constant stiffness of the "
+                f"same axis and initial K0: {', '.join(mixed)}"
+            )
         return text
 
 
@@ -139,8 +148,7 @@ def varying_trials(frame: pl.DataFrame) -> set[str]:
     return set(frame.filter(hit.fill_null(False))["trial_id"].to_list())
 
 
-def k0_labels(frame: pl.DataFrame, schedules: Mapping[str, str | None] | None = None
-              ) -> K0Labels:
+def k0_labels(frame: pl.DataFrame, schedules: Mapping[str, str | None] | None = None) -> K0Labels:
     """The K0 names of the trials and conditions of ``frame`` (results rows: ``trial_id``,
     ``axis``, ``k0_nominal``, ``flags``, and ``k0_schedule`` when the samples gave it).
 
@@ -163,8 +171,9 @@ def k0_labels(frame: pl.DataFrame, schedules: Mapping[str, str | None] | None = 
         key = (str(r["axis"]), r["k0_nominal"])
         if r["trial_id"] in varying:
             text = r.get("k0_schedule") or known.get(r["trial_id"])
-            label = (schedule_label(str(text)) if text else
-                     f"varying from {_constant(r['k0_nominal'])}")
+            label = (
+                schedule_label(str(text)) if text else f"varying from {_constant(r['k0_nominal'])}"
+            )
             trials[r["trial_id"]] = label
             members.setdefault(key, set()).add(label)
         else:

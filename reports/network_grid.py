@@ -40,24 +40,50 @@ from dsest.reports.tables import md_table
 
 OBSERVERS = ("echo", "shift")
 #: Columns of network_grid.csv.
-COLUMNS = ("axis", "k0_nominal", "delay_s", "jitter_sd_s", "loss_rate", "observer", "method",
-           "n", "median_ape_pct", "q1_ape_pct", "q3_ape_pct", "median_signed_pct",
-           "ratio_to_constant")
+COLUMNS = (
+    "axis",
+    "k0_nominal",
+    "delay_s",
+    "jitter_sd_s",
+    "loss_rate",
+    "observer",
+    "method",
+    "n",
+    "median_ape_pct",
+    "q1_ape_pct",
+    "q3_ape_pct",
+    "median_signed_pct",
+    "ratio_to_constant",
+)
 #: The CSV's column types.
-COLUMN_TYPES = {"axis": pl.String, "k0_nominal": pl.Float64, "delay_s": pl.Float64,
-                "jitter_sd_s": pl.Float64, "loss_rate": pl.Float64, "observer": pl.String,
-                "method": pl.String, "n": pl.Int64, "median_ape_pct": pl.Float64,
-                "q1_ape_pct": pl.Float64, "q3_ape_pct": pl.Float64,
-                "median_signed_pct": pl.Float64, "ratio_to_constant": pl.Float64}
-INTRO = ("Median APE (%) against the reference fit on the novice's sensors, per base one-way "
-         "delay, jitter (sd) and packet loss, with each observer: echo (x1_tilde from the "
-         "novice's echo of the expert sample it used) and shift (x1 shifted by the base round "
-         "trip, the fallback without an echo). Signed: median of 100 (k_hat − k_ref) / k_ref.")
+COLUMN_TYPES = {
+    "axis": pl.String,
+    "k0_nominal": pl.Float64,
+    "delay_s": pl.Float64,
+    "jitter_sd_s": pl.Float64,
+    "loss_rate": pl.Float64,
+    "observer": pl.String,
+    "method": pl.String,
+    "n": pl.Int64,
+    "median_ape_pct": pl.Float64,
+    "q1_ape_pct": pl.Float64,
+    "q3_ape_pct": pl.Float64,
+    "median_signed_pct": pl.Float64,
+    "ratio_to_constant": pl.Float64,
+}
+INTRO = (
+    "Median APE (%) against the reference fit on the novice's sensors, per base one-way "
+    "delay, jitter (sd) and packet loss, with each observer: echo (x1_tilde from the "
+    "novice's echo of the expert sample it used) and shift (x1 shifted by the base round "
+    "trip, the fallback without an echo). Signed: median of 100 (k_hat − k_ref) / k_ref."
+)
 HEADLINE_TITLE = "Headline: NWLS at {delay:g} ms, largest jitter, no loss"
-HEADLINE_INTRO = ("Median APE (%) at constant delay → with jitter (ratio) and the median signed "
-                  "error; moved: how far the jitter moved the estimate (points of signed "
-                  "error). A fixed shift that lowers the APE does so by cancelling the "
-                  "estimator's own bias with a misaligned x1_tilde, not by measuring better.")
+HEADLINE_INTRO = (
+    "Median APE (%) at constant delay → with jitter (ratio) and the median signed "
+    "error; moved: how far the jitter moved the estimate (points of signed "
+    "error). A fixed shift that lowers the APE does so by cancelling the "
+    "estimator's own bias with a misaligned x1_tilde, not by measuring better."
+)
 #: The headline condition: the 160 ms delay (of the paper's grid) at the largest jitter.
 HEADLINE_DELAY_S = 0.16
 #: The bound of the headline check: NWLS (echo) median APE within 1.5x of constant delay.
@@ -66,8 +92,9 @@ HEADLINE_RATIO = 1.5
 Key = tuple[str, float, float, float, float, str, str]
 
 
-def grid_rows(results: Iterable[Mapping[str, Any]],
-              conditions: Mapping[str, Mapping[str, Any]]) -> list[dict[str, Any]]:
+def grid_rows(
+    results: Iterable[Mapping[str, Any]], conditions: Mapping[str, Mapping[str, Any]]
+) -> list[dict[str, Any]]:
     """Summarise results rows per grid cell, observer and method.
 
     ``results``: rows with ``trial_id, axis, k0_nominal, delay_s, method, k_hat,
@@ -83,26 +110,51 @@ def grid_rows(results: Iterable[Mapping[str, Any]],
         if cond is None or row.get("ape_pct") is None or not math.isfinite(row["ape_pct"]):
             continue
         k0 = row["k0_nominal"]
-        key = (row["axis"], float("nan") if k0 is None else float(k0), float(row["delay_s"]),
-               float(cond["jitter_sd_s"]), float(cond["loss_rate"]), str(cond["observer"]),
-               str(row["method"]))
+        key = (
+            row["axis"],
+            float("nan") if k0 is None else float(k0),
+            float(row["delay_s"]),
+            float(cond["jitter_sd_s"]),
+            float(cond["loss_rate"]),
+            str(cond["observer"]),
+            str(row["method"]),
+        )
         ape[key].append(float(row["ape_pct"]))
         # Not dsest.estimators.ape's signed error, (k_hat - k_ref) / |k_ref| * 100: measured
         # (#23), its other order of operations changes the last bits of 820 of the 2592
         # rows of the network protocol, so network_grid.csv would change.
         signed[key].append(100.0 * (row["k_hat"] - row["k_ref"]) / row["k_ref"])
     out: list[dict[str, Any]] = []
-    for key in sorted(ape, key=lambda k: (k[0], k[1], k[2], k[3], k[4],
-                                          _order(OBSERVERS, k[5]), _order(METHODS, k[6]))):
+    for key in sorted(
+        ape,
+        key=lambda k: (
+            k[0],
+            k[1],
+            k[2],
+            k[3],
+            k[4],
+            _order(OBSERVERS, k[5]),
+            _order(METHODS, k[6]),
+        ),
+    ):
         values = np.asarray(ape[key])
         q1, med, q3 = np.percentile(values, [25, 50, 75])
-        out.append(dict(zip(COLUMNS[:7], key, strict=True), n=int(values.size),
-                        median_ape_pct=float(med), q1_ape_pct=float(q1), q3_ape_pct=float(q3),
-                        median_signed_pct=float(np.median(signed[key])),
-                        ratio_to_constant=None))
+        out.append(
+            dict(
+                zip(COLUMNS[:7], key, strict=True),
+                n=int(values.size),
+                median_ape_pct=float(med),
+                q1_ape_pct=float(q1),
+                q3_ape_pct=float(q3),
+                median_signed_pct=float(np.median(signed[key])),
+                ratio_to_constant=None,
+            )
+        )
     base: dict[tuple, float] = {
-        (r["axis"], r["k0_nominal"], r["delay_s"], r["observer"], r["method"]):
-            r["median_ape_pct"] for r in out if r["jitter_sd_s"] == 0 and r["loss_rate"] == 0}
+        (r["axis"], r["k0_nominal"], r["delay_s"], r["observer"], r["method"]): r["median_ape_pct"]
+        for r in out
+        if r["jitter_sd_s"] == 0 and r["loss_rate"] == 0
+    }
     for r in out:
         ref = base.get((r["axis"], r["k0_nominal"], r["delay_s"], r["observer"], r["method"]))
         if ref is not None and ref > 0:
@@ -114,12 +166,16 @@ def _order(values: Sequence[str], value: str) -> tuple[int, str]:
     return (values.index(value) if value in values else len(values), value)
 
 
-def headline(rows: Sequence[Mapping[str, Any]], delay_s: float = HEADLINE_DELAY_S
-             ) -> list[dict[str, Any]]:
+def headline(
+    rows: Sequence[Mapping[str, Any]], delay_s: float = HEADLINE_DELAY_S
+) -> list[dict[str, Any]]:
     """Per axis × k0 at ``delay_s`` and the largest jitter (loss 0): NWLS echo and shift
     against their constant-delay medians. Empty if the grid lacks the cells."""
-    cells = [r for r in rows if abs(r["delay_s"] - delay_s) < 1e-9 and r["method"] == "nwls"
-             and r["loss_rate"] == 0]
+    cells = [
+        r
+        for r in rows
+        if abs(r["delay_s"] - delay_s) < 1e-9 and r["method"] == "nwls" and r["loss_rate"] == 0
+    ]
     if not cells:
         return []
     jitter = max(r["jitter_sd_s"] for r in cells)
@@ -128,8 +184,12 @@ def headline(rows: Sequence[Mapping[str, Any]], delay_s: float = HEADLINE_DELAY_
     index = {(r["axis"], r["k0_nominal"], r["jitter_sd_s"], r["observer"]): r for r in cells}
     out = []
     for axis, k0 in sorted({(r["axis"], r["k0_nominal"]) for r in cells}):
-        item: dict[str, Any] = {"axis": axis, "k0_nominal": k0, "delay_s": delay_s,
-                                "jitter_sd_s": jitter}
+        item: dict[str, Any] = {
+            "axis": axis,
+            "k0_nominal": k0,
+            "delay_s": delay_s,
+            "jitter_sd_s": jitter,
+        }
         for obs in OBSERVERS:
             const = index.get((axis, k0, 0.0, obs))
             jit = index.get((axis, k0, jitter, obs))
@@ -159,40 +219,74 @@ def markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     median signed error of NWLS with each.
     """
     lines = ["# Stiffness estimation over a packet network", ""]
-    lines += ["Median APE (%) against the reference fit on the novice's sensors, per "
-              "delay (base one-way, ms), jitter (sd, ms) and packet loss (%). `echo`: "
-              "x1_tilde from the novice's echo of the expert sample it used; `shift`: "
-              "x1 shifted by the base round trip (the fallback without an echo). "
-              "Signed: median of 100 (k_hat - k_ref) / k_ref.", ""]
+    lines += [
+        "Median APE (%) against the reference fit on the novice's sensors, per "
+        "delay (base one-way, ms), jitter (sd, ms) and packet loss (%). `echo`: "
+        "x1_tilde from the novice's echo of the expert sample it used; `shift`: "
+        "x1 shifted by the base round trip (the fallback without an echo). "
+        "Signed: median of 100 (k_hat - k_ref) / k_ref.",
+        "",
+    ]
     head = headline(rows)
     if head:
-        lines += [f"## Headline: NWLS at {HEADLINE_DELAY_S * 1e3:g} ms, jitter "
-                  f"{head[0]['jitter_sd_s'] * 1e3:g} ms, no loss", ""]
-        lines += ["Median APE (%) at constant delay → with jitter (ratio), and the "
-                  "median signed error (%) at constant delay → with jitter; *moved* is how "
-                  "far the jitter moved the estimate (points of signed error): the "
-                  "observer's degradation, whichever way it goes. A fixed shift that "
-                  "lowers the APE does so by cancelling the estimator's own bias with a "
-                  "misaligned x1_tilde, not by measuring better.", ""]
-        header = ["axis", "k0 N/m", "echo APE", f"within {HEADLINE_RATIO:g}×", "shift APE",
-                  "signed echo", "moved echo", "signed shift", "moved shift"]
+        lines += [
+            f"## Headline: NWLS at {HEADLINE_DELAY_S * 1e3:g} ms, jitter "
+            f"{head[0]['jitter_sd_s'] * 1e3:g} ms, no loss",
+            "",
+        ]
+        lines += [
+            "Median APE (%) at constant delay → with jitter (ratio), and the "
+            "median signed error (%) at constant delay → with jitter; *moved* is how "
+            "far the jitter moved the estimate (points of signed error): the "
+            "observer's degradation, whichever way it goes. A fixed shift that "
+            "lowers the APE does so by cancelling the estimator's own bias with a "
+            "misaligned x1_tilde, not by measuring better.",
+            "",
+        ]
+        header = [
+            "axis",
+            "k0 N/m",
+            "echo APE",
+            f"within {HEADLINE_RATIO:g}×",
+            "shift APE",
+            "signed echo",
+            "moved echo",
+            "signed shift",
+            "moved shift",
+        ]
         cells = []
         for h in head:
             ok = h.get("echo_ratio") is not None and h["echo_ratio"] <= HEADLINE_RATIO
-            cells.append([
-                h["axis"], f"{h['k0_nominal']:g}",
-                f"{_f(h.get('echo_constant'), 2)} → {_f(h.get('echo_jitter'), 2)} "
-                f"({_f(h.get('echo_ratio'), 2)})", "yes" if ok else "no",
-                f"{_f(h.get('shift_constant'), 2)} → {_f(h.get('shift_jitter'), 2)} "
-                f"({_f(h.get('shift_ratio'), 2)})",
-                f"{_f(h.get('echo_signed_constant'), 1)} → {_f(h.get('echo_signed_jitter'), 1)}",
-                _f(h.get("echo_moved"), 1),
-                f"{_f(h.get('shift_signed_constant'), 1)} → "
-                f"{_f(h.get('shift_signed_jitter'), 1)}",
-                _f(h.get("shift_moved"), 1)])
+            cells.append(
+                [
+                    h["axis"],
+                    f"{h['k0_nominal']:g}",
+                    f"{_f(h.get('echo_constant'), 2)} → {_f(h.get('echo_jitter'), 2)} "
+                    f"({_f(h.get('echo_ratio'), 2)})",
+                    "yes" if ok else "no",
+                    f"{_f(h.get('shift_constant'), 2)} → {_f(h.get('shift_jitter'), 2)} "
+                    f"({_f(h.get('shift_ratio'), 2)})",
+                    f"{_f(h.get('echo_signed_constant'), 1)} → "
+                    f"{_f(h.get('echo_signed_jitter'), 1)}",
+                    _f(h.get("echo_moved"), 1),
+                    f"{_f(h.get('shift_signed_constant'), 1)} → "
+                    f"{_f(h.get('shift_signed_jitter'), 1)}",
+                    _f(h.get("shift_moved"), 1),
+                ]
+            )
         lines += [md_table(header, cells), ""]
-    index = {(r["axis"], r["k0_nominal"], r["delay_s"], r["jitter_sd_s"], r["loss_rate"],
-              r["observer"], r["method"]): r for r in rows}
+    index = {
+        (
+            r["axis"],
+            r["k0_nominal"],
+            r["delay_s"],
+            r["jitter_sd_s"],
+            r["loss_rate"],
+            r["observer"],
+            r["method"],
+        ): r
+        for r in rows
+    }
     groups = sorted({(r["axis"], r["k0_nominal"]) for r in rows})
     methods = [m for m in METHODS if any(r["method"] == m for r in rows)]
     observers = [o for o in OBSERVERS if any(r["observer"] == o for r in rows)]
@@ -201,12 +295,22 @@ def markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         cols = [f"{m} {o}" for m in methods for o in observers]
         signed_cols = [f"signed nwls {o}" for o in observers] if "nwls" in methods else []
         table = []
-        for d, j, loss in sorted({(r["delay_s"], r["jitter_sd_s"], r["loss_rate"]) for r in rows
-                                  if r["axis"] == axis and r["k0_nominal"] == k0}):
-            values = [_f(index.get((axis, k0, d, j, loss, o, m), {}).get("median_ape_pct"))
-                      for m in methods for o in observers]
-            values += [_f(index.get((axis, k0, d, j, loss, o, "nwls"), {})
-                          .get("median_signed_pct")) for o in (observers if signed_cols else [])]
+        for d, j, loss in sorted(
+            {
+                (r["delay_s"], r["jitter_sd_s"], r["loss_rate"])
+                for r in rows
+                if r["axis"] == axis and r["k0_nominal"] == k0
+            }
+        ):
+            values = [
+                _f(index.get((axis, k0, d, j, loss, o, m), {}).get("median_ape_pct"))
+                for m in methods
+                for o in observers
+            ]
+            values += [
+                _f(index.get((axis, k0, d, j, loss, o, "nwls"), {}).get("median_signed_pct"))
+                for o in (observers if signed_cols else [])
+            ]
             table.append([f"{d * 1e3:g}", f"{j * 1e3:g}", f"{loss * 100:g}", *values])
         lines += [md_table(["delay ms", "jitter ms", "loss %", *cols, *signed_cols], table), ""]
     return "\n".join(lines)
@@ -214,29 +318,42 @@ def markdown(rows: Sequence[Mapping[str, Any]]) -> str:
 
 def headline_table(rows: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
     """The headline check (:func:`headline`) as a table for people."""
-    header = ["Axis", "K0 (N/m)", "echo APE % (ratio)", f"within {HEADLINE_RATIO:g}×",
-              "shift APE % (ratio)", "signed echo %", "moved echo", "signed shift %",
-              "moved shift"]
+    header = [
+        "Axis",
+        "K0 (N/m)",
+        "echo APE % (ratio)",
+        f"within {HEADLINE_RATIO:g}×",
+        "shift APE % (ratio)",
+        "signed echo %",
+        "moved echo",
+        "signed shift %",
+        "moved shift",
+    ]
     out = []
     for h in headline(rows):
         ok = h.get("echo_ratio") is not None and h["echo_ratio"] <= HEADLINE_RATIO
-        out.append([
-            str(h["axis"]).upper(), f"{h['k0_nominal']:g}",
-            f"{_f(h.get('echo_constant'))} → {_f(h.get('echo_jitter'))} "
-            f"({_f(h.get('echo_ratio'), 2)})", "yes" if ok else "no",
-            f"{_f(h.get('shift_constant'))} → {_f(h.get('shift_jitter'))} "
-            f"({_f(h.get('shift_ratio'), 2)})",
-            f"{_f(h.get('echo_signed_constant'))} → {_f(h.get('echo_signed_jitter'))}",
-            _f(h.get("echo_moved")),
-            f"{_f(h.get('shift_signed_constant'))} → {_f(h.get('shift_signed_jitter'))}",
-            _f(h.get("shift_moved"))])
+        out.append(
+            [
+                str(h["axis"]).upper(),
+                f"{h['k0_nominal']:g}",
+                f"{_f(h.get('echo_constant'))} → {_f(h.get('echo_jitter'))} "
+                f"({_f(h.get('echo_ratio'), 2)})",
+                "yes" if ok else "no",
+                f"{_f(h.get('shift_constant'))} → {_f(h.get('shift_jitter'))} "
+                f"({_f(h.get('shift_ratio'), 2)})",
+                f"{_f(h.get('echo_signed_constant'))} → {_f(h.get('echo_signed_jitter'))}",
+                _f(h.get("echo_moved")),
+                f"{_f(h.get('shift_signed_constant'))} → {_f(h.get('shift_signed_jitter'))}",
+                _f(h.get("shift_moved")),
+            ]
+        )
     return header, out
 
 
 def _shades(method: str, n: int) -> list[str]:
     """``n`` shades of the method's colour, full for the first (no loss), lighter after."""
     base = style.colour(method)
-    rgb = [int(base[i:i + 2], 16) for i in (1, 3, 5)]
+    rgb = [int(base[i : i + 2], 16) for i in (1, 3, 5)]
     out = []
     for i in range(n):
         f = 0.0 if n == 1 else 0.62 * i / (n - 1)
@@ -244,8 +361,13 @@ def _shades(method: str, n: int) -> list[str]:
     return out
 
 
-def figure(rows: Sequence[Mapping[str, Any]], png: Path, vector: Path | None = None,
-           dpi: int = 300, share_y: bool = True) -> None:
+def figure(
+    rows: Sequence[Mapping[str, Any]],
+    png: Path,
+    vector: Path | None = None,
+    dpi: int = 300,
+    share_y: bool = True,
+) -> None:
     """Median APE (pooled over axes and k0: the median of the cell medians) against delay.
 
     One panel per method (rows) × jitter (columns); a line per loss rate (the
@@ -263,31 +385,49 @@ def figure(rows: Sequence[Mapping[str, Any]], png: Path, vector: Path | None = N
     observers = [o for o in OBSERVERS if any(r["observer"] == o for r in rows)]
     # (method, jitter, loss, observer, delay) -> (median, q1, q3) of each cell
     pooled: dict[tuple[str, float, float, str, float], list[tuple[float, float, float]]] = (
-        defaultdict(list))
+        defaultdict(list)
+    )
     for r in rows:
-        pooled[(r["method"], r["jitter_sd_s"], r["loss_rate"], r["observer"],
-                r["delay_s"])].append((r["median_ape_pct"], r["q1_ape_pct"], r["q3_ape_pct"]))
+        pooled[(r["method"], r["jitter_sd_s"], r["loss_rate"], r["observer"], r["delay_s"])].append(
+            (r["median_ape_pct"], r["q1_ape_pct"], r["q3_ape_pct"])
+        )
     delays = sorted({r["delay_s"] for r in rows})
     step = (max(delays) - min(delays)) * 1e3 / 60 if len(delays) > 1 else 1.0
     styles = {"echo": ("-", "o", -step), "shift": ("--", "x", step)}
     legend_w = 1.25
     with style_rc():
         fig = style.new_figure(2.0 * len(jitters) + 0.6 + legend_w, 1.75 * len(methods) + 0.6)
-        style.place_grid(fig, left=0.5, right=0.1 + legend_w, bottom=0.42, top=0.3,
-                         wspace=0.3, hspace=0.42, nrows=len(methods), ncols=len(jitters))
+        style.place_grid(
+            fig,
+            left=0.5,
+            right=0.1 + legend_w,
+            bottom=0.42,
+            top=0.3,
+            wspace=0.3,
+            hspace=0.42,
+            nrows=len(methods),
+            ncols=len(jitters),
+        )
         for i, method in enumerate(methods):
             shades = _shades(method, len(losses))
             row_axes: list[Any] = []
             for j, jitter in enumerate(jitters):
-                ax = fig.add_subplot(len(methods), len(jitters), i * len(jitters) + j + 1,
-                                     sharey=row_axes[0] if (row_axes and share_y) else None)
+                ax = fig.add_subplot(
+                    len(methods),
+                    len(jitters),
+                    i * len(jitters) + j + 1,
+                    sharey=row_axes[0] if (row_axes and share_y) else None,
+                )
                 row_axes.append(ax)
                 for li in reversed(range(len(losses))):  # no loss drawn last, on top
                     loss = losses[li]
                     for obs in observers:
                         ls, marker, dx = styles.get(obs, ("-.", "s", 0.0))
-                        pts = sorted((d, v) for (m, jj, ll, o, d), v in pooled.items()
-                                     if m == method and jj == jitter and ll == loss and o == obs)
+                        pts = sorted(
+                            (d, v)
+                            for (m, jj, ll, o, d), v in pooled.items()
+                            if m == method and jj == jitter and ll == loss and o == obs
+                        )
                         if not pts:
                             continue
                         xs = np.array([d * 1e3 + dx for d, _ in pts])
@@ -295,10 +435,25 @@ def figure(rows: Sequence[Mapping[str, Any]], png: Path, vector: Path | None = N
                         q1 = np.array([np.median([c[1] for c in v]) for _, v in pts])
                         q3 = np.array([np.median([c[2] for c in v]) for _, v in pts])
                         colour = shades[li]
-                        ax.vlines(xs, q1, q3, color=colour, linewidth=0.6, alpha=0.8,
-                                  zorder=2 + (len(losses) - li))
-                        ax.plot(xs, mid, ls=ls, marker=marker, ms=2.6, lw=0.9 if li else 1.2,
-                                color=colour, zorder=3 + (len(losses) - li))
+                        ax.vlines(
+                            xs,
+                            q1,
+                            q3,
+                            color=colour,
+                            linewidth=0.6,
+                            alpha=0.8,
+                            zorder=2 + (len(losses) - li),
+                        )
+                        ax.plot(
+                            xs,
+                            mid,
+                            ls=ls,
+                            marker=marker,
+                            ms=2.6,
+                            lw=0.9 if li else 1.2,
+                            color=colour,
+                            zorder=3 + (len(losses) - li),
+                        )
                 ax.set_title(f"{style.label(method)}, jitter {jitter * 1e3:g} ms", pad=3)
                 ax.grid(True, linewidth=0.3, alpha=0.5)
                 ax.set_xticks([d * 1e3 for d in delays])
@@ -308,15 +463,32 @@ def figure(rows: Sequence[Mapping[str, Any]], png: Path, vector: Path | None = N
                     ax.set_ylabel("median APE (%)")
                 elif share_y:
                     ax.tick_params(labelleft=False)
-            handles = [Line2D([], [], color=shades[li], lw=1.2, label=f"loss {loss * 100:g} %")
-                       for li, loss in enumerate(losses)]
-            handles += [Line2D([], [], color="0.3", ls=styles.get(o, ("-.", "s", 0))[0],
-                               marker=styles.get(o, ("-.", "s", 0))[1], ms=2.6, label=o)
-                        for o in observers]
+            handles = [
+                Line2D([], [], color=shades[li], lw=1.2, label=f"loss {loss * 100:g} %")
+                for li, loss in enumerate(losses)
+            ]
+            handles += [
+                Line2D(
+                    [],
+                    [],
+                    color="0.3",
+                    ls=styles.get(o, ("-.", "s", 0))[0],
+                    marker=styles.get(o, ("-.", "s", 0))[1],
+                    ms=2.6,
+                    label=o,
+                )
+                for o in observers
+            ]
             handles.append(Line2D([], [], color="0.3", lw=0.6, label="quartiles"))
-            row_axes[-1].legend(handles=handles, frameon=False, fontsize=5.5,
-                                loc="center left", bbox_to_anchor=(1.04, 0.5),
-                                handlelength=1.8, borderaxespad=0.0)
+            row_axes[-1].legend(
+                handles=handles,
+                frameon=False,
+                fontsize=5.5,
+                loc="center left",
+                bbox_to_anchor=(1.04, 0.5),
+                handlelength=1.8,
+                borderaxespad=0.0,
+            )
         style.save(fig, png, vector, dpi)
 
 

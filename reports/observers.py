@@ -26,17 +26,30 @@ from dsest.stats.summary import CONDITION
 #: Columns that, with the condition, identify the simulated trial behind an observer's row.
 PAIR_KEYS: tuple[str, ...] = ("repeat", "jitter_sd_s", "loss_rate")
 
-DESCRIPTION = ("For each condition and method, the APE with the shift observer against the "
-               "echo observer on the same simulated trials (Wilcoxon signed-rank test, two-"
-               "sided, paired by trial; V: sum of the ranks of the positive differences shift − "
-               "echo; n: pairs with a non-zero difference). Bold: p < {alpha:g}. Negative r: "
-               "shift has the lower APE.")
+DESCRIPTION = (
+    "For each condition and method, the APE with the shift observer against the "
+    "echo observer on the same simulated trials (Wilcoxon signed-rank test, two-"
+    "sided, paired by trial; V: sum of the ranks of the positive differences shift − "
+    "echo; n: pairs with a non-zero difference). Bold: p < {alpha:g}. Negative r: "
+    "shift has the lower APE."
+)
 
-_SCHEMA = {"axis": pl.String, "k0_nominal": pl.Float64, "delay_s": pl.Float64,
-           "method": pl.String, "observer_a": pl.String, "observer_b": pl.String,
-           "n_a": pl.Int64, "n_b": pl.Int64, "u": pl.Float64, "p_value": pl.Float64,
-           "p_holm": pl.Float64, "effect_size": pl.Float64, "median_a": pl.Float64,
-           "median_b": pl.Float64}
+_SCHEMA = {
+    "axis": pl.String,
+    "k0_nominal": pl.Float64,
+    "delay_s": pl.Float64,
+    "method": pl.String,
+    "observer_a": pl.String,
+    "observer_b": pl.String,
+    "n_a": pl.Int64,
+    "n_b": pl.Int64,
+    "u": pl.Float64,
+    "p_value": pl.Float64,
+    "p_holm": pl.Float64,
+    "effect_size": pl.Float64,
+    "median_a": pl.Float64,
+    "median_b": pl.Float64,
+}
 
 
 def observers_in(results: pl.DataFrame) -> list[str]:
@@ -52,13 +65,20 @@ def pair_ids(results: pl.DataFrame) -> pl.Expr:
     suffix (``…-echo`` → ``…``) when it has one, else its condition and pair keys (and,
     read from a dataset, its partition)."""
     suffix = pl.lit("-") + pl.col("observer")
-    stripped = pl.when(pl.col("trial_id").str.ends_with(suffix)).then(
-        pl.col("trial_id").str.strip_suffix(suffix)).otherwise(None)
+    stripped = (
+        pl.when(pl.col("trial_id").str.ends_with(suffix))
+        .then(pl.col("trial_id").str.strip_suffix(suffix))
+        .otherwise(None)
+    )
     keys = [c for c in (*CONDITION, *PAIR_KEYS) if c in results.columns]
     parts = [pl.col(c).cast(pl.String).fill_null("∅") for c in keys]
     if LOCAL_ID in results.columns:  # a dataset: the trial's partition is part of it
-        parts.insert(0, pl.col("trial_id").str.slice(
-            0, pl.col("trial_id").str.len_chars() - pl.col(LOCAL_ID).str.len_chars()))
+        parts.insert(
+            0,
+            pl.col("trial_id").str.slice(
+                0, pl.col("trial_id").str.len_chars() - pl.col(LOCAL_ID).str.len_chars()
+            ),
+        )
     fallback = pl.concat_str(parts, separator="|")
     return pl.coalesce(stripped, fallback)
 
@@ -73,11 +93,14 @@ def observer_tests(results: pl.DataFrame, alpha: float = 0.05) -> Family:
     """
     observers = observers_in(results)
     frame = results.filter(pl.col("observer").is_not_null()).with_columns(
-        pair_ids(results).alias("_pair"))
+        pair_ids(results).alias("_pair")
+    )
     dup = frame.group_by("_pair", "observer", "method").len().filter(pl.col("len") > 1)
     if dup.height:
-        raise ValueError(f"simulated trial {dup['_pair'][0]!r} appears {dup['len'][0]} times "
-                         f"for observer {dup['observer'][0]!r}")
+        raise ValueError(
+            f"simulated trial {dup['_pair'][0]!r} appears {dup['len'][0]} times "
+            f"for observer {dup['observer'][0]!r}"
+        )
     rows: list[dict[str, Any]] = []
     notes: list[str] = []
     if len(observers) < 2:
@@ -86,40 +109,80 @@ def observer_tests(results: pl.DataFrame, alpha: float = 0.05) -> Family:
     methods = [m for m in METHODS if m in set(frame["method"].to_list())]
     for other in observers[1:]:
         for m in methods:
-            sub = frame.filter((pl.col("method") == m)
-                               & pl.col("observer").is_in([first, other]))
-            as_methods = sub.with_columns(pl.col("_pair").alias("trial_id"),
-                                          pl.col("observer").alias("method"))
+            sub = frame.filter((pl.col("method") == m) & pl.col("observer").is_in([first, other]))
+            as_methods = sub.with_columns(
+                pl.col("_pair").alias("trial_id"), pl.col("observer").alias("method")
+            )
             fam = method_tests(as_methods, SIGNED_RANK, pairs=((other, first),), alpha=alpha)
-            notes += [f"{style.label(m)}, {other} vs {first}: {n}" for n in fam.notes
-                      if "results hold only" not in n]
+            notes += [
+                f"{style.label(m)}, {other} vs {first}: {n}"
+                for n in fam.notes
+                if "results hold only" not in n
+            ]
             for r in fam.table.iter_rows(named=True):
-                rows.append({**{c: r[c] for c in CONDITION}, "method": m,
-                             "observer_a": other, "observer_b": first,
-                             **{c: r[c] for c in ("n_a", "n_b", "u", "p_value", "effect_size",
-                                                  "median_a", "median_b")}})
+                rows.append(
+                    {
+                        **{c: r[c] for c in CONDITION},
+                        "method": m,
+                        "observer_a": other,
+                        "observer_b": first,
+                        **{
+                            c: r[c]
+                            for c in (
+                                "n_a",
+                                "n_b",
+                                "u",
+                                "p_value",
+                                "effect_size",
+                                "median_a",
+                                "median_b",
+                            )
+                        },
+                    }
+                )
     from dsest.stats.holm import holm
 
     for row, p in zip(rows, holm([r["p_value"] for r in rows]), strict=True):
         row["p_holm"] = p
-    table = pl.DataFrame(rows, schema=_SCHEMA, orient="row") if rows else pl.DataFrame(
-        schema=_SCHEMA)
+    table = (
+        pl.DataFrame(rows, schema=_SCHEMA, orient="row") if rows else pl.DataFrame(schema=_SCHEMA)
+    )
     return Family(table, SIGNED_RANK, notes)
 
 
 def observer_rows(table: pl.DataFrame, alpha: float) -> tuple[list[str], list[list[str]]]:
     """The observer comparisons for people."""
-    header = ["Axis", "K0 (N/m)", "δ (s)", "Method", "a vs b", "pairs", "V", "p", "p (Holm)",
-              "effect r", "median APE % (a / b)"]
+    header = [
+        "Axis",
+        "K0 (N/m)",
+        "δ (s)",
+        "Method",
+        "a vs b",
+        "pairs",
+        "V",
+        "p",
+        "p (Holm)",
+        "effect r",
+        "median APE % (a / b)",
+    ]
     rows = []
     for r in table.iter_rows(named=True):
         p = fmt_p(r["p_value"])
-        rows.append([str(r["axis"]).upper(), fmt_k0(r["k0_nominal"]), fmt_s(r["delay_s"]),
-                     style.label(r["method"]), f"{r['observer_a']} vs {r['observer_b']}",
-                     str(r["n_a"]), fmt_num(r["u"], 4),
-                     f"**{p}**" if r["p_value"] is not None and r["p_value"] < alpha else p,
-                     fmt_p(r["p_holm"]), fmt_num(r["effect_size"], 2),
-                     f"{_pct(r['median_a'])} / {_pct(r['median_b'])}"])
+        rows.append(
+            [
+                str(r["axis"]).upper(),
+                fmt_k0(r["k0_nominal"]),
+                fmt_s(r["delay_s"]),
+                style.label(r["method"]),
+                f"{r['observer_a']} vs {r['observer_b']}",
+                str(r["n_a"]),
+                fmt_num(r["u"], 4),
+                f"**{p}**" if r["p_value"] is not None and r["p_value"] < alpha else p,
+                fmt_p(r["p_holm"]),
+                fmt_num(r["effect_size"], 2),
+                f"{_pct(r['median_a'])} / {_pct(r['median_b'])}",
+            ]
+        )
     return header, rows
 
 
@@ -134,6 +197,10 @@ def claims_by_observer(reports: Sequence[Any]) -> tuple[list[str], list[list[str
     if not reports:
         return header, rows
     for i, c in enumerate(reports[0].claims):
-        rows.append([f"{c.key}: {c.title}", *[f"{r.claims[i].verdict} ({r.claims[i].holds})"
-                                               for r in reports]])
+        rows.append(
+            [
+                f"{c.key}: {c.title}",
+                *[f"{r.claims[i].verdict} ({r.claims[i].holds})" for r in reports],
+            ]
+        )
     return header, rows

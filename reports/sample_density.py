@@ -56,8 +56,9 @@ class SampleDensity:
     def __init__(self, results: pl.DataFrame, mode: str) -> None:
         self.mode = mode
         self.trials: dict[str, dict[str, Any]] = {
-            r["trial_id"]: r for r in results.select(*CONDITION, "trial_id").unique(
-                "trial_id").iter_rows(named=True)}
+            r["trial_id"]: r
+            for r in results.select(*CONDITION, "trial_id").unique("trial_id").iter_rows(named=True)
+        }
         limits: dict[tuple[str, float | None], float] = {}
         for axis, k0 in results.select("axis", "k0_nominal").unique().rows():
             sub = results.filter(_is("axis", axis) & _is("k0_nominal", k0))
@@ -80,24 +81,38 @@ class SampleDensity:
         for r in results.select(*CONDITION).unique().iter_rows(named=True):
             cond = (r["axis"], r["k0_nominal"], r["delay_s"])
             ylim = self._limits[(r["axis"], r["k0_nominal"])]
-            sub = results.filter(_is("axis", r["axis"]) & _is("delay_s", r["delay_s"])
-                                 & _is("k0_nominal", r["k0_nominal"])
-                                 & pl.col("k_hat").is_not_null())
+            sub = results.filter(
+                _is("axis", r["axis"])
+                & _is("delay_s", r["delay_s"])
+                & _is("k0_nominal", r["k0_nominal"])
+                & pl.col("k_hat").is_not_null()
+            )
             present = set(sub["method"].to_list())
-            estimates = {m: sub.filter(pl.col("method") == m)["k_hat"].to_numpy()
-                         for m in METHODS if m in present}
+            estimates = {
+                m: sub.filter(pl.col("method") == m)["k_hat"].to_numpy()
+                for m in METHODS
+                if m in present
+            }
             intervals: dict[str, np.ndarray] = {}
             if has_ci:
                 for m in METHODS:
-                    part = sub.filter((pl.col("method") == m) & pl.col("ci_low").is_not_null()
-                                      & pl.col("ci_high").is_not_null())
+                    part = sub.filter(
+                        (pl.col("method") == m)
+                        & pl.col("ci_low").is_not_null()
+                        & pl.col("ci_high").is_not_null()
+                    )
                     if part.height:
                         intervals[m] = part.select("ci_low", "ci_high").to_numpy()
             self.has_intervals |= bool(intervals)
             panel = old.get(cond)
             if panel is None:
-                panel = Panel(r["axis"], r["k0_nominal"], r["delay_s"],
-                              DensityGrid((-X_LIMIT_M, X_LIMIT_M), (-ylim, ylim)), estimates)
+                panel = Panel(
+                    r["axis"],
+                    r["k0_nominal"],
+                    r["delay_s"],
+                    DensityGrid((-X_LIMIT_M, X_LIMIT_M), (-ylim, ylim)),
+                    estimates,
+                )
             panel.estimates, panel.intervals = estimates, intervals
             self.panels[cond] = panel
 
@@ -122,9 +137,13 @@ class SampleDensity:
             value = values[col]
             value = float(value) if col != "axis" and value is not None else value
             if value != info[col]:
-                raise InputError(f"is {value} here but {info[col]} in the results: the samples "
-                                 "are not the trials these results were estimated from",
-                                 file=file, trial=trial_id, column=col)
+                raise InputError(
+                    f"is {value} here but {info[col]} in the results: the samples "
+                    "are not the trials these results were estimated from",
+                    file=file,
+                    trial=trial_id,
+                    column=col,
+                )
         return True
 
     def add(self, trial_id: str, a: np.ndarray | None, b: np.ndarray | None) -> None:
@@ -147,25 +166,38 @@ class SampleDensity:
         signals = SIGNALS[self.mode]
         matched = sum(p.n_trials for p in self.panels.values())
         if matched == 0 and self.unrecorded == 0:
-            raise InputError("none of the results' trials is in this file: is it the trials file "
-                             "the results were estimated from?", file=file)
+            raise InputError(
+                "none of the results' trials is in this file: is it the trials file "
+                "the results were estimated from?",
+                file=file,
+            )
         notes = []
         if self.mode == EXPERT:
-            notes.append(f"{file} has no novice sensors (x2, f2): the regression figure shows "
-                         "what the expert sees, f1 against x2_hat - x2_hat(0)")
+            notes.append(
+                f"{file} has no novice sensors (x2, f2): the regression figure shows "
+                "what the expert sees, f1 against x2_hat - x2_hat(0)"
+            )
         missing = len(self.trials) - matched - self.unrecorded
         if self.unmatched:
-            notes.append(f"{file}: {self.unmatched} trial(s) not in the results were left out of "
-                         "the regression figure")
+            notes.append(
+                f"{file}: {self.unmatched} trial(s) not in the results were left out of "
+                "the regression figure"
+            )
         if missing > 0:
-            notes.append(f"{file}: {missing} trial(s) of the results are not in the samples; "
-                         "their estimates are drawn but not their samples")
+            notes.append(
+                f"{file}: {missing} trial(s) of the results are not in the samples; "
+                "their estimates are drawn but not their samples"
+            )
         if self.unrecorded:
-            notes.append(f"{file}: {self.unrecorded} trial(s) have no recorded "
-                         f"{' / '.join(signals)}; their samples are not drawn")
+            notes.append(
+                f"{file}: {self.unrecorded} trial(s) have no recorded "
+                f"{' / '.join(signals)}; their samples are not drawn"
+            )
         return notes
 
     def sorted_panels(self) -> list[Panel]:
         """The panels sorted by axis, K0 (null last), delay."""
-        return sorted(self.panels.values(), key=lambda p: (
-            p.axis, p.k0_nominal is None, p.k0_nominal or 0.0, p.delay_s))
+        return sorted(
+            self.panels.values(),
+            key=lambda p: (p.axis, p.k0_nominal is None, p.k0_nominal or 0.0, p.delay_s),
+        )

@@ -47,7 +47,7 @@ def colour(method: str) -> str:
 
 def shade(method: str, amount: float = 0.45) -> str:
     """A darker shade of the method's colour (``amount`` of black mixed in), as hex."""
-    rgb = [int(colour(method)[i:i + 2], 16) for i in (1, 3, 5)]
+    rgb = [int(colour(method)[i : i + 2], 16) for i in (1, 3, 5)]
     return "#" + "".join(f"{round(c * (1 - amount)):02x}" for c in rgb)
 
 
@@ -66,14 +66,30 @@ def new_figure(width_in: float, height_in: float):
     return fig
 
 
-def place_grid(fig, *, left: float, right: float, bottom: float, top: float, wspace: float,
-               hspace: float, nrows: int, ncols: int) -> None:
+def place_grid(
+    fig,
+    *,
+    left: float,
+    right: float,
+    bottom: float,
+    top: float,
+    wspace: float,
+    hspace: float,
+    nrows: int,
+    ncols: int,
+) -> None:
     """Fixed margins and gaps in inches (no tight/constrained layout: one draw per file)."""
     w, h = fig.get_figwidth(), fig.get_figheight()
     cell_w = (w - left - right - wspace * (ncols - 1)) / ncols
     cell_h = (h - top - bottom - hspace * (nrows - 1)) / nrows
-    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h,
-                        wspace=wspace / cell_w, hspace=hspace / cell_h)
+    fig.subplots_adjust(
+        left=left / w,
+        right=1 - right / w,
+        bottom=bottom / h,
+        top=1 - top / h,
+        wspace=wspace / cell_w,
+        hspace=hspace / cell_h,
+    )
 
 
 def save(fig, png: Path, vector: Path | None, dpi: int) -> None:

@@ -87,10 +87,15 @@ def with_direction(table: pl.DataFrame) -> pl.DataFrame:
     """The methods table with ``direction`` after ``method_b``: ``better`` when method a has
     the lower median APE, ``worse`` when the higher, ``tie``; null when a median is missing.
     It says nothing of significance (see ``p_value`` and ``p_holm``)."""
-    d = (pl.when(pl.col("median_a").is_null() | pl.col("median_b").is_null()).then(None)
-         .when(pl.col("median_a") < pl.col("median_b")).then(pl.lit(BETTER))
-         .when(pl.col("median_a") > pl.col("median_b")).then(pl.lit(WORSE))
-         .otherwise(pl.lit(TIE)))
+    d = (
+        pl.when(pl.col("median_a").is_null() | pl.col("median_b").is_null())
+        .then(None)
+        .when(pl.col("median_a") < pl.col("median_b"))
+        .then(pl.lit(BETTER))
+        .when(pl.col("median_a") > pl.col("median_b"))
+        .then(pl.lit(WORSE))
+        .otherwise(pl.lit(TIE))
+    )
     out = table.with_columns(d.cast(pl.String).alias("direction"))
     cols = list(table.columns)
     i = cols.index("method_b") + 1
@@ -99,22 +104,32 @@ def with_direction(table: pl.DataFrame) -> pl.DataFrame:
 
 def md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     """A Markdown (GitHub) table; ``|`` in cells is escaped."""
+
     def cell(s: str) -> str:
         return str(s).replace("|", "\\|")
 
-    lines = ["| " + " | ".join(cell(h) for h in header) + " |",
-             "|" + "|".join("---" for _ in header) + "|"]
+    lines = [
+        "| " + " | ".join(cell(h) for h in header) + " |",
+        "|" + "|".join("---" for _ in header) + "|",
+    ]
     lines += ["| " + " | ".join(cell(c) for c in row) + " |" for row in rows]
     return "\n".join(lines)
 
 
-def summary_rows(summary: pl.DataFrame, k0: K0Labels = _NO_LABELS
-                 ) -> tuple[list[str], list[list[str]]]:
+def summary_rows(
+    summary: pl.DataFrame, k0: K0Labels = _NO_LABELS
+) -> tuple[list[str], list[list[str]]]:
     """Wide view of summary.csv: one row per condition; per method ``median [q1, q3] (n)`` of
     the APE and the median signed error, then the mean k_ref."""
     methods = [m for m in METHODS if m in set(summary["method"].to_list())]
-    header = ["Axis", "K0 (N/m)", "δ (s)", *[f"{style.label(m)} APE %" for m in methods],
-              *[f"{style.label(m)} signed %" for m in methods], "mean k_ref (N/m)"]
+    header = [
+        "Axis",
+        "K0 (N/m)",
+        "δ (s)",
+        *[f"{style.label(m)} APE %" for m in methods],
+        *[f"{style.label(m)} signed %" for m in methods],
+        "mean k_ref (N/m)",
+    ]
     rows: list[list[str]] = []
     keyed: dict[tuple, dict[str, dict]] = {}
     for r in summary.iter_rows(named=True):
@@ -129,8 +144,10 @@ def summary_rows(summary: pl.DataFrame, k0: K0Labels = _NO_LABELS
                 cells.append("–")
                 signed.append("–")
                 continue
-            cells.append(f"{fmt_pct(r['ape_median'])} [{fmt_pct(r['ape_q1'])}, "
-                         f"{fmt_pct(r['ape_q3'])}] ({r['n']})")
+            cells.append(
+                f"{fmt_pct(r['ape_median'])} [{fmt_pct(r['ape_q1'])}, "
+                f"{fmt_pct(r['ape_q3'])}] ({r['n']})"
+            )
             signed.append(fmt_pct(r["signed_median"], signed=True))
             k_ref = r["mean_k_ref"] if k_ref is None else k_ref
         cells += signed
@@ -139,68 +156,122 @@ def summary_rows(summary: pl.DataFrame, k0: K0Labels = _NO_LABELS
     return header, rows
 
 
-def method_rows(family: Family, alpha: float, k0: K0Labels = _NO_LABELS
-                ) -> tuple[list[str], list[list[str]]]:
+def method_rows(
+    family: Family, alpha: float, k0: K0Labels = _NO_LABELS
+) -> tuple[list[str], list[list[str]]]:
     """Rows of the methods family for people (the table with ``direction``)."""
     stat = "V" if family.test == "signed-rank" else "U"
-    header = ["Axis", "K0 (N/m)", "δ (s)", "Comparison", "a is", "n", stat, "p", "p (Holm)",
-              "effect r", "median APE % (a / b)"]
+    header = [
+        "Axis",
+        "K0 (N/m)",
+        "δ (s)",
+        "Comparison",
+        "a is",
+        "n",
+        stat,
+        "p",
+        "p (Holm)",
+        "effect r",
+        "median APE % (a / b)",
+    ]
     rows = []
     for r in family.table.iter_rows(named=True):
-        rows.append([
-            str(r["axis"]).upper(), k0.cell(r["axis"], r["k0_nominal"]), fmt_s(r["delay_s"]),
-            f"{style.label(r['method_a'])} vs {style.label(r['method_b'])}",
-            str(r.get("direction") or "–"),
-            f"{r['n_a']} / {r['n_b']}", fmt_num(r["u"], 4), _p_cell(r["p_value"], alpha),
-            _p_cell(r["p_holm"], alpha), fmt_num(r["effect_size"], 2),
-            f"{fmt_pct(r['median_a'])} / {fmt_pct(r['median_b'])}",
-        ])
+        rows.append(
+            [
+                str(r["axis"]).upper(),
+                k0.cell(r["axis"], r["k0_nominal"]),
+                fmt_s(r["delay_s"]),
+                f"{style.label(r['method_a'])} vs {style.label(r['method_b'])}",
+                str(r.get("direction") or "–"),
+                f"{r['n_a']} / {r['n_b']}",
+                fmt_num(r["u"], 4),
+                _p_cell(r["p_value"], alpha),
+                _p_cell(r["p_holm"], alpha),
+                fmt_num(r["effect_size"], 2),
+                f"{fmt_pct(r['median_a'])} / {fmt_pct(r['median_b'])}",
+            ]
+        )
     return header, rows
 
 
-def delay_rows(family: Family, alpha: float, k0: K0Labels = _NO_LABELS
-               ) -> tuple[list[str], list[list[str]]]:
+def delay_rows(
+    family: Family, alpha: float, k0: K0Labels = _NO_LABELS
+) -> tuple[list[str], list[list[str]]]:
     """Rows of the delays family for people."""
-    header = ["Axis", "K0 (N/m)", "Method", "δ a vs b (s)", "n", "U", "p", "p (Holm)",
-              "effect r", "median APE % (a / b)"]
+    header = [
+        "Axis",
+        "K0 (N/m)",
+        "Method",
+        "δ a vs b (s)",
+        "n",
+        "U",
+        "p",
+        "p (Holm)",
+        "effect r",
+        "median APE % (a / b)",
+    ]
     rows = []
     for r in family.table.iter_rows(named=True):
-        rows.append([
-            str(r["axis"]).upper(), k0.cell(r["axis"], r["k0_nominal"]),
-            style.label(r["method"]),
-            f"{fmt_s(r['delay_a_s'])} vs {fmt_s(r['delay_b_s'])}",
-            f"{r['n_a']} / {r['n_b']}", fmt_num(r["u"], 4), _p_cell(r["p_value"], alpha),
-            _p_cell(r["p_holm"], alpha), fmt_num(r["effect_size"], 2),
-            f"{fmt_pct(r['median_a'])} / {fmt_pct(r['median_b'])}",
-        ])
+        rows.append(
+            [
+                str(r["axis"]).upper(),
+                k0.cell(r["axis"], r["k0_nominal"]),
+                style.label(r["method"]),
+                f"{fmt_s(r['delay_a_s'])} vs {fmt_s(r['delay_b_s'])}",
+                f"{r['n_a']} / {r['n_b']}",
+                fmt_num(r["u"], 4),
+                _p_cell(r["p_value"], alpha),
+                _p_cell(r["p_holm"], alpha),
+                fmt_num(r["effect_size"], 2),
+                f"{fmt_pct(r['median_a'])} / {fmt_pct(r['median_b'])}",
+            ]
+        )
     return header, rows
 
 
-def trial_rows(trials: pl.DataFrame, ci_text: str = "95 %", k0: K0Labels = _NO_LABELS
-               ) -> tuple[list[str], list[list[str]]]:
+def trial_rows(
+    trials: pl.DataFrame, ci_text: str = "95 %", k0: K0Labels = _NO_LABELS
+) -> tuple[list[str], list[list[str]]]:
     """The per-trial table (trials.csv) for people: trial, condition, per method k̂ [interval],
     then k_ref, per method APE and signed error, and the flags when there are any.
     ``ci_text`` names the intervals' level in the header (e.g. "95 %"); a trial whose
     stiffness varies is named by its schedule (``k0``)."""
     methods = [m for m in METHODS if f"k_hat_{m}" in trials.columns]
-    has_ci = (bool(methods) and all(f"ci_low_{m}" in trials.columns for m in methods)
-              and any(trials[f"ci_low_{m}"].is_not_null().any() for m in methods))
+    has_ci = (
+        bool(methods)
+        and all(f"ci_low_{m}" in trials.columns for m in methods)
+        and any(trials[f"ci_low_{m}"].is_not_null().any() for m in methods)
+    )
     has_flags = any(f"flags_{m}" in trials.columns for m in methods)
     extra = [c for c in ("observer",) if c in trials.columns]
-    net = [c for c in ("jitter_sd_s", "loss_rate") if c in trials.columns
-           and trials[c].is_not_null().any()]
-    header = ["Trial", "Axis", "K0 (N/m)", "δ (s)", *extra,
-              *(["jitter (s)"] if "jitter_sd_s" in net else []),
-              *(["loss"] if "loss_rate" in net else []),
-              *[f"k̂ {style.label(m)}" + (f" [{ci_text} CI]" if has_ci else "") for m in methods],
-              "k_ref", *[f"APE {style.label(m)} %" for m in methods],
-              *[f"signed {style.label(m)} %" for m in methods],
-              *(["flags"] if has_flags else [])]
+    net = [
+        c
+        for c in ("jitter_sd_s", "loss_rate")
+        if c in trials.columns and trials[c].is_not_null().any()
+    ]
+    header = [
+        "Trial",
+        "Axis",
+        "K0 (N/m)",
+        "δ (s)",
+        *extra,
+        *(["jitter (s)"] if "jitter_sd_s" in net else []),
+        *(["loss"] if "loss_rate" in net else []),
+        *[f"k̂ {style.label(m)}" + (f" [{ci_text} CI]" if has_ci else "") for m in methods],
+        "k_ref",
+        *[f"APE {style.label(m)} %" for m in methods],
+        *[f"signed {style.label(m)} %" for m in methods],
+        *(["flags"] if has_flags else []),
+    ]
     rows = []
     for r in trials.iter_rows(named=True):
-        cells = [str(r["trial_id"]), str(r["axis"]).upper(),
-                 k0.trial_cell(r["trial_id"], r["k0_nominal"]),
-                 fmt_s(r["delay_s"]), *[str(r[c]) for c in extra]]
+        cells = [
+            str(r["trial_id"]),
+            str(r["axis"]).upper(),
+            k0.trial_cell(r["trial_id"], r["k0_nominal"]),
+            fmt_s(r["delay_s"]),
+            *[str(r[c]) for c in extra],
+        ]
         cells += [f"{r[c]:g}" if r[c] is not None else "–" for c in net]
         for m in methods:
             k = fmt_k(r[f"k_hat_{m}"])
@@ -235,8 +306,13 @@ def flagged_rows(trials: pl.DataFrame, k0: K0Labels = _NO_LABELS) -> list[list[s
         if text:
             name = k0.trials.get(str(r["trial_id"]))
             k0_text = name if name is not None else f"{fmt_k0(r['k0_nominal'])} N/m"
-            out.append([str(r["trial_id"]), f"{str(r['axis']).upper()}, K0 "
-                        f"{k0_text}, δ {fmt_s(r['delay_s'])} s", text])
+            out.append(
+                [
+                    str(r["trial_id"]),
+                    f"{str(r['axis']).upper()}, K0 {k0_text}, δ {fmt_s(r['delay_s'])} s",
+                    text,
+                ]
+            )
     return out
 
 
@@ -248,10 +324,14 @@ def _p_cell(p: float | None, alpha: float) -> str:
 def test_description(test: str) -> str:
     """One sentence naming the test of the methods family."""
     if test == "signed-rank":
-        return ("Methods: Wilcoxon signed-rank test, paired by trial (two-sided; V = sum of "
-                "positive ranks of a − b; effect r = matched-pairs rank-biserial). ")
-    return ("Methods: Wilcoxon rank-sum test (Mann–Whitney, two-sided; U of group a; "
-            "effect r = 2U/(n_a n_b) − 1). ")
+        return (
+            "Methods: Wilcoxon signed-rank test, paired by trial (two-sided; V = sum of "
+            "positive ranks of a − b; effect r = matched-pairs rank-biserial). "
+        )
+    return (
+        "Methods: Wilcoxon rank-sum test (Mann–Whitney, two-sided; U of group a; "
+        "effect r = 2U/(n_a n_b) − 1). "
+    )
 
 
 def _fmt_secs(x: float | None) -> str:
@@ -274,18 +354,41 @@ def tracking_summary_rows(summary: pl.DataFrame) -> tuple[list[str], list[list[s
     ``n_settled / n_with_change`` ('–' when no trial has a change of k0);
     settling: median / worst in s; errors in %; lag in s.
     """
-    header = ["Axis", "K0", "δ (s)", "Method", "trials", "settled", "settling median / max (s)",
-              "steady APE %", "steady bias %", "lag (s)"]
+    header = [
+        "Axis",
+        "K0",
+        "δ (s)",
+        "Method",
+        "trials",
+        "settled",
+        "settling median / max (s)",
+        "steady APE %",
+        "steady bias %",
+        "lag (s)",
+    ]
     rows = []
     for r in summary.iter_rows(named=True):
         changed = r["n_with_change"]
         settled = f"{r['n_settled']} / {changed}" if changed else "–"
-        settling = ("–" if r["settling_s_median"] is None else
-                    f"{_fmt_secs(r['settling_s_median'])} / {_fmt_secs(r['settling_s_max'])}")
-        rows.append([str(r["axis"]).upper(), str(r["k0_label"]), fmt_s(r["delay_s"]),
-                     style.label(r["method"]), str(r["n"]), settled, settling,
-                     _fmt_pct(r["ss_ape_pct_median"]), _fmt_pct(r["ss_bias_pct_median"], True),
-                     _fmt_secs(r["lag_s_median"])])
+        settling = (
+            "–"
+            if r["settling_s_median"] is None
+            else f"{_fmt_secs(r['settling_s_median'])} / {_fmt_secs(r['settling_s_max'])}"
+        )
+        rows.append(
+            [
+                str(r["axis"]).upper(),
+                str(r["k0_label"]),
+                fmt_s(r["delay_s"]),
+                style.label(r["method"]),
+                str(r["n"]),
+                settled,
+                settling,
+                _fmt_pct(r["ss_ape_pct_median"]),
+                _fmt_pct(r["ss_bias_pct_median"], True),
+                _fmt_secs(r["lag_s_median"]),
+            ]
+        )
     return header, rows
 
 
@@ -294,37 +397,64 @@ def tracking_metric_rows(metrics: pl.DataFrame) -> tuple[list[str], list[list[st
 
     Settling is 'not settled' for a change that never settles, '–' without a change.
     """
-    header = ["Trial", "Axis", "K0", "δ (s)", "Method", "scored against", "change",
-              "settling (s)", "converge (s)", "steady APE %", "steady bias %", "lag (s)"]
+    header = [
+        "Trial",
+        "Axis",
+        "K0",
+        "δ (s)",
+        "Method",
+        "scored against",
+        "change",
+        "settling (s)",
+        "converge (s)",
+        "steady APE %",
+        "steady bias %",
+        "lag (s)",
+    ]
     rows = []
     for r in metrics.iter_rows(named=True):
         change = "–"
         if r["n_changes"]:
-            change = (f"{fmt_num(r['k_before'], 4)}→{fmt_num(r['k_after'], 4)} N/m at "
-                      f"{fmt_num(r['change_t_s'], 4)} s"
-                      + (f" (+{r['n_changes'] - 1} more)" if r["n_changes"] > 1 else ""))
-        settling = ("not settled" if r["settled"] is False else _fmt_secs(r["settling_s"]))
-        rows.append([str(r["trial_id"]), str(r["axis"]).upper(), str(r["k0_label"]),
-                     fmt_s(r["delay_s"]), style.label(r["method"]),
-                     {"k0_true": "true k0", "k_ref": "reference"}.get(r["truth"], "–"),
-                     change, settling, _fmt_secs(r["converge_s"]), _fmt_pct(r["ss_ape_pct"]),
-                     _fmt_pct(r["ss_bias_pct"], True), _fmt_secs(r["lag_s"])])
+            change = (
+                f"{fmt_num(r['k_before'], 4)}→{fmt_num(r['k_after'], 4)} N/m at "
+                f"{fmt_num(r['change_t_s'], 4)} s"
+                + (f" (+{r['n_changes'] - 1} more)" if r["n_changes"] > 1 else "")
+            )
+        settling = "not settled" if r["settled"] is False else _fmt_secs(r["settling_s"])
+        rows.append(
+            [
+                str(r["trial_id"]),
+                str(r["axis"]).upper(),
+                str(r["k0_label"]),
+                fmt_s(r["delay_s"]),
+                style.label(r["method"]),
+                {"k0_true": "true k0", "k_ref": "reference"}.get(r["truth"], "–"),
+                change,
+                settling,
+                _fmt_secs(r["converge_s"]),
+                _fmt_pct(r["ss_ape_pct"]),
+                _fmt_pct(r["ss_bias_pct"], True),
+                _fmt_secs(r["lag_s"]),
+            ]
+        )
     return header, rows
 
 
 def tracking_markdown(summary: pl.DataFrame, context: str) -> str:
     """The tracking section of summary.md (its heading, the context, the summary table)."""
-    return "\n".join([
-        "## Tracking",
-        "",
-        context,
-        "",
-        "Medians over the trials of each condition and method; settled: trials that settled "
-        "after every change of k0, of those with a change. Per trial: `tracking_metrics.csv`.",
-        "",
-        md_table(*tracking_summary_rows(summary)),
-        "",
-    ])
+    return "\n".join(
+        [
+            "## Tracking",
+            "",
+            context,
+            "",
+            "Medians over the trials of each condition and method; settled: trials that settled "
+            "after every change of k0, of those with a change. Per trial: `tracking_metrics.csv`.",
+            "",
+            md_table(*tracking_summary_rows(summary)),
+            "",
+        ]
+    )
 
 
 def summary_markdown(
@@ -352,8 +482,7 @@ def summary_markdown(
         "",
     ]
     for c in claims:
-        parts.append(f"- **{c.key} {c.title}: {c.verdict}** ({c.holds}). Rule: {c.rule}. "
-                     f"{c.text}")
+        parts.append(f"- **{c.key} {c.title}: {c.verdict}** ({c.holds}). Rule: {c.rule}. {c.text}")
     parts += [
         "",
         "## Error by condition",
@@ -381,8 +510,12 @@ def summary_markdown(
         "",
     ]
     if flagged:
-        parts += ["## Flagged trials", "",
-                  md_table(["Trial", "Condition", "flags"], [list(r) for r in flagged]), ""]
+        parts += [
+            "## Flagged trials",
+            "",
+            md_table(["Trial", "Condition", "flags"], [list(r) for r in flagged]),
+            "",
+        ]
     parts.append("Per trial (k̂ of each method, k_ref, APE, signed error): `trials.csv`.")
     parts.append("")
     if tracking is not None:
@@ -401,15 +534,20 @@ def condition_count_text(summary: pl.DataFrame, k0: K0Labels = _NO_LABELS) -> st
     pairs = {(str(r["axis"]), r["k0_nominal"]) for r in cond.iter_rows(named=True)}
     k0s = sorted({k for _, k in pairs if k is not None})
     if any(k0.varies(a, k) for a, k in pairs):  # each K0 with its unit, by value
-        names = [k0.k0(a, k) for k in [*k0s, None] for a in sorted({a for a, _ in pairs})
-                 if (a, k) in pairs]
+        names = [
+            k0.k0(a, k)
+            for k in [*k0s, None]
+            for a in sorted({a for a, _ in pairs})
+            if (a, k) in pairs
+        ]
         k0_text = ", ".join(dict.fromkeys(names))
     else:
         k0_text = ", ".join(f"{k:g}" for k in k0s) + (" N/m" if k0s else "")
         if None in cond["k0_nominal"].to_list():
             k0_text = (k0_text + ", " if k0s else "") + "n/a"
     delays = sorted(set(cond["delay_s"].to_list()))
-    return (f"{cond.height} condition{'s' if cond.height != 1 else ''} "
-            f"({', '.join(axes)} axis; K0 {k0_text}; "
-            f"δ {', '.join(fmt_s(d) for d in delays)} s)")
-
+    return (
+        f"{cond.height} condition{'s' if cond.height != 1 else ''} "
+        f"({', '.join(axes)} axis; K0 {k0_text}; "
+        f"δ {', '.join(fmt_s(d) for d in delays)} s)"
+    )

@@ -33,9 +33,14 @@ CLAIM_PROFILE = "ramps"
 
 #: Per-trial columns put in front of the estimator's rows in velocity_index.csv and
 #: velocity_bins.csv, with their polars types (``limb``, ``profile``: the trials columns).
-TRIAL_COLUMNS: dict[str, Any] = {"trial_id": pl.String, "axis": pl.String, "limb": pl.String,
-                                 "profile": pl.String, "delay_s": pl.Float64,
-                                 "repeat": pl.Int64}
+TRIAL_COLUMNS: dict[str, Any] = {
+    "trial_id": pl.String,
+    "axis": pl.String,
+    "limb": pl.String,
+    "profile": pl.String,
+    "delay_s": pl.Float64,
+    "repeat": pl.Int64,
+}
 _STRINGS = ("trial_id", "method")
 _INTS = ("bin", "n")
 
@@ -44,8 +49,7 @@ def _types(units: dict[str, str]) -> dict[str, Any]:
     out = dict(TRIAL_COLUMNS)
     for name in units:
         if name not in out:
-            out[name] = (pl.String if name in _STRINGS else
-                         pl.Int64 if name in _INTS else pl.Float64)
+            out[name] = pl.String if name in _STRINGS else pl.Int64 if name in _INTS else pl.Float64
     return out
 
 
@@ -56,37 +60,45 @@ BIN_TYPES: dict[str, Any] = _types(BIN_UNITS)
 
 #: velocity_separation.csv, in order.
 SEPARATION_TYPES: dict[str, Any] = {
-    "axis": pl.String, "profile": pl.String, "delay_s": pl.Float64, "method": pl.String,
-    "n_pairs": pl.Int64, "n_greater": pl.Int64, "frac_greater": pl.Float64,
-    "n_disjoint": pl.Int64, "frac_disjoint": pl.Float64, "vdi_median_on": pl.Float64,
-    "vdi_median_off": pl.Float64, "diff_median": pl.Float64, "holds": pl.Boolean,
+    "axis": pl.String,
+    "profile": pl.String,
+    "delay_s": pl.Float64,
+    "method": pl.String,
+    "n_pairs": pl.Int64,
+    "n_greater": pl.Int64,
+    "frac_greater": pl.Float64,
+    "n_disjoint": pl.Int64,
+    "frac_disjoint": pl.Float64,
+    "vdi_median_on": pl.Float64,
+    "vdi_median_off": pl.Float64,
+    "diff_median": pl.Float64,
+    "holds": pl.Boolean,
     "holds_disjoint": pl.Boolean,
 }
 
 
 def _order(frame: pl.DataFrame, by: Sequence[str]) -> pl.DataFrame:
-    method_rank = pl.col("method").replace_strict(list(FITS), list(range(len(FITS))),
-                                                  default=len(FITS), return_dtype=pl.Int64)
+    method_rank = pl.col("method").replace_strict(
+        list(FITS), list(range(len(FITS))), default=len(FITS), return_dtype=pl.Int64
+    )
     keys = [method_rank if c == "method" else pl.col(c) for c in by]
     return frame.sort(keys, nulls_last=True, maintain_order=True)
 
 
-def trial_frame(rows: Sequence[dict[str, Any]], trials: dict[str, dict[str, Any]],
-                types: dict[str, Any]) -> pl.DataFrame:
+def trial_frame(
+    rows: Sequence[dict[str, Any]], trials: dict[str, dict[str, Any]], types: dict[str, Any]
+) -> pl.DataFrame:
     """Rows of :func:`dsest.estimators.velocity.velocity_index` (``types`` =
     :data:`INDEX_TYPES`) or ``velocity_bins`` (:data:`BIN_TYPES`) with each trial's
     ``axis, limb, profile, delay_s, repeat`` from ``trials`` (trial id -> those values),
     sorted by axis, profile, limb, delay, repeat, method (and bin)."""
-    data = [{**{c: trials.get(r["trial_id"], {}).get(c) for c in TRIAL_COLUMNS}, **r}
-            for r in rows]
-    frame = pl.DataFrame(data, schema=types, orient="row") if data else pl.DataFrame(
-        schema=types)
+    data = [{**{c: trials.get(r["trial_id"], {}).get(c) for c in TRIAL_COLUMNS}, **r} for r in rows]
+    frame = pl.DataFrame(data, schema=types, orient="row") if data else pl.DataFrame(schema=types)
     by = ["axis", "profile", "limb", "delay_s", "repeat", "trial_id", "method"]
     return _order(frame, by + (["bin"] if "bin" in types else []))
 
 
-def separation(index: pl.DataFrame, on: str = REFLEX_ON, off: str = REFLEX_OFF
-               ) -> pl.DataFrame:
+def separation(index: pl.DataFrame, on: str = REFLEX_ON, off: str = REFLEX_OFF) -> pl.DataFrame:
     """velocity_separation.csv from velocity_index.csv: per axis × profile × delay × method,
     over the repeats that have both limbs with an index, how often ``on``'s VDI is above
     ``off``'s and how often its interval lies wholly above (module docstring); the
@@ -98,39 +110,49 @@ def separation(index: pl.DataFrame, on: str = REFLEX_ON, off: str = REFLEX_OFF
     a = index.filter(pl.col("limb") == on).select(*keys, *cols)
     b = index.filter(pl.col("limb") == off).select(*keys, *cols)
     pairs = a.join(b, on=keys, suffix="_off", nulls_equal=True).filter(
-        pl.col("vdi").is_not_null() & pl.col("vdi_off").is_not_null())
+        pl.col("vdi").is_not_null() & pl.col("vdi_off").is_not_null()
+    )
     if pairs.height == 0:
         return pl.DataFrame(schema=SEPARATION_TYPES)
     disjoint = (pl.col("vdi_ci_low") > pl.col("vdi_ci_high_off")).fill_null(False)
-    out = pairs.group_by("axis", "profile", "delay_s", "method").agg(
-        pl.len().cast(pl.Int64).alias("n_pairs"),
-        (pl.col("vdi") > pl.col("vdi_off")).sum().cast(pl.Int64).alias("n_greater"),
-        disjoint.sum().cast(pl.Int64).alias("n_disjoint"),
-        pl.col("vdi").median().alias("vdi_median_on"),
-        pl.col("vdi_off").median().alias("vdi_median_off"),
-        (pl.col("vdi") - pl.col("vdi_off")).median().alias("diff_median"),
-    ).with_columns(
-        (pl.col("n_greater") / pl.col("n_pairs")).alias("frac_greater"),
-        (pl.col("n_disjoint") / pl.col("n_pairs")).alias("frac_disjoint"),
-    ).with_columns(
-        (pl.col("frac_greater") >= HOLDS_FRACTION).alias("holds"),
-        (pl.col("frac_disjoint") >= HOLDS_FRACTION).alias("holds_disjoint"),
+    out = (
+        pairs.group_by("axis", "profile", "delay_s", "method")
+        .agg(
+            pl.len().cast(pl.Int64).alias("n_pairs"),
+            (pl.col("vdi") > pl.col("vdi_off")).sum().cast(pl.Int64).alias("n_greater"),
+            disjoint.sum().cast(pl.Int64).alias("n_disjoint"),
+            pl.col("vdi").median().alias("vdi_median_on"),
+            pl.col("vdi_off").median().alias("vdi_median_off"),
+            (pl.col("vdi") - pl.col("vdi_off")).median().alias("diff_median"),
+        )
+        .with_columns(
+            (pl.col("n_greater") / pl.col("n_pairs")).alias("frac_greater"),
+            (pl.col("n_disjoint") / pl.col("n_pairs")).alias("frac_disjoint"),
+        )
+        .with_columns(
+            (pl.col("frac_greater") >= HOLDS_FRACTION).alias("holds"),
+            (pl.col("frac_disjoint") >= HOLDS_FRACTION).alias("holds_disjoint"),
+        )
     )
     return _order(out.select(list(SEPARATION_TYPES)), ["axis", "profile", "method", "delay_s"])
 
 
-def lost_with_delay(sep: pl.DataFrame, method: str, axis: str, profile: str
-                    ) -> tuple[bool, list[tuple[float, float, float]]] | None:
+def lost_with_delay(
+    sep: pl.DataFrame, method: str, axis: str, profile: str
+) -> tuple[bool, list[tuple[float, float, float]]] | None:
     """Whether ``method``'s separation is lost with delay in one axis × profile: it holds at
     the shortest delay (``frac_greater`` at least :data:`HOLDS_FRACTION`) and not at the
     longest. Returns ``(lost, [(delay_s, diff_median, frac_greater), ...])`` by delay, or None
     with fewer than two delays."""
-    g = sep.filter((pl.col("method") == method) & (pl.col("axis") == axis)
-                   & (pl.col("profile") == profile)).sort("delay_s")
+    g = sep.filter(
+        (pl.col("method") == method) & (pl.col("axis") == axis) & (pl.col("profile") == profile)
+    ).sort("delay_s")
     if g.height < 2:
         return None
-    series = [(float(r["delay_s"]), float(r["diff_median"]), float(r["frac_greater"]))
-              for r in g.iter_rows(named=True)]
+    series = [
+        (float(r["delay_s"]), float(r["diff_median"]), float(r["frac_greater"]))
+        for r in g.iter_rows(named=True)
+    ]
     lost = series[0][2] >= HOLDS_FRACTION and series[-1][2] < HOLDS_FRACTION
     return lost, series
 
@@ -143,22 +165,34 @@ def _ms(delay_s: float) -> str:
     return f"{delay_s * 1000:g} ms"
 
 
-def _separation_claim(sep: pl.DataFrame, key: str, method: str, column: str,
-                      profile: str) -> Claim:
+def _separation_claim(sep: pl.DataFrame, key: str, method: str, column: str, profile: str) -> Claim:
     from dsest.reports.figures_velocity import method_label as label
 
     intervals = column == "frac_disjoint"
-    what = "its interval lies above the non-spastic one's" if intervals else \
-        "its VDI is above the non-spastic limb's"
-    title = (f"{label(method)}: the spastic limb's {'interval' if intervals else 'VDI'} is "
-             f"above the non-spastic's on {profile} at every delay")
-    rule = (f"per axis × delay, in at least {HOLDS_FRACTION * 100:g} % of the repeats "
-            f"(paired by repeat) the spastic trial's {what}")
+    what = (
+        "its interval lies above the non-spastic one's"
+        if intervals
+        else "its VDI is above the non-spastic limb's"
+    )
+    title = (
+        f"{label(method)}: the spastic limb's {'interval' if intervals else 'VDI'} is "
+        f"above the non-spastic's on {profile} at every delay"
+    )
+    rule = (
+        f"per axis × delay, in at least {HOLDS_FRACTION * 100:g} % of the repeats "
+        f"(paired by repeat) the spastic trial's {what}"
+    )
     g = sep.filter((pl.col("method") == method) & (pl.col("profile") == profile)).sort(
-        "axis", "delay_s")
+        "axis", "delay_s"
+    )
     if g.height == 0:
-        return Claim(key, title, rule, UNTESTABLE, f"The data has no {profile} trials of both "
-                     f"limbs with a {label(method)} index.")
+        return Claim(
+            key,
+            title,
+            rule,
+            UNTESTABLE,
+            f"The data has no {profile} trials of both limbs with a {label(method)} index.",
+        )
     parts, exceptions = [], []
     agree = 0
     for r in g.iter_rows(named=True):
@@ -169,18 +203,27 @@ def _separation_claim(sep: pl.DataFrame, key: str, method: str, column: str,
         parts.append(item)
         if not ok:
             exceptions.append(item)
-    return Claim(key, title, rule, verdict(agree, g.height),
-                 f"{agree} of {g.height} axis × delay cells: " + "; ".join(parts) + ".",
-                 agree, g.height, exceptions)
+    return Claim(
+        key,
+        title,
+        rule,
+        verdict(agree, g.height),
+        f"{agree} of {g.height} axis × delay cells: " + "; ".join(parts) + ".",
+        agree,
+        g.height,
+        exceptions,
+    )
 
 
 def _lost_claim(sep: pl.DataFrame, key: str, profile: str, method: str = "naive") -> Claim:
     from dsest.reports.figures_velocity import method_label as label
 
     title = f"{label(method)} loses the separation with delay on {profile}"
-    rule = (f"per axis, the spastic VDI is above the non-spastic one in at least "
-            f"{HOLDS_FRACTION * 100:g} % of the repeats at the shortest delay and not at the "
-            "longest")
+    rule = (
+        f"per axis, the spastic VDI is above the non-spastic one in at least "
+        f"{HOLDS_FRACTION * 100:g} % of the repeats at the shortest delay and not at the "
+        "longest"
+    )
     parts, exceptions = [], []
     agree = tested = 0
     for axis in sorted(set(sep.filter(pl.col("profile") == profile)["axis"].to_list())):
@@ -190,17 +233,30 @@ def _lost_claim(sep: pl.DataFrame, key: str, profile: str, method: str = "naive"
         lost, series = got
         tested += 1
         agree += lost
-        item = f"{axis}: " + " → ".join(f"{_pct(f)} ({_ms(t)}, median difference {d:+.3f})"
-                                        for t, d, f in series)
+        item = f"{axis}: " + " → ".join(
+            f"{_pct(f)} ({_ms(t)}, median difference {d:+.3f})" for t, d, f in series
+        )
         parts.append(item)
         if not lost:
             exceptions.append(axis)
     if tested == 0:
-        return Claim(key, title, rule, UNTESTABLE, f"The data has no {profile} trials of both "
-                     f"limbs at two or more delays.")
-    return Claim(key, title, rule, verdict(agree, tested),
-                 "Repeats with the spastic VDI above, by delay: " + "; ".join(parts) + ".",
-                 agree, tested, exceptions)
+        return Claim(
+            key,
+            title,
+            rule,
+            UNTESTABLE,
+            f"The data has no {profile} trials of both limbs at two or more delays.",
+        )
+    return Claim(
+        key,
+        title,
+        rule,
+        verdict(agree, tested),
+        "Repeats with the spastic VDI above, by delay: " + "; ".join(parts) + ".",
+        agree,
+        tested,
+        exceptions,
+    )
 
 
 def claims(sep: pl.DataFrame, profile: str = CLAIM_PROFILE) -> list[Claim]:
@@ -209,8 +265,10 @@ def claims(sep: pl.DataFrame, profile: str = CLAIM_PROFILE) -> list[Claim]:
     reference); V5 NWLS's intervals separate them as often; V6 naive, which ignores the delay,
     separates them at the shortest delay and no longer at the longest (a finding either way,
     not a requirement)."""
-    out = [_separation_claim(sep, f"V{i + 1}", m, "frac_greater", profile)
-           for i, m in enumerate(("nwls", "ols", "naive", "reference"))]
+    out = [
+        _separation_claim(sep, f"V{i + 1}", m, "frac_greater", profile)
+        for i, m in enumerate(("nwls", "ols", "naive", "reference"))
+    ]
     out.append(_separation_claim(sep, "V5", "nwls", "frac_disjoint", profile))
     out.append(_lost_claim(sep, "V6", profile))
     return out
@@ -218,8 +276,10 @@ def claims(sep: pl.DataFrame, profile: str = CLAIM_PROFILE) -> list[Claim]:
 
 def claim_rows(claim_list: Sequence[Claim]) -> tuple[list[str], list[list[str]]]:
     """The claims for people: key, claim, holds, numbers."""
-    return (["", "Claim", "Holds", "Numbers"],
-            [[c.key, c.title, c.holds, c.text] for c in claim_list])
+    return (
+        ["", "Claim", "Holds", "Numbers"],
+        [[c.key, c.title, c.holds, c.text] for c in claim_list],
+    )
 
 
 def separation_rows(sep: pl.DataFrame) -> tuple[list[str], list[list[str]]]:
@@ -227,47 +287,75 @@ def separation_rows(sep: pl.DataFrame) -> tuple[list[str], list[list[str]]]:
     fractions in %, a cell that holds in bold."""
     from dsest.reports.figures_velocity import method_label as label
 
-    head = ["Axis", "Profile", "δ (ms)", "Method", "Pairs", "VDI above", "Interval above",
-            "Median VDI spastic", "Median VDI non-spastic", "Median difference"]
+    head = [
+        "Axis",
+        "Profile",
+        "δ (ms)",
+        "Method",
+        "Pairs",
+        "VDI above",
+        "Interval above",
+        "Median VDI spastic",
+        "Median VDI non-spastic",
+        "Median difference",
+    ]
     rows = []
     for r in sep.iter_rows(named=True):
         greater = _pct(r["frac_greater"])
         disjoint = _pct(r["frac_disjoint"])
-        rows.append([str(r["axis"]).upper(), str(r["profile"]), f"{r['delay_s'] * 1000:g}",
-                     label(r["method"]), str(r["n_pairs"]),
-                     f"**{greater}**" if r["holds"] else greater,
-                     f"**{disjoint}**" if r["holds_disjoint"] else disjoint,
-                     f"{r['vdi_median_on']:.3f}", f"{r['vdi_median_off']:.3f}",
-                     f"{r['diff_median']:+.3f}"])
+        rows.append(
+            [
+                str(r["axis"]).upper(),
+                str(r["profile"]),
+                f"{r['delay_s'] * 1000:g}",
+                label(r["method"]),
+                str(r["n_pairs"]),
+                f"**{greater}**" if r["holds"] else greater,
+                f"**{disjoint}**" if r["holds_disjoint"] else disjoint,
+                f"{r['vdi_median_on']:.3f}",
+                f"{r['vdi_median_off']:.3f}",
+                f"{r['diff_median']:+.3f}",
+            ]
+        )
     return head, rows
 
 
-CLAIMS_INTRO = ("Checked on the {profile} profile (slow to fast stretches), paired by repeat: "
-                "a claim holds in an axis × delay cell when at least {pct:g} % of the repeats "
-                "agree. Holds: yes, no, or how many of the cells agree. V6 is a finding either "
-                "way: whether the naive index, which ignores the delay, loses separation.")
-SEPARATION_INTRO = ("Per axis × profile × delay × method, over the repeats with both limbs: "
-                    "how often the spastic trial's VDI is above the non-spastic one's "
-                    "(VDI above), how often its interval lies wholly above (interval above; "
-                    "a missing interval counts as overlapping), the medians of both and of "
-                    "the paired difference. Bold: at least {pct:g} %.")
+CLAIMS_INTRO = (
+    "Checked on the {profile} profile (slow to fast stretches), paired by repeat: "
+    "a claim holds in an axis × delay cell when at least {pct:g} % of the repeats "
+    "agree. Holds: yes, no, or how many of the cells agree. V6 is a finding either "
+    "way: whether the naive index, which ignores the delay, loses separation."
+)
+SEPARATION_INTRO = (
+    "Per axis × profile × delay × method, over the repeats with both limbs: "
+    "how often the spastic trial's VDI is above the non-spastic one's "
+    "(VDI above), how often its interval lies wholly above (interval above; "
+    "a missing interval counts as overlapping), the medians of both and of "
+    "the paired difference. Bold: at least {pct:g} %."
+)
 
 
 def intro(trials: dict[str, dict[str, Any]], with_robot: bool, window_s: float) -> str:
     """The section's first paragraph: what was computed on which trials, and how."""
     limbs = sorted({str(t.get("limb")) for t in trials.values()})
     profiles = sorted({str(t.get("profile")) for t in trials.values()})
-    robot = ("with the robots' own inertia, damping and dry friction taken off, as in the "
-             "results' estimate (--robot)" if with_robot else "without the robots' dynamics")
-    return (f"{len(trials)} simulated limb trials (limbs: {', '.join(limbs)}; expert "
-            f"profiles: {', '.join(profiles)}). Per trial and method, the stiffness in five "
-            "bins of stretch velocity s = sign(d)·v of equal sample counts (the force per "
-            "displacement the limb opposes at that speed), and the velocity-dependence "
-            "index VDI = c v95² / (k d95) of the stiffness-and-damping regression with a "
-            "quadratic viscosity c v|v| (0 for a spring and a damper, above 0 when the "
-            "resistance grows faster than linearly with speed, as a stretch reflex makes "
-            f"it); velocities by the {window_s * 1000:g} ms differentiator of the "
-            f"estimate, {robot} (docs/estimators.md, \"Velocity dependence\"). The tables "
-            "and figures above group the trials by axis × K0 × delay only: these limbs "
-            "share K0, so they pool both limbs and every profile; this section separates "
-            "them.")
+    robot = (
+        "with the robots' own inertia, damping and dry friction taken off, as in the "
+        "results' estimate (--robot)"
+        if with_robot
+        else "without the robots' dynamics"
+    )
+    return (
+        f"{len(trials)} simulated limb trials (limbs: {', '.join(limbs)}; expert "
+        f"profiles: {', '.join(profiles)}). Per trial and method, the stiffness in five "
+        "bins of stretch velocity s = sign(d)·v of equal sample counts (the force per "
+        "displacement the limb opposes at that speed), and the velocity-dependence "
+        "index VDI = c v95² / (k d95) of the stiffness-and-damping regression with a "
+        "quadratic viscosity c v|v| (0 for a spring and a damper, above 0 when the "
+        "resistance grows faster than linearly with speed, as a stretch reflex makes "
+        f"it); velocities by the {window_s * 1000:g} ms differentiator of the "
+        f'estimate, {robot} (docs/estimators.md, "Velocity dependence"). The tables '
+        "and figures above group the trials by axis × K0 × delay only: these limbs "
+        "share K0, so they pool both limbs and every profile; this section separates "
+        "them."
+    )

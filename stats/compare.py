@@ -42,14 +42,31 @@ METHOD_PAIRS: tuple[tuple[str, str], ...] = (("ols", "naive"), ("nwls", "naive")
 MIN_N = 2
 
 _STATS_SCHEMA = {
-    "n_a": pl.Int64, "n_b": pl.Int64, "u": pl.Float64, "p_value": pl.Float64,
-    "p_holm": pl.Float64, "effect_size": pl.Float64, "median_a": pl.Float64,
+    "n_a": pl.Int64,
+    "n_b": pl.Int64,
+    "u": pl.Float64,
+    "p_value": pl.Float64,
+    "p_holm": pl.Float64,
+    "effect_size": pl.Float64,
+    "median_a": pl.Float64,
     "median_b": pl.Float64,
 }
-METHODS_SCHEMA = {"axis": pl.String, "k0_nominal": pl.Float64, "delay_s": pl.Float64,
-                  "method_a": pl.String, "method_b": pl.String, **_STATS_SCHEMA}
-DELAYS_SCHEMA = {"axis": pl.String, "k0_nominal": pl.Float64, "method": pl.String,
-                 "delay_a_s": pl.Float64, "delay_b_s": pl.Float64, **_STATS_SCHEMA}
+METHODS_SCHEMA = {
+    "axis": pl.String,
+    "k0_nominal": pl.Float64,
+    "delay_s": pl.Float64,
+    "method_a": pl.String,
+    "method_b": pl.String,
+    **_STATS_SCHEMA,
+}
+DELAYS_SCHEMA = {
+    "axis": pl.String,
+    "k0_nominal": pl.Float64,
+    "method": pl.String,
+    "delay_a_s": pl.Float64,
+    "delay_b_s": pl.Float64,
+    **_STATS_SCHEMA,
+}
 
 
 @dataclass
@@ -84,21 +101,32 @@ def _stats_row(a: np.ndarray, b: np.ndarray, test: str) -> dict:
         res = ranktests.signed_rank(a, b)
     else:
         res = ranktests.rank_sum(a, b)
-    return {"n_a": res.n_a, "n_b": res.n_b, "u": res.statistic, "p_value": res.p_value,
-            "effect_size": res.effect_size}
+    return {
+        "n_a": res.n_a,
+        "n_b": res.n_b,
+        "u": res.statistic,
+        "p_value": res.p_value,
+        "effect_size": res.effect_size,
+    }
 
 
 def _empty_stats(n_a: int, n_b: int, a: np.ndarray, b: np.ndarray) -> dict:
-    return {"n_a": n_a, "n_b": n_b, "u": None, "p_value": None, "effect_size": None,
-            "median_a": _median(a), "median_b": _median(b)}
+    return {
+        "n_a": n_a,
+        "n_b": n_b,
+        "u": None,
+        "p_value": None,
+        "effect_size": None,
+        "median_a": _median(a),
+        "median_b": _median(b),
+    }
 
 
 def _finish(rows: list[dict], schema: dict) -> pl.DataFrame:
     adjusted = holm([r["p_value"] for r in rows])
     for row, p in zip(rows, adjusted, strict=True):
         row["p_holm"] = p
-    return pl.DataFrame(rows, schema=schema, orient="row") if rows else pl.DataFrame(
-        schema=schema)
+    return pl.DataFrame(rows, schema=schema, orient="row") if rows else pl.DataFrame(schema=schema)
 
 
 def _ape_by_trial(frame: pl.DataFrame) -> dict[str, float]:
@@ -107,12 +135,17 @@ def _ape_by_trial(frame: pl.DataFrame) -> dict[str, float]:
 
 
 def _power_note(label: str, what: str, n_a: int, n_b: int, test: str, alpha: float) -> str | None:
-    floor = (ranktests.min_exact_p_paired(n_a) if test == SIGNED_RANK
-             else ranktests.min_exact_p(n_a, n_b))
+    floor = (
+        ranktests.min_exact_p_paired(n_a)
+        if test == SIGNED_RANK
+        else ranktests.min_exact_p(n_a, n_b)
+    )
     if floor >= alpha:
         sizes = f"{n_a} pairs" if test == SIGNED_RANK else f"n = {n_a} vs {n_b}"
-        return (f"{label}: {what}: with {sizes} the smallest possible p is {floor:.3g}, "
-                f"so p < {alpha:g} cannot be reached")
+        return (
+            f"{label}: {what}: with {sizes} the smallest possible p is {floor:.3g}, "
+            f"so p < {alpha:g} cannot be reached"
+        )
     return None
 
 
@@ -129,9 +162,12 @@ def _select(results: pl.DataFrame, keys: Sequence[str], values: Sequence) -> pl.
     return results.filter(expr)
 
 
-def method_tests(results: pl.DataFrame, test: str = RANK_SUM,
-                 pairs: Sequence[tuple[str, str]] = METHOD_PAIRS,
-                 alpha: float = 0.05) -> Family:
+def method_tests(
+    results: pl.DataFrame,
+    test: str = RANK_SUM,
+    pairs: Sequence[tuple[str, str]] = METHOD_PAIRS,
+    alpha: float = 0.05,
+) -> Family:
     """The methods family: within each condition, every pair of ``pairs`` present.
 
     ``results`` holds one row per trial x method with the CONDITION columns,
@@ -148,8 +184,10 @@ def method_tests(results: pl.DataFrame, test: str = RANK_SUM,
     notes: list[str] = []
     if len(pairs) < len(all_pairs):
         missing = [f"{a} vs {b}" for a, b in all_pairs if (a, b) not in pairs]
-        notes.append(f"the results hold only {', '.join(m for m in METHODS if m in present)}: "
-                     f"no {', '.join(missing)} comparison")
+        notes.append(
+            f"the results hold only {', '.join(m for m in METHODS if m in present)}: "
+            f"no {', '.join(missing)} comparison"
+        )
     for cond in _conditions(results, CONDITION):
         frame = _select(results, CONDITION, cond)
         label = condition_label(*cond)
@@ -164,8 +202,10 @@ def method_tests(results: pl.DataFrame, test: str = RANK_SUM,
                 b = np.array([gb[t] for t in common], dtype=float)
                 enough = len(common) >= MIN_N
                 if enough and len(common) < max(len(ga), len(gb)):
-                    notes.append(f"{label}: {ma} vs {mb}: paired on the {len(common)} trials "
-                                 f"with an APE for both")
+                    notes.append(
+                        f"{label}: {ma} vs {mb}: paired on the {len(common)} trials "
+                        f"with an APE for both"
+                    )
                 if not enough:
                     untested.append(f"{ma} vs {mb}: {len(common)} paired trial(s)")
             else:
@@ -183,8 +223,10 @@ def method_tests(results: pl.DataFrame, test: str = RANK_SUM,
             if note:
                 notes.append(note)
         if untested:
-            notes.append(f"{label}: no test where a group has fewer than {MIN_N} trials with an "
-                         f"APE ({'; '.join(untested)})")
+            notes.append(
+                f"{label}: no test where a group has fewer than {MIN_N} trials with an "
+                f"APE ({'; '.join(untested)})"
+            )
     return Family(_finish(rows, METHODS_SCHEMA), test, notes)
 
 
@@ -214,19 +256,31 @@ def delay_tests(results: pl.DataFrame, alpha: float = 0.05) -> Family:
             if short:
                 notes.append(
                     f"{label}, {method}: fewer than {MIN_N} trials with an APE at "
-                    f"{', '.join(f'{d * 1000:g} ms' for d in short)}; no delay test there")
+                    f"{', '.join(f'{d * 1000:g} ms' for d in short)}; no delay test there"
+                )
             for i, da in enumerate(delays):
-                for db in delays[i + 1:]:
+                for db in delays[i + 1 :]:
                     a, b = values[da], values[db]
-                    key = {"axis": axis, "k0_nominal": k0, "method": method,
-                           "delay_a_s": da, "delay_b_s": db}
+                    key = {
+                        "axis": axis,
+                        "k0_nominal": k0,
+                        "method": method,
+                        "delay_a_s": da,
+                        "delay_b_s": db,
+                    }
                     if a.size < MIN_N or b.size < MIN_N:
                         rows.append(key | _empty_stats(a.size, b.size, a, b))
                         continue
                     stats = _stats_row(a, b, RANK_SUM)
                     rows.append(key | stats | {"median_a": _median(a), "median_b": _median(b)})
-                    note = _power_note(f"{label}, {method}", f"{da * 1000:g} vs {db * 1000:g} ms",
-                                       a.size, b.size, RANK_SUM, alpha)
+                    note = _power_note(
+                        f"{label}, {method}",
+                        f"{da * 1000:g} vs {db * 1000:g} ms",
+                        a.size,
+                        b.size,
+                        RANK_SUM,
+                        alpha,
+                    )
                     if note:
                         notes.append(note)
     return Family(_finish(rows, DELAYS_SCHEMA), RANK_SUM, notes)

@@ -13,8 +13,9 @@ def holm(p_values: Sequence[float | None]) -> list[float | None]:
     ``min(1, max_{j <= i} (m - j + 1) p_(j))``. ``None`` or NaN entries (tests not
     performed) stay ``None`` and do not count in the family size ``m``, as in R.
     """
-    present = [(i, float(p)) for i, p in enumerate(p_values)
-               if p is not None and not math.isnan(float(p))]
+    present = [
+        (i, float(p)) for i, p in enumerate(p_values) if p is not None and not math.isnan(float(p))
+    ]
     for _, p in present:
         if not 0.0 <= p <= 1.0:
             raise ValueError(f"p-value {p} is outside [0, 1]")

@@ -39,12 +39,12 @@ class PowerPoint:
     high: float
 
 
-def binomial_interval(successes: int, trials: int, level: float = POWER_CI_LEVEL
-                      ) -> tuple[float, float]:
+def binomial_interval(
+    successes: int, trials: int, level: float = POWER_CI_LEVEL
+) -> tuple[float, float]:
     """The exact (Clopper–Pearson) interval of a proportion ``successes / trials``."""
     if trials < 1 or not 0 <= successes <= trials:
-        raise ValueError(f"need 0 <= successes <= trials and trials >= 1, got "
-                         f"{successes}/{trials}")
+        raise ValueError(f"need 0 <= successes <= trials and trials >= 1, got {successes}/{trials}")
     ci = binomtest(successes, trials).proportion_ci(confidence_level=level, method="exact")
     return float(ci.low), float(ci.high)
 
@@ -60,8 +60,13 @@ def detects(a: ArrayLike, b: ArrayLike, alpha: float) -> bool:
     return rank_sum(x, y).p_value < alpha
 
 
-def power_curve(k_a: ArrayLike, k_b: ArrayLike, ns: Sequence[int], alpha: float = 0.05,
-                level: float = POWER_CI_LEVEL) -> list[PowerPoint]:
+def power_curve(
+    k_a: ArrayLike,
+    k_b: ArrayLike,
+    ns: Sequence[int],
+    alpha: float = 0.05,
+    level: float = POWER_CI_LEVEL,
+) -> list[PowerPoint]:
     """The power of the rank-sum test at each ``n`` of ``ns`` from simulated estimates.
 
     ``k_a``, ``k_b``: shape (experiments, n_max), N/m (any unit: the test is on ranks),
@@ -85,8 +90,9 @@ def power_curve(k_a: ArrayLike, k_b: ArrayLike, ns: Sequence[int], alpha: float 
     return out
 
 
-def smallest_n(points: Sequence[PowerPoint], target: float, conservative: bool = False
-               ) -> int | None:
+def smallest_n(
+    points: Sequence[PowerPoint], target: float, conservative: bool = False
+) -> int | None:
     """The smallest ``n`` whose power reaches ``target`` (``conservative``: whose interval's
     lower end does), or None when none does. ``points`` in increasing ``n``."""
     for p in points:

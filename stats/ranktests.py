@@ -87,12 +87,12 @@ def rank_sum(a: ArrayLike, b: ArrayLike) -> TestResult:
     if exact:
         res = mannwhitneyu(x, y, alternative="two-sided", method="exact")
     else:
-        res = mannwhitneyu(x, y, alternative="two-sided", method="asymptotic",
-                           use_continuity=True)
+        res = mannwhitneyu(x, y, alternative="two-sided", method="asymptotic", use_continuity=True)
     u = float(res.statistic)
     p = 1.0 if np.all(pooled == pooled[0]) else float(res.pvalue)
-    return TestResult(statistic=u, p_value=p, exact=exact, n_a=m, n_b=n,
-                      effect_size=rank_biserial(u, m, n))
+    return TestResult(
+        statistic=u, p_value=p, exact=exact, n_a=m, n_b=n, effect_size=rank_biserial(u, m, n)
+    )
 
 
 def signed_rank(a: ArrayLike, b: ArrayLike) -> TestResult:
@@ -112,17 +112,28 @@ def signed_rank(a: ArrayLike, b: ArrayLike) -> TestResult:
     nonzero = d[d != 0]
     n = int(nonzero.size)
     if n == 0:
-        return TestResult(statistic=0.0, p_value=1.0, exact=False, n_a=0, n_b=0,
-                          effect_size=0.0)
+        return TestResult(statistic=0.0, p_value=1.0, exact=False, n_a=0, n_b=0, effect_size=0.0)
     absd = np.abs(nonzero)
     v = float(rankdata(absd)[nonzero > 0].sum())
     exact = n < EXACT_MAX_N and n == d.size and not _has_ties(absd)
     with warnings.catch_warnings():  # scipy < 1.13 warns below n = 10; R's rule decides here
         warnings.filterwarnings("ignore", "Sample size too small for normal approximation")
-        res = wilcoxon(x, y, zero_method="wilcox", correction=True,
-                       alternative="two-sided", method="exact" if exact else "approx")
-    return TestResult(statistic=v, p_value=float(res.pvalue), exact=exact, n_a=n, n_b=n,
-                      effect_size=matched_pairs_rank_biserial(v, n))
+        res = wilcoxon(
+            x,
+            y,
+            zero_method="wilcox",
+            correction=True,
+            alternative="two-sided",
+            method="exact" if exact else "approx",
+        )
+    return TestResult(
+        statistic=v,
+        p_value=float(res.pvalue),
+        exact=exact,
+        n_a=n,
+        n_b=n,
+        effect_size=matched_pairs_rank_biserial(v, n),
+    )
 
 
 def min_exact_p(n_a: int, n_b: int) -> float:

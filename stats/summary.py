@@ -17,17 +17,37 @@ CONDITION: tuple[str, ...] = ("axis", "k0_nominal", "delay_s")
 
 #: Columns of summary.csv, in order: APE and signed error in %, k in N/m, delay in s.
 SUMMARY_COLUMNS: tuple[str, ...] = (
-    "axis", "k0_nominal", "delay_s", "method", "n", "ape_median", "ape_q1", "ape_q3",
-    "signed_median", "signed_q1", "signed_q3", "mean_k_hat", "mean_k_ref",
+    "axis",
+    "k0_nominal",
+    "delay_s",
+    "method",
+    "n",
+    "ape_median",
+    "ape_q1",
+    "ape_q3",
+    "signed_median",
+    "signed_q1",
+    "signed_q3",
+    "mean_k_hat",
+    "mean_k_ref",
 )
 
 #: Per-trial columns of trials.csv before the per-method ones (those present are written).
-TRIAL_KEYS: tuple[str, ...] = ("trial_id", "axis", "k0_nominal", "delay_s", "repeat",
-                               "observer", "jitter_sd_s", "loss_rate", "limb", "profile",
-                               "k_ref")
+TRIAL_KEYS: tuple[str, ...] = (
+    "trial_id",
+    "axis",
+    "k0_nominal",
+    "delay_s",
+    "repeat",
+    "observer",
+    "jitter_sd_s",
+    "loss_rate",
+    "limb",
+    "profile",
+    "k_ref",
+)
 #: Per-method columns of trials.csv, as ``<column>_<method>`` (those present are written).
-TRIAL_PER_METHOD: tuple[str, ...] = ("k_hat", "ci_low", "ci_high", "ape_pct", "signed_pct",
-                                     "flags")
+TRIAL_PER_METHOD: tuple[str, ...] = ("k_hat", "ci_low", "ci_high", "ape_pct", "signed_pct", "flags")
 
 
 def with_ape(results: pl.DataFrame) -> pl.DataFrame:
@@ -36,16 +56,20 @@ def with_ape(results: pl.DataFrame) -> pl.DataFrame:
     it leaves them undefined: either is null or not finite, or ``k_ref`` is 0), so the
     report does not depend on whoever wrote the column.
     """
-    ape, signed = percent_errors(results["k_hat"].cast(pl.Float64).to_numpy(),
-                                 results["k_ref"].cast(pl.Float64).to_numpy())
-    return results.with_columns(pl.Series("ape_pct", ape, nan_to_null=True),
-                                pl.Series("signed_pct", signed, nan_to_null=True))
+    ape, signed = percent_errors(
+        results["k_hat"].cast(pl.Float64).to_numpy(), results["k_ref"].cast(pl.Float64).to_numpy()
+    )
+    return results.with_columns(
+        pl.Series("ape_pct", ape, nan_to_null=True),
+        pl.Series("signed_pct", signed, nan_to_null=True),
+    )
 
 
 def method_order(expr: pl.Expr) -> pl.Expr:
     """Sort key putting methods in the order naive, ols, nwls (unknown ones last)."""
-    return expr.replace_strict(list(METHODS), list(range(len(METHODS))), default=len(METHODS),
-                               return_dtype=pl.Int64)
+    return expr.replace_strict(
+        list(METHODS), list(range(len(METHODS))), default=len(METHODS), return_dtype=pl.Int64
+    )
 
 
 def sort_conditions(frame: pl.DataFrame, extra: list[str] | tuple[str, ...] = ()) -> pl.DataFrame:
@@ -104,6 +128,7 @@ def per_trial_table(results: pl.DataFrame) -> pl.DataFrame:
     for m in present:
         cols = [c for c in TRIAL_PER_METHOD if c in frame.columns]
         part = frame.filter(pl.col("method") == m).select(
-            "trial_id", *[pl.col(c).alias(f"{c}_{m}") for c in cols])
+            "trial_id", *[pl.col(c).alias(f"{c}_{m}") for c in cols]
+        )
         base = base.join(part, on="trial_id", how="left")
     return sort_conditions(base, ["trial_id"])

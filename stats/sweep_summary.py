@@ -28,9 +28,21 @@ MAX_LEVELS = 12
 #: Bins of a numeric key with more distinct values (equal counts).
 BINS = 10
 #: Columns of summary.csv: APE and signed error in %.
-MARGINAL_COLUMNS = ("parameter", "level", "level_low", "level_high", "configurations",
-                    "method", "rows", "ape_median", "ape_q1", "ape_q3", "signed_median",
-                    "failed", "status")
+MARGINAL_COLUMNS = (
+    "parameter",
+    "level",
+    "level_low",
+    "level_high",
+    "configurations",
+    "method",
+    "rows",
+    "ape_median",
+    "ape_q1",
+    "ape_q3",
+    "signed_median",
+    "failed",
+    "status",
+)
 
 
 def is_numeric(series: pl.Series) -> bool:
@@ -55,12 +67,14 @@ def level_bins(values: pl.Series) -> tuple[pl.Series, pl.Series, pl.Series]:
     if distinct.len() <= MAX_LEVELS:
         return numbers.map_elements(lambda v: f"{v:g}", return_dtype=pl.String), numbers, numbers
     edges = np.unique(np.quantile(numbers.to_numpy(), np.linspace(0, 1, BINS + 1)))
-    index = np.clip(np.searchsorted(edges, numbers.to_numpy(), side="left") - 1, 0,
-                    len(edges) - 2)
+    index = np.clip(np.searchsorted(edges, numbers.to_numpy(), side="left") - 1, 0, len(edges) - 2)
     low, high = edges[index], edges[index + 1]
     labels = [f"[{lo:.4g}, {hi:.4g}]" for lo, hi in zip(low, high, strict=True)]
-    return (pl.Series(labels, dtype=pl.String), pl.Series(low, dtype=pl.Float64),
-            pl.Series(high, dtype=pl.Float64))
+    return (
+        pl.Series(labels, dtype=pl.String),
+        pl.Series(low, dtype=pl.Float64),
+        pl.Series(high, dtype=pl.Float64),
+    )
 
 
 def level_status(configurations: int, failed: int, reasons: Sequence[str]) -> str:
@@ -69,8 +83,11 @@ def level_status(configurations: int, failed: int, reasons: Sequence[str]) -> st
     if not failed:
         return "ok"
     why = f" ({'; '.join(sorted(set(reasons)))})" if reasons else ""
-    return f"failed{why}" if failed >= configurations else (
-        f"{failed} of {configurations} failed{why}")
+    return (
+        f"failed{why}"
+        if failed >= configurations
+        else (f"{failed} of {configurations} failed{why}")
+    )
 
 
 def marginal_summary(rows: pl.DataFrame, keys: Sequence[str]) -> pl.DataFrame:
@@ -83,17 +100,29 @@ def marginal_summary(rows: pl.DataFrame, keys: Sequence[str]) -> pl.DataFrame:
     if "reason" not in rows.columns:
         rows = rows.with_columns(pl.lit(None, pl.String).alias("reason"))
     for key in keys:
-        label, low, high = level_bins(rows[key]) if rows.height else (
-            pl.Series([], dtype=pl.String), pl.Series([], dtype=pl.Float64),
-            pl.Series([], dtype=pl.Float64))
-        frame = rows.select("config", "method", "ape_median", "signed_median",
-                            "reason").with_columns(
-            label.alias("level"), low.alias("level_low"), high.alias("level_high"),
-            pl.lit(key).alias("parameter"), pl.int_range(pl.len()).alias("_first"))
+        label, low, high = (
+            level_bins(rows[key])
+            if rows.height
+            else (
+                pl.Series([], dtype=pl.String),
+                pl.Series([], dtype=pl.Float64),
+                pl.Series([], dtype=pl.Float64),
+            )
+        )
+        frame = rows.select(
+            "config", "method", "ape_median", "signed_median", "reason"
+        ).with_columns(
+            label.alias("level"),
+            low.alias("level_low"),
+            high.alias("level_high"),
+            pl.lit(key).alias("parameter"),
+            pl.int_range(pl.len()).alias("_first"),
+        )
         ape = pl.col("ape_median").drop_nulls()
         failing = pl.col("reason").is_not_null()
         agg = frame.group_by("parameter", "level", "method").agg(
-            pl.col("level_low").first(), pl.col("level_high").first(),
+            pl.col("level_low").first(),
+            pl.col("level_high").first(),
             pl.col("config").n_unique().cast(pl.Int64).alias("configurations"),
             ape.len().cast(pl.Int64).alias("rows"),
             ape.median().alias("ape_median"),
@@ -102,13 +131,22 @@ def marginal_summary(rows: pl.DataFrame, keys: Sequence[str]) -> pl.DataFrame:
             pl.col("signed_median").drop_nulls().median().alias("signed_median"),
             pl.col("config").filter(failing).n_unique().cast(pl.Int64).alias("failed"),
             pl.col("reason").drop_nulls().unique().sort().alias("_reasons"),
-            pl.col("_first").min())
-        agg = agg.with_columns(pl.struct("configurations", "failed", "_reasons").map_elements(
-            lambda r: level_status(r["configurations"], r["failed"], r["_reasons"]),
-            return_dtype=pl.String).alias("status"))
+            pl.col("_first").min(),
+        )
+        agg = agg.with_columns(
+            pl.struct("configurations", "failed", "_reasons")
+            .map_elements(
+                lambda r: level_status(r["configurations"], r["failed"], r["_reasons"]),
+                return_dtype=pl.String,
+            )
+            .alias("status")
+        )
         order = "level_low" if is_numeric(rows[key]) else "_first"
-        frames.append(agg.sort([order, method_order(pl.col("method"))], nulls_last=True)
-                      .select(MARGINAL_COLUMNS))
+        frames.append(
+            agg.sort([order, method_order(pl.col("method"))], nulls_last=True).select(
+                MARGINAL_COLUMNS
+            )
+        )
     if not frames:
         return pl.DataFrame(schema={c: pl.String for c in MARGINAL_COLUMNS})
     return pl.concat(frames, how="vertical_relaxed")
@@ -122,9 +160,18 @@ def markdown_table(summary: pl.DataFrame) -> str:
         methods = part["method"].unique(maintain_order=True).to_list()
         out.append(f"### {key}\n")
         status = "status" in part.columns
-        out.append("| " + " | ".join([str(key), "configurations",
-                                       *[f"{m} median APE % [q1, q3]" for m in methods],
-                                       *(["status"] if status else [])]) + " |")
+        out.append(
+            "| "
+            + " | ".join(
+                [
+                    str(key),
+                    "configurations",
+                    *[f"{m} median APE % [q1, q3]" for m in methods],
+                    *(["status"] if status else []),
+                ]
+            )
+            + " |"
+        )
         out.append("|" + "---|" * (2 + len(methods) + status))
         for (level,), rows in part.group_by("level", maintain_order=True):
             cells = [str(level), str(rows["configurations"].max())]
@@ -133,8 +180,9 @@ def markdown_table(summary: pl.DataFrame) -> str:
                 if r.height == 0 or r["ape_median"][0] is None:
                     cells.append("–")
                 else:
-                    cells.append(f"{r['ape_median'][0]:.2f} [{r['ape_q1'][0]:.2f}, "
-                                 f"{r['ape_q3'][0]:.2f}]")
+                    cells.append(
+                        f"{r['ape_median'][0]:.2f} [{r['ape_q1'][0]:.2f}, {r['ape_q3'][0]:.2f}]"
+                    )
             if status:
                 cells.append(str(rows["status"][0]))
             out.append("| " + " | ".join(cells) + " |")

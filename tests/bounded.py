@@ -29,14 +29,20 @@ def _limit() -> None:
     resource.setrlimit(resource.RLIMIT_AS, (MEMORY_BYTES, MEMORY_BYTES))
 
 
-def bounded_run(args: Sequence[str], timeout_s: float = 30.0, cwd: str | None = None
-                ) -> Outcome:
+def bounded_run(args: Sequence[str], timeout_s: float = 30.0, cwd: str | None = None) -> Outcome:
     """Run ``args`` with at most :data:`MEMORY_BYTES` of address space for ``timeout_s``."""
     start = time.monotonic()
     try:
-        done = subprocess.run(list(args), capture_output=True, text=True, timeout=timeout_s,
-                              preexec_fn=_limit, cwd=cwd)
+        done = subprocess.run(
+            list(args),
+            capture_output=True,
+            text=True,
+            timeout=timeout_s,
+            preexec_fn=_limit,
+            cwd=cwd,
+        )
     except subprocess.TimeoutExpired as exc:
+
         def text(data: bytes | str | None) -> str:
             return data.decode(errors="replace") if isinstance(data, bytes) else data or ""
 

@@ -47,11 +47,21 @@ def spring_signals(
     }
 
 
-def trial(trial_id: str = "t0", axis: str = "x", delay_s: float = 0.0, k0: float = 60.0,
-          repeat: int | None = 0, **signal_kwargs) -> pa.Table:
+def trial(
+    trial_id: str = "t0",
+    axis: str = "x",
+    delay_s: float = 0.0,
+    k0: float = 60.0,
+    repeat: int | None = 0,
+    **signal_kwargs,
+) -> pa.Table:
     """One exact-spring trial as a trials-schema table."""
     return schema.trial_table(
-        trial_id=trial_id, axis=axis, delay_s=delay_s, k0_nominal=k0, repeat=repeat,
+        trial_id=trial_id,
+        axis=axis,
+        delay_s=delay_s,
+        k0_nominal=k0,
+        repeat=repeat,
         signals=spring_signals(k0=k0, delay_s=delay_s, **signal_kwargs),
     )
 
@@ -59,8 +69,9 @@ def trial(trial_id: str = "t0", axis: str = "x", delay_s: float = 0.0, k0: float
 def write_trials(path: Path, tables: list[pa.Table], steps: list | None = None) -> Path:
     """Write trial tables as a trials file (one row group per trial) with provenance."""
     prov = provenance.build("trials", steps or [provenance.step("test", "pytest", {})])
-    with tableio.TableSink(path, schema.output_schema(tables[0].schema),
-                           provenance.encode(prov)) as sink:
+    with tableio.TableSink(
+        path, schema.output_schema(tables[0].schema), provenance.encode(prov)
+    ) as sink:
         for table in tables:
             sink.write(table)
     return path
@@ -68,12 +79,14 @@ def write_trials(path: Path, tables: list[pa.Table], steps: list | None = None) 
 
 #: A meta-path finder that records every attempt to import pandas, whether it is installed
 #: or not (pyarrow's ``pyarrow.array`` and ``Array.to_numpy`` look for it: 0.3-0.6 s).
-_PANDAS_HOOK = ("import sys\n"
-                "class Hook:\n"
-                "    seen = False\n"
-                "    def find_spec(self, name, path=None, target=None):\n"
-                "        Hook.seen = Hook.seen or name == 'pandas'\n"
-                "sys.meta_path.insert(0, Hook())\n")
+_PANDAS_HOOK = (
+    "import sys\n"
+    "class Hook:\n"
+    "    seen = False\n"
+    "    def find_spec(self, name, path=None, target=None):\n"
+    "        Hook.seen = Hook.seen or name == 'pandas'\n"
+    "sys.meta_path.insert(0, Hook())\n"
+)
 
 
 def tries_to_import_pandas(code: str) -> bool:
@@ -81,6 +94,10 @@ def tries_to_import_pandas(code: str) -> bool:
     import subprocess
     import sys
 
-    out = subprocess.run([sys.executable, "-c", _PANDAS_HOOK + code + "\nprint(Hook.seen)\n"],
-                         capture_output=True, text=True, check=True).stdout.strip()
+    out = subprocess.run(
+        [sys.executable, "-c", _PANDAS_HOOK + code + "\nprint(Hook.seen)\n"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
     return out.splitlines()[-1] == "True"

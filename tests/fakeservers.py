@@ -56,13 +56,13 @@ def fake_server(kind: str, hold_s: float = 4.0) -> Iterator[str]:
     """A server of ``kind`` (:data:`KINDS`) on 127.0.0.1; yields its ``dask://`` address."""
     if kind == "http":
         _Quiet.timeout = hold_s
-        server: socketserver.TCPServer = http.server.ThreadingHTTPServer(("127.0.0.1", 0),
-                                                                          _Quiet)
+        server: socketserver.TCPServer = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _Quiet)
     else:
         handler = type("Handler", (_Handler,), {"kind": kind, "hold_s": hold_s})
         server = _Server(("127.0.0.1", 0), handler)
-    thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.05},
-                              daemon=True)
+    thread = threading.Thread(
+        target=server.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True
+    )
     thread.start()
     try:
         yield f"dask://127.0.0.1:{server.server_address[1]}"

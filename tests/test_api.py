@@ -29,22 +29,42 @@ DOC = ROOT / "docs" / "python.md"
 DSEST = shutil.which("dsest") or str(Path(sys.executable).parent / "dsest")
 
 #: 4 trials of 30 s: short enough that naive at 320 ms is flagged (a warning to compare).
-SMALL_CLI = ["--axes", "y", "--k0", "60", "--delays", "0,320ms", "--repeats", "2",
-             "--duration", "30"]
-SMALL = {"protocol": {"axes": ["y"], "k0": [60.0], "delays_s": [0.0, 0.32], "repeats": 2},
-         "duration_s": 30.0}
+SMALL_CLI = [
+    "--axes",
+    "y",
+    "--k0",
+    "60",
+    "--delays",
+    "0,320ms",
+    "--repeats",
+    "2",
+    "--duration",
+    "30",
+]
+SMALL = {
+    "protocol": {"axes": ["y"], "k0": [60.0], "delays_s": [0.0, 0.32], "repeats": 2},
+    "duration_s": 30.0,
+}
 
 
 def _cli(*args: str, cwd: Path, stdout=None) -> subprocess.CompletedProcess:
-    proc = subprocess.run([DSEST, *args], cwd=cwd, stdout=stdout or subprocess.PIPE,
-                          stderr=subprocess.PIPE, check=False)
+    proc = subprocess.run(
+        [DSEST, *args],
+        cwd=cwd,
+        stdout=stdout or subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr.decode()
     return proc
 
 
 def _warning_lines(stderr: bytes) -> list[str]:
-    return [line[len("warning: "):] for line in stderr.decode().splitlines()
-            if line.startswith("warning: ")]
+    return [
+        line[len("warning: ") :]
+        for line in stderr.decode().splitlines()
+        if line.startswith("warning: ")
+    ]
 
 
 def _steps_without_times(prov: dict) -> list[dict]:
@@ -61,8 +81,13 @@ def cli_files(tmp_path_factory) -> dict:
     with open(d / "results.stream", "wb") as fh:
         _cli("estimate", "trials.parquet", "-q", "-o", "-", cwd=d, stdout=fh)
     _cli("track", "trials.parquet", "-q", "-o", "tracks.parquet", cwd=d)
-    return {"dir": d, "trials": d / "trials.parquet", "results": d / "results.parquet",
-            "tracks": d / "tracks.parquet", "warnings": _warning_lines(est.stderr)}
+    return {
+        "dir": d,
+        "trials": d / "trials.parquet",
+        "results": d / "results.parquet",
+        "tracks": d / "tracks.parquet",
+        "warnings": _warning_lines(est.stderr),
+    }
 
 
 # ----------------------------------------------------------------------------- import
@@ -77,8 +102,7 @@ def test_import_dsest_is_light():
         "assert {'read', 'simulate', 'estimate', 'track', 'report'} <= set(dir(dsest))\n"
         "print(','.join(m for m in ('numpy', 'pyarrow', 'polars') if m in sys.modules))\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          check=True)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert proc.stdout.strip() == ""
 
 
@@ -117,12 +141,19 @@ def test_docs_python_example_runs(tmp_path, monkeypatch, capsys):
     results, summary = namespace["results"], namespace["summary"]
     assert results.height == 18 and results["flags"].to_list() == [""] * 18
     # The tables the page shows are the ones the example prints.
-    rows = [line for block in _blocks(text, "text") for line in block.splitlines()
-            if line.startswith("│ ") and "┆" in line and "trial_id" not in line
-            and "delay_s" not in line]
+    rows = [
+        line
+        for block in _blocks(text, "text")
+        for line in block.splitlines()
+        if line.startswith("│ ")
+        and "┆" in line
+        and "trial_id" not in line
+        and "delay_s" not in line
+    ]
     assert len(rows) == 9 and all(row in out for row in rows)
-    medians = {(r["delay_s"], r["method"]): r["median_ape_pct"]
-               for r in summary.iter_rows(named=True)}
+    medians = {
+        (r["delay_s"], r["method"]): r["median_ape_pct"] for r in summary.iter_rows(named=True)
+    }
     assert medians[(0.32, "nwls")] < medians[(0.32, "ols")] < medians[(0.32, "naive")]
     assert (tmp_path / "report" / "index.html").is_file()
     assert namespace["by_path"]["method"].unique().to_list() == ["nwls"]
@@ -135,8 +166,12 @@ def test_estimate_equals_the_command_line(cli_files):
     cli = pl.read_parquet(cli_files["results"])
     cli_prov = dsest.provenance_of(cli_files["results"])
     from_file = dsest.read(cli_files["trials"])
-    for trials in (from_file, cli_files["trials"], str(cli_files["trials"]),
-                   dsest.simulate(**SMALL)):
+    for trials in (
+        from_file,
+        cli_files["trials"],
+        str(cli_files["trials"]),
+        dsest.simulate(**SMALL),
+    ):
         with pytest.warns(DsestWarning) as record:
             api = dsest.estimate(trials)
         assert_frame_equal(api, cli, check_exact=True)
@@ -157,11 +192,31 @@ def test_estimate_equals_the_command_line(cli_files):
 
 def test_estimate_options_equal_the_command_line(cli_files):
     d = cli_files["dir"]
-    _cli("estimate", "trials.parquet", "--methods", "nwls,naive", "--offsets", "fit",
-         "--ci", "none", "--eps", "5e-4", "-q", "-o", "options.parquet", cwd=d)
+    _cli(
+        "estimate",
+        "trials.parquet",
+        "--methods",
+        "nwls,naive",
+        "--offsets",
+        "fit",
+        "--ci",
+        "none",
+        "--eps",
+        "5e-4",
+        "-q",
+        "-o",
+        "options.parquet",
+        cwd=d,
+    )
     with pytest.warns(DsestWarning, match="naive k_hat flagged offset_suspect"):
-        api = dsest.estimate(dsest.read(cli_files["trials"]), methods="nwls,naive",
-                             offsets="fit", ci_level=None, eps_m=5e-4, jobs=2)
+        api = dsest.estimate(
+            dsest.read(cli_files["trials"]),
+            methods="nwls,naive",
+            offsets="fit",
+            ci_level=None,
+            eps_m=5e-4,
+            jobs=2,
+        )
     assert_frame_equal(api, pl.read_parquet(d / "options.parquet"), check_exact=True)
     assert api["ci_low"].null_count() == api.height
 
@@ -174,19 +229,47 @@ def test_track_equals_the_command_line(cli_files):
         inputs = dsest.provenance_of(api)["steps"][-1]["inputs"]
         assert inputs[0]["path"] in ("<trials DataFrame>", str(cli_files["trials"]))
     d = cli_files["dir"]
-    _cli("track", "trials.parquet", "--window", "4", "--rate", "10", "--methods", "nwls",
-         "--offsets", "fit", "-q", "-o", "window.parquet", cwd=d)
-    api = dsest.track(cli_files["trials"], window_s=4, rate_hz=10, methods=["nwls"],
-                      offsets="fit")
+    _cli(
+        "track",
+        "trials.parquet",
+        "--window",
+        "4",
+        "--rate",
+        "10",
+        "--methods",
+        "nwls",
+        "--offsets",
+        "fit",
+        "-q",
+        "-o",
+        "window.parquet",
+        cwd=d,
+    )
+    api = dsest.track(cli_files["trials"], window_s=4, rate_hz=10, methods=["nwls"], offsets="fit")
     assert_frame_equal(api, pl.read_parquet(d / "window.parquet"), check_exact=True)
 
 
 def test_track_kb_equals_the_command_line(cli_files):
     d = cli_files["dir"]
-    _cli("track", "trials.parquet", "--model", "kb", "--velocity-window", "0.08", "--robot",
-         "h-man", "--rate", "10", "-q", "-o", "kb.parquet", cwd=d)
-    api = dsest.track(cli_files["trials"], model="kb", velocity_window_s=0.08, robot="h-man",
-                      rate_hz=10)
+    _cli(
+        "track",
+        "trials.parquet",
+        "--model",
+        "kb",
+        "--velocity-window",
+        "0.08",
+        "--robot",
+        "h-man",
+        "--rate",
+        "10",
+        "-q",
+        "-o",
+        "kb.parquet",
+        cwd=d,
+    )
+    api = dsest.track(
+        cli_files["trials"], model="kb", velocity_window_s=0.08, robot="h-man", rate_hz=10
+    )
     assert {"b_hat", "b_ref", "b_true"} <= set(api.columns)
     assert api["b_hat"].is_not_null().any()
     assert_frame_equal(api, pl.read_parquet(d / "kb.parquet"), check_exact=True)
@@ -233,8 +316,9 @@ def test_read_round_trips_every_format(cli_files):
 def test_provenance_of_frames():
     frame = pl.DataFrame({"a": [1.0]})
     assert dsest.provenance_of(frame) is None  # not made by dsest
-    trials = dsest.simulate(protocol={"axes": ["x"], "k0": [60.0], "delays_s": [0.0],
-                                      "repeats": 1}, duration_s=5.0)
+    trials = dsest.simulate(
+        protocol={"axes": ["x"], "k0": [60.0], "delays_s": [0.0], "repeats": 1}, duration_s=5.0
+    )
     prov = dsest.provenance_of(trials)
     prov["steps"].clear()  # a copy: the frame's provenance is untouched
     assert len(dsest.provenance_of(trials)["steps"]) == 1
@@ -246,11 +330,16 @@ def test_provenance_of_frames():
 
 def test_simulate_config_file_dict_and_overrides(tmp_path):
     toml = tmp_path / "lab.toml"
-    toml.write_text('duration_s = 5.0\n[protocol]\naxes = ["y"]\nk0 = [120.0]\n'
-                    "delays_s = [0.08]\nrepeats = 1\n")
+    toml.write_text(
+        'duration_s = 5.0\n[protocol]\naxes = ["y"]\nk0 = [120.0]\ndelays_s = [0.08]\nrepeats = 1\n'
+    )
     from_file = dsest.simulate(toml)
-    from_dict = dsest.simulate({"duration_s": 5.0, "protocol": {
-        "axes": ["y"], "k0": [120.0], "delays_s": [0.08], "repeats": 1}})
+    from_dict = dsest.simulate(
+        {
+            "duration_s": 5.0,
+            "protocol": {"axes": ["y"], "k0": [120.0], "delays_s": [0.08], "repeats": 1},
+        }
+    )
     assert_frame_equal(from_file, from_dict, check_exact=True)
     assert from_file["trial_id"].unique().to_list() == ["y-k120-d080-r00"]
     step = dsest.provenance_of(from_file)["steps"][0]
@@ -264,16 +353,19 @@ def test_simulate_config_file_dict_and_overrides(tmp_path):
     assert not first["f1"].equals(from_file["f1"])  # another seed, other noise
 
 
-@pytest.mark.parametrize("kwargs, key, words", [
-    ({"protocol": {"repeats": 0}}, "protocol.repeats", "must be >= 1"),
-    ({"protocol.repeats": 1}, "protocol.repeats", "protocol={'repeats': …}"),
-    ({"bogus": 1}, "bogus", "unknown key"),
-    ({"protocol_preset": "fast"}, "protocol_preset", "paper, network"),
-    ({"config": "missing.toml"}, "config", "no such file"),
-    ({"config": 3}, "config", "must be a file name"),
-    ({"jobs": 0}, "jobs", "must be >= 1"),
-    ({"axis": {"y": {"m1": -1.0}}}, "axis.y.m1", "must be > 0 kg"),
-])
+@pytest.mark.parametrize(
+    "kwargs, key, words",
+    [
+        ({"protocol": {"repeats": 0}}, "protocol.repeats", "must be >= 1"),
+        ({"protocol.repeats": 1}, "protocol.repeats", "protocol={'repeats': …}"),
+        ({"bogus": 1}, "bogus", "unknown key"),
+        ({"protocol_preset": "fast"}, "protocol_preset", "paper, network"),
+        ({"config": "missing.toml"}, "config", "no such file"),
+        ({"config": 3}, "config", "must be a file name"),
+        ({"jobs": 0}, "jobs", "must be >= 1"),
+        ({"axis": {"y": {"m1": -1.0}}}, "axis.y.m1", "must be > 0 kg"),
+    ],
+)
 def test_simulate_bad_parameters(kwargs, key, words):
     with pytest.raises(ConfigError) as info:
         dsest.simulate(**kwargs)
@@ -291,7 +383,8 @@ def test_simulate_refuses_a_protocol_too_large_for_memory():
 def test_bad_input_names_the_dataframe_trial_and_column(cli_files):
     trials = dsest.read(cli_files["trials"])
     bad = trials.with_columns(
-        pl.when(pl.col("t") > 5.0).then(float("nan")).otherwise(pl.col("f1")).alias("f1"))
+        pl.when(pl.col("t") > 5.0).then(float("nan")).otherwise(pl.col("f1")).alias("f1")
+    )
     for run in (dsest.estimate, dsest.track):
         with pytest.raises(InputError) as info:
             run(bad)
@@ -308,11 +401,18 @@ def test_bad_input_names_the_dataframe_trial_and_column(cli_files):
         dsest.read(DOC)
 
 
-@pytest.mark.parametrize("kwargs, key", [
-    ({"eps_m": -1.0}, "eps_m"), ({"eps_m": "x"}, "eps_m"), ({"methods": "foo"}, "methods"),
-    ({"methods": 3}, "methods"), ({"offsets": "end"}, "offsets"), ({"ci_level": 1.5}, "ci_level"),
-    ({"jobs": 1.5}, "jobs"),
-])
+@pytest.mark.parametrize(
+    "kwargs, key",
+    [
+        ({"eps_m": -1.0}, "eps_m"),
+        ({"eps_m": "x"}, "eps_m"),
+        ({"methods": "foo"}, "methods"),
+        ({"methods": 3}, "methods"),
+        ({"offsets": "end"}, "offsets"),
+        ({"ci_level": 1.5}, "ci_level"),
+        ({"jobs": 1.5}, "jobs"),
+    ],
+)
 def test_estimate_bad_parameters(cli_files, kwargs, key):
     with pytest.raises(ConfigError) as info:
         dsest.estimate(cli_files["trials"], **kwargs)
@@ -338,8 +438,9 @@ def test_report_from_frames_equals_report_from_files(cli_files, tmp_path):
     with pytest.warns(DsestWarning):  # naive at 320 ms in 30 s trials is flagged
         results = dsest.estimate(trials)
     by_frame = dsest.report(results, trials, out_dir=tmp_path / "frames", dpi=50)
-    by_path = dsest.report(cli_files["results"], cli_files["trials"],
-                           out_dir=tmp_path / "files", dpi=50)
+    by_path = dsest.report(
+        cli_files["results"], cli_files["trials"], out_dir=tmp_path / "files", dpi=50
+    )
     assert by_frame == tmp_path / "frames"
     for name in ("summary.csv", "wilcoxon_methods.csv", "wilcoxon_delays.csv", "trials.csv"):
         assert (by_frame / name).read_bytes() == (by_path / name).read_bytes(), name
@@ -352,8 +453,9 @@ def test_report_from_frames_equals_report_from_files(cli_files, tmp_path):
 def test_report_with_tracks_and_results_through_a_temporary_file(cli_files, tmp_path):
     tracks = dsest.track(cli_files["trials"])
     results = dsest.read(cli_files["results"])
-    folder = dsest.report(results, cli_files["trials"], tracks=tracks,
-                          out_dir=tmp_path / "rep", dpi=50)
+    folder = dsest.report(
+        results, cli_files["trials"], tracks=tracks, out_dir=tmp_path / "rep", dpi=50
+    )
     assert (folder / "tracking_metrics.csv").is_file()
     page = (folder / "index.html").read_text()
     assert "&lt;tracks DataFrame&gt;" in page and "&lt;results DataFrame&gt;" in page
@@ -367,16 +469,21 @@ def test_report_errors_leave_the_folder_as_it_was(cli_files, tmp_path):
     with pytest.raises(InputError, match="^<results DataFrame>: this is a trials file"):
         dsest.report(trials, out_dir=out)
     assert os.listdir(out) == ["notes.txt"]
-    assert not [p for p in os.listdir(tmp_path) if p.startswith(".rep.")
-                and not p.endswith(".lock")]
+    assert not [
+        p for p in os.listdir(tmp_path) if p.startswith(".rep.") and not p.endswith(".lock")
+    ]
     with pytest.raises(ConfigError) as info:
         dsest.report(cli_files["results"], out_dir=tmp_path / "no" / "such")
     assert info.value.key == "out_dir" and "does not exist" in info.value.problem
     with pytest.raises(ConfigError) as info:
         dsest.report(cli_files["results"], out_dir=cli_files["trials"])
     assert info.value.key == "out_dir"
-    for kwargs, key in (({"test": "t"}, "test"), ({"alpha": 2.0}, "alpha"),
-                        ({"dpi": 10}, "dpi"), ({"free_y": 1}, "free_y")):
+    for kwargs, key in (
+        ({"test": "t"}, "test"),
+        ({"alpha": 2.0}, "alpha"),
+        ({"dpi": 10}, "dpi"),
+        ({"free_y": 1}, "free_y"),
+    ):
         with pytest.raises(ConfigError) as info:
             dsest.report(cli_files["results"], out_dir=out, **kwargs)
         assert info.value.key == key
@@ -386,10 +493,14 @@ def test_report_errors_leave_the_folder_as_it_was(cli_files, tmp_path):
 # ----------------------------------------------------------------------------- sweep, plan
 
 #: Two seeds of a short protocol: a grid a test can sweep in seconds.
-GRID = {"base": {"duration_s": 6.0, "sample_rate_hz": 250,
-                 "protocol": {"axes": ["y"], "k0": [60.0], "delays_s": [0.0, 0.08],
-                              "repeats": 2}},
-        "grid": {"seed": [1, 2]}}
+GRID = {
+    "base": {
+        "duration_s": 6.0,
+        "sample_rate_hz": 250,
+        "protocol": {"axes": ["y"], "k0": [60.0], "delays_s": [0.0, 0.08], "repeats": 2},
+    },
+    "grid": {"seed": [1, 2]},
+}
 GRID_TOML = """[base]
 duration_s = 6.0
 sample_rate_hz = 250
@@ -430,22 +541,56 @@ def test_sweep_bad_parameters(tmp_path):
 
 
 def test_plan_equals_the_command_line(tmp_path):
-    _cli("plan", "--from", "60", "--to", "75", "--delay", "80ms", "--repeats", "2,3",
-         "--experiments", "6", "--duration", "4", "--rate", "250", "-q", "-o", "cli",
-         cwd=tmp_path)
-    table = dsest.api.plan(k_from=60, k_to=75, delay_s=0.08, repeats=[2, 3], experiments=6,
-                           durations_s=[4.0], sample_rate_hz=250, out_dir=tmp_path / "api")
+    _cli(
+        "plan",
+        "--from",
+        "60",
+        "--to",
+        "75",
+        "--delay",
+        "80ms",
+        "--repeats",
+        "2,3",
+        "--experiments",
+        "6",
+        "--duration",
+        "4",
+        "--rate",
+        "250",
+        "-q",
+        "-o",
+        "cli",
+        cwd=tmp_path,
+    )
+    table = dsest.api.plan(
+        k_from=60,
+        k_to=75,
+        delay_s=0.08,
+        repeats=[2, 3],
+        experiments=6,
+        durations_s=[4.0],
+        sample_rate_hz=250,
+        out_dir=tmp_path / "api",
+    )
     cli = pl.read_csv(tmp_path / "cli" / "power.csv")
     assert table.height == 2
     assert_frame_equal(table, cli, check_dtypes=False)
-    assert_frame_equal(pl.read_parquet(tmp_path / "api" / "estimates.parquet"),
-                       pl.read_parquet(tmp_path / "cli" / "estimates.parquet"))
+    assert_frame_equal(
+        pl.read_parquet(tmp_path / "api" / "estimates.parquet"),
+        pl.read_parquet(tmp_path / "cli" / "estimates.parquet"),
+    )
 
 
-@pytest.mark.parametrize(("kwargs", "key"), [
-    ({"power": 1.5}, "power"), ({"method": "lasso"}, "method"), ({"k_to": 60}, "k_to"),
-    ({"repeats": [2, 2.5]}, "repeats"), ({"nope": 1}, "nope"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "key"),
+    [
+        ({"power": 1.5}, "power"),
+        ({"method": "lasso"}, "method"),
+        ({"k_to": 60}, "k_to"),
+        ({"repeats": [2, 2.5]}, "repeats"),
+        ({"nope": 1}, "nope"),
+    ],
+)
 def test_plan_bad_parameters(tmp_path, kwargs, key):
     args = {"k_from": 60, "k_to": 72, "out_dir": tmp_path / "p", **kwargs}
     with pytest.raises(ConfigError) as err:
@@ -455,11 +600,30 @@ def test_plan_bad_parameters(tmp_path, kwargs, key):
 
 
 #: 2 trials of the limb protocol (its 2 limbs; ramps only, no delay), 30 s at 250 Hz.
-LIMB_CLI = ["--protocol", "limb", "--repeats", "1", "--delays", "0", "--duration", "30",
-            "--rate", "250", "--set", 'expert.profile=["ramps"]', "--dpi", "50"]
-LIMB = {"protocol_preset": "limb", "protocol": {"repeats": 1, "delays_s": [0.0]},
-        "duration_s": 30.0, "sample_rate_hz": 250.0, "expert": {"profile": ["ramps"]},
-        "dpi": 50}
+LIMB_CLI = [
+    "--protocol",
+    "limb",
+    "--repeats",
+    "1",
+    "--delays",
+    "0",
+    "--duration",
+    "30",
+    "--rate",
+    "250",
+    "--set",
+    'expert.profile=["ramps"]',
+    "--dpi",
+    "50",
+]
+LIMB = {
+    "protocol_preset": "limb",
+    "protocol": {"repeats": 1, "delays_s": [0.0]},
+    "duration_s": 30.0,
+    "sample_rate_hz": 250.0,
+    "expert": {"profile": ["ramps"]},
+    "dpi": 50,
+}
 
 
 def test_run_of_the_limb_protocol_equals_the_command_line(tmp_path):
@@ -469,26 +633,34 @@ def test_run_of_the_limb_protocol_equals_the_command_line(tmp_path):
     results = dsest.run(out_dir=tmp_path / "api", **LIMB)
     cli, api = tmp_path / "cli", tmp_path / "api"
     assert_frame_equal(results, pl.read_parquet(cli / "results.parquet"))
-    assert_frame_equal(pl.read_parquet(api / "trials.parquet"),
-                       pl.read_parquet(cli / "trials.parquet"))
+    assert_frame_equal(
+        pl.read_parquet(api / "trials.parquet"), pl.read_parquet(cli / "trials.parquet")
+    )
     assert results["b_hat"].is_not_null().all()
     steps = dsest.provenance_of(results)["steps"]
     assert [s["config"] for s in steps] == [
-        s["config"] for s in dsest.provenance_of(cli / "results.parquet")["steps"]]
-    assert steps[-1]["config"]["model"] == "kb" and steps[-1]["config"]["robot"]["x"][
-        "b1"] == 20.0
+        s["config"] for s in dsest.provenance_of(cli / "results.parquet")["steps"]
+    ]
+    assert steps[-1]["config"]["model"] == "kb" and steps[-1]["config"]["robot"]["x"]["b1"] == 20.0
     assert steps[-1]["command"].startswith("dsest.run(out_dir=")
     assert sorted(p.name for p in api.iterdir()) == sorted(p.name for p in cli.iterdir())
     for name in ("summary.csv", "trials.csv", "velocity_index.csv", "velocity_separation.csv"):
         assert (api / name).read_text() == (cli / name).read_text(), name
 
 
-@pytest.mark.parametrize(("kwargs", "key"), [
-    ({"protocol_preset": "lab"}, "protocol_preset"), ({"model": "kbm"}, "model"),
-    ({"model": "k", "robot": "h-man"}, "robot"), ({"velocity_window_s": 0.1}, "velocity_window_s"),
-    ({"test": "t"}, "test"), ({"log_format": "xml", "emit_logs": "logs"}, "log_format"),
-    ({"protocol": {"repeats": 0}}, "protocol.repeats"), ({"out_dir": "-"}, "out_dir"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "key"),
+    [
+        ({"protocol_preset": "lab"}, "protocol_preset"),
+        ({"model": "kbm"}, "model"),
+        ({"model": "k", "robot": "h-man"}, "robot"),
+        ({"velocity_window_s": 0.1}, "velocity_window_s"),
+        ({"test": "t"}, "test"),
+        ({"log_format": "xml", "emit_logs": "logs"}, "log_format"),
+        ({"protocol": {"repeats": 0}}, "protocol.repeats"),
+        ({"out_dir": "-"}, "out_dir"),
+    ],
+)
 def test_run_bad_parameters(tmp_path, kwargs, key):
     args = {"out_dir": tmp_path / "r", "protocol": {"repeats": 1}, **kwargs}
     with pytest.raises(ConfigError) as err:
@@ -502,11 +674,24 @@ def test_report_of_a_study_by_a_key_equals_the_command_line(tmp_path):
 
     write_study(tmp_path / "study", subjects=2, sessions=2, n=500)
     _cli("estimate", "study", "-q", "-o", "results", cwd=tmp_path)
-    _cli("report", "results", "--by", "subject", "--dpi", "50", "--vector", "svg", "-q", "-o",
-         "cli", cwd=tmp_path)
+    _cli(
+        "report",
+        "results",
+        "--by",
+        "subject",
+        "--dpi",
+        "50",
+        "--vector",
+        "svg",
+        "-q",
+        "-o",
+        "cli",
+        cwd=tmp_path,
+    )
     with pytest.warns(DsestWarning, match="Regression figure skipped"):
-        out = dsest.report(tmp_path / "results", out_dir=tmp_path / "api", by=["subject"],
-                           dpi=50, vector="svg")
+        out = dsest.report(
+            tmp_path / "results", out_dir=tmp_path / "api", by=["subject"], dpi=50, vector="svg"
+        )
     assert out == tmp_path / "api"
     for name in ("groups.csv", "subject=S01/summary.csv", "subject=S02/trials.csv"):
         assert (out / name).read_text() == (tmp_path / "cli" / name).read_text(), name

@@ -10,19 +10,35 @@ import pytest
 from tests.bounded import bounded_run
 
 CASES = {
-    "plan_range": ("dsest.plan(k_from=60, k_to=72, out_dir=OUT, repeats=range(2, 10**9 + 1))",
-                   "repeats", "1,000,000,000 repeats = 400,000,000,000 trials"),
-    "plan_list": ("dsest.plan(k_from=60, k_to=72, out_dir=OUT, repeats=[2, 10**9])",
-                  "repeats", "1,000,000,000 repeats = 400,000,000,000 trials"),
-    "plan_experiments": ("dsest.plan(k_from=60, k_to=72, out_dir=OUT, experiments=10**9)",
-                         "experiments", "1,000,000,000 experiments x 20 repeats"),
-    "sweep_sample": ("dsest.sweep({'base': {'duration_s': 2.0, 'sample_rate_hz': 100.0}, "
-                     "'sample': {'n': 10**12, 'ranges': {'noise.force_sd': [0.0, 0.5]}}}, "
-                     "out_dir=OUT)", "grid", "[sample] n: 1,000,000,000,000 configurations"),
-    "sweep_grid": ("dsest.sweep({'base': {'duration_s': 2.0, 'sample_rate_hz': 100.0}, "
-                   "'grid': {'seed': list(range(100_000)), 'noise.force_sd': "
-                   "[0.01 * i for i in range(1, 1001)]}}, out_dir=OUT)", "grid",
-                   "[grid]: 100,000,000 configurations (100,000 x 1,000 levels)"),
+    "plan_range": (
+        "dsest.plan(k_from=60, k_to=72, out_dir=OUT, repeats=range(2, 10**9 + 1))",
+        "repeats",
+        "1,000,000,000 repeats = 400,000,000,000 trials",
+    ),
+    "plan_list": (
+        "dsest.plan(k_from=60, k_to=72, out_dir=OUT, repeats=[2, 10**9])",
+        "repeats",
+        "1,000,000,000 repeats = 400,000,000,000 trials",
+    ),
+    "plan_experiments": (
+        "dsest.plan(k_from=60, k_to=72, out_dir=OUT, experiments=10**9)",
+        "experiments",
+        "1,000,000,000 experiments x 20 repeats",
+    ),
+    "sweep_sample": (
+        "dsest.sweep({'base': {'duration_s': 2.0, 'sample_rate_hz': 100.0}, "
+        "'sample': {'n': 10**12, 'ranges': {'noise.force_sd': [0.0, 0.5]}}}, "
+        "out_dir=OUT)",
+        "grid",
+        "[sample] n: 1,000,000,000,000 configurations",
+    ),
+    "sweep_grid": (
+        "dsest.sweep({'base': {'duration_s': 2.0, 'sample_rate_hz': 100.0}, "
+        "'grid': {'seed': list(range(100_000)), 'noise.force_sd': "
+        "[0.01 * i for i in range(1, 1001)]}}, out_dir=OUT)",
+        "grid",
+        "[grid]: 100,000,000 configurations (100,000 x 1,000 levels)",
+    ),
 }
 
 

@@ -33,10 +33,14 @@ def test_sigterm_during_write_removes_temporary_and_keeps_good_file(tmp_path):
     dest = tmp_path / "trials.parquet"
     pq.write_table(trial(n=7), dest)
     good = dest.read_bytes()
-    proc = subprocess.Popen([sys.executable, "-c", CHILD, str(dest)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=str(tmp_path.parent),
-                            env={"PYTHONPATH": str(__import__("pathlib").Path(__file__)
-                                                   .resolve().parents[1])})
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CHILD, str(dest)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=str(tmp_path.parent),
+        env={"PYTHONPATH": str(__import__("pathlib").Path(__file__).resolve().parents[1])},
+    )
     assert proc.stdout.readline().strip() == "ready"
     assert len(list(tmp_path.iterdir())) == 2  # the good file and the temporary one
     proc.send_signal(signal.SIGTERM)
@@ -50,19 +54,37 @@ def test_sigterm_during_write_removes_temporary_and_keeps_good_file(tmp_path):
 # -- a user's files in an output folder survive Ctrl-C and SIGKILL in the middle -------------
 
 DSEST = shutil.which("dsest") or str(Path(sys.executable).parent / "dsest")
-RUN = ["run", "--axes", "x", "--k0", "60", "--delays", "0", "--repeats", "2", "--duration",
-       "10", "--dpi", "50", "-q"]
-MINE = {"notes.txt": b"mine", "data/subject=S01/session=1/trials.parquet": b"my data",
-        "results.csv": b"my table"}
+RUN = [
+    "run",
+    "--axes",
+    "x",
+    "--k0",
+    "60",
+    "--delays",
+    "0",
+    "--repeats",
+    "2",
+    "--duration",
+    "10",
+    "--dpi",
+    "50",
+    "-q",
+]
+MINE = {
+    "notes.txt": b"mine",
+    "data/subject=S01/session=1/trials.parquet": b"my data",
+    "results.csv": b"my table",
+}
 
 
 def _tree(root: Path) -> dict[str, bytes | None]:
-    return {p.relative_to(root).as_posix(): p.read_bytes() if p.is_file() else None
-            for p in sorted(root.rglob("*"))}
+    return {
+        p.relative_to(root).as_posix(): p.read_bytes() if p.is_file() else None
+        for p in sorted(root.rglob("*"))
+    }
 
 
-def _signal_when(proc: subprocess.Popen, appeared: Callable[[], bool],
-                 sig: signal.Signals) -> None:
+def _signal_when(proc: subprocess.Popen, appeared: Callable[[], bool], sig: signal.Signals) -> None:
     """Send ``sig`` as soon as ``appeared()`` (the run is in the middle of its work)."""
     deadline = time.monotonic() + 60
     while not appeared() and proc.poll() is None and time.monotonic() < deadline:
@@ -74,18 +96,15 @@ def _signal_when(proc: subprocess.Popen, appeared: Callable[[], bool],
 
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
-def test_a_run_interrupted_in_the_middle_keeps_the_users_files_and_the_old_folder(tmp_path,
-                                                                                  sig):
+def test_a_run_interrupted_in_the_middle_keeps_the_users_files_and_the_old_folder(tmp_path, sig):
     out = tmp_path / "rep"
     subprocess.run([DSEST, *RUN, "--seed", "1", "-o", str(out)], check=True)
     for name, data in MINE.items():
         (out / name).parent.mkdir(parents=True, exist_ok=True)
         (out / name).write_bytes(data)
     before = _tree(out)
-    proc = subprocess.Popen([DSEST, *RUN, "--seed", "2", "-o", str(out)],
-                            stderr=subprocess.PIPE)
-    _signal_when(proc, lambda: any(p.name.endswith(".staging") for p in tmp_path.iterdir()),
-                 sig)
+    proc = subprocess.Popen([DSEST, *RUN, "--seed", "2", "-o", str(out)], stderr=subprocess.PIPE)
+    _signal_when(proc, lambda: any(p.name.endswith(".staging") for p in tmp_path.iterdir()), sig)
     assert _tree(out) == before  # the old folder whole, the user's files in it
     if sig == signal.SIGINT:
         assert proc.returncode == 130
@@ -96,24 +115,31 @@ def test_a_run_interrupted_in_the_middle_keeps_the_users_files_and_the_old_folde
     assert {name: (out / name).read_bytes() for name in MINE} == MINE
 
 
-def test_a_study_killed_in_the_middle_keeps_the_users_files_and_the_next_run_cleans_up(
-        tmp_path):
+def test_a_study_killed_in_the_middle_keeps_the_users_files_and_the_next_run_cleans_up(tmp_path):
     from tests.jobs.studies import write_study
 
     study, out = tmp_path / "study", tmp_path / "results"
     write_study(study, subjects=6, sessions=2)
-    mine = {"notes.txt": b"mine", "subject=S01/session=1/trials.csv": b"my table",
-            "subject=S09/session=1/trials.parquet": b"my data"}
+    mine = {
+        "notes.txt": b"mine",
+        "subject=S01/session=1/trials.csv": b"my table",
+        "subject=S09/session=1/trials.parquet": b"my data",
+    }
     for name, data in mine.items():
         (out / name).parent.mkdir(parents=True, exist_ok=True)
         (out / name).write_bytes(data)
-    proc = subprocess.Popen([DSEST, "estimate", str(study), "-o", str(out), "-q"],
-                            stderr=subprocess.PIPE)
-    _signal_when(proc, lambda: (out / "subject=S01" / "session=2" / "trials.parquet").exists(),
-                 signal.SIGKILL)
+    proc = subprocess.Popen(
+        [DSEST, "estimate", str(study), "-o", str(out), "-q"], stderr=subprocess.PIPE
+    )
+    _signal_when(
+        proc,
+        lambda: (out / "subject=S01" / "session=2" / "trials.parquet").exists(),
+        signal.SIGKILL,
+    )
     assert {name: (out / name).read_bytes() for name in mine} == mine
-    rerun = subprocess.run([DSEST, "estimate", str(study), "-o", str(out)],
-                           capture_output=True, text=True)
+    rerun = subprocess.run(
+        [DSEST, "estimate", str(study), "-o", str(out)], capture_output=True, text=True
+    )
     assert rerun.returncode == 0, rerun.stderr
     assert {name: (out / name).read_bytes() for name in mine} == mine
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results", "study"]  # no lock

@@ -20,10 +20,15 @@ def _touch_table(path: Path, rows: int = 1) -> Path:
 @pytest.fixture
 def study(tmp_path):
     root = tmp_path / "study"
-    for site, subject, session in [("A", "S01", "1"), ("A", "S01", "2"), ("A", "S02", "10"),
-                                   ("B", "S03", "1")]:
-        _touch_table(root / f"site={site}" / f"subject={subject}" / f"session={session}"
-                     / "trials.parquet")
+    for site, subject, session in [
+        ("A", "S01", "1"),
+        ("A", "S01", "2"),
+        ("A", "S02", "10"),
+        ("B", "S03", "1"),
+    ]:
+        _touch_table(
+            root / f"site={site}" / f"subject={subject}" / f"session={session}" / "trials.parquet"
+        )
     # Skipped: hidden and underscore files and folders, and files that are not tables.
     _touch_table(root / "site=A" / ".staging" / "trials.parquet")
     _touch_table(root / "_tmp" / "trials.parquet")
@@ -40,16 +45,23 @@ def test_folder_files_sorted_with_typed_keys(study):
     assert rel[0] == "site=A/subject=S01/session=1/trials.parquet"
     assert ds.keys == {"site": "string", "subject": "string", "session": "int64"}
     assert [ds.values(f) for f in ds.files][2] == {"site": "A", "subject": "S02", "session": 10}
-    assert ds.key_fields() == [pa.field("site", pa.string()), pa.field("subject", pa.string()),
-                               pa.field("session", pa.int64())]
+    assert ds.key_fields() == [
+        pa.field("site", pa.string()),
+        pa.field("subject", pa.string()),
+        pa.field("session", pa.int64()),
+    ]
     assert ds.root == study and all(f.path.is_file() for f in ds.files)
 
 
 def test_keys_agree_with_pyarrow_hive_partitioning(study):
     # pyarrow's own reading of the same paths (it types integers as int32).
     ours = dataset.discover(study)
-    theirs = pads.dataset([str(f.path) for f in ours.files], format="parquet",
-                          partitioning="hive", partition_base_dir=str(study))
+    theirs = pads.dataset(
+        [str(f.path) for f in ours.files],
+        format="parquet",
+        partitioning="hive",
+        partition_base_dir=str(study),
+    )
     got = {}
     for fragment in theirs.get_fragments():
         rel = PurePosixPath(Path(fragment.path).relative_to(study).as_posix())
@@ -65,7 +77,10 @@ def test_types_over_the_whole_dataset(tmp_path):
     # one non-integer makes the key float64; one non-number makes it a string
     assert ds.keys == {"delay": "float64", "k": "string"}
     assert [ds.values(f) for f in ds.files] == [
-        {"delay": 0.08, "k": "1"}, {"delay": 0.16, "k": "2"}, {"delay": 1.0, "k": "x"}]
+        {"delay": 0.08, "k": "1"},
+        {"delay": 0.16, "k": "2"},
+        {"delay": 1.0, "k": "x"},
+    ]
 
 
 def test_infer_type():
@@ -90,8 +105,7 @@ def test_missing_and_null_keys_and_url_decoding(tmp_path):
         "2024/site=C/t.parquet": {"site": "C", "subject": None},
         "site=A/subject=S%2001/t.parquet": {"site": "A", "subject": "S 01"},
         "site=B/t.parquet": {"site": "B", "subject": None},
-        "site=__HIVE_DEFAULT_PARTITION__/subject=S02/t.parquet": {"site": None,
-                                                                 "subject": "S02"},
+        "site=__HIVE_DEFAULT_PARTITION__/subject=S02/t.parquet": {"site": None, "subject": "S02"},
     }
 
 
@@ -99,14 +113,15 @@ def test_glob_root_and_keys(study):
     ds = dataset.discover(str(study / "site=A" / "**" / "*.parquet"))
     assert ds.root == study / "site=A"
     assert [f.relative.as_posix() for f in ds.files] == [
-        "subject=S01/session=1/trials.parquet", "subject=S01/session=2/trials.parquet",
-        "subject=S02/session=10/trials.parquet"]
+        "subject=S01/session=1/trials.parquet",
+        "subject=S01/session=2/trials.parquet",
+        "subject=S02/session=10/trials.parquet",
+    ]
     # keys are read below the root: site=A is above it
     assert ds.keys == {"subject": "string", "session": "int64"}
     one = dataset.discover(str(study / "site=*" / "subject=S03" / "session=1" / "trials.*"))
     assert ds.root != one.root and one.root == study
-    assert [one.values(f) for f in one.files] == [{"site": "B", "subject": "S03",
-                                                   "session": 1}]
+    assert [one.values(f) for f in one.files] == [{"site": "B", "subject": "S03", "session": 1}]
 
 
 def test_exclude_a_results_folder_inside_the_study(study):
@@ -115,10 +130,13 @@ def test_exclude_a_results_folder_inside_the_study(study):
     assert len(dataset.discover(study, exclude=[study / "results"]).files) == 4
 
 
-@pytest.mark.parametrize("layout, problem", [
-    ("a=1/a=2/t.parquet", "the partition key 'a' appears twice"),
-    ("=1/t.parquet", "empty key name"),
-])
+@pytest.mark.parametrize(
+    "layout, problem",
+    [
+        ("a=1/a=2/t.parquet", "the partition key 'a' appears twice"),
+        ("=1/t.parquet", "empty key name"),
+    ],
+)
 def test_bad_layouts_name_the_file(tmp_path, layout, problem):
     path = _touch_table(tmp_path / "s" / layout)
     with pytest.raises(InputError) as err:
@@ -150,20 +168,35 @@ def test_is_dataset(study, tmp_path):
 
 def test_with_keys_puts_typed_constant_columns_in_front():
     table = pa.table({"k_hat": [1.0, 2.0, 3.0]}).replace_schema_metadata({"dsest": "{}"})
-    fields = [dataset.key_field("subject", "string"), dataset.key_field("session", "int64"),
-              dataset.key_field("delay", "float64")]
+    fields = [
+        dataset.key_field("subject", "string"),
+        dataset.key_field("session", "int64"),
+        dataset.key_field("delay", "float64"),
+    ]
     keyed = dataset.with_keys(table, fields, {"subject": "S01", "session": None, "delay": 0.5})
     assert keyed.column_names == ["subject", "session", "delay", "k_hat"]
     assert keyed.schema.field("session").type == pa.int64()
-    assert keyed.to_pydict() == {"subject": ["S01"] * 3, "session": [None] * 3,
-                                 "delay": [0.5] * 3, "k_hat": [1.0, 2.0, 3.0]}
+    assert keyed.to_pydict() == {
+        "subject": ["S01"] * 3,
+        "session": [None] * 3,
+        "delay": [0.5] * 3,
+        "k_hat": [1.0, 2.0, 3.0],
+    }
     assert keyed.schema.metadata == {b"dsest": b"{}"}
 
 
-@pytest.mark.parametrize(("value", "kind"), [
-    (None, "string"), ("S01", "string"), (3, "int64"), (-2, "int64"), (0.1, "float64"),
-    (1e-07, "float64"), (2.0, "float64"),
-])
+@pytest.mark.parametrize(
+    ("value", "kind"),
+    [
+        (None, "string"),
+        ("S01", "string"),
+        (3, "int64"),
+        (-2, "int64"),
+        (0.1, "float64"),
+        (1e-07, "float64"),
+        (2.0, "float64"),
+    ],
+)
 def test_value_text_is_what_typed_value_reads_back(value, kind):
     from dsest.dataset import typed_value, value_text
 

@@ -19,8 +19,9 @@ _BLOCK = re.compile(r"(<!-- columns:(\w+) -->\n)(.*?)(<!-- /columns -->)", re.S)
 
 
 def _type(t: pa.DataType) -> str:
-    return {"string": "string", "double": "float64", "int64": "int64",
-            "bool": "bool"}.get(str(t), str(t))
+    return {"string": "string", "double": "float64", "int64": "int64", "bool": "bool"}.get(
+        str(t), str(t)
+    )
 
 
 def _cell(text: str) -> str:
@@ -37,14 +38,18 @@ def render(name: str) -> str:
     if name in ("trials", "trials_extra"):
         cols = trials.TRIALS_COLUMNS if name == "trials" else trials.EXTRA_COLUMNS
         for c in cols:
-            rows.append(f"| `{c.name}` | {_type(c.type)} | {c.unit} | "
-                        f"{'yes' if c.nullable else 'no'} | {_cell(c.meaning)} |")
+            rows.append(
+                f"| `{c.name}` | {_type(c.type)} | {c.unit} | "
+                f"{'yes' if c.nullable else 'no'} | {_cell(c.meaning)} |"
+            )
     else:
         module = results if name == "results" else tracks
         for f in module.RESULTS_SCHEMA_KB if name == "results" else module.TRACKS_SCHEMA_KB:
             meaning = module.MEANINGS.get(f.name, "") if hasattr(module, "MEANINGS") else ""
-            rows.append(f"| `{f.name}` | {_type(f.type)} | {module.UNITS.get(f.name, '')} | "
-                        f"{'yes' if f.nullable else 'no'} | {_cell(meaning)} |")
+            rows.append(
+                f"| `{f.name}` | {_type(f.type)} | {module.UNITS.get(f.name, '')} | "
+                f"{'yes' if f.nullable else 'no'} | {_cell(meaning)} |"
+            )
     return "\n".join(rows) + "\n"
 
 
@@ -54,8 +59,7 @@ def rendered(text: str) -> str:
 
 def test_column_tables_match_the_schemas():
     text = DOC.read_text()
-    assert {m[2] for m in _BLOCK.finditer(text)} == {"trials", "trials_extra", "results",
-                                                     "tracks"}
+    assert {m[2] for m in _BLOCK.finditer(text)} == {"trials", "trials_extra", "results", "tracks"}
     assert text == rendered(text), "run: python tests/test_docs_files.py --write"
 
 

@@ -19,9 +19,14 @@ def _public_objects():
 
 
 def test_every_public_object_has_a_docstring():
-    missing = [name for name, obj in _public_objects()
-               if not (inspect.getdoc(obj) or "").strip()
-               and not isinstance(obj, type(dsest))  # modules checked below
-               ] + [name for name, obj in _public_objects()
-                    if isinstance(obj, type(dsest)) and not (obj.__doc__ or "").strip()]
+    missing = [
+        name
+        for name, obj in _public_objects()
+        if not (inspect.getdoc(obj) or "").strip()
+        and not isinstance(obj, type(dsest))  # modules checked below
+    ] + [
+        name
+        for name, obj in _public_objects()
+        if isinstance(obj, type(dsest)) and not (obj.__doc__ or "").strip()
+    ]
     assert missing == []

@@ -70,7 +70,8 @@ def test_printable_escapes_every_control_character_and_undecodable_byte():
 
     assert printable("plain δ text") == "plain δ text"
     assert printable("bell\a back\b esc\x1b[31m del\x7f") == (
-        "bell\\x07 back\\x08 esc\\x1b[31m del\\x7f")
+        "bell\\x07 back\\x08 esc\\x1b[31m del\\x7f"
+    )
     assert printable("tab\tnew\nline\u2028zw\u200b") == "tab\\tnew\\nline\\u2028zw\\u200b"
     assert printable("bad" + b"\xff".decode("utf-8", "surrogateescape")) == "bad\\xff"
     assert one_line("two\nlines\r\nthree\a") == "two lines three\\x07"
@@ -80,9 +81,11 @@ def test_user_path_shows_a_hidden_temporary_as_its_destination():
     from dsest.errors import user_path
 
     assert user_path("Failed to open local file 'ro/.out.parquet.123.0a1b2c3d.tmp'") == (
-        "Failed to open local file 'ro/out.parquet'")
+        "Failed to open local file 'ro/out.parquet'"
+    )
     assert user_path("/data/.rep.99.deadbeef.staging/subject=S01/a.png") == (
-        "/data/rep/subject=S01/a.png")
+        "/data/rep/subject=S01/a.png"
+    )
     assert user_path(".run.1.00000000.staging/trials.parquet: full") == "run/trials.parquet: full"
     assert user_path("keep/.hidden.parquet and v1.2.3.tmp") == "keep/.hidden.parquet and v1.2.3.tmp"
 
@@ -92,14 +95,19 @@ def test_os_problem_is_one_line_naming_the_path_and_what_to_do():
 
     from dsest.errors import os_problem
 
-    arrow = OSError(errno.EACCES, "Failed to open local file 'ro/.out.parquet.42.0a1b2c3d.tmp'. "
-                                  "Detail: [errno 13] Permission denied")
-    assert os_problem(arrow) == ("ro/out.parquet: permission denied; check its permissions, "
-                                 "or choose another folder")
+    arrow = OSError(
+        errno.EACCES,
+        "Failed to open local file 'ro/.out.parquet.42.0a1b2c3d.tmp'. "
+        "Detail: [errno 13] Permission denied",
+    )
+    assert os_problem(arrow) == (
+        "ro/out.parquet: permission denied; check its permissions, or choose another folder"
+    )
     full = OSError(errno.ENOSPC, "Error writing bytes to file. Detail: [errno 28] No space left")
     assert os_problem(full, "res.parquet") == (
         "res.parquet: no space left on the device; free some space, or choose a folder on "
-        "another file system")
+        "another file system"
+    )
     assert os_problem(full).startswith("no space left on the device; ")
     assert "read-only" in os_problem(OSError(errno.EROFS, "Read-only file system", "a/b"))
     assert "quota" in os_problem(OSError(errno.EDQUOT, "Disk quota exceeded", "a/b"))

@@ -27,8 +27,21 @@ import pytest
 DSEST = shutil.which("dsest")
 POINTS = 21  # per command: 7 instants for each of the three signals
 SIGNALS = (signal.SIGKILL, signal.SIGINT, signal.SIGTERM)
-SYNTH = ["ingest", "synth", "--axes", "x", "--k0", "60", "--delays", "0,0.16",
-         "--repeats", "2", "--duration", "8", "-q"]
+SYNTH = [
+    "ingest",
+    "synth",
+    "--axes",
+    "x",
+    "--k0",
+    "60",
+    "--delays",
+    "0,0.16",
+    "--repeats",
+    "2",
+    "--duration",
+    "8",
+    "-q",
+]
 
 pytestmark = pytest.mark.slow
 
@@ -43,14 +56,14 @@ def _seed_of(path: Path) -> int:
 
 
 def _leftovers(folder: Path) -> list[str]:
-    return sorted(p.name for p in folder.iterdir()
-                  if p.name.endswith((".tmp", ".staging")))
+    return sorted(p.name for p in folder.iterdir() if p.name.endswith((".tmp", ".staging")))
 
 
 def _kill_at(args: list[str], after_s: float, sig: signal.Signals) -> tuple[int, str]:
     """The exit code and stderr of ``dsest args`` sent ``sig`` after ``after_s`` seconds."""
-    proc = subprocess.Popen([DSEST, *args], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [DSEST, *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
     time.sleep(after_s)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
@@ -76,8 +89,13 @@ def _complete_trials_seed(path: Path) -> int:
     return _seed_of(path)
 
 
-def _kill_series(folder: Path, command: Callable[[int], list[str]],
-                 seed_of: Callable[[], int], duration: float, rng_seed: int) -> int:
+def _kill_series(
+    folder: Path,
+    command: Callable[[int], list[str]],
+    seed_of: Callable[[], int],
+    duration: float,
+    rng_seed: int,
+) -> int:
     """Kill ``command(seed)`` at POINTS random instants, alternating the seeds 1 and 2.
 
     After each kill the destination must hold the complete old output (the other
@@ -100,8 +118,13 @@ def _kill_series(folder: Path, command: Callable[[int], list[str]],
             # runs: -2, or 1 with its KeyboardInterrupt traceback while it is still
             # initialising (nothing was begun either way).
             early = (1,) if "KeyboardInterrupt" in err and "dsest:" not in err else ()
-            assert code in (130, -signal.SIGINT, -signal.SIGKILL, 0, *early), (i, after, sig,
-                                                                                 code, err)
+            assert code in (130, -signal.SIGINT, -signal.SIGKILL, 0, *early), (
+                i,
+                after,
+                sig,
+                code,
+                err,
+            )
         if sig != signal.SIGKILL:  # it removed its own temporaries (a SIGKILL'd one's stay)
             assert set(_leftovers(folder)) <= before, (i, after, sig)
     return replaced
@@ -110,8 +133,13 @@ def _kill_series(folder: Path, command: Callable[[int], list[str]],
 def test_killed_ingest_synth_leaves_the_old_file_or_the_new_one(tmp_path):
     dest = tmp_path / "trials.parquet"
     duration = _timed([*SYNTH, "--seed", "1", "-o", str(dest)])
-    replaced = _kill_series(tmp_path, lambda seed: [*SYNTH, "--seed", str(seed), "-o", str(dest)],
-                            lambda: _complete_trials_seed(dest), duration, 0)
+    replaced = _kill_series(
+        tmp_path,
+        lambda seed: [*SYNTH, "--seed", str(seed), "-o", str(dest)],
+        lambda: _complete_trials_seed(dest),
+        duration,
+        0,
+    )
     # The next run removes what killed runs left behind.
     subprocess.run([DSEST, *SYNTH, "--seed", "1", "-o", str(dest)], check=True)
     assert _complete_trials_seed(dest) == 1
@@ -132,8 +160,22 @@ def _check_run_folder(folder: Path, seed: int) -> None:
 
 def test_killed_run_leaves_the_old_report_or_the_new_one(tmp_path):
     dest = tmp_path / "report"
-    base = ["run", "--axes", "x", "--k0", "60", "--delays", "0,0.16", "--repeats", "3",
-            "--duration", "8", "--dpi", "50", "-q"]
+    base = [
+        "run",
+        "--axes",
+        "x",
+        "--k0",
+        "60",
+        "--delays",
+        "0,0.16",
+        "--repeats",
+        "3",
+        "--duration",
+        "8",
+        "--dpi",
+        "50",
+        "-q",
+    ]
     duration = _timed([*base, "--seed", "1", "-o", str(dest)])
     (dest / "my_notes.txt").write_text("the user's own file")
     names = sorted(os.listdir(dest))
@@ -145,8 +187,9 @@ def test_killed_run_leaves_the_old_report_or_the_new_one(tmp_path):
         _check_run_folder(dest, seed)  # complete, and every file of the same run
         return seed
 
-    replaced = _kill_series(tmp_path, lambda seed: [*base, "--seed", str(seed), "-o", str(dest)],
-                            seed_of, duration, 1)
+    replaced = _kill_series(
+        tmp_path, lambda seed: [*base, "--seed", str(seed), "-o", str(dest)], seed_of, duration, 1
+    )
     subprocess.run([DSEST, *base, "--seed", "1", "-o", str(dest)], check=True)
     _check_run_folder(dest, 1)
     assert _leftovers(tmp_path) == [], "the next run removes a killed run's leftovers"
@@ -155,10 +198,28 @@ def test_killed_run_leaves_the_old_report_or_the_new_one(tmp_path):
 
 def test_two_runs_into_one_folder_never_mix(tmp_path):
     dest = tmp_path / "report"
-    base = ["run", "--axes", "x", "--k0", "60", "--delays", "0", "--repeats", "2",
-            "--duration", "8", "--dpi", "50", "-q", "-o", str(dest)]
-    procs = [subprocess.Popen([DSEST, *base, "--seed", str(seed)], stderr=subprocess.PIPE,
-                              text=True) for seed in (1, 2)]
+    base = [
+        "run",
+        "--axes",
+        "x",
+        "--k0",
+        "60",
+        "--delays",
+        "0",
+        "--repeats",
+        "2",
+        "--duration",
+        "8",
+        "--dpi",
+        "50",
+        "-q",
+        "-o",
+        str(dest),
+    ]
+    procs = [
+        subprocess.Popen([DSEST, *base, "--seed", str(seed)], stderr=subprocess.PIPE, text=True)
+        for seed in (1, 2)
+    ]
     codes, errors = [], []
     for proc in procs:
         _, err = proc.communicate(timeout=120)

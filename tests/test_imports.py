@@ -34,8 +34,17 @@ KNOWN_PACKAGE_CYCLES: tuple[tuple[frozenset[str], str], ...] = ()
 #: Cycles between modules once function-local imports count, each with its issue.
 KNOWN_FUNCTION_CYCLES: tuple[tuple[frozenset[str], str], ...] = (
     # config.py imports preset, protocol and simulator inside functions; they import config.
-    (frozenset({"dsest.ingest.synth.config", "dsest.ingest.synth.preset",
-                "dsest.ingest.synth.protocol", "dsest.ingest.synth.simulator"}), "#23"),
+    (
+        frozenset(
+            {
+                "dsest.ingest.synth.config",
+                "dsest.ingest.synth.preset",
+                "dsest.ingest.synth.protocol",
+                "dsest.ingest.synth.simulator",
+            }
+        ),
+        "#23",
+    ),
     # velocity_claims.py imports figures_velocity.method_label inside functions.
     (frozenset({"dsest.reports.figures_velocity", "dsest.reports.velocity_claims"}), "#23"),
 )
@@ -51,10 +60,11 @@ def module_files() -> dict[str, Path]:
     out: dict[str, Path] = {}
     for package in tool["packages"]:
         # As setuptools: the longest mapped prefix, the rest of the name as folders below it.
-        prefix = max((p for p in package_dir if package == p or package.startswith(p + ".")),
-                     key=len)
+        prefix = max(
+            (p for p in package_dir if package == p or package.startswith(p + ".")), key=len
+        )
         folder = ROOT / package_dir[prefix]
-        rest = package[len(prefix):].lstrip(".")
+        rest = package[len(prefix) :].lstrip(".")
         if rest:
             folder = folder.joinpath(*rest.split("."))
         for src in sorted(folder.glob("*.py")):
@@ -64,7 +74,8 @@ def module_files() -> dict[str, Path]:
 
 def _is_type_checking(test: ast.expr) -> bool:
     return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
-        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
 
 
 def _imports(body: list[ast.stmt], functions: bool) -> Iterator[ast.Import | ast.ImportFrom]:
@@ -78,8 +89,7 @@ def _imports(body: list[ast.stmt], functions: bool) -> Iterator[ast.Import | ast
                 yield from _imports(node.body, functions)
             yield from _imports(node.orelse, functions)
         elif isinstance(node, ast.Try):
-            for block in (node.body, *(h.body for h in node.handlers), node.orelse,
-                          node.finalbody):
+            for block in (node.body, *(h.body for h in node.handlers), node.orelse, node.finalbody):
                 yield from _imports(block, functions)
         elif isinstance(node, ast.With | ast.ClassDef | ast.For | ast.While):
             yield from _imports(node.body, functions)
@@ -113,7 +123,7 @@ def import_graph(modules: dict[str, Path], functions: bool = False) -> Graph:
             base = node.module or ""
             if node.level:
                 parts = package.split(".")
-                base = ".".join([*parts[:len(parts) - node.level + 1], *([base] if base else [])])
+                base = ".".join([*parts[: len(parts) - node.level + 1], *([base] if base else [])])
             targets |= _with_parents(base, modules)
             for alias in node.names:  # ``from package import module``
                 targets |= _with_parents(f"{base}.{alias.name}", modules)
@@ -184,8 +194,9 @@ def cycles(graph: Graph) -> list[frozenset[str]]:
     return sorted(found, key=sorted)
 
 
-def _check(found: list[frozenset[str]], known: tuple[tuple[frozenset[str], str], ...],
-           what: str) -> None:
+def _check(
+    found: list[frozenset[str]], known: tuple[tuple[frozenset[str], str], ...], what: str
+) -> None:
     listed = {cycle for cycle, _ in known}
     unexpected = [sorted(c) for c in found if c not in listed]
     assert unexpected == [], f"import cycles between dsest {what}: {unexpected}"
@@ -195,12 +206,23 @@ def _check(found: list[frozenset[str]], known: tuple[tuple[frozenset[str], str],
 
 def test_the_installed_layout_is_found():
     modules = module_files()
-    for name in ("dsest", "dsest.api", "dsest.jobs", "dsest.jobs.report", "dsest.cli.main",
-                 "dsest.ingest.readers", "dsest.ingest.synth.config", "dsest.reports.html"):
+    for name in (
+        "dsest",
+        "dsest.api",
+        "dsest.jobs",
+        "dsest.jobs.report",
+        "dsest.cli.main",
+        "dsest.ingest.readers",
+        "dsest.ingest.synth.config",
+        "dsest.reports.html",
+    ):
         assert name in modules, name
     assert modules["dsest.cli.main"] == ROOT / "cli" / "main.py"
-    sources = {p for folder in ("dsest", "cli", "ingest", "estimators", "stats", "reports")
-               for p in (ROOT / folder).rglob("*.py")}
+    sources = {
+        p
+        for folder in ("dsest", "cli", "ingest", "estimators", "stats", "reports")
+        for p in (ROOT / folder).rglob("*.py")
+    }
     assert set(modules.values()) == sources
 
 
@@ -218,13 +240,21 @@ def test_the_graph_has_the_imports_that_run_at_import():
 
 
 def test_cycles_and_packages():
-    graph = {"a": {"b"}, "b": {"c"}, "c": {"a", "d"}, "d": set(), "e": {"d"}, "f": {"g"},
-             "g": {"f"}}
+    graph = {
+        "a": {"b"},
+        "b": {"c"},
+        "c": {"a", "d"},
+        "d": set(),
+        "e": {"d"},
+        "f": {"g"},
+        "g": {"f"},
+    }
     assert cycles(graph) == [frozenset("abc"), frozenset("fg")]
     assert package_of("dsest.ingest.readers.csv") == "dsest.ingest"
     assert package_of("dsest.tableio") == "dsest.tableio"
     assert package_graph({"dsest.stats.a": {"dsest.stats.b", "dsest.errors"}}) == {
-        "dsest.stats": {"dsest.errors"}}
+        "dsest.stats": {"dsest.errors"}
+    }
 
 
 def test_no_import_cycle_between_modules():
@@ -232,10 +262,12 @@ def test_no_import_cycle_between_modules():
 
 
 def test_no_import_cycle_between_packages():
-    _check(cycles(package_graph(import_graph(module_files()))), KNOWN_PACKAGE_CYCLES,
-           "packages")
+    _check(cycles(package_graph(import_graph(module_files()))), KNOWN_PACKAGE_CYCLES, "packages")
 
 
 def test_no_import_cycle_through_function_local_imports():
-    _check(cycles(import_graph(module_files(), functions=True)), KNOWN_FUNCTION_CYCLES,
-           "modules (function-local imports included)")
+    _check(
+        cycles(import_graph(module_files(), functions=True)),
+        KNOWN_FUNCTION_CYCLES,
+        "modules (function-local imports included)",
+    )

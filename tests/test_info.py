@@ -18,12 +18,26 @@ from dsest.jobs.estimate import EstimateConfig, estimate_file
 from tests.builders import trial, write_trials
 
 SYNTH_STEP = provenance.step(
-    "ingest synth", "dsest ingest synth --seed 7 -o trials.parquet",
-    {"seed": 7, "preset": "h-man", "ideal": False, "jobs": 2, "duration_s": 1.5,
-     "sample_rate_hz": 1000.0, "protocol": {"axes": ["x", "y"], "k0": [60.0, 120.0],
-                                            "delays_s": [0.0, 0.08], "repeats": 2},
-     "network": {"enabled": False, "loss_rate": [0.0]}, "noise": {"force_sd": 0.1 + 0.2},
-     "solver": {"max_step_s": float("inf")}})
+    "ingest synth",
+    "dsest ingest synth --seed 7 -o trials.parquet",
+    {
+        "seed": 7,
+        "preset": "h-man",
+        "ideal": False,
+        "jobs": 2,
+        "duration_s": 1.5,
+        "sample_rate_hz": 1000.0,
+        "protocol": {
+            "axes": ["x", "y"],
+            "k0": [60.0, 120.0],
+            "delays_s": [0.0, 0.08],
+            "repeats": 2,
+        },
+        "network": {"enabled": False, "loss_rate": [0.0]},
+        "noise": {"force_sd": 0.1 + 0.2},
+        "solver": {"max_step_s": float("inf")},
+    },
+)
 
 CONDITIONS = [("x", 60.0, 0.0), ("x", 60.0, 0.0), ("x", 60.0, 0.08), ("y", 120.0, 0.0)]
 
@@ -34,8 +48,10 @@ def sha(path) -> str:
 
 @pytest.fixture
 def trials_file(tmp_path):
-    tables = [trial(f"t{i}", axis=a, k0=k, delay_s=d, repeat=i, n=300)
-              for i, (a, k, d) in enumerate(CONDITIONS)]
+    tables = [
+        trial(f"t{i}", axis=a, k0=k, delay_s=d, repeat=i, n=300)
+        for i, (a, k, d) in enumerate(CONDITIONS)
+    ]
     return write_trials(tmp_path / "trials.parquet", tables, steps=[SYNTH_STEP])
 
 
@@ -67,8 +83,9 @@ def test_results_without_newer_diagnostics_is_still_results():
 
 
 def test_unknown_kind_names_the_closest_and_what_it_misses():
-    kind, notes = info.kind_of(["trial_id", "axis", "delay_s", "k0_nominal", "repeat", "t",
-                                "x1", "f1", "x2_hat"])
+    kind, notes = info.kind_of(
+        ["trial_id", "axis", "delay_s", "k0_nominal", "repeat", "t", "x1", "f1", "x2_hat"]
+    )
     assert kind == "unknown" and "closest kind, trials" in notes[0]
     assert notes[0].endswith("x1_tilde, x2, f2")
     kind, notes = info.kind_of(["a", "b"])
@@ -102,7 +119,10 @@ def test_trials_file(trials_file):
     assert got.rows == 4 * 300 and got.trials == 4 and got.row_groups == 4
     assert got.sha256 == sha(trials_file)
     assert [(c.axis, c.k0_nominal, c.delay_s, c.trials) for c in got.conditions] == [
-        ("x", 60.0, 0.0, 2), ("x", 60.0, 0.08, 1), ("y", 120.0, 0.0, 1)]
+        ("x", 60.0, 0.0, 2),
+        ("x", 60.0, 0.08, 1),
+        ("y", 120.0, 0.0, 1),
+    ]
     cols = {c.name: c for c in got.columns}
     assert list(cols) == pq.ParquetFile(trials_file).schema_arrow.names
     assert cols["x1"].unit == "m" and cols["f1"].unit == "N" and cols["t"].unit == "s"
@@ -141,7 +161,12 @@ def test_stream_gives_the_same_description(results_file):
     assert got.format == "arrow_stream" and got.row_groups is None
     assert got.sha256 == hashlib.sha256(data).hexdigest()
     assert (got.kind, got.rows, got.trials, got.conditions, got.steps) == (
-        ref.kind, ref.rows, ref.trials, ref.conditions, ref.steps)
+        ref.kind,
+        ref.rows,
+        ref.trials,
+        ref.conditions,
+        ref.steps,
+    )
 
 
 def test_key_settings():
@@ -149,8 +174,10 @@ def test_key_settings():
     assert list(synth)[:2] == ["seed", "preset"]
     assert synth["protocol.k0"] == [60.0, 120.0] and synth["network.enabled"] is False
     assert "jobs" not in synth and "noise.force_sd" not in synth
-    other = info.key_settings("ingest csv", {"jobs": 2, "max_gap_s": 0.1, "seed": 3,
-                                             "mapping": {"a": 1}, "trials": [{"id": 1}]})
+    other = info.key_settings(
+        "ingest csv",
+        {"jobs": 2, "max_gap_s": 0.1, "seed": 3, "mapping": {"a": 1}, "trials": [{"id": 1}]},
+    )
     assert other == {"seed": 3, "max_gap_s": 0.1}
 
 

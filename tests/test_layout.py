@@ -30,8 +30,9 @@ def test_no_bare_top_level_imports():
                 names = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 names = [node.module]
-            offenders += [f"{path.relative_to(ROOT)}: {n}" for n in names
-                          if n.split(".")[0] in FOLDERS]
+            offenders += [
+                f"{path.relative_to(ROOT)}: {n}" for n in names if n.split(".")[0] in FOLDERS
+            ]
     assert offenders == []
 
 
@@ -39,11 +40,30 @@ def test_no_bare_top_level_imports():
 def test_wheel_installs_only_dsest(tmp_path):
     # Build from a copy so that setuptools' build/ folder does not land in the work tree.
     src = tmp_path / "src"
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
-        ".git", ".venv", "build", "*.egg-info", "__pycache__", ".*_cache", ".hypothesis"))
+    shutil.copytree(
+        ROOT,
+        src,
+        ignore=shutil.ignore_patterns(
+            ".git", ".venv", "build", "*.egg-info", "__pycache__", ".*_cache", ".hypothesis"
+        ),
+    )
     proc = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-v",
-         "-w", str(tmp_path), str(src)], capture_output=True, text=True, check=False)
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-v",
+            "-w",
+            str(tmp_path),
+            str(src),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr
     # The project's own metadata is current: no deprecation warning from setuptools.
     assert "Deprecat" not in proc.stdout + proc.stderr, proc.stdout + proc.stderr
@@ -57,8 +77,20 @@ def test_wheel_installs_only_dsest(tmp_path):
         assert f"dsest/{folder}/__init__.py" in names
     # The installed wheel works on its own: every module imports from it, and the CLI runs.
     target = tmp_path / "site"
-    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target",
-                    str(target), str(wheel)], check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--no-deps",
+            "-q",
+            "--target",
+            str(target),
+            str(wheel),
+        ],
+        check=True,
+    )
     code = (
         "import importlib, pkgutil, dsest\n"
         "mods = [m.name for m in pkgutil.walk_packages(dsest.__path__, 'dsest.')]\n"
@@ -70,8 +102,13 @@ def test_wheel_installs_only_dsest(tmp_path):
         "assert dsest.__version__ == version('dsest'), dsest.__version__\n"
         "print(dsest.__file__, len(mods))\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
-                          text=True, env={**os.environ, "PYTHONPATH": str(target)})
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(target)},
+    )
     assert proc.returncode == 0, proc.stderr
     where, count = proc.stdout.split()
     assert where.startswith(str(target)) and int(count) >= 15
@@ -100,7 +137,6 @@ def test_help_does_not_import_heavy_packages():
         "         if m in sys.modules]\n"
         "print(len(paths), ','.join(heavy))\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          check=True)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     count, heavy = proc.stdout.split(" ")
     assert int(count) >= 3 and heavy.strip() == ""

@@ -54,11 +54,13 @@ def test_a_missing_damaged_or_newer_manifest_is_none(tmp_path):
     assert manifest.Manifest.read(tmp_path) is None
     (tmp_path / manifest.NAME).write_text("{")
     assert manifest.Manifest.read(tmp_path) is None
-    (tmp_path / manifest.NAME).write_text(json.dumps({"format": "dsest-manifest",
-                                                      "version": 99, "files": {}}))
+    (tmp_path / manifest.NAME).write_text(
+        json.dumps({"format": "dsest-manifest", "version": 99, "files": {}})
+    )
     assert manifest.Manifest.read(tmp_path) is None
-    (tmp_path / manifest.NAME).write_text(json.dumps({"format": "dsest-manifest",
-                                                      "version": 1, "files": {"x": 3}}))
+    (tmp_path / manifest.NAME).write_text(
+        json.dumps({"format": "dsest-manifest", "version": 1, "files": {"x": 3}})
+    )
     assert manifest.Manifest.read(tmp_path) is None
 
 
@@ -66,12 +68,16 @@ def test_a_hash_started_ahead_is_the_files_and_a_file_changed_since_is_hashed_ag
     big = tmp_path / "trials.parquet"
     big.write_bytes(b"x" * 3_000_000)
     manifest.hash_ahead(big)
-    assert manifest.record(tmp_path).files["trials.parquet"].sha256 == hashlib.sha256(
-        b"x" * 3_000_000).hexdigest()
+    assert (
+        manifest.record(tmp_path).files["trials.parquet"].sha256
+        == hashlib.sha256(b"x" * 3_000_000).hexdigest()
+    )
     other = tmp_path / "other.parquet"
     other.write_bytes(b"y" * 1000)
     manifest.hash_ahead(other)
     time.sleep(0.05)  # (file times tick with the kernel's clock, every few ms)
     other.write_bytes(b"z" * 1000)  # changed after the hash began: a new version
-    assert manifest.record(tmp_path).files["other.parquet"].sha256 == hashlib.sha256(
-        b"z" * 1000).hexdigest()
+    assert (
+        manifest.record(tmp_path).files["other.parquet"].sha256
+        == hashlib.sha256(b"z" * 1000).hexdigest()
+    )

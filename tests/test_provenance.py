@@ -32,7 +32,5 @@ def test_sha256_file_default_chunk(data_file):
 
 
 def test_input_record_uses_a_given_digest_or_hashes(data_file):
-    assert provenance.input_record(data_file, "abc") == {"path": str(data_file),
-                                                         "sha256": "abc"}
-    assert provenance.input_record(data_file) == {"path": str(data_file),
-                                                  "sha256": _sha(data_file)}
+    assert provenance.input_record(data_file, "abc") == {"path": str(data_file), "sha256": "abc"}
+    assert provenance.input_record(data_file) == {"path": str(data_file), "sha256": _sha(data_file)}

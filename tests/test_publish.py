@@ -50,8 +50,12 @@ def _manifest() -> types.ModuleType:
 
 
 def _dead_pid() -> int:
-    proc = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                          capture_output=True, text=True, check=True)
+    proc = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return int(proc.stdout)
 
 
@@ -86,12 +90,12 @@ def test_staged_folder_swaps_whole_and_keeps_foreign_files(tmp_path):
 
 
 def _sub_reports() -> publish.Layout:
-    return publish.Layout(files=frozenset({"summary.md"}), folders=("*=*",),
-                          sub_files=frozenset({"summary.md"}))
+    return publish.Layout(
+        files=frozenset({"summary.md"}), folders=("*=*",), sub_files=frozenset({"summary.md"})
+    )
 
 
-def test_staged_folder_sorts_subfolders_file_by_file_and_keeps_the_users_files_in_them(
-        tmp_path):
+def test_staged_folder_sorts_subfolders_file_by_file_and_keeps_the_users_files_in_them(tmp_path):
     """dsest's sub-folders (per group) are sorted file by file: their old outputs go, the
     user's files in them stay, whether or not the new run writes that folder; one left
     empty is not carried over."""
@@ -101,15 +105,15 @@ def test_staged_folder_sorts_subfolders_file_by_file_and_keeps_the_users_files_i
             (staging / group / "h=1").mkdir(parents=True)
             (staging / group / "summary.md").write_text("old")
             (staging / group / "h=1" / "summary.md").write_text("old")
-    (dest / "g=1" / "notes.txt").write_text("mine")        # rewritten group, a user file
+    (dest / "g=1" / "notes.txt").write_text("mine")  # rewritten group, a user file
     (dest / "g=2" / "h=1" / "notes.txt").write_text("mine")  # stale group, nested user file
-    (dest / "empty").mkdir()                                # the user's empty folder
+    (dest / "empty").mkdir()  # the user's empty folder
     with publish.staged_folder(dest, _sub_reports()) as staging:
         (staging / "g=1").mkdir()
         (staging / "g=1" / "summary.md").write_text("new")
     assert (dest / "g=1" / "summary.md").read_text() == "new"
     assert (dest / "g=1" / "notes.txt").read_text() == "mine"
-    assert not (dest / "g=1" / "h=1").exists()              # only old outputs in it
+    assert not (dest / "g=1" / "h=1").exists()  # only old outputs in it
     assert (dest / "g=2" / "h=1" / "notes.txt").read_text() == "mine"
     assert not (dest / "g=2" / "summary.md").exists()
     assert not (dest / "g=2" / "h=1" / "summary.md").exists()
@@ -140,13 +144,20 @@ def test_new_folder_is_created_by_one_rename(tmp_path):
 def test_a_second_run_into_a_locked_folder_is_refused_naming_the_holder(tmp_path):
     dest = tmp_path / "report"
     holder = subprocess.Popen(
-        [sys.executable, "-c", textwrap.dedent(f"""
+        [
+            sys.executable,
+            "-c",
+            textwrap.dedent(f"""
             import sys, time
             from dsest import publish
             with publish.staged_folder({str(dest)!r}):
                 print('ready', flush=True)
                 time.sleep(30)
-        """)], stdout=subprocess.PIPE, text=True)
+        """),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout is not None and holder.stdout.readline().strip() == "ready"
         with pytest.raises(publish.FolderBusy, match=f"PID {holder.pid}"):
@@ -192,11 +203,14 @@ def test_dot_dotdot_and_symlinked_destinations_are_resolved(tmp_path, monkeypatc
 
 # -- whose a file is: the manifest decides, never the name -----------------------------------
 
+
 def _report() -> publish.Layout:
     """A report's places: two file names, at the top and in its sub-reports."""
-    return publish.Layout(files=frozenset({"index.html", "summary.md"}),
-                          folders=("observer_*", "*=*"),
-                          sub_files=frozenset({"index.html", "summary.md"}))
+    return publish.Layout(
+        files=frozenset({"index.html", "summary.md"}),
+        folders=("observer_*", "*=*"),
+        sub_files=frozenset({"index.html", "summary.md"}),
+    )
 
 
 def _made(dest: Path, files: dict[str, str], layout: publish.Layout | None = None) -> None:
@@ -209,12 +223,21 @@ def _made(dest: Path, files: dict[str, str], layout: publish.Layout | None = Non
 
 
 def _snapshot(folder: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(folder)): p.read_bytes()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()
+    }
 
 
-@pytest.mark.parametrize("name", ["index.html", "subject=S01/session=1/trials.parquet",
-                                  "observer_x/index.html", "observer_x", "g=1"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "index.html",
+        "subject=S01/session=1/trials.parquet",
+        "observer_x/index.html",
+        "observer_x",
+        "g=1",
+    ],
+)
 def test_a_users_file_where_a_run_writes_is_refused_before_the_run(tmp_path, name):
     """In a folder with no manifest (made by the user, or an older dsest), a file at a
     name the run writes, or in a sub-folder of a name it gives its sub-reports, is the
@@ -228,8 +251,7 @@ def test_a_users_file_where_a_run_writes_is_refused_before_the_run(tmp_path, nam
     with pytest.raises(publish.ConfigError, match="move") as caught:
         with publish.staged_folder(dest, _report()):
             ran.append(1)
-    assert str(dest / name) in str(caught.value) and "no .dsest-manifest.json" in str(
-        caught.value)
+    assert str(dest / name) in str(caught.value) and "no .dsest-manifest.json" in str(caught.value)
     assert ran == [] and _snapshot(dest) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]  # no lock, no staging
 
@@ -271,7 +293,8 @@ def test_a_file_dsest_wrote_and_that_changed_since_is_the_users(tmp_path):
 
 @pytest.mark.parametrize("name", ["summary.md", "observer_y/index.html", "g=2/index.html"])
 def test_a_file_that_appears_during_the_run_where_it_writes_is_refused_at_publication(
-        tmp_path, name):
+    tmp_path, name
+):
     """Checked again at publication (a name the data decides, a file saved meanwhile): the
     refusal leaves the destination as it was, the user's file in it."""
     dest = tmp_path / "rep"
@@ -288,8 +311,7 @@ def test_a_file_that_appears_during_the_run_where_it_writes_is_refused_at_public
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
 
 
-def test_a_users_file_where_the_new_run_writes_a_name_it_does_not_declare_is_refused(
-        tmp_path):
+def test_a_users_file_where_the_new_run_writes_a_name_it_does_not_declare_is_refused(tmp_path):
     dest = tmp_path / "rep"
     _made(dest, {"index.html": "old"})
     (dest / "extra.csv").write_text("the user's")
@@ -304,8 +326,9 @@ def test_another_kind_of_runs_outputs_are_kept_and_stay_dsests(tmp_path):
     a report's name) and lists them still; a run there again replaces them."""
     dest = tmp_path / "run"
     report = _report()
-    run = publish.Layout(files=report.files | {"trials.parquet"}, folders=report.folders,
-                         sub_files=report.sub_files)
+    run = publish.Layout(
+        files=report.files | {"trials.parquet"}, folders=report.folders, sub_files=report.sub_files
+    )
     _made(dest, {"index.html": "old", "trials.parquet": "trials"}, run)
     with publish.staged_folder(dest, _report()) as staging:
         (staging / "index.html").write_text("new")
@@ -350,6 +373,7 @@ def test_a_file_saved_into_the_folder_at_the_swap_is_not_lost(tmp_path, monkeypa
 
 
 # -- the lock: only while held ---------------------------------------------------------------
+
 
 def test_the_lock_file_exists_only_while_held(tmp_path):
     dest = tmp_path / "rep"

@@ -26,8 +26,10 @@ SPELLED = {"pl.DataFrame": "polars.DataFrame", "Path": "pathlib.Path"}
 
 
 def headings() -> dict[str, tuple[str, str | None]]:
-    return {name: (params, returns)
-            for name, params, returns in HEADING.findall(DOC.read_text(encoding="utf-8"))}
+    return {
+        name: (params, returns)
+        for name, params, returns in HEADING.findall(DOC.read_text(encoding="utf-8"))
+    }
 
 
 def documented(params: str) -> list[tuple[str, Any, Any]]:
@@ -37,12 +39,16 @@ def documented(params: str) -> list[tuple[str, Any, Any]]:
     out: list[tuple[str, Any, Any]] = []
     positional = args.args
     defaults = [inspect.Parameter.empty] * (len(positional) - len(args.defaults)) + [
-        _value(d) for d in args.defaults]
-    out += [(a.arg, inspect.Parameter.POSITIONAL_OR_KEYWORD, d)
-            for a, d in zip(positional, defaults, strict=True)]
-    out += [(a.arg, inspect.Parameter.KEYWORD_ONLY,
-             inspect.Parameter.empty if d is None else _value(d))
-            for a, d in zip(args.kwonlyargs, args.kw_defaults, strict=True)]
+        _value(d) for d in args.defaults
+    ]
+    out += [
+        (a.arg, inspect.Parameter.POSITIONAL_OR_KEYWORD, d)
+        for a, d in zip(positional, defaults, strict=True)
+    ]
+    out += [
+        (a.arg, inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.empty if d is None else _value(d))
+        for a, d in zip(args.kwonlyargs, args.kw_defaults, strict=True)
+    ]
     if args.kwarg is not None:
         out.append((args.kwarg.arg, inspect.Parameter.VAR_KEYWORD, inspect.Parameter.empty))
     return out
@@ -50,13 +56,17 @@ def documented(params: str) -> list[tuple[str, Any, Any]]:
 
 def _value(node: ast.expr) -> Any:
     """A documented default: a literal, or ``range``/``tuple`` of literals."""
-    return eval(compile(ast.Expression(node), "<docs>", "eval"),  # noqa: S307
-                {"__builtins__": {}, "range": range, "tuple": tuple})
+    return eval(
+        compile(ast.Expression(node), "<docs>", "eval"),  # noqa: S307
+        {"__builtins__": {}, "range": range, "tuple": tuple},
+    )
 
 
 def actual(name: str) -> list[tuple[str, Any, Any]]:
-    return [(p.name, p.kind, p.default)
-            for p in inspect.signature(getattr(api, name)).parameters.values()]
+    return [
+        (p.name, p.kind, p.default)
+        for p in inspect.signature(getattr(api, name)).parameters.values()
+    ]
 
 
 def _spelled(annotation: str) -> str:
@@ -83,7 +93,10 @@ def test_the_table_names_parameters_the_functions_have() -> None:
     """A row shows some parameters (``...`` stands for the others), in their order."""
     for name, shown in ROW.findall(DOC.read_text(encoding="utf-8")):
         real = [p for p, _, _ in actual(name)]
-        names = [re.split(r"[=\s]", part.strip().lstrip("*"))[0]
-                 for part in shown.split(",") if part.strip() not in ("", "...", "*")]
+        names = [
+            re.split(r"[=\s]", part.strip().lstrip("*"))[0]
+            for part in shown.split(",")
+            if part.strip() not in ("", "...", "*")
+        ]
         assert all(n in real for n in names), (name, names)
         assert names == sorted(names, key=real.index), (name, names)

@@ -14,8 +14,9 @@ from tests.builders import trial, tries_to_import_pandas, write_trials
 
 @pytest.fixture
 def trials_file(tmp_path):
-    return write_trials(tmp_path / "trials.parquet",
-                        [trial(f"t{i}", delay_s=0.08 * i, n=300) for i in range(3)])
+    return write_trials(
+        tmp_path / "trials.parquet", [trial(f"t{i}", delay_s=0.08 * i, n=300) for i in range(3)]
+    )
 
 
 def _stream_bytes(table: pa.Table, max_chunksize=None) -> bytes:
@@ -63,6 +64,7 @@ def test_iter_trials_stream_regroups_batches_across_trials(trials_file):
     assert [t.num_rows for t in tables] == [300, 300, 300]
     assert source.provenance["schema"] == "trials"
     import hashlib
+
     assert source.sha256() == hashlib.sha256(data).hexdigest()
 
 
@@ -72,15 +74,17 @@ def test_parquet_on_stdin(trials_file):
 
 
 def test_noncontiguous_trial_is_an_error(tmp_path):
-    path = write_trials(tmp_path / "x.parquet", [trial("a", n=10), trial("b", n=10),
-                                                 trial("a", n=10)])
+    path = write_trials(
+        tmp_path / "x.parquet", [trial("a", n=10), trial("b", n=10), trial("a", n=10)]
+    )
     with pytest.raises(InputError, match="not contiguous"):
         list(tableio.open_source(path).iter_trials())
 
 
-@pytest.mark.parametrize(("content", "fragment"), [(b"", "empty"),
-                                                   (b"time,x\n1,2\n", "not a Parquet"),
-                                                   (b"PAR1garbage", "not a readable")])
+@pytest.mark.parametrize(
+    ("content", "fragment"),
+    [(b"", "empty"), (b"time,x\n1,2\n", "not a Parquet"), (b"PAR1garbage", "not a readable")],
+)
 def test_bad_inputs(tmp_path, content, fragment):
     path = tmp_path / "bad.parquet"
     path.write_bytes(content)
@@ -126,10 +130,17 @@ def test_stream_to_stdout_round_trips():
 def test_parquet_dictionary_columns_keep_the_declared_schema(tmp_path):
     """String columns go to the writer as dictionary arrays, but the file says string: its
     ARROW:schema is the bytes pyarrow stores for the declared schema itself."""
-    schema = pa.schema([pa.field("trial_id", pa.string(), nullable=False),
-                        pa.field("method", pa.string()), pa.field("k", pa.float64())])
-    table = pa.table({"trial_id": ["a"] * 4, "method": ["naive", "ols", None, "ols"],
-                      "k": [1.0, 2.0, 3.0, 4.0]}, schema=schema)
+    schema = pa.schema(
+        [
+            pa.field("trial_id", pa.string(), nullable=False),
+            pa.field("method", pa.string()),
+            pa.field("k", pa.float64()),
+        ]
+    )
+    table = pa.table(
+        {"trial_id": ["a"] * 4, "method": ["naive", "ols", None, "ols"], "k": [1.0, 2.0, 3.0, 4.0]},
+        schema=schema,
+    )
     out = tmp_path / "t.parquet"
     with tableio.TableSink(out, schema, {"dsest": "{}"}) as sink:
         sink.write(table)
@@ -139,32 +150,39 @@ def test_parquet_dictionary_columns_keep_the_declared_schema(tmp_path):
     got, want = pq.ParquetFile(out), pq.ParquetFile(ref)
     assert got.metadata.metadata == want.metadata.metadata  # dsest and ARROW:schema
     assert got.schema_arrow.equals(schema.with_metadata({"dsest": "{}"}), check_metadata=True)
-    assert got.read().equals(pa.concat_tables([table, table.slice(1, 2)]).replace_schema_metadata(
-        {"dsest": "{}"}))
+    assert got.read().equals(
+        pa.concat_tables([table, table.slice(1, 2)]).replace_schema_metadata({"dsest": "{}"})
+    )
     chunk = got.metadata.row_group(0).column(0)
     assert "RLE_DICTIONARY" in chunk.encodings and chunk.statistics.min == "a"
 
 
-@pytest.mark.parametrize(("statistics", "as_dictionary"), [
-    (True, {"trial_id": True, "observer": True, "note": False}),
-    (False, {"trial_id": True, "observer": False, "note": False}),  # the named keys only
-])
+@pytest.mark.parametrize(
+    ("statistics", "as_dictionary"),
+    [
+        (True, {"trial_id": True, "observer": True, "note": False}),
+        (False, {"trial_id": True, "observer": False, "note": False}),  # the named keys only
+    ],
+)
 def test_string_constants_of_every_row_group_are_read_as_dictionaries(
-        tmp_path, statistics, as_dictionary):
+    tmp_path, statistics, as_dictionary
+):
     """A string column that the statistics show is one value in each row group (a per-trial
     constant such as observer) is read as a dictionary; one that varies in some row group,
     or a file without statistics, is read as strings. The values are the same either way."""
     out = tmp_path / "t.parquet"
     rows = [("a", "echo", "x"), ("a", "echo", "x"), ("b", "shift", "x"), ("b", "shift", "y")]
-    table = pa.table({name: [r[i] for r in rows]
-                      for i, name in enumerate(("trial_id", "observer", "note"))})
+    table = pa.table(
+        {name: [r[i] for r in rows] for i, name in enumerate(("trial_id", "observer", "note"))}
+    )
     with pq.ParquetWriter(out, table.schema, write_statistics=statistics) as writer:
         writer.write_table(table.slice(0, 2))
         writer.write_table(table.slice(2, 2))
     with tableio.open_source(out) as source:
         got = [t for t in source.iter_trials(["observer", "note"])]
-    assert {name: pa.types.is_dictionary(got[0].column(name).type)
-            for name in as_dictionary} == as_dictionary
+    assert {
+        name: pa.types.is_dictionary(got[0].column(name).type) for name in as_dictionary
+    } == as_dictionary
     assert [v for t in got for v in t.column("observer").to_pylist()] == [r[1] for r in rows]
     assert [v for t in got for v in t.column("note").to_pylist()] == [r[2] for r in rows]
 
@@ -175,11 +193,13 @@ def test_reading_row_groups_of_several_trials_does_not_import_pandas(tmp_path):
     out = tmp_path / "several.parquet"
     tables = [trial(f"t{i}", n=50) for i in range(4)]
     pq.write_table(pa.concat_tables(tables), out, row_group_size=120)
-    code = ("from dsest import tableio\n"
-            "from dsest.ingest import schema\n"
-            f"with tableio.open_source({str(out)!r}) as source:\n"
-            "    for table in source.iter_trials():\n"
-            "        schema.validate_trial(table, 'f')\n")
+    code = (
+        "from dsest import tableio\n"
+        "from dsest.ingest import schema\n"
+        f"with tableio.open_source({str(out)!r}) as source:\n"
+        "    for table in source.iter_trials():\n"
+        "        schema.validate_trial(table, 'f')\n"
+    )
     assert pq.ParquetFile(out).metadata.num_row_groups == 2
     assert not tries_to_import_pandas(code)
 
@@ -191,8 +211,11 @@ def test_read_all_gives_the_constant_string_columns_back_as_strings(tmp_path):
     table = pa.table({"trial_id": ["a", "a"], "observer": ["echo", "echo"], "k": [1.0, 2.0]})
     pq.write_table(table, out)
     with tableio.open_source(out) as source:
-        assert next(source.iter_trials(["observer"])).column("observer").type.equals(
-            pa.dictionary(pa.int32(), pa.string()))
+        assert (
+            next(source.iter_trials(["observer"]))
+            .column("observer")
+            .type.equals(pa.dictionary(pa.int32(), pa.string()))
+        )
     with tableio.open_source(out) as source:
         whole = source.read_all()
     assert whole.column("observer").type == pa.string()
@@ -211,14 +234,14 @@ def _rewrite_in_place(path, data: bytes) -> None:
 
 
 @pytest.mark.parametrize("cut", [0.5, 0.9, 1.0])
-def test_a_file_rewritten_in_place_while_read_is_reported_as_modified(trials_file, tmp_path,
-                                                                      cut):
+def test_a_file_rewritten_in_place_while_read_is_reported_as_modified(trials_file, tmp_path, cut):
     """#22: the decoding error of the new bytes (``Couldn't deserialize thrift``, ``File
     too short``) is reported as what happened: the file changed while it was read."""
-    other = write_trials(tmp_path / "other.parquet",
-                         [trial(f"o{i}", n=500) for i in range(4)]).read_bytes()
+    other = write_trials(
+        tmp_path / "other.parquet", [trial(f"o{i}", n=500) for i in range(4)]
+    ).read_bytes()
     source = tableio.open_source(trials_file)
-    _rewrite_in_place(trials_file, other[:int(len(other) * cut)])
+    _rewrite_in_place(trials_file, other[: int(len(other) * cut)])
     with pytest.raises(InputError) as info:
         for _ in source.iter_trials():
             pass
@@ -228,7 +251,8 @@ def test_a_file_rewritten_in_place_while_read_is_reported_as_modified(trials_fil
 
 
 def test_a_file_rewritten_before_its_footer_is_read_is_reported_as_modified(
-        trials_file, tmp_path, monkeypatch):
+    trials_file, tmp_path, monkeypatch
+):
     other = write_trials(tmp_path / "other.parquet", [trial("o", n=400)]).read_bytes()
     real = tableread._parquet_file
 
@@ -285,8 +309,10 @@ def test_check_writable_tries_a_real_file_and_leaves_nothing(tmp_path, monkeypat
     monkeypatch.setattr(os, "open", denied)  # root's chmod 0555 would not stop root
     with pytest.raises(ConfigError) as info:
         tableio.check_output(tmp_path / "out.parquet")
-    assert info.value.problem == (f"{tmp_path / 'out.parquet'}: permission denied; check its "
-                                  "permissions, or choose another folder")
+    assert info.value.problem == (
+        f"{tmp_path / 'out.parquet'}: permission denied; check its "
+        "permissions, or choose another folder"
+    )
 
 
 def test_check_writable_refuses_a_full_file_system(tmp_path, monkeypatch):
@@ -310,8 +336,9 @@ def test_a_failed_write_names_the_output_not_its_temporary(tmp_path, monkeypatch
     dest = tmp_path / "out.parquet"
 
     def full(self, *args, **kwargs):
-        raise OSError(errno.ENOSPC, "Error writing bytes to file. Detail: [errno 28] No space "
-                                    "left on device")
+        raise OSError(
+            errno.ENOSPC, "Error writing bytes to file. Detail: [errno 28] No space left on device"
+        )
 
     monkeypatch.setattr(pq.ParquetWriter, "write_table", full)
     table = pa.table({"trial_id": ["a"], "x": [1.0]})

@@ -39,43 +39,62 @@ def _refused(kind, value, dialect=PLAIN) -> str:
     return str(err.value)
 
 
-@pytest.mark.parametrize("kind, value, converted", [
-    (TABLE, {"a": 1}, {"a": 1}), (Array(), [1], [1]), (TEXT, "x", "x"), (CHAR, ";", ";"),
-    (NUMBER, 2, 2.0), (Number(nonzero=True), -0.5, -0.5), (Integer(minimum=1), 1, 1),
-    (Choice(("a", "b")), "b", "b"), (FLAG, False, False), (ANYTHING, None, None),
-])
+@pytest.mark.parametrize(
+    "kind, value, converted",
+    [
+        (TABLE, {"a": 1}, {"a": 1}),
+        (Array(), [1], [1]),
+        (TEXT, "x", "x"),
+        (CHAR, ";", ";"),
+        (NUMBER, 2, 2.0),
+        (Number(nonzero=True), -0.5, -0.5),
+        (Integer(minimum=1), 1, 1),
+        (Choice(("a", "b")), "b", "b"),
+        (FLAG, False, False),
+        (ANYTHING, None, None),
+    ],
+)
 def test_each_kind_converts_what_it_accepts(kind, value, converted):
     out = kind.read(value, At("k", PLAIN))
     assert out == converted and type(out) is type(converted)
 
 
-@pytest.mark.parametrize("kind, value, message", [
-    (TABLE, [1], "must be a table, got [1]"),
-    (Array(), {}, "must be an array, got {}"),
-    (Array(nonempty=True), [], "must be an array, got []"),
-    (Array(tables=True), [{}, 1], "must be an array, got [{}, 1]"),
-    (TEXT, "", "must be a non-empty string, got ''"),
-    (TEXT, 3, "must be a non-empty string, got 3"),
-    (CHAR, ";;", "must be one character, got ';;'"),
-    (NUMBER, True, "must be a number, got True"),
-    (NUMBER, "1", "must be a number, got '1'"),
-    (NUMBER, math.inf, "must be finite, got inf"),
-    (Number(nonzero=True), 0, "must not be 0"),
-    (Integer(), 1.0, "must be an integer, got 1.0"),
-    (Integer(minimum=0), True, "must be an integer, got True"),
-    (Integer(minimum=1), 0, "must be >= 1, got 0"),
-    (Choice(("a", "b")), "c", "must be one of a, b, got 'c'"),
-    (Choice(("a", "b")), 1, "must be one of a, b, got 1"),
-    (FLAG, 1, "must be true or false, got 1"),
-])
+@pytest.mark.parametrize(
+    "kind, value, message",
+    [
+        (TABLE, [1], "must be a table, got [1]"),
+        (Array(), {}, "must be an array, got {}"),
+        (Array(nonempty=True), [], "must be an array, got []"),
+        (Array(tables=True), [{}, 1], "must be an array, got [{}, 1]"),
+        (TEXT, "", "must be a non-empty string, got ''"),
+        (TEXT, 3, "must be a non-empty string, got 3"),
+        (CHAR, ";;", "must be one character, got ';;'"),
+        (NUMBER, True, "must be a number, got True"),
+        (NUMBER, "1", "must be a number, got '1'"),
+        (NUMBER, math.inf, "must be finite, got inf"),
+        (Number(nonzero=True), 0, "must not be 0"),
+        (Integer(), 1.0, "must be an integer, got 1.0"),
+        (Integer(minimum=0), True, "must be an integer, got True"),
+        (Integer(minimum=1), 0, "must be >= 1, got 0"),
+        (Choice(("a", "b")), "c", "must be one of a, b, got 'c'"),
+        (Choice(("a", "b")), 1, "must be one of a, b, got 1"),
+        (FLAG, 1, "must be true or false, got 1"),
+    ],
+)
 def test_each_kind_refuses_with_the_default_words(kind, value, message):
     assert _refused(kind, value) == f"t.k: {message}"
 
 
 def test_a_dialect_words_its_problems_and_shows_values_its_way():
-    dialect = Dialect(_fail, words={"minimum": "must be >= {minimum}{unit}, got {value}",
-                                    "choice": "is {quoted}; expected one of {choices}"},
-                      got=lambda v: f"<{type(v).__name__}>", quote=lambda v: f"«{v}»")
+    dialect = Dialect(
+        _fail,
+        words={
+            "minimum": "must be >= {minimum}{unit}, got {value}",
+            "choice": "is {quoted}; expected one of {choices}",
+        },
+        got=lambda v: f"<{type(v).__name__}>",
+        quote=lambda v: f"«{v}»",
+    )
     assert _refused(NUMBER, "x", dialect) == "t.k: must be a number, got <str>"
     assert _refused(Choice(("s", "ms")), "min", dialect) == "t.k: is «min»; expected one of s, ms"
     at = At("t.k", dialect, unit=" s")
@@ -84,9 +103,12 @@ def test_a_dialect_words_its_problems_and_shows_values_its_way():
 
 
 def test_a_key_names_its_path_and_may_word_its_kind_itself():
-    table = Table(Key("n", Integer(minimum=1), required="missing: say how many"),
-                  Key("base", TABLE, default={}, wrong="must be a table of keys"),
-                  Key("seed", Integer(minimum=0), default=0), Key("note", TEXT))
+    table = Table(
+        Key("n", Integer(minimum=1), required="missing: say how many"),
+        Key("base", TABLE, default={}, wrong="must be a table of keys"),
+        Key("seed", Integer(minimum=0), default=0),
+        Key("note", TEXT),
+    )
     read = table.read({"n": 3}, "[sample]", PLAIN)
     assert read == {"n": 3, "base": {}, "seed": 0}  # an absent key without a default is left out
     with pytest.raises(ConfigError, match=r"^\[sample\]\.n: missing: say how many$"):
@@ -138,11 +160,25 @@ def test_one_table_in_the_words_of_a_mapping_file_and_of_a_grid_file():
 
     assert CONVERSION.names == ("scale", "offset") and SAMPLE.names == ("n", "seed", "ranges")
     with pytest.raises(InputError) as mapping:
-        parse_mapping({"source": [{"role": "expert", "format": "csv", "time": {"column": "t"},
-                                   "x1": {"column": "p", "scale": "1e-3"}}]}, "m.toml")
-    assert mapping.value.one_line() == ("m.toml: mapping key source 'expert'.x1.scale: must be "
-                                        "a number, got str \"'1e-3'\"")
+        parse_mapping(
+            {
+                "source": [
+                    {
+                        "role": "expert",
+                        "format": "csv",
+                        "time": {"column": "t"},
+                        "x1": {"column": "p", "scale": "1e-3"},
+                    }
+                ]
+            },
+            "m.toml",
+        )
+    assert mapping.value.one_line() == (
+        "m.toml: mapping key source 'expert'.x1.scale: must be a number, got str \"'1e-3'\""
+    )
     with pytest.raises(ConfigError) as grid:
         parse_grid({"sample": {"n": 0, "ranges": {"noise.force_sd": [0.0, 0.1]}}}, "g.toml")
     assert (grid.value.key, str(grid.value)) == (
-        "grid", "grid: g.toml: [sample] n: must be an integer >= 1, got 0")
+        "grid",
+        "grid: g.toml: [sample] n: must be an integer >= 1, got 0",
+    )

@@ -47,10 +47,24 @@ def main(argv: list[str]) -> int:
         back = shadow_tree(Path(tmp))
         cache = ROOT / ".mypy_cache"
         proc = subprocess.run(
-            [sys.executable, "-m", "mypy", "--config-file", str(ROOT / "pyproject.toml"),
-             "--cache-dir", str(cache), *(["--no-incremental"] if "--fresh" in argv else []),
-             "-p", "dsest", *[a for a in argv if a != "--fresh"]],
-            cwd=tmp, capture_output=True, text=True, check=False)
+            [
+                sys.executable,
+                "-m",
+                "mypy",
+                "--config-file",
+                str(ROOT / "pyproject.toml"),
+                "--cache-dir",
+                str(cache),
+                *(["--no-incremental"] if "--fresh" in argv else []),
+                "-p",
+                "dsest",
+                *[a for a in argv if a != "--fresh"],
+            ],
+            cwd=tmp,
+            capture_output=True,
+            text=True,
+            check=False,
+        )
         out = proc.stdout
         for shadow, src in sorted(back.items(), key=lambda kv: -len(kv[0])):
             out = out.replace(str(Path(shadow).relative_to(tmp)), src)

@@ -37,11 +37,16 @@ def check_model(model: str, velocity_window_s: float, robot: Any) -> None:
     if model not in MODELS:
         raise ConfigError(f"must be one of {', '.join(MODELS)}, got {model!r}", key="model")
     if not (np.isfinite(velocity_window_s) and velocity_window_s > 0):
-        raise ConfigError(f"must be a positive number of seconds, got {velocity_window_s}",
-                          key="velocity_window_s")
+        raise ConfigError(
+            f"must be a positive number of seconds, got {velocity_window_s}",
+            key="velocity_window_s",
+        )
     if robot is not None and model != "kb":
-        raise ConfigError("needs the stiffness-and-damping model (kb): the robots' "
-                          "dynamics are removed from its fits only", key="robot")
+        raise ConfigError(
+            "needs the stiffness-and-damping model (kb): the robots' "
+            "dynamics are removed from its fits only",
+            key="robot",
+        )
 
 
 def velocity_window(model: str, velocity_window_s: float | None) -> float:
@@ -51,13 +56,16 @@ def velocity_window(model: str, velocity_window_s: float | None) -> float:
     if velocity_window_s is None:
         return DEFAULT_VELOCITY_WINDOW_S
     if model != "kb":
-        raise ConfigError("the velocities are used by the stiffness-and-damping model (kb) "
-                          "only", key="velocity_window_s")
+        raise ConfigError(
+            "the velocities are used by the stiffness-and-damping model (kb) only",
+            key="velocity_window_s",
+        )
     return velocity_window_s
 
 
-def model_record(model: str, velocity_window_s: float,
-                 robot: tuple[tuple[str, RobotDynamics], ...] | None) -> dict[str, Any]:
+def model_record(
+    model: str, velocity_window_s: float, robot: tuple[tuple[str, RobotDynamics], ...] | None
+) -> dict[str, Any]:
     """The model's keys of a provenance record: none for ``k`` (so that a stiffness-only
     run records what it always did); ``model`` and ``velocity_window_s`` (s) for ``kb``,
     and ``robot`` (per axis, the dynamics in kg, N·s/m, N) when given."""
@@ -65,13 +73,16 @@ def model_record(model: str, velocity_window_s: float,
     if model != "k":
         out.update(model=model, velocity_window_s=velocity_window_s)
     if robot is not None:
-        out["robot"] = {axis: {k: getattr(r, k) for k in RobotDynamics.keys()}
-                        for axis, r in robot}
+        out["robot"] = {axis: {k: getattr(r, k) for k in RobotDynamics.keys()} for axis, r in robot}
     return out
 
 
-def robot_of_axis(robot: tuple[tuple[str, RobotDynamics], ...] | None, axis: str | None,
-                  file: str, trial: str | None) -> RobotDynamics | None:
+def robot_of_axis(
+    robot: tuple[tuple[str, RobotDynamics], ...] | None,
+    axis: str | None,
+    file: str,
+    trial: str | None,
+) -> RobotDynamics | None:
     """The dynamics of ``axis`` among the ``(axis, RobotDynamics)`` pairs ``robot`` (None
     when no robot was given); :class:`InputError` naming ``file``, ``trial`` and the
     column ``axis`` when the robots given have none for it."""
@@ -79,9 +90,13 @@ def robot_of_axis(robot: tuple[tuple[str, RobotDynamics], ...] | None, axis: str
         return None
     found = dict(robot).get(str(axis))
     if found is None:
-        raise InputError(f"no robot dynamics for axis {axis!r} (the robots given have "
-                         f"{', '.join(a for a, _ in robot)})", file=file, trial=trial,
-                         column="axis")
+        raise InputError(
+            f"no robot dynamics for axis {axis!r} (the robots given have "
+            f"{', '.join(a for a, _ in robot)})",
+            file=file,
+            trial=trial,
+            column="axis",
+        )
     return found
 
 
@@ -110,26 +125,35 @@ class EstimateConfig:
     def __post_init__(self) -> None:
         unknown = [m for m in self.methods if m not in METHODS]
         if unknown or not self.methods:
-            raise ConfigError(f"unknown method(s) {', '.join(unknown) or '(none)'}; choose "
-                              f"from {', '.join(METHODS)}", key="methods")
+            raise ConfigError(
+                f"unknown method(s) {', '.join(unknown) or '(none)'}; choose "
+                f"from {', '.join(METHODS)}",
+                key="methods",
+            )
         if not (np.isfinite(self.eps_m) and self.eps_m > 0):
-            raise ConfigError(f"must be a positive number of metres, got {self.eps_m}",
-                              key="eps_m")
+            raise ConfigError(f"must be a positive number of metres, got {self.eps_m}", key="eps_m")
         if self.jobs < 1:
             raise ConfigError(f"must be >= 1, got {self.jobs}", key="jobs")
         if self.offsets not in OFFSETS:
-            raise ConfigError(f"must be one of {', '.join(OFFSETS)}, got {self.offsets!r}",
-                              key="offsets")
+            raise ConfigError(
+                f"must be one of {', '.join(OFFSETS)}, got {self.offsets!r}", key="offsets"
+            )
         if self.ci_level is not None and not 0 < self.ci_level < 1:
-            raise ConfigError(f"must be between 0 and 1 (e.g. 0.95), got {self.ci_level}",
-                              key="ci_level")
+            raise ConfigError(
+                f"must be between 0 and 1 (e.g. 0.95), got {self.ci_level}", key="ci_level"
+            )
         check_model(self.model, self.velocity_window_s, self.robot)
 
     def record(self) -> dict:
         """The resolved configuration for the provenance (the model's keys only with kb,
         so that a stiffness-only run records what it always did)."""
-        out = {"methods": list(self.methods), "eps_m": self.eps_m, "jobs": self.jobs,
-               "offsets": self.offsets, "ci_level": self.ci_level}
+        out = {
+            "methods": list(self.methods),
+            "eps_m": self.eps_m,
+            "jobs": self.jobs,
+            "offsets": self.offsets,
+            "ci_level": self.ci_level,
+        }
         return {**out, **model_record(self.model, self.velocity_window_s, self.robot)}
 
 
@@ -146,24 +170,28 @@ def robot_dynamics(spec: str | Path) -> tuple[tuple[str, RobotDynamics], ...]:
     if str(spec) == HMAN_ROBOT:
         from dsest.ingest.synth.preset import hman
 
-        tables = {a: {k: getattr(c, k) for k in RobotDynamics.keys()}
-                  for a, c in hman().axis.items()}
+        tables = {
+            a: {k: getattr(c, k) for k in RobotDynamics.keys()} for a, c in hman().axis.items()
+        }
     else:
         import tomllib
 
         try:
             data = tomllib.loads(Path(spec).read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise ConfigError(f"cannot read the robot file {str(spec)!r}: {exc}",
-                              key="robot") from None
+            raise ConfigError(
+                f"cannot read the robot file {str(spec)!r}: {exc}", key="robot"
+            ) from None
         tables = data.get("axis")
         if not isinstance(tables, dict) or not tables:
-            raise ConfigError(f"{spec}: no [axis.<a>] tables (e.g. [axis.x] with "
-                              f"{', '.join(RobotDynamics.keys())})", key="robot")
+            raise ConfigError(
+                f"{spec}: no [axis.<a>] tables (e.g. [axis.x] with "
+                f"{', '.join(RobotDynamics.keys())})",
+                key="robot",
+            )
     out = []
     for axis, table in sorted(tables.items()):
-        missing = [k for k in RobotDynamics.keys()
-                   if not isinstance(table, dict) or k not in table]
+        missing = [k for k in RobotDynamics.keys() if not isinstance(table, dict) or k not in table]
         if missing:
             raise ConfigError(f"{spec}: axis.{axis} lacks {', '.join(missing)}", key="robot")
         try:
@@ -178,8 +206,10 @@ def trial_from_table(table: pa.Table, file: str) -> Trial:
     names = set(table.column_names)
     present = tuple(c for c in schema.NAMES if c in names)
     schema.validate_trial(table, file, required=present)
+
     def sig(name: str) -> np.ndarray:
         return schema.signal_array(table, name)
+
     has_ref = schema.has_signal(table, "x2") and schema.has_signal(table, "f2")
     k0_true = None
     if schema.has_signal(table, "k0_true"):
@@ -190,7 +220,10 @@ def trial_from_table(table: pa.Table, file: str) -> Trial:
         delay_s=float(table.column("delay_s")[0].as_py()),
         k0_nominal=table.column("k0_nominal")[0].as_py(),
         repeat=table.column("repeat")[0].as_py(),
-        t=sig("t"), x1=sig("x1"), f1=sig("f1"), x2_hat=sig("x2_hat"),
+        t=sig("t"),
+        x1=sig("x1"),
+        f1=sig("f1"),
+        x2_hat=sig("x2_hat"),
         x1_tilde=sig("x1_tilde"),
         x2=sig("x2") if has_ref else None,
         f2=sig("f2") if has_ref else None,
@@ -214,15 +247,22 @@ def trial_fitter(config: EstimateConfig, file: str) -> Callable[[pa.Table], Tria
         trial = trial_from_table(table, file)
         robot = robot_of_axis(config.robot, trial.axis, file, trial.trial_id)
         try:
-            trial_rows = estimate_trial(trial, config.methods, config.eps_m, messages.append,
-                                        offsets=config.offsets, ci_level=config.ci_level,
-                                        model=config.model,
-                                        velocity_window_s=config.velocity_window_s,
-                                        robot=robot)
+            trial_rows = estimate_trial(
+                trial,
+                config.methods,
+                config.eps_m,
+                messages.append,
+                offsets=config.offsets,
+                ci_level=config.ci_level,
+                model=config.model,
+                velocity_window_s=config.velocity_window_s,
+                robot=robot,
+            )
         except InputError as exc:
             raise exc.located(file=file) from None
-        varies = k0_range(schema.signal_array(table, "k0_true")
-                          if schema.has_signal(table, "k0_true") else None)
+        varies = k0_range(
+            schema.signal_array(table, "k0_true") if schema.has_signal(table, "k0_true") else None
+        )
         if varies is not None:
             _mark_k0_varies(trial_rows, *varies)
         messages += flag_warnings(trial_rows, skip=("outlier",))
@@ -288,8 +328,9 @@ def fit_row_groups(
         if identity is not None:
             source.check_identity(identity)
         schema.validate_schema(source.schema, source.name, required=REQUIRED)
-        trials = source.iter_trials(_columns(source.schema.names), jobs=config.jobs,
-                                    row_groups=row_groups)
+        trials = source.iter_trials(
+            _columns(source.schema.names), jobs=config.jobs, row_groups=row_groups
+        )
         fits = list(ordered_map(trial_fitter(config, source.name), trials, config.jobs))
         read_from = source.identity()
     assert read_from is not None  # a file, not a stream
@@ -339,8 +380,9 @@ def estimate_file(
         # Each trial is read in this thread and fitted while it is still in the cache (the
         # input's hash takes the other core).
         trials = source.iter_trials(columns, jobs=config.jobs)
-        outcomes: Iterable[TrialFit] = ordered_map(trial_fitter(config, source.name), trials,
-                                                   config.jobs)
+        outcomes: Iterable[TrialFit] = ordered_map(
+            trial_fitter(config, source.name), trials, config.jobs
+        )
         total = trial_total(source)
     else:
         outcomes, total = fitted, len(fitted)
@@ -378,16 +420,22 @@ def _flag_outliers(rows: list[dict], warn: Callable[[str], None]) -> None:
                 warn(message)
 
 
-def flag_warnings(rows: Iterable[Mapping[str, Any]], skip: tuple[str, ...] = (),
-                  only: tuple[str, ...] | None = None) -> list[str]:
+def flag_warnings(
+    rows: Iterable[Mapping[str, Any]],
+    skip: tuple[str, ...] = (),
+    only: tuple[str, ...] | None = None,
+) -> list[str]:
     """One warning line per flagged estimate, naming the trial, the method and the flags
     (of ``only``, if given, but not of ``skip``); ``dsest track`` words its trials' flags
     with it too. ``rows``: results rows, or rows with at least ``trial_id``, ``method``,
     ``flags`` and the columns :func:`~dsest.estimators.diagnostics.describe` reads."""
     out = []
     for row in rows:
-        flags = [f for f in row["flags"].split(",") if f and f not in skip
-                 and (only is None or f in only)]
+        flags = [
+            f
+            for f in row["flags"].split(",")
+            if f and f not in skip and (only is None or f in only)
+        ]
         if flags:
             why = "; ".join(f"{f}: {describe(f, dict(row))}" for f in flags)
             out.append(f"trial {row['trial_id']!r}: {row['method']} k_hat flagged {why}")

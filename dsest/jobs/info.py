@@ -30,9 +30,21 @@ from dsest.jobs.info_format import flatten, is_plain, strict, text_table, value_
 from dsest.tableio import TableSource
 
 __all__ = [
-    "CONDITION_COLUMNS", "KEY_SETTINGS", "KINDS", "SIGNATURES", "ColumnInfo", "Condition",
-    "FileInfo", "StepInfo", "columns_of", "describe", "format_text", "key_settings", "kind_of",
-    "to_json", "units_of",
+    "CONDITION_COLUMNS",
+    "KEY_SETTINGS",
+    "KINDS",
+    "SIGNATURES",
+    "ColumnInfo",
+    "Condition",
+    "FileInfo",
+    "StepInfo",
+    "columns_of",
+    "describe",
+    "format_text",
+    "key_settings",
+    "kind_of",
+    "to_json",
+    "units_of",
 ]
 
 #: The kinds of dsest table and every column of each (from its schema module).
@@ -58,15 +70,27 @@ CONDITION_COLUMNS: tuple[str, ...] = ("axis", "k0_nominal", "delay_s")
 #: name; other steps show their top-level scalar settings. ``seed`` comes first wherever
 #: it is present.
 KEY_SETTINGS: dict[str, tuple[str, ...]] = {
-    "ingest synth": ("seed", "preset", "ideal", "protocol.axes", "protocol.k0",
-                     "protocol.delays_s", "protocol.repeats", "duration_s", "sample_rate_hz",
-                     "network.enabled"),
+    "ingest synth": (
+        "seed",
+        "preset",
+        "ideal",
+        "protocol.axes",
+        "protocol.k0",
+        "protocol.delays_s",
+        "protocol.repeats",
+        "duration_s",
+        "sample_rate_hz",
+        "network.enabled",
+    ),
     "estimate": ("methods", "eps_m", "model"),
     "track": ("methods", "estimator", "tau_s", "window_s", "rate_hz", "eps_m", "model"),
 }
 
-_FORMAT_NAMES = {"parquet": "Parquet", "arrow_file": "Arrow IPC file",
-                 "arrow_stream": "Arrow IPC stream"}
+_FORMAT_NAMES = {
+    "parquet": "Parquet",
+    "arrow_file": "Arrow IPC file",
+    "arrow_stream": "Arrow IPC stream",
+}
 _NOT_KEY = ("jobs",)  # settings that do not change the output
 
 
@@ -151,8 +175,10 @@ def kind_of(names: Sequence[str]) -> tuple[str, list[str]]:
             older = [c for c in KINDS[kind] if c not in present]
             if not older:
                 return kind, []
-            return kind, [f"no {', '.join(older)} column{'s' if len(older) > 1 else ''} "
-                          f"(written by an older dsest, or by another program)"]
+            return kind, [
+                f"no {', '.join(older)} column{'s' if len(older) > 1 else ''} "
+                f"(written by an older dsest, or by another program)"
+            ]
 
     def missing(kind: str) -> list[str]:
         return [c for c in SIGNATURES[kind] if c not in present]
@@ -161,14 +187,16 @@ def kind_of(names: Sequence[str]) -> tuple[str, list[str]]:
     gone = missing(closest)
     if len(gone) == len(SIGNATURES[closest]):
         return "unknown", ["not a dsest trials, results or tracks table (none of their columns)"]
-    return "unknown", [f"not a dsest table: the closest kind, {closest}, also needs "
-                       f"{', '.join(gone)}"]
+    return "unknown", [
+        f"not a dsest table: the closest kind, {closest}, also needs {', '.join(gone)}"
+    ]
 
 
 def units_of(kind: str) -> dict[str, str]:
     """Units of the columns of a ``kind`` of file, as its schema module gives them."""
-    trial_units = {c.name: c.unit for c in (*trials_schema.TRIALS_COLUMNS,
-                                            *trials_schema.EXTRA_COLUMNS)}
+    trial_units = {
+        c.name: c.unit for c in (*trials_schema.TRIALS_COLUMNS, *trials_schema.EXTRA_COLUMNS)
+    }
     if kind == "trials":
         return trial_units
     if kind == "tracks":
@@ -183,8 +211,9 @@ def units_of(kind: str) -> dict[str, str]:
 def _meanings(kind: str) -> dict[str, str]:
     if kind != "trials":
         return {}
-    return {c.name: c.meaning for c in (*trials_schema.TRIALS_COLUMNS,
-                                        *trials_schema.EXTRA_COLUMNS)}
+    return {
+        c.name: c.meaning for c in (*trials_schema.TRIALS_COLUMNS, *trials_schema.EXTRA_COLUMNS)
+    }
 
 
 def _type_name(dtype: pa.DataType) -> str:
@@ -197,13 +226,23 @@ def columns_of(schema: pa.Schema, kind: str) -> list[ColumnInfo]:
     """The columns of ``schema`` with type, unit and meaning for a file of ``kind``."""
     units = units_of(kind)
     meanings = _meanings(kind)
-    optional = {"trials": tuple(trials_schema.EXTRAS_BY_NAME),
-                "results": results_schema.DAMPING_COLUMNS,  # written only when asked for
-                "tracks": tracks_schema.DAMPING_COLUMNS}
+    optional = {
+        "trials": tuple(trials_schema.EXTRAS_BY_NAME),
+        "results": results_schema.DAMPING_COLUMNS,  # written only when asked for
+        "tracks": tracks_schema.DAMPING_COLUMNS,
+    }
     known = set(KINDS.get(kind, ())) | set(optional.get(kind, ()))
-    return [ColumnInfo(f.name, _type_name(f.type), units.get(f.name, ""), f.nullable,
-                       meanings.get(f.name, ""), f.name in known) for f in schema]
-
+    return [
+        ColumnInfo(
+            f.name,
+            _type_name(f.type),
+            units.get(f.name, ""),
+            f.nullable,
+            meanings.get(f.name, ""),
+            f.name in known,
+        )
+        for f in schema
+    ]
 
 
 def _scalar(value: Any) -> Any:
@@ -252,14 +291,21 @@ def _steps(prov: Mapping[str, Any], notes: list[str]) -> list[StepInfo]:
         config = dict(config) if isinstance(config, Mapping) else {}
         inputs = [
             {"path": str(rec.get("path", "")), "sha256": str(rec.get("sha256", ""))}
-            for rec in entry.get("inputs", []) or [] if isinstance(rec, Mapping)
+            for rec in entry.get("inputs", []) or []
+            if isinstance(rec, Mapping)
         ]
         name = str(entry.get("step", "?"))
         created = entry.get("created_utc")
-        steps.append(StepInfo(step=name, command=str(entry.get("command", "")),
-                              created_utc=None if created is None else str(created),
-                              config=config, key_settings=key_settings(name, config),
-                              inputs=inputs))
+        steps.append(
+            StepInfo(
+                step=name,
+                command=str(entry.get("command", "")),
+                created_utc=None if created is None else str(created),
+                config=config,
+                key_settings=key_settings(name, config),
+                inputs=inputs,
+            )
+        )
     return steps
 
 
@@ -300,9 +346,13 @@ def describe(source: TableSource) -> FileInfo:
         methods = list(seen_methods)
     else:
         rows = source.read_all(columns=names[:1]).num_rows if names else 0
-    conditions = [Condition(axis, k0, delay, count) for (axis, k0, delay), count in
-                  sorted(per_condition.items(), key=lambda kv: tuple(
-                      (v is None, v if v is not None else 0) for v in kv[0]))]
+    conditions = [
+        Condition(axis, k0, delay, count)
+        for (axis, k0, delay), count in sorted(
+            per_condition.items(),
+            key=lambda kv: tuple((v is None, v if v is not None else 0) for v in kv[0]),
+        )
+    ]
     prov = source.provenance
     steps: list[StepInfo] = []
     prov_schema = dsest_version = None
@@ -313,17 +363,27 @@ def describe(source: TableSource) -> FileInfo:
             notes.append("no provenance (no 'dsest' metadata): not written by dsest")
     else:
         prov_schema = None if prov.get("schema") is None else str(prov.get("schema"))
-        dsest_version = None if prov.get("dsest_version") is None else str(
-            prov.get("dsest_version"))
+        dsest_version = (
+            None if prov.get("dsest_version") is None else str(prov.get("dsest_version"))
+        )
         steps = _steps(prov, notes)
         if prov_schema is not None and kind != "unknown" and prov_schema != kind:
-            notes.append(f"the provenance calls it a {prov_schema} file, its columns a "
-                         f"{kind} file")
+            notes.append(f"the provenance calls it a {prov_schema} file, its columns a {kind} file")
     return FileInfo(
-        name=source.name, format=source.format, kind=kind, rows=rows, trials=trials,
-        row_groups=source.num_row_groups, sha256=source.sha256(), methods=methods,
-        conditions=conditions, columns=columns_of(source.schema, kind),
-        provenance_schema=prov_schema, dsest_version=dsest_version, steps=steps, notes=notes,
+        name=source.name,
+        format=source.format,
+        kind=kind,
+        rows=rows,
+        trials=trials,
+        row_groups=source.num_row_groups,
+        sha256=source.sha256(),
+        methods=methods,
+        conditions=conditions,
+        columns=columns_of(source.schema, kind),
+        provenance_schema=prov_schema,
+        dsest_version=dsest_version,
+        steps=steps,
+        notes=notes,
     )
 
 
@@ -336,8 +396,8 @@ def to_json(infos: Sequence[FileInfo]) -> dict[str, Any]:
     return {"files": [strict(asdict(i)) for i in infos]}
 
 
-
 # --- text ------------------------------------------------------------------------------
+
 
 def _unit_label(name: str, units: Mapping[str, str]) -> str:
     unit = units.get(name, "")
@@ -359,13 +419,17 @@ def format_text(info: FileInfo, verbose: int = 0) -> str:
     lines.append(f"  sha256      {info.sha256}")
     if info.methods:
         lines.append(f"  methods     {', '.join(info.methods)}")
-    if info.conditions and any(c.axis is not None or c.k0_nominal is not None
-                               or c.delay_s is not None for c in info.conditions):
+    if info.conditions and any(
+        c.axis is not None or c.k0_nominal is not None or c.delay_s is not None
+        for c in info.conditions
+    ):
         units = units_of(info.kind if info.kind != "unknown" else "trials")
         lines.append(f"  conditions  {len(info.conditions)}")
         header = [*(_unit_label(c, units) for c in CONDITION_COLUMNS), "trials"]
-        rows = [[value_text(c.axis), value_text(c.k0_nominal), value_text(c.delay_s), str(c.trials)]
-                for c in info.conditions]
+        rows = [
+            [value_text(c.axis), value_text(c.k0_nominal), value_text(c.delay_s), str(c.trials)]
+            for c in info.conditions
+        ]
         lines += text_table(header, rows, "    ")
     lines.append(f"  columns     {len(info.columns)}")
     header = ["name", "type", "unit", "null"] + (["meaning"] if verbose else [])
@@ -380,8 +444,10 @@ def format_text(info: FileInfo, verbose: int = 0) -> str:
     lines += text_table(header, rows, "    ")
     if info.steps:
         version = f", dsest {info.dsest_version}" if info.dsest_version else ""
-        lines.append(f"  provenance  {len(info.steps)} step{'s' if len(info.steps) != 1 else ''}"
-                     f"{version} (oldest first)")
+        lines.append(
+            f"  provenance  {len(info.steps)} step{'s' if len(info.steps) != 1 else ''}"
+            f"{version} (oldest first)"
+        )
         for i, step in enumerate(info.steps, start=1):
             when = f"  ({step.created_utc})" if step.created_utc else ""
             lines.append(f"    {i}. {step.step}{when}")
@@ -400,6 +466,11 @@ def format_text(info: FileInfo, verbose: int = 0) -> str:
                 label = "inputs   " if j == 0 else "         "
                 lines.append(f"       {label} {rec['path'].ljust(width)}  sha256 {rec['sha256']}")
     for note in info.notes:
-        lines += textwrap.wrap(note, 100, initial_indent="  note        ",
-                               subsequent_indent=" " * 14, break_on_hyphens=False)
+        lines += textwrap.wrap(
+            note,
+            100,
+            initial_indent="  note        ",
+            subsequent_indent=" " * 14,
+            break_on_hyphens=False,
+        )
     return "\n".join(lines)

@@ -22,8 +22,14 @@ from dsest.jobs.info_format import strict, text_table, value_text
 from dsest.tableio import TRIAL_KEY, open_source, row_group_values
 
 __all__ = [
-    "SHOWN_VALUES", "DatasetFileInfo", "DatasetInfo", "KeyInfo", "KindTotals", "dataset_json",
-    "describe_dataset", "format_dataset_text",
+    "SHOWN_VALUES",
+    "DatasetFileInfo",
+    "DatasetInfo",
+    "KeyInfo",
+    "KindTotals",
+    "dataset_json",
+    "describe_dataset",
+    "format_dataset_text",
 ]
 
 #: How many distinct values of a partition key the summary lists.
@@ -95,8 +101,11 @@ def _file_summary(path: str, relative: str) -> DatasetFileInfo:
             names = list(source.schema.names)
             kind, _ = kind_of(names)
             meta = source.parquet_metadata
-            per_group = (row_group_values(meta, TRIAL_KEY)
-                         if meta is not None and TRIAL_KEY in names else None)
+            per_group = (
+                row_group_values(meta, TRIAL_KEY)
+                if meta is not None and TRIAL_KEY in names
+                else None
+            )
             if meta is not None and per_group is not None:
                 rows, trials = meta.num_rows, len(set(per_group))
             elif "trial_id" in names:
@@ -124,14 +133,27 @@ def describe_dataset(source: str, exclude: Sequence[str] = ()) -> DatasetInfo:
     for name, kind in data.keys.items():
         values = [data.values(f)[name] for f in data.files]
         present = sorted({v for v in values if v is not None}, key=lambda v: (str(type(v)), v))
-        keys.append(KeyInfo(name, kind, len(present), present[:SHOWN_VALUES],
-                            sum(1 for v in values if v is None)))
+        keys.append(
+            KeyInfo(
+                name,
+                kind,
+                len(present),
+                present[:SHOWN_VALUES],
+                sum(1 for v in values if v is None),
+            )
+        )
     kinds = []
     for kind in (*KINDS, "unknown"):
         mine = [e for e in entries if e.kind == kind]
         if mine:
-            kinds.append(KindTotals(kind, len(mine), sum(e.trials or 0 for e in mine),
-                                    sum(e.rows or 0 for e in mine)))
+            kinds.append(
+                KindTotals(
+                    kind,
+                    len(mine),
+                    sum(e.trials or 0 for e in mine),
+                    sum(e.rows or 0 for e in mine),
+                )
+            )
     return DatasetInfo(data.source, str(data.root), len(entries), keys, kinds, entries)
 
 
@@ -146,30 +168,57 @@ def dataset_json(info: DatasetInfo) -> dict[str, Any]:
 def format_dataset_text(info: DatasetInfo) -> str:
     """A dataset for people: root and files, the partition keys, totals per kind, one
     line per file, and the files that could not be read."""
-    lines = [f"{info.source}: dataset, {info.files} file{'s' if info.files != 1 else ''} "
-             f"under {info.root}"]
+    lines = [
+        f"{info.source}: dataset, {info.files} file{'s' if info.files != 1 else ''} "
+        f"under {info.root}"
+    ]
     if info.keys:
         lines.append(f"  partition keys  {len(info.keys)}")
-        rows = [[k.name, k.type, str(k.distinct),
-                 ", ".join(value_text(v) for v in k.first_values)
-                 + (", …" if k.distinct > len(k.first_values) else "")
-                 + (f" (+ null in {k.nulls} file{'s' if k.nulls != 1 else ''})"
-                    if k.nulls else "")] for k in info.keys]
+        rows = [
+            [
+                k.name,
+                k.type,
+                str(k.distinct),
+                ", ".join(value_text(v) for v in k.first_values)
+                + (", …" if k.distinct > len(k.first_values) else "")
+                + (f" (+ null in {k.nulls} file{'s' if k.nulls != 1 else ''})" if k.nulls else ""),
+            ]
+            for k in info.keys
+        ]
         lines += text_table(["name", "type", "values", "first values"], rows, "    ")
     else:
         lines.append("  partition keys  none (no key=value folder levels)")
     lines.append("  kinds")
-    lines += text_table(["kind", "files", "trials", "rows"],
-                    [[k.kind, str(k.files), str(k.trials), str(k.rows)] for k in info.kinds],
-                    "    ")
+    lines += text_table(
+        ["kind", "files", "trials", "rows"],
+        [[k.kind, str(k.files), str(k.trials), str(k.rows)] for k in info.kinds],
+        "    ",
+    )
     lines.append("  files")
-    lines += text_table(["path", "kind", "trials", "rows"],
-                    [[e.path, e.kind, "-" if e.trials is None else str(e.trials),
-                      "-" if e.rows is None else str(e.rows)] for e in info.entries], "    ")
+    lines += text_table(
+        ["path", "kind", "trials", "rows"],
+        [
+            [
+                e.path,
+                e.kind,
+                "-" if e.trials is None else str(e.trials),
+                "-" if e.rows is None else str(e.rows),
+            ]
+            for e in info.entries
+        ],
+        "    ",
+    )
     if info.problems:
-        lines.append(f"  problems  {len(info.problems)} file"
-                     f"{'s' if len(info.problems) != 1 else ''} could not be read")
+        lines.append(
+            f"  problems  {len(info.problems)} file"
+            f"{'s' if len(info.problems) != 1 else ''} could not be read"
+        )
         for e in info.problems:
-            lines += textwrap.wrap(f"{e.path}: {e.problem}", 100, initial_indent="    ",
-                                   subsequent_indent="      ", break_on_hyphens=False)
+            lines += textwrap.wrap(
+                f"{e.path}: {e.problem}",
+                100,
+                initial_indent="    ",
+                subsequent_indent="      ",
+                break_on_hyphens=False,
+            )
     return "\n".join(lines)

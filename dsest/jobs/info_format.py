@@ -17,7 +17,8 @@ def is_plain(value: Any) -> bool:
     """Whether ``value`` is a scalar or a short list of scalars (shown inline)."""
     scalar = (str, int, float, bool, type(None))
     return isinstance(value, scalar) or (
-        isinstance(value, list) and len(value) <= 12 and all(isinstance(v, scalar) for v in value))
+        isinstance(value, list) and len(value) <= 12 and all(isinstance(v, scalar) for v in value)
+    )
 
 
 def strict(value: Any) -> Any:
@@ -64,11 +65,11 @@ def flatten(config: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]
 def text_table(header: Sequence[str], rows: Sequence[Sequence[str]], indent: str) -> list[str]:
     """The lines of a table whose columns are aligned (left, two spaces apart), each line
     starting with ``indent``."""
-    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
-              for i, h in enumerate(header)]
+    widths = [
+        max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)
+    ]
     lines = [indent + "  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True))]
-    lines += [indent + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True))
-              for r in rows]
+    lines += [indent + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
     return [line.rstrip() for line in lines]
 
 

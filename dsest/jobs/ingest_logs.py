@@ -46,13 +46,15 @@ from dsest.parallel import ordered_map
 from dsest.progress import Progress, no_progress
 
 #: Columns added to the canonical trials columns.
-EXTRA_SCHEMA = pa.schema([schema.extra_field("delay_nominal_s"),
-                          schema.extra_field("observer", nullable=False)])
+EXTRA_SCHEMA = pa.schema(
+    [schema.extra_field("delay_nominal_s"), schema.extra_field("observer", nullable=False)]
+)
 OUTPUT_SCHEMA = schema.output_schema(EXTRA_SCHEMA)
 #: Columns added when the mapping has packet timestamps: the realised delays.
 DELAY_COLUMNS: tuple[str, ...] = ("delay_x2_hat_s", "delay_x1_tilde_s")
 STAMPED_SCHEMA = schema.output_schema(
-    pa.schema([*EXTRA_SCHEMA, *(schema.extra_field(c) for c in DELAY_COLUMNS)]))
+    pa.schema([*EXTRA_SCHEMA, *(schema.extra_field(c) for c in DELAY_COLUMNS)])
+)
 
 
 #: The per-trial column of a drift-corrected ingest.
@@ -75,6 +77,7 @@ def output_schema(mapping: LogMapping, drift_corrected: bool = False) -> pa.Sche
 def observers(mapping: LogMapping) -> dict[str, str]:
     """How ``mapping`` gives ``x1_tilde`` and ``x2_hat`` (the same for every trial), for the
     provenance: ``observer`` (``echo`` or ``shift``) and where each channel comes from."""
+
     def origin(target: str, stamp: str, own: str, trip: str) -> str:
         if mapping.has(target):
             stamped = " (packet timestamps: " + stamp + ")" if mapping.has(stamp) else ""
@@ -121,14 +124,15 @@ class IngestConfig:
         if self.default_format not in FORMATS:
             raise ConfigError(f"unknown format {self.default_format!r}", key="format")
         if self.rate_hz is not None and not (np.isfinite(self.rate_hz) and self.rate_hz > 0):
-            raise ConfigError(f"must be a positive number of Hz, got {self.rate_hz}",
-                              key="rate_hz")
+            raise ConfigError(f"must be a positive number of Hz, got {self.rate_hz}", key="rate_hz")
         if not (np.isfinite(self.max_gap_s) and self.max_gap_s > 0):
-            raise ConfigError(f"must be a positive number of seconds, got {self.max_gap_s}",
-                              key="max_gap_s")
+            raise ConfigError(
+                f"must be a positive number of seconds, got {self.max_gap_s}", key="max_gap_s"
+            )
         if not (np.isfinite(self.max_delay_s) and self.max_delay_s > 0):
-            raise ConfigError(f"must be a positive number of seconds, got {self.max_delay_s}",
-                              key="max_delay_s")
+            raise ConfigError(
+                f"must be a positive number of seconds, got {self.max_delay_s}", key="max_delay_s"
+            )
         if self.history not in align.HISTORIES:
             raise ConfigError(f"must be one of {', '.join(align.HISTORIES)}", key="history")
         if self.jobs < 1:
@@ -160,9 +164,12 @@ def _file_of(spec: ManifestEntry, mapping: LogMapping, column: str | None) -> Pa
     return None if source is None else spec.files[source.name]
 
 
-def _table(spec: ManifestEntry, aligned: align.Aligned,
-           table_schema: pa.Schema = OUTPUT_SCHEMA, drift_ppm: float | None = None
-           ) -> pa.Table:
+def _table(
+    spec: ManifestEntry,
+    aligned: align.Aligned,
+    table_schema: pa.Schema = OUTPUT_SCHEMA,
+    drift_ppm: float | None = None,
+) -> pa.Table:
     """One trial's table in ``table_schema`` (canonical columns, then ``delay_nominal_s``,
     ``observer``, with packet timestamps the realised delays, and ``clock_drift_ppm``
     when the schema has it)."""
@@ -176,9 +183,16 @@ def _table(spec: ManifestEntry, aligned: align.Aligned,
     for c in DELAY_COLUMNS:
         values = delays.get(c)
         extra[c] = None if values is None else from_numpy(values, nan_is_null=True)
-    return schema.trial_table(trial_id=spec.trial_id, axis=spec.axis, delay_s=aligned.delay_s,
-                              k0_nominal=spec.k0_nominal, repeat=spec.repeat,
-                              signals=aligned.signals, extra=extra, table_schema=table_schema)
+    return schema.trial_table(
+        trial_id=spec.trial_id,
+        axis=spec.axis,
+        delay_s=aligned.delay_s,
+        k0_nominal=spec.k0_nominal,
+        repeat=spec.repeat,
+        signals=aligned.signals,
+        extra=extra,
+        table_schema=table_schema,
+    )
 
 
 def _offset(spec: ManifestEntry, source: SourceSpec) -> float:
@@ -191,8 +205,11 @@ def _unreadable(path: Path, fmt: str, exc: BaseException, trial: str) -> InputEr
     """What the readers did not foresee (an error inside polars, mcap, mcap-ros2-support or
     scipy.io on a damaged file), as bad input naming the file."""
     text = str(exc).strip().splitlines()
-    return InputError(f"not a readable {fmt} file ({type(exc).__name__}: "
-                      f"{excerpt(text[0] if text else '')})", file=path, trial=trial)
+    return InputError(
+        f"not a readable {fmt} file ({type(exc).__name__}: {excerpt(text[0] if text else '')})",
+        file=path,
+        trial=trial,
+    )
 
 
 def _novice_clocked(mapping: LogMapping) -> tuple[set[str], set[str]]:
@@ -209,8 +226,9 @@ def _novice_clocked(mapping: LogMapping) -> tuple[set[str], set[str]]:
     return times, values
 
 
-def reference_time(spec: ManifestEntry, channels: dict[str, tuple[np.ndarray, np.ndarray]]
-                   ) -> float:
+def reference_time(
+    spec: ManifestEntry, channels: dict[str, tuple[np.ndarray, np.ndarray]]
+) -> float:
     """The instant (s, expert clock) at which the clock offsets hold exactly and from which
     the drift accumulates: the trial window's start, else the expert's first x1 sample."""
     start = spec.window[0]
@@ -225,13 +243,19 @@ def drift_problem(mapping: LogMapping) -> str | None:
     if mapping.has("x2_hat") and mapping.has("x2"):
         return None
     missing = " and ".join(c for c in ("x2_hat", "x2") if not mapping.has(c))
-    return (f"auto needs the packet stamps x2_hat_sent on the novice's clock, or both the "
-            f"received x2_hat and the novice's own x2; the mapping {mapping.path} has no "
-            f"{missing}: give the drift in ppm instead")
+    return (
+        f"auto needs the packet stamps x2_hat_sent on the novice's clock, or both the "
+        f"received x2_hat and the novice's own x2; the mapping {mapping.path} has no "
+        f"{missing}: give the drift in ppm instead"
+    )
 
 
-def estimate_drift(spec: ManifestEntry, mapping: LogMapping, config: IngestConfig,
-                   channels: dict[str, tuple[np.ndarray, np.ndarray]]) -> drift.DriftEstimate:
+def estimate_drift(
+    spec: ManifestEntry,
+    mapping: LogMapping,
+    config: IngestConfig,
+    channels: dict[str, tuple[np.ndarray, np.ndarray]],
+) -> drift.DriftEstimate:
     """The novice clock's drift of one trial (``drift = auto``): from the packet stamps
     ``x2_hat_sent`` when they are on the novice's clock, else from the cross-correlation of
     the logged ``x2_hat`` and ``x2`` over windows; from the samples in the trial's window
@@ -254,26 +278,33 @@ def estimate_drift(spec: ManifestEntry, mapping: LogMapping, config: IngestConfi
         return drift.drift_from_stamps(*cut("x2_hat_sent"), t0)
     if "x2_hat" not in channels or "x2" not in channels:
         missing = "x2" if "x2_hat" in channels else "x2_hat"
-        raise InputError(f"the clock drift cannot be estimated without a logged {missing}: "
-                         "automatic drift needs the packet stamps x2_hat_sent, or both the "
-                         "novice's own x2 and the received x2_hat; give the drift in ppm "
-                         "instead", column=missing)
+        raise InputError(
+            f"the clock drift cannot be estimated without a logged {missing}: "
+            "automatic drift needs the packet stamps x2_hat_sent, or both the "
+            "novice's own x2 and the received x2_hat; give the drift in ppm "
+            "instead",
+            column=missing,
+        )
     (t_recv, received), (t_own, own) = cut("x2_hat"), cut("x2", config.max_delay_s + 1.0)
-    return drift.drift_from_lags(t_recv, received, t_own, own, t0,
-                                 max_lag_s=config.max_delay_s)
+    return drift.drift_from_lags(t_recv, received, t_own, own, t0, max_lag_s=config.max_delay_s)
 
 
-def correct_drift(spec: ManifestEntry, mapping: LogMapping,
-                  channels: dict[str, tuple[np.ndarray, np.ndarray]], drift_ppm: float
-                  ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def correct_drift(
+    spec: ManifestEntry,
+    mapping: LogMapping,
+    channels: dict[str, tuple[np.ndarray, np.ndarray]],
+    drift_ppm: float,
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """``channels`` with the novice's timestamps and novice-clock stamps on the expert
     clock (:func:`dsest.ingest.drift.to_expert_clock`, from :func:`reference_time`)."""
     t0 = reference_time(spec, channels)
     times, values = _novice_clocked(mapping)
     out = {}
     for name, (t, v) in channels.items():
-        out[name] = (drift.to_expert_clock(t, drift_ppm, t0) if name in times else t,
-                     drift.to_expert_clock(v, drift_ppm, t0) if name in values else v)
+        out[name] = (
+            drift.to_expert_clock(t, drift_ppm, t0) if name in times else t,
+            drift.to_expert_clock(v, drift_ppm, t0) if name in values else v,
+        )
     return out
 
 
@@ -302,8 +333,11 @@ def ingest_trial(spec: ManifestEntry, mapping: LogMapping, config: IngestConfig)
                 clock_offset = _offset(spec, mapping.source(clock))
                 v = v + clock_offset if clock_offset else v
             channels[name] = (series.t + offset if offset else series.t, v)
-    unordered = tuple(s for s in STAMPS if (src := mapping.channel_source(s)) is not None
-                      and not src.channels[s].monotonic)
+    unordered = tuple(
+        s
+        for s in STAMPS
+        if (src := mapping.channel_source(s)) is not None and not src.channels[s].monotonic
+    )
     setting = config.drift_setting
     estimate: drift.DriftEstimate | None = None
     try:
@@ -315,29 +349,46 @@ def ingest_trial(spec: ManifestEntry, mapping: LogMapping, config: IngestConfig)
         if estimate is not None:
             channels = correct_drift(spec, mapping, channels, estimate.ppm)
         aligned = align.align(
-            channels, delay_s=spec.delay_s, rate_hz=config.rate_hz,
-            max_gap_s=config.max_gap_s, history=config.history,
-            max_delay_s=config.max_delay_s, window=spec.window, unordered=unordered,
+            channels,
+            delay_s=spec.delay_s,
+            rate_hz=config.rate_hz,
+            max_gap_s=config.max_gap_s,
+            history=config.history,
+            max_delay_s=config.max_delay_s,
+            window=spec.window,
+            unordered=unordered,
         )
     except InputError as exc:
         if exc.column == "delay_s" and spec.delay_s is not None:  # the delay was given
             if spec.manifest is None:
                 raise ConfigError(exc.problem, key="delay_s") from exc
-            raise InputError(exc.problem, file=spec.manifest, trial=spec.trial_id,
-                             column="delay_s") from exc
+            raise InputError(
+                exc.problem, file=spec.manifest, trial=spec.trial_id, column="delay_s"
+            ) from exc
         file = _file_of(spec, mapping, exc.column)
         if exc.column in STAMPS:  # name the mapping key, as the readers do
             key = mapping.channel_source(exc.column).channels[exc.column].key
-            raise InputError(f"mapping key {key}: {exc.problem}", file=file,
-                             trial=spec.trial_id) from exc
-        raise InputError(exc.problem, file=file, trial=spec.trial_id,
-                         column=exc.column) from exc
-    table = _table(spec, aligned, output_schema(mapping, setting.active),
-                   None if estimate is None else estimate.ppm)
+            raise InputError(
+                f"mapping key {key}: {exc.problem}", file=file, trial=spec.trial_id
+            ) from exc
+        raise InputError(exc.problem, file=file, trial=spec.trial_id, column=exc.column) from exc
+    table = _table(
+        spec,
+        aligned,
+        output_schema(mapping, setting.active),
+        None if estimate is None else estimate.ppm,
+    )
     first = spec.files[mapping.sources[0].name]
     schema.validate_trial(table, str(first))
-    return IngestedTrial(table, aligned.delay_s, spec.delay_nominal_s, aligned.rate_hz,
-                         aligned.derived, aligned.observer, estimate)
+    return IngestedTrial(
+        table,
+        aligned.delay_s,
+        spec.delay_nominal_s,
+        aligned.rate_hz,
+        aligned.derived,
+        aligned.observer,
+        estimate,
+    )
 
 
 def _work(args: tuple[ManifestEntry, LogMapping, IngestConfig]) -> IngestedTrial:
@@ -354,16 +405,18 @@ def _pool(mapping: LogMapping) -> Callable[[int], Executor]:
     return lambda jobs: ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
 
 
-def iter_ingested(trials: Sequence[ManifestEntry], mapping: LogMapping, config: IngestConfig
-                  ) -> Iterator[IngestedTrial]:
+def iter_ingested(
+    trials: Sequence[ManifestEntry], mapping: LogMapping, config: IngestConfig
+) -> Iterator[IngestedTrial]:
     """Ingest ``trials`` in the given order, with ``config.jobs`` workers (see :func:`_pool`).
 
     At most ``2 * jobs`` trials are in flight, so memory stays bounded; results
     come back in order, so nothing depends on ``jobs``.
     """
     jobs = config.jobs if len(trials) > 1 else 1
-    return ordered_map(_work, ((spec, mapping, config) for spec in trials), jobs,
-                       executor=_pool(mapping))
+    return ordered_map(
+        _work, ((spec, mapping, config) for spec in trials), jobs, executor=_pool(mapping)
+    )
 
 
 def _input_records(paths: Sequence[Path], jobs: int) -> list[dict[str, str]]:
@@ -417,42 +470,79 @@ def ingest_logs(
     tableio.check_output(dest, "trials", inputs=paths, stdout=stdout)
     inputs = _input_records(paths, config.jobs)
     step = provenance.step(
-        f"ingest {config.default_format}", command,
-        {**asdict(config), **observers(mapping), "mapping": mapping.document,
-         "manifest": None if manifest is None else str(manifest),
-         "trials": [_trial_config(t) for t in ordered]},
+        f"ingest {config.default_format}",
+        command,
+        {
+            **asdict(config),
+            **observers(mapping),
+            "mapping": mapping.document,
+            "manifest": None if manifest is None else str(manifest),
+            "trials": [_trial_config(t) for t in ordered],
+        },
         inputs,
     )
     meta = provenance.encode(provenance.build("trials", [step]))
     summary: list[IngestedTrial] = []
-    with tableio.TableSink(dest, output_schema(mapping, config.drift_setting.active), meta,
-                           stdout=stdout, options=PARQUET) as sink:
+    with tableio.TableSink(
+        dest,
+        output_schema(mapping, config.drift_setting.active),
+        meta,
+        stdout=stdout,
+        options=PARQUET,
+    ) as sink:
         for done, trial in enumerate(iter_ingested(ordered, mapping, config), start=1):
             # The output's size is known trial by trial: each must fit on the disk (an
             # upper bound, before compression).
-            problem = guards.disk_problem(trial.table.nbytes, dest,
-                                          f"trial {schema.trial_id_of(trial.table)!r}")
+            problem = guards.disk_problem(
+                trial.table.nbytes, dest, f"trial {schema.trial_id_of(trial.table)!r}"
+            )
             if problem is not None:
                 raise ConfigError(problem, key="output")
             sink.write(trial.table)
-            if warn is not None and (note := guards.delay_warning(
-                    trial.delay_s, trial.table.num_rows / trial.rate_hz)) is not None:
+            if (
+                warn is not None
+                and (
+                    note := guards.delay_warning(
+                        trial.delay_s, trial.table.num_rows / trial.rate_hz
+                    )
+                )
+                is not None
+            ):
                 warn(f"trial {schema.trial_id_of(trial.table)!r}: {note}")
-            if (warn is not None and trial.delay_nominal_s is not None
-                    and abs(trial.delay_s - trial.delay_nominal_s) > 2.0 / trial.rate_hz):
-                warn(f"trial {schema.trial_id_of(trial.table)!r}: estimated delay "
-                     f"{trial.delay_s:.4f} s differs from the nominal "
-                     f"{trial.delay_nominal_s:.4f} s by more than two samples")
+            if (
+                warn is not None
+                and trial.delay_nominal_s is not None
+                and abs(trial.delay_s - trial.delay_nominal_s) > 2.0 / trial.rate_hz
+            ):
+                warn(
+                    f"trial {schema.trial_id_of(trial.table)!r}: estimated delay "
+                    f"{trial.delay_s:.4f} s differs from the nominal "
+                    f"{trial.delay_nominal_s:.4f} s by more than two samples"
+                )
             found = trial.drift
-            if (warn is not None and found is not None and found.method != "given"
-                    and abs(found.ppm) > drift.WARN_DRIFT_PPM):
-                warn(f"trial {schema.trial_id_of(trial.table)!r}: the novice's clock drifts "
-                     f"{found.ppm:+.1f} ppm from the expert's (estimated from the "
-                     f"{found.method}, corrected), more than the "
-                     f"±{drift.WARN_DRIFT_PPM:g} ppm of a quartz clock: check the loggers")
-            summary.append(IngestedTrial(trial.table.slice(0, 0), trial.delay_s,
-                                         trial.delay_nominal_s, trial.rate_hz, trial.derived,
-                                         trial.observer, trial.drift))
+            if (
+                warn is not None
+                and found is not None
+                and found.method != "given"
+                and abs(found.ppm) > drift.WARN_DRIFT_PPM
+            ):
+                warn(
+                    f"trial {schema.trial_id_of(trial.table)!r}: the novice's clock drifts "
+                    f"{found.ppm:+.1f} ppm from the expert's (estimated from the "
+                    f"{found.method}, corrected), more than the "
+                    f"±{drift.WARN_DRIFT_PPM:g} ppm of a quartz clock: check the loggers"
+                )
+            summary.append(
+                IngestedTrial(
+                    trial.table.slice(0, 0),
+                    trial.delay_s,
+                    trial.delay_nominal_s,
+                    trial.rate_hz,
+                    trial.derived,
+                    trial.observer,
+                    trial.drift,
+                )
+            )
             progress(done, len(ordered), "trials")
     return summary
 
@@ -477,22 +567,39 @@ def ingest_files(
     axis and delay come from ``defaults``; a ``manifest`` lists many. Giving
     both, or neither, is a :class:`ConfigError` (usage, exit 2).
     """
-    tableio.check_output(dest, "trials", stdout=stdout,
-                         inputs=[mapping_path, *files, *([] if manifest is None else [manifest])])
+    tableio.check_output(
+        dest,
+        "trials",
+        stdout=stdout,
+        inputs=[mapping_path, *files, *([] if manifest is None else [manifest])],
+    )
     defaults = defaults or TrialDefaults()
     if manifest is not None and files:
-        raise ConfigError("give either log FILES (one trial) or --manifest (many), not both",
-                          key="manifest")
+        raise ConfigError(
+            "give either log FILES (one trial) or --manifest (many), not both", key="manifest"
+        )
     if manifest is None and not files:
-        raise ConfigError("give the log FILES of one trial, or --manifest listing the trials",
-                          key="files")
+        raise ConfigError(
+            "give the log FILES of one trial, or --manifest listing the trials", key="files"
+        )
     if manifest is not None and trial_id is not None:
-        raise ConfigError("names the trial of FILES; with --manifest the ids are in its "
-                          "trial_id column", key="trial_id")
+        raise ConfigError(
+            "names the trial of FILES; with --manifest the ids are in its trial_id column",
+            key="trial_id",
+        )
     mapping = load_mapping(mapping_path, config.default_format)
     if manifest is not None:
         trials = read_manifest(manifest, mapping, defaults)
     else:
         trials = [single_trial(files, mapping, defaults, trial_id)]
-    return ingest_logs(mapping, trials, dest, config, command, manifest=manifest,
-                       progress=progress, warn=warn, stdout=stdout)
+    return ingest_logs(
+        mapping,
+        trials,
+        dest,
+        config,
+        command,
+        manifest=manifest,
+        progress=progress,
+        warn=warn,
+        stdout=stdout,
+    )

@@ -49,12 +49,23 @@ from dsest.reports.figures_power import power_figure
 from dsest.reports.tables import md_table
 from dsest.stats.power import POWER_CI_LEVEL, PowerPoint, power_curve, smallest_n
 
-POWER_CSV, POWER_MD, POWER_PNG, ESTIMATES = ("power.csv", "power.md", "power.png",
-                                              "estimates.parquet")
+POWER_CSV, POWER_MD, POWER_PNG, ESTIMATES = (
+    "power.csv",
+    "power.md",
+    "power.png",
+    "estimates.parquet",
+)
 OUTPUTS = (POWER_CSV, POWER_MD, POWER_PNG, ESTIMATES)
 #: Columns of power.csv: trial length in s, repeats per stiffness, power and its interval.
-POWER_COLUMNS = ("duration_s", "repeats", "experiments", "detected", "power", "power_low",
-                 "power_high")
+POWER_COLUMNS = (
+    "duration_s",
+    "repeats",
+    "experiments",
+    "detected",
+    "power",
+    "power_low",
+    "power_high",
+)
 #: Trials a task simulates at least: the simulator steps a task's trials together, so with
 #: the NWLS fit a 6 s trial at 100 Hz costs 2.7 ms in a task of 40 trials, 1.6-2.2 ms in
 #: tasks of 400-800 (bench/bench_sweep.py); a dask task costs about 3 ms more.
@@ -96,20 +107,29 @@ class PlanSpec:
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"must be a stiffness > 0 N/m, got {value}", key=key)
         if self.k_from == self.k_to:
-            raise ConfigError(f"is the stiffness it starts from ({self.k_from:g} N/m): there "
-                              "is no change to detect", key="k_to")
+            raise ConfigError(
+                f"is the stiffness it starts from ({self.k_from:g} N/m): there "
+                "is no change to detect",
+                key="k_to",
+            )
         if not 0 < self.target < 1:
             raise ConfigError(f"must be in (0, 1), e.g. 0.8, got {self.target}", key="target")
         if not 0 < self.alpha < 1:
             raise ConfigError(f"must be in (0, 1), e.g. 0.05, got {self.alpha}", key="alpha")
-        if not self.repeats or any(n < 1 for n in self.repeats) \
-                or len(set(self.repeats)) != len(self.repeats):
-            raise ConfigError(f"must be distinct counts >= 1, got {list(self.repeats)}",
-                              key="repeats")
-        if any(not (math.isfinite(d) and d > 0) for d in self.durations_s) \
-                or len(set(self.durations_s)) != len(self.durations_s):
-            raise ConfigError(f"must be distinct lengths > 0 s, got {list(self.durations_s)}",
-                              key="durations_s")
+        if (
+            not self.repeats
+            or any(n < 1 for n in self.repeats)
+            or len(set(self.repeats)) != len(self.repeats)
+        ):
+            raise ConfigError(
+                f"must be distinct counts >= 1, got {list(self.repeats)}", key="repeats"
+            )
+        if any(not (math.isfinite(d) and d > 0) for d in self.durations_s) or len(
+            set(self.durations_s)
+        ) != len(self.durations_s):
+            raise ConfigError(
+                f"must be distinct lengths > 0 s, got {list(self.durations_s)}", key="durations_s"
+            )
         if self.experiments < 2:
             raise ConfigError(f"must be >= 2, got {self.experiments}", key="experiments")
         EstimateConfig(methods=(self.method,))  # ConfigError key methods for a bad name
@@ -122,9 +142,15 @@ class PlanSpec:
     def protocol_config(self, duration_s: float) -> SynthConfig:
         """The simulated protocol at one trial length (validated: ConfigError by key)."""
         n_max = max(self.repeats)
-        data: dict[str, Any] = {"duration_s": duration_s, "protocol": {
-            "axes": [self.axis], "k0": [self.k_from, self.k_to], "delays_s": [self.delay_s],
-            "repeats": self.experiments * n_max}}
+        data: dict[str, Any] = {
+            "duration_s": duration_s,
+            "protocol": {
+                "axes": [self.axis],
+                "k0": [self.k_from, self.k_to],
+                "delays_s": [self.delay_s],
+                "repeats": self.experiments * n_max,
+            },
+        }
         return synth_config.validate(synth_config.merge(self.base, data))
 
 
@@ -136,8 +162,15 @@ def _trial_seconds(config: SynthConfig) -> float:
     return fit + config.n_samples * config.substeps * STEP_S / STEPPED_TOGETHER
 
 
-def check_size(*, counts: int, n_max: int, experiments: int, durations_s: Sequence[float],
-               base: SynthConfig, engine: EngineSpec | None = None) -> None:
+def check_size(
+    *,
+    counts: int,
+    n_max: int,
+    experiments: int,
+    durations_s: Sequence[float],
+    base: SynthConfig,
+    engine: EngineSpec | None = None,
+) -> None:
     """Refuse (:class:`ConfigError`) a plan that would not fit, before anything is built:
     ``counts`` repeat counts up to ``n_max``, ``experiments`` experiments, a trial length of
     each of ``durations_s`` (s) over ``base``, on ``engine`` (None: inline).
@@ -155,14 +188,18 @@ def check_size(*, counts: int, n_max: int, experiments: int, durations_s: Sequen
     per_length = 2 * experiments * n_max
     trials = per_length * len(configs)
     samples = max(c.n_samples for c in configs)
-    what = (f"the plan ({len(configs)} trial length{'s' if len(configs) > 1 else ''} x 2 "
-            f"stiffnesses x {experiments:,} experiments x {n_max:,} repeats = {trials:,} "
-            f"trials of up to {samples:,} samples, {counts:,} repeat counts to test)")
+    what = (
+        f"the plan ({len(configs)} trial length{'s' if len(configs) > 1 else ''} x 2 "
+        f"stiffnesses x {experiments:,} experiments x {n_max:,} repeats = {trials:,} "
+        f"trials of up to {samples:,} samples, {counts:,} repeat counts to test)"
+    )
     # what is too big: the larger of repeats and experiments against their defaults
-    key, value, name = (("repeats", n_max, "repeats") if n_max / 20 >= experiments / 200
-                        else ("experiments", experiments, "experiments"))
-    other = (f"at {experiments:,} experiments" if key == "repeats"
-             else f"at {n_max:,} repeats")
+    key, value, name = (
+        ("repeats", n_max, "repeats")
+        if n_max / 20 >= experiments / 200
+        else ("experiments", experiments, "experiments")
+    )
+    other = f"at {experiments:,} experiments" if key == "repeats" else f"at {n_max:,} repeats"
     need = float(trials) * PLAN_TRIAL_BYTES + float(counts) * experiments * len(configs) * 64
     problem = guards.memory_problem(need, what)
     if problem is not None:
@@ -170,27 +207,36 @@ def check_size(*, counts: int, n_max: int, experiments: int, durations_s: Sequen
         raise ConfigError(f"{problem}; at most about {fit:,} {name} fit {other}", key=key)
     if engine.kind == "local":  # a task's trials stepped in each worker at once
         workers = engine.jobs
-        experiments_per_task = min(experiments, max(math.ceil(MIN_TASK_TRIALS / (2 * n_max)),
-                                                    math.ceil(experiments / (4 * workers))))
+        experiments_per_task = min(
+            experiments,
+            max(math.ceil(MIN_TASK_TRIALS / (2 * n_max)), math.ceil(experiments / (4 * workers))),
+        )
         task = experiments_per_task * 2 * n_max
         alone = worst = 0
         for c in configs:
             one = simulator.batch_bytes(c, 1)
             table = TABLES_IN_FLIGHT * c.n_samples * 20 * guards.SAMPLE_BYTES
             alone = max(alone, one + table)
-            worst = max(worst, task * SPEC_BYTES + min(max(int(simulator.BATCH_BYTES), one),
-                                                       task * one) + table)
+            worst = max(
+                worst,
+                task * SPEC_BYTES + min(max(int(simulator.BATCH_BYTES), one), task * one) + table,
+            )
         at_once = f" ({workers} at once)" if workers > 1 else ""
-        problem = guards.memory_problem(float(alone) * workers,
-                                        f"a trial of {samples:,} samples{at_once}")
+        problem = guards.memory_problem(
+            float(alone) * workers, f"a trial of {samples:,} samples{at_once}"
+        )
         if problem is not None:
-            raise ConfigError(f"{problem}; shorten the trials or lower the sample rate",
-                              key="durations_s" if durations_s else "duration_s")
-        problem = guards.memory_problem(float(worst) * workers + need,
-                                        f"{what}, in tasks of {task:,} trials{at_once}")
+            raise ConfigError(
+                f"{problem}; shorten the trials or lower the sample rate",
+                key="durations_s" if durations_s else "duration_s",
+            )
+        problem = guards.memory_problem(
+            float(worst) * workers + need, f"{what}, in tasks of {task:,} trials{at_once}"
+        )
         if problem is not None:
-            raise ConfigError(f"{problem}; lower {name}" + (" or --jobs" if workers > 1
-                                                            else ""), key=key)
+            raise ConfigError(
+                f"{problem}; lower {name}" + (" or --jobs" if workers > 1 else ""), key=key
+            )
     work = sum(per_length * _trial_seconds(c) for c in configs)
     tests = float(counts) * experiments * len(configs) * TEST_S
     problem = run_time_problem(tests, work, engine, what)
@@ -198,8 +244,11 @@ def check_size(*, counts: int, n_max: int, experiments: int, durations_s: Sequen
         parallel = engine.parallelism
         total = tests + (work / parallel if parallel else 0.0)
         fit = int(value * engines.MAX_RUN_S / total)
-        raise ConfigError(f"{problem}; at most about {fit:,} {name} fit in that time "
-                          f"{other} (or run on more workers: --jobs, --scheduler)", key=key)
+        raise ConfigError(
+            f"{problem}; at most about {fit:,} {name} fit in that time "
+            f"{other} (or run on more workers: --jobs, --scheduler)",
+            key=key,
+        )
 
 
 @dataclass(frozen=True)
@@ -241,20 +290,29 @@ def tasks_of(spec: PlanSpec, config: SynthConfig, workers: int) -> list[PlanTask
     trials each, and at least 4 tasks per worker when there are enough experiments."""
     n_max = max(spec.repeats)
     per_experiment = 2 * n_max
-    size = max(math.ceil(MIN_TASK_TRIALS / per_experiment),
-               math.ceil(spec.experiments / (4 * workers)))
+    size = max(
+        math.ceil(MIN_TASK_TRIALS / per_experiment), math.ceil(spec.experiments / (4 * workers))
+    )
     size = min(size, spec.experiments)
     by_repeat: dict[int, list[SimTrialSpec]] = {}
     for s in specs_of(config):
         by_repeat.setdefault(s.repeat // n_max, []).append(s)
     estimate = EstimateConfig(methods=(spec.method,), ci_level=None)
-    return [PlanTask(config, tuple(s for e in range(first, min(first + size, spec.experiments))
-                                   for s in by_repeat[e]), estimate)
-            for first in range(0, spec.experiments, size)]
+    return [
+        PlanTask(
+            config,
+            tuple(
+                s for e in range(first, min(first + size, spec.experiments)) for s in by_repeat[e]
+            ),
+            estimate,
+        )
+        for first in range(0, spec.experiments, size)
+    ]
 
 
-def estimate_matrix(rows: Sequence[tuple[float, int, float | None, float | None]],
-                    spec: PlanSpec) -> tuple[np.ndarray, np.ndarray]:
+def estimate_matrix(
+    rows: Sequence[tuple[float, int, float | None, float | None]], spec: PlanSpec
+) -> tuple[np.ndarray, np.ndarray]:
     """The fitted ``k_hat`` as two arrays of shape (experiments, n_max), N/m: row ``s`` holds
     repeats ``s n_max ..`` at ``k_from`` and at ``k_to`` (NaN for a failed fit)."""
     n_max = max(spec.repeats)
@@ -287,8 +345,14 @@ def plan(
     started = time.perf_counter()
     out = publish.check_folder_destination(dest, OUTPUTS)
     run_spec = engine or EngineSpec()
-    check_size(counts=len(spec.repeats), n_max=max(spec.repeats), experiments=spec.experiments,
-               durations_s=spec.durations_s, base=spec.base, engine=run_spec)
+    check_size(
+        counts=len(spec.repeats),
+        n_max=max(spec.repeats),
+        experiments=spec.experiments,
+        durations_s=spec.durations_s,
+        base=spec.base,
+        engine=run_spec,
+    )
     check_engine(run_spec)
     configs = {d: spec.protocol_config(d) for d in spec.lengths}
     for config in configs.values():
@@ -300,12 +364,14 @@ def plan(
     if run_spec.kind == "local":
         run_spec = replace(run_spec, jobs=min(run_spec.jobs, len(tasks)))
     rows: dict[float, list[tuple[float, int, float | None, float | None]]] = {
-        d: [] for d in configs}
+        d: [] for d in configs
+    }
     done = 0
     progress(0, total, "trials")
     with open_engine(run_spec) as runner:
-        for (duration, _), fitted in zip(tasks, runner.map(fit_trials, [t for _, t in tasks]),
-                                         strict=True):
+        for (duration, _), fitted in zip(
+            tasks, runner.map(fit_trials, [t for _, t in tasks]), strict=True
+        ):
             rows[duration].extend(fitted)
             done += len(fitted)
             progress(done, total, "trials")
@@ -315,20 +381,40 @@ def plan(
         a, b = estimate_matrix(fitted, spec)
         missing = int(np.isnan(a).sum() + np.isnan(b).sum())
         if missing and warn is not None:
-            warn(f"{missing} of {a.size + b.size} fits at {duration:g} s gave no estimate "
-                 "(left out of their experiments)")
+            warn(
+                f"{missing} of {a.size + b.size} fits at {duration:g} s gave no estimate "
+                "(left out of their experiments)"
+            )
         points = power_curve(a, b, sorted(spec.repeats), spec.alpha)
         outcome.points[duration] = points
         outcome.smallest[duration] = smallest_n(points, spec.target)
         outcome.conservative[duration] = smallest_n(points, spec.target, conservative=True)
         n_max = max(spec.repeats)
-        estimates.append(pl.DataFrame(
-            [{"duration_s": duration, "k0_nominal": k0, "repeat": r,
-              "experiment": r // n_max, "position": r % n_max, "k_hat": k, "k_ref": ref}
-             for k0, r, k, ref in fitted],
-            schema={"duration_s": pl.Float64, "k0_nominal": pl.Float64, "repeat": pl.Int64,
-                    "experiment": pl.Int64, "position": pl.Int64, "k_hat": pl.Float64,
-                    "k_ref": pl.Float64}).sort("k0_nominal", "repeat"))
+        estimates.append(
+            pl.DataFrame(
+                [
+                    {
+                        "duration_s": duration,
+                        "k0_nominal": k0,
+                        "repeat": r,
+                        "experiment": r // n_max,
+                        "position": r % n_max,
+                        "k_hat": k,
+                        "k_ref": ref,
+                    }
+                    for k0, r, k, ref in fitted
+                ],
+                schema={
+                    "duration_s": pl.Float64,
+                    "k0_nominal": pl.Float64,
+                    "repeat": pl.Int64,
+                    "experiment": pl.Int64,
+                    "position": pl.Int64,
+                    "k_hat": pl.Float64,
+                    "k_ref": pl.Float64,
+                },
+            ).sort("k0_nominal", "repeat")
+        )
     table = power_table(outcome)
     record = plan_record(spec)
     step = provenance.step("plan", command, record, inputs)
@@ -355,40 +441,77 @@ def plan_record(spec: PlanSpec) -> dict[str, Any]:
 
 def power_table(outcome: PlanOutcome) -> pl.DataFrame:
     """power.csv: one row per trial length x repeat count (:data:`POWER_COLUMNS`)."""
-    rows = [{"duration_s": d, "repeats": p.n, "experiments": p.experiments,
-             "detected": p.detected, "power": p.power, "power_low": p.low,
-             "power_high": p.high} for d, points in outcome.points.items() for p in points]
-    return pl.DataFrame(rows, schema={"duration_s": pl.Float64, "repeats": pl.Int64,
-                                      "experiments": pl.Int64, "detected": pl.Int64,
-                                      "power": pl.Float64, "power_low": pl.Float64,
-                                      "power_high": pl.Float64})
+    rows = [
+        {
+            "duration_s": d,
+            "repeats": p.n,
+            "experiments": p.experiments,
+            "detected": p.detected,
+            "power": p.power,
+            "power_low": p.low,
+            "power_high": p.high,
+        }
+        for d, points in outcome.points.items()
+        for p in points
+    ]
+    return pl.DataFrame(
+        rows,
+        schema={
+            "duration_s": pl.Float64,
+            "repeats": pl.Int64,
+            "experiments": pl.Int64,
+            "detected": pl.Int64,
+            "power": pl.Float64,
+            "power_low": pl.Float64,
+            "power_high": pl.Float64,
+        },
+    )
 
 
 def answer(spec: PlanSpec, outcome: PlanOutcome, duration: float) -> str:
     """One line: the smallest repeat count reaching the target at one trial length."""
     n, safe = outcome.smallest[duration], outcome.conservative[duration]
-    what = (f"{spec.k_from:g} -> {spec.k_to:g} N/m at {spec.delay_s * 1000:g} ms, "
-            f"{spec.method}, {duration:g} s trials")
+    what = (
+        f"{spec.k_from:g} -> {spec.k_to:g} N/m at {spec.delay_s * 1000:g} ms, "
+        f"{spec.method}, {duration:g} s trials"
+    )
     if n is None:
         best = max(outcome.points[duration], key=lambda p: p.power)
-        return (f"{what}: power {spec.target:g} not reached up to {max(spec.repeats)} "
-                f"repeats (best {best.power:.2f} at {best.n})")
-    tail = (f"; {safe} with the interval's lower end above it" if safe is not None
-            else "; no count tried has the interval's lower end above it")
+        return (
+            f"{what}: power {spec.target:g} not reached up to {max(spec.repeats)} "
+            f"repeats (best {best.power:.2f} at {best.n})"
+        )
+    tail = (
+        f"; {safe} with the interval's lower end above it"
+        if safe is not None
+        else "; no count tried has the interval's lower end above it"
+    )
     return f"{what}: {n} repeats per stiffness reach power {spec.target:g}{tail}"
 
 
 def power_markdown(spec: PlanSpec, outcome: PlanOutcome, table: pl.DataFrame) -> str:
     """power.md: the answer per trial length and the power table."""
-    lines = [f"# Plan: {spec.k_from:g} -> {spec.k_to:g} N/m, delay {spec.delay_s * 1000:g} ms, "
-             f"{spec.method}", "",
-             f"Two-sided rank-sum test at alpha {spec.alpha:g}; {spec.experiments} simulated "
-             f"experiments per point; power with its {POWER_CI_LEVEL * 100:g} % "
-             "Clopper–Pearson interval.", ""]
+    lines = [
+        f"# Plan: {spec.k_from:g} -> {spec.k_to:g} N/m, delay {spec.delay_s * 1000:g} ms, "
+        f"{spec.method}",
+        "",
+        f"Two-sided rank-sum test at alpha {spec.alpha:g}; {spec.experiments} simulated "
+        f"experiments per point; power with its {POWER_CI_LEVEL * 100:g} % "
+        "Clopper–Pearson interval.",
+        "",
+    ]
     lines += [f"- {answer(spec, outcome, d)}" for d in outcome.points]
-    rows = [[f"{r['duration_s']:g}", str(r["repeats"]), f"{r['detected']}/{r['experiments']}",
-             f"{r['power']:.3f} [{r['power_low']:.3f}, {r['power_high']:.3f}]"]
-            for r in table.iter_rows(named=True)]
-    lines += ["", md_table(["trial length (s)", "repeats", "detected", "power [95 % interval]"],
-                           rows)]
+    rows = [
+        [
+            f"{r['duration_s']:g}",
+            str(r["repeats"]),
+            f"{r['detected']}/{r['experiments']}",
+            f"{r['power']:.3f} [{r['power_low']:.3f}, {r['power_high']:.3f}]",
+        ]
+        for r in table.iter_rows(named=True)
+    ]
+    lines += [
+        "",
+        md_table(["trial length (s)", "repeats", "detected", "power [95 % interval]"], rows),
+    ]
     return "\n".join(lines) + "\n"

@@ -90,13 +90,41 @@ from dsest.reports.sample_density import SampleDensity
 
 __all__ = [
     # the job
-    "build_report", "check_not_input", "report_dir",
+    "build_report",
+    "check_not_input",
+    "report_dir",
     # re-exported from dsest.jobs.report_config
-    "BINS_CSV", "BINS_SUMMARY_CSV", "BOXPLOT", "CSS_PX_PER_IN", "DELAYS_CSV", "DESIGN_COLUMNS",
-    "GRID", "GRID_CSV", "GRID_MD", "GROUPS_CSV", "GROUPS_FIGURE", "INDEX_HTML", "METHODS_CSV",
-    "OBSERVERS_CSV", "OBSERVER_DIR", "OWNED", "P_ADJUST", "REGRESSION", "REPORT_WRITES",
-    "RESISTANCE", "SEPARATION_CSV", "SIGNED", "SUMMARY_CSV", "SUMMARY_MD", "TRACKING",
-    "TRACKING_CSV", "TRIALS_CSV", "VDI_CSV", "VDI_FIGURE", "VECTOR_FORMATS", "ReportConfig",
+    "BINS_CSV",
+    "BINS_SUMMARY_CSV",
+    "BOXPLOT",
+    "CSS_PX_PER_IN",
+    "DELAYS_CSV",
+    "DESIGN_COLUMNS",
+    "GRID",
+    "GRID_CSV",
+    "GRID_MD",
+    "GROUPS_CSV",
+    "GROUPS_FIGURE",
+    "INDEX_HTML",
+    "METHODS_CSV",
+    "OBSERVERS_CSV",
+    "OBSERVER_DIR",
+    "OWNED",
+    "P_ADJUST",
+    "REGRESSION",
+    "REPORT_WRITES",
+    "RESISTANCE",
+    "SEPARATION_CSV",
+    "SIGNED",
+    "SUMMARY_CSV",
+    "SUMMARY_MD",
+    "TRACKING",
+    "TRACKING_CSV",
+    "TRIALS_CSV",
+    "VDI_CSV",
+    "VDI_FIGURE",
+    "VECTOR_FORMATS",
+    "ReportConfig",
     "ReportOutcome",
 ]
 
@@ -129,9 +157,19 @@ def report_dir(
     dest = publish.check_folder_destination(dest)
     check_not_input(dest, results, samples, tracks)
     with publish.staged_folder(dest, REPORT_WRITES) as staging:
-        return build_report(results, staging, config, command, samples=samples,
-                            tracks=tracks, progress=progress, warn=warn, stdin=stdin,
-                            directory=dest, names=names)
+        return build_report(
+            results,
+            staging,
+            config,
+            command,
+            samples=samples,
+            tracks=tracks,
+            progress=progress,
+            warn=warn,
+            stdin=stdin,
+            directory=dest,
+            names=names,
+        )
 
 
 def check_not_input(dest: Path, *inputs: str | Path | None) -> None:
@@ -142,25 +180,37 @@ def check_not_input(dest: Path, *inputs: str | Path | None) -> None:
         if given is None or str(given) == tableio.STDIO:
             continue
         text = str(given)
-        root = text if os.path.isdir(text) else (str(glob_root(text)) if is_dataset(text)
-                                                  else os.path.dirname(text) or ".")
+        root = (
+            text
+            if os.path.isdir(text)
+            else (str(glob_root(text)) if is_dataset(text) else os.path.dirname(text) or ".")
+        )
         root_real = os.path.realpath(root)
         path_real = os.path.realpath(text)
-        if (real == path_real or path_real.startswith(real + os.sep)
-                or (os.path.isdir(text) and real == root_real)):
-            raise ConfigError(f"{dest} holds the input {text}: the report would replace it; "
-                              "write the report to another folder", key="output")
+        if (
+            real == path_real
+            or path_real.startswith(real + os.sep)
+            or (os.path.isdir(text) and real == root_real)
+        ):
+            raise ConfigError(
+                f"{dest} holds the input {text}: the report would replace it; "
+                "write the report to another folder",
+                key="output",
+            )
 
 
 def _check_stdio(*inputs: str | Path | None) -> None:
     """Refuse more than one of (results, samples, tracks) read from stdin (ConfigError)."""
     labels = ("results", "samples", "tracks")
-    stdio = [k for k, v in zip(labels, inputs, strict=True)
-             if v is not None and str(v) == tableio.STDIO]
+    stdio = [
+        k for k, v in zip(labels, inputs, strict=True) if v is not None and str(v) == tableio.STDIO
+    ]
     if len(stdio) > 1:
         flags = {"results": "RESULTS", "samples": "--samples", "tracks": "--tracks"}
-        raise ConfigError(f"only one of {' and '.join(flags[s] for s in stdio)} can be read "
-                          "from stdin", key=stdio[-1])
+        raise ConfigError(
+            f"only one of {' and '.join(flags[s] for s in stdio)} can be read from stdin",
+            key=stdio[-1],
+        )
 
 
 @dataclass(frozen=True)
@@ -175,8 +225,9 @@ class _Part:
     group: str | None = None
 
 
-def _split(folder: Path, parts: Sequence[_Part], build: Callable[[_Part, Path], Node]
-           ) -> list[Node]:
+def _split(
+    folder: Path, parts: Sequence[_Part], build: Callable[[_Part, Path], Node]
+) -> list[Node]:
     """The one mechanism of split reports (per observer, per ``--by`` group): each part's
     report is built by ``build`` into its own subfolder ``folder/PART.path`` (created);
     its files and skipped figures are then named from ``folder``."""
@@ -224,34 +275,48 @@ def build_report(
             group_of.update(dict.fromkeys(ids, g.label))
     sampled = None
     if samples is not None:
-        sampled = read_samples(samples, res, config.jobs, progress, stdin=stdin, names=names,
-                               velocity=velocity_spec(res.origin.provenance, frame,
-                                                      res.origin.name), groups=group_of)
+        sampled = read_samples(
+            samples,
+            res,
+            config.jobs,
+            progress,
+            stdin=stdin,
+            names=names,
+            velocity=velocity_spec(res.origin.provenance, frame, res.origin.name),
+            groups=group_of,
+        )
         frame = attach_design(frame, sampled.design)
     tracked = None
     if tracks is not None:
-        tracked = read_tracks(tracks, replace(res, frame=frame), stdin=stdin,
-                              names=names)
+        tracked = read_tracks(tracks, replace(res, frame=frame), stdin=stdin, names=names)
     observers = obs_mod.observers_in(frame)
     if config.observer is not None:
         if config.observer not in observers:
             have = ", ".join(g for g in observers if g) or "none (the results have no observer)"
-            raise ConfigError(f"{config.observer!r} is not an observer of these results "
-                              f"(observers: {have})", key="observer")
+            raise ConfigError(
+                f"{config.observer!r} is not an observer of these results (observers: {have})",
+                key="observer",
+            )
         frame = frame.filter(pl.col("observer") == config.observer)
     records = list(res.origin.records)
     for extra in (sampled, tracked):
         if extra is not None:
             records += extra.origin.records
-    step = provenance.step("report", command, {
-        **asdict(config), "samples": None if samples is None else names.get(str(samples),
-                                                                            str(samples)),
-        "tracks": None if tracks is None else names.get(str(tracks), str(tracks))}, records)
+    step = provenance.step(
+        "report",
+        command,
+        {
+            **asdict(config),
+            "samples": None if samples is None else names.get(str(samples), str(samples)),
+            "tracks": None if tracks is None else names.get(str(tracks), str(tracks)),
+        },
+        records,
+    )
     files_prov: list[tuple[str, str, dict[str, Any] | None]] = [
-        ("Results", _shown(res.origin), res.origin.provenance)]
+        ("Results", _shown(res.origin), res.origin.provenance)
+    ]
     if sampled is not None:
-        files_prov.append(("Samples (trials)", _shown(sampled.origin),
-                           sampled.origin.provenance))
+        files_prov.append(("Samples (trials)", _shown(sampled.origin), sampled.origin.provenance))
     if tracked is not None:
         files_prov.append(("Tracks", _shown(tracked.origin), tracked.origin.provenance))
     job = Job(config, res, sampled, tracked, files_prov, step)
@@ -262,20 +327,30 @@ def build_report(
     if warn is not None:
         for s in node.skipped:
             warn(s)
-    return ReportOutcome(directory or folder, node.files, node.notes, node.verdicts,
-                         node.counts, node.marks)
+    return ReportOutcome(
+        directory or folder, node.files, node.notes, node.verdicts, node.counts, node.marks
+    )
 
 
 def _shown(origin: Origin) -> str:
     """An input as the provenance section shows it (a dataset: with its file count)."""
     if origin.files == 1 and not is_dataset(origin.name):
         return origin.name
-    return (f"{origin.name} ({origin.files} file{'s' if origin.files != 1 else ''}; the "
-            "first file's provenance is shown, the report step lists every file)")
+    return (
+        f"{origin.name} ({origin.files} file{'s' if origin.files != 1 else ''}; the "
+        "first file's provenance is shown, the report step lists every file)"
+    )
 
 
-def _node(frame: pl.DataFrame, folder: Path, job: Job, group: str | None,
-          tracked: Tracks | None, up: str | None, label: str | None) -> Node:
+def _node(
+    frame: pl.DataFrame,
+    folder: Path,
+    job: Job,
+    group: str | None,
+    tracked: Tracks | None,
+    up: str | None,
+    label: str | None,
+) -> Node:
     """The report of ``frame`` into ``folder``: a standard report, or one per observer
     (:func:`_split`) with the observers compared on this folder's page."""
     config, sampled = job.config, job.sampled
@@ -292,29 +367,53 @@ def _node(frame: pl.DataFrame, folder: Path, job: Job, group: str | None,
             vel = sampled.velocity.restricted(set(frame["trial_id"].to_list()))
             if vel.trials:
                 std.sections.insert(0, velocity_section(vel, folder, config, written))
-        page = standard_page(std, config, job.files_prov, job.step, grid=grid, skipped=skipped,
-                             up=up)
+        page = standard_page(
+            std, config, job.files_prov, job.step, grid=grid, skipped=skipped, up=up
+        )
         (folder / INDEX_HTML).write_text(page, encoding="utf-8")
         written.append(INDEX_HTML)
-        return Node(label, written, std.notes, {c.key: c.verdict for c in std.claims},
-                    {observer if label is None else label: std.n_trials},
-                    {observer if label is None else label: std.marks}, skipped,
-                    std.n_trials, std, std.flagged)
+        return Node(
+            label,
+            written,
+            std.notes,
+            {c.key: c.verdict for c in std.claims},
+            {observer if label is None else label: std.n_trials},
+            {observer if label is None else label: std.marks},
+            skipped,
+            std.n_trials,
+            std,
+            std.flagged,
+        )
 
     def build(part: _Part, sub: Path) -> Node:
         sub_skipped: list[str] = []
-        density = None if sampled is None else _density_for(sampled, part.frame, group,
-                                                             part.observer)
-        std = standard_report(part.frame, sub, job, part.observer, density, None, sub_skipped,
-                              label)
-        page = standard_page(std, config, job.files_prov, job.step, skipped=sub_skipped,
-                             up=f"../{INDEX_HTML}")
+        density = (
+            None if sampled is None else _density_for(sampled, part.frame, group, part.observer)
+        )
+        std = standard_report(
+            part.frame, sub, job, part.observer, density, None, sub_skipped, label
+        )
+        page = standard_page(
+            std, config, job.files_prov, job.step, skipped=sub_skipped, up=f"../{INDEX_HTML}"
+        )
         (sub / INDEX_HTML).write_text(page, encoding="utf-8")
-        return Node(part.observer, [*std.files, INDEX_HTML], std.notes, {}, {}, {},
-                    sub_skipped, std.n_trials, std, std.flagged)
+        return Node(
+            part.observer,
+            [*std.files, INDEX_HTML],
+            std.notes,
+            {},
+            {},
+            {},
+            sub_skipped,
+            std.n_trials,
+            std,
+            std.flagged,
+        )
 
-    parts = [_Part(o, f"{OBSERVER_DIR}{o}", frame.filter(pl.col("observer") == o), observer=o)
-             for o in observers]
+    parts = [
+        _Part(o, f"{OBSERVER_DIR}{o}", frame.filter(pl.col("observer") == o), observer=o)
+        for o in observers
+    ]
     nodes = _split(folder, parts, build)
     per = [n.std for n in nodes if n.std is not None]
     written = [f for n in nodes for f in n.files]
@@ -324,11 +423,24 @@ def _node(frame: pl.DataFrame, folder: Path, job: Job, group: str | None,
     tables.write_csv(trials_csv(frame, job.keys), folder / TRIALS_CSV)
     written += [OBSERVERS_CSV, TRIALS_CSV]
     grid = network_grid_section(frame, folder, config, written)
-    track_block = None if tracked is None else tracking_section(tracked, folder, config,
-                                                                written, skipped)
-    page, md = observers_page(frame, per, paired, config, job.name, job.files_prov, job.step,
-                              grid, track_block, skipped, pooled=job.pooled(frame),
-                              label=label, up=up)
+    track_block = (
+        None if tracked is None else tracking_section(tracked, folder, config, written, skipped)
+    )
+    page, md = observers_page(
+        frame,
+        per,
+        paired,
+        config,
+        job.name,
+        job.files_prov,
+        job.step,
+        grid,
+        track_block,
+        skipped,
+        pooled=job.pooled(frame),
+        label=label,
+        up=up,
+    )
     (folder / INDEX_HTML).write_text(page, encoding="utf-8")
     (folder / SUMMARY_MD).write_text(md, encoding="utf-8")
     written += [INDEX_HTML, SUMMARY_MD]
@@ -336,11 +448,18 @@ def _node(frame: pl.DataFrame, folder: Path, job: Job, group: str | None,
     if tracked is not None:
         notes += tracked.notes
     prefix = "" if label is None else f"{label}/"
-    return Node(label, written, notes,
-                {f"{s.observer}:{c.key}": c.verdict for s in per for c in s.claims},
-                {f"{prefix}{s.observer}": s.n_trials for s in per},
-                {f"{prefix}{s.observer}": s.marks for s in per}, skipped,
-                frame["trial_id"].n_unique(), None, [r for s in per for r in s.flagged])
+    return Node(
+        label,
+        written,
+        notes,
+        {f"{s.observer}:{c.key}": c.verdict for s in per for c in s.claims},
+        {f"{prefix}{s.observer}": s.n_trials for s in per},
+        {f"{prefix}{s.observer}": s.marks for s in per},
+        skipped,
+        frame["trial_id"].n_unique(),
+        None,
+        [r for s in per for r in s.flagged],
+    )
 
 
 def _by_node(frame: pl.DataFrame, folder: Path, job: Job, by: Sequence[str]) -> Node:
@@ -352,11 +471,12 @@ def _by_node(frame: pl.DataFrame, folder: Path, job: Job, by: Sequence[str]) -> 
     up = "../" * len(by) + INDEX_HTML
 
     def build(part: _Part, sub: Path) -> Node:
-        return _node(part.frame, sub, job, group=part.group, tracked=None, up=up,
-                     label=part.label)
+        return _node(part.frame, sub, job, group=part.group, tracked=None, up=up, label=part.label)
 
-    parts = [_Part(g.label, g.path, frame.filter(groups_mod.in_group(by, g)), group=g.label)
-             for g in groups]
+    parts = [
+        _Part(g.label, g.path, frame.filter(groups_mod.in_group(by, g)), group=g.label)
+        for g in groups
+    ]
     nodes = _split(folder, parts, build)
     written = [f for n in nodes for f in n.files]
     skipped = [s for n in nodes for s in n.skipped]
@@ -364,21 +484,33 @@ def _by_node(frame: pl.DataFrame, folder: Path, job: Job, by: Sequence[str]) -> 
     tables.write_csv(table, folder / GROUPS_CSV)
     tables.write_csv(trials_csv(frame, job.keys), folder / TRIALS_CSV)
     written += [GROUPS_CSV, TRIALS_CSV]
-    track_block = None if job.tracked is None else tracking_section(
-        job.tracked, folder, config, written, skipped)
+    track_block = (
+        None
+        if job.tracked is None
+        else tracking_section(job.tracked, folder, config, written, skipped)
+    )
     figure = None
     if table.height and frame["ape_pct"].is_not_null().any():
         vec = config.vector
         labels = [g.label for g in groups]
-        group_figure(table, labels, folder / f"{GROUPS_FIGURE}.png",
-                     folder / f"{GROUPS_FIGURE}.{vec}", config.dpi)
+        group_figure(
+            table,
+            labels,
+            folder / f"{GROUPS_FIGURE}.png",
+            folder / f"{GROUPS_FIGURE}.{vec}",
+            config.dpi,
+        )
         names = [f"{GROUPS_FIGURE}.png", f"{GROUPS_FIGURE}.{vec}"]
         written += names
-        figure = html.FigureBlock(title="Median APE per group", caption=group_caption(labels, by),
-                                  png=(folder / names[0]).read_bytes(), files=names,
-                                  css_px_per_in=CSS_PX_PER_IN, dpi=config.dpi)
-    page, md = groups_page(frame, by, groups, nodes, table, job, track_block, skipped,
-                           figure)
+        figure = html.FigureBlock(
+            title="Median APE per group",
+            caption=group_caption(labels, by),
+            png=(folder / names[0]).read_bytes(),
+            files=names,
+            css_px_per_in=CSS_PX_PER_IN,
+            dpi=config.dpi,
+        )
+    page, md = groups_page(frame, by, groups, nodes, table, job, track_block, skipped, figure)
     (folder / INDEX_HTML).write_text(page, encoding="utf-8")
     (folder / SUMMARY_MD).write_text(md, encoding="utf-8")
     written += [INDEX_HTML, SUMMARY_MD]
@@ -392,12 +524,23 @@ def _by_node(frame: pl.DataFrame, folder: Path, job: Job, by: Sequence[str]) -> 
         counts.update(n.counts)
         marks.update(n.marks)
         verdicts.update({f"{n.label}:{k}": v for k, v in n.verdicts.items()})
-    return Node(None, written, notes, verdicts, counts, marks, skipped,
-                frame["trial_id"].n_unique(), None, [r for n in nodes for r in n.flagged])
+    return Node(
+        None,
+        written,
+        notes,
+        verdicts,
+        counts,
+        marks,
+        skipped,
+        frame["trial_id"].n_unique(),
+        None,
+        [r for n in nodes for r in n.flagged],
+    )
 
 
-def _density_for(sampled: Samples, frame: pl.DataFrame, group: str | None,
-                 observer: str | None) -> SampleDensity | None:
+def _density_for(
+    sampled: Samples, frame: pl.DataFrame, group: str | None, observer: str | None
+) -> SampleDensity | None:
     """The samples' density of ``frame``'s trials (of ``group`` and ``observer``), restricted
     to them; the group's only density when the results have no observer."""
     density = sampled.densities.get((group, observer))

@@ -18,27 +18,64 @@ from dsest.errors import ConfigError
 from dsest.stats.compare import TESTS
 
 __all__ = [
-    "BINS_CSV", "BINS_SUMMARY_CSV", "BOXPLOT", "CSS_PX_PER_IN", "DELAYS_CSV", "DESIGN_COLUMNS",
-    "GRID", "GRID_CSV", "GRID_MD", "GROUPS_CSV", "GROUPS_FIGURE", "INDEX_HTML", "METHODS_CSV",
-    "OBSERVERS_CSV", "OBSERVER_DIR", "OWNED", "P_ADJUST", "REGRESSION", "REPORT_WRITES",
-    "RESISTANCE", "SEPARATION_CSV", "SIGNED", "SUMMARY_CSV", "SUMMARY_MD", "TRACKING",
-    "TRACKING_CSV", "TRIALS_CSV", "VDI_CSV", "VDI_FIGURE", "VECTOR_FORMATS", "ReportConfig",
+    "BINS_CSV",
+    "BINS_SUMMARY_CSV",
+    "BOXPLOT",
+    "CSS_PX_PER_IN",
+    "DELAYS_CSV",
+    "DESIGN_COLUMNS",
+    "GRID",
+    "GRID_CSV",
+    "GRID_MD",
+    "GROUPS_CSV",
+    "GROUPS_FIGURE",
+    "INDEX_HTML",
+    "METHODS_CSV",
+    "OBSERVERS_CSV",
+    "OBSERVER_DIR",
+    "OWNED",
+    "P_ADJUST",
+    "REGRESSION",
+    "REPORT_WRITES",
+    "RESISTANCE",
+    "SEPARATION_CSV",
+    "SIGNED",
+    "SUMMARY_CSV",
+    "SUMMARY_MD",
+    "TRACKING",
+    "TRACKING_CSV",
+    "TRIALS_CSV",
+    "VDI_CSV",
+    "VDI_FIGURE",
+    "VECTOR_FORMATS",
+    "ReportConfig",
     "ReportOutcome",
 ]
 
 BOXPLOT, SIGNED, REGRESSION, TRACKING, GRID = (
-    "ape_boxplot", "signed_error", "regression", "tracking", "network_grid")
+    "ape_boxplot",
+    "signed_error",
+    "regression",
+    "tracking",
+    "network_grid",
+)
 SUMMARY_CSV, METHODS_CSV, DELAYS_CSV = "summary.csv", "wilcoxon_methods.csv", "wilcoxon_delays.csv"
-TRIALS_CSV, OBSERVERS_CSV, TRACKING_CSV = "trials.csv", "wilcoxon_observers.csv", \
-    "tracking_metrics.csv"
+TRIALS_CSV, OBSERVERS_CSV, TRACKING_CSV = (
+    "trials.csv",
+    "wilcoxon_observers.csv",
+    "tracking_metrics.csv",
+)
 GRID_CSV, GRID_MD = "network_grid.csv", "network_grid.md"
 #: The groups compared, on the top page of a report split by partition keys (``by``).
 GROUPS_CSV, GROUPS_FIGURE = "groups.csv", "groups"
 #: The velocity section of limb trials (docs/report.md, "Limb trials: velocity dependence").
 RESISTANCE, VDI_FIGURE = "velocity_resistance", "velocity_index"
 VDI_CSV, BINS_CSV, BINS_SUMMARY_CSV, SEPARATION_CSV = (
-    "velocity_index.csv", "velocity_bins.csv", "velocity_bins_summary.csv",
-    "velocity_separation.csv")
+    "velocity_index.csv",
+    "velocity_bins.csv",
+    "velocity_bins_summary.csv",
+    "velocity_separation.csv",
+)
 SUMMARY_MD, INDEX_HTML = "summary.md", "index.html"
 VECTOR_FORMATS = ("pdf", "svg")
 P_ADJUST = ("none", "holm")
@@ -53,12 +90,38 @@ DESIGN_COLUMNS = ("observer", "jitter_sd_s", "loss_rate", "limb", "profile", "k0
 
 #: Every name a report may write: an old one the new report does not write is dropped.
 OWNED: frozenset[str] = frozenset(
-    {f"{stem}.{ext}" for stem in (BOXPLOT, SIGNED, REGRESSION, TRACKING, GRID, RESISTANCE,
-                                  VDI_FIGURE, GROUPS_FIGURE)
-     for ext in ("png", *VECTOR_FORMATS)}
-    | {SUMMARY_CSV, METHODS_CSV, DELAYS_CSV, TRIALS_CSV, OBSERVERS_CSV, TRACKING_CSV, GRID_CSV,
-       GRID_MD, SUMMARY_MD, INDEX_HTML, VDI_CSV, BINS_CSV, BINS_SUMMARY_CSV, SEPARATION_CSV,
-       GROUPS_CSV})
+    {
+        f"{stem}.{ext}"
+        for stem in (
+            BOXPLOT,
+            SIGNED,
+            REGRESSION,
+            TRACKING,
+            GRID,
+            RESISTANCE,
+            VDI_FIGURE,
+            GROUPS_FIGURE,
+        )
+        for ext in ("png", *VECTOR_FORMATS)
+    }
+    | {
+        SUMMARY_CSV,
+        METHODS_CSV,
+        DELAYS_CSV,
+        TRIALS_CSV,
+        OBSERVERS_CSV,
+        TRACKING_CSV,
+        GRID_CSV,
+        GRID_MD,
+        SUMMARY_MD,
+        INDEX_HTML,
+        VDI_CSV,
+        BINS_CSV,
+        BINS_SUMMARY_CSV,
+        SEPARATION_CSV,
+        GROUPS_CSV,
+    }
+)
 
 #: Where a report writes in its folder (:class:`dsest.publish.Layout`): the names of
 #: :data:`OWNED` at the top and inside its sub-reports, which are the per-observer
@@ -96,20 +159,23 @@ class ReportConfig:
 
     def __post_init__(self) -> None:
         if self.test not in TESTS:
-            raise ConfigError(f"unknown test {self.test!r}; choose from {', '.join(TESTS)}",
-                              key="test")
+            raise ConfigError(
+                f"unknown test {self.test!r}; choose from {', '.join(TESTS)}", key="test"
+            )
         if not (np.isfinite(self.alpha) and 0 < self.alpha < 1):
             raise ConfigError(f"must be between 0 and 1, got {self.alpha}", key="alpha")
         if self.vector not in VECTOR_FORMATS:
-            raise ConfigError(f"must be one of {', '.join(VECTOR_FORMATS)}, got {self.vector!r}",
-                              key="vector")
+            raise ConfigError(
+                f"must be one of {', '.join(VECTOR_FORMATS)}, got {self.vector!r}", key="vector"
+            )
         if not 50 <= self.dpi <= 1200:
             raise ConfigError(f"must be between 50 and 1200, got {self.dpi}", key="dpi")
         if self.jobs < 1:
             raise ConfigError(f"must be >= 1, got {self.jobs}", key="jobs")
         if self.p_adjust not in P_ADJUST:
-            raise ConfigError(f"must be one of {', '.join(P_ADJUST)}, got {self.p_adjust!r}",
-                              key="p_adjust")
+            raise ConfigError(
+                f"must be one of {', '.join(P_ADJUST)}, got {self.p_adjust!r}", key="p_adjust"
+            )
 
 
 @dataclass
@@ -126,4 +192,3 @@ class ReportOutcome:
     verdicts: dict[str, str] = field(default_factory=dict)
     trials: dict[str | None, int] = field(default_factory=dict)
     marks: dict[str | None, list[tuple]] = field(default_factory=dict)
-

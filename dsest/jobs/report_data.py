@@ -42,10 +42,24 @@ from dsest.parallel import ordered_map
 from dsest.reports.input_checks import check_results, check_results_columns
 
 __all__ = [
-    "LOCAL_ID", "READ_THREADS", "VERSION_OPTION", "Origin", "Partition", "ResultsInput",
-    "SampleFile", "as_results_input", "check_by", "check_same_options", "estimate_options",
-    "iter_sources", "open_named", "qualified", "read_results", "read_results_input",
-    "sample_files", "trial_prefix",
+    "LOCAL_ID",
+    "READ_THREADS",
+    "VERSION_OPTION",
+    "Origin",
+    "Partition",
+    "ResultsInput",
+    "SampleFile",
+    "as_results_input",
+    "check_by",
+    "check_same_options",
+    "estimate_options",
+    "iter_sources",
+    "open_named",
+    "qualified",
+    "read_results",
+    "read_results_input",
+    "sample_files",
+    "trial_prefix",
 ]
 
 #: Column holding a trial's id as its own file writes it (the frame's ``trial_id`` is
@@ -107,8 +121,9 @@ def as_results_input(results: pl.DataFrame | ResultsInput) -> ResultsInput:
     return ResultsInput(results, Origin("results", None))
 
 
-def open_named(path: str | Path, stdin: IO[bytes] | None,
-               names: Mapping[str, str]) -> tableio.TableSource:
+def open_named(
+    path: str | Path, stdin: IO[bytes] | None, names: Mapping[str, str]
+) -> tableio.TableSource:
     """Open a table file (``-``: ``stdin``), shown under ``names[path]`` when given."""
     source = tableio.open_source(path, stdin=stdin)
     recorded = names.get(str(path))
@@ -135,8 +150,11 @@ def estimate_options(prov: Mapping[str, Any] | None) -> dict[str, Any] | None:
     """The options a results file was estimated with, from its provenance: the last
     ``estimate`` step's configuration without :data:`NOT_OPTIONS`, plus the dsest
     version (:data:`VERSION_OPTION`); None when the file records no estimate."""
-    steps = [s for s in (prov or {}).get("steps", []) or []
-             if isinstance(s, Mapping) and s.get("step") == "estimate"]
+    steps = [
+        s
+        for s in (prov or {}).get("steps", []) or []
+        if isinstance(s, Mapping) and s.get("step") == "estimate"
+    ]
     if not steps:
         return None
     config = steps[-1].get("config") or {}
@@ -157,8 +175,9 @@ def _fmt(value: Any) -> str:
     return "absent" if value is None else json.dumps(value)
 
 
-def check_same_options(first: tuple[str, dict[str, Any] | None],
-                       this: tuple[str, dict[str, Any] | None]) -> None:
+def check_same_options(
+    first: tuple[str, dict[str, Any] | None], this: tuple[str, dict[str, Any] | None]
+) -> None:
     """Refuse two results files made with different options (InputError naming both
     files and the first option that differs)."""
     (a_name, a), (b_name, b) = first, this
@@ -166,19 +185,28 @@ def check_same_options(first: tuple[str, dict[str, Any] | None],
         return
     if a is None or b is None:
         lacking = a_name if a is None else b_name
-        raise InputError(f"records no estimate options, {b_name if a is None else a_name} "
-                         "does: a report does not mix results it cannot tell are from one "
-                         "run (report them separately)", file=lacking)
+        raise InputError(
+            f"records no estimate options, {b_name if a is None else a_name} "
+            "does: a report does not mix results it cannot tell are from one "
+            "run (report them separately)",
+            file=lacking,
+        )
     key = _differing(a, b)
-    raise InputError(f"{a_name} and {b_name} were made with different estimate options: "
-                     f"{key} is {_fmt(a.get(key))} in the first, {_fmt(b.get(key))} in the "
-                     "second; a report does not mix runs (estimate the study again with one "
-                     "set of options, or report the runs separately)", file=b_name)
+    raise InputError(
+        f"{a_name} and {b_name} were made with different estimate options: "
+        f"{key} is {_fmt(a.get(key))} in the first, {_fmt(b.get(key))} in the "
+        "second; a report does not mix runs (estimate the study again with one "
+        "set of options, or report the runs separately)",
+        file=b_name,
+    )
 
 
-def read_results_input(path: str | Path, stdin: IO[bytes] | None = None,
-                       names: Mapping[str, str] | None = None,
-                       exclude: Sequence[str | Path] = ()) -> ResultsInput:
+def read_results_input(
+    path: str | Path,
+    stdin: IO[bytes] | None = None,
+    names: Mapping[str, str] | None = None,
+    exclude: Sequence[str | Path] = (),
+) -> ResultsInput:
     """Read and check the results of a report: one file (or ``-``) or a dataset.
 
     A dataset's files are each checked as a results file (see
@@ -203,8 +231,8 @@ def read_results_input(path: str | Path, stdin: IO[bytes] | None = None,
     first_options: tuple[str, dict[str, Any] | None] | None = None
     first_prov: dict[str, Any] | None = None
     seen: dict[str, str] = {}
-    def read(f: dataset.DatasetFile) -> tuple[dict[str, Any] | None, pa.Table,
-                                              dict[str, str]]:
+
+    def read(f: dataset.DatasetFile) -> tuple[dict[str, Any] | None, pa.Table, dict[str, str]]:
         with tableio.open_source(f.path) as source:
             prov = source.provenance
             check_results_columns(source.schema.names, prov, str(f.path))
@@ -212,8 +240,9 @@ def read_results_input(path: str | Path, stdin: IO[bytes] | None = None,
 
     # The files are read (and hashed) on a few threads: their I/O and hashing release the
     # GIL; a small results file is mostly waiting otherwise.
-    for f, (prov, table, record) in zip(data.files, ordered_map(
-            read, data.files, min(READ_THREADS, len(data.files))), strict=True):
+    for f, (prov, table, record) in zip(
+        data.files, ordered_map(read, data.files, min(READ_THREADS, len(data.files))), strict=True
+    ):
         name = str(f.path)
         records.append(record)
         options = (name, estimate_options(prov))
@@ -232,9 +261,12 @@ def read_results_input(path: str | Path, stdin: IO[bytes] | None = None,
         for tid in ids:
             other = seen.get(prefix + str(tid))
             if other is not None:
-                raise InputError(f"trial {tid!r} is also in {other}, which has the same "
-                                 "partition keys: a trial is identified by its partition keys "
-                                 "and its trial id", file=name)
+                raise InputError(
+                    f"trial {tid!r} is also in {other}, which has the same "
+                    "partition keys: a trial is identified by its partition keys "
+                    "and its trial id",
+                    file=name,
+                )
             seen[prefix + str(tid)] = name
         frames.append(read_frame)
         partitions.append(Partition(name, values, len(ids)))
@@ -243,18 +275,27 @@ def read_results_input(path: str | Path, stdin: IO[bytes] | None = None,
     return ResultsInput(frame, origin, dict(data.keys), partitions, data.root)
 
 
-def _checked(frames: Sequence[pl.DataFrame], partitions: Sequence[Partition],
-             keys: Sequence[str], source: str) -> pl.DataFrame:
+def _checked(
+    frames: Sequence[pl.DataFrame],
+    partitions: Sequence[Partition],
+    keys: Sequence[str],
+    source: str,
+) -> pl.DataFrame:
     """The files' frames checked and concatenated, trial ids qualified.
 
     One check of the whole (a check per file costs ~6 ms each, most of a report on 200
     sessions); when it fails, the files are checked one by one so that the error names
     the file (and the trial as its file has it).
     """
-    qualified = [f.with_columns(pl.col("trial_id").cast(pl.String).alias(LOCAL_ID),
-                                (pl.lit(trial_prefix(p.values, keys))
-                                 + pl.col("trial_id").cast(pl.String)).alias("trial_id"))
-                 for f, p in zip(frames, partitions, strict=True)]
+    qualified = [
+        f.with_columns(
+            pl.col("trial_id").cast(pl.String).alias(LOCAL_ID),
+            (pl.lit(trial_prefix(p.values, keys)) + pl.col("trial_id").cast(pl.String)).alias(
+                "trial_id"
+            ),
+        )
+        for f, p in zip(frames, partitions, strict=True)
+    ]
     try:
         whole = pl.concat(qualified, how="diagonal_relaxed")
         assert isinstance(whole, pl.DataFrame)
@@ -273,11 +314,22 @@ def check_by(by: Sequence[str], results: ResultsInput) -> tuple[str, ...]:
     out = tuple(dict.fromkeys(by))
     for key in out:
         if key not in results.keys:
-            have = (", ".join(results.keys) if results.keys else
-                    "none (" + ("a file, not a dataset" if not results.is_dataset else
-                                "no key=value folder levels") + ")")
-            raise ConfigError(f"{key!r} is not a partition key of {results.origin.name}; its "
-                              f"partition keys: {have}", key="by")
+            have = (
+                ", ".join(results.keys)
+                if results.keys
+                else "none ("
+                + (
+                    "a file, not a dataset"
+                    if not results.is_dataset
+                    else "no key=value folder levels"
+                )
+                + ")"
+            )
+            raise ConfigError(
+                f"{key!r} is not a partition key of {results.origin.name}; its "
+                f"partition keys: {have}",
+                key="by",
+            )
     return out
 
 
@@ -291,9 +343,13 @@ class SampleFile:
     prefix: str
 
 
-def sample_files(path: str | Path, results: ResultsInput, stdin: IO[bytes] | None = None,
-                 names: Mapping[str, str] | None = None, what: str = "samples"
-                 ) -> tuple[str, list[SampleFile]]:
+def sample_files(
+    path: str | Path,
+    results: ResultsInput,
+    stdin: IO[bytes] | None = None,
+    names: Mapping[str, str] | None = None,
+    what: str = "samples",
+) -> tuple[str, list[SampleFile]]:
     """The files of a ``samples`` (or ``tracks``) input matched to the results, and the
     name the input is shown under.
 
@@ -306,20 +362,28 @@ def sample_files(path: str | Path, results: ResultsInput, stdin: IO[bytes] | Non
     names = names or {}
     if not dataset.is_dataset(path):
         if results.keys:
-            raise ConfigError(f"the results are a dataset with partition keys "
-                              f"({', '.join(results.keys)}): give the {what} as the dataset "
-                              f"(folder or glob) they came from, not one file", key=what)
+            raise ConfigError(
+                f"the results are a dataset with partition keys "
+                f"({', '.join(results.keys)}): give the {what} as the dataset "
+                f"(folder or glob) they came from, not one file",
+                key=what,
+            )
         shown = names.get(str(path), str(path))
         return shown, [SampleFile(str(path), shown, "")]
     if not results.is_dataset:
-        raise ConfigError(f"the results are one file: give the {what} as one file too "
-                          "(or report on the results dataset)", key=what)
+        raise ConfigError(
+            f"the results are one file: give the {what} as one file too "
+            "(or report on the results dataset)",
+            key=what,
+        )
     data = dataset.discover(path)
     keys = list(results.keys)
     missing = [k for k in keys if k not in data.keys]
     if missing:
-        raise InputError(f"has no partition key {missing[0]!r}, which the results "
-                         f"({results.origin.name}) have", file=data.source)
+        raise InputError(
+            f"has no partition key {missing[0]!r}, which the results ({results.origin.name}) have",
+            file=data.source,
+        )
     by_keys: dict[str, list[SampleFile]] = {}
     for f in data.files:
         prefix = trial_prefix(data.values(f), keys)
@@ -330,8 +394,10 @@ def sample_files(path: str | Path, results: ResultsInput, stdin: IO[bytes] | Non
         found = by_keys.get(prefix)
         if not found:
             shown = ", ".join(f"{k}={dataset.value_text(part.values.get(k))}" for k in keys)
-            raise InputError(f"no {what} file in {data.source} has this partition's keys "
-                             f"({shown})", file=part.path)
+            raise InputError(
+                f"no {what} file in {data.source} has this partition's keys ({shown})",
+                file=part.path,
+            )
         files.extend(f for f in found if f not in files)
     return data.source, files
 
@@ -345,12 +411,12 @@ def qualified(table: pa.Table, prefix: str) -> pa.Table:
     return table.set_column(i, pa.field("trial_id", pa.string(), nullable=False), ids)
 
 
-def iter_sources(files: Sequence[SampleFile], stdin: IO[bytes] | None,
-                 names: Mapping[str, str]) -> Iterator[tuple[SampleFile, tableio.TableSource]]:
+def iter_sources(
+    files: Sequence[SampleFile], stdin: IO[bytes] | None, names: Mapping[str, str]
+) -> Iterator[tuple[SampleFile, tableio.TableSource]]:
     """Open the files one after the other (one open at a time: memory stays that of one
     file's reader); each is closed before the next opens."""
     for f in files:
-        source = open_named(f.path, stdin, names) if not f.prefix else \
-            tableio.open_source(f.path)
+        source = open_named(f.path, stdin, names) if not f.prefix else tableio.open_source(f.path)
         with source:
             yield f, source

@@ -34,85 +34,168 @@ __all__ = ["MAX_GROUP_FIGURES", "groups_page", "observers_page", "standard_page"
 MAX_GROUP_FIGURES = 12
 
 
-def standard_page(std: Standard, config: ReportConfig,
-                  files_prov: Sequence[tuple[str, str, Mapping[str, Any] | None]],
-                  step: Mapping[str, Any], grid: html.SectionBlock | None = None,
-                  skipped: list[str] | None = None, up: str | None = None) -> str:
+def standard_page(
+    std: Standard,
+    config: ReportConfig,
+    files_prov: Sequence[tuple[str, str, Mapping[str, Any] | None]],
+    step: Mapping[str, Any],
+    grid: html.SectionBlock | None = None,
+    skipped: list[str] | None = None,
+    up: str | None = None,
+) -> str:
     """The page (``index.html``) of one standard report, the network grid's section
     first when there is one; ``up``: the link to the page above it."""
-    title = "dsest report" + (f" — {std.label}" if std.label else "") + (
-        f" — {std.observer} observer" if std.observer else "")
+    title = (
+        "dsest report"
+        + (f" — {std.label}" if std.label else "")
+        + (f" — {std.observer} observer" if std.observer else "")
+    )
     sections = list(std.sections)
     if grid is not None:
         sections.insert(0, grid)
     return html.render(
-        title=title, context=std.context, claims=std.claims, figures=std.figures,
-        skipped_figures=skipped or [], tables=std.tables, notes=std.notes,
-        provenance=html.provenance_html(files_prov, step), version=__version__,
-        sections=sections, flagged=std.flagged, up=up)
+        title=title,
+        context=std.context,
+        claims=std.claims,
+        figures=std.figures,
+        skipped_figures=skipped or [],
+        tables=std.tables,
+        notes=std.notes,
+        provenance=html.provenance_html(files_prov, step),
+        version=__version__,
+        sections=sections,
+        flagged=std.flagged,
+        up=up,
+    )
 
 
-def observers_page(frame: pl.DataFrame, per: list[Standard], paired: Family,
-                   config: ReportConfig, source_name: str,
-                   files_prov: Sequence[tuple[str, str, Mapping[str, Any] | None]],
-                   step: Mapping[str, Any], grid: html.SectionBlock | None,
-                   tracking: html.SectionBlock | None, skipped: list[str],
-                   pooled: str | None = None, label: str | None = None,
-                   up: str | None = None) -> tuple[str, str]:
+def observers_page(
+    frame: pl.DataFrame,
+    per: list[Standard],
+    paired: Family,
+    config: ReportConfig,
+    source_name: str,
+    files_prov: Sequence[tuple[str, str, Mapping[str, Any] | None]],
+    step: Mapping[str, Any],
+    grid: html.SectionBlock | None,
+    tracking: html.SectionBlock | None,
+    skipped: list[str],
+    pooled: str | None = None,
+    label: str | None = None,
+    up: str | None = None,
+) -> tuple[str, str]:
     """The overview page of a report per observer, and its summary.md."""
     n = frame["trial_id"].n_unique()
     if label is not None:
         source_name = f"{source_name}, the group {label}"
-    context = (f"Results: {source_name}, {n} trial rows = {len(per)} observers × the same "
-               f"simulated trials ({', '.join(f'{s.observer}: {s.n_trials}' for s in per)}). "
-               "Each observer gets its own standard report (statistics with n = the trials of "
-               "that observer; a trial is never counted twice); the observers are compared "
-               "with the Wilcoxon signed-rank test paired by simulated trial.")
+    context = (
+        f"Results: {source_name}, {n} trial rows = {len(per)} observers × the same "
+        f"simulated trials ({', '.join(f'{s.observer}: {s.n_trials}' for s in per)}). "
+        "Each observer gets its own standard report (statistics with n = the trials of "
+        "that observer; a trial is never counted twice); the observers are compared "
+        "with the Wilcoxon signed-rank test paired by simulated trial."
+    )
     if pooled:
         context += " " + pooled
     sections = []
     if grid is not None:
         sections.append(grid)
     head, rows = observers.observer_rows(paired.table, config.alpha)
-    sections.append(html.SectionBlock(
-        title="Observers compared", anchor="observers",
-        paragraphs=[observers.DESCRIPTION.format(alpha=config.alpha)],
-        tables=[html.TableBlock("Observers compared within each condition and method",
-                                f"{paired.tested} paired tests; Holm over them.", head, rows,
-                                OBSERVERS_CSV)]))
+    sections.append(
+        html.SectionBlock(
+            title="Observers compared",
+            anchor="observers",
+            paragraphs=[observers.DESCRIPTION.format(alpha=config.alpha)],
+            tables=[
+                html.TableBlock(
+                    "Observers compared within each condition and method",
+                    f"{paired.tested} paired tests; Holm over them.",
+                    head,
+                    rows,
+                    OBSERVERS_CSV,
+                )
+            ],
+        )
+    )
     claims_head, claims_rows = observers.claims_by_observer(per)
     figs = []
     for s in per:
         for f in s.figures[:1]:
-            figs.append(html.FigureBlock(title=f"{f.title} — {s.observer} observer",
-                                         caption=f.caption, png=f.png,
-                                         files=[f"{OBSERVER_DIR}{s.observer}/{x}"
-                                                for x in f.files],
-                                         css_px_per_in=f.css_px_per_in, dpi=f.dpi))
-    links = "".join(f'<li><a href="{OBSERVER_DIR}{s.observer}/{INDEX_HTML}">{s.observer} '
-                    f"observer</a>: {s.n_trials} trials</li>" for s in per)
-    sections.append(html.SectionBlock(
-        title="Per observer", anchor="per-observer",
-        paragraphs=["The full standard report of each observer (figures, tables, claims, per-"
-                    "trial table) is in its own folder:"],
-        tables=[html.TableBlock("Claims of the paper per observer", "The verdict of each claim "
-                                "in each observer's report.", claims_head, claims_rows, None)],
-        figures=figs, extra_html=f"<ul>{links}</ul>", first_html=True))
+            figs.append(
+                html.FigureBlock(
+                    title=f"{f.title} — {s.observer} observer",
+                    caption=f.caption,
+                    png=f.png,
+                    files=[f"{OBSERVER_DIR}{s.observer}/{x}" for x in f.files],
+                    css_px_per_in=f.css_px_per_in,
+                    dpi=f.dpi,
+                )
+            )
+    links = "".join(
+        f'<li><a href="{OBSERVER_DIR}{s.observer}/{INDEX_HTML}">{s.observer} '
+        f"observer</a>: {s.n_trials} trials</li>"
+        for s in per
+    )
+    sections.append(
+        html.SectionBlock(
+            title="Per observer",
+            anchor="per-observer",
+            paragraphs=[
+                "The full standard report of each observer (figures, tables, claims, per-"
+                "trial table) is in its own folder:"
+            ],
+            tables=[
+                html.TableBlock(
+                    "Claims of the paper per observer",
+                    "The verdict of each claim in each observer's report.",
+                    claims_head,
+                    claims_rows,
+                    None,
+                )
+            ],
+            figures=figs,
+            extra_html=f"<ul>{links}</ul>",
+            first_html=True,
+        )
+    )
     if tracking is not None:
         sections.append(tracking)
     notes = [f"{s.observer}: {x}" for s in per for x in s.notes] + paired.notes
     title = "dsest report — " + (f"{label} — " if label else "") + "observers"
     page = html.render(
-        title=title, context=context, claims=[], figures=[],
-        skipped_figures=skipped, tables=[], notes=notes,
-        provenance=html.provenance_html(files_prov, step), version=__version__,
-        sections=sections, flagged=[r for s in per for r in s.flagged], up=up)
-    md = [f"# {title}", "", context, "",
-          "Each observer's full report: "
-          + ", ".join(f"`{OBSERVER_DIR}{s.observer}/summary.md`" for s in per) + ".", "",
-          "## Claims of the paper per observer", "", tables.md_table(claims_head, claims_rows),
-          "", "## Observers compared", "", observers.DESCRIPTION.format(alpha=config.alpha), "",
-          tables.md_table(head, rows), ""]
+        title=title,
+        context=context,
+        claims=[],
+        figures=[],
+        skipped_figures=skipped,
+        tables=[],
+        notes=notes,
+        provenance=html.provenance_html(files_prov, step),
+        version=__version__,
+        sections=sections,
+        flagged=[r for s in per for r in s.flagged],
+        up=up,
+    )
+    md = [
+        f"# {title}",
+        "",
+        context,
+        "",
+        "Each observer's full report: "
+        + ", ".join(f"`{OBSERVER_DIR}{s.observer}/summary.md`" for s in per)
+        + ".",
+        "",
+        "## Claims of the paper per observer",
+        "",
+        tables.md_table(claims_head, claims_rows),
+        "",
+        "## Observers compared",
+        "",
+        observers.DESCRIPTION.format(alpha=config.alpha),
+        "",
+        tables.md_table(head, rows),
+        "",
+    ]
     if grid is not None:
         md += ["## Network grid", "", f"See `{GRID_MD}` (every cell) and `{GRID}.png`.", ""]
     if notes:
@@ -120,78 +203,149 @@ def observers_page(frame: pl.DataFrame, per: list[Standard], paired: Family,
     return page, "\n".join(md)
 
 
-def groups_page(frame: pl.DataFrame, by: Sequence[str], groups: Sequence[Group],
-                nodes: Sequence[Node], table: pl.DataFrame, job: Job,
-                tracking: html.SectionBlock | None, skipped: list[str],
-                figure: html.FigureBlock | None = None) -> tuple[str, str]:
+def groups_page(
+    frame: pl.DataFrame,
+    by: Sequence[str],
+    groups: Sequence[Group],
+    nodes: Sequence[Node],
+    table: pl.DataFrame,
+    job: Job,
+    tracking: html.SectionBlock | None,
+    skipped: list[str],
+    figure: html.FigureBlock | None = None,
+) -> tuple[str, str]:
     """The top page of a report split by partition keys, and its summary.md: the groups
     compared (median APE side by side, rank tests), their claims, links to their reports."""
     config = job.config
     n = frame["trial_id"].n_unique()
-    per = ", ".join(f"{g.label}: {node.n_trials}" for g, node in zip(groups, nodes,
-                                                                        strict=True))
-    context = (f"Results: {job.name}, {n} trials in {len(groups)} groups by "
-               f"{', '.join(by)} ({per}). Each group gets its own report, of its results alone "
-               "(statistics with n = the trials of that group), in its folder; here the groups "
-               "are compared.")
+    per = ", ".join(f"{g.label}: {node.n_trials}" for g, node in zip(groups, nodes, strict=True))
+    context = (
+        f"Results: {job.name}, {n} trials in {len(groups)} groups by "
+        f"{', '.join(by)} ({per}). Each group gets its own report, of its results alone "
+        "(statistics with n = the trials of that group), in its folder; here the groups "
+        "are compared."
+    )
     pooled = captions.pooled_text(frame, job.keys)
     if pooled:
         context += " " + pooled
-    description = groups_mod.DESCRIPTION.format(min_n=groups_mod.MIN_N,
-                                                tested=groups_mod.tested(table),
-                                                alpha=config.alpha)
+    description = groups_mod.DESCRIPTION.format(
+        min_n=groups_mod.MIN_N, tested=groups_mod.tested(table), alpha=config.alpha
+    )
     head, rows = groups_mod.comparison_rows(table, groups, config.alpha)
-    sections = [html.SectionBlock(
-        title="Groups compared", anchor="groups", paragraphs=[description],
-        figures=[figure] if figure is not None else [],
-        tables=[html.TableBlock(f"Median APE per group ({', '.join(by)})",
-                                f"{len(rows)} condition × method rows; {GROUPS_CSV} has the "
-                                "same numbers unrounded.", head, rows, GROUPS_CSV)])]
+    sections = [
+        html.SectionBlock(
+            title="Groups compared",
+            anchor="groups",
+            paragraphs=[description],
+            figures=[figure] if figure is not None else [],
+            tables=[
+                html.TableBlock(
+                    f"Median APE per group ({', '.join(by)})",
+                    f"{len(rows)} condition × method rows; {GROUPS_CSV} has the "
+                    "same numbers unrounded.",
+                    head,
+                    rows,
+                    GROUPS_CSV,
+                )
+            ],
+        )
+    ]
     standard = [node.std for node in nodes if node.std is not None]
     claims_head: list[str] = []
     claims_rows: list[list[str]] = []
     if len(standard) == len(nodes):
         claims_head, claims_rows = groups_mod.claims_by_group(
-            [g.label for g in groups], [s.claims for s in standard])
+            [g.label for g in groups], [s.claims for s in standard]
+        )
     figs = []
     for g, node in zip(groups[:MAX_GROUP_FIGURES], nodes[:MAX_GROUP_FIGURES], strict=False):
         if node.std is None:
             continue
         for f in node.std.figures[:1]:
-            figs.append(html.FigureBlock(title=f"{f.title} — {g.label}", caption=f.caption,
-                                         png=f.png, files=[f"{g.path}/{x}" for x in f.files],
-                                         css_px_per_in=f.css_px_per_in, dpi=f.dpi))
-    links = "".join(f'<li><a href="{_escape(g.path)}/{INDEX_HTML}">{_escape(g.label)}'
-                    f"</a>: {node.n_trials} trials</li>" for g, node in zip(groups, nodes,
-                                                                           strict=True))
-    more = (f" The first figure of the first {MAX_GROUP_FIGURES} groups is shown here."
-            if len(groups) > MAX_GROUP_FIGURES else "")
-    sections.append(html.SectionBlock(
-        title="Per group", anchor="per-group",
-        paragraphs=["The full report of each group (figures, tables, claims, per-trial "
-                    "table) is in its own folder:" + more],
-        tables=[html.TableBlock("Claims of the paper per group", "The verdict of each claim "
-                                "in each group's report.", claims_head, claims_rows, None)]
-        if claims_rows else [],
-        figures=figs, extra_html=f"<ul>{links}</ul>", first_html=True))
+            figs.append(
+                html.FigureBlock(
+                    title=f"{f.title} — {g.label}",
+                    caption=f.caption,
+                    png=f.png,
+                    files=[f"{g.path}/{x}" for x in f.files],
+                    css_px_per_in=f.css_px_per_in,
+                    dpi=f.dpi,
+                )
+            )
+    links = "".join(
+        f'<li><a href="{_escape(g.path)}/{INDEX_HTML}">{_escape(g.label)}'
+        f"</a>: {node.n_trials} trials</li>"
+        for g, node in zip(groups, nodes, strict=True)
+    )
+    more = (
+        f" The first figure of the first {MAX_GROUP_FIGURES} groups is shown here."
+        if len(groups) > MAX_GROUP_FIGURES
+        else ""
+    )
+    sections.append(
+        html.SectionBlock(
+            title="Per group",
+            anchor="per-group",
+            paragraphs=[
+                "The full report of each group (figures, tables, claims, per-trial "
+                "table) is in its own folder:" + more
+            ],
+            tables=[
+                html.TableBlock(
+                    "Claims of the paper per group",
+                    "The verdict of each claim in each group's report.",
+                    claims_head,
+                    claims_rows,
+                    None,
+                )
+            ]
+            if claims_rows
+            else [],
+            figures=figs,
+            extra_html=f"<ul>{links}</ul>",
+            first_html=True,
+        )
+    )
     if tracking is not None:
         sections.append(tracking)
     notes = [f"{node.label}: {x}" for node in nodes for x in node.notes]
     title = f"dsest report — by {', '.join(by)}"
     page = html.render(
-        title=title, context=context, claims=[], figures=[], skipped_figures=skipped,
-        tables=[], notes=notes, provenance=html.provenance_html(job.files_prov, job.step),
-        version=__version__, sections=sections,
-        flagged=[r for node in nodes for r in node.flagged])
-    md = [f"# {title}", "", context, "",
-          "Each group's full report: "
-          + ", ".join(f"`{g.path}/summary.md`" for g in groups) + ".", "",
-          "## Groups compared", "", description, "", tables.md_table(head, rows), ""]
+        title=title,
+        context=context,
+        claims=[],
+        figures=[],
+        skipped_figures=skipped,
+        tables=[],
+        notes=notes,
+        provenance=html.provenance_html(job.files_prov, job.step),
+        version=__version__,
+        sections=sections,
+        flagged=[r for node in nodes for r in node.flagged],
+    )
+    md = [
+        f"# {title}",
+        "",
+        context,
+        "",
+        "Each group's full report: " + ", ".join(f"`{g.path}/summary.md`" for g in groups) + ".",
+        "",
+        "## Groups compared",
+        "",
+        description,
+        "",
+        tables.md_table(head, rows),
+        "",
+    ]
     if figure is not None:
         md += [f"![{figure.title}]({figure.files[0]})", "", figure.caption, ""]
     if claims_rows:
-        md += ["## Claims of the paper per group", "", tables.md_table(claims_head, claims_rows),
-               ""]
+        md += [
+            "## Claims of the paper per group",
+            "",
+            tables.md_table(claims_head, claims_rows),
+            "",
+        ]
     if notes:
         md += ["## Notes", "", *[f"- {x}" for x in notes], ""]
     return page, "\n".join(md)

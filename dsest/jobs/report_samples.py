@@ -36,8 +36,7 @@ from dsest.jobs.report_data import Origin, ResultsInput
 from dsest.progress import Progress
 from dsest.reports.sample_density import SIGNALS, SampleDensity, mode_for
 
-__all__ = ["Samples", "Velocity", "VelocitySpec", "attach_design", "read_samples",
-           "velocity_spec"]
+__all__ = ["Samples", "Velocity", "VelocitySpec", "attach_design", "read_samples", "velocity_spec"]
 
 
 @dataclass(frozen=True)
@@ -58,8 +57,9 @@ class VelocitySpec:
     notes: tuple[str, ...] = ()
 
 
-def velocity_spec(provenance: Mapping[str, Any] | None, results: pl.DataFrame,
-                  source_name: str) -> VelocitySpec:
+def velocity_spec(
+    provenance: Mapping[str, Any] | None, results: pl.DataFrame, source_name: str
+) -> VelocitySpec:
     """The :class:`VelocitySpec` of a results file: its estimate step's ``robot``,
     ``velocity_window_s``, ``eps_m`` and ``ci_level`` (the defaults where it has none; a
     stiffness-only estimate: no robots, said in a note)."""
@@ -69,28 +69,42 @@ def velocity_spec(provenance: Mapping[str, Any] | None, results: pl.DataFrame,
     methods = tuple(m for m in METHODS if m in have)
     notes = []
     if not steps:
-        notes.append(f"{source_name} does not record its estimate's configuration: the "
-                     "velocity measures use the default window and no robot dynamics.")
+        notes.append(
+            f"{source_name} does not record its estimate's configuration: the "
+            "velocity measures use the default window and no robot dynamics."
+        )
     robot = None
     if cfg.get("robot"):
-        robot = {axis: RobotDynamics(**{k: float(v[k]) for k in RobotDynamics.keys()})
-                 for axis, v in cfg["robot"].items()}
+        robot = {
+            axis: RobotDynamics(**{k: float(v[k]) for k in RobotDynamics.keys()})
+            for axis, v in cfg["robot"].items()
+        }
     elif steps:
         model = cfg.get("model", "k")
         notes.append(
-            ("The results are stiffness-only (--model k)" if model == "k" else
-             "The results were estimated without the robots' dynamics (no --robot)")
+            (
+                "The results are stiffness-only (--model k)"
+                if model == "k"
+                else "The results were estimated without the robots' dynamics (no --robot)"
+            )
             + ": the velocity index and bins are computed without them too (robot=None), so "
             "the robots' dry friction, which does not grow with speed, pulls the expert-side "
-            "index below 0. Estimate with --model kb --robot h-man|FILE to take them off.")
+            "index below 0. Estimate with --model kb --robot h-man|FILE to take them off."
+        )
     level = cfg.get("ci_level")
     if steps and level is None:
-        notes.append(f"The results have no intervals (--ci none); the velocity measures' "
-                     f"intervals are at {DEFAULT_CI_LEVEL * 100:g} %.")
-    return VelocitySpec(methods, robot, float(cfg.get("velocity_window_s",
-                                                      DEFAULT_VELOCITY_WINDOW_S)),
-                        float(cfg.get("eps_m", DEFAULT_EPS_M)),
-                        float(level) if level is not None else DEFAULT_CI_LEVEL, tuple(notes))
+        notes.append(
+            f"The results have no intervals (--ci none); the velocity measures' "
+            f"intervals are at {DEFAULT_CI_LEVEL * 100:g} %."
+        )
+    return VelocitySpec(
+        methods,
+        robot,
+        float(cfg.get("velocity_window_s", DEFAULT_VELOCITY_WINDOW_S)),
+        float(cfg.get("eps_m", DEFAULT_EPS_M)),
+        float(level) if level is not None else DEFAULT_CI_LEVEL,
+        tuple(notes),
+    )
 
 
 @dataclass
@@ -106,10 +120,13 @@ class Velocity:
 
     def restricted(self, trial_ids: set[str]) -> Velocity:
         """The measures of the trials ``trial_ids`` only (one group of a split report)."""
-        return Velocity(self.spec, [r for r in self.index if r["trial_id"] in trial_ids],
-                        [r for r in self.bins if r["trial_id"] in trial_ids],
-                        {t: v for t, v in self.trials.items() if t in trial_ids},
-                        set(self.no_robot))
+        return Velocity(
+            self.spec,
+            [r for r in self.index if r["trial_id"] in trial_ids],
+            [r for r in self.bins if r["trial_id"] in trial_ids],
+            {t: v for t, v in self.trials.items() if t in trial_ids},
+            set(self.no_robot),
+        )
 
     def add(self, table: pa.Table, file: str, info: Mapping[str, Any]) -> None:
         """Compute one trial's velocity index and bins (:func:`velocity_measures`)."""
@@ -121,8 +138,13 @@ class Velocity:
                 self.no_robot.add(trial.axis)
         try:
             index, binned = velocity_measures(
-                trial, (*self.spec.methods, "reference"), eps=self.spec.eps_m,
-                ci_level=self.spec.ci_level, window_s=self.spec.window_s, robot=robot)
+                trial,
+                (*self.spec.methods, "reference"),
+                eps=self.spec.eps_m,
+                ci_level=self.spec.ci_level,
+                window_s=self.spec.window_s,
+                robot=robot,
+            )
         except InputError as exc:
             raise exc.located(file=file) from None
         self.index += index
@@ -144,11 +166,16 @@ class Samples:
     velocity: Velocity | None = None  # limb trials only
 
 
-def read_samples(path: str | Path, results: pl.DataFrame | ResultsInput, jobs: int,
-                 progress: Progress, stdin: IO[bytes] | None = None,
-                 names: Mapping[str, str] | None = None,
-                 velocity: VelocitySpec | None = None,
-                 groups: Mapping[str, str] | None = None) -> Samples:
+def read_samples(
+    path: str | Path,
+    results: pl.DataFrame | ResultsInput,
+    jobs: int,
+    progress: Progress,
+    stdin: IO[bytes] | None = None,
+    names: Mapping[str, str] | None = None,
+    velocity: VelocitySpec | None = None,
+    groups: Mapping[str, str] | None = None,
+) -> Samples:
     """One pass over a trials file, or over the files of a trials dataset one at a time
     (matched to the results by partition keys and trial id, see
     :func:`dsest.jobs.report_data.sample_files`): the force–displacement density of every
@@ -188,9 +215,12 @@ def read_samples(path: str | Path, results: pl.DataFrame | ResultsInput, jobs: i
             if velocity is not None and "limb" in has:
                 vel = Velocity(velocity)
         elif file_mode != mode:
-            raise InputError(f"has {'the' if file_mode == 'novice' else 'no'} novice sensors (x2, "
-                             f"f2), unlike {files[0].name}: one regression figure cannot "
-                             "show both", file=name)
+            raise InputError(
+                f"has {'the' if file_mode == 'novice' else 'no'} novice sensors (x2, "
+                f"f2), unlike {files[0].name}: one regression figure cannot "
+                "show both",
+                file=name,
+            )
         assert probe is not None
         signals = SIGNALS[mode]
         schema.validate_schema(source.schema, name, required=signals)
@@ -218,16 +248,23 @@ def read_samples(path: str | Path, results: pl.DataFrame | ResultsInput, jobs: i
             if density is None:
                 density = densities[key] = SampleDensity(frame, mode)
             recorded = all(schema.has_signal(table, s) for s in signals)
-            a, b = ((schema.signal_array(table, s) for s in signals) if recorded
-                    else (None, None))
+            a, b = (schema.signal_array(table, s) for s in signals) if recorded else (None, None)
             density.add(tid, a, b)
             if vel is not None:
-                vel.add(table, name, {"axis": first["axis"], "delay_s": first["delay_s"],
-                                      "repeat": table.column("repeat")[0].as_py()
-                                      if "repeat" in table.column_names else None,
-                                      "limb": first.get("limb"),
-                                      "profile": first.get("profile"),
-                                      "partition": f.prefix})
+                vel.add(
+                    table,
+                    name,
+                    {
+                        "axis": first["axis"],
+                        "delay_s": first["delay_s"],
+                        "repeat": table.column("repeat")[0].as_py()
+                        if "repeat" in table.column_names
+                        else None,
+                        "limb": first.get("limb"),
+                        "profile": first.get("profile"),
+                        "partition": f.prefix,
+                    },
+                )
         if len(files) == 1 and total != seen:
             progress(seen, seen, "trials")
         records.append(source.input_record())
@@ -236,26 +273,36 @@ def read_samples(path: str | Path, results: pl.DataFrame | ResultsInput, jobs: i
     assert mode is not None and probe is not None
     if not densities:
         probe.notes(shown)  # raises: none of the results' trials is in the file
-    notes = [] if not probe.unmatched else [
-        f"{shown}: {probe.unmatched} trial(s) not in the results were left out of the "
-        "regression figure"]
+    notes = (
+        []
+        if not probe.unmatched
+        else [
+            f"{shown}: {probe.unmatched} trial(s) not in the results were left out of the "
+            "regression figure"
+        ]
+    )
     origin = Origin(shown if is_dataset(path) else name, first_prov, records, len(files))
     return Samples(mode, dict(densities), design, notes, origin, vel)
-
 
 
 def attach_design(frame: pl.DataFrame, design: Mapping[str, Mapping[str, Any]]) -> pl.DataFrame:
     """The results with the samples' observer / network cell per trial (when not there yet)."""
     if not design:
         return frame
-    cols = [c for c in DESIGN_COLUMNS if c not in frame.columns
-            and any(c in d for d in design.values())]
+    cols = [
+        c for c in DESIGN_COLUMNS if c not in frame.columns and any(c in d for d in design.values())
+    ]
     if not cols:
         return frame
     rows = [{"trial_id": t, **{c: d.get(c) for c in cols}} for t, d in design.items()]
-    types = {"trial_id": pl.String, "observer": pl.String, "jitter_sd_s": pl.Float64,
-             "loss_rate": pl.Float64, "limb": pl.String, "profile": pl.String,
-             "k0_schedule": pl.String}
+    types = {
+        "trial_id": pl.String,
+        "observer": pl.String,
+        "jitter_sd_s": pl.Float64,
+        "loss_rate": pl.Float64,
+        "limb": pl.String,
+        "profile": pl.String,
+        "k0_schedule": pl.String,
+    }
     table = pl.DataFrame(rows, schema={c: types[c] for c in ("trial_id", *cols)})
     return frame.join(table, on="trial_id", how="left")
-

@@ -39,8 +39,9 @@ from dsest.stats.summary import condition_summary, per_trial_table
 __all__ = ["standard_report", "trials_csv"]
 
 
-def trials_csv(frame: pl.DataFrame, keys: Sequence[str],
-               trial_frame: pl.DataFrame | None = None) -> pl.DataFrame:
+def trials_csv(
+    frame: pl.DataFrame, keys: Sequence[str], trial_frame: pl.DataFrame | None = None
+) -> pl.DataFrame:
     """trials.csv: the per-trial table with the partition keys in front and each trial's
     id as its own file has it (the report's ``trial_id`` of a dataset is qualified)."""
     table = per_trial_table(frame) if trial_frame is None else trial_frame
@@ -52,9 +53,16 @@ def trials_csv(frame: pl.DataFrame, keys: Sequence[str],
     return out.select(*keys, *table.columns)
 
 
-def standard_report(frame: pl.DataFrame, folder: Path, job: Job, observer: str | None,
-                    density: SampleDensity | None, tracked: Tracks | None, skipped: list[str],
-                    label: str | None = None) -> Standard:
+def standard_report(
+    frame: pl.DataFrame,
+    folder: Path,
+    job: Job,
+    observer: str | None,
+    density: SampleDensity | None,
+    tracked: Tracks | None,
+    skipped: list[str],
+    label: str | None = None,
+) -> Standard:
     """The standard report of one observer (of one group) into ``folder``: figures, CSVs,
     summary.md. ``density``: the samples' density of these trials (None: no regression
     figure); ``tracked``: the tracks to add a tracking section for; figures that cannot be
@@ -76,8 +84,10 @@ def standard_report(frame: pl.DataFrame, folder: Path, job: Job, observer: str |
         if density is not None:
             notes += density.notes(sampled.origin.name)
     else:
-        skipped.append("Regression figure skipped: it needs the trials' samples "
-                       "(dsest report RESULTS --samples TRIALS -o DIR).")
+        skipped.append(
+            "Regression figure skipped: it needs the trials' samples "
+            "(dsest report RESULTS --samples TRIALS -o DIR)."
+        )
     notes += [k0.relabel(n) for n in meth.notes + dels.notes]
     if tracked is not None:
         notes += tracked.notes
@@ -89,31 +99,65 @@ def standard_report(frame: pl.DataFrame, folder: Path, job: Job, observer: str |
     def figure(stem: str, title: str, caption: str) -> None:
         names = [f"{stem}.png", f"{stem}.{vec}"]
         files.extend(names)
-        figures.append(html.FigureBlock(title=title, caption=caption,
-                                        png=(folder / names[0]).read_bytes(), files=names,
-                                        css_px_per_in=CSS_PX_PER_IN, dpi=config.dpi))
+        figures.append(
+            html.FigureBlock(
+                title=title,
+                caption=caption,
+                png=(folder / names[0]).read_bytes(),
+                files=names,
+                css_px_per_in=CSS_PX_PER_IN,
+                dpi=config.dpi,
+            )
+        )
 
     marks: list[tuple] = []
     if frame["ape_pct"].is_not_null().any():
-        marks = ape_boxplot(frame, meth.table, folder / f"{BOXPLOT}.png",
-                            folder / f"{BOXPLOT}.{vec}", config.alpha, config.dpi,
-                            test_name=config.test, p_adjust=config.p_adjust,
-                            share_y=share, k0_labels=k0).stars
-        figure(BOXPLOT, "APE per trial",
-               captions.boxplot_caption(config.test, config.alpha, config.p_adjust, bool(k0)))
-        signed_error_boxplot(frame, folder / f"{SIGNED}.png", folder / f"{SIGNED}.{vec}",
-                             config.dpi, share_y=share, k0_labels=k0)
+        marks = ape_boxplot(
+            frame,
+            meth.table,
+            folder / f"{BOXPLOT}.png",
+            folder / f"{BOXPLOT}.{vec}",
+            config.alpha,
+            config.dpi,
+            test_name=config.test,
+            p_adjust=config.p_adjust,
+            share_y=share,
+            k0_labels=k0,
+        ).stars
+        figure(
+            BOXPLOT,
+            "APE per trial",
+            captions.boxplot_caption(config.test, config.alpha, config.p_adjust, bool(k0)),
+        )
+        signed_error_boxplot(
+            frame,
+            folder / f"{SIGNED}.png",
+            folder / f"{SIGNED}.{vec}",
+            config.dpi,
+            share_y=share,
+            k0_labels=k0,
+        )
         figure(SIGNED, "Signed error per trial", captions.signed_caption(bool(k0)))
     else:
-        skipped.append("APE and signed-error figures skipped: no trial has an APE (no "
-                       "reference stiffness).")
+        skipped.append(
+            "APE and signed-error figures skipped: no trial has an APE (no reference stiffness)."
+        )
     ci_text = ci_label(frame["ci_level"].to_list() if "ci_level" in frame.columns else [])
     if density is not None:
-        regression_figure(density.sorted_panels(), folder / f"{REGRESSION}.png",
-                          folder / f"{REGRESSION}.{vec}", config.dpi, density.mode, ci_text,
-                          k0_labels=k0)
-        figure(REGRESSION, "Force–displacement regression",
-               captions.regression_caption(density.mode, density.has_intervals, ci_text))
+        regression_figure(
+            density.sorted_panels(),
+            folder / f"{REGRESSION}.png",
+            folder / f"{REGRESSION}.{vec}",
+            config.dpi,
+            density.mode,
+            ci_text,
+            k0_labels=k0,
+        )
+        figure(
+            REGRESSION,
+            "Force–displacement regression",
+            captions.regression_caption(density.mode, density.has_intervals, ci_text),
+        )
     sections = []
     if tracked is not None:
         sections.append(tracking_section(tracked, folder, config, files, skipped))
@@ -124,51 +168,106 @@ def standard_report(frame: pl.DataFrame, folder: Path, job: Job, observer: str |
     tables.write_csv(dels.table, folder / DELAYS_CSV)
     tables.write_csv(trials_csv(frame, job.keys, trial_frame), folder / TRIALS_CSV)
     files += [SUMMARY_CSV, METHODS_CSV, DELAYS_CSV, TRIALS_CSV]
-    context = captions.context(frame, source_name if label is None else
-                               f"{source_name}, the group {label}", config.test, config.alpha,
-                               tables.condition_count_text(summary, k0), observer)
+    context = captions.context(
+        frame,
+        source_name if label is None else f"{source_name}, the group {label}",
+        config.test,
+        config.alpha,
+        tables.condition_count_text(summary, k0),
+        observer,
+    )
     pooled = job.pooled(frame)
     if pooled:
         context += " " + pooled
     t_head, t_rows = tables.trial_rows(trial_frame, ci_text, k0)
     flagged = tables.flagged_rows(trial_frame, k0)
-    md = tables.summary_markdown(summary, meth, dels, claim_list, notes, config.alpha, context,
-                                 tracking=None if tracked is None else
-                                 (tracked.summary, captions.tracking_context(
-                                     tracked.frame, tracked.metrics, tracked.origin.name)),
-                                 flagged=flagged, k0=k0)
+    md = tables.summary_markdown(
+        summary,
+        meth,
+        dels,
+        claim_list,
+        notes,
+        config.alpha,
+        context,
+        tracking=None
+        if tracked is None
+        else (
+            tracked.summary,
+            captions.tracking_context(tracked.frame, tracked.metrics, tracked.origin.name),
+        ),
+        flagged=flagged,
+        k0=k0,
+    )
     (folder / SUMMARY_MD).write_text(md, encoding="utf-8")
     files.append(SUMMARY_MD)
     blocks = _table_blocks(summary, meth, dels, config, k0)
-    blocks.append(html.TableBlock(
-        "Per trial", f"{len(t_rows)} trials: the estimate of each method (with its "
-        f"{ci_text or 'confidence'} interval when the results have one), the reference, the "
-        "APE and the signed error in "
-        "%, and the estimator's flags when the results have them.", t_head, t_rows, TRIALS_CSV,
-        collapsed=True, anchor="per-trial"))
-    return Standard(observer, files, claim_list, figures, blocks, sections, notes, context,
-                    frame["trial_id"].n_unique(), flagged, marks, label)
+    blocks.append(
+        html.TableBlock(
+            "Per trial",
+            f"{len(t_rows)} trials: the estimate of each method (with its "
+            f"{ci_text or 'confidence'} interval when the results have one), the reference, the "
+            "APE and the signed error in "
+            "%, and the estimator's flags when the results have them.",
+            t_head,
+            t_rows,
+            TRIALS_CSV,
+            collapsed=True,
+            anchor="per-trial",
+        )
+    )
+    return Standard(
+        observer,
+        files,
+        claim_list,
+        figures,
+        blocks,
+        sections,
+        notes,
+        context,
+        frame["trial_id"].n_unique(),
+        flagged,
+        marks,
+        label,
+    )
 
 
-def _table_blocks(summary: pl.DataFrame, meth: Family, dels: Family, config: ReportConfig,
-                  k0: K0Labels | None = None) -> list[html.TableBlock]:
+def _table_blocks(
+    summary: pl.DataFrame,
+    meth: Family,
+    dels: Family,
+    config: ReportConfig,
+    k0: K0Labels | None = None,
+) -> list[html.TableBlock]:
     """The tables of a standard page: the summary by condition, the methods and the
     delays compared."""
     k0 = k0 or K0Labels()
     head, rows = tables.summary_rows(summary, k0)
     return [
-        html.TableBlock("Error by condition", "Median [q1, q3] (n trials) of the APE and the "
-                        "median signed error in percent, and the mean reference stiffness.",
-                        head, rows, SUMMARY_CSV, anchor="summary"),
-        html.TableBlock("Estimators compared within each condition",
-                        tables.test_description(meth.test) + f"Bold: p < {config.alpha:g}. Holm: "
-                        f"over the {meth.tested} tests of this table. Negative r: a has the "
-                        "lower APE; direction: a is better (lower median APE) or worse than b.",
-                        *tables.method_rows(meth, config.alpha, k0), METHODS_CSV,
-                        anchor="methods"),
-        html.TableBlock("Delays compared within each axis × K0 × method",
-                        f"Wilcoxon rank-sum test, two-sided. Bold: p < {config.alpha:g}. Holm: "
-                        f"over the {dels.tested} tests of this table. Negative r: the shorter "
-                        "delay has the lower APE.", *tables.delay_rows(dels, config.alpha, k0),
-                        DELAYS_CSV, anchor="delays"),
+        html.TableBlock(
+            "Error by condition",
+            "Median [q1, q3] (n trials) of the APE and the "
+            "median signed error in percent, and the mean reference stiffness.",
+            head,
+            rows,
+            SUMMARY_CSV,
+            anchor="summary",
+        ),
+        html.TableBlock(
+            "Estimators compared within each condition",
+            tables.test_description(meth.test) + f"Bold: p < {config.alpha:g}. Holm: "
+            f"over the {meth.tested} tests of this table. Negative r: a has the "
+            "lower APE; direction: a is better (lower median APE) or worse than b.",
+            *tables.method_rows(meth, config.alpha, k0),
+            METHODS_CSV,
+            anchor="methods",
+        ),
+        html.TableBlock(
+            "Delays compared within each axis × K0 × method",
+            f"Wilcoxon rank-sum test, two-sided. Bold: p < {config.alpha:g}. Holm: "
+            f"over the {dels.tested} tests of this table. Negative r: the shorter "
+            "delay has the lower APE.",
+            *tables.delay_rows(dels, config.alpha, k0),
+            DELAYS_CSV,
+            anchor="delays",
+        ),
     ]

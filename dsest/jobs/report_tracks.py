@@ -43,8 +43,12 @@ class Tracks:
     labels: dict[str, str]  # k0 schedule -> label for people
 
 
-def read_tracks(path: str | Path, results: pl.DataFrame | ResultsInput,
-                stdin: IO[bytes] | None = None, names: Mapping[str, str] | None = None) -> Tracks:
+def read_tracks(
+    path: str | Path,
+    results: pl.DataFrame | ResultsInput,
+    stdin: IO[bytes] | None = None,
+    names: Mapping[str, str] | None = None,
+) -> Tracks:
     """Read and check a tracks file (output of ``dsest track``), or the files of a tracks
     dataset (``dsest track STUDY/``, matched to the results as samples are, see
     :func:`dsest.jobs.report_samples.read_samples`), and compute the metrics.
@@ -74,8 +78,11 @@ def read_tracks(path: str | Path, results: pl.DataFrame | ResultsInput,
     shown = shown if is_dataset(path) else name
     raw = pl.concat(parts, how="diagonal_relaxed")
     frame, notes = check_tracks(raw, res.frame, shown, tuple(ESTIMATORS))
-    labels = {s: schedule_label(s) for s in frame["k0_schedule"].drop_nulls().unique()
-              } if "k0_schedule" in frame.columns else {}
+    labels = (
+        {s: schedule_label(s) for s in frame["k0_schedule"].drop_nulls().unique()}
+        if "k0_schedule" in frame.columns
+        else {}
+    )
     metrics = tracking_metrics_table(frame, schedule_labels=labels)
     notes += tracking_notes(metrics, shown)
     origin = Origin(shown, first_prov, records, len(files))
@@ -89,4 +96,3 @@ def schedules(tracks: pl.DataFrame) -> dict[str, str | None]:
         return {}
     per = tracks.select("trial_id", "k0_schedule").unique("trial_id", keep="first")
     return dict(zip(per["trial_id"].to_list(), per["k0_schedule"].to_list(), strict=True))
-

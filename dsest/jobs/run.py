@@ -67,8 +67,10 @@ Robots: TypeAlias = tuple[tuple[str, RobotDynamics], ...]
 def simulated_robots(synth_config: SynthConfig) -> Robots:
     """The robots' dynamics the trials of ``synth_config`` are simulated with, per axis of
     its ``axis`` tables (kg, N·s/m, N), as :class:`EstimateConfig` takes them."""
-    return tuple((axis, RobotDynamics(**{k: float(getattr(c, k)) for k in RobotDynamics.keys()}))
-                 for axis, c in sorted(synth_config.axis.items()))
+    return tuple(
+        (axis, RobotDynamics(**{k: float(getattr(c, k)) for k in RobotDynamics.keys()}))
+        for axis, c in sorted(synth_config.axis.items())
+    )
 
 
 # The run policy: what a protocol implies for the estimate unless the caller says otherwise
@@ -83,13 +85,13 @@ def run_model(synth_config: SynthConfig, model: str | None = None) -> str:
     return "kb" if synth_config.limb_model else "k"
 
 
-def with_simulated_robots(synth_config: SynthConfig, estimate_config: EstimateConfig
-                          ) -> EstimateConfig:
+def with_simulated_robots(
+    synth_config: SynthConfig, estimate_config: EstimateConfig
+) -> EstimateConfig:
     """``estimate_config`` for a run of ``synth_config``: a kb fit of simulated limbs that
     names no robots takes the simulated robots' own dynamics off (:func:`simulated_robots`);
     any other is returned as it is."""
-    if estimate_config.robot is None and estimate_config.model == "kb" \
-            and synth_config.limb_model:
+    if estimate_config.robot is None and estimate_config.model == "kb" and synth_config.limb_model:
         return replace(estimate_config, robot=simulated_robots(synth_config))
     return estimate_config
 
@@ -98,8 +100,9 @@ def default_estimate_config(synth_config: SynthConfig, jobs: int = 1) -> Estimat
     """The estimate of a run given none: the defaults under the run policy
     (:func:`run_model`, :func:`with_simulated_robots`): the paper's stiffness-only fit, or
     for simulated limbs stiffness and damping with the simulated robots taken off."""
-    return with_simulated_robots(synth_config,
-                                 EstimateConfig(jobs=jobs, model=run_model(synth_config)))
+    return with_simulated_robots(
+        synth_config, EstimateConfig(jobs=jobs, model=run_model(synth_config))
+    )
 
 
 def run_dir(
@@ -135,15 +138,38 @@ def run_dir(
         # reading the whole file back: the results are those of dsest estimate on it.
         fit = trial_fitter(estimate_config, str(final_trials))
         fitted: list[TrialFit] = []
-        n = synth_file(synth_config, trials, command, progress=progress("synth"), jobs=jobs,
-                       inputs=synth_inputs, logs_dir=logs_dir, log_format=log_format,
-                       tap=lambda table: fitted.append(fit(table)))
-        estimate_file(trials, results, estimate_config, command, progress=progress("estimate"),
-                      warn=warn, record_as=str(final_trials), fitted=fitted)
+        n = synth_file(
+            synth_config,
+            trials,
+            command,
+            progress=progress("synth"),
+            jobs=jobs,
+            inputs=synth_inputs,
+            logs_dir=logs_dir,
+            log_format=log_format,
+            tap=lambda table: fitted.append(fit(table)),
+        )
+        estimate_file(
+            trials,
+            results,
+            estimate_config,
+            command,
+            progress=progress("estimate"),
+            warn=warn,
+            record_as=str(final_trials),
+            fitted=fitted,
+        )
         manifest.hash_ahead(trials)  # the biggest file, for the manifest: hashed meanwhile
-        outcome = build_report(results, staging, report_config, command, samples=trials,
-                               progress=progress("report"), warn=warn, directory=dest,
-                               names={str(trials): str(final_trials),
-                                      str(results): str(final_results)})
+        outcome = build_report(
+            results,
+            staging,
+            report_config,
+            command,
+            samples=trials,
+            progress=progress("report"),
+            warn=warn,
+            directory=dest,
+            names={str(trials): str(final_trials), str(results): str(final_results)},
+        )
     grid = [f for f in outcome.files if f.startswith(GRID)]
     return RunOutcome(final_trials, final_results, n, outcome, grid)

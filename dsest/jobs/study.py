@@ -104,8 +104,19 @@ def estimate_study(
     work, :class:`InputError` for a study with no files or a bad layout (before any work)
     and, after the batch, when some files failed.
     """
-    return run_study("estimate", source, dest, config, command, engine, force, progress,
-                     warn, error, trials_per_task)
+    return run_study(
+        "estimate",
+        source,
+        dest,
+        config,
+        command,
+        engine,
+        force,
+        progress,
+        warn,
+        error,
+        trials_per_task,
+    )
 
 
 def track_study(
@@ -122,21 +133,45 @@ def track_study(
 ) -> StudySummary:
     """Track every trials file of a study into the tracks folder ``dest`` (``config``: a
     :class:`~dsest.jobs.track.TrackConfig`); otherwise as :func:`estimate_study`."""
-    return run_study("track", source, dest, config, command, engine, force, progress,
-                     warn, error, trials_per_task)
+    return run_study(
+        "track",
+        source,
+        dest,
+        config,
+        command,
+        engine,
+        force,
+        progress,
+        warn,
+        error,
+        trials_per_task,
+    )
 
 
-def run_study(job_name: str, source: str | Path, dest: str | Path, config: Any,
-              command: str, engine: EngineSpec | None = None, force: bool = False,
-              progress: Progress = no_progress, warn: Callable[[str], None] | None = None,
-              error: Callable[[str], None] | None = None,
-              trials_per_task: int | str | None = AUTO) -> StudySummary:
+def run_study(
+    job_name: str,
+    source: str | Path,
+    dest: str | Path,
+    config: Any,
+    command: str,
+    engine: EngineSpec | None = None,
+    force: bool = False,
+    progress: Progress = no_progress,
+    warn: Callable[[str], None] | None = None,
+    error: Callable[[str], None] | None = None,
+    trials_per_task: int | str | None = AUTO,
+) -> StudySummary:
     """The job ``job_name`` (:func:`job`) over every trials file of a study."""
     started = time.perf_counter()
-    if trials_per_task != AUTO and trials_per_task is not None and (
-            isinstance(trials_per_task, str) or trials_per_task < 1):
-        raise ConfigError(f"must be 'auto', >= 1 or None (one task per file), got "
-                          f"{trials_per_task!r}", key="trials_per_task")
+    if (
+        trials_per_task != AUTO
+        and trials_per_task is not None
+        and (isinstance(trials_per_task, str) or trials_per_task < 1)
+    ):
+        raise ConfigError(
+            f"must be 'auto', >= 1 or None (one task per file), got {trials_per_task!r}",
+            key="trials_per_task",
+        )
     out = check_study_output(dest, source)
     _, tasks = plan(source, out, config, command, force, job_name)
     spec = engine or EngineSpec()
@@ -158,33 +193,48 @@ def run_study(job_name: str, source: str | Path, dest: str | Path, config: Any,
         if todo:
             # Big files become groups of trials (their footers read here, on a few
             # threads); the tasks of a file are consecutive, in file order.
-            items = [item for tasks_of in ordered_map(lambda t: split(t, trials_per_task),
-                                                      todo, min(CHECK_THREADS, len(todo)))
-                     for item in tasks_of]
+            items = [
+                item
+                for tasks_of in ordered_map(
+                    lambda t: split(t, trials_per_task), todo, min(CHECK_THREADS, len(todo))
+                )
+                for item in tasks_of
+            ]
             if spec.kind == "local":  # never more processes than tasks
                 spec = replace(spec, jobs=min(spec.jobs, len(items)))
             with open_engine(spec) as runner:
                 out.mkdir(exist_ok=True)
-                _gather(runner.map(run_task, items), items, summary, progress, len(todo),
-                        warn, error)
+                _gather(
+                    runner.map(run_task, items), items, summary, progress, len(todo), warn, error
+                )
     summary.orphans = orphans(out, {t.output for t in tasks})
     if warn is not None and summary.orphans:
         shown = ", ".join(summary.orphans[:3]) + (", …" if len(summary.orphans) > 3 else "")
-        warn(f"{len(summary.orphans)} results files in {dest} have no input in {source} "
-             f"(kept as they are): {shown}")
+        warn(
+            f"{len(summary.orphans)} results files in {dest} have no input in {source} "
+            f"(kept as they are): {shown}"
+        )
     summary.seconds = time.perf_counter() - started
     if summary.failed:
         ok = summary.files - len(summary.failed)
-        raise InputError(f"{len(summary.failed)} of {summary.files} input files failed "
-                         f"(named above); the other {ok} have results; run again once they "
-                         "are fixed: only those will be estimated", file=str(source))
+        raise InputError(
+            f"{len(summary.failed)} of {summary.files} input files failed "
+            f"(named above); the other {ok} have results; run again once they "
+            "are fixed: only those will be estimated",
+            file=str(source),
+        )
     return summary
 
 
-def _gather(outcomes: Iterator[PartitionOutcome | GroupOutcome],
-            items: list[PartitionTask | GroupTask], summary: StudySummary,
-            progress: Progress, files: int, warn: Callable[[str], None] | None,
-            error: Callable[[str], None] | None) -> None:
+def _gather(
+    outcomes: Iterator[PartitionOutcome | GroupOutcome],
+    items: list[PartitionTask | GroupTask],
+    summary: StudySummary,
+    progress: Progress,
+    files: int,
+    warn: Callable[[str], None] | None,
+    error: Callable[[str], None] | None,
+) -> None:
     """Tally the tasks' outcomes in order; a split file's partition is written here once
     its last group is in (its hash started when its first group came in)."""
     groups: list[GroupOutcome] = []
@@ -235,8 +285,13 @@ def _finish_hash(source: tableio.TableSource) -> None:
         source.close()
 
 
-def _tally(summary: StudySummary, task: PartitionTask, outcome: PartitionOutcome,
-           warn: Callable[[str], None] | None, error: Callable[[str], None] | None) -> None:
+def _tally(
+    summary: StudySummary,
+    task: PartitionTask,
+    outcome: PartitionOutcome,
+    warn: Callable[[str], None] | None,
+    error: Callable[[str], None] | None,
+) -> None:
     """Count one outcome, and pass on its warnings and error."""
     if warn is not None:
         for message in outcome.warnings:

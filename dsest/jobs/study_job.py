@@ -30,8 +30,16 @@ class Job:
     kind: str
     columns: tuple[str, ...]
 
-    def run(self, src: str, config: Any, command: str, warn: Callable[[str], None],
-            stdout: IO[bytes], name: str, parts: Parts | None = None) -> int:
+    def run(
+        self,
+        src: str,
+        config: Any,
+        command: str,
+        warn: Callable[[str], None],
+        stdout: IO[bytes],
+        name: str,
+        parts: Parts | None = None,
+    ) -> int:
         """The job's own function on one file, its output as an Arrow stream on ``stdout``;
         returns the trial count. ``parts``: the per-trial outcomes of the whole file,
         computed by its group tasks (:meth:`run_part`); the file is then read for its
@@ -39,17 +47,34 @@ class Job:
         fitted = None if parts is None else parts.outcomes
         identity = None if parts is None else parts.identity
         if self.name == "estimate":
-            return estimate_file(src, tableio.STDIO, config, command, warn=warn,
-                                 stdout=stdout, record_as=name, fitted=fitted,
-                                 identity=identity)
+            return estimate_file(
+                src,
+                tableio.STDIO,
+                config,
+                command,
+                warn=warn,
+                stdout=stdout,
+                record_as=name,
+                fitted=fitted,
+                identity=identity,
+            )
         # start-up time: an estimate batch does not load the tracker (60 ms)
         from dsest.jobs.track import track_file
 
-        return track_file(src, tableio.STDIO, config, command, warn=warn, stdout=stdout,
-                          tracked=fitted, identity=identity)
+        return track_file(
+            src,
+            tableio.STDIO,
+            config,
+            command,
+            warn=warn,
+            stdout=stdout,
+            tracked=fitted,
+            identity=identity,
+        )
 
-    def run_part(self, src: str, config: Any, name: str, row_groups: range,
-                 identity: tableio.FileIdentity) -> tuple[list[Any], tableio.FileIdentity]:
+    def run_part(
+        self, src: str, config: Any, name: str, row_groups: range, identity: tableio.FileIdentity
+    ) -> tuple[list[Any], tableio.FileIdentity]:
         """The job's per-trial step on the row groups ``row_groups`` of one file (a group
         task) of version ``identity``: the trials' outcomes in file order, and the identity
         of the file read."""

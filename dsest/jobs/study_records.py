@@ -24,10 +24,15 @@ RESULTS_SUFFIX = ".parquet"
 
 def partition_record(task: PartitionTask, sha256: str, trials: int) -> dict[str, Any]:
     """The record stored in a results partition: what it was made from and how."""
-    return {"version": PARTITION_VERSION, "dsest_version": dsest.__version__,
-            "input": {"path": task.relative, "sha256": sha256}, "job": task.job,
-            "options": job(task.job).options(task.config),
-            "keys": [list(k) for k in task.keys], "trials": trials}
+    return {
+        "version": PARTITION_VERSION,
+        "dsest_version": dsest.__version__,
+        "input": {"path": task.relative, "sha256": sha256},
+        "job": task.job,
+        "options": job(task.job).options(task.config),
+        "keys": [list(k) for k in task.keys],
+        "trials": trials,
+    }
 
 
 def read_record(path: str | Path) -> dict[str, Any] | None:
@@ -44,9 +49,13 @@ def _same(record: dict[str, Any], task: PartitionTask) -> bool:
     """Whether a record matches a task in everything but the input's bytes."""
     # Through JSON, so that tuples and lists (and float spellings) compare alike.
     expected = json.loads(json.dumps(partition_record(task, "", 0)))
-    return all(record.get(k) == expected[k] for k in ("version", "dsest_version", "job",
-                                                      "options", "keys")) and \
-        record.get("input", {}).get("path") == task.relative
+    return (
+        all(
+            record.get(k) == expected[k]
+            for k in ("version", "dsest_version", "job", "options", "keys")
+        )
+        and record.get("input", {}).get("path") == task.relative
+    )
 
 
 def up_to_date(task: PartitionTask) -> int | None:
@@ -76,12 +85,22 @@ def orphans(out: Path, expected: set[str]) -> list[str]:
         dirs[:] = sorted(d for d in dirs if not d.startswith((".", "_")))
         for name in sorted(names):
             path = os.path.join(folder, name)
-            if (name.endswith(RESULTS_SUFFIX) and not name.startswith((".", "_"))
-                    and path not in expected and read_record(path) is not None):
-                found.append(PurePosixPath(Path(os.path.relpath(path, out)).as_posix())
-                             .as_posix())
+            if (
+                name.endswith(RESULTS_SUFFIX)
+                and not name.startswith((".", "_"))
+                and path not in expected
+                and read_record(path) is not None
+            ):
+                found.append(PurePosixPath(Path(os.path.relpath(path, out)).as_posix()).as_posix())
     return found
 
 
-__all__ = ["PARTITION_KEY", "PARTITION_VERSION", "RESULTS_SUFFIX", "orphans",
-           "partition_record", "read_record", "up_to_date"]
+__all__ = [
+    "PARTITION_KEY",
+    "PARTITION_VERSION",
+    "RESULTS_SUFFIX",
+    "orphans",
+    "partition_record",
+    "read_record",
+    "up_to_date",
+]

@@ -23,8 +23,7 @@ SAMPLES_PER_TASK = 10_000_000
 AUTO = "auto"
 
 
-def trial_groups(path: str | Path, trials_per_task: int | str | None = AUTO
-                 ) -> list[range] | None:
+def trial_groups(path: str | Path, trials_per_task: int | str | None = AUTO) -> list[range] | None:
     """The groups of row groups a file is split into, or None to keep it one task.
 
     With ``trials_per_task="auto"`` (the default) a file of more than
@@ -41,8 +40,9 @@ def trial_groups(path: str | Path, trials_per_task: int | str | None = AUTO
     return _footer_groups(path, trials_per_task)[0]
 
 
-def _footer_groups(path: str | Path, trials_per_task: int | str | None
-                   ) -> tuple[list[range] | None, tableio.FileIdentity | None]:
+def _footer_groups(
+    path: str | Path, trials_per_task: int | str | None
+) -> tuple[list[range] | None, tableio.FileIdentity | None]:
     """:func:`trial_groups` of ``path`` and the version of the file whose footer made them,
     both from one open file (None, None when the file is kept whole or unreadable)."""
     if trials_per_task is None:
@@ -86,8 +86,9 @@ def _groups(meta: pq.FileMetaData, trials_per_task: int | str) -> list[range] | 
     return groups
 
 
-def split(task: PartitionTask, trials_per_task: int | str | None
-          ) -> list[PartitionTask | GroupTask]:
+def split(
+    task: PartitionTask, trials_per_task: int | str | None
+) -> list[PartitionTask | GroupTask]:
     """A stale file's tasks: itself, or one :class:`GroupTask` per group of its trials
     (:func:`trial_groups`)."""
     groups, identity = _footer_groups(task.input, trials_per_task)

@@ -103,5 +103,11 @@ class StudySummary:
     estimate_seconds: float = 0.0
 
 
-__all__ = ["GroupOutcome", "GroupTask", "PartitionOutcome", "PartitionTask", "Parts",
-           "StudySummary"]
+__all__ = [
+    "GroupOutcome",
+    "GroupTask",
+    "PartitionOutcome",
+    "PartitionTask",
+    "Parts",
+    "StudySummary",
+]

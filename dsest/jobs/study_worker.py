@@ -41,23 +41,30 @@ def estimate_partition(task: PartitionTask, parts: Parts | None = None) -> Parti
     out = io.BytesIO()
     work = job(task.job)
     try:
-        count = work.run(task.input, task.config, task.command, messages.append, out,
-                         task.name, parts)
+        count = work.run(
+            task.input, task.config, task.command, messages.append, out, task.name, parts
+        )
     except (InputError, DegenerateFitError) as exc:
-        return PartitionOutcome(task.relative, "failed", warnings=tuple(messages),
-                                error=_bad_input(exc, task))
+        return PartitionOutcome(
+            task.relative, "failed", warnings=tuple(messages), error=_bad_input(exc, task)
+        )
     reader = ipc.open_stream(out.getvalue())
     batches = list(reader)
     clash = [name for name, _, _ in task.keys if name in reader.schema.names]
     if clash:
-        return PartitionOutcome(task.relative, "failed", error=InputError(
-            f"the partition key {clash[0]!r} is also a results column; rename that folder "
-            "level", file=task.name))
+        return PartitionOutcome(
+            task.relative,
+            "failed",
+            error=InputError(
+                f"the partition key {clash[0]!r} is also a results column; rename that folder "
+                "level",
+                file=task.name,
+            ),
+        )
     meta = dict(reader.schema.metadata or {})
     prov = provenance.decode(meta) or {}
     sha = prov["steps"][-1]["inputs"][0]["sha256"]  # of the bytes the estimate read
-    meta[PARTITION_KEY] = json.dumps(partition_record(task, sha, count),
-                                     sort_keys=True).encode()
+    meta[PARTITION_KEY] = json.dumps(partition_record(task, sha, count), sort_keys=True).encode()
     fields = [dataset.key_field(name, kind) for name, kind, _ in task.keys]
     values = {name: value for name, _, value in task.keys}
     os.makedirs(os.path.dirname(task.output), exist_ok=True)
@@ -66,8 +73,9 @@ def estimate_partition(task: PartitionTask, parts: Parts | None = None) -> Parti
     with tableio.TableSink(task.output, keyed_schema, meta, kind=work.kind) as sink:
         for batch in batches:
             sink.write(dataset.with_keys(pa.Table.from_batches([batch]), fields, values))
-    return PartitionOutcome(task.relative, "estimated", count, time.perf_counter() - start,
-                            tuple(messages))
+    return PartitionOutcome(
+        task.relative, "estimated", count, time.perf_counter() - start, tuple(messages)
+    )
 
 
 def estimate_group(group: GroupTask) -> GroupOutcome:
@@ -76,11 +84,13 @@ def estimate_group(group: GroupTask) -> GroupOutcome:
     start = time.perf_counter()
     task = group.task
     try:
-        outcomes, identity = job(task.job).run_part(task.input, task.config, task.name,
-                                                    group.row_groups, group.identity)
+        outcomes, identity = job(task.job).run_part(
+            task.input, task.config, task.name, group.row_groups, group.identity
+        )
     except (InputError, DegenerateFitError) as exc:
-        return GroupOutcome(group.part, seconds=time.perf_counter() - start,
-                            error=_bad_input(exc, task))
+        return GroupOutcome(
+            group.part, seconds=time.perf_counter() - start, error=_bad_input(exc, task)
+        )
     return GroupOutcome(group.part, outcomes, identity, time.perf_counter() - start)
 
 
@@ -106,10 +116,17 @@ def gather_partition(task: PartitionTask, groups: Sequence[GroupOutcome]) -> Par
         return PartitionOutcome(task.relative, "failed", seconds=seconds, error=failed.error)
     identities = {g.identity for g in groups}
     if len(identities) != 1 or None in identities:  # (each group checked it already)
-        return PartitionOutcome(task.relative, "failed", seconds=seconds, error=InputError(
-            "the file was modified while dsest was reading it (its groups of trials were "
-            "read from different versions of it); run again once whatever writes it has "
-            "finished", file=task.name))
+        return PartitionOutcome(
+            task.relative,
+            "failed",
+            seconds=seconds,
+            error=InputError(
+                "the file was modified while dsest was reading it (its groups of trials were "
+                "read from different versions of it); run again once whatever writes it has "
+                "finished",
+                file=task.name,
+            ),
+        )
     (identity,) = identities
     assert identity is not None
     parts = Parts([o for g in groups for o in g.outcomes], identity)

@@ -98,21 +98,27 @@ def check_sweep_output(dest: str | Path) -> Path:
     if str(dest) == tableio.STDIO:
         raise ConfigError("a sweep is a folder; give a folder name, not -", key="output")
     if Path(dest).suffix.lower() in tableio.EXTENSIONS:
-        raise ConfigError(f"a sweep is a folder (parts, results, summary, figures), not one "
-                          f"{Path(dest).suffix} file; give a folder name", key="output")
+        raise ConfigError(
+            f"a sweep is a folder (parts, results, summary, figures), not one "
+            f"{Path(dest).suffix} file; give a folder name",
+            key="output",
+        )
     out = publish.check_folder_destination(dest, sweep_writes())
     if os.path.lexists(out / PARTS) and not (out / PARTS).is_dir():
-        raise ConfigError(f"{out / PARTS} is not a folder, where a sweep keeps its parts; "
-                          f"move it out of {out}, or choose another output folder",
-                          key="output")
+        raise ConfigError(
+            f"{out / PARTS} is not a folder, where a sweep keeps its parts; "
+            f"move it out of {out}, or choose another output folder",
+            key="output",
+        )
     return out
 
 
 def sweep_writes() -> publish.Layout:
     """Where a sweep writes in its folder, besides its parts: the results, the summaries
     and the figures (a file there that dsest did not write is refused, any other kept)."""
-    return publish.Layout(files=frozenset({RESULTS, SUMMARY_CSV, SUMMARY_MD}),
-                          patterns=(FIGURE_GLOB,))
+    return publish.Layout(
+        files=frozenset({RESULTS, SUMMARY_CSV, SUMMARY_MD}), patterns=(FIGURE_GLOB,)
+    )
 
 
 def sweep(
@@ -168,9 +174,14 @@ def sweep(
         workers = spec_engine.jobs if spec_engine.kind == "local" else 1
         size = chunk or auto_chunk(todo, spec.estimate, workers)
         summary.chunk = size
-        tasks = [ChunkTask(str(parts_dir / part_name([c.digest for c in todo[i:i + size]])),
-                           tuple(todo[i:i + size]), spec.estimate)
-                 for i in range(0, len(todo), size)]
+        tasks = [
+            ChunkTask(
+                str(parts_dir / part_name([c.digest for c in todo[i : i + size]])),
+                tuple(todo[i : i + size]),
+                spec.estimate,
+            )
+            for i in range(0, len(todo), size)
+        ]
         summary.tasks = len(tasks)
         if tasks:
             run_spec = spec_engine
@@ -186,17 +197,33 @@ def sweep(
                     summary.trials += outcome.trials
                     summary.task_seconds += outcome.seconds
                     progress(count, len(todo), "configurations")
-        summary.files = finish(spec, configs, staging, command, parts_dir=parts_dir, dpi=dpi,
-                               grid_record=grid_record, summary=summary, warn=warn)
+        summary.files = finish(
+            spec,
+            configs,
+            staging,
+            command,
+            parts_dir=parts_dir,
+            dpi=dpi,
+            grid_record=grid_record,
+            summary=summary,
+            warn=warn,
+        )
     summary.seconds = time.perf_counter() - started
     return summary
 
 
-def finish(spec: SweepSpec, configs: Sequence[Configuration], out: Path, command: str,
-           *, parts_dir: Path | None = None, dpi: int = 200,
-           grid_record: Mapping[str, str] | None = None,
-           summary: SweepSummary | None = None,
-           warn: Callable[[str], None] | None = None) -> list[str]:
+def finish(
+    spec: SweepSpec,
+    configs: Sequence[Configuration],
+    out: Path,
+    command: str,
+    *,
+    parts_dir: Path | None = None,
+    dpi: int = 200,
+    grid_record: Mapping[str, str] | None = None,
+    summary: SweepSummary | None = None,
+    warn: Callable[[str], None] | None = None,
+) -> list[str]:
     """Write the sweep's results table, summary tables and figures from its parts.
 
     ``results.parquet`` (:func:`results_frame`, with the provenance), ``summary.csv``
@@ -209,20 +236,26 @@ def finish(spec: SweepSpec, configs: Sequence[Configuration], out: Path, command
     failed = results.filter(pl.col("status") == "failed")
     if summary is not None:
         summary.failed = failed.height
-        summary.failures = [f"configuration {r['config']}: {r['error']}"
-                            for r in failed.head(3).iter_rows(named=True)]
+        summary.failures = [
+            f"configuration {r['config']}: {r['error']}"
+            for r in failed.head(3).iter_rows(named=True)
+        ]
     if warn is not None and failed.height:
-        for line in (summary.failures if summary is not None else []):
+        for line in summary.failures if summary is not None else []:
             warn(line)
-        warn(f"{failed.height} of {len(configs)} configurations failed (listed in "
-             f"{SUMMARY_MD}, marked in the figures; status 'failed' in {RESULTS}, with the "
-             "simulator's message)")
-    record = {"grid": dict(grid_record) if grid_record else {"path": spec.source},
-              "configurations": len(configs), "keys": list(spec.keys),
-              "estimate": {k: v for k, v in spec.estimate.record().items() if k != "jobs"},
-              "base": json.loads(json.dumps(spec.base))}
-    step = provenance.step("sweep", command, record,
-                           [dict(grid_record)] if grid_record else [])
+        warn(
+            f"{failed.height} of {len(configs)} configurations failed (listed in "
+            f"{SUMMARY_MD}, marked in the figures; status 'failed' in {RESULTS}, with the "
+            "simulator's message)"
+        )
+    record = {
+        "grid": dict(grid_record) if grid_record else {"path": spec.source},
+        "configurations": len(configs),
+        "keys": list(spec.keys),
+        "estimate": {k: v for k, v in spec.estimate.record().items() if k != "jobs"},
+        "base": json.loads(json.dumps(spec.base)),
+    }
+    step = provenance.step("sweep", command, record, [dict(grid_record)] if grid_record else [])
     meta = provenance.encode(provenance.build("sweep", [step]))
     tableio.write_table(out / RESULTS, results.to_arrow(), meta)
     written = [RESULTS]
@@ -232,8 +265,7 @@ def finish(spec: SweepSpec, configs: Sequence[Configuration], out: Path, command
     with publish.atomic_file(out / SUMMARY_CSV) as tmp:
         table.write_csv(tmp)
     with publish.atomic_file(out / SUMMARY_MD) as tmp:
-        Path(tmp).write_text(summary_markdown(spec, table, failed, len(configs)),
-                             encoding="utf-8")
+        Path(tmp).write_text(summary_markdown(spec, table, failed, len(configs)), encoding="utf-8")
     written += [SUMMARY_CSV, SUMMARY_MD]
     for key in spec.summary_keys:
         name = figure_name(key)
@@ -243,8 +275,32 @@ def finish(spec: SweepSpec, configs: Sequence[Configuration], out: Path, command
     return written
 
 
-__all__ = ["PARTS", "RESULTS", "SUMMARY_CSV", "SUMMARY_MD", "ChunkTask", "Configuration", "Factor",
-           "SweepSpec", "SweepSummary", "auto_chunk", "check_count", "check_resources",
-           "check_sweep_output", "config_hash", "configurations", "estimated_seconds",
-           "evaluate", "existing_parts", "failure_reason", "finish", "load_grid",
-           "parse_grid", "resolved_base", "run_chunk", "summary_rows", "sweep", "sweep_writes"]
+__all__ = [
+    "PARTS",
+    "RESULTS",
+    "SUMMARY_CSV",
+    "SUMMARY_MD",
+    "ChunkTask",
+    "Configuration",
+    "Factor",
+    "SweepSpec",
+    "SweepSummary",
+    "auto_chunk",
+    "check_count",
+    "check_resources",
+    "check_sweep_output",
+    "config_hash",
+    "configurations",
+    "estimated_seconds",
+    "evaluate",
+    "existing_parts",
+    "failure_reason",
+    "finish",
+    "load_grid",
+    "parse_grid",
+    "resolved_base",
+    "run_chunk",
+    "summary_rows",
+    "sweep",
+    "sweep_writes",
+]

@@ -69,19 +69,23 @@ def _rows_per_configuration(config: SynthConfig, methods: int = 3) -> int:
     return len(p.axes) * novices * len(p.delays_s) * methods
 
 
-def check_configurations(source: str, where: str, count: int, base: SynthConfig,
-                         product: str, methods: int = 3) -> None:
+def check_configurations(
+    source: str, where: str, count: int, base: SynthConfig, product: str, methods: int = 3
+) -> None:
     """Refuse (ConfigError naming ``where`` in the grid file) ``count`` configurations
     whose bookkeeping in this process would not fit in the available memory
     (:func:`dsest.ingest.guards.memory_problem`), before any of them exists. ``product``
     says how the count is made (``"10 x 4 levels"``)."""
     each = CONFIG_BYTES + _rows_per_configuration(base, methods) * ROW_BYTES
-    problem = guards.memory_problem(float(count) * each,
-                                    f"{count:,} configurations ({product})")
+    problem = guards.memory_problem(float(count) * each, f"{count:,} configurations ({product})")
     if problem is not None:
         fit = int(guards.MEMORY_SHARE * guards.available_memory() // each)
-        raise grid_error(source, where, f"{problem}; at most about {fit:,} configurations "
-                                        "fit: sweep fewer levels or a smaller [sample] n")
+        raise grid_error(
+            source,
+            where,
+            f"{problem}; at most about {fit:,} configurations "
+            "fit: sweep fewer levels or a smaller [sample] n",
+        )
 
 
 def _size_key(spec: SweepSpec) -> str:
@@ -93,9 +97,14 @@ def check_count(spec: SweepSpec) -> None:
     """Refuse (ConfigError, key ``grid``) a grid whose configurations would not fit in the
     available memory: counted as the product of the factors' level counts, nothing built."""
     counts = [len(f.levels) for f in spec.factors]
-    check_configurations(spec.source, _size_key(spec), spec.size, resolved_base(spec.base),
-                         " x ".join(f"{c:,}" for c in counts) + " levels",
-                         len(spec.estimate.methods))
+    check_configurations(
+        spec.source,
+        _size_key(spec),
+        spec.size,
+        resolved_base(spec.base),
+        " x ".join(f"{c:,}" for c in counts) + " levels",
+        len(spec.estimate.methods),
+    )
 
 
 def simulation_bytes(config: SynthConfig) -> int:
@@ -105,8 +114,11 @@ def simulation_bytes(config: SynthConfig) -> int:
     size = protocol_size(config)
     one = simulator.batch_bytes(config, 1)
     batch = min(max(int(simulator.BATCH_BYTES), one), size.trials * one)
-    return (size.trials * SPEC_BYTES + batch
-            + TABLES_IN_FLIGHT * size.samples * size.columns * guards.SAMPLE_BYTES)
+    return (
+        size.trials * SPEC_BYTES
+        + batch
+        + TABLES_IN_FLIGHT * size.samples * size.columns * guards.SAMPLE_BYTES
+    )
 
 
 def _probe_indices(spec: SweepSpec) -> tuple[list[int], list[int]]:
@@ -114,12 +126,19 @@ def _probe_indices(spec: SweepSpec) -> tuple[list[int], list[int]]:
     each, with the other factors at their first level; :data:`PROBES` spread evenly over
     the whole grid, for the mean cost)."""
     sizes = [len(f.levels) for f in spec.factors]
-    strides = [math.prod(sizes[i + 1:]) for i in range(len(sizes))]
-    extremes = sorted({stride * level for size, stride in zip(sizes, strides, strict=True)
-                       for level in np.unique(np.linspace(0, size - 1, min(size, PROBES))
-                                              .round().astype(np.int64)).tolist()})
-    spread = np.unique(np.linspace(0, spec.size - 1, min(spec.size, PROBES)).round()
-                       .astype(np.int64)).tolist()
+    strides = [math.prod(sizes[i + 1 :]) for i in range(len(sizes))]
+    extremes = sorted(
+        {
+            stride * level
+            for size, stride in zip(sizes, strides, strict=True)
+            for level in np.unique(
+                np.linspace(0, size - 1, min(size, PROBES)).round().astype(np.int64)
+            ).tolist()
+        }
+    )
+    spread = np.unique(
+        np.linspace(0, spec.size - 1, min(spec.size, PROBES)).round().astype(np.int64)
+    ).tolist()
     return extremes, [min(int(i), spec.size - 1) for i in spread]
 
 
@@ -142,33 +161,56 @@ def check_resources(spec: SweepSpec, engine: EngineSpec, done: int = 0) -> None:
     if not probed:
         return
     if engine.kind == "local":  # elsewhere the workers' memory is not this machine's
-        index, worst = max(((i, simulation_bytes(c)) for i, c in probed.items()),
-                           key=lambda item: item[1])
+        index, worst = max(
+            ((i, simulation_bytes(c)) for i, c in probed.items()), key=lambda item: item[1]
+        )
         size = protocol_size(probed[index])
-        what = (f"simulating it ({size.trials:,} trials of {size.samples:,} samples) on "
-                f"{engine.jobs} worker{'s' if engine.jobs > 1 else ''} at once")
+        what = (
+            f"simulating it ({size.trials:,} trials of {size.samples:,} samples) on "
+            f"{engine.jobs} worker{'s' if engine.jobs > 1 else ''} at once"
+        )
         problem = guards.memory_problem(float(worst) * engine.jobs, what)
         if problem is not None:
-            raise grid_error(spec.source, f"configuration {index} "
-                             f"{json.dumps(assignment_at(spec, index))}",
-                             f"{problem}; lower duration_s, sample_rate_hz or "
-                             "protocol.repeats" + (", or --jobs" if engine.jobs > 1 else ""))
+            raise grid_error(
+                spec.source,
+                f"configuration {index} {json.dumps(assignment_at(spec, index))}",
+                f"{problem}; lower duration_s, sample_rate_hz or "
+                "protocol.repeats" + (", or --jobs" if engine.jobs > 1 else ""),
+            )
     costs = [estimated_seconds(probed[i], spec.estimate) for i in spread if i in probed]
     each = float(np.mean(costs)) if costs else 0.0
     todo = max(0, spec.size - done)
-    what = (f"the sweep ({spec.size:,} configurations"
-            + (f", {todo:,} of them to compute" if done else "")
-            + f", about {each:.3g} s of work each)")
+    what = (
+        f"the sweep ({spec.size:,} configurations"
+        + (f", {todo:,} of them to compute" if done else "")
+        + f", about {each:.3g} s of work each)"
+    )
     problem = run_time_problem(spec.size * RESOLVE_S, todo * each, engine, what)
     if problem is not None:
         workers = engine.parallelism
         per = RESOLVE_S + (each / workers if workers else 0.0)
         fit = int(engines.MAX_RUN_S // per)
-        raise grid_error(spec.source, _size_key(spec), f"{problem}; at most about {fit:,} "
-                         "configurations fit in that time: sweep fewer levels or a smaller "
-                         "[sample] n, or run on more workers (--jobs, --scheduler)")
+        raise grid_error(
+            spec.source,
+            _size_key(spec),
+            f"{problem}; at most about {fit:,} "
+            "configurations fit in that time: sweep fewer levels or a smaller "
+            "[sample] n, or run on more workers (--jobs, --scheduler)",
+        )
 
 
-__all__ = ["CONFIG_BYTES", "CONFIG_S", "FIT_S", "FIT_SAMPLE_S", "PROBES", "RESOLVE_S",
-           "ROW_BYTES", "STEP_S", "check_configurations", "check_count", "check_resources",
-           "estimated_seconds", "simulation_bytes"]
+__all__ = [
+    "CONFIG_BYTES",
+    "CONFIG_S",
+    "FIT_S",
+    "FIT_SAMPLE_S",
+    "PROBES",
+    "RESOLVE_S",
+    "ROW_BYTES",
+    "STEP_S",
+    "check_configurations",
+    "check_count",
+    "check_resources",
+    "estimated_seconds",
+    "simulation_bytes",
+]

@@ -51,10 +51,18 @@ MAX_CHUNK = 256
 #: Columns of a part and of the results table after the configuration's keys: the status,
 #: then the report's summary row (text: axis, method; n an integer; the rest numbers).
 PART_SCHEMA = pa.schema(
-    [pa.field("config_hash", pa.string(), nullable=False),
-     pa.field("status", pa.string(), nullable=False), pa.field("error", pa.string())]
-    + [pa.field(c, pa.string() if c in ("axis", "method") else
-                pa.int64() if c == "n" else pa.float64()) for c in SUMMARY_COLUMNS])
+    [
+        pa.field("config_hash", pa.string(), nullable=False),
+        pa.field("status", pa.string(), nullable=False),
+        pa.field("error", pa.string()),
+    ]
+    + [
+        pa.field(
+            c, pa.string() if c in ("axis", "method") else pa.int64() if c == "n" else pa.float64()
+        )
+        for c in SUMMARY_COLUMNS
+    ]
+)
 
 
 @dataclass(frozen=True)
@@ -95,9 +103,12 @@ class ChunkOutcome:
 def config_hash(config: SynthConfig, estimate: EstimateConfig) -> str:
     """What identifies a configuration's results: SHA-256 of the resolved simulator
     configuration, the estimator options and the dsest version (hex)."""
-    record = {"format": FORMAT_VERSION, "dsest_version": dsest.__version__,
-              "config": config.to_dict(),
-              "estimate": {k: v for k, v in estimate.record().items() if k != "jobs"}}
+    record = {
+        "format": FORMAT_VERSION,
+        "dsest_version": dsest.__version__,
+        "config": config.to_dict(),
+        "estimate": {k: v for k, v in estimate.record().items() if k != "jobs"},
+    }
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
 
 
@@ -111,8 +122,9 @@ def configurations(spec: SweepSpec) -> list[Configuration]:
             config = synth_config.validate(synth_config.merge(base, nest(values)))
         except ConfigError as exc:
             raise grid_error(spec.source, f"configuration {index} {values}", str(exc)) from None
-        out.append(Configuration(index, config_hash(config, spec.estimate), config,
-                                 tuple(values.values())))
+        out.append(
+            Configuration(index, config_hash(config, spec.estimate), config, tuple(values.values()))
+        )
     return out
 
 
@@ -150,12 +162,22 @@ def evaluate(config: SynthConfig, estimate: EstimateConfig) -> tuple[pl.DataFram
     trials = 0
     for table in iter_synth_trials(config):
         fitted, _ = fit(table)
-        rows.extend({k: r[k] for k in ("axis", "k0_nominal", "delay_s", "method", "k_hat",
-                                       "k_ref")} for r in fitted)
+        rows.extend(
+            {k: r[k] for k in ("axis", "k0_nominal", "delay_s", "method", "k_hat", "k_ref")}
+            for r in fitted
+        )
         trials += 1
-    frame = pl.DataFrame(rows, schema={"axis": pl.String, "k0_nominal": pl.Float64,
-                                       "delay_s": pl.Float64, "method": pl.String,
-                                       "k_hat": pl.Float64, "k_ref": pl.Float64})
+    frame = pl.DataFrame(
+        rows,
+        schema={
+            "axis": pl.String,
+            "k0_nominal": pl.Float64,
+            "delay_s": pl.Float64,
+            "method": pl.String,
+            "k_hat": pl.Float64,
+            "k_ref": pl.Float64,
+        },
+    )
     return condition_summary(frame), trials
 
 
@@ -171,20 +193,36 @@ def run_chunk(task: ChunkTask) -> ChunkOutcome:
             rows, n = evaluate(c.config, task.estimate)
         except (InputError, DegenerateFitError) as exc:
             failed += 1
-            frames.append(pl.DataFrame({"config_hash": [c.digest], "status": ["failed"],
-                                        "error": [str(exc).replace("\n", " ")]}))
+            frames.append(
+                pl.DataFrame(
+                    {
+                        "config_hash": [c.digest],
+                        "status": ["failed"],
+                        "error": [str(exc).replace("\n", " ")],
+                    }
+                )
+            )
             continue
         trials += n
-        frames.append(rows.with_columns(pl.lit(c.digest).alias("config_hash"),
-                                        pl.lit("ok").alias("status"),
-                                        pl.lit(None, pl.String).alias("error")))
+        frames.append(
+            rows.with_columns(
+                pl.lit(c.digest).alias("config_hash"),
+                pl.lit("ok").alias("status"),
+                pl.lit(None, pl.String).alias("error"),
+            )
+        )
     table = pa.Table.from_pylist(
-        pl.concat(frames, how="diagonal_relaxed").to_dicts(), schema=PART_SCHEMA)
-    record = {"version": FORMAT_VERSION, "dsest_version": dsest.__version__,
-              "configs": [c.digest for c in task.configurations]}
+        pl.concat(frames, how="diagonal_relaxed").to_dicts(), schema=PART_SCHEMA
+    )
+    record = {
+        "version": FORMAT_VERSION,
+        "dsest_version": dsest.__version__,
+        "configs": [c.digest for c in task.configurations],
+    }
     tableio.write_table(task.part, table, {PART_KEY: json.dumps(record).encode()})
-    return ChunkOutcome(task.part, len(task.configurations), failed, trials,
-                        time.perf_counter() - start)
+    return ChunkOutcome(
+        task.part, len(task.configurations), failed, trials, time.perf_counter() - start
+    )
 
 
 # -- the parts on disk ------------------------------------------------------------------------
@@ -226,7 +264,23 @@ def held_configurations(parts: Path) -> int:
     return sum(len(read_part_record(p) or ()) for p in parts.glob("part-*.parquet"))
 
 
-__all__ = ["FORMAT_VERSION", "MAX_CHUNK", "PARTS", "PART_KEY", "PART_SCHEMA", "TASK_TARGET_S",
-           "ChunkOutcome", "ChunkTask", "Configuration", "auto_chunk", "config_hash",
-           "configurations", "evaluate", "existing_parts", "held_configurations", "part_name",
-           "read_part_record", "run_chunk"]
+__all__ = [
+    "FORMAT_VERSION",
+    "MAX_CHUNK",
+    "PARTS",
+    "PART_KEY",
+    "PART_SCHEMA",
+    "TASK_TARGET_S",
+    "ChunkOutcome",
+    "ChunkTask",
+    "Configuration",
+    "auto_chunk",
+    "config_hash",
+    "configurations",
+    "evaluate",
+    "existing_parts",
+    "held_configurations",
+    "part_name",
+    "read_part_record",
+    "run_chunk",
+]

@@ -26,8 +26,9 @@ SUMMARY_CSV, SUMMARY_MD = "summary.csv", "summary.md"
 MAX_LISTED_FAILURES = 100
 
 
-def results_frame(spec: SweepSpec, configs: Sequence[Configuration], parts_dir: Path
-                  ) -> pl.DataFrame:
+def results_frame(
+    spec: SweepSpec, configs: Sequence[Configuration], parts_dir: Path
+) -> pl.DataFrame:
     """The rows of this sweep's configurations, from the parts, with the configuration
     index and its swept values in front (one row per configuration x condition x method;
     one row with status ``failed`` for a configuration that failed)."""
@@ -37,13 +38,19 @@ def results_frame(spec: SweepSpec, configs: Sequence[Configuration], parts_dir: 
     for path, digests in parts.items():
         if wanted.keys() & set(digests):
             frames.append(pl.read_parquet(path))
-    rows = (pl.concat(frames, how="vertical_relaxed") if frames
-            else pl.DataFrame(schema=pl.from_arrow(PART_SCHEMA.empty_table()).schema))
+    rows = (
+        pl.concat(frames, how="vertical_relaxed")
+        if frames
+        else pl.DataFrame(schema=pl.from_arrow(PART_SCHEMA.empty_table()).schema)
+    )
     rows = rows.filter(pl.col("config_hash").is_in(list(wanted)))
     keys = key_frame(spec, configs)
     joined = keys.join(rows, on="config_hash", how="inner", maintain_order="left")
-    return joined.unique(subset=["config", "axis", "k0_nominal", "delay_s", "method"],
-                         keep="first", maintain_order=True)
+    return joined.unique(
+        subset=["config", "axis", "k0_nominal", "delay_s", "method"],
+        keep="first",
+        maintain_order=True,
+    )
 
 
 def key_frame(spec: SweepSpec, configs: Sequence[Configuration]) -> pl.DataFrame:
@@ -55,8 +62,9 @@ def key_frame(spec: SweepSpec, configs: Sequence[Configuration]) -> pl.DataFrame
         data[key] = _column([c.values[i] for c in configs])
     for f in spec.factors:
         if f.name:
-            data[f.name] = pl.Series([spec.labels(c.index)[f.name] for c in configs],
-                                     dtype=pl.String)
+            data[f.name] = pl.Series(
+                [spec.labels(c.index)[f.name] for c in configs], dtype=pl.String
+            )
     data["config_hash"] = [c.digest for c in configs]
     return pl.DataFrame(data, strict=False)
 
@@ -68,8 +76,7 @@ def _column(values: list[Any]) -> pl.Series:
         return pl.Series(values, dtype=pl.Int64)
     if all(isinstance(v, int | float) and not isinstance(v, bool) for v in values):
         return pl.Series([float(v) for v in values], dtype=pl.Float64)
-    return pl.Series([v if isinstance(v, str) else json.dumps(v) for v in values],
-                     dtype=pl.String)
+    return pl.Series([v if isinstance(v, str) else json.dumps(v) for v in values], dtype=pl.String)
 
 
 def failure_reason(message: str | None) -> str:
@@ -95,14 +102,17 @@ def summary_rows(results: pl.DataFrame, methods: Sequence[str]) -> pl.DataFrame:
     failed configuration one row per method with its ``reason`` (:func:`failure_reason`)
     and no APE, so that it counts at its levels (``failed``, ``status``) and is drawn."""
     ok = results.filter(pl.col("status") == "ok").with_columns(
-        pl.lit(None, pl.String).alias("reason"))
+        pl.lit(None, pl.String).alias("reason")
+    )
     failed = results.filter(pl.col("status") == "failed")
     if failed.height == 0:
         return ok
-    reasons = failed.with_columns(pl.col("error").map_elements(
-        failure_reason, return_dtype=pl.String).alias("reason")).drop("method")
-    expanded = reasons.join(pl.DataFrame({"method": list(methods)}, schema={
-        "method": pl.String}), how="cross")
+    reasons = failed.with_columns(
+        pl.col("error").map_elements(failure_reason, return_dtype=pl.String).alias("reason")
+    ).drop("method")
+    expanded = reasons.join(
+        pl.DataFrame({"method": list(methods)}, schema={"method": pl.String}), how="cross"
+    )
     return pl.concat([ok, expanded.select(ok.columns)], how="vertical_relaxed")
 
 
@@ -113,8 +123,7 @@ def _cell(value: Any) -> str:
     return "" if value is None else str(value).replace("\n", " ")
 
 
-def summary_markdown(spec: SweepSpec, table: pl.DataFrame, failed: pl.DataFrame,
-                     total: int) -> str:
+def summary_markdown(spec: SweepSpec, table: pl.DataFrame, failed: pl.DataFrame, total: int) -> str:
     """summary.md: a line saying how many configurations failed (when any did), the
     tables of :func:`dsest.stats.sweep_summary.markdown_table` (with each level's
     ``status``) and a section naming every failed configuration (its swept values, the
@@ -123,19 +132,41 @@ def summary_markdown(spec: SweepSpec, table: pl.DataFrame, failed: pl.DataFrame,
         return markdown_table(table)
     from dsest.reports.tables import md_table  # start-up: it imports scipy.stats (1.2 s)
 
-    rows = [[str(r["config"]), *(_cell(r[k]) for k in spec.summary_keys),
-             failure_reason(r["error"]), _cell(r["error"])]
-            for r in failed.head(MAX_LISTED_FAILURES).iter_rows(named=True)]
-    lines = [f"**{failed.height} of {total} configurations failed** and are not in the "
-             "medians below: the status column says at which levels, \"Failed "
-             "configurations\" at the end names them.", "", markdown_table(table),
-             "### Failed configurations", "",
-             md_table(["config", *spec.summary_keys, "reason", "message"], rows)]
+    rows = [
+        [
+            str(r["config"]),
+            *(_cell(r[k]) for k in spec.summary_keys),
+            failure_reason(r["error"]),
+            _cell(r["error"]),
+        ]
+        for r in failed.head(MAX_LISTED_FAILURES).iter_rows(named=True)
+    ]
+    lines = [
+        f"**{failed.height} of {total} configurations failed** and are not in the "
+        'medians below: the status column says at which levels, "Failed '
+        'configurations" at the end names them.',
+        "",
+        markdown_table(table),
+        "### Failed configurations",
+        "",
+        md_table(["config", *spec.summary_keys, "reason", "message"], rows),
+    ]
     if failed.height > MAX_LISTED_FAILURES:
-        lines += ["", f"… and {failed.height - MAX_LISTED_FAILURES} more: status 'failed' "
-                      f"in {RESULTS}."]
+        lines += [
+            "",
+            f"… and {failed.height - MAX_LISTED_FAILURES} more: status 'failed' in {RESULTS}.",
+        ]
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["MAX_LISTED_FAILURES", "RESULTS", "SUMMARY_CSV", "SUMMARY_MD", "failure_reason",
-           "key_frame", "results_frame", "summary_markdown", "summary_rows"]
+__all__ = [
+    "MAX_LISTED_FAILURES",
+    "RESULTS",
+    "SUMMARY_CSV",
+    "SUMMARY_MD",
+    "failure_reason",
+    "key_frame",
+    "results_frame",
+    "summary_markdown",
+    "summary_rows",
+]

@@ -114,9 +114,17 @@ def assignment_at(spec: SweepSpec, index: int) -> dict[str, Any]:
 def configuration_at(spec: SweepSpec, index: int) -> SynthConfig:
     """Configuration ``index`` of ``spec``, resolved and validated, without building the
     others (ConfigError as :func:`dsest.jobs.sweep_parts.configurations`)."""
-    return synth_config.validate(synth_config.merge(resolved_base(spec.base),
-                                                    nest(assignment_at(spec, index))))
+    return synth_config.validate(
+        synth_config.merge(resolved_base(spec.base), nest(assignment_at(spec, index)))
+    )
 
 
-__all__ = ["Factor", "SweepSpec", "assignment_at", "configuration_at", "grid_error", "nest",
-           "resolved_base"]
+__all__ = [
+    "Factor",
+    "SweepSpec",
+    "assignment_at",
+    "configuration_at",
+    "grid_error",
+    "nest",
+    "resolved_base",
+]

@@ -60,8 +60,10 @@ def synth_schema(config: SynthConfig) -> pa.Schema:
     if config.network.active:
         fields.extend(NETWORK_FIELDS)
     if config.limb_model:
-        fields += [schema.extra_field("b_true", nullable=False),
-                   schema.extra_field("limb", nullable=False)]
+        fields += [
+            schema.extra_field("b_true", nullable=False),
+            schema.extra_field("limb", nullable=False),
+        ]
     if config.limb_model or config.expert.profile != ("sine",):
         fields.append(schema.extra_field("profile", nullable=False))
     return schema.output_schema(pa.schema(fields)) if len(fields) > 1 else SYNTH_SCHEMA
@@ -70,8 +72,9 @@ def synth_schema(config: SynthConfig) -> pa.Schema:
 LOG_FORMATS = ("csv", "mcap", "mat")
 
 
-def simulated_table(sim: SimulatedTrial, observer: str | None = None,
-                    table_schema: pa.Schema = SYNTH_SCHEMA) -> pa.Table:
+def simulated_table(
+    sim: SimulatedTrial, observer: str | None = None, table_schema: pa.Schema = SYNTH_SCHEMA
+) -> pa.Table:
     """The trials-schema table of one simulated trial (canonical columns, then the extras).
 
     ``observer`` picks the x1_tilde variant of a network trial (its id gets the
@@ -94,18 +97,27 @@ def simulated_table(sim: SimulatedTrial, observer: str | None = None,
         variant = sim.observers[observer]
         signals["x1_tilde"] = variant["x1_tilde"]
         trial = f"{trial}-{observer}"
-        extra.update({
-            "delay_x2_hat_s": from_numpy(sim.network["delay_x2_hat_s"], nan_is_null=True),
-            "delay_x1_tilde_s": from_numpy(variant["delay_x1_tilde_s"], nan_is_null=True),
-            "observer": observer,
-            "delay_12_s": s.delay_12_s,
-            "delay_21_s": s.delay_21_s,
-            "jitter_sd_s": s.jitter_sd_s,
-            "loss_rate": s.loss_rate,
-        })
-    return schema.trial_table(trial_id=trial, axis=s.axis, delay_s=s.delay_s,
-                              k0_nominal=s.k0_nominal, repeat=s.repeat, signals=signals,
-                              extra=extra, table_schema=table_schema)
+        extra.update(
+            {
+                "delay_x2_hat_s": from_numpy(sim.network["delay_x2_hat_s"], nan_is_null=True),
+                "delay_x1_tilde_s": from_numpy(variant["delay_x1_tilde_s"], nan_is_null=True),
+                "observer": observer,
+                "delay_12_s": s.delay_12_s,
+                "delay_21_s": s.delay_21_s,
+                "jitter_sd_s": s.jitter_sd_s,
+                "loss_rate": s.loss_rate,
+            }
+        )
+    return schema.trial_table(
+        trial_id=trial,
+        axis=s.axis,
+        delay_s=s.delay_s,
+        k0_nominal=s.k0_nominal,
+        repeat=s.repeat,
+        signals=signals,
+        extra=extra,
+        table_schema=table_schema,
+    )
 
 
 #: Projected memory of one trial's entry in the protocol's trial list (measured ~300 B).
@@ -138,8 +150,11 @@ class ProtocolSize:
         trial tables in flight, bytes."""
         history = simulator.batch_bytes(config, 1)
         table = self.samples * self.columns * guards.SAMPLE_BYTES
-        return (self.trials * SPEC_BYTES + max(int(simulator.BATCH_BYTES), history)
-                + TABLES_IN_FLIGHT * table)
+        return (
+            self.trials * SPEC_BYTES
+            + max(int(simulator.BATCH_BYTES), history)
+            + TABLES_IN_FLIGHT * table
+        )
 
 
 def protocol_size(config: SynthConfig) -> ProtocolSize:
@@ -148,8 +163,14 @@ def protocol_size(config: SynthConfig) -> ProtocolSize:
     net = config.network
     cells = len(net.jitter_sd_s) * len(net.loss_rate) if net.active else 1
     novices = len(p.limbs) if config.limb_model else len(p.k0)
-    trials = (len(p.axes) * novices * len(config.expert.profile) * len(base_delays(config))
-              * cells * p.repeats)
+    trials = (
+        len(p.axes)
+        * novices
+        * len(config.expert.profile)
+        * len(base_delays(config))
+        * cells
+        * p.repeats
+    )
     tables = trials * (len(net.observers) if net.active else 1)
     return ProtocolSize(trials, tables, config.n_samples, len(synth_schema(config)))
 
@@ -159,8 +180,10 @@ def check_resources(config: SynthConfig, dest: str | Path) -> ProtocolSize:
     memory or whose trials file would not fit on the destination's file system."""
     size = protocol_size(config)
     p = config.protocol
-    what = (f"the protocol ({size.trials:,} trials of {size.samples:,} samples; "
-            f"{p.repeats:,} repeats of {size.trials // p.repeats:,} conditions)")
+    what = (
+        f"the protocol ({size.trials:,} trials of {size.samples:,} samples; "
+        f"{p.repeats:,} repeats of {size.trials // p.repeats:,} conditions)"
+    )
     problem = guards.memory_problem(size.memory_bytes(config), what)
     if problem is None:
         problem = guards.disk_problem(size.output_bytes, dest, what)
@@ -174,8 +197,9 @@ def specs_of(config: SynthConfig) -> list[SimTrialSpec]:
     return trial_specs(config)
 
 
-def iter_synth_trials(config: SynthConfig, jobs: int = 1,
-                      specs: Sequence[SimTrialSpec] | None = None) -> Iterator[pa.Table]:
+def iter_synth_trials(
+    config: SynthConfig, jobs: int = 1, specs: Sequence[SimTrialSpec] | None = None
+) -> Iterator[pa.Table]:
     """Simulate the protocol and yield one trials-schema table per trial, in trial-id order.
 
     ``specs`` restricts the run to some trials (e.g. one regenerated alone);
@@ -196,8 +220,7 @@ def iter_synth_trials(config: SynthConfig, jobs: int = 1,
                 yield simulated_table(sim, observer, table_schema)
 
 
-def _tapped(tables: Iterable[pa.Table], tap: Callable[[pa.Table], object]
-            ) -> Iterator[pa.Table]:
+def _tapped(tables: Iterable[pa.Table], tap: Callable[[pa.Table], object]) -> Iterator[pa.Table]:
     for table in tables:
         tap(table)
         yield table
@@ -205,8 +228,9 @@ def _tapped(tables: Iterable[pa.Table], tap: Callable[[pa.Table], object]
 
 #: Where ``--emit-logs DIR`` writes: each trial's expert and novice logs, the mappings and
 #: the manifests that read them back (:func:`dsest.ingest.emit.emit_logs`).
-LOGS_LAYOUT = publish.Layout(patterns=("*_expert.*", "*_novice.*", "mapping*.toml",
-                                       "manifest*.csv"))
+LOGS_LAYOUT = publish.Layout(
+    patterns=("*_expert.*", "*_novice.*", "mapping*.toml", "manifest*.csv")
+)
 
 
 def synth_file(
@@ -236,25 +260,30 @@ def synth_file(
     order, in the simulation's thread, before the table is written (``dsest run``
     fits the trials there while the writer encodes the previous ones).
     """
-    tableio.check_output(dest, "trials", inputs=[r["path"] for r in inputs if "path" in r],
-                         stdout=stdout)
+    tableio.check_output(
+        dest, "trials", inputs=[r["path"] for r in inputs if "path" in r], stdout=stdout
+    )
     emit = None
     if logs_dir is not None:
         if log_format not in LOG_FORMATS:
-            raise ConfigError(f"must be one of {', '.join(LOG_FORMATS)}, got {log_format!r}",
-                              key="log_format")
+            raise ConfigError(
+                f"must be one of {', '.join(LOG_FORMATS)}, got {log_format!r}", key="log_format"
+            )
         try:
             from dsest.ingest.emit import emit_logs as emit
         except ImportError:
-            raise ConfigError("writing hardware-style logs is not available in this "
-                              "installation (dsest.ingest.emit is missing)",
-                              key="emit_logs") from None
+            raise ConfigError(
+                "writing hardware-style logs is not available in this "
+                "installation (dsest.ingest.emit is missing)",
+                key="emit_logs",
+            ) from None
     size = check_resources(config, dest)  # before the trial list exists
     # Every condition of the protocol is in its first repeat: check them before anything
     # is opened or printed, then say how far we are from the start (a large protocol's
     # trial list takes a while to build).
     one_repeat = dataclasses.replace(
-        config, protocol=dataclasses.replace(config.protocol, repeats=1))
+        config, protocol=dataclasses.replace(config.protocol, repeats=1)
+    )
     check_stability(config.effective(), specs_of(one_repeat))
     total = size.tables
     progress(0, total, "trials")
@@ -268,10 +297,14 @@ def synth_file(
     # trials file: a failure leaves neither, and a user's file where a log would go is
     # refused here, before the simulation starts.
     with contextlib.ExitStack() as stack:
-        logs = (None if emit is None
-                else stack.enter_context(publish.staged_folder(logs_dir, LOGS_LAYOUT)))
-        sink = stack.enter_context(tableio.TableSink(dest, table_schema, meta, stdout=stdout,
-                                                     options=options))
+        logs = (
+            None
+            if emit is None
+            else stack.enter_context(publish.staged_folder(logs_dir, LOGS_LAYOUT))
+        )
+        sink = stack.enter_context(
+            tableio.TableSink(dest, table_schema, meta, stdout=stdout, options=options)
+        )
 
         def written(tables: Iterable[pa.Table]) -> Iterator[pa.Table]:
             nonlocal count

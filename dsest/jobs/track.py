@@ -53,8 +53,18 @@ from dsest.parallel import ordered_map
 from dsest.progress import Progress, no_progress
 
 #: Columns a track reads; the others of OPTIONAL are read when present.
-REQUIRED = ("trial_id", "axis", "delay_s", "k0_nominal", "repeat", "t", "x1", "f1", "x2_hat",
-            "x1_tilde")
+REQUIRED = (
+    "trial_id",
+    "axis",
+    "delay_s",
+    "k0_nominal",
+    "repeat",
+    "t",
+    "x1",
+    "f1",
+    "x2_hat",
+    "x1_tilde",
+)
 OPTIONAL = ("x2", "f2", "k0_true", "k0_schedule")
 #: Read when present with ``model = "kb"`` only.
 OPTIONAL_KB = ("b_true",)
@@ -104,34 +114,45 @@ class TrackConfig:
     def __post_init__(self) -> None:
         unknown = [m for m in self.methods if m not in METHODS]
         if unknown or not self.methods or len(set(self.methods)) != len(self.methods):
-            raise ConfigError(f"unknown or repeated method(s) {', '.join(unknown) or '(none)'};"
-                              f" choose from {', '.join(METHODS)}", key="methods")
+            raise ConfigError(
+                f"unknown or repeated method(s) {', '.join(unknown) or '(none)'};"
+                f" choose from {', '.join(METHODS)}",
+                key="methods",
+            )
         if (self.tau_s is None) == (self.window_s is None):
-            raise ConfigError("set either a forgetting time constant or a window length, "
-                              "not both", key="window_s")
+            raise ConfigError(
+                "set either a forgetting time constant or a window length, not both", key="window_s"
+            )
         if self.tau_s is not None and not self.tau_s > 0:
-            raise ConfigError(f"must be a positive number of seconds (or inf), got {self.tau_s}",
-                              key="tau_s")
+            raise ConfigError(
+                f"must be a positive number of seconds (or inf), got {self.tau_s}", key="tau_s"
+            )
         if self.window_s is not None and not self.window_s > 0:
-            raise ConfigError(f"must be a positive number of seconds, got {self.window_s}",
-                              key="window_s")
+            raise ConfigError(
+                f"must be a positive number of seconds, got {self.window_s}", key="window_s"
+            )
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
-            raise ConfigError(f"must be a positive number of hertz, got {self.rate_hz}",
-                              key="rate_hz")
+            raise ConfigError(
+                f"must be a positive number of hertz, got {self.rate_hz}", key="rate_hz"
+            )
         if not (math.isfinite(self.eps_m) and self.eps_m > 0):
-            raise ConfigError(f"must be a positive number of metres, got {self.eps_m}",
-                              key="eps_m")
+            raise ConfigError(f"must be a positive number of metres, got {self.eps_m}", key="eps_m")
         if not (math.isfinite(self.min_excitation_m) and self.min_excitation_m >= 0):
-            raise ConfigError(f"must be a number of metres >= 0, got {self.min_excitation_m}",
-                              key="min_excitation_m")
+            raise ConfigError(
+                f"must be a number of metres >= 0, got {self.min_excitation_m}",
+                key="min_excitation_m",
+            )
         if self.jobs < 1:
             raise ConfigError(f"must be >= 1, got {self.jobs}", key="jobs")
         if self.idle_timeout_s is not None and not self.idle_timeout_s > 0:
-            raise ConfigError(f"must be a positive number of seconds, got {self.idle_timeout_s}",
-                              key="idle_timeout_s")
+            raise ConfigError(
+                f"must be a positive number of seconds, got {self.idle_timeout_s}",
+                key="idle_timeout_s",
+            )
         if self.offsets not in OFFSETS:
-            raise ConfigError(f"must be one of {', '.join(OFFSETS)}, got {self.offsets!r}",
-                              key="offsets")
+            raise ConfigError(
+                f"must be one of {', '.join(OFFSETS)}, got {self.offsets!r}", key="offsets"
+            )
         check_model(self.model, self.velocity_window_s, self.robot)
 
     @property
@@ -142,17 +163,30 @@ class TrackConfig:
     def horizon_s(self) -> float:
         return float(self.tau_s if self.window_s is None else self.window_s)
 
-    def tracker(self, delay_s: float | None = None, axis: str | None = None,
-                file: str = "", trial: str | None = None) -> TrialTracker:
+    def tracker(
+        self,
+        delay_s: float | None = None,
+        axis: str | None = None,
+        file: str = "",
+        trial: str | None = None,
+    ) -> TrialTracker:
         """A fresh tracker for one trial (``delay_s``: its one-way delay; ``axis``: its
         axis, for the robots' dynamics). Raises :class:`InputError` (``file``, ``trial``)
         when ``robot`` has no dynamics for the axis."""
         robot = robot_of_axis(self.robot, axis, file, trial)
-        return TrialTracker(self.methods, estimator=self.estimator, horizon_s=self.horizon_s,
-                            rate_hz=self.rate_hz, eps_m=self.eps_m,
-                            min_excitation_m=self.min_excitation_m, offsets=self.offsets,
-                            delay_s=delay_s, model=self.model,
-                            velocity_window_s=self.velocity_window_s, robot=robot)
+        return TrialTracker(
+            self.methods,
+            estimator=self.estimator,
+            horizon_s=self.horizon_s,
+            rate_hz=self.rate_hz,
+            eps_m=self.eps_m,
+            min_excitation_m=self.min_excitation_m,
+            offsets=self.offsets,
+            delay_s=delay_s,
+            model=self.model,
+            velocity_window_s=self.velocity_window_s,
+            robot=robot,
+        )
 
     @property
     def schema(self) -> pa.Schema:
@@ -167,22 +201,34 @@ class TrackConfig:
         """
         rows = (span_s * self.rate_hz + 1) * len(self.methods)
         need = guards.grid_bytes(rows, columns=_GRID_COLUMNS + 3 * (self.model == "kb"))
-        problem = guards.memory_problem(need, f"the output grid of trial {trial!r} in {file} "
-                                              f"({span_s:g} s at {self.rate_hz:g} Hz)")
+        problem = guards.memory_problem(
+            need,
+            f"the output grid of trial {trial!r} in {file} ({span_s:g} s at {self.rate_hz:g} Hz)",
+        )
         if problem is not None:
             raise ConfigError(f"{problem}; lower the output rate", key="rate_hz")
 
     def record(self, follow: bool) -> dict[str, Any]:
         """The resolved configuration for the provenance (JSON-safe: inf as a string; the
         model's keys only with kb, so that a stiffness-only run records what it always did)."""
+
         def num(v):
             return None if v is None else (str(v) if math.isinf(v) else v)
-        out = {"methods": list(self.methods), "estimator": self.estimator,
-               "tau_s": num(self.tau_s), "window_s": num(self.window_s),
-               "rate_hz": self.rate_hz, "eps_m": self.eps_m,
-               "min_excitation_m": self.min_excitation_m, "jobs": self.jobs,
-               "follow": follow, "idle_timeout_s": self.idle_timeout_s,
-               "reference": self.reference, "offsets": self.offsets}
+
+        out = {
+            "methods": list(self.methods),
+            "estimator": self.estimator,
+            "tau_s": num(self.tau_s),
+            "window_s": num(self.window_s),
+            "rate_hz": self.rate_hz,
+            "eps_m": self.eps_m,
+            "min_excitation_m": self.min_excitation_m,
+            "jobs": self.jobs,
+            "follow": follow,
+            "idle_timeout_s": self.idle_timeout_s,
+            "reference": self.reference,
+            "offsets": self.offsets,
+        }
         return {**out, **model_record(self.model, self.velocity_window_s, self.robot)}
 
     def wants_reference(self, names: list[str]) -> bool:
@@ -207,9 +253,15 @@ class TrialKeys:
     def of(cls, table: pa.Table) -> TrialKeys:
         def first(name):
             return table.column(name)[0].as_py() if name in table.column_names else None
-        return cls(trial_id=str(first("trial_id")), axis=first("axis"),
-                   delay_s=float(first("delay_s")), k0_nominal=first("k0_nominal"),
-                   repeat=first("repeat"), k0_schedule=first("k0_schedule"))
+
+        return cls(
+            trial_id=str(first("trial_id")),
+            axis=first("axis"),
+            delay_s=float(first("delay_s")),
+            k0_nominal=first("k0_nominal"),
+            repeat=first("repeat"),
+            k0_schedule=first("k0_schedule"),
+        )
 
 
 @functools.lru_cache(maxsize=32)
@@ -219,8 +271,9 @@ def _tiled_strings(names: tuple[str, ...], repeats: int) -> pa.Array:
     lengths = np.tile(np.array([len(d) for d in data], dtype=np.int32), repeats)
     offsets = np.zeros(lengths.size + 1, dtype=np.int32)
     np.cumsum(lengths, out=offsets[1:])
-    return pa.StringArray.from_buffers(lengths.size, pa.py_buffer(offsets),
-                                       pa.py_buffer(b"".join(data) * repeats))
+    return pa.StringArray.from_buffers(
+        lengths.size, pa.py_buffer(offsets), pa.py_buffer(b"".join(data) * repeats)
+    )
 
 
 def tracks_table(keys: TrialKeys, rows: GridRows, config: TrackConfig) -> pa.Table:
@@ -244,12 +297,14 @@ def tracks_table(keys: TrialKeys, rows: GridRows, config: TrackConfig) -> pa.Tab
     if config.model == "kb":
         none = np.full(rows.size, np.nan)
         columns += [
-            from_numpy(rows.b_hat.T.ravel() if rows.b_hat is not None
-                       else np.full(n, np.nan), nan_is_null=True),
-            from_numpy(np.repeat(none if rows.b_ref is None else rows.b_ref, m),
-                       nan_is_null=True),
-            from_numpy(np.repeat(none if rows.b_true is None else rows.b_true, m),
-                       nan_is_null=True),
+            from_numpy(
+                rows.b_hat.T.ravel() if rows.b_hat is not None else np.full(n, np.nan),
+                nan_is_null=True,
+            ),
+            from_numpy(np.repeat(none if rows.b_ref is None else rows.b_ref, m), nan_is_null=True),
+            from_numpy(
+                np.repeat(none if rows.b_true is None else rows.b_true, m), nan_is_null=True
+            ),
         ]
     columns += [
         # A diagnostic: to the millisecond, which also lets Parquet compress it.
@@ -261,8 +316,11 @@ def tracks_table(keys: TrialKeys, rows: GridRows, config: TrackConfig) -> pa.Tab
 
 
 def _signals(table: pa.Table) -> dict[str, np.ndarray | None]:
-    return {name: schema.signal_array(table, name) if schema.has_signal(table, name) else None
-            for name in _SIGNALS if name in table.column_names}
+    return {
+        name: schema.signal_array(table, name) if schema.has_signal(table, name) else None
+        for name in _SIGNALS
+        if name in table.column_names
+    }
 
 
 def _check_truths(table: pa.Table, file: str, trial: str) -> None:
@@ -278,14 +336,17 @@ def _check_truth(table: pa.Table, file: str, trial: str, column: str) -> None:
     if data.null_count == len(data):
         return
     if data.null_count:
-        raise InputError(f"{data.null_count} null value(s)", file=file, trial=trial,
-                         column=column)
+        raise InputError(f"{data.null_count} null value(s)", file=file, trial=trial, column=column)
     values = schema.signal_array(table, column)
     bad = ~np.isfinite(values)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise InputError(f"non-finite value {values[i]} at row {i} of the trial", file=file,
-                         trial=trial, column=column)
+        raise InputError(
+            f"non-finite value {values[i]} at row {i} of the trial",
+            file=file,
+            trial=trial,
+            column=column,
+        )
 
 
 def _columns(names: list[str], config: TrackConfig) -> list[str]:
@@ -295,8 +356,13 @@ def _columns(names: list[str], config: TrackConfig) -> list[str]:
     return list(REQUIRED) + [c for c in optional if c in names and c not in skip]
 
 
-def _tracked_rows(tracker: TrialTracker, signals: dict[str, np.ndarray | None], file: str,
-                  trial: str, finish: bool = False) -> GridRows:
+def _tracked_rows(
+    tracker: TrialTracker,
+    signals: dict[str, np.ndarray | None],
+    file: str,
+    trial: str,
+    finish: bool = False,
+) -> GridRows:
     """``tracker.update(signals)`` (or ``tracker.finish()``), a non-uniform sampling of a kb
     track's velocities raised as the trial's :class:`InputError` on ``t``."""
     try:
@@ -317,10 +383,17 @@ def concat_rows(parts: list[GridRows]) -> GridRows:
     def optional(name: str, axis: int) -> np.ndarray | None:
         return None if getattr(parts[0], name) is None else cat(name, axis)
 
-    return GridRows(t=cat("t", 0), k_hat=cat("k_hat", 1), memory_s=cat("memory_s", 1),
-                    stale_s=cat("stale_s", 1), k0_true=cat("k0_true", 0),
-                    k_ref=cat("k_ref", 0), b_hat=optional("b_hat", 1),
-                    b_ref=optional("b_ref", 0), b_true=optional("b_true", 0))
+    return GridRows(
+        t=cat("t", 0),
+        k_hat=cat("k_hat", 1),
+        memory_s=cat("memory_s", 1),
+        stale_s=cat("stale_s", 1),
+        k0_true=cat("k0_true", 0),
+        k_ref=cat("k_ref", 0),
+        b_hat=optional("b_hat", 1),
+        b_ref=optional("b_ref", 0),
+        b_true=optional("b_true", 0),
+    )
 
 
 def _track_trial(table: pa.Table, file: str, config: TrackConfig) -> TrialTrack:
@@ -335,48 +408,76 @@ def _track_trial(table: pa.Table, file: str, config: TrackConfig) -> TrialTrack:
     tracker = config.tracker(keys.delay_s, keys.axis, file, keys.trial_id)
     rows = _tracked_rows(tracker, signals, file, keys.trial_id)
     if config.model == "kb":
-        rows = concat_rows([rows, _tracked_rows(tracker, signals, file, keys.trial_id,
-                                                finish=True)])
+        rows = concat_rows(
+            [rows, _tracked_rows(tracker, signals, file, keys.trial_id, finish=True)]
+        )
     x2_hat = signals["x2_hat"]
     assert x2_hat is not None
-    messages = null_track_warnings(keys.trial_id, config, rows.size,
-                                   np.count_nonzero(np.isfinite(rows.k_hat), axis=1))
-    messages += motion_warnings(keys.trial_id, config.methods, x2_hat, keys.delay_s,
-                                float(t[-1] - t[0]))
+    messages = null_track_warnings(
+        keys.trial_id, config, rows.size, np.count_nonzero(np.isfinite(rows.k_hat), axis=1)
+    )
+    messages += motion_warnings(
+        keys.trial_id, config.methods, x2_hat, keys.delay_s, float(t[-1] - t[0])
+    )
     return tracks_table(keys, rows, config), messages
 
 
-def null_track_warnings(trial_id: str, config: TrackConfig, times: int,
-                        estimated: Sequence[int] | np.ndarray) -> list[str]:
+def null_track_warnings(
+    trial_id: str, config: TrackConfig, times: int, estimated: Sequence[int] | np.ndarray
+) -> list[str]:
     """The warnings of a trial whose track is null throughout, per method, worded as
     ``dsest estimate`` words a null estimate (:func:`~dsest.estimators.diagnostics.
     null_warning`). ``times``: the output times of the trial; ``estimated``: per method of
     ``config.methods``, how many of them have a k_hat."""
-    return [null_warning(trial_id, method, f"k_hat(t) is null at all {times} output times: "
-                         "its regressor never reached the excitation threshold "
-                         f"min_excitation_m = {config.min_excitation_m:g} m (--min-excitation):"
-                         " too little motion")
-            for method, n in zip(config.methods, estimated, strict=True)
-            if times and not n]
+    return [
+        null_warning(
+            trial_id,
+            method,
+            f"k_hat(t) is null at all {times} output times: "
+            "its regressor never reached the excitation threshold "
+            f"min_excitation_m = {config.min_excitation_m:g} m (--min-excitation):"
+            " too little motion",
+        )
+        for method, n in zip(config.methods, estimated, strict=True)
+        if times and not n
+    ]
 
 
-def motion_warnings(trial_id: str, methods: Sequence[str], x2_hat: np.ndarray,
-                    delay_s: float, duration_s: float) -> list[str]:
+def motion_warnings(
+    trial_id: str, methods: Sequence[str], x2_hat: np.ndarray, delay_s: float, duration_s: float
+) -> list[str]:
     """The warnings of ``dsest estimate``'s motion flags of a trial (``low_excitation``,
     ``delay_vs_duration``: :func:`~dsest.estimators.diagnostics.trial_flags` on the whole
     trial's ``x2_hat``, m), one line per method, in its wording
     (:func:`dsest.jobs.estimate.flag_warnings`)."""
     with np.errstate(all="ignore"):
         motion = movement_cycles(x2_hat)
-    flags = ",".join(trial_flags(None, cycles=motion.count, range_m=motion.range_m,
-                                 delay_s=delay_s, duration_s=duration_s))
-    return flag_warnings({"trial_id": trial_id, "method": method, "flags": flags,
-                          "cycles": motion.count, "disp_range_m": motion.range_m,
-                          "delay_s": delay_s, "duration_s": duration_s} for method in methods)
+    flags = ",".join(
+        trial_flags(
+            None,
+            cycles=motion.count,
+            range_m=motion.range_m,
+            delay_s=delay_s,
+            duration_s=duration_s,
+        )
+    )
+    return flag_warnings(
+        {
+            "trial_id": trial_id,
+            "method": method,
+            "flags": flags,
+            "cycles": motion.count,
+            "disp_range_m": motion.range_m,
+            "delay_s": delay_s,
+            "duration_s": duration_s,
+        }
+        for method in methods
+    )
 
 
-def _metadata(source_prov: dict | None, command: str, config: TrackConfig,
-              inputs: list[dict], follow: bool) -> dict[bytes, bytes]:
+def _metadata(
+    source_prov: dict | None, command: str, config: TrackConfig, inputs: list[dict], follow: bool
+) -> dict[bytes, bytes]:
     step = provenance.step("track", command, config.record(follow), inputs)
     return provenance.encode(provenance.extend(source_prov, "tracks", step))
 
@@ -418,8 +519,15 @@ def track_file(
     columns = _columns(source.schema.names, config)
     total = trial_total(source) if tracked is None else len(tracked)
     from_file = str(src) != tableio.STDIO
-    output = _Output(dest, source, command, config, stdout, hashing=from_file,
-                     stream_early=from_file and str(dest) != tableio.STDIO)
+    output = _Output(
+        dest,
+        source,
+        command,
+        config,
+        stdout,
+        hashing=from_file,
+        stream_early=from_file and str(dest) != tableio.STDIO,
+    )
     warnings: list[str] = []
     with output:
         count = 0
@@ -548,16 +656,21 @@ class _Output:
             self.sink.__exit__(exc_type, exc, tb)
 
 
-def _tracked(source: tableio.TableSource, columns: list[str], config: TrackConfig,
-             row_groups: range | None = None) -> Iterator[TrialTrack]:
+def _tracked(
+    source: tableio.TableSource,
+    columns: list[str],
+    config: TrackConfig,
+    row_groups: range | None = None,
+) -> Iterator[TrialTrack]:
     """Tracks and warnings per trial, in file order (of ``row_groups`` only, if given);
     ``jobs > 1`` tracks that many trials at once."""
     # One reading thread: concurrent read_row_group calls on one ParquetFile can fail
     # ("ReadRangeCache did not find matching cache entry"); the tracking is what runs on
     # ``jobs`` threads.
     trials = source.iter_trials(columns, jobs=1, row_groups=row_groups)
-    yield from ordered_map(lambda table: _track_trial(table, source.name, config), trials,
-                           config.jobs)
+    yield from ordered_map(
+        lambda table: _track_trial(table, source.name, config), trials, config.jobs
+    )
 
 
 # --- follow mode -------------------------------------------------------------------------
@@ -610,13 +723,20 @@ def _checked(chunk: pa.Table, name: str, cur: _Current) -> pa.Table | None:
         schema.validate_trial(probe, name, required=present)
         _check_truths(probe, name, tid)
     except InputError as exc:
-        raise InputError(re.sub(r"at row (\d+)", lambda m: f"at row {int(m.group(1)) + offset}",
-                                exc.problem), file=exc.file, trial=exc.trial,
-                         column=exc.column) from None
+        raise InputError(
+            re.sub(r"at row (\d+)", lambda m: f"at row {int(m.group(1)) + offset}", exc.problem),
+            file=exc.file,
+            trial=exc.trial,
+            column=exc.column,
+        ) from None
     delay = probe.column("delay_s")
     if delay.null_count or len(delay.unique()) != 1 or delay[0].as_py() != cur.first["delay_s"]:
-        raise InputError(f"not constant within the trial (first value {cur.first['delay_s']!r})",
-                         file=name, trial=tid, column="delay_s")
+        raise InputError(
+            f"not constant within the trial (first value {cur.first['delay_s']!r})",
+            file=name,
+            trial=tid,
+            column="delay_s",
+        )
     cur.last = rows.slice(rows.num_rows - 1)
     return rows
 
@@ -658,8 +778,11 @@ def follow_stream(
             raise InputError("the input is empty", file=name)
         fmt = tableio.sniff(head)
         if fmt != "arrow_stream":
-            raise InputError(f"--follow needs an Arrow IPC stream, this is {fmt or 'unknown'}"
-                             " (use dsest track without --follow)", file=name)
+            raise InputError(
+                f"--follow needs an Arrow IPC stream, this is {fmt or 'unknown'}"
+                " (use dsest track without --follow)",
+                file=name,
+            )
         try:
             reader = ipc.open_stream(tableio.PrefixedInput(head, live))
         except (pa.ArrowInvalid, OSError) as exc:
@@ -687,8 +810,11 @@ def _follow(reader, name, config, sink, live_out, out_stream, progress, warn) ->
     def finish(c: _Current) -> None:
         nonlocal count
         if c.rows < 2:
-            raise InputError(f"has {c.rows + (c.pending is not None)} sample(s); at least 2 "
-                             "are needed", file=name, trial=c.keys.trial_id)
+            raise InputError(
+                f"has {c.rows + (c.pending is not None)} sample(s); at least 2 are needed",
+                file=name,
+                trial=c.keys.trial_id,
+            )
         _check_delay(c, name)
         last = _tracked_rows(c.tracker, {}, name, c.keys.trial_id, finish=True)
         if last.size:
@@ -717,8 +843,7 @@ def _follow(reader, name, config, sink, live_out, out_stream, progress, warn) ->
         except StopIteration:
             break
         except (pa.ArrowInvalid, OSError) as exc:
-            raise InputError(f"cannot read the stream: {exc}".splitlines()[0],
-                             file=name) from exc
+            raise InputError(f"cannot read the stream: {exc}".splitlines()[0], file=name) from exc
         table = pa.Table.from_batches([batch]).select(wanted)
         if table.num_rows == 0:
             continue
@@ -727,20 +852,29 @@ def _follow(reader, name, config, sink, live_out, out_stream, progress, warn) ->
                 if cur is not None:
                     finish(cur)
                 if tid in seen:
-                    raise InputError("rows of this trial are not contiguous (sort by trial_id, "
-                                     "then t)", file=name, trial=tid, column="trial_id")
+                    raise InputError(
+                        "rows of this trial are not contiguous (sort by trial_id, then t)",
+                        file=name,
+                        trial=tid,
+                        column="trial_id",
+                    )
                 seen.add(tid)
-                first = {c: chunk.column(c)[0].as_py() for c in
-                         ("axis", "delay_s", "k0_nominal", "repeat", "k0_schedule")
-                         if c in chunk.column_names}
+                first = {
+                    c: chunk.column(c)[0].as_py()
+                    for c in ("axis", "delay_s", "k0_nominal", "repeat", "k0_schedule")
+                    if c in chunk.column_names
+                }
                 first.update({f"has_{c}": schema.has_signal(chunk, c) for c in _RECORDED})
                 delay = first["delay_s"]
                 if not (isinstance(delay, float) and math.isfinite(delay) and delay >= 0):
-                    raise InputError(f"is {delay}; must be finite and >= 0", file=name,
-                                     trial=tid, column="delay_s")
+                    raise InputError(
+                        f"is {delay}; must be finite and >= 0",
+                        file=name,
+                        trial=tid,
+                        column="delay_s",
+                    )
                 keys = TrialKeys.of(chunk)
-                cur = _Current(keys, config.tracker(keys.delay_s, keys.axis, name, tid),
-                               first)
+                cur = _Current(keys, config.tracker(keys.delay_s, keys.axis, name, tid), first)
             checked = _checked(chunk, name, cur)
             if checked is None:
                 continue
@@ -752,8 +886,11 @@ def _follow(reader, name, config, sink, live_out, out_stream, progress, warn) ->
                 if not cur.first[f"has_{col}"]:
                     signals.pop(col, None)
             t = signals["t"]
-            config.check_grid(float(t[-1] - max(cur.t_last, t[0])), name,  # type: ignore[index]
-                              cur.keys.trial_id)
+            config.check_grid(
+                float(t[-1] - max(cur.t_last, t[0])),
+                name,  # type: ignore[index]
+                cur.keys.trial_id,
+            )
             rows = _tracked_rows(cur.tracker, signals, name, cur.keys.trial_id)
             cur.t_last = float(signals["t"][-1])
             cur.rows += chunk.num_rows

@@ -31,9 +31,15 @@ class Series:
         return self if offset_s == 0.0 else Series(self.t + offset_s, self.v)
 
 
-def check_times(t: np.ndarray, file: str, key: str, *, sort: bool = False,
-                values: Sequence[np.ndarray] = (), describe: Callable[[int], str] | None = None
-                ) -> tuple[np.ndarray, list[np.ndarray]]:
+def check_times(
+    t: np.ndarray,
+    file: str,
+    key: str,
+    *,
+    sort: bool = False,
+    values: Sequence[np.ndarray] = (),
+    describe: Callable[[int], str] | None = None,
+) -> tuple[np.ndarray, list[np.ndarray]]:
     """Check timestamps ``t`` (s) of one channel and return them with ``values``, sorted.
 
     Non-finite timestamps and duplicates are an :class:`InputError`. With
@@ -63,15 +69,26 @@ def check_times(t: np.ndarray, file: str, key: str, *, sort: bool = False,
         i = int(np.flatnonzero(steps <= 0)[0])
         j, k = (i, i + 1) if order is None else (int(order[i]), int(order[i + 1]))
         if steps[i] == 0:
-            raise InputError(f"{key}: duplicate timestamp {float(t[i])!r} s at {describe(j)} and "
-                             f"{describe(k)}", file=file)
-        raise InputError(f"{key}: timestamps go backwards at {describe(k)} ({float(t[i + 1])!r} s "
-                         f"after {float(t[i])!r} s)", file=file)
+            raise InputError(
+                f"{key}: duplicate timestamp {float(t[i])!r} s at {describe(j)} and {describe(k)}",
+                file=file,
+            )
+        raise InputError(
+            f"{key}: timestamps go backwards at {describe(k)} ({float(t[i + 1])!r} s "
+            f"after {float(t[i])!r} s)",
+            file=file,
+        )
     return t, list(values)
 
 
-def _check_span(t: np.ndarray, steps: np.ndarray, file: str, key: str,
-                describe: Callable[[int], str], order: np.ndarray | None) -> None:
+def _check_span(
+    t: np.ndarray,
+    steps: np.ndarray,
+    file: str,
+    key: str,
+    describe: Callable[[int], str],
+    order: np.ndarray | None,
+) -> None:
     """Refuse a channel whose time span, sampled at its own median interval, would not fit
     in memory: a timestamp far beyond the others (named with its row and value)."""
     if t.size < 3:
@@ -86,14 +103,21 @@ def _check_span(t: np.ndarray, steps: np.ndarray, file: str, key: str,
         return
     i = int(np.argmax(np.abs(steps))) + 1  # the sample after the largest jump
     row = i if order is None else int(order[i])
-    raise InputError(f"{key}: timestamp {float(t[i]):.6g} s at {describe(row)} is "
-                     f"{float(steps[i - 1]):.3g} s from the sample before it (median interval "
-                     f"{dt:.3g} s): {problem}; check the time column and its unit", file=file)
+    raise InputError(
+        f"{key}: timestamp {float(t[i]):.6g} s at {describe(row)} is "
+        f"{float(steps[i - 1]):.3g} s from the sample before it (median interval "
+        f"{dt:.3g} s): {problem}; check the time column and its unit",
+        file=file,
+    )
 
 
-def check_values(values: np.ndarray, spec: ChannelSpec, file: str,
-                 describe: Callable[[int], str] | None = None,
-                 integer: bool | None = None) -> np.ndarray:
+def check_values(
+    values: np.ndarray,
+    spec: ChannelSpec,
+    file: str,
+    describe: Callable[[int], str] | None = None,
+    integer: bool | None = None,
+) -> np.ndarray:
     """Check that a channel's raw values are finite and convert them to SI units (float64).
 
     Integer values (``integer``: whether the log holds the channel as integers; None: from
@@ -112,16 +136,19 @@ def check_values(values: np.ndarray, spec: ChannelSpec, file: str,
     bad = ~np.isfinite(values)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise InputError(f"mapping key {spec.key}: non-finite value {values[i]} at "
-                         f"{describe(i)}", file=file)
+        raise InputError(
+            f"mapping key {spec.key}: non-finite value {values[i]} at {describe(i)}", file=file
+        )
     with np.errstate(over="ignore", invalid="ignore"):  # checked below, no warning line
         si = spec.to_si(values)
     bad = ~np.isfinite(si)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise InputError(f"mapping key {spec.key}: value {values[i]:.6g} at {describe(i)} "
-                         f"overflows in SI units (scale {spec.scale:g}, offset {spec.offset:g})",
-                         file=file)
+        raise InputError(
+            f"mapping key {spec.key}: value {values[i]:.6g} at {describe(i)} "
+            f"overflows in SI units (scale {spec.scale:g}, offset {spec.offset:g})",
+            file=file,
+        )
     return si
 
 
@@ -177,8 +204,7 @@ def resolve(obj: Any, path: tuple[str | int, ...]) -> Any:
                 obj = obj[part]
             except (IndexError, KeyError, TypeError) as exc:
                 n = len(obj) if hasattr(obj, "__len__") else None
-                raise PathError(f"[{part}]", None if n is None else [f"{n} element(s)"]) \
-                    from exc
+                raise PathError(f"[{part}]", None if n is None else [f"{n} element(s)"]) from exc
             continue
         if isinstance(obj, dict):
             if part not in obj:
@@ -206,7 +232,8 @@ def describe_value(value: Any) -> str:
 def is_number(value: Any) -> bool:
     """A real number that is not a bool."""
     return isinstance(value, int | float | np.integer | np.floating) and not isinstance(
-        value, bool | np.bool_)
+        value, bool | np.bool_
+    )
 
 
 #: Field names (seconds, nanoseconds) of a ROS time: ROS 2 ``builtin_interfaces/msg/Time``
@@ -219,8 +246,10 @@ def time_fields(value: Any) -> tuple[str, str] | None:
     if isinstance(value, dict):
         get = value.get
     else:
+
         def get(k, obj=value):
             return getattr(obj, k, None)
+
     for s, ns in TIME_FIELDS:
         if is_number(get(s)) and is_number(get(ns)):
             return s, ns

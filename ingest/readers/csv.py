@@ -47,8 +47,9 @@ def _check_columns(path: Path, source: SourceSpec, wanted: dict[str, str]) -> No
     for column, key in wanted.items():
         if column not in header:
             shown = name_list(header)
-            raise InputError(f"mapping key {key}: no column {column!r} in the file (columns: "
-                             f"{shown})", file=path)
+            raise InputError(
+                f"mapping key {key}: no column {column!r} in the file (columns: {shown})", file=path
+            )
 
 
 def _first_line(exc: BaseException) -> str:
@@ -58,21 +59,26 @@ def _first_line(exc: BaseException) -> str:
     return excerpt(lines[0]) if lines else type(exc).__name__
 
 
-def _diagnose(path: Path, source: SourceSpec, columns: dict[str, str],
-              exc: BaseException) -> InputError:
+def _diagnose(
+    path: Path, source: SourceSpec, columns: dict[str, str], exc: BaseException
+) -> InputError:
     """Find the first value that is not a number in one of ``columns`` (name -> mapping key)."""
     for column, key in columns.items():
         try:
-            text = pl.read_csv(path, columns=[column], schema_overrides={column: pl.String},
-                               **_options(source)).to_series()
+            text = pl.read_csv(
+                path, columns=[column], schema_overrides={column: pl.String}, **_options(source)
+            ).to_series()
         except (pl.exceptions.PolarsError, OSError):
             continue
         parsed = text.cast(pl.Float64, strict=False)
         bad = (parsed.is_null() & text.is_not_null()).arg_true()
         if len(bad):
             i = int(bad[0])
-            return InputError(f"mapping key {key}: column {column!r} has a value that is not a "
-                              f"number, {excerpt(str(text[i]))}, at {_row(i)}", file=path)
+            return InputError(
+                f"mapping key {key}: column {column!r} has a value that is not a "
+                f"number, {excerpt(str(text[i]))}, at {_row(i)}",
+                file=path,
+            )
     return InputError(f"cannot parse the CSV file: {_first_line(exc)}", file=path)
 
 
@@ -88,13 +94,16 @@ def read(path: Path, source: SourceSpec) -> dict[str, Series]:
         wanted.setdefault(spec.column, spec.key + ".column")
     names = list(wanted)
     try:
-        frame = pl.read_csv(path, columns=names,
-                            schema_overrides={c: pl.Float64 for c in names},
-                            **_options(source))
+        frame = pl.read_csv(
+            path, columns=names, schema_overrides={c: pl.Float64 for c in names}, **_options(source)
+        )
     except pl.exceptions.ColumnNotFoundError:
         frame = None
-    except (pl.exceptions.ComputeError, pl.exceptions.InvalidOperationError,
-            pl.exceptions.SchemaError) as exc:
+    except (
+        pl.exceptions.ComputeError,
+        pl.exceptions.InvalidOperationError,
+        pl.exceptions.SchemaError,
+    ) as exc:
         _check_columns(path, source, wanted)
         raise _diagnose(path, source, wanted, exc) from exc
     except pl.exceptions.NoDataError as exc:
@@ -115,18 +124,28 @@ def read(path: Path, source: SourceSpec) -> dict[str, Series]:
     for column, key in wanted.items():
         if frame[column].null_count():
             i = int(frame[column].is_null().arg_true()[0])
-            raise InputError(f"mapping key {key}: column {column!r} is empty at {_row(i)}",
-                             file=path)
+            raise InputError(
+                f"mapping key {key}: column {column!r} is empty at {_row(i)}", file=path
+            )
     raw_t = frame[source.time.column].to_numpy()
-    t, _ = check_times(raw_t * source.time.seconds_per_unit, str(path), source.time.key,
-                       describe=_row)
+    t, _ = check_times(
+        raw_t * source.time.seconds_per_unit, str(path), source.time.key, describe=_row
+    )
     integers = _integer_columns(path, source, frame.height)
     out: dict[str, Series] = {}
     for name, spec in source.channels.items():
         assert spec.column is not None
         values = frame[spec.column].to_numpy()
-        out[name] = Series(t, check_values(np.asarray(values, dtype=np.float64), spec,
-                                           str(path), _row, integer=spec.column in integers))
+        out[name] = Series(
+            t,
+            check_values(
+                np.asarray(values, dtype=np.float64),
+                spec,
+                str(path),
+                _row,
+                integer=spec.column in integers,
+            ),
+        )
     return out
 
 
@@ -139,13 +158,23 @@ def _integer_columns(path: Path, source: SourceSpec, rows: int) -> set[str]:
     ``scale``: :meth:`~dsest.ingest.mapping.ChannelSpec.integer_problem`) whose first
     ``rows`` cells are all written as integers. Read as text again: a float64 column
     cannot tell ``12`` from ``12.0``."""
-    columns = sorted({spec.column for spec in source.channels.values()
-                      if spec.column is not None and spec.integer_problem() is not None})
+    columns = sorted(
+        {
+            spec.column
+            for spec in source.channels.values()
+            if spec.column is not None and spec.integer_problem() is not None
+        }
+    )
     if not columns:
         return set()
     try:
-        text = pl.read_csv(path, columns=columns, n_rows=rows,
-                           schema_overrides={c: pl.String for c in columns}, **_options(source))
+        text = pl.read_csv(
+            path,
+            columns=columns,
+            n_rows=rows,
+            schema_overrides={c: pl.String for c in columns},
+            **_options(source),
+        )
     except (pl.exceptions.PolarsError, OSError) as exc:
         raise InputError(f"cannot read the CSV file: {_first_line(exc)}", file=path) from exc
     return {c for c in columns if text[c].str.contains(_INTEGER).all()}

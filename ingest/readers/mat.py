@@ -48,10 +48,22 @@ def _load(path: Path, names: list[str]) -> dict[str, Any]:
         return mat_v73.load(path, names)
     try:
         return loadmat(path, simplify_cells=True, variable_names=names)
-    except (MatReadError, ValueError, TypeError, OSError, EOFError, zlib.error, struct.error,
-            KeyError, IndexError, AttributeError) as exc:
-        raise InputError(f"not a readable MATLAB .mat file ({type(exc).__name__}: "
-                         f"{excerpt(str(exc))})", file=path) from exc
+    except (
+        MatReadError,
+        ValueError,
+        TypeError,
+        OSError,
+        EOFError,
+        zlib.error,
+        struct.error,
+        KeyError,
+        IndexError,
+        AttributeError,
+    ) as exc:
+        raise InputError(
+            f"not a readable MATLAB .mat file ({type(exc).__name__}: {excerpt(str(exc))})",
+            file=path,
+        ) from exc
 
 
 def _variables(path: Path) -> list[str]:
@@ -95,39 +107,45 @@ def _walk(data: dict[str, Any], text: str, key: str, path: Path) -> Any:
                 obj = obj.flat[part]
             else:
                 n = len(obj) if isinstance(obj, list | tuple | np.ndarray) else 1
-                raise _fail(key, f"{done} has {n} element(s); index {part + 1} (1-based) is "
-                                 "out of range", path)
+                raise _fail(
+                    key,
+                    f"{done} has {n} element(s); index {part + 1} (1-based) is out of range",
+                    path,
+                )
             done += f"({part + 1})"
             continue
         if not isinstance(obj, dict):
             raise _fail(key, f"{done} is not a struct, so it has no field {part!r}", path)
         if part not in obj:
-            raise _fail(key, f"struct {done} has no field {part!r} (fields: "
-                             f"{_names(obj)})", path)
+            raise _fail(key, f"struct {done} has no field {part!r} (fields: {_names(obj)})", path)
         obj = obj[part]
         done += f".{part}"
     return obj
 
 
-def _numeric(value: Any, key: str, what: str, path: Path,
-             keep_integers: bool = False) -> np.ndarray:
+def _numeric(
+    value: Any, key: str, what: str, path: Path, keep_integers: bool = False
+) -> np.ndarray:
     """``value`` as a float64 array (``keep_integers``: an integer array stays one, so that
     :func:`check_values` can tell); InputError for a struct or a non-numeric array."""
     if isinstance(value, dict):
-        raise _fail(key, f"{what} is a struct (fields: {_names(value)}); name a numeric "
-                         "field", path)
+        raise _fail(
+            key, f"{what} is a struct (fields: {_names(value)}); name a numeric field", path
+        )
     arr = np.asarray(value) if not isinstance(value, np.ndarray) else value
     if arr.dtype == object or arr.dtype.kind not in "iuf":
         kind = {"U": "text", "S": "text", "b": "logical", "c": "complex", "O": "a cell array"}
-        raise _fail(key, f"{what} is not numeric ({kind.get(arr.dtype.kind, str(arr.dtype))})",
-                    path)
+        raise _fail(
+            key, f"{what} is not numeric ({kind.get(arr.dtype.kind, str(arr.dtype))})", path
+        )
     if keep_integers and arr.dtype.kind in "iu":
         return arr
     return arr.astype(np.float64, copy=False)
 
 
-def _column(arr: np.ndarray, index: int | None, n_time: int | None, key: str, what: str,
-            path: Path) -> np.ndarray:
+def _column(
+    arr: np.ndarray, index: int | None, n_time: int | None, key: str, what: str, path: Path
+) -> np.ndarray:
     """One sample per row: pick ``index`` of a matrix (transposing it if needed)."""
     if arr.ndim == 0:
         arr = arr.reshape(1)
@@ -136,18 +154,27 @@ def _column(arr: np.ndarray, index: int | None, n_time: int | None, key: str, wh
             raise _fail(key, f"{what} is a vector; index {index} needs a matrix", path)
         return arr
     if arr.ndim > 2:
-        raise _fail(key, f"{what} has {arr.ndim} dimensions {arr.shape}; expected a vector or "
-                         "a matrix with one sample per row", path)
+        raise _fail(
+            key,
+            f"{what} has {arr.ndim} dimensions {arr.shape}; expected a vector or "
+            "a matrix with one sample per row",
+            path,
+        )
     if n_time is not None and arr.shape[0] != n_time and arr.shape[1] == n_time:
         arr = arr.T
     if index is None:
         if arr.shape[1] != 1:
-            raise _fail(key, f"{what} is a {arr.shape[0]}x{arr.shape[1]} matrix; give index "
-                             "(0-based column) to pick one signal", path)
+            raise _fail(
+                key,
+                f"{what} is a {arr.shape[0]}x{arr.shape[1]} matrix; give index "
+                "(0-based column) to pick one signal",
+                path,
+            )
         index = 0
     if index >= arr.shape[1]:
-        raise _fail(key, f"{what} has {arr.shape[1]} column(s); index {index} is out of "
-                         "range", path)
+        raise _fail(
+            key, f"{what} has {arr.shape[1]} column(s); index {index} is out of range", path
+        )
     return arr[:, index]
 
 
@@ -156,30 +183,41 @@ def _scope_signal(obj: dict[str, Any], spec: ChannelSpec, path: Path) -> Any:
     if isinstance(signals, dict):
         signals = [signals]
     if not isinstance(signals, list | tuple) or not all(isinstance(s, dict) for s in signals):
-        raise _fail(spec.key + ".variable", f"{spec.variable}.signals is not a struct array",
-                    path)
+        raise _fail(spec.key + ".variable", f"{spec.variable}.signals is not a struct array", path)
     choice = spec.signal
     if choice is None:
         if len(signals) != 1:
             labels = [str(s.get("label", "")) for s in signals]
-            raise _fail(spec.key, f"{spec.variable} has {len(signals)} signals (labels: "
-                                  f"{_names(labels)}); give signal = number or label", path)
+            raise _fail(
+                spec.key,
+                f"{spec.variable} has {len(signals)} signals (labels: "
+                f"{_names(labels)}); give signal = number or label",
+                path,
+            )
         chosen = signals[0]
     elif isinstance(choice, int):
         if choice > len(signals):
-            raise _fail(spec.key + ".signal", f"{spec.variable} has {len(signals)} signal(s); "
-                                              f"signal {choice} is out of range", path)
+            raise _fail(
+                spec.key + ".signal",
+                f"{spec.variable} has {len(signals)} signal(s); signal {choice} is out of range",
+                path,
+            )
         chosen = signals[choice - 1]
     else:
         labels = [str(s.get("label", "")) for s in signals]
         if choice not in labels:
-            raise _fail(spec.key + ".signal", f"no signal labelled {choice!r} in "
-                                              f"{spec.variable} (labels: {_names(labels)})",
-                        path)
+            raise _fail(
+                spec.key + ".signal",
+                f"no signal labelled {choice!r} in {spec.variable} (labels: {_names(labels)})",
+                path,
+            )
         chosen = signals[labels.index(choice)]
     if "values" not in chosen:
-        raise _fail(spec.key, f"signal of {spec.variable} has no field 'values' (fields: "
-                              f"{_names(chosen)})", path)
+        raise _fail(
+            spec.key,
+            f"signal of {spec.variable} has no field 'values' (fields: {_names(chosen)})",
+            path,
+        )
     return chosen["values"]
 
 
@@ -216,25 +254,52 @@ def read(path: Path, source: SourceSpec) -> dict[str, Series]:
         obj = _walk(data, spec.variable, key, path)
         layout = _layout(obj)
         if layout == "struct":
-            raise _fail(key, f"{spec.variable} is a struct (fields: {_names(obj)}); name a "
-                             "numeric field, a timeseries (Time, Data) or a scope struct "
-                             "(time, signals)", path)
+            raise _fail(
+                key,
+                f"{spec.variable} is a struct (fields: {_names(obj)}); name a "
+                "numeric field, a timeseries (Time, Data) or a scope struct "
+                "(time, signals)",
+                path,
+            )
         if layout == "array":
             if source_time is None:
-                raise _fail(source.key + ".time", f"{spec.variable} is a plain array, so the "
-                                                  "source needs time = { variable = ... }", path)
+                raise _fail(
+                    source.key + ".time",
+                    f"{spec.variable} is a plain array, so the "
+                    "source needs time = { variable = ... }",
+                    path,
+                )
             t = source_time
             values_obj = obj
         else:
-            t_obj, values_obj = ((obj["Time"], obj["Data"]) if layout == "timeseries"
-                                 else (obj["time"], _scope_signal(obj, spec, path)))
-            t = _column(_numeric(t_obj, key, f"{spec.variable} time", path), None, None, key,
-                        f"{spec.variable} time", path) * unit
-        values = _column(_numeric(values_obj, key, spec.variable, path, keep_integers=True),
-                         spec.index, t.size, key, spec.variable, path)
+            t_obj, values_obj = (
+                (obj["Time"], obj["Data"])
+                if layout == "timeseries"
+                else (obj["time"], _scope_signal(obj, spec, path))
+            )
+            t = (
+                _column(
+                    _numeric(t_obj, key, f"{spec.variable} time", path),
+                    None,
+                    None,
+                    key,
+                    f"{spec.variable} time",
+                    path,
+                )
+                * unit
+            )
+        values = _column(
+            _numeric(values_obj, key, spec.variable, path, keep_integers=True),
+            spec.index,
+            t.size,
+            key,
+            spec.variable,
+            path,
+        )
         if values.size != t.size:
-            raise _fail(key, f"{spec.variable} has {values.size} samples but its time has "
-                             f"{t.size}", path)
+            raise _fail(
+                key, f"{spec.variable} has {values.size} samples but its time has {t.size}", path
+            )
         tkey = source.time.key if layout == "array" and source.time else key
         t, _ = check_times(t, str(path), tkey)
         out[name] = Series(t, check_values(values, spec, str(path)))

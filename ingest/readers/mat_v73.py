@@ -31,15 +31,24 @@ import numpy as np
 from dsest.errors import ConfigError, InputError, excerpt
 
 #: The one line shown when the optional dependency is missing.
-INSTALL_HINT = "reading MATLAB v7.3 (HDF5) files needs the h5py library: " \
-               "pip install 'dsest[mat73]'"
+INSTALL_HINT = "reading MATLAB v7.3 (HDF5) files needs the h5py library: pip install 'dsest[mat73]'"
 #: The HDF5 signature, found after MATLAB's 512-byte header (the HDF5 user block).
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 HEADER_BYTES = 512
 #: Top-level HDF5 members that are MATLAB's bookkeeping, not variables.
 _HIDDEN = ("#refs#", "#subsystem#")
-_NUMERIC = ("double", "single", "int8", "uint8", "int16", "uint16", "int32", "uint32",
-            "int64", "uint64")
+_NUMERIC = (
+    "double",
+    "single",
+    "int8",
+    "uint8",
+    "int16",
+    "uint16",
+    "int32",
+    "uint32",
+    "int64",
+    "uint64",
+)
 
 
 def is_v73(path: Path) -> bool:
@@ -48,8 +57,7 @@ def is_v73(path: Path) -> bool:
     with open(path, "rb") as fh:
         head = fh.read(HEADER_BYTES + len(HDF5_SIGNATURE))
     version = head[124:128]
-    return (version in (b"\x00\x02IM", b"\x02\x00MI")
-            or head[HEADER_BYTES:] == HDF5_SIGNATURE)
+    return version in (b"\x00\x02IM", b"\x02\x00MI") or head[HEADER_BYTES:] == HDF5_SIGNATURE
 
 
 def _h5py() -> Any:
@@ -110,9 +118,12 @@ class _Converter:
 
     def opaque(self, name: str, cls: str) -> InputError:
         """A MATLAB object (``timeseries``, ``string``, a class instance): opaque bytes."""
-        return self.fail(name, f"is a MATLAB {excerpt(cls)} object, which only MATLAB can "
-                               "read; save its data as arrays or a struct (for a timeseries "
-                               "ts: struct(ts), or ts.Time and ts.Data)")
+        return self.fail(
+            name,
+            f"is a MATLAB {excerpt(cls)} object, which only MATLAB can "
+            "read; save its data as arrays or a struct (for a timeseries "
+            "ts: struct(ts), or ts.Time and ts.Data)",
+        )
 
     @staticmethod
     def text(arr: np.ndarray) -> Any:
@@ -136,20 +147,28 @@ class _Converter:
         names = group.attrs.get("MATLAB_fields")
         if names is None:
             return list(group.keys())
-        return ["".join(np.asarray(n).astype(str)) if not isinstance(n, bytes) else n.decode()
-                for n in names]
+        return [
+            "".join(np.asarray(n).astype(str)) if not isinstance(n, bytes) else n.decode()
+            for n in names
+        ]
 
     def struct(self, group: Any) -> Any:
         names = [n for n in self.fields(group) if n in group]
         members = [group[n] for n in names]
         # A struct array: every field a dataset of references without a class of its own
         # (a scalar struct's cell field has MATLAB_class 'cell').
-        if members and all(isinstance(m, self.h5py.Dataset) and _class(m) is None
-                           and m.dtype == self.h5py.ref_dtype for m in members):
+        if members and all(
+            isinstance(m, self.h5py.Dataset)
+            and _class(m) is None
+            and m.dtype == self.h5py.ref_dtype
+            for m in members
+        ):
             refs = [np.asarray(m[()]).T.ravel(order="F") for m in members]
             count = refs[0].size
-            elements = [{n: self.deref(r[i]) for n, r in zip(names, refs, strict=True)}
-                        for i in range(count)]
+            elements = [
+                {n: self.deref(r[i]) for n, r in zip(names, refs, strict=True)}
+                for i in range(count)
+            ]
             return elements[0] if count == 1 else elements
         return {n: self.value(m) for n, m in zip(names, members, strict=True)}
 
@@ -179,5 +198,7 @@ def load(path: Path, names: list[str]) -> dict[str, Any]:
     except InputError:
         raise
     except (OSError, KeyError, ValueError, TypeError, RuntimeError, IndexError) as exc:
-        raise InputError(f"not a readable MATLAB v7.3 (HDF5) file ({type(exc).__name__}: "
-                         f"{excerpt(str(exc))})", file=path) from exc
+        raise InputError(
+            f"not a readable MATLAB v7.3 (HDF5) file ({type(exc).__name__}: {excerpt(str(exc))})",
+            file=path,
+        ) from exc

@@ -54,7 +54,14 @@ from dsest.ingest.readers.messages import TopicPart, topic_series
 
 #: Errors of a damaged or truncated file, from the mcap library or its decompressors.
 _CONTAINER_ERRORS: tuple[type[BaseException], ...] = (
-    McapError, struct.error, EOFError, ValueError, OSError, KeyError, IndexError, RuntimeError,
+    McapError,
+    struct.error,
+    EOFError,
+    ValueError,
+    OSError,
+    KeyError,
+    IndexError,
+    RuntimeError,
 )
 try:  # pragma: no cover - both are dependencies of mcap; guard anyway
     import zstandard
@@ -156,13 +163,12 @@ def split_chunk(buf: bytes, raws: dict[int, _Raw]) -> int:
             if raw is not None:
                 raw.log_time.append(log_time)
                 raw.publish_time.append(publish_time)
-                raw.data.append(buf[pos + 31:stop])
+                raw.data.append(buf[pos + 31 : stop])
         pos = stop
     return seen
 
 
-def _collect_indexed(fh: IO[bytes], reader: SeekingReader, topics: set[str]
-                     ) -> dict[int, _Raw]:
+def _collect_indexed(fh: IO[bytes], reader: SeekingReader, topics: set[str]) -> dict[int, _Raw]:
     summary = reader.get_summary()
     assert summary is not None
     raws: dict[int, _Raw] = {}
@@ -188,8 +194,7 @@ def _collect_streaming(fh: IO[bytes], topics: set[str]) -> dict[int, _Raw]:
     raws: dict[int, _Raw] = {}
     fh.seek(0)
     reader = NonSeekingReader(fh, validate_crcs=True)
-    for schema, channel, message in reader.iter_messages(topics=list(topics),
-                                                        log_time_order=False):
+    for schema, channel, message in reader.iter_messages(topics=list(topics), log_time_order=False):
         raw = raws.get(channel.id)
         if raw is None:
             raw = raws[channel.id] = _Raw(channel, schema)
@@ -204,8 +209,7 @@ def _all_topics(fh: IO[bytes], reader: SeekingReader) -> list[str]:
     if summary is not None:
         return sorted({c.topic for c in summary.channels.values()})
     fh.seek(0)
-    return sorted({c.topic for _, c, _ in NonSeekingReader(fh).iter_messages(
-        log_time_order=False)})
+    return sorted({c.topic for _, c, _ in NonSeekingReader(fh).iter_messages(log_time_order=False)})
 
 
 @contextlib.contextmanager
@@ -228,12 +232,17 @@ def _decoder_for(raw: _Raw, factories: Sequence[DecoderFactory], file: str) -> A
             with _quiet():
                 decoder = factory.decoder_for(raw.channel.message_encoding, raw.schema)
         except Exception as exc:  # noqa: BLE001 - any parser failure is a bad schema
-            schema = "no schema" if raw.schema is None else \
-                f"schema {excerpt(raw.schema.name)} ({excerpt(raw.schema.encoding)})"
-            raise InputError(f"topic {excerpt(raw.channel.topic)}: {schema} is not a valid "
-                             f"message definition for {excerpt(raw.channel.message_encoding)} "
-                             f"messages ({type(exc).__name__}: {excerpt(str(exc))})",
-                             file=file) from exc
+            schema = (
+                "no schema"
+                if raw.schema is None
+                else f"schema {excerpt(raw.schema.name)} ({excerpt(raw.schema.encoding)})"
+            )
+            raise InputError(
+                f"topic {excerpt(raw.channel.topic)}: {schema} is not a valid "
+                f"message definition for {excerpt(raw.channel.message_encoding)} "
+                f"messages ({type(exc).__name__}: {excerpt(str(exc))})",
+                file=file,
+            ) from exc
         if decoder is not None:
             return decoder
     return None
@@ -243,11 +252,17 @@ def _decode(raw: _Raw, factories: Sequence[DecoderFactory], file: str) -> list[A
     decoder = _decoder_for(raw, factories, file)
     topic = raw.channel.topic
     if decoder is None:
-        schema = "no schema" if raw.schema is None else \
-            f"schema {excerpt(raw.schema.name)} ({excerpt(raw.schema.encoding)})"
-        raise InputError(f"topic {topic!r}: no decoder for message encoding "
-                         f"{excerpt(raw.channel.message_encoding)} with {schema}; dsest reads json "
-                         "and ROS 2 cdr (ros2msg schema) messages", file=file)
+        schema = (
+            "no schema"
+            if raw.schema is None
+            else f"schema {excerpt(raw.schema.name)} ({excerpt(raw.schema.encoding)})"
+        )
+        raise InputError(
+            f"topic {topic!r}: no decoder for message encoding "
+            f"{excerpt(raw.channel.message_encoding)} with {schema}; dsest reads json "
+            "and ROS 2 cdr (ros2msg schema) messages",
+            file=file,
+        )
     many = getattr(decoder, "many", None)
     try:
         with _quiet():
@@ -260,14 +275,18 @@ def _decode(raw: _Raw, factories: Sequence[DecoderFactory], file: str) -> list[A
             with _quiet():
                 out.append(decoder(data))
         except Exception as exc:  # noqa: BLE001 - any decoder failure is bad input
-            raise InputError(f"topic {topic!r}: message {i + 1} (file order) does not decode "
-                             f"as {raw.channel.message_encoding}: {type(exc).__name__}: "
-                             f"{excerpt(str(exc))}", file=file) from exc
+            raise InputError(
+                f"topic {topic!r}: message {i + 1} (file order) does not decode "
+                f"as {raw.channel.message_encoding}: {type(exc).__name__}: "
+                f"{excerpt(str(exc))}",
+                file=file,
+            ) from exc
     return out
 
 
-def read(path: Path, source: SourceSpec, *,
-         factories: Sequence[DecoderFactory] | None = None) -> dict[str, Series]:
+def read(
+    path: Path, source: SourceSpec, *, factories: Sequence[DecoderFactory] | None = None
+) -> dict[str, Series]:
     """Read the channels of ``source`` from the MCAP file ``path`` (see module docstring)."""
     path = Path(path)
     file = str(path)
@@ -287,9 +306,12 @@ def read(path: Path, source: SourceSpec, *,
             else:
                 raws = _collect_streaming(fh, set(by_topic))
         except _CONTAINER_ERRORS as exc:
-            raise InputError(f"not a readable MCAP file ({type(exc).__name__}: "
-                             f"{excerpt(str(exc))}); a recording that was cut short can be "
-                             "repaired with 'mcap recover'", file=path) from exc
+            raise InputError(
+                f"not a readable MCAP file ({type(exc).__name__}: "
+                f"{excerpt(str(exc))}); a recording that was cut short can be "
+                "repaired with 'mcap recover'",
+                file=path,
+            ) from exc
         present = {r.channel.topic for r in raws.values()}
         for topic, specs in by_topic.items():
             if topic not in present:
@@ -297,14 +319,22 @@ def read(path: Path, source: SourceSpec, *,
                     topics = name_list(_all_topics(fh, reader)) or "none"
                 except _CONTAINER_ERRORS:  # pragma: no cover - the file read above
                     topics = "?"
-                raise InputError(f"mapping key {specs[0].key}.topic: no messages on topic "
-                                 f"{topic!r} in the file (topics: {topics})", file=path)
+                raise InputError(
+                    f"mapping key {specs[0].key}.topic: no messages on topic "
+                    f"{topic!r} in the file (topics: {topics})",
+                    file=path,
+                )
     out: dict[str, Series] = {}
     assert source.time is not None
     record = source.time.record
     for topic, specs in by_topic.items():
-        parts = [TopicPart(_decode(raw, factories, file),
-                           raw.log_time if record == "log_time" else raw.publish_time)
-                 for raw in raws.values() if raw.channel.topic == topic]
+        parts = [
+            TopicPart(
+                _decode(raw, factories, file),
+                raw.log_time if record == "log_time" else raw.publish_time,
+            )
+            for raw in raws.values()
+            if raw.channel.topic == topic
+        ]
         out.update(topic_series(source, topic, specs, parts, file))
     return out

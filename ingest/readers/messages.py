@@ -86,11 +86,16 @@ def getter(path: tuple[str | int, ...], sample: Any = None) -> Callable[[Any], A
                 obj = getattr(obj, part)
                 names.append(part)
     except (KeyError, AttributeError, IndexError, TypeError):
+
         def walk(obj: Any) -> Any:
             for part in path:
-                obj = obj[part] if isinstance(part, int) or isinstance(obj, dict) \
+                obj = (
+                    obj[part]
+                    if isinstance(part, int) or isinstance(obj, dict)
                     else getattr(obj, part)
+                )
             return obj
+
         return walk
     if names:
         steps.append(attrgetter(".".join(names)))
@@ -101,21 +106,24 @@ def getter(path: tuple[str | int, ...], sample: Any = None) -> Callable[[Any], A
         for step in steps:
             obj = step(obj)
         return obj
+
     return chain
 
 
-def _path_error(exc: PathError, key: str, topic: str, path: str, i: int, file: str
-                ) -> InputError:
+def _path_error(exc: PathError, key: str, topic: str, path: str, i: int, file: str) -> InputError:
     where = f"{key}: topic {topic!r} message {i + 1}"
     if exc.available is not None:
-        return InputError(f"mapping key {where}: field {path!r} not found at {exc.at!r} "
-                          f"(there: {name_list(exc.available)})", file=file)
-    return InputError(f"mapping key {where}: field {path!r} not found at {exc.at!r}",
-                      file=file)
+        return InputError(
+            f"mapping key {where}: field {path!r} not found at {exc.at!r} "
+            f"(there: {name_list(exc.available)})",
+            file=file,
+        )
+    return InputError(f"mapping key {where}: field {path!r} not found at {exc.at!r}", file=file)
 
 
-def extract(messages: list[Any], path_text: str, key: str, topic: str, file: str,
-             joint: str | None = None) -> list[Any]:
+def extract(
+    messages: list[Any], path_text: str, key: str, topic: str, file: str, joint: str | None = None
+) -> list[Any]:
     """The value at ``path_text`` (and ``joint``) of every message, diagnosed on failure."""
     try:
         path = parse_path(path_text)
@@ -141,16 +149,22 @@ def extract(messages: list[Any], path_text: str, key: str, topic: str, file: str
         try:
             names = get_names(m)
         except (KeyError, AttributeError, TypeError) as exc:
-            raise InputError(f"mapping key {key}.joint: topic {topic!r} message {i + 1} has "
-                             "no 'name' list to find the joint in (joint is for "
-                             "sensor_msgs/msg/JointState-like messages)", file=file) from exc
+            raise InputError(
+                f"mapping key {key}.joint: topic {topic!r} message {i + 1} has "
+                "no 'name' list to find the joint in (joint is for "
+                "sensor_msgs/msg/JointState-like messages)",
+                file=file,
+            ) from exc
         if names is not cache_names and names != cache_names:
             try:
                 cache_index = list(names).index(joint)
             except ValueError:
-                raise InputError(f"mapping key {key}.joint: no joint {joint!r} in topic "
-                                 f"{topic!r} message {i + 1} (joints: "
-                                 f"{name_list(names)})", file=file) from None
+                raise InputError(
+                    f"mapping key {key}.joint: no joint {joint!r} in topic "
+                    f"{topic!r} message {i + 1} (joints: "
+                    f"{name_list(names)})",
+                    file=file,
+                ) from None
             cache_names = names
         try:
             values = resolve(m, path)
@@ -160,14 +174,18 @@ def extract(messages: list[Any], path_text: str, key: str, topic: str, file: str
             out.append(values[cache_index])
         except (IndexError, TypeError, KeyError) as exc:
             n = len(values) if hasattr(values, "__len__") else 0
-            raise InputError(f"mapping key {key}: topic {topic!r} message {i + 1}: field "
-                             f"{path_text!r} has {n} element(s), joint {joint!r} is number "
-                             f"{cache_index + 1} of name", file=file) from exc
+            raise InputError(
+                f"mapping key {key}: topic {topic!r} message {i + 1}: field "
+                f"{path_text!r} has {n} element(s), joint {joint!r} is number "
+                f"{cache_index + 1} of name",
+                file=file,
+            ) from exc
     return out
 
 
-def numbers(values: list[Any], key: str, topic: str, what: str, file: str,
-            keep_integers: bool = False) -> np.ndarray:
+def numbers(
+    values: list[Any], key: str, topic: str, what: str, file: str, keep_integers: bool = False
+) -> np.ndarray:
     """``values`` as a float64 array (``keep_integers``: an integer array when every value is
     an integer, so that :func:`check_values` can tell); a value that is not a real number
     (bool, text, a message, a sequence, None) is an :class:`InputError` naming the message."""
@@ -181,13 +199,15 @@ def numbers(values: list[Any], key: str, topic: str, what: str, file: str,
         return arr.astype(np.float64, copy=False)
     for i, v in enumerate(values):
         if not is_number(v):
-            raise InputError(f"mapping key {key}: topic {topic!r} message {i + 1}: {what} is "
-                             f"not numeric ({describe_value(v)})", file=file)
+            raise InputError(
+                f"mapping key {key}: topic {topic!r} message {i + 1}: {what} is "
+                f"not numeric ({describe_value(v)})",
+                file=file,
+            )
     return np.asarray(values, dtype=np.float64)  # e.g. ints beyond int64
 
 
-def stamp_array(values: list[Any], key: str, topic: str, what: str, file: str
-                ) -> np.ndarray | None:
+def stamp_array(values: list[Any], key: str, topic: str, what: str, file: str) -> np.ndarray | None:
     """Seconds (float64, shape (n,)) of ROS times ``values`` (``sec``/``nanosec``, ROS 1
     ``secs``/``nsecs``), or None when the first value is not such a time. A later value
     that is not a time is an :class:`InputError` naming its message."""
@@ -200,8 +220,7 @@ def stamp_array(values: list[Any], key: str, topic: str, what: str, file: str
     try:
         sec = np.array([get_s(v) for v in values])
         nsec = np.array([get_ns(v) for v in values])
-        if sec.ndim == 1 and nsec.ndim == 1 and sec.dtype.kind in "iu" \
-                and nsec.dtype.kind in "iu":
+        if sec.ndim == 1 and nsec.ndim == 1 and sec.dtype.kind in "iu" and nsec.dtype.kind in "iu":
             return sec.astype(np.float64) + nsec * 1e-9
     except (KeyError, AttributeError, IndexError, TypeError, ValueError):
         pass
@@ -209,22 +228,28 @@ def stamp_array(values: list[Any], key: str, topic: str, what: str, file: str
     for i, v in enumerate(values):  # find the value that breaks the pattern
         seconds = stamp_seconds(v)
         if seconds is None:
-            raise InputError(f"mapping key {key}: topic {topic!r} message {i + 1}: {what} is "
-                             f"not a time (sec, nanosec): {describe_value(v)}", file=file)
+            raise InputError(
+                f"mapping key {key}: topic {topic!r} message {i + 1}: {what} is "
+                f"not a time (sec, nanosec): {describe_value(v)}",
+                file=file,
+            )
         out[i] = seconds
     return out
 
 
-def seconds_of(values: list[Any], key: str, topic: str, what: str, seconds_per_unit: float,
-               file: str) -> tuple[np.ndarray, bool]:
+def seconds_of(
+    values: list[Any], key: str, topic: str, what: str, seconds_per_unit: float, file: str
+) -> tuple[np.ndarray, bool]:
     """Times ``values`` in seconds and whether they were ROS times: numbers are multiplied
     by ``seconds_per_unit``, ROS times are seconds already."""
     if values and not is_number(values[0]):
         stamps = stamp_array(values, key, topic, what, file)
         if stamps is None:
-            raise InputError(f"mapping key {key}: topic {topic!r} message 1: {what} is neither "
-                             f"a number nor a time (sec, nanosec): {describe_value(values[0])}",
-                             file=file)
+            raise InputError(
+                f"mapping key {key}: topic {topic!r} message 1: {what} is neither "
+                f"a number nor a time (sec, nanosec): {describe_value(values[0])}",
+                file=file,
+            )
         return stamps, True
     return numbers(values, key, topic, what, file) * seconds_per_unit, False
 
@@ -238,8 +263,13 @@ def part_times(spec: TimeSpec, part: TopicPart, topic: str, file: str) -> np.nda
     return seconds_of(values, key, topic, repr(spec.field), spec.seconds_per_unit, file)[0]
 
 
-def channel_values(messages: list[Any], spec: ChannelSpec, topic: str, file: str,
-                   describe: Callable[[int], str] | None = None) -> np.ndarray:
+def channel_values(
+    messages: list[Any],
+    spec: ChannelSpec,
+    topic: str,
+    file: str,
+    describe: Callable[[int], str] | None = None,
+) -> np.ndarray:
     """One channel's values in SI units (shape (n,)); a packet timestamp in seconds."""
     assert spec.field is not None
     key = spec.key + ".field"
@@ -248,15 +278,20 @@ def channel_values(messages: list[Any], spec: ChannelSpec, topic: str, file: str
     if spec.is_stamp:
         seconds, is_time = seconds_of(values, key, topic, what, 1.0, file)
         # A ROS time is seconds whatever the stamp's unit: only its offset_s applies.
-        return check_values(seconds, replace(spec, scale=1.0) if is_time else spec, file,
-                            describe)
-    return check_values(numbers(values, key, topic, what, file, keep_integers=True), spec,
-                        file, describe)
+        return check_values(seconds, replace(spec, scale=1.0) if is_time else spec, file, describe)
+    return check_values(
+        numbers(values, key, topic, what, file, keep_integers=True), spec, file, describe
+    )
 
 
-def topic_series(source: SourceSpec, topic: str, specs: Sequence[ChannelSpec],
-                 parts: Sequence[TopicPart], file: str, order: str = "file order"
-                 ) -> dict[str, Series]:
+def topic_series(
+    source: SourceSpec,
+    topic: str,
+    specs: Sequence[ChannelSpec],
+    parts: Sequence[TopicPart],
+    file: str,
+    order: str = "file order",
+) -> dict[str, Series]:
     """The mapped channels ``specs`` of one topic from its decoded ``parts``, sorted by
     time (the source's time base), one :class:`Series` per channel. ``order`` says in
     messages how the messages were numbered (``file order``, ``bag order``)."""
@@ -270,11 +305,11 @@ def topic_series(source: SourceSpec, topic: str, specs: Sequence[ChannelSpec],
     for part in parts:
         times.append(part_times(source.time, part, topic, file))
         for spec in specs:
-            columns[spec.name].append(channel_values(part.messages, spec, topic, file,
-                                                     describe))
+            columns[spec.name].append(channel_values(part.messages, spec, topic, file, describe))
     t = np.concatenate(times)
     names = list(columns)
     stacked = [np.concatenate(columns[n]) for n in names]
-    t, ordered = check_times(t, file, f"{source.key}: topic {topic!r}", sort=True,
-                             values=stacked, describe=describe)
+    t, ordered = check_times(
+        t, file, f"{source.key}: topic {topic!r}", sort=True, values=stacked, describe=describe
+    )
     return {name: Series(t, v) for name, v in zip(names, ordered, strict=True)}

@@ -57,8 +57,9 @@ def _bag(path: Path) -> tuple[Path, bool, Path]:
     """What to open for ``path``: (bag path, is ROS 2, file to name in errors)."""
     if path.is_dir():
         if not (path / "metadata.yaml").is_file():
-            raise InputError("is a folder without metadata.yaml, so not a rosbag2 folder",
-                             file=path)
+            raise InputError(
+                "is a folder without metadata.yaml, so not a rosbag2 folder", file=path
+            )
         storages = sorted(p for p in path.iterdir() if p.suffix in STORAGE_SUFFIXES)
         return path, True, storages[0] if len(storages) == 1 else path
     if not path.is_file():
@@ -69,16 +70,21 @@ def _bag(path: Path) -> tuple[Path, bool, Path]:
         head = fh.read(len(ROS1_MAGIC))
     if path.suffix == ".bag":
         if head != ROS1_MAGIC:
-            raise InputError(f"not a ROS 1 bag: it does not start with {ROS1_MAGIC!r} "
-                             f"(starts with {excerpt(head)})", file=path)
+            raise InputError(
+                f"not a ROS 1 bag: it does not start with {ROS1_MAGIC!r} "
+                f"(starts with {excerpt(head)})",
+                file=path,
+            )
         return path, False, path
     if path.suffix in STORAGE_SUFFIXES:
         return path, True, path
     if head == ROS1_MAGIC:
-        raise InputError("is a ROS 1 bag without the .bag extension; rename it to *.bag",
-                         file=path)
-    raise InputError("not a ROS bag: give a rosbag2 folder (with metadata.yaml), a .db3 or "
-                     ".mcap storage file, or a ROS 1 .bag file", file=path)
+        raise InputError("is a ROS 1 bag without the .bag extension; rename it to *.bag", file=path)
+    raise InputError(
+        "not a ROS bag: give a rosbag2 folder (with metadata.yaml), a .db3 or "
+        ".mcap storage file, or a ROS 1 .bag file",
+        file=path,
+    )
 
 
 def _container_errors(highlevel: Any) -> tuple[type[BaseException], ...]:
@@ -86,8 +92,19 @@ def _container_errors(highlevel: Any) -> tuple[type[BaseException], ...]:
     from rosbags.rosbag1 import ReaderError as Reader1Error
     from rosbags.rosbag2 import ReaderError as Reader2Error
 
-    return (highlevel.AnyReaderError, Reader1Error, Reader2Error, sqlite3.Error,
-            struct.error, EOFError, OSError, KeyError, IndexError, ValueError, RuntimeError)
+    return (
+        highlevel.AnyReaderError,
+        Reader1Error,
+        Reader2Error,
+        sqlite3.Error,
+        struct.error,
+        EOFError,
+        OSError,
+        KeyError,
+        IndexError,
+        ValueError,
+        RuntimeError,
+    )
 
 
 def _decode(reader: Any, connection: Any, data: Sequence[bytes], file: Path) -> list[Any]:
@@ -95,19 +112,24 @@ def _decode(reader: Any, connection: Any, data: Sequence[bytes], file: Path) -> 
     :class:`InputError` naming its topic and number."""
     msgtype = connection.msgtype
     if msgtype not in reader.typestore.fielddefs:
-        raise InputError(f"topic {connection.topic!r}: message type {excerpt(msgtype)} is not "
-                         "defined in the bag and is not a standard ROS 2 Humble type; record "
-                         "with a rosbag2 that stores message definitions (Iron or later)",
-                         file=file)
+        raise InputError(
+            f"topic {connection.topic!r}: message type {excerpt(msgtype)} is not "
+            "defined in the bag and is not a standard ROS 2 Humble type; record "
+            "with a rosbag2 that stores message definitions (Iron or later)",
+            file=file,
+        )
     deserialize = reader.deserialize
     out = []
     for i, raw in enumerate(data):
         try:
             out.append(deserialize(raw, msgtype))
         except Exception as exc:  # noqa: BLE001 - any decoder failure is bad input
-            raise InputError(f"topic {connection.topic!r}: message {i + 1} (bag order) does "
-                             f"not decode as {excerpt(msgtype)}: {type(exc).__name__}: "
-                             f"{excerpt(str(exc))}", file=file) from exc
+            raise InputError(
+                f"topic {connection.topic!r}: message {i + 1} (bag order) does "
+                f"not decode as {excerpt(msgtype)}: {type(exc).__name__}: "
+                f"{excerpt(str(exc))}",
+                file=file,
+            ) from exc
     return out
 
 
@@ -134,9 +156,12 @@ def read(path: Path, source: SourceSpec) -> dict[str, Series]:
             present = {c.topic for c in reader.connections}
             for topic, specs in by_topic.items():
                 if topic not in present:
-                    raise InputError(f"mapping key {specs[0].key}.topic: no messages on topic "
-                                     f"{topic!r} in the bag (topics: "
-                                     f"{name_list(sorted(present)) or 'none'})", file=path)
+                    raise InputError(
+                        f"mapping key {specs[0].key}.topic: no messages on topic "
+                        f"{topic!r} in the bag (topics: "
+                        f"{name_list(sorted(present)) or 'none'})",
+                        file=path,
+                    )
             wanted = [c for c in reader.connections if c.topic in by_topic]
             raw = {c.id: ([], []) for c in wanted}
             for connection, timestamp, data in reader.messages(connections=wanted):
@@ -147,12 +172,14 @@ def read(path: Path, source: SourceSpec) -> dict[str, Series]:
             for connection in wanted:
                 times, datas = raw[connection.id]
                 parts[connection.topic].append(
-                    TopicPart(_decode(reader, connection, datas, path), times))
+                    TopicPart(_decode(reader, connection, datas, path), times)
+                )
     except InputError:
         raise
     except errors as exc:
-        raise InputError(f"not a readable {kind} ({type(exc).__name__}: "
-                         f"{excerpt(str(exc), 120)})", file=named) from exc
+        raise InputError(
+            f"not a readable {kind} ({type(exc).__name__}: {excerpt(str(exc), 120)})", file=named
+        ) from exc
     out: dict[str, Series] = {}
     for topic, specs in by_topic.items():
         out.update(topic_series(source, topic, specs, parts[topic], str(path), "bag order"))

@@ -20,8 +20,9 @@ import numpy as np
 from dsest.ingest.synth.plant import DelayPlan
 
 
-def delayed(samples: np.ndarray, period_s: float, delay_s: float,
-            out: np.ndarray | None = None) -> np.ndarray:
+def delayed(
+    samples: np.ndarray, period_s: float, delay_s: float, out: np.ndarray | None = None
+) -> np.ndarray:
     """``samples`` (shape (n,), at ``t_i = i period``) delayed by ``delay_s``: shape (n,).
 
     ``out[i] = s(t_i - delay)`` with linear interpolation and ``s = 0`` before
@@ -38,12 +39,12 @@ def delayed(samples: np.ndarray, period_s: float, delay_s: float,
     out = np.empty(n) if out is None else out
     head = min(whole, n)
     out[:head] = 0.0
-    out[head:] = samples[:n - head]
+    out[head:] = samples[: n - head]
     if frac > 0.0:
         # s(t_i - (J + θ) T) = (1 - θ) s_{i-J} + θ s_{i-J-1}
         out *= 1.0 - frac
         if whole + 1 < n:
-            out[whole + 1:] += frac * samples[:n - whole - 1]
+            out[whole + 1 :] += frac * samples[: n - whole - 1]
     return out
 
 
@@ -57,13 +58,15 @@ class ConstantDelay:
         """The plant's coupling delays (the same δ in both directions)."""
         return DelayPlan.symmetric(np.asarray(self.delay_s, dtype=np.float64))
 
-    def transmit(self, trial: int, samples: np.ndarray, period_s: float,
-                 out: np.ndarray | None = None) -> np.ndarray:
+    def transmit(
+        self, trial: int, samples: np.ndarray, period_s: float, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """What the far side receives of trial ``trial``'s signal ``samples``: ``s(t - δ)``."""
         return delayed(samples, period_s, float(self.delay_s[trial]), out)
 
-    def round_trip(self, trial: int, samples: np.ndarray, period_s: float,
-                   out: np.ndarray | None = None) -> np.ndarray:
+    def round_trip(
+        self, trial: int, samples: np.ndarray, period_s: float, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """A signal sent out and echoed back (the observer's ``x1(t - 2δ)``)."""
         return delayed(samples, period_s, 2.0 * float(self.delay_s[trial]), out)
 
@@ -80,8 +83,14 @@ class ConstantDelay:
 # Before anything arrived it holds the rest position (zero history).
 
 
-def packet_delays(rng: np.random.Generator, n: int, base_s: float, sd_s: float,
-                  kind: str = "gaussian", shape: float = 2.0) -> np.ndarray:
+def packet_delays(
+    rng: np.random.Generator,
+    n: int,
+    base_s: float,
+    sd_s: float,
+    kind: str = "gaussian",
+    shape: float = 2.0,
+) -> np.ndarray:
     """One-way delays of ``n`` packets (s, shape (n,)), all >= 0.
 
     ``gaussian``: ``base + sd z`` with z standard normal, truncated to delays
@@ -107,8 +116,13 @@ def packet_delays(rng: np.random.Generator, n: int, base_s: float, sd_s: float,
     raise ValueError(f"unknown jitter distribution {kind!r}")
 
 
-def packet_losses(rng: np.random.Generator, n: int, rate: float,
-                  model: str = "independent", burst_length: float = 4.0) -> np.ndarray:
+def packet_losses(
+    rng: np.random.Generator,
+    n: int,
+    rate: float,
+    model: str = "independent",
+    burst_length: float = 4.0,
+) -> np.ndarray:
     """Which of ``n`` packets are lost (bool, shape (n,)), at a long-run ``rate``.
 
     ``independent``: each packet lost with probability ``rate``.
@@ -139,12 +153,17 @@ def packet_losses(rng: np.random.Generator, n: int, rate: float,
         total += int(pair.sum())
     runs = np.concatenate(lengths)
     states = np.zeros(runs.size, dtype=bool)
-    states[0 if bad_first else 1::2] = True
+    states[0 if bad_first else 1 :: 2] = True
     return np.repeat(states, runs)[:n]
 
 
-def received_source(send_steps: np.ndarray, arrival_s: np.ndarray, step_s: float,
-                    n_steps: int, policy: str = "newest") -> np.ndarray:
+def received_source(
+    send_steps: np.ndarray,
+    arrival_s: np.ndarray,
+    step_s: float,
+    n_steps: int,
+    policy: str = "newest",
+) -> np.ndarray:
     """The send step of the packet the receiver holds at each step: shape (n_steps,), int64.
 
     ``send_steps`` (shape (k,), increasing) and ``arrival_s`` (s; ``inf`` for a
@@ -187,11 +206,21 @@ class PacketLink:
     lost: np.ndarray
 
 
-def packet_link(rng: np.random.Generator, n_steps: int, step_s: float, period_steps: int,
-                base_s: float, jitter_sd_s: float, loss_rate: float, *,
-                jitter: str = "gaussian", jitter_shape: float = 2.0,
-                loss_model: str = "independent", burst_length: float = 4.0,
-                policy: str = "newest") -> PacketLink:
+def packet_link(
+    rng: np.random.Generator,
+    n_steps: int,
+    step_s: float,
+    period_steps: int,
+    base_s: float,
+    jitter_sd_s: float,
+    loss_rate: float,
+    *,
+    jitter: str = "gaussian",
+    jitter_shape: float = 2.0,
+    loss_model: str = "independent",
+    burst_length: float = 4.0,
+    policy: str = "newest",
+) -> PacketLink:
     """Simulate one direction: packets every ``period_steps`` steps, delayed, lost, received."""
     send = np.arange(0, n_steps, period_steps, dtype=np.int64)
     delays = packet_delays(rng, send.size, base_s, jitter_sd_s, jitter, jitter_shape)
@@ -201,8 +230,9 @@ def packet_link(rng: np.random.Generator, n_steps: int, step_s: float, period_st
     return PacketLink(received_source(send, arrival, step_s, n_steps, policy), send, delays, lost)
 
 
-def held(samples: np.ndarray, source_samples: np.ndarray,
-         out: np.ndarray | None = None) -> np.ndarray:
+def held(
+    samples: np.ndarray, source_samples: np.ndarray, out: np.ndarray | None = None
+) -> np.ndarray:
     """``samples`` (shape (n,)) read at the sample indices ``source_samples`` (shape (m,)).
 
     -1 reads the rest position 0 (zero history).

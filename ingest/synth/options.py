@@ -28,20 +28,31 @@ from dsest.ingest.synth.preset import hman, with_protocol
 from dsest.ingest.synth.schedule import parse_schedule
 from dsest.units import parse_delays
 
-__all__ = ["OPTION_NAMES", "ConfigSource", "config_from_options", "configure",
-           "option_overrides"]
+__all__ = ["OPTION_NAMES", "ConfigSource", "config_from_options", "configure", "option_overrides"]
 
 #: A configuration layer: None, the path of a TOML file, or the same keys as a mapping.
 ConfigSource: TypeAlias = str | os.PathLike[str] | Mapping[str, Any] | None
 
 #: The keywords of :func:`config_from_options`: the parameter names of the command line's
 #: simulator options (``dsest ingest synth``, ``dsest run``).
-OPTION_NAMES = ("protocol", "config", "axes", "k0", "delays", "repeats", "duration", "rate",
-                "seed", "ideal", "set_values")
+OPTION_NAMES = (
+    "protocol",
+    "config",
+    "axes",
+    "k0",
+    "delays",
+    "repeats",
+    "duration",
+    "rate",
+    "seed",
+    "ideal",
+    "set_values",
+)
 
 
-def configure(protocol: str = "paper", config: ConfigSource = None,
-              overrides: Mapping[str, Any] | None = None) -> SynthConfig:
+def configure(
+    protocol: str = "paper", config: ConfigSource = None, overrides: Mapping[str, Any] | None = None
+) -> SynthConfig:
     """The H-MAN preset with the protocol preset ``protocol``, then ``config`` (None, a TOML
     file or a mapping of its keys; validated on its own first), then ``overrides`` (keys
     nested as in the file); validated. ConfigError naming the key."""
@@ -83,11 +94,18 @@ def _set_value(data: dict[str, Any], assignment: str) -> None:
     set_key(data, key, value)
 
 
-def option_overrides(*, set_values: Iterable[str] | None = (), axes: str | None = None,
-                     k0: str | None = None, delays: str | None = None,
-                     repeats: int | None = None, duration: float | None = None,
-                     rate: float | None = None, seed: int | None = None,
-                     ideal: bool | None = None) -> dict[str, Any]:
+def option_overrides(
+    *,
+    set_values: Iterable[str] | None = (),
+    axes: str | None = None,
+    k0: str | None = None,
+    delays: str | None = None,
+    repeats: int | None = None,
+    duration: float | None = None,
+    rate: float | None = None,
+    seed: int | None = None,
+    ideal: bool | None = None,
+) -> dict[str, Any]:
     """The overrides (nested as in the TOML file) of the command line's simulator options:
     the ``set_values`` assignments (``axis.y.b1=30``), then the options that are not None:
     ``axes`` (``x,y``), ``k0`` (N/m or schedules, ``60,60>120@30``), ``delays`` (s or ms,
@@ -106,23 +124,48 @@ def option_overrides(*, set_values: Iterable[str] | None = (), axes: str | None 
         protocol["repeats"] = repeats
     if protocol:
         data["protocol"] = protocol
-    for key, value in (("duration_s", duration), ("sample_rate_hz", rate), ("seed", seed),
-                       ("ideal", ideal)):
+    for key, value in (
+        ("duration_s", duration),
+        ("sample_rate_hz", rate),
+        ("seed", seed),
+        ("ideal", ideal),
+    ):
         if value is not None:
             data[key] = value
     return data
 
 
-def config_from_options(*, protocol: str | None = None, config: str | None = None,
-                        set_values: Iterable[str] | None = (), axes: str | None = None,
-                        k0: str | None = None, delays: str | None = None,
-                        repeats: int | None = None, duration: float | None = None,
-                        rate: float | None = None, seed: int | None = None,
-                        ideal: bool | None = None) -> SynthConfig:
+def config_from_options(
+    *,
+    protocol: str | None = None,
+    config: str | None = None,
+    set_values: Iterable[str] | None = (),
+    axes: str | None = None,
+    k0: str | None = None,
+    delays: str | None = None,
+    repeats: int | None = None,
+    duration: float | None = None,
+    rate: float | None = None,
+    seed: int | None = None,
+    ideal: bool | None = None,
+) -> SynthConfig:
     """The simulator configuration of the command line's options (:data:`OPTION_NAMES`):
     the ``protocol`` preset (None: paper), the ``config`` file (None or empty: none), then
     :func:`option_overrides` of the others; validated (ConfigError naming the key)."""
     base = _configured(protocol or "paper", config or None)  # its errors before the options'
-    return validate(merge(base, option_overrides(
-        set_values=set_values, axes=axes, k0=k0, delays=delays, repeats=repeats,
-        duration=duration, rate=rate, seed=seed, ideal=ideal)))
+    return validate(
+        merge(
+            base,
+            option_overrides(
+                set_values=set_values,
+                axes=axes,
+                k0=k0,
+                delays=delays,
+                repeats=repeats,
+                duration=duration,
+                rate=rate,
+                seed=seed,
+                ideal=ideal,
+            ),
+        )
+    )

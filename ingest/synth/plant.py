@@ -234,8 +234,9 @@ def simulate(
     if schedule and k0.shape[0] < n_steps:
         raise ValueError(f"k0 schedule has {k0.shape[0]} steps, {n_steps} needed")
     # Local stiffness on each robot: k + kc (expert), k + k0 (novice).
-    local = np.concatenate([params.k + params.kc,
-                            params.k + (k0[0] if schedule and n_steps else k0.reshape(-1, n)[0])])
+    local = np.concatenate(
+        [params.k + params.kc, params.k + (k0[0] if schedule and n_steps else k0.reshape(-1, n)[0])]
+    )
 
     den = 1.0 + h * b / (2.0 * m)
     c_keep = (1.0 - h * b / (2.0 * m)) / den  # on u = h v_{j-1/2}
@@ -259,15 +260,16 @@ def simulate(
             raise ValueError(f"source plan has shape {source.shape}, ({n_steps}, {e}) needed")
         lag_max = 0
         for j in range(0, n_steps, 4096):  # chunks: no (n_steps, 2n) int64 temporaries
-            chunk = source[j:j + 4096]
+            chunk = source[j : j + 4096]
             lags = np.arange(j, j + chunk.shape[0]).reshape(-1, 1) - chunk
             lags[chunk < 0] = 0
             lag_max = max(lag_max, int(lags.max(initial=0)))
         whole = np.array([lag_max])
         frac = np.zeros(e)
     else:
-        whole, frac = _lags(np.concatenate([delays.novice_to_expert_s,
-                                            delays.expert_to_novice_s]), h)
+        whole, frac = _lags(
+            np.concatenate([delays.novice_to_expert_s, delays.expert_to_novice_s]), h
+        )
     pad = int(whole.max()) + 2
     if limb is not None:
         r_whole, r_frac = _lags(np.asarray(limb.reflex_delay_s, dtype=np.float64), h)
@@ -340,7 +342,7 @@ def simulate(
             steps = min(block, n_steps - j0)
             if packets:
                 # Flat index of each held source step in this block's buffer rows.
-                src = source[j0:j0 + steps]
+                src = source[j0 : j0 + steps]
                 index = (src - j0 + pad) * e + partner
                 index[src < 0] = zero_slot
             for l in range(steps):  # noqa: E741 - the local step index
@@ -349,7 +351,7 @@ def simulate(
                     flat.take(index[l], 0, xd)
                     mul(xd, c_delayed, xd)
                 else:
-                    window = flat[l * e:]
+                    window = flat[l * e :]
                     window.take(off_a, 0, xd)
                     mul(xd, c_a, xd)
                 if fractional:
@@ -376,11 +378,14 @@ def simulate(
                     force.fill(0.0)
                 if limb is not None and has_reflex:
                     # stretch velocity d ago (central difference at t_j - d, zero history)
-                    window = flat[l * e:]
+                    window = flat[l * e :]
                     if r_fractional:
-                        v_d[...] = (w_near * window.take(r_off[0]) + w_far * window.take(r_off[1])
-                                    - w_near * window.take(r_off[2])
-                                    - w_far * window.take(r_off[3])) * inv_2h
+                        v_d[...] = (
+                            w_near * window.take(r_off[0])
+                            + w_far * window.take(r_off[1])
+                            - w_near * window.take(r_off[2])
+                            - w_far * window.take(r_off[3])
+                        ) * inv_2h
                     else:
                         sub(window.take(r_off[0]), window.take(r_off[2]), v_d)
                         mul(v_d, inv_2h, v_d)
@@ -409,18 +414,21 @@ def simulate(
                     # friction step: u is h v_{j+1/2})
                     kj = k0[j] if schedule else k0_const
                     un = u[n:]
-                    f2_out[:, j // r] = (force - kj * xn
-                                         - m_limb * (un - u_old) / (h * h)
-                                         - b_limb * (un + u_old) * (0.5 / h))
+                    f2_out[:, j // r] = (
+                        force
+                        - kj * xn
+                        - m_limb * (un - u_old) / (h * h)
+                        - b_limb * (un + u_old) * (0.5 / h)
+                    )
             _check(work[pad + steps], limit, (j0 + steps) * h, n)
             # Record steps j0+1 .. j0+steps that fall on the record grid.
             first = (-(j0 + 1)) % r + 1  # local row offset of the first record after j0
-            rows = work[pad + first: pad + steps + 1: r]
+            rows = work[pad + first : pad + steps + 1 : r]
             if rows.shape[0]:
                 start = (j0 + first) // r
-                out[:, start:start + rows.shape[0]] = rows.T
+                out[:, start : start + rows.shape[0]] = rows.T
             # Keep the last pad rows (and the current state) as the next block's history.
-            work[:pad + 1] = work[steps: steps + pad + 1]
+            work[: pad + 1] = work[steps : steps + pad + 1]
     return Trajectory(out, h, r, f2_out if limb is not None else None)
 
 

@@ -102,8 +102,12 @@ PROTOCOLS: dict[str, dict] = {
     # 432 simulations, 864 trials, 52 M samples): --repeats raises it.
     "network": {
         "protocol": {"repeats": 3},
-        "network": {"enabled": True, "jitter_sd_s": [0.0, 0.01, 0.03],
-                    "loss_rate": [0.0, 0.05, 0.2], "observers": ["echo", "shift"]},
+        "network": {
+            "enabled": True,
+            "jitter_sd_s": [0.0, 0.01, 0.03],
+            "loss_rate": [0.0, 0.05, 0.2],
+            "observers": ["echo", "shift"],
+        },
     },
     # Issue 15: human novices. The built-in limbs (non-spastic: reflex off; spastic: the
     # same passive limb with a velocity-dependent stretch reflex) x the paper's delays up to
@@ -112,8 +116,12 @@ PROTOCOLS: dict[str, dict] = {
     "limb": {
         "duration_s": 30.0,
         "novice": {"model": "limb"},
-        "protocol": {"axes": ["x"], "limbs": ["non-spastic", "spastic"],
-                     "delays_s": [0.0, 0.08, 0.16], "repeats": 10},
+        "protocol": {
+            "axes": ["x"],
+            "limbs": ["non-spastic", "spastic"],
+            "delays_s": [0.0, 0.08, 0.16],
+            "repeats": 10,
+        },
         "expert": {"profile": ["sine", "ramps", "human"]},
     },
 }
@@ -125,6 +133,7 @@ def with_protocol(base: SynthConfig, name: str) -> SynthConfig:
     from dsest.ingest.synth.config import merge
 
     if name not in PROTOCOLS:
-        raise ConfigError(f"unknown protocol {name!r} (known: {', '.join(PROTOCOLS)})",
-                          key="protocol")
+        raise ConfigError(
+            f"unknown protocol {name!r} (known: {', '.join(PROTOCOLS)})", key="protocol"
+        )
     return merge(base, PROTOCOLS[name])

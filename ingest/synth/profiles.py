@@ -98,8 +98,13 @@ def ramps(speeds_m_s: Sequence[float], amplitude_m: float, hold_s: float) -> Pie
     return Piecewise(np.asarray(knots), np.asarray(values))
 
 
-def reaches(rng: np.random.Generator, duration_s: float, reach_s: Sequence[float],
-            pause_s: Sequence[float], min_fraction: float) -> Reaches:
+def reaches(
+    rng: np.random.Generator,
+    duration_s: float,
+    reach_s: Sequence[float],
+    pause_s: Sequence[float],
+    min_fraction: float,
+) -> Reaches:
     """Drawn minimum-jerk reaches covering ``duration_s`` seconds.
 
     Each reach: a pause drawn uniformly in ``pause_s`` (s, [shortest, longest]), then a
@@ -120,5 +125,6 @@ def reaches(rng: np.random.Generator, duration_s: float, reach_s: Sequence[float
         t += length
         here = target
         side = -side
-    return Reaches(np.asarray(starts), np.asarray(durations), np.asarray(origins),
-                   np.asarray(targets))
+    return Reaches(
+        np.asarray(starts), np.asarray(durations), np.asarray(origins), np.asarray(targets)
+    )

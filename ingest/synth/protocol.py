@@ -57,11 +57,20 @@ def _label(value: float, width: int) -> str:
     return f"{whole:0{width}d}{frac}"
 
 
-def trial_id(axis: str, k0: float, delay_s: float, repeat: int,
-             k0_width: int = 3, delay_width: int = 3, repeat_width: int = 2,
-             k0_label: str | None = None, delay_label: str | None = None,
-             network_label: str = "", limb: str | None = None, profile: str | None = None
-             ) -> str:
+def trial_id(
+    axis: str,
+    k0: float,
+    delay_s: float,
+    repeat: int,
+    k0_width: int = 3,
+    delay_width: int = 3,
+    repeat_width: int = 2,
+    k0_label: str | None = None,
+    delay_label: str | None = None,
+    network_label: str = "",
+    limb: str | None = None,
+    profile: str | None = None,
+) -> str:
     """A readable, sortable id such as ``x-k060-d080-r00`` (k0 in N/m, delay in ms).
 
     ``k0_label`` replaces the k0 field (a schedule's ``060to120at30``),
@@ -77,8 +86,7 @@ def trial_id(axis: str, k0: float, delay_s: float, repeat: int,
         k0_text = "k" + (k0_label if k0_label is not None else _label(k0, k0_width))
     if profile is not None:
         k0_text += f"-{profile}"
-    delay_text = (delay_label if delay_label is not None
-                  else _label(delay_s * 1000.0, delay_width))
+    delay_text = delay_label if delay_label is not None else _label(delay_s * 1000.0, delay_width)
     return f"{axis}-{k0_text}-d{delay_text}{network_label}-r{repeat:0{repeat_width}d}"
 
 
@@ -95,7 +103,8 @@ def trial_specs(config: SynthConfig) -> list[SimTrialSpec]:
         schedules = k0_schedules(p)
         novices = [(None, s.initial, None) for s in schedules]
     profiles: tuple[str | None, ...] = (
-        (None,) if config.expert.profile == ("sine",) else config.expert.profile)
+        (None,) if config.expert.profile == ("sine",) else config.expert.profile
+    )
     levels = [v for s in schedules for v in s.values]
     pairs = base_delays(config)
     k0_width = max(3, len(str(int(max(levels)))))
@@ -108,32 +117,63 @@ def trial_specs(config: SynthConfig) -> list[SimTrialSpec]:
         cells = [(0.0, 0.0)]
     specs = []
     for axis in p.axes:
-        for sched, (limb, _, tone), profile in ((s, v, pr) for s, v in zip(schedules, novices,
-                                                                          strict=True)
-                                               for pr in profiles):
+        for sched, (limb, _, tone), profile in (
+            (s, v, pr) for s, v in zip(schedules, novices, strict=True) for pr in profiles
+        ):
             for d12, d21 in pairs:
                 delay = 0.5 * (d12 + d21)
-                delay_label = None if d12 == d21 else (
-                    f"{_label(d12 * 1000.0, delay_width)}+{_label(d21 * 1000.0, delay_width)}")
+                delay_label = (
+                    None
+                    if d12 == d21
+                    else (
+                        f"{_label(d12 * 1000.0, delay_width)}+{_label(d21 * 1000.0, delay_width)}"
+                    )
+                )
                 for jitter, loss in cells:
-                    label = (f"-j{_label(jitter * 1000.0, jitter_width)}-l{_label(loss * 100.0, 2)}"
-                             if net.active else "")
+                    label = (
+                        f"-j{_label(jitter * 1000.0, jitter_width)}-l{_label(loss * 100.0, 2)}"
+                        if net.active
+                        else ""
+                    )
                     for r in range(p.repeats):
-                        specs.append(SimTrialSpec(
-                            trial_id(axis, sched.initial, delay, r, k0_width, delay_width,
-                                     repeat_width,
-                                     k0_label=None if sched.constant else sched.id_label(k0_width),
-                                     delay_label=delay_label, network_label=label, limb=limb,
-                                     profile=profile),
-                            axis, float(sched.initial), float(delay), r,
-                            k0_schedule=None if sched.constant else sched,
-                            network=net.active, delay_12_s=float(d12), delay_21_s=float(d21),
-                            jitter_sd_s=float(jitter), loss_rate=float(loss),
-                            limb=limb, tone=tone, profile=profile or "sine"))
+                        specs.append(
+                            SimTrialSpec(
+                                trial_id(
+                                    axis,
+                                    sched.initial,
+                                    delay,
+                                    r,
+                                    k0_width,
+                                    delay_width,
+                                    repeat_width,
+                                    k0_label=None if sched.constant else sched.id_label(k0_width),
+                                    delay_label=delay_label,
+                                    network_label=label,
+                                    limb=limb,
+                                    profile=profile,
+                                ),
+                                axis,
+                                float(sched.initial),
+                                float(delay),
+                                r,
+                                k0_schedule=None if sched.constant else sched,
+                                network=net.active,
+                                delay_12_s=float(d12),
+                                delay_21_s=float(d21),
+                                jitter_sd_s=float(jitter),
+                                loss_rate=float(loss),
+                                limb=limb,
+                                tone=tone,
+                                profile=profile or "sine",
+                            )
+                        )
     ids = [s.trial_id for s in specs]
     if len(set(ids)) != len(ids):
-        raise ConfigError("values too close to tell apart in trial ids (k0 to 1e-6 N/m, "
-                          "delays to 1e-9 s, loss to 1e-8)", key="protocol")
+        raise ConfigError(
+            "values too close to tell apart in trial ids (k0 to 1e-6 N/m, "
+            "delays to 1e-9 s, loss to 1e-8)",
+            key="protocol",
+        )
     return sorted(specs, key=lambda s: s.trial_id)
 
 
@@ -171,8 +211,10 @@ def _limb_novice(config: SynthConfig, name: str) -> tuple[str, float, K0Schedule
 
 def network_identity(spec: SimTrialSpec) -> str:
     """The key of a trial's packet stream: its identity plus its network cell."""
-    return (f"{identity(spec)}|d12={spec.delay_12_s!r}|d21={spec.delay_21_s!r}"
-            f"|jitter={spec.jitter_sd_s!r}|loss={spec.loss_rate!r}")
+    return (
+        f"{identity(spec)}|d12={spec.delay_12_s!r}|d21={spec.delay_21_s!r}"
+        f"|jitter={spec.jitter_sd_s!r}|loss={spec.loss_rate!r}"
+    )
 
 
 def seed_sequence(seed: int, trial: str) -> np.random.SeedSequence:
@@ -181,7 +223,7 @@ def seed_sequence(seed: int, trial: str) -> np.random.SeedSequence:
     ``trial`` is the trial's :func:`identity` (any string identifying it works).
     """
     digest = hashlib.sha256(trial.encode()).digest()
-    words = tuple(int.from_bytes(digest[i:i + 4], "little") for i in range(0, 16, 4))
+    words = tuple(int.from_bytes(digest[i : i + 4], "little") for i in range(0, 16, 4))
     return np.random.SeedSequence(seed, spawn_key=words)
 
 

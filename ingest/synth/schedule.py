@@ -67,10 +67,12 @@ class K0Schedule:
 
     def id_label(self, width: int = 3) -> str:
         """A trial-id fragment such as ``060to120at30`` (k0 zero-padded to ``width`` digits)."""
+
         def k(v: float) -> str:
             whole = int(math.floor(v))
             frac = f"{v - whole:.6f}"[1:].rstrip("0").rstrip(".")
             return f"{whole:0{width}d}{frac}"
+
         out = k(self.initial)
         for c in self.changes:
             when = f"{c.start_s:g}" if c.start_s == c.end_s else f"{c.start_s:g}-{c.end_s:g}"
@@ -92,8 +94,9 @@ class K0Schedule:
         return k
 
 
-def parse_schedule(value: float | int | str, key: str = "protocol.k0", what: str = "stiffness",
-                   unit: str = "N/m") -> K0Schedule:
+def parse_schedule(
+    value: float | int | str, key: str = "protocol.k0", what: str = "stiffness", unit: str = "N/m"
+) -> K0Schedule:
     """A schedule from a number (constant) or its text form; :class:`ConfigError` naming ``key``.
 
     ``what`` and ``unit`` name the scheduled quantity in messages (a limb's tone is a
@@ -107,28 +110,33 @@ def parse_schedule(value: float | int | str, key: str = "protocol.k0", what: str
         text = str(value).strip().replace(" ", "")
         head = re.match(rf"^{_NUMBER}", text)
         if head is None:
-            examples = ("60, 60>120@30, 60>120@20:40" if unit else "1, 1>1.5@30, 1>1.5@20:40")
-            raise ConfigError(f"cannot read {value!r} as a {what} schedule (e.g. {examples})",
-                              key=key)
+            examples = "60, 60>120@30, 60>120@20:40" if unit else "1, 1>1.5@30, 1>1.5@20:40"
+            raise ConfigError(
+                f"cannot read {value!r} as a {what} schedule (e.g. {examples})", key=key
+            )
         initial = float(head.group(0))
-        rest = text[head.end():]
+        rest = text[head.end() :]
         changes = []
         while rest:
             m = _CHANGE.match(rest)
             if m is None:
-                raise ConfigError(f"cannot read {rest!r} in {value!r}: a change is "
-                                  ">K0@T (a step at T s) or >K0@T1:T2 (a ramp)", key=key)
+                raise ConfigError(
+                    f"cannot read {rest!r} in {value!r}: a change is "
+                    ">K0@T (a step at T s) or >K0@T1:T2 (a ramp)",
+                    key=key,
+                )
             start = float(m.group(2))
             end = float(m.group(3)) if m.group(3) is not None else start
             changes.append(Change(float(m.group(1)), start, end))
-            rest = rest[m.end():]
+            rest = rest[m.end() :]
         schedule = K0Schedule(initial, tuple(changes))
     validate(schedule, key, what, unit)
     return schedule
 
 
-def validate(schedule: K0Schedule, key: str = "protocol.k0", what: str = "stiffness",
-             unit: str = "N/m") -> None:
+def validate(
+    schedule: K0Schedule, key: str = "protocol.k0", what: str = "stiffness", unit: str = "N/m"
+) -> None:
     """Positive finite levels; changes in time order, each ending before the next."""
     for v in schedule.values:
         if not (math.isfinite(v) and v > 0):
@@ -139,13 +147,15 @@ def validate(schedule: K0Schedule, key: str = "protocol.k0", what: str = "stiffn
         if not (math.isfinite(c.start_s) and math.isfinite(c.end_s)):
             raise ConfigError("change times must be finite", key=key)
         if c.start_s < last or c.end_s < c.start_s:
-            raise ConfigError(f"changes must be in time order and not overlap "
-                              f"({schedule.text})", key=key)
+            raise ConfigError(
+                f"changes must be in time order and not overlap ({schedule.text})", key=key
+            )
         last = c.end_s
 
 
-def per_step(schedules: list[K0Schedule], scale: np.ndarray, step_s: float,
-             n_steps: int) -> np.ndarray:
+def per_step(
+    schedules: list[K0Schedule], scale: np.ndarray, step_s: float, n_steps: int
+) -> np.ndarray:
     """The plant's k0 array, shape (n_steps, n): ``scale[i] * k0_i(j * step_s)``.
 
     ``scale`` (shape (n,)) is each trial's realised/nominal ratio (the

@@ -10,8 +10,13 @@ from __future__ import annotations
 import numpy as np
 
 
-def position(true_m: np.ndarray, rng: np.random.Generator, sd_m: float,
-             resolution_m: float, out: np.ndarray | None = None) -> np.ndarray:
+def position(
+    true_m: np.ndarray,
+    rng: np.random.Generator,
+    sd_m: float,
+    resolution_m: float,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
     """An encoder reading of ``true_m`` (m, shape (n,)): white noise, then quantisation.
 
     ``sd_m`` is the standard deviation of the additive Gaussian noise (m; e.g.
@@ -27,14 +32,16 @@ def position(true_m: np.ndarray, rng: np.random.Generator, sd_m: float,
     return out
 
 
-def force(true_n: np.ndarray, rng: np.random.Generator, sd_n: float,
-          out: np.ndarray | None = None) -> np.ndarray:
+def force(
+    true_n: np.ndarray, rng: np.random.Generator, sd_n: float, out: np.ndarray | None = None
+) -> np.ndarray:
     """A force-sensor reading of ``true_n`` (N, shape (n,)): white Gaussian noise of ``sd_n`` N."""
     return _with_noise(true_n, rng, sd_n, out)
 
 
-def _with_noise(true: np.ndarray, rng: np.random.Generator, sd: float,
-                out: np.ndarray | None) -> np.ndarray:
+def _with_noise(
+    true: np.ndarray, rng: np.random.Generator, sd: float, out: np.ndarray | None
+) -> np.ndarray:
     """``true`` plus white Gaussian noise of standard deviation ``sd`` (0: a copy), in ``out``."""
     true = np.asarray(true, dtype=np.float64)
     out = np.empty_like(true) if out is None else out

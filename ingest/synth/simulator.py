@@ -115,8 +115,9 @@ def realise(config: SynthConfig, spec: SimTrialSpec) -> Realised:
     )
 
 
-def linear_dyad(config: SynthConfig, axis: str, k0: float, delay_s: float,
-                limb: str | None = None) -> LinearDyad:
+def linear_dyad(
+    config: SynthConfig, axis: str, k0: float, delay_s: float, limb: str | None = None
+) -> LinearDyad:
     """The friction-free dyad of one condition; with ``limb`` (a name of ``config.limb``) the
     novice side carries the limb's mass and damping and ``k0`` is its stiffness, linearised at
     rest (no stiffening, the reflex inactive below its threshold)."""
@@ -124,30 +125,41 @@ def linear_dyad(config: SynthConfig, axis: str, k0: float, delay_s: float,
     m2, b2 = a.m2, a.b2
     if limb is not None:
         m2, b2 = m2 + config.limb[limb].m, b2 + config.limb[limb].b
-    return LinearDyad(a.m1, a.b1, m2, b2, config.coupling.k, config.expert.kc, k0,
-                      2.0 * delay_s)
+    return LinearDyad(a.m1, a.b1, m2, b2, config.coupling.k, config.expert.kc, k0, 2.0 * delay_s)
 
 
-def instability_message(config: SynthConfig, axis: str, k0: float, delay_s: float,
-                        modes: int | None = None, limb: str | None = None) -> str:
+def instability_message(
+    config: SynthConfig,
+    axis: str,
+    k0: float,
+    delay_s: float,
+    modes: int | None = None,
+    limb: str | None = None,
+) -> str:
     """One line naming the condition and what to change to make it stable."""
     d = linear_dyad(config, axis, k0, delay_s, limb)
     a = config.axis[axis]
     novice = f"k0 = {k0:g} N/m" if limb is None else f"limb {limb} (k = {k0:g} N/m)"
-    what = (f"the dyad diverges on axis {axis} at {novice}, delay {delay_s * 1e3:g} ms"
-            + (f" (the linearised plant has {modes} unstable mode{'s' if modes > 1 else ''})"
-               if modes else ""))
+    what = f"the dyad diverges on axis {axis} at {novice}, delay {delay_s * 1e3:g} ms" + (
+        f" (the linearised plant has {modes} unstable mode{'s' if modes > 1 else ''})"
+        if modes
+        else ""
+    )
     hints = []
     factor = damping_needed(d)
     if factor is not None:
-        hints.append(f"add damping (axis.{axis}.b1 = {a.b1:g}, b2 = {a.b2:g} N·s/m; about "
-                     f"{a.b1 * factor:.3g} and {a.b2 * factor:.3g} would be stable)")
+        hints.append(
+            f"add damping (axis.{axis}.b1 = {a.b1:g}, b2 = {a.b2:g} N·s/m; about "
+            f"{a.b1 * factor:.3g} and {a.b2 * factor:.3g} would be stable)"
+        )
     else:
         hints.append(f"add damping (axis.{axis}.b1, b2)")
     k_ok = coupling_allowed(d)
     if k_ok is not None:
-        hints.append(f"lower the coupling stiffness (coupling.k = {config.coupling.k:g} N/m; "
-                     f"about {k_ok:.3g} N/m would be stable)")
+        hints.append(
+            f"lower the coupling stiffness (coupling.k = {config.coupling.k:g} N/m; "
+            f"about {k_ok:.3g} N/m would be stable)"
+        )
     else:
         hints.append("lower the coupling stiffness (coupling.k)")
     hints.append("or shorten the delay")
@@ -158,8 +170,9 @@ def instability_message(config: SynthConfig, axis: str, k0: float, delay_s: floa
 MAX_STEP_FREQUENCY = 0.5
 
 
-def stiffness_message(config: SynthConfig, axis: str, k0: float,
-                      limb: str | None = None) -> str | None:
+def stiffness_message(
+    config: SynthConfig, axis: str, k0: float, limb: str | None = None
+) -> str | None:
     """Why the internal step cannot resolve the plant of ``axis`` at ``k0`` (N/m), or None.
 
     The scheme needs step × the highest natural frequency ≤ :data:`MAX_STEP_FREQUENCY`.
@@ -171,10 +184,12 @@ def stiffness_message(config: SynthConfig, axis: str, k0: float,
     h = config.step_s
     if h * stiffest <= MAX_STEP_FREQUENCY:
         return None
-    return (f"the plant on axis {axis} at k0 = {k0:g} N/m is too stiff to simulate: its natural "
-            f"frequency {stiffest:.3g} rad/s needs an internal step of at most "
-            f"{MAX_STEP_FREQUENCY / stiffest:.3g} s (solver.max_step_s = {h:g} s); lower k0 or "
-            "coupling.k, or set solver.max_step_s smaller")
+    return (
+        f"the plant on axis {axis} at k0 = {k0:g} N/m is too stiff to simulate: its natural "
+        f"frequency {stiffest:.3g} rad/s needs an internal step of at most "
+        f"{MAX_STEP_FREQUENCY / stiffest:.3g} s (solver.max_step_s = {h:g} s); lower k0 or "
+        "coupling.k, or set solver.max_step_s smaller"
+    )
 
 
 def check_stability(config: SynthConfig, specs: Sequence[SimTrialSpec]) -> None:
@@ -195,8 +210,7 @@ def check_stability(config: SynthConfig, specs: Sequence[SimTrialSpec]) -> None:
                 raise InputError(stiff)
             modes = unstable_roots(linear_dyad(config, *key))
             if modes:
-                raise InputError(instability_message(config, *key[:3], modes=modes,
-                                                     limb=s.limb))
+                raise InputError(instability_message(config, *key[:3], modes=modes, limb=s.limb))
 
 
 def batch_bytes(config: SynthConfig, n_trials: int, schedule: bool = True) -> int:
@@ -216,13 +230,19 @@ def batch_bytes(config: SynthConfig, n_trials: int, schedule: bool = True) -> in
     return n_trials * steps * per_trial
 
 
-def _batches(config: SynthConfig, specs: Sequence[SimTrialSpec]
-             ) -> Iterator[Sequence[SimTrialSpec]]:
-    one = batch_bytes(config, 1, any(s.k0_schedule is not None or
-                                     (s.tone is not None and not s.tone.constant) for s in specs))
+def _batches(
+    config: SynthConfig, specs: Sequence[SimTrialSpec]
+) -> Iterator[Sequence[SimTrialSpec]]:
+    one = batch_bytes(
+        config,
+        1,
+        any(
+            s.k0_schedule is not None or (s.tone is not None and not s.tone.constant) for s in specs
+        ),
+    )
     size = max(1, int(BATCH_BYTES // one))
     for i in range(0, len(specs), size):
-        yield specs[i:i + size]
+        yield specs[i : i + size]
 
 
 def simulate_trials(config: SynthConfig, specs: Sequence[SimTrialSpec]) -> Iterator[SimulatedTrial]:
@@ -242,12 +262,16 @@ def _simulate_batch(c: SynthConfig, specs: Sequence[SimTrialSpec]) -> Iterator[S
         return np.asarray(list(values), dtype=np.float64)
 
     params = DyadParams(
-        m1=per_trial(a.m1 for a in axes), b1=per_trial(a.b1 for a in axes),
-        m2=per_trial(a.m2 for a in axes), b2=per_trial(a.b2 for a in axes),
+        m1=per_trial(a.m1 for a in axes),
+        b1=per_trial(a.b1 for a in axes),
+        m2=per_trial(a.m2 for a in axes),
+        b2=per_trial(a.b2 for a in axes),
         coulomb1=per_trial(r.coulomb1 for r in realised),
         coulomb2=per_trial(r.coulomb2 for r in realised),
-        k=np.full(n, c.coupling.k), kc=np.full(n, c.expert.kc),
-        amplitude=np.full(n, c.expert.amplitude_m), omega=c.expert.omega_rad_s,
+        k=np.full(n, c.coupling.k),
+        kc=np.full(n, c.expert.kc),
+        amplitude=np.full(n, c.expert.amplitude_m),
+        omega=c.expert.omega_rad_s,
         k0=per_trial(r.k0_true for r in realised),
     )
     sub = c.substeps
@@ -255,19 +279,33 @@ def _simulate_batch(c: SynthConfig, specs: Sequence[SimTrialSpec]) -> Iterator[S
     n_steps = n_out * sub
     schedules = [s.k0_schedule for s in specs]
     if any(sch is not None for sch in schedules):
-        params = dataclasses.replace(params, k0=per_step(
-            [sch if sch is not None else K0Schedule(s.k0_nominal)
-             for sch, s in zip(schedules, specs, strict=True)],
-            per_trial(r.k0_scale for r in realised), c.step_s, n_steps))
+        params = dataclasses.replace(
+            params,
+            k0=per_step(
+                [
+                    sch if sch is not None else K0Schedule(s.k0_nominal)
+                    for sch, s in zip(schedules, specs, strict=True)
+                ],
+                per_trial(r.k0_scale for r in realised),
+                c.step_s,
+                n_steps,
+            ),
+        )
     limb = None
     if c.limb_model:
         limbs = [c.limb[str(s.limb)] for s in specs]
         # the limb's realised stiffness at tone 1 (N/m): the tone schedule scales it
         k_tone1 = per_trial(lc.k * r.k0_scale for lc, r in zip(limbs, realised, strict=True))
         if any(s.tone is not None and not s.tone.constant for s in specs):
-            params = dataclasses.replace(params, k0=per_step(
-                [s.tone if s.tone is not None else K0Schedule(1.0) for s in specs],
-                k_tone1, c.step_s, n_steps))
+            params = dataclasses.replace(
+                params,
+                k0=per_step(
+                    [s.tone if s.tone is not None else K0Schedule(1.0) for s in specs],
+                    k_tone1,
+                    c.step_s,
+                    n_steps,
+                ),
+            )
         limb = LimbParams(
             mass=per_trial(lc.m for lc in limbs),
             damping=per_trial(r.b_true for r in realised),
@@ -276,15 +314,19 @@ def _simulate_batch(c: SynthConfig, specs: Sequence[SimTrialSpec]) -> Iterator[S
             reflex_threshold=per_trial(lc.reflex_threshold_m_s for lc in limbs),
             reflex_delay_s=per_trial(lc.reflex_delay_s for lc in limbs),
             tremor_amplitude=per_trial(lc.tremor_amplitude_n for lc in limbs),
-            tremor_omega=per_trial(2.0 * math.pi * lc.tremor_frequency_hz for lc in limbs))
+            tremor_omega=per_trial(2.0 * math.pi * lc.tremor_frequency_hz for lc in limbs),
+        )
     shapes = [reference_shape(c, s) for s in specs]
     if any(s.profile != "sine" for s in specs):
         # In units of A, the sine columns exactly as the plant forms its own sin(ω h j).
         reference = np.empty((n_steps, n))
         steps_t = np.arange(n_steps) * c.step_s
         for i, (spec, shape) in enumerate(zip(specs, shapes, strict=True)):
-            reference[:, i] = (np.sin(c.expert.omega_rad_s * c.step_s * np.arange(n_steps))
-                               if spec.profile == "sine" else shape.at(steps_t))
+            reference[:, i] = (
+                np.sin(c.expert.omega_rad_s * c.step_s * np.arange(n_steps))
+                if spec.profile == "sine"
+                else shape.at(steps_t)
+            )
         params = dataclasses.replace(params, reference=reference)
     channel = ConstantDelay(per_trial(s.delay_s for s in specs))
     links = None
@@ -301,8 +343,9 @@ def _simulate_batch(c: SynthConfig, specs: Sequence[SimTrialSpec]) -> Iterator[S
         plan = channel.plan()
     limit = max(1.0, 20.0 * c.expert.amplitude_m)
     try:
-        traj = simulate(params, plan, c.step_s, n_steps, record_every=sub,
-                        divergence_limit_m=limit, limb=limb)
+        traj = simulate(
+            params, plan, c.step_s, n_steps, record_every=sub, divergence_limit_m=limit, limb=limb
+        )
     except Divergence as exc:
         s = specs[int(exc.trials[0])]
         raise InputError(
@@ -351,13 +394,22 @@ def _simulate_batch(c: SynthConfig, specs: Sequence[SimTrialSpec]) -> Iterator[S
             net_columns, variants = _received(c, spec, links[i], out["x1"], out["x2"], out)
         for name, values in out.items():  # the plant's guard makes this unreachable; cheap
             if not np.isfinite(values).all():
-                raise InputError(f"the simulation produced non-finite {name}; "
-                                 + instability_message(c, spec.axis, spec.k0_nominal,
-                                                       spec.delay_s, limb=spec.limb),
-                                 trial=spec.trial_id)
-        yield SimulatedTrial(spec=spec, realised=realised[i], signals={"t": t, **out},
-                             k0_true=k0_true, b_true=b_true, network=net_columns,
-                             observers=variants)
+                raise InputError(
+                    f"the simulation produced non-finite {name}; "
+                    + instability_message(
+                        c, spec.axis, spec.k0_nominal, spec.delay_s, limb=spec.limb
+                    ),
+                    trial=spec.trial_id,
+                )
+        yield SimulatedTrial(
+            spec=spec,
+            realised=realised[i],
+            signals={"t": t, **out},
+            k0_true=k0_true,
+            b_true=b_true,
+            network=net_columns,
+            observers=variants,
+        )
     del traj
 
 
@@ -368,31 +420,53 @@ def reference_shape(c: SynthConfig, spec: SimTrialSpec) -> Shape:
     if spec.profile == "ramps":
         return profiles.ramps(e.ramp_speeds_m_s, e.amplitude_m, e.ramp_hold_s)
     if spec.profile == "human":
-        return profiles.reaches(profile_stream(c.seed, spec), c.duration_s, e.reach_duration_s,
-                                e.reach_pause_s, e.reach_min_fraction)
+        return profiles.reaches(
+            profile_stream(c.seed, spec),
+            c.duration_s,
+            e.reach_duration_s,
+            e.reach_pause_s,
+            e.reach_min_fraction,
+        )
     return profiles.Sine(e.omega_rad_s)
 
 
-def _links(c: SynthConfig, spec: SimTrialSpec, n_steps: int
-           ) -> tuple[np.ndarray, np.ndarray]:
+def _links(c: SynthConfig, spec: SimTrialSpec, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
     """The held source step of each internal step of a network trial's two packet links
     (expert -> novice, novice -> expert; int32, shape (n_steps,), -1: nothing yet)."""
     net = c.network
-    period_steps = (c.substeps if net.packet_period_s == 0
-                    else int(round(net.packet_period_s / c.step_s)))
+    period_steps = (
+        c.substeps if net.packet_period_s == 0 else int(round(net.packet_period_s / c.step_s))
+    )
     rng = network_stream(c.seed, spec)
+
     def link(base_s: float) -> PacketLink:
-        return packet_link(rng, n_steps, c.step_s, period_steps, base_s, spec.jitter_sd_s,
-                           spec.loss_rate, jitter=net.jitter, jitter_shape=net.jitter_shape,
-                           loss_model=net.loss_model, burst_length=net.burst_length,
-                           policy=net.out_of_order)
+        return packet_link(
+            rng,
+            n_steps,
+            c.step_s,
+            period_steps,
+            base_s,
+            spec.jitter_sd_s,
+            spec.loss_rate,
+            jitter=net.jitter,
+            jitter_shape=net.jitter_shape,
+            loss_model=net.loss_model,
+            burst_length=net.burst_length,
+            policy=net.out_of_order,
+        )
 
     l12 = link(spec.delay_12_s).source.astype(np.int32)  # expert -> novice drawn first
     return l12, link(spec.delay_21_s).source.astype(np.int32)
 
 
-def _received(c: SynthConfig, spec: SimTrialSpec, links, x1: np.ndarray, x2: np.ndarray,
-              out: dict[str, np.ndarray]) -> tuple[dict, dict]:
+def _received(
+    c: SynthConfig,
+    spec: SimTrialSpec,
+    links,
+    x1: np.ndarray,
+    x2: np.ndarray,
+    out: dict[str, np.ndarray],
+) -> tuple[dict, dict]:
     """Fill ``out["x2_hat"]`` (and ``out["x1_tilde"]``: the first observer) of a network trial.
 
     Returns the network columns and the observers' x1_tilde variants (see the module doc).

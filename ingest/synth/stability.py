@@ -48,8 +48,9 @@ def unstable_roots(d: LinearDyad) -> int:
     n = int(min(max(w_max / dw, 2000), 2_000_000))
     w = np.linspace(0.0, w_max, n + 1)
     s = 1j * w
-    delta = ((d.m1 * s + d.b1) * s + k1) * ((d.m2 * s + d.b2) * s + k2) \
-        - d.k * d.k * np.exp(-s * d.round_trip_s)
+    delta = ((d.m1 * s + d.b1) * s + k1) * ((d.m2 * s + d.b2) * s + k2) - d.k * d.k * np.exp(
+        -s * d.round_trip_s
+    )
     phase = np.unwrap(np.angle(delta))
     # Along ω from 0 to +∞ a stable quartic gains 4·π/2; each RHP root costs π
     # over the whole axis, i.e. π/2 per side (conjugate symmetry).
@@ -82,9 +83,12 @@ def damping_needed(d: LinearDyad, max_scale: float = 50.0) -> float | None:
 
     None if even ``max_scale`` is not enough.
     """
+
     def stable(f: float) -> bool:
-        return is_stable(LinearDyad(d.m1, d.b1 * f, d.m2, d.b2 * f, d.k, d.kc, d.k0,
-                                    d.round_trip_s))
+        return is_stable(
+            LinearDyad(d.m1, d.b1 * f, d.m2, d.b2 * f, d.k, d.kc, d.k0, d.round_trip_s)
+        )
+
     if max(d.b1, d.b2) <= 0:
         return None
     if not stable(max_scale):
@@ -101,8 +105,10 @@ def damping_needed(d: LinearDyad, max_scale: float = 50.0) -> float | None:
 
 def coupling_allowed(d: LinearDyad) -> float | None:
     """The largest coupling stiffness k (to 2 %) below the given one that is stable, or None."""
+
     def stable(k: float) -> bool:
         return is_stable(LinearDyad(d.m1, d.b1, d.m2, d.b2, k, d.kc, d.k0, d.round_trip_s))
+
     lo, hi = d.k * 1e-3, d.k
     if not stable(lo):
         return None

@@ -95,5 +95,6 @@ def test_click_errors_become_one_line():
     assert common.click_error_line(bad) == "error: --jobs: 0 is not in the range x>=1"
     missing = click.MissingParameter(ctx=ctx, param=command.params[1])
     assert common.click_error_line(missing) == (
-        "error: Missing argument '[NAME]'; see 'dsest estimate --help'")
+        "error: Missing argument '[NAME]'; see 'dsest estimate --help'"
+    )
     assert common.click_error_line(click.ClickException("plain.")) == "error: plain"

@@ -82,8 +82,10 @@ def library_defaults() -> dict[str, dict[str, Lib | Words]]:
         "eps_m": Lib(_field(EstimateConfig, "eps_m")),
         "offsets": Lib(_field(EstimateConfig, "offsets")),
         # --ci cycles|none: intervals or not; the library gives them unless ci_level is None
-        "ci": Lib(_field(EstimateConfig, "ci_level") is not None,
-                  lambda ci: {"cycles": True, "none": False}[ci]),
+        "ci": Lib(
+            _field(EstimateConfig, "ci_level") is not None,
+            lambda ci: {"cycles": True, "none": False}[ci],
+        ),
         "ci_level": Lib(_field(EstimateConfig, "ci_level")),
         "model": Lib(_field(EstimateConfig, "model")),
         "velocity_window_s": Lib(_field(EstimateConfig, "velocity_window_s")),
@@ -101,8 +103,9 @@ def library_defaults() -> dict[str, dict[str, Lib | Words]]:
         "trial_id": Words(_parameter(ingest_files, "trial_id")),
         "rate_hz": Words(_field(IngestConfig, "rate_hz")),
         "max_gap_s": Lib(_field(IngestConfig, "max_gap_s")),
-        "max_delay_s": Lib(_field(IngestConfig, "max_delay_s"),
-                           lambda text: parse_delay(text, "max_delay_s")),
+        "max_delay_s": Lib(
+            _field(IngestConfig, "max_delay_s"), lambda text: parse_delay(text, "max_delay_s")
+        ),
         "drift": Lib(_field(IngestConfig, "drift")),
         "history": Lib(_field(IngestConfig, "history")),
         "jobs": Lib(_field(IngestConfig, "jobs")),
@@ -136,8 +139,9 @@ def library_defaults() -> dict[str, dict[str, Lib | Words]]:
         },
         **{f"ingest {fmt}": logs for fmt in ("csv", "mcap", "mat", "rosbag")},
         "plan": {
-            "delay_s": Lib(_parameter(api.plan, "delay_s"), lambda text: parse_delay(
-                text, "delay_s")),
+            "delay_s": Lib(
+                _parameter(api.plan, "delay_s"), lambda text: parse_delay(text, "delay_s")
+            ),
             "method": Lib(_field(PlanSpec, "method")),
             "target": Lib(_field(PlanSpec, "target")),
             "alpha": Lib(_field(PlanSpec, "alpha")),
@@ -203,17 +207,23 @@ def test_every_default_of_every_command_is_the_librarys() -> None:
             where = f"dsest {name} {max(option.opts, key=len)}"
             entry = library[name].get(option.name or "")
             if entry is None:
-                problems.append(f"{where}: default {default if text is None else text!r} "
-                                "not in the map of library defaults")
+                problems.append(
+                    f"{where}: default {default if text is None else text!r} "
+                    "not in the map of library defaults"
+                )
             elif isinstance(entry, Words):
                 if default is not None or text is None or " " not in text:
-                    problems.append(f"{where}: mapped as a default in words, but it has the "
-                                    f"default {default!r} (help: {text!r})")
+                    problems.append(
+                        f"{where}: mapped as a default in words, but it has the "
+                        f"default {default!r} (help: {text!r})"
+                    )
             else:
                 shown = default if default is not None else _value(text)
                 if entry.read(shown) != entry.value:
-                    problems.append(f"{where}: default {shown!r} reads as "
-                                    f"{entry.read(shown)!r}; the library's is {entry.value!r}")
+                    problems.append(
+                        f"{where}: default {shown!r} reads as "
+                        f"{entry.read(shown)!r}; the library's is {entry.value!r}"
+                    )
     assert seen == set(library), f"commands in the map but not in dsest: {set(library) - seen}"
     assert problems == []
 

@@ -24,14 +24,18 @@ def _noisy_trial(tid, delay, k0, seed):
     rng = np.random.default_rng(seed)
     s = {k: (v if k == "t" else v + rng.normal(scale=1e-4, size=v.size)) for k, v in s.items()}
     from dsest.ingest import schema
-    return schema.trial_table(trial_id=tid, axis="y", delay_s=delay, k0_nominal=k0, repeat=seed,
-                              signals=s)
+
+    return schema.trial_table(
+        trial_id=tid, axis="y", delay_s=delay, k0_nominal=k0, repeat=seed, signals=s
+    )
 
 
 @pytest.fixture
 def trials_file(tmp_path):
-    tables = [_noisy_trial(f"c{i}", d, k, i) for i, (d, k) in
-              enumerate([(0.0, 60.0), (0.08, 60.0), (0.32, 120.0)])]
+    tables = [
+        _noisy_trial(f"c{i}", d, k, i)
+        for i, (d, k) in enumerate([(0.0, 60.0), (0.08, 60.0), (0.32, 120.0)])
+    ]
     return write_trials(tmp_path / "trials.parquet", tables)
 
 
@@ -44,8 +48,12 @@ def _independent(table: pa.Table, method: str, eps=1e-4) -> float:
     else:
         a = (c["x1"] - c["x2_hat"]) * d
         b = c["f1"] * (c["x1_tilde"] - c["x2_hat"])
-        w = (np.ones_like(d) if method == "ols" else
-             1 / (np.sqrt((c["x1_tilde"] - c["x2_hat"]) ** 2 + (c["x1"] - c["x2_hat"]) ** 2) + eps))
+        w = (
+            np.ones_like(d)
+            if method == "ols"
+            else 1
+            / (np.sqrt((c["x1_tilde"] - c["x2_hat"]) ** 2 + (c["x1"] - c["x2_hat"]) ** 2) + eps)
+        )
     sw = np.sqrt(w)
     return np.linalg.lstsq((sw * a)[:, None], sw * b, rcond=None)[0][0]
 
@@ -60,8 +68,9 @@ def test_estimate_matches_independent_wls(trials_file, tmp_path):
     for row in res.iter_rows(named=True):
         t = trials.filter(pa.compute.equal(trials.column("trial_id"), row["trial_id"]))
         assert row["k_hat"] == pytest.approx(_independent(t, row["method"]), rel=1e-9)
-        assert row["ape_pct"] == pytest.approx(abs(row["k_hat"] - row["k_ref"]) / row["k_ref"]
-                                               * 100)
+        assert row["ape_pct"] == pytest.approx(
+            abs(row["k_hat"] - row["k_ref"]) / row["k_ref"] * 100
+        )
     prov = json.loads(pq.ParquetFile(out).metadata.metadata[b"dsest"])
     assert [s["step"] for s in prov["steps"]] == ["test", "estimate"]
     assert prov["schema"] == "results"
@@ -71,8 +80,21 @@ def test_estimate_matches_independent_wls(trials_file, tmp_path):
 
 def test_methods_and_eps_options(trials_file, tmp_path):
     out = tmp_path / "r.parquet"
-    result = CliRunner().invoke(cli, ["estimate", str(trials_file), "-o", str(out),
-                                      "--methods", "nwls", "--eps", "0.002", "--jobs", "2"])
+    result = CliRunner().invoke(
+        cli,
+        [
+            "estimate",
+            str(trials_file),
+            "-o",
+            str(out),
+            "--methods",
+            "nwls",
+            "--eps",
+            "0.002",
+            "--jobs",
+            "2",
+        ],
+    )
     assert result.exit_code == 0, result.output
     res = pl.read_parquet(out)
     assert res["method"].unique().to_list() == ["nwls"]
@@ -101,8 +123,7 @@ def test_bad_options_are_usage_errors(trials_file, tmp_path):
 
 def test_degenerate_trial_warns_and_continues(tmp_path):
     flat = trial("flat", n=50)
-    flat = flat.set_column(flat.schema.get_field_index("x2_hat"), "x2_hat",
-                           pa.array(np.zeros(50)))
+    flat = flat.set_column(flat.schema.get_field_index("x2_hat"), "x2_hat", pa.array(np.zeros(50)))
     path = write_trials(tmp_path / "t.parquet", [trial("ok", n=50), flat])
     out = tmp_path / "r.parquet"
     result = CliRunner().invoke(cli, ["estimate", str(path), "-o", str(out)])
@@ -123,12 +144,18 @@ def _bad_files(tmp_path, **write_options):
     cases = {
         "missing column": (good.drop_columns(["f1"]), "column 'f1': missing column"),
         "mistyped column": (with_col("x1", pa.array(["a"] * 20)), "column 'x1': has type"),
-        "nan": (with_col("f1", pa.array(np.r_[np.ones(19), np.nan])),
-                "trial 'bad': column 'f1': non-finite"),
-        "inf": (with_col("x2_hat", pa.array(np.r_[np.inf, np.ones(19)])),
-                "trial 'bad': column 'x2_hat': non-finite"),
-        "t not increasing": (with_col("t", pa.array(np.r_[np.arange(10.0), np.arange(10.0)])),
-                             "trial 'bad': column 't': not strictly increasing"),
+        "nan": (
+            with_col("f1", pa.array(np.r_[np.ones(19), np.nan])),
+            "trial 'bad': column 'f1': non-finite",
+        ),
+        "inf": (
+            with_col("x2_hat", pa.array(np.r_[np.inf, np.ones(19)])),
+            "trial 'bad': column 'x2_hat': non-finite",
+        ),
+        "t not increasing": (
+            with_col("t", pa.array(np.r_[np.arange(10.0), np.arange(10.0)])),
+            "trial 'bad': column 't': not strictly increasing",
+        ),
         "one sample": (trial("short", n=1), "trial 'short': has 1 sample(s)"),
     }
     files = {}
@@ -172,31 +199,40 @@ def test_bad_input_never_clobbers_a_good_output(trials_file, tmp_path):
     result = CliRunner().invoke(cli, ["estimate", str(bad), "-o", str(out)])
     assert result.exit_code == 3
     assert out.read_bytes() == good
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.parquet", "results.parquet",
-                                                          "trials.parquet"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "bad.parquet",
+        "results.parquet",
+        "trials.parquet",
+    ]
 
 
 def test_debug_shows_traceback(tmp_path):
     bad = tmp_path / "bad.parquet"
     bad.write_bytes(b"nonsense")
-    result = CliRunner().invoke(cli, ["estimate", str(bad), "-o", str(tmp_path / "o.parquet"),
-                                      "--debug"])
+    result = CliRunner().invoke(
+        cli, ["estimate", str(bad), "-o", str(tmp_path / "o.parquet"), "--debug"]
+    )
     assert result.exit_code == 3 and "Traceback" in result.stderr
 
 
 def test_subprocess_pipe(trials_file, tmp_path):
     """cat trials | dsest estimate - -o - | (read the Arrow stream)."""
     with open(trials_file, "rb") as fh:
-        proc = subprocess.run([DSEST, "estimate", "-", "-o", "-", "-q"], stdin=fh,
-                              capture_output=True, check=False)
+        proc = subprocess.run(
+            [DSEST, "estimate", "-", "-o", "-", "-q"], stdin=fh, capture_output=True, check=False
+        )
     assert proc.returncode == 0, proc.stderr.decode()
     table = ipc.open_stream(proc.stdout).read_all()
     assert table.num_rows == 9 and "k_hat" in table.column_names
     prov = json.loads(table.schema.metadata[b"dsest"])
     assert prov["steps"][-1]["inputs"][0]["path"] == "<stdin>"
     # and the stream can be estimated again downstream: it is results, so exit 3 naming 't'
-    again = subprocess.run([DSEST, "estimate", "-", "-o", str(tmp_path / "x.parquet")],
-                           input=proc.stdout, capture_output=True, check=False)
+    again = subprocess.run(
+        [DSEST, "estimate", "-", "-o", str(tmp_path / "x.parquet")],
+        input=proc.stdout,
+        capture_output=True,
+        check=False,
+    )
     assert again.returncode == 3
     assert again.stderr.decode().strip() == "error: <stdin>: column 't': missing column"
 
@@ -204,8 +240,11 @@ def test_subprocess_pipe(trials_file, tmp_path):
 def test_subprocess_bad_input_exit_code(tmp_path):
     bad = tmp_path / "bad.bin"
     bad.write_bytes(b"\x00" * 64)
-    proc = subprocess.run([DSEST, "estimate", str(bad), "-o", str(tmp_path / "r.parquet")],
-                          capture_output=True, check=False)
+    proc = subprocess.run(
+        [DSEST, "estimate", str(bad), "-o", str(tmp_path / "r.parquet")],
+        capture_output=True,
+        check=False,
+    )
     assert proc.returncode == 3
     assert proc.stderr.decode().count("\n") == 1 and "Traceback" not in proc.stderr.decode()
     assert not (tmp_path / "r.parquet").exists()
@@ -217,8 +256,12 @@ def test_refuses_binary_to_terminal(trials_file):
 
     leader, follower = pty.openpty()
     try:
-        proc = subprocess.run([DSEST, "estimate", str(trials_file), "-o", "-"],
-                              stdout=follower, stderr=subprocess.PIPE, check=False)
+        proc = subprocess.run(
+            [DSEST, "estimate", str(trials_file), "-o", "-"],
+            stdout=follower,
+            stderr=subprocess.PIPE,
+            check=False,
+        )
     finally:
         os.close(follower)
         os.close(leader)
@@ -226,8 +269,9 @@ def test_refuses_binary_to_terminal(trials_file):
     assert b"terminal" in proc.stderr
 
 
-def _dyad_file(tmp_path, name="d.parquet", delay=0.16, cut_bias=False, scale=1.0,
-               duration=60.0, tid="d0"):
+def _dyad_file(
+    tmp_path, name="d.parquet", delay=0.16, cut_bias=False, scale=1.0, duration=60.0, tid="d0"
+):
     from dsest.ingest import schema
     from tests.estimators.dyad import dyad
 
@@ -240,8 +284,9 @@ def _dyad_file(tmp_path, name="d.parquet", delay=0.16, cut_bias=False, scale=1.0
         s["f1"], s["f2"] = s["f1"] + 0.3, s["f2"] + 0.3
     if scale != 1.0:
         s = {k: v if k in ("t", "f1", "f2") else v * scale for k, v in s.items()}
-    table = schema.trial_table(trial_id=tid, axis="x", delay_s=delay, k0_nominal=60.0,
-                               repeat=0, signals=s)
+    table = schema.trial_table(
+        trial_id=tid, axis="x", delay_s=delay, k0_nominal=60.0, repeat=0, signals=s
+    )
     return write_trials(tmp_path / name, [table])
 
 
@@ -262,8 +307,7 @@ def test_offsets_and_intervals_options(tmp_path):
     assert ols["rest_m"] == pytest.approx(0.005, abs=1e-4)
     assert ols["ci_low"] < ols["k_hat"] < ols["ci_high"] and ols["ci_level"] == 0.95
     # The cut, biased trial under start is flagged, with one warning line per estimate.
-    assert all("offset_suspect" in f for f in start.filter(
-        pl.col("method") != "naive")["flags"])
+    assert all("offset_suspect" in f for f in start.filter(pl.col("method") != "naive")["flags"])
     none = out["--ci none"]
     assert none["se"].null_count() == 3 and none["ci_low"].null_count() == 3
     assert (none["k_hat"] == start["k_hat"]).all()
@@ -289,9 +333,11 @@ def test_flagged_estimates_warn_once_each_and_quietly_with_q(tmp_path):
 def test_bad_interval_and_offsets_options_name_the_flag(tmp_path):
     path = _dyad_file(tmp_path, duration=20.0)
     out = tmp_path / "r.parquet"
-    for args, flag in ((["--ci-level", "1.5"], "--ci-level"), (["--offsets", "zero"],
-                                                                "--offsets"),
-                       (["--eps", "0"], "--eps")):
+    for args, flag in (
+        (["--ci-level", "1.5"], "--ci-level"),
+        (["--offsets", "zero"], "--offsets"),
+        (["--eps", "0"], "--eps"),
+    ):
         result = CliRunner().invoke(cli, ["estimate", str(path), "-o", str(out), *args])
         assert result.exit_code == 2, (args, result.output)
         assert flag in result.stderr and "eps_m" not in result.stderr
@@ -301,8 +347,9 @@ def test_bad_interval_and_offsets_options_name_the_flag(tmp_path):
 def test_huge_positions_give_a_note_and_no_numpy_warning(tmp_path):
     path = _dyad_file(tmp_path, scale=1e200, duration=20.0, tid="huge")
     out = tmp_path / "r.parquet"
-    proc = subprocess.run([DSEST, "estimate", str(path), "-o", str(out)],
-                          capture_output=True, text=True, check=False)
+    proc = subprocess.run(
+        [DSEST, "estimate", str(path), "-o", str(out)], capture_output=True, text=True, check=False
+    )
     assert proc.returncode == 0, proc.stderr
     assert "RuntimeWarning" not in proc.stderr
     res = pl.read_parquet(out)
@@ -320,8 +367,11 @@ def test_an_outlying_repeat_is_flagged_and_warned(tmp_path):
         s.pop("k0_true")
         gain = 1.3 if r == 4 else 1.0 + 0.002 * r  # repeat 4 reads 30 % more force
         s["f1"] = s["f1"] * gain
-        tables.append(schema.trial_table(trial_id=f"r{r}", axis="x", delay_s=0.16,
-                                         k0_nominal=60.0, repeat=r, signals=s))
+        tables.append(
+            schema.trial_table(
+                trial_id=f"r{r}", axis="x", delay_s=0.16, k0_nominal=60.0, repeat=r, signals=s
+            )
+        )
     path = write_trials(tmp_path / "t.parquet", tables)
     out = tmp_path / "r.parquet"
     result = CliRunner().invoke(cli, ["estimate", str(path), "-o", str(out)])
@@ -340,8 +390,9 @@ def _damped_file(tmp_path, delay=0.16, gap=False):
     s = damped_signals(k0=60.0, b0=5.0, delay_s=delay, noise_m=1e-5, noise_n=0.05)
     if gap:
         s["t"] = s["t"] + np.where(np.arange(s["t"].size) >= 500, 0.01, 0.0)
-    table = schema.trial_table(trial_id="damped", axis="x", delay_s=delay, k0_nominal=60.0,
-                               repeat=0, signals=s)
+    table = schema.trial_table(
+        trial_id="damped", axis="x", delay_s=delay, k0_nominal=60.0, repeat=0, signals=s
+    )
     return write_trials(tmp_path / "damped.parquet", [table])
 
 
@@ -352,8 +403,9 @@ def test_model_kb_adds_the_damping_columns_and_k_leaves_today_s_table(tmp_path):
     out = {}
     for model in ("k", "kb"):
         dest = tmp_path / f"{model}.parquet"
-        result = CliRunner().invoke(cli, ["estimate", str(path), "-o", str(dest), "-q",
-                                          "--model", model])
+        result = CliRunner().invoke(
+            cli, ["estimate", str(path), "-o", str(dest), "-q", "--model", model]
+        )
         assert result.exit_code == 0, result.output
         out[model] = pq.read_table(dest)
     assert out["k"].schema.remove_metadata().equals(RESULTS_SCHEMA)
@@ -379,8 +431,20 @@ def test_velocity_window_changes_the_velocities(tmp_path):
     res = {}
     for window in ("0.02", "0.2"):
         dest = tmp_path / f"w{window}.parquet"
-        result = CliRunner().invoke(cli, ["estimate", str(path), "-o", str(dest), "-q",
-                                          "--model", "kb", "--velocity-window", window])
+        result = CliRunner().invoke(
+            cli,
+            [
+                "estimate",
+                str(path),
+                "-o",
+                str(dest),
+                "-q",
+                "--model",
+                "kb",
+                "--velocity-window",
+                window,
+            ],
+        )
         assert result.exit_code == 0, result.output
         res[window] = pl.read_parquet(dest)["b_hat"].to_list()
     assert res["0.02"] != res["0.2"]
@@ -389,10 +453,12 @@ def test_velocity_window_changes_the_velocities(tmp_path):
 def test_bad_model_options_exit_2_naming_the_flag(tmp_path):
     path = _damped_file(tmp_path)
     out = tmp_path / "r.parquet"
-    for args, flag in ((["--model", "kbm"], "--model"),
-                       (["--model", "kb", "--velocity-window", "0"], "--velocity-window"),
-                       (["--model", "kb", "--velocity-window", "nan"], "--velocity-window"),
-                       (["--velocity-window", "0.1"], "--velocity-window")):
+    for args, flag in (
+        (["--model", "kbm"], "--model"),
+        (["--model", "kb", "--velocity-window", "0"], "--velocity-window"),
+        (["--model", "kb", "--velocity-window", "nan"], "--velocity-window"),
+        (["--velocity-window", "0.1"], "--velocity-window"),
+    ):
         result = CliRunner().invoke(cli, ["estimate", str(path), "-o", str(out), *args])
         assert result.exit_code == 2, (args, result.output)
         assert flag in result.stderr and "velocity_window_s" not in result.stderr
@@ -413,21 +479,25 @@ def test_kb_on_a_non_uniform_trial_exits_3_naming_file_and_trial(tmp_path):
 def test_robot_option(tmp_path):
     path = _damped_file(tmp_path)
     out = tmp_path / "r.parquet"
-    result = CliRunner().invoke(cli, ["estimate", str(path), "-o", str(out), "-q",
-                                      "--model", "kb", "--robot", "h-man"])
+    result = CliRunner().invoke(
+        cli, ["estimate", str(path), "-o", str(out), "-q", "--model", "kb", "--robot", "h-man"]
+    )
     assert result.exit_code == 0, result.output
     prov = json.loads(pq.read_table(out).schema.metadata[b"dsest"])
     assert prov["steps"][-1]["config"]["robot"]["x"]["b2"] == 20.0
     bad = tmp_path / "robots.toml"
     bad.write_text("[axis.x]\nm1 = 1.5\n")
     only_y = tmp_path / "y.toml"
-    only_y.write_text("[axis.y]\nm1 = 2.5\nb1 = 25.0\ncoulomb1 = 0.05\nm2 = 2.5\nb2 = 25.0\n"
-                      "coulomb2 = 0.05\n")
+    only_y.write_text(
+        "[axis.y]\nm1 = 2.5\nb1 = 25.0\ncoulomb1 = 0.05\nm2 = 2.5\nb2 = 25.0\ncoulomb2 = 0.05\n"
+    )
     out.unlink()
-    for args, code in ((["--model", "kb", "--robot", str(bad)], 2),
-                       (["--robot", "h-man"], 2),
-                       (["--model", "kb", "--robot", str(tmp_path / "none.toml")], 2),
-                       (["--model", "kb", "--robot", str(only_y)], 3)):
+    for args, code in (
+        (["--model", "kb", "--robot", str(bad)], 2),
+        (["--robot", "h-man"], 2),
+        (["--model", "kb", "--robot", str(tmp_path / "none.toml")], 2),
+        (["--model", "kb", "--robot", str(only_y)], 3),
+    ):
         result = CliRunner().invoke(cli, ["estimate", str(path), "-o", str(out), *args])
         assert result.exit_code == code, (args, result.output)
         lines = result.stderr.strip().splitlines()
@@ -446,8 +516,7 @@ def test_a_trial_whose_stiffness_changes_is_flagged_k0_varies(tmp_path):
     from tests.estimators.dyad import dyad_trial, step_k0
 
     t = np.arange(6000) / 500.0
-    step = dyad_trial("step", delay_s=0.16, k0=step_k0(t, at_s=6.0), duration_s=12.0,
-                      rate_hz=500.0)
+    step = dyad_trial("step", delay_s=0.16, k0=step_k0(t, at_s=6.0), duration_s=12.0, rate_hz=500.0)
     flat = dyad_trial("flat", delay_s=0.16, k0=60.0, duration_s=12.0, rate_hz=500.0)
     path = write_trials(tmp_path / "t.parquet", [flat, step])
     out = tmp_path / "r.parquet"
@@ -460,8 +529,11 @@ def test_a_trial_whose_stiffness_changes_is_flagged_k0_varies(tmp_path):
         assert "k0_true goes from 60 to 120 N/m" in varies["note"]
         assert "whole-trial reference fit k_ref" in varies["note"]
         assert "k0_varies" not in rows[("flat", method)]["flags"]
-        line = [x for x in result.stderr.splitlines()
-                if x.startswith(f"warning: trial 'step': {method} k_hat flagged ")]
+        line = [
+            x
+            for x in result.stderr.splitlines()
+            if x.startswith(f"warning: trial 'step': {method} k_hat flagged ")
+        ]
         assert len(line) == 1 and "k0_varies: the stiffness changes within the trial" in line[0]
     assert "'flat'" not in "".join(x for x in result.stderr.splitlines() if "k0_varies" in x)
 
@@ -478,6 +550,7 @@ def test_a_refused_file_prints_its_error_only_not_the_earlier_trials_warnings(tm
     assert len(lines) == 1 and "trial 'bad': column 'axis'" in lines[0], lines
     assert not out.exists()
     # The same file without the bad trial: its warnings are given.
-    ok = CliRunner().invoke(cli, ["estimate", str(write_trials(tmp_path / "ok.parquet",
-                                                               [short])), "-o", str(out)])
+    ok = CliRunner().invoke(
+        cli, ["estimate", str(write_trials(tmp_path / "ok.parquet", [short])), "-o", str(out)]
+    )
     assert ok.exit_code == 0 and "trial 'short': naive k_hat flagged low_excitation" in ok.stderr

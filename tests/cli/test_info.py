@@ -10,8 +10,25 @@ from click.testing import CliRunner
 
 from dsest.cli.main import cli
 
-SYNTH = ["ingest", "synth", "--axes", "x", "--k0", "60", "--delays", "0,80ms", "--repeats", "2",
-         "--duration", "2", "--rate", "250", "--seed", "11", "-q"]
+SYNTH = [
+    "ingest",
+    "synth",
+    "--axes",
+    "x",
+    "--k0",
+    "60",
+    "--delays",
+    "0,80ms",
+    "--repeats",
+    "2",
+    "--duration",
+    "2",
+    "--rate",
+    "250",
+    "--seed",
+    "11",
+    "-q",
+]
 
 
 def run(*args, input=None):
@@ -76,9 +93,14 @@ def test_stdin_only_once(files):
     assert res.exit_code == 2 and "only once" in res.stderr
 
 
-@pytest.mark.parametrize("content,problem", [
-    (b"", "empty"), (b"hello, world\n", "unknown magic bytes"),
-    (b"PAR1" + b"\0" * 40, "not a readable parquet file")])
+@pytest.mark.parametrize(
+    "content,problem",
+    [
+        (b"", "empty"),
+        (b"hello, world\n", "unknown magic bytes"),
+        (b"PAR1" + b"\0" * 40, "not a readable parquet file"),
+    ],
+)
 def test_bad_input_exits_3_naming_the_file(files, tmp_path, content, problem):
     bad = tmp_path / "bad.parquet"
     bad.write_bytes(content)

@@ -10,8 +10,12 @@ from dsest.cli.main import cli
 from dsest.jobs.info_dataset import describe_dataset
 from tests.jobs.studies import estimated_study
 
-FILES = ["subject=S01/session=1/trials.parquet", "subject=S01/session=2/trials.parquet",
-         "subject=S02/session=1/trials.parquet", "subject=S02/session=2/trials.parquet"]
+FILES = [
+    "subject=S01/session=1/trials.parquet",
+    "subject=S01/session=2/trials.parquet",
+    "subject=S02/session=1/trials.parquet",
+    "subject=S02/session=2/trials.parquet",
+]
 
 
 def run(*args):
@@ -20,8 +24,7 @@ def run(*args):
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
-    return estimated_study(tmp_path_factory.mktemp("info-dataset"), subjects=2, sessions=2,
-                           n=300)
+    return estimated_study(tmp_path_factory.mktemp("info-dataset"), subjects=2, sessions=2, n=300)
 
 
 def test_text_summary_of_a_study(study):
@@ -50,10 +53,15 @@ def test_json_and_files_mixed(study):
     trials, res = doc["datasets"]
     assert trials["files"] == 4 and trials["problems"] == 0
     assert trials["keys"] == [
-        {"name": "subject", "type": "string", "distinct": 2, "first_values": ["S01", "S02"],
-         "nulls": 0},
-        {"name": "session", "type": "int64", "distinct": 2, "first_values": [1, 2],
-         "nulls": 0}]
+        {
+            "name": "subject",
+            "type": "string",
+            "distinct": 2,
+            "first_values": ["S01", "S02"],
+            "nulls": 0,
+        },
+        {"name": "session", "type": "int64", "distinct": 2, "first_values": [1, 2], "nulls": 0},
+    ]
     assert trials["kinds"] == [{"kind": "trials", "files": 4, "trials": 8, "rows": 2400}]
     assert [e["path"] for e in trials["entries"]] == FILES
     assert res["kinds"] == [{"kind": "results", "files": 4, "trials": 8, "rows": 24}]

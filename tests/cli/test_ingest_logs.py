@@ -63,19 +63,32 @@ def _write_csv_logs(folder, table, rate=200.0, offset_s=3.25, seed=0, name=None)
     te, tn = instants(), instants()
     expert = folder / f"{name}_expert.csv"
     novice = folder / f"{name}_novice.csv"
-    pl.DataFrame({"time_ms": (te + 10.0) * 1e3, f"pos_{axis}_mm": at("x1", te) * 1e3,
-                  f"force_{axis}": at("f1", te), f"remote_{axis}_mm": at("x2_hat", te) * 1e3}
-                 ).write_csv(expert, float_precision=7)
-    pl.DataFrame({"t_s": tn + 10.0 - offset_s, f"pos_{axis}_mm": at("x2", tn) * 1e3,
-                  f"force_{axis}": -at("f2", tn)}).write_csv(novice, float_precision=9)
+    pl.DataFrame(
+        {
+            "time_ms": (te + 10.0) * 1e3,
+            f"pos_{axis}_mm": at("x1", te) * 1e3,
+            f"force_{axis}": at("f1", te),
+            f"remote_{axis}_mm": at("x2_hat", te) * 1e3,
+        }
+    ).write_csv(expert, float_precision=7)
+    pl.DataFrame(
+        {
+            "t_s": tn + 10.0 - offset_s,
+            f"pos_{axis}_mm": at("x2", tn) * 1e3,
+            f"force_{axis}": -at("f2", tn),
+        }
+    ).write_csv(novice, float_precision=9)
     return expert, novice
 
 
 @pytest.fixture(scope="module")
 def trials():
-    return dyad_trials([("x", 60.0, 0.08), ("y", 120.0, 0.16), ("x", 120.0, 0.0),
-                        ("y", 60.0, 0.32)], duration_s=15.0, force_sd=0.01,
-                       position_sd=5e-6)
+    return dyad_trials(
+        [("x", 60.0, 0.08), ("y", 120.0, 0.16), ("x", 120.0, 0.0), ("y", 60.0, 0.32)],
+        duration_s=15.0,
+        force_sd=0.01,
+        position_sd=5e-6,
+    )
 
 
 @pytest.fixture
@@ -86,11 +99,18 @@ def logs(tmp_path, trials):
     rows = []
     for i, table in enumerate(trials):
         expert, novice = _write_csv_logs(sub, table, seed=i, offset_s=3.25 + i)
-        rows.append({"trial_id": schema.trial_id_of(table), "expert": f"logs/{expert.name}",
-                     "novice": f"logs/{novice.name}", "axis": table.column("axis")[0].as_py(),
-                     "delay_s": table.column("delay_s")[0].as_py(),
-                     "k0_nominal": table.column("k0_nominal")[0].as_py(),
-                     "repeat": i, "novice_offset_s": 3.25 + i})
+        rows.append(
+            {
+                "trial_id": schema.trial_id_of(table),
+                "expert": f"logs/{expert.name}",
+                "novice": f"logs/{novice.name}",
+                "axis": table.column("axis")[0].as_py(),
+                "delay_s": table.column("delay_s")[0].as_py(),
+                "k0_nominal": table.column("k0_nominal")[0].as_py(),
+                "repeat": i,
+                "novice_offset_s": 3.25 + i,
+            }
+        )
     # manifest rows out of trial_id order: the output is sorted anyway
     pl.DataFrame(rows[::-1]).write_csv(tmp_path / "manifest.csv")
     return tmp_path
@@ -99,18 +119,42 @@ def logs(tmp_path, trials):
 def test_single_trial_from_files(logs, trials):
     table = trials[0]
     out = logs / "one.parquet"
-    _ok(["ingest", "csv", logs / "logs" / "x-k060-d080-r00_expert.csv",
-         logs / "logs" / "x-k060-d080-r00_novice.csv", "--mapping", logs / "map.toml",
-         "--axis", "x", "--delay", "0.08", "--k0", "60", "--repeat", "3",
-         "--trial-id", "first", "-o", out])
+    _ok(
+        [
+            "ingest",
+            "csv",
+            logs / "logs" / "x-k060-d080-r00_expert.csv",
+            logs / "logs" / "x-k060-d080-r00_novice.csv",
+            "--mapping",
+            logs / "map.toml",
+            "--axis",
+            "x",
+            "--delay",
+            "0.08",
+            "--k0",
+            "60",
+            "--repeat",
+            "3",
+            "--trial-id",
+            "first",
+            "-o",
+            out,
+        ]
+    )
     # the mapping's novice offset is 0 here; the files' novice clock is 3.25 s behind
     got = pq.read_table(out)
     assert got.column_names[:12] == list(schema.NAMES)
     assert "delay_nominal_s" in got.column_names
     schema.validate_trial(got, str(out))
     row = got.slice(0, 1).to_pylist()[0]
-    assert (row["trial_id"], row["axis"], row["delay_s"], row["k0_nominal"], row["repeat"],
-            row["delay_nominal_s"]) == ("first", "x", 0.08, 60.0, 3, 0.08)
+    assert (
+        row["trial_id"],
+        row["axis"],
+        row["delay_s"],
+        row["k0_nominal"],
+        row["repeat"],
+        row["delay_nominal_s"],
+    ) == ("first", "x", 0.08, 60.0, 3, 0.08)
     assert pq.ParquetFile(out).num_row_groups == 1
     # no packet timestamps in the mapping: the fixed-shift observer, and no delay columns
     assert set(got.column("observer").to_pylist()) == {"shift"}
@@ -121,13 +165,24 @@ def test_single_trial_from_files(logs, trials):
     assert np.max(np.abs(got.column("x1").to_numpy() - x1)) < 1e-4  # noise + interpolation
 
 
-def test_manifest_relative_paths_sorted_output_and_provenance(logs, trials, monkeypatch,
-                                                              tmp_path_factory):
+def test_manifest_relative_paths_sorted_output_and_provenance(
+    logs, trials, monkeypatch, tmp_path_factory
+):
     elsewhere = tmp_path_factory.mktemp("cwd")
     monkeypatch.chdir(elsewhere)  # relative paths resolve against the manifest, not the cwd
     out = elsewhere / "trials.parquet"
-    _ok(["ingest", "csv", "--manifest", logs / "manifest.csv", "--mapping", logs / "map.toml",
-         "-o", out])
+    _ok(
+        [
+            "ingest",
+            "csv",
+            "--manifest",
+            logs / "manifest.csv",
+            "--mapping",
+            logs / "map.toml",
+            "-o",
+            out,
+        ]
+    )
     pf = pq.ParquetFile(out)
     assert pf.num_row_groups == 4
     ids = [pf.read_row_group(i).column("trial_id")[0].as_py() for i in range(4)]
@@ -145,31 +200,67 @@ def test_manifest_relative_paths_sorted_output_and_provenance(logs, trials, monk
 
 
 def test_estimates_match_the_source_trials(logs, trials, tmp_path):
-    _ok(["ingest", "csv", "--manifest", logs / "manifest.csv", "--mapping", logs / "map.toml",
-         "-o", tmp_path / "t.parquet"])
+    _ok(
+        [
+            "ingest",
+            "csv",
+            "--manifest",
+            logs / "manifest.csv",
+            "--mapping",
+            logs / "map.toml",
+            "-o",
+            tmp_path / "t.parquet",
+        ]
+    )
     _ok(["estimate", tmp_path / "t.parquet", "-o", tmp_path / "r.parquet"])
     from tests.builders import write_trials
+
     write_trials(tmp_path / "direct.parquet", trials)
     _ok(["estimate", tmp_path / "direct.parquet", "-o", tmp_path / "d.parquet"])
-    j = pl.read_parquet(tmp_path / "d.parquet").join(pl.read_parquet(tmp_path / "r.parquet"),
-                                                     on=["trial_id", "method"])
+    j = pl.read_parquet(tmp_path / "d.parquet").join(
+        pl.read_parquet(tmp_path / "r.parquet"), on=["trial_id", "method"]
+    )
     assert ((j["k_hat_right"] / j["k_hat"] - 1).abs() < 0.01).all(), j
 
 
 def test_jobs_do_not_change_the_output(logs, tmp_path):
     for jobs in (1, 2):
-        _ok(["ingest", "csv", "--manifest", logs / "manifest.csv", "--mapping",
-             logs / "map.toml", "--jobs", jobs, "--delay", "auto", "-o",
-             tmp_path / f"j{jobs}.parquet"])
+        _ok(
+            [
+                "ingest",
+                "csv",
+                "--manifest",
+                logs / "manifest.csv",
+                "--mapping",
+                logs / "map.toml",
+                "--jobs",
+                jobs,
+                "--delay",
+                "auto",
+                "-o",
+                tmp_path / f"j{jobs}.parquet",
+            ]
+        )
     a, b = (pq.read_table(tmp_path / f"j{j}.parquet") for j in (1, 2))
     assert a.equals(b)
     assert pq.ParquetFile(tmp_path / "j2.parquet").num_row_groups == 4
 
 
 def test_stdout_is_an_arrow_stream(logs):
-    result = CliRunner().invoke(cli, ["-q", "ingest", "csv", "--manifest",
-                                      str(logs / "manifest.csv"), "--mapping",
-                                      str(logs / "map.toml"), "-o", "-"])
+    result = CliRunner().invoke(
+        cli,
+        [
+            "-q",
+            "ingest",
+            "csv",
+            "--manifest",
+            str(logs / "manifest.csv"),
+            "--mapping",
+            str(logs / "map.toml"),
+            "-o",
+            "-",
+        ],
+    )
     assert result.exit_code == 0
     table = ipc.open_stream(pa.py_buffer(result.stdout_bytes)).read_all()
     assert len(set(table.column("trial_id").to_pylist())) == 4
@@ -188,8 +279,7 @@ def _bad(args, out, name_in_message):
 
 
 def test_malformed_csv_inputs(logs, tmp_path):
-    base = ["ingest", "csv", "--manifest", logs / "manifest.csv", "--mapping",
-            logs / "map.toml"]
+    base = ["ingest", "csv", "--manifest", logs / "manifest.csv", "--mapping", logs / "map.toml"]
     expert = logs / "logs" / "y-k120-d160-r01_expert.csv"
     good = expert.read_text().splitlines()
     # a text value in a numeric column
@@ -226,14 +316,17 @@ def test_malformed_csv_inputs(logs, tmp_path):
 
 def test_mapping_errors_name_key_and_file(logs, tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text(CSV_MAPPING.replace('scale = -1.0', 'scael = -1.0'))
+    bad.write_text(CSV_MAPPING.replace("scale = -1.0", "scael = -1.0"))
     args = ["ingest", "csv", "--manifest", logs / "manifest.csv", "--mapping", bad]
     line = _bad(args, tmp_path / "o.parquet", bad)
     assert "mapping key source 'novice'.f2.scael: unknown key" in line
     missing = tmp_path / "missing.toml"
     missing.write_text(CSV_MAPPING.replace('"remote_{axis}_mm"', '"received_{axis}_mm"'))
-    line = _bad(["ingest", "csv", "--manifest", logs / "manifest.csv", "--mapping", missing],
-                tmp_path / "o.parquet", "x-k060-d080-r00_expert.csv")
+    line = _bad(
+        ["ingest", "csv", "--manifest", logs / "manifest.csv", "--mapping", missing],
+        tmp_path / "o.parquet",
+        "x-k060-d080-r00_expert.csv",
+    )
     assert "x2_hat.column: no column 'received_x_mm'" in line
 
 
@@ -250,8 +343,11 @@ def test_manifest_errors(logs, tmp_path):
     for i, (frame, expect) in enumerate(cases):
         path = logs / f"bad{i}.csv"
         frame.write_csv(path)
-        line = _bad(["ingest", "csv", "--manifest", path, "--mapping", logs / "map.toml"],
-                    tmp_path / f"o{i}.parquet", path)
+        line = _bad(
+            ["ingest", "csv", "--manifest", path, "--mapping", logs / "map.toml"],
+            tmp_path / f"o{i}.parquet",
+            path,
+        )
         assert expect in line, line
 
 
@@ -281,18 +377,29 @@ def test_usage_errors_exit_2(logs, tmp_path):
 SEP = "=" * 80
 HEADER = f"{SEP}\nMSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
 VEC = "float64 x\nfloat64 y\nfloat64 z\n"
-POSE = ("std_msgs/Header header\ngeometry_msgs/Pose pose\n" + HEADER
-        + f"{SEP}\nMSG: geometry_msgs/Pose\nPoint position\nQuaternion orientation\n"
-        + f"{SEP}\nMSG: geometry_msgs/Point\n{VEC}"
-        + f"{SEP}\nMSG: geometry_msgs/Quaternion\nfloat64 x 0\nfloat64 y 0\nfloat64 z 0\n"
-          "float64 w 1\n")
-POINT = ("std_msgs/Header header\ngeometry_msgs/Point point\n" + HEADER
-         + f"{SEP}\nMSG: geometry_msgs/Point\n{VEC}")
-WRENCH = ("std_msgs/Header header\ngeometry_msgs/Wrench wrench\n" + HEADER
-          + f"{SEP}\nMSG: geometry_msgs/Wrench\nVector3 force\nVector3 torque\n"
-          + f"{SEP}\nMSG: geometry_msgs/Vector3\n{VEC}")
-JOINTS = ("std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\n"
-          "float64[] effort\n" + HEADER)
+POSE = (
+    "std_msgs/Header header\ngeometry_msgs/Pose pose\n"
+    + HEADER
+    + f"{SEP}\nMSG: geometry_msgs/Pose\nPoint position\nQuaternion orientation\n"
+    + f"{SEP}\nMSG: geometry_msgs/Point\n{VEC}"
+    + f"{SEP}\nMSG: geometry_msgs/Quaternion\nfloat64 x 0\nfloat64 y 0\nfloat64 z 0\n"
+    "float64 w 1\n"
+)
+POINT = (
+    "std_msgs/Header header\ngeometry_msgs/Point point\n"
+    + HEADER
+    + f"{SEP}\nMSG: geometry_msgs/Point\n{VEC}"
+)
+WRENCH = (
+    "std_msgs/Header header\ngeometry_msgs/Wrench wrench\n"
+    + HEADER
+    + f"{SEP}\nMSG: geometry_msgs/Wrench\nVector3 force\nVector3 torque\n"
+    + f"{SEP}\nMSG: geometry_msgs/Vector3\n{VEC}"
+)
+JOINTS = (
+    "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\n"
+    "float64[] effort\n" + HEADER
+)
 
 ROS2_MAPPING = """
 [[source]]
@@ -339,12 +446,21 @@ def _write_ros2(path_expert, path_novice, table, rate=100.0):
         for i, sec in enumerate(s + 1.7e9):
             st, ns = stamp(sec)
             h = {"stamp": st, "frame_id": "base"}
-            w.write_message("/hman/expert/pose", pose,
-                            {"header": h, "pose": {"position": vec(x1[i])}}, log_time=ns)
-            w.write_message("/hman/expert/wrench", wrench,
-                            {"header": h, "wrench": {"force": vec(f1[i])}}, log_time=ns)
-            w.write_message("/hman/expert/remote", point, {"header": h, "point": vec(x2h[i])},
-                            log_time=ns)
+            w.write_message(
+                "/hman/expert/pose",
+                pose,
+                {"header": h, "pose": {"position": vec(x1[i])}},
+                log_time=ns,
+            )
+            w.write_message(
+                "/hman/expert/wrench",
+                wrench,
+                {"header": h, "wrench": {"force": vec(f1[i])}},
+                log_time=ns,
+            )
+            w.write_message(
+                "/hman/expert/remote", point, {"header": h, "point": vec(x2h[i])}, log_time=ns
+            )
         w.finish()
     with open(path_novice, "wb") as fh:
         w = Writer(fh)
@@ -354,10 +470,18 @@ def _write_ros2(path_expert, path_novice, table, rate=100.0):
             st, ns = stamp(sec)
             pos, eff = [0.0, 0.0], [0.0, 0.0]
             pos[k], eff[k] = x2[i], f2[i]
-            w.write_message("/hman/novice/joint_states", joints,
-                            {"header": {"stamp": st, "frame_id": ""},
-                             "name": ["hman_x", "hman_y"], "position": pos, "velocity": [],
-                             "effort": eff}, log_time=ns)
+            w.write_message(
+                "/hman/novice/joint_states",
+                joints,
+                {
+                    "header": {"stamp": st, "frame_id": ""},
+                    "name": ["hman_x", "hman_y"],
+                    "position": pos,
+                    "velocity": [],
+                    "effort": eff,
+                },
+                log_time=ns,
+            )
         w.finish()
 
 
@@ -370,8 +494,21 @@ def test_ros2_bags_by_an_independent_writer_match_ground_truth(tmp_path):
     from dsest.jobs.synth import iter_synth_trials
     from tests.builders import write_trials
 
-    config = validate(merge(hman(), {"seed": 4, "duration_s": 20.0, "protocol": {
-        "axes": ["x", "y"], "k0": [60.0], "delays_s": [0.08, 0.32], "repeats": 1}}))
+    config = validate(
+        merge(
+            hman(),
+            {
+                "seed": 4,
+                "duration_s": 20.0,
+                "protocol": {
+                    "axes": ["x", "y"],
+                    "k0": [60.0],
+                    "delays_s": [0.08, 0.32],
+                    "repeats": 1,
+                },
+            },
+        )
+    )
     sims = list(iter_synth_trials(config))
     write_trials(tmp_path / "direct.parquet", sims)
     (tmp_path / "ros2.toml").write_text(ROS2_MAPPING)
@@ -379,21 +516,40 @@ def test_ros2_bags_by_an_independent_writer_match_ground_truth(tmp_path):
     for table in sims:
         tid = schema.trial_id_of(table)
         _write_ros2(tmp_path / f"{tid}_e.mcap", tmp_path / f"{tid}_n.mcap", table)
-        rows.append({"trial_id": tid, "expert": f"{tid}_e.mcap", "novice": f"{tid}_n.mcap",
-                     "axis": table.column("axis")[0].as_py(),
-                     "delay_s": table.column("delay_s")[0].as_py(),
-                     "k0_nominal": table.column("k0_nominal")[0].as_py()})
+        rows.append(
+            {
+                "trial_id": tid,
+                "expert": f"{tid}_e.mcap",
+                "novice": f"{tid}_n.mcap",
+                "axis": table.column("axis")[0].as_py(),
+                "delay_s": table.column("delay_s")[0].as_py(),
+                "k0_nominal": table.column("k0_nominal")[0].as_py(),
+            }
+        )
     pl.DataFrame(rows).write_csv(tmp_path / "manifest.csv")
-    _ok(["ingest", "mcap", "--manifest", tmp_path / "manifest.csv", "--mapping",
-         tmp_path / "ros2.toml", "-o", tmp_path / "logs.parquet"])
+    _ok(
+        [
+            "ingest",
+            "mcap",
+            "--manifest",
+            tmp_path / "manifest.csv",
+            "--mapping",
+            tmp_path / "ros2.toml",
+            "-o",
+            tmp_path / "logs.parquet",
+        ]
+    )
     k0_true = {schema.trial_id_of(t): float(t.column("k0_true")[0].as_py()) for t in sims}
     ape = {}
     for name in ("direct", "logs"):
         _ok(["estimate", tmp_path / f"{name}.parquet", "-o", tmp_path / f"{name}_r.parquet"])
         r = pl.read_parquet(tmp_path / f"{name}_r.parquet")
-        ape[name] = {(row["trial_id"], row["method"]):
-                     abs(row["k_hat"] - k0_true[row["trial_id"]]) / k0_true[row["trial_id"]] * 100
-                     for row in r.iter_rows(named=True)}
+        ape[name] = {
+            (row["trial_id"], row["method"]): abs(row["k_hat"] - k0_true[row["trial_id"]])
+            / k0_true[row["trial_id"]]
+            * 100
+            for row in r.iter_rows(named=True)
+        }
     assert set(ape["logs"]) == set(ape["direct"]) and len(ape["logs"]) == 12
     for key, direct in ape["direct"].items():
         assert abs(ape["logs"][key] - direct) < 0.5, (key, direct, ape["logs"][key])
@@ -404,14 +560,27 @@ def test_malformed_mcap_inputs(tmp_path, trials):
     expert, novice = tmp_path / "e.mcap", tmp_path / "n.mcap"
     _write_ros2(expert, novice, table)
     (tmp_path / "ros2.toml").write_text(ROS2_MAPPING)
-    args = ["ingest", "mcap", expert, novice, "--mapping", tmp_path / "ros2.toml", "--axis",
-            "x", "--delay", "0.08"]
+    args = [
+        "ingest",
+        "mcap",
+        expert,
+        novice,
+        "--mapping",
+        tmp_path / "ros2.toml",
+        "--axis",
+        "x",
+        "--delay",
+        "0.08",
+    ]
     assert _invoke(["-q", *args, "-o", tmp_path / "ok.parquet"]).exit_code == 0
     # a topic missing from the file
     wrong = tmp_path / "wrong.toml"
     wrong.write_text(ROS2_MAPPING.replace("/hman/expert/remote", "/hman/expert/received"))
-    line = _bad(["ingest", "mcap", expert, novice, "--mapping", wrong, "--axis", "x",
-                 "--delay", "0.08"], tmp_path / "a.parquet", expert)
+    line = _bad(
+        ["ingest", "mcap", expert, novice, "--mapping", wrong, "--axis", "x", "--delay", "0.08"],
+        tmp_path / "a.parquet",
+        expert,
+    )
     assert "no messages on topic '/hman/expert/received'" in line
     assert "/hman/expert/remote" in line
     # a truncated recording
@@ -431,10 +600,17 @@ def test_mat_logs_through_the_command(tmp_path, trials):
     def at(col):
         return np.interp(s, t, schema.signal_array(table, col))[:, None]
 
-    savemat(tmp_path / "e.mat", {"hebi": {"time": s[:, None] * 1e3,
-                                          "position": np.hstack([0 * at("x1"), at("x1")]),
-                                          "force": np.hstack([0 * at("f1"), at("f1")])},
-                                 "rx": {"Time": s[:, None] * 1e3, "Data": at("x2_hat")}})
+    savemat(
+        tmp_path / "e.mat",
+        {
+            "hebi": {
+                "time": s[:, None] * 1e3,
+                "position": np.hstack([0 * at("x1"), at("x1")]),
+                "force": np.hstack([0 * at("f1"), at("f1")]),
+            },
+            "rx": {"Time": s[:, None] * 1e3, "Data": at("x2_hat")},
+        },
+    )
     savemat(tmp_path / "n.mat", {"t": s * 1e3, "x": at("x2"), "f": at("f2")})
     (tmp_path / "m.toml").write_text("""
 [[source]]
@@ -450,8 +626,22 @@ x2 = { variable = "x" }
 f2 = { variable = "f" }
 """)
     out = tmp_path / "mat.parquet"
-    _ok(["ingest", "mat", tmp_path / "e.mat", tmp_path / "n.mat", "--mapping",
-         tmp_path / "m.toml", "--axis", "y", "--delay", "0.16", "-o", out])
+    _ok(
+        [
+            "ingest",
+            "mat",
+            tmp_path / "e.mat",
+            tmp_path / "n.mat",
+            "--mapping",
+            tmp_path / "m.toml",
+            "--axis",
+            "y",
+            "--delay",
+            "0.16",
+            "-o",
+            out,
+        ]
+    )
     got = pq.read_table(out)
     assert abs(got.column("t").to_numpy()[1] - 0.002) < 1e-12
     tt = got.column("t").to_numpy()
@@ -459,19 +649,33 @@ f2 = { variable = "f" }
     assert np.max(np.abs(got.column("x2_hat").to_numpy() - want)) < 1e-5
     prov = provenance.decode(pq.ParquetFile(out).schema_arrow.metadata)
     assert json.dumps(prov)  # serialisable, and names the two logs
-    assert {i["path"] for i in prov["steps"][0]["inputs"]} >= {str(tmp_path / "e.mat"),
-                                                              str(tmp_path / "n.mat")}
+    assert {i["path"] for i in prov["steps"][0]["inputs"]} >= {
+        str(tmp_path / "e.mat"),
+        str(tmp_path / "n.mat"),
+    }
 
 
 def test_manifest_windows_cut_trials_out_of_longer_logs(logs, tmp_path):
     """start_s / end_s (expert clock) cut one trial; the samples before start_s are real
     history for the derived x1_tilde, not zeros."""
-    manifest = pl.read_csv(logs / "manifest.csv").filter(
-        pl.col("trial_id") == "x-k060-d080-r00").with_columns(
-        pl.lit(14.0).alias("start_s"), pl.lit(21.5).alias("end_s"))
+    manifest = (
+        pl.read_csv(logs / "manifest.csv")
+        .filter(pl.col("trial_id") == "x-k060-d080-r00")
+        .with_columns(pl.lit(14.0).alias("start_s"), pl.lit(21.5).alias("end_s"))
+    )
     manifest.write_csv(logs / "window.csv")
-    _ok(["ingest", "csv", "--manifest", logs / "window.csv", "--mapping", logs / "map.toml",
-         "-o", tmp_path / "w.parquet"])
+    _ok(
+        [
+            "ingest",
+            "csv",
+            "--manifest",
+            logs / "window.csv",
+            "--mapping",
+            logs / "map.toml",
+            "-o",
+            tmp_path / "w.parquet",
+        ]
+    )
     got = pq.read_table(tmp_path / "w.parquet")
     t = got.column("t").to_numpy()
     assert t[0] == 0.0 and abs(t[-1] - 7.5) < 0.006
@@ -480,8 +684,11 @@ def test_manifest_windows_cut_trials_out_of_longer_logs(logs, tmp_path):
     lag = int(round(0.16 / t[1]))  # x1_tilde(t) = x1(t - 2 delta)
     assert np.max(np.abs(x1_tilde[lag:] - x1[:-lag])) < 2e-4
     manifest.with_columns(pl.lit(13.0).alias("end_s")).write_csv(logs / "bad_window.csv")
-    line = _bad(["ingest", "csv", "--manifest", logs / "bad_window.csv", "--mapping",
-                 logs / "map.toml"], tmp_path / "b.parquet", logs / "bad_window.csv")
+    line = _bad(
+        ["ingest", "csv", "--manifest", logs / "bad_window.csv", "--mapping", logs / "map.toml"],
+        tmp_path / "b.parquet",
+        logs / "bad_window.csv",
+    )
     assert "column 'end_s'" in line and "not after start_s" in line
 
 
@@ -491,28 +698,68 @@ def test_mcap_jobs_use_processes_and_do_not_change_the_output(tmp_path, trials):
     for table in trials[:3]:
         tid = schema.trial_id_of(table)
         _write_ros2(tmp_path / f"{tid}_e.mcap", tmp_path / f"{tid}_n.mcap", table)
-        rows.append({"trial_id": tid, "expert": f"{tid}_e.mcap", "novice": f"{tid}_n.mcap",
-                     "axis": table.column("axis")[0].as_py(),
-                     "delay_s": table.column("delay_s")[0].as_py()})
+        rows.append(
+            {
+                "trial_id": tid,
+                "expert": f"{tid}_e.mcap",
+                "novice": f"{tid}_n.mcap",
+                "axis": table.column("axis")[0].as_py(),
+                "delay_s": table.column("delay_s")[0].as_py(),
+            }
+        )
     pl.DataFrame(rows).write_csv(tmp_path / "manifest.csv")
     for jobs in (1, 2):
-        _ok(["ingest", "mcap", "--manifest", tmp_path / "manifest.csv", "--mapping",
-             tmp_path / "ros2.toml", "--jobs", jobs, "--delay", "auto", "-o",
-             tmp_path / f"j{jobs}.parquet"])
+        _ok(
+            [
+                "ingest",
+                "mcap",
+                "--manifest",
+                tmp_path / "manifest.csv",
+                "--mapping",
+                tmp_path / "ros2.toml",
+                "--jobs",
+                jobs,
+                "--delay",
+                "auto",
+                "-o",
+                tmp_path / f"j{jobs}.parquet",
+            ]
+        )
     a, b = (pq.read_table(tmp_path / f"j{j}.parquet") for j in (1, 2))
     assert a.equals(b) and len(set(a.column("trial_id").to_pylist())) == 3
     # an error in a worker process still names file and trial, and writes nothing
     (tmp_path / rows[1]["novice"]).write_bytes(b"not an mcap file at all")
-    line = _bad(["ingest", "mcap", "--manifest", tmp_path / "manifest.csv", "--mapping",
-                 tmp_path / "ros2.toml", "--jobs", "2"], tmp_path / "j3.parquet",
-                rows[1]["novice"])
+    line = _bad(
+        [
+            "ingest",
+            "mcap",
+            "--manifest",
+            tmp_path / "manifest.csv",
+            "--mapping",
+            tmp_path / "ros2.toml",
+            "--jobs",
+            "2",
+        ],
+        tmp_path / "j3.parquet",
+        rows[1]["novice"],
+    )
     assert f"trial '{rows[1]['trial_id']}'" in line and "not a readable MCAP file" in line
 
 
 def _single(logs, *extra):
-    return ["ingest", "csv", logs / "logs" / "x-k060-d080-r00_expert.csv",
-            logs / "logs" / "x-k060-d080-r00_novice.csv", "--mapping", logs / "map.toml",
-            "--axis", "x", "--k0", "60", *extra]
+    return [
+        "ingest",
+        "csv",
+        logs / "logs" / "x-k060-d080-r00_expert.csv",
+        logs / "logs" / "x-k060-d080-r00_novice.csv",
+        "--mapping",
+        logs / "map.toml",
+        "--axis",
+        "x",
+        "--k0",
+        "60",
+        *extra,
+    ]
 
 
 def test_a_far_timestamp_exits_3_naming_file_row_and_value(logs, tmp_path):
@@ -547,11 +794,17 @@ def test_a_delay_longer_than_half_the_trial_is_refused(logs, tmp_path):
     assert result.output.startswith("error: --delay: delay 1e+06 s is too long")
     # in a manifest: bad input data naming the manifest, the trial and the column (exit 3)
     manifest = pl.read_csv(logs / "manifest.csv").with_columns(
-        pl.when(pl.col("trial_id") == "y-k120-d160-r01").then(pl.lit(1e6))
-        .otherwise(pl.col("delay_s")).alias("delay_s"))
+        pl.when(pl.col("trial_id") == "y-k120-d160-r01")
+        .then(pl.lit(1e6))
+        .otherwise(pl.col("delay_s"))
+        .alias("delay_s")
+    )
     manifest.write_csv(logs / "long.csv")
-    line = _bad(["ingest", "csv", "--manifest", logs / "long.csv", "--mapping",
-                 logs / "map.toml"], tmp_path / "b.parquet", logs / "long.csv")
+    line = _bad(
+        ["ingest", "csv", "--manifest", logs / "long.csv", "--mapping", logs / "map.toml"],
+        tmp_path / "b.parquet",
+        logs / "long.csv",
+    )
     assert "trial 'y-k120-d160-r01'" in line and "column 'delay_s'" in line
     assert "round trip" in line
 
@@ -602,18 +855,33 @@ def _one_clean_line(result, file):
     return lines[0]
 
 
-@pytest.mark.parametrize("schema_bytes,cause", [
-    (b"\xff\xfe\x00 not utf-8", "UnicodeDecodeError"),
-    (b"this is not a message definition at all!\n", "InvalidResourceName"),
-])
-def test_an_mcap_schema_that_does_not_parse_exits_3_naming_the_file(tmp_path, schema_bytes,
-                                                                    cause):
+@pytest.mark.parametrize(
+    "schema_bytes,cause",
+    [
+        (b"\xff\xfe\x00 not utf-8", "UnicodeDecodeError"),
+        (b"this is not a message definition at all!\n", "InvalidResourceName"),
+    ],
+)
+def test_an_mcap_schema_that_does_not_parse_exits_3_naming_the_file(tmp_path, schema_bytes, cause):
     (tmp_path / "map.toml").write_text(MCAP_MAPPING)
     log = _mcap_with_schema(tmp_path / "bad.mcap", schema_bytes)
-    result = CliRunner().invoke(cli, ["ingest", "mcap", str(log), "--mapping",
-                                      str(tmp_path / "map.toml"), "--axis", "x", "--delay",
-                                      "0", "-o", str(tmp_path / "o.parquet")],
-                                catch_exceptions=False)
+    result = CliRunner().invoke(
+        cli,
+        [
+            "ingest",
+            "mcap",
+            str(log),
+            "--mapping",
+            str(tmp_path / "map.toml"),
+            "--axis",
+            "x",
+            "--delay",
+            "0",
+            "-o",
+            str(tmp_path / "o.parquet"),
+        ],
+        catch_exceptions=False,
+    )
     line = _one_clean_line(result, log)
     assert "topic '/x'" in line and "not a valid message definition" in line and cause in line
     assert "Error processing" not in result.output  # the parser's own print is swallowed
@@ -629,8 +897,21 @@ def test_a_damaged_mat_file_exits_3_naming_the_file(tmp_path, trials):
     data = bytearray(log.read_bytes())
     data[128:188] = bytes(range(60))  # the first variable's tag and header overwritten
     log.write_bytes(bytes(data))
-    result = _invoke(["ingest", "mat", log, "--mapping", tmp_path / "map.toml", "--axis", "x",
-                      "--delay", "0", "-o", tmp_path / "o.parquet"])
+    result = _invoke(
+        [
+            "ingest",
+            "mat",
+            log,
+            "--mapping",
+            tmp_path / "map.toml",
+            "--axis",
+            "x",
+            "--delay",
+            "0",
+            "-o",
+            tmp_path / "o.parquet",
+        ]
+    )
     line = _one_clean_line(result, log)
     assert "MATLAB" in line or "mat file" in line
     assert len(line) < 400
@@ -656,8 +937,19 @@ def test_a_manifest_that_is_some_other_file_is_not_echoed(logs, tmp_path):
     other = tmp_path / "passwd"
     secret = "root:x:0:0:root:/root:/bin/bash" + ":very-long-first-line" * 10
     other.write_text(secret + "\ndaemon:x:1:1::/usr/sbin:/usr/sbin/nologin\n")
-    result = _invoke(["-q", "ingest", "csv", "--manifest", other, "--mapping",
-                      logs / "map.toml", "-o", tmp_path / "o.parquet"])
+    result = _invoke(
+        [
+            "-q",
+            "ingest",
+            "csv",
+            "--manifest",
+            other,
+            "--mapping",
+            logs / "map.toml",
+            "-o",
+            tmp_path / "o.parquet",
+        ]
+    )
     line = _one_clean_line(result, other)
     assert secret not in line and secret[:70] not in line
 
@@ -678,26 +970,48 @@ def test_integer_log_columns_need_an_explicit_scale(logs, tmp_path):
     """An H-MAN logger that writes positions in whole micrometres and forces in ADC counts."""
     expert = logs / "logs" / "x-k060-d080-r00_expert.csv"
     frame = pl.read_csv(expert)
-    frame.with_columns(pl.col("force_x").mul(1000).round().cast(pl.Int64),
-                       pl.col("pos_x_mm").mul(1000).round().cast(pl.Int64)
-                       .alias("pos_x_um")).write_csv(expert)
+    frame.with_columns(
+        pl.col("force_x").mul(1000).round().cast(pl.Int64),
+        pl.col("pos_x_mm").mul(1000).round().cast(pl.Int64).alias("pos_x_um"),
+    ).write_csv(expert)
     mapping = tmp_path / "um.toml"
-    mapping.write_text(CSV_MAPPING.replace('x1 = { column = "pos_{axis}_mm", scale = 0.001 }',
-                                           'x1 = { column = "pos_{axis}_um" }'))
-    args = ["ingest", "csv", expert, logs / "logs" / "x-k060-d080-r00_novice.csv",
-            "--axis", "x", "--delay", "0.08", "--k0", "60"]
+    mapping.write_text(
+        CSV_MAPPING.replace(
+            'x1 = { column = "pos_{axis}_mm", scale = 0.001 }', 'x1 = { column = "pos_{axis}_um" }'
+        )
+    )
+    args = [
+        "ingest",
+        "csv",
+        expert,
+        logs / "logs" / "x-k060-d080-r00_novice.csv",
+        "--axis",
+        "x",
+        "--delay",
+        "0.08",
+        "--k0",
+        "60",
+    ]
     line = _bad([*args, "--mapping", mapping], tmp_path / "o.parquet", expert)
-    assert ("mapping key source 'expert'.x1: column 'pos_x_um' holds integers (millimetres or "
-            "encoder counts, most likely), not float metres") in line
+    assert (
+        "mapping key source 'expert'.x1: column 'pos_x_um' holds integers (millimetres or "
+        "encoder counts, most likely), not float metres"
+    ) in line
     assert "add scale = ... to source 'expert'.x1" in line
-    mapping.write_text(CSV_MAPPING.replace('x1 = { column = "pos_{axis}_mm", scale = 0.001 }',
-                                           'x1 = { column = "pos_{axis}_um", scale = 1e-6 }'))
+    mapping.write_text(
+        CSV_MAPPING.replace(
+            'x1 = { column = "pos_{axis}_mm", scale = 0.001 }',
+            'x1 = { column = "pos_{axis}_um", scale = 1e-6 }',
+        )
+    )
     line = _bad([*args, "--mapping", mapping], tmp_path / "o.parquet", expert)
     assert "source 'expert'.f1: column 'force_x' holds integers" in line
     assert "not float newtons" in line
-    mapping.write_text(mapping.read_text().replace('f1 = { column = "force_{axis}" }',
-                                                   'f1 = { column = "force_{axis}", '
-                                                   'scale = 0.001 }'))
+    mapping.write_text(
+        mapping.read_text().replace(
+            'f1 = { column = "force_{axis}" }', 'f1 = { column = "force_{axis}", scale = 0.001 }'
+        )
+    )
     out = tmp_path / "ok.parquet"
     _ok([*args, "--mapping", mapping, "-o", out])
     got = pq.read_table(out)

@@ -28,8 +28,11 @@ def logs(tmp_path_factory):
     root = tmp_path_factory.mktemp("cli_rosbag")
     trials = dyad_trials([("y", 120.0, 0.16)], duration_s=6.0)
     manifest = emit_logs(trials, root / "mcap", "mcap", seed=2)
-    return {"root": root, "mcap": manifest,
-            **bag_logs(manifest.parent, root / "bags", ("db3", "ros1"), seed=5)}
+    return {
+        "root": root,
+        "mcap": manifest,
+        **bag_logs(manifest.parent, root / "bags", ("db3", "ros1"), seed=5),
+    }
 
 
 def _files(manifest):
@@ -51,16 +54,45 @@ def test_bags_as_files_and_through_a_manifest(logs, kind, tmp_path):
     files, row, with_offset = _files(logs[kind])
     assert files[0].is_dir() == (kind == "db3")
     one = tmp_path / "one.parquet"
-    result = _invoke("ingest", "rosbag", *files, "--mapping", with_offset, "--axis",
-                     row["axis"], "--delay", row["delay_s"], "--k0", 120, "-o", one)
+    result = _invoke(
+        "ingest",
+        "rosbag",
+        *files,
+        "--mapping",
+        with_offset,
+        "--axis",
+        row["axis"],
+        "--delay",
+        row["delay_s"],
+        "--k0",
+        120,
+        "-o",
+        one,
+    )
     assert result.exit_code == 0, result.output
     many = tmp_path / "many.parquet"
-    result = _invoke("ingest", "rosbag", "--manifest", logs[kind], "--mapping",
-                     logs[kind].parent / "mapping.toml", "-o", many)
+    result = _invoke(
+        "ingest",
+        "rosbag",
+        "--manifest",
+        logs[kind],
+        "--mapping",
+        logs[kind].parent / "mapping.toml",
+        "-o",
+        many,
+    )
     assert result.exit_code == 0, result.output
     mcap = tmp_path / "mcap.parquet"
-    result = _invoke("ingest", "mcap", "--manifest", logs["mcap"], "--mapping",
-                     logs["mcap"].parent / "mapping.toml", "-o", mcap)
+    result = _invoke(
+        "ingest",
+        "mcap",
+        "--manifest",
+        logs["mcap"],
+        "--mapping",
+        logs["mcap"].parent / "mapping.toml",
+        "-o",
+        mcap,
+    )
     assert result.exit_code == 0, result.output
     # the provenance holds each bag (a rosbag2 folder: a hash of its files) with its SHA-256
     inputs = provenance.decode(pq.ParquetFile(many).schema_arrow.metadata)["steps"][0]["inputs"]
@@ -82,8 +114,20 @@ def test_a_damaged_db3_exits_3_naming_it(logs, tmp_path):
     storage = next(bad.glob("*.db3"))
     storage.write_bytes(storage.read_bytes()[:4096])
     out = tmp_path / "out.parquet"
-    result = _invoke("ingest", "rosbag", bad, files[1], "--mapping", mapping, "--axis", "y",
-                     "--delay", "0.16", "-o", out)
+    result = _invoke(
+        "ingest",
+        "rosbag",
+        bad,
+        files[1],
+        "--mapping",
+        mapping,
+        "--axis",
+        "y",
+        "--delay",
+        "0.16",
+        "-o",
+        out,
+    )
     assert result.exit_code == 3, result.output
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in result.output
@@ -95,9 +139,13 @@ def test_help_teaches_the_inputs_and_the_install():
     result = _invoke("ingest", "rosbag", "--help")
     assert result.exit_code == 0
     text = " ".join(result.output.split())
-    for part in ("rosbag2 folders (metadata.yaml + .db3 or .mcap storage)", "ROS 1 .bag",
-                 "pip install 'dsest[rosbag]'", "header.stamp",
-                 "dsest ingest rosbag expert.bag novice.bag"):
+    for part in (
+        "rosbag2 folders (metadata.yaml + .db3 or .mcap storage)",
+        "ROS 1 .bag",
+        "pip install 'dsest[rosbag]'",
+        "header.stamp",
+        "dsest ingest rosbag expert.bag novice.bag",
+    ):
         assert part in text, part
     assert "rosbag" in _invoke("ingest", "--help").output
 
@@ -106,22 +154,37 @@ def test_without_the_extras_exit_2_with_the_install_line(logs, tmp_path, monkeyp
     files, row, mapping = _files(logs["db3"])
     out = tmp_path / "out.parquet"
     monkeypatch.setitem(sys.modules, "rosbags", None)  # as if rosbags were not installed
-    result = _invoke("ingest", "rosbag", *files, "--mapping", mapping, "--axis", "y",
-                     "--delay", "0.16", "-o", out)
+    result = _invoke(
+        "ingest",
+        "rosbag",
+        *files,
+        "--mapping",
+        mapping,
+        "--axis",
+        "y",
+        "--delay",
+        "0.16",
+        "-o",
+        out,
+    )
     assert result.exit_code == 2, result.output
     assert result.output.strip().splitlines() == [
-        "error: reading ROS bags needs the rosbags library: pip install 'dsest[rosbag]'"]
+        "error: reading ROS bags needs the rosbags library: pip install 'dsest[rosbag]'"
+    ]
     assert not out.exists()
     mat = savemat73(tmp_path / "log.mat", {"t": [0.0, 0.01, 0.02], "x": [0.0, 1.0, 2.0]})
     monkeypatch.setitem(sys.modules, "h5py", None)
     mapping = tmp_path / "map.toml"
-    mapping.write_text('[[source]]\nrole = "expert"\ntime = { variable = "t" }\n'
-                       'x1 = { variable = "x" }\nf1 = { variable = "x" }\n'
-                       'x2_hat = { variable = "x" }\n')
-    result = _invoke("ingest", "mat", mat, "--mapping", mapping, "--axis", "x", "--delay", 0,
-                     "-o", out)
+    mapping.write_text(
+        '[[source]]\nrole = "expert"\ntime = { variable = "t" }\n'
+        'x1 = { variable = "x" }\nf1 = { variable = "x" }\n'
+        'x2_hat = { variable = "x" }\n'
+    )
+    result = _invoke(
+        "ingest", "mat", mat, "--mapping", mapping, "--axis", "x", "--delay", 0, "-o", out
+    )
     assert result.exit_code == 2, result.output
     assert result.output.strip().splitlines() == [
-        "error: reading MATLAB v7.3 (HDF5) files needs the h5py library: "
-        "pip install 'dsest[mat73]'"]
+        "error: reading MATLAB v7.3 (HDF5) files needs the h5py library: pip install 'dsest[mat73]'"
+    ]
     assert not out.exists()

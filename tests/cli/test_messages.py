@@ -39,9 +39,27 @@ def logs(tmp_path_factory):
     """CSV logs of one 10 s trial (200 Hz) and a manifest without delays (``--delay``
     gives it)."""
     tmp = tmp_path_factory.mktemp("messages-logs")
-    r = invoke("-q", "ingest", "synth", "--axes", "x", "--k0", "60", "--delays", "0",
-               "--repeats", "1", "--duration", "10", "--rate", "200",
-               "-o", tmp / "synth.parquet", "--emit-logs", tmp / "logs")
+    r = invoke(
+        "-q",
+        "ingest",
+        "synth",
+        "--axes",
+        "x",
+        "--k0",
+        "60",
+        "--delays",
+        "0",
+        "--repeats",
+        "1",
+        "--duration",
+        "10",
+        "--rate",
+        "200",
+        "-o",
+        tmp / "synth.parquet",
+        "--emit-logs",
+        tmp / "logs",
+    )
     assert r.exit_code == 0, r.output
     logs = tmp / "logs"
     pl.read_csv(logs / "manifest.csv").drop("delay_s").write_csv(logs / "nodelay.csv")
@@ -49,8 +67,17 @@ def logs(tmp_path_factory):
 
 
 def _ingest(logs, out, *args):
-    return invoke("ingest", "csv", "--manifest", logs / "nodelay.csv",
-                  "--mapping", logs / "mapping.toml", "-o", out, *args)
+    return invoke(
+        "ingest",
+        "csv",
+        "--manifest",
+        logs / "nodelay.csv",
+        "--mapping",
+        logs / "mapping.toml",
+        "-o",
+        out,
+        *args,
+    )
 
 
 def _one_error_line(result) -> str:
@@ -70,12 +97,28 @@ def test_every_usage_error_is_one_error_line(tmp_path, trials):
     cases = [
         (("estimate", trials, "--jobs", 0, "-o", tmp_path / "r.parquet"), "error: --jobs: "),
         (("sweep", grid, "--chunk", 0, "-o", tmp_path / "s"), "error: --chunk: "),
-        (("plan", "--from", 60, "--to", 72, "--experiments", 1, "-o", tmp_path / "p"),
-         "error: --experiments: "),
-        (("plan", "--from", 60, "--to", 72, "--delay", "nan", "-o", tmp_path / "p"),
-         "error: --delay: "),
-        (("ingest", "csv", "a.csv", "--mapping", "m.toml", "--delay", "nan",
-          "-o", tmp_path / "i.parquet"), "error: --delay: "),
+        (
+            ("plan", "--from", 60, "--to", 72, "--experiments", 1, "-o", tmp_path / "p"),
+            "error: --experiments: ",
+        ),
+        (
+            ("plan", "--from", 60, "--to", 72, "--delay", "nan", "-o", tmp_path / "p"),
+            "error: --delay: ",
+        ),
+        (
+            (
+                "ingest",
+                "csv",
+                "a.csv",
+                "--mapping",
+                "m.toml",
+                "--delay",
+                "nan",
+                "-o",
+                tmp_path / "i.parquet",
+            ),
+            "error: --delay: ",
+        ),
         (("estimate", trials, "--model", "q", "-o", tmp_path / "r.parquet"), "error: --model: "),
         (("report", trials, "--dpi", 5, "-o", tmp_path / "rep"), "error: --dpi: "),
         (("track", trials, "--jobs", -1, "-o", tmp_path / "t.parquet"), "error: --jobs: "),
@@ -100,11 +143,26 @@ def test_help_is_unchanged():
 
 
 def test_the_dsest_program_prints_one_line_too(tmp_path):
-    proc = subprocess.run([DSEST, "plan", "--from", "60", "--to", "72", "--experiments", "1",
-                           "-o", str(tmp_path / "p")], capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            DSEST,
+            "plan",
+            "--from",
+            "60",
+            "--to",
+            "72",
+            "--experiments",
+            "1",
+            "-o",
+            str(tmp_path / "p"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 2
-    assert proc.stderr.splitlines() == [
-        "error: --experiments: 1 is not in the range x>=2"], proc.stderr
+    assert proc.stderr.splitlines() == ["error: --experiments: 1 is not in the range x>=2"], (
+        proc.stderr
+    )
 
 
 # ------------------------------------------------------------- control characters
@@ -138,8 +196,9 @@ def test_the_error_line_of_a_bad_file_in_a_study_is_escaped(tmp_path, trials):
 
 
 def test_a_usage_error_about_a_control_byte_is_escaped(tmp_path):
-    line = _one_error_line(invoke("estimate", "x.parquet", "--model", "k\a",
-                                  "-o", tmp_path / "r.parquet"))
+    line = _one_error_line(
+        invoke("estimate", "x.parquet", "--model", "k\a", "-o", tmp_path / "r.parquet")
+    )
     assert "\a" not in line and "k\\x07" in line
 
 
@@ -176,7 +235,7 @@ def test_numpy_float_warnings_never_reach_stderr_and_1e308_ends_clearly(logs, tm
     mapping = copy / "mapping.toml"
     shutil.copy(logs / next(logs.glob("*_expert.csv")).name, expert)  # the good log back
     text = mapping.read_text()
-    assert 'scale = 0.001' in text
+    assert "scale = 0.001" in text
     mapping.write_text(text.replace("scale = 0.001", "scale = 1e308", 1))
     scaled = _ingest(copy, tmp_path / "o.parquet", "--delay", "0")
     assert scaled.exit_code == 3, scaled.output
@@ -200,8 +259,12 @@ def test_a_closed_stderr_never_stops_the_work(tmp_path):
     read, write = os.pipe()
     os.close(read)  # as `head` does once it has its line
     try:
-        proc = subprocess.run([DSEST, "-v", "ingest", "synth", *TINY, "-o", str(out)],
-                              stdout=subprocess.DEVNULL, stderr=write, timeout=120)
+        proc = subprocess.run(
+            [DSEST, "-v", "ingest", "synth", *TINY, "-o", str(out)],
+            stdout=subprocess.DEVNULL,
+            stderr=write,
+            timeout=120,
+        )
     finally:
         os.close(write)
     assert proc.returncode == 0
@@ -213,8 +276,13 @@ def test_a_closed_stdout_ends_the_job_quietly(tmp_path):
     read, write = os.pipe()
     os.close(read)
     try:
-        proc = subprocess.run([DSEST, "ingest", "synth", *TINY, "-o", "-"], stdout=write,
-                              stderr=subprocess.PIPE, text=True, timeout=120)
+        proc = subprocess.run(
+            [DSEST, "ingest", "synth", *TINY, "-o", "-"],
+            stdout=write,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+        )
     finally:
         os.close(write)
     assert proc.returncode != 0
@@ -233,12 +301,28 @@ def test_every_delay_option_reads_s_and_ms_alike(logs, tmp_path):
     seconds = tmp_path / "s.parquet"
     assert _ingest(logs, seconds, "--delay", "0.1s", "-q").exit_code == 0
     assert pl.read_parquet(seconds)["delay_s"].unique().to_list() == [0.1]
-    auto = _ingest(logs, tmp_path / "a.parquet", "--delay", "auto", "--max-delay", "300ms",
-                   "-q")
+    auto = _ingest(logs, tmp_path / "a.parquet", "--delay", "auto", "--max-delay", "300ms", "-q")
     assert auto.exit_code == 0, auto.output
     synth = tmp_path / "synth.parquet"
-    r = invoke("-q", "ingest", "synth", "--axes", "x", "--k0", "60", "--delays", "0,80ms,0.16s",
-               "--repeats", "1", "--duration", "2", "--rate", "100", "-o", synth)
+    r = invoke(
+        "-q",
+        "ingest",
+        "synth",
+        "--axes",
+        "x",
+        "--k0",
+        "60",
+        "--delays",
+        "0,80ms,0.16s",
+        "--repeats",
+        "1",
+        "--duration",
+        "2",
+        "--rate",
+        "100",
+        "-o",
+        synth,
+    )
     assert r.exit_code == 0, r.output
     assert sorted(pl.read_parquet(synth)["delay_s"].unique().to_list()) == [0.0, 0.08, 0.16]
 
@@ -247,17 +331,31 @@ def test_a_bad_delay_is_refused_with_the_same_error_everywhere(logs, tmp_path):
     for bad in ("nan", "inf", "-1", "-5ms"):
         lines = {
             _one_error_line(_ingest(logs, tmp_path / "i.parquet", "--delay", bad)),
-            _one_error_line(invoke("ingest", "synth", *TINY[:4], "--delays", f"0,{bad}",
-                                   "-o", tmp_path / "s.parquet")).replace("--delays", "--delay"),
-            _one_error_line(invoke("plan", "--from", 60, "--to", 72, "--delay", bad,
-                                   "-o", tmp_path / "p")),
-            _one_error_line(invoke("run", *TINY[:4], "--delays", bad, "-o", tmp_path / "r")
-                            ).replace("--delays", "--delay"),
+            _one_error_line(
+                invoke(
+                    "ingest",
+                    "synth",
+                    *TINY[:4],
+                    "--delays",
+                    f"0,{bad}",
+                    "-o",
+                    tmp_path / "s.parquet",
+                )
+            ).replace("--delays", "--delay"),
+            _one_error_line(
+                invoke("plan", "--from", 60, "--to", 72, "--delay", bad, "-o", tmp_path / "p")
+            ),
+            _one_error_line(
+                invoke("run", *TINY[:4], "--delays", bad, "-o", tmp_path / "r")
+            ).replace("--delays", "--delay"),
         }
-        assert lines == {f"error: --delay: must be a finite number of seconds >= 0 (e.g. 0.08, "
-                         f"0.08s or 80ms), got {bad!r}"}, lines
-    line = _one_error_line(_ingest(logs, tmp_path / "i.parquet", "--max-delay", "soon",
-                                   "--delay", "auto"))
+        assert lines == {
+            f"error: --delay: must be a finite number of seconds >= 0 (e.g. 0.08, "
+            f"0.08s or 80ms), got {bad!r}"
+        }, lines
+    line = _one_error_line(
+        _ingest(logs, tmp_path / "i.parquet", "--max-delay", "soon", "--delay", "auto")
+    )
     assert line.startswith("error: --max-delay: must be a number of seconds")
     assert list(tmp_path.iterdir()) == []
 

@@ -23,8 +23,20 @@ from click.testing import CliRunner
 
 from dsest.cli.main import cli
 
-TINY = ["--axes", "x", "--k0", "60", "--delays", "0", "--repeats", "2", "--duration", "10",
-        "--rate", "200"]
+TINY = [
+    "--axes",
+    "x",
+    "--k0",
+    "60",
+    "--delays",
+    "0",
+    "--repeats",
+    "2",
+    "--duration",
+    "10",
+    "--rate",
+    "200",
+]
 GRID = """
 [base]
 duration_s = 2.0
@@ -40,8 +52,17 @@ seed = [1, 2]
 methods = ["nwls"]
 """
 #: Words that must never reach the user for an error of the OS.
-PYTHON = ("OSError", "PermissionError", "Errno", "errno", "Traceback", "IsADirectoryError",
-          "rerun with --debug", ".tmp", ".staging")
+PYTHON = (
+    "OSError",
+    "PermissionError",
+    "Errno",
+    "errno",
+    "Traceback",
+    "IsADirectoryError",
+    "rerun with --debug",
+    ".tmp",
+    ".staging",
+)
 
 
 def invoke(*args):
@@ -68,20 +89,52 @@ def commands(inputs: Path, out: Path) -> dict[str, tuple[list, Path]]:
     """Every command that writes, as (arguments, the output path given) into ``out``."""
     logs = inputs / "logs"
     return {
-        "estimate": (["estimate", inputs / "trials.parquet", "-o", out / "r.parquet"],
-                     out / "r.parquet"),
+        "estimate": (
+            ["estimate", inputs / "trials.parquet", "-o", out / "r.parquet"],
+            out / "r.parquet",
+        ),
         "estimate study": (["estimate", inputs / "study", "-o", out / "res"], out / "res"),
-        "track": (["track", inputs / "trials.parquet", "-o", out / "t.parquet"],
-                  out / "t.parquet"),
+        "track": (["track", inputs / "trials.parquet", "-o", out / "t.parquet"], out / "t.parquet"),
         "ingest synth": (["ingest", "synth", *TINY, "-o", out / "s.parquet"], out / "s.parquet"),
-        "ingest csv": (["ingest", "csv", "--manifest", logs / "manifest.csv", "--mapping",
-                        logs / "mapping.toml", "-o", out / "i.parquet"], out / "i.parquet"),
-        "report": (["report", inputs / "results.parquet", "--dpi", 50, "-o", out / "rep"],
-                   out / "rep"),
+        "ingest csv": (
+            [
+                "ingest",
+                "csv",
+                "--manifest",
+                logs / "manifest.csv",
+                "--mapping",
+                logs / "mapping.toml",
+                "-o",
+                out / "i.parquet",
+            ],
+            out / "i.parquet",
+        ),
+        "report": (
+            ["report", inputs / "results.parquet", "--dpi", 50, "-o", out / "rep"],
+            out / "rep",
+        ),
         "run": (["run", *TINY, "--dpi", 50, "-o", out / "run"], out / "run"),
         "sweep": (["sweep", inputs / "grid.toml", "-o", out / "sweep"], out / "sweep"),
-        "plan": (["plan", "--from", 60, "--to", 72, "--repeats", 2, "--duration", 2, "--rate",
-                  100, "--experiments", 2, "-o", out / "plan"], out / "plan"),
+        "plan": (
+            [
+                "plan",
+                "--from",
+                60,
+                "--to",
+                72,
+                "--repeats",
+                2,
+                "--duration",
+                2,
+                "--rate",
+                100,
+                "--experiments",
+                2,
+                "-o",
+                out / "plan",
+            ],
+            out / "plan",
+        ),
     }
 
 
@@ -98,8 +151,11 @@ def _one_line(result, *words: str) -> str:
 
 def _left(folder: Path, before: set[str] = frozenset()) -> list[str]:
     # Lock files are What 8's (removed by their holder); everything else must be gone.
-    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*")
-                  if p.name not in before and not p.name.endswith(".lock"))
+    return sorted(
+        str(p.relative_to(folder))
+        for p in folder.rglob("*")
+        if p.name not in before and not p.name.endswith(".lock")
+    )
 
 
 @pytest.fixture
@@ -111,11 +167,16 @@ def mount(tmp_path):
         where = tmp_path / f"fs-{uuid.uuid4().hex[:6]}"
         where.mkdir()
         opts = f"size={size}" + (",ro" if ro else "")
-        proc = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(where)],
-                              capture_output=True, text=True)
+        proc = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(where)],
+            capture_output=True,
+            text=True,
+        )
         if proc.returncode != 0:
-            pytest.skip(f"cannot mount a tmpfs here ({proc.stderr.strip() or 'not root'}); "
-                        "the injected errors below still cover the mapping")
+            pytest.skip(
+                f"cannot mount a tmpfs here ({proc.stderr.strip() or 'not root'}); "
+                "the injected errors below still cover the mapping"
+            )
         mounted.append(where)
         return where
 
@@ -154,14 +215,22 @@ def test_a_disk_that_fills_up_during_the_work_exits_2_naming_the_output(inputs, 
     # Room for the checks (16 KiB free at least), not for the outputs.
     small = mount("32k")
     for name, args, given in [
-        ("track", ["track", inputs / "trials.parquet", "-o", small / "t.parquet"],
-         small / "t.parquet"),
-        ("track csv", ["track", inputs / "trials.parquet", "-o", small / "t.csv"],
-         small / "t.csv"),
-        ("report", ["report", inputs / "results.parquet", "--dpi", 50, "-o", small / "rep"],
-         small / "rep"),
-        ("emitted logs", ["ingest", "synth", *TINY, "-o", inputs / "e.parquet",
-                          "--emit-logs", small / "logs"], small / "logs"),
+        (
+            "track",
+            ["track", inputs / "trials.parquet", "-o", small / "t.parquet"],
+            small / "t.parquet",
+        ),
+        ("track csv", ["track", inputs / "trials.parquet", "-o", small / "t.csv"], small / "t.csv"),
+        (
+            "report",
+            ["report", inputs / "results.parquet", "--dpi", 50, "-o", small / "rep"],
+            small / "rep",
+        ),
+        (
+            "emitted logs",
+            ["ingest", "synth", *TINY, "-o", inputs / "e.parquet", "--emit-logs", small / "logs"],
+            small / "logs",
+        ),
     ]:
         result = invoke("-q", *args)
         line = _one_line(result, str(given), "no space left on the device")
@@ -176,9 +245,11 @@ def test_a_disk_that_fills_up_during_the_work_exits_2_naming_the_output(inputs, 
 def test_a_name_too_long_for_the_file_system_exits_2_before_any_work(inputs, tmp_path):
     for length in (250, 800):  # 250 fits NAME_MAX, not with its hidden temporary beside it
         name = "n" * length
-        for args in (["estimate", inputs / "trials.parquet", "-o", tmp_path / f"{name}.parquet"],
-                     ["ingest", "synth", *TINY, "-o", tmp_path / f"{name}.parquet"],
-                     ["report", inputs / "results.parquet", "-o", tmp_path / name]):
+        for args in (
+            ["estimate", inputs / "trials.parquet", "-o", tmp_path / f"{name}.parquet"],
+            ["ingest", "synth", *TINY, "-o", tmp_path / f"{name}.parquet"],
+            ["report", inputs / "results.parquet", "-o", tmp_path / name],
+        ):
             line = _one_line(invoke(*args), "name is too long for the file system", "…")
             assert len(line) < 300
     assert _left(tmp_path) == []
@@ -197,9 +268,12 @@ def test_a_report_folder_name_too_long_from_the_data_exits_2(inputs, tmp_path):
     assert invoke("-q", "estimate", study, "-o", tmp_path / "res").exit_code == 0
     before = set(os.listdir(tmp_path))
     out = tmp_path / "rep"
-    line = _one_line(invoke("-q", "report", tmp_path / "res", "--by", "subject", "--dpi", 50,
-                            "-o", out),
-                     f"{out}/subject=%C3%A9", "name is too long", "at most 255 bytes")
+    line = _one_line(
+        invoke("-q", "report", tmp_path / "res", "--by", "subject", "--dpi", 50, "-o", out),
+        f"{out}/subject=%C3%A9",
+        "name is too long",
+        "at most 255 bytes",
+    )
     assert len(line) < 300
     assert [n for n in set(os.listdir(tmp_path)) - before if not n.endswith(".lock")] == []
 
@@ -212,16 +286,14 @@ def _deny_creating_in(monkeypatch, folder: Path) -> None:
     real = os.open
 
     def denied(path, flags, *args, **kwargs):
-        if flags & os.O_CREAT and os.path.dirname(os.path.abspath(os.fspath(path))) == str(
-                folder):
+        if flags & os.O_CREAT and os.path.dirname(os.path.abspath(os.fspath(path))) == str(folder):
             raise PermissionError(errno.EACCES, "Permission denied", os.fspath(path))
         return real(path, flags, *args, **kwargs)
 
     monkeypatch.setattr(os, "open", denied)
 
 
-def test_a_folder_without_write_permission_exits_2_before_any_work(inputs, tmp_path,
-                                                                   monkeypatch):
+def test_a_folder_without_write_permission_exits_2_before_any_work(inputs, tmp_path, monkeypatch):
     out = tmp_path / "locked"
     out.mkdir()
     _deny_creating_in(monkeypatch, out)
@@ -231,32 +303,33 @@ def test_a_folder_without_write_permission_exits_2_before_any_work(inputs, tmp_p
     assert _left(out) == []
 
 
-def test_an_injected_full_disk_mid_write_exits_2_and_leaves_nothing(inputs, tmp_path,
-                                                                    monkeypatch):
+def test_an_injected_full_disk_mid_write_exits_2_and_leaves_nothing(inputs, tmp_path, monkeypatch):
     def full(*args, **kwargs):
-        raise OSError(errno.ENOSPC, "Error writing bytes to file. Detail: [errno 28] No space "
-                                    "left on device")
+        raise OSError(
+            errno.ENOSPC, "Error writing bytes to file. Detail: [errno 28] No space left on device"
+        )
 
     out = tmp_path / "out"
     out.mkdir()
     monkeypatch.setattr(pq.ParquetWriter, "write_table", full)
-    for args, given in [(["estimate", inputs / "trials.parquet", "-o", out / "r.parquet"],
-                         out / "r.parquet"),
-                        (["ingest", "synth", *TINY, "-o", out / "s.parquet"], out / "s.parquet"),
-                        (["track", inputs / "trials.parquet", "-o", out / "t.parquet"],
-                         out / "t.parquet")]:
+    for args, given in [
+        (["estimate", inputs / "trials.parquet", "-o", out / "r.parquet"], out / "r.parquet"),
+        (["ingest", "synth", *TINY, "-o", out / "s.parquet"], out / "s.parquet"),
+        (["track", inputs / "trials.parquet", "-o", out / "t.parquet"], out / "t.parquet"),
+    ]:
         _one_line(invoke("-q", *args), f"error: {given}: no space left on the device; ")
     monkeypatch.undo()
     import matplotlib.figure
 
     monkeypatch.setattr(matplotlib.figure.Figure, "savefig", full)  # names no file
-    _one_line(invoke("-q", "report", inputs / "results.parquet", "-o", out / "rep"),
-              f"error: {out / 'rep'}: no space left on the device; ")
+    _one_line(
+        invoke("-q", "report", inputs / "results.parquet", "-o", out / "rep"),
+        f"error: {out / 'rep'}: no space left on the device; ",
+    )
     assert _left(out) == []
 
 
-def test_an_injected_read_only_file_system_at_the_rename_exits_2(inputs, tmp_path,
-                                                                 monkeypatch):
+def test_an_injected_read_only_file_system_at_the_rename_exits_2(inputs, tmp_path, monkeypatch):
     real = os.replace
 
     def read_only(src, dst, *args, **kwargs):
@@ -266,8 +339,10 @@ def test_an_injected_read_only_file_system_at_the_rename_exits_2(inputs, tmp_pat
 
     monkeypatch.setattr(os, "replace", read_only)
     dest = tmp_path / "r.parquet"
-    line = _one_line(invoke("-q", "estimate", inputs / "trials.parquet", "-o", dest),
-                     f"error: {dest}: the file system is read-only")
+    line = _one_line(
+        invoke("-q", "estimate", inputs / "trials.parquet", "-o", dest),
+        f"error: {dest}: the file system is read-only",
+    )
     assert "r.parquet." not in line  # the temporary's name is never shown
     assert _left(tmp_path) == []
 

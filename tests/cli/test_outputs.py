@@ -14,8 +14,7 @@ import pytest
 import scipy.io
 
 DSEST = shutil.which("dsest")
-SMALL = ["--axes", "x", "--k0", "60", "--delays", "0,0.16", "--repeats", "2",
-         "--duration", "8"]
+SMALL = ["--axes", "x", "--k0", "60", "--delays", "0,0.16", "--repeats", "2", "--duration", "8"]
 
 
 @pytest.fixture(scope="module")
@@ -57,15 +56,23 @@ def test_ingest_refuses_to_overwrite_its_own_log_or_mapping(tmp_path):
     assert mapping.read_text() == ""
 
 
-@pytest.mark.parametrize("out, words", [
-    ("missing/r.parquet", ("does not exist",)),
-    (".", ("is a folder",)),
-    ("r.txt", ("extension", ".parquet", ".csv", ".mat")),
-    ("r", ("extension",)),
-])
+@pytest.mark.parametrize(
+    "out, words",
+    [
+        ("missing/r.parquet", ("does not exist",)),
+        (".", ("is a folder",)),
+        ("r.txt", ("extension", ".parquet", ".csv", ".mat")),
+        ("r", ("extension",)),
+    ],
+)
 def test_bad_destinations_are_refused_before_any_work(trials, tmp_path, out, words):
-    proc = subprocess.run([DSEST, "estimate", str(trials), "-o", out], capture_output=True,
-                          text=True, cwd=tmp_path, check=False)
+    proc = subprocess.run(
+        [DSEST, "estimate", str(trials), "-o", out],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        check=False,
+    )
     _refused_before_work(proc, "--output", *words)
     assert sorted(os.listdir(tmp_path)) == []
 
@@ -78,8 +85,13 @@ def test_a_trials_file_is_not_written_as_csv(tmp_path):
 def test_binary_to_a_terminal_is_refused_before_any_work(trials):
     leader, follower = pty.openpty()
     try:
-        proc = subprocess.run([DSEST, "estimate", str(trials), "-o", "-"], stdout=follower,
-                              stderr=subprocess.PIPE, text=True, check=False)
+        proc = subprocess.run(
+            [DSEST, "estimate", str(trials), "-o", "-"],
+            stdout=follower,
+            stderr=subprocess.PIPE,
+            text=True,
+            check=False,
+        )
     finally:
         os.close(follower)
         os.close(leader)
@@ -91,11 +103,11 @@ def test_csv_reads_back_equal_to_the_parquet_results(trials, tmp_path):
         proc = _run("estimate", str(trials), "-q", "-o", str(tmp_path / f"r.{ext}"))
         assert proc.returncode == 0, proc.stderr
     parquet = pl.read_parquet(tmp_path / "r.parquet").with_columns(
-        pl.col(pl.Categorical).cast(pl.String))
+        pl.col(pl.Categorical).cast(pl.String)
+    )
     csv = pl.read_csv(tmp_path / "r.csv", schema=parquet.schema)
     assert csv.equals(parquet, null_equal=True)
-    arrow = pl.read_ipc(tmp_path / "r.arrow").with_columns(
-        pl.col(pl.Categorical).cast(pl.String))
+    arrow = pl.read_ipc(tmp_path / "r.arrow").with_columns(pl.col(pl.Categorical).cast(pl.String))
     assert arrow.equals(parquet, null_equal=True)
 
 

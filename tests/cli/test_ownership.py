@@ -32,10 +32,36 @@ repeats = 1
 [grid]
 "noise.force_sd" = [0.05, 0.3]
 """
-RUN = ["--axes", "x", "--k0", "60", "--delays", "0", "--repeats", "2", "--duration", "10",
-       "--dpi", "50"]
-PLAN = ["--from", "60", "--to", "72", "--delay", "160ms", "--repeats", "3", "--duration", "3",
-        "--rate", "100", "--experiments", "8"]
+RUN = [
+    "--axes",
+    "x",
+    "--k0",
+    "60",
+    "--delays",
+    "0",
+    "--repeats",
+    "2",
+    "--duration",
+    "10",
+    "--dpi",
+    "50",
+]
+PLAN = [
+    "--from",
+    "60",
+    "--to",
+    "72",
+    "--delay",
+    "160ms",
+    "--repeats",
+    "3",
+    "--duration",
+    "3",
+    "--rate",
+    "100",
+    "--experiments",
+    "8",
+]
 
 
 def invoke(*args: object) -> Any:
@@ -50,8 +76,13 @@ def inputs(tmp_path_factory) -> dict[str, Path]:
     write_study(tmp / "study", subjects=2, sessions=1)
     assert invoke("estimate", tmp / "study", "-o", tmp / "results", "-q").exit_code == 0
     (tmp / "grid.toml").write_text(GRID)
-    return {"trials": tmp / "run" / "trials.parquet", "results": tmp / "run" / "results.parquet",
-            "study": tmp / "study", "study_results": tmp / "results", "grid": tmp / "grid.toml"}
+    return {
+        "trials": tmp / "run" / "trials.parquet",
+        "results": tmp / "run" / "results.parquet",
+        "study": tmp / "study",
+        "study_results": tmp / "results",
+        "grid": tmp / "grid.toml",
+    }
 
 
 def command(kind: str, inputs: dict[str, Path], out: Path) -> list[object]:
@@ -69,8 +100,10 @@ def command(kind: str, inputs: dict[str, Path], out: Path) -> list[object]:
 
 def tree(root: Path) -> dict[str, bytes | None]:
     """Every path below ``root``, hidden ones included, with each file's bytes."""
-    return {p.relative_to(root).as_posix(): p.read_bytes() if p.is_file() else None
-            for p in sorted(root.rglob("*"))}
+    return {
+        p.relative_to(root).as_posix(): p.read_bytes() if p.is_file() else None
+        for p in sorted(root.rglob("*"))
+    }
 
 
 def put(out: Path, files: dict[str, str | Path]) -> None:
@@ -84,24 +117,40 @@ def put(out: Path, files: dict[str, str | Path]) -> None:
 
 
 REFUSED = [
-    ("report", "index.html"), ("report", "subject=S01/session=1/trials.parquet"),
-    ("report", "observer_x/notes.txt"), ("report", "observer_x"), ("report", "regression.pdf"),
-    ("report --by", "subject=S01/index.html"), ("report --by", "groups.csv"),
-    ("run", "trials.parquet"), ("run", "results.parquet"), ("run", "summary.md"),
-    ("run", "subject=S01/session=1/trials.parquet"), ("run", "observer_echo/index.html"),
-    ("sweep", "summary.md"), ("sweep", "results.parquet"), ("sweep", "ape_noise.force_sd.png"),
-    ("plan", "power.csv"), ("plan", "estimates.parquet"),
+    ("report", "index.html"),
+    ("report", "subject=S01/session=1/trials.parquet"),
+    ("report", "observer_x/notes.txt"),
+    ("report", "observer_x"),
+    ("report", "regression.pdf"),
+    ("report --by", "subject=S01/index.html"),
+    ("report --by", "groups.csv"),
+    ("run", "trials.parquet"),
+    ("run", "results.parquet"),
+    ("run", "summary.md"),
+    ("run", "subject=S01/session=1/trials.parquet"),
+    ("run", "observer_echo/index.html"),
+    ("sweep", "summary.md"),
+    ("sweep", "results.parquet"),
+    ("sweep", "ape_noise.force_sd.png"),
+    ("plan", "power.csv"),
+    ("plan", "estimates.parquet"),
     ("estimate", "subject=S01/session=1/trials.parquet"),
     ("track", "subject=S02/session=1/trials.parquet"),
 ]
 
 
 @pytest.mark.parametrize(("kind", "name"), REFUSED, ids=[f"{k}:{n}" for k, n in REFUSED])
-def test_a_users_file_where_a_command_writes_is_refused_before_any_work(inputs, tmp_path,
-                                                                         kind, name):
+def test_a_users_file_where_a_command_writes_is_refused_before_any_work(
+    inputs, tmp_path, kind, name
+):
     out = tmp_path / "out"
-    put(out, {name: inputs["trials"] if name.endswith(".parquet") else "the user's",
-              "notes.txt": "mine"})
+    put(
+        out,
+        {
+            name: inputs["trials"] if name.endswith(".parquet") else "the user's",
+            "notes.txt": "mine",
+        },
+    )
     before = tree(tmp_path)
     result = invoke(*command(kind, inputs, out))
     assert result.exit_code == 2, result.output
@@ -114,11 +163,23 @@ def test_a_users_file_where_a_command_writes_is_refused_before_any_work(inputs, 
 KEPT = {
     "report": ["notes.txt", "data/subject=S01/index.html", "index.htm", "_observer_x/a.png"],
     "run": ["notes.txt", "data/observer_x/index.html", "results.csv"],
-    "sweep": ["notes.txt", "index.html", "observer_x", "subject=S01/session=1/trials.parquet",
-              "parts/notes.txt", "parts/subject=S01/part-x.parquet"],
+    "sweep": [
+        "notes.txt",
+        "index.html",
+        "observer_x",
+        "subject=S01/session=1/trials.parquet",
+        "parts/notes.txt",
+        "parts/subject=S01/part-x.parquet",
+    ],
     "plan": ["notes.txt", "index.html", "observer_x", "subject=S01/session=1/trials.parquet"],
-    "estimate": ["notes.txt", "index.html", "observer_x", "subject=S09/session=1/trials.parquet",
-                 "subject=S01/notes.txt", "subject=S01/session=1/trials.csv"],
+    "estimate": [
+        "notes.txt",
+        "index.html",
+        "observer_x",
+        "subject=S09/session=1/trials.parquet",
+        "subject=S01/notes.txt",
+        "subject=S01/session=1/trials.csv",
+    ],
     "track": ["notes.txt", "index.html", "observer_x", "subject=S01/session=1/notes.txt"],
 }
 
@@ -126,8 +187,9 @@ KEPT = {
 @pytest.mark.parametrize("kind", list(KEPT))
 def test_a_users_files_elsewhere_survive_runs_reruns_and_force(inputs, tmp_path, kind):
     out = tmp_path / "out"
-    mine: dict[str, str | Path] = {n: inputs["trials"] if n.endswith(".parquet")
-                                   else f"the user's {n}" for n in KEPT[kind]}
+    mine: dict[str, str | Path] = {
+        n: inputs["trials"] if n.endswith(".parquet") else f"the user's {n}" for n in KEPT[kind]
+    }
     put(out, mine)
     mine_bytes = {n: (out / n).read_bytes() for n in mine}
     again = ["--force"] if kind in ("sweep", "estimate", "track") else []
@@ -155,13 +217,19 @@ def layout(kind: str) -> Any:
     from dsest.jobs.run import RUN_WRITES
     from dsest.jobs.sweep import sweep_writes
 
-    return {"report": REPORT_WRITES, "report --by": REPORT_WRITES, "run": RUN_WRITES,
-            "sweep": sweep_writes(), "plan": publish.Layout.of(OUTPUTS)}[kind]
+    return {
+        "report": REPORT_WRITES,
+        "report --by": REPORT_WRITES,
+        "run": RUN_WRITES,
+        "sweep": sweep_writes(),
+        "plan": publish.Layout.of(OUTPUTS),
+    }[kind]
 
 
 @pytest.mark.slow
 def test_the_users_files_in_dsests_own_sub_folders_survive_and_its_edits_are_refused(
-        inputs, tmp_path):
+    inputs, tmp_path
+):
     """In a report's per-group folder (KEY=VALUE, made by dsest), a user's note is kept;
     one of dsest's files there edited since is the user's: refused, not replaced."""
     out = tmp_path / "rep"

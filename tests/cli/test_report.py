@@ -34,10 +34,21 @@ def test_report_with_samples(files, tmp_path):
     out = tmp_path / "rep"
     r = invoke("report", results, "--samples", trials, "-o", out, "--dpi", 60)
     assert r.exit_code == 0, r.output
-    assert {"ape_boxplot.png", "ape_boxplot.pdf", "signed_error.png", "signed_error.pdf",
-            "regression.png", "regression.pdf", "summary.csv", "wilcoxon_methods.csv",
-            "wilcoxon_delays.csv", "trials.csv", "summary.md",
-            "index.html", manifest.NAME} == {p.name for p in out.iterdir()}
+    assert {
+        "ape_boxplot.png",
+        "ape_boxplot.pdf",
+        "signed_error.png",
+        "signed_error.pdf",
+        "regression.png",
+        "regression.pdf",
+        "summary.csv",
+        "wilcoxon_methods.csv",
+        "wilcoxon_delays.csv",
+        "trials.csv",
+        "summary.md",
+        "index.html",
+        manifest.NAME,
+    } == {p.name for p in out.iterdir()}
     assert "index.html" in r.stderr
 
 
@@ -82,8 +93,18 @@ def test_usage_errors_exit_2(files, tmp_path):
 
 def test_p_adjust_holm_is_said_in_the_page(files, tmp_path):
     _, results = files
-    r = invoke("report", results, "-o", tmp_path / "rep", "--dpi", 60, "--p-adjust", "holm",
-               "--free-y", "-q")
+    r = invoke(
+        "report",
+        results,
+        "-o",
+        tmp_path / "rep",
+        "--dpi",
+        60,
+        "--p-adjust",
+        "holm",
+        "--free-y",
+        "-q",
+    )
     assert r.exit_code == 0, r.output
     page = (tmp_path / "rep" / "index.html").read_text()
     assert "Holm-adjusted p (over the methods table)" in page
@@ -92,10 +113,14 @@ def test_p_adjust_holm_is_said_in_the_page(files, tmp_path):
 def test_results_from_stdin_in_a_real_pipe(files, tmp_path):
     trials, _ = files
     out = tmp_path / "rep"
-    estimate = subprocess.Popen([DSEST, "estimate", str(trials), "-o", "-", "-q"],
-                                stdout=subprocess.PIPE)
-    report = subprocess.run([DSEST, "report", "-", "--samples", str(trials), "-o", str(out),
-                             "--dpi", "60", "-q"], stdin=estimate.stdout, capture_output=True)
+    estimate = subprocess.Popen(
+        [DSEST, "estimate", str(trials), "-o", "-", "-q"], stdout=subprocess.PIPE
+    )
+    report = subprocess.run(
+        [DSEST, "report", "-", "--samples", str(trials), "-o", str(out), "--dpi", "60", "-q"],
+        stdin=estimate.stdout,
+        capture_output=True,
+    )
     estimate.stdout.close()
     assert estimate.wait() == 0
     assert report.returncode == 0, report.stderr
@@ -112,9 +137,13 @@ def step_files(tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp("cli-report-tracks")
     t = np.arange(5000) / 500.0
-    trials = write_trials(tmp / "trials.parquet", [
-        dyad_trial(f"s{i}", delay_s=d, k0=step_k0(t, at_s=5.0), duration_s=10.0, rate_hz=500.0)
-        for i, d in enumerate((0.0, 0.08))])
+    trials = write_trials(
+        tmp / "trials.parquet",
+        [
+            dyad_trial(f"s{i}", delay_s=d, k0=step_k0(t, at_s=5.0), duration_s=10.0, rate_hz=500.0)
+            for i, d in enumerate((0.0, 0.08))
+        ],
+    )
     results = tmp / "results.parquet"
     estimate_file(trials, results, EstimateConfig(), "dsest estimate")
     tracks = tmp / "tracks.parquet"
@@ -125,11 +154,24 @@ def step_files(tmp_path_factory):
 def test_report_with_tracks(step_files, tmp_path):
     trials, results, tracks = step_files
     out = tmp_path / "rep"
-    r = invoke("report", results, "--samples", trials, "--tracks", tracks, "-o", out,
-               "--dpi", 60, "--vector", "svg")
+    r = invoke(
+        "report",
+        results,
+        "--samples",
+        trials,
+        "--tracks",
+        tracks,
+        "-o",
+        out,
+        "--dpi",
+        60,
+        "--vector",
+        "svg",
+    )
     assert r.exit_code == 0, r.output
     assert {"tracking.png", "tracking.svg", "tracking_metrics.csv", "regression.png"} <= {
-        p.name for p in out.iterdir()}
+        p.name for p in out.iterdir()
+    }
     assert "warning" not in r.stderr and "15 files" in r.stderr
     r = invoke("report", results, "--samples", trials, "-o", tmp_path / "plain", "--dpi", 60)
     assert r.exit_code == 0 and "12 files" in r.stderr
@@ -139,10 +181,14 @@ def test_report_with_tracks(step_files, tmp_path):
 def test_tracks_from_stdin_in_a_real_pipe(step_files, tmp_path):
     trials, results, _ = step_files
     out = tmp_path / "rep"
-    track = subprocess.Popen([DSEST, "track", str(trials), "-o", "-", "--tau", "1", "-q"],
-                             stdout=subprocess.PIPE)
-    report = subprocess.run([DSEST, "report", str(results), "--tracks", "-", "-o", str(out),
-                             "--dpi", "60", "-q"], stdin=track.stdout, capture_output=True)
+    track = subprocess.Popen(
+        [DSEST, "track", str(trials), "-o", "-", "--tau", "1", "-q"], stdout=subprocess.PIPE
+    )
+    report = subprocess.run(
+        [DSEST, "report", str(results), "--tracks", "-", "-o", str(out), "--dpi", "60", "-q"],
+        stdin=track.stdout,
+        capture_output=True,
+    )
     track.stdout.close()
     assert track.wait() == 0
     assert report.returncode == 0, report.stderr
@@ -174,11 +220,24 @@ def test_the_report_names_the_intervals_level_the_results_were_made_with(tmp_pat
     import re
 
     trials, results, out = tmp_path / "t.parquet", tmp_path / "r.parquet", tmp_path / "rep"
-    for args in (["ingest", "synth", "--axes", "x", "--k0", "60", "--delays", "0,0.16",
-                  "--repeats", "2", "-o", str(trials)],
-                 ["estimate", str(trials), "--ci-level", "0.9", "-o", str(results)],
-                 ["report", str(results), "--samples", str(trials), "--dpi", "50",
-                  "-o", str(out)]):
+    for args in (
+        [
+            "ingest",
+            "synth",
+            "--axes",
+            "x",
+            "--k0",
+            "60",
+            "--delays",
+            "0,0.16",
+            "--repeats",
+            "2",
+            "-o",
+            str(trials),
+        ],
+        ["estimate", str(trials), "--ci-level", "0.9", "-o", str(results)],
+        ["report", str(results), "--samples", str(trials), "--dpi", "50", "-o", str(out)],
+    ):
         proc = subprocess.run([DSEST, "-q", *args], capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr
     page = html.unescape(re.sub(r"data:image[^\"]+", "", (out / "index.html").read_text()))
@@ -203,8 +262,8 @@ def test_samples_with_an_integer_position_column_exit_3_naming_trial_and_column(
     lines = [x for x in r.stderr.strip().splitlines() if not x.startswith("report: ")]
     first = table.column("trial_id")[0].as_py()
     assert len(lines) == 1 and lines[0].startswith(
-        f"error: {bad}: trial '{first}': column 'x2': has type int32: positions are float "
-        "metres"), lines
+        f"error: {bad}: trial '{first}': column 'x2': has type int32: positions are float metres"
+    ), lines
     assert not out.exists()
 
 

@@ -13,11 +13,36 @@ from dsest import manifest, tableio
 from dsest.cli.main import cli
 
 DSEST = shutil.which("dsest") or str(Path(sys.executable).parent / "dsest")
-REPORT = {"ape_boxplot.png", "ape_boxplot.pdf", "signed_error.png", "signed_error.pdf",
-          "regression.png", "regression.pdf", "summary.csv", "wilcoxon_methods.csv",
-          "wilcoxon_delays.csv", "trials.csv", "summary.md", "index.html"}
-SMALL = ["--axes", "y", "--k0", "60", "--delays", "0,320ms", "--repeats", "3",
-         "--duration", "10", "--rate", "200", "--dpi", "60"]
+REPORT = {
+    "ape_boxplot.png",
+    "ape_boxplot.pdf",
+    "signed_error.png",
+    "signed_error.pdf",
+    "regression.png",
+    "regression.pdf",
+    "summary.csv",
+    "wilcoxon_methods.csv",
+    "wilcoxon_delays.csv",
+    "trials.csv",
+    "summary.md",
+    "index.html",
+}
+SMALL = [
+    "--axes",
+    "y",
+    "--k0",
+    "60",
+    "--delays",
+    "0,320ms",
+    "--repeats",
+    "3",
+    "--duration",
+    "10",
+    "--rate",
+    "200",
+    "--dpi",
+    "60",
+]
 
 
 def invoke(*args):
@@ -28,8 +53,11 @@ def test_small_run_keeps_trials_results_and_report(tmp_path):
     out = tmp_path / "out"
     r = invoke("run", *SMALL, "--seed", "5", "--test", "signed-rank", "-o", out)
     assert r.exit_code == 0, r.output
-    assert {p.name for p in out.iterdir()} == REPORT | {"trials.parquet", "results.parquet",
-                                                        manifest.NAME}
+    assert {p.name for p in out.iterdir()} == REPORT | {
+        "trials.parquet",
+        "results.parquet",
+        manifest.NAME,
+    }
     trials = tableio.open_source(out / "trials.parquet")
     assert trials.num_row_groups == 6  # 1 axis x 1 k0 x 2 delays x 3 repeats
     steps = tableio.open_source(out / "results.parquet").provenance["steps"]
@@ -95,8 +123,24 @@ def test_run_accepts_estimate_options(tmp_path):
 
 def test_unstable_config_exits_3_and_leaves_nothing(tmp_path):
     out = tmp_path / "out"
-    r = invoke("run", "--axes", "x", "--delays", "0.32", "--repeats", "1", "--duration", "5",
-               "--set", "axis.x.b1=0.5", "--set", "axis.x.b2=0.5", "-o", out, "-q")
+    r = invoke(
+        "run",
+        "--axes",
+        "x",
+        "--delays",
+        "0.32",
+        "--repeats",
+        "1",
+        "--duration",
+        "5",
+        "--set",
+        "axis.x.b1=0.5",
+        "--set",
+        "axis.x.b2=0.5",
+        "-o",
+        out,
+        "-q",
+    )
     assert r.exit_code == 3
     assert len(r.stderr.strip().splitlines()) == 1 and "diverges" in r.stderr
     assert not out.exists()
@@ -117,8 +161,11 @@ def test_paper_protocol_end_to_end(tmp_path):
     proc = subprocess.run([DSEST, "run", "-o", str(out), "-q"], capture_output=True)
     elapsed = time.perf_counter() - start
     assert proc.returncode == 0, proc.stderr
-    assert {p.name for p in out.iterdir()} == REPORT | {"trials.parquet", "results.parquet",
-                                                        manifest.NAME}
+    assert {p.name for p in out.iterdir()} == REPORT | {
+        "trials.parquet",
+        "results.parquet",
+        manifest.NAME,
+    }
     assert tableio.open_source(out / "trials.parquet").num_row_groups == 160
     summary = pl.read_csv(out / "summary.csv")
     assert summary.height == 16 * 3 and set(summary["n"].to_list()) == {10}
@@ -127,14 +174,24 @@ def test_paper_protocol_end_to_end(tmp_path):
     # NWLS at 80 ms / 60 N/m is slightly worse than naive on this preset (p < 0.05,
     # unadjusted): the boxplot marks it worse, not better
     methods = pl.read_csv(out / "wilcoxon_methods.csv")
-    nwls80 = methods.filter((pl.col("delay_s") == 0.08) & (pl.col("k0_nominal") == 60)
-                            & (pl.col("method_a") == "nwls") & (pl.col("method_b") == "naive"))
+    nwls80 = methods.filter(
+        (pl.col("delay_s") == 0.08)
+        & (pl.col("k0_nominal") == 60)
+        & (pl.col("method_a") == "nwls")
+        & (pl.col("method_b") == "naive")
+    )
     assert nwls80.height == 2 and set(nwls80["direction"]) == {"worse"}
     assert (nwls80["p_value"] < 0.05).all() and (nwls80["p_holm"] > 0.05).all()
     # the six claims with the README's verdicts (bench/claims.py, the same code)
     page = (out / "index.html").read_text()
-    for key, holds in (("C1", "yes"), ("C2", "10/12"), ("C3", "yes"), ("C4", "yes"),
-                       ("C5", "yes"), ("C6", "yes")):
+    for key, holds in (
+        ("C1", "yes"),
+        ("C2", "10/12"),
+        ("C3", "yes"),
+        ("C4", "yes"),
+        ("C5", "yes"),
+        ("C6", "yes"),
+    ):
         section = page.split(f'id="claim-{key.lower()}"')[1].split("</p>")[0]
         assert f"Holds: {holds}." in section, (key, section)
     assert (out / "regression.pdf").stat().st_size < 5e6
@@ -147,8 +204,17 @@ def test_paper_protocol_end_to_end(tmp_path):
 def test_run_fits_as_it_simulates_and_gets_what_estimate_gets_from_the_file(tmp_path):
     """The run fits each trial in the simulation's thread; dsest estimate reads the file."""
     out = tmp_path / "out"
-    args = [*SMALL, "--seed", "9", "--protocol", "network",
-            "--set", "network.jitter_sd_s=[0.0, 0.01]", "--set", "network.loss_rate=[0.05]"]
+    args = [
+        *SMALL,
+        "--seed",
+        "9",
+        "--protocol",
+        "network",
+        "--set",
+        "network.jitter_sd_s=[0.0, 0.01]",
+        "--set",
+        "network.loss_rate=[0.05]",
+    ]
     r = invoke("run", *args, "--ci-level", "0.9", "-o", out)
     assert r.exit_code == 0, r.output
     again = tmp_path / "again.parquet"

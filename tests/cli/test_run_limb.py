@@ -8,11 +8,31 @@ from dsest import tableio
 from dsest.cli.main import cli
 
 #: 1 repeat of the limb protocol's 2 limbs x 3 profiles at 0 and 160 ms, 30 s at 250 Hz.
-SMALL = ["--protocol", "limb", "--repeats", "1", "--duration", "30", "--rate", "250",
-         "--delays", "0,160ms", "--dpi", "60", "-q"]
-VELOCITY = {"velocity_index.csv", "velocity_bins.csv", "velocity_bins_summary.csv",
-            "velocity_separation.csv", "velocity_resistance.png", "velocity_resistance.pdf",
-            "velocity_index.png", "velocity_index.pdf"}
+SMALL = [
+    "--protocol",
+    "limb",
+    "--repeats",
+    "1",
+    "--duration",
+    "30",
+    "--rate",
+    "250",
+    "--delays",
+    "0,160ms",
+    "--dpi",
+    "60",
+    "-q",
+]
+VELOCITY = {
+    "velocity_index.csv",
+    "velocity_bins.csv",
+    "velocity_bins_summary.csv",
+    "velocity_separation.csv",
+    "velocity_resistance.png",
+    "velocity_resistance.pdf",
+    "velocity_index.png",
+    "velocity_index.pdf",
+}
 
 
 def invoke(*args):
@@ -47,14 +67,18 @@ def test_limb_run_with_model_k_and_an_explicit_robot(tmp_path):
     md = (tmp_path / "k" / "summary.md").read_text(encoding="utf-8")
     assert "stiffness-only (--model k)" in md
     robot = tmp_path / "robot.toml"
-    robot.write_text("[axis.x]\nm1 = 1.5\nb1 = 21.0\ncoulomb1 = 0.03\nm2 = 1.5\nb2 = 20.0\n"
-                     "coulomb2 = 0.03\n", encoding="utf-8")
+    robot.write_text(
+        "[axis.x]\nm1 = 1.5\nb1 = 21.0\ncoulomb1 = 0.03\nm2 = 1.5\nb2 = 20.0\ncoulomb2 = 0.03\n",
+        encoding="utf-8",
+    )
     r = invoke("run", *RAMPS, "--robot", robot, "-o", tmp_path / "file")
     assert r.exit_code == 0, r.output
-    config = tableio.open_source(tmp_path / "file" / "results.parquet").provenance[
-        "steps"][-1]["config"]
-    assert config["model"] == "kb" and config["robot"] == {"x": {
-        "m1": 1.5, "b1": 21.0, "coulomb1": 0.03, "m2": 1.5, "b2": 20.0, "coulomb2": 0.03}}
+    config = tableio.open_source(tmp_path / "file" / "results.parquet").provenance["steps"][-1][
+        "config"
+    ]
+    assert config["model"] == "kb" and config["robot"] == {
+        "x": {"m1": 1.5, "b1": 21.0, "coulomb1": 0.03, "m2": 1.5, "b2": 20.0, "coulomb2": 0.03}
+    }
 
 
 def test_robot_without_kb_is_a_usage_error(tmp_path):

@@ -43,20 +43,45 @@ def _command(name: str, tmp_path: Path) -> list[str]:
         grid.write_text(GRID)
         return ["sweep", str(grid), "-o", str(tmp_path / "out")]
     if name == "plan":
-        return ["plan", "--from", "60", "--to", "72", "--repeats", "3", "--duration", "3",
-                "--rate", "100", "--experiments", "4", "-o", str(tmp_path / "out")]
+        return [
+            "plan",
+            "--from",
+            "60",
+            "--to",
+            "72",
+            "--repeats",
+            "3",
+            "--duration",
+            "3",
+            "--rate",
+            "100",
+            "--experiments",
+            "4",
+            "-o",
+            str(tmp_path / "out"),
+        ]
     write_study(tmp_path / "study", 1, 1, n=200)
     return ["estimate", str(tmp_path / "study"), "-o", str(tmp_path / "out")]
 
 
-@pytest.mark.parametrize("name, kind", [
-    ("sweep", "garbage"), ("sweep", "http"), ("sweep", "silent"), ("sweep", "closes"),
-    ("sweep", "closed"), ("plan", "garbage"), ("plan", "http"), ("estimate", "garbage"),
-    ("estimate", "http"), ("estimate", "closed"),
-])
-def test_a_scheduler_that_is_not_dask_exits_2_in_one_line_and_leaves_nothing(tmp_path,
-                                                                             monkeypatch,
-                                                                             name, kind):
+@pytest.mark.parametrize(
+    "name, kind",
+    [
+        ("sweep", "garbage"),
+        ("sweep", "http"),
+        ("sweep", "silent"),
+        ("sweep", "closes"),
+        ("sweep", "closed"),
+        ("plan", "garbage"),
+        ("plan", "http"),
+        ("estimate", "garbage"),
+        ("estimate", "http"),
+        ("estimate", "closed"),
+    ],
+)
+def test_a_scheduler_that_is_not_dask_exits_2_in_one_line_and_leaves_nothing(
+    tmp_path, monkeypatch, name, kind
+):
     monkeypatch.setattr(engine, "PROBE_TIMEOUT_S", 1.0, raising=False)
     args = _command(name, tmp_path)
     before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
@@ -84,8 +109,10 @@ def _hosts(text: str) -> set[str]:
 
 
 def _documentation_host(host: str) -> bool:
-    return (host in ("HOST", "127.0.0.1")
-            or re.fullmatch(r"([\w\-]+\.)*example\.(org|com|net)", host) is not None)
+    return (
+        host in ("HOST", "127.0.0.1")
+        or re.fullmatch(r"([\w\-]+\.)*example\.(org|com|net)", host) is not None
+    )
 
 
 @pytest.mark.parametrize("command", ["estimate", "track", "sweep", "plan"])
@@ -96,8 +123,12 @@ def test_help_examples_use_documentation_host_names(command):
 
 
 def test_docs_examples_use_documentation_host_names():
-    found = {path.name: _hosts(path.read_text(encoding="utf-8"))
-             for path in sorted((ROOT / "docs").glob("*.md"))}
+    found = {
+        path.name: _hosts(path.read_text(encoding="utf-8"))
+        for path in sorted((ROOT / "docs").glob("*.md"))
+    }
     assert found["studies.md"]  # the page of the engines has examples
-    assert {name: sorted(h for h in hosts if not _documentation_host(h))
-            for name, hosts in found.items()} == {name: [] for name in found}
+    assert {
+        name: sorted(h for h in hosts if not _documentation_host(h))
+        for name, hosts in found.items()
+    } == {name: [] for name in found}

@@ -33,10 +33,21 @@ def _trials(n_trials=3, duration=12.0, rate=500.0):
     out = []
     for i in range(n_trials):
         delay = (0.0, 0.08, 0.16)[i % 3]
-        out.append(dyad_trial(f"c{i}", axis="xy"[i % 2], delay_s=delay,
-                              k0=step_k0(t, at_s=duration / 2), k0_nominal=None, repeat=i,
-                              duration_s=duration, rate_hz=rate, noise_m=1e-5, noise_n=0.01,
-                              seed=i))
+        out.append(
+            dyad_trial(
+                f"c{i}",
+                axis="xy"[i % 2],
+                delay_s=delay,
+                k0=step_k0(t, at_s=duration / 2),
+                k0_nominal=None,
+                repeat=i,
+                duration_s=duration,
+                rate_hz=rate,
+                noise_m=1e-5,
+                noise_n=0.01,
+                seed=i,
+            )
+        )
     return out
 
 
@@ -76,13 +87,22 @@ def test_tracks_file_rows_values_and_provenance(trials_file, tmp_path):
     assert per["k0_true"].to_list()[::3][:150] == [60.0] * 150
     assert per["k_ref"].null_count() == per.height
     # The values are the recursive estimator's at the last sample at or before each t.
-    source = pq.read_table(trials_file).filter(pa.compute.equal(
-        pa.compute.cast(pq.read_table(trials_file).column("trial_id"), pa.string()), "c1"))
+    source = pq.read_table(trials_file).filter(
+        pa.compute.equal(
+            pa.compute.cast(pq.read_table(trials_file).column("trial_id"), pa.string()), "c1"
+        )
+    )
     sig = {c: source.column(c).to_numpy() for c in ("t", "f1", "x1", "x2_hat", "x1_tilde")}
     at = np.searchsorted(sig["t"], np.arange(300) / 25.0 + 1e-9, side="right") - 1
     for method in METHODS:
-        y, phi, w = regression_terms(method, f1=sig["f1"], x1=sig["x1"], x2_hat=sig["x2_hat"],
-                                     x1_tilde=sig["x1_tilde"], x2_hat_0=sig["x2_hat"][0])
+        y, phi, w = regression_terms(
+            method,
+            f1=sig["f1"],
+            x1=sig["x1"],
+            x2_hat=sig["x2_hat"],
+            x1_tilde=sig["x1_tilde"],
+            x2_hat_0=sig["x2_hat"][0],
+        )
         expected, _ = ew_track(sig["t"], y, phi, w, tau_s=2.0, degree=DEGREE[method], at=at)
         got = per.filter(pl.col("method") == method)["k_hat"].fill_null(np.nan).to_numpy()
         np.testing.assert_allclose(got, expected.k_hat, rtol=1e-9)
@@ -98,8 +118,9 @@ def test_tracks_file_rows_values_and_provenance(trials_file, tmp_path):
 def test_a_step_is_followed_and_the_naive_bias_stays(tmp_path):
     # The done-when scenario on the quasi-static dyad: 60 -> 120 N/m at 30 s, delay 160 ms.
     t = np.arange(60000) / 1000.0
-    path = write_trials(tmp_path / "step.parquet",
-                        [dyad_trial("s", delay_s=0.16, k0=step_k0(t), k0_nominal=None)])
+    path = write_trials(
+        tmp_path / "step.parquet", [dyad_trial("s", delay_s=0.16, k0=step_k0(t), k0_nominal=None)]
+    )
     out = tmp_path / "tracks.parquet"
     assert _run([path, "-o", out, "-q"]).exit_code == 0
     from dsest.reports.figures_tracking import tracking_metrics_table
@@ -112,8 +133,9 @@ def test_a_step_is_followed_and_the_naive_bias_stays(tmp_path):
 
 def test_window_and_reference_options(trials_file, tmp_path):
     out = tmp_path / "w.parquet"
-    result = _run([trials_file, "-o", out, "--window", "2", "--methods", "nwls",
-                   "--reference", "-q"])
+    result = _run(
+        [trials_file, "-o", out, "--window", "2", "--methods", "nwls", "--reference", "-q"]
+    )
     assert result.exit_code == 0, result.output
     tracks = pl.read_parquet(out)
     assert set(tracks["method"]) == {"nwls"} and set(tracks["estimator"]) == {"window"}
@@ -140,15 +162,19 @@ def test_jobs_and_follow_give_the_same_rows_as_a_plain_run(trials_file, tmp_path
     assert result.exit_code == 0, result.output
     followed = pl.read_parquet(out)
     assert followed.drop("k_hat").equals(outs["plain"].drop("k_hat"))
-    np.testing.assert_allclose(followed["k_hat"].fill_null(np.nan).to_numpy(),
-                               outs["plain"]["k_hat"].fill_null(np.nan).to_numpy(), rtol=1e-10)
+    np.testing.assert_allclose(
+        followed["k_hat"].fill_null(np.nan).to_numpy(),
+        outs["plain"]["k_hat"].fill_null(np.nan).to_numpy(),
+        rtol=1e-10,
+    )
 
 
 def test_pipe_in_and_out(trials_file, tmp_path):
     whole = pq.read_table(trials_file)
     data = _stream_bytes([whole], metadata=whole.schema.metadata)
-    proc = subprocess.run([DSEST, "track", "-", "-o", "-", "-q"], input=data,
-                          capture_output=True, check=False)
+    proc = subprocess.run(
+        [DSEST, "track", "-", "-o", "-", "-q"], input=data, capture_output=True, check=False
+    )
     assert proc.returncode == 0, proc.stderr
     piped = pl.from_arrow(ipc.open_stream(proc.stdout).read_all())
     out = tmp_path / "file.parquet"
@@ -160,9 +186,12 @@ def test_follow_writes_rows_while_the_input_is_still_open(tmp_path):
     """A live logger: batches arrive one by one; rows come out before the input ends."""
     table = _trials(1, duration=6.0)[0]
     sch = schema.output_schema(table.schema)
-    proc = subprocess.Popen([DSEST, "track", "-", "--follow", "-o", "-", "--rate", "10", "-q"],
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [DSEST, "track", "-", "--follow", "-o", "-", "--rate", "10", "-q"],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     try:
         writer = ipc.new_stream(proc.stdin, sch)
         writer.write_table(table.slice(0, 1000).cast(sch))  # the first 2 s
@@ -192,8 +221,9 @@ def test_follow_a_file_that_is_still_being_written(tmp_path):
     cut = len(data) // 2
     path.write_bytes(data[:cut])  # the logger has written half of it
     out = tmp_path / "tracks.parquet"
-    proc = subprocess.Popen([DSEST, "track", str(path), "--follow", "-o", str(out), "-q"],
-                            stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [DSEST, "track", str(path), "--follow", "-o", str(out), "-q"], stderr=subprocess.PIPE
+    )
     try:
         time.sleep(0.5)
         assert proc.poll() is None  # waiting for more
@@ -213,8 +243,12 @@ def test_follow_idle_timeout_ends_a_stream_without_its_end_marker(tmp_path):
     path.write_bytes(data[:-8])  # no end-of-stream marker: the logger died
     out = tmp_path / "tracks.parquet"
     start = time.monotonic()
-    result = subprocess.run([DSEST, "track", str(path), "--follow", "--idle-timeout", "0.5",
-                             "-o", str(out)], capture_output=True, text=True, check=False)
+    result = subprocess.run(
+        [DSEST, "track", str(path), "--follow", "--idle-timeout", "0.5", "-o", str(out)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert result.returncode == 0, result.stderr
     assert time.monotonic() - start < 30
     assert "no new data for 0.5 s" in result.stderr
@@ -277,17 +311,20 @@ def test_missing_column_and_missing_file(tmp_path):
     assert result.exit_code == 3 and "no such file" in result.stderr
 
 
-@pytest.mark.parametrize("args, key", [
-    (["--tau", "0"], "--tau"),
-    (["--tau", "-1"], "--tau"),
-    (["--tau", "2", "--window", "4"], "--window"),
-    (["--window", "0"], "--window"),
-    (["--rate", "0"], "--rate"),
-    (["--methods", "magic"], "--methods"),
-    (["--methods", "nwls,nwls"], "--methods"),
-    (["--eps", "0"], "--eps"),
-    (["--min-excitation", "-1"], "--min-excitation"),
-])
+@pytest.mark.parametrize(
+    "args, key",
+    [
+        (["--tau", "0"], "--tau"),
+        (["--tau", "-1"], "--tau"),
+        (["--tau", "2", "--window", "4"], "--window"),
+        (["--window", "0"], "--window"),
+        (["--rate", "0"], "--rate"),
+        (["--methods", "magic"], "--methods"),
+        (["--methods", "nwls,nwls"], "--methods"),
+        (["--eps", "0"], "--eps"),
+        (["--min-excitation", "-1"], "--min-excitation"),
+    ],
+)
 def test_bad_options_are_usage_errors(trials_file, tmp_path, args, key):
     out = tmp_path / "o.parquet"
     result = _run([trials_file, "-o", out, *args])
@@ -316,9 +353,19 @@ def test_tau_inf_is_the_running_batch_estimate(trials_file, tmp_path):
 def test_help_lists_the_options():
     result = CliRunner().invoke(cli, ["track", "--help"])
     assert result.exit_code == 0
-    for option in ("--tau", "--window", "--rate", "--methods", "--follow", "--idle-timeout",
-                   "--min-excitation", "--reference", "--model", "--velocity-window",
-                   "--robot"):
+    for option in (
+        "--tau",
+        "--window",
+        "--rate",
+        "--methods",
+        "--follow",
+        "--idle-timeout",
+        "--min-excitation",
+        "--reference",
+        "--model",
+        "--velocity-window",
+        "--robot",
+    ):
         assert option in result.output
 
 
@@ -413,17 +460,23 @@ def test_follow_checks_across_chunks_with_trial_row_numbers(tmp_path):
     got, want = pl.read_parquet(out), pl.read_parquet(batch)
     assert got.drop("k_hat", "k_ref").equals(want.drop("k_hat", "k_ref"))
     for col in ("k_hat", "k_ref"):  # chunked sums: equal to rounding
-        assert np.allclose(got[col].fill_null(np.nan).to_numpy(),
-                           want[col].fill_null(np.nan).to_numpy(), rtol=1e-9, equal_nan=True)
+        assert np.allclose(
+            got[col].fill_null(np.nan).to_numpy(),
+            want[col].fill_null(np.nan).to_numpy(),
+            rtol=1e-9,
+            equal_nan=True,
+        )
     # Time going back at a chunk boundary: named with the trial's row number.
-    back = whole.set_column(whole.schema.get_field_index("t"), "t",
-                            pa.array(np.concatenate([t[:200], t[199:299]])))
+    back = whole.set_column(
+        whole.schema.get_field_index("t"), "t", pa.array(np.concatenate([t[:200], t[199:299]]))
+    )
     result, _ = _follow_chunks(tmp_path, [back.slice(0, 200), back.slice(200)])
     assert result.exit_code == 3
     assert "trial 'a': column 't': not strictly increasing at row 200" in result.stderr
     # A per-trial column that changes between chunks.
-    other = whole.slice(150).set_column(whole.schema.get_field_index("axis"), "axis",
-                                        pa.array(["y"] * 150))
+    other = whole.slice(150).set_column(
+        whole.schema.get_field_index("axis"), "axis", pa.array(["y"] * 150)
+    )
     result, _ = _follow_chunks(tmp_path, [whole.slice(0, 150), other])
     assert result.exit_code == 3 and "column 'axis': not constant" in result.stderr
 
@@ -450,8 +503,13 @@ def test_a_trial_without_motion_warns_as_estimate_does(tmp_path):
     assert result.exit_code == 0, result.output
     lines = result.stderr.splitlines()
     for method in METHODS:
-        null = [x for x in lines if x.startswith(f"warning: trial 'still': {method} estimate "
-                                                 "is null: k_hat(t) is null at all ")]
+        null = [
+            x
+            for x in lines
+            if x.startswith(
+                f"warning: trial 'still': {method} estimate is null: k_hat(t) is null at all "
+            )
+        ]
         assert len(null) == 1 and "min_excitation_m = 0.001 m" in null[0], lines
     assert not any("'moving'" in x and "is null" in x for x in lines)
     tracks = pl.read_parquet(tmp_path / "tracks.parquet")
@@ -461,8 +519,9 @@ def test_a_trial_without_motion_warns_as_estimate_does(tmp_path):
     assert est.exit_code == 0, est.output
 
     def flagged(text):
-        return sorted(x for x in text.splitlines() if "k_hat flagged" in x
-                      and "offset_suspect" not in x)
+        return sorted(
+            x for x in text.splitlines() if "k_hat flagged" in x and "offset_suspect" not in x
+        )
 
     want = [x for x in flagged(est.stderr) if "'still'" in x]
     assert want and [x for x in flagged(result.stderr) if "'still'" in x] == want
@@ -478,8 +537,10 @@ def test_follow_warns_of_a_track_that_is_null_throughout(tmp_path):
     result = _run([stream, "--follow", "-o", tmp_path / "f.parquet"])
     assert result.exit_code == 0, result.output
     for method in METHODS:
-        assert (f"warning: trial 'still': {method} estimate is null: k_hat(t) is null at all "
-                in result.stderr), result.stderr
+        assert (
+            f"warning: trial 'still': {method} estimate is null: k_hat(t) is null at all "
+            in result.stderr
+        ), result.stderr
 
 
 def _progress_lines(stderr: str, label: str) -> list[str]:
@@ -505,11 +566,14 @@ def test_progress_counts_trials_not_row_groups(tmp_path, command):
             assert int(done) <= int(total), (path.name, lines)
 
 
-@pytest.mark.parametrize("column, dtype, words", [
-    ("x1", pa.int32(), "positions are float metres"),
-    ("x2_hat", pa.int64(), "positions are float metres"),
-    ("f1", pa.int16(), "forces are float newtons"),
-])
+@pytest.mark.parametrize(
+    "column, dtype, words",
+    [
+        ("x1", pa.int32(), "positions are float metres"),
+        ("x2_hat", pa.int64(), "positions are float metres"),
+        ("f1", pa.int16(), "forces are float newtons"),
+    ],
+)
 def test_an_integer_position_or_force_column_is_refused(tmp_path, column, dtype, words):
     mm = trial("mm", n=300)
     values = np.round(mm.column(column).to_numpy() * 1000)  # millimetres (mN), say
@@ -522,8 +586,9 @@ def test_an_integer_position_or_force_column_is_refused(tmp_path, column, dtype,
         assert result.exit_code == 3, (command, result.output)
         lines = result.stderr.strip().splitlines()
         assert len(lines) == 1, (command, lines)
-        assert lines[0].startswith(f"error: {path}: trial 'mm': column '{column}': has type "
-                                   f"{dtype}: {words}"), lines
+        assert lines[0].startswith(
+            f"error: {path}: trial 'mm': column '{column}': has type {dtype}: {words}"
+        ), lines
         assert not out.exists()
     stream = tmp_path / "int.arrows"
     with ipc.new_stream(str(stream), bad.schema) as writer:  # as the file has it: integers

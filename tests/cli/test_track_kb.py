@@ -32,17 +32,20 @@ def test_kb_tracks_have_the_damping_columns_and_k_tracks_none(trials_file, tmp_p
     assert not set(DAMPING_COLUMNS) & set(k.columns)
     assert kb.columns == TRACKS_SCHEMA_KB.names
     # the same grid, rows and keys; k and b estimated at every excited row
-    assert kb.select(k.columns).drop("k_hat", "k_ref", "memory_s", "stale_s").equals(
-        k.drop("k_hat", "k_ref", "memory_s", "stale_s"))
+    assert (
+        kb.select(k.columns)
+        .drop("k_hat", "k_ref", "memory_s", "stale_s")
+        .equals(k.drop("k_hat", "k_ref", "memory_s", "stale_s"))
+    )
     assert kb["b_hat"].is_not_null().sum() > 0.9 * kb.height
     assert kb["b_true"].null_count() == kb.height  # the trials have no b_true column
     # the dyad's novice is a pure spring: NWLS's b_hat small at the end (0.006 N·s/m without
     # delay, -4.6 at 80 and 160 ms: the delayed step), k near k0
-    end = kb.filter(pl.col("t") == pl.col("t").max().over("trial_id"),
-                    pl.col("method") == "nwls")
+    end = kb.filter(pl.col("t") == pl.col("t").max().over("trial_id"), pl.col("method") == "nwls")
     assert (end["b_hat"].abs() < 8.0).all() and abs(end["b_hat"][0]) < 0.1
-    k_end = k.filter(pl.col("t") == pl.col("t").max().over("trial_id"),
-                     pl.col("method") == "nwls")["k_hat"]
+    k_end = k.filter(pl.col("t") == pl.col("t").max().over("trial_id"), pl.col("method") == "nwls")[
+        "k_hat"
+    ]
     assert ((end["k_hat"] / k_end - 1).abs() < 0.05).all()  # k as the k model tracks it
     meta = provenance.decode(pq.read_schema(tmp_path / "kb.parquet").metadata)
     config = meta["steps"][-1]["config"]
@@ -52,8 +55,10 @@ def test_kb_tracks_have_the_damping_columns_and_k_tracks_none(trials_file, tmp_p
 
 
 def test_b_true_is_copied_when_the_trials_have_it(tmp_path):
-    tables = [t.append_column(pa.field("b_true", pa.float64()),
-                              pa.array(np.full(t.num_rows, 4.5))) for t in _trials(1)]
+    tables = [
+        t.append_column(pa.field("b_true", pa.float64()), pa.array(np.full(t.num_rows, 4.5)))
+        for t in _trials(1)
+    ]
     src = write_trials(tmp_path / "b.parquet", tables)
     kb = _track(src, tmp_path / "kb.parquet", "--model", "kb", "--window", "4")
     assert (kb["b_true"] == 4.5).all()
@@ -61,22 +66,26 @@ def test_b_true_is_copied_when_the_trials_have_it(tmp_path):
 
 
 def test_follow_with_kb_gives_the_same_rows(trials_file, tmp_path):
-    plain = _track(trials_file, tmp_path / "plain.parquet", "--model", "kb", "--offsets",
-                   "fit")
+    plain = _track(trials_file, tmp_path / "plain.parquet", "--model", "kb", "--offsets", "fit")
     stream = tmp_path / "trials.arrows"
     # chunks of 777 rows, and of 7 (shorter than half the velocity window) for one trial
     tables = [t.slice(i, 777) for t in _trials()[:2] for i in range(0, t.num_rows, 777)]
     last = _trials()[2]
     tables += [last.slice(i, 7) for i in range(0, 1400, 7)] + [last.slice(1400)]
     stream.write_bytes(_stream_bytes(tables))
-    followed = _track(stream, tmp_path / "follow.parquet", "--follow", "--model", "kb",
-                      "--offsets", "fit")
+    followed = _track(
+        stream, tmp_path / "follow.parquet", "--follow", "--model", "kb", "--offsets", "fit"
+    )
     floats = ["k_hat", "b_hat", "k_ref", "b_ref"]
     assert followed.drop(floats).equals(plain.drop(floats))
     for col in floats:
-        np.testing.assert_allclose(followed[col].fill_null(np.nan).to_numpy(),
-                                   plain[col].fill_null(np.nan).to_numpy(), rtol=1e-7,
-                                   atol=1e-9, err_msg=col)
+        np.testing.assert_allclose(
+            followed[col].fill_null(np.nan).to_numpy(),
+            plain[col].fill_null(np.nan).to_numpy(),
+            rtol=1e-7,
+            atol=1e-9,
+            err_msg=col,
+        )
 
 
 def test_bad_model_and_velocity_window_are_usage_errors(trials_file, tmp_path):
@@ -84,8 +93,9 @@ def test_bad_model_and_velocity_window_are_usage_errors(trials_file, tmp_path):
     assert result.exit_code == 2 and "--model" in result.output
     result = _run([trials_file, "--velocity-window", "0.03", "-o", tmp_path / "o.parquet"])
     assert result.exit_code == 2 and "--velocity-window" in result.stderr
-    result = _run([trials_file, "--model", "kb", "--velocity-window", "-1",
-                   "-o", tmp_path / "o.parquet"])
+    result = _run(
+        [trials_file, "--model", "kb", "--velocity-window", "-1", "-o", tmp_path / "o.parquet"]
+    )
     assert result.exit_code == 2 and "--velocity-window" in result.stderr
     assert not (tmp_path / "o.parquet").exists()
 
@@ -136,8 +146,7 @@ def test_every_kb_tracks_column_has_a_meaning_and_the_damping_ones_a_unit():
     from dsest.estimators import tracks_schema
 
     assert set(tracks_schema.MEANINGS) == set(tracks_schema.TRACK_NAMES_KB)
-    assert [n for n in TRACKS_SCHEMA_KB.names if n not in DAMPING_COLUMNS] == \
-        TRACKS_SCHEMA.names
+    assert [n for n in TRACKS_SCHEMA_KB.names if n not in DAMPING_COLUMNS] == TRACKS_SCHEMA.names
     assert all(tracks_schema.UNITS[c] == "N·s/m" for c in DAMPING_COLUMNS)
     assert tracks_schema.tracks_schema("k") is TRACKS_SCHEMA
     assert tracks_schema.tracks_schema("kb") is TRACKS_SCHEMA_KB

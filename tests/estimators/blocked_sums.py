@@ -58,13 +58,17 @@ def trial_sums(
         part = slice(start, start + block)
         terms = {}
         if expert and f1 is not None and x2_hat is not None:
-            terms = regression_set(expert, f1=f1[part], x1=None if x1 is None else x1[part],
-                                   x2_hat=x2_hat[part],
-                                   x1_tilde=None if x1_tilde is None else x1_tilde[part],
-                                   x2_hat_0=x2_hat_0, eps_m=eps_m)
+            terms = regression_set(
+                expert,
+                f1=f1[part],
+                x1=None if x1 is None else x1[part],
+                x2_hat=x2_hat[part],
+                x1_tilde=None if x1_tilde is None else x1_tilde[part],
+                x2_hat_0=x2_hat_0,
+                eps_m=eps_m,
+            )
         if "reference" in fits and f2 is not None and x2 is not None:
-            terms["reference"] = regression_terms("reference", f2=f2[part], x2=x2[part],
-                                                  x2_0=x2_0)
+            terms["reference"] = regression_terms("reference", f2=f2[part], x2=x2[part], x2_0=x2_0)
         for fit, (y, phi, w) in terms.items():
             totals[fit] += weighted_sums(y, phi, w)
     return {f: (float(s[0]), float(s[1])) for f, s in totals.items()}

@@ -22,15 +22,22 @@ from dsest.ingest import schema
 K, KC, A, OMEGA = 200.0, 120.0, 0.05, 0.518
 
 
-def step_k0(t: np.ndarray, before: float = 60.0, after: float = 120.0,
-            at_s: float = 30.0) -> np.ndarray:
+def step_k0(
+    t: np.ndarray, before: float = 60.0, after: float = 120.0, at_s: float = 30.0
+) -> np.ndarray:
     """k0(t): ``before`` until ``at_s``, then ``after`` (N/m)."""
     return np.where(t < at_s, before, after)
 
 
-def dyad(k0: np.ndarray | float, delay_s: float = 0.16, duration_s: float = 60.0,
-         rate_hz: float = 1000.0, noise_m: float = 0.0, noise_n: float = 0.0,
-         seed: int = 0) -> dict[str, np.ndarray]:
+def dyad(
+    k0: np.ndarray | float,
+    delay_s: float = 0.16,
+    duration_s: float = 60.0,
+    rate_hz: float = 1000.0,
+    noise_m: float = 0.0,
+    noise_n: float = 0.0,
+    seed: int = 0,
+) -> dict[str, np.ndarray]:
     """Signals of the quasi-static dyad (trials-file columns plus ``k0_true``).
 
     ``k0`` is a constant or an array over the samples ``t = arange(n) / rate_hz``;
@@ -84,9 +91,15 @@ def dyad(k0: np.ndarray | float, delay_s: float = 0.16, duration_s: float = 60.0
     }
 
 
-def dyad_trial(trial_id: str = "d0", axis: str = "x", delay_s: float = 0.16,
-               k0: np.ndarray | float | None = None, k0_nominal: float | None = 60.0,
-               repeat: int | None = 0, **kwargs) -> pa.Table:
+def dyad_trial(
+    trial_id: str = "d0",
+    axis: str = "x",
+    delay_s: float = 0.16,
+    k0: np.ndarray | float | None = None,
+    k0_nominal: float | None = 60.0,
+    repeat: int | None = 0,
+    **kwargs,
+) -> pa.Table:
     """One dyad trial as a trials-schema table with a ``k0_true`` column (default: a step)."""
     duration = kwargs.get("duration_s", 60.0)
     rate = kwargs.get("rate_hz", 1000.0)
@@ -94,19 +107,33 @@ def dyad_trial(trial_id: str = "d0", axis: str = "x", delay_s: float = 0.16,
         k0 = step_k0(np.arange(int(round(duration * rate))) / rate)
     s = dyad(k0, delay_s=delay_s, **kwargs)
     k0_true = s.pop("k0_true")
-    return schema.trial_table(trial_id=trial_id, axis=axis, delay_s=delay_s,
-                              k0_nominal=k0_nominal, repeat=repeat, signals=s,
-                              extra={"k0_true": k0_true})
+    return schema.trial_table(
+        trial_id=trial_id,
+        axis=axis,
+        delay_s=delay_s,
+        k0_nominal=k0_nominal,
+        repeat=repeat,
+        signals=s,
+        extra={"k0_true": k0_true},
+    )
 
 
-def damped_signals(k0: float = 60.0, b0: float = 5.0, delay_s: float = 0.16,
-                   duration_s: float = 40.0, rate_hz: float = 500.0,
-                   amplitude_m: float = 0.02, omegas: tuple[float, ...] = (0.518, 1.7),
-                   noise_m: float = 0.0, noise_n: float = 0.0, seed: int = 0,
-                   reflex_gain: float = 0.0, reflex_threshold_m_s: float = 0.05,
-                   reflex_delay_s: float = 0.05,
-                   robot: tuple[float, float, float, float, float] | None = None,
-                   ) -> dict[str, np.ndarray]:
+def damped_signals(
+    k0: float = 60.0,
+    b0: float = 5.0,
+    delay_s: float = 0.16,
+    duration_s: float = 40.0,
+    rate_hz: float = 500.0,
+    amplitude_m: float = 0.02,
+    omegas: tuple[float, ...] = (0.518, 1.7),
+    noise_m: float = 0.0,
+    noise_n: float = 0.0,
+    seed: int = 0,
+    reflex_gain: float = 0.0,
+    reflex_threshold_m_s: float = 0.05,
+    reflex_delay_s: float = 0.05,
+    robot: tuple[float, float, float, float, float] | None = None,
+) -> dict[str, np.ndarray]:
     """A spring-damper novice in the quasi-static delayed dyad, analytic (trials columns).
 
     The novice moves as ``x2(t) = A sum_j (1 - cos(w_j t)) / J`` from rest at t = 0 (its
@@ -138,7 +165,7 @@ def damped_signals(k0: float = 60.0, b0: float = 5.0, delay_s: float = 0.16,
 
     def deriv(tt: np.ndarray, order: int) -> np.ndarray:
         # d^n/dt^n (1 - cos wt) = -w^n cos(wt + n pi / 2), n >= 1
-        c = -(w ** order) * np.cos(np.multiply.outer(tt, w) + order * np.pi / 2)
+        c = -(w**order) * np.cos(np.multiply.outer(tt, w) + order * np.pi / 2)
         return amplitude_m * c.mean(axis=1) * (tt >= 0)
 
     m1, b1, c1, m2, b2 = robot if robot is not None else (0.0,) * 5
@@ -153,8 +180,15 @@ def damped_signals(k0: float = 60.0, b0: float = 5.0, delay_s: float = 0.16,
         lead = tt + delay_s
         if order == 0:
             return x2_at(lead) + (resist(lead) + m2 * deriv(lead, 2) + b2 * v2_at(lead)) / K
-        return deriv(lead, order) + (k0 * deriv(lead, order) + (b0 + b2) * deriv(
-            lead, order + 1) + m2 * deriv(lead, order + 2)) / K
+        return (
+            deriv(lead, order)
+            + (
+                k0 * deriv(lead, order)
+                + (b0 + b2) * deriv(lead, order + 1)
+                + m2 * deriv(lead, order + 2)
+            )
+            / K
+        )
 
     rng = np.random.default_rng(seed)
 
@@ -169,8 +203,9 @@ def damped_signals(k0: float = 60.0, b0: float = 5.0, delay_s: float = 0.16,
     return {
         "t": t,
         "x1": pos(x1),
-        "f1": force(K * (x1 - x2_hat) + m1 * x1_at(t, 2) + b1 * x1_at(t, 1)
-                    + c1 * np.sign(x1_at(t, 1))),
+        "f1": force(
+            K * (x1 - x2_hat) + m1 * x1_at(t, 2) + b1 * x1_at(t, 1) + c1 * np.sign(x1_at(t, 1))
+        ),
         "x2_hat": pos(x2_hat),
         "x1_tilde": pos(x1_at(t - 2 * delay_s)),
         "x2": pos(x2_at(t)),

@@ -18,9 +18,20 @@ def test_ape_and_signed_error():
     assert list(signed) == pytest.approx([-100 * 5 / 60, 100 * 5 / 60])  # below 0: too low
 
 
-@pytest.mark.parametrize(("k_hat", "k_ref"), [
-    (None, 60.0), (60.0, None), (60.0, 0.0), (60.0, -0.0), (60.0, NAN), (60.0, INF),
-    (NAN, 60.0), (INF, 60.0), (-INF, 60.0)])
+@pytest.mark.parametrize(
+    ("k_hat", "k_ref"),
+    [
+        (None, 60.0),
+        (60.0, None),
+        (60.0, 0.0),
+        (60.0, -0.0),
+        (60.0, NAN),
+        (60.0, INF),
+        (NAN, 60.0),
+        (INF, 60.0),
+        (-INF, 60.0),
+    ],
+)
 def test_undefined_where_either_is_missing_or_not_finite_or_the_reference_is_0(k_hat, k_ref):
     assert ape_pct(k_hat, k_ref) is None
     if k_hat is not None and k_ref is not None:

@@ -21,8 +21,7 @@ def _trial(delay=0.16, **kw):
 def _vel(x, rate_hz=500.0, window_s=0.05):
     # straight from the docs: centred Savitzky-Golay of degree 2 over 25 samples at 500 Hz
     samples = int(round(window_s * rate_hz))
-    return savgol_filter(x, 2 * (samples // 2) + 1, 2, deriv=1, delta=1 / rate_hz,
-                         mode="interp")
+    return savgol_filter(x, 2 * (samples // 2) + 1, 2, deriv=1, delta=1 / rate_hz, mode="interp")
 
 
 def _design(tr, method, offsets="start", eps=1e-4):
@@ -41,8 +40,7 @@ def _design(tr, method, offsets="start", eps=1e-4):
         return np.column_stack(cols), tr.f1, np.ones_like(d)
     local, geom = tr.x1 - tr.x2_hat, tr.x1_tilde - tr.x2_hat
     cols = [local * d, local * v] + ([local, geom] if offsets == "fit" else [])
-    w = (np.ones_like(d) if method == "ols" else
-         1 / (np.sqrt(geom ** 2 + local ** 2) + eps))
+    w = np.ones_like(d) if method == "ols" else 1 / (np.sqrt(geom**2 + local**2) + eps)
     return np.column_stack(cols), tr.f1 * geom, w
 
 
@@ -69,8 +67,7 @@ def test_kb_rows_match_lstsq_on_the_same_regressors(noisy, offsets):
         if offsets == "fit" and row["method"] != "naive":
             # Y = k Phi + b Phi_v + c1 local + c2 geom: c2 is the force bias
             assert row["f_bias_n"] == pytest.approx(coef[3], rel=1e-6, abs=1e-9)
-            assert row["rest_m"] == pytest.approx(noisy.x2_hat[0] - coef[2] / coef[0],
-                                                  abs=1e-9)
+            assert row["rest_m"] == pytest.approx(noisy.x2_hat[0] - coef[2] / coef[0], abs=1e-9)
 
 
 def test_weighted_kb_matches_statsmodels_wls(noisy):
@@ -135,8 +132,9 @@ def test_no_motion_gives_null_damping_and_a_note():
     tr = _trial(0.0)
     flat = np.zeros_like(tr.t)
     warnings = []
-    rows = estimate_trial(Trial(**{**tr.__dict__, "x2_hat": flat, "x2": flat}), model="kb",
-                          warn=warnings.append)
+    rows = estimate_trial(
+        Trial(**{**tr.__dict__, "x2_hat": flat, "x2": flat}), model="kb", warn=warnings.append
+    )
     assert all(r["k_hat"] is None and r["b_hat"] is None and r["b_ref"] is None for r in rows)
     assert "no excitation" in rows[0]["note"] and len(warnings) == 4
 

@@ -13,7 +13,7 @@ from dsest.estimators.derivative import (
 
 def test_exact_on_a_quadratic_including_the_ends():
     t = np.arange(500) / 1000
-    x = 0.3 + 0.2 * t - 1.5 * t ** 2
+    x = 0.3 + 0.2 * t - 1.5 * t**2
     np.testing.assert_allclose(velocity(x, 1e-3), 0.2 - 3.0 * t, atol=1e-10)
 
 
@@ -23,7 +23,7 @@ def test_sinusoid_matches_the_documented_gain_and_has_no_lag(omega):
     t = np.arange(20000) * h
     v = velocity(np.sin(omega * t), h, window)
     u = omega * window_samples(window, h) // 2 * h  # omega times the half-window
-    gain = 3 * (np.sin(u) - u * np.cos(u)) / u ** 3  # the discrete window is within 0.1 %
+    gain = 3 * (np.sin(u) - u * np.cos(u)) / u**3  # the discrete window is within 0.1 %
     inner = slice(100, -100)
     expected = gain * omega * np.cos(omega * t)
     np.testing.assert_allclose(v[inner], expected[inner], atol=2e-3 * omega * gain + 1e-9)

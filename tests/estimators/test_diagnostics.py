@@ -20,9 +20,20 @@ from tests.estimators.dyad import dyad
 
 
 def _trial(s, delay=0.16, tid="t"):
-    return Trial(trial_id=tid, axis="x", delay_s=delay, k0_nominal=60.0, repeat=0, t=s["t"],
-                 x1=s["x1"], f1=s["f1"], x2_hat=s["x2_hat"], x1_tilde=s["x1_tilde"],
-                 x2=s["x2"], f2=s["f2"])
+    return Trial(
+        trial_id=tid,
+        axis="x",
+        delay_s=delay,
+        k0_nominal=60.0,
+        repeat=0,
+        t=s["t"],
+        x1=s["x1"],
+        f1=s["f1"],
+        x2_hat=s["x2_hat"],
+        x1_tilde=s["x1_tilde"],
+        x2=s["x2"],
+        f2=s["f2"],
+    )
 
 
 def _flags(rows):
@@ -78,12 +89,21 @@ def test_offset_suspect():
         flags = _flags(estimate_trial(_trial(biased), offsets=offsets))
         assert {"ols", "nwls"} <= {m for m, f in flags.items() if "offset_suspect" in f}
     # Within the interval, or within 1 %: not suspect.
-    assert trial_flags(60.0, cycles=5, range_m=0.05, delay_s=0, duration_s=60,
-                       other_k=60.3, half_width=0.1) == []
-    assert trial_flags(60.0, cycles=5, range_m=0.05, delay_s=0, duration_s=60,
-                       other_k=61.0, half_width=2.0) == []
-    assert trial_flags(60.0, cycles=5, range_m=0.05, delay_s=0, duration_s=60,
-                       other_k=61.0, half_width=0.1) == ["offset_suspect"]
+    assert (
+        trial_flags(
+            60.0, cycles=5, range_m=0.05, delay_s=0, duration_s=60, other_k=60.3, half_width=0.1
+        )
+        == []
+    )
+    assert (
+        trial_flags(
+            60.0, cycles=5, range_m=0.05, delay_s=0, duration_s=60, other_k=61.0, half_width=2.0
+        )
+        == []
+    )
+    assert trial_flags(
+        60.0, cycles=5, range_m=0.05, delay_s=0, duration_s=60, other_k=61.0, half_width=0.1
+    ) == ["offset_suspect"]
 
 
 def test_outlier_is_robust_and_per_condition():
@@ -96,8 +116,14 @@ def test_outlier_is_robust_and_per_condition():
 
 
 def test_every_flag_is_known():
-    assert set(FLAGS) == {"negative", "low_excitation", "delay_vs_duration", "offset_suspect",
-                          "k0_varies", "outlier"}
+    assert set(FLAGS) == {
+        "negative",
+        "low_excitation",
+        "delay_vs_duration",
+        "offset_suspect",
+        "k0_varies",
+        "outlier",
+    }
 
 
 def test_overflow_is_a_null_estimate_with_a_note_and_no_warning():

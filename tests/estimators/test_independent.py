@@ -20,8 +20,14 @@ def _lstsq(y, phi, w=None):
 def noisy():
     s = spring_signals(k0=80.0, delay_s=0.16, n=3000)
     rng = np.random.default_rng(7)
-    for name, sd in (("f1", 0.05), ("x1", 1e-4), ("x2_hat", 1e-4), ("x1_tilde", 1e-4),
-                     ("f2", 0.05), ("x2", 1e-4)):
+    for name, sd in (
+        ("f1", 0.05),
+        ("x1", 1e-4),
+        ("x2_hat", 1e-4),
+        ("x1_tilde", 1e-4),
+        ("f2", 0.05),
+        ("x2", 1e-4),
+    ):
         s[name] = s[name] + rng.normal(scale=sd, size=s[name].size)
     return s
 
@@ -36,7 +42,8 @@ def test_ols_matches_lstsq(noisy):
     y = s["f1"] * (s["x1_tilde"] - s["x2_hat"])
     phi = (s["x1"] - s["x2_hat"]) * (s["x2_hat"] - s["x2_hat"][0])
     assert ols(s["f1"], s["x1"], s["x2_hat"], s["x1_tilde"]) == pytest.approx(
-        _lstsq(y, phi), rel=1e-9)
+        _lstsq(y, phi), rel=1e-9
+    )
 
 
 def test_nwls_matches_lstsq(noisy):
@@ -45,10 +52,12 @@ def test_nwls_matches_lstsq(noisy):
     y = s["f1"] * (s["x1_tilde"] - s["x2_hat"])
     phi = (s["x1"] - s["x2_hat"]) * (s["x2_hat"] - s["x2_hat"][0])
     w = 1.0 / (np.sqrt((s["x1_tilde"] - s["x2_hat"]) ** 2 + (s["x1"] - s["x2_hat"]) ** 2) + eps)
-    np.testing.assert_allclose(nwls_weights(s["x1"], s["x2_hat"], s["x1_tilde"], eps), w,
-                               rtol=1e-14)
+    np.testing.assert_allclose(
+        nwls_weights(s["x1"], s["x2_hat"], s["x1_tilde"], eps), w, rtol=1e-14
+    )
     assert nwls(s["f1"], s["x1"], s["x2_hat"], s["x1_tilde"], eps) == pytest.approx(
-        _lstsq(y, phi, w), rel=1e-9)
+        _lstsq(y, phi, w), rel=1e-9
+    )
 
 
 def test_reference_matches_lstsq(noisy):

@@ -11,11 +11,21 @@ from tests.estimators.dyad import dyad
 
 
 def _rows(duration=60.0, noise_n=0.05, seed=0, delay=0.16, offsets="start", level=0.95):
-    s = dyad(60.0, delay_s=delay, duration_s=duration, noise_m=1e-5, noise_n=noise_n,
-             seed=seed)
-    trial = Trial(trial_id="t", axis="x", delay_s=delay, k0_nominal=60.0, repeat=0, t=s["t"],
-                  x1=s["x1"], f1=s["f1"], x2_hat=s["x2_hat"], x1_tilde=s["x1_tilde"],
-                  x2=s["x2"], f2=s["f2"])
+    s = dyad(60.0, delay_s=delay, duration_s=duration, noise_m=1e-5, noise_n=noise_n, seed=seed)
+    trial = Trial(
+        trial_id="t",
+        axis="x",
+        delay_s=delay,
+        k0_nominal=60.0,
+        repeat=0,
+        t=s["t"],
+        x1=s["x1"],
+        f1=s["f1"],
+        x2_hat=s["x2_hat"],
+        x1_tilde=s["x1_tilde"],
+        x2=s["x2"],
+        f2=s["f2"],
+    )
     return {r["method"]: r for r in estimate_trial(trial, offsets=offsets, ci_level=level)}
 
 

@@ -20,22 +20,30 @@ pytestmark = pytest.mark.slow
 
 
 def _trials(path, *args):
-    result = CliRunner().invoke(cli, ["ingest", "synth", "--protocol", "limb", "--delays",
-                                      "0.16", *args, "-o", str(path), "-q"])
+    result = CliRunner().invoke(
+        cli,
+        ["ingest", "synth", "--protocol", "limb", "--delays", "0.16", *args, "-o", str(path), "-q"],
+    )
     assert result.exit_code == 0, result.output
     source = open_source(path)
     columns = [*REQUIRED, *(c for c in OPTIONAL if c in source.schema.names), "b_true"]
     out = []
     for table in source.iter_trials(columns):
-        out.append((trial_from_table(table, str(path)),
-                    float(np.mean(table.column("b_true").to_numpy()))))
+        out.append(
+            (trial_from_table(table, str(path)), float(np.mean(table.column("b_true").to_numpy())))
+        )
     return out
 
 
 @pytest.fixture(scope="module")
 def sine_trials(tmp_path_factory):
-    return _trials(tmp_path_factory.mktemp("limb") / "sine.parquet",
-                   "--set", 'protocol.limbs=["non-spastic"]', "--set", 'expert.profile=["sine"]')
+    return _trials(
+        tmp_path_factory.mktemp("limb") / "sine.parquet",
+        "--set",
+        'protocol.limbs=["non-spastic"]',
+        "--set",
+        'expert.profile=["sine"]',
+    )
 
 
 def test_kb_nwls_recovers_the_limb_with_the_robots_removed(sine_trials):
@@ -58,8 +66,9 @@ def test_kb_nwls_recovers_the_limb_with_the_robots_removed(sine_trials):
 
 
 def test_the_velocity_index_separates_reflex_on_from_reflex_off(tmp_path):
-    trials = _trials(tmp_path / "ramps.parquet", "--repeats", "3",
-                     "--set", 'expert.profile=["ramps"]')
+    trials = _trials(
+        tmp_path / "ramps.parquet", "--repeats", "3", "--set", 'expert.profile=["ramps"]'
+    )
     robot = dict(robot_dynamics("h-man"))["x"]
     on, off = [], []
     for trial, _ in trials:
@@ -75,7 +84,8 @@ def test_the_velocity_index_separates_reflex_on_from_reflex_off(tmp_path):
     for trial, _ in trials:
         rows = velocity_bins(trial, methods=("nwls",), bins=edges, robot=robot)
         top.setdefault("non-spastic" in trial.trial_id, []).append(
-            (rows[0]["k_hat"], rows[-1]["k_hat"]))
+            (rows[0]["k_hat"], rows[-1]["k_hat"])
+        )
     slow_on, fast_on = np.median(top[False], axis=0)
     slow_off, fast_off = np.median(top[True], axis=0)
     assert slow_on == pytest.approx(slow_off, rel=0.05)

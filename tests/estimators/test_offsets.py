@@ -17,14 +17,25 @@ SHIFT_M, BIAS_N, CUT_S = 0.005, 0.3, 10.0
 
 
 def _trial(s, delay, tid="t"):
-    return Trial(trial_id=tid, axis="x", delay_s=delay, k0_nominal=60.0, repeat=0,
-                 t=s["t"], x1=s["x1"], f1=s["f1"], x2_hat=s["x2_hat"], x1_tilde=s["x1_tilde"],
-                 x2=s["x2"], f2=s["f2"])
+    return Trial(
+        trial_id=tid,
+        axis="x",
+        delay_s=delay,
+        k0_nominal=60.0,
+        repeat=0,
+        t=s["t"],
+        x1=s["x1"],
+        f1=s["f1"],
+        x2_hat=s["x2_hat"],
+        x1_tilde=s["x1_tilde"],
+        x2=s["x2"],
+        f2=s["f2"],
+    )
 
 
 def _cut_and_bias(s, rate_hz=1000.0):
     """Drop the first CUT_S seconds, add BIAS_N to both forces and SHIFT_M to every position."""
-    cut = {k: np.array(v[int(CUT_S * rate_hz):], dtype=float) for k, v in s.items()}
+    cut = {k: np.array(v[int(CUT_S * rate_hz) :], dtype=float) for k, v in s.items()}
     for k in ("x1", "x2_hat", "x1_tilde", "x2"):
         cut[k] += SHIFT_M
     cut["f1"] += BIAS_N
@@ -70,8 +81,9 @@ def test_start_is_bit_for_bit_the_one_parameter_estimate():
         assert r["k_hat"] == ratio(*old[r["method"]])  # exactly
         assert r["rest_m"] is None and r["f_bias_n"] is None and r["offsets"] == "start"
     assert rows[0]["k_ref"] == ratio(*old["reference"])
-    grams = trial_grams((*METHODS, "reference"), **sig, eps_m=2e-4,
-                        clusters=np.array([0, 777, 5000]))
+    grams = trial_grams(
+        (*METHODS, "reference"), **sig, eps_m=2e-4, clusters=np.array([0, 777, 5000])
+    )
     for fit, sums in grams.items():
         assert sums.start == tuple(old[fit])
 
@@ -90,8 +102,7 @@ def test_fit_equals_numpy_lstsq_on_noisy_data():
         beta = np.linalg.lstsq(x * sw[:, None], y * sw, rcond=None)[0]
         assert rows[method]["k_hat"] == pytest.approx(beta[0], rel=1e-9)
         assert rows[method]["f_bias_n"] == pytest.approx(beta[2], rel=1e-7)
-        assert rows[method]["rest_m"] == pytest.approx(
-            s["x2_hat"][0] - beta[1] / beta[0], rel=1e-7)
+        assert rows[method]["rest_m"] == pytest.approx(s["x2_hat"][0] - beta[1] / beta[0], rel=1e-7)
     beta = np.linalg.lstsq(np.column_stack([d, np.ones_like(d)]), s["f1"], rcond=None)[0]
     assert rows["naive"]["k_hat"] == pytest.approx(beta[0], rel=1e-9)
     e = s["x2"] - s["x2"][0]
@@ -100,8 +111,9 @@ def test_fit_equals_numpy_lstsq_on_noisy_data():
 
 
 def _sim(delays, duration):
-    config = config_from_options(axes="x,y", k0="60", delays=",".join(map(str, delays)),
-                                 repeats=1, duration=duration)
+    config = config_from_options(
+        axes="x,y", k0="60", delays=",".join(map(str, delays)), repeats=1, duration=duration
+    )
     return [trial_from_table(t, "<synth>") for t in iter_synth_trials(config)]
 
 

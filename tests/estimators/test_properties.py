@@ -26,8 +26,10 @@ def _all(s, eps=1e-4):
 
 def _noisy(s, seed):
     rng = np.random.default_rng(seed)
-    return {k: v + rng.normal(scale=1e-3 * (np.abs(v).max() + 1e-9), size=v.size)
-            if k != "t" else v for k, v in s.items()}
+    return {
+        k: v + rng.normal(scale=1e-3 * (np.abs(v).max() + 1e-9), size=v.size) if k != "t" else v
+        for k, v in s.items()
+    }
 
 
 @settings(max_examples=40, deadline=None)

@@ -26,8 +26,15 @@ from tests.estimators.dyad import dyad, step_k0
 
 
 def _terms(s, method, eps=1e-4):
-    return regression_terms(method, f1=s["f1"], x1=s["x1"], x2_hat=s["x2_hat"],
-                            x1_tilde=s["x1_tilde"], x2_hat_0=s["x2_hat"][0], eps_m=eps)
+    return regression_terms(
+        method,
+        f1=s["f1"],
+        x1=s["x1"],
+        x2_hat=s["x2_hat"],
+        x1_tilde=s["x1_tilde"],
+        x2_hat_0=s["x2_hat"][0],
+        eps_m=eps,
+    )
 
 
 def _batch(s, method, n):
@@ -50,8 +57,9 @@ def noisy():
 def test_lambda_one_equals_the_batch_estimate(noisy, method):
     y, phi, w = _terms(noisy, method)
     at = np.array([50, 999, 5000, 12345, noisy["t"].size - 1])
-    track, _ = ew_track(noisy["t"], y, phi, w, tau_s=math.inf, degree=DEGREE[method],
-                        min_excitation_m=0.0, at=at)
+    track, _ = ew_track(
+        noisy["t"], y, phi, w, tau_s=math.inf, degree=DEGREE[method], min_excitation_m=0.0, at=at
+    )
     for i, n in enumerate(at):
         assert track.k_hat[i] == pytest.approx(_batch(noisy, method, n + 1), rel=1e-9, abs=0)
 
@@ -108,16 +116,20 @@ def test_chunks_give_the_same_track_as_one_call(noisy, tau):
     t = noisy["t"]
     whole, end = ew_track(t, y, phi, w, tau_s=tau, degree=3)
     rng = np.random.default_rng(7)
-    cuts = np.concatenate([[0], np.sort(rng.choice(np.arange(1, t.size), 30, replace=False)),
-                           [t.size]])
+    cuts = np.concatenate(
+        [[0], np.sort(rng.choice(np.arange(1, t.size), 30, replace=False)), [t.size]]
+    )
     state, parts = None, []
     for a, b in zip(cuts[:-1], cuts[1:], strict=True):
-        part, state = ew_track(t[a:b], y[a:b], phi[a:b], w[a:b], tau_s=tau, degree=3,
-                               state=state)
+        part, state = ew_track(t[a:b], y[a:b], phi[a:b], w[a:b], tau_s=tau, degree=3, state=state)
         parts.append(part)
     for field in ("k_hat", "memory_s", "stale_s"):
-        np.testing.assert_allclose(np.concatenate([getattr(p, field) for p in parts]),
-                                   getattr(whole, field), rtol=1e-11, atol=1e-12)
+        np.testing.assert_allclose(
+            np.concatenate([getattr(p, field) for p in parts]),
+            getattr(whole, field),
+            rtol=1e-11,
+            atol=1e-12,
+        )
     np.testing.assert_allclose(state.sums, end.sums, rtol=1e-11)
 
 
@@ -154,9 +166,10 @@ def test_step_60_to_120_settles_within_3_tau_plus_the_round_trip(tau):
     t = np.arange(60000) / 1000.0
     s = dyad(step_k0(t), delay_s=delay)
     rows = TrialTracker(METHODS, horizon_s=tau).update(s)
-    metrics = {m: track_metrics(rows.t, rows.k_hat[i], rows.k0_true,
-                                steady_after_s=3 * tau + 2 * delay)
-               for i, m in enumerate(METHODS)}
+    metrics = {
+        m: track_metrics(rows.t, rows.k_hat[i], rows.k0_true, steady_after_s=3 * tau + 2 * delay)
+        for i, m in enumerate(METHODS)
+    }
     for m in ("ols", "nwls"):
         assert metrics[m].n_changes == 1 and metrics[m].change_t_s == pytest.approx(30.0)
         assert metrics[m].settled
@@ -208,8 +221,7 @@ def test_an_hour_long_pause_neither_winds_up_nor_forgets():
     after = tg >= rest_end + 3 * 5.0 + 2 * 0.08
     np.testing.assert_allclose(guarded.k_hat[after], 120.0, rtol=0.1)
     # Without the dead zone the noise at rest takes over: the estimate wanders off.
-    unguarded, _ = ew_track(s["t"], y, phi, w, tau_s=5.0, degree=3, min_excitation_m=0.0,
-                            at=at)
+    unguarded, _ = ew_track(s["t"], y, phi, w, tau_s=5.0, degree=3, min_excitation_m=0.0, at=at)
     assert np.nanmax(np.abs(unguarded.k_hat[pause] / 60.0 - 1)) > 0.5
 
 
@@ -230,12 +242,20 @@ def test_excitation_threshold_and_degrees():
 
 
 def test_reference_regression_on_the_novice_side(noisy):
-    y, phi, w = regression_terms("reference", f2=noisy["f2"], x2=noisy["x2"],
-                                 x2_0=noisy["x2"][0])
-    track, _ = ew_track(noisy["t"], y, phi, w, tau_s=math.inf, degree=2, min_excitation_m=0.0,
-                        at=np.array([noisy["t"].size - 1]))
-    assert track.k_hat[0] == pytest.approx(-slope(noisy["f2"], noisy["x2"] - noisy["x2"][0]),
-                                           rel=1e-9)
+    y, phi, w = regression_terms("reference", f2=noisy["f2"], x2=noisy["x2"], x2_0=noisy["x2"][0])
+    track, _ = ew_track(
+        noisy["t"],
+        y,
+        phi,
+        w,
+        tau_s=math.inf,
+        degree=2,
+        min_excitation_m=0.0,
+        at=np.array([noisy["t"].size - 1]),
+    )
+    assert track.k_hat[0] == pytest.approx(
+        -slope(noisy["f2"], noisy["x2"] - noisy["x2"][0]), rel=1e-9
+    )
 
 
 def test_no_estimate_before_the_first_excited_sample():

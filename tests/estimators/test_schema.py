@@ -28,5 +28,6 @@ def test_the_stiffness_only_results_have_no_damping_column():
     assert schema.results_schema("kb") is schema.RESULTS_SCHEMA_KB
     assert not set(schema.DAMPING_COLUMNS) & set(schema.RESULT_NAMES)
     assert [n for n in schema.RESULT_NAMES_KB if n not in schema.DAMPING_COLUMNS] == list(
-        schema.RESULT_NAMES)
+        schema.RESULT_NAMES
+    )
     assert all(schema.UNITS[c] == "N·s/m" for c in schema.DAMPING_COLUMNS)

@@ -49,8 +49,7 @@ def test_nwls_sums_match_lstsq_on_the_weighted_system(noisy):
     y, phi = s["f1"] * geom, local * d
     sw = np.sqrt(1.0 / (np.hypot(geom, local) + 1e-4))
     expected = np.linalg.lstsq((sw * phi)[:, None], sw * y, rcond=None)[0][0]
-    assert ratio(*trial_sums(("nwls",), **_signals(s))["nwls"]) == pytest.approx(
-        expected, rel=1e-9)
+    assert ratio(*trial_sums(("nwls",), **_signals(s))["nwls"]) == pytest.approx(expected, rel=1e-9)
 
 
 @pytest.mark.parametrize("block", [1, 7, 1000, 10**6])

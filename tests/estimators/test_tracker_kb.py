@@ -35,18 +35,37 @@ def _trial(n=6001, seed=0, k0=80.0, b0=6.0):
     x2_hat = np.concatenate([np.full(lag, x2[0]), x2[:-lag]])
     v2 = np.gradient(x2, DT)
     f2 = -(k0 * (x2 - x2[0]) + b0 * v2) + rng.normal(0, 0.02, n)
-    x1 = x2_hat + (k0 * (x2_hat - x2[0]) + b0 * np.gradient(x2_hat, DT)) / 200.0 \
+    x1 = (
+        x2_hat
+        + (k0 * (x2_hat - x2[0]) + b0 * np.gradient(x2_hat, DT)) / 200.0
         + rng.normal(0, 1e-5, n)
-    x1_tilde = np.concatenate([np.full(2 * lag, x1[0]), x1[:-2 * lag]])
+    )
+    x1_tilde = np.concatenate([np.full(2 * lag, x1[0]), x1[: -2 * lag]])
     f1 = 200.0 * (x1 - x2_hat) + rng.normal(0, 0.02, n) + 0.05
-    return {"t": t, "x1": x1, "f1": f1, "x2_hat": x2_hat, "x1_tilde": x1_tilde, "x2": x2,
-            "f2": f2, "b_true": np.full(n, b0)}
+    return {
+        "t": t,
+        "x1": x1,
+        "f1": f1,
+        "x2_hat": x2_hat,
+        "x1_tilde": x1_tilde,
+        "x2": x2,
+        "f2": f2,
+        "b_true": np.full(n, b0),
+    }
 
 
 def _tracker(estimator="ew", horizon=math.inf, offsets="start", methods=METHODS, **kw):
-    return TrialTracker(methods, estimator=estimator, horizon_s=horizon, rate_hz=50.0,
-                        min_excitation_m=kw.pop("min_excitation_m", 0.0), offsets=offsets,
-                        delay_s=DELAY, model="kb", **kw)
+    return TrialTracker(
+        methods,
+        estimator=estimator,
+        horizon_s=horizon,
+        rate_hz=50.0,
+        min_excitation_m=kw.pop("min_excitation_m", 0.0),
+        offsets=offsets,
+        delay_s=DELAY,
+        model="kb",
+        **kw,
+    )
 
 
 def _run(tracker, signals, cuts=()):
@@ -74,17 +93,27 @@ def _columns(method, s, v, robot=None):
     if method == "reference":
         z, w = fit_terms("reference", f2=s["f2"], x2=s["x2"], v2=v, origin=s["x2"][0])
     else:
-        z, w = fit_terms(method, f1=f1, x1=s["x1"], x2_hat=s["x2_hat"],
-                         x1_tilde=s["x1_tilde"], v2_hat=v, origin=s["x2_hat"][0],
-                         robot2=robot2)
+        z, w = fit_terms(
+            method,
+            f1=f1,
+            x1=s["x1"],
+            x2_hat=s["x2_hat"],
+            x1_tilde=s["x1_tilde"],
+            v2_hat=v,
+            origin=s["x2_hat"][0],
+            robot2=robot2,
+        )
     return z, (np.ones(z.shape[1]) if w is None else w), KB_GRAM_COLUMNS[method]
 
 
 def _design(method, z, cols, offsets):
     x = [0, 1]
     if offsets == "fit":
-        x += [cols.index("one")] if method in ("naive", "reference") else \
-            [cols.index("local"), cols.index("geom")]
+        x += (
+            [cols.index("one")]
+            if method in ("naive", "reference")
+            else [cols.index("local"), cols.index("geom")]
+        )
     return z[x], z[cols.index("y")]
 
 
@@ -104,11 +133,16 @@ def test_tau_inf_ends_at_the_batch_kb_fit(offsets, robot):
         # excited (with min_excitation 0: every sample but the trial's first, phi = 0)
         mask = excited(w * z[0] ** 2, DEGREE[method], 0.0)
         grams = (z * (w * mask)) @ z.T
-        est = fit_kb(method, FitSums(start=(math.nan, math.nan), grams=grams[None],
-                                     origin=float(z[0][0] * 0 + (s["x2"] if method ==
-                                                                 "reference" else
-                                                                 s["x2_hat"])[0])),
-                     offsets, None)
+        est = fit_kb(
+            method,
+            FitSums(
+                start=(math.nan, math.nan),
+                grams=grams[None],
+                origin=float(z[0][0] * 0 + (s["x2"] if method == "reference" else s["x2_hat"])[0]),
+            ),
+            offsets,
+            None,
+        )
         k_end = out["k_ref"][-1] if method == "reference" else out["k_hat"][i, -1]
         b_end = out["b_ref"][-1] if method == "reference" else out["b_hat"][i, -1]
         assert k_end == pytest.approx(est.k, rel=1e-9), method
@@ -135,12 +169,14 @@ def _ew_weight(t, n, w, mask, tau):
 
 
 @pytest.mark.parametrize("offsets", ["start", "fit"])
-@pytest.mark.parametrize(("estimator", "horizon", "rows", "weighting"), [
-    ("window", 2.0, (150, 220, -1), _window_weight),   # lstsq on the window's samples
-    ("ew", 1.5, (100, 260, -1), _ew_weight),           # exponentially weighted lstsq
-])
-def test_track_is_the_weighted_lstsq_of_its_samples(offsets, estimator, horizon, rows,
-                                                    weighting):
+@pytest.mark.parametrize(
+    ("estimator", "horizon", "rows", "weighting"),
+    [
+        ("window", 2.0, (150, 220, -1), _window_weight),  # lstsq on the window's samples
+        ("ew", 1.5, (100, 260, -1), _ew_weight),  # exponentially weighted lstsq
+    ],
+)
+def test_track_is_the_weighted_lstsq_of_its_samples(offsets, estimator, horizon, rows, weighting):
     s = _trial()
     out = _run(_tracker(estimator, horizon, offsets), s)
     v2_hat, _ = _velocities(s)
@@ -158,9 +194,10 @@ def test_track_is_the_weighted_lstsq_of_its_samples(offsets, estimator, horizon,
             assert out["b_hat"][i, j] == pytest.approx(b, rel=1e-7, abs=1e-9), (method, j)
 
 
-@pytest.mark.parametrize("estimator,horizon,offsets,robot", [("ew", 0.5, "start", None),
-                                                              ("ew", math.inf, "fit", ROBOT),
-                                                              ("window", 1.0, "fit", None)])
+@pytest.mark.parametrize(
+    "estimator,horizon,offsets,robot",
+    [("ew", 0.5, "start", None), ("ew", math.inf, "fit", ROBOT), ("window", 1.0, "fit", None)],
+)
 def test_any_chunking_gives_the_same_rows(estimator, horizon, offsets, robot):
     s = _trial(n=1501, seed=3)
     whole = _run(_tracker(estimator, horizon, offsets, min_excitation_m=1e-3, robot=robot), s)
@@ -175,14 +212,14 @@ def test_any_chunking_gives_the_same_rows(estimator, horizon, offsets, robot):
     ]
     for cuts in chunkings:
         cuts = cuts[cuts < n]
-        part = _run(_tracker(estimator, horizon, offsets, min_excitation_m=1e-3, robot=robot),
-                    s, cuts)
+        part = _run(
+            _tracker(estimator, horizon, offsets, min_excitation_m=1e-3, robot=robot), s, cuts
+        )
         assert np.array_equal(part["t"], whole["t"])
         for name in ("k_hat", "b_hat", "k_ref", "b_ref", "memory_s", "stale_s", "b_true"):
             # to rounding (the first solves, before the motion separates k from b and
             # the offsets, are ill-conditioned: 1e-9 relative there)
-            np.testing.assert_allclose(part[name], whole[name], rtol=1e-7, atol=1e-9,
-                                       err_msg=name)
+            np.testing.assert_allclose(part[name], whole[name], rtol=1e-7, atol=1e-9, err_msg=name)
 
 
 def test_stream_velocity_equals_the_batch_velocity():
@@ -192,8 +229,9 @@ def test_stream_velocity_equals_the_batch_velocity():
         x = np.sin(3 * t) + rng.normal(0, 1e-4, n)
         ref = velocity(x, sampling_step(t) if n > 1 else 1.0)
         for _ in range(4):
-            cuts = np.sort(rng.choice(np.arange(1, n), min(n - 1, 9), replace=False)) \
-                if n > 1 else []
+            cuts = (
+                np.sort(rng.choice(np.arange(1, n), min(n - 1, 9), replace=False)) if n > 1 else []
+            )
             stream = StreamVelocity(("x",))
             got = [stream.update(t[i], {"x": x[i]})["x"] for i in np.split(np.arange(n), cuts)]
             got.append(stream.finish()["x"])
@@ -248,8 +286,10 @@ def test_stream_accelerations_equal_the_batch_ones():
     t = np.arange(n) * DT
     x = np.sin(4 * t) + rng.normal(0, 1e-5, n)
     stream = StreamVelocity(("x", "y"), accelerations=("x",))
-    parts = [stream.update(t[i], {"x": x[i], "y": -x[i]}) for i in
-             np.split(np.arange(n), [3, 4, 40, 41, 200])]
+    parts = [
+        stream.update(t[i], {"x": x[i], "y": -x[i]})
+        for i in np.split(np.arange(n), [3, 4, 40, 41, 200])
+    ]
     parts.append(stream.finish())
     a = np.concatenate([p["x" + ACCELERATION] for p in parts])
     np.testing.assert_allclose(a, acceleration(x, sampling_step(t)), rtol=0, atol=1e-9)
@@ -266,11 +306,34 @@ def limb_trial(tmp_path_factory):
     from dsest.tableio import open_source
 
     path = tmp_path_factory.mktemp("limb") / "limb.parquet"
-    result = CliRunner().invoke(cli, [
-        "ingest", "synth", "--protocol", "limb", "--delays", "0.16", "--repeats", "1",
-        "--axes", "x", "--duration", "30", "--rate", "250",
-        "--set", 'protocol.limbs=["non-spastic"]', "--set", 'expert.profile=["sine"]',
-        "--set", "limb.non-spastic.reflex_gain=0", "-o", str(path), "-q"])
+    result = CliRunner().invoke(
+        cli,
+        [
+            "ingest",
+            "synth",
+            "--protocol",
+            "limb",
+            "--delays",
+            "0.16",
+            "--repeats",
+            "1",
+            "--axes",
+            "x",
+            "--duration",
+            "30",
+            "--rate",
+            "250",
+            "--set",
+            'protocol.limbs=["non-spastic"]',
+            "--set",
+            'expert.profile=["sine"]',
+            "--set",
+            "limb.non-spastic.reflex_gain=0",
+            "-o",
+            str(path),
+            "-q",
+        ],
+    )
     assert result.exit_code == 0, result.output
     source = open_source(path)
     config = TrackConfig(model="kb", reference=True)
@@ -288,8 +351,7 @@ def test_limb_nwls_tracks_the_limb(limb_trial):
 
     s = limb_trial
     robot = dict(robot_dynamics("h-man"))["x"]
-    out = _run(TrialTracker(("nwls",), horizon_s=5.0, model="kb", delay_s=0.16,
-                            robot=robot), s)
+    out = _run(TrialTracker(("nwls",), horizon_s=5.0, model="kb", delay_s=0.16, robot=robot), s)
     k_true, b_true = s["k0_true"][-1], s["b_true"][-1]
     assert out["k_hat"][0, -1] == pytest.approx(k_true, rel=0.02)
     assert out["b_hat"][0, -1] == pytest.approx(b_true, rel=0.20)

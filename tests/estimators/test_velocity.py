@@ -35,7 +35,7 @@ def _columns(tr, method, eps=1e-4):
     if method == "naive":
         return d, v, tr.f1, d, np.ones_like(d)
     local, geom = tr.x1 - tr.x2_hat, tr.x1_tilde - tr.x2_hat
-    w = np.ones_like(d) if method == "ols" else 1 / (np.sqrt(local ** 2 + geom ** 2) + eps)
+    w = np.ones_like(d) if method == "ols" else 1 / (np.sqrt(local**2 + geom**2) + eps)
     return d, v, tr.f1 * geom, local * d, w
 
 
@@ -109,15 +109,18 @@ def test_index_coefficients_match_lstsq(noisy):
         k, b, c = _wls(x, y, w)
         assert (row["k_hat"], row["b_hat"], row["c_hat"]) == pytest.approx((k, b, c), rel=1e-7)
         v95, d95 = np.quantile(np.abs(v), 0.95), np.quantile(np.abs(d), 0.95)
-        assert row["vdi"] == pytest.approx(c * v95 ** 2 / (k * d95), rel=1e-7)
+        assert row["vdi"] == pytest.approx(c * v95**2 / (k * d95), rel=1e-7)
 
 
 def test_index_separates_reflex_on_from_reflex_off():
     for seed in range(3):
-        off = {r["method"]: r for r in velocity_index(_trial(noise_m=1e-5, noise_n=0.05,
-                                                             seed=seed))}
-        on = {r["method"]: r for r in velocity_index(_trial(noise_m=1e-5, noise_n=0.05,
-                                                            seed=seed, reflex_gain=20.0))}
+        off = {
+            r["method"]: r for r in velocity_index(_trial(noise_m=1e-5, noise_n=0.05, seed=seed))
+        }
+        on = {
+            r["method"]: r
+            for r in velocity_index(_trial(noise_m=1e-5, noise_n=0.05, seed=seed, reflex_gain=20.0))
+        }
         for m in ("ols", "nwls", "reference"):
             assert off[m]["vdi_ci_low"] < 0 < off[m]["vdi_ci_high"], (m, off[m])
             assert abs(off[m]["vdi"]) < 1e-3
@@ -127,8 +130,9 @@ def test_index_separates_reflex_on_from_reflex_off():
 def test_index_interval_has_the_spread_of_the_index():
     vdi, se = [], []
     for seed in range(30):
-        row = velocity_index(_trial(noise_m=1e-5, noise_n=0.2, seed=seed, reflex_gain=20.0),
-                             methods=("nwls",))[0]
+        row = velocity_index(
+            _trial(noise_m=1e-5, noise_n=0.2, seed=seed, reflex_gain=20.0), methods=("nwls",)
+        )[0]
         vdi.append(row["vdi"])
         se.append(row["vdi_se"])
     ratio = np.mean(se) / np.std(vdi, ddof=1)

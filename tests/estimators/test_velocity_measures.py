@@ -13,9 +13,18 @@ ROBOT = (1.5, 20.0, 0.03, 1.5, 20.0)  # m1, b1, coulomb1, m2, b2 (dyad.damped_si
 
 
 def _trial(robot=None):
-    s = damped_signals(k0=200.0, b0=10.0, amplitude_m=0.05, omegas=(1.0, 3.0),
-                       duration_s=20.0, noise_m=1e-5, noise_n=0.05, seed=2,
-                       reflex_gain=0.0 if robot else 20.0, robot=robot)
+    s = damped_signals(
+        k0=200.0,
+        b0=10.0,
+        amplitude_m=0.05,
+        omegas=(1.0, 3.0),
+        duration_s=20.0,
+        noise_m=1e-5,
+        noise_n=0.05,
+        seed=2,
+        reflex_gain=0.0 if robot else 20.0,
+        robot=robot,
+    )
     return Trial(trial_id="m", axis="x", delay_s=0.16, k0_nominal=200.0, repeat=0, **s)
 
 

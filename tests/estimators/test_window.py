@@ -24,14 +24,15 @@ def test_equals_the_batch_fit_over_the_last_window(noisy, method):
     y, phi, w = _terms(noisy, method)
     t = noisy["t"]
     at = np.array([10, 1000, 2999, 3000, 3001, 7777, t.size - 1])
-    track, _ = window_track(t, y, phi, w, window_s=3.0, degree=DEGREE[method],
-                            min_excitation_m=0.0, at=at)
+    track, _ = window_track(
+        t, y, phi, w, window_s=3.0, degree=DEGREE[method], min_excitation_m=0.0, at=at
+    )
     for i, n in enumerate(at):
         # t_n - W < t_i <= t_n, with W shortened by 1e-9 relative so that a sample on the
         # boundary is outside whatever the rounding of t_n - W.
         j = np.searchsorted(t, t[n] - 3.0 * (1 - 1e-9), side="right")
-        ww = None if w is None else w[j:n + 1]
-        assert track.k_hat[i] == pytest.approx(slope(y[j:n + 1], phi[j:n + 1], ww), rel=1e-9)
+        ww = None if w is None else w[j : n + 1]
+        assert track.k_hat[i] == pytest.approx(slope(y[j : n + 1], phi[j : n + 1], ww), rel=1e-9)
         assert track.memory_s[i] == pytest.approx(min(t[n] - t[0], 3.0), abs=2e-3)
 
 
@@ -47,7 +48,7 @@ def test_dead_zone_samples_are_left_out_and_do_not_count_as_time(noisy):
     clock = np.cumsum(step)
     for n in (4000, 12000, t.size - 1):
         inside = (clock > clock[n] - 2.0 * (1 - 1e-9)) & mask
-        inside[n + 1:] = False
+        inside[n + 1 :] = False
         assert track.k_hat[n] == pytest.approx(slope(y[inside], phi[inside]), rel=1e-9)
 
 
@@ -57,12 +58,12 @@ def test_chunks_give_the_same_track_as_one_call(noisy, window):
     t = noisy["t"]
     whole, _ = window_track(t, y, phi, w, window_s=window, degree=4)
     rng = np.random.default_rng(4)
-    cuts = np.concatenate([[0], np.sort(rng.choice(np.arange(1, t.size), 25, replace=False)),
-                           [t.size]])
+    cuts = np.concatenate(
+        [[0], np.sort(rng.choice(np.arange(1, t.size), 25, replace=False)), [t.size]]
+    )
     state, parts = None, []
     for a, b in zip(cuts[:-1], cuts[1:], strict=True):
-        part, state = window_track(t[a:b], y[a:b], phi[a:b], window_s=window, degree=4,
-                                   state=state)
+        part, state = window_track(t[a:b], y[a:b], phi[a:b], window_s=window, degree=4, state=state)
         parts.append(part)
         assert isinstance(state, WindowState)
         # The state keeps one window of samples (and the one before it), not the trial.
@@ -70,8 +71,7 @@ def test_chunks_give_the_same_track_as_one_call(noisy, window):
             reach = window * (1 - 1e-9)
             assert state.tail_clock[0] <= state.clock_s - reach < state.tail_clock[1]
     # Cumulative sums differenced over a short window: agree to the rounding of the totals.
-    np.testing.assert_allclose(np.concatenate([p.k_hat for p in parts]), whole.k_hat,
-                               rtol=1e-9)
+    np.testing.assert_allclose(np.concatenate([p.k_hat for p in parts]), whole.k_hat, rtol=1e-9)
 
 
 def test_an_infinite_window_is_the_running_batch_like_tau_inf(noisy):

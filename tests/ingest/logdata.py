@@ -79,14 +79,26 @@ def dyad_trials(
             "f2": noisy(-k0c * x2[:, ci], force_sd),
         }
         tid = f"{axis}-k{k0c:03.0f}-d{delay * 1000:03.0f}-r{ci:02d}"
-        tables.append(schema.trial_table(
-            trial_id=tid, axis=axis, delay_s=delay, k0_nominal=k0c, repeat=ci,
-            signals=signals, extra={"k0_true": float(k0c)}))
+        tables.append(
+            schema.trial_table(
+                trial_id=tid,
+                axis=axis,
+                delay_s=delay,
+                k0_nominal=k0c,
+                repeat=ci,
+                signals=signals,
+                extra={"k0_true": float(k0c)},
+            )
+        )
     return tables
 
 
 def protocol16(**kwargs) -> list[pa.Table]:
     """A 16-trial protocol: axes x, y x k0 60, 120 x delays 0, 80, 160, 320 ms."""
-    conditions = [(axis, k0, d) for axis in ("x", "y") for k0 in (60.0, 120.0)
-                  for d in (0.0, 0.08, 0.16, 0.32)]
+    conditions = [
+        (axis, k0, d)
+        for axis in ("x", "y")
+        for k0 in (60.0, 120.0)
+        for d in (0.0, 0.08, 0.16, 0.32)
+    ]
     return dyad_trials(conditions, **kwargs)

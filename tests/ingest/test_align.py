@@ -89,8 +89,7 @@ def test_derived_x2_hat_and_clock_offset():
     abs_t = a.signals["t"] + a.start_s
     assert np.max(np.abs(a.signals["x2_hat"] - _x(abs_t, 0.16))) < 1e-6
     assert np.all(a.signals["x2_hat"][abs_t < 0.16] == 0.0)  # zero history
-    hold = align.align({k: (t, v + 0.3) for k, (t, v) in ch.items()}, delay_s=0.16,
-                       history="hold")
+    hold = align.align({k: (t, v + 0.3) for k, (t, v) in ch.items()}, delay_s=0.16, history="hold")
     assert np.allclose(hold.signals["x2_hat"][abs_t < 0.16], 0.3)
 
 
@@ -157,8 +156,11 @@ def test_estimate_delay_within_a_tenth_of_a_sample(delay):
 
 
 @settings(max_examples=25, deadline=None)
-@given(delay=st.floats(0.0, 0.5), rate=st.sampled_from([100.0, 200.0, 500.0]),
-       offset=st.floats(-0.2, 0.2))
+@given(
+    delay=st.floats(0.0, 0.5),
+    rate=st.sampled_from([100.0, 200.0, 500.0]),
+    offset=st.floats(-0.2, 0.2),
+)
 def test_estimate_delay_property_any_delay_rate_and_dc_offset(delay, rate, offset):
     dt = 1.0 / rate
     t = np.arange(0, 15, dt)
@@ -193,11 +195,16 @@ def test_packet_timestamps_replace_the_shifts():
     tn = _irregular(rng, 10.5, 250.0, start=-0.5)
     d2 = 0.08 + 0.01 * np.abs(rng.standard_normal(te.size))
     d1 = 2 * d2 + 0.005 * rng.random(te.size)
-    sent2 = np.maximum.accumulate(te - d2)   # a newest-packet receiver: never backwards
+    sent2 = np.maximum.accumulate(te - d2)  # a newest-packet receiver: never backwards
     sent1 = np.maximum.accumulate(te - d1)
-    ch = {"x1": (te, _x(te, -0.3)), "f1": (te, np.cos(OMEGA * te)),
-          "x2": (tn, _x(tn)), "f2": (tn, -60 * _x(tn)),
-          "x2_hat_sent": (te, sent2), "x1_tilde_sent": (te, sent1)}
+    ch = {
+        "x1": (te, _x(te, -0.3)),
+        "f1": (te, np.cos(OMEGA * te)),
+        "x2": (tn, _x(tn)),
+        "f2": (tn, -60 * _x(tn)),
+        "x2_hat_sent": (te, sent2),
+        "x1_tilde_sent": (te, sent1),
+    }
     a = align.align(ch, delay_s=0.08)
     grid = a.signals["t"] + a.start_s
     at2, at1 = np.interp(grid, te, sent2), np.interp(grid, te, sent1)
@@ -218,8 +225,10 @@ def test_packet_timestamps_replace_the_shifts():
     logged = {**ch, "x2_hat": (te, np.full(te.size, 0.01))}
     c = align.align(logged, delay_s=0.08)
     assert np.all(c.signals["x2_hat"] == 0.01) and c.stamped == ("x1_tilde",)
-    assert align.align({k: v for k, v in ch.items() if not k.endswith("_sent")},
-                       delay_s=0.08).delays is None
+    assert (
+        align.align({k: v for k, v in ch.items() if not k.endswith("_sent")}, delay_s=0.08).delays
+        is None
+    )
 
 
 def test_check_stamps_causality_and_order():

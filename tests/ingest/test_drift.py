@@ -18,11 +18,19 @@ RHO_PPM = 200.0
 T0 = 5000.0  # the expert clock at the trial's reference instant (s)
 
 
-@pytest.mark.parametrize("text,mode,ppm", [
-    (None, "none", None), ("none", "none", None), (" AUTO ", "auto", None),
-    ("200", "given", 200.0), ("-35.5", "given", -35.5), ("12ppm", "given", 12.0),
-    (0, "given", 0.0), (7.5, "given", 7.5),
-])
+@pytest.mark.parametrize(
+    "text,mode,ppm",
+    [
+        (None, "none", None),
+        ("none", "none", None),
+        (" AUTO ", "auto", None),
+        ("200", "given", 200.0),
+        ("-35.5", "given", -35.5),
+        ("12ppm", "given", 12.0),
+        (0, "given", 0.0),
+        (7.5, "given", 7.5),
+    ],
+)
 def test_parse_drift(text, mode, ppm):
     setting = drift.parse_drift(text)
     assert (setting.mode, setting.ppm) == (mode, ppm)
@@ -138,8 +146,9 @@ def test_drift_from_lags_on_irregular_clocks(rho):
     corrected = drift.to_expert_clock(t_own, est.ppm, T0)
     grid = np.arange(T0 + 1, T0 + seconds - 1, 0.005)
     for times, off_by in ((t_own, rho * 1e-6 * seconds / 2), (corrected, 0.0)):
-        lag = align.correlation_lag(np.interp(grid, t_recv, received),
-                                    np.interp(grid, times, _motion(tau_n)), 0.005)
+        lag = align.correlation_lag(
+            np.interp(grid, t_recv, received), np.interp(grid, times, _motion(tau_n)), 0.005
+        )
         assert lag == pytest.approx(delay - off_by, abs=2e-4)
 
 
@@ -162,5 +171,4 @@ def test_correlation_lag_is_signed_and_estimate_delay_is_not():
     assert align.correlation_lag(lead, _motion(t), dt) == pytest.approx(-0.012, abs=2e-5)
     with pytest.raises(InputError, match="leads"):
         align.estimate_delay(lead, _motion(t), dt)
-    assert align.estimate_delay(_motion(t - 0.08), _motion(t), dt) == pytest.approx(0.08,
-                                                                                   abs=2e-5)
+    assert align.estimate_delay(_motion(t - 0.08), _motion(t), dt) == pytest.approx(0.08, abs=2e-5)

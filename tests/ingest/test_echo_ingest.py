@@ -23,8 +23,8 @@ from dsest.errors import InputError
 from dsest.ingest.mapping import parse_mapping
 
 A, B, OMEGA, PHI = 0.05, 0.03, 0.9, 0.4
-EXPERT_T0 = 1000.0            # expert clock reading at τ = 0 (s)
-NOVICE_BEHIND = 3.25          # the novice clock reads this much less than the expert's (s)
+EXPERT_T0 = 1000.0  # expert clock reading at τ = 0 (s)
+NOVICE_BEHIND = 3.25  # the novice clock reads this much less than the expert's (s)
 PACKET_S = 0.002
 BASE_S, JITTER_S = 0.08, 0.02  # one-way delay: base + jitter (truncated at 5 ms)
 DURATION_S = 8.0
@@ -59,9 +59,9 @@ def exchange():
         return np.maximum(BASE_S + JITTER_S * rng.standard_normal(send.size), 0.005)
 
     d12, d21 = delays(), delays()
-    echo = _newest(send, send + d12, send)      # expert stamp the novice holds when sending
+    echo = _newest(send, send + d12, send)  # expert stamp the novice holds when sending
     rows = np.arange(0.0, DURATION_S + 1e-9, 0.005)
-    held = _newest(send, send + d21, rows)      # novice send time of the x2_hat held
+    held = _newest(send, send + d21, rows)  # novice send time of the x2_hat held
     k = np.round((held - send[0]) / PACKET_S).astype(int)
     assert not np.isnan(held).any() and np.allclose(send[k], held)
     return {"rows": rows, "sent2": held, "sent1": echo[k]}
@@ -79,8 +79,11 @@ def _write_logs(folder, ex, *, with_x2_hat=True, name="t1"):
     expert["rx_stamp_ms"] = (EXPERT_T0 - NOVICE_BEHIND + ex["sent2"]) * 1e3
     expert["echo_stamp_ms"] = (EXPERT_T0 + ex["sent1"]) * 1e3
     tn = np.arange(0.0, DURATION_S + 0.5, 0.004)
-    novice = {"t_s": EXPERT_T0 - NOVICE_BEHIND + tn, "pos_x_mm": x2_of(tn) * 1e3,
-              "force_x": 60.0 * x2_of(tn)}
+    novice = {
+        "t_s": EXPERT_T0 - NOVICE_BEHIND + tn,
+        "pos_x_mm": x2_of(tn) * 1e3,
+        "force_x": 60.0 * x2_of(tn),
+    }
     paths = folder / f"{name}_expert.csv", folder / f"{name}_novice.csv"
     pl.DataFrame(expert).write_csv(paths[0])
     pl.DataFrame(novice).write_csv(paths[1])
@@ -104,7 +107,7 @@ x2 = {{ column = "pos_{{axis}}_mm", scale = 0.001 }}
 f2 = {{ column = "force_{{axis}}", scale = -1.0 }}
 """
 X2_HAT = 'x2_hat = { column = "remote_{axis}_mm", scale = 0.001 }\n'
-STAMP2 = 'x2_hat_sent = { column = "rx_stamp_ms" }\n'       # unit: the source's (ms)
+STAMP2 = 'x2_hat_sent = { column = "rx_stamp_ms" }\n'  # unit: the source's (ms)
 STAMP1 = 'x1_tilde_sent = { column = "echo_stamp_ms", unit = "ms" }\n'
 
 
@@ -119,15 +122,32 @@ def _invoke(args):
 
 
 def _ingest(files, mapping, out, *extra):
-    result = _invoke(["ingest", "csv", *files, "--mapping", mapping, "--axis", "x",
-                      "--delay", BASE_S, "--k0", 60, *extra, "-o", out])
+    result = _invoke(
+        [
+            "ingest",
+            "csv",
+            *files,
+            "--mapping",
+            mapping,
+            "--axis",
+            "x",
+            "--delay",
+            BASE_S,
+            "--k0",
+            60,
+            *extra,
+            "-o",
+            out,
+        ]
+    )
     assert result.exit_code == 0, result.output
     return pq.read_table(out)
 
 
 def _bad(files, mapping, out, *, key, file):
-    result = _invoke(["ingest", "csv", *files, "--mapping", mapping, "--axis", "x",
-                      "--delay", BASE_S, "-o", out])
+    result = _invoke(
+        ["ingest", "csv", *files, "--mapping", mapping, "--axis", "x", "--delay", BASE_S, "-o", out]
+    )
     assert result.exit_code == 3, result.output
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in result.output
@@ -183,8 +203,7 @@ def test_x2_hat_from_the_novice_log_at_the_stamps(tmp_path, exchange):
     assert np.all(_col(table, "delay_x1_tilde_s") == 2 * BASE_S)
     t = _col(table, "t")
     late = t > 2 * BASE_S
-    assert np.max(np.abs(_col(table, "x1_tilde")[late] - x1_of(t - 2 * BASE_S)[late])) \
-        < X1_INTERP
+    assert np.max(np.abs(_col(table, "x1_tilde")[late] - x1_of(t - 2 * BASE_S)[late])) < X1_INTERP
 
 
 def test_without_stamps_the_shift_observer(tmp_path, exchange):
@@ -193,8 +212,9 @@ def test_without_stamps_the_shift_observer(tmp_path, exchange):
     assert set(table.column("observer").to_pylist()) == {"shift"}
     assert "delay_x2_hat_s" not in table.column_names
     assert "delay_x1_tilde_s" not in table.column_names
-    config = provenance.decode(pq.ParquetFile(tmp_path / "o.parquet").schema_arrow.metadata
-                               )["steps"][0]["config"]
+    config = provenance.decode(pq.ParquetFile(tmp_path / "o.parquet").schema_arrow.metadata)[
+        "steps"
+    ][0]["config"]
     assert config["observer"] == "shift"
     assert config["x1_tilde"] == "x1 shifted by 2 delay_s (fixed shift)"
 
@@ -204,8 +224,9 @@ def test_a_logged_echo_is_the_echo_observer(tmp_path, exchange):
     frame = pl.read_csv(files[0])
     frame = frame.with_columns(echo_x_mm=x1_of(exchange["sent1"]) * 1e3)
     frame.write_csv(files[0])
-    mapping = _mapping(tmp_path, X2_HAT, STAMP2,
-                       'x1_tilde = { column = "echo_{axis}_mm", scale = 0.001 }\n')
+    mapping = _mapping(
+        tmp_path, X2_HAT, STAMP2, 'x1_tilde = { column = "echo_{axis}_mm", scale = 0.001 }\n'
+    )
     table = _ingest(files, mapping, tmp_path / "o.parquet")
     assert set(table.column("observer").to_pylist()) == {"echo"}
     assert np.max(np.abs(_col(table, "x1_tilde") - x1_of(exchange["sent1"]))) < 1e-9
@@ -219,18 +240,39 @@ def test_clock_offsets_apply_to_the_stamps(tmp_path, exchange):
     # x2_hat_sent is on the novice clock: the novice source's offset applies to it; one that
     # is 1 s too large would make every packet arrive before it was sent (an error)
     wrong = NOVICE.replace(f"offset_s = {NOVICE_BEHIND}", f"offset_s = {NOVICE_BEHIND + 1}")
-    line = _bad(files, _mapping(tmp_path, X2_HAT, STAMP2, novice=wrong, name="wrong.toml"),
-                tmp_path / "w.parquet", key="mapping key source 'expert'.x2_hat_sent",
-                file=files[0])
+    line = _bad(
+        files,
+        _mapping(tmp_path, X2_HAT, STAMP2, novice=wrong, name="wrong.toml"),
+        tmp_path / "w.parquet",
+        key="mapping key source 'expert'.x2_hat_sent",
+        file=files[0],
+    )
     assert "cannot arrive before it is sent" in line and "trial 't1_expert'" in line
     # the manifest's per-trial offset replaces the mapping's, for the stamps too
     manifest = tmp_path / "manifest.csv"
-    pl.DataFrame({"trial_id": ["a"], "expert": [files[0].name], "novice": [files[1].name],
-                  "axis": ["x"], "delay_s": [BASE_S], "novice_offset_s": [NOVICE_BEHIND]}
-                 ).write_csv(manifest)
+    pl.DataFrame(
+        {
+            "trial_id": ["a"],
+            "expert": [files[0].name],
+            "novice": [files[1].name],
+            "axis": ["x"],
+            "delay_s": [BASE_S],
+            "novice_offset_s": [NOVICE_BEHIND],
+        }
+    ).write_csv(manifest)
     mapping = _mapping(tmp_path, X2_HAT, STAMP2, novice=wrong, name="wrong2.toml")
-    result = _invoke(["ingest", "csv", "--manifest", manifest, "--mapping", mapping,
-                      "-o", tmp_path / "m.parquet"])
+    result = _invoke(
+        [
+            "ingest",
+            "csv",
+            "--manifest",
+            manifest,
+            "--mapping",
+            mapping,
+            "-o",
+            tmp_path / "m.parquet",
+        ]
+    )
     assert result.exit_code == 0, result.output
     table = pq.read_table(tmp_path / "m.parquet")
     d2 = exchange["rows"] - exchange["sent2"]
@@ -238,11 +280,18 @@ def test_clock_offsets_apply_to_the_stamps(tmp_path, exchange):
     # an expert clock offset moves the expert's own stamps with its rows: same delays
     shifted = EXPERT.replace('unit = "ms" }', 'unit = "ms", offset_s = 7.5 }')
     path = tmp_path / "shifted.toml"
-    path.write_text(shifted + X2_HAT + STAMP1 + STAMP2 + NOVICE.replace(
-        f"offset_s = {NOVICE_BEHIND}", f"offset_s = {NOVICE_BEHIND + 7.5}"))
+    path.write_text(
+        shifted
+        + X2_HAT
+        + STAMP1
+        + STAMP2
+        + NOVICE.replace(f"offset_s = {NOVICE_BEHIND}", f"offset_s = {NOVICE_BEHIND + 7.5}")
+    )
     table = _ingest(files, path, tmp_path / "s.parquet")
-    assert np.max(np.abs(_col(table, "delay_x1_tilde_s")
-                         - (exchange["rows"] - exchange["sent1"]))) < 1e-8
+    assert (
+        np.max(np.abs(_col(table, "delay_x1_tilde_s") - (exchange["rows"] - exchange["sent1"])))
+        < 1e-8
+    )
     assert np.max(np.abs(_col(table, "delay_x2_hat_s") - d2)) < 1e-8
 
 
@@ -250,34 +299,64 @@ def test_clock_key_and_no_novice_source(tmp_path, exchange):
     files = _write_logs(tmp_path, exchange)
     # no novice log: the stamp's own offset_s puts the novice clock on the expert's
     stamp = f'x2_hat_sent = {{ column = "rx_stamp_ms", offset_s = {NOVICE_BEHIND} }}\n'
-    table = _ingest(files[:1], _mapping(tmp_path, X2_HAT, stamp, novice=""),
-                    tmp_path / "o.parquet")
+    table = _ingest(files[:1], _mapping(tmp_path, X2_HAT, stamp, novice=""), tmp_path / "o.parquet")
     d2 = exchange["rows"] - exchange["sent2"]
     assert np.max(np.abs(_col(table, "delay_x2_hat_s") - d2)) < 1e-8
-    m = parse_mapping({"source": [
-        {"role": "expert", "format": "csv", "time": {"column": "t", "unit": "ms"},
-         "x1": {"column": "a"}, "f1": {"column": "b"}, "x2_hat": {"column": "c"},
-         "x2_hat_sent": {"column": "d"}, "x1_tilde_sent": {"column": "e", "unit": "us"}},
-        {"role": "novice", "name": "nov", "format": "csv", "time": {"column": "t"},
-         "f2": {"column": "f"}}]}, "m.toml")
+    m = parse_mapping(
+        {
+            "source": [
+                {
+                    "role": "expert",
+                    "format": "csv",
+                    "time": {"column": "t", "unit": "ms"},
+                    "x1": {"column": "a"},
+                    "f1": {"column": "b"},
+                    "x2_hat": {"column": "c"},
+                    "x2_hat_sent": {"column": "d"},
+                    "x1_tilde_sent": {"column": "e", "unit": "us"},
+                },
+                {
+                    "role": "novice",
+                    "name": "nov",
+                    "format": "csv",
+                    "time": {"column": "t"},
+                    "f2": {"column": "f"},
+                },
+            ]
+        },
+        "m.toml",
+    )
     expert = m.source("expert")
-    assert expert.channels["x2_hat_sent"].clock == "nov"     # the novice clock (f2's file)
-    assert expert.channels["x2_hat_sent"].scale == 1e-3      # the source's time unit
+    assert expert.channels["x2_hat_sent"].clock == "nov"  # the novice clock (f2's file)
+    assert expert.channels["x2_hat_sent"].scale == 1e-3  # the source's time unit
     assert expert.channels["x1_tilde_sent"].clock == "expert"
     assert expert.channels["x1_tilde_sent"].scale == 1e-6
 
 
-@pytest.mark.parametrize("entry, key, problem", [
-    ({"column": "d", "scale": 2.0}, "x2_hat_sent.scale", "unknown key"),
-    ({"column": "d", "clock": "robot"}, "x2_hat_sent.clock", "no source is named 'robot'"),
-    ({"column": "d", "unit": "min"}, "x2_hat_sent.unit", "expected one of s, ms, us, ns"),
-    ({"column": "d", "monotonic": "yes"}, "x2_hat_sent.monotonic", "must be true or false"),
-    ({"column": "d", "offset_s": "1"}, "x2_hat_sent.offset_s", "must be a number"),
-])
+@pytest.mark.parametrize(
+    "entry, key, problem",
+    [
+        ({"column": "d", "scale": 2.0}, "x2_hat_sent.scale", "unknown key"),
+        ({"column": "d", "clock": "robot"}, "x2_hat_sent.clock", "no source is named 'robot'"),
+        ({"column": "d", "unit": "min"}, "x2_hat_sent.unit", "expected one of s, ms, us, ns"),
+        ({"column": "d", "monotonic": "yes"}, "x2_hat_sent.monotonic", "must be true or false"),
+        ({"column": "d", "offset_s": "1"}, "x2_hat_sent.offset_s", "must be a number"),
+    ],
+)
 def test_bad_stamp_keys_name_key_and_mapping(entry, key, problem):
-    doc = {"source": [{"role": "expert", "format": "csv", "time": {"column": "t"},
-                       "x1": {"column": "a"}, "f1": {"column": "b"},
-                       "x2_hat": {"column": "c"}, "x2_hat_sent": entry}]}
+    doc = {
+        "source": [
+            {
+                "role": "expert",
+                "format": "csv",
+                "time": {"column": "t"},
+                "x1": {"column": "a"},
+                "f1": {"column": "b"},
+                "x2_hat": {"column": "c"},
+                "x2_hat_sent": entry,
+            }
+        ]
+    }
     with pytest.raises(InputError) as err:
         parse_mapping(doc, "map.toml")
     assert err.value.file == "map.toml"
@@ -291,36 +370,69 @@ def test_malformed_stamps_exit_3_naming_key_and_file(tmp_path, exchange):
     good = pl.read_csv(files[0])
     # text in a stamp column
     text = good.with_columns(pl.col("echo_stamp_ms").cast(pl.String))
-    text = text.with_columns(pl.when(pl.int_range(pl.len()) == 30).then(pl.lit("late"))
-                             .otherwise(pl.col("echo_stamp_ms")).alias("echo_stamp_ms"))
+    text = text.with_columns(
+        pl.when(pl.int_range(pl.len()) == 30)
+        .then(pl.lit("late"))
+        .otherwise(pl.col("echo_stamp_ms"))
+        .alias("echo_stamp_ms")
+    )
     text.write_csv(files[0])
-    line = _bad(files, mapping, tmp_path / "a.parquet",
-                key="mapping key source 'expert'.x1_tilde_sent", file=files[0])
+    line = _bad(
+        files,
+        mapping,
+        tmp_path / "a.parquet",
+        key="mapping key source 'expert'.x1_tilde_sent",
+        file=files[0],
+    )
     assert "'late'" in line and "data row 31" in line
     # stamps that go backwards
     stamps = good["rx_stamp_ms"].to_numpy().copy()
     stamps[100] = stamps[98] - 50.0
     good.with_columns(rx_stamp_ms=stamps).write_csv(files[0])
-    line = _bad(files, mapping, tmp_path / "b.parquet",
-                key="mapping key source 'expert'.x2_hat_sent", file=files[0])
+    line = _bad(
+        files,
+        mapping,
+        tmp_path / "b.parquet",
+        key="mapping key source 'expert'.x2_hat_sent",
+        file=files[0],
+    )
     assert "go backwards" in line and "sample 101" in line
     # ... which a receiver keeping the last arrival may do
-    unordered = _mapping(tmp_path, X2_HAT, STAMP2.replace("}", ", monotonic = false }"), STAMP1,
-                         name="unordered.toml")
+    unordered = _mapping(
+        tmp_path,
+        X2_HAT,
+        STAMP2.replace("}", ", monotonic = false }"),
+        STAMP1,
+        name="unordered.toml",
+    )
     table = _ingest(files, unordered, tmp_path / "u.parquet")
     assert _col(table, "delay_x2_hat_s")[100] == pytest.approx(
-        exchange["rows"][100] - exchange["sent2"][98] + 0.05, abs=1e-8)
+        exchange["rows"][100] - exchange["sent2"][98] + 0.05, abs=1e-8
+    )
     # a missing stamp column
     good.drop("echo_stamp_ms").write_csv(files[0])
-    line = _bad(files, mapping, tmp_path / "c.parquet",
-                key="mapping key source 'expert'.x1_tilde_sent.column", file=files[0])
+    line = _bad(
+        files,
+        mapping,
+        tmp_path / "c.parquet",
+        key="mapping key source 'expert'.x1_tilde_sent.column",
+        file=files[0],
+    )
     assert "no column 'echo_stamp_ms'" in line
     # an empty stamp cell
-    good.with_columns(pl.when(pl.int_range(pl.len()) == 7).then(None)
-                      .otherwise(pl.col("rx_stamp_ms")).alias("rx_stamp_ms")
-                      ).write_csv(files[0])
-    line = _bad(files, mapping, tmp_path / "d.parquet",
-                key="mapping key source 'expert'.x2_hat_sent", file=files[0])
+    good.with_columns(
+        pl.when(pl.int_range(pl.len()) == 7)
+        .then(None)
+        .otherwise(pl.col("rx_stamp_ms"))
+        .alias("rx_stamp_ms")
+    ).write_csv(files[0])
+    line = _bad(
+        files,
+        mapping,
+        tmp_path / "d.parquet",
+        key="mapping key source 'expert'.x2_hat_sent",
+        file=files[0],
+    )
     assert "empty at data row 8" in line
 
 
@@ -339,13 +451,22 @@ def test_mcap_stamps_as_integer_nanoseconds(tmp_path, exchange):
         channel = w.register_channel("/expert/state", "json", 0)
         for i, tau in enumerate(rows):
             ns = int(round((EXPERT_T0 + tau) * 1e9))
-            w.add_message(channel, log_time=ns, publish_time=ns, data=json.dumps({
-                "x": float(x1_of(tau)), "f": float(np.cos(tau)),
-                "remote": float(x2_of(exchange["sent2"][i])),
-                "remote_sent_ns": int(round((EXPERT_T0 - NOVICE_BEHIND
-                                             + exchange["sent2"][i]) * 1e9)),
-                "echo_sent_ns": int(round((EXPERT_T0 + exchange["sent1"][i]) * 1e9)),
-            }).encode())
+            w.add_message(
+                channel,
+                log_time=ns,
+                publish_time=ns,
+                data=json.dumps(
+                    {
+                        "x": float(x1_of(tau)),
+                        "f": float(np.cos(tau)),
+                        "remote": float(x2_of(exchange["sent2"][i])),
+                        "remote_sent_ns": int(
+                            round((EXPERT_T0 - NOVICE_BEHIND + exchange["sent2"][i]) * 1e9)
+                        ),
+                        "echo_sent_ns": int(round((EXPERT_T0 + exchange["sent1"][i]) * 1e9)),
+                    }
+                ).encode(),
+            )
         w.finish()
     mapping = tmp_path / "map.toml"
     mapping.write_text(f"""
@@ -359,13 +480,16 @@ offset_s = {NOVICE_BEHIND} }}
 x1_tilde_sent = {{ topic = "/expert/state", field = "echo_sent_ns", unit = "ns" }}
 """)
     out = tmp_path / "o.parquet"
-    result = _invoke(["ingest", "mcap", path, "--mapping", mapping, "--axis", "x",
-                      "--delay", BASE_S, "-o", out])
+    result = _invoke(
+        ["ingest", "mcap", path, "--mapping", mapping, "--axis", "x", "--delay", BASE_S, "-o", out]
+    )
     assert result.exit_code == 0, result.output
     table = pq.read_table(out)
     assert set(table.column("observer").to_pylist()) == {"echo"}
     assert np.max(np.abs(_col(table, "delay_x2_hat_s") - (rows - exchange["sent2"]))) < 1e-8
     assert np.max(np.abs(_col(table, "delay_x1_tilde_s") - (rows - exchange["sent1"]))) < 1e-8
     inside = exchange["sent1"] >= 0
-    assert np.max(np.abs(_col(table, "x1_tilde")[inside]
-                         - x1_of(exchange["sent1"][inside]))) < X1_INTERP
+    assert (
+        np.max(np.abs(_col(table, "x1_tilde")[inside] - x1_of(exchange["sent1"][inside])))
+        < X1_INTERP
+    )

@@ -29,12 +29,22 @@ LOG_PERIOD_S = {"csv": 0.005, "mcap": 0.01, "mat": 0.002}
 
 
 def _config(duration_s=20.0, delays=(0.08, 0.32), jitter=(0.0, 0.01), **network):
-    return synth_config.validate(synth_config.merge(hman(), {
-        "duration_s": duration_s, "seed": 8,
-        "protocol": {"axes": ["x"], "k0": [60.0], "delays_s": list(delays), "repeats": 1},
-        "network": {"jitter_sd_s": list(jitter), "loss_rate": [0.05],
-                    "observers": ["echo", "shift"], **network},
-    }))
+    return synth_config.validate(
+        synth_config.merge(
+            hman(),
+            {
+                "duration_s": duration_s,
+                "seed": 8,
+                "protocol": {"axes": ["x"], "k0": [60.0], "delays_s": list(delays), "repeats": 1},
+                "network": {
+                    "jitter_sd_s": list(jitter),
+                    "loss_rate": [0.05],
+                    "observers": ["echo", "shift"],
+                    **network,
+                },
+            },
+        )
+    )
 
 
 def _run(args):
@@ -47,11 +57,23 @@ def _roundtrip(root, fmt, config):
     logs = root / "logs"
     synth_file(config, root / "direct.parquet", "test", logs_dir=logs, log_format=fmt)
     for suffix in ("", "_shift"):
-        _run(["ingest", fmt, "--manifest", logs / f"manifest{suffix}.csv", "--mapping",
-              logs / f"mapping{suffix}.toml", "-o", root / f"logs{suffix}.parquet"])
+        _run(
+            [
+                "ingest",
+                fmt,
+                "--manifest",
+                logs / f"manifest{suffix}.csv",
+                "--mapping",
+                logs / f"mapping{suffix}.toml",
+                "-o",
+                root / f"logs{suffix}.parquet",
+            ]
+        )
     direct = pl.read_parquet(root / "direct.parquet")
-    logged = pl.concat([pl.read_parquet(root / "logs.parquet"),
-                        pl.read_parquet(root / "logs_shift.parquet")], how="diagonal_relaxed")
+    logged = pl.concat(
+        [pl.read_parquet(root / "logs.parquet"), pl.read_parquet(root / "logs_shift.parquet")],
+        how="diagonal_relaxed",
+    )
     return direct, logged
 
 
@@ -75,27 +97,43 @@ def test_one_manifest_and_mapping_per_observer(csv_trip):
     assert len(ids) == 8
     assert sorted(echo["trial_id"]) == [i for i in ids if i.endswith("-echo")]
     assert sorted(shift["trial_id"]) == [i for i in ids if i.endswith("-shift")]
-    sources = {name: {s["name"]: s for s in tomllib.loads((logs / name).read_text())["source"]}
-               for name in ("mapping.toml", "mapping_shift.toml")}
+    sources = {
+        name: {s["name"]: s for s in tomllib.loads((logs / name).read_text())["source"]}
+        for name in ("mapping.toml", "mapping_shift.toml")
+    }
     assert {"x2_hat", "x2_hat_sent", "x1_tilde", "x1_tilde_sent"} <= set(
-        sources["mapping.toml"]["expert"])
+        sources["mapping.toml"]["expert"]
+    )
     assert "x2_hat_sent" in sources["mapping_shift.toml"]["expert"]
     assert "x1_tilde" not in sources["mapping_shift.toml"]["expert"]
     assert "x1_tilde_sent" not in sources["mapping_shift.toml"]["expert"]
     header = (logs / echo["expert"][0]).read_text().splitlines()[0].split(",")
-    assert header == ["time_ms", "pos_x_mm", "force_x_N", "remote_pos_x_mm", "remote_sent_ms",
-                      "echo_pos_x_mm", "echo_sent_ms"]
+    assert header == [
+        "time_ms",
+        "pos_x_mm",
+        "force_x_N",
+        "remote_pos_x_mm",
+        "remote_sent_ms",
+        "echo_pos_x_mm",
+        "echo_sent_ms",
+    ]
 
 
 def test_the_observer_and_the_packet_delays_come_back(csv_trip):
     _, direct, logged = csv_trip
 
     def per(df):
-        return df.group_by("trial_id").agg(
-            pl.col("observer").first(), pl.col("delay_s").first(),
-            pl.col("delay_x2_hat_s").mean().alias("age2"),
-            pl.col("delay_x1_tilde_s").mean().alias("age1"),
-            pl.col("delay_x1_tilde_s").std().alias("age1_sd")).sort("trial_id")
+        return (
+            df.group_by("trial_id")
+            .agg(
+                pl.col("observer").first(),
+                pl.col("delay_s").first(),
+                pl.col("delay_x2_hat_s").mean().alias("age2"),
+                pl.col("delay_x1_tilde_s").mean().alias("age1"),
+                pl.col("delay_x1_tilde_s").std().alias("age1_sd"),
+            )
+            .sort("trial_id")
+        )
 
     a, b = per(direct), per(logged)
     assert a["trial_id"].to_list() == b["trial_id"].to_list()
@@ -144,8 +182,7 @@ def test_estimates_match_the_simulated_trials(csv_trip):
     assert rel.max() < K_REL_TOL, j.filter(rel == rel.max())
     # the echo and shift trials of a jittery network differ, and the logs keep the difference
     jit = j.filter(pl.col("trial_id").str.contains("d320-j010") & (pl.col("method") == "ols"))
-    by = dict(zip(jit["trial_id"], zip(jit["k_hat"], jit["k_hat_log"], strict=True),
-                  strict=True))
+    by = dict(zip(jit["trial_id"], zip(jit["k_hat"], jit["k_hat_log"], strict=True), strict=True))
     (echo, echo_log), (shift, shift_log) = (by[i] for i in sorted(by))
     assert abs(echo - shift) > 5 * max(abs(echo_log - echo), abs(shift_log - shift))
 
@@ -168,7 +205,9 @@ def test_mcap_and_mat_logs_round_trip(tmp_path, fmt):
     _ages_match(direct, logged, "x-k060-d160-j010-l05-r00-echo", LOG_PERIOD_S[fmt])
     j = _k_hat(tmp_path, "direct").join(
         pl.concat([_k_hat(tmp_path, "logs"), _k_hat(tmp_path, "logs_shift")]),
-        on=["trial_id", "method"], suffix="_log")
+        on=["trial_id", "method"],
+        suffix="_log",
+    )
     assert j.height == 6
     assert (j["k_hat_log"] / j["k_hat"] - 1).abs().max() < K_REL_TOL
 

@@ -17,8 +17,20 @@ from dsest.ingest.emit import emit_logs
 from tests.ingest.logdata import dyad_trials
 
 DURATION_S = 20.0
-PROTOCOL = ["--axes", "x,y", "--k0", "60,120", "--delays", "0,80ms,160ms,320ms",
-            "--repeats", "1", "--duration", str(DURATION_S), "--seed", "11"]
+PROTOCOL = [
+    "--axes",
+    "x,y",
+    "--k0",
+    "60,120",
+    "--delays",
+    "0,80ms,160ms,320ms",
+    "--repeats",
+    "1",
+    "--duration",
+    str(DURATION_S),
+    "--seed",
+    "11",
+]
 #: Largest relative difference of k_hat (logs vs direct) allowed, per trial and method.
 K_REL_TOL = 0.01
 
@@ -34,11 +46,32 @@ def roundtrip(request, tmp_path_factory):
     fmt = request.param
     root = tmp_path_factory.mktemp(f"rt_{fmt}")
     logs = root / "logs"
-    _run(["ingest", "synth", *PROTOCOL, "--emit-logs", logs, "--log-format", fmt,
-          "-o", root / "direct.parquet"])
+    _run(
+        [
+            "ingest",
+            "synth",
+            *PROTOCOL,
+            "--emit-logs",
+            logs,
+            "--log-format",
+            fmt,
+            "-o",
+            root / "direct.parquet",
+        ]
+    )
     _run(["estimate", root / "direct.parquet", "-o", root / "direct_results.parquet"])
-    _run(["ingest", fmt, "--manifest", logs / "manifest.csv", "--mapping",
-          logs / "mapping.toml", "-o", root / "logs.parquet"])
+    _run(
+        [
+            "ingest",
+            fmt,
+            "--manifest",
+            logs / "manifest.csv",
+            "--mapping",
+            logs / "mapping.toml",
+            "-o",
+            root / "logs.parquet",
+        ]
+    )
     _run(["estimate", root / "logs.parquet", "-o", root / "logs_results.parquet"])
     return fmt, root
 
@@ -53,8 +86,16 @@ def test_emitted_files_manifest_and_clocks(roundtrip):
     fmt, root = roundtrip
     manifest = pl.read_csv(root / "logs" / "manifest.csv")
     assert manifest.height == 16
-    assert manifest.columns == ["trial_id", "expert", "novice", "axis", "delay_s",
-                                "k0_nominal", "repeat", "novice_offset_s"]
+    assert manifest.columns == [
+        "trial_id",
+        "expert",
+        "novice",
+        "axis",
+        "delay_s",
+        "k0_nominal",
+        "repeat",
+        "novice_offset_s",
+    ]
     assert sorted(manifest["delay_s"].unique()) == [0.0, 0.08, 0.16, 0.32]
     assert manifest["novice_offset_s"].abs().min() > 0  # each robot on its own clock
     for name in manifest["expert"].to_list() + manifest["novice"].to_list():
@@ -66,8 +107,9 @@ def test_logged_trials_are_resampled_at_the_logger_rate(roundtrip):
     fmt, root = roundtrip
     trials = pl.read_parquet(root / "logs.parquet")
     rate = {"csv": 200.0, "mcap": 100.0, "mat": 500.0}[fmt]
-    per = trials.group_by("trial_id").agg(pl.col("t").diff().median().alias("dt"),
-                                          pl.col("t").max().alias("end"), pl.len())
+    per = trials.group_by("trial_id").agg(
+        pl.col("t").diff().median().alias("dt"), pl.col("t").max().alias("end"), pl.len()
+    )
     assert per.height == 16
     assert np.allclose(per["dt"].to_numpy(), 1 / rate, rtol=0.02)
     assert (per["end"] > DURATION_S - 0.1).all()
@@ -93,11 +135,29 @@ def test_delay_auto_recovers_delta_within_one_sample(roundtrip):
     fmt, root = roundtrip
     logs = root / "logs"
     out = root / "auto.parquet"
-    _run(["ingest", fmt, "--manifest", logs / "manifest.csv", "--mapping",
-          logs / "mapping.toml", "--delay", "auto", "-o", out])
-    per = pl.read_parquet(out).group_by("trial_id").agg(
-        pl.col("delay_s").first(), pl.col("delay_nominal_s").first(),
-        pl.col("t").diff().median().alias("dt"))
+    _run(
+        [
+            "ingest",
+            fmt,
+            "--manifest",
+            logs / "manifest.csv",
+            "--mapping",
+            logs / "mapping.toml",
+            "--delay",
+            "auto",
+            "-o",
+            out,
+        ]
+    )
+    per = (
+        pl.read_parquet(out)
+        .group_by("trial_id")
+        .agg(
+            pl.col("delay_s").first(),
+            pl.col("delay_nominal_s").first(),
+            pl.col("t").diff().median().alias("dt"),
+        )
+    )
     err = ((per["delay_s"] - per["delay_nominal_s"]).abs() / per["dt"]).to_numpy()
     assert sorted(per["delay_nominal_s"].unique()) == [0.0, 0.08, 0.16, 0.32]
     assert err.max() < 1.0, per
@@ -111,22 +171,45 @@ def test_derived_x2_hat_uses_the_clock_offsets(roundtrip, tmp_path):
     logs = root / "logs"
     text = (logs / "mapping.toml").read_text()
     mapping = tmp_path / "derived.toml"
-    mapping.write_text("\n".join(line for line in text.splitlines()
-                                 if not line.startswith("x2_hat")))
+    mapping.write_text(
+        "\n".join(line for line in text.splitlines() if not line.startswith("x2_hat"))
+    )
     manifest = pl.read_csv(logs / "manifest.csv").with_columns(
         (pl.lit(str(logs) + "/") + pl.col("expert")).alias("expert"),
-        (pl.lit(str(logs) + "/") + pl.col("novice")).alias("novice"))
+        (pl.lit(str(logs) + "/") + pl.col("novice")).alias("novice"),
+    )
     manifest.write_csv(tmp_path / "manifest.csv")
-    _run(["ingest", fmt, "--manifest", tmp_path / "manifest.csv", "--mapping", mapping,
-          "-o", tmp_path / "derived.parquet"])
+    _run(
+        [
+            "ingest",
+            fmt,
+            "--manifest",
+            tmp_path / "manifest.csv",
+            "--mapping",
+            mapping,
+            "-o",
+            tmp_path / "derived.parquet",
+        ]
+    )
     _run(["estimate", tmp_path / "derived.parquet", "-o", root / "derived_results.parquet"])
     j = _joined(root, "derived_results.parquet")
     assert (j["k_hat_log"] / j["k_hat"] - 1).abs().max() < K_REL_TOL
     # without the offsets the novice's clock is hundreds of seconds off the expert's
     manifest.drop("novice_offset_s").write_csv(tmp_path / "no_offsets.csv")
-    result = CliRunner().invoke(cli, ["-q", "ingest", fmt, "--manifest",
-                                      str(tmp_path / "no_offsets.csv"), "--mapping",
-                                      str(mapping), "-o", str(tmp_path / "wrong.parquet")])
+    result = CliRunner().invoke(
+        cli,
+        [
+            "-q",
+            "ingest",
+            fmt,
+            "--manifest",
+            str(tmp_path / "no_offsets.csv"),
+            "--mapping",
+            str(mapping),
+            "-o",
+            str(tmp_path / "wrong.parquet"),
+        ],
+    )
     assert result.exit_code == 3, result.output
     assert "check the clock offsets" in result.output and "trial '" in result.output
     assert not (tmp_path / "wrong.parquet").exists()

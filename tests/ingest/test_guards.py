@@ -19,8 +19,7 @@ from tests.builders import trial
 
 
 def run(args):
-    return CliRunner().invoke(cli, ["ingest", "synth", *map(str, args)],
-                              catch_exceptions=False)
+    return CliRunner().invoke(cli, ["ingest", "synth", *map(str, args)], catch_exceptions=False)
 
 
 #: Runs argv[1:] and prints its exit code and peak RSS (KiB). The measured process is forked
@@ -40,9 +39,23 @@ def test_a_billion_repeats_exit_2_at_once_in_little_memory(tmp_path: Path):
     out = tmp_path / "huge.parquet"
     dsest = Path(sys.executable).with_name("dsest")  # the installed console script
     start = time.monotonic()
-    proc = subprocess.run([sys.executable, "-c", PEAK, str(dsest), "ingest", "synth",
-                           "--repeats", "1000000000", "-o", str(out)],
-                          capture_output=True, text=True, check=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            PEAK,
+            str(dsest),
+            "ingest",
+            "synth",
+            "--repeats",
+            "1000000000",
+            "-o",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     elapsed = time.monotonic() - start
     code, peak_kib = map(int, proc.stdout.split())
     assert code == 2, proc.stderr
@@ -56,8 +69,22 @@ def test_a_billion_repeats_exit_2_at_once_in_little_memory(tmp_path: Path):
 def test_a_trials_file_larger_than_the_free_disk_is_refused(tmp_path: Path, monkeypatch):
     monkeypatch.setattr(guards, "free_disk", lambda dest: 1_000_000)
     out = tmp_path / "t.parquet"
-    result = run(["--axes", "x", "--k0", "60", "--delays", "0", "--repeats", "3",
-                  "--duration", "10", "-o", out])
+    result = run(
+        [
+            "--axes",
+            "x",
+            "--k0",
+            "60",
+            "--delays",
+            "0",
+            "--repeats",
+            "3",
+            "--duration",
+            "10",
+            "-o",
+            out,
+        ]
+    )
     assert result.exit_code == 2
     assert "would write up to" in result.output and "free" in result.output
     assert list(tmp_path.iterdir()) == []
@@ -72,8 +99,22 @@ def test_protocol_size_counts_without_building_the_trials():
 
 
 def test_a_plant_too_stiff_for_the_solver_exits_3(tmp_path: Path):
-    result = run(["--axes", "x", "--k0", "1e7", "--delays", "0", "--repeats", "1",
-                  "--duration", "1", "-o", tmp_path / "t.parquet"])
+    result = run(
+        [
+            "--axes",
+            "x",
+            "--k0",
+            "1e7",
+            "--delays",
+            "0",
+            "--repeats",
+            "1",
+            "--duration",
+            "1",
+            "-o",
+            tmp_path / "t.parquet",
+        ]
+    )
     assert result.exit_code == 3
     line = result.output.strip()
     assert "\n" not in line and "too stiff" in line and "solver.max_step_s" in line
@@ -98,13 +139,18 @@ def test_synth_refuses_the_same_delay_with_the_same_words():
 
 def test_reading_a_trial_whose_delay_exceeds_half_its_length_is_bad_input():
     table = trial(delay_s=0.0, n=1000, rate_hz=100.0)  # 10 s
-    long = table.set_column(table.schema.get_field_index("delay_s"), "delay_s",
-                            [[1e6] * table.num_rows])
+    long = table.set_column(
+        table.schema.get_field_index("delay_s"), "delay_s", [[1e6] * table.num_rows]
+    )
     with pytest.raises(InputError, match="round trip") as info:
         schema.validate_trial(long, "f.parquet")
     assert info.value.column == "delay_s" and info.value.trial == "t0"
-    schema.validate_trial(table.set_column(table.schema.get_field_index("delay_s"), "delay_s",
-                                           [[4.99] * table.num_rows]), "f.parquet")
+    schema.validate_trial(
+        table.set_column(
+            table.schema.get_field_index("delay_s"), "delay_s", [[4.99] * table.num_rows]
+        ),
+        "f.parquet",
+    )
 
 
 def test_memory_problem_and_sizes(monkeypatch):
@@ -140,16 +186,23 @@ def test_progress_starts_before_the_trial_list_is_built(tmp_path: Path, monkeypa
         return real(c)
 
     monkeypatch.setattr(synth, "specs_of", specs_of)
-    synth.synth_file(config, tmp_path / "t.parquet", "test",
-                     progress=lambda done, total, label="": events.append(f"{done}/{total}"))
+    synth.synth_file(
+        config,
+        tmp_path / "t.parquet",
+        "test",
+        progress=lambda done, total, label="": events.append(f"{done}/{total}"),
+    )
     assert events[:3] == ["specs x1", "0/48", "specs x3"]
     assert events[-1] == "48/48"
 
 
-@pytest.mark.parametrize("args,key", [
-    (["--rate", "1e9", "--duration", "10"], "sample_rate_hz"),
-    (["--duration", "1e7"], "duration_s"),
-])
+@pytest.mark.parametrize(
+    "args,key",
+    [
+        (["--rate", "1e9", "--duration", "10"], "sample_rate_hz"),
+        (["--duration", "1e7"], "duration_s"),
+    ],
+)
 def test_a_trial_too_long_to_step_names_the_factor(tmp_path: Path, args, key):
     result = run([*args, "-o", tmp_path / "t.parquet"])
     assert result.exit_code == 2

@@ -25,15 +25,31 @@ from dsest.jobs.synth import synth_file
 H = 1e-3
 
 
-def limb_config(profile="human", limbs=("non-spastic", "spastic"), delays=(0.16,), repeats=1,
-                duration=10.0, ideal=True, **over):
-    data = {"ideal": ideal, "duration_s": duration, "novice": {"model": "limb"},
-            "expert": {"profile": profile},
-            "protocol": {"axes": ["x"], "limbs": list(limbs), "delays_s": list(delays),
-                         "repeats": repeats}}
+def limb_config(
+    profile="human",
+    limbs=("non-spastic", "spastic"),
+    delays=(0.16,),
+    repeats=1,
+    duration=10.0,
+    ideal=True,
+    **over,
+):
+    data = {
+        "ideal": ideal,
+        "duration_s": duration,
+        "novice": {"model": "limb"},
+        "expert": {"profile": profile},
+        "protocol": {
+            "axes": ["x"],
+            "limbs": list(limbs),
+            "delays_s": list(delays),
+            "repeats": repeats,
+        },
+    }
     for key, value in over.items():
-        data.setdefault(key, {}).update(value) if isinstance(value, dict) else \
-            data.__setitem__(key, value)
+        data.setdefault(key, {}).update(value) if isinstance(value, dict) else data.__setitem__(
+            key, value
+        )
     return validate(merge(hman(), data))
 
 
@@ -60,7 +76,8 @@ def test_limb_protocol_trials_and_ids():
     assert "x-spastic-ramps-d160-r09" in ids and "x-non-spastic-sine-d000-r00" in ids
     assert {s.k0_nominal for s in specs} == {NON_SPASTIC.k}
     assert {(s.limb, s.profile) for s in specs} == {
-        (limb, p) for limb in ("non-spastic", "spastic") for p in ("sine", "ramps", "human")}
+        (limb, p) for limb in ("non-spastic", "spastic") for p in ("sine", "ramps", "human")
+    }
 
 
 def test_handle_force_is_the_limbs_impedance():
@@ -106,16 +123,18 @@ def test_reflex_is_the_thresholded_delayed_stretch_velocity():
         v, a, inner = derivatives(s["x2"])
         x = s["x2"][inner]
         # what the limb adds beyond its spring, damper, inertia and tremor
-        extra = -(s["f2"][inner] - tremor(s["t"][inner])) - (SPASTIC.k * x + SPASTIC.b * v
-                                                                + SPASTIC.m * a)
+        extra = -(s["f2"][inner] - tremor(s["t"][inner])) - (
+            SPASTIC.k * x + SPASTIC.b * v + SPASTIC.m * a
+        )
         limb = sim.spec.limb
         if limb == "non-spastic":
             assert np.abs(extra).max() < 1e-6
             continue
         v_delayed = np.concatenate([np.zeros(lag), v[:-lag]])
         th = SPASTIC.reflex_threshold_m_s
-        expected = SPASTIC.reflex_gain * np.sign(v_delayed) * np.maximum(
-            np.abs(v_delayed) - th, 0.0)
+        expected = (
+            SPASTIC.reflex_gain * np.sign(v_delayed) * np.maximum(np.abs(v_delayed) - th, 0.0)
+        )
         assert np.abs(expected).max() > 0.5  # the fast ramps trigger it (N)
         assert np.abs(extra - expected).max() < 1e-3 * np.abs(expected).max()
         # and the slow ramps do not: below threshold there is no reflex
@@ -127,8 +146,9 @@ def test_velocity_dependence_separates_spastic_from_non_spastic(delay):
     # ramps, preset noise, 10 repeats: the quadratic-viscosity coefficient c of a
     # k-b-c fit (-f2 = k x + b v + c v|v|, novice sensors, numpy lstsq) is larger for the
     # spastic limb in every pair of repeats, and near 0 for the non-spastic one
-    sims = run(limb_config(profile="ramps", delays=(delay,), repeats=10, duration=26.0,
-                           ideal=False))
+    sims = run(
+        limb_config(profile="ramps", delays=(delay,), repeats=10, duration=26.0, ideal=False)
+    )
     c = {}
     for sim in sims.values():
         s = sim.signals
@@ -141,21 +161,26 @@ def test_velocity_dependence_separates_spastic_from_non_spastic(delay):
 
 
 def test_tone_schedule_scales_the_stiffness_and_stiffening_is_the_secant():
-    c = limb_config(limbs=("stiff",), duration=8.0,
-                    limb={"stiff": {"tone": "1>1.5@4", "stiffening": 2000.0}})
+    c = limb_config(
+        limbs=("stiff",), duration=8.0, limb={"stiff": {"tone": "1>1.5@4", "stiffening": 2000.0}}
+    )
     (sim,) = run(c).values()
     s = sim.signals
     t = s["t"]
     tone = np.where(t < 4.0, 1.0, 1.5)
-    np.testing.assert_allclose(sim.k0_true, NON_SPASTIC.k * tone * (1 + 2000.0 * s["x2"] ** 2),
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        sim.k0_true, NON_SPASTIC.k * tone * (1 + 2000.0 * s["x2"] ** 2), rtol=1e-12
+    )
     assert sim.k0_true.max() > 1.55 * NON_SPASTIC.k  # the stiffening shows at 1.5 tone
     # the elastic force is k0_true x2, k0_true the secant stiffness at the handle
     v, a, inner = derivatives(s["x2"])
     elastic = -(s["f2"][inner] - tremor(t[inner])) - NON_SPASTIC.b * v - NON_SPASTIC.m * a
     steady = np.abs(t[inner] - 4.0) > 0.002  # the step itself is one sample of O(h) error
-    np.testing.assert_allclose(elastic[steady], (sim.k0_true * s["x2"])[inner][steady],
-                               atol=2e-6 * np.abs(elastic).max() + 1e-9)
+    np.testing.assert_allclose(
+        elastic[steady],
+        (sim.k0_true * s["x2"])[inner][steady],
+        atol=2e-6 * np.abs(elastic).max() + 1e-9,
+    )
     assert sim.spec.k0_nominal == NON_SPASTIC.k
 
 
@@ -175,8 +200,12 @@ def test_stability_carries_the_limb_and_a_runaway_reflex_is_refused():
     d = linear_dyad(c, "x", 200.0, 0.16, "spastic")
     assert d.m2 == c.axis["x"].m2 + SPASTIC.m and d.b2 == c.axis["x"].b2 + SPASTIC.b
     # a reflex this strong turns its 50 ms latency into an oscillation that grows
-    wild = limb_config(profile="ramps", limbs=("spastic",), duration=26.0,
-                       limb={"spastic": {"reflex_gain": 3000.0}})
+    wild = limb_config(
+        profile="ramps",
+        limbs=("spastic",),
+        duration=26.0,
+        limb={"spastic": {"reflex_gain": 3000.0}},
+    )
     with pytest.raises(InputError, match="limb spastic"):
         run(wild)
 
@@ -188,8 +217,19 @@ def test_the_trials_file_has_b_true_for_limbs_only(tmp_path: Path):
     assert "b_true" in table.column_names
     assert set(table.column("b_true").to_pylist()) == {NON_SPASTIC.b}
     robot = tmp_path / "robot.parquet"
-    synth_file(validate(merge(hman(), {"duration_s": 2.0, "protocol": {
-        "axes": ["x"], "k0": [60.0], "delays_s": [0.0], "repeats": 1}})), robot, "x")
+    synth_file(
+        validate(
+            merge(
+                hman(),
+                {
+                    "duration_s": 2.0,
+                    "protocol": {"axes": ["x"], "k0": [60.0], "delays_s": [0.0], "repeats": 1},
+                },
+            )
+        ),
+        robot,
+        "x",
+    )
     assert "b_true" not in pq.read_schema(robot).names
 
 
@@ -199,8 +239,7 @@ def test_expert_side_signals_hold_the_limbs_k_and_b_at_160_ms(profile):
     # expert's side alone (x1_tilde, x2_hat, the coupling k) carries the novice's handle
     # force δ ago, k (x1_tilde - x2_hat) = m2 a + b2 v + F2 - f2; with the robot's own m2
     # and b2 known and its dry friction fitted, least squares finds the realised k and b
-    c = limb_config(profile=profile, limbs=("non-spastic",), repeats=10, duration=30.0,
-                    ideal=False)
+    c = limb_config(profile=profile, limbs=("non-spastic",), repeats=10, duration=30.0, ideal=False)
     a_m2, a_b2, k = c.axis["x"].m2, c.axis["x"].b2, c.coupling.k
     k_err, b_err = [], []
     for sim in run(c).values():

@@ -53,16 +53,20 @@ def reference(delay: float, reflex_delay: float, reflex: bool):
     z = np.zeros(4)
     out = np.full((3, t.size), np.nan)
     for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-        sol = solve_ivp(rhs, (lo, hi), z, method="DOP853", rtol=1e-11, atol=1e-14,
-                        dense_output=True)
+        sol = solve_ivp(
+            rhs, (lo, hi), z, method="DOP853", rtol=1e-11, atol=1e-14, dense_output=True
+        )
         assert sol.success
         pieces.append((lo, hi, sol))
         inside = np.flatnonzero((t >= lo) & (t <= hi))
         for i in inside:
             y = sol.sol(t[i])
             a2 = rhs(t[i], y)[3]
-            out[:, i] = (y[0], y[2], limb_force(t[i], y[2], past(t[i] - reflex_delay, 3),
-                                                reflex) - BL * y[3] - ML * a2)
+            out[:, i] = (
+                y[0],
+                y[2],
+                limb_force(t[i], y[2], past(t[i] - reflex_delay, 3), reflex) - BL * y[3] - ML * a2,
+            )
         z = sol.y[:, -1]
     assert np.isfinite(out).all()
     return out
@@ -70,16 +74,31 @@ def reference(delay: float, reflex_delay: float, reflex: bool):
 
 def stepped(h: float, delay: float, reflex_delay: float, reflex: bool):
     n = int(round(DURATION / h))
-    one = {key: np.array([v]) for key, v in dict(
-        m1=M1, b1=B1, m2=M2, b2=B2, coulomb1=0.0, coulomb2=0.0, k=K, kc=KC,
-        amplitude=A).items()}
+    one = {
+        key: np.array([v])
+        for key, v in dict(
+            m1=M1, b1=B1, m2=M2, b2=B2, coulomb1=0.0, coulomb2=0.0, k=K, kc=KC, amplitude=A
+        ).items()
+    }
     params = DyadParams(omega=W, k0=np.array([KL]), **one)
-    limb = LimbParams(mass=np.array([ML]), damping=np.array([BL]), stiffening=np.array([SL]),
-                      reflex_gain=np.array([G if reflex else 0.0]),
-                      reflex_threshold=np.array([TH]), reflex_delay_s=np.array([reflex_delay]),
-                      tremor_amplitude=np.array([TA]), tremor_omega=np.array([2 * np.pi * TF]))
-    tr = simulate(params, DelayPlan.symmetric(np.array([delay])), h, n,
-                  record_every=int(round(RECORD / h)), limb=limb)
+    limb = LimbParams(
+        mass=np.array([ML]),
+        damping=np.array([BL]),
+        stiffening=np.array([SL]),
+        reflex_gain=np.array([G if reflex else 0.0]),
+        reflex_threshold=np.array([TH]),
+        reflex_delay_s=np.array([reflex_delay]),
+        tremor_amplitude=np.array([TA]),
+        tremor_omega=np.array([2 * np.pi * TF]),
+    )
+    tr = simulate(
+        params,
+        DelayPlan.symmetric(np.array([delay])),
+        h,
+        n,
+        record_every=int(round(RECORD / h)),
+        limb=limb,
+    )
     assert tr.f2 is not None
     return tr.x1(0), tr.x2(0), tr.f2[0]
 
@@ -93,6 +112,7 @@ def refs():
         if key not in cache:
             cache[key] = reference(*key)
         return cache[key]
+
     return get
 
 
@@ -134,15 +154,29 @@ def test_f2_is_the_force_the_robot_feels():
     # m2 a + b2 v = k (x1(t - δ) - x2) + f2 at every step, with the scheme's own a and v
     h, delay = 1e-3, 0.08
     n = int(round(DURATION / h))
-    one = {key: np.array([v]) for key, v in dict(
-        m1=M1, b1=B1, m2=M2, b2=B2, coulomb1=0.0, coulomb2=0.0, k=K, kc=KC,
-        amplitude=A).items()}
-    limb = LimbParams(mass=np.array([ML]), damping=np.array([BL]), stiffening=np.array([SL]),
-                      reflex_gain=np.array([G]), reflex_threshold=np.array([TH]),
-                      reflex_delay_s=np.array([0.05]), tremor_amplitude=np.array([TA]),
-                      tremor_omega=np.array([2 * np.pi * TF]))
-    tr = simulate(DyadParams(omega=W, k0=np.array([KL]), **one),
-                  DelayPlan.symmetric(np.array([delay])), h, n, limb=limb)
+    one = {
+        key: np.array([v])
+        for key, v in dict(
+            m1=M1, b1=B1, m2=M2, b2=B2, coulomb1=0.0, coulomb2=0.0, k=K, kc=KC, amplitude=A
+        ).items()
+    }
+    limb = LimbParams(
+        mass=np.array([ML]),
+        damping=np.array([BL]),
+        stiffening=np.array([SL]),
+        reflex_gain=np.array([G]),
+        reflex_threshold=np.array([TH]),
+        reflex_delay_s=np.array([0.05]),
+        tremor_amplitude=np.array([TA]),
+        tremor_omega=np.array([2 * np.pi * TF]),
+    )
+    tr = simulate(
+        DyadParams(omega=W, k0=np.array([KL]), **one),
+        DelayPlan.symmetric(np.array([delay])),
+        h,
+        n,
+        limb=limb,
+    )
     x1, x2, f2 = tr.x1(0), tr.x2(0), tr.f2[0]
     j = np.arange(1, n - 1)
     a = (x2[j + 1] - 2 * x2[j] + x2[j - 1]) / h**2

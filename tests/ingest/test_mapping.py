@@ -53,13 +53,19 @@ def test_design_example_parses(tmp_path):
 
 
 def test_defaults_format_from_the_command_and_mcap_log_time(tmp_path):
-    m = load_mapping(_write(tmp_path, """
+    m = load_mapping(
+        _write(
+            tmp_path,
+            """
 [[source]]
 role = "expert"
 x1 = { topic = "/a", field = "x" }
 f1 = { topic = "/b", field = "f", offset = 0.5 }
 x2_hat = { topic = "/c", field = "x" }
-"""), default_format="mcap")
+""",
+        ),
+        default_format="mcap",
+    )
     src = m.sources[0]
     assert src.format == "mcap" and src.name == "expert"
     assert src.time.record == "log_time" and src.time.field is None
@@ -68,7 +74,10 @@ x2_hat = { topic = "/c", field = "x" }
 
 
 def test_axis_placeholder_is_substituted(tmp_path):
-    m = load_mapping(_write(tmp_path, """
+    m = load_mapping(
+        _write(
+            tmp_path,
+            """
 [[source]]
 role = "expert"
 format = "csv"
@@ -79,7 +88,9 @@ f1 = { column = "force_{axis}" }
 role = "novice"
 format = "mcap"
 x2 = { topic = "/{axis}/joints", field = "position", joint = "axis_{axis}" }
-"""))
+""",
+        )
+    )
     expert = m.sources[0].for_axis("y")
     assert expert.channels["x1"].column == "pos_y_mm"
     assert expert.time.column == "t_y"
@@ -89,67 +100,116 @@ x2 = { topic = "/{axis}/joints", field = "position", joint = "axis_{axis}" }
     assert m.sources[0].channels["x1"].column == "pos_{axis}_mm"  # the original is unchanged
 
 
-@pytest.mark.parametrize("text, key", [
-    ('source = []\nextra = 1', "extra"),
-    ('[[source]]\nrole = "expert"\nformat = "csv"\nscael = 1\n', "source 'expert'.scael"),
-    ('[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t" }\n'
-     'x1 = { column = "p", scael = 2 }\nf1 = { column = "f" }\nx2_hat = { column = "r" }\n',
-     "source 'expert'.x1.scael"),
-    ('[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t", zone = "utc" }\n'
-     'x1 = { column = "p" }\nf1 = { column = "f" }\nx2_hat = { column = "r" }\n',
-     "source 'expert'.time.zone"),
-    ('[[source]]\nrole = "expert"\nformat = "mcap"\n'
-     'x1 = { topic = "/p", field = "x", column = "c" }\n', "source 'expert'.x1.column"),
-])
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ("source = []\nextra = 1", "extra"),
+        ('[[source]]\nrole = "expert"\nformat = "csv"\nscael = 1\n', "source 'expert'.scael"),
+        (
+            '[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t" }\n'
+            'x1 = { column = "p", scael = 2 }\nf1 = { column = "f" }\nx2_hat = { column = "r" }\n',
+            "source 'expert'.x1.scael",
+        ),
+        (
+            '[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t", zone = "utc" }\n'
+            'x1 = { column = "p" }\nf1 = { column = "f" }\nx2_hat = { column = "r" }\n',
+            "source 'expert'.time.zone",
+        ),
+        (
+            '[[source]]\nrole = "expert"\nformat = "mcap"\n'
+            'x1 = { topic = "/p", field = "x", column = "c" }\n',
+            "source 'expert'.x1.column",
+        ),
+    ],
+)
 def test_unknown_keys_are_named(tmp_path, text, key):
     message = _error(tmp_path, text)
     assert f"mapping key {key}: unknown key" in message
 
 
-@pytest.mark.parametrize("body, expect", [
-    ('[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t" }\n'
-     'x1 = { column = "p" }\nf1 = { column = "f" }\nx2 = { column = "n" }\n',
-     "x2 is a novice channel; it cannot be in an expert source"),
-    ('[[source]]\nrole = "patient"\n', "source #1.role: is 'patient'"),
-    ('[[source]]\nrole = "expert"\nformat = "xlsx"\n', "format: is 'xlsx'"),
-    ('[[source]]\nrole = "expert"\n', "format: missing"),
-    ('[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t", unit = "min" }\n',
-     "time.unit: is 'min'"),
-    ('[[source]]\nrole = "expert"\nformat = "csv"\nx1 = { column = "p" }\n'
-     'f1 = { column = "f" }\nx2_hat = { column = "r" }\n', "time: missing"),
-    ('[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t" }\n'
-     'x1 = { column = "p" }\nx2_hat = { column = "r" }\n', "mapping key f1: missing"),
-    ('[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t" }\n'
-     'x1 = { column = "p" }\nf1 = { column = "f" }\n', "mapping key x2_hat: missing"),
-    ('[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t" }\n'
-     'x1 = { column = "p", scale = "1e-3" }\n', "x1.scale: must be a number"),
-    ('[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t" }\n'
-     'x1 = { column = "p", scale = 0 }\n', "x1.scale: must not be 0"),
-    ('[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t" }\n'
-     'x1 = { column = "pos_{axes}" }\n', "unknown placeholder {axes}"),
-    ('[[source]]\nrole = "expert"\nformat = "mcap"\nx1 = { topic = "/p" }\n',
-     "x1.field: missing"),
-    ('[[source]]\nrole = "expert"\nformat = "mcap"\n'
-     'time = { field = "header.stamp", record = "log_time" }\n', "give either field"),
-    ('[[source]]\nrole = "expert"\nformat = "mat"\nx1 = { variable = "p", index = -1 }\n',
-     "x1.index: must be >= 0"),
-    ('[[source]]\nrole = "expert"\nformat = "mat"\nx1 = { variable = "p", signal = 0 }\n',
-     "x1.signal: must be >= 1"),
-    ('[[source]]\nrole = "expert"\nformat = "csv"\ndelimiter = ";;"\n', "delimiter: must be one"),
-    ('[[source]]\nname = "axis"\nrole = "expert"\nformat = "csv"\n', "'axis' is reserved"),
-    ('[[source]]\nrole = "expert"\nformat = "csv"\n', "maps no channel"),
-    ('source = 3\n', "must be an array of tables"),
-    ('# nothing\n', "source: missing"),
-])
+@pytest.mark.parametrize(
+    "body, expect",
+    [
+        (
+            '[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t" }\n'
+            'x1 = { column = "p" }\nf1 = { column = "f" }\nx2 = { column = "n" }\n',
+            "x2 is a novice channel; it cannot be in an expert source",
+        ),
+        ('[[source]]\nrole = "patient"\n', "source #1.role: is 'patient'"),
+        ('[[source]]\nrole = "expert"\nformat = "xlsx"\n', "format: is 'xlsx'"),
+        ('[[source]]\nrole = "expert"\n', "format: missing"),
+        (
+            '[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t", unit = "min" }\n',
+            "time.unit: is 'min'",
+        ),
+        (
+            '[[source]]\nrole = "expert"\nformat = "csv"\nx1 = { column = "p" }\n'
+            'f1 = { column = "f" }\nx2_hat = { column = "r" }\n',
+            "time: missing",
+        ),
+        (
+            '[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t" }\n'
+            'x1 = { column = "p" }\nx2_hat = { column = "r" }\n',
+            "mapping key f1: missing",
+        ),
+        (
+            '[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t" }\n'
+            'x1 = { column = "p" }\nf1 = { column = "f" }\n',
+            "mapping key x2_hat: missing",
+        ),
+        (
+            '[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t" }\n'
+            'x1 = { column = "p", scale = "1e-3" }\n',
+            "x1.scale: must be a number",
+        ),
+        (
+            '[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t" }\n'
+            'x1 = { column = "p", scale = 0 }\n',
+            "x1.scale: must not be 0",
+        ),
+        (
+            '[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t" }\n'
+            'x1 = { column = "pos_{axes}" }\n',
+            "unknown placeholder {axes}",
+        ),
+        (
+            '[[source]]\nrole = "expert"\nformat = "mcap"\nx1 = { topic = "/p" }\n',
+            "x1.field: missing",
+        ),
+        (
+            '[[source]]\nrole = "expert"\nformat = "mcap"\n'
+            'time = { field = "header.stamp", record = "log_time" }\n',
+            "give either field",
+        ),
+        (
+            '[[source]]\nrole = "expert"\nformat = "mat"\nx1 = { variable = "p", index = -1 }\n',
+            "x1.index: must be >= 0",
+        ),
+        (
+            '[[source]]\nrole = "expert"\nformat = "mat"\nx1 = { variable = "p", signal = 0 }\n',
+            "x1.signal: must be >= 1",
+        ),
+        (
+            '[[source]]\nrole = "expert"\nformat = "csv"\ndelimiter = ";;"\n',
+            "delimiter: must be one",
+        ),
+        ('[[source]]\nname = "axis"\nrole = "expert"\nformat = "csv"\n', "'axis' is reserved"),
+        ('[[source]]\nrole = "expert"\nformat = "csv"\n', "maps no channel"),
+        ("source = 3\n", "must be an array of tables"),
+        ("# nothing\n", "source: missing"),
+    ],
+)
 def test_invalid_mappings_name_the_key(tmp_path, body, expect):
     assert expect in _error(tmp_path, body)
 
 
 def test_a_channel_mapped_twice_and_duplicate_names(tmp_path):
-    two = ('[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t" }\n'
-           'x1 = { column = "p" }\nf1 = { column = "f" }\nx2_hat = { column = "r" }\n'
-           '[[source]]\nname = "forces"\nrole = "expert"\nformat = "csv"\n'
-           'time = { column = "t" }\nf1 = { column = "f" }\n')
+    two = (
+        '[[source]]\nrole = "expert"\nformat = "csv"\ntime = { column = "t" }\n'
+        'x1 = { column = "p" }\nf1 = { column = "f" }\nx2_hat = { column = "r" }\n'
+        '[[source]]\nname = "forces"\nrole = "expert"\nformat = "csv"\n'
+        'time = { column = "t" }\nf1 = { column = "f" }\n'
+    )
     assert "channel f1 is already mapped in source 'expert'" in _error(tmp_path, two)
     same = two.replace('name = "forces"\n', "").replace('f1 = { column = "f" }\n', "", 1)
     assert "two sources share this name" in _error(tmp_path, same)
@@ -162,10 +222,21 @@ def test_not_toml_and_missing_file(tmp_path):
 
 
 def test_parse_mapping_takes_a_document():
-    m = parse_mapping({"source": [{
-        "role": "expert", "format": "mat", "time": {"variable": "log.t", "unit": "ms"},
-        "x1": {"variable": "log.pos", "index": 1}, "f1": {"variable": "scope", "signal": "F"},
-        "x2_hat": {"variable": "ts"}}]}, "inline")
+    m = parse_mapping(
+        {
+            "source": [
+                {
+                    "role": "expert",
+                    "format": "mat",
+                    "time": {"variable": "log.t", "unit": "ms"},
+                    "x1": {"variable": "log.pos", "index": 1},
+                    "f1": {"variable": "scope", "signal": "F"},
+                    "x2_hat": {"variable": "ts"},
+                }
+            ]
+        },
+        "inline",
+    )
     src = m.sources[0]
     assert src.time.variable == "log.t" and src.time.seconds_per_unit == 1e-3
     assert src.channels["x1"].index == 1 and src.channels["f1"].signal == "F"
@@ -178,17 +249,29 @@ def test_a_given_scale_is_what_lets_an_integer_channel_be_read(tmp_path):
     assert novice.channels["f2"].scaled
     # No scale: integers are refused, with the key and what to add.
     problem = expert.channels["x2_hat"].integer_problem()
-    assert problem.startswith("mapping key source 'expert'.x2_hat: column 'remote_x' holds "
-                              "integers")
+    assert problem.startswith(
+        "mapping key source 'expert'.x2_hat: column 'remote_x' holds integers"
+    )
     assert "not float metres" in problem and "add scale = ... to source 'expert'.x2_hat" in problem
     assert "topic '/novice/pose' field 'pose.position.x'" in novice.channels["x2"].integer_problem()
-    forces = parse_mapping({"source": [{"role": "expert", "format": "mat",
-                                        "x1": {"variable": "x", "scale": 1e-3},
-                                        "f1": {"variable": "adc"},
-                                        "x2_hat": {"variable": "r", "scale": 1e-3},
-                                        "x2_hat_sent": {"variable": "sent"}}]}, "m.toml")
+    forces = parse_mapping(
+        {
+            "source": [
+                {
+                    "role": "expert",
+                    "format": "mat",
+                    "x1": {"variable": "x", "scale": 1e-3},
+                    "f1": {"variable": "adc"},
+                    "x2_hat": {"variable": "r", "scale": 1e-3},
+                    "x2_hat_sent": {"variable": "sent"},
+                }
+            ]
+        },
+        "m.toml",
+    )
     channels = forces.sources[0].channels
     assert "variable 'adc' holds integers (ADC counts or millinewtons" in (
-        channels["f1"].integer_problem())
+        channels["f1"].integer_problem()
+    )
     assert "not float newtons" in channels["f1"].integer_problem()
     assert channels["x2_hat_sent"].integer_problem() is None  # a time: its unit converts it

@@ -37,36 +37,50 @@ def _digest(tables, columns=None) -> str:
 
 # -- the constant-delay special case ------------------------------------------------------------
 
+
 def test_constant_delay_output_is_bit_for_bit_the_pre_network_simulator():
     # Digests of the simulator output before the network model and the schedules were
     # added (commit cc109d9), every column of every trial; fractional delay included.
-    cfg = config_from_options(axes="x,y", k0="60,120", delays="0,0.0803,0.16", repeats=2,
-                              duration=3.0)
-    assert _digest(iter_synth_trials(cfg)) == \
-        "09302a6d5825d86792ba1f4c1d39e889a37597e3284af92ccec2e722764c8b21"
-    cfg = config_from_options(axes="y", k0="60", delays="0.08", repeats=1, duration=2.0,
-                              rate=200.0)
-    assert _digest(iter_synth_trials(cfg)) == \
-        "efa775a1813e3cad49eacd3e7ab70f6897e50a974c9e342481ad16be25c157e9"
+    cfg = config_from_options(
+        axes="x,y", k0="60,120", delays="0,0.0803,0.16", repeats=2, duration=3.0
+    )
+    assert (
+        _digest(iter_synth_trials(cfg))
+        == "09302a6d5825d86792ba1f4c1d39e889a37597e3284af92ccec2e722764c8b21"
+    )
+    cfg = config_from_options(axes="y", k0="60", delays="0.08", repeats=1, duration=2.0, rate=200.0)
+    assert (
+        _digest(iter_synth_trials(cfg))
+        == "efa775a1813e3cad49eacd3e7ab70f6897e50a974c9e342481ad16be25c157e9"
+    )
 
 
 def test_network_without_jitter_or_loss_reproduces_the_constant_delay_trials_exactly():
     common = dict(axes="x,y", k0="60,120", delays="0,0.08,0.16,0.32", repeats=2, duration=4.0)
     const = list(iter_synth_trials(config_from_options(**common)))
-    net = list(iter_synth_trials(config_from_options(
-        **common, set_values=["network.enabled=true", "network.observers=['echo','shift']"])))
+    net = list(
+        iter_synth_trials(
+            config_from_options(
+                **common, set_values=["network.enabled=true", "network.observers=['echo','shift']"]
+            )
+        )
+    )
     assert len(net) == 2 * len(const)
     for i, a in enumerate(const):
-        for b, observer in zip(net[2 * i:2 * i + 2], ("echo", "shift"), strict=True):
-            assert b["trial_id"][0].as_py() == \
-                a["trial_id"][0].as_py().replace("-r", "-j000-l00-r") + f"-{observer}"
+        for b, observer in zip(net[2 * i : 2 * i + 2], ("echo", "shift"), strict=True):
+            assert (
+                b["trial_id"][0].as_py()
+                == a["trial_id"][0].as_py().replace("-r", "-j000-l00-r") + f"-{observer}"
+            )
             assert b["observer"][0].as_py() == observer
             for name in SIGNALS:  # bit for bit
-                np.testing.assert_array_equal(b[name].to_numpy(), a[name].to_numpy(),
-                                              err_msg=f"{name} of {b['trial_id'][0]}")
+                np.testing.assert_array_equal(
+                    b[name].to_numpy(), a[name].to_numpy(), err_msg=f"{name} of {b['trial_id'][0]}"
+                )
 
 
 # -- the distributions --------------------------------------------------------------------------
+
 
 def test_gaussian_delays_match_their_truncated_normal():
     rng = np.random.default_rng(1)
@@ -120,11 +134,15 @@ def test_independent_loss_has_the_rate_and_short_bursts():
 
 # -- reception ----------------------------------------------------------------------------------
 
+
 def _brute_force(send, arrival, h, n_steps, policy):
     out = np.full(n_steps, -1)
     for j in range(n_steps):
-        usable = [k for k in range(len(send)) if math.isfinite(arrival[k])
-                  and math.ceil(arrival[k] / h - 1e-6) <= j]
+        usable = [
+            k
+            for k in range(len(send))
+            if math.isfinite(arrival[k]) and math.ceil(arrival[k] / h - 1e-6) <= j
+        ]
         if not usable:
             continue
         if policy == "newest":
@@ -158,6 +176,7 @@ def test_zero_jitter_link_is_a_whole_step_shift_held_between_packets():
 
 # -- the trials ---------------------------------------------------------------------------------
 
+
 def _net_trials(*sets, **options):
     base = dict(axes="x", k0="60", delays="0.16", repeats=1, duration=6.0)
     base.update(options)
@@ -170,8 +189,9 @@ def _np(table, name):
 
 
 def test_echo_x1_tilde_is_x1_at_the_true_round_trip_for_every_sample():
-    cfg, (echo, shift) = _net_trials("network.jitter_sd_s=0.03", "network.loss_rate=0.2",
-                                     "network.loss_model='gilbert-elliott'")
+    cfg, (echo, shift) = _net_trials(
+        "network.jitter_sd_s=0.03", "network.loss_rate=0.2", "network.loss_model='gilbert-elliott'"
+    )
     rate = cfg.sample_rate_hz
     x1 = _np(echo, "x1")
     n = x1.size
@@ -193,11 +213,12 @@ def test_echo_x1_tilde_is_x1_at_the_true_round_trip_for_every_sample():
     # x2_hat(t) = x2(t - delay_x2_hat_s)
     x2 = _np(echo, "x2")
     ok = ~np.isnan(age2)
-    np.testing.assert_array_equal(_np(echo, "x2_hat")[ok],
-                                  x2[np.flatnonzero(ok) - np.rint(age2[ok] * rate).astype(int)])
+    np.testing.assert_array_equal(
+        _np(echo, "x2_hat")[ok], x2[np.flatnonzero(ok) - np.rint(age2[ok] * rate).astype(int)]
+    )
     # shift: the fixed base round trip
     np.testing.assert_array_equal(_np(shift, "delay_x1_tilde_s"), np.full(n, 0.32))
-    np.testing.assert_array_equal(_np(shift, "x1_tilde")[320:], x1[:n - 320])
+    np.testing.assert_array_equal(_np(shift, "x1_tilde")[320:], x1[: n - 320])
     # the fixed shift is wrong under jitter: newest-kept packets are younger than 2δ
     assert np.nanmean(age.astype(np.float64)) < 0.3
 
@@ -238,9 +259,28 @@ def test_network_streams_are_per_trial_and_paired_across_cells():
 
 def test_network_trials_file_and_cli(tmp_path):
     out = tmp_path / "n.parquet"
-    r = CliRunner().invoke(cli, ["ingest", "synth", "--protocol", "network", "--axes", "x",
-                                 "--k0", "60", "--delays", "0.16", "--repeats", "1",
-                                 "--duration", "2", "-q", "-o", str(out)])
+    r = CliRunner().invoke(
+        cli,
+        [
+            "ingest",
+            "synth",
+            "--protocol",
+            "network",
+            "--axes",
+            "x",
+            "--k0",
+            "60",
+            "--delays",
+            "0.16",
+            "--repeats",
+            "1",
+            "--duration",
+            "2",
+            "-q",
+            "-o",
+            str(out),
+        ],
+    )
     assert r.exit_code == 0, r.output
     source = tableio.open_source(out)
     assert source.num_row_groups == 18  # 3 jitters x 3 losses x 2 observers
@@ -249,7 +289,9 @@ def test_network_trials_file_and_cli(tmp_path):
     assert source.schema.field("delay_x2_hat_s").type == pa.float64()
     config = source.provenance["steps"][0]["config"]["network"]
     assert config["jitter_sd_s"] == [0.0, 0.01, 0.03] and config["observers"] == ["echo", "shift"]
-    bad = CliRunner().invoke(cli, ["ingest", "synth", "--set", "network.loss_rate=1.5",
-                                   "-o", str(tmp_path / "b.parquet")])
+    bad = CliRunner().invoke(
+        cli,
+        ["ingest", "synth", "--set", "network.loss_rate=1.5", "-o", str(tmp_path / "b.parquet")],
+    )
     assert bad.exit_code == 2 and "network.loss_rate" in bad.output
     assert not (tmp_path / "b.parquet").exists()

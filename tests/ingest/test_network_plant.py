@@ -15,9 +15,19 @@ M1, B1, M2, B2, K, KC, A, W = 1.5, 20.0, 2.0, 24.0, 200.0, 120.0, 0.05, 0.518
 
 def _params(n: int, k0: float, fc: float) -> DyadParams:
     full = lambda v: np.full(n, float(v))  # noqa: E731
-    return DyadParams(m1=full(M1), b1=full(B1), m2=full(M2), b2=full(B2), coulomb1=full(fc),
-                      coulomb2=full(fc), k=full(K), kc=full(KC), amplitude=full(A), omega=W,
-                      k0=full(k0))
+    return DyadParams(
+        m1=full(M1),
+        b1=full(B1),
+        m2=full(M2),
+        b2=full(B2),
+        coulomb1=full(fc),
+        coulomb2=full(fc),
+        k=full(K),
+        kc=full(KC),
+        amplitude=full(A),
+        omega=W,
+        k0=full(k0),
+    )
 
 
 def _reference(src_expert, src_novice, k0, fc, h, n_steps):
@@ -48,8 +58,13 @@ def _reference(src_expert, src_novice, k0, fc, h, n_steps):
 def test_held_packet_coupling_matches_a_plain_python_stepper(fc):
     h, n_steps = 1e-3, 6000
     rng = np.random.default_rng(11)
-    links = [(packet_link(rng, n_steps, h, p, 0.16, 0.03, 0.2, loss_model="gilbert-elliott"),
-              packet_link(rng, n_steps, h, p, 0.1, 0.02, 0.05)) for p in (1, 5)]
+    links = [
+        (
+            packet_link(rng, n_steps, h, p, 0.16, 0.03, 0.2, loss_model="gilbert-elliott"),
+            packet_link(rng, n_steps, h, p, 0.1, 0.02, 0.05),
+        )
+        for p in (1, 5)
+    ]
     n = len(links)
     source = np.empty((n_steps, 2 * n), dtype=np.int32)
     for i, (l12, l21) in enumerate(links):

@@ -29,8 +29,9 @@ def test_ramps_run_at_each_speed_slow_to_fast_and_hold():
         block = (t >= start) & (t < start + 4 * amplitude / speed + 4 * hold)
         inner = block & moving & (np.abs(r) < 0.9 * amplitude) & (np.abs(r) > 0.1 * amplitude)
         np.testing.assert_allclose(np.abs(v[inner]), speed, rtol=1e-6)
-        assert r[block].max() == pytest.approx(amplitude) and r[block].min() == \
-            pytest.approx(-amplitude)
+        assert r[block].max() == pytest.approx(amplitude) and r[block].min() == pytest.approx(
+            -amplitude
+        )
         start += 4 * amplitude / speed + 4 * hold
     # the holds: 4 per speed of hold_s each (at rest, +A, rest, -A)
     assert (~moving).sum() * 1e-3 == pytest.approx(4 * hold * len(speeds), abs=0.02)
@@ -71,11 +72,22 @@ def test_sine_shape_is_the_papers_reference():
 
 
 def test_repeats_reach_differently_and_reproducibly():
-    c = validate(merge(hman(), {"expert": {"profile": "human"}, "protocol": {
-        "axes": ["x"], "k0": [60.0], "delays_s": [0.0], "repeats": 3}, "duration_s": 10.0}))
+    c = validate(
+        merge(
+            hman(),
+            {
+                "expert": {"profile": "human"},
+                "protocol": {"axes": ["x"], "k0": [60.0], "delays_s": [0.0], "repeats": 3},
+                "duration_s": 10.0,
+            },
+        )
+    )
     specs = trial_specs(c)
-    assert [s.trial_id for s in specs] == ["x-k060-human-d000-r00", "x-k060-human-d000-r01",
-                                           "x-k060-human-d000-r02"]
+    assert [s.trial_id for s in specs] == [
+        "x-k060-human-d000-r00",
+        "x-k060-human-d000-r01",
+        "x-k060-human-d000-r02",
+    ]
     first = [reference_shape(c, s).target for s in specs]
     again = [reference_shape(c, s).target for s in specs]
     assert all(np.array_equal(a, b) for a, b in zip(first, again, strict=True))
@@ -85,8 +97,12 @@ def test_repeats_reach_differently_and_reproducibly():
 
 
 def _ideal(profile: str, **over) -> object:
-    data = {"ideal": True, "duration_s": 8.0, "expert": {"profile": profile},
-            "protocol": {"axes": ["x"], "k0": [60.0], "delays_s": [0.08], "repeats": 1}}
+    data = {
+        "ideal": True,
+        "duration_s": 8.0,
+        "expert": {"profile": profile},
+        "protocol": {"axes": ["x"], "k0": [60.0], "delays_s": [0.08], "repeats": 1},
+    }
     data.update(over)
     return validate(merge(hman(), data))
 
@@ -97,8 +113,9 @@ def test_the_expert_force_follows_the_profile(profile):
     (sim,) = simulate_trials(c, trial_specs(c))
     s = sim.signals
     shape = reference_shape(c, sim.spec)
-    np.testing.assert_allclose(s["f1"], 120.0 * (0.05 * shape.at(s["t"]) - s["x1"]),
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        s["f1"], 120.0 * (0.05 * shape.at(s["t"]) - s["x1"]), rtol=0, atol=1e-12
+    )
     # the novice follows: it moves, and faster than the paper's sine makes it move
     sine = _ideal("sine", duration_s=26.0)
     (slow,) = simulate_trials(sine, trial_specs(sine))
@@ -109,8 +126,9 @@ def test_the_expert_force_follows_the_profile(profile):
 def test_a_sine_trial_is_the_same_stepped_with_other_profiles():
     # the plant reads the reference per step for mixed batches; sine columns bit for bit
     mixed = _ideal("sine")
-    mixed = dataclasses.replace(mixed, expert=dataclasses.replace(
-        mixed.expert, profile=("sine", "ramps", "human")))
+    mixed = dataclasses.replace(
+        mixed, expert=dataclasses.replace(mixed.expert, profile=("sine", "ramps", "human"))
+    )
     alone = _ideal("sine")
     sims = {s.spec.trial_id: s for s in simulate_trials(mixed, trial_specs(mixed))}
     (solo,) = simulate_trials(alone, trial_specs(alone))
@@ -124,7 +142,10 @@ def test_profiles_are_checked_for_stability_like_the_sine():
     # an unstable plant is refused before stepping whatever the expert does
     from dsest.errors import InputError
 
-    c = _ideal("ramps", axis={"x": {"b1": 2.0, "b2": 2.0}},
-               protocol={"axes": ["x"], "k0": [60.0], "delays_s": [0.32], "repeats": 1})
+    c = _ideal(
+        "ramps",
+        axis={"x": {"b1": 2.0, "b2": 2.0}},
+        protocol={"axes": ["x"], "k0": [60.0], "delays_s": [0.32], "repeats": 1},
+    )
     with pytest.raises(InputError, match="diverges on axis x"):
         list(simulate_trials(c, trial_specs(c)))

@@ -10,14 +10,16 @@ from dsest.ingest.readers.csv import read
 
 
 def _source(time=None, delimiter=None, comment=None, skip_rows=None, **channels):
-    src = {"role": "expert", "format": "csv",
-           "time": time or {"column": "time_ms", "unit": "ms"},
-           "x1": {"column": "pos_{axis}_mm", "scale": 0.001},
-           "f1": {"column": "force_{axis}"},
-           "x2_hat": {"column": "remote_mm", "scale": 0.001}}
+    src = {
+        "role": "expert",
+        "format": "csv",
+        "time": time or {"column": "time_ms", "unit": "ms"},
+        "x1": {"column": "pos_{axis}_mm", "scale": 0.001},
+        "f1": {"column": "force_{axis}"},
+        "x2_hat": {"column": "remote_mm", "scale": 0.001},
+    }
     src.update(channels)
-    for key, value in (("delimiter", delimiter), ("comment", comment),
-                       ("skip_rows", skip_rows)):
+    for key, value in (("delimiter", delimiter), ("comment", comment), ("skip_rows", skip_rows)):
         if value is not None:
             src[key] = value
     return parse_mapping({"source": [src]}, "map.toml").sources[0].for_axis("x")
@@ -33,8 +35,9 @@ def _csv(tmp_path, rows, header=HEADER, name="log.csv", sep=","):
 
 
 def test_ms_and_mm_to_seconds_and_metres(tmp_path):
-    rows = [f"{1000 + 5.1 * i:.3f},{10 * np.sin(i / 10):.6f},{0.5 * i},{i},note {i}"
-            for i in range(50)]
+    rows = [
+        f"{1000 + 5.1 * i:.3f},{10 * np.sin(i / 10):.6f},{0.5 * i},{i},note {i}" for i in range(50)
+    ]
     data = read(_csv(tmp_path, rows), _source())
     assert set(data) == {"x1", "f1", "x2_hat"}
     assert data["x1"].t[0] == pytest.approx(1.0)
@@ -47,18 +50,26 @@ def test_ms_and_mm_to_seconds_and_metres(tmp_path):
 
 def test_semicolon_delimiter_comments_and_preamble(tmp_path):
     path = tmp_path / "hebi.csv"
-    path.write_text("HEBI log export v2\n# units: ms, mm, N\ntime_ms;pos_x_mm;force_x;remote_mm\n"
-                    "0;1;2;3\n# a comment line\n5;2;3;4\n")
-    data = read(path, _source(delimiter=";", comment="#", skip_rows=1,
-                              f1={"column": "force_{axis}", "scale": 1.0}))
+    path.write_text(
+        "HEBI log export v2\n# units: ms, mm, N\ntime_ms;pos_x_mm;force_x;remote_mm\n"
+        "0;1;2;3\n# a comment line\n5;2;3;4\n"
+    )
+    data = read(
+        path,
+        _source(
+            delimiter=";", comment="#", skip_rows=1, f1={"column": "force_{axis}", "scale": 1.0}
+        ),
+    )
     assert list(data["x1"].t) == [0.0, 0.005]
     assert list(data["f1"].v) == [2.0, 3.0]
 
 
 def test_integer_columns_time_in_seconds_and_trailing_blank_lines(tmp_path):
     path = _csv(tmp_path, ["0,1,2,3,a", "1,2,3,4,b", "", ""])
-    data = read(path, _source(time={"column": "time_ms", "unit": "s"},
-                              f1={"column": "force_{axis}", "scale": 1}))
+    data = read(
+        path,
+        _source(time={"column": "time_ms", "unit": "s"}, f1={"column": "force_{axis}", "scale": 1}),
+    )
     assert data["x1"].t.dtype == np.float64 and list(data["x1"].t) == [0.0, 1.0]
     assert data["f1"].v.dtype == np.float64 and list(data["x1"].v) == [0.001, 0.002]
 
@@ -123,11 +134,12 @@ def test_values_that_overflow_in_si_units_are_bad_input_without_warnings(tmp_pat
     path = _csv(tmp_path, rows)
     with pytest.raises(InputError, match="data row 8 overflows in SI units"):
         read(path, _source(x1={"column": "pos_{axis}_mm", "scale": 1000.0}))
-    rows = [f"{-1e308 if i == 0 else 1e308 if i == 19 else 1000 + 5 * i},{i},{i},{i},n"
-            for i in range(20)]
+    rows = [
+        f"{-1e308 if i == 0 else 1e308 if i == 19 else 1000 + 5 * i},{i},{i},{i},n"
+        for i in range(20)
+    ]
     with pytest.raises(InputError, match="memory"):
-        read(_csv(tmp_path, rows, name="far.csv"), _source(time={"column": "time_ms",
-                                                                 "unit": "s"}))
+        read(_csv(tmp_path, rows, name="far.csv"), _source(time={"column": "time_ms", "unit": "s"}))
     assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
 
 
@@ -135,22 +147,30 @@ def test_an_integer_position_or_force_column_needs_an_explicit_scale(tmp_path):
     rows = [f"{5 * i},{10 * i},{i},{i / 4},n" for i in range(20)]  # force_x: whole newtons?
     path = _csv(tmp_path, rows)
     message = _fails(path)
-    assert ("mapping key source 'expert'.f1: column 'force_x' holds integers (ADC counts or "
-            "millinewtons, most likely), not float newtons") in message
+    assert (
+        "mapping key source 'expert'.f1: column 'force_x' holds integers (ADC counts or "
+        "millinewtons, most likely), not float newtons"
+    ) in message
     assert "add scale = ... to source 'expert'.f1" in message and "scale = 1 if" in message
     data = read(path, _source(f1={"column": "force_{axis}", "scale": 1}))
     assert list(data["f1"].v[:3]) == [0.0, 1.0, 2.0]
     # A position in whole millimetres without its scale: named, with what to add.
-    message = _fails(path, _source(x1={"column": "pos_{axis}_mm"},
-                                   f1={"column": "force_{axis}", "scale": 1}))
+    message = _fails(
+        path, _source(x1={"column": "pos_{axis}_mm"}, f1={"column": "force_{axis}", "scale": 1})
+    )
     assert "source 'expert'.x1: column 'pos_x_mm' holds integers" in message
     assert "not float metres" in message and "0.001 for millimetres" in message
     # Values written as floats are floats, whatever they are; stamps and times may be
     # integers (their unit converts them).
-    floats = _csv(tmp_path, [f"{5 * i},{10 * i},{i}.0,{i / 4},n" for i in range(20)],
-                  name="floats.csv")
+    floats = _csv(
+        tmp_path, [f"{5 * i},{10 * i},{i}.0,{i / 4},n" for i in range(20)], name="floats.csv"
+    )
     assert list(read(floats, _source())["f1"].v[:2]) == [0.0, 1.0]
-    stamps = _csv(tmp_path, [f"{5 * i},{10 * i},{i}.5,{i / 4},{5 * i - 3}" for i in range(20)],
-                  header="time_ms,pos_x_mm,force_x,remote_mm,sent_ms", name="stamps.csv")
+    stamps = _csv(
+        tmp_path,
+        [f"{5 * i},{10 * i},{i}.5,{i / 4},{5 * i - 3}" for i in range(20)],
+        header="time_ms,pos_x_mm,force_x,remote_mm,sent_ms",
+        name="stamps.csv",
+    )
     data = read(stamps, _source(x2_hat_sent={"column": "sent_ms", "unit": "ms"}))
     assert np.allclose(data["x2_hat_sent"].v, (5 * np.arange(20) - 3) * 1e-3)

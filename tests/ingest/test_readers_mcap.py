@@ -21,20 +21,22 @@ SEP = "=" * 80
 HEADER = f"{SEP}\nMSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
 POINT = f"{SEP}\nMSG: geometry_msgs/Point\nfloat64 x\nfloat64 y\nfloat64 z\n"
 MSGDEFS = {
-    "geometry_msgs/msg/PoseStamped":
-        "std_msgs/Header header\ngeometry_msgs/Pose pose\n" + HEADER
-        + f"{SEP}\nMSG: geometry_msgs/Pose\nPoint position\nQuaternion orientation\n" + POINT
-        + f"{SEP}\nMSG: geometry_msgs/Quaternion\nfloat64 x 0\nfloat64 y 0\nfloat64 z 0\n"
-          "float64 w 1\n",
+    "geometry_msgs/msg/PoseStamped": "std_msgs/Header header\ngeometry_msgs/Pose pose\n"
+    + HEADER
+    + f"{SEP}\nMSG: geometry_msgs/Pose\nPoint position\nQuaternion orientation\n"
+    + POINT
+    + f"{SEP}\nMSG: geometry_msgs/Quaternion\nfloat64 x 0\nfloat64 y 0\nfloat64 z 0\n"
+    "float64 w 1\n",
     "geometry_msgs/msg/PointStamped": "std_msgs/Header header\ngeometry_msgs/Point point\n"
-                                      + HEADER + POINT,
-    "geometry_msgs/msg/WrenchStamped":
-        "std_msgs/Header header\ngeometry_msgs/Wrench wrench\n" + HEADER
-        + f"{SEP}\nMSG: geometry_msgs/Wrench\nVector3 force\nVector3 torque\n"
-        + f"{SEP}\nMSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n",
-    "sensor_msgs/msg/JointState":
-        "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\n"
-        "float64[] effort\n" + HEADER,
+    + HEADER
+    + POINT,
+    "geometry_msgs/msg/WrenchStamped": "std_msgs/Header header\ngeometry_msgs/Wrench wrench\n"
+    + HEADER
+    + f"{SEP}\nMSG: geometry_msgs/Wrench\nVector3 force\nVector3 torque\n"
+    + f"{SEP}\nMSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n",
+    "sensor_msgs/msg/JointState": "std_msgs/Header header\nstring[] name\nfloat64[] position\n"
+    "float64[] velocity\n"
+    "float64[] effort\n" + HEADER,
 }
 
 
@@ -65,13 +67,27 @@ def _json_file(path, n=200, shuffle=False, chunked=True, compression=Compression
         for i in order:
             ns = T0_NS + int(i) * 5_000_000
             x = float(np.sin(i / 20))
-            w.add_message(cx, log_time=ns + 1_000_000, publish_time=ns, data=json.dumps(
-                {"header": {"stamp": _stamp(ns), "frame_id": "base"},
-                 "pose": {"position": {"x": x, "y": -x, "z": 0}}, "data": [1, 2, x]}).encode())
-            w.add_message(cf, log_time=ns + 1_000_000, publish_time=ns,
-                          data=json.dumps({"f": 2 * x, "t_ms": ns / 1e6}).encode())
-            w.add_message(cr, log_time=ns + 1_000_000, publish_time=ns,
-                          data=json.dumps({"x": x / 2}).encode())
+            w.add_message(
+                cx,
+                log_time=ns + 1_000_000,
+                publish_time=ns,
+                data=json.dumps(
+                    {
+                        "header": {"stamp": _stamp(ns), "frame_id": "base"},
+                        "pose": {"position": {"x": x, "y": -x, "z": 0}},
+                        "data": [1, 2, x],
+                    }
+                ).encode(),
+            )
+            w.add_message(
+                cf,
+                log_time=ns + 1_000_000,
+                publish_time=ns,
+                data=json.dumps({"f": 2 * x, "t_ms": ns / 1e6}).encode(),
+            )
+            w.add_message(
+                cr, log_time=ns + 1_000_000, publish_time=ns, data=json.dumps({"x": x / 2}).encode()
+            )
         w.finish()
     return path
 
@@ -84,30 +100,52 @@ def test_json_fields_log_time_and_header_stamp(tmp_path):
     assert np.allclose(log["x1"].v, np.sin(i / 20))
     assert np.allclose(log["f1"].v, 2 * np.sin(i / 20))
     assert np.allclose(log["x1"].t - T0_NS / 1e9, 0.001 + i * 0.005, atol=1e-6)
-    stamped = read(path, _source({"time": {"field": "header.stamp"},
-                                  "x1": {"topic": "/x", "field": "data[2]", "scale": 10.0},
-                                  "f1": {"topic": "/x", "field": "pose.position.y"},
-                                  "x2_hat": {"topic": "/x", "field": "pose.position.x"}}))
+    stamped = read(
+        path,
+        _source(
+            {
+                "time": {"field": "header.stamp"},
+                "x1": {"topic": "/x", "field": "data[2]", "scale": 10.0},
+                "f1": {"topic": "/x", "field": "pose.position.y"},
+                "x2_hat": {"topic": "/x", "field": "pose.position.x"},
+            }
+        ),
+    )
     assert np.allclose(stamped["x1"].t - T0_NS / 1e9, i * 0.005, atol=1e-6)
     assert np.allclose(stamped["x1"].v, 10 * np.sin(i / 20))
-    publish = read(path, _source({"time": {"record": "publish_time"},
-                                  "x1": {"topic": "/x", "field": "pose.position.x"}}))
+    publish = read(
+        path,
+        _source(
+            {"time": {"record": "publish_time"}, "x1": {"topic": "/x", "field": "pose.position.x"}}
+        ),
+    )
     assert np.allclose(publish["x1"].t, stamped["x1"].t)
-    ms = read(path, _source({"time": {"field": "t_ms", "unit": "ms"},
-                             "x1": {"topic": "/f", "field": "f"},
-                             "f1": {"topic": "/f", "field": "f"},
-                             "x2_hat": {"topic": "/f", "field": "f"}}))
+    ms = read(
+        path,
+        _source(
+            {
+                "time": {"field": "t_ms", "unit": "ms"},
+                "x1": {"topic": "/f", "field": "f"},
+                "f1": {"topic": "/f", "field": "f"},
+                "x2_hat": {"topic": "/f", "field": "f"},
+            }
+        ),
+    )
     assert np.allclose(ms["x1"].t, stamped["x1"].t)
     assert reader_for("mcap") is read
 
 
-@pytest.mark.parametrize("chunked, compression", [
-    (True, CompressionType.ZSTD), (True, CompressionType.LZ4), (True, CompressionType.NONE),
-    (False, CompressionType.NONE),
-])
+@pytest.mark.parametrize(
+    "chunked, compression",
+    [
+        (True, CompressionType.ZSTD),
+        (True, CompressionType.LZ4),
+        (True, CompressionType.NONE),
+        (False, CompressionType.NONE),
+    ],
+)
 def test_out_of_order_messages_are_sorted(tmp_path, chunked, compression):
-    path = _json_file(tmp_path / "s.mcap", shuffle=True, chunked=chunked,
-                      compression=compression)
+    path = _json_file(tmp_path / "s.mcap", shuffle=True, chunked=chunked, compression=compression)
     log = read(path, _source({"x1": {"topic": "/x", "field": "pose.position.x"}}))
     assert (np.diff(log["x1"].t) > 0).all()
     assert np.allclose(log["x1"].v, np.sin(np.arange(200) / 20))
@@ -116,12 +154,15 @@ def test_out_of_order_messages_are_sorted(tmp_path, chunked, compression):
 def test_chunk_walker_yields_what_mcap_iter_messages_yields(tmp_path):
     path = _json_file(tmp_path / "w.mcap", n=300, shuffle=True)
     with open(path, "rb") as fh:
-        reference = [(c.id, m.sequence, m.log_time, m.publish_time, m.data)
-                     for _, c, m in make_reader(fh).iter_messages(log_time_order=False)]
+        reference = [
+            (c.id, m.sequence, m.log_time, m.publish_time, m.data)
+            for _, c, m in make_reader(fh).iter_messages(log_time_order=False)
+        ]
     from mcap.data_stream import ReadDataStream
     from mcap.reader import SeekingReader
     from mcap.records import Chunk
     from mcap.stream_reader import get_chunk_data_stream
+
     ours = []
     with open(path, "rb") as fh:
         summary = SeekingReader(fh).get_summary()
@@ -130,8 +171,13 @@ def test_chunk_walker_yields_what_mcap_iter_messages_yields(tmp_path):
             stream, size = get_chunk_data_stream(Chunk.read(ReadDataStream(fh)))
             raws = {cid: _Raw(channel, None) for cid, channel in summary.channels.items()}
             assert split_chunk(stream.read(size), raws) > 0
-            ours.extend(sorted((cid, r.log_time[i], r.publish_time[i], r.data[i])
-                               for cid, r in raws.items() for i in range(len(r.data))))
+            ours.extend(
+                sorted(
+                    (cid, r.log_time[i], r.publish_time[i], r.data[i])
+                    for cid, r in raws.items()
+                    for i in range(len(r.data))
+                )
+            )
     expect = [(cid, log, pub, data) for cid, _, log, pub, data in reference]
     assert sorted(ours) == sorted(expect) and len(ours) == 900
     only = {1: _Raw(summary.channels[1], None)}
@@ -154,30 +200,52 @@ def _ros2_file(path, n=150, joints=("axis_x", "axis_y")):
             ns = T0_NS + i * 4_000_000
             header = {"stamp": _stamp(ns), "frame_id": "hman"}
             x = 0.05 * np.sin(i / 30)
-            w.write_message("/expert/pose", schemas["geometry_msgs/msg/PoseStamped"],
-                            {"header": header, "pose": {"position": {"x": x, "y": 2 * x, "z": 0},
-                                                        "orientation": {"w": 1.0}}},
-                            log_time=ns + 300_000)
-            w.write_message("/expert/wrench", schemas["geometry_msgs/msg/WrenchStamped"],
-                            {"header": header, "wrench": {"force": {"x": 100 * x, "y": 0, "z": 0},
-                                                          "torque": {}}},
-                            log_time=ns + 200_000)
-            w.write_message("/expert/received", schemas["geometry_msgs/msg/PointStamped"],
-                            {"header": header, "point": {"x": x / 2, "y": 0, "z": 0}},
-                            log_time=ns + 100_000)
-            w.write_message("/novice/joint_states", schemas["sensor_msgs/msg/JointState"],
-                            {"header": header, "name": list(joints),
-                             "position": [x, -x][: len(joints)], "velocity": [],
-                             "effort": [-60 * x, 60 * x][: len(joints)]},
-                            log_time=ns + 500_000)
+            w.write_message(
+                "/expert/pose",
+                schemas["geometry_msgs/msg/PoseStamped"],
+                {
+                    "header": header,
+                    "pose": {"position": {"x": x, "y": 2 * x, "z": 0}, "orientation": {"w": 1.0}},
+                },
+                log_time=ns + 300_000,
+            )
+            w.write_message(
+                "/expert/wrench",
+                schemas["geometry_msgs/msg/WrenchStamped"],
+                {
+                    "header": header,
+                    "wrench": {"force": {"x": 100 * x, "y": 0, "z": 0}, "torque": {}},
+                },
+                log_time=ns + 200_000,
+            )
+            w.write_message(
+                "/expert/received",
+                schemas["geometry_msgs/msg/PointStamped"],
+                {"header": header, "point": {"x": x / 2, "y": 0, "z": 0}},
+                log_time=ns + 100_000,
+            )
+            w.write_message(
+                "/novice/joint_states",
+                schemas["sensor_msgs/msg/JointState"],
+                {
+                    "header": header,
+                    "name": list(joints),
+                    "position": [x, -x][: len(joints)],
+                    "velocity": [],
+                    "effort": [-60 * x, 60 * x][: len(joints)],
+                },
+                log_time=ns + 500_000,
+            )
         w.finish()
     return path
 
 
-ROS2_EXPERT = {"time": {"field": "header.stamp"},
-               "x1": {"topic": "/expert/pose", "field": "pose.position.{axis}"},
-               "f1": {"topic": "/expert/wrench", "field": "wrench.force.{axis}"},
-               "x2_hat": {"topic": "/expert/received", "field": "point.x"}}
+ROS2_EXPERT = {
+    "time": {"field": "header.stamp"},
+    "x1": {"topic": "/expert/pose", "field": "pose.position.{axis}"},
+    "f1": {"topic": "/expert/wrench", "field": "wrench.force.{axis}"},
+    "x2_hat": {"topic": "/expert/received", "field": "point.x"},
+}
 
 
 def test_ros2_standard_types_and_joint_by_name(tmp_path):
@@ -188,11 +256,25 @@ def test_ros2_standard_types_and_joint_by_name(tmp_path):
     assert np.allclose(log["x1"].v, x) and np.allclose(log["f1"].v, 100 * x)
     assert np.allclose(log["x2_hat"].v, x / 2)
     assert np.allclose(log["x1"].t - T0_NS / 1e9, i * 0.004, atol=1e-6)
-    novice = parse_mapping({"source": [{"role": "expert", "format": "mcap", **ROS2_EXPERT}, {
-        "role": "novice", "format": "mcap", "x2": {
-            "topic": "/novice/joint_states", "field": "position", "joint": "axis_y"}, "f2": {
-            "topic": "/novice/joint_states", "field": "effort", "joint": "axis_y",
-            "scale": -1.0}}]}, "m").sources[1]
+    novice = parse_mapping(
+        {
+            "source": [
+                {"role": "expert", "format": "mcap", **ROS2_EXPERT},
+                {
+                    "role": "novice",
+                    "format": "mcap",
+                    "x2": {"topic": "/novice/joint_states", "field": "position", "joint": "axis_y"},
+                    "f2": {
+                        "topic": "/novice/joint_states",
+                        "field": "effort",
+                        "joint": "axis_y",
+                        "scale": -1.0,
+                    },
+                },
+            ]
+        },
+        "m",
+    ).sources[1]
     joints = read(path, novice)
     assert np.allclose(joints["x2"].v, -x) and np.allclose(joints["f2"].v, -60 * x)
     assert np.allclose(joints["x2"].t - T0_NS / 1e9, i * 0.004 + 0.0005, atol=1e-6)
@@ -215,16 +297,23 @@ def test_missing_topic_lists_the_topics(tmp_path):
 
 def test_missing_and_non_numeric_fields(tmp_path):
     path = _ros2_file(tmp_path / "ros2.mcap")
-    message = _fails(path, {**ROS2_EXPERT, "x1": {"topic": "/expert/pose",
-                                                  "field": "pose.positon.x"}})
+    message = _fails(
+        path, {**ROS2_EXPERT, "x1": {"topic": "/expert/pose", "field": "pose.positon.x"}}
+    )
     assert "x1.field" in message and "'positon'" in message and "position" in message
-    message = _fails(path, {**ROS2_EXPERT, "x1": {"topic": "/expert/pose",
-                                                  "field": "header.frame_id"}})
+    message = _fails(
+        path, {**ROS2_EXPERT, "x1": {"topic": "/expert/pose", "field": "header.frame_id"}}
+    )
     assert "x1.field" in message and "is not numeric" in message and "'hman'" in message
     message = _fails(path, {**ROS2_EXPERT, "x1": {"topic": "/expert/pose", "field": "pose"}})
     assert "not numeric" in message and "position, orientation" in message
-    message = _fails(path, {**ROS2_EXPERT, "x1": {"topic": "/novice/joint_states",
-                                                  "field": "position", "joint": "knee"}})
+    message = _fails(
+        path,
+        {
+            **ROS2_EXPERT,
+            "x1": {"topic": "/novice/joint_states", "field": "position", "joint": "knee"},
+        },
+    )
     assert "no joint 'knee'" in message and "axis_x, axis_y" in message
     message = _fails(path, {**ROS2_EXPERT, "time": {"field": "header.frame_id"}})
     assert "time.field" in message and "neither a number nor a time" in message
@@ -232,8 +321,13 @@ def test_missing_and_non_numeric_fields(tmp_path):
 
 def test_joint_index_beyond_the_values(tmp_path):
     path = _ros2_file(tmp_path / "short.mcap", joints=("axis_x",))
-    message = _fails(path, {**ROS2_EXPERT, "x1": {"topic": "/novice/joint_states",
-                                                  "field": "velocity", "joint": "axis_x"}})
+    message = _fails(
+        path,
+        {
+            **ROS2_EXPERT,
+            "x1": {"topic": "/novice/joint_states", "field": "velocity", "joint": "axis_x"},
+        },
+    )
     assert "has 0 element(s)" in message
 
 
@@ -260,14 +354,17 @@ def test_unknown_encoding_and_bad_json(tmp_path):
         bad = w.register_channel("/f", "json", 0)
         for i in range(3):
             w.add_message(cid, log_time=i, publish_time=i, data=b"\x08\x01")
-            w.add_message(bad, log_time=i, publish_time=i, data=b'{"f": 1' if i == 1 else
-                          b'{"f": 1}')
+            w.add_message(
+                bad, log_time=i, publish_time=i, data=b'{"f": 1' if i == 1 else b'{"f": 1}'
+            )
         w.finish()
-    message = _fails(path, {"x1": {"topic": "/x", "field": "x"}, "x2_hat": {"topic": "/f",
-                                                                            "field": "f"}})
+    message = _fails(
+        path, {"x1": {"topic": "/x", "field": "x"}, "x2_hat": {"topic": "/f", "field": "f"}}
+    )
     assert "no decoder for message encoding 'protobuf'" in message
-    message = _fails(path, {"x1": {"topic": "/f", "field": "f"}, "x2_hat": {"topic": "/f",
-                                                                            "field": "f"}})
+    message = _fails(
+        path, {"x1": {"topic": "/f", "field": "f"}, "x2_hat": {"topic": "/f", "field": "f"}}
+    )
     assert "topic '/f': message 2 (file order) does not decode as json" in message
 
 
@@ -278,12 +375,18 @@ def test_duplicate_timestamps_on_a_topic(tmp_path):
         w.start()
         cid = w.register_channel("/x", "json", 0)
         for i, t in enumerate([0, 10, 10, 20]):
-            w.add_message(cid, log_time=t, publish_time=t,
-                          data=json.dumps({"x": float(i)}).encode())
+            w.add_message(
+                cid, log_time=t, publish_time=t, data=json.dumps({"x": float(i)}).encode()
+            )
         w.finish()
-    message = _fails(path, {"x1": {"topic": "/x", "field": "x"},
-                            "f1": {"topic": "/x", "field": "x"},
-                            "x2_hat": {"topic": "/x", "field": "x"}})
+    message = _fails(
+        path,
+        {
+            "x1": {"topic": "/x", "field": "x"},
+            "f1": {"topic": "/x", "field": "x"},
+            "x2_hat": {"topic": "/x", "field": "x"},
+        },
+    )
     assert "topic '/x': duplicate timestamp" in message
 
 
@@ -295,22 +398,34 @@ def _int_file(path, n=50):
         cid = w.register_channel("/p", "json", 0)
         for i in range(n):
             ns = T0_NS + i * 5_000_000
-            w.add_message(cid, log_time=ns, publish_time=ns, data=json.dumps(
-                {"counts": int(1000 * np.sin(i / 10)), "force": 0.5 * i + 0.25}).encode())
+            w.add_message(
+                cid,
+                log_time=ns,
+                publish_time=ns,
+                data=json.dumps(
+                    {"counts": int(1000 * np.sin(i / 10)), "force": 0.5 * i + 0.25}
+                ).encode(),
+            )
         w.finish()
     return path
 
 
 def test_integer_positions_need_an_explicit_scale(tmp_path):
     path = _int_file(tmp_path / "int.mcap")
-    doc = {"x1": {"topic": "/p", "field": "counts"}, "f1": {"topic": "/p", "field": "force"},
-           "x2_hat": {"topic": "/p", "field": "force"}}
+    doc = {
+        "x1": {"topic": "/p", "field": "counts"},
+        "f1": {"topic": "/p", "field": "force"},
+        "x2_hat": {"topic": "/p", "field": "force"},
+    }
     message = _fails(path, doc)
-    assert ("mapping key source 'expert'.x1: topic '/p' field 'counts' holds integers "
-            "(millimetres or encoder counts, most likely), not float metres") in message
+    assert (
+        "mapping key source 'expert'.x1: topic '/p' field 'counts' holds integers "
+        "(millimetres or encoder counts, most likely), not float metres"
+    ) in message
     assert "add scale = ... to source 'expert'.x1" in message
     doc["x1"]["scale"] = 1e-5  # metres per count
     log = read(path, _source(doc))
     assert log["x1"].v.dtype == np.float64
-    assert np.allclose(log["x1"].v, 1e-5 * np.array([int(1000 * np.sin(i / 10))
-                                                      for i in range(50)]))
+    assert np.allclose(
+        log["x1"].v, 1e-5 * np.array([int(1000 * np.sin(i / 10)) for i in range(50)])
+    )

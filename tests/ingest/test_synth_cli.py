@@ -15,8 +15,7 @@ from dsest.cli.main import cli
 from dsest.ingest import schema
 from dsest.ingest.synth.options import config_from_options
 
-SMALL = ["--duration", "3", "--axes", "x", "--k0", "60", "--delays", "0,80ms", "--repeats",
-         "2"]
+SMALL = ["--duration", "3", "--axes", "x", "--k0", "60", "--delays", "0,80ms", "--repeats", "2"]
 
 
 def run(args, **kw):
@@ -31,21 +30,28 @@ def test_small_protocol_writes_a_trials_file(tmp_path: Path):
     schema.validate_schema(source.schema, str(out))
     tables = list(source.iter_trials())
     assert [schema.trial_id_of(t) for t in tables] == [
-        "x-k060-d000-r00", "x-k060-d000-r01", "x-k060-d080-r00", "x-k060-d080-r01"]
+        "x-k060-d000-r00",
+        "x-k060-d000-r01",
+        "x-k060-d080-r00",
+        "x-k060-d080-r01",
+    ]
     config = source.provenance["steps"][0]["config"]
     assert config["seed"] == 4 and config["protocol"]["delays_s"] == [0.0, 0.08]
     assert config["duration_s"] == 3.0
 
 
-@pytest.mark.parametrize("args,key", [
-    (["--set", "axis.y.m1=-1"], "axis.y.m1"),
-    (["--rate", "0"], "sample_rate_hz"),
-    (["--delays", "0,40"], "protocol.delays_s"),
-    (["--k0", "sixty"], "--k0"),
-    (["--axes", "x,z"], "protocol.axes"),
-    (["--set", "nonsense"], "--set"),
-    (["--set", "noise.colour=1"], "noise.colour"),
-])
+@pytest.mark.parametrize(
+    "args,key",
+    [
+        (["--set", "axis.y.m1=-1"], "axis.y.m1"),
+        (["--rate", "0"], "sample_rate_hz"),
+        (["--delays", "0,40"], "protocol.delays_s"),
+        (["--k0", "sixty"], "--k0"),
+        (["--axes", "x,z"], "protocol.axes"),
+        (["--set", "nonsense"], "--set"),
+        (["--set", "noise.colour=1"], "noise.colour"),
+    ],
+)
 def test_invalid_parameters_exit_2_naming_the_key(tmp_path: Path, args, key):
     out = tmp_path / "t.parquet"
     result = run([*args, "-o", str(out)])
@@ -58,8 +64,9 @@ def test_invalid_parameters_exit_2_naming_the_key(tmp_path: Path, args, key):
 
 def test_unstable_dyad_exits_3_with_what_to_change(tmp_path: Path):
     out = tmp_path / "t.parquet"
-    result = run([*SMALL, "--delays", "0.32", "--set", "axis.x.b1=3", "--set", "axis.x.b2=3",
-                  "-o", str(out)])
+    result = run(
+        [*SMALL, "--delays", "0.32", "--set", "axis.x.b1=3", "--set", "axis.x.b2=3", "-o", str(out)]
+    )
     assert result.exit_code == 3
     line = result.output.strip()
     assert "\n" not in line and "Traceback" not in line
@@ -70,9 +77,10 @@ def test_unstable_dyad_exits_3_with_what_to_change(tmp_path: Path):
 
 def test_config_file_then_set_then_options(tmp_path: Path):
     path = tmp_path / "lab.toml"
-    path.write_text('seed = 5\n[protocol]\nrepeats = 4\n[axis.y]\nb1 = 30.0\nb2 = 30.0\n')
-    c = config_from_options(config=str(path), set_values=("axis.y.b1=40", "protocol.repeats=6"),
-                            repeats=2)
+    path.write_text("seed = 5\n[protocol]\nrepeats = 4\n[axis.y]\nb1 = 30.0\nb2 = 30.0\n")
+    c = config_from_options(
+        config=str(path), set_values=("axis.y.b1=40", "protocol.repeats=6"), repeats=2
+    )
     assert c.seed == 5 and c.axis["y"].b1 == 40.0 and c.axis["y"].b2 == 30.0
     assert c.protocol.repeats == 2
     assert config_from_options() == config_from_options(seed=None, ideal=None)
@@ -116,20 +124,40 @@ def test_emit_logs_writes_logs_next_to_the_trials(tmp_path: Path):
 def test_console_script_end_to_end(tmp_path: Path):
     out = tmp_path / "t.parquet"
     exe = Path(sys.executable).parent / "dsest"
-    done = subprocess.run([str(exe), "ingest", "synth", *SMALL, "-o", str(out)],
-                          capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [str(exe), "ingest", "synth", *SMALL, "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr
     assert "synth: 4/4 trials" in done.stderr
-    bad = subprocess.run([str(exe), "ingest", "synth", "--set", "axis.x.m1=0", "-o",
-                          str(tmp_path / "u.parquet")], capture_output=True, text=True,
-                         timeout=120)
+    bad = subprocess.run(
+        [str(exe), "ingest", "synth", "--set", "axis.x.m1=0", "-o", str(tmp_path / "u.parquet")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert bad.returncode == 2 and bad.stderr.strip().startswith("error: axis.x.m1")
 
 
 def test_help_lists_every_synth_option():
     result = CliRunner().invoke(cli, ["ingest", "synth", "--help"])
     assert result.exit_code == 0
-    for option in ("--config", "--axes", "--k0", "--delays", "--repeats", "--duration",
-                   "--rate", "--seed", "--ideal", "--set", "--emit-logs", "--log-format",
-                   "--jobs", "-o"):
+    for option in (
+        "--config",
+        "--axes",
+        "--k0",
+        "--delays",
+        "--repeats",
+        "--duration",
+        "--rate",
+        "--seed",
+        "--ideal",
+        "--set",
+        "--emit-logs",
+        "--log-format",
+        "--jobs",
+        "-o",
+    ):
         assert option in result.output

@@ -19,8 +19,12 @@ def test_preset_is_the_paper_protocol():
     assert c.protocol.delays_s == (0.0, 0.08, 0.16, 0.32)
     assert c.protocol.repeats == 10
     assert (c.duration_s, c.sample_rate_hz, c.n_samples) == (60.0, 1000.0, 60000)
-    assert (c.coupling.k, c.expert.kc, c.expert.amplitude_m, c.expert.omega_rad_s) == \
-        (200.0, 120.0, 0.05, 0.518)
+    assert (c.coupling.k, c.expert.kc, c.expert.amplitude_m, c.expert.omega_rad_s) == (
+        200.0,
+        120.0,
+        0.05,
+        0.518,
+    )
     # the Y axis is the heavier one
     assert c.axis["y"].m1 > c.axis["x"].m1 and c.axis["y"].m2 > c.axis["x"].m2
     assert c.substeps == 1 and c.step_s == 1e-3
@@ -49,47 +53,52 @@ force_sd = 0.0
     assert c.noise.force_sd == 0.0 and c.noise.k0_spread == hman().noise.k0_spread
 
 
-@pytest.mark.parametrize("data,key", [
-    ({"axis": {"y": {"m1": -1.0}}}, "axis.y.m1"),
-    ({"axis": {"x": {"m2": 0}}}, "axis.x.m2"),
-    ({"sample_rate_hz": 0}, "sample_rate_hz"),
-    ({"duration_s": -5}, "duration_s"),
-    ({"protocol": {"delays_s": [0.0, 40.0]}}, "protocol.delays_s"),
-    ({"protocol": {"k0": [0.0]}}, "protocol.k0"),
-    ({"protocol": {"k0": [60.0, 60.0]}}, "protocol.k0"),
-    ({"protocol": {"axes": ["z"]}}, "protocol.axes"),
-    ({"protocol": {"repeats": 0}}, "protocol.repeats"),
-    ({"coupling": {"k": -200.0}}, "coupling.k"),
-    ({"axis": {"y": {"coulomb2": -0.1}}}, "axis.y.coulomb2"),
-    ({"noise": {"force_sd": -1}}, "noise.force_sd"),
-    ({"network": {"jitter_sd_s": -0.01}}, "network.jitter_sd_s"),
-    ({"network": {"jitter_sd_s": [0.01, 0.01]}}, "network.jitter_sd_s"),
-    ({"network": {"loss_rate": 1.0}}, "network.loss_rate"),
-    ({"network": {"loss_rate": 0.9, "loss_model": "gilbert-elliott", "burst_length": 1}},
-     "network.loss_rate"),
-    ({"network": {"jitter": "lognormal"}}, "network.jitter"),
-    ({"network": {"jitter_shape": 0}}, "network.jitter_shape"),
-    ({"network": {"loss_model": "bursty"}}, "network.loss_model"),
-    ({"network": {"burst_length": 0.5}}, "network.burst_length"),
-    ({"network": {"out_of_order": "oldest"}}, "network.out_of_order"),
-    ({"network": {"packet_period_s": 0.0015}}, "network.packet_period_s"),
-    ({"network": {"delay_12_s": [0.1]}}, "network.delay_12_s"),
-    ({"network": {"delay_12_s": [-0.1], "delay_21_s": [0.1]}}, "network.delay_12_s"),
-    ({"network": {"delay_12_s": [40.0], "delay_21_s": [40.0]}}, "network.delay_12_s"),
-    ({"network": {"observers": ["echo", "mirror"]}}, "network.observers"),
-    ({"network": {"observers": []}}, "network.observers"),
-    ({"protocol": {"k0": ["60>0@30"]}}, "protocol.k0"),
-    ({"protocol": {"k0": ["60>120@"]}}, "protocol.k0"),
-    ({"solver": {"max_step_s": 0.0}}, "solver.max_step_s"),
-    ({"seed": -1}, "seed"),
-    ({"ideal": "yes"}, "ideal"),
-    ({"protocol": {"repeats": 2.5}}, "protocol.repeats"),
-    ({"expert": {"kc": "120"}}, "expert.kc"),
-    ({"colour": 1}, "colour"),
-    ({"axis": {"x": {"mass": 1}}}, "axis.x.mass"),
-    ({"axis": {"w": {"m1": 1}}}, "axis.w"),
-    ({"protocol": 3}, "protocol"),
-])
+@pytest.mark.parametrize(
+    "data,key",
+    [
+        ({"axis": {"y": {"m1": -1.0}}}, "axis.y.m1"),
+        ({"axis": {"x": {"m2": 0}}}, "axis.x.m2"),
+        ({"sample_rate_hz": 0}, "sample_rate_hz"),
+        ({"duration_s": -5}, "duration_s"),
+        ({"protocol": {"delays_s": [0.0, 40.0]}}, "protocol.delays_s"),
+        ({"protocol": {"k0": [0.0]}}, "protocol.k0"),
+        ({"protocol": {"k0": [60.0, 60.0]}}, "protocol.k0"),
+        ({"protocol": {"axes": ["z"]}}, "protocol.axes"),
+        ({"protocol": {"repeats": 0}}, "protocol.repeats"),
+        ({"coupling": {"k": -200.0}}, "coupling.k"),
+        ({"axis": {"y": {"coulomb2": -0.1}}}, "axis.y.coulomb2"),
+        ({"noise": {"force_sd": -1}}, "noise.force_sd"),
+        ({"network": {"jitter_sd_s": -0.01}}, "network.jitter_sd_s"),
+        ({"network": {"jitter_sd_s": [0.01, 0.01]}}, "network.jitter_sd_s"),
+        ({"network": {"loss_rate": 1.0}}, "network.loss_rate"),
+        (
+            {"network": {"loss_rate": 0.9, "loss_model": "gilbert-elliott", "burst_length": 1}},
+            "network.loss_rate",
+        ),
+        ({"network": {"jitter": "lognormal"}}, "network.jitter"),
+        ({"network": {"jitter_shape": 0}}, "network.jitter_shape"),
+        ({"network": {"loss_model": "bursty"}}, "network.loss_model"),
+        ({"network": {"burst_length": 0.5}}, "network.burst_length"),
+        ({"network": {"out_of_order": "oldest"}}, "network.out_of_order"),
+        ({"network": {"packet_period_s": 0.0015}}, "network.packet_period_s"),
+        ({"network": {"delay_12_s": [0.1]}}, "network.delay_12_s"),
+        ({"network": {"delay_12_s": [-0.1], "delay_21_s": [0.1]}}, "network.delay_12_s"),
+        ({"network": {"delay_12_s": [40.0], "delay_21_s": [40.0]}}, "network.delay_12_s"),
+        ({"network": {"observers": ["echo", "mirror"]}}, "network.observers"),
+        ({"network": {"observers": []}}, "network.observers"),
+        ({"protocol": {"k0": ["60>0@30"]}}, "protocol.k0"),
+        ({"protocol": {"k0": ["60>120@"]}}, "protocol.k0"),
+        ({"solver": {"max_step_s": 0.0}}, "solver.max_step_s"),
+        ({"seed": -1}, "seed"),
+        ({"ideal": "yes"}, "ideal"),
+        ({"protocol": {"repeats": 2.5}}, "protocol.repeats"),
+        ({"expert": {"kc": "120"}}, "expert.kc"),
+        ({"colour": 1}, "colour"),
+        ({"axis": {"x": {"mass": 1}}}, "axis.x.mass"),
+        ({"axis": {"w": {"m1": 1}}}, "axis.w"),
+        ({"protocol": 3}, "protocol"),
+    ],
+)
 def test_invalid_values_name_their_key(data, key):
     with pytest.raises(ConfigError) as info:
         validate(merge(hman(), data))
@@ -120,6 +129,7 @@ def test_to_dict_round_trips_and_is_complete():
     assert from_dict(data) == validate(c)
     # every leaf is plain TOML-able data
     import json
+
     json.dumps(data)
 
 
@@ -127,8 +137,13 @@ def test_ideal_turns_off_every_noise_friction_and_spread():
     c = merge(hman(), {"ideal": True}).effective()
     assert all(a.coulomb1 == 0 and a.coulomb2 == 0 for a in c.axis.values())
     n = c.noise
-    assert (n.force_sd, n.position_sd, n.encoder_resolution_m, n.k0_spread,
-            n.friction_spread) == (0, 0, 0, 0, 0)
+    assert (n.force_sd, n.position_sd, n.encoder_resolution_m, n.k0_spread, n.friction_spread) == (
+        0,
+        0,
+        0,
+        0,
+        0,
+    )
     # the mechanics stay
     assert c.axis["y"].m1 == hman().axis["y"].m1 and c.axis["y"].b1 == hman().axis["y"].b1
     assert hman().effective() is not None and hman().effective().noise == hman().noise

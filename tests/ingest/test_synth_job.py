@@ -24,8 +24,15 @@ from dsest.jobs.synth import SYNTH_SCHEMA, iter_synth_trials, synth_file
 
 
 def small(**over):
-    data = {"duration_s": 4.0, "protocol": {"axes": ["x", "y"], "k0": [60.0],
-                                            "delays_s": [0.0, 0.0805, 0.16], "repeats": 2}}
+    data = {
+        "duration_s": 4.0,
+        "protocol": {
+            "axes": ["x", "y"],
+            "k0": [60.0],
+            "delays_s": [0.0, 0.0805, 0.16],
+            "repeats": 2,
+        },
+    }
     for key, value in over.items():
         data[key] = {**data.get(key, {}), **value} if isinstance(value, dict) else value
     return validate(merge(hman(), data))
@@ -104,8 +111,7 @@ def test_samples_do_not_depend_on_the_rest_of_the_protocol():
     narrow = small(seed=6, protocol={"k0": [60.0]})
     wide = small(seed=6, protocol={"k0": [60.0, 1500.0]})  # ids padded to 4 digits
     a = next(iter_synth_trials(narrow))
-    b = next(t for t in iter_synth_trials(wide)
-             if schema.trial_id_of(t) == "x-k0060-d000-r00")
+    b = next(t for t in iter_synth_trials(wide) if schema.trial_id_of(t) == "x-k0060-d000-r00")
     assert schema.trial_id_of(a) == "x-k060-d000-r00"
     assert a.drop_columns(["trial_id"]).equals(b.drop_columns(["trial_id"]))
 
@@ -135,8 +141,7 @@ def test_ideal_trials_are_the_exact_model():
         t, x1, f1, x2, f2 = (sig(table, c) for c in ("t", "x1", "f1", "x2", "f2"))
         assert np.all(sig(table, "k0_true") == k0)
         np.testing.assert_allclose(f2, -k0 * x2, rtol=0, atol=1e-15)
-        np.testing.assert_allclose(f1, 120.0 * (0.05 * np.sin(0.518 * t) - x1), rtol=0,
-                                   atol=1e-12)
+        np.testing.assert_allclose(f1, 120.0 * (0.05 * np.sin(0.518 * t) - x1), rtol=0, atol=1e-12)
         # no quantisation: positions are not on a 10 µm grid
         assert np.abs(x2 / 1e-5 - np.rint(x2 / 1e-5)).max() > 0.1
         assert abs(reference(f2, x2) - k0) < 1e-9
@@ -177,8 +182,11 @@ def test_runtime_divergence_is_an_input_error_too(monkeypatch):
     import dsest.ingest.synth.simulator as sim
 
     monkeypatch.setattr(sim, "check_stability", lambda c, s: None)
-    config = small(duration_s=60.0, axis={"x": {"b1": 2.0, "b2": 2.0}},
-                   protocol={"axes": ["x"], "delays_s": [0.32], "repeats": 1})
+    config = small(
+        duration_s=60.0,
+        axis={"x": {"b1": 2.0, "b2": 2.0}},
+        protocol={"axes": ["x"], "delays_s": [0.32], "repeats": 1},
+    )
     with pytest.raises(InputError, match="axis x.*delay 320 ms.*left"):
         list(iter_synth_trials(config))
 
@@ -194,8 +202,12 @@ def test_arrow_stream_to_stdout():
 
 def test_progress_counts_trials(tmp_path: Path):
     seen = []
-    synth_file(small(), tmp_path / "t.parquet", "x",
-               progress=lambda done, total, label="": seen.append((done, total)))
+    synth_file(
+        small(),
+        tmp_path / "t.parquet",
+        "x",
+        progress=lambda done, total, label="": seen.append((done, total)),
+    )
     assert seen[0] == (0, 12) and seen[-1] == (12, 12)
     assert [d for d, _ in seen] == list(range(13))
 

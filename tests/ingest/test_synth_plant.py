@@ -18,23 +18,27 @@ M1, B1, M2, B2, K, KC, A, W = 1.5, 20.0, 2.0, 24.0, 200.0, 120.0, 0.05, 0.518
 
 
 def params(n: int = 1, k0=60.0, coulomb: float = 0.0, **over) -> DyadParams:
-    values = dict(m1=M1, b1=B1, m2=M2, b2=B2, coulomb1=coulomb, coulomb2=coulomb, k=K, kc=KC,
-                  amplitude=A)
+    values = dict(
+        m1=M1, b1=B1, m2=M2, b2=B2, coulomb1=coulomb, coulomb2=coulomb, k=K, kc=KC, amplitude=A
+    )
     values.update(over)
-    arrays = {key: np.broadcast_to(np.asarray(v, dtype=float), (n,)).copy()
-              for key, v in values.items()}
+    arrays = {
+        key: np.broadcast_to(np.asarray(v, dtype=float), (n,)).copy() for key, v in values.items()
+    }
     k0 = np.full(n, float(k0)) if np.ndim(k0) == 0 else np.asarray(k0, dtype=float)
     return DyadParams(omega=W, k0=k0, **arrays)
 
 
 def closed_form(t: np.ndarray, k0: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact x1, x2 at times t for δ = 0: particular (phasor) + homogeneous (eigen) solution."""
-    a = np.array([
-        [0.0, 1.0, 0.0, 0.0],
-        [-(K + KC) / M1, -B1 / M1, K / M1, 0.0],
-        [0.0, 0.0, 0.0, 1.0],
-        [K / M2, 0.0, -(K + k0) / M2, -B2 / M2],
-    ])
+    a = np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [-(K + KC) / M1, -B1 / M1, K / M1, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+            [K / M2, 0.0, -(K + k0) / M2, -B2 / M2],
+        ]
+    )
     b = np.array([0.0, KC * A / M1, 0.0, 0.0])  # input sin(W t)
     # particular: z_p = Im(Z exp(iWt)), (iW - a) Z = b
     z = np.linalg.solve(1j * W * np.eye(4) - a, b)
@@ -72,13 +76,16 @@ def method_of_steps(t: np.ndarray, k0, d12: float, d21: float, duration: float):
     out1 = np.full(t.shape, np.nan)
     out2 = np.full(t.shape, np.nan)
     for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+
         def rhs(s, y):
             x1, v1, x2, v2 = y
             a1 = (K * (past(s - d21, 2) - x1) + KC * (A * np.sin(W * s) - x1) - B1 * v1) / M1
             a2 = (K * (past(s - d12, 0) - x2) - k0f(s) * x2 - B2 * v2) / M2
             return [v1, a1, v2, a2]
-        sol = solve_ivp(rhs, (lo, hi), z, method="DOP853", rtol=1e-12, atol=1e-15,
-                        dense_output=True)
+
+        sol = solve_ivp(
+            rhs, (lo, hi), z, method="DOP853", rtol=1e-12, atol=1e-15, dense_output=True
+        )
         assert sol.success
         pieces.append((lo, hi, sol))
         inside = (t >= lo) & (t <= hi)
@@ -89,12 +96,12 @@ def method_of_steps(t: np.ndarray, k0, d12: float, d21: float, duration: float):
     return out1, out2
 
 
-def stepped(delay12: float, delay21: float, step: float, duration: float, record: float,
-            k0=60.0):
+def stepped(delay12: float, delay21: float, step: float, duration: float, record: float, k0=60.0):
     n = int(round(duration / step))
     r = int(round(record / step))
-    tr = simulate(params(k0=k0), DelayPlan(np.array([delay12]), np.array([delay21])),
-                  step, n, record_every=r)
+    tr = simulate(
+        params(k0=k0), DelayPlan(np.array([delay12]), np.array([delay21])), step, n, record_every=r
+    )
     return tr.x1(0), tr.x2(0)
 
 
@@ -110,6 +117,7 @@ def refs():
             t = np.arange(0.0, DURATION + 1e-9, 0.004)
             cache[(d12, d21)] = (t, *method_of_steps(t, 60.0, d12, d21, DURATION))
         return cache[(d12, d21)]
+
     return get
 
 
@@ -169,8 +177,7 @@ def _schedule_case(k0f, breaks=()):
     h, duration = 1e-3, 6.0
     n = int(round(duration / h))
     schedule = np.array([k0f(j * h) for j in range(n)])[:, None]
-    tr = simulate(params(k0=schedule), DelayPlan.symmetric(np.array([0.1])), h, n,
-                  record_every=4)
+    tr = simulate(params(k0=schedule), DelayPlan.symmetric(np.array([0.1])), h, n, record_every=4)
     k0f.breaks = list(breaks)
     t = np.arange(0.0, duration + 1e-9, 0.004)
     r1, r2 = method_of_steps(t, k0f, 0.1, 0.1, duration)
@@ -180,6 +187,7 @@ def _schedule_case(k0f, breaks=()):
 def test_smooth_k0_schedule_matches_the_reference_within_1e_6_m():
     def ramp(s):  # 60 -> 120 N/m over about a second around t = 3 s
         return 90.0 + 30.0 * np.tanh((s - 3.0) / 0.3)
+
     assert _schedule_case(ramp) < 1e-6
 
 
@@ -188,13 +196,15 @@ def test_step_in_k0_is_first_order_at_the_jump_and_bounded():
     # value over the whole interval, a local O(h) error that the damping absorbs.
     def step(s):
         return 60.0 if s < 3.0 else 120.0
+
     assert _schedule_case(step, breaks=[3.0]) < 5e-5
 
 
 def test_constant_schedule_equals_the_scalar_stiffness():
     n = 6000
-    constant = simulate(params(k0=np.full((n, 1), 60.0)), DelayPlan.symmetric(np.array([0.1])),
-                        1e-3, n)
+    constant = simulate(
+        params(k0=np.full((n, 1), 60.0)), DelayPlan.symmetric(np.array([0.1])), 1e-3, n
+    )
     scalar = simulate(params(k0=60.0), DelayPlan.symmetric(np.array([0.1])), 1e-3, n)
     np.testing.assert_allclose(constant.x, scalar.x, rtol=0, atol=1e-15)
 
@@ -204,8 +214,9 @@ def test_a_trial_does_not_depend_on_its_batch():
     p = params(n=4, k0=[60.0, 120.0, 60.0, 120.0], coulomb=0.1)
     together = simulate(p, DelayPlan.symmetric(delays), 1e-3, 5000)
     for i in range(4):
-        alone = simulate(params(k0=[p.k0[i]], coulomb=0.1),
-                         DelayPlan.symmetric(delays[i:i + 1]), 1e-3, 5000)
+        alone = simulate(
+            params(k0=[p.k0[i]], coulomb=0.1), DelayPlan.symmetric(delays[i : i + 1]), 1e-3, 5000
+        )
         assert np.array_equal(alone.x1(0), together.x1(i))
         assert np.array_equal(alone.x2(0), together.x2(i))
 
@@ -260,15 +271,15 @@ def test_unstable_dyad_raises_divergence_not_inf():
     # m = 3 kg, b = 5 N·s/m at 160 ms: far below the ~20 N·s/m this needs
     p = params(m1=3.0, m2=3.0, b1=5.0, b2=5.0)
     with pytest.raises(Divergence) as info:
-        simulate(p, DelayPlan.symmetric(np.array([0.16])), 1e-3, 200_000,
-                 divergence_limit_m=1.0)
+        simulate(p, DelayPlan.symmetric(np.array([0.16])), 1e-3, 200_000, divergence_limit_m=1.0)
     assert list(info.value.trials) == [0]
     assert info.value.time_s < 200.0
 
 
 def test_divergence_names_only_the_unstable_trials():
-    p = params(n=3, m1=[3.0, 3.0, 3.0], m2=[3.0, 3.0, 3.0], b1=[5.0, 30.0, 30.0],
-               b2=[5.0, 30.0, 30.0])
+    p = params(
+        n=3, m1=[3.0, 3.0, 3.0], m2=[3.0, 3.0, 3.0], b1=[5.0, 30.0, 30.0], b2=[5.0, 30.0, 30.0]
+    )
     with pytest.raises(Divergence) as info:
         simulate(p, DelayPlan.symmetric(np.array([0.16, 0.16, 0.0])), 1e-3, 200_000)
     assert list(info.value.trials) == [0]
@@ -278,5 +289,4 @@ def test_inputs_are_checked():
     with pytest.raises(ValueError):
         simulate(params(), DelayPlan.symmetric(np.array([0.0])), 1e-3, 10, record_every=0)
     with pytest.raises(ValueError):
-        simulate(params(k0=np.full((5, 1), 60.0)), DelayPlan.symmetric(np.array([0.0])),
-                 1e-3, 10)
+        simulate(params(k0=np.full((5, 1), 60.0)), DelayPlan.symmetric(np.array([0.0])), 1e-3, 10)

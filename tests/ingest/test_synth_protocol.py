@@ -21,14 +21,25 @@ def test_paper_protocol_has_160_sorted_unique_trials():
     # sorted ids are also numeric order within an axis
     x = [s for s in specs if s.axis == "x"]
     assert [(s.k0_nominal, s.delay_s, s.repeat) for s in x] == sorted(
-        (s.k0_nominal, s.delay_s, s.repeat) for s in x)
+        (s.k0_nominal, s.delay_s, s.repeat) for s in x
+    )
 
 
 def test_ids_are_readable_and_handle_fractions_and_widths():
     assert trial_id("y", 60.0, 0.08, 3) == "y-k060-d080-r03"
     assert trial_id("x", 60.5, 0.0805, 0) == "x-k060.5-d080.5-r00"
-    c = merge(hman(), {"protocol": {"k0": [5.0, 1500.0], "delays_s": [0.0, 1.5],
-                                    "repeats": 120, "axes": ["x"]}, "duration_s": 10.0})
+    c = merge(
+        hman(),
+        {
+            "protocol": {
+                "k0": [5.0, 1500.0],
+                "delays_s": [0.0, 1.5],
+                "repeats": 120,
+                "axes": ["x"],
+            },
+            "duration_s": 10.0,
+        },
+    )
     ids = [s.trial_id for s in trial_specs(c)]
     assert "x-k0005-d0000-r000" in ids and "x-k1500-d1500-r119" in ids
     assert ids == sorted(ids)
@@ -46,8 +57,9 @@ def test_streams_depend_only_on_seed_and_trial_id():
 
 def test_repeats_realise_different_stiffness_and_friction():
     c = hman()
-    specs = [s for s in trial_specs(c) if s.axis == "y" and s.k0_nominal == 60.0
-             and s.delay_s == 0.0]
+    specs = [
+        s for s in trial_specs(c) if s.axis == "y" and s.k0_nominal == 60.0 and s.delay_s == 0.0
+    ]
     draws = [realise(c, s) for s in specs]
     k0 = np.array([d.k0_true for d in draws])
     fc = np.array([d.coulomb2 for d in draws])
@@ -59,14 +71,16 @@ def test_repeats_realise_different_stiffness_and_friction():
 
 def test_realised_values_do_not_depend_on_the_rest_of_the_protocol():
     full = hman()
-    small = merge(full, {"protocol": {"axes": ["y"], "k0": [60.0], "delays_s": [0.32],
-                                      "repeats": 3}})
+    small = merge(
+        full, {"protocol": {"axes": ["y"], "k0": [60.0], "delays_s": [0.32], "repeats": 3}}
+    )
     spec_small = trial_specs(small)[2]
     spec_full = next(s for s in trial_specs(full) if s.trial_id == spec_small.trial_id)
     assert realise(small, spec_small) == realise(full, spec_full)
     # a protocol whose ids are padded wider still draws the same for the same trial
-    wide = merge(full, {"protocol": {"axes": ["y"], "k0": [60.0, 1500.0],
-                                     "delays_s": [0.32], "repeats": 3}})
+    wide = merge(
+        full, {"protocol": {"axes": ["y"], "k0": [60.0, 1500.0], "delays_s": [0.32], "repeats": 3}}
+    )
     spec_wide = next(s for s in trial_specs(wide) if s.k0_nominal == 60.0 and s.repeat == 2)
     assert spec_wide.trial_id != spec_small.trial_id
     assert realise(wide, spec_wide) == realise(small, spec_small)

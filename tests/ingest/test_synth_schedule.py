@@ -21,8 +21,24 @@ def _np(table, name):
 
 def test_step_schedule_file_and_track_settles(tmp_path):
     trials = tmp_path / "s.parquet"
-    r = CliRunner().invoke(cli, ["ingest", "synth", "--k0", "60>120@30", "--delays", "0.16",
-                                 "--axes", "x", "--repeats", "1", "-q", "-o", str(trials)])
+    r = CliRunner().invoke(
+        cli,
+        [
+            "ingest",
+            "synth",
+            "--k0",
+            "60>120@30",
+            "--delays",
+            "0.16",
+            "--axes",
+            "x",
+            "--repeats",
+            "1",
+            "-q",
+            "-o",
+            str(trials),
+        ],
+    )
     assert r.exit_code == 0, r.output
     table = tableio.open_source(trials).read_all()
     assert set(table["trial_id"].to_pylist()) == {"x-k060to120at30-d160-r00"}
@@ -34,8 +50,9 @@ def test_step_schedule_file_and_track_settles(tmp_path):
     np.testing.assert_array_equal(k0[t < 30.0], 60.0 * scale)
     np.testing.assert_array_equal(k0[t >= 30.0], 120.0 * scale)
     tracks = tmp_path / "tracks.parquet"
-    r = CliRunner().invoke(cli, ["track", str(trials), "--methods", "nwls", "-q",
-                                 "-o", str(tracks)])
+    r = CliRunner().invoke(
+        cli, ["track", str(trials), "--methods", "nwls", "-q", "-o", str(tracks)]
+    )
     assert r.exit_code == 0, r.output
     track = tableio.open_source(tracks).read_all()
     track = track.filter(pc.equal(track["method"], "nwls"))
@@ -45,18 +62,23 @@ def test_step_schedule_file_and_track_settles(tmp_path):
 
 
 def test_schedule_drives_the_novice_force_and_constant_trials_are_unchanged():
-    cfg = config_from_options(axes="x", k0="60,60>120@1:2", delays="0.08", repeats=1,
-                              duration=3.0, ideal=True)
+    cfg = config_from_options(
+        axes="x", k0="60,60>120@1:2", delays="0.08", repeats=1, duration=3.0, ideal=True
+    )
     const, ramp = list(iter_synth_trials(cfg))
     assert ramp["trial_id"][0].as_py() == "x-k060to120at1-2-d080-r00"
     assert const["k0_schedule"].null_count == const.num_rows
     t = _np(ramp, "t")
-    np.testing.assert_allclose(_np(ramp, "k0_true"), np.interp(t, [1, 2], [60, 120]),
-                               rtol=1e-12)
+    np.testing.assert_allclose(_np(ramp, "k0_true"), np.interp(t, [1, 2], [60, 120]), rtol=1e-12)
     np.testing.assert_array_equal(_np(ramp, "f2"), -_np(ramp, "k0_true") * _np(ramp, "x2"))
     # a constant trial stepped in a batch with a schedule is bit for bit the one run alone
-    alone = list(iter_synth_trials(config_from_options(axes="x", k0="60", delays="0.08",
-                                                        repeats=1, duration=3.0, ideal=True)))[0]
+    alone = list(
+        iter_synth_trials(
+            config_from_options(
+                axes="x", k0="60", delays="0.08", repeats=1, duration=3.0, ideal=True
+            )
+        )
+    )[0]
     for name in ("x1", "f1", "x2_hat", "x1_tilde", "x2", "f2", "k0_true"):
         np.testing.assert_array_equal(_np(const, name), _np(alone, name))
     # and the ramp moved the plant: the trajectories part once k0 changes
@@ -66,8 +88,22 @@ def test_schedule_drives_the_novice_force_and_constant_trials_are_unchanged():
 
 def test_every_level_of_a_schedule_is_checked_for_stability(tmp_path):
     # With b = 12 N·s/m at 320 ms the dyad is stable at k0 = 300 N/m, unstable at 60.
-    args = ["ingest", "synth", "--axes", "x", "--delays", "0.32", "--repeats", "1",
-            "--duration", "2", "--set", "axis.x.b1=12", "--set", "axis.x.b2=12"]
+    args = [
+        "ingest",
+        "synth",
+        "--axes",
+        "x",
+        "--delays",
+        "0.32",
+        "--repeats",
+        "1",
+        "--duration",
+        "2",
+        "--set",
+        "axis.x.b1=12",
+        "--set",
+        "axis.x.b2=12",
+    ]
     ok = CliRunner().invoke(cli, [*args, "--k0", "300", "-q", "-o", str(tmp_path / "a.parquet")])
     assert ok.exit_code == 0, ok.output
     out = tmp_path / "b.parquet"

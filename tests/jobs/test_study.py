@@ -39,8 +39,10 @@ def ipc_bytes(table: pa.Table) -> bytes:
 
 def partitions(out) -> dict[str, bytes]:
     """Every results partition under ``out`` (relative path -> its bits)."""
-    return {p.relative_to(out).as_posix(): ipc_bytes(pq.read_table(p))
-            for p in sorted(out.rglob("*.parquet"))}
+    return {
+        p.relative_to(out).as_posix(): ipc_bytes(pq.read_table(p))
+        for p in sorted(out.rglob("*.parquet"))
+    }
 
 
 def single_file_results(trials, tmp_path) -> pa.Table:
@@ -59,20 +61,21 @@ def big_study(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def cluster():
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as c:
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as c:
         yield c
 
 
 @pytest.mark.slow
-def test_200_sessions_local_and_dask_are_identical_and_incremental(big_study, cluster,
-                                                                   tmp_path):
+def test_200_sessions_local_and_dask_are_identical_and_incremental(big_study, cluster, tmp_path):
     assert len(list(big_study.rglob("*.parquet"))) == 200
     local = estimate_study(big_study, tmp_path / "local", CONFIG, COMMAND, EngineSpec(jobs=2))
     assert (local.files, local.estimated, local.skipped, local.trials) == (200, 200, 0, 400)
     address = cluster.scheduler_address.replace("tcp://", "dask://")
-    dask = estimate_study(big_study, tmp_path / "dask", CONFIG, COMMAND,
-                          EngineSpec(scheduler=address))
+    dask = estimate_study(
+        big_study, tmp_path / "dask", CONFIG, COMMAND, EngineSpec(scheduler=address)
+    )
     assert (dask.estimated, dask.trials) == (200, 400)
     by_local, by_dask = partitions(tmp_path / "local"), partitions(tmp_path / "dask")
     assert len(by_local) == 200 and by_local == by_dask  # bit for bit
@@ -85,7 +88,8 @@ def test_200_sessions_local_and_dask_are_identical_and_incremental(big_study, cl
         assert set(part.column("subject").to_pylist()) == {f"S{subject:02d}"}
         assert set(part.column("session").to_pylist()) == {session}
         assert ipc_bytes(part.drop_columns(KEYS)) == ipc_bytes(
-            single_file_results(trials, tmp_path))
+            single_file_results(trials, tmp_path)
+        )
 
     # One more session: only it is estimated.
     write_session(big_study, 21, 1)
@@ -93,8 +97,10 @@ def test_200_sessions_local_and_dask_are_identical_and_incremental(big_study, cl
     again = estimate_study(big_study, tmp_path / "local", CONFIG, COMMAND, EngineSpec(jobs=2))
     seconds = time.perf_counter() - start
     assert (again.files, again.estimated, again.skipped) == (201, 1, 200)
-    print(f"\nadding one session to 200: {seconds:.2f} s for the rerun "
-          f"(first batch {local.seconds:.2f} s, dask {dask.seconds:.2f} s)")
+    print(
+        f"\nadding one session to 200: {seconds:.2f} s for the rerun "
+        f"(first batch {local.seconds:.2f} s, dask {dask.seconds:.2f} s)"
+    )
     after = partitions(tmp_path / "local")
     assert {k: v for k, v in after.items() if k in by_local} == by_local
     assert set(after) - set(by_local) == {"subject=S21/session=1/trials.parquet"}
@@ -112,8 +118,10 @@ def _run(study, out, config=CONFIG, **kwargs):
 
 
 def _stamps(out):
-    return {p.relative_to(out).as_posix(): (os.stat(p).st_ino, os.stat(p).st_mtime_ns)
-            for p in out.rglob("*.parquet")}
+    return {
+        p.relative_to(out).as_posix(): (os.stat(p).st_ino, os.stat(p).st_mtime_ns)
+        for p in out.rglob("*.parquet")
+    }
 
 
 def test_results_dataset_layout_types_and_records(study, tmp_path):
@@ -135,16 +143,27 @@ def test_results_dataset_layout_types_and_records(study, tmp_path):
     part = out / "subject=S02" / "session=1" / "trials.parquet"
     record = read_record(part)
     assert record == {
-        "version": 1, "dsest_version": dsest.__version__, "trials": 2, "job": "estimate",
-        "input": {"path": "subject=S02/session=1/trials.parquet",
-                  "sha256": provenance.sha256_file(trials)},
-        "options": {"methods": list(CONFIG.methods), "eps_m": CONFIG.eps_m,
-                    "offsets": "start", "ci_level": CONFIG.ci_level},
-        "keys": [["subject", "string", "S02"], ["session", "int64", 1]]}
+        "version": 1,
+        "dsest_version": dsest.__version__,
+        "trials": 2,
+        "job": "estimate",
+        "input": {
+            "path": "subject=S02/session=1/trials.parquet",
+            "sha256": provenance.sha256_file(trials),
+        },
+        "options": {
+            "methods": list(CONFIG.methods),
+            "eps_m": CONFIG.eps_m,
+            "offsets": "start",
+            "ci_level": CONFIG.ci_level,
+        },
+        "keys": [["subject", "string", "S02"], ["session", "int64", 1]],
+    }
     prov = json.loads(pq.read_metadata(part).metadata[b"dsest"])
     assert prov["steps"][-1]["command"] == COMMAND
-    assert prov["steps"][-1]["inputs"] == [{"path": str(trials),
-                                            "sha256": record["input"]["sha256"]}]
+    assert prov["steps"][-1]["inputs"] == [
+        {"path": str(trials), "sha256": record["input"]["sha256"]}
+    ]
 
 
 def test_rerun_skips_what_is_up_to_date(study, tmp_path):
@@ -184,8 +203,9 @@ def test_what_changed_is_estimated_again(study, tmp_path):
     redo = _run(study, out)
     assert (redo.estimated, redo.skipped) == (2, 2)
     assert partitions(out) == now
-    assert all(_stamps(out)[k] == stamps[k] for k in stamps
-               if not k.startswith("subject=S02/session=1"))
+    assert all(
+        _stamps(out)[k] == stamps[k] for k in stamps if not k.startswith("subject=S02/session=1")
+    )
 
 
 def test_options_force_and_version_redo_everything(study, tmp_path, monkeypatch):
@@ -225,8 +245,10 @@ def test_a_bad_trial_names_file_and_trial(study, tmp_path):
     table = pq.read_table(session_path(study, 2, 2))
     f1 = table.column("f1").to_numpy().copy()
     f1[5] = float("nan")
-    pq.write_table(table.set_column(table.schema.get_field_index("f1"), "f1", pa.array(f1)),
-                   session_path(study, 2, 2))
+    pq.write_table(
+        table.set_column(table.schema.get_field_index("f1"), "f1", pa.array(f1)),
+        session_path(study, 2, 2),
+    )
     errors = []
     with pytest.raises(InputError):
         _run(study, tmp_path / "results", error=errors.append)
@@ -253,10 +275,16 @@ def test_layout_errors_come_before_any_output(tmp_path):
     assert not (tmp_path / "results").exists()
 
 
-@pytest.mark.parametrize("dest, problem", [
-    ("-", "not -"), ("file.txt", "is a file"), ("results.parquet", "not one .parquet file"),
-    ("missing/results", "does not exist"), ("study", "the study folder itself"),
-])
+@pytest.mark.parametrize(
+    "dest, problem",
+    [
+        ("-", "not -"),
+        ("file.txt", "is a file"),
+        ("results.parquet", "not one .parquet file"),
+        ("missing/results", "does not exist"),
+        ("study", "the study folder itself"),
+    ],
+)
 def test_bad_outputs_are_refused(study, tmp_path, monkeypatch, dest, problem):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "file.txt").write_text("x")
@@ -282,7 +310,9 @@ def test_glob_study(study, tmp_path):
     assert summary.files == 2
     # below the glob's root: session is the only key
     assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*.parquet")) == [
-        "session=1/trials.parquet", "session=2/trials.parquet"]
+        "session=1/trials.parquet",
+        "session=2/trials.parquet",
+    ]
     assert read_record(out / "session=1" / "trials.parquet")["keys"] == [["session", "int64", 1]]
 
 
@@ -338,17 +368,23 @@ def test_track_a_study_like_one_file(study, tmp_path):
 
 def _tree(root: Path) -> dict[str, bytes | None]:
     """Every path under ``root`` (hidden ones too) with a file's bytes."""
-    return {p.relative_to(root).as_posix(): p.read_bytes() if p.is_file() else None
-            for p in sorted(root.rglob("*"))}
+    return {
+        p.relative_to(root).as_posix(): p.read_bytes() if p.is_file() else None
+        for p in sorted(root.rglob("*"))
+    }
 
 
 def test_results_inside_the_study_or_the_study_inside_the_results_is_refused(study, tmp_path):
     """Refused before any work (exit 2): results inside the study (here S01's sessions would
     be skipped, and the results read as the study's), or the study inside the results."""
     before = _tree(tmp_path)
-    cases = [(study, study / "subject=S01"), (study, study / "results"),
-             (study / "subject=S01", study), (str(study / "**" / "*.parquet"), study / "res"),
-             (str(study / "subject=S01" / "*" / "*.parquet"), study)]
+    cases = [
+        (study, study / "subject=S01"),
+        (study, study / "results"),
+        (study / "subject=S01", study),
+        (str(study / "**" / "*.parquet"), study / "res"),
+        (str(study / "subject=S01" / "*" / "*.parquet"), study),
+    ]
     for source, out in cases:
         with pytest.raises(ConfigError, match="inside") as refused:
             _run(source, out)
@@ -380,8 +416,12 @@ def test_a_file_at_a_results_path_that_is_not_a_partition_is_refused(study, tmp_
 def test_dead_runs_temporaries_beside_up_to_date_partitions_are_removed(study, tmp_path):
     out = tmp_path / "results"
     _run(study, out)
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                          capture_output=True, text=True, check=True).stdout.strip()
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
     stale = out / "subject=S01" / "session=1" / f".trials.parquet.{dead}.0123abcd.tmp"
     stale.write_bytes(b"half a partition")
     again = _run(study, out)

@@ -48,9 +48,12 @@ def contents(path) -> dict:
     for step in prov["steps"]:
         step["created_utc"] = "-"
     kv[b"dsest"] = json.dumps(prov, sort_keys=True).encode()
-    return {"table": ipc_bytes(pq.read_table(path)), "metadata": kv,
-            "row_groups": [meta.row_group(i).num_rows for i in range(meta.num_row_groups)],
-            "schema": pq.read_schema(path).remove_metadata()}
+    return {
+        "table": ipc_bytes(pq.read_table(path)),
+        "metadata": kv,
+        "row_groups": [meta.row_group(i).num_rows for i in range(meta.num_row_groups)],
+        "schema": pq.read_schema(path).remove_metadata(),
+    }
 
 
 def outputs(out) -> dict[str, dict]:
@@ -62,8 +65,10 @@ def test_the_rule_whole_trials_in_groups_of_about_equal_size(tmp_path):
         path = tmp_path / f"f{trials}-{row_group_trials}.parquet"
         tables = long_session_trials(trials, n=20)
         if row_group_trials > 1:  # several trials in a row group: kept whole
-            tables = [pa.concat_tables(tables[i:i + row_group_trials])
-                      for i in range(0, trials, row_group_trials)]
+            tables = [
+                pa.concat_tables(tables[i : i + row_group_trials])
+                for i in range(0, trials, row_group_trials)
+            ]
         write_trials(path, tables)
         got = trial_groups(path, per_task)
         return None if got is None else [(g.start, g.stop) for g in got]
@@ -100,8 +105,7 @@ def test_the_default_rule_splits_by_samples(tmp_path, monkeypatch):
     monkeypatch.setattr("dsest.jobs.study_split.SAMPLES_PER_TASK", 199)
     assert [(g.start, g.stop) for g in trial_groups(path)] == [(0, 5), (5, 10)]
     monkeypatch.setattr("dsest.jobs.study_split.SAMPLES_PER_TASK", 60)  # 4 groups of 2-3 trials
-    assert [(g.start, g.stop) for g in trial_groups(path)] == [(0, 3), (3, 6), (6, 8),
-                                                                (8, 10)]
+    assert [(g.start, g.stop) for g in trial_groups(path)] == [(0, 3), (3, 6), (6, 8), (8, 10)]
     monkeypatch.setattr("dsest.jobs.study_split.SAMPLES_PER_TASK", 1)  # never below one trial
     assert len(trial_groups(path)) == 10
     single = tmp_path / "one.parquet"
@@ -111,8 +115,9 @@ def test_the_default_rule_splits_by_samples(tmp_path, monkeypatch):
 
 @pytest.fixture(scope="module")
 def cluster():
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as c:
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as c:
         yield c
 
 
@@ -123,10 +128,12 @@ def test_split_is_the_unsplit_partition_on_every_engine(study, tmp_path, cluster
     assert any("outlier" in f for f in flags)  # flagged over the whole file, not a group
     assert reference[BIG]["row_groups"] == [len(CONFIG.methods) * 20]
     address = cluster.scheduler_address.replace("tcp://", "dask://")
-    for name, spec in [("inline", EngineSpec()), ("jobs2", EngineSpec(jobs=2)),
-                       ("dask", EngineSpec(scheduler=address))]:
-        summary = estimate_study(study, tmp_path / name, CONFIG, COMMAND, spec,
-                                 trials_per_task=6)
+    for name, spec in [
+        ("inline", EngineSpec()),
+        ("jobs2", EngineSpec(jobs=2)),
+        ("dask", EngineSpec(scheduler=address)),
+    ]:
+        summary = estimate_study(study, tmp_path / name, CONFIG, COMMAND, spec, trials_per_task=6)
         assert (summary.files, summary.estimated, summary.trials) == (2, 2, whole.trials)
         assert outputs(tmp_path / name) == reference, name
     assert read_record(tmp_path / "dask" / BIG)["trials"] == 20
@@ -154,12 +161,15 @@ def test_a_split_file_is_hashed_once(study, tmp_path, monkeypatch):
     monkeypatch.setattr(pinnedfile, "_DIGESTS", {})
     groups = []
     real_group = study_worker.estimate_group
-    monkeypatch.setattr(study_worker, "estimate_group",
-                        lambda g: groups.append(g.part) or real_group(g))
+    monkeypatch.setattr(
+        study_worker, "estimate_group", lambda g: groups.append(g.part) or real_group(g)
+    )
     estimate_study(study, tmp_path / "results", CONFIG, COMMAND, trials_per_task=4)
     assert groups == [0, 1, 2, 3, 4]  # the big file in 5 tasks, the small one whole
     assert sorted(os.path.basename(os.path.dirname(c)) for c in calls) == [
-        "session=1", "session=2"]  # one SHA-256 per file
+        "session=1",
+        "session=2",
+    ]  # one SHA-256 per file
     record = read_record(tmp_path / "results" / BIG)
     from dsest import provenance
 
@@ -196,8 +206,9 @@ def test_a_file_changed_between_groups_fails_alone(study, tmp_path, monkeypatch,
     _rewrite_after(monkeypatch, study, part)
     errors = []
     with pytest.raises(InputError, match="1 of 2 input files failed"):
-        estimate_study(study, out, CONFIG, COMMAND, force=True, error=errors.append,
-                       trials_per_task=4)
+        estimate_study(
+            study, out, CONFIG, COMMAND, force=True, error=errors.append, trials_per_task=4
+        )
     (line,) = errors
     assert line.startswith(f"{study / BIG}: the file was modified while dsest was reading it")
     assert (out / BIG).read_bytes() == kept  # the old partition, of the old version, stays
@@ -211,8 +222,7 @@ def test_a_bad_trial_in_one_group_fails_the_file_only(study, tmp_path):
     tables = long_session_trials(20)
     f1 = tables[17].column("f1").to_numpy().copy()
     f1[3] = float("nan")
-    tables[17] = tables[17].set_column(tables[17].schema.get_field_index("f1"), "f1",
-                                       pa.array(f1))
+    tables[17] = tables[17].set_column(tables[17].schema.get_field_index("f1"), "f1", pa.array(f1))
     write_trials(study / BIG, tables)
     errors = []
     out = tmp_path / "results"
@@ -221,8 +231,9 @@ def test_a_bad_trial_in_one_group_fails_the_file_only(study, tmp_path):
     # the line the file estimated whole gives
     whole = []
     with pytest.raises(InputError):
-        estimate_study(study, tmp_path / "whole", CONFIG, COMMAND, error=whole.append,
-                       trials_per_task=None)
+        estimate_study(
+            study, tmp_path / "whole", CONFIG, COMMAND, error=whole.append, trials_per_task=None
+        )
     assert errors == whole and errors[0].startswith(f"{study / BIG}: trial 't017'")
     assert not (out / BIG).exists() and (out / SMALL).exists()
 

@@ -17,10 +17,16 @@ from dsest.manifest import NAME as MANIFEST
 
 
 def _config():
-    return synth_config.validate(synth_config.merge(hman(), {
-        "duration_s": 4.0, "seed": 1,
-        "protocol": {"axes": ["x"], "k0": [60.0], "delays_s": [0.0], "repeats": 2},
-    }))
+    return synth_config.validate(
+        synth_config.merge(
+            hman(),
+            {
+                "duration_s": 4.0,
+                "seed": 1,
+                "protocol": {"axes": ["x"], "k0": [60.0], "delays_s": [0.0], "repeats": 2},
+            },
+        )
+    )
 
 
 def _tree(root: Path) -> list[str]:
@@ -65,6 +71,5 @@ def test_a_failure_while_emitting_leaves_no_logs_and_no_trials(tmp_path, monkeyp
 
     monkeypatch.setattr(emit, "_write_csv", failing)
     with pytest.raises(OSError):
-        synth_job.synth_file(_config(), tmp_path / "t.parquet", "test",
-                             logs_dir=tmp_path / "logs")
+        synth_job.synth_file(_config(), tmp_path / "t.parquet", "test", logs_dir=tmp_path / "logs")
     assert _tree(tmp_path) == []  # on the old code the first trial's logs stayed

@@ -20,10 +20,19 @@ from tests.builders import write_trials
 PAPER = {"axes": ("x", "y"), "k0": (60.0, 120.0), "delays": (0.0, 0.08, 0.16, 0.32)}
 
 
-def noisy_trial(trial_id: str, axis: str, k0: float, delay: float, repeat: int,
-                rng: np.random.Generator, n: int = 2000, rate_hz: float = 100.0,
-                omega: float = 3.0, amplitude: float = 0.025,
-                with_reference: bool = True) -> pa.Table:
+def noisy_trial(
+    trial_id: str,
+    axis: str,
+    k0: float,
+    delay: float,
+    repeat: int,
+    rng: np.random.Generator,
+    n: int = 2000,
+    rate_hz: float = 100.0,
+    omega: float = 3.0,
+    amplitude: float = 0.025,
+    with_reference: bool = True,
+) -> pa.Table:
     t = np.arange(n) / rate_hz
     k_true = k0 * (1 + rng.normal(0, 0.03))
 
@@ -37,15 +46,29 @@ def noisy_trial(trial_id: str, axis: str, k0: float, delay: float, repeat: int,
     noise = 0.05 * k0 * amplitude
     f1 = k_true * (x2 - x2[0]) + rng.normal(0, noise, n)
     f2 = -k_true * (x2 - x2[0]) + rng.normal(0, noise, n)
-    signals = {"t": t, "x1": x1_at(t), "f1": f1, "x2_hat": x2_at(t - delay),
-               "x1_tilde": x1_at(t - 2 * delay),
-               "x2": x2 if with_reference else None, "f2": f2 if with_reference else None}
-    return schema.trial_table(trial_id=trial_id, axis=axis, delay_s=delay, k0_nominal=k0,
-                              repeat=repeat, signals=signals)
+    signals = {
+        "t": t,
+        "x1": x1_at(t),
+        "f1": f1,
+        "x2_hat": x2_at(t - delay),
+        "x1_tilde": x1_at(t - 2 * delay),
+        "x2": x2 if with_reference else None,
+        "f2": f2 if with_reference else None,
+    }
+    return schema.trial_table(
+        trial_id=trial_id, axis=axis, delay_s=delay, k0_nominal=k0, repeat=repeat, signals=signals
+    )
 
 
-def trials(axes=PAPER["axes"], k0s=PAPER["k0"], delays=PAPER["delays"], repeats=5, seed=0,
-           skip=(), **kwargs) -> list[pa.Table]:
+def trials(
+    axes=PAPER["axes"],
+    k0s=PAPER["k0"],
+    delays=PAPER["delays"],
+    repeats=5,
+    seed=0,
+    skip=(),
+    **kwargs,
+) -> list[pa.Table]:
     """Trial tables over the full factorial; ``skip`` lists (axis, k0, delay, repeat) to leave out.
 
     ``repeats`` may be an int or a dict {(axis, k0, delay): count}.

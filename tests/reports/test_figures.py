@@ -31,9 +31,16 @@ def results_frame(conditions, seed=0):
     for (axis, k0, delay), n in conditions.items():
         for r in range(n):
             for m, base in (("naive", 4 + 100 * delay), ("ols", 5.0), ("nwls", 3.0)):
-                rows.append({"trial_id": f"{axis}{k0}{delay}{r}", "axis": axis,
-                             "k0_nominal": k0, "delay_s": delay, "method": m,
-                             "ape_pct": float(base * np.exp(rng.normal(0, 0.3)))})
+                rows.append(
+                    {
+                        "trial_id": f"{axis}{k0}{delay}{r}",
+                        "axis": axis,
+                        "k0_nominal": k0,
+                        "delay_s": delay,
+                        "method": m,
+                        "ape_pct": float(base * np.exp(rng.normal(0, 0.3))),
+                    }
+                )
     return pl.DataFrame(rows)
 
 
@@ -57,10 +64,20 @@ def test_boxplot_layout_stars_and_files(tmp_path):
     info = ape_boxplot(data, tests.table, png, pdf, alpha=0.05, dpi=300)
     assert (info.nrows, info.ncols) == (2, 2)
     # every mark drawn is a significant X-vs-naive row, its direction the sign of the medians
-    expected = sorted(((r["axis"], r["k0_nominal"], r["delay_s"], r["method_a"],
-                        "better" if r["median_a"] < r["median_b"] else "worse")
-                       for r in tests.table.iter_rows(named=True)
-                       if r["method_b"] == "naive" and r["p_value"] < 0.05), key=str)
+    expected = sorted(
+        (
+            (
+                r["axis"],
+                r["k0_nominal"],
+                r["delay_s"],
+                r["method_a"],
+                "better" if r["median_a"] < r["median_b"] else "worse",
+            )
+            for r in tests.table.iter_rows(named=True)
+            if r["method_b"] == "naive" and r["p_value"] < 0.05
+        ),
+        key=str,
+    )
     assert info.stars == expected and expected  # some significant, none invented
     assert {d for *_, d in info.stars} == {"better", "worse"}  # OLS worse at 0 ms here
     assert not any(m == "naive" for *_, m, _ in info.stars)
@@ -90,8 +107,10 @@ def test_marks_follow_the_chosen_p_and_free_y(tmp_path):
 
 def test_signed_error_figure_has_negative_values(tmp_path):
     data = results_frame({("y", 60.0, 0.32): 5}).with_columns(
-        (pl.col("ape_pct") * pl.when(pl.col("method") == "naive").then(-1).otherwise(1))
-        .alias("signed_pct"))
+        (pl.col("ape_pct") * pl.when(pl.col("method") == "naive").then(-1).otherwise(1)).alias(
+            "signed_pct"
+        )
+    )
     info = signed_error_boxplot(data, tmp_path / "s.png", tmp_path / "s.pdf", dpi=60)
     low, high = info.ylims[("y", 60.0)]
     assert low < 0 < high and info.stars == []
@@ -106,8 +125,9 @@ def test_boxplot_single_condition_and_svg(tmp_path):
 
 
 def test_boxplot_without_any_ape_raises(tmp_path):
-    data = results_frame({("x", 60.0, 0.0): 2}).with_columns(pl.lit(None).cast(pl.Float64)
-                                                              .alias("ape_pct"))
+    data = results_frame({("x", 60.0, 0.0): 2}).with_columns(
+        pl.lit(None).cast(pl.Float64).alias("ape_pct")
+    )
     with pytest.raises(ValueError):
         ape_boxplot(data, method_tests(data).table, tmp_path / "b.png", None)
 
@@ -179,8 +199,10 @@ def test_regression_at_paper_scale_is_fast_and_small(tmp_path):
                     t = np.arange(60_000) / 1000.0
                     e = 0.03 * np.sin(0.518 * t)
                     grid.add(e, k0 * e + rng.normal(0, 0.05, e.size))
-                est = {m: k0 * (1 + rng.normal(b, 0.02, 10))
-                       for m, b in (("naive", -delay), ("ols", 0.01), ("nwls", 0.0))}
+                est = {
+                    m: k0 * (1 + rng.normal(b, 0.02, 10))
+                    for m, b in (("naive", -delay), ("ols", 0.01), ("nwls", 0.0))
+                }
                 panels.append(Panel(axis, k0, delay, grid, est, 10))
     accumulated = time.perf_counter() - start
     png, pdf = tmp_path / "r.png", tmp_path / "r.pdf"
@@ -197,8 +219,10 @@ def test_regression_at_paper_scale_is_fast_and_small(tmp_path):
 
 def test_regression_missing_combination_is_blank(tmp_path):
     grid = DensityGrid((-0.02, 0.02), (-2.0, 2.0))
-    panels = [Panel("x", 60.0, 0.0, grid, {"naive": np.array([59.0, 61.0])}),
-              Panel("y", 60.0, 0.32, grid, {"nwls": np.array([60.0])})]
+    panels = [
+        Panel("x", 60.0, 0.0, grid, {"naive": np.array([59.0, 61.0])}),
+        Panel("y", 60.0, 0.32, grid, {"nwls": np.array([60.0])}),
+    ]
     info = regression_figure(panels, tmp_path / "r.png", None)
     assert (info.nrows, info.ncols) == (2, 2) and len(info.limits) == 2
 

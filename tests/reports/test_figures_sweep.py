@@ -18,27 +18,52 @@ def summary_rows(levels, failed):
     for index, (delay, k) in enumerate(levels):
         bad = (delay, k) in failed
         for m in METHODS:
-            rows.append({"config": index, "protocol.delays_s": delay, "coupling.k": k,
-                         "method": m, "ape_median": None if bad else 5.0 + k / 100 + delay,
-                         "signed_median": None if bad else 1.0,
-                         "reason": "unstable" if bad else None})
-    return pl.DataFrame(rows, schema={"config": pl.Int64, "protocol.delays_s": pl.Float64,
-                                      "coupling.k": pl.Float64, "method": pl.String,
-                                      "ape_median": pl.Float64, "signed_median": pl.Float64,
-                                      "reason": pl.String})
+            rows.append(
+                {
+                    "config": index,
+                    "protocol.delays_s": delay,
+                    "coupling.k": k,
+                    "method": m,
+                    "ape_median": None if bad else 5.0 + k / 100 + delay,
+                    "signed_median": None if bad else 1.0,
+                    "reason": "unstable" if bad else None,
+                }
+            )
+    return pl.DataFrame(
+        rows,
+        schema={
+            "config": pl.Int64,
+            "protocol.delays_s": pl.Float64,
+            "coupling.k": pl.Float64,
+            "method": pl.String,
+            "ape_median": pl.Float64,
+            "signed_median": pl.Float64,
+            "reason": pl.String,
+        },
+    )
 
 
 def test_the_sweep_draws_these_rows(tmp_path):
     from dsest.jobs.sweep import summary_rows as of_sweep
 
-    results = pl.DataFrame({"config": [0, 0, 1], "coupling.k": [100.0, 100.0, 400.0],
-                            "status": ["ok", "ok", "failed"],
-                            "error": [None, None, "the dyad diverges on axis x"],
-                            "method": ["ols", "nwls", None], "ape_median": [5.0, 6.0, None],
-                            "signed_median": [1.0, 1.0, None]})
+    results = pl.DataFrame(
+        {
+            "config": [0, 0, 1],
+            "coupling.k": [100.0, 100.0, 400.0],
+            "status": ["ok", "ok", "failed"],
+            "error": [None, None, "the dyad diverges on axis x"],
+            "method": ["ols", "nwls", None],
+            "ape_median": [5.0, 6.0, None],
+            "signed_median": [1.0, 1.0, None],
+        }
+    )
     rows = of_sweep(results, METHODS)
     assert rows.select("config", "method", "reason").rows() == [
-        (0, "ols", None), (0, "nwls", None), (1, "ols", "unstable"), (1, "nwls", "unstable")]
+        (0, "ols", None),
+        (0, "nwls", None),
+        (1, "ols", "unstable"),
+        (1, "nwls", "unstable"),
+    ]
 
 
 @pytest.fixture
@@ -80,8 +105,12 @@ def test_a_level_where_all_failed_has_no_point_and_breaks_the_line(drawn, tmp_pa
 
 def test_text_levels_and_no_failures(drawn, tmp_path):
     rows = summary_rows([(0.0, 100.0), (0.16, 100.0)], {(0.16, 100.0)})
-    rows = rows.with_columns(pl.when(pl.col("protocol.delays_s") > 0).then(pl.lit("delayed"))
-                             .otherwise(pl.lit("direct")).alias("channel"))
+    rows = rows.with_columns(
+        pl.when(pl.col("protocol.delays_s") > 0)
+        .then(pl.lit("delayed"))
+        .otherwise(pl.lit("direct"))
+        .alias("channel")
+    )
     figures_sweep.sweep_figure(rows, "channel", METHODS, tmp_path / "f.png")
     (mark,) = [line for line in drawn[0].axes[0].lines if line.get_marker() == "x"]
     assert list(mark.get_xdata()) == [1.0]  # the second label's position

@@ -20,11 +20,20 @@ def _bins():
                     for b in range(3):
                         s = 0.01 * (b + 1) + 0.001 * rep
                         k = 200.0 + (300.0 if limb == vc.REFLEX_ON else 40.0) * s + rep
-                        rows.append({"trial_id": f"x-{limb}-ramps-{delay}-{rep}", "axis": "x",
-                                     "limb": limb, "profile": "ramps", "delay_s": delay,
-                                     "repeat": rep, "method": method, "bin": b,
-                                     "s_median_m_s": s, "k_hat": None if rep == 3 and b == 2
-                                     else k})
+                        rows.append(
+                            {
+                                "trial_id": f"x-{limb}-ramps-{delay}-{rep}",
+                                "axis": "x",
+                                "limb": limb,
+                                "profile": "ramps",
+                                "delay_s": delay,
+                                "repeat": rep,
+                                "method": method,
+                                "bin": b,
+                                "s_median_m_s": s,
+                                "k_hat": None if rep == 3 and b == 2 else k,
+                            }
+                        )
     return pl.DataFrame(rows, schema={k: vc.BIN_TYPES[k] for k in rows[0]})
 
 
@@ -38,8 +47,12 @@ def test_bins_summary_medians_and_quartiles_over_repeats():
     summary = fv.bins_summary(_bins())
     assert list(summary.columns) == list(fv.BINS_SUMMARY_TYPES)
     assert summary.height == 2 * 2 * 2 * 3
-    r = summary.filter((pl.col("limb") == vc.REFLEX_ON) & (pl.col("delay_s") == 0.0)
-                       & (pl.col("method") == "nwls") & (pl.col("bin") == 0)).row(0, named=True)
+    r = summary.filter(
+        (pl.col("limb") == vc.REFLEX_ON)
+        & (pl.col("delay_s") == 0.0)
+        & (pl.col("method") == "nwls")
+        & (pl.col("bin") == 0)
+    ).row(0, named=True)
     s = np.array([0.010, 0.011, 0.012, 0.013])
     k = 200.0 + 300.0 * s + np.arange(4)
     assert r["n_trials"] == 4
@@ -49,8 +62,9 @@ def test_bins_summary_medians_and_quartiles_over_repeats():
     last = summary.filter(pl.col("bin") == 2).row(0, named=True)
     assert last["n_trials"] == 3  # the null k_hat of repeat 3 is left out
     assert summary["method"].to_list()[:6] == ["nwls"] * 3 + ["reference"] * 3
-    assert fv.bins_summary(_bins().with_columns(pl.lit(None, pl.Float64).alias("k_hat"))
-                           ).height == 0
+    assert (
+        fv.bins_summary(_bins().with_columns(pl.lit(None, pl.Float64).alias("k_hat"))).height == 0
+    )
 
 
 def test_resistance_figure_draws_png_and_vector(tmp_path):
@@ -67,13 +81,21 @@ def test_index_figure_draws_one_panel_per_profile_and_method(tmp_path):
         for limb in (vc.REFLEX_OFF, vc.REFLEX_ON):
             for rep in range(3):
                 for method in ("naive", "nwls", "reference"):
-                    v = (0.15 if limb == vc.REFLEX_ON and profile == "ramps" else 0.0) \
-                        + 0.01 * rep
-                    rows.append({"trial_id": f"{profile}-{limb}-{rep}", "axis": "x",
-                                 "limb": limb, "profile": profile, "delay_s": 0.16,
-                                 "repeat": rep, "method": method, "vdi": v,
-                                 "vdi_ci_low": None if rep == 0 else v - 0.02,
-                                 "vdi_ci_high": None if rep == 0 else v + 0.02})
+                    v = (0.15 if limb == vc.REFLEX_ON and profile == "ramps" else 0.0) + 0.01 * rep
+                    rows.append(
+                        {
+                            "trial_id": f"{profile}-{limb}-{rep}",
+                            "axis": "x",
+                            "limb": limb,
+                            "profile": profile,
+                            "delay_s": 0.16,
+                            "repeat": rep,
+                            "method": method,
+                            "vdi": v,
+                            "vdi_ci_low": None if rep == 0 else v - 0.02,
+                            "vdi_ci_high": None if rep == 0 else v + 0.02,
+                        }
+                    )
     index = pl.DataFrame(rows, schema={k: vc.INDEX_TYPES[k] for k in rows[0]})
     png, svg = tmp_path / "i.png", tmp_path / "i.svg"
     fv.index_figure(index, png, svg, 100)

@@ -15,9 +15,18 @@ def frame(per_group, observers=(None,)):
     for subject, apes in per_group.items():
         for i, ape in enumerate(apes):
             for obs in observers:
-                rows.append({"subject": subject, "trial_id": f"{subject}/t{i}-{obs}",
-                             "axis": "x", "k0_nominal": 60.0, "delay_s": 0.08,
-                             "method": "nwls", "observer": obs, "ape_pct": ape})
+                rows.append(
+                    {
+                        "subject": subject,
+                        "trial_id": f"{subject}/t{i}-{obs}",
+                        "axis": "x",
+                        "k0_nominal": 60.0,
+                        "delay_s": 0.08,
+                        "method": "nwls",
+                        "observer": obs,
+                        "ape_pct": ape,
+                    }
+                )
     return pl.DataFrame(rows)
 
 
@@ -34,16 +43,14 @@ def test_kruskal_wallis_for_three_groups_rank_sum_for_two():
     assert row["ape_median[subject=S02]"] == 6.0 and row["n[subject=S01]"] == 4
     two = {k: data[k] for k in ("S01", "S02")}
     f2 = frame(two)
-    row = groups.comparison(f2, ["subject"], groups.groups_of(f2, ["subject"])).row(
-        0, named=True)
+    row = groups.comparison(f2, ["subject"], groups.groups_of(f2, ["subject"])).row(0, named=True)
     u = sps.mannwhitneyu(*two.values(), alternative="two-sided")
     assert row["test"] == "rank-sum" and row["p_value"] == pytest.approx(u.pvalue)
 
 
 def test_no_test_with_fewer_than_two_groups_of_two_trials():
     f = frame({"S01": [1.0, 2.0], "S02": [3.0]})
-    row = groups.comparison(f, ["subject"], groups.groups_of(f, ["subject"])).row(
-        0, named=True)
+    row = groups.comparison(f, ["subject"], groups.groups_of(f, ["subject"])).row(0, named=True)
     assert row["groups_tested"] == 1 and row["test"] is None and row["p_value"] is None
     assert row["n[subject=S02]"] == 1 and row["ape_median[subject=S02]"] == 3.0
 
@@ -68,10 +75,17 @@ def test_observer_pairs_stay_within_a_partition():
     from dsest.dataset import LOCAL_ID
     from dsest.reports.observers import pair_ids
 
-    f = pl.DataFrame({"trial_id": ["s=1/a", "s=2/a", "s=1/b-echo"],
-                      LOCAL_ID: ["a", "a", "b-echo"], "observer": ["echo"] * 3,
-                      "axis": ["x"] * 3, "k0_nominal": [60.0] * 3, "delay_s": [0.0] * 3,
-                      "repeat": [0, 0, 0]})
+    f = pl.DataFrame(
+        {
+            "trial_id": ["s=1/a", "s=2/a", "s=1/b-echo"],
+            LOCAL_ID: ["a", "a", "b-echo"],
+            "observer": ["echo"] * 3,
+            "axis": ["x"] * 3,
+            "k0_nominal": [60.0] * 3,
+            "delay_s": [0.0] * 3,
+            "repeat": [0, 0, 0],
+        }
+    )
     ids = f.select(pair_ids(f))["trial_id"].to_list()
     assert ids[0] != ids[1] and ids[2] == "s=1/b"
 
@@ -84,12 +98,19 @@ def test_the_group_figure_scale_holds_every_panels_points(tmp_path, monkeypatch)
     from dsest.reports import figures_groups
 
     drawn = []
-    monkeypatch.setattr(figures_groups.style, "save",
-                        lambda fig, png, vector, dpi: drawn.append(fig))
-    table = pl.DataFrame({"axis": ["x"] * 3, "k0_nominal": [120.0] * 3,
-                          "delay_s": [0.16] * 3, "method": ["naive", "ols", "nwls"],
-                          "ape_median[a]": [0.03, 4.6, 3.4],
-                          "ape_median[b]": [0.05, 4.5, 3.3]})
+    monkeypatch.setattr(
+        figures_groups.style, "save", lambda fig, png, vector, dpi: drawn.append(fig)
+    )
+    table = pl.DataFrame(
+        {
+            "axis": ["x"] * 3,
+            "k0_nominal": [120.0] * 3,
+            "delay_s": [0.16] * 3,
+            "method": ["naive", "ols", "nwls"],
+            "ape_median[a]": [0.03, 4.6, 3.4],
+            "ape_median[b]": [0.05, 4.5, 3.3],
+        }
+    )
     figures_groups.group_figure(table, ["a", "b"], tmp_path / "g.png", None, dpi=50)
     (fig,) = drawn
     for ax in fig.axes:
@@ -108,9 +129,7 @@ def test_two_groups_use_the_reports_rank_sum_rule():
     rng = np.random.default_rng(3)
     data = {"S01": list(rng.normal(5, 1, 10)), "S02": list(rng.normal(6, 1, 12))}
     f = frame(data)
-    row = groups.comparison(f, ["subject"], groups.groups_of(f, ["subject"])).row(
-        0, named=True)
-    exact = sps.mannwhitneyu(data["S01"], data["S02"], alternative="two-sided",
-                             method="exact")
+    row = groups.comparison(f, ["subject"], groups.groups_of(f, ["subject"])).row(0, named=True)
+    exact = sps.mannwhitneyu(data["S01"], data["S02"], alternative="two-sided", method="exact")
     assert row["p_value"] == pytest.approx(exact.pvalue, rel=1e-12)
     assert row["p_value"] == rank_sum(data["S01"], data["S02"]).p_value

@@ -25,8 +25,7 @@ SUMMARY = "summary.csv"
 def study(tmp_path_factory):
     """2 subjects x 3 sessions, each session the trials c0 and c1 (the same ids in every
     session), estimated into a results dataset."""
-    return estimated_study(tmp_path_factory.mktemp("report-dataset"), subjects=2, sessions=3,
-                           n=600)
+    return estimated_study(tmp_path_factory.mktemp("report-dataset"), subjects=2, sessions=3, n=600)
 
 
 def invoke(*args):
@@ -38,9 +37,17 @@ def concatenated(results, dest):
     frames = []
     for path in sorted(results.rglob("*.parquet")):
         frame = pl.read_parquet(path)
-        frames.append(frame.with_columns(
-            (pl.col("subject") + "/" + pl.col("session").cast(pl.String) + "/"
-             + pl.col("trial_id")).alias("trial_id")))
+        frames.append(
+            frame.with_columns(
+                (
+                    pl.col("subject")
+                    + "/"
+                    + pl.col("session").cast(pl.String)
+                    + "/"
+                    + pl.col("trial_id")
+                ).alias("trial_id")
+            )
+        )
     pl.concat(frames).write_parquet(dest)
     return dest
 
@@ -48,8 +55,9 @@ def concatenated(results, dest):
 def test_pooled_folder_equals_the_concatenated_file(study, tmp_path):
     _, results = study
     pooled = report_dir(results, tmp_path / "pooled", CONFIG, "t")
-    single = report_dir(concatenated(results, tmp_path / "all.parquet"), tmp_path / "single",
-                        CONFIG, "t")
+    single = report_dir(
+        concatenated(results, tmp_path / "all.parquet"), tmp_path / "single", CONFIG, "t"
+    )
     a = pl.read_csv(tmp_path / "pooled" / SUMMARY)
     b = pl.read_csv(tmp_path / "single" / SUMMARY)
     assert a.equals(b)
@@ -72,15 +80,13 @@ def test_a_glob_is_a_dataset_too(study, tmp_path):
     _, results = study
     report_dir(f"{results}/**/*.parquet", tmp_path / "glob", CONFIG, "t")
     report_dir(results, tmp_path / "dir", CONFIG, "t")
-    assert pl.read_csv(tmp_path / "glob" / SUMMARY).equals(
-        pl.read_csv(tmp_path / "dir" / SUMMARY))
+    assert pl.read_csv(tmp_path / "glob" / SUMMARY).equals(pl.read_csv(tmp_path / "dir" / SUMMARY))
 
 
 def test_by_subject_gives_the_report_of_each_subject_alone(study, tmp_path):
     root, results = study
     out = tmp_path / "by"
-    outcome = report_dir(results, out, ReportConfig(dpi=50, by=("subject",)), "t",
-                         samples=root)
+    outcome = report_dir(results, out, ReportConfig(dpi=50, by=("subject",)), "t", samples=root)
     assert outcome.trials == {"subject=S01": 6, "subject=S02": 6}
     for subject in ("S01", "S02"):
         sub = out / f"subject={subject}"
@@ -92,10 +98,12 @@ def test_by_subject_gives_the_report_of_each_subject_alone(study, tmp_path):
     # the groups side by side, and the rank test between them (scipy's)
     groups = pl.read_csv(out / "groups.csv")
     frame = pl.read_parquet(sorted(results.rglob("*.parquet")))
-    frame = frame.with_columns(((pl.col("k_hat") - pl.col("k_ref")).abs()
-                                / pl.col("k_ref").abs() * 100).alias("ape"))
+    frame = frame.with_columns(
+        ((pl.col("k_hat") - pl.col("k_ref")).abs() / pl.col("k_ref").abs() * 100).alias("ape")
+    )
     row = groups.filter((pl.col("k0_nominal") == 120.0) & (pl.col("method") == "nwls")).row(
-        0, named=True)
+        0, named=True
+    )
     sel = frame.filter((pl.col("k0_nominal") == 120.0) & (pl.col("method") == "nwls"))
     a = sel.filter(pl.col("subject") == "S01")["ape"].to_numpy()
     b = sel.filter(pl.col("subject") == "S02")["ape"].to_numpy()
@@ -119,8 +127,9 @@ def test_by_subject_gives_the_report_of_each_subject_alone(study, tmp_path):
 def test_by_two_keys_nests_the_folders(study, tmp_path):
     _, results = study
     out = tmp_path / "by2"
-    outcome = report_dir(results, out,
-                         ReportConfig(dpi=50, vector="svg", by=("subject", "session")), "t")
+    outcome = report_dir(
+        results, out, ReportConfig(dpi=50, vector="svg", by=("subject", "session")), "t"
+    )
     assert len(outcome.trials) == 6
     assert (out / "subject=S02" / "session=3" / SUMMARY).exists()
     head = pl.read_csv(out / "groups.csv").columns
@@ -130,9 +139,12 @@ def test_by_two_keys_nests_the_folders(study, tmp_path):
     (out / "subject=S02" / "session=3" / "notes.txt").write_text("mine")
     report_dir(results, out, ReportConfig(dpi=50, vector="svg", by=("session",)), "t")
     assert sorted(p.name for p in out.iterdir() if p.is_dir()) == [
-        "session=1", "session=2", "session=3", "subject=S02"]
-    kept = [p.relative_to(out).as_posix() for p in (out / "subject=S02").rglob("*")
-            if p.is_file()]
+        "session=1",
+        "session=2",
+        "session=3",
+        "subject=S02",
+    ]
+    kept = [p.relative_to(out).as_posix() for p in (out / "subject=S02").rglob("*") if p.is_file()]
     assert kept == ["subject=S02/session=3/notes.txt"]
 
 
@@ -177,8 +189,7 @@ def test_samples_study_matched_by_keys(study, tmp_path):
     out = tmp_path / "rep"
     outcome = report_dir(results, out, CONFIG, "t", samples=root)
     assert "regression.png" in outcome.files
-    assert not any("not in the results" in n or "not in the samples" in n
-                   for n in outcome.notes)
+    assert not any("not in the results" in n or "not in the samples" in n for n in outcome.notes)
     # a results partition whose trials file is missing
     partial = tmp_path / "partial"
     shutil.copytree(root, partial)
@@ -214,8 +225,7 @@ def test_tracks_dataset_of_dsest_track(study, tmp_path):
     r = invoke("track", root, "-o", tracks, "-q")
     assert r.exit_code == 0, r.output
     out = tmp_path / "rep"
-    outcome = report_dir(results, out, ReportConfig(dpi=50, by=("subject",)), "t",
-                         tracks=tracks)
+    outcome = report_dir(results, out, ReportConfig(dpi=50, by=("subject",)), "t", tracks=tracks)
     assert "tracking_metrics.csv" in outcome.files
     metrics = pl.read_csv(out / "tracking_metrics.csv")
     # every trial of every session, told apart by its keys
@@ -247,8 +257,25 @@ def test_limb_separation_pairs_limbs_within_a_session(tmp_path):
     for subject in (1, 2):
         out = study / f"subject=S0{subject}" / "trials.parquet"
         out.parent.mkdir(parents=True)
-        r = invoke("ingest", "synth", "--protocol", "limb", "--delays", "0", "--repeats", 2,
-                   "--duration", 8, "--rate", 100, "--seed", subject, "-q", "-o", out)
+        r = invoke(
+            "ingest",
+            "synth",
+            "--protocol",
+            "limb",
+            "--delays",
+            "0",
+            "--repeats",
+            2,
+            "--duration",
+            8,
+            "--rate",
+            100,
+            "--seed",
+            subject,
+            "-q",
+            "-o",
+            out,
+        )
         assert r.exit_code == 0, r.output
     results = tmp_path / "results"
     estimate_study(study, results, EstimateConfig(), "t")

@@ -17,13 +17,28 @@ from tests.reports import fake
 
 FAST = ReportConfig(dpi=60)  # the figures' content does not depend on the resolution
 
-FILES = {"ape_boxplot.png", "ape_boxplot.pdf", "signed_error.png", "signed_error.pdf",
-         "regression.png", "regression.pdf", "summary.csv", "wilcoxon_methods.csv",
-         "wilcoxon_delays.csv", "trials.csv", "summary.md", "index.html"}
-METHOD_COLUMNS = ("axis,k0_nominal,delay_s,method_a,method_b,direction,n_a,n_b,u,p_value,"
-                  "p_holm,effect_size,median_a,median_b")
-DELAY_COLUMNS = ("axis,k0_nominal,method,delay_a_s,delay_b_s,n_a,n_b,u,p_value,p_holm,"
-                 "effect_size,median_a,median_b")
+FILES = {
+    "ape_boxplot.png",
+    "ape_boxplot.pdf",
+    "signed_error.png",
+    "signed_error.pdf",
+    "regression.png",
+    "regression.pdf",
+    "summary.csv",
+    "wilcoxon_methods.csv",
+    "wilcoxon_delays.csv",
+    "trials.csv",
+    "summary.md",
+    "index.html",
+}
+METHOD_COLUMNS = (
+    "axis,k0_nominal,delay_s,method_a,method_b,direction,n_a,n_b,u,p_value,"
+    "p_holm,effect_size,median_a,median_b"
+)
+DELAY_COLUMNS = (
+    "axis,k0_nominal,method,delay_a_s,delay_b_s,n_a,n_b,u,p_value,p_holm,"
+    "effect_size,median_a,median_b"
+)
 
 
 def make(tmp, tables, name="t"):
@@ -41,8 +56,7 @@ def paper(tmp_path_factory):
 
 def test_full_report(paper, tmp_path):
     trials, results = paper
-    out = report_dir(results, tmp_path / "rep", ReportConfig(), "dsest report r",
-                     samples=trials)
+    out = report_dir(results, tmp_path / "rep", ReportConfig(), "dsest report r", samples=trials)
     rep = tmp_path / "rep"
     assert {p.name for p in rep.iterdir()} == FILES | {manifest.NAME}
     assert set(manifest.Manifest.read(rep).files) == FILES == set(out.files)
@@ -50,7 +64,8 @@ def test_full_report(paper, tmp_path):
     assert (rep / "wilcoxon_delays.csv").read_text().splitlines()[0] == DELAY_COLUMNS
     assert (rep / "summary.csv").read_text().splitlines()[0] == (
         "axis,k0_nominal,delay_s,method,n,ape_median,ape_q1,ape_q3,signed_median,signed_q1,"
-        "signed_q3,mean_k_hat,mean_k_ref")
+        "signed_q3,mean_k_hat,mean_k_ref"
+    )
     # the CSV holds exactly what the stats module computes on the results file
     frame = with_ape(pl.from_arrow(tableio.open_source(results).read_all()))
     expected = method_tests(frame).table
@@ -68,9 +83,14 @@ def test_full_report(paper, tmp_path):
     assert 'nav class="toc"' in page and 'href="#claims"' in page
     # the boxplot's marks are exactly wilcoxon_methods.csv's significant X-vs-naive rows,
     # pointing the way of the medians
-    csv_marks = sorted(((r["axis"], r["k0_nominal"], r["delay_s"], r["method_a"],
-                         r["direction"]) for r in got.iter_rows(named=True)
-                        if r["method_b"] == "naive" and r["p_value"] < 0.05), key=str)
+    csv_marks = sorted(
+        (
+            (r["axis"], r["k0_nominal"], r["delay_s"], r["method_a"], r["direction"])
+            for r in got.iter_rows(named=True)
+            if r["method_b"] == "naive" and r["p_value"] < 0.05
+        ),
+        key=str,
+    )
     assert out.marks[None] == csv_marks and csv_marks
     assert set(got["direction"]) <= {"better", "worse", "tie"}
     md = (rep / "summary.md").read_text()
@@ -96,12 +116,15 @@ def test_without_samples_skips_regression_and_removes_a_stale_one(paper, tmp_pat
     assert "regression.png" not in out.files
 
 
-@pytest.mark.parametrize("subset", [
-    {"axes": ("y",)},
-    {"delays": (0.0, 0.32)},
-    {"k0s": (120.0,)},
-    {"axes": ("x",), "k0s": (60.0,), "delays": (0.16,)},
-])
+@pytest.mark.parametrize(
+    "subset",
+    [
+        {"axes": ("y",)},
+        {"delays": (0.0, 0.32)},
+        {"k0s": (120.0,)},
+        {"axes": ("x",), "k0s": (60.0,), "delays": (0.16,)},
+    ],
+)
 def test_subsets(tmp_path, subset):
     trials, results = make(tmp_path, fake.trials(repeats=3, n=600, **subset))
     out = report_dir(results, tmp_path / "rep", FAST, "x", samples=trials)
@@ -112,15 +135,19 @@ def test_subsets(tmp_path, subset):
 
 
 def test_unequal_repeats_and_one_trial_conditions(tmp_path):
-    repeats = {("x", 60.0, 0.0): 4, ("x", 60.0, 0.32): 1, ("y", 60.0, 0.0): 2,
-               ("y", 60.0, 0.32): 3}
-    trials, results = make(tmp_path, fake.trials(repeats=repeats, n=600, k0s=(60.0,),
-                                                 delays=(0.0, 0.32)))
-    out = report_dir(results, tmp_path / "rep", ReportConfig(test="signed-rank", dpi=60), "x",
-                     samples=trials)
+    repeats = {("x", 60.0, 0.0): 4, ("x", 60.0, 0.32): 1, ("y", 60.0, 0.0): 2, ("y", 60.0, 0.32): 3}
+    trials, results = make(
+        tmp_path, fake.trials(repeats=repeats, n=600, k0s=(60.0,), delays=(0.0, 0.32))
+    )
+    out = report_dir(
+        results, tmp_path / "rep", ReportConfig(test="signed-rank", dpi=60), "x", samples=trials
+    )
     methods = pl.read_csv(tmp_path / "rep" / "wilcoxon_methods.csv")
-    assert methods.filter((pl.col("axis") == "x") & (pl.col("delay_s") == 0.32))[
-        "p_value"].is_null().all()
+    assert (
+        methods.filter((pl.col("axis") == "x") & (pl.col("delay_s") == 0.32))["p_value"]
+        .is_null()
+        .all()
+    )
     assert any("unequal repeat counts" in n for n in out.notes)
     assert any("X axis, K0 = 60 N/m, δ = 320 ms" in n for n in out.notes)
     assert "Wilcoxon signed-rank" in (tmp_path / "rep" / "summary.md").read_text()
@@ -132,13 +159,15 @@ def test_one_trial_per_condition(tmp_path):
     assert pl.read_csv(tmp_path / "rep" / "wilcoxon_methods.csv")["p_value"].is_null().all()
     # C1-C5 need a test within a condition; C6 pools each axis's trials per method
     assert {k: v for k, v in out.verdicts.items() if k != "C6"} == dict.fromkeys(
-        ("C1", "C2", "C3", "C4", "C5"), "not testable")
+        ("C1", "C2", "C3", "C4", "C5"), "not testable"
+    )
     assert FILES <= {p.name for p in (tmp_path / "rep").iterdir()}
 
 
 def test_results_without_reference(tmp_path):
-    tables = fake.trials(axes=("x",), k0s=(60.0,), delays=(0.0, 0.08), repeats=3, n=600,
-                         with_reference=False)
+    tables = fake.trials(
+        axes=("x",), k0s=(60.0,), delays=(0.0, 0.08), repeats=3, n=600, with_reference=False
+    )
     trials, results = make(tmp_path, tables)
     out = report_dir(results, tmp_path / "rep", FAST, "x", samples=trials)
     names = {p.name for p in (tmp_path / "rep").iterdir()}
@@ -152,8 +181,7 @@ def test_expert_side_fallback_without_novice_columns(paper, tmp_path):
     table = tableio.open_source(trials).read_all().drop(["x2", "f2"])
     meta = tableio.open_source(trials).metadata
     tableio.write_table(tmp_path / "nox2.parquet", table, meta)
-    out = report_dir(results, tmp_path / "rep", FAST, "x",
-                     samples=tmp_path / "nox2.parquet")
+    out = report_dir(results, tmp_path / "rep", FAST, "x", samples=tmp_path / "nox2.parquet")
     assert any("what the expert sees" in n for n in out.notes)
     assert "regression.png" in out.files
 
@@ -172,13 +200,18 @@ def test_bad_inputs_leave_the_destination_alone(paper, tmp_path):
 
     with pytest.raises(InputError, match="trials file, not a results file"):
         report_dir(trials, rep, FAST, "x")
-    dup = _rewrite(results, tmp_path / "dup.parquet",
-                   lambda t: pa.concat_tables([t, t.slice(0, 1)]))
+    dup = _rewrite(
+        results, tmp_path / "dup.parquet", lambda t: pa.concat_tables([t, t.slice(0, 1)])
+    )
     with pytest.raises(InputError, match="rows for method"):
         report_dir(dup, rep, FAST, "x")
-    unknown = _rewrite(results, tmp_path / "unk.parquet", lambda t: t.set_column(
-        t.schema.get_field_index("method"), "method",
-        pa.array(["lms"] * t.num_rows)))
+    unknown = _rewrite(
+        results,
+        tmp_path / "unk.parquet",
+        lambda t: t.set_column(
+            t.schema.get_field_index("method"), "method", pa.array(["lms"] * t.num_rows)
+        ),
+    )
     with pytest.raises(InputError, match="'lms'"):
         report_dir(unknown, rep, FAST, "x")
     missing = _rewrite(results, tmp_path / "miss.parquet", lambda t: t.drop(["k_ref"]))
@@ -188,9 +221,15 @@ def test_bad_inputs_leave_the_destination_alone(paper, tmp_path):
     with pytest.raises(InputError, match="no results"):
         report_dir(empty, rep, FAST, "x")
     # samples from other trials (a different delay under the same id)
-    other = _rewrite(trials, tmp_path / "other.parquet", lambda t: t.set_column(
-        t.schema.get_field_index("delay_s"), "delay_s",
-        pa.compute.add(t.column("delay_s"), 0.01)))
+    other = _rewrite(
+        trials,
+        tmp_path / "other.parquet",
+        lambda t: t.set_column(
+            t.schema.get_field_index("delay_s"),
+            "delay_s",
+            pa.compute.add(t.column("delay_s"), 0.01),
+        ),
+    )
     with pytest.raises(InputError, match="not the trials these results"):
         report_dir(results, rep, FAST, "x", samples=other)
     with pytest.raises(InputError, match="no such file"):
@@ -214,8 +253,9 @@ def test_bad_parameters(paper, tmp_path):
 
 def test_report_step_config_is_json(paper, tmp_path):
     _, results = paper
-    report_dir(results, tmp_path / "rep", ReportConfig(alpha=0.01, dpi=60),
-               "dsest report --alpha 0.01")
+    report_dir(
+        results, tmp_path / "rep", ReportConfig(alpha=0.01, dpi=60), "dsest report --alpha 0.01"
+    )
     page = (tmp_path / "rep" / "index.html").read_text()
     assert "&quot;alpha&quot;: 0.01" in page
     json.dumps(ReportConfig().__dict__)

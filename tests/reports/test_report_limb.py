@@ -26,10 +26,24 @@ from dsest.jobs.run import default_estimate_config, run_dir, simulated_robots
 from dsest.reports import velocity_claims as vc
 
 #: Ramps and reaches, 0 and 160 ms, 2 repeats of 30 s at 250 Hz: 16 trials in a few seconds.
-SMALL = dict(protocol="limb", repeats=2, duration=30.0, rate=250.0, delays="0,160ms",
-             set_values=['expert.profile=["ramps", "human"]'])
-VELOCITY = {VDI_CSV, BINS_CSV, BINS_SUMMARY_CSV, SEPARATION_CSV, f"{RESISTANCE}.png",
-            f"{RESISTANCE}.pdf", f"{VDI_FIGURE}.png", f"{VDI_FIGURE}.pdf"}
+SMALL = dict(
+    protocol="limb",
+    repeats=2,
+    duration=30.0,
+    rate=250.0,
+    delays="0,160ms",
+    set_values=['expert.profile=["ramps", "human"]'],
+)
+VELOCITY = {
+    VDI_CSV,
+    BINS_CSV,
+    BINS_SUMMARY_CSV,
+    SEPARATION_CSV,
+    f"{RESISTANCE}.png",
+    f"{RESISTANCE}.pdf",
+    f"{VDI_FIGURE}.png",
+    f"{VDI_FIGURE}.pdf",
+}
 
 
 @pytest.fixture(scope="module")
@@ -72,8 +86,9 @@ def test_the_measures_use_the_estimate_s_robots_and_separate_the_limbs(limb_run)
     steps = tableio.open_source(out / "results.parquet").provenance["steps"]
     config = steps[-1]["config"]
     assert config["model"] == "kb"
-    assert config["robot"]["x"] == {k: getattr(dict(robot_dynamics("h-man"))["x"], k)
-                                    for k in config["robot"]["x"]}
+    assert config["robot"]["x"] == {
+        k: getattr(dict(robot_dynamics("h-man"))["x"], k) for k in config["robot"]["x"]
+    }
     assert "b_hat" in pl.read_parquet(out / "results.parquet").columns
     md = (out / SUMMARY_MD).read_text(encoding="utf-8")
     assert "with the robots' own inertia, damping and dry friction taken off" in md
@@ -85,8 +100,7 @@ def test_separation_csv_is_the_hand_count_of_velocity_index_csv(limb_run):
     out, _ = limb_run
     by = defaultdict(dict)
     for r in _rows(out / VDI_CSV):
-        by[(r["axis"], r["profile"], float(r["delay_s"]), r["method"], r["repeat"])][
-            r["limb"]] = r
+        by[(r["axis"], r["profile"], float(r["delay_s"]), r["method"], r["repeat"])][r["limb"]] = r
     count = defaultdict(lambda: [0, 0, 0])
     for (axis, profile, delay, method, _), limbs in by.items():
         on, off = limbs["spastic"], limbs["non-spastic"]
@@ -98,8 +112,11 @@ def test_separation_csv_is_the_hand_count_of_velocity_index_csv(limb_run):
     assert len(sep) == len(count) == 2 * 2 * 4
     for r in sep:
         n, greater, disjoint = count[(r["axis"], r["profile"], float(r["delay_s"]), r["method"])]
-        assert (int(r["n_pairs"]), int(r["n_greater"]), int(r["n_disjoint"])) == \
-            (n, greater, disjoint)
+        assert (int(r["n_pairs"]), int(r["n_greater"]), int(r["n_disjoint"])) == (
+            n,
+            greater,
+            disjoint,
+        )
         assert float(r["frac_greater"]) == greater / n
         assert r["holds"] == ("true" if greater / n >= vc.HOLDS_FRACTION else "false")
 
@@ -108,8 +125,9 @@ def test_k_only_results_get_the_index_without_robots_and_say_so(limb_run, tmp_pa
     out, _ = limb_run
     results = tmp_path / "k.parquet"
     estimate_file(out / "trials.parquet", results, EstimateConfig(), "test")
-    report = report_dir(results, tmp_path / "rep", ReportConfig(dpi=60), "test",
-                        samples=out / "trials.parquet")
+    report = report_dir(
+        results, tmp_path / "rep", ReportConfig(dpi=60), "test", samples=out / "trials.parquet"
+    )
     assert VELOCITY <= set(report.files)
     md = (tmp_path / "rep" / SUMMARY_MD).read_text(encoding="utf-8")
     assert "The results are stiffness-only (--model k)" in md and "robot=None" in md
@@ -124,8 +142,9 @@ def test_k_only_results_get_the_index_without_robots_and_say_so(limb_run, tmp_pa
 
 
 def test_no_velocity_section_without_limbs(tmp_path):
-    cfg = config_from_options(axes="x", k0="60", delays="0,160ms", repeats=2, duration=10.0,
-                              rate=200.0)
+    cfg = config_from_options(
+        axes="x", k0="60", delays="0,160ms", repeats=2, duration=10.0, rate=200.0
+    )
     assert default_estimate_config(cfg) == EstimateConfig()
     run = run_dir(cfg, tmp_path / "paper", "test", report_config=ReportConfig(dpi=60))
     assert not VELOCITY & set(run.report.files)
@@ -150,13 +169,14 @@ def _rewritten(out, tmp_path, change):
     return path
 
 
-def test_other_limb_names_get_the_measures_and_a_note_instead_of_the_separation(limb_run,
-                                                                                 tmp_path):
+def test_other_limb_names_get_the_measures_and_a_note_instead_of_the_separation(limb_run, tmp_path):
     out, _ = limb_run
-    samples = _rewritten(out, tmp_path, lambda f: f.with_columns(
-        pl.col("limb").replace({"spastic": "mine"})))
-    report_dir(out / "results.parquet", tmp_path / "rep", ReportConfig(dpi=60), "test",
-               samples=samples)
+    samples = _rewritten(
+        out, tmp_path, lambda f: f.with_columns(pl.col("limb").replace({"spastic": "mine"}))
+    )
+    report_dir(
+        out / "results.parquet", tmp_path / "rep", ReportConfig(dpi=60), "test", samples=samples
+    )
     assert pl.read_csv(tmp_path / "rep" / SEPARATION_CSV).height == 0
     md = (tmp_path / "rep" / SUMMARY_MD).read_text(encoding="utf-8")
     assert "The separation needs trials of both the 'spastic' and the 'non-spastic' limb" in md
@@ -164,17 +184,24 @@ def test_other_limb_names_get_the_measures_and_a_note_instead_of_the_separation(
     assert set(pl.read_csv(tmp_path / "rep" / VDI_CSV)["limb"]) == {"mine", "non-spastic"}
 
 
-def test_a_trial_off_its_uniform_grid_is_an_input_error_naming_file_and_trial(limb_run,
-                                                                              tmp_path):
+def test_a_trial_off_its_uniform_grid_is_an_input_error_naming_file_and_trial(limb_run, tmp_path):
     from dsest.errors import InputError
 
     out, _ = limb_run
     first = pl.read_parquet(out / "trials.parquet", columns=["trial_id"])["trial_id"][0]
-    samples = _rewritten(out, tmp_path, lambda f: f.with_columns(
-        pl.when((pl.col("trial_id") == first) & (pl.col("t") > 5.0))
-        .then(pl.col("t") + 0.002).otherwise(pl.col("t")).alias("t")))
+    samples = _rewritten(
+        out,
+        tmp_path,
+        lambda f: f.with_columns(
+            pl.when((pl.col("trial_id") == first) & (pl.col("t") > 5.0))
+            .then(pl.col("t") + 0.002)
+            .otherwise(pl.col("t"))
+            .alias("t")
+        ),
+    )
     with pytest.raises(InputError) as err:
-        report_dir(out / "results.parquet", tmp_path / "rep", ReportConfig(dpi=60), "test",
-                   samples=samples)
+        report_dir(
+            out / "results.parquet", tmp_path / "rep", ReportConfig(dpi=60), "test", samples=samples
+        )
     assert err.value.file == str(samples) and err.value.trial == first
     assert err.value.column == "t" and not (tmp_path / "rep").exists()

@@ -31,7 +31,8 @@ DELAYS = (0.0, 0.16)
 METRIC_COLUMNS = (
     "trial_id,axis,delay_s,k0_nominal,repeat,k0_schedule,k0_label,method,estimator,horizon_s,"
     "truth,steady_after_s,n_changes,change_t_s,k_before,k_after,settling_s,settled,converge_s,"
-    "ss_ape_pct,ss_bias_pct,lag_s")
+    "ss_ape_pct,ss_bias_pct,lag_s"
+)
 TRACKING_FILES = {"tracking.png", "tracking.pdf", "tracking_metrics.csv"}
 
 
@@ -41,13 +42,23 @@ def _step_trials(with_truth: bool = True) -> list[pa.Table]:
     out = []
     for delay in DELAYS:
         for r in range(2):
-            table = dyad_trial(f"x-d{delay * 1000:03.0f}-r{r}", axis="x", delay_s=delay,
-                               k0=step_k0(t, at_s=DURATION / 2), k0_nominal=60.0, repeat=r,
-                               duration_s=DURATION, rate_hz=RATE, noise_m=1e-5, noise_n=0.01,
-                               seed=r + int(delay * 100))
+            table = dyad_trial(
+                f"x-d{delay * 1000:03.0f}-r{r}",
+                axis="x",
+                delay_s=delay,
+                k0=step_k0(t, at_s=DURATION / 2),
+                k0_nominal=60.0,
+                repeat=r,
+                duration_s=DURATION,
+                rate_hz=RATE,
+                noise_m=1e-5,
+                noise_n=0.01,
+                seed=r + int(delay * 100),
+            )
             if with_truth:
                 table = table.append_column(
-                    "k0_schedule", pa.array(["60>120@6"] * table.num_rows, pa.string()))
+                    "k0_schedule", pa.array(["60>120@6"] * table.num_rows, pa.string())
+                )
             else:
                 table = table.drop_columns(["k0_true"])
             out.append(table)
@@ -55,8 +66,9 @@ def _step_trials(with_truth: bool = True) -> list[pa.Table]:
 
 
 def _track(trials, tracks, *extra):
-    r = CliRunner().invoke(cli, ["track", str(trials), "-o", str(tracks), "--tau", str(TAU),
-                                 "-q", *extra])
+    r = CliRunner().invoke(
+        cli, ["track", str(trials), "-o", str(tracks), "--tau", str(TAU), "-q", *extra]
+    )
     assert r.exit_code == 0, r.output
     return tracks
 
@@ -73,8 +85,7 @@ def step(tmp_path_factory):
 def test_report_with_tracks(step, tmp_path):
     trials, results, tracks = step
     rep = tmp_path / "rep"
-    out = report_dir(results, rep, FAST, "dsest report r --tracks t", samples=trials,
-                     tracks=tracks)
+    out = report_dir(results, rep, FAST, "dsest report r --tracks t", samples=trials, tracks=tracks)
     names = {p.name for p in rep.iterdir()} - {manifest.NAME}
     assert TRACKING_FILES <= names and TRACKING_FILES <= set(out.files)
     assert names == set(out.files) == set(manifest.Manifest.read(rep).files)
@@ -169,8 +180,10 @@ def test_tracks_of_other_trials_get_a_note(step, tmp_path):
     _, _, tracks = step
     from tests.reports import fake
 
-    other = fake.write(tmp_path / "o.parquet", fake.trials(repeats=2, n=400, axes=("x",),
-                                                           k0s=(60.0,), delays=(0.0, 0.16)))
+    other = fake.write(
+        tmp_path / "o.parquet",
+        fake.trials(repeats=2, n=400, axes=("x",), k0s=(60.0,), delays=(0.0, 0.16)),
+    )
     results = tmp_path / "o-results.parquet"
     estimate_file(other, results, EstimateConfig(), "e")
     out = report_dir(results, tmp_path / "rep", FAST, "x", tracks=tracks)
@@ -181,8 +194,9 @@ def test_tracks_of_other_trials_get_a_note(step, tmp_path):
 def test_tracks_without_any_estimate_skip_the_figure(step, tmp_path):
     _, results, tracks = step
     table = tableio.open_source(tracks).read_all()
-    blank = table.set_column(table.schema.get_field_index("k_hat"), "k_hat",
-                             pa.nulls(table.num_rows, pa.float64()))
+    blank = table.set_column(
+        table.schema.get_field_index("k_hat"), "k_hat", pa.nulls(table.num_rows, pa.float64())
+    )
     path = tmp_path / "blank.parquet"
     tableio.write_table(path, blank, dict(table.schema.metadata or {}))
     warnings = []
@@ -207,27 +221,47 @@ def _set_at(frame, col, index, value):
 
 BAD = {
     "missing k_hat": (lambda f: f.drop("k_hat"), "missing column", "k_hat"),
-    "unknown method": (lambda f: f.with_columns(pl.lit("rls").alias("method")), "'rls'",
-                       "method"),
-    "unknown estimator": (lambda f: f.with_columns(pl.lit("kalman").alias("estimator")),
-                          "'kalman'", "estimator"),
+    "unknown method": (lambda f: f.with_columns(pl.lit("rls").alias("method")), "'rls'", "method"),
+    "unknown estimator": (
+        lambda f: f.with_columns(pl.lit("kalman").alias("estimator")),
+        "'kalman'",
+        "estimator",
+    ),
     "infinite k_hat": (lambda f: _set_at(f, "k_hat", 500, math.inf), "non-finite", "k_hat"),
     "nan k0_true": (lambda f: _set_at(f, "k0_true", 7, math.nan), "non-finite", "k0_true"),
     "gap in k_hat": (lambda f: _set_at(f, "k_hat", 600, None), "no estimate at t", "k_hat"),
     "duplicated rows": (lambda f: pl.concat([f, f.head(3)]), "two rows at t", "t"),
-    "non-uniform grid": (lambda f: _set_at(f, "t", 300, f["t"][300] + 0.003),
-                         "not on a uniform grid", "t"),
+    "non-uniform grid": (
+        lambda f: _set_at(f, "t", 300, f["t"][300] + 0.003),
+        "not on a uniform grid",
+        "t",
+    ),
     "delay differs from the results": (
-        lambda f: f.with_columns(pl.when(pl.col("trial_id") == "x-d160-r0").then(0.08)
-                                 .otherwise(pl.col("delay_s")).alias("delay_s")),
-        "0.16 in the results", "delay_s"),
-    "axis changes within a trial": (lambda f: _set_at(f, "axis", 10, "y"),
-                                    "changes within the trial", "axis"),
-    "zero horizon": (lambda f: f.with_columns(pl.lit(0.0).alias("horizon_s")), "must be > 0",
-                     "horizon_s"),
+        lambda f: f.with_columns(
+            pl.when(pl.col("trial_id") == "x-d160-r0")
+            .then(0.08)
+            .otherwise(pl.col("delay_s"))
+            .alias("delay_s")
+        ),
+        "0.16 in the results",
+        "delay_s",
+    ),
+    "axis changes within a trial": (
+        lambda f: _set_at(f, "axis", 10, "y"),
+        "changes within the trial",
+        "axis",
+    ),
+    "zero horizon": (
+        lambda f: f.with_columns(pl.lit(0.0).alias("horizon_s")),
+        "must be > 0",
+        "horizon_s",
+    ),
     "no rows": (lambda f: f.head(0), "no rows", None),
-    "text k_hat": (lambda f: f.with_columns(pl.col("k_hat").cast(pl.String)), "expected a number",
-                   "k_hat"),
+    "text k_hat": (
+        lambda f: f.with_columns(pl.col("k_hat").cast(pl.String)),
+        "expected a number",
+        "k_hat",
+    ),
 }
 
 
@@ -275,16 +309,26 @@ def test_schedule_labels():
 
 
 def test_tracking_rows_for_people():
-    metrics = pl.DataFrame({
-        "trial_id": ["a", "b", "c"], "axis": ["x", "x", "y"], "delay_s": [0.16, 0.16, 0.0],
-        "k0_label": ["60→120 N/m at 30 s"] * 2 + ["60 N/m"], "method": ["nwls", "naive", "ols"],
-        "truth": ["k0_true", "k0_true", "k_ref"], "n_changes": [2, 1, None],
-        "change_t_s": [30.0, 30.0, None], "k_before": [60.0, 60.33385, None],
-        "k_after": [120.0, 120.0, None], "settling_s": [8.74, None, None],
-        "settled": [True, False, None], "converge_s": [4.0, 9.0, None],
-        "ss_ape_pct": [6.66, 13.7, 3.0], "ss_bias_pct": [6.3, -12.1, None],
-        "lag_s": [3.42, 8.5, 0.2],
-    })
+    metrics = pl.DataFrame(
+        {
+            "trial_id": ["a", "b", "c"],
+            "axis": ["x", "x", "y"],
+            "delay_s": [0.16, 0.16, 0.0],
+            "k0_label": ["60→120 N/m at 30 s"] * 2 + ["60 N/m"],
+            "method": ["nwls", "naive", "ols"],
+            "truth": ["k0_true", "k0_true", "k_ref"],
+            "n_changes": [2, 1, None],
+            "change_t_s": [30.0, 30.0, None],
+            "k_before": [60.0, 60.33385, None],
+            "k_after": [120.0, 120.0, None],
+            "settling_s": [8.74, None, None],
+            "settled": [True, False, None],
+            "converge_s": [4.0, 9.0, None],
+            "ss_ape_pct": [6.66, 13.7, 3.0],
+            "ss_bias_pct": [6.3, -12.1, None],
+            "lag_s": [3.42, 8.5, 0.2],
+        }
+    )
     head, rows = tables.tracking_metric_rows(metrics)
     assert len(head) == len(rows[0]) == 12
     assert rows[0][6:] == ["60→120 N/m at 30 s (+1 more)", "8.7", "4.0", "6.7", "+6.3", "3.4"]
@@ -304,11 +348,16 @@ def test_thin_keeps_every_condition_the_ends_and_few_points():
     from dsest.reports.figures_tracking import thin
 
     t = np.arange(3000) / 50.0
-    stats = pl.DataFrame({
-        "axis": ["x"] * 6000, "k0_label": ["60 N/m"] * 6000, "delay_s": [0.0] * 6000,
-        "method": ["nwls"] * 3000 + ["ols"] * 3000, "t": np.concatenate([t, t]),
-        "mid": np.concatenate([t, -t]),
-    })
+    stats = pl.DataFrame(
+        {
+            "axis": ["x"] * 6000,
+            "k0_label": ["60 N/m"] * 6000,
+            "delay_s": [0.0] * 6000,
+            "method": ["nwls"] * 3000 + ["ols"] * 3000,
+            "t": np.concatenate([t, t]),
+            "mid": np.concatenate([t, -t]),
+        }
+    )
     out = thin(stats, max_points=600)
     for method, sign in (("nwls", 1), ("ols", -1)):
         part = out.filter(pl.col("method") == method)
@@ -332,8 +381,9 @@ def test_report_with_kb_tracks_and_the_damping_rows_of_the_figure(step, tmp_path
     assert TRACKING_FILES <= set(out.files)
     frame = pl.from_arrow(tableio.open_source(kb).read_all())
     assert isinstance(frame, pl.DataFrame)
-    k_png = tracking_figure(frame.drop("b_hat", "b_ref", "b_true"), tmp_path / "k",
-                            vector=None, dpi=60)[0]
+    k_png = tracking_figure(
+        frame.drop("b_hat", "b_ref", "b_true"), tmp_path / "k", vector=None, dpi=60
+    )[0]
     (kb_png, kb_svg) = tracking_figure(frame, tmp_path / "kb", vector="svg", dpi=60)
     assert imread(kb_png).shape[0] > 1.6 * imread(k_png).shape[0]  # one row becomes two
     svg = kb_svg.read_text()
@@ -345,5 +395,7 @@ def test_report_with_kb_tracks_and_the_damping_rows_of_the_figure(step, tmp_path
     # ... and the report's own figure is the kb one: the report keeps the damping columns.
     k_rep = report_dir(results, tmp_path / "rep_k", FAST, "x", tracks=step[2])
     assert TRACKING_FILES <= set(k_rep.files)
-    assert imread(rep / "tracking.png").shape[0] > 1.6 * imread(
-        tmp_path / "rep_k" / "tracking.png").shape[0]
+    assert (
+        imread(rep / "tracking.png").shape[0]
+        > 1.6 * imread(tmp_path / "rep_k" / "tracking.png").shape[0]
+    )

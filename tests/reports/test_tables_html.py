@@ -11,8 +11,9 @@ from dsest.reports.claims import Claim
 
 
 def test_csv_round_trips_floats_exactly(tmp_path):
-    frame = pl.DataFrame({"p_value": [0.1 + 0.2, 1.082508822446903e-05, None],
-                          "axis": ["x", "y", "x"]})
+    frame = pl.DataFrame(
+        {"p_value": [0.1 + 0.2, 1.082508822446903e-05, None], "axis": ["x", "y", "x"]}
+    )
     tables.write_csv(frame, tmp_path / "t.csv")
     text = (tmp_path / "t.csv").read_text()
     assert text.splitlines()[0] == "p_value,axis"
@@ -21,8 +22,9 @@ def test_csv_round_trips_floats_exactly(tmp_path):
     assert text.splitlines()[3] == ",x"  # a missing value is an empty field
 
 
-@pytest.mark.parametrize("p,text", [(None, "–"), (0.5, "0.50"), (0.0312, "0.0312"),
-                                    (1.2e-5, "1.20e-05")])
+@pytest.mark.parametrize(
+    "p,text", [(None, "–"), (0.5, "0.50"), (0.0312, "0.0312"), (1.2e-5, "1.20e-05")]
+)
 def test_fmt_p(p, text):
     assert tables.fmt_p(p) == text
 
@@ -36,22 +38,43 @@ def test_html_is_self_contained_and_escaped():
     png = b"\x89PNG\r\n\x1a\nfake"
     claim = Claim("C1", "Naive <degrades>", "a < b", "supported", "text & more")
     page = html.render(
-        title="dsest report", context="ctx <b>", claims=[claim],
+        title="dsest report",
+        context="ctx <b>",
+        claims=[claim],
         figures=[html.FigureBlock(title="APE", png=png, caption="cap", files=["a.png"])],
         skipped_figures=["Regression figure skipped"],
         tables=[html.TableBlock("T", "intro", ["h1", "h2"], [["**0.01**", "<x>"]], "t.csv")],
         notes=["a note"],
         provenance=html.provenance_html(
-            [("Results", "r.parquet", {"schema": "results", "schema_version": 1,
-                                       "dsest_version": "0.1.0",
-                                       "steps": [{"step": "estimate", "command": "dsest e",
-                                                  "config": {"eps_m": 1e-4},
-                                                  "inputs": [{"path": "t.parquet",
-                                                              "sha256": "ab" * 32}]}]}),
-             ("Samples", "s.parquet", None)],
-            {"step": "report", "command": "dsest report r.parquet", "config": {"alpha": 0.05},
-             "inputs": []}),
-        version="0.1.0")
+            [
+                (
+                    "Results",
+                    "r.parquet",
+                    {
+                        "schema": "results",
+                        "schema_version": 1,
+                        "dsest_version": "0.1.0",
+                        "steps": [
+                            {
+                                "step": "estimate",
+                                "command": "dsest e",
+                                "config": {"eps_m": 1e-4},
+                                "inputs": [{"path": "t.parquet", "sha256": "ab" * 32}],
+                            }
+                        ],
+                    },
+                ),
+                ("Samples", "s.parquet", None),
+            ],
+            {
+                "step": "report",
+                "command": "dsest report r.parquet",
+                "config": {"alpha": 0.05},
+                "inputs": [],
+            },
+        ),
+        version="0.1.0",
+    )
     assert page.startswith("<!DOCTYPE html>")
     assert not re.search(r"""(src|href)=["']?(https?:)?//""", page)  # nothing fetched
     assert "<script" not in page

@@ -25,10 +25,20 @@ def _index(case=CASE, method="nwls", profile="ramps"):
     rows = []
     for (delay, rep), pair in case.items():
         for limb, (vdi, low, high) in zip((vc.REFLEX_ON, vc.REFLEX_OFF), pair, strict=True):
-            rows.append({"trial_id": f"x-{limb}-{profile}-d{delay * 1e3:03.0f}-r{rep:02d}",
-                         "axis": "x", "limb": limb, "profile": profile, "delay_s": delay,
-                         "repeat": rep, "method": method, "vdi": vdi, "vdi_ci_low": low,
-                         "vdi_ci_high": high})
+            rows.append(
+                {
+                    "trial_id": f"x-{limb}-{profile}-d{delay * 1e3:03.0f}-r{rep:02d}",
+                    "axis": "x",
+                    "limb": limb,
+                    "profile": profile,
+                    "delay_s": delay,
+                    "repeat": rep,
+                    "method": method,
+                    "vdi": vdi,
+                    "vdi_ci_low": low,
+                    "vdi_ci_high": high,
+                }
+            )
     return pl.DataFrame(rows, schema={k: vc.INDEX_TYPES[k] for k in rows[0]})
 
 
@@ -94,13 +104,15 @@ def test_separation_rows_bold_what_holds():
 
 
 def test_trial_frame_adds_the_trials_columns_and_sorts():
-    rows = [{"trial_id": "b", "method": "reference", "vdi": 0.1},
-            {"trial_id": "b", "method": "naive", "vdi": 0.2},
-            {"trial_id": "a", "method": "nwls", "vdi": 0.3}]
-    trials = {"a": {"axis": "x", "limb": "non-spastic", "profile": "ramps", "delay_s": 0.0,
-                    "repeat": 0},
-              "b": {"axis": "x", "limb": "spastic", "profile": "ramps", "delay_s": 0.0,
-                    "repeat": 0}}
+    rows = [
+        {"trial_id": "b", "method": "reference", "vdi": 0.1},
+        {"trial_id": "b", "method": "naive", "vdi": 0.2},
+        {"trial_id": "a", "method": "nwls", "vdi": 0.3},
+    ]
+    trials = {
+        "a": {"axis": "x", "limb": "non-spastic", "profile": "ramps", "delay_s": 0.0, "repeat": 0},
+        "b": {"axis": "x", "limb": "spastic", "profile": "ramps", "delay_s": 0.0, "repeat": 0},
+    }
     frame = vc.trial_frame(rows, trials, vc.INDEX_TYPES)
     assert list(frame.columns) == list(vc.INDEX_TYPES)
     assert frame["trial_id"].to_list() == ["a", "b", "b"]

@@ -22,16 +22,20 @@ FIXTURES = [("ape_fixture.csv", "r_"), ("synth_ape.csv", "r_synth_")]
 
 
 def fixture_results(name: str = "ape_fixture.csv") -> pl.DataFrame:
-    return pl.read_csv(DATA / name, null_values="NA",
-                       schema_overrides={"k0_nominal": pl.Float64, "delay_s": pl.Float64,
-                                         "ape_pct": pl.Float64})
+    return pl.read_csv(
+        DATA / name,
+        null_values="NA",
+        schema_overrides={"k0_nominal": pl.Float64, "delay_s": pl.Float64, "ape_pct": pl.Float64},
+    )
 
 
 def r_table(name: str) -> pl.DataFrame:
     frame = pl.read_csv(DATA / name, infer_schema=False)
-    casts = {c: pl.Float64 for c in frame.columns
-             if c in ("k0_nominal", "delay_s", "delay_a_s", "delay_b_s", "w", "v", "p_value",
-                      "p_holm")}
+    casts = {
+        c: pl.Float64
+        for c in frame.columns
+        if c in ("k0_nominal", "delay_s", "delay_a_s", "delay_b_s", "w", "v", "p_value", "p_holm")
+    }
     casts |= {c: pl.Int64 for c in frame.columns if c in ("n_a", "n_b", "n_pairs", "case")}
     return frame.with_columns([pl.col(c).cast(t) for c, t in casts.items()])
 
@@ -89,8 +93,9 @@ def test_delays_family_matches_r(data, prefix):
     assert_rank_sum_family(fam, r, ["axis", "k0_nominal", "method", "delay_a_s", "delay_b_s"])
 
 
-@pytest.mark.parametrize("row", list(r_table("r_pairs.csv").iter_rows(named=True)),
-                         ids=lambda row: f"case{row['case']}")
+@pytest.mark.parametrize(
+    "row", list(r_table("r_pairs.csv").iter_rows(named=True)), ids=lambda row: f"case{row['case']}"
+)
 def test_generic_pairs_match_r(row):
     a = np.array([float(v) for v in row["a"].split()])
     b = np.array([float(v) for v in row["b"].split()])

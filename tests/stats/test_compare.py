@@ -22,24 +22,63 @@ def make(conditions, methods=("naive", "ols", "nwls"), seed=0):
         for r in range(repeats):
             for m in methods:
                 base = {"naive": 4 + 100 * delay, "ols": 5.0, "nwls": 3.0}[m]
-                rows.append({"trial_id": f"{axis}-{k0}-{delay}-{r}", "axis": axis,
-                             "k0_nominal": k0, "delay_s": delay, "method": m,
-                             "ape_pct": float(base * np.exp(rng.normal(0, 0.3)))})
-    return pl.DataFrame(rows, schema={"trial_id": pl.String, "axis": pl.String,
-                                      "k0_nominal": pl.Float64, "delay_s": pl.Float64,
-                                      "method": pl.String, "ape_pct": pl.Float64})
+                rows.append(
+                    {
+                        "trial_id": f"{axis}-{k0}-{delay}-{r}",
+                        "axis": axis,
+                        "k0_nominal": k0,
+                        "delay_s": delay,
+                        "method": m,
+                        "ape_pct": float(base * np.exp(rng.normal(0, 0.3))),
+                    }
+                )
+    return pl.DataFrame(
+        rows,
+        schema={
+            "trial_id": pl.String,
+            "axis": pl.String,
+            "k0_nominal": pl.Float64,
+            "delay_s": pl.Float64,
+            "method": pl.String,
+            "ape_pct": pl.Float64,
+        },
+    )
 
 
 def test_columns_are_exactly_design():
     fam = method_tests(make({("x", 60.0, 0.0): 5}))
-    assert fam.table.columns == ["axis", "k0_nominal", "delay_s", "method_a", "method_b",
-                                 "n_a", "n_b", "u", "p_value", "p_holm", "effect_size",
-                                 "median_a", "median_b"]
+    assert fam.table.columns == [
+        "axis",
+        "k0_nominal",
+        "delay_s",
+        "method_a",
+        "method_b",
+        "n_a",
+        "n_b",
+        "u",
+        "p_value",
+        "p_holm",
+        "effect_size",
+        "median_a",
+        "median_b",
+    ]
     assert dict(fam.table.schema) == METHODS_SCHEMA
     fam = delay_tests(make({("x", 60.0, 0.0): 5, ("x", 60.0, 0.1): 5}))
-    assert fam.table.columns == ["axis", "k0_nominal", "method", "delay_a_s", "delay_b_s",
-                                 "n_a", "n_b", "u", "p_value", "p_holm", "effect_size",
-                                 "median_a", "median_b"]
+    assert fam.table.columns == [
+        "axis",
+        "k0_nominal",
+        "method",
+        "delay_a_s",
+        "delay_b_s",
+        "n_a",
+        "n_b",
+        "u",
+        "p_value",
+        "p_holm",
+        "effect_size",
+        "median_a",
+        "median_b",
+    ]
     assert dict(fam.table.schema) == DELAYS_SCHEMA
 
 
@@ -97,8 +136,9 @@ def test_unequal_repeats_and_power_note():
 def test_missing_method_drops_its_pairs():
     fam = method_tests(make({("x", 60.0, 0.0): 5}, methods=("naive", "nwls")))
     assert fam.table.select("method_a", "method_b").rows() == [("nwls", "naive")]
-    assert fam.notes == ["the results hold only naive, nwls: no ols vs naive, nwls vs ols "
-                         "comparison"]
+    assert fam.notes == [
+        "the results hold only naive, nwls: no ols vs naive, nwls vs ols comparison"
+    ]
     assert method_tests(make({("x", 60.0, 0.0): 5}, methods=("nwls",))).table.height == 0
 
 
@@ -118,7 +158,10 @@ def test_signed_rank_uses_only_complete_pairs():
     data = make({("x", 60.0, 0.16): 6})
     data = data.with_columns(
         pl.when((pl.col("method") == "ols") & (pl.col("trial_id").str.ends_with("-0")))
-        .then(None).otherwise(pl.col("ape_pct")).alias("ape_pct"))
+        .then(None)
+        .otherwise(pl.col("ape_pct"))
+        .alias("ape_pct")
+    )
     fam = method_tests(data, test="signed-rank")
     row = fam.table.filter(pl.col("method_a") == "ols").row(0, named=True)
     assert row["n_a"] == 5

@@ -67,13 +67,18 @@ def signed_rank_enumerated_p(d: np.ndarray) -> float:
     ranks = rankdata(np.abs(d))
     n = d.size
     v_obs = ranks[d > 0].sum()
-    vs = np.array([sum(r for r, s in zip(ranks, signs, strict=True) if s)
-                   for signs in itertools.product([0, 1], repeat=n)])
+    vs = np.array(
+        [
+            sum(r for r, s in zip(ranks, signs, strict=True) if s)
+            for signs in itertools.product([0, 1], repeat=n)
+        ]
+    )
     tail = np.mean(vs >= v_obs) if v_obs > n * (n + 1) / 4 else np.mean(vs <= v_obs)
     return min(1.0, 2 * tail)
 
 
 # --- rank-sum ----------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("m,n", [(1, 1), (1, 5), (2, 2), (3, 4), (5, 5), (4, 7), (6, 3)])
 def test_rank_sum_exact_equals_enumeration(m, n):
@@ -151,7 +156,8 @@ def test_min_exact_p_is_attained():
     assert min_exact_p(1, 1) == 1.0
     assert min_exact_p(10, 10) == pytest.approx(2 / 184756)
     assert rank_sum([1.0, 2.0, 3.0], [4.0, 5.0, 6.0]).p_value == pytest.approx(
-        min_exact_p(3, 3), rel=1e-12)
+        min_exact_p(3, 3), rel=1e-12
+    )
 
 
 @pytest.mark.parametrize("a,b", [([], [1.0]), ([1.0], []), ([np.nan], [1.0]), ([1.0], [np.inf])])
@@ -161,6 +167,7 @@ def test_rank_sum_bad_groups_raise(a, b):
 
 
 # --- signed-rank -------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("n", [1, 2, 3, 5, 8, 11])
 def test_signed_rank_exact_equals_enumeration(n):

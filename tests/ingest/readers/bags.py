@@ -35,8 +35,9 @@ def _store(kind: str):
 def _message(store, schema: str, msg, seq: int):
     """The rosbags message of type ``schema`` with the fields of decoded ``msg``."""
     T = store.types
-    stamp = T["builtin_interfaces/msg/Time"](sec=msg.header.stamp.sec,
-                                             nanosec=msg.header.stamp.nanosec)
+    stamp = T["builtin_interfaces/msg/Time"](
+        sec=msg.header.stamp.sec, nanosec=msg.header.stamp.nanosec
+    )
     header_type = T["std_msgs/msg/Header"]
     extra = {"seq": seq} if "seq" in header_type.__dataclass_fields__ else {}
     header = header_type(**extra, stamp=stamp, frame_id=msg.header.frame_id)
@@ -48,19 +49,24 @@ def _message(store, schema: str, msg, seq: int):
         q = msg.pose.orientation
         pose = T["geometry_msgs/msg/Pose"](
             position=vec("Point", msg.pose.position),
-            orientation=T["geometry_msgs/msg/Quaternion"](x=q.x, y=q.y, z=q.z, w=q.w))
+            orientation=T["geometry_msgs/msg/Quaternion"](x=q.x, y=q.y, z=q.z, w=q.w),
+        )
         return T[schema](header=header, pose=pose)
     if schema == "geometry_msgs/msg/WrenchStamped":
-        wrench = T["geometry_msgs/msg/Wrench"](force=vec("Vector3", msg.wrench.force),
-                                              torque=vec("Vector3", msg.wrench.torque))
+        wrench = T["geometry_msgs/msg/Wrench"](
+            force=vec("Vector3", msg.wrench.force), torque=vec("Vector3", msg.wrench.torque)
+        )
         return T[schema](header=header, wrench=wrench)
     if schema == "geometry_msgs/msg/PointStamped":
         return T[schema](header=header, point=vec("Point", msg.point))
     assert schema == "sensor_msgs/msg/JointState", schema
-    return T[schema](header=header, name=list(msg.name),
-                     position=np.asarray(msg.position, dtype=np.float64),
-                     velocity=np.asarray(msg.velocity, dtype=np.float64),
-                     effort=np.asarray(msg.effort, dtype=np.float64))
+    return T[schema](
+        header=header,
+        name=list(msg.name),
+        position=np.asarray(msg.position, dtype=np.float64),
+        velocity=np.asarray(msg.velocity, dtype=np.float64),
+        effort=np.asarray(msg.effort, dtype=np.float64),
+    )
 
 
 def _records(source: Path) -> list[tuple[str, str, int, object]]:
@@ -109,8 +115,9 @@ def bag_name(mcap_name: str, kind: str) -> str:
     return f"{stem}.bag" if kind == "ros1" else stem
 
 
-def bag_logs(logs: Path, dest: Path, kinds: tuple[str, ...] = KINDS, seed: int = 0
-             ) -> dict[str, Path]:
+def bag_logs(
+    logs: Path, dest: Path, kinds: tuple[str, ...] = KINDS, seed: int = 0
+) -> dict[str, Path]:
     """Every MCAP log of the emitted folder ``logs`` as a bag of each of ``kinds`` in
     ``dest/<kind>``, with the manifest (bags instead of the MCAP files) and the mapping
     (format ``rosbag``, the MCAP mapping's keys unchanged); returns each kind's manifest."""
@@ -122,10 +129,12 @@ def bag_logs(logs: Path, dest: Path, kinds: tuple[str, ...] = KINDS, seed: int =
     for kind in kinds:
         (dest / kind).mkdir(parents=True)
         (dest / kind / "mapping.toml").write_text(
-            mapping.replace('format = "mcap"', 'format = "rosbag"'))
+            mapping.replace('format = "mcap"', 'format = "rosbag"')
+        )
         renamed = manifest.with_columns(
             pl.col(c).map_elements(lambda n, k=kind: bag_name(n, k), return_dtype=pl.String)
-            for c in ("expert", "novice"))
+            for c in ("expert", "novice")
+        )
         renamed.write_csv(dest / kind / "manifest.csv")
         out[kind] = dest / kind / "manifest.csv"
     for name in manifest["expert"].to_list() + manifest["novice"].to_list():

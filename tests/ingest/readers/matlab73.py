@@ -22,8 +22,10 @@ from typing import Any
 import h5py
 import numpy as np
 
-HEADER = (b"MATLAB 7.3 MAT-file, Platform: GLNXA64, Created on: Fri Dec 18 12:00:00 2026 "
-          b"HDF5 schema 1.00 .")
+HEADER = (
+    b"MATLAB 7.3 MAT-file, Platform: GLNXA64, Created on: Fri Dec 18 12:00:00 2026 "
+    b"HDF5 schema 1.00 ."
+)
 
 
 def _objects(items: Any) -> np.ndarray:
@@ -42,8 +44,9 @@ class _Writer:
 
     def put(self, parent: h5py.Group, name: str, value: Any) -> h5py.HLObject:
         if isinstance(value, dict):
-            return self.struct(parent, name, list(value), [_objects([v]) for v in
-                                                        value.values()], (1, 1))
+            return self.struct(
+                parent, name, list(value), [_objects([v]) for v in value.values()], (1, 1)
+            )
         if isinstance(value, str):
             value = np.array([value])
         if isinstance(value, list | tuple):
@@ -52,8 +55,9 @@ class _Writer:
         if arr.ndim < 2:
             arr = arr.reshape(1, -1) if arr.ndim == 1 else arr.reshape(1, 1)
         if arr.dtype.names is not None:  # a struct (array)
-            return self.struct(parent, name, list(arr.dtype.names),
-                               [arr[n] for n in arr.dtype.names], arr.shape)
+            return self.struct(
+                parent, name, list(arr.dtype.names), [arr[n] for n in arr.dtype.names], arr.shape
+            )
         if arr.dtype.kind in "US":
             text = "".join(str(s) for s in arr.ravel())
             codes = np.array([[ord(c) for c in text]], dtype=np.uint16)
@@ -70,20 +74,34 @@ class _Writer:
             return ds
         if arr.dtype == bool:
             return self.dataset(parent, name, arr.astype(np.uint8), "logical")
-        cls = {"f8": "double", "f4": "single", "i8": "int64", "i4": "int32", "u1": "uint8",
-               "u2": "uint16", "i2": "int16"}[arr.dtype.str[1:]]
+        cls = {
+            "f8": "double",
+            "f4": "single",
+            "i8": "int64",
+            "i4": "int32",
+            "u1": "uint8",
+            "u2": "uint16",
+            "i2": "int16",
+        }[arr.dtype.str[1:]]
         return self.dataset(parent, name, arr, cls)
 
-    def dataset(self, parent: h5py.Group, name: str, arr: np.ndarray, cls: str,
-                **attrs: Any) -> h5py.Dataset:
+    def dataset(
+        self, parent: h5py.Group, name: str, arr: np.ndarray, cls: str, **attrs: Any
+    ) -> h5py.Dataset:
         ds = parent.create_dataset(name, data=np.ascontiguousarray(arr.T))  # column-major
         ds.attrs["MATLAB_class"] = np.bytes_(cls)
         for k, v in attrs.items():
             ds.attrs[k] = v
         return ds
 
-    def struct(self, parent: h5py.Group, name: str, fields: list[str],
-               columns: list[np.ndarray], shape: tuple[int, ...]) -> h5py.Group:
+    def struct(
+        self,
+        parent: h5py.Group,
+        name: str,
+        fields: list[str],
+        columns: list[np.ndarray],
+        shape: tuple[int, ...],
+    ) -> h5py.Group:
         group = parent.create_group(name)
         group.attrs["MATLAB_class"] = np.bytes_("struct")
         vlen = h5py.vlen_dtype(np.dtype("S1"))

@@ -37,24 +37,35 @@ def test_the_twin_is_a_v73_file_in_matlab_layout(twins):
         loadmat(v73)
     with h5py.File(v73, "r") as f:
         assert f.userblock_size == 512
-        assert f["f"].shape == (1, 400)                       # 400x1, column-major
-        assert f["position"].shape == (3, 400)                # 400x3
+        assert f["f"].shape == (1, 400)  # 400x1, column-major
+        assert f["position"].shape == (3, 400)  # 400x3
         assert f["scope"].attrs["MATLAB_class"] == b"struct"
-        assert f["scope/signals/values"].dtype == h5py.ref_dtype   # a 1x2 struct array
+        assert f["scope/signals/values"].dtype == h5py.ref_dtype  # a 1x2 struct array
         assert f["modules"].attrs["MATLAB_class"] == b"cell"
         assert f["name"].attrs["MATLAB_class"] == b"char"
 
 
 MAPPINGS = [
-    {"time": {"variable": "t_us", "unit": "us"},
-     "x1": {"variable": "log.expert.pos_{axis}", "scale": 1000.0}},
+    {
+        "time": {"variable": "t_us", "unit": "us"},
+        "x1": {"variable": "log.expert.pos_{axis}", "scale": 1000.0},
+    },
     {"time": {"variable": "log.expert.time"}, "x1": {"variable": "f"}},
-    {"time": {"variable": "t_us", "unit": "us"}, "x1": {"variable": "position", "index": 2},
-     "f1": {"variable": "position_t", "index": 1}},
-    {"x1": {"variable": "ts_{axis}"}, "f1": {"variable": "scope", "signal": "force"},
-     "x2_hat": {"variable": "scope", "signal": 1}},
-    {"time": {"variable": "scope.time"}, "x1": {"variable": "scope.signals(2).values"},
-     "f1": {"variable": "scope.signals[0].values"}},
+    {
+        "time": {"variable": "t_us", "unit": "us"},
+        "x1": {"variable": "position", "index": 2},
+        "f1": {"variable": "position_t", "index": 1},
+    },
+    {
+        "x1": {"variable": "ts_{axis}"},
+        "f1": {"variable": "scope", "signal": "force"},
+        "x2_hat": {"variable": "scope", "signal": 1},
+    },
+    {
+        "time": {"variable": "scope.time"},
+        "x1": {"variable": "scope.signals(2).values"},
+        "f1": {"variable": "scope.signals[0].values"},
+    },
 ]
 
 
@@ -93,8 +104,10 @@ def test_the_same_errors_as_the_v7_twin(twins, doc):
 def test_a_missing_variable_lists_the_variables(twins):
     for path in twins:
         with pytest.raises(InputError) as info:
-            read(path, _source({"time": {"variable": "t_us", "unit": "us"},
-                                "x1": {"variable": "pos"}}))
+            read(
+                path,
+                _source({"time": {"variable": "t_us", "unit": "us"}, "x1": {"variable": "pos"}}),
+            )
         line = info.value.one_line()
         assert str(path) in line and "x1.variable: no variable 'pos'" in line
         listed = line.split("(variables: ")[1].rstrip(")").split(", ")
@@ -108,8 +121,17 @@ def test_matlab_objects_and_a_damaged_file(tmp_path):
         obj.attrs["MATLAB_class"] = np.bytes_("timeseries")
         obj.attrs["MATLAB_object_decode"] = np.int32(3)
     with pytest.raises(InputError) as info:
-        read(path, _source({"x1": {"variable": "ts_x"}, "f1": {"variable": "t"},
-                            "x2_hat": {"variable": "t"}, "time": {"variable": "t"}}))
+        read(
+            path,
+            _source(
+                {
+                    "x1": {"variable": "ts_x"},
+                    "f1": {"variable": "t"},
+                    "x2_hat": {"variable": "t"},
+                    "time": {"variable": "t"},
+                }
+            ),
+        )
     line = info.value.one_line()
     assert str(path) in line and "'timeseries'" in line and "ts.Time and ts.Data" in line
     cut = tmp_path / "cut.mat"
@@ -131,8 +153,9 @@ def _twin_folder(logs, folder):
     folder.mkdir()
     for path in logs.iterdir():
         if path.suffix == ".mat":
-            variables = {k: v for k, v in loadmat(path, squeeze_me=False).items()
-                         if not k.startswith("__")}
+            variables = {
+                k: v for k, v in loadmat(path, squeeze_me=False).items() if not k.startswith("__")
+            }
             savemat73(folder / path.name, variables)
         else:
             shutil.copy(path, folder / path.name)
@@ -147,8 +170,7 @@ def test_emitted_logs_and_their_v73_twins_ingest_to_the_same_trials(tmp_path):
     out = []
     for name, m in (("v7", manifest), ("v73", twin)):
         dest = tmp_path / f"{name}.parquet"
-        ingest_files(m.parent / "mapping.toml", dest, IngestConfig("mat"), "test",
-                     manifest=m)
+        ingest_files(m.parent / "mapping.toml", dest, IngestConfig("mat"), "test", manifest=m)
         out.append(pl.read_parquet(dest))
     a, b = out
     assert a.height == b.height > 2 * 4.0 * 400 and a.columns == b.columns

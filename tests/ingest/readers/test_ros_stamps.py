@@ -37,8 +37,7 @@ from tests.ingest.test_echo_ingest import (  # noqa: F401 - exchange is a fixtur
 )
 from tests.ingest.test_readers_mcap import MSGDEFS
 
-COLUMNS = ("t", "x1", "f1", "x2_hat", "x1_tilde", "x2", "f2", "delay_x2_hat_s",
-           "delay_x1_tilde_s")
+COLUMNS = ("t", "x1", "f1", "x2_hat", "x1_tilde", "x2", "f2", "delay_x2_hat_s", "delay_x1_tilde_s")
 MAPPING = f"""
 [[source]]
 name = "expert"
@@ -75,20 +74,22 @@ def _messages(csv_files):
     for i, ns in enumerate(rows):
         out.append(("/expert/pose", "geometry_msgs/msg/PoseStamped", ns, ns, x1[i]))
         out.append(("/expert/wrench", "geometry_msgs/msg/WrenchStamped", ns, ns, f1[i]))
-        out.append(("/expert/remote", "geometry_msgs/msg/PointStamped", ns, sent2[i],
-                    x2_hat[i]))
+        out.append(("/expert/remote", "geometry_msgs/msg/PointStamped", ns, sent2[i], x2_hat[i]))
         out.append(("/expert/echo", "geometry_msgs/msg/PointStamped", ns, sent1[i], 0.0))
     tn = _ns(novice["t_s"].to_numpy())
     x2, f2 = novice["pos_x_mm"].to_numpy() * 1e-3, novice["force_x"].to_numpy()
-    novice_msgs = [("/novice/joint_states", "sensor_msgs/msg/JointState", ns + 300_000, ns,
-                    (x2[i], f2[i])) for i, ns in enumerate(tn)]
+    novice_msgs = [
+        ("/novice/joint_states", "sensor_msgs/msg/JointState", ns + 300_000, ns, (x2[i], f2[i]))
+        for i, ns in enumerate(tn)
+    ]
     return out, novice_msgs
 
 
 def _rosbags_message(store, msgtype, stamp_ns, value, seq):
     T = store.types
-    time = T["builtin_interfaces/msg/Time"](sec=int(stamp_ns // 10**9),
-                                            nanosec=int(stamp_ns % 10**9))
+    time = T["builtin_interfaces/msg/Time"](
+        sec=int(stamp_ns // 10**9), nanosec=int(stamp_ns % 10**9)
+    )
     extra = {"seq": seq} if "seq" in T["std_msgs/msg/Header"].__dataclass_fields__ else {}
     header = T["std_msgs/msg/Header"](**extra, stamp=time, frame_id="hman")
 
@@ -97,16 +98,26 @@ def _rosbags_message(store, msgtype, stamp_ns, value, seq):
 
     if msgtype.endswith("PoseStamped"):
         q = T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)
-        return T[msgtype](header=header, pose=T["geometry_msgs/msg/Pose"](
-            position=vec("Point", value), orientation=q))
+        return T[msgtype](
+            header=header,
+            pose=T["geometry_msgs/msg/Pose"](position=vec("Point", value), orientation=q),
+        )
     if msgtype.endswith("WrenchStamped"):
-        return T[msgtype](header=header, wrench=T["geometry_msgs/msg/Wrench"](
-            force=vec("Vector3", value), torque=vec("Vector3", 0.0)))
+        return T[msgtype](
+            header=header,
+            wrench=T["geometry_msgs/msg/Wrench"](
+                force=vec("Vector3", value), torque=vec("Vector3", 0.0)
+            ),
+        )
     if msgtype.endswith("PointStamped"):
         return T[msgtype](header=header, point=vec("Point", value))
-    return T[msgtype](header=header, name=["axis_x", "axis_y"],
-                      position=np.array([value[0], 0.0]), velocity=np.zeros(0),
-                      effort=np.array([value[1], 0.0]))
+    return T[msgtype](
+        header=header,
+        name=["axis_x", "axis_y"],
+        position=np.array([value[0], 0.0]),
+        velocity=np.zeros(0),
+        effort=np.array([value[1], 0.0]),
+    )
 
 
 def _write_rosbag(messages, dest, kind):
@@ -126,16 +137,27 @@ def _write_rosbag(messages, dest, kind):
 def _dict_message(msgtype, stamp, value):
     header = {"stamp": stamp, "frame_id": "hman"}
     if msgtype.endswith("PoseStamped"):
-        return {"header": header, "pose": {"position": {"x": float(value), "y": 0.0, "z": 0.0},
-                                           "orientation": {"w": 1.0}}}
+        return {
+            "header": header,
+            "pose": {
+                "position": {"x": float(value), "y": 0.0, "z": 0.0},
+                "orientation": {"w": 1.0},
+            },
+        }
     if msgtype.endswith("WrenchStamped"):
-        return {"header": header, "wrench": {"force": {"x": float(value), "y": 0.0, "z": 0.0},
-                                             "torque": {}}}
+        return {
+            "header": header,
+            "wrench": {"force": {"x": float(value), "y": 0.0, "z": 0.0}, "torque": {}},
+        }
     if msgtype.endswith("PointStamped"):
         return {"header": header, "point": {"x": float(value), "y": 0.0, "z": 0.0}}
-    return {"header": header, "name": ["axis_x", "axis_y"],
-            "position": [float(value[0]), 0.0], "velocity": [],
-            "effort": [float(value[1]), 0.0]}
+    return {
+        "header": header,
+        "name": ["axis_x", "axis_y"],
+        "position": [float(value[0]), 0.0],
+        "velocity": [],
+        "effort": [float(value[1]), 0.0],
+    }
 
 
 def _write_mcap(messages, dest, kind):
@@ -149,9 +171,13 @@ def _write_mcap(messages, dest, kind):
                     schemas[msgtype] = writer.register_msgdef(msgtype, MSGDEFS[msgtype])
             for topic, msgtype, record_ns, stamp_ns, value in messages:
                 stamp = {"sec": int(stamp_ns // 10**9), "nanosec": int(stamp_ns % 10**9)}
-                writer.write_message(topic, schemas[msgtype],
-                                     _dict_message(msgtype, stamp, value),
-                                     log_time=int(record_ns), publish_time=int(record_ns))
+                writer.write_message(
+                    topic,
+                    schemas[msgtype],
+                    _dict_message(msgtype, stamp, value),
+                    log_time=int(record_ns),
+                    publish_time=int(record_ns),
+                )
             writer.finish()
             return dest
         writer = JsonWriter(fh)
@@ -161,20 +187,33 @@ def _write_mcap(messages, dest, kind):
             if topic not in channels:
                 channels[topic] = writer.register_channel(topic, "json", 0)
             stamp = {"secs": int(stamp_ns // 10**9), "nsecs": int(stamp_ns % 10**9)}
-            writer.add_message(channels[topic], log_time=int(record_ns),
-                               publish_time=int(record_ns),
-                               data=json.dumps(_dict_message(msgtype, stamp, value)).encode())
+            writer.add_message(
+                channels[topic],
+                log_time=int(record_ns),
+                publish_time=int(record_ns),
+                data=json.dumps(_dict_message(msgtype, stamp, value)).encode(),
+            )
         writer.finish()
     return dest
 
 
-KINDS = {"db3": ("rosbag", ""), "ros1": ("rosbag", ".bag"), "mcap": ("mcap", ".mcap"),
-         "json": ("mcap", ".mcap")}
+KINDS = {
+    "db3": ("rosbag", ""),
+    "ros1": ("rosbag", ".bag"),
+    "mcap": ("mcap", ".mcap"),
+    "json": ("mcap", ".mcap"),
+}
 
 
 def _ingest(files, mapping, fmt, dest):
-    ingest_files(mapping, dest, IngestConfig(fmt), "test", files=files,
-                 defaults=TrialDefaults(axis="x", delay_s=BASE_S, k0_nominal=60.0))
+    ingest_files(
+        mapping,
+        dest,
+        IngestConfig(fmt),
+        "test",
+        files=files,
+        defaults=TrialDefaults(axis="x", delay_s=BASE_S, k0_nominal=60.0),
+    )
     return pl.read_parquet(dest)
 
 
@@ -182,8 +221,7 @@ def _ingest(files, mapping, fmt, dest):
 def csv_trial(tmp_path_factory, exchange):  # noqa: F811 - the imported fixture
     folder = tmp_path_factory.mktemp("stamps")
     files = _write_logs(folder, exchange)
-    table = _ingest(files, _mapping(folder, X2_HAT, STAMP2, STAMP1), "csv",
-                    folder / "csv.parquet")
+    table = _ingest(files, _mapping(folder, X2_HAT, STAMP2, STAMP1), "csv", folder / "csv.parquet")
     return folder, files, table
 
 
@@ -193,8 +231,10 @@ def test_ros_time_stamps_ingest_like_numeric_ones(csv_trial, kind, tmp_path):
     fmt, ext = KINDS[kind]
     expert, novice = _messages(csv_files)
     write = _write_rosbag if fmt == "rosbag" else _write_mcap
-    files = [write(msgs, tmp_path / f"{role}{ext}", kind)
-             for role, msgs in (("expert", expert), ("novice", novice))]
+    files = [
+        write(msgs, tmp_path / f"{role}{ext}", kind)
+        for role, msgs in (("expert", expert), ("novice", novice))
+    ]
     mapping = tmp_path / "map.toml"
     mapping.write_text(MAPPING)
     table = _ingest(files, mapping, fmt, tmp_path / "out.parquet")
@@ -211,11 +251,14 @@ def test_a_stamp_that_is_neither_a_number_nor_a_time(csv_trial, tmp_path):
     expert, _ = _messages(csv_files)
     bag = tmp_path / "expert"
     _write_rosbag(expert, bag, "db3")
-    doc = {"role": "expert", "format": "rosbag",
-           "x1": {"topic": "/expert/pose", "field": "pose.position.x"},
-           "f1": {"topic": "/expert/wrench", "field": "wrench.force.x"},
-           "x2_hat": {"topic": "/expert/remote", "field": "point.x"},
-           "x2_hat_sent": {"topic": "/expert/remote", "field": "header.frame_id"}}
+    doc = {
+        "role": "expert",
+        "format": "rosbag",
+        "x1": {"topic": "/expert/pose", "field": "pose.position.x"},
+        "f1": {"topic": "/expert/wrench", "field": "wrench.force.x"},
+        "x2_hat": {"topic": "/expert/remote", "field": "point.x"},
+        "x2_hat_sent": {"topic": "/expert/remote", "field": "header.frame_id"},
+    }
     source = parse_mapping({"source": [doc]}, "m.toml").sources[0]
     with pytest.raises(InputError) as info:
         reader_for("rosbag")(bag, source)
@@ -223,8 +266,12 @@ def test_a_stamp_that_is_neither_a_number_nor_a_time(csv_trial, tmp_path):
     assert str(bag) in line and "x2_hat_sent.field" in line
     assert "neither a number nor a time (sec, nanosec)" in line and "'hman'" in line
     # a number in the stamp's unit still works: point.x read as milliseconds
-    doc["x2_hat_sent"] = {"topic": "/expert/remote", "field": "point.x", "unit": "ms",
-                          "offset_s": 2.0}
+    doc["x2_hat_sent"] = {
+        "topic": "/expert/remote",
+        "field": "point.x",
+        "unit": "ms",
+        "offset_s": 2.0,
+    }
     source = parse_mapping({"source": [doc]}, "m.toml").sources[0]
     log = reader_for("rosbag")(bag, source)
     assert np.allclose(log["x2_hat_sent"].v, log["x2_hat"].v * 1e-3 + 2.0, rtol=0, atol=1e-15)

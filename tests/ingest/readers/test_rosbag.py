@@ -36,8 +36,9 @@ def _estimate(trials):
 
 
 def _ingest(manifest, fmt, dest):
-    ingest_files(manifest.parent / "mapping.toml", dest, IngestConfig(fmt), "test",
-                 manifest=manifest)
+    ingest_files(
+        manifest.parent / "mapping.toml", dest, IngestConfig(fmt), "test", manifest=manifest
+    )
     return pl.read_parquet(dest)
 
 
@@ -50,9 +51,14 @@ def emitted(tmp_path_factory):
     manifest = emit_logs(trials, root / "mcap", "mcap", seed=4)
     logged = _ingest(manifest, "mcap", root / "mcap.parquet")
     direct = pl.concat([pl.from_arrow(t).drop("k0_true") for t in trials])
-    return {"root": root, "manifest": manifest, "trials": logged,
-            "k_mcap": _estimate(logged), "k_direct": _estimate(direct),
-            "bags": bag_logs(manifest.parent, root / "bags", KINDS, seed=9)}
+    return {
+        "root": root,
+        "manifest": manifest,
+        "trials": logged,
+        "k_mcap": _estimate(logged),
+        "k_direct": _estimate(direct),
+        "bags": bag_logs(manifest.parent, root / "bags", KINDS, seed=9),
+    }
 
 
 @pytest.fixture(params=KINDS)
@@ -66,8 +72,10 @@ def test_the_bags_are_what_the_test_claims(bags):
     assert first.is_dir() != (kind == "ros1")
     with AnyReader([first]) as reader:
         assert {c.msgtype for c in reader.connections} == {
-            "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/WrenchStamped",
-            "geometry_msgs/msg/PointStamped"}
+            "geometry_msgs/msg/PoseStamped",
+            "geometry_msgs/msg/WrenchStamped",
+            "geometry_msgs/msg/PointStamped",
+        }
         stamps = []
         for connection, _, data in reader.messages():
             if connection.topic == "/expert/pose":
@@ -93,13 +101,17 @@ def test_bags_ingest_to_the_trials_of_the_mcap_round_trip(emitted, bags, tmp_pat
 
 # -- the reader on one bag ---------------------------------------------------------------
 
-EXPERT = {"time": {"field": "header.stamp"},
-          "x1": {"topic": "/expert/pose", "field": "pose.position.{axis}"},
-          "f1": {"topic": "/expert/wrench", "field": "wrench.force.{axis}"},
-          "x2_hat": {"topic": "/expert/remote_point", "field": "point.{axis}"}}
-NOVICE = {"time": {"field": "header.stamp"},
-          "x2": {"topic": "/novice/joint_states", "field": "position", "joint": "axis_{axis}"},
-          "f2": {"topic": "/novice/joint_states", "field": "effort", "joint": "axis_{axis}"}}
+EXPERT = {
+    "time": {"field": "header.stamp"},
+    "x1": {"topic": "/expert/pose", "field": "pose.position.{axis}"},
+    "f1": {"topic": "/expert/wrench", "field": "wrench.force.{axis}"},
+    "x2_hat": {"topic": "/expert/remote_point", "field": "point.{axis}"},
+}
+NOVICE = {
+    "time": {"field": "header.stamp"},
+    "x2": {"topic": "/novice/joint_states", "field": "position", "joint": "axis_{axis}"},
+    "f2": {"topic": "/novice/joint_states", "field": "effort", "joint": "axis_{axis}"},
+}
 
 
 def _source(doc, role="expert", axis="x"):
@@ -126,8 +138,16 @@ def test_a_folder_its_metadata_its_db3_and_a_ros1_bag_read_alike(one):
     src = _source(EXPERT, axis=one["axis"])
     folder = one["db3", "expert"]
     storage = next(folder.glob("*.db3"))
-    logs = [read(p, src) for p in (folder, folder / "metadata.yaml", storage,
-                                   one["ros1", "expert"], one["mcap2", "expert"])]
+    logs = [
+        read(p, src)
+        for p in (
+            folder,
+            folder / "metadata.yaml",
+            storage,
+            one["ros1", "expert"],
+            one["mcap2", "expert"],
+        )
+    ]
     assert reader_for("rosbag") is read
     for log in logs[1:]:
         for name in ("x1", "f1", "x2_hat"):
@@ -155,21 +175,30 @@ def test_missing_topics_fields_and_joints(one):
     line = _fails(folder, {**EXPERT, "x1": {"topic": "/expert/pos", "field": "x"}}, axis=axis)
     assert str(folder) in line and "x1.topic: no messages on topic '/expert/pos'" in line
     assert "/expert/pose, /expert/remote_point, /expert/wrench" in line
-    line = _fails(folder, {**EXPERT, "x1": {"topic": "/expert/pose",
-                                            "field": "pose.positon.x"}}, axis=axis)
+    line = _fails(
+        folder, {**EXPERT, "x1": {"topic": "/expert/pose", "field": "pose.positon.x"}}, axis=axis
+    )
     assert "x1.field" in line and "'positon'" in line and "position, orientation" in line
-    line = _fails(folder, {**EXPERT, "x1": {"topic": "/expert/pose",
-                                            "field": "header.frame_id"}}, axis=axis)
+    line = _fails(
+        folder, {**EXPERT, "x1": {"topic": "/expert/pose", "field": "header.frame_id"}}, axis=axis
+    )
     assert "is not numeric" in line and "'hman_base'" in line
     line = _fails(folder, {**EXPERT, "time": {"field": "header.frame_id"}}, axis=axis)
     assert "time.field" in line and "neither a number nor a time" in line
     novice = one["ros1", "novice"]
-    line = _fails(novice, {**NOVICE, "x2": {"topic": "/novice/joint_states",
-                                            "field": "position", "joint": "knee"}},
-                  "novice", axis)
+    line = _fails(
+        novice,
+        {**NOVICE, "x2": {"topic": "/novice/joint_states", "field": "position", "joint": "knee"}},
+        "novice",
+        axis,
+    )
     assert str(novice) in line and "no joint 'knee'" in line and "axis_x, axis_y" in line
-    line = _fails(novice, {**NOVICE, "x2": {"topic": "/novice/joint_states",
-                                            "field": "position"}}, "novice", axis)
+    line = _fails(
+        novice,
+        {**NOVICE, "x2": {"topic": "/novice/joint_states", "field": "position"}},
+        "novice",
+        axis,
+    )
     assert "is not numeric (a sequence of 2 element(s))" in line
 
 
@@ -214,8 +243,9 @@ def test_without_rosbags_the_install_line(one, monkeypatch):
     monkeypatch.setitem(sys.modules, "rosbags", None)  # import rosbags raises ImportError
     with pytest.raises(ConfigError) as info:
         read(one["db3", "expert"], _source(EXPERT))
-    assert str(info.value) == "reading ROS bags needs the rosbags library: " \
-                              "pip install 'dsest[rosbag]'"
+    assert (
+        str(info.value) == "reading ROS bags needs the rosbags library: pip install 'dsest[rosbag]'"
+    )
 
 
 def _custom_bag(path, stamps_s, kind="db3"):
@@ -226,25 +256,29 @@ def _custom_bag(path, stamps_s, kind="db3"):
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.ROS1_NOETIC if kind == "ros1" else Stores.ROS2_HUMBLE)
-    store.register(get_types_from_msg("float64 x\nfloat64 f\nbuiltin_interfaces/Time sent\n",
-                                      "lab_msgs/msg/Sample"))
+    store.register(
+        get_types_from_msg(
+            "float64 x\nfloat64 f\nbuiltin_interfaces/Time sent\n", "lab_msgs/msg/Sample"
+        )
+    )
     Sample, Time = store.types["lab_msgs/msg/Sample"], store.types["builtin_interfaces/msg/Time"]
     serialize = store.serialize_ros1 if kind == "ros1" else store.serialize_cdr
-    with (Writer1(path) if kind == "ros1" else Writer2(path, version=8)) as writer:
+    with Writer1(path) if kind == "ros1" else Writer2(path, version=8) as writer:
         connection = writer.add_connection("/lab/sample", "lab_msgs/msg/Sample", typestore=store)
         for i, t in enumerate(stamps_s):
             ns = int(round(t * 1e9))
             sent = ns - 80_000_000 - 1_000_000 * (i % 7)
-            msg = Sample(x=0.001 * i, f=2.0 * i, sent=Time(sec=sent // 10**9,
-                                                          nanosec=sent % 10**9))
+            msg = Sample(x=0.001 * i, f=2.0 * i, sent=Time(sec=sent // 10**9, nanosec=sent % 10**9))
             writer.write(connection, ns, serialize(msg, "lab_msgs/msg/Sample"))
     return path
 
 
-LAB = {"x1": {"topic": "/lab/sample", "field": "x"}, "f1": {"topic": "/lab/sample",
-                                                           "field": "f"},
-       "x2_hat": {"topic": "/lab/sample", "field": "x"},
-       "x2_hat_sent": {"topic": "/lab/sample", "field": "sent"}}
+LAB = {
+    "x1": {"topic": "/lab/sample", "field": "x"},
+    "f1": {"topic": "/lab/sample", "field": "f"},
+    "x2_hat": {"topic": "/lab/sample", "field": "x"},
+    "x2_hat_sent": {"topic": "/lab/sample", "field": "sent"},
+}
 
 
 @pytest.mark.parametrize("kind", ["db3", "ros1"])

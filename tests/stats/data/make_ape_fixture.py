@@ -31,8 +31,11 @@ def main() -> None:
                     repeats = range(1)
                 for r in repeats:
                     tid = f"{axis}-k{k0:03.0f}-d{delay * 1000:03.0f}-r{r:02d}"
-                    for method, median in (("naive", 4 + 120 * delay), ("ols", 5 + 10 * delay),
-                                           ("nwls", 3 + 5 * delay)):
+                    for method, median in (
+                        ("naive", 4 + 120 * delay),
+                        ("ols", 5 + 10 * delay),
+                        ("nwls", 3 + 5 * delay),
+                    ):
                         ape = median * float(np.exp(rng.normal(0, 0.35)))
                         if (axis, k0, delay) == ("y", 120.0, 0.08):
                             ape = float(np.round(ape))

@@ -23,18 +23,25 @@ def main() -> None:
         results = Path(sys.argv[1])
     else:
         tmp = Path(tempfile.mkdtemp())
-        subprocess.run(["dsest", "ingest", "synth", "--seed", "0", "-o", str(tmp / "t.parquet"),
-                        "-q"], check=True)
-        subprocess.run(["dsest", "estimate", str(tmp / "t.parquet"), "-o",
-                        str(tmp / "r.parquet"), "-q"], check=True)
+        subprocess.run(
+            ["dsest", "ingest", "synth", "--seed", "0", "-o", str(tmp / "t.parquet"), "-q"],
+            check=True,
+        )
+        subprocess.run(
+            ["dsest", "estimate", str(tmp / "t.parquet"), "-o", str(tmp / "r.parquet"), "-q"],
+            check=True,
+        )
         results = tmp / "r.parquet"
-    frame = pl.read_parquet(results).select("trial_id", "axis", "k0_nominal", "delay_s",
-                                            "repeat", "method", "ape_pct")
+    frame = pl.read_parquet(results).select(
+        "trial_id", "axis", "k0_nominal", "delay_s", "repeat", "method", "ape_pct"
+    )
     lines = ["trial_id,axis,k0_nominal,delay_s,repeat,method,ape_pct"]
     for r in frame.iter_rows(named=True):
         ape = "NA" if r["ape_pct"] is None else f"{r['ape_pct']:.17g}"
-        lines.append(f"{r['trial_id']},{r['axis']},{r['k0_nominal']:g},{r['delay_s']:g},"
-                     f"{r['repeat']},{r['method']},{ape}")
+        lines.append(
+            f"{r['trial_id']},{r['axis']},{r['k0_nominal']:g},{r['delay_s']:g},"
+            f"{r['repeat']},{r['method']},{ape}"
+        )
     (HERE / "synth_ape.csv").write_text("\n".join(lines) + "\n")
 
 
