@@ -9,6 +9,7 @@ shadow tree of symlinks with the installed layout (from ``pyproject.toml``'s
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import tempfile
@@ -45,7 +46,8 @@ def shadow_tree(dest: Path) -> dict[str, str]:
 def main(argv: list[str]) -> int:
     with tempfile.TemporaryDirectory(prefix="dsest-mypy-") as tmp:
         back = shadow_tree(Path(tmp))
-        cache = ROOT / ".mypy_cache"
+        # DSEST_MYPY_CACHE: a cache of its own for each of several checks run at once.
+        cache = Path(os.environ.get("DSEST_MYPY_CACHE", ROOT / ".mypy_cache"))
         proc = subprocess.run(
             [
                 sys.executable,
