@@ -22,15 +22,36 @@ coefficients.
 
 from __future__ import annotations
 
-from collections.abc import Collection
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from dsest.errors import DegenerateFitError
+from dsest.errors import DegenerateFitError, InputError
+from dsest.estimators.derivative import NonUniformSampling, sampling_step, velocity
 from dsest.estimators.inference import GramFit, batch_means_se, fit_gram, influences, interval
-from dsest.estimators.regressions import DEFAULT_EPS_M, FITS, weights
-from dsest.estimators.sums import BLOCK, FitSums, _add_grams, _cluster_starts
+from dsest.estimators.regressions import DEFAULT_EPS_M, FITS, TrackTerms, weights
+from dsest.estimators.robot import (
+    RobotDynamics,
+    expert_own_force,
+    novice_own_force,
+    robot_forces,
+)
+from dsest.estimators.sums import BLOCK, FitSums, add_grams, cluster_starts
+from dsest.estimators.trial import FitOptions, Signal, TrackChunk, Trial
+from dsest.estimators.velocity_stream import ACCELERATION
+
+__all__ = [
+    "FIT",
+    "KB_GRAM_COLUMNS",
+    "DampedEstimate",
+    "DampedFit",
+    "fit_kb",
+    "fit_terms",
+    "trial_grams_kb",
+]
+
 
 #: The columns of each kb fit's Gram matrix, the response ``y`` last: ``phi`` the
 #: stiffness regressor, ``vel`` the damping regressor (table in the module docstring),
@@ -161,7 +182,7 @@ def trial_grams_kb(
             raise ValueError(f"{fit} needs {'x2' if ref else 'x2_hat'}")
         n = len(pos)
         origin = float(pos[0]) if n else float("nan")
-        starts = _cluster_starts(reference_clusters if ref else clusters, n)
+        starts = cluster_starts(reference_clusters if ref else clusters, n)
         q = len(KB_GRAM_COLUMNS[fit])
         grams = np.zeros((len(starts), q, q))
         for b in range(0, n, block):
@@ -184,7 +205,7 @@ def trial_grams_kb(
                 eps_m=eps_m,
                 robot2=None if ref else cut(robot2),
             )
-            _add_grams(grams, starts, part.start, part.stop, z, z if w is None else z * w)
+            add_grams(grams, starts, part.start, part.stop, z, z if w is None else z * w)
         out[fit] = FitSums(start=(float("nan"), float("nan")), grams=grams, origin=origin)
     return out
 
@@ -245,3 +266,128 @@ def _intervals(
         b_se,
         None if b_se is None else interval(float(g.coef[1]), b_se, df, ci_level),
     )
+
+
+class DampedFit:
+    """The stiffness-and-damping model's fits (:data:`dsest.estimators.models.KB`)."""
+
+    def trial_sums(
+        self, trial: Trial, fits: tuple[str, ...], clusters: np.ndarray | None, options: FitOptions
+    ) -> dict[str, FitSums]:
+        """The kb Gram sums of a trial (``clusters``: the batches' first samples), with the
+        velocities of its received and own positions (centred differentiator of window
+        ``options.velocity_window_s``) and, given ``options.robot``, the robots' own forces
+        taken off the expert-side balance. A trial not uniformly sampled raises
+        :class:`InputError` naming it."""
+        window_s, robot = options.velocity_window_s, options.robot
+        try:
+            step = sampling_step(trial.t)
+        except NonUniformSampling as exc:
+            raise InputError(str(exc), trial=trial.trial_id, column="t") from None
+        has_ref = "reference" in fits
+        v2_hat = velocity(trial.x2_hat, step, window_s)
+        f1, robot2 = trial.f1, None
+        if robot is not None:
+            f1, robot2 = robot_forces(
+                trial.f1, trial.x1, trial.x2_hat, v2_hat, step, robot, window_s
+            )
+        return trial_grams_kb(
+            fits,
+            f1=f1,
+            x1=trial.x1,
+            x2_hat=trial.x2_hat,
+            x1_tilde=trial.x1_tilde,
+            v2_hat=v2_hat,
+            f2=trial.f2,
+            x2=trial.x2,
+            v2=velocity(trial.x2, step, window_s) if has_ref and trial.x2 is not None else None,
+            robot2=robot2,
+            eps_m=options.eps_m,
+            clusters=clusters,
+            reference_clusters=None,
+        )
+
+    #: One fit in one offsets mode: :func:`fit_kb`.
+    fit = staticmethod(fit_kb)
+
+    def row_columns(self, est: object, ref: object) -> dict[str, Any]:
+        """The damping columns of a row (:data:`dsest.estimators.models.KB`'s
+        ``result_columns``) from the method's estimate ``est`` and the reference's ``ref``
+        (None where the fit is degenerate or not made)."""
+        d = est if isinstance(est, DampedEstimate) else None
+        return {
+            "b_hat": None if d is None else d.b,
+            "b_ref": ref.b if isinstance(ref, DampedEstimate) else None,
+            "b_se": None if d is None else d.b_se,
+            "b_ci_low": None if d is None or d.b_ci is None else d.b_ci[0],
+            "b_ci_high": None if d is None or d.b_ci is None else d.b_ci[1],
+        }
+
+    def differentiated(
+        self, reference: bool, robot: bool
+    ) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """``(names, accelerations)``: the signals whose velocities the tracker needs (the
+        received position, the novice's own with ``reference``) and, with ``robot``, those
+        whose accelerations it needs too (for the robots' own forces, with ``x1``'s)."""
+        own = ("x2_hat", "x1") if robot else ()
+        return ("x2_hat", *own[1:], *(("x2",) if reference else ())), own
+
+    def track_terms(self, fits: Sequence[str], chunk: TrackChunk) -> dict[str, TrackTerms]:
+        """``{fit: (Y, Phi, w, extra)}`` of a chunk of samples for the recursive trackers,
+        from :func:`fit_terms`: ``extra`` the damping regressor first, then the offset
+        regressors (under ``fit``), as :func:`fit_kb`. The chunk's ``velocities`` (and
+        accelerations, with a robot) are of the signals :meth:`differentiated` names."""
+        signals, velocities, robot = chunk.signals, chunk.velocities, chunk.options.robot
+        if velocities is None:
+            raise ValueError("the kb model tracks from velocities")
+        f1, robot2 = _streamed_robot_forces(signals, velocities, robot)
+        out: dict[str, TrackTerms] = {}
+        for fit in fits:
+            if fit == "reference":
+                z, w = fit_terms(
+                    "reference",
+                    f2=signals["f2"],
+                    x2=signals["x2"],
+                    v2=velocities["x2"],
+                    origin=chunk.x2_0,
+                )
+            else:
+                z, w = fit_terms(
+                    fit,
+                    f1=signals["f1"] if f1 is None else f1,
+                    x1=signals["x1"],
+                    x2_hat=signals["x2_hat"],
+                    x1_tilde=signals["x1_tilde"],
+                    v2_hat=velocities["x2_hat"],
+                    origin=chunk.x2_hat_0,
+                    eps_m=chunk.options.eps_m,
+                    robot2=robot2,
+                )
+            cols = KB_GRAM_COLUMNS[fit]
+            extra = [z[1]]
+            if chunk.offsets == "fit":
+                if fit in ("naive", "reference"):
+                    extra.append(z[cols.index("one")])
+                else:
+                    extra.append(z[cols.index("local")])
+                    if chunk.separate:
+                        extra.append(z[cols.index("geom")])
+            out[fit] = (z[cols.index("y")], z[0], w, extra)
+        return out
+
+
+def _streamed_robot_forces(
+    signals: Mapping[str, Any], velocities: Mapping[str, Signal], robot: RobotDynamics | None
+) -> tuple[Signal | None, Signal | None]:
+    """``(f1 compensated, robot2)`` in N (shape (n,)) with ``robot``: (E') and (N') of
+    :mod:`dsest.estimators.robot` from the streamed derivatives; ``(None, None)`` without."""
+    if robot is None:
+        return None, None
+    v1, a1 = velocities["x1"], velocities["x1" + ACCELERATION]
+    v2, a2 = velocities["x2_hat"], velocities["x2_hat" + ACCELERATION]
+    f1 = np.asarray(signals["f1"], dtype=np.float64) - expert_own_force(v1, a1, robot)
+    return f1, novice_own_force(v2, a2, robot)
+
+
+#: The stiffness-and-damping model's fits.
+FIT = DampedFit()

@@ -27,6 +27,18 @@ from dsest.estimators.defaults import (  # re-exported
     DEFAULT_VELOCITY_WINDOW_S as DEFAULT_VELOCITY_WINDOW_S,
 )
 
+__all__ = [
+    "DEFAULT_VELOCITY_WINDOW_S",
+    "NonUniformSampling",
+    "POLYORDER",
+    "UNIFORM_TOLERANCE",
+    "acceleration",
+    "sampling_step",
+    "savgol_derivative",
+    "velocity",
+    "window_samples",
+]
+
 #: Degree of the local polynomial (2: exact for quadratics; the centred slope of a
 #: degree-2 fit equals that of a degree-1 fit, the least noisy choice).
 POLYORDER = 2
@@ -88,7 +100,7 @@ def savgol_derivative(x: np.ndarray, window: int, step_s: float, deriv: int) -> 
     shape (n,)) every ``step_s`` s by the centred degree-:data:`POLYORDER` Savitzky–Golay
     filter of ``window`` samples (odd, > POLYORDER): the one filter of this module and of
     :mod:`dsest.estimators.velocity_stream`."""
-    from scipy.signal import savgol_filter
+    from scipy.signal import savgol_filter  # start-up time: ~1 s, only for models with velocity
 
     return np.asarray(savgol_filter(x, window, POLYORDER, deriv=deriv, delta=step_s, mode="interp"))
 

@@ -25,10 +25,30 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
-from collections.abc import Hashable, Sequence
+from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+
+__all__ = [
+    "Cycles",
+    "HYSTERESIS",
+    "K0_VARIES_TOLERANCE",
+    "MAX_DELAY_FRACTION",
+    "MIN_CYCLES",
+    "MIN_RANGE_M",
+    "OFFSET_TOLERANCE",
+    "OUTLIER_MIN_REPEATS",
+    "OUTLIER_Z",
+    "describe",
+    "k0_range",
+    "k0_varies_note",
+    "movement_cycles",
+    "null_warning",
+    "outlier_flags",
+    "trial_flags",
+]
 
 #: Fewer movement cycles than this flag ``low_excitation``.
 MIN_CYCLES = 2.0
@@ -182,7 +202,7 @@ def outlier_flags(keys: Sequence[Hashable], k_hat: Sequence[float | None]) -> li
     return out
 
 
-def describe(flag: str, row: dict) -> str:
+def describe(flag: str, row: Mapping[str, Any]) -> str:
     """A short explanation of one flag of a results row, for a warning line."""
     k = row.get("k_hat")
     if flag == "negative":

@@ -35,6 +35,17 @@ import numpy as np
 
 from dsest.errors import DegenerateFitError
 
+__all__ = [
+    "GramFit",
+    "MAX_CONDITION",
+    "batch_means_se",
+    "fit_gram",
+    "influences",
+    "interval",
+    "normal_inverse",
+    "t_quantile",
+]
+
 #: Largest condition number of the (column-scaled) normal matrix of a fit with offsets:
 #: beyond it the offsets cannot be told apart from k (the regressors are collinear).
 MAX_CONDITION = 1e10
@@ -119,7 +130,8 @@ def normal_inverse(axx: np.ndarray) -> np.ndarray:
                 "the regressors are collinear: the motion does not "
                 "separate the stiffness from the offsets"
             )
-    return np.linalg.inv(normed) / np.outer(scale, scale)
+    inverse: np.ndarray = np.linalg.inv(normed) / np.outer(scale, scale)
+    return inverse
 
 
 def influences(grams: np.ndarray, x: Sequence[int], y: int, coef: np.ndarray) -> np.ndarray:

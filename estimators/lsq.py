@@ -8,6 +8,8 @@ import numpy as np
 
 from dsest.errors import DegenerateFitError
 
+__all__ = ["BLAS_MAX", "dot", "ratio", "slope", "weighted_sums"]
+
 
 def weighted_sums(
     y: np.ndarray, phi: np.ndarray, w: np.ndarray | None = None
@@ -19,14 +21,15 @@ def weighted_sums(
     y = np.asarray(y, dtype=np.float64)
     phi = np.asarray(phi, dtype=np.float64)
     wphi = phi if w is None else np.asarray(w, dtype=np.float64) * phi
-    return _dot(wphi, y), _dot(wphi, phi)
+    return dot(wphi, y), dot(wphi, phi)
 
 
 #: Longest array summed with BLAS's dot; OpenBLAS's ddot stays single-threaded up to 10 000.
 BLAS_MAX = 8192
 
 
-def _dot(a: np.ndarray, b: np.ndarray) -> float:
+def dot(a: np.ndarray, b: np.ndarray) -> float:
+    """``sum a b`` of two 1-D arrays of one shape (n,), single-threaded at every length."""
     # Long arrays: einsum, the same single pass as np.dot but without BLAS threads, which
     # spin against the table reader's threads (bench/bench_estimate.py measures it).
     # Short ones (the blocked sums): np.dot, single-threaded there and faster.

@@ -1,9 +1,14 @@
 """The names every part of dsest shares: the estimators, the fits, the offset modes, the flags.
 
-This module imports nothing (no numpy, no pyarrow), so anything may import it cheaply.
+This module imports nothing heavy (no numpy, no pyarrow: only
+:mod:`dsest.estimators.models`, which imports nothing), so anything may import it cheaply.
 """
 
 from __future__ import annotations
+
+from dsest.estimators import models
+
+__all__ = ["FITS", "FLAGS", "METHODS", "MODELS", "OFFSETS"]
 
 #: The expert-side estimators, in the order of the results table.
 METHODS: tuple[str, ...] = ("naive", "ols", "nwls")
@@ -16,9 +21,10 @@ FITS: tuple[str, ...] = (*METHODS, "reference")
 #: ``fit`` (the novice's rest position and the force-sensor bias are fitted with k).
 OFFSETS: tuple[str, ...] = ("start", "fit")
 
-#: What the novice is modelled as: ``k`` (a spring: the paper's stiffness-only fits) or
-#: ``kb`` (a spring and a damper: stiffness and damping fitted together).
-MODELS: tuple[str, ...] = ("k", "kb")
+#: What the novice is modelled as, by name: ``k`` (a spring: the paper's stiffness-only
+#: fits) or ``kb`` (a spring and a damper: stiffness and damping fitted together); the
+#: models themselves are :data:`dsest.estimators.models.MODELS`.
+MODELS: tuple[str, ...] = tuple(models.MODELS)
 
 #: Diagnostic flags of one estimate (see :mod:`dsest.estimators.diagnostics`).
 FLAGS: tuple[str, ...] = (

@@ -96,8 +96,11 @@ MODELS: dict[str, Model] = {m.name: m for m in (K, KB)}
 DEFAULT_MODEL = K
 
 
-def model_of(name: str) -> Model:
-    """The model called ``name``; ValueError naming the known ones otherwise."""
+def model_of(name: str | Model) -> Model:
+    """The model called ``name`` (a :class:`Model` is returned as it is); ValueError naming
+    the known ones otherwise."""
+    if isinstance(name, Model):
+        return name
     try:
         return MODELS[name]
     except KeyError:

@@ -7,6 +7,8 @@ import numpy as np
 from dsest.estimators.lsq import slope
 from dsest.estimators.regressions import regression_terms
 
+__all__ = ["naive"]
+
 
 def naive(f1: np.ndarray, x2_hat: np.ndarray) -> float:
     """Naive stiffness estimate in N/m: ``argmin_k sum [f1 - k d]^2``, ``d = x2_hat - x2_hat[0]``.

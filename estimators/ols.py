@@ -7,6 +7,8 @@ import numpy as np
 from dsest.estimators.lsq import slope
 from dsest.estimators.regressions import regressors
 
+__all__ = ["ols", "ols_regressors"]
+
 
 def ols_regressors(
     f1: np.ndarray, x1: np.ndarray, x2_hat: np.ndarray, x1_tilde: np.ndarray

@@ -55,6 +55,29 @@ from dsest.estimators.defaults import (  # re-exported
 )
 from dsest.estimators.defaults import DEFAULT_TAU_S as DEFAULT_TAU_S  # re-exported
 
+__all__ = [
+    "BLOCK_EFOLDS",
+    "DEFAULT_MIN_EXCITATION_M",
+    "DEFAULT_TAU_S",
+    "DEGREE",
+    "Track",
+    "TrackState",
+    "ew_memory",
+    "ew_track",
+    "ew_track_offsets",
+    "excitation_clock",
+    "excited",
+    "forgetting_factor",
+    "gram_rows",
+    "information_terms",
+    "leading_track",
+    "prefix_sums_at",
+    "ratio",
+    "solve_rows_leading",
+    "stale_times",
+    "tau_from_forgetting",
+]
+
 #: Degree in metres of the information term ``w Phi^2`` of each regression.
 DEGREE: dict[str, int] = {"naive": 2, "ols": 4, "nwls": 3, "reference": 2}
 
@@ -319,7 +342,8 @@ def ew_memory(clock_s: np.ndarray, tau_s: float) -> np.ndarray:
     clock_s = np.asarray(clock_s, dtype=np.float64)
     if math.isinf(tau_s):
         return clock_s.copy()
-    return -tau_s * np.expm1(-clock_s / tau_s)
+    memory: np.ndarray = -tau_s * np.expm1(-clock_s / tau_s)
+    return memory
 
 
 def ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:

@@ -7,6 +7,8 @@ import numpy as np
 from dsest.estimators.lsq import slope
 from dsest.estimators.regressions import regression_terms
 
+__all__ = ["reference"]
+
 
 def reference(f2: np.ndarray, x2: np.ndarray) -> float:
     """Reference stiffness in N/m: ``-sum f2 e / sum e^2`` with ``e = x2 - x2[0]``.

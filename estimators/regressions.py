@@ -15,16 +15,23 @@ import numpy as np
 
 from dsest.estimators.defaults import DEFAULT_EPS_M
 from dsest.estimators.methods import FITS
+from dsest.estimators.trial import Signal
 
 __all__ = [
     "DEFAULT_EPS_M",
     "FITS",
     "Regressors",
+    "TrackTerms",
     "regression_set",
     "regression_terms",
     "regressors",
     "weights",
 ]
+
+#: One tracked fit's terms over a chunk of samples, ``(Y, Phi, w, extra)`` (shape (n,)
+#: each): ``w`` None for unit weights, ``extra`` the regressors fitted with ``Phi`` (the
+#: offsets, a model's other parameters), None for the paper's one-parameter fit.
+TrackTerms = tuple[Signal, Signal, Signal | None, list[Signal] | None]
 
 
 def weights(
@@ -44,7 +51,8 @@ def weights(
     w += np.multiply(local, local, out=local if overwrite else None)
     np.sqrt(w, out=w)
     w += eps
-    return np.reciprocal(w, out=w)
+    out: np.ndarray = np.reciprocal(w, out=w)
+    return out
 
 
 @dataclass(frozen=True)

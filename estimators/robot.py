@@ -28,6 +28,15 @@ import numpy as np
 
 from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S, acceleration, velocity
 
+__all__ = [
+    "RobotDynamics",
+    "compensated_force",
+    "expert_own_force",
+    "novice_own_force",
+    "novice_robot_force",
+    "robot_forces",
+]
+
 
 @dataclass(frozen=True)
 class RobotDynamics:
@@ -56,7 +65,8 @@ class RobotDynamics:
 def _own_force(
     v: np.ndarray, a: np.ndarray, mass: float, damping: float, coulomb: float
 ) -> np.ndarray:
-    return mass * a + damping * v + coulomb * np.sign(v)
+    force: np.ndarray = mass * a + damping * v + coulomb * np.sign(v)
+    return force
 
 
 def expert_own_force(v1: np.ndarray, a1: np.ndarray, robot: RobotDynamics) -> np.ndarray:
@@ -87,7 +97,8 @@ def compensated_force(
     own = expert_own_force(
         velocity(x1, step_s, window_s), acceleration(x1, step_s, window_s), robot
     )
-    return np.asarray(f1, dtype=np.float64) - own
+    compensated: np.ndarray = np.asarray(f1, dtype=np.float64) - own
+    return compensated
 
 
 def novice_robot_force(
@@ -102,3 +113,20 @@ def novice_robot_force(
     ``x2_hat`` (m) and its velocity ``v2_hat`` (m/s), shape (n,), every ``step_s`` s.
     """
     return novice_own_force(v2_hat, acceleration(x2_hat, step_s, window_s), robot)
+
+
+def robot_forces(
+    f1: np.ndarray,
+    x1: np.ndarray,
+    x2_hat: np.ndarray,
+    v2_hat: np.ndarray,
+    step_s: float,
+    robot: RobotDynamics,
+    window_s: float = DEFAULT_VELOCITY_WINDOW_S,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(compensated_force(...), novice_robot_force(...))`` of a whole trial (N, shape
+    (n,)): what the expert-side kb regressions take off the balance (E') and (N')."""
+    return (
+        compensated_force(f1, x1, step_s, robot, window_s),
+        novice_robot_force(x2_hat, v2_hat, step_s, robot, window_s),
+    )

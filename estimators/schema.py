@@ -6,9 +6,12 @@ what each means is in docs/estimators.md.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import pyarrow as pa
 
 from dsest.estimators.methods import FLAGS, METHODS, MODELS, OFFSETS
+from dsest.estimators.models import KB, K, Model, model_of
 from dsest.ingest.schema import BY_NAME as TRIAL_COLUMNS
 
 __all__ = [
@@ -16,6 +19,7 @@ __all__ = [
     "FLAGS",
     "KEY_COLUMNS",
     "MEANINGS",
+    "METHOD_MEANING",
     "METHODS",
     "MODELS",
     "OFFSETS",
@@ -24,6 +28,7 @@ __all__ = [
     "RESULT_NAMES",
     "RESULT_NAMES_KB",
     "UNITS",
+    "model_schemas",
     "results_schema",
 ]
 
@@ -33,9 +38,11 @@ METHOD_MEANING = "naive, ols or nwls"
 
 #: The columns only the stiffness-and-damping model (``kb``) writes; a ``k`` results file
 #: has none of them, so that it stays the paper's table.
-DAMPING_COLUMNS: tuple[str, ...] = ("b_hat", "b_ref", "b_se", "b_ci_low", "b_ci_high")
+DAMPING_COLUMNS: tuple[str, ...] = KB.result_columns
 
-RESULTS_SCHEMA_KB = pa.schema(
+#: Every model's results columns, in table order: a model's table is this without the
+#: columns only the other models write (:func:`results_schema`).
+_ALL_RESULTS = pa.schema(
     [pa.field(n, TRIAL_COLUMNS[n].type, nullable=TRIAL_COLUMNS[n].nullable) for n in KEY_COLUMNS]
     + [
         pa.field("method", pa.string(), nullable=False),  # naive | ols | nwls
@@ -71,18 +78,37 @@ RESULTS_SCHEMA_KB = pa.schema(
     ]
 )
 
+
+def model_schemas(
+    full: pa.Schema, columns: Callable[[Model], tuple[str, ...]]
+) -> dict[str, pa.Schema]:
+    """``{model name: schema}`` for every model of :data:`MODELS`: ``full`` (every model's
+    columns, in table order) without the columns ``columns`` gives for the other models."""
+    models = [model_of(name) for name in MODELS]
+    own = {c for m in models for c in columns(m)}
+    return {
+        m.name: pa.schema([f for f in full if f.name not in own or f.name in columns(m)])
+        for m in models
+    }
+
+
+_RESULTS_SCHEMAS = model_schemas(_ALL_RESULTS, lambda m: m.result_columns)
+
+
+def results_schema(model: Model | str) -> pa.Schema:
+    """The results schema of a model (a :class:`~dsest.estimators.models.Model` or the
+    name of one of :data:`MODELS`): the columns every model writes and the model's own
+    ``result_columns`` (``k``: none, the paper's table)."""
+    return _RESULTS_SCHEMAS[model_of(model).name]
+
+
 #: The results of the stiffness-only model (``k``, the default): today's table.
-RESULTS_SCHEMA = pa.schema([f for f in RESULTS_SCHEMA_KB if f.name not in DAMPING_COLUMNS])
+RESULTS_SCHEMA = results_schema(K)
+#: The results of the stiffness-and-damping model (``kb``).
+RESULTS_SCHEMA_KB = results_schema(KB)
 
 RESULT_NAMES: tuple[str, ...] = tuple(RESULTS_SCHEMA.names)
 RESULT_NAMES_KB: tuple[str, ...] = tuple(RESULTS_SCHEMA_KB.names)
-
-
-def results_schema(model: str) -> pa.Schema:
-    """The results schema of a model of :data:`MODELS` (``k``: no damping columns)."""
-    if model not in MODELS:
-        raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
-    return RESULTS_SCHEMA if model == "k" else RESULTS_SCHEMA_KB
 
 
 #: Units of the numeric columns (for readers and labels; "" = dimensionless).

@@ -17,11 +17,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dsest.estimators.lsq import BLAS_MAX, _dot, weighted_sums
+from dsest.estimators.lsq import BLAS_MAX, dot, weighted_sums
 from dsest.estimators.regressions import (
     DEFAULT_EPS_M,
     FITS,
 )
+
+__all__ = ["BLOCK", "FitSums", "GRAM_COLUMNS", "add_grams", "cluster_starts", "trial_grams"]
 
 #: Samples per block: 8192 float64 are 64 kB per array, so a block's arrays fit in L2; at
 #: most BLAS_MAX, so that its sums use BLAS's dot.
@@ -59,7 +61,8 @@ class FitSums:
     @property
     def total(self) -> np.ndarray:
         """The Gram matrix of the whole trial, shape (q, q)."""
-        return self.grams.sum(axis=0)
+        total: np.ndarray = self.grams.sum(axis=0)
+        return total
 
 
 def trial_grams(
@@ -90,28 +93,30 @@ def trial_grams(
     wanted = [f for f in FITS if f in fits]
     expert = [f for f in wanted if f != "reference"]
     delay_comp = [f for f in expert if f in ("ols", "nwls")]
-    n = len(x2_hat) if expert else len(x2)  # type: ignore[arg-type]
+    reference = [f for f in wanted if f == "reference"]
+    f1_a, x2_hat_a = _needed(f1, "f1", expert), _needed(x2_hat, "x2_hat", expert)
+    x1_a, x1_tilde_a = _needed(x1, "x1", delay_comp), _needed(x1_tilde, "x1_tilde", delay_comp)
+    f2_a, x2_a = _needed(f2, "f2", reference), _needed(x2, "x2", reference)
+    n = len(x2_hat_a) if expert else len(x2_a)
     starts = {
-        f: _cluster_starts(reference_clusters if f == "reference" else clusters, n) for f in wanted
+        f: cluster_starts(reference_clusters if f == "reference" else clusters, n) for f in wanted
     }
     grams = {
         f: np.zeros((len(starts[f]), len(GRAM_COLUMNS[f]), len(GRAM_COLUMNS[f]))) for f in wanted
     }
     totals = {f: np.zeros(2) for f in wanted}
-    x2_hat_0 = float(x2_hat[0]) if expert and n else math.nan  # type: ignore[index]
-    x2_0 = float(x2[0]) if "reference" in wanted and n else math.nan  # type: ignore[index]
+    x2_hat_0 = float(x2_hat_a[0]) if expert and n else math.nan
+    x2_0 = float(x2_a[0]) if reference and n else math.nan
     size = min(block, n) if n else 0
-    zd = np.empty((5, size)) if delay_comp else None
-    zw = np.empty((5, size)) if "nwls" in delay_comp else None
-    scratch = np.empty((2, size)) if "nwls" in delay_comp else None
-    zn = np.empty((3, size)) if "naive" in wanted else None
-    zr = np.empty((3, size)) if "reference" in wanted else None
-    if zd is not None:
-        zd[3] = 1.0
-    if zn is not None:
-        zn[1] = 1.0
-    if zr is not None:
-        zr[1] = 1.0
+    # Scratch memory of the blocks' terms (no samples for the fits not asked for).
+    zd = np.empty((5, size if delay_comp else 0))
+    zw = np.empty((5, size if "nwls" in delay_comp else 0))
+    scratch = np.empty((2, size if "nwls" in delay_comp else 0))
+    zn = np.empty((3, size if "naive" in wanted else 0))
+    zr = np.empty((3, size if reference else 0))
+    zd[3] = 1.0
+    zn[1] = 1.0
+    zr[1] = 1.0
     for b in range(0, n, block):
         e = min(b + block, n)
         m = e - b
@@ -120,13 +125,13 @@ def trial_grams(
         if expert:
             # The same operations, in the same order, as regression_set and weighted_sums,
             # so that the start sums are bit for bit those of the blockwise weighted_sums.
-            xh = x2_hat[part]  # type: ignore[index]
+            xh = x2_hat_a[part]
             if delay_comp:
-                z = zd[:, :m]  # type: ignore[index]
+                z = zd[:, :m]
                 d = np.subtract(xh, x2_hat_0)
-                np.subtract(x1_tilde[part], xh, out=z[2])  # type: ignore[index]
-                np.subtract(x1[part], xh, out=z[1])  # type: ignore[index]
-                np.multiply(f1[part], z[2], out=z[4])  # type: ignore[index]
+                np.subtract(x1_tilde_a[part], xh, out=z[2])
+                np.subtract(x1_a[part], xh, out=z[1])
+                np.multiply(f1_a[part], z[2], out=z[4])
                 np.multiply(z[1], d, out=z[0])
                 y, phi = z[4], z[0]
                 if "ols" in delay_comp:
@@ -134,30 +139,30 @@ def trial_grams(
                     terms["ols"] = (z, z)
                 if "nwls" in delay_comp:
                     # regressions.weights, into scratch memory (geom and local are kept)
-                    w = np.multiply(z[2], z[2], out=scratch[0, :m])  # type: ignore[index]
-                    w += np.multiply(z[1], z[1], out=scratch[1, :m])  # type: ignore[index]
+                    w = np.multiply(z[2], z[2], out=scratch[0, :m])
+                    w += np.multiply(z[1], z[1], out=scratch[1, :m])
                     np.sqrt(w, out=w)
                     w += eps_m
                     np.reciprocal(w, out=w)
-                    zwm = np.multiply(z, w, out=zw[:, :m])  # type: ignore[index]
-                    totals["nwls"] += (_dot(zwm[0], y), _dot(zwm[0], phi))
+                    zwm = np.multiply(z, w, out=zw[:, :m])
+                    totals["nwls"] += (dot(zwm[0], y), dot(zwm[0], phi))
                     terms["nwls"] = (z, zwm)
             else:
                 d = np.subtract(xh, x2_hat_0)
             if "naive" in wanted:
-                z = zn[:, :m]  # type: ignore[index]
+                z = zn[:, :m]
                 z[0] = d
-                z[2] = f1[part]  # type: ignore[index]
+                z[2] = f1_a[part]
                 totals["naive"] += weighted_sums(z[2], z[0])
                 terms["naive"] = (z, z)
-        if "reference" in wanted:
-            z = zr[:, :m]  # type: ignore[index]
-            np.negative(f2[part], out=z[2])  # type: ignore[index]
-            np.subtract(x2[part], x2_0, out=z[0])  # type: ignore[index]
+        if reference:
+            z = zr[:, :m]
+            np.negative(f2_a[part], out=z[2])
+            np.subtract(x2_a[part], x2_0, out=z[0])
             totals["reference"] += weighted_sums(z[2], z[0])
             terms["reference"] = (z, z)
         for fit, (z, zwf) in terms.items():
-            _add_grams(grams[fit], starts[fit], b, e, z, zwf)
+            add_grams(grams[fit], starts[fit], b, e, z, zwf)
     return {
         f: FitSums(
             start=(float(totals[f][0]), float(totals[f][1])),
@@ -168,7 +173,19 @@ def trial_grams(
     }
 
 
-def _cluster_starts(clusters: np.ndarray | None, n: int) -> np.ndarray:
+def _needed(signal: np.ndarray | None, name: str, fits: list[str]) -> np.ndarray:
+    """``signal`` when one of ``fits`` reads it (ValueError naming the first if it is
+    None), an empty placeholder when none does."""
+    if not fits:
+        return np.empty(0)
+    if signal is None:
+        raise ValueError(f"{fits[0]} needs {name}")
+    return signal
+
+
+def cluster_starts(clusters: np.ndarray | None, n: int) -> np.ndarray:
+    """The first samples of the clusters of ``n`` samples (``clusters``, checked: sorted
+    indices starting with 0), or one cluster ``[0]`` when None or empty."""
     if clusters is None or len(clusters) == 0:
         return np.zeros(1, dtype=np.intp)
     starts = np.asarray(clusters, dtype=np.intp)
@@ -177,7 +194,7 @@ def _cluster_starts(clusters: np.ndarray | None, n: int) -> np.ndarray:
     return starts
 
 
-def _add_grams(
+def add_grams(
     grams: np.ndarray, starts: np.ndarray, b: int, e: int, z: np.ndarray, zw: np.ndarray
 ) -> None:
     """Add the Gram matrices of samples b..e (columns of ``z``) to their clusters."""

@@ -7,10 +7,12 @@ or in any number of chunks gives the same rows (to rounding): that is what lets
 ``dsest track --follow`` sit behind a live logger. Pure numpy: arrays in,
 arrays out.
 
-With ``model = "kb"`` every method tracks stiffness and damping together, with the
-regressors of :func:`dsest.estimators.damping.fit_terms` (the damping regressor is the
-delay-compensated velocity of ``x2_hat``; the reference's, the velocity of ``x2``). The
-velocities are the centred Savitzky–Golay derivative of
+The model (:mod:`dsest.estimators.models`) gives the terms every method tracks, through its
+fits (:func:`dsest.estimators.fitters.fitter_of`). With ``model = "kb"`` every method tracks
+stiffness and damping together, with the regressors of
+:func:`dsest.estimators.damping.fit_terms` (the damping regressor is the delay-compensated
+velocity of ``x2_hat``; the reference's, the velocity of ``x2``). A model that uses
+velocities gets them from the centred Savitzky–Golay derivative of
 :mod:`dsest.estimators.derivative` (no lag), computed chunk by chunk by
 :class:`dsest.estimators.velocity_stream.StreamVelocity`: a sample is tracked once the
 half window after it has arrived, and the last half window at :meth:`TrialTracker.finish`.
@@ -21,28 +23,36 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
-from dsest.estimators.damping import KB_GRAM_COLUMNS, fit_terms
 from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
-from dsest.estimators.methods import MODELS, OFFSETS
+from dsest.estimators.fitters import fitter_of
+from dsest.estimators.methods import OFFSETS
+from dsest.estimators.models import DEFAULT_MODEL, MODELS, Model, model_of
 from dsest.estimators.recursive import (
     DEFAULT_MIN_EXCITATION_M,
     DEGREE,
+    Track,
     TrackState,
     ew_track,
     ew_track_offsets,
 )
-from dsest.estimators.regressions import DEFAULT_EPS_M, regression_set, regression_terms
-from dsest.estimators.robot import RobotDynamics, expert_own_force, novice_own_force
-from dsest.estimators.velocity_stream import ACCELERATION, StreamVelocity
-from dsest.estimators.window import window_track, window_track_offsets
+from dsest.estimators.regressions import DEFAULT_EPS_M, TrackTerms
+from dsest.estimators.robot import RobotDynamics
+from dsest.estimators.trial import FitOptions, Signal, TrackChunk
+from dsest.estimators.velocity_stream import StreamVelocity
+from dsest.estimators.window import WindowState, window_track, window_track_offsets
+
+__all__ = ["GRID_TOLERANCE_S", "GridRows", "TrialTracker"]
 
 #: A grid time is covered by a sample at most this much later (s): timestamps
 #: such as 0.02 s computed two ways may differ in the last bit.
 GRID_TOLERANCE_S = 1e-9
+
+#: The models that can take the robots' own dynamics off the balance, for the error.
+_ROBOT_MODELS = " or ".join(repr(m.name) for m in MODELS.values() if m.takes_robot)
 
 
 @dataclass(frozen=True)
@@ -71,6 +81,14 @@ class GridRows:
         return int(self.t.size)
 
 
+class _TrackArgs(TypedDict):
+    """The arguments every tracker function takes, whatever the estimator."""
+
+    degree: int
+    min_excitation_m: float
+    at: np.ndarray
+
+
 class TrialTracker:
     """The trackers of one trial (all methods, plus the novice-side reference).
 
@@ -82,9 +100,10 @@ class TrialTracker:
     known (each may be absent). ``offsets`` is ``start`` (the paper's form) or
     ``fit`` (the rest position and force bias fitted with k, as in ``dsest estimate``;
     ``delay_s``, the trial's one-way delay, says whether the two can be told apart).
-    ``model`` is ``k`` (stiffness) or ``kb`` (stiffness and damping; the signals may
-    then hold ``b_true``): kb rows lag the samples by half the velocity window
-    ``velocity_window_s`` (s), and :meth:`finish` returns the trial's last rows.
+    ``model`` (a :class:`~dsest.estimators.models.Model` or its name) is ``k`` (stiffness)
+    or ``kb`` (stiffness and damping; the signals may then hold ``b_true``): kb rows lag
+    the samples by half the velocity window ``velocity_window_s`` (s), and :meth:`finish`
+    returns the trial's last rows.
     ``robot`` (kb only): the robots' own dynamics on the trial's axis, taken off the
     expert-side balance as ``dsest estimate --model kb --robot`` does
     (:mod:`dsest.estimators.robot`; it needs the velocity and acceleration of ``x1`` and
@@ -102,21 +121,28 @@ class TrialTracker:
         min_excitation_m: float = DEFAULT_MIN_EXCITATION_M,
         offsets: str = "start",
         delay_s: float | None = None,
-        model: str = "k",
+        model: Model | str = DEFAULT_MODEL,
         velocity_window_s: float = DEFAULT_VELOCITY_WINDOW_S,
         robot: RobotDynamics | None = None,
     ) -> None:
-        if model not in MODELS:
-            raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
-        if robot is not None and model != "kb":
+        self.model = model_of(model)
+        if robot is not None and not self.model.takes_robot:
             raise ValueError(
-                "robot needs model 'kb' (the robots' dynamics are removed from its fits only)"
+                f"robot needs model {_ROBOT_MODELS} (the robots' dynamics are removed from its "
+                "fits only)"
             )
-        self.model = model
         self.robot = robot
-        # kb: the differentiator (its signals set at the first chunk; built here to check
-        # the window) and the samples waiting for their velocity (the last half window).
-        self._velocity = StreamVelocity(("x2_hat",), velocity_window_s) if model == "kb" else None
+        self._fitter = fitter_of(self.model)
+        # The fit's coefficients (k, then the model's other parameters, e.g. b).
+        self._coefficients = len(self.model.parameters)
+        # GridRows carries b's columns (b_hat, b_ref, b_true) for a model that fits b.
+        self._damped = "b" in self.model.parameter_names
+        # A model with velocities: the differentiator (its signals set at the first chunk;
+        # built here to check the window) and the samples waiting for their velocity (the
+        # last half window).
+        self._velocity = (
+            StreamVelocity(("x2_hat",), velocity_window_s) if self.model.uses_velocity else None
+        )
         self._pending: dict[str, Any] = {}
         if offsets not in OFFSETS:
             raise ValueError(f"offsets must be one of {', '.join(OFFSETS)}, got {offsets!r}")
@@ -135,6 +161,7 @@ class TrialTracker:
         self.horizon_s = float(horizon_s)
         self.rate_hz = float(rate_hz)
         self.eps_m = eps_m
+        self._options = FitOptions(eps_m, velocity_window_s, robot)
         self.min_excitation_m = min_excitation_m
         self._states: dict[str, TrackState | None] = {m: None for m in (*self.methods, "reference")}
         self._t0: float | None = None
@@ -148,79 +175,40 @@ class TrialTracker:
         self._last_truth: dict[str, float] = {}
         self.samples = 0
 
-    def _track(self, name: str, t, y, phi, w, at, extra=None, coefficients: int = 1):
-        kwargs = dict(
-            degree=DEGREE[name],
-            min_excitation_m=self.min_excitation_m,
-            at=at,
-            state=self._states[name],
-        )
-        if extra is not None:  # offsets fitted (or kb): y = k phi + c . extra
-            x = [phi, *extra]
-            if self.estimator == "ew":
-                track, state = ew_track_offsets(
-                    t, x, y, w, tau_s=self.horizon_s, coefficients=coefficients, **kwargs
-                )
+    def _track(self, name: str, t: Signal, terms: TrackTerms, at: np.ndarray) -> Track:
+        """Track one fit (``name``: a method or ``reference``) over a chunk from its state.
+
+        ``terms``: its ``(Y, Phi, w, extra)``; with ``extra`` (offsets fitted, or a model
+        with more parameters) ``Y = k Phi + c . extra``."""
+        y, phi, w, extra = terms
+        state = self._states[name]
+        common: _TrackArgs = {
+            "degree": DEGREE[name],
+            "min_excitation_m": self.min_excitation_m,
+            "at": at,
+        }
+        h, c = self.horizon_s, self._coefficients
+        new: TrackState
+        if self.estimator == "ew":
+            if extra is None:
+                track, new = ew_track(t, y, phi, w, tau_s=h, state=state, **common)
             else:
-                track, state = window_track_offsets(
-                    t, x, y, w, window_s=self.horizon_s, coefficients=coefficients, **kwargs
+                x = [phi, *extra]
+                track, new = ew_track_offsets(
+                    t, x, y, w, tau_s=h, state=state, coefficients=c, **common
                 )
-        elif self.estimator == "ew":
-            track, state = ew_track(t, y, phi, w, tau_s=self.horizon_s, **kwargs)
         else:
-            track, state = window_track(t, y, phi, w, window_s=self.horizon_s, **kwargs)
-        self._states[name] = state
+            # A window track's state is the WindowState its last chunk returned.
+            assert state is None or isinstance(state, WindowState)
+            if extra is None:
+                track, new = window_track(t, y, phi, w, window_s=h, state=state, **common)
+            else:
+                x = [phi, *extra]
+                track, new = window_track_offsets(
+                    t, x, y, w, window_s=h, state=state, coefficients=c, **common
+                )
+        self._states[name] = new
         return track
-
-    def _extra(self, method: str, signals: Mapping[str, np.ndarray], n: int):
-        """The offset regressors of ``method`` (None under ``start``), shape (n,) each."""
-        if self.offsets == "start":
-            return None
-        if method in ("naive", "reference"):
-            return [np.ones(n)]
-        x2_hat = np.asarray(signals["x2_hat"], dtype=np.float64)
-        local = np.asarray(signals["x1"], dtype=np.float64) - x2_hat
-        geom = np.asarray(signals["x1_tilde"], dtype=np.float64) - x2_hat
-        return [local, geom] if self._separate else [local]
-
-    def _kb_terms(
-        self,
-        method: str,
-        signals: Mapping[str, Any],
-        velocity: np.ndarray,
-        f1: np.ndarray | None = None,
-        robot2: np.ndarray | None = None,
-    ):
-        """``(y, phi, w, extra)`` of a kb fit: ``extra`` the damping regressor first, then
-        the offset regressors (under ``fit``), as :func:`dsest.estimators.damping.fit_kb`.
-        ``f1`` and ``robot2``: the force with the expert robot's dynamics taken off and the
-        novice robot's force (N, None without ``robot``)."""
-        if method == "reference":
-            z, w = fit_terms(
-                "reference", f2=signals["f2"], x2=signals["x2"], v2=velocity, origin=self._x2_0
-            )
-        else:
-            z, w = fit_terms(
-                method,
-                f1=signals["f1"] if f1 is None else f1,
-                x1=signals["x1"],
-                x2_hat=signals["x2_hat"],
-                x1_tilde=signals["x1_tilde"],
-                v2_hat=velocity,
-                origin=self._x2_hat_0,
-                eps_m=self.eps_m,
-                robot2=robot2,
-            )
-        cols = KB_GRAM_COLUMNS[method]
-        extra = [z[1]]
-        if self.offsets == "fit":
-            if method in ("naive", "reference"):
-                extra.append(z[cols.index("one")])
-            else:
-                extra.append(z[cols.index("local")])
-                if self._separate:
-                    extra.append(z[cols.index("geom")])
-        return z[cols.index("y")], z[0], w, extra
 
     def update(self, signals: Mapping[str, Any]) -> GridRows:
         """Add a chunk of samples (later than every sample so far); rows for the grid it covers.
@@ -238,11 +226,9 @@ class TrialTracker:
             return self._empty()
         if not self._pending:
             self._ref = signals.get("x2") is not None and signals.get("f2") is not None
-            own = ("x2_hat", "x1") if self.robot is not None else ()
+            names, accelerations = self._fitter.differentiated(self._ref, self.robot is not None)
             self._velocity = StreamVelocity(
-                ("x2_hat", *own[1:], *(("x2",) if self._ref else ())),
-                self._velocity.window_s,
-                accelerations=own,
+                names, self._velocity.window_s, accelerations=accelerations
             )
             self._pending = {k: None if v is None else np.empty(0) for k, v in signals.items()}
         for key in self._pending:
@@ -275,9 +261,10 @@ class TrialTracker:
         return self._process(chunk, v)
 
     def _process(
-        self, signals: Mapping[str, Any], velocities: Mapping[str, np.ndarray] | None = None
+        self, signals: Mapping[str, Any], velocities: Mapping[str, Signal] | None = None
     ) -> GridRows:
-        """Track samples (their velocities given with kb); rows for the grid they cover."""
+        """Track samples (their velocities given for a model that uses them); rows for the
+        grid they cover."""
         t = np.asarray(signals["t"], dtype=np.float64)
         n = t.size
         if n == 0:
@@ -300,61 +287,36 @@ class TrialTracker:
         k_hat = np.empty((m, ks.size))
         memory = np.empty((m, ks.size))
         stale = np.empty((m, ks.size))
-        kb = velocities is not None
-        b_hat = np.empty((m, ks.size)) if kb else None
-        f1, robot2 = self._robot_forces(signals, velocities)
-        if not kb:
-            terms = regression_set(
-                self.methods,
-                f1=signals["f1"],
-                x1=signals["x1"],
-                x2_hat=signals["x2_hat"],
-                x1_tilde=signals["x1_tilde"],
-                x2_hat_0=self._x2_hat_0,
-                eps_m=self.eps_m,
-            )
-
-        def held(
-            name: str, terms_of: tuple[Any, Any, Any] | None, velocity: np.ndarray | None
-        ) -> list[np.ndarray]:
-            """One fit's values at the grid: kb (``velocity`` given) or stiffness only
-            (``terms_of``: its ``(y, phi, w)``)."""
-            if velocity is not None:
-                y, phi, w, extra = self._kb_terms(name, signals, velocity, f1, robot2)
-                track = self._track(name, t, y, phi, w, at, extra=extra, coefficients=2)
-            else:
-                assert terms_of is not None
-                y, phi, w = terms_of
-                track = self._track(name, t, y, phi, w, at, extra=self._extra(name, signals, n))
-            return self._hold(name, track, pos, before)
-
+        damped = self._damped
+        b_hat = np.empty((m, ks.size)) if damped else None
+        has_ref = signals.get("x2") is not None and signals.get("f2") is not None
+        chunk = TrackChunk(
+            signals=signals,
+            velocities=velocities,
+            x2_hat_0=self._x2_hat_0,
+            x2_0=self._x2_0,
+            offsets=self.offsets,
+            separate=self._separate,
+            options=self._options,
+        )
+        fits = (*self.methods, "reference") if has_ref else self.methods
+        terms = self._fitter.track_terms(fits, chunk)
         for i, method in enumerate(self.methods):
-            values = held(
-                method,
-                None if kb else terms[method],
-                velocities["x2_hat"] if velocities is not None else None,
-            )
+            values = self._hold(method, self._track(method, t, terms[method], at), pos, before)
             k_hat[i], memory[i], stale[i] = values[:3]
             if b_hat is not None:
                 b_hat[i] = values[3]
         k_ref = np.full(ks.size, np.nan)
-        b_ref = np.full(ks.size, np.nan) if kb else None
-        if signals.get("x2") is not None and signals.get("f2") is not None:
-            reference = (
-                None
-                if kb
-                else regression_terms(
-                    "reference", f2=signals["f2"], x2=signals["x2"], x2_0=self._x2_0
-                )
-            )
-            values = held(
-                "reference", reference, velocities["x2"] if velocities is not None else None
+        b_ref = np.full(ks.size, np.nan) if damped else None
+        if has_ref:
+            values = self._hold(
+                "reference", self._track("reference", t, terms["reference"], at), pos, before
             )
             k_ref = values[0]
-            if kb:
+            if damped:
                 b_ref = values[3]
         k0_true = self._held_truth(signals, "k0_true", idx, before)
-        b_true = self._held_truth(signals, "b_true", idx, before) if kb else None
+        b_true = self._held_truth(signals, "b_true", idx, before) if damped else None
         self.samples += n
         return GridRows(
             t=grid,
@@ -367,20 +329,6 @@ class TrialTracker:
             b_ref=b_ref,
             b_true=b_true,
         )
-
-    def _robot_forces(
-        self, signals: Mapping[str, Any], velocities: Mapping[str, np.ndarray] | None
-    ) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """``(f1 compensated, robot2)`` in N (shape (n,)) with ``robot``: (E') and (N') of
-        :mod:`dsest.estimators.robot` from the streamed derivatives; ``(None, None)``
-        without."""
-        if self.robot is None or velocities is None:
-            return None, None
-        r = self.robot
-        v1, a1 = velocities["x1"], velocities["x1" + ACCELERATION]
-        v2, a2 = velocities["x2_hat"], velocities["x2_hat" + ACCELERATION]
-        f1 = np.asarray(signals["f1"], dtype=np.float64) - expert_own_force(v1, a1, r)
-        return f1, novice_own_force(v2, a2, r)
 
     def _held_truth(
         self, signals: Mapping[str, Any], name: str, idx: np.ndarray, before: np.ndarray
@@ -395,7 +343,9 @@ class TrialTracker:
         self._last_truth[name] = float(values[-1])
         return out
 
-    def _hold(self, name, track, pos, before):
+    def _hold(
+        self, name: str, track: Track, pos: np.ndarray, before: np.ndarray
+    ) -> list[np.ndarray]:
         """Values at the grid's samples; the previous chunk's last values where ``before``.
 
         ``[k_hat, memory_s, stale_s]``, then ``b_hat`` for a kb track."""
@@ -415,7 +365,7 @@ class TrialTracker:
     def _empty(self) -> GridRows:
         m = len(self.methods)
         z = np.empty(0)
-        kb = self.model == "kb"
+        kb = self._damped
         return GridRows(
             t=z,
             k_hat=np.empty((m, 0)),

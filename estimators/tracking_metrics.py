@@ -31,6 +31,24 @@ import numpy as np
 
 from dsest.correlation import lagged_correlation
 
+__all__ = [
+    "Change",
+    "DEFAULT_BAND",
+    "REL_TOL",
+    "Segment",
+    "TrackMetrics",
+    "changes",
+    "convergence_time",
+    "default_steady_after",
+    "lag",
+    "reference_metrics",
+    "segments",
+    "settling_index",
+    "steady_mask",
+    "steady_state_error",
+    "track_metrics",
+]
+
 #: Relative change below which the truth counts as constant.
 REL_TOL = 1e-6
 #: Default half-width of the settling band, relative to the new value (10 %).

@@ -16,17 +16,32 @@ from __future__ import annotations
 
 import pyarrow as pa
 
-from dsest.estimators.methods import MODELS
-from dsest.estimators.schema import KEY_COLUMNS, METHOD_MEANING
+from dsest.estimators.models import KB, K, Model, model_of
+from dsest.estimators.schema import KEY_COLUMNS, METHOD_MEANING, model_schemas
 from dsest.ingest.schema import BY_NAME as TRIAL_COLUMNS
+
+__all__ = [
+    "DAMPING_COLUMNS",
+    "ESTIMATORS",
+    "KEY_COLUMNS",
+    "MEANINGS",
+    "TRACKS_SCHEMA",
+    "TRACKS_SCHEMA_KB",
+    "TRACK_NAMES",
+    "TRACK_NAMES_KB",
+    "UNITS",
+    "tracks_schema",
+]
 
 #: How the past is weighted: exponential forgetting (``tau``) or a sliding window.
 ESTIMATORS: tuple[str, ...] = ("ew", "window")
 
 #: The columns only ``--model kb`` writes.
-DAMPING_COLUMNS: tuple[str, ...] = ("b_hat", "b_ref", "b_true")
+DAMPING_COLUMNS: tuple[str, ...] = KB.track_columns
 
-TRACKS_SCHEMA_KB = pa.schema(
+#: Every model's tracks columns, in table order: a model's table is this without the
+#: columns only the other models write (:func:`tracks_schema`).
+_ALL_TRACKS = pa.schema(
     [pa.field(n, TRIAL_COLUMNS[n].type, nullable=TRIAL_COLUMNS[n].nullable) for n in KEY_COLUMNS]
     + [
         pa.field("method", pa.string(), nullable=False),  # naive | ols | nwls
@@ -45,19 +60,23 @@ TRACKS_SCHEMA_KB = pa.schema(
     ]
 )
 
+_TRACKS_SCHEMAS = model_schemas(_ALL_TRACKS, lambda m: m.track_columns)
+
+
+def tracks_schema(model: Model | str) -> pa.Schema:
+    """The tracks schema of a model (a :class:`~dsest.estimators.models.Model` or the name
+    of one of :data:`~dsest.estimators.methods.MODELS`): the columns every model writes
+    and the model's own ``track_columns`` (``k``: none)."""
+    return _TRACKS_SCHEMAS[model_of(model).name]
+
+
 #: The tracks of the stiffness-only model (``k``, the default).
-TRACKS_SCHEMA = pa.schema([f for f in TRACKS_SCHEMA_KB if f.name not in DAMPING_COLUMNS])
+TRACKS_SCHEMA = tracks_schema(K)
+#: The tracks of the stiffness-and-damping model (``kb``).
+TRACKS_SCHEMA_KB = tracks_schema(KB)
 
 TRACK_NAMES: tuple[str, ...] = tuple(TRACKS_SCHEMA.names)
 TRACK_NAMES_KB: tuple[str, ...] = tuple(TRACKS_SCHEMA_KB.names)
-
-
-def tracks_schema(model: str) -> pa.Schema:
-    """The tracks schema of a model of :data:`~dsest.estimators.methods.MODELS`
-    (``k``: no damping columns)."""
-    if model not in MODELS:
-        raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
-    return TRACKS_SCHEMA if model == "k" else TRACKS_SCHEMA_KB
 
 
 #: Units of the numeric columns, for readers and figure labels.

@@ -42,6 +42,7 @@ import numpy as np
 
 from dsest.errors import DegenerateFitError, InputError
 from dsest.estimators.damping import fit_terms
+from dsest.estimators.defaults import DEFAULT_CI_LEVEL
 from dsest.estimators.derivative import (
     DEFAULT_VELOCITY_WINDOW_S,
     NonUniformSampling,
@@ -49,12 +50,25 @@ from dsest.estimators.derivative import (
     velocity,
 )
 from dsest.estimators.diagnostics import movement_cycles
-from dsest.estimators.driver import DEFAULT_CI_LEVEL, Trial
 from dsest.estimators.inference import batch_means_se, fit_gram, influences, interval
 from dsest.estimators.methods import FITS
 from dsest.estimators.regressions import DEFAULT_EPS_M
-from dsest.estimators.robot import RobotDynamics, compensated_force, novice_robot_force
-from dsest.estimators.sums import _add_grams, _cluster_starts
+from dsest.estimators.robot import RobotDynamics, robot_forces
+from dsest.estimators.sums import add_grams, cluster_starts
+from dsest.estimators.trial import Trial
+
+__all__ = [
+    "BIN_UNITS",
+    "DEFAULT_BINS",
+    "INDEX_UNITS",
+    "MIN_BIN_SAMPLES",
+    "MIN_STRETCH_M_S",
+    "REFERENCE_QUANTILE",
+    "stretch_velocity",
+    "velocity_bins",
+    "velocity_index",
+    "velocity_measures",
+]
 
 #: Stretch velocities at or below this (m/s) are not stretch: holds, turnarounds and the
 #: differentiator's noise (about 0.03 mm/s at 1 kHz with a 10 µm encoder).
@@ -206,7 +220,7 @@ def _edges(s: np.ndarray, bins: int | Sequence[float]) -> np.ndarray:
             raise ValueError(f"bins must be >= 1, got {bins!r}")
         if s.size == 0:
             return np.array([MIN_STRETCH_M_S, MIN_STRETCH_M_S])
-        edges = np.quantile(s, np.linspace(0, 1, bins + 1))
+        edges: np.ndarray = np.quantile(s, np.linspace(0, 1, bins + 1))
         edges[0] = MIN_STRETCH_M_S
         return edges
     edges = np.asarray(bins, dtype=np.float64)
@@ -251,9 +265,9 @@ def _bin_row(
     if n < MIN_BIN_SAMPLES:
         return row
     mask = inside.astype(np.float64) if w is None else np.where(inside, w, 0.0)
-    starts = _cluster_starts(batches, z.shape[1])
+    starts = cluster_starts(batches, z.shape[1])
     grams = np.zeros((len(starts), 3, 3))
-    _add_grams(grams, starts, 0, z.shape[1], z, z * mask)
+    add_grams(grams, starts, 0, z.shape[1], z, z * mask)
     try:
         g = fit_gram(grams, [0], 2, 1, lengths=lengths)
     except DegenerateFitError:
@@ -312,8 +326,7 @@ def _terms(
     if robot is not None and not ref:
         if forces is None or not forces:
             step = sampling_step(trial.t)
-            f1 = compensated_force(trial.f1, trial.x1, step, robot, window_s)
-            robot2 = novice_robot_force(trial.x2_hat, v, step, robot, window_s)
+            f1, robot2 = robot_forces(trial.f1, trial.x1, trial.x2_hat, v, step, robot, window_s)
             if forces is not None:
                 forces.update(f1=f1, robot2=robot2)
         else:
@@ -386,9 +399,9 @@ def _index_row(
     row.update(trial_id=trial.trial_id, method=fit, v95_m_s=v95, d95_m=d95)
     z, w = _terms(trial, fit, v, eps, robot, window_s) if terms is None else terms
     cols = np.vstack([z[0], z[1], z[1] * np.abs(v), np.ones_like(d), z[-1]])
-    starts = _cluster_starts(batches, len(d))
+    starts = cluster_starts(batches, len(d))
     grams = np.zeros((len(starts), 5, 5))
-    _add_grams(grams, starts, 0, len(d), cols, cols if w is None else cols * w)
+    add_grams(grams, starts, 0, len(d), cols, cols if w is None else cols * w)
     lengths = np.diff(np.append(starts, len(d)))
     try:
         g = fit_gram(grams, [0, 1, 2], 4, 3, lengths=lengths)

@@ -34,6 +34,8 @@ from dsest.estimators.derivative import (
     window_samples,
 )
 
+__all__ = ["ACCELERATION", "StreamVelocity"]
+
 #: The suffix of an acceleration's key in the output of :class:`StreamVelocity`.
 ACCELERATION = ":acc"
 

@@ -35,6 +35,8 @@ from dsest.estimators.recursive import (
     stale_times,
 )
 
+__all__ = ["WindowState", "window_track", "window_track_offsets"]
+
 _NUM, _DEN = 0, 1
 
 

@@ -21,8 +21,9 @@ the rank-sum test.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import polars as pl
@@ -31,6 +32,20 @@ from dsest.estimators.methods import METHODS
 from dsest.stats import ranktests
 from dsest.stats.holm import holm
 from dsest.stats.summary import CONDITION
+
+__all__ = [
+    "DELAYS_SCHEMA",
+    "Family",
+    "METHODS_SCHEMA",
+    "METHOD_PAIRS",
+    "MIN_N",
+    "RANK_SUM",
+    "SIGNED_RANK",
+    "TESTS",
+    "condition_label",
+    "delay_tests",
+    "method_tests",
+]
 
 RANK_SUM, SIGNED_RANK = "rank-sum", "signed-rank"
 TESTS: tuple[str, ...] = (RANK_SUM, SIGNED_RANK)
@@ -96,7 +111,7 @@ def _median(values: np.ndarray) -> float | None:
     return float(np.median(values)) if values.size else None
 
 
-def _stats_row(a: np.ndarray, b: np.ndarray, test: str) -> dict:
+def _stats_row(a: np.ndarray, b: np.ndarray, test: str) -> dict[str, Any]:
     if test == SIGNED_RANK:
         res = ranktests.signed_rank(a, b)
     else:
@@ -110,7 +125,7 @@ def _stats_row(a: np.ndarray, b: np.ndarray, test: str) -> dict:
     }
 
 
-def _empty_stats(n_a: int, n_b: int, a: np.ndarray, b: np.ndarray) -> dict:
+def _empty_stats(n_a: int, n_b: int, a: np.ndarray, b: np.ndarray) -> dict[str, Any]:
     return {
         "n_a": n_a,
         "n_b": n_b,
@@ -122,7 +137,7 @@ def _empty_stats(n_a: int, n_b: int, a: np.ndarray, b: np.ndarray) -> dict:
     }
 
 
-def _finish(rows: list[dict], schema: dict) -> pl.DataFrame:
+def _finish(rows: list[dict[str, Any]], schema: Mapping[str, type[pl.DataType]]) -> pl.DataFrame:
     adjusted = holm([r["p_value"] for r in rows])
     for row, p in zip(rows, adjusted, strict=True):
         row["p_holm"] = p
@@ -149,13 +164,13 @@ def _power_note(label: str, what: str, n_a: int, n_b: int, test: str, alpha: flo
     return None
 
 
-def _conditions(results: pl.DataFrame, keys: Sequence[str]) -> list[tuple]:
+def _conditions(results: pl.DataFrame, keys: Sequence[str]) -> list[tuple[Any, ...]]:
     cond = results.select(list(keys)).unique()
     cond = cond.sort(list(keys), nulls_last=True)
     return list(cond.iter_rows())
 
 
-def _select(results: pl.DataFrame, keys: Sequence[str], values: Sequence) -> pl.DataFrame:
+def _select(results: pl.DataFrame, keys: Sequence[str], values: Sequence[Any]) -> pl.DataFrame:
     expr = pl.lit(True)
     for k, v in zip(keys, values, strict=True):
         expr = expr & (pl.col(k).is_null() if v is None else pl.col(k) == v)
@@ -180,7 +195,7 @@ def method_tests(
     present = set(results["method"].unique().to_list())
     all_pairs = list(pairs)
     pairs = [p for p in pairs if p[0] in present and p[1] in present]
-    rows: list[dict] = []
+    rows: list[dict[str, Any]] = []
     notes: list[str] = []
     if len(pairs) < len(all_pairs):
         missing = [f"{a} vs {b}" for a, b in all_pairs if (a, b) not in pairs]
@@ -236,7 +251,7 @@ def delay_tests(results: pl.DataFrame, alpha: float = 0.05) -> Family:
     Rows are ordered by axis, k0, method (naive, ols, nwls), delay_a, delay_b.
     A condition with a single delay has no pair and gets a note.
     """
-    rows: list[dict] = []
+    rows: list[dict[str, Any]] = []
     notes: list[str] = []
     present = [m for m in METHODS if m in set(results["method"].unique().to_list())]
     present += sorted(set(results["method"].unique().to_list()) - set(present))

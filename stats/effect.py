@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+__all__ = ["matched_pairs_rank_biserial", "rank_biserial"]
+
 
 def rank_biserial(u: float, n_a: int, n_b: int) -> float:
     """Rank-biserial correlation ``2 U / (n_a n_b) - 1`` of a rank-sum test, in [-1, 1].

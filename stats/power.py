@@ -21,6 +21,15 @@ from scipy.stats import binomtest
 
 from dsest.stats.ranktests import rank_sum
 
+__all__ = [
+    "POWER_CI_LEVEL",
+    "PowerPoint",
+    "binomial_interval",
+    "detects",
+    "power_curve",
+    "smallest_n",
+]
+
 #: Confidence level of the power's binomial interval.
 POWER_CI_LEVEL = 0.95
 

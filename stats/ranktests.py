@@ -34,6 +34,15 @@ from scipy.stats import mannwhitneyu, rankdata, wilcoxon
 
 from dsest.stats.effect import matched_pairs_rank_biserial, rank_biserial
 
+__all__ = [
+    "EXACT_MAX_N",
+    "TestResult",
+    "min_exact_p",
+    "min_exact_p_paired",
+    "rank_sum",
+    "signed_rank",
+]
+
 #: R's ``wilcox.test`` uses the exact distribution below this group size (and no ties).
 EXACT_MAX_N = 50
 

@@ -13,6 +13,18 @@ import polars as pl
 from dsest.estimators.ape import percent_errors
 from dsest.estimators.methods import METHODS
 
+__all__ = [
+    "CONDITION",
+    "SUMMARY_COLUMNS",
+    "TRIAL_KEYS",
+    "TRIAL_PER_METHOD",
+    "condition_summary",
+    "method_order",
+    "per_trial_table",
+    "sort_conditions",
+    "with_ape",
+]
+
 CONDITION: tuple[str, ...] = ("axis", "k0_nominal", "delay_s")
 
 #: Columns of summary.csv, in order: APE and signed error in %, k in N/m, delay in s.

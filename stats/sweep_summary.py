@@ -23,6 +23,17 @@ import polars as pl
 
 from dsest.stats.summary import method_order
 
+__all__ = [
+    "BINS",
+    "MARGINAL_COLUMNS",
+    "MAX_LEVELS",
+    "is_numeric",
+    "level_bins",
+    "level_status",
+    "marginal_summary",
+    "markdown_table",
+]
+
 #: Distinct values up to which each value of a swept key is its own level.
 MAX_LEVELS = 12
 #: Bins of a numeric key with more distinct values (equal counts).

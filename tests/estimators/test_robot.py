@@ -6,7 +6,12 @@ import pytest
 
 from dsest.errors import ConfigError
 from dsest.estimators.driver import Trial, estimate_trial
-from dsest.estimators.robot import RobotDynamics, compensated_force, novice_robot_force
+from dsest.estimators.robot import (
+    RobotDynamics,
+    compensated_force,
+    novice_robot_force,
+    robot_forces,
+)
 from dsest.ingest.synth.preset import HMAN_X, HMAN_Y
 from dsest.jobs.estimate import EstimateConfig, robot_dynamics
 from tests.estimators.dyad import damped_signals
@@ -27,6 +32,9 @@ def test_forces_by_hand_on_a_quadratic():
     np.testing.assert_allclose(
         novice_robot_force(x, v, h, r), 1.0 * -3 + 5.0 * v + 0.2 * np.sign(v), atol=1e-9
     )
+    both = robot_forces(f1, x, x, v, h, r)
+    np.testing.assert_array_equal(both[0], compensated_force(f1, x, h, r))
+    np.testing.assert_array_equal(both[1], novice_robot_force(x, v, h, r))
 
 
 @pytest.mark.parametrize("delay", [0.0, 0.16])
