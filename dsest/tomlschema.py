@@ -89,8 +89,9 @@ class Dialect:
         return f"{where}{self.separator}{name}" if where else name
 
     def word(self, problem: str) -> str:
-        """The template of ``problem`` in this dialect."""
-        return self.words.get(problem, WORDS[problem])
+        """The template of ``problem`` in this dialect (its ``words`` may add problems of
+        the file's own kinds to those of :data:`WORDS`)."""
+        return self.words[problem] if problem in self.words else WORDS[problem]
 
 
 @dataclass(frozen=True)

@@ -46,6 +46,25 @@ from dsest.ingest.defaults import DEFAULT_MAX_DELAY_S as DEFAULT_MAX_DELAY_S  # 
 from dsest.ingest.defaults import DEFAULT_MAX_GAP_S as DEFAULT_MAX_GAP_S  # re-exported
 from dsest.ingest.guards import GRID_COLUMNS, delay_problem, grid_bytes, memory_problem
 
+__all__ = [
+    "DEFAULT_MAX_DELAY_S",
+    "DEFAULT_MAX_GAP_S",
+    "EXPERT_CHANNELS",
+    "HISTORIES",
+    "NOVICE_CHANNELS",
+    "STAMPED",
+    "Aligned",
+    "align",
+    "check_stamps",
+    "correlation_lag",
+    "estimate_delay",
+    "find_gap",
+    "history_value",
+    "median_rate",
+    "sample",
+    "uniform_grid",
+]
+
 HISTORIES: tuple[str, ...] = ("zero", "hold")
 EXPERT_CHANNELS: tuple[str, ...] = (
     "x1",
@@ -114,7 +133,8 @@ def sample(t: np.ndarray, v: np.ndarray, at: np.ndarray, history: str = "zero") 
     Before the first sample the value is the history (see :func:`history_value`);
     after the last one, the last value (callers keep ``at`` inside the samples).
     """
-    return np.interp(at, t, v, left=history_value(v, history), right=float(v[-1]))
+    values: np.ndarray = np.interp(at, t, v, left=history_value(v, history), right=float(v[-1]))
+    return values
 
 
 def find_gap(t: np.ndarray, lo: float, hi: float, max_gap_s: float) -> tuple[float, float] | None:

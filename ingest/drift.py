@@ -40,6 +40,27 @@ from dataclasses import dataclass
 import numpy as np
 
 from dsest.errors import ConfigError, InputError
+from dsest.ingest.align import correlation_lag
+
+__all__ = [
+    "DEFAULT_WINDOW_S",
+    "HUBER_T",
+    "MAX_DRIFT_PPM",
+    "MIN_WINDOWS",
+    "MODES",
+    "PPM",
+    "WARN_DRIFT_PPM",
+    "DriftEstimate",
+    "DriftSetting",
+    "LineFit",
+    "drift_from_lags",
+    "drift_from_stamps",
+    "parse_drift",
+    "refine_lag",
+    "robust_line",
+    "to_expert_clock",
+    "window_lags",
+]
 
 #: ``--drift`` settings besides a number of ppm.
 MODES: tuple[str, ...] = ("none", "auto")
@@ -105,7 +126,8 @@ def to_expert_clock(t: np.ndarray, drift_ppm: float, t0: float) -> np.ndarray:
     if drift_ppm == 0:
         return t
     rho = drift_ppm * PPM
-    return t0 + (t - t0) / (1.0 + rho)
+    expert: np.ndarray = t0 + (t - t0) / (1.0 + rho)
+    return expert
 
 
 @dataclass(frozen=True)
@@ -266,7 +288,6 @@ def window_lags(
         )
     count = received.size // per
     lo = (received.size - count * per) // 2  # centre the windows in the span
-    from dsest.ingest.align import correlation_lag
 
     centres = np.empty(count)
     lags = np.empty(count)

@@ -20,6 +20,23 @@ from pathlib import Path
 
 from dsest.errors import printable
 
+__all__ = [
+    "DELAY_WARN_FRACTION",
+    "GRID_COLUMNS",
+    "MEMORY_SHARE",
+    "SAMPLE_BYTES",
+    "available_memory",
+    "clip",
+    "delay_problem",
+    "delay_warning",
+    "disk_problem",
+    "free_disk",
+    "grid_bytes",
+    "memory_problem",
+    "name_list",
+    "size_text",
+]
+
 #: Bytes of one float64 sample.
 SAMPLE_BYTES = 8
 #: Share of the available memory a single run may plan to use.

@@ -25,7 +25,7 @@ Any other column is an error, so a misspelt column is not silently ignored.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -34,7 +34,20 @@ from dsest.ingest.guards import clip
 from dsest.ingest.mapping import LogMapping
 from dsest.ingest.schema import AXES
 
+__all__ = [
+    "AUTO",
+    "ManifestEntry",
+    "TrialDefaults",
+    "read_manifest",
+    "single_trial",
+]
+
 AUTO = "auto"
+
+#: Makes the error of a problem (its text) with one cell or option.
+_Fail = Callable[[str], Exception]
+#: The :data:`_Fail` of a column (or option) by its name.
+_FailFor = Callable[[str], _Fail]
 
 
 @dataclass(frozen=True)
@@ -86,7 +99,7 @@ def _columns(mapping: LogMapping) -> tuple[tuple[str, ...], tuple[str, ...]]:
     return required, optional
 
 
-def _number(text: str, what: str, fail) -> float:
+def _number(text: str, what: str, fail: _Fail) -> float:
     try:
         value = float(text)
     except ValueError:
@@ -96,7 +109,7 @@ def _number(text: str, what: str, fail) -> float:
     return value
 
 
-def _delay(value: float | str | None, fail) -> tuple[float | None, float | None]:
+def _delay(value: float | str | None, fail: _Fail) -> tuple[float | None, float | None]:
     """(delay to use or None = estimate, nominal delay) from a cell or option value."""
     if value is None:
         raise fail("is missing: give delay_s (seconds or auto) or --delay")
@@ -119,7 +132,7 @@ def _finish(
     offsets: dict[str, float],
     window: tuple[float | None, float | None],
     delay_auto: bool,
-    fail_for,
+    fail_for: _FailFor,
 ) -> ManifestEntry:
     if axis is None:
         raise fail_for("axis")("is missing: give an axis column or --axis")
@@ -141,7 +154,7 @@ def read_manifest(
     naming the manifest, the trial and the column for any bad cell, unknown
     column, duplicate trial id or missing file.
     """
-    import polars as pl
+    import polars as pl  # start-up time: polars only when a manifest is read
 
     path = Path(path)
     name = str(path)
@@ -183,7 +196,7 @@ def read_manifest(
         tid = row["trial_id"]
         row_no = i + 1
 
-        def fail_for(column: str, tid=tid, row_no=row_no):
+        def fail_for(column: str, tid: str | None = tid, row_no: int = row_no) -> _Fail:
             def fail(problem: str) -> InputError:
                 return InputError(
                     f"{problem} (manifest row {row_no})",
@@ -275,7 +288,7 @@ def single_trial(
             raise InputError(f"no such file (source {n!r})", file=str(p))
     tid = trial_id or paths[names[0]].stem
 
-    def fail_for(column: str):
+    def fail_for(column: str) -> _Fail:
         def fail(problem: str) -> ConfigError:
             return ConfigError(problem, key=column)
 

@@ -20,6 +20,30 @@ from dsest.errors import InputError, excerpt
 from dsest.ingest.guards import clip, delay_problem
 from dsest.tableio import ParquetOptions
 
+__all__ = [
+    "AXES",
+    "BY_NAME",
+    "EXTRAS_BY_NAME",
+    "EXTRA_COLUMNS",
+    "FLOAT_ONLY",
+    "NAMES",
+    "PER_TRIAL",
+    "SIGNALS",
+    "TRIALS_COLUMNS",
+    "TRIALS_PARQUET",
+    "TRIALS_SCHEMA",
+    "Column",
+    "extra_field",
+    "has_signal",
+    "output_schema",
+    "signal_array",
+    "trial_id_of",
+    "trial_table",
+    "trials_parquet",
+    "validate_schema",
+    "validate_trial",
+]
+
 
 @dataclass(frozen=True)
 class Column:
@@ -252,7 +276,7 @@ def _type_ok(column: Column, actual: pa.DataType) -> bool:
             or pa.types.is_null(actual)
             and column.nullable
         )
-    return actual == column.type
+    return bool(actual == column.type)
 
 
 def validate_schema(schema: pa.Schema, file: str, required: tuple[str, ...] = NAMES) -> None:
@@ -401,7 +425,7 @@ def has_signal(table: pa.Table, name: str) -> bool:
     if name not in table.column_names:
         return False
     data = table.column(name)
-    return data.null_count < len(data)
+    return bool(data.null_count < len(data))
 
 
 @functools.lru_cache(maxsize=64)

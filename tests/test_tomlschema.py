@@ -102,6 +102,16 @@ def test_a_dialect_words_its_problems_and_shows_values_its_way():
         Integer(minimum=2).read(1, at)
 
 
+def test_a_dialect_may_word_a_problem_of_its_own_kinds():
+    dialect = Dialect(_fail, words={"list": "must be a list, got {got}"})
+    assert dialect.word("list") == "must be a list, got {got}"
+    assert dialect.word("bool") == "must be true or false, got {got}"
+    with pytest.raises(ConfigError, match=r"^t\.k: must be a list, got 3$"):
+        raise At("t.k", dialect).refuse_kind("list", 3)
+    with pytest.raises(KeyError):
+        PLAIN.word("list")  # a problem no dialect words
+
+
 def test_a_key_names_its_path_and_may_word_its_kind_itself():
     table = Table(
         Key("n", Integer(minimum=1), required="missing: say how many"),

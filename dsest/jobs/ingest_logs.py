@@ -41,7 +41,7 @@ from dsest.errors import ConfigError, DsestError, InputError, excerpt
 from dsest.ingest import align, drift, guards, schema
 from dsest.ingest.manifest import ManifestEntry, TrialDefaults, read_manifest, single_trial
 from dsest.ingest.mapping import FORMATS, STAMPS, LogMapping, SourceSpec, load_mapping
-from dsest.ingest.readers import reader_for
+from dsest.ingest.readers.registry import reader_for
 from dsest.parallel import ordered_map
 from dsest.progress import Progress, no_progress
 

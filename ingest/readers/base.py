@@ -18,6 +18,20 @@ from dsest.errors import InputError
 from dsest.ingest.guards import grid_bytes, memory_problem
 from dsest.ingest.mapping import ChannelSpec
 
+__all__ = [
+    "TIME_FIELDS",
+    "PathError",
+    "Series",
+    "check_times",
+    "check_values",
+    "describe_value",
+    "is_number",
+    "parse_path",
+    "resolve",
+    "stamp_seconds",
+    "time_fields",
+]
+
 
 @dataclass(frozen=True)
 class Series:
@@ -247,7 +261,7 @@ def time_fields(value: Any) -> tuple[str, str] | None:
         get = value.get
     else:
 
-        def get(k, obj=value):
+        def get(k: str, obj: Any = value) -> Any:
             return getattr(obj, k, None)
 
     for s, ns in TIME_FIELDS:

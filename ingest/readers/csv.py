@@ -10,6 +10,7 @@ errors that name the file, the mapping key and the row.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import polars as pl
@@ -19,8 +20,12 @@ from dsest.ingest.guards import name_list
 from dsest.ingest.mapping import SourceSpec
 from dsest.ingest.readers.base import Series, check_times, check_values
 
+__all__ = [
+    "read",
+]
 
-def _options(source: SourceSpec) -> dict:
+
+def _options(source: SourceSpec) -> dict[str, Any]:
     return {
         "separator": source.options.get("delimiter", ","),
         "comment_prefix": source.options.get("comment"),

@@ -37,17 +37,23 @@ from dsest.ingest.mapping import ChannelSpec, SourceSpec, TimeSpec
 from dsest.ingest.readers import mat_v73
 from dsest.ingest.readers.base import Series, check_times, check_values, parse_path
 
+__all__ = [
+    "read",
+]
+
 _META = ("__header__", "__version__", "__globals__")
 
 
 def _load(path: Path, names: list[str]) -> dict[str, Any]:
+    # start-up time: scipy.io only when a .mat file is read
     from scipy.io import loadmat
     from scipy.io.matlab import MatReadError
 
     if mat_v73.is_v73(path):
         return mat_v73.load(path, names)
     try:
-        return loadmat(path, simplify_cells=True, variable_names=names)
+        loaded: dict[str, Any] = loadmat(path, simplify_cells=True, variable_names=names)
+        return loaded
     except (
         MatReadError,
         ValueError,
@@ -67,13 +73,13 @@ def _load(path: Path, names: list[str]) -> dict[str, Any]:
 
 
 def _variables(path: Path) -> list[str]:
-    from scipy.io import whosmat
+    from scipy.io import whosmat  # start-up time: scipy.io only when a .mat file is read
 
     if mat_v73.is_v73(path):
         return mat_v73.variables(path)
     try:
         return [name for name, _, _ in whosmat(path)]
-    except Exception:  # noqa: BLE001 - only for an error message
+    except Exception:  # only for an error message
         return []
 
 

@@ -30,6 +30,15 @@ import numpy as np
 
 from dsest.errors import ConfigError, InputError, excerpt
 
+__all__ = [
+    "HDF5_SIGNATURE",
+    "HEADER_BYTES",
+    "INSTALL_HINT",
+    "is_v73",
+    "load",
+    "variables",
+]
+
 #: The one line shown when the optional dependency is missing.
 INSTALL_HINT = "reading MATLAB v7.3 (HDF5) files needs the h5py library: pip install 'dsest[mat73]'"
 #: The HDF5 signature, found after MATLAB's 512-byte header (the HDF5 user block).
@@ -62,7 +71,7 @@ def is_v73(path: Path) -> bool:
 
 def _h5py() -> Any:
     try:
-        import h5py
+        import h5py  # an optional extra: dsest[mat73]
     except ImportError as exc:
         raise ConfigError(INSTALL_HINT) from exc
     return h5py
@@ -179,7 +188,7 @@ def variables(path: Path) -> list[str]:
         h5py = _h5py()
         with h5py.File(path, "r") as f:
             return [k for k in f if k not in _HIDDEN]
-    except Exception:  # noqa: BLE001 - only for an error message
+    except Exception:  # only for an error message
         return []
 
 

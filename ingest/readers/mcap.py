@@ -52,6 +52,16 @@ from dsest.ingest.mapping import ChannelSpec, SourceSpec
 from dsest.ingest.readers.base import Series
 from dsest.ingest.readers.messages import TopicPart, topic_series
 
+__all__ = [
+    "Decoder",
+    "JsonDecoder",
+    "JsonDecoderFactory",
+    "Ros2DecoderFactory",
+    "decoder_factories",
+    "read",
+    "split_chunk",
+]
+
 #: Errors of a damaged or truncated file, from the mcap library or its decompressors.
 _CONTAINER_ERRORS: tuple[type[BaseException], ...] = (
     McapError,
@@ -92,7 +102,8 @@ class JsonDecoder(Decoder):
 
     def many(self, datas: Sequence[bytes]) -> list[Any]:
         try:
-            return json.loads(b"[" + b",".join(datas) + b"]")
+            decoded: list[Any] = json.loads(b"[" + b",".join(datas) + b"]")
+            return decoded
         except (ValueError, UnicodeDecodeError):
             return super().many(datas)  # message by message, to find the bad one
 
@@ -108,6 +119,7 @@ class Ros2DecoderFactory(DecoderFactory):
     """Decoder factory for ROS 2 CDR messages, from the ``ros2msg`` schema in the file."""
 
     def __init__(self) -> None:
+        # start-up time: the ROS 2 message parser only when a reader is made
         from mcap_ros2.decoder import DecoderFactory as Ros2Factory
 
         self._factory = Ros2Factory()
@@ -231,7 +243,7 @@ def _decoder_for(raw: _Raw, factories: Sequence[DecoderFactory], file: str) -> A
         try:
             with _quiet():
                 decoder = factory.decoder_for(raw.channel.message_encoding, raw.schema)
-        except Exception as exc:  # noqa: BLE001 - any parser failure is a bad schema
+        except Exception as exc:  # any parser failure is a bad schema
             schema = (
                 "no schema"
                 if raw.schema is None
@@ -267,14 +279,14 @@ def _decode(raw: _Raw, factories: Sequence[DecoderFactory], file: str) -> list[A
     try:
         with _quiet():
             return many(raw.data) if many is not None else [decoder(d) for d in raw.data]
-    except Exception:  # noqa: BLE001 - locate the first message that does not decode
+    except Exception:  # locate the first message that does not decode
         pass
     out = []
     for i, data in enumerate(raw.data):
         try:
             with _quiet():
                 out.append(decoder(data))
-        except Exception as exc:  # noqa: BLE001 - any decoder failure is bad input
+        except Exception as exc:  # any decoder failure is bad input
             raise InputError(
                 f"topic {topic!r}: message {i + 1} (file order) does not decode "
                 f"as {raw.channel.message_encoding}: {type(exc).__name__}: "

@@ -45,6 +45,19 @@ from dsest.ingest.readers.base import (
     time_fields,
 )
 
+__all__ = [
+    "TopicPart",
+    "channel_values",
+    "extract",
+    "getter",
+    "ns_to_seconds",
+    "numbers",
+    "part_times",
+    "seconds_of",
+    "stamp_array",
+    "topic_series",
+]
+
 
 @dataclass(frozen=True)
 class TopicPart:
@@ -221,7 +234,8 @@ def stamp_array(values: list[Any], key: str, topic: str, what: str, file: str) -
         sec = np.array([get_s(v) for v in values])
         nsec = np.array([get_ns(v) for v in values])
         if sec.ndim == 1 and nsec.ndim == 1 and sec.dtype.kind in "iu" and nsec.dtype.kind in "iu":
-            return sec.astype(np.float64) + nsec * 1e-9
+            stamps: np.ndarray = sec.astype(np.float64) + nsec * 1e-9
+            return stamps
     except (KeyError, AttributeError, IndexError, TypeError, ValueError):
         pass
     out = np.empty(len(values))

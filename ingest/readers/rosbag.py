@@ -36,6 +36,13 @@ from dsest.ingest.mapping import ChannelSpec, SourceSpec
 from dsest.ingest.readers.base import Series
 from dsest.ingest.readers.messages import TopicPart, topic_series
 
+__all__ = [
+    "INSTALL_HINT",
+    "ROS1_MAGIC",
+    "STORAGE_SUFFIXES",
+    "read",
+]
+
 #: The one line shown when the optional dependency is missing.
 INSTALL_HINT = "reading ROS bags needs the rosbags library: pip install 'dsest[rosbag]'"
 #: The first bytes of a ROS 1 bag (format 2.0, the only one rosbag has written since 2010).
@@ -47,7 +54,7 @@ STORAGE_SUFFIXES: tuple[str, ...] = (".db3", ".mcap")
 def _rosbags() -> Any:
     """The ``rosbags`` modules used here, or a :class:`ConfigError` saying how to install them."""
     try:
-        from rosbags import highlevel, typesys
+        from rosbags import highlevel, typesys  # an optional extra: dsest[rosbag]
     except ImportError as exc:
         raise ConfigError(INSTALL_HINT) from exc
     return highlevel, typesys
@@ -89,6 +96,7 @@ def _bag(path: Path) -> tuple[Path, bool, Path]:
 
 def _container_errors(highlevel: Any) -> tuple[type[BaseException], ...]:
     """Errors of a damaged or truncated bag, from rosbags, SQLite or the decompressors."""
+    # an optional extra (dsest[rosbag]), present once _rosbags() has returned
     from rosbags.rosbag1 import ReaderError as Reader1Error
     from rosbags.rosbag2 import ReaderError as Reader2Error
 
@@ -123,7 +131,7 @@ def _decode(reader: Any, connection: Any, data: Sequence[bytes], file: Path) -> 
     for i, raw in enumerate(data):
         try:
             out.append(deserialize(raw, msgtype))
-        except Exception as exc:  # noqa: BLE001 - any decoder failure is bad input
+        except Exception as exc:  # any decoder failure is bad input
             raise InputError(
                 f"topic {connection.topic!r}: message {i + 1} (bag order) does "
                 f"not decode as {excerpt(msgtype)}: {type(exc).__name__}: "

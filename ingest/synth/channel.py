@@ -19,6 +19,17 @@ import numpy as np
 
 from dsest.ingest.synth.plant import DelayPlan
 
+__all__ = [
+    "ConstantDelay",
+    "PacketLink",
+    "delayed",
+    "held",
+    "packet_delays",
+    "packet_link",
+    "packet_losses",
+    "received_source",
+]
+
 
 def delayed(
     samples: np.ndarray, period_s: float, delay_s: float, out: np.ndarray | None = None
@@ -112,7 +123,8 @@ def packet_delays(
     if kind == "gamma":
         g = rng.standard_gamma(shape, n)
         out = base_s + sd_s * (g - shape) / np.sqrt(shape)
-        return np.maximum(out, 0.0, out=out)
+        clipped: np.ndarray = np.maximum(out, 0.0, out=out)
+        return clipped
     raise ValueError(f"unknown jitter distribution {kind!r}")
 
 

@@ -47,6 +47,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+__all__ = [
+    "DelayPlan",
+    "Divergence",
+    "DyadParams",
+    "LimbParams",
+    "SourcePlan",
+    "Trajectory",
+    "simulate",
+]
+
 
 class Divergence(Exception):
     """The stepped dyad left the physical range (an unstable parameter set).
@@ -161,7 +171,7 @@ class Trajectory:
 
     @property
     def n(self) -> int:
-        return self.x.shape[0] // 2
+        return int(self.x.shape[0]) // 2
 
     @property
     def period_s(self) -> float:
@@ -170,11 +180,11 @@ class Trajectory:
 
     def x1(self, i: int) -> np.ndarray:
         """Expert position of trial ``i`` at every record, shape (n_records,)."""
-        return self.x[i]
+        return self.x[i, :]
 
     def x2(self, i: int) -> np.ndarray:
         """Novice position of trial ``i`` at every record, shape (n_records,)."""
-        return self.x[self.n + i]
+        return self.x[self.n + i, :]
 
 
 def _lags(delay_s: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:

@@ -10,8 +10,11 @@ reasoning is documented here and in docs/simulator.md (the config reference).
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
-from dsest.ingest.synth.config import (
+from dsest.errors import ConfigError
+from dsest.ingest.synth.config_toml import merge
+from dsest.ingest.synth.config_types import (
     AxisConfig,
     CouplingConfig,
     ExpertConfig,
@@ -23,6 +26,17 @@ from dsest.ingest.synth.config import (
     SolverConfig,
     SynthConfig,
 )
+
+__all__ = [
+    "HMAN_NOISE",
+    "HMAN_X",
+    "HMAN_Y",
+    "NON_SPASTIC",
+    "PROTOCOLS",
+    "SPASTIC",
+    "hman",
+    "with_protocol",
+]
 
 #: X axis: the H-MAN handle carriage alone moves (the lighter axis of the H-shaped
 #: cable differential), plus the reflected rotor inertia of both motors and the
@@ -91,7 +105,7 @@ def hman() -> SynthConfig:
 
 #: The protocol presets of ``--protocol`` (configuration keys, applied over the H-MAN preset
 #: before ``--config``, ``--set`` and the dedicated options).
-PROTOCOLS: dict[str, dict] = {
+PROTOCOLS: dict[str, dict[str, Any]] = {
     # The paper's protocol: the preset itself.
     "paper": {},
     # Issue 6: the paper's delays crossed with jitter (sd 0, 10, 30 ms, truncated
@@ -129,9 +143,6 @@ PROTOCOLS: dict[str, dict] = {
 
 def with_protocol(base: SynthConfig, name: str) -> SynthConfig:
     """``base`` with the protocol preset ``name`` (:data:`PROTOCOLS`) applied; not validated."""
-    from dsest.errors import ConfigError
-    from dsest.ingest.synth.config import merge
-
     if name not in PROTOCOLS:
         raise ConfigError(
             f"unknown protocol {name!r} (known: {', '.join(PROTOCOLS)})", key="protocol"

@@ -23,6 +23,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+__all__ = [
+    "PROFILES",
+    "Piecewise",
+    "Reaches",
+    "Shape",
+    "Sine",
+    "ramps",
+    "reaches",
+]
+
 #: The profile names (``expert.profile``).
 PROFILES: tuple[str, ...] = ("sine", "ramps", "human")
 
@@ -52,7 +62,8 @@ class Piecewise:
 
     def at(self, t_s: np.ndarray) -> np.ndarray:
         t = np.mod(np.asarray(t_s, dtype=np.float64), self.period_s)
-        return np.interp(t, self.knots_s, self.values)
+        shape: np.ndarray = np.interp(t, self.knots_s, self.values)
+        return shape
 
 
 @dataclass(frozen=True)

@@ -16,8 +16,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from dsest.errors import ConfigError
-from dsest.ingest.synth.config import SynthConfig, base_delays, k0_schedules
-from dsest.ingest.synth.schedule import K0Schedule
+from dsest.ingest.synth.config_types import SynthConfig, base_delays, k0_schedules
+from dsest.ingest.synth.schedule import K0Schedule, parse_schedule
+
+__all__ = [
+    "SimTrialSpec",
+    "TrialStreams",
+    "identity",
+    "network_identity",
+    "network_stream",
+    "profile_stream",
+    "seed_sequence",
+    "trial_id",
+    "trial_specs",
+    "trial_streams",
+]
 
 
 @dataclass(frozen=True)
@@ -202,8 +215,6 @@ def identity(spec: SimTrialSpec) -> str:
 
 def _limb_novice(config: SynthConfig, name: str) -> tuple[str, float, K0Schedule]:
     """A limb's id name, nominal stiffness × initial tone (N/m) and tone schedule."""
-    from dsest.ingest.synth.schedule import parse_schedule
-
     limb = config.limb[name]
     tone = parse_schedule(limb.tone, key=f"limb.{name}.tone", what="tone factor", unit="")
     return name, float(limb.k * tone.initial), tone

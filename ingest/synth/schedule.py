@@ -23,6 +23,14 @@ import numpy as np
 
 from dsest.errors import ConfigError
 
+__all__ = [
+    "Change",
+    "K0Schedule",
+    "parse_schedule",
+    "per_step",
+    "validate",
+]
+
 _NUMBER = r"[0-9]+(?:\.[0-9]*)?(?:[eE][+-]?[0-9]+)?"
 _CHANGE = re.compile(rf"^>({_NUMBER})@({_NUMBER})(?::({_NUMBER}))?")
 
@@ -95,9 +103,10 @@ class K0Schedule:
 
 
 def parse_schedule(
-    value: float | int | str, key: str = "protocol.k0", what: str = "stiffness", unit: str = "N/m"
+    value: object, key: str = "protocol.k0", what: str = "stiffness", unit: str = "N/m"
 ) -> K0Schedule:
-    """A schedule from a number (constant) or its text form; :class:`ConfigError` naming ``key``.
+    """A schedule from a number (constant) or its text form (any other value is read as its
+    ``str``); :class:`ConfigError` naming ``key``.
 
     ``what`` and ``unit`` name the scheduled quantity in messages (a limb's tone is a
     dimensionless factor: ``what="tone factor", unit=""``).

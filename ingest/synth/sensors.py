@@ -9,6 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = [
+    "force",
+    "position",
+]
+
 
 def position(
     true_m: np.ndarray,

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,7 +41,7 @@ import pyarrow as pa
 from dsest.errors import InputError
 from dsest.ingest.synth import profiles, sensors
 from dsest.ingest.synth.channel import ConstantDelay, PacketLink, delayed, held, packet_link
-from dsest.ingest.synth.config import SynthConfig
+from dsest.ingest.synth.config_types import SynthConfig
 from dsest.ingest.synth.plant import (
     DelayPlan,
     Divergence,
@@ -59,11 +59,30 @@ from dsest.ingest.synth.protocol import (
 )
 from dsest.ingest.synth.schedule import K0Schedule, per_step
 from dsest.ingest.synth.stability import (
+    MAX_STEP_FREQUENCY,
     LinearDyad,
     coupling_allowed,
     damping_needed,
     unstable_roots,
 )
+
+__all__ = [
+    "BATCH_BYTES",
+    "MAX_STEP_FREQUENCY",
+    "Realised",
+    "SimulatedTrial",
+    "batch_bytes",
+    "check_stability",
+    "dyad_params",
+    "instability_message",
+    "linear_dyad",
+    "per_trial",
+    "pooled",
+    "realise",
+    "reference_shape",
+    "simulate_trials",
+    "stiffness_message",
+]
 
 #: Memory budget of one batch's position history (bytes); larger protocols run in batches.
 BATCH_BYTES = 400e6
@@ -166,10 +185,6 @@ def instability_message(
     return f"{what}: {', '.join(hints[:-1])} {hints[-1]}"
 
 
-#: Largest step × natural frequency the explicit scheme resolves (stable and accurate).
-MAX_STEP_FREQUENCY = 0.5
-
-
 def stiffness_message(
     config: SynthConfig, axis: str, k0: float, limb: str | None = None
 ) -> str | None:
@@ -253,15 +268,19 @@ def simulate_trials(config: SynthConfig, specs: Sequence[SimTrialSpec]) -> Itera
         yield from _simulate_batch(c, batch)
 
 
-def _simulate_batch(c: SynthConfig, specs: Sequence[SimTrialSpec]) -> Iterator[SimulatedTrial]:
-    realised = [realise(c, s) for s in specs]
+def per_trial(values: Iterable[float]) -> np.ndarray:
+    """``values`` (one a trial) as a float64 array."""
+    return np.asarray(list(values), dtype=np.float64)
+
+
+def dyad_params(
+    c: SynthConfig, specs: Sequence[SimTrialSpec], realised: Sequence[Realised]
+) -> DyadParams:
+    """The plant's parameters of ``specs`` (their ``realised`` draws), one column a trial,
+    with the constant k0 of each trial (a schedule, a limb or a profile come on top)."""
     axes = [c.axis[s.axis] for s in specs]
     n = len(specs)
-
-    def per_trial(values) -> np.ndarray:
-        return np.asarray(list(values), dtype=np.float64)
-
-    params = DyadParams(
+    return DyadParams(
         m1=per_trial(a.m1 for a in axes),
         b1=per_trial(a.b1 for a in axes),
         m2=per_trial(a.m2 for a in axes),
@@ -274,6 +293,12 @@ def _simulate_batch(c: SynthConfig, specs: Sequence[SimTrialSpec]) -> Iterator[S
         omega=c.expert.omega_rad_s,
         k0=per_trial(r.k0_true for r in realised),
     )
+
+
+def _simulate_batch(c: SynthConfig, specs: Sequence[SimTrialSpec]) -> Iterator[SimulatedTrial]:
+    realised = [realise(c, s) for s in specs]
+    n = len(specs)
+    params = dyad_params(c, specs, realised)
     sub = c.substeps
     n_out = c.n_samples
     n_steps = n_out * sub
@@ -308,7 +333,7 @@ def _simulate_batch(c: SynthConfig, specs: Sequence[SimTrialSpec]) -> Iterator[S
             )
         limb = LimbParams(
             mass=per_trial(lc.m for lc in limbs),
-            damping=per_trial(r.b_true for r in realised),
+            damping=per_trial(np.nan if r.b_true is None else r.b_true for r in realised),
             stiffening=per_trial(lc.stiffening for lc in limbs),
             reflex_gain=per_trial(lc.reflex_gain for lc in limbs),
             reflex_threshold=per_trial(lc.reflex_threshold_m_s for lc in limbs),
@@ -462,11 +487,11 @@ def _links(c: SynthConfig, spec: SimTrialSpec, n_steps: int) -> tuple[np.ndarray
 def _received(
     c: SynthConfig,
     spec: SimTrialSpec,
-    links,
+    links: tuple[np.ndarray, np.ndarray],
     x1: np.ndarray,
     x2: np.ndarray,
     out: dict[str, np.ndarray],
-) -> tuple[dict, dict]:
+) -> tuple[dict[str, np.ndarray], dict[str, dict[str, np.ndarray]]]:
     """Fill ``out["x2_hat"]`` (and ``out["x1_tilde"]``: the first observer) of a network trial.
 
     Returns the network columns and the observers' x1_tilde variants (see the module doc).

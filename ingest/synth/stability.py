@@ -16,9 +16,22 @@ oscillates at best in a friction-bounded limit cycle: the simulator refuses it.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
+__all__ = [
+    "MAX_STEP_FREQUENCY",
+    "LinearDyad",
+    "coupling_allowed",
+    "damping_needed",
+    "is_stable",
+    "unstable_roots",
+]
+
+#: Largest step × natural frequency the explicit scheme resolves (stable and accurate).
+MAX_STEP_FREQUENCY = 0.5
 
 
 @dataclass(frozen=True)
@@ -93,14 +106,7 @@ def damping_needed(d: LinearDyad, max_scale: float = 50.0) -> float | None:
         return None
     if not stable(max_scale):
         return None
-    lo, hi = 1.0, max_scale
-    while hi / lo > 1.02:
-        mid = math.sqrt(lo * hi)
-        if stable(mid):
-            hi = mid
-        else:
-            lo = mid
-    return hi
+    return _boundary(stable, 1.0, max_scale, stable_above=True)
 
 
 def coupling_allowed(d: LinearDyad) -> float | None:
@@ -112,10 +118,18 @@ def coupling_allowed(d: LinearDyad) -> float | None:
     lo, hi = d.k * 1e-3, d.k
     if not stable(lo):
         return None
+    return _boundary(stable, lo, hi, stable_above=False)
+
+
+def _boundary(
+    stable: Callable[[float], bool], lo: float, hi: float, *, stable_above: bool
+) -> float:
+    """The stability boundary between ``lo`` and ``hi`` to 2 % by geometric bisection: the
+    end of the last bracket on the stable side (``hi`` when ``stable_above`` it, else ``lo``)."""
     while hi / lo > 1.02:
         mid = math.sqrt(lo * hi)
-        if stable(mid):
-            lo = mid
-        else:
+        if stable(mid) == stable_above:
             hi = mid
-    return lo
+        else:
+            lo = mid
+    return hi if stable_above else lo

@@ -5,8 +5,8 @@ import pytest
 
 from dsest.errors import InputError
 from dsest.ingest.mapping import parse_mapping
-from dsest.ingest.readers import reader_for
 from dsest.ingest.readers.csv import read
+from dsest.ingest.readers.registry import reader_for
 
 
 def _source(time=None, delimiter=None, comment=None, skip_rows=None, **channels):

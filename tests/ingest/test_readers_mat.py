@@ -8,8 +8,8 @@ from scipy.io import savemat
 
 from dsest.errors import InputError
 from dsest.ingest.mapping import parse_mapping
-from dsest.ingest.readers import reader_for
 from dsest.ingest.readers.mat import read
+from dsest.ingest.readers.registry import reader_for
 
 N = 400
 T = 12.5 + np.arange(N) * 0.002  # a HEBI-like module clock, s

@@ -10,8 +10,8 @@ from mcap.writer import CompressionType, Writer
 
 from dsest.errors import InputError
 from dsest.ingest.mapping import parse_mapping
-from dsest.ingest.readers import reader_for
 from dsest.ingest.readers.mcap import _Raw, read, split_chunk
+from dsest.ingest.readers.registry import reader_for
 
 T0_NS = 1_700_000_123_000_000_000
 

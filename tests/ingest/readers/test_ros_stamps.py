@@ -23,7 +23,8 @@ from rosbags.typesys import Stores, get_typestore
 from dsest.errors import InputError
 from dsest.ingest.manifest import TrialDefaults
 from dsest.ingest.mapping import parse_mapping
-from dsest.ingest.readers import reader_for
+from dsest.ingest.readers.registry import reader_for
+from dsest.jobs.context import JobContext
 from dsest.jobs.ingest_logs import IngestConfig, ingest_files
 from tests.ingest.test_echo_ingest import (  # noqa: F401 - exchange is a fixture
     BASE_S,
@@ -210,7 +211,7 @@ def _ingest(files, mapping, fmt, dest):
         mapping,
         dest,
         IngestConfig(fmt),
-        "test",
+        JobContext("test"),
         files=files,
         defaults=TrialDefaults(axis="x", delay_s=BASE_S, k0_nominal=60.0),
     )

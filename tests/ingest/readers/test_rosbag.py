@@ -16,8 +16,9 @@ from dsest import api
 from dsest.errors import ConfigError, InputError
 from dsest.ingest.emit import emit_logs
 from dsest.ingest.mapping import parse_mapping
-from dsest.ingest.readers import reader_for
+from dsest.ingest.readers.registry import reader_for
 from dsest.ingest.readers.rosbag import read
+from dsest.jobs.context import JobContext
 from dsest.jobs.ingest_logs import IngestConfig, ingest_files
 from tests.ingest.logdata import dyad_trials
 from tests.ingest.readers.bags import KINDS, bag_logs, bag_name
@@ -37,7 +38,11 @@ def _estimate(trials):
 
 def _ingest(manifest, fmt, dest):
     ingest_files(
-        manifest.parent / "mapping.toml", dest, IngestConfig(fmt), "test", manifest=manifest
+        manifest.parent / "mapping.toml",
+        dest,
+        IngestConfig(fmt),
+        JobContext("test"),
+        manifest=manifest,
     )
     return pl.read_parquet(dest)
 
