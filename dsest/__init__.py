@@ -32,6 +32,7 @@ def _version() -> str:
     """The installed distribution's version (its one source is pyproject.toml), read from
     the package metadata on first use of ``dsest.__version__``: importlib.metadata takes
     about 40 ms to import, which ``import dsest`` and ``dsest --help`` need not pay."""
+    # start-up time: importlib.metadata costs ~40 ms that `import dsest` need not pay.
     from importlib.metadata import PackageNotFoundError, version
 
     try:

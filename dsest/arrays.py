@@ -14,6 +14,17 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+__all__ = [
+    "as_dictionary",
+    "from_numpy",
+    "from_pylist",
+    "repeated",
+    "repeated_string",
+    "same_bytes_throughout",
+    "table_from_rows",
+    "to_numpy",
+]
+
 
 def from_numpy(values: np.ndarray, nan_is_null: bool = False) -> pa.Array:
     """A 1-D float64 or int64 numpy array as an Arrow array (zero-copy when contiguous).
@@ -118,7 +129,8 @@ def to_numpy(array: pa.Array | pa.ChunkedArray) -> np.ndarray:
     if array.null_count or not (
         pa.types.is_integer(array.type) or pa.types.is_floating(array.type)
     ):
-        return array.to_numpy(zero_copy_only=False)
+        converted: np.ndarray = array.to_numpy(zero_copy_only=False)  # pyarrow is untyped
+        return converted
     kind = (
         "f"
         if pa.types.is_floating(array.type)

@@ -36,6 +36,25 @@ from dsest import tableio
 from dsest.arrays import repeated
 from dsest.errors import InputError
 
+__all__ = [
+    "KEY_TYPES",
+    "LOCAL_ID",
+    "NULL_VALUE",
+    "TABLE_SUFFIXES",
+    "Dataset",
+    "DatasetFile",
+    "KeyValue",
+    "discover",
+    "glob_root",
+    "infer_keys",
+    "infer_type",
+    "is_dataset",
+    "key_field",
+    "typed_value",
+    "value_text",
+    "with_keys",
+]
+
 #: The file names a dataset is made of: the extensions a trials table can be read from.
 TABLE_SUFFIXES: tuple[str, ...] = tuple(
     ext for ext, fmt in tableio.EXTENSIONS.items() if fmt in tableio.KIND_FORMATS["trials"]

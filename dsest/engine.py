@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import abc
 import contextlib
+import importlib
 import math
 import multiprocessing
 import os
@@ -45,11 +46,32 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 from dsest.errors import ConfigError
 from dsest.parallel import ordered_map
-from dsest.publish import pid_alive
+from dsest.temporaries import pid_alive
+
+__all__ = [
+    "CLUSTER_EXTRA",
+    "MAX_HANDSHAKE_BYTES",
+    "MAX_RUN_S",
+    "PROBE_TIMEOUT_S",
+    "SCHEDULERS",
+    "SLURM_DEFAULTS",
+    "DaskEngine",
+    "Engine",
+    "EngineSpec",
+    "LocalEngine",
+    "check_engine",
+    "duration_text",
+    "open_engine",
+    "probe_scheduler",
+    "require_cluster",
+    "run_time_problem",
+    "slurm_cluster",
+    "slurm_cluster_options",
+]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -295,8 +317,6 @@ class DaskEngine(Engine):
 
 def require_cluster(spec: EngineSpec, module: str = "distributed") -> Any:
     """Import an optional module of the ``cluster`` extra, or say what to install."""
-    import importlib
-
     try:
         return importlib.import_module(module)
     except ImportError:
@@ -387,12 +407,13 @@ def _is_handshake(payload: bytes) -> bool:
     """Whether ``payload`` (one frame group of dask's TCP protocol) is a dask handshake: a
     message with the ``python`` and ``pickle-protocol`` a scheduler announces."""
     try:
-        from distributed.protocol import loads
+        # distributed: an optional extra (cluster), present when a dask scheduler is probed.
+        from distributed.protocol.core import loads
         from distributed.protocol.utils import unpack_frames
 
         frames, _ = unpack_frames(payload, partial=True)
-        message = loads(frames, deserialize=False)
-    except Exception:  # noqa: BLE001 - whatever does not decode is not dask's protocol
+        message = cast(Callable[..., object], loads)(frames, deserialize=False)  # untyped
+    except Exception:  # whatever does not decode is not dask's protocol
         return False
     return isinstance(message, dict) and "python" in message and "pickle-protocol" in message
 
@@ -516,7 +537,7 @@ def open_engine(spec: EngineSpec) -> Engine:
     if spec.kind == "dask":
         try:
             client = distributed.Client(spec.address, timeout=_CONNECT_TIMEOUT_S)
-        except Exception as exc:  # noqa: BLE001 - it answered the probe, then failed: say so
+        except Exception as exc:  # it answered the probe, then failed: say so
             text = str(exc).splitlines()[0] if str(exc) else "the connection failed"
             raise ConfigError(
                 f"cannot reach the dask scheduler at {spec.scheduler}: {text}", key="scheduler"

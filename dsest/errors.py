@@ -18,7 +18,26 @@ from __future__ import annotations
 import errno
 import os
 import re
+from collections.abc import Callable
 from pathlib import Path
+
+__all__ = [
+    "OS_PROBLEMS",
+    "ConfigError",
+    "DegenerateFitError",
+    "DsestError",
+    "InputError",
+    "excerpt",
+    "name_limits",
+    "name_os_error",
+    "one_line",
+    "os_errno",
+    "os_error_path",
+    "os_problem",
+    "printable",
+    "short_path",
+    "user_path",
+]
 
 
 class DsestError(Exception):
@@ -46,7 +65,7 @@ class InputError(DsestError):
         self.column = column
         super().__init__(self.one_line())
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[Callable[..., InputError], tuple[str | None, ...]]:
         # Keep file/trial/column across processes (worker pools pickle exceptions).
         return (_input_error, (self.problem, self.file, self.trial, self.column))
 
@@ -72,7 +91,9 @@ class InputError(DsestError):
         )
 
 
-def _input_error(problem, file, trial, column) -> InputError:
+def _input_error(
+    problem: str, file: str | None, trial: str | None, column: str | None
+) -> InputError:
     return InputError(problem, file=file, trial=trial, column=column)
 
 
@@ -89,7 +110,7 @@ class ConfigError(DsestError):
         self.key = key
         super().__init__(problem if key is None else f"{key}: {problem}")
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[Callable[..., ConfigError], tuple[str | None, ...]]:
         # Keep the key across processes (worker pools pickle exceptions).
         return (type(self)._rebuild, (self.problem, self.key))
 

@@ -42,23 +42,19 @@ from typing import Any
 
 import dsest
 from dsest import provenance
+from dsest.pinnedfile import VersionKey, version_key
 
 #: The manifest's file name, at the top of the folder it describes.
 NAME = ".dsest-manifest.json"
 FORMAT = "dsest-manifest"
 VERSION = 1
-_Key = tuple[int, int, int, int, int]
 #: SHA-256s computed in this process, by (device, inode, size, mtime_ns, ctime_ns): the
 #: check before a run and the one at its publication hash a changed-looking file once.
-_hashed: dict[_Key, str] = {}
+_hashed: dict[VersionKey, str] = {}
 _HASHED_MAX = 4096
 #: Hashes started ahead (:func:`hash_ahead`), by the same key.
-_pending: dict[_Key, Future[str]] = {}
+_pending: dict[VersionKey, Future[str]] = {}
 _lock = threading.Lock()
-
-
-def _key(st: os.stat_result) -> _Key:
-    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
 
 
 def stamp_of(st: os.stat_result) -> tuple[int, int, int]:
@@ -70,7 +66,7 @@ def sha256_of(path: str | Path, st: os.stat_result | None = None) -> str:
     """The SHA-256 of a regular file (remembered for this version of the file; one whose
     hash :func:`hash_ahead` started is waited for, not read again)."""
     st = os.stat(path, follow_symlinks=False) if st is None else st
-    key = _key(st)
+    key = version_key(st)
     known = _hashed.get(key)
     if known is not None:
         return known
@@ -91,7 +87,7 @@ def hash_ahead(path: str | Path) -> None:
     """Start hashing the finished file ``path`` on a thread while the caller goes on (a
     ``dsest run`` draws its report meanwhile), so that recording it in the manifest
     (:func:`record`) later costs no time. A file changed meanwhile is hashed again."""
-    key = _key(os.stat(path, follow_symlinks=False))
+    key = version_key(os.stat(path, follow_symlinks=False))
     with _lock:
         if key in _hashed or key in _pending:
             return
@@ -101,7 +97,7 @@ def hash_ahead(path: str | Path) -> None:
     def work() -> None:
         try:
             ahead.set_result(provenance.sha256_file(path))
-        except BaseException as exc:  # noqa: BLE001 - handed to whoever waits
+        except BaseException as exc:  # handed to whoever waits
             ahead.set_exception(exc)
 
     threading.Thread(target=work, name="dsest-hash-ahead", daemon=True).start()

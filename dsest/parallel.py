@@ -8,7 +8,9 @@ from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from queue import Queue
-from typing import TypeVar
+from typing import TypeVar, cast
+
+__all__ = ["background", "ordered_map"]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -57,7 +59,7 @@ def background(items: Iterable[T], depth: int = 2) -> Iterator[T]:
     iterable is only touched by that one thread, so it need not be thread-safe.
     Exceptions are re-raised in the consumer; stopping early stops the worker.
     """
-    queue: Queue = Queue(maxsize=depth)
+    queue: Queue[object] = Queue(maxsize=depth)
     done = object()
     stop = threading.Event()
 
@@ -68,7 +70,7 @@ def background(items: Iterable[T], depth: int = 2) -> Iterator[T]:
                     return
                 queue.put(item)
             queue.put(done)
-        except BaseException as exc:  # noqa: BLE001 - handed to the consumer
+        except BaseException as exc:  # handed to the consumer
             queue.put(exc)
 
     worker = threading.Thread(target=run, name="background", daemon=True)
@@ -80,11 +82,11 @@ def background(items: Iterable[T], depth: int = 2) -> Iterator[T]:
                 return
             if isinstance(item, BaseException):
                 raise item
-            yield item
+            yield cast(T, item)
     finally:
         stop.set()
         while worker.is_alive():
             try:
                 queue.get_nowait()
-            except Exception:  # noqa: BLE001 - queue empty
+            except Exception:  # queue empty
                 worker.join(0.01)

@@ -36,11 +36,15 @@ class HashingReader(io.RawIOBase):
         return n
 
 
+#: What identifies one version of a file: (device, inode, size, mtime, ctime), see
+#: :func:`version_key`.
+VersionKey = tuple[int, int, int, int, int]
+
 #: SHA-256 of the files this process has hashed, by (device, inode, size, mtime, ctime):
 #: ``dsest run`` reads its trials file twice (estimate, then report) and hashes it once.
 #: The change time cannot be set by a user and moves with every write, so a file
 #: rewritten in between never matches its old entry.
-_DIGESTS: dict[tuple[int, int, int, int, int], str] = {}
+_DIGESTS: dict[VersionKey, str] = {}
 
 #: The problem of a file that changed while it was read (its size, modification time or
 #: inode moved): reported instead of whatever decoding error the new bytes gave.
@@ -50,7 +54,9 @@ MODIFIED = (
 )
 
 
-def _identity(st: os.stat_result) -> tuple[int, int, int, int, int]:
+def version_key(st: os.stat_result) -> VersionKey:
+    """The key under which the SHA-256 of this version of a file is remembered: device,
+    inode, size, modification and change times (ns) of its ``stat``."""
     return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
 
 
@@ -85,7 +91,7 @@ class PinnedFile:
         self.name = name
         self.fd = fd
         self._stat = os.fstat(fd)
-        self._value: str | None = _DIGESTS.get(_identity(self._stat))
+        self._value: str | None = _DIGESTS.get(version_key(self._stat))
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._hash, daemon=True)
         self._hashed = hashing
@@ -122,7 +128,7 @@ class PinnedFile:
                 digest.update(view[:n])
                 offset += n
             self._value = digest.hexdigest()
-        except BaseException as exc:  # noqa: BLE001 - re-raised in sha256()
+        except BaseException as exc:  # re-raised in sha256()
             self._error = exc
 
     def sha256(self) -> str:
@@ -134,7 +140,7 @@ class PinnedFile:
         if self._value is None and not self._hashed:
             raise ValueError(f"{self.name} was opened with hashing=False: no SHA-256")
         assert self._value is not None
-        _DIGESTS[_identity(self._stat)] = self._value
+        _DIGESTS[version_key(self._stat)] = self._value
         return self._value
 
     def changed(self) -> bool:
@@ -168,4 +174,12 @@ def first_line(exc: BaseException) -> str:
     return excerpt(text[0], 200) if text else type(exc).__name__
 
 
-__all__ = ["MODIFIED", "FileIdentity", "HashingReader", "PinnedFile", "first_line"]
+__all__ = [
+    "MODIFIED",
+    "FileIdentity",
+    "HashingReader",
+    "PinnedFile",
+    "VersionKey",
+    "first_line",
+    "version_key",
+]

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Protocol
 
+__all__ = ["Progress", "no_progress"]
+
 
 class Progress(Protocol):
     """Told how far a long job is: ``done`` of ``total`` units (total None when unknown)."""

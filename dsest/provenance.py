@@ -22,6 +22,18 @@ from typing import Any
 
 import dsest
 
+__all__ = [
+    "METADATA_KEY",
+    "SCHEMA_VERSION",
+    "build",
+    "decode",
+    "encode",
+    "extend",
+    "input_record",
+    "sha256_file",
+    "step",
+]
+
 METADATA_KEY = b"dsest"
 SCHEMA_VERSION = 1
 
@@ -74,7 +86,9 @@ def build(schema: str, steps: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     }
 
 
-def extend(previous: Mapping[str, Any] | None, schema: str, new_step: Mapping[str, Any]):
+def extend(
+    previous: Mapping[str, Any] | None, schema: str, new_step: Mapping[str, Any]
+) -> dict[str, Any]:
     """Provenance of a file derived from one with provenance ``previous`` by ``new_step``."""
     steps = list(previous.get("steps", [])) if previous else []
     return build(schema, [*steps, new_step])

@@ -14,6 +14,8 @@ import math
 
 from dsest.errors import ConfigError
 
+__all__ = ["FORM", "UNITS", "parse_delay", "parse_delays", "parse_durations"]
+
 #: The units a time may carry, as the number of them in a second, longest name first; a
 #: plain number is seconds. (80ms is 80 / 1000, correctly rounded: 0.08 exactly as typed.)
 UNITS: dict[str, float] = {"ms": 1000.0, "s": 1.0}

@@ -15,6 +15,23 @@ from dsest.estimators.methods import METHODS
 from dsest.reports.style import label
 from dsest.stats.summary import CONDITION
 
+__all__ = [
+    "RANK_SUM",
+    "VARIES_CAPTION",
+    "boxplot_caption",
+    "context",
+    "data_notes",
+    "network_grid_caption",
+    "p_words",
+    "pooled_text",
+    "regression_caption",
+    "signed_caption",
+    "test_words",
+    "tracking_caption",
+    "tracking_context",
+    "tracking_notes",
+]
+
 RANK_SUM = "rank-sum"
 
 

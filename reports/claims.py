@@ -31,6 +31,26 @@ import polars as pl
 from dsest.stats import ranktests
 from dsest.stats.compare import condition_label
 
+__all__ = [
+    "C5_ALPHA",
+    "METHOD_NAMES",
+    "NOT_SUPPORTED",
+    "PARTLY",
+    "SUPPORTED",
+    "UNTESTABLE",
+    "Claim",
+    "evaluate",
+    "fmt_p",
+    "label_of",
+    "naive_grows_with_delay",
+    "nwls_beats_naive_with_delay",
+    "nwls_no_worse_without_delay",
+    "ols_beats_naive_at_largest_delay",
+    "ols_worse_at_zero_delay_y60",
+    "verdict",
+    "y_higher_than_x",
+]
+
 SUPPORTED, PARTLY, NOT_SUPPORTED, UNTESTABLE = (
     "supported",
     "partly supported",

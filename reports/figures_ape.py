@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import polars as pl
@@ -30,6 +30,26 @@ from dsest.reports.k0_labels import K0Labels
 
 if TYPE_CHECKING:
     from matplotlib.artist import Artist
+    from matplotlib.axes import Axes
+
+__all__ = [
+    "BETTER_MARK",
+    "BOX_WIDTH",
+    "MARK_COLOUR",
+    "MARK_SIZE",
+    "TEST_WORDS",
+    "VARIES_NOTE",
+    "WORSE_MARK",
+    "BoxStats",
+    "BoxplotInfo",
+    "Mark",
+    "MarkKey",
+    "PanelKey",
+    "ape_boxplot",
+    "box_stats",
+    "marks_from_tests",
+    "signed_error_boxplot",
+]
 
 BOX_WIDTH = 0.22
 #: The figure's line on panels whose trials' stiffness varies within them.
@@ -40,6 +60,10 @@ MARK_COLOUR = {"better": "#1b7837", "worse": "#b2182b"}
 TEST_WORDS = {"rank-sum": "rank-sum", "signed-rank": "signed-rank"}
 #: A box's condition and method: (axis, k0_nominal in N/m, delay_s in s, method).
 MarkKey = tuple[str, float | None, float, str]
+#: A drawn mark: its box's :data:`MarkKey` and its direction ("better" or "worse").
+Mark = tuple[str, float | None, float, str, str]
+#: A panel: (axis, k0_nominal in N/m).
+PanelKey = tuple[str, float | None]
 
 
 @dataclass(frozen=True)
@@ -49,10 +73,10 @@ class BoxplotInfo:
 
     nrows: int
     ncols: int
-    stars: list[tuple]
+    stars: list[Mark]
     size_in: tuple[float, float]
-    ylims: dict[tuple, tuple[float, float]]
-    titles: dict[tuple, str] = field(default_factory=dict)
+    ylims: dict[PanelKey, tuple[float, float]]
+    titles: dict[PanelKey, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -85,7 +109,7 @@ def box_stats(values: np.ndarray, whis: float = 1.5) -> BoxStats:
     )
 
 
-def _keys(frame: pl.DataFrame, column: str) -> list:
+def _keys(frame: pl.DataFrame, column: str) -> list[Any]:
     values = frame[column].unique().to_list()
     return sorted([v for v in values if v is not None]) + ([None] if None in values else [])
 
@@ -141,20 +165,15 @@ def ape_boxplot(
             [],
             [],
             linestyle="none",
-            marker=BETTER_MARK,
+            marker=marker,
             markersize=MARK_SIZE + 0.6,
-            color=MARK_COLOUR["better"],
-            label="better,",
-        ),
-        Line2D(
-            [],
-            [],
-            linestyle="none",
-            marker=WORSE_MARK,
-            markersize=MARK_SIZE + 0.6,
-            color=MARK_COLOUR["worse"],
-            label="worse than naive",
-        ),
+            color=MARK_COLOUR[direction],
+            label=label,
+        )
+        for marker, direction, label in (
+            (BETTER_MARK, "better", "better,"),
+            (WORSE_MARK, "worse", "worse than naive"),
+        )
     ]
     note = f"marks: Wilcoxon {test}, {p_text} < {alpha:g}, two-sided"
     return _boxplot(
@@ -247,21 +266,16 @@ def _boxplot(
     top = 0.22 + 0.13 * legend_rows + 0.14 + 0.12 * varies + 0.13 * wrapped
     bottom, row_h, gap = 0.34, 1.22, 0.36 + 0.13 * wrapped
     with style.rc_context():
-        fig = style.new_figure(width, top + bottom + nrows * row_h + (nrows - 1) * gap)
-        grid = fig.subplots(nrows, ncols, squeeze=False)
-        drawn: list[tuple] = []
-        ylims: dict[tuple, tuple[float, float]] = {}
-        style.place_grid(
-            fig,
-            left=0.42,
-            right=0.06,
-            bottom=bottom,
-            top=top,
-            wspace=0.30,
-            hspace=gap,
-            nrows=nrows,
-            ncols=ncols,
+        fig = style.grid_figure(
+            width,
+            top + bottom + nrows * row_h + (nrows - 1) * gap,
+            style.Margins(left=0.42, right=0.06, bottom=bottom, top=top, wspace=0.30, hspace=gap),
+            nrows,
+            ncols,
         )
+        grid = fig.subplots(nrows, ncols, squeeze=False)
+        drawn: list[Mark] = []
+        ylims: dict[PanelKey, tuple[float, float]] = {}
         for i, axis in enumerate(axes_keys):
             row_axes = []
             for j, k0 in enumerate(k0_keys):
@@ -348,6 +362,10 @@ def _boxplot(
     return BoxplotInfo(nrows, ncols, sorted(drawn, key=str), size, ylims, titles)
 
 
+#: One box of a panel: (x position, method, its box, its condition, the panel's delay count).
+_Box = tuple[float, str, BoxStats, MarkKey, int]
+
+
 def _panel_boxes(
     panel: pl.DataFrame,
     value: str,
@@ -355,10 +373,10 @@ def _panel_boxes(
     offsets: np.ndarray,
     axis: str,
     k0: float | None,
-) -> tuple[float, float, list]:
+) -> tuple[float, float, list[tuple[_Box, list[float]]]]:
     """The boxes of one panel and the range their whiskers span."""
     delays = sorted(set(panel["delay_s"].to_list()))
-    boxes: list[tuple[float, str, BoxStats, tuple, int]] = []
+    boxes: list[_Box] = []
     for i, delay in enumerate(delays):
         for method, off in zip(methods, offsets, strict=True):
             values = panel.filter((pl.col("delay_s") == delay) & (pl.col("method") == method))[
@@ -374,8 +392,13 @@ def _panel_boxes(
 
 
 def _draw(
-    ax, boxes: list, marks: Mapping[tuple, str], lo: float, hi: float, zero_floor: bool
-) -> list[tuple]:
+    ax: Axes,
+    boxes: list[tuple[_Box, list[float]]],
+    marks: Mapping[MarkKey, str],
+    lo: float,
+    hi: float,
+    zero_floor: bool,
+) -> list[Mark]:
     """Draw one panel's boxes and marks within the limits ``lo``..``hi``; returns the marks.
 
     Box outlines and whiskers are a dark shade of the method's colour, so that a
@@ -389,7 +412,7 @@ def _draw(
     has_marks = any(key in marks for (_, _, _, key, _), _ in boxes)
     bottom = lo - (0.12 * span if has_marks else (0.0 if zero_floor else 0.06 * span))
     top = hi + 0.06 * span
-    drawn: list[tuple] = []
+    drawn: list[Mark] = []
     delays: list[float] = []
     # One bxp call per method and median style (its boxes share their properties): a call
     # per box cost more than drawing it.

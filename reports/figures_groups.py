@@ -21,6 +21,8 @@ from dsest.estimators.methods import METHODS
 from dsest.reports import style
 from dsest.reports.tables import fmt_k0
 
+__all__ = ["MAX_LEGEND", "group_caption", "group_figure"]
+
 #: Above this many groups the legend is left out (the caption says so).
 MAX_LEGEND = 10
 
@@ -50,6 +52,7 @@ def group_figure(
     cols = _cols(table)
     delays = sorted(set(table["delay_s"].to_list()))
     x = {d: i for i, d in enumerate(delays)}
+    # matplotlib loads when a figure is drawn, not when the module is imported.
     import matplotlib
 
     cmap = matplotlib.colormaps["viridis"]
@@ -60,19 +63,14 @@ def group_figure(
     bottom, row_h, gap, col_w = 0.42, 1.15, 0.30, 1.35
     width = min(7.0, max(3.4, 0.5 + ncols * col_w))
     with style.rc_context():
-        fig = style.new_figure(width, top + bottom + nrows * row_h + (nrows - 1) * gap)
-        grid = fig.subplots(nrows, ncols, squeeze=False, sharey="row")
-        style.place_grid(
-            fig,
-            left=0.72,
-            right=0.06,
-            bottom=bottom,
-            top=top,
-            wspace=0.12,
-            hspace=gap,
-            nrows=nrows,
-            ncols=ncols,
+        fig = style.grid_figure(
+            width,
+            top + bottom + nrows * row_h + (nrows - 1) * gap,
+            style.Margins(left=0.72, right=0.06, bottom=bottom, top=top, wspace=0.12, hspace=gap),
+            nrows,
+            ncols,
         )
+        grid = fig.subplots(nrows, ncols, squeeze=False, sharey="row")
         handles = []
         for i, (axis, k0) in enumerate(rows):
             highest = 0.0  # the row's largest median, for its shared scale

@@ -47,18 +47,7 @@ def power_figure(
     as a dashed line. ``points``: the power points per trial length (s), in the order
     drawn."""
     with style.rc_context():
-        fig = style.new_figure(3.4, 2.4)
-        style.place_grid(
-            fig,
-            left=0.5,
-            right=0.1,
-            bottom=0.45,
-            top=0.25,
-            wspace=0.1,
-            hspace=0.1,
-            nrows=1,
-            ncols=1,
-        )
+        fig = style.grid_figure(3.4, 2.4, style.Margins(left=0.5, right=0.1, bottom=0.45, top=0.25))
         ax = fig.add_subplot(1, 1, 1)
         colour = style.colour(question.method)
         by_length = len(question.repeats) == 1 and len(points) > 1

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,6 +31,27 @@ from dsest.estimators.methods import METHODS
 from dsest.reports import style
 from dsest.reports.k0_labels import K0Labels
 from dsest.stats.compare import condition_label
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+__all__ = [
+    "AXIS_LABELS",
+    "BAND_ALPHA",
+    "DENSITY_BLOCK",
+    "DENSITY_COLOURS",
+    "EXPERT",
+    "LINE_ORDER",
+    "LINE_STYLES",
+    "NOVICE",
+    "X_LIMIT_M",
+    "DensityGrid",
+    "Panel",
+    "RegressionInfo",
+    "force_limit",
+    "regression_figure",
+    "trial_xy",
+]
 
 #: Displacement window (m) of every panel, as in the paper.
 X_LIMIT_M = 0.02
@@ -144,7 +165,7 @@ class RegressionInfo:
 
     nrows: int
     ncols: int
-    limits: dict[tuple, tuple[tuple[float, float], tuple[float, float]]]
+    limits: dict[tuple[str, float | None, float], tuple[tuple[float, float], tuple[float, float]]]
     size_in: tuple[float, float]
 
 
@@ -175,6 +196,7 @@ def regression_figure(
     Rows are the axis x K0 combinations, columns the delays, both sorted (null K0
     last); a combination without trials is left blank.
     """
+    # matplotlib loads when a figure is drawn, not when the module is imported.
     from matplotlib.legend_handler import HandlerTuple
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
@@ -197,19 +219,14 @@ def regression_figure(
     extra = max(t.count("\n") for t in titles.values())  # lines beyond one per title
     top, gap = top + 0.13 * extra, gap + 0.13 * extra
     with style.rc_context():
-        fig = style.new_figure(width, top + bottom + nrows * row_h + (nrows - 1) * gap)
-        grid = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey="row")
-        style.place_grid(
-            fig,
-            left=0.48,
-            right=0.06,
-            bottom=bottom,
-            top=top,
-            wspace=0.10,
-            hspace=gap,
-            nrows=nrows,
-            ncols=ncols,
+        fig = style.grid_figure(
+            width,
+            top + bottom + nrows * row_h + (nrows - 1) * gap,
+            style.Margins(left=0.48, right=0.06, bottom=bottom, top=top, wspace=0.10, hspace=gap),
+            nrows,
+            ncols,
         )
+        grid = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey="row")
         for i, (axis, k0) in enumerate(rows):
             for j, delay in enumerate(cols):
                 ax = grid[i][j]
@@ -225,7 +242,8 @@ def regression_figure(
                 )
         fig.supxlabel(xlabel, y=0.0, va="bottom", fontsize=style.RC["axes.labelsize"])
         fig.supylabel(ylabel, x=0.0, ha="left", fontsize=style.RC["axes.labelsize"])
-        handles: list = [Patch(facecolor=DENSITY_COLOURS[1], edgecolor="none")]
+        # Any: (band, line) tuples are legend handles too (HandlerTuple), not in the stubs.
+        handles: list[Any] = [Patch(facecolor=DENSITY_COLOURS[1], edgecolor="none")]
         for m in methods:
             handles.append(
                 (
@@ -280,7 +298,8 @@ def regression_figure(
     return RegressionInfo(nrows, ncols, limits, size)
 
 
-def _draw_panel(ax, panel: Panel, methods: list[str]) -> None:
+def _draw_panel(ax: Axes, panel: Panel, methods: list[str]) -> None:
+    # matplotlib loads when a figure is drawn, not when the module is imported.
     import matplotlib.colors as mcolors
 
     grid = panel.grid

@@ -27,6 +27,8 @@ import polars as pl
 from dsest.reports import style
 from dsest.stats.sweep_summary import MAX_LEVELS, is_numeric, marginal_summary
 
+__all__ = ["FAILED_COLOURS", "FIGURE_GLOB", "figure_name", "sweep_figure"]
+
 #: The file names of :func:`figure_name`, as a glob (the figures a sweep folder may hold).
 FIGURE_GLOB = "ape_*.png"
 #: Colours of the failed configurations' markers, one per reason (in order of the reasons).
@@ -56,21 +58,11 @@ def sweep_figure(
     failures = "reason" in rows.columns and rows["reason"].is_not_null().any()
     side = 1.45 if failures else 0.0  # inches: the legend beside the axes, clear of the data
     with style.rc_context():
-        fig = style.new_figure(
-            max(3.4, 0.35 * (summary["level"].n_unique() if tilted and summary is not None else 0))
-            + side,
+        levels = summary["level"].n_unique() if tilted and summary is not None else 0
+        fig = style.grid_figure(
+            max(3.4, 0.35 * levels) + side,
             1.95 + bottom,
-        )
-        style.place_grid(
-            fig,
-            left=0.5,
-            right=0.1 + side,
-            bottom=bottom,
-            top=0.2,
-            wspace=0.1,
-            hspace=0.1,
-            nrows=1,
-            ncols=1,
+            style.Margins(left=0.5, right=0.1 + side, bottom=bottom, top=0.2),
         )
         ax = fig.add_subplot(1, 1, 1)
         labels: list[str] = []

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import polars as pl
@@ -33,6 +33,19 @@ from dsest.estimators.tracking_metrics import (
     track_metrics,
 )
 from dsest.reports import style
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+__all__ = [
+    "CONDITION",
+    "MAX_POINTS",
+    "QUANTITIES",
+    "thin",
+    "tracking_figure",
+    "tracking_metrics_table",
+    "tracking_summary",
+]
 
 CONDITION = ("axis", "k0_label", "delay_s")
 #: Points per drawn line: about one per pixel of a 1.6 in panel at 300 dpi.
@@ -65,7 +78,7 @@ def _frame(
     )
 
 
-def _k0_label(r: dict, schedule_labels: Mapping[str, str]) -> str:
+def _k0_label(r: Mapping[str, Any], schedule_labels: Mapping[str, str]) -> str:
     if r["k0_schedule"] is not None:
         text = str(r["k0_schedule"])
         return schedule_labels.get(text, text)
@@ -251,6 +264,7 @@ def tracking_figure(
     K0 upwards (as in the other figures). A median line that leaves the vertical
     range is marked at the panel's edge (a triangle pointing where it went).
     """
+    # matplotlib loads when a figure is drawn, not when the module is imported.
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
@@ -290,19 +304,14 @@ def tracking_figure(
     png = out_base.with_name(out_base.name + ".png")
     vec = None if vector is None else out_base.with_name(f"{out_base.name}.{vector}")
     with style.rc_context():
-        fig = style.new_figure(width, height)
-        grid = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey="row")
-        style.place_grid(
-            fig,
-            left=left,
-            right=right,
-            bottom=bottom,
-            top=top,
-            wspace=wgap,
-            hspace=hgap,
-            nrows=nrows,
-            ncols=ncols,
+        fig = style.grid_figure(
+            width,
+            height,
+            style.Margins(left=left, right=right, bottom=bottom, top=top, wspace=wgap, hspace=hgap),
+            nrows,
+            ncols,
         )
+        grid = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey="row")
         has_truth = has_ref = False
         clipped = False
         for i, (axis, k0_label, quantity) in enumerate(rows):
@@ -428,7 +437,7 @@ def _truth(panel: pl.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     return first["t"].to_numpy(), first["ref"].fill_null(np.nan).to_numpy()
 
 
-def _draw_panel(ax, panel: pl.DataFrame, methods: list[str]) -> tuple[bool, bool]:
+def _draw_panel(ax: Axes, panel: pl.DataFrame, methods: list[str]) -> tuple[bool, bool]:
     """k_hat bands and medians per method, then the truth on top; which truth was drawn."""
     for method in methods:
         part = panel.filter(pl.col("method") == method)
@@ -487,7 +496,7 @@ def _limits(
     return lo - pad, hi + pad
 
 
-def _mark_clipped(ax, panel: pl.DataFrame, methods: list[str], lo: float, hi: float) -> bool:
+def _mark_clipped(ax: Axes, panel: pl.DataFrame, methods: list[str], lo: float, hi: float) -> bool:
     """A triangle at the panel's edge where a method's median line leaves ``lo``..``hi``
     after the start-up transient; whether any was drawn."""
     t_all = panel["t"].to_numpy()

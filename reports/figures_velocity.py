@@ -7,16 +7,27 @@ per trial. Pure drawing: frames in (velocity_bins.csv, velocity_index.csv of
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
 import polars as pl
 
 from dsest.estimators.methods import FITS
 from dsest.reports import style
+from dsest.reports.style import method_colour, method_label
 from dsest.reports.velocity_claims import REFLEX_OFF, REFLEX_ON
 
-#: The reference (the novice's own sensors) drawn in black, the estimators in their colours.
-REFERENCE_COLOUR = "#000000"
+if TYPE_CHECKING:
+    from matplotlib.typing import LineStyleType
+
+__all__ = [
+    "BINS_SUMMARY_TYPES",
+    "bins_summary",
+    "index_caption",
+    "index_figure",
+    "resistance_caption",
+    "resistance_figure",
+]
 
 #: Columns of the bins' summary over repeats (velocity_bins_summary.csv), in order.
 BINS_SUMMARY_TYPES: dict[str, pl.DataType | type] = {
@@ -32,16 +43,6 @@ BINS_SUMMARY_TYPES: dict[str, pl.DataType | type] = {
     "k_q1": pl.Float64,
     "k_q3": pl.Float64,
 }
-
-
-def method_label(method: str) -> str:
-    """The display name of a method, the reference included."""
-    return "Reference" if method == "reference" else style.label(method)
-
-
-def method_colour(method: str) -> str:
-    """The colour of a method, the reference black."""
-    return REFERENCE_COLOUR if method == "reference" else style.colour(method)
 
 
 def _limb_order(limbs: list[str]) -> list[str]:
@@ -84,11 +85,22 @@ def _rows_of(frame: pl.DataFrame) -> list[tuple[str, str]]:
     )
 
 
-def _limb_style(limb: str, limbs: list[str]) -> dict:
+#: The line styles and markers of the limbs, in :func:`_limb_order`.
+_LINESTYLES: tuple[LineStyleType, ...] = ("--", "-", ":", "-.")
+_MARKERS = ("o", "s", "^", "D")
+
+
+class _LimbStyle(TypedDict):
+    linestyle: LineStyleType
+    marker: str
+    filled: bool
+
+
+def _limb_style(limb: str, limbs: list[str]) -> _LimbStyle:
     i = limbs.index(limb)
     return {
-        "linestyle": ("--", "-", ":", "-.")[i % 4],
-        "marker": ("o", "s", "^", "D")[i % 4],
+        "linestyle": _LINESTYLES[i % 4],
+        "marker": _MARKERS[i % 4],
         "filled": limb == REFLEX_ON or (REFLEX_ON not in limbs and i > 0),
     }
 
@@ -105,17 +117,12 @@ def resistance_figure(summary: pl.DataFrame, png: Path, vector: Path | None, dpi
     limbs = _limb_order(sorted(set(summary["limb"].drop_nulls().to_list())))
     multi_axis = len({a for a, _ in rows}) > 1
     with style.rc_context():
-        fig = style.new_figure(7.0, 0.6 + 1.75 * len(rows))
-        style.place_grid(
-            fig,
-            left=0.55,
-            right=0.1,
-            bottom=0.75,
-            top=0.25,
-            wspace=0.12,
-            hspace=0.42,
-            nrows=len(rows),
-            ncols=len(delays),
+        fig = style.grid_figure(
+            7.0,
+            0.6 + 1.75 * len(rows),
+            style.Margins(left=0.55, right=0.1, bottom=0.75, top=0.25, wspace=0.12, hspace=0.42),
+            len(rows),
+            len(delays),
         )
         axes = fig.subplots(len(rows), len(delays), squeeze=False, sharey="row", sharex="row")
         for i, (axis, profile) in enumerate(rows):
@@ -163,6 +170,7 @@ def resistance_figure(summary: pl.DataFrame, png: Path, vector: Path | None, dpi
                 if i == len(rows) - 1:
                     ax.set_xlabel("stretch velocity (mm/s)")
                 ax.grid(True, linewidth=0.3, alpha=0.5)
+        # matplotlib loads when a figure is drawn, not when the module is imported.
         from matplotlib.lines import Line2D
 
         handles = [
@@ -223,17 +231,12 @@ def index_figure(index: pl.DataFrame, png: Path, vector: Path | None, dpi: int) 
     slot = 0.8 / len(limbs)
     rng = np.random.default_rng(0)  # fixed: the same data give the same bytes
     with style.rc_context():
-        fig = style.new_figure(7.0, 0.75 + 1.6 * len(panels))
-        style.place_grid(
-            fig,
-            left=0.75,
-            right=0.1,
-            bottom=0.7,
-            top=0.25,
-            wspace=0.42,
-            hspace=0.38,
-            nrows=len(panels),
-            ncols=len(methods),
+        fig = style.grid_figure(
+            7.0,
+            0.75 + 1.6 * len(panels),
+            style.Margins(left=0.75, right=0.1, bottom=0.7, top=0.25, wspace=0.42, hspace=0.38),
+            len(panels),
+            len(methods),
         )
         axes = fig.subplots(len(panels), len(methods), squeeze=False)
         for i, (axis, profile) in enumerate(panels):
@@ -301,6 +304,7 @@ def index_figure(index: pl.DataFrame, png: Path, vector: Path | None, dpi: int) 
                 if i == len(panels) - 1:
                     ax.set_xlabel("δ (ms)")
                 ax.grid(True, axis="y", linewidth=0.3, alpha=0.5)
+        # matplotlib loads when a figure is drawn, not when the module is imported.
         from matplotlib.lines import Line2D
 
         handles = [

@@ -28,6 +28,20 @@ from dsest.stats.holm import holm
 from dsest.stats.ranktests import rank_sum
 from dsest.stats.summary import CONDITION, sort_conditions
 
+__all__ = [
+    "DESCRIPTION",
+    "KRUSKAL",
+    "MIN_N",
+    "RANK_SUM",
+    "Group",
+    "claims_by_group",
+    "comparison",
+    "comparison_rows",
+    "groups_of",
+    "in_group",
+    "tested",
+]
+
 #: Fewest trials with an APE for a group to take part in a test.
 MIN_N = 2
 RANK_SUM, KRUSKAL = "rank-sum", "kruskal-wallis"

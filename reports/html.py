@@ -19,6 +19,17 @@ from typing import Any
 
 from dsest.reports.claims import NOT_SUPPORTED, PARTLY, SUPPORTED, Claim
 
+__all__ = [
+    "FigureBlock",
+    "SectionBlock",
+    "TableBlock",
+    "file_provenance_html",
+    "png_width",
+    "provenance_html",
+    "render",
+    "table_html",
+]
+
 _CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",Helvetica,Arial,sans-serif;margin:2em auto;
 max-width:72em;padding:0 1em;color:#222;line-height:1.45}

@@ -25,6 +25,18 @@ from dsest.estimators.tracks_schema import DAMPING_COLUMNS
 from dsest.ingest import schema
 from dsest.stats.summary import CONDITION, with_ape
 
+__all__ = [
+    "RESULTS_OPTIONAL",
+    "RESULTS_REQUIRED",
+    "TRACKS_OPTIONAL",
+    "TRACKS_REQUIRED",
+    "check_results",
+    "check_results_columns",
+    "check_tracks",
+    "check_tracks_columns",
+    "first_bad",
+]
+
 #: Results columns the report needs.
 RESULTS_REQUIRED = ("trial_id", "axis", "delay_s", "k0_nominal", "method", "k_hat", "k_ref")
 _NUMERIC = ("delay_s", "k0_nominal", "k_hat", "k_ref")

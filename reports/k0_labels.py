@@ -15,6 +15,9 @@ from dataclasses import dataclass, field
 import polars as pl
 
 from dsest.errors import ConfigError
+from dsest.ingest.synth.schedule import parse_schedule
+
+__all__ = ["K0_VARIES", "K0Labels", "k0_labels", "schedule_label", "varying_trials"]
 
 #: The results flag of an estimate whose trial's stiffness changes within it.
 K0_VARIES = "k0_varies"
@@ -25,8 +28,6 @@ def schedule_label(text: str) -> str:
 
     Ramps show their span (``at 20–40 s``); text that is not a schedule is kept.
     """
-    from dsest.ingest.synth.schedule import parse_schedule
-
     try:
         sched = parse_schedule(text, key="k0_schedule")
     except ConfigError:
@@ -89,6 +90,7 @@ class K0Labels:
     def title(self, axis: str, k0: float | None, delay_s: float | None = None) -> str:
         """A panel's title: :func:`~dsest.stats.compare.condition_label`, with the label of
         a condition whose trials' stiffness varies."""
+        # start-up time: dsest.stats.compare loads scipy.stats (0.5 s); tables need not.
         from dsest.stats.compare import condition_label
 
         label = self.conditions.get((str(axis), k0))
@@ -102,6 +104,7 @@ class K0Labels:
     def relabel(self, text: str) -> str:
         """``text`` (a statistics note) with each labelled condition's
         :func:`~dsest.stats.compare.condition_label` replaced by its :meth:`title`."""
+        # start-up time: dsest.stats.compare loads scipy.stats (0.5 s); tables need not.
         from dsest.stats.compare import condition_label
 
         for axis, k0 in self.conditions:
@@ -110,6 +113,7 @@ class K0Labels:
 
     def note(self) -> str | None:
         """The report's line on these trials (None without any)."""
+        # start-up time: dsest.stats.compare loads scipy.stats (0.5 s); tables need not.
         from dsest.stats.compare import condition_label
 
         if not self.trials:

@@ -38,6 +38,24 @@ from dsest.estimators.methods import METHODS
 from dsest.reports import style
 from dsest.reports.tables import md_table
 
+__all__ = [
+    "COLUMNS",
+    "COLUMN_TYPES",
+    "HEADLINE_DELAY_S",
+    "HEADLINE_INTRO",
+    "HEADLINE_RATIO",
+    "HEADLINE_TITLE",
+    "INTRO",
+    "OBSERVERS",
+    "Key",
+    "figure",
+    "grid_rows",
+    "headline",
+    "headline_table",
+    "markdown",
+    "style_rc",
+]
+
 OBSERVERS = ("echo", "shift")
 #: Columns of network_grid.csv.
 COLUMNS = (
@@ -150,7 +168,7 @@ def grid_rows(
                 ratio_to_constant=None,
             )
         )
-    base: dict[tuple, float] = {
+    base: dict[tuple[str, float | None, float, str, str], float] = {
         (r["axis"], r["k0_nominal"], r["delay_s"], r["observer"], r["method"]): r["median_ape_pct"]
         for r in out
         if r["jitter_sd_s"] == 0 and r["loss_rate"] == 0
@@ -396,17 +414,14 @@ def figure(
     styles = {"echo": ("-", "o", -step), "shift": ("--", "x", step)}
     legend_w = 1.25
     with style_rc():
-        fig = style.new_figure(2.0 * len(jitters) + 0.6 + legend_w, 1.75 * len(methods) + 0.6)
-        style.place_grid(
-            fig,
-            left=0.5,
-            right=0.1 + legend_w,
-            bottom=0.42,
-            top=0.3,
-            wspace=0.3,
-            hspace=0.42,
-            nrows=len(methods),
-            ncols=len(jitters),
+        fig = style.grid_figure(
+            2.0 * len(jitters) + 0.6 + legend_w,
+            1.75 * len(methods) + 0.6,
+            style.Margins(
+                left=0.5, right=0.1 + legend_w, bottom=0.42, top=0.3, wspace=0.3, hspace=0.42
+            ),
+            len(methods),
+            len(jitters),
         )
         for i, method in enumerate(methods):
             shades = _shades(method, len(losses))

@@ -21,7 +21,18 @@ from dsest.estimators.methods import METHODS
 from dsest.reports import style
 from dsest.reports.tables import fmt_k0, fmt_num, fmt_p, fmt_s
 from dsest.stats.compare import SIGNED_RANK, Family, method_tests
+from dsest.stats.holm import holm
 from dsest.stats.summary import CONDITION
+
+__all__ = [
+    "DESCRIPTION",
+    "PAIR_KEYS",
+    "claims_by_observer",
+    "observer_rows",
+    "observer_tests",
+    "observers_in",
+    "pair_ids",
+]
 
 #: Columns that, with the condition, identify the simulated trial behind an observer's row.
 PAIR_KEYS: tuple[str, ...] = ("repeat", "jitter_sd_s", "loss_rate")
@@ -140,8 +151,6 @@ def observer_tests(results: pl.DataFrame, alpha: float = 0.05) -> Family:
                         },
                     }
                 )
-    from dsest.stats.holm import holm
-
     for row, p in zip(rows, holm([r["p_value"] for r in rows]), strict=True):
         row["p_holm"] = p
     table = (

@@ -27,6 +27,8 @@ from dsest.reports.figures_regression import (
 )
 from dsest.stats.summary import CONDITION
 
+__all__ = ["SIGNALS", "Condition", "SampleDensity", "mode_for"]
+
 #: The signals drawn, per mode: (displacement source, force source).
 SIGNALS = {NOVICE: ("x2", "f2"), EXPERT: ("x2_hat", "f1")}
 

@@ -8,11 +8,35 @@ Agg canvas and no pyplot, so no display is needed and no global state changes.
 
 from __future__ import annotations
 
+from contextlib import AbstractContextManager
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+__all__ = [
+    "METHOD_COLOURS",
+    "METHOD_LABELS",
+    "RC",
+    "REFERENCE_COLOUR",
+    "ci_label",
+    "colour",
+    "label",
+    "method_colour",
+    "method_label",
+    "new_figure",
+    "place_grid",
+    "rc_context",
+    "save",
+    "shade",
+]
 
 METHOD_COLOURS: dict[str, str] = {"naive": "#0072BD", "ols": "#D62728", "nwls": "#EDB120"}
 METHOD_LABELS: dict[str, str] = {"naive": "Naive", "ols": "OLS", "nwls": "NWLS"}
+#: The reference (the novice's own sensors) drawn in black, the estimators in their colours.
+REFERENCE_COLOUR = "#000000"
 
 #: Font sizes (pt) readable at the printed size of an IEEE column (3.4 in) or page (7 in).
 RC: dict[str, Any] = {
@@ -33,8 +57,9 @@ RC: dict[str, Any] = {
 }
 
 
-def rc_context() -> Any:
+def rc_context() -> AbstractContextManager[None]:
     """The report's matplotlib rc settings (:data:`RC`) as a context manager."""
+    # matplotlib loads when a figure is drawn, not when the module is imported.
     import matplotlib
 
     return matplotlib.rc_context(RC)  # type: ignore[arg-type]  # str keys, not Literals
@@ -56,8 +81,19 @@ def label(method: str) -> str:
     return METHOD_LABELS.get(method, method)
 
 
-def new_figure(width_in: float, height_in: float):
+def method_label(method: str) -> str:
+    """The display name of a method, the reference included."""
+    return "Reference" if method == "reference" else label(method)
+
+
+def method_colour(method: str) -> str:
+    """The colour of a method, the reference black."""
+    return REFERENCE_COLOUR if method == "reference" else colour(method)
+
+
+def new_figure(width_in: float, height_in: float) -> Figure:
     """A matplotlib Figure on the Agg canvas (no pyplot, no display)."""
+    # matplotlib loads when a figure is drawn, not when the module is imported.
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -67,7 +103,7 @@ def new_figure(width_in: float, height_in: float):
 
 
 def place_grid(
-    fig,
+    fig: Figure,
     *,
     left: float,
     right: float,
@@ -92,7 +128,40 @@ def place_grid(
     )
 
 
-def save(fig, png: Path, vector: Path | None, dpi: int) -> None:
+@dataclass(frozen=True)
+class Margins:
+    """A figure's fixed margins around its grid of panels and the gaps between the panels,
+    in inches (:func:`place_grid`)."""
+
+    left: float
+    right: float
+    bottom: float
+    top: float
+    wspace: float = 0.1
+    hspace: float = 0.1
+
+
+def grid_figure(
+    width_in: float, height_in: float, margins: Margins, nrows: int = 1, ncols: int = 1
+) -> Figure:
+    """A new figure (:func:`new_figure`) laid out for ``nrows`` x ``ncols`` panels with
+    ``margins`` (:func:`place_grid`)."""
+    fig = new_figure(width_in, height_in)
+    place_grid(
+        fig,
+        left=margins.left,
+        right=margins.right,
+        bottom=margins.bottom,
+        top=margins.top,
+        wspace=margins.wspace,
+        hspace=margins.hspace,
+        nrows=nrows,
+        ncols=ncols,
+    )
+    return fig
+
+
+def save(fig: Figure, png: Path, vector: Path | None, dpi: int) -> None:
     """Write ``fig`` as PNG at ``dpi`` and, if given, as a vector file (format from the suffix).
 
     Metadata dates are left out so the same data give the same bytes.

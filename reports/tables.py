@@ -11,9 +11,9 @@ stiffness changes within them by its k0 schedule (``k0``:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import polars as pl
 
@@ -25,6 +25,33 @@ if TYPE_CHECKING:  # types only: at run time they would import scipy.stats (0.5 
     from dsest.reports.claims import Claim
     from dsest.stats.compare import Family
 
+__all__ = [
+    "BETTER",
+    "TIE",
+    "WORSE",
+    "condition_count_text",
+    "delay_rows",
+    "flagged_rows",
+    "fmt_k",
+    "fmt_k0",
+    "fmt_ms",
+    "fmt_num",
+    "fmt_p",
+    "fmt_pct",
+    "fmt_s",
+    "md_table",
+    "method_rows",
+    "summary_markdown",
+    "summary_rows",
+    "test_description",
+    "tracking_markdown",
+    "tracking_metric_rows",
+    "tracking_summary_rows",
+    "trial_rows",
+    "with_direction",
+    "write_csv",
+]
+
 #: No condition's trials have a varying stiffness: every K0 is its commanded value.
 _NO_LABELS = K0Labels()
 
@@ -34,9 +61,21 @@ def write_csv(frame: pl.DataFrame, path: Path) -> None:
     frame.write_csv(path, null_value="", float_precision=None)
 
 
+def _missing(x: float | None) -> bool:
+    """Whether a number is missing from a table: None or NaN."""
+    return x is None or (isinstance(x, float) and math.isnan(x))
+
+
+def _one_decimal(x: float | None, signed: bool = False) -> str:
+    """One decimal (with its sign when ``signed``), '–' if missing."""
+    if _missing(x):
+        return "–"
+    return f"{x:+.1f}" if signed else f"{x:.1f}"
+
+
 def fmt_p(p: float | None) -> str:
     """A p-value for people: 3 significant digits, scientific below 1e-3, '–' if untested."""
-    if p is None or (isinstance(p, float) and math.isnan(p)):
+    if p is None or _missing(p):
         return "–"
     if p < 1e-3:
         return f"{p:.2e}"
@@ -45,7 +84,7 @@ def fmt_p(p: float | None) -> str:
 
 def fmt_num(x: float | None, digits: int = 3) -> str:
     """A number with ``digits`` significant digits ('–' if missing)."""
-    if x is None or (isinstance(x, float) and math.isnan(x)):
+    if _missing(x):
         return "–"
     return f"{x:.{digits}g}"
 
@@ -67,16 +106,12 @@ def fmt_s(delay_s: float | None) -> str:
 
 def fmt_pct(x: float | None, signed: bool = False) -> str:
     """A percentage for people: one decimal (with its sign for a signed error)."""
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "–"
-    return f"{x:+.1f}" if signed else f"{x:.1f}"
+    return _one_decimal(x, signed)
 
 
 def fmt_k(k: float | None) -> str:
     """A stiffness (N/m) for people: one decimal."""
-    if k is None or (isinstance(k, float) and math.isnan(k)):
-        return "–"
-    return f"{k:.1f}"
+    return _one_decimal(k)
 
 
 #: Values of the ``direction`` column of wilcoxon_methods.csv (a relative to b, by median APE).
@@ -131,7 +166,7 @@ def summary_rows(
         "mean k_ref (N/m)",
     ]
     rows: list[list[str]] = []
-    keyed: dict[tuple, dict[str, dict]] = {}
+    keyed: dict[tuple[str, float | None, float], dict[str, dict[str, Any]]] = {}
     for r in summary.iter_rows(named=True):
         keyed.setdefault((r["axis"], r["k0_nominal"], r["delay_s"]), {})[r["method"]] = r
     for (axis, k0_nominal, delay), by_method in keyed.items():
@@ -167,12 +202,7 @@ def method_rows(
         "δ (s)",
         "Comparison",
         "a is",
-        "n",
-        stat,
-        "p",
-        "p (Holm)",
-        "effect r",
-        "median APE % (a / b)",
+        *_test_header(stat),
     ]
     rows = []
     for r in family.table.iter_rows(named=True):
@@ -183,12 +213,7 @@ def method_rows(
                 fmt_s(r["delay_s"]),
                 f"{style.label(r['method_a'])} vs {style.label(r['method_b'])}",
                 str(r.get("direction") or "–"),
-                f"{r['n_a']} / {r['n_b']}",
-                fmt_num(r["u"], 4),
-                _p_cell(r["p_value"], alpha),
-                _p_cell(r["p_holm"], alpha),
-                fmt_num(r["effect_size"], 2),
-                f"{fmt_pct(r['median_a'])} / {fmt_pct(r['median_b'])}",
+                *_test_cells(r, alpha),
             ]
         )
     return header, rows
@@ -203,12 +228,7 @@ def delay_rows(
         "K0 (N/m)",
         "Method",
         "δ a vs b (s)",
-        "n",
-        "U",
-        "p",
-        "p (Holm)",
-        "effect r",
-        "median APE % (a / b)",
+        *_test_header("U"),
     ]
     rows = []
     for r in family.table.iter_rows(named=True):
@@ -218,12 +238,7 @@ def delay_rows(
                 k0.cell(r["axis"], r["k0_nominal"]),
                 style.label(r["method"]),
                 f"{fmt_s(r['delay_a_s'])} vs {fmt_s(r['delay_b_s'])}",
-                f"{r['n_a']} / {r['n_b']}",
-                fmt_num(r["u"], 4),
-                _p_cell(r["p_value"], alpha),
-                _p_cell(r["p_holm"], alpha),
-                fmt_num(r["effect_size"], 2),
-                f"{fmt_pct(r['median_a'])} / {fmt_pct(r['median_b'])}",
+                *_test_cells(r, alpha),
             ]
         )
     return header, rows
@@ -287,7 +302,7 @@ def trial_rows(
     return header, rows
 
 
-def _flags_text(row: dict, methods: Sequence[str]) -> str:
+def _flags_text(row: Mapping[str, Any], methods: Sequence[str]) -> str:
     parts = []
     for m in methods:
         value = row.get(f"flags_{m}")
@@ -316,6 +331,24 @@ def flagged_rows(trials: pl.DataFrame, k0: K0Labels = _NO_LABELS) -> list[list[s
     return out
 
 
+def _test_header(stat: str) -> list[str]:
+    """The header of a family's test columns (:func:`_test_cells`); ``stat``: "U" or "V"."""
+    return ["n", stat, "p", "p (Holm)", "effect r", "median APE % (a / b)"]
+
+
+def _test_cells(r: Mapping[str, Any], alpha: float) -> list[str]:
+    """A family row's test columns: group sizes, statistic, p and Holm's p (bold below
+    ``alpha``), effect size and the two medians of the APE."""
+    return [
+        f"{r['n_a']} / {r['n_b']}",
+        fmt_num(r["u"], 4),
+        _p_cell(r["p_value"], alpha),
+        _p_cell(r["p_holm"], alpha),
+        fmt_num(r["effect_size"], 2),
+        f"{fmt_pct(r['median_a'])} / {fmt_pct(r['median_b'])}",
+    ]
+
+
 def _p_cell(p: float | None, alpha: float) -> str:
     text = fmt_p(p)
     return f"**{text}**" if p is not None and p < alpha else text
@@ -336,15 +369,7 @@ def test_description(test: str) -> str:
 
 def _fmt_secs(x: float | None) -> str:
     """Seconds for people: 1 decimal ('–' if missing)."""
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "–"
-    return f"{x:.1f}"
-
-
-def _fmt_pct(x: float | None, signed: bool = False) -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "–"
-    return f"{x:+.1f}" if signed else f"{x:.1f}"
+    return _one_decimal(x)
 
 
 def tracking_summary_rows(summary: pl.DataFrame) -> tuple[list[str], list[list[str]]]:
@@ -384,8 +409,8 @@ def tracking_summary_rows(summary: pl.DataFrame) -> tuple[list[str], list[list[s
                 str(r["n"]),
                 settled,
                 settling,
-                _fmt_pct(r["ss_ape_pct_median"]),
-                _fmt_pct(r["ss_bias_pct_median"], True),
+                fmt_pct(r["ss_ape_pct_median"]),
+                fmt_pct(r["ss_bias_pct_median"], True),
                 _fmt_secs(r["lag_s_median"]),
             ]
         )
@@ -432,8 +457,8 @@ def tracking_metric_rows(metrics: pl.DataFrame) -> tuple[list[str], list[list[st
                 change,
                 settling,
                 _fmt_secs(r["converge_s"]),
-                _fmt_pct(r["ss_ape_pct"]),
-                _fmt_pct(r["ss_bias_pct"], True),
+                fmt_pct(r["ss_ape_pct"]),
+                fmt_pct(r["ss_bias_pct"], True),
                 _fmt_secs(r["lag_s"]),
             ]
         )

@@ -22,6 +22,27 @@ import polars as pl
 from dsest.estimators.methods import FITS
 from dsest.estimators.velocity import BIN_UNITS, INDEX_UNITS
 from dsest.reports.claims import UNTESTABLE, Claim, verdict
+from dsest.reports.style import method_label
+
+__all__ = [
+    "BIN_TYPES",
+    "CLAIMS_INTRO",
+    "CLAIM_PROFILE",
+    "HOLDS_FRACTION",
+    "INDEX_TYPES",
+    "REFLEX_OFF",
+    "REFLEX_ON",
+    "SEPARATION_INTRO",
+    "SEPARATION_TYPES",
+    "TRIAL_COLUMNS",
+    "claim_rows",
+    "claims",
+    "intro",
+    "lost_with_delay",
+    "separation",
+    "separation_rows",
+    "trial_frame",
+]
 
 #: The limb with the stretch reflex and the one without: the names of the built-in limbs
 #: (``[limb.spastic]``, ``[limb.non-spastic]`` of dsest.ingest.synth.preset).
@@ -166,7 +187,6 @@ def _ms(delay_s: float) -> str:
 
 
 def _separation_claim(sep: pl.DataFrame, key: str, method: str, column: str, profile: str) -> Claim:
-    from dsest.reports.figures_velocity import method_label as label
 
     intervals = column == "frac_disjoint"
     what = (
@@ -175,7 +195,7 @@ def _separation_claim(sep: pl.DataFrame, key: str, method: str, column: str, pro
         else "its VDI is above the non-spastic limb's"
     )
     title = (
-        f"{label(method)}: the spastic limb's {'interval' if intervals else 'VDI'} is "
+        f"{method_label(method)}: the spastic limb's {'interval' if intervals else 'VDI'} is "
         f"above the non-spastic's on {profile} at every delay"
     )
     rule = (
@@ -191,7 +211,7 @@ def _separation_claim(sep: pl.DataFrame, key: str, method: str, column: str, pro
             title,
             rule,
             UNTESTABLE,
-            f"The data has no {profile} trials of both limbs with a {label(method)} index.",
+            f"The data has no {profile} trials of both limbs with a {method_label(method)} index.",
         )
     parts, exceptions = [], []
     agree = 0
@@ -216,9 +236,8 @@ def _separation_claim(sep: pl.DataFrame, key: str, method: str, column: str, pro
 
 
 def _lost_claim(sep: pl.DataFrame, key: str, profile: str, method: str = "naive") -> Claim:
-    from dsest.reports.figures_velocity import method_label as label
 
-    title = f"{label(method)} loses the separation with delay on {profile}"
+    title = f"{method_label(method)} loses the separation with delay on {profile}"
     rule = (
         f"per axis, the spastic VDI is above the non-spastic one in at least "
         f"{HOLDS_FRACTION * 100:g} % of the repeats at the shortest delay and not at the "
@@ -285,7 +304,6 @@ def claim_rows(claim_list: Sequence[Claim]) -> tuple[list[str], list[list[str]]]
 def separation_rows(sep: pl.DataFrame) -> tuple[list[str], list[list[str]]]:
     """velocity_separation.csv for people: one row per axis × profile × delay × method;
     fractions in %, a cell that holds in bold."""
-    from dsest.reports.figures_velocity import method_label as label
 
     head = [
         "Axis",
@@ -308,7 +326,7 @@ def separation_rows(sep: pl.DataFrame) -> tuple[list[str], list[list[str]]]:
                 str(r["axis"]).upper(),
                 str(r["profile"]),
                 f"{r['delay_s'] * 1000:g}",
-                label(r["method"]),
+                method_label(r["method"]),
                 str(r["n_pairs"]),
                 f"**{greater}**" if r["holds"] else greater,
                 f"**{disjoint}**" if r["holds_disjoint"] else disjoint,

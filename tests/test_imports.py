@@ -33,20 +33,6 @@ KNOWN_PACKAGE_CYCLES: tuple[tuple[frozenset[str], str], ...] = ()
 
 #: Cycles between modules once function-local imports count, each with its issue.
 KNOWN_FUNCTION_CYCLES: tuple[tuple[frozenset[str], str], ...] = (
-    # config.py imports preset, protocol and simulator inside functions; they import config.
-    (
-        frozenset(
-            {
-                "dsest.ingest.synth.config",
-                "dsest.ingest.synth.preset",
-                "dsest.ingest.synth.protocol",
-                "dsest.ingest.synth.simulator",
-            }
-        ),
-        "#23",
-    ),
-    # velocity_claims.py imports figures_velocity.method_label inside functions.
-    (frozenset({"dsest.reports.figures_velocity", "dsest.reports.velocity_claims"}), "#23"),
 )
 
 Graph = dict[str, set[str]]

@@ -79,3 +79,13 @@ def test_a_file_read_twice_is_hashed_once_and_a_rewrite_is_hashed_again(tmp_path
     assert source.sha256() == hashlib.sha256(new).hexdigest()
     source.close()
     assert len(hashed) == 2
+
+
+def test_a_version_key_moves_with_a_rewrite_and_is_the_manifests_too(tmp_path):
+    path = tmp_path / "f.bin"
+    path.write_bytes(b"one")
+    before = pinnedfile.version_key(os.stat(path))
+    st = os.stat(path)
+    assert before == (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+    path.write_bytes(b"three")
+    assert pinnedfile.version_key(os.stat(path)) != before

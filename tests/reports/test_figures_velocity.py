@@ -8,6 +8,7 @@ import polars as pl
 import pytest
 
 from dsest.reports import figures_velocity as fv
+from dsest.reports import style
 from dsest.reports import velocity_claims as vc
 
 
@@ -104,6 +105,7 @@ def test_index_figure_draws_one_panel_per_profile_and_method(tmp_path):
 
 
 def test_labels_and_colours_of_the_reference():
-    assert fv.method_label("reference") == "Reference" and fv.method_label("nwls") == "NWLS"
-    assert fv.method_colour("reference") == fv.REFERENCE_COLOUR
-    assert fv.method_colour("naive") != fv.method_colour("ols")
+    assert style.method_label("reference") == "Reference"
+    assert style.method_label("nwls") == "NWLS"
+    assert style.method_colour("reference") == style.REFERENCE_COLOUR
+    assert style.method_colour("naive") != style.method_colour("ols")
