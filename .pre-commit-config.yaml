@@ -1,4 +1,4 @@
-# The same static checks CI runs (tests/test_static.py): ruff and mypy through the
+# The same static checks CI runs (tests/test_static.py): ruff check, ruff format and mypy through the
 # project's own configuration. Install once with `pip install pre-commit && pre-commit install`.
 repos:
   - repo: local
@@ -6,6 +6,11 @@ repos:
       - id: ruff
         name: ruff check
         entry: python -m ruff check
+        language: system
+        types: [python]
+      - id: ruff-format
+        name: ruff format --check
+        entry: python -m ruff format --check
         language: system
         types: [python]
       - id: mypy
