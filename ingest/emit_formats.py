@@ -84,6 +84,7 @@ f2 = { column = "sensor_force_{axis}_N", scale = -1.0 }    # the sensor's sign
 
 
 def write_csv(folder: Path, tid: str, axis: str, expert: Log, novice: Log) -> tuple[str, str]:
+    """Write trial ``tid``'s expert and novice logs as CSV files in ``folder``; their names."""
     import polars as pl  # start-up time: polars only when CSV logs are written
 
     names = (f"{tid}_expert.csv", f"{tid}_novice.csv")
@@ -221,6 +222,8 @@ def _vec(axis: str, value: float) -> dict[str, float]:
 def write_mcap(
     folder: Path, tid: str, axis: str, expert: Log, novice: Log, rng: np.random.Generator
 ) -> tuple[str, str]:
+    """Write trial ``tid``'s expert and novice logs as MCAP files (ROS 2 messages, CDR) in
+    ``folder``; their names."""
     from mcap_ros2.writer import Writer  # start-up time: only when MCAP logs are written
 
     names = (f"{tid}_expert.mcap", f"{tid}_novice.mcap")
@@ -360,6 +363,8 @@ f2 = { variable = "novice_scope", signal = "force" }
 
 
 def write_mat(folder: Path, tid: str, axis: str, expert: Log, novice: Log) -> tuple[str, str]:
+    """Write trial ``tid``'s expert and novice logs as MATLAB v5 files in ``folder``; their
+    names."""
     from scipy.io import savemat  # start-up time: scipy.io only when .mat logs are written
 
     names = (f"{tid}_expert.mat", f"{tid}_novice.mat")

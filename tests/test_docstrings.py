@@ -2,20 +2,21 @@
 
 import importlib
 import inspect
-import pkgutil
 
 import dsest
+from tests.test_imports import module_files
 
 
 def _public_objects():
-    for info in pkgutil.walk_packages(dsest.__path__, "dsest."):
-        module = importlib.import_module(info.name)
-        yield info.name, module
+    # Every module as it installs (an editable install's dsest.__path__ holds dsest/ only).
+    for dotted in module_files():
+        module = importlib.import_module(dotted)
+        yield dotted, module
         for name, obj in vars(module).items():
             if name.startswith("_") or getattr(obj, "__module__", None) != module.__name__:
                 continue
             if inspect.isfunction(obj) or inspect.isclass(obj):
-                yield f"{info.name}.{name}", obj
+                yield f"{dotted}.{name}", obj
 
 
 def test_every_public_object_has_a_docstring():
