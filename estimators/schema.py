@@ -15,6 +15,7 @@ from dsest.estimators.models import KB, K, Model, model_of
 from dsest.ingest.schema import BY_NAME as TRIAL_COLUMNS
 
 __all__ = [
+    "ALL_RESULTS_SCHEMA",
     "DAMPING_COLUMNS",
     "FLAGS",
     "KEY_COLUMNS",
@@ -42,7 +43,7 @@ DAMPING_COLUMNS: tuple[str, ...] = KB.result_columns
 
 #: Every model's results columns, in table order: a model's table is this without the
 #: columns only the other models write (:func:`results_schema`).
-_ALL_RESULTS = pa.schema(
+ALL_RESULTS_SCHEMA = pa.schema(
     [pa.field(n, TRIAL_COLUMNS[n].type, nullable=TRIAL_COLUMNS[n].nullable) for n in KEY_COLUMNS]
     + [
         pa.field("method", pa.string(), nullable=False),  # naive | ols | nwls
@@ -92,7 +93,7 @@ def model_schemas(
     }
 
 
-_RESULTS_SCHEMAS = model_schemas(_ALL_RESULTS, lambda m: m.result_columns)
+_RESULTS_SCHEMAS = model_schemas(ALL_RESULTS_SCHEMA, lambda m: m.result_columns)
 
 
 def results_schema(model: Model | str) -> pa.Schema:

@@ -21,6 +21,7 @@ from dsest.estimators.schema import KEY_COLUMNS, METHOD_MEANING, model_schemas
 from dsest.ingest.schema import BY_NAME as TRIAL_COLUMNS
 
 __all__ = [
+    "ALL_TRACKS_SCHEMA",
     "DAMPING_COLUMNS",
     "ESTIMATORS",
     "KEY_COLUMNS",
@@ -41,7 +42,7 @@ DAMPING_COLUMNS: tuple[str, ...] = KB.track_columns
 
 #: Every model's tracks columns, in table order: a model's table is this without the
 #: columns only the other models write (:func:`tracks_schema`).
-_ALL_TRACKS = pa.schema(
+ALL_TRACKS_SCHEMA = pa.schema(
     [pa.field(n, TRIAL_COLUMNS[n].type, nullable=TRIAL_COLUMNS[n].nullable) for n in KEY_COLUMNS]
     + [
         pa.field("method", pa.string(), nullable=False),  # naive | ols | nwls
@@ -60,7 +61,7 @@ _ALL_TRACKS = pa.schema(
     ]
 )
 
-_TRACKS_SCHEMAS = model_schemas(_ALL_TRACKS, lambda m: m.track_columns)
+_TRACKS_SCHEMAS = model_schemas(ALL_TRACKS_SCHEMA, lambda m: m.track_columns)
 
 
 def tracks_schema(model: Model | str) -> pa.Schema:

@@ -44,7 +44,8 @@ def render(name: str) -> str:
             )
     else:
         module = results if name == "results" else tracks
-        for f in module.RESULTS_SCHEMA_KB if name == "results" else module.TRACKS_SCHEMA_KB:
+        # every model's columns: a new model's own columns are listed without a change here
+        for f in module.ALL_RESULTS_SCHEMA if name == "results" else module.ALL_TRACKS_SCHEMA:
             meaning = module.MEANINGS.get(f.name, "") if hasattr(module, "MEANINGS") else ""
             rows.append(
                 f"| `{f.name}` | {_type(f.type)} | {module.UNITS.get(f.name, '')} | "

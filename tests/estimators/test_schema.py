@@ -7,12 +7,12 @@ from dsest.estimators.methods import FLAGS, METHODS, OFFSETS
 
 
 def test_every_results_column_has_a_meaning_and_numeric_ones_a_unit():
-    assert set(schema.MEANINGS) == set(schema.RESULT_NAMES_KB)
-    for field in schema.RESULTS_SCHEMA_KB:
+    assert set(schema.MEANINGS) == set(schema.ALL_RESULTS_SCHEMA.names)
+    for field in schema.ALL_RESULTS_SCHEMA:
         if pa.types.is_floating(field.type):
             assert field.name in schema.UNITS, field.name
-    assert set(tracks_schema.MEANINGS) == set(tracks_schema.TRACK_NAMES_KB)
-    for field in tracks_schema.TRACKS_SCHEMA_KB:
+    assert set(tracks_schema.MEANINGS) == set(tracks_schema.ALL_TRACKS_SCHEMA.names)
+    for field in tracks_schema.ALL_TRACKS_SCHEMA:
         if pa.types.is_floating(field.type):
             assert field.name in tracks_schema.UNITS, field.name
 
