@@ -19,11 +19,11 @@ import argparse
 import json
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from timing import DSEST, run_child
 
 SIGNALS = ["t", "x1", "f1", "x2_hat", "x1_tilde", "x2", "f2"]
 
@@ -114,15 +114,9 @@ def timed(args: list[str], variant: str | None = None) -> tuple[float, int, floa
         env["DSEST_BENCH_VARIANT"] = json.dumps(VARIANTS[variant])
         cmd = [sys.executable, "-c", RUNNER, *args]
     else:
-        cmd = [str(Path(sys.executable).with_name("dsest")), *args]
-    start = time.perf_counter()
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
-    elapsed = time.perf_counter() - start
-    err = proc.stderr.read().decode() if proc.stderr else ""
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise SystemExit(f"{' '.join(args)} failed: {err}")
-    return elapsed, usage.ru_maxrss * 1024, usage.ru_utime + usage.ru_stime
+        cmd = [DSEST, *args]
+    child = run_child(cmd, env)
+    return child.seconds, child.peak_rss_bytes, child.cpu_seconds
 
 
 def main() -> None:

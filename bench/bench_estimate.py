@@ -18,8 +18,6 @@ Prints the medians, the ratios and the peak RSS of (a). Needs statsmodels
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
 import statistics
 import subprocess
 import sys
@@ -27,20 +25,12 @@ import tempfile
 import time
 from pathlib import Path
 
-COLUMNS = [
-    "trial_id",
-    "axis",
-    "delay_s",
-    "k0_nominal",
-    "repeat",
-    "t",
-    "x1",
-    "f1",
-    "x2_hat",
-    "x1_tilde",
-    "x2",
-    "f2",
-]
+from timing import DSEST, run_child
+
+from dsest.ingest import schema
+
+#: The columns of the trials schema: what the floor and the baseline read.
+COLUMNS = list(schema.NAMES)
 
 FLOOR = """
 import sys, polars as pl
@@ -88,17 +78,6 @@ def make_files(tmp: Path, dsest: str, repeats: int) -> dict[str, Path]:
     return {"synth": synth, "polars-zstd": rewritten}
 
 
-def run(cmd: list[str]) -> tuple[float, float]:
-    """Wall time (s) and peak RSS (MB) of one child process."""
-    start = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL)
-    _, status, usage = os.wait4(proc.pid, 0)
-    elapsed = time.perf_counter() - start
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise SystemExit(f"failed: {' '.join(cmd)}")
-    return elapsed, usage.ru_maxrss / 1024.0
-
-
 def bench_file(label: str, data: Path, tmp: Path, dsest: str, repeats: int, baseline: bool) -> None:
     size_mb = data.stat().st_size / 1e6
     print(f"\n== {label}: {data.name}, {size_mb:.0f} MB")
@@ -118,9 +97,9 @@ def bench_file(label: str, data: Path, tmp: Path, dsest: str, repeats: int, base
     rss: dict[str, list[float]] = {k: [] for k in cases}
     for _ in range(repeats):
         for name, cmd in cases.items():
-            seconds, mb = run(cmd)
-            times[name].append(seconds)
-            rss[name].append(mb)
+            child = run_child(cmd)
+            times[name].append(child.seconds)
+            rss[name].append(child.peak_rss_mb)
     med = {k: statistics.median(v) for k, v in times.items()}
     print(f"{'case':28s} {'median s':>9s} {'min s':>7s} {'peak RSS MB':>12s}")
     for name in cases:
@@ -147,14 +126,13 @@ def main() -> None:
     )
     parser.add_argument("--no-baseline", action="store_true", help="skip statsmodels")
     args = parser.parse_args()
-    dsest = shutil.which("dsest") or str(Path(sys.executable).parent / "dsest")
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         t0 = time.perf_counter()
-        files = make_files(tmp, dsest, args.synth_repeats)
+        files = make_files(tmp, DSEST, args.synth_repeats)
         print(f"files built in {time.perf_counter() - t0:.1f} s")
         for label, path in files.items():
-            bench_file(label, path, tmp, dsest, args.repeats, not args.no_baseline)
+            bench_file(label, path, tmp, DSEST, args.repeats, not args.no_baseline)
 
 
 if __name__ == "__main__":

@@ -32,7 +32,6 @@ import argparse
 import json
 import os
 import resource
-import shutil
 import statistics
 import subprocess
 import sys
@@ -42,8 +41,9 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
-
-DSEST = shutil.which("dsest") or str(Path(sys.executable).parent / "dsest")
+from mcap.reader import make_reader
+from mcap.writer import Writer
+from timing import DSEST
 
 CSV_BASELINE = """
 import csv, sys, numpy as np, pyarrow as pa, pyarrow.parquet as pq
@@ -116,15 +116,18 @@ pq.write_table(pa.concat_tables(tables), sys.argv[2])
 STEADY = """
 import sys, time
 from dsest.ingest.manifest import TrialDefaults
+from dsest.jobs.context import JobContext
 from dsest.jobs.ingest_logs import IngestConfig, ingest_files
 fmt, manifest, out = sys.argv[1:4]
 mapping = manifest.rsplit("/", 1)[0] + "/mapping.toml"
-ingest_files(mapping, out, IngestConfig(fmt), "bench", manifest=manifest)  # warm-up
+context = JobContext("bench")
+ingest_files(mapping, out, IngestConfig(fmt), context, manifest=manifest)  # warm-up
 cpu = time.process_time()
-ingest_files(mapping, out, IngestConfig(fmt), "bench", manifest=manifest)
+ingest_files(mapping, out, IngestConfig(fmt), context, manifest=manifest)
 print(time.process_time() - cpu)
 """
 
+#: The mapping of this bench's own JSON MCAP layout (not emit_logs' ROS 2 topics).
 JSON_MAPPING = """
 [[source]]
 name = "expert"
@@ -172,8 +175,6 @@ def _synth(folder: Path, trials: int, duration: float, fmt: str) -> Path:
 
 def _json_logs(folder: Path, csv_manifest: Path) -> Path:
     """JSON MCAP versions of the emitted CSV logs (same instants and values)."""
-    from mcap.writer import Writer
-
     out = folder / "json"
     out.mkdir()
     rows = pl.read_csv(csv_manifest).to_dicts()
@@ -236,8 +237,6 @@ def _rows(manifest: Path) -> int:
 
 
 def _messages(manifest: Path) -> int:
-    from mcap.reader import make_reader
-
     m = pl.read_csv(manifest)
     total = 0
     for f in m["expert"].to_list() + m["novice"].to_list():
@@ -295,9 +294,12 @@ def main() -> None:
         n_rows = _rows(csv_manifest)
         n_json = 0 if json_manifest is None else _messages(json_manifest)
         n_ros = 0 if ros_manifest is None else _messages(ros_manifest)
-        (folder / "csv_baseline.py").write_text(CSV_BASELINE)
-        (folder / "mcap_baseline.py").write_text(MCAP_BASELINE)
         out = str(folder / "out.parquet")
+
+        def baseline(code: str, manifest: Path) -> list[str]:
+            script = folder / f"baseline_{manifest.parent.name}.py"
+            script.write_text(code)
+            return [sys.executable, str(script), str(manifest), out]
 
         def ingest(fmt, manifest, jobs):
             return [
@@ -319,7 +321,7 @@ def main() -> None:
             "(a) dsest ingest csv, 1 core": (ingest("csv", csv_manifest, 1), one_core, n_rows),
             "(b) dsest ingest csv --jobs 2": (ingest("csv", csv_manifest, 2), machine, n_rows),
             "(c) baseline csv module + numpy": (
-                [sys.executable, str(folder / "csv_baseline.py"), str(csv_manifest), out],
+                baseline(CSV_BASELINE, csv_manifest),
                 one_core,
                 n_rows,
             ),
@@ -331,7 +333,7 @@ def main() -> None:
                 n_json,
             )
             runs["(e) baseline mcap iter_decoded_messages"] = (
-                [sys.executable, str(folder / "mcap_baseline.py"), str(json_manifest), out],
+                baseline(MCAP_BASELINE, json_manifest),
                 one_core,
                 n_json,
             )

@@ -17,23 +17,19 @@ Prints the medians and the ratios (a)/(b) and (c)/(b). Targets: (a) <= 2.5 s and
 from __future__ import annotations
 
 import argparse
-import shutil
 import statistics
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
+
+from timing import DSEST
 
 VARIANTS = {
     "intervals + diagnostics": [],
     "--ci none": ["--ci", "none"],
     "--offsets fit": ["--offsets", "fit"],
 }
-
-
-def dsest() -> str:
-    return shutil.which("dsest") or str(Path(sys.executable).parent / "dsest")
 
 
 def timed(args: list[str]) -> float:
@@ -51,9 +47,9 @@ def main() -> None:
         trials = args.trials
         if trials is None:
             trials = Path(tmp) / "trials.parquet"
-            subprocess.run([dsest(), "-q", "ingest", "synth", "-o", str(trials)], check=True)
+            subprocess.run([DSEST, "-q", "ingest", "synth", "-o", str(trials)], check=True)
         out = Path(tmp) / "r.parquet"
-        base = [dsest(), "-q", "estimate", str(trials), "-o", str(out)]
+        base = [DSEST, "-q", "estimate", str(trials), "-o", str(out)]
         timed(base)  # warm the page cache
         times: dict[str, list[float]] = {name: [] for name in VARIANTS}
         for _ in range(args.repeats):

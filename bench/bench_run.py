@@ -17,19 +17,23 @@ The machine is shared: read medians and ratios, not single numbers.
 from __future__ import annotations
 
 import argparse
-import shutil
 import statistics
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 
+import matplotlib
 import numpy as np
+from timing import DSEST, timed
 
-
-def dsest_bin() -> str:
-    return shutil.which("dsest") or str(Path(sys.executable).parent / "dsest")
+from dsest.ingest.synth.options import config_from_options
+from dsest.jobs.context import JobContext
+from dsest.jobs.estimate import EstimateConfig, estimate_file
+from dsest.jobs.report import ReportConfig, report_dir
+from dsest.jobs.synth import synth_file
+from dsest.reports import style
+from dsest.reports.figures_regression import DensityGrid, Panel, regression_figure
 
 
 def end_to_end(runs: int) -> list[float]:
@@ -37,37 +41,22 @@ def end_to_end(runs: int) -> list[float]:
     for _ in range(runs):
         with tempfile.TemporaryDirectory() as tmp:
             start = time.perf_counter()
-            subprocess.run([dsest_bin(), "run", "-o", f"{tmp}/out", "-q"], check=True)
+            subprocess.run([DSEST, "run", "-o", f"{tmp}/out", "-q"], check=True)
             times.append(time.perf_counter() - start)
     return times
 
 
 def stages() -> dict[str, float]:
-    from dsest.ingest.synth.options import config_from_options
-    from dsest.jobs.estimate import EstimateConfig, estimate_file
-    from dsest.jobs.report import ReportConfig, report_dir
-    from dsest.jobs.synth import synth_file
-
-    out: dict[str, float] = {}
+    context = JobContext("bench")
     with tempfile.TemporaryDirectory() as tmp:
-        d = Path(tmp)
-        start = time.perf_counter()
-        synth_file(config_from_options(), d / "trials.parquet", "bench")
-        out["synth"] = time.perf_counter() - start
-        start = time.perf_counter()
-        estimate_file(d / "trials.parquet", d / "results.parquet", EstimateConfig(), "bench")
-        out["estimate"] = time.perf_counter() - start
-        start = time.perf_counter()
+        trials, results = Path(tmp) / "trials.parquet", Path(tmp) / "results.parquet"
+        synth, _ = timed(synth_file, config_from_options(), trials, context)
+        estimate, _ = timed(estimate_file, trials, results, EstimateConfig(), context)
         # the report in a folder of its own: a report folder that holds its inputs is refused
-        report_dir(
-            d / "results.parquet",
-            d / "report",
-            ReportConfig(),
-            "bench",
-            samples=d / "trials.parquet",
+        report, _ = timed(
+            report_dir, results, Path(tmp) / "report", ReportConfig(), context, samples=trials
         )
-        out["report"] = time.perf_counter() - start
-    return out
+    return {"synth": synth, "estimate": estimate, "report": report}
 
 
 def panel_data(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -82,11 +71,6 @@ def panel_data(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
 
 def density_vs_scatter(n_panels: int = 16) -> dict[str, tuple[float, int]]:
     """The full regression figure (4 x 4 panels of 600 000 samples) both ways."""
-    import matplotlib
-
-    from dsest.reports import style
-    from dsest.reports.figures_regression import DensityGrid, Panel, regression_figure
-
     rng = np.random.default_rng(0)
     data = [panel_data(rng) for _ in range(n_panels)]
     keys = [

@@ -23,6 +23,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 import tomllib
 from pathlib import Path
 
@@ -56,8 +57,6 @@ def shadow_tree(source: Path, dest: Path) -> None:
 
 def measure(args: list[str], pythonpath: str | None) -> tuple[float, float, int]:
     """Wall s, CPU s and peak RSS (bytes) of ``dsest args`` in a fresh process."""
-    import time
-
     env = dict(os.environ)
     if pythonpath is not None:
         env["PYTHONPATH"] = pythonpath

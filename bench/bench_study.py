@@ -40,11 +40,18 @@ import argparse
 import os
 import shutil
 import statistics
+import subprocess
 import tempfile
-import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
+
+from timing import DSEST, timed
+
+from dsest.jobs.context import JobContext
+
+#: The context of the bench's jobs: provenance says "bench", nothing reported.
+BENCH = JobContext("bench")
 
 
 def noop(x: int) -> int:
@@ -54,13 +61,14 @@ def noop(x: int) -> int:
 
 def warm(x: int) -> int:
     """Import what a study task imports (a running scheduler's workers have done it once)."""
-    import dsest.jobs.study  # noqa: F401
+    import dsest.jobs.study  # noqa: F401 - in the worker: the import is what this task does
 
     return x
 
 
 def make_study(root: Path, sessions: int, distinct: int) -> list[Path]:
     """``sessions`` session files under ``root`` (10 sessions per subject)."""
+    # Not at the top: the engines' workers (forkserver, dask) re-import this script.
     from dsest.ingest.synth import config as synth_config
     from dsest.ingest.synth.preset import hman, with_protocol
     from dsest.jobs.synth import synth_file
@@ -83,17 +91,11 @@ def make_study(root: Path, sessions: int, distinct: int) -> list[Path]:
                     },
                 )
             )
-            synth_file(cfg, path, f"bench_study session {i}")
+            synth_file(cfg, path, JobContext(f"bench_study session {i}"))
         else:
             shutil.copyfile(made[i % distinct], path)
         made.append(path)
     return made
-
-
-def timed(fn, *args, **kwargs) -> tuple[float, object]:
-    start = time.perf_counter()
-    value = fn(*args, **kwargs)
-    return time.perf_counter() - start, value
 
 
 def main() -> None:
@@ -115,7 +117,7 @@ def main() -> None:
         "MALLOC_TRIM_THRESHOLD_=65536 in the workers' environment",
     )
     args = parser.parse_args()
-
+    # Not at the top: the engines' workers (forkserver, dask) re-import this script.
     from dsest.jobs.estimate import EstimateConfig
 
     config = EstimateConfig()
@@ -129,6 +131,8 @@ def main() -> None:
 
 def sessions(args: argparse.Namespace, tmp: Path, config: Any) -> None:
     """The study of many session files on both engines (the first part of the bench)."""
+    # Not at the top: the engines' workers (forkserver, dask) re-import this script.
+    # distributed: the optional cluster extra
     from distributed import LocalCluster
 
     from dsest.engine import EngineSpec, open_engine
@@ -160,14 +164,14 @@ def sessions(args: argparse.Namespace, tmp: Path, config: Any) -> None:
             for name, spec in engines.items():
                 out = tmp / name.split()[0]
                 t, summary = timed(
-                    estimate_study, tmp / "study", out, config, "bench", spec, force=True
+                    estimate_study, tmp / "study", out, config, BENCH, spec, force=True
                 )
                 assert summary.estimated == len(files)
                 times[name].append(t)
                 # the share of the two workers' wall time spent inside the tasks
                 busy[name].append(summary.estimate_seconds / (2 * t))
         t_inline, _ = timed(
-            estimate_study, tmp / "study", tmp / "inline", config, "bench", EngineSpec(), force=True
+            estimate_study, tmp / "study", tmp / "inline", config, BENCH, EngineSpec(), force=True
         )
 
         print(f"\n{'engine':<18}{'median s':>10}{'files/s':>10}{'in tasks':>10}  (runs: s)")
@@ -198,7 +202,7 @@ def sessions(args: argparse.Namespace, tmp: Path, config: Any) -> None:
             )
 
         t_skip, summary = timed(
-            estimate_study, tmp / "study", tmp / "local", config, "bench", engines["local --jobs 2"]
+            estimate_study, tmp / "study", tmp / "local", config, BENCH, engines["local --jobs 2"]
         )
         assert summary.estimated == 0
         print(
@@ -209,7 +213,7 @@ def sessions(args: argparse.Namespace, tmp: Path, config: Any) -> None:
         extra.parent.mkdir(parents=True)
         shutil.copyfile(files[0], extra)
         t_one, summary = timed(
-            estimate_study, tmp / "study", tmp / "local", config, "bench", engines["local --jobs 2"]
+            estimate_study, tmp / "study", tmp / "local", config, BENCH, engines["local --jobs 2"]
         )
         assert summary.estimated == 1
         print(f"rerun with one new session: {t_one:.2f} s")
@@ -219,9 +223,8 @@ def sessions(args: argparse.Namespace, tmp: Path, config: Any) -> None:
 
 def big_file(args: argparse.Namespace, tmp: Path, config: Any) -> None:
     """One 160-trial paper-protocol file, whole and split, local and dask."""
-    import subprocess
-    import sys
-
+    # Not at the top: the engines' workers (forkserver, dask) re-import this script.
+    # distributed: the optional cluster extra
     import pyarrow.parquet as pq
     from distributed import LocalCluster
 
@@ -233,14 +236,13 @@ def big_file(args: argparse.Namespace, tmp: Path, config: Any) -> None:
     root = tmp / "big"
     trials = root / "study" / "session=1" / "trials.parquet"
     trials.parent.mkdir(parents=True)
-    dsest = str(Path(sys.executable).parent / "dsest")
     seconds, _ = timed(
-        subprocess.run, [dsest, "ingest", "synth", "-o", str(trials), "-q"], check=True
+        subprocess.run, [DSEST, "ingest", "synth", "-o", str(trials), "-q"], check=True
     )
     n = pq.read_metadata(trials).num_row_groups
     groups = trial_groups(trials, per_group) or []
     if args.dask_no_trim:  # the nanny's default environment but for the malloc setting
-        import dask
+        import dask  # the optional cluster extra
 
         environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ"))
         environ.pop("MALLOC_TRIM_THRESHOLD_", None)
@@ -278,7 +280,7 @@ def big_file(args: argparse.Namespace, tmp: Path, config: Any) -> None:
                         root / "study",
                         root / "out",
                         model_config,
-                        "bench",
+                        BENCH,
                         spec,
                         force=True,
                         trials_per_task=per_task,
@@ -307,7 +309,7 @@ def big_file(args: argparse.Namespace, tmp: Path, config: Any) -> None:
                     root / "study",
                     root / "inline",
                     config,
-                    "bench",
+                    BENCH,
                     EngineSpec(),
                     force=True,
                     trials_per_task=per_task,

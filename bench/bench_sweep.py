@@ -20,7 +20,7 @@ resumed, all in one run.
 from __future__ import annotations
 
 import argparse
-import shutil
+import logging
 import signal
 import statistics
 import subprocess
@@ -29,19 +29,18 @@ import tempfile
 import time
 from pathlib import Path
 
+from timing import DSEST, timed
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the checkout: tests.builders
+
 
 def noop(x: int) -> int:
     """The task of the overhead measurement: nothing to do."""
     return x
 
 
-def timed(fn, *args, **kwargs):
-    start = time.perf_counter()
-    value = fn(*args, **kwargs)
-    return time.perf_counter() - start, value
-
-
 def cost_model() -> None:
+    # Not at the top: the engines' workers (forkserver, dask) re-import this script.
     from dsest.ingest.synth import config as synth_config
     from dsest.jobs.estimate import EstimateConfig
     from dsest.jobs.sweep import estimated_seconds, evaluate, resolved_base
@@ -94,8 +93,8 @@ def cost_model() -> None:
 
 
 def overhead(n: int) -> None:
-    import logging
-
+    # Not at the top: the engines' workers (forkserver, dask) re-import this script.
+    # distributed: the optional cluster extra
     from distributed import LocalCluster
 
     from dsest.engine import EngineSpec, open_engine
@@ -121,28 +120,23 @@ def overhead(n: int) -> None:
 def grid_text(configs: int) -> str:
     friction = max(2, configs // 40)
     noise = -(-configs // friction)
-    return f"""
-[base]
-duration_s = 1.0
-sample_rate_hz = 100.0
-[base.protocol]
-axes = ["x"]
-k0 = [60.0]
-delays_s = [0.16]
-repeats = 1
+    # Not at the top: the engines' workers (forkserver, dask) re-import this script.
+    from tests.builders import sweep_grid
 
-[grid]
-"axis.x.coulomb1" = {[round(0.3 * i / (friction - 1), 6) for i in range(friction)]}
-"noise.force_sd" = {[round(0.01 * i, 4) for i in range(noise)]}
-"""
+    return sweep_grid(
+        f'"axis.x.coulomb1" = {[round(0.3 * i / (friction - 1), 6) for i in range(friction)]}\n'
+        f'"noise.force_sd" = {[round(0.01 * i, 4) for i in range(noise)]}',
+        duration_s=1.0,
+    )
 
 
 def kill_and_resume(configs: int, kill_at: int) -> None:
+    # Not at the top: the engines' workers (forkserver, dask) re-import this script.
     import polars as pl
 
+    from dsest.jobs.context import JobContext
     from dsest.jobs.sweep import PARTS, RESULTS, load_grid, sweep
 
-    dsest = shutil.which("dsest") or str(Path(sys.executable).parent / "dsest")
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         grid = root / "grid.toml"
@@ -155,7 +149,7 @@ def kill_and_resume(configs: int, kill_at: int) -> None:
         )
         start = time.perf_counter()
         proc = subprocess.Popen(
-            [dsest, "sweep", str(grid), "-o", str(out), "--jobs", "2", "--chunk", "4"],
+            [DSEST, "sweep", str(grid), "-o", str(out), "--jobs", "2", "--chunk", "4"],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             text=True,
@@ -177,17 +171,18 @@ def kill_and_resume(configs: int, kill_at: int) -> None:
         )
         t, rerun = timed(
             subprocess.run,
-            [dsest, "sweep", str(grid), "-o", str(out), "--jobs", "2"],
+            [DSEST, "sweep", str(grid), "-o", str(out), "--jobs", "2"],
             capture_output=True,
             text=True,
         )
         print(f"   rerun: exit {rerun.returncode} in {t:.1f} s: {rerun.stderr.splitlines()[-1]}")
-        t_ref, _ = timed(sweep, load_grid(grid), root / "reference", "bench", chunk=16)
+        t_ref, _ = timed(sweep, load_grid(grid), root / "reference", JobContext("bench"), chunk=16)
         same = pl.read_parquet(out / RESULTS).equals(pl.read_parquet(root / "reference" / RESULTS))
         print(f"   uninterrupted in-process sweep (inline): {t_ref:.1f} s; results equal: {same}")
 
 
 def plan_batches() -> None:
+    # Not at the top: the engines' workers (forkserver, dask) re-import this script.
     from dsest.ingest.synth import config as synth_config
     from dsest.jobs.estimate import EstimateConfig
     from dsest.jobs.plan import PlanSpec, PlanTask, fit_trials

@@ -32,40 +32,16 @@ import time
 from pathlib import Path
 
 import numpy as np
+from timing import DSEST
 
 from dsest.ingest.synth.channel import ConstantDelay
 from dsest.ingest.synth.plant import simulate
 from dsest.ingest.synth.preset import hman
 from dsest.ingest.synth.protocol import trial_specs
-from dsest.ingest.synth.simulator import realise
+from dsest.ingest.synth.simulator import dyad_params, realise
 
 
-def batch_params(config, specs):
-    """The DyadParams of ``specs`` exactly as the simulator builds them."""
-    from dsest.ingest.synth.plant import DyadParams
-
-    real = [realise(config, s) for s in specs]
-    axes = [config.axis[s.axis] for s in specs]
-    n = len(specs)
-
-    def arr(values):
-        return np.asarray(list(values), dtype=np.float64)
-
-    return DyadParams(
-        m1=arr(a.m1 for a in axes),
-        b1=arr(a.b1 for a in axes),
-        m2=arr(a.m2 for a in axes),
-        b2=arr(a.b2 for a in axes),
-        coulomb1=arr(r.coulomb1 for r in real),
-        coulomb2=arr(r.coulomb2 for r in real),
-        k=np.full(n, config.coupling.k),
-        kc=np.full(n, config.expert.kc),
-        amplitude=np.full(n, config.expert.amplitude_m),
-        omega=config.expert.omega_rad_s,
-        k0=arr(r.k0_true for r in real),
-    )
-
-
+# The baseline (a deliberate copy of the plant's scheme, timed against it and checked equal).
 def python_loop(m1, b1, m2, b2, fc1, fc2, k, kc, amp, omega, k0, delay, h, n_steps):
     """One trial, the same scheme in plain Python: a ring buffer of past positions."""
     lag = delay / h
@@ -129,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     specs = trial_specs(config)
     n_steps = config.n_samples
     h = config.step_s
-    params = batch_params(config, specs)
+    params = dyad_params(config, specs, [realise(config, s) for s in specs])
     delays = ConstantDelay(np.array([s.delay_s for s in specs])).plan()
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
 
@@ -160,11 +136,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"speed-up of the vectorised stepper: {loop / vec:.0f}x (target >= 10x)")
 
     if not args.skip_cli:
-        exe = Path(sys.executable).parent / "dsest"
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "trials.parquet"
             walls = []
-            cmd = [str(exe), "-q", "ingest", "synth", "-o", str(out)]
+            cmd = [DSEST, "-q", "ingest", "synth", "-o", str(out)]
             for _ in range(args.runs):
                 out.unlink(missing_ok=True)  # a new file each time (see the overwrite run)
                 t0 = time.perf_counter()

@@ -21,9 +21,7 @@
    method; checks that NWLS at 160 ms settles within 20 s of the step and stays
    within 10 % while naive stays biased; writes the tracking figure.
 
-The step trials are made here by calling the simulator's plant with a per-step
-k0 array (``dsest.ingest.synth.schedule.per_step``), because ``dsest ingest
-synth`` does not read schedules from its configuration yet.
+The step trials are ``dsest ingest synth --k0 60>120@30`` (the simulator's k0 schedules).
 
     python bench/bench_track.py [--repeats 3] [--loop-trials 8] [--out DIR]
 """
@@ -31,8 +29,6 @@ synth`` does not read schedules from its configuration yet.
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
 import statistics
 import subprocess
 import sys
@@ -41,21 +37,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
+from timing import DSEST, run_child
 
-READ = [
-    "trial_id",
-    "axis",
-    "delay_s",
-    "k0_nominal",
-    "repeat",
-    "t",
-    "x1",
-    "f1",
-    "x2_hat",
-    "x1_tilde",
-    "k0_true",
-]
+from dsest.jobs.track import REQUIRED
+
+#: The columns ``dsest track`` reads of a synth trials file (k0_true is there).
+READ = [*REQUIRED, "k0_true"]
 
 FLOOR = """
 import sys, pyarrow.parquet as pq
@@ -152,25 +139,8 @@ print(elapsed)
 """
 
 
-def timed(cmd: list[str]) -> tuple[float, float, str]:
-    """Wall time (s), peak RSS (MB, from wait4) and stdout of one child process."""
-    start = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE)
-    chunks = []
-    while True:
-        block = proc.stdout.read(1 << 16)
-        if not block:
-            break
-        chunks.append(block)
-    _, status, usage = os.wait4(proc.pid, 0)
-    elapsed = time.perf_counter() - start
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise SystemExit(f"failed: {' '.join(cmd)}")
-    return elapsed, usage.ru_maxrss / 1024.0, b"".join(chunks).decode()
-
-
 def speed(args, dsest: str, tmp: Path) -> None:
-    import polars as pl
+    import polars as pl  # not at the top: the parent's peak RSS is each child's floor (wait4)
 
     trials = tmp / "trials.parquet"
     t0 = time.perf_counter()
@@ -204,11 +174,11 @@ def speed(args, dsest: str, tmp: Path) -> None:
     rss: dict[str, list[float]] = {k: [] for k in cases}
     for _ in range(args.repeats):
         for name, cmd in cases.items():
-            seconds, mb, out = timed(cmd)
-            times[name].append(seconds)
-            rss[name].append(mb)
+            child = run_child(cmd)
+            times[name].append(child.seconds)
+            rss[name].append(child.peak_rss_mb)
             if "loop" in name:
-                compute[name].append(float(out.strip().splitlines()[-1]))
+                compute[name].append(float(child.stdout.strip().splitlines()[-1]))
     med = {k: statistics.median(v) for k, v in times.items()}
     plain = f"plain Python loop ({args.loop_trials} trials)"
     total = 160
@@ -263,94 +233,11 @@ def speed(args, dsest: str, tmp: Path) -> None:
     )
 
 
-def simulate_step_trials(schedule_text: str, repeats: int):
-    """The H-MAN preset's trials with a k0 schedule: the simulator's steps, k0 per step."""
-    from dsest.ingest.synth import sensors
-    from dsest.ingest.synth.channel import ConstantDelay
-    from dsest.ingest.synth.plant import DyadParams, simulate
-    from dsest.ingest.synth.preset import hman
-    from dsest.ingest.synth.protocol import SimTrialSpec, trial_streams
-    from dsest.ingest.synth.schedule import parse_schedule, per_step
-    from dsest.ingest.synth.simulator import SimulatedTrial, check_stability, realise
-    from dsest.jobs.synth import simulated_table
-
-    schedule = parse_schedule(schedule_text)
-    config = hman().effective()
-    tables = []
-    for axis in ("x", "y"):
-        for delay in (0.0, 0.08, 0.16, 0.32):
-            label = f"{axis}-k{schedule.id_label()}-d{int(delay * 1000):03d}"
-            specs = [
-                SimTrialSpec(f"{label}-r{r:02d}", axis, schedule.initial, delay, r)
-                for r in range(repeats)
-            ]
-            for k0 in schedule.values:
-                check_stability(config, [SimTrialSpec("check", axis, k0, delay, 0)])
-            realised = [realise(config, s) for s in specs]
-            scale = np.array([r.k0_true / schedule.initial for r in realised])
-            a = config.axis[axis]
-            n = len(specs)
-            n_out, sub = config.n_samples, config.substeps
-            params = DyadParams(
-                m1=np.full(n, a.m1),
-                b1=np.full(n, a.b1),
-                m2=np.full(n, a.m2),
-                b2=np.full(n, a.b2),
-                coulomb1=np.array([r.coulomb1 for r in realised]),
-                coulomb2=np.array([r.coulomb2 for r in realised]),
-                k=np.full(n, config.coupling.k),
-                kc=np.full(n, config.expert.kc),
-                amplitude=np.full(n, config.expert.amplitude_m),
-                omega=config.expert.omega_rad_s,
-                k0=per_step([schedule] * n, scale, config.step_s, n_out * sub),
-            )
-            channel = ConstantDelay(np.full(n, delay))
-            traj = simulate(
-                params,
-                channel.plan(),
-                config.step_s,
-                n_out * sub,
-                record_every=sub,
-                divergence_limit_m=1.0,
-            )
-            period = 1.0 / config.sample_rate_hz
-            t = np.arange(n_out) * period
-            drive = config.expert.amplitude_m * np.sin(config.expert.omega_rad_s * t)
-            noise = config.noise
-            for i, spec in enumerate(specs):
-                x1, x2 = traj.x1(i)[:n_out], traj.x2(i)[:n_out]
-                k0_t = schedule.at(t) * scale[i]
-                rng = trial_streams(config.seed, spec.trial_id).sensors
-                x1_m = sensors.position(x1, rng, noise.position_sd, noise.encoder_resolution_m)
-                x2_m = sensors.position(x2, rng, noise.position_sd, noise.encoder_resolution_m)
-                sim = SimulatedTrial(
-                    spec=spec,
-                    realised=realised[i],
-                    signals={
-                        "t": t,
-                        "x1": x1_m,
-                        "f1": sensors.force(config.expert.kc * (drive - x1), rng, noise.force_sd),
-                        "x2_hat": channel.transmit(i, x2_m, period),
-                        "x1_tilde": channel.round_trip(i, x1_m, period),
-                        "x2": x2_m,
-                        "f2": sensors.force(-k0_t * x2, rng, noise.force_sd),
-                    },
-                    k0_true=k0_t,
-                )
-                table = simulated_table(sim)
-                tables.append(
-                    table.append_column(
-                        "k0_schedule", pa.array([schedule.text] * table.num_rows, pa.string())
-                    )
-                )
-    return tables
-
-
 def step_scenario(args, dsest: str, tmp: Path, out_dir: Path) -> bool:
+    # Not at the top: the parent's peak RSS is each timed child's floor (wait4).
     import polars as pl
+    import pyarrow.parquet as pq
 
-    from dsest import provenance, tableio
-    from dsest.ingest import schema
     from dsest.reports.figures_tracking import (
         tracking_figure,
         tracking_metrics_table,
@@ -358,28 +245,20 @@ def step_scenario(args, dsest: str, tmp: Path, out_dir: Path) -> bool:
     )
 
     t0 = time.perf_counter()
-    tables = simulate_step_trials("60>120@30", args.step_repeats)
     trials = tmp / "step.parquet"
-    prov = provenance.build(
-        "trials",
-        [
-            provenance.step(
-                "bench step", "bench/bench_track.py", {"k0": "60>120@30", "preset": "h-man"}
-            )
-        ],
+    subprocess.run(
+        [dsest, "-q", "ingest", "synth", "--k0", "60>120@30", "--repeats", str(args.step_repeats)]
+        + ["-o", str(trials)],
+        check=True,
     )
-    with tableio.TableSink(
-        trials, schema.output_schema(tables[0].schema), provenance.encode(prov)
-    ) as sink:
-        for table in tables:
-            sink.write(table)
     print(
-        f"\nstep trials (H-MAN preset, k0 60>120@30): {len(tables)} trials "
+        f"\nstep trials (H-MAN preset, k0 60>120@30): "
+        f"{pq.ParquetFile(trials).metadata.num_row_groups} trials "
         f"({time.perf_counter() - t0:.1f} s)"
     )
     tracks = out_dir / "step_tracks.parquet"
-    elapsed, _, _ = timed([dsest, "track", str(trials), "-o", str(tracks), "-q"])
-    print(f"dsest track: {elapsed:.2f} s")
+    child = run_child([dsest, "track", str(trials), "-o", str(tracks), "-q"])
+    print(f"dsest track: {child.seconds:.2f} s")
     frame = pl.read_parquet(tracks)
     metrics = tracking_metrics_table(frame)
     metrics.write_csv(out_dir / "step_metrics.csv")
@@ -421,14 +300,13 @@ def main() -> None:
     parser.add_argument("--skip-speed", action="store_true")
     parser.add_argument("--skip-step", action="store_true")
     args = parser.parse_args()
-    dsest = shutil.which("dsest") or str(Path(sys.executable).parent / "dsest")
     args.out.mkdir(parents=True, exist_ok=True)
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
         if not args.skip_speed:
-            speed(args, dsest, Path(tmp))
+            speed(args, DSEST, Path(tmp))
         if not args.skip_step:
-            ok = step_scenario(args, dsest, Path(tmp), args.out)
+            ok = step_scenario(args, DSEST, Path(tmp), args.out)
     if not ok:
         raise SystemExit(1)
 

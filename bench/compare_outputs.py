@@ -20,17 +20,17 @@ commit again. Exit 0 when everything matches; the differing files are listed oth
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 import pyarrow.parquet as pq
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_run_network import ROOT, measure, shadow_tree  # noqa: E402 - the sibling script
+from bench_run_network import ROOT, measure, shadow_tree
 
 STAMP = re.compile(rb"\d{4}-\d{2}-\d{2}T\d{2}:\d{2}:\d{2}(?:\.\d+)?(?:\+00:00|Z)")
 #: A SHA-256 in a report names an input file, whose bytes hold its own timestamp.
@@ -100,9 +100,6 @@ RUN_AT = Path(tempfile.gettempdir()) / "dsest-compare-run"
 
 
 def run(protocol: str, out: Path, pythonpath: str | None) -> None:
-    import fcntl
-    import shutil
-
     shutil.rmtree(out, ignore_errors=True)
     # One comparison at a time on this machine may use the shared path.
     with open(f"{RUN_AT}.lock", "w") as lock:

@@ -33,35 +33,29 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from dsest.estimators.driver import Trial, estimate_trial  # noqa: E402
-from dsest.estimators.methods import METHODS, OFFSETS  # noqa: E402
-from dsest.ingest.synth.options import config_from_options  # noqa: E402
-from dsest.jobs.estimate import trial_from_table  # noqa: E402
-from dsest.jobs.synth import iter_synth_trials  # noqa: E402
-from tests.estimators.dyad import dyad  # noqa: E402
+from dsest.estimators.driver import estimate_trial
+from dsest.estimators.methods import METHODS, OFFSETS
+from dsest.ingest.synth.options import config_from_options
+from dsest.jobs.estimate import trial_from_table
+from dsest.jobs.synth import iter_synth_trials
+from tests.estimators.dyad import dyad_trial
 
 DELAYS = (0.0, 0.16)
 
 
 def exact_trials(delay: float, repeats: int, duration: float):
     for r in range(repeats):
-        s = dyad(
-            60.0, delay_s=delay, duration_s=duration, noise_m=1e-5, noise_n=0.05, seed=1000 + r
-        )
-        yield Trial(
-            trial_id=f"exact-{r}",
-            axis="x",
+        table = dyad_trial(
+            f"exact-{r}",
             delay_s=delay,
-            k0_nominal=60.0,
+            k0=60.0,
             repeat=r,
-            t=s["t"],
-            x1=s["x1"],
-            f1=s["f1"],
-            x2_hat=s["x2_hat"],
-            x1_tilde=s["x1_tilde"],
-            x2=s["x2"],
-            f2=s["f2"],
+            duration_s=duration,
+            noise_m=1e-5,
+            noise_n=0.05,
+            seed=1000 + r,
         )
+        yield trial_from_table(table, "<exact>")
 
 
 def hman_trials(delay: float, repeats: int, duration: float):

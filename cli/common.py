@@ -15,11 +15,62 @@ import traceback
 import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ParamSpec, TypeVar
 
 import click
 
+from dsest.errors import (
+    ConfigError,
+    DegenerateFitError,
+    DsestError,
+    InputError,
+    one_line,
+    os_problem,
+    user_path,
+)
+
+__all__ = [
+    "EXIT_BAD_INPUT",
+    "EXIT_ERROR",
+    "EXIT_OK",
+    "EXIT_USAGE",
+    "FC",
+    "FLOAT_WARNINGS",
+    "OneLineError",
+    "P",
+    "Settings",
+    "StderrProgress",
+    "click_error_line",
+    "command_line",
+    "default_text",
+    "dpi_option",
+    "echo_err",
+    "flag_for",
+    "float_warning_options",
+    "handle_errors",
+    "ignore_float_warnings",
+    "info",
+    "interrupted",
+    "jobs_option",
+    "line",
+    "on_interrupt",
+    "one_line_errors",
+    "output_dir_option",
+    "output_option",
+    "settings",
+    "silence_stderr",
+    "verbosity_options",
+    "warn",
+]
+
+
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_BAD_INPUT = 0, 1, 2, 3
+
+#: A command's function (or a click command) that a decorator of options gives back,
+#: with the options added to it.
+FC = TypeVar("FC", bound=Callable[..., Any])
+#: The parameters of a command's function (kept by :func:`handle_errors`).
+P = ParamSpec("P")
 
 
 @dataclass
@@ -62,25 +113,25 @@ def settings() -> Settings:
     return root.obj
 
 
-def _set_quiet(ctx, param, value):
+def _set_quiet(ctx: click.Context, param: click.Parameter, value: bool) -> bool:
     if value:
         settings().quiet = True
     return value
 
 
-def _set_verbose(ctx, param, value):
+def _set_verbose(ctx: click.Context, param: click.Parameter, value: int) -> int:
     if value:
         settings().verbose += value
     return value
 
 
-def _set_debug(ctx, param, value):
+def _set_debug(ctx: click.Context, param: click.Parameter, value: bool) -> bool:
     if value:
         settings().debug = True
     return value
 
 
-def verbosity_options(f: Callable) -> Callable:
+def verbosity_options(f: FC) -> FC:
     """Add ``-q``, ``-v`` and ``--debug`` to a command (also accepted before the command)."""
     f = click.option(
         "--debug",
@@ -111,7 +162,7 @@ def verbosity_options(f: Callable) -> Callable:
     return f
 
 
-def jobs_option(f: Callable) -> Callable:
+def jobs_option(f: FC) -> FC:
     """Add ``--jobs N`` (parallel workers; the output does not depend on N)."""
     return click.option(
         "--jobs",
@@ -123,7 +174,7 @@ def jobs_option(f: Callable) -> Callable:
     )(f)
 
 
-def output_option(f: Callable, required: bool = True) -> Callable:
+def output_option(f: FC, required: bool = True) -> FC:
     """Add ``-o/--output`` (a file path, or ``-`` for an Arrow IPC stream on stdout)."""
     return click.option(
         "-o",
@@ -132,6 +183,27 @@ def output_option(f: Callable, required: bool = True) -> Callable:
         metavar="PATH",
         help="Output Parquet file, or - for an Arrow IPC stream on stdout (never to a terminal).",
     )(f)
+
+
+def output_dir_option(text: str) -> Callable[[FC], FC]:
+    """``-o/--output DIR`` (required) with the help ``text``: a command's output folder."""
+    return click.option("-o", "--output", "output", required=True, metavar="DIR", help=text)
+
+
+def dpi_option(default: int, text: str) -> Callable[[FC], FC]:
+    """``--dpi`` (50 to 1200, by default ``default``) with the help ``text``."""
+    return click.option(
+        "--dpi", type=click.IntRange(50, 1200), default=default, show_default=True, help=text
+    )
+
+
+def default_text(value: float) -> str:
+    """A library default as an option's help states it (``[default: 1e-4]``): the shorter
+    of ``0.0001`` and ``1e-4``, the plain form when they are as long (``0.05``, ``5``)."""
+    plain = f"{value:g}"
+    mantissa, _, exponent = f"{value:e}".partition("e")
+    short = f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
+    return short if len(short) < len(plain) and float(short) == value else plain
 
 
 def command_line() -> str:
@@ -178,8 +250,6 @@ def line(text: str) -> str:
     """``text`` as the one line dsest writes on stderr: the paths as the user gave them
     (a hidden temporary shown as its destination, the resolved ``-o`` folder as typed),
     line breaks as spaces, control characters escaped (``\\x07``)."""
-    from dsest.errors import one_line, user_path
-
     return one_line(_as_given(user_path(text)))
 
 
@@ -247,14 +317,14 @@ class StderrProgress:
                 echo_err(f"{line(text)} ({now - self._start:.1f} s)")
 
 
-def handle_errors(f: Callable) -> Callable:
+def handle_errors(f: Callable[P, object]) -> Callable[P, None]:
     """Map dsest errors to exit codes: 3 bad input, 2 bad parameters, 1 anything else.
 
     One line on stderr, no traceback unless ``--debug``.
     """
 
     @functools.wraps(f)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
+    def wrapper(*args: P.args, **kwargs: P.kwargs) -> None:
         try:
             code = _run(f, args, kwargs)
         except KeyboardInterrupt:  # it came between _run's decision and here
@@ -273,10 +343,9 @@ def handle_errors(f: Callable) -> Callable:
     return wrapper
 
 
-def _run(f: Callable, args: Any, kwargs: Any) -> int:
+def _run(f: Callable[..., object], args: tuple[Any, ...], kwargs: dict[str, Any]) -> int:
     """Run a command body; the exit code it ends with (errors reported on stderr)."""
-    from dsest.errors import ConfigError, DegenerateFitError, DsestError, InputError
-    from dsest.publish import forget
+    from dsest.publish import forget  # dsest.publish: ~30 ms that dsest --help need not pay
 
     forget()
     try:
@@ -309,11 +378,9 @@ def _run(f: Callable, args: Any, kwargs: Any) -> int:
     except DsestError as exc:
         _report(exc, f"error: {exc}")
         return EXIT_ERROR
-    except Exception as exc:  # noqa: BLE001 - the last line of defence
+    except Exception as exc:  # the last line of defence
         if interrupted():  # the signal surfaced as another error (see on_interrupt)
             return EXIT_OK if _output_published() else _interrupted_exit()
-        from dsest.errors import os_problem
-
         # Permissions, a full disk, a name too long, a read-only file system: the user's
         # to fix (exit 2), said in words, with the path as the user knows it (an error
         # that names no path is about the output being written).
@@ -388,7 +455,7 @@ def _show_warning(
 
 def _output_published() -> bool:
     """Whether this command's ``-o`` output (file or folder) has been published in full."""
-    from dsest.publish import was_published
+    from dsest.publish import was_published  # dsest.publish: ~30 ms that dsest --help need not pay
 
     ctx = click.get_current_context(silent=True)
     output = ctx.params.get("output") if ctx is not None else None

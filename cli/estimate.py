@@ -2,23 +2,50 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from dsest.cli.common import (
+    FC,
     StderrProgress,
     command_line,
+    default_text,
     handle_errors,
     info,
     jobs_option,
     verbosity_options,
     warn,
 )
-from dsest.cli.study import output_option, study_options
-from dsest.estimators.defaults import DEFAULT_CI_LEVEL, DEFAULT_VELOCITY_WINDOW_S
+from dsest.cli.study import (
+    STUDY_PARAMETERS,
+    check_single_file,
+    is_study,
+    output_option,
+    run_study,
+    study_options,
+)
+from dsest.estimators.defaults import DEFAULT_CI_LEVEL, DEFAULT_EPS_M, DEFAULT_VELOCITY_WINDOW_S
 from dsest.estimators.methods import METHODS, MODELS, OFFSETS
+from dsest.estimators.models import DEFAULT_MODEL
+
+if TYPE_CHECKING:
+    from dsest.jobs.estimate import EstimateConfig
+
+__all__ = [
+    "MODEL_HELP",
+    "OFFSETS_HELP",
+    "ROBOT_HELP",
+    "eps_option",
+    "estimate",
+    "estimate_config",
+    "estimate_options",
+    "model_options",
+    "model_options_for",
+    "offsets_option",
+]
+
 
 OFFSETS_HELP = (
     "Where displacement and force are measured from. 'start' (the paper's "
@@ -29,7 +56,20 @@ OFFSETS_HELP = (
 )
 
 
-def offsets_option(f: Callable[..., Any]) -> Callable[..., Any]:
+def eps_option(f: FC) -> FC:
+    """Add ``--eps METRES`` (parameter ``eps_m``; None: the library's ε)."""
+    return click.option(
+        "--eps",
+        "eps_m",
+        type=float,
+        default=None,
+        metavar="METRES",
+        help="NWLS weight regularisation epsilon in metres "
+        f"[default: {default_text(DEFAULT_EPS_M)}].",
+    )(f)
+
+
+def offsets_option(f: FC) -> FC:
     """Add ``--offsets start|fit`` (parameter ``offsets``)."""
     return click.option(
         "--offsets",
@@ -58,12 +98,13 @@ ROBOT_HELP = (
 )
 
 
-def model_options_for(model_help: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+def model_options_for(model_help: str) -> Callable[[FC], FC]:
     """``--model k|kb`` (with ``model_help``), ``--velocity-window`` and ``--robot``
     (parameters ``model``, ``velocity_window_s``, ``robot``): what estimate, run and track
     share of the model."""
 
-    def add(f: Callable[..., Any]) -> Callable[..., Any]:
+    def add(f: FC) -> FC:
+        """Add the model options to the click command ``f``."""
         f = click.option("--robot", "robot", default=None, metavar="h-man|FILE", help=ROBOT_HELP)(f)
         f = click.option(
             "--velocity-window",
@@ -79,7 +120,7 @@ def model_options_for(model_help: str) -> Callable[[Callable[..., Any]], Callabl
             "--model",
             "model",
             type=click.Choice(MODELS),
-            default="k",
+            default=DEFAULT_MODEL.name,
             show_default=True,
             help=model_help,
         )(f)
@@ -91,10 +132,10 @@ def model_options_for(model_help: str) -> Callable[[Callable[..., Any]], Callabl
 model_options = model_options_for(MODEL_HELP)
 
 
-def estimate_options(f: Callable[..., Any]) -> Callable[..., Any]:
+def estimate_options(f: FC) -> FC:
     """The options of ``dsest estimate`` that ``dsest run`` shares: ``--methods``, ``--eps``,
     ``--offsets``, ``--ci``, ``--ci-level`` (parameters named as in EstimateConfig)."""
-    options: list[Callable[[Callable[..., Any]], Callable[..., Any]]] = [
+    options: list[Callable[[FC], FC]] = [
         click.option(
             "--methods",
             "methods",
@@ -102,14 +143,7 @@ def estimate_options(f: Callable[..., Any]) -> Callable[..., Any]:
             show_default=True,
             help="Comma-separated estimators to run: naive, ols, nwls.",
         ),
-        click.option(
-            "--eps",
-            "eps_m",
-            type=float,
-            default=None,
-            metavar="METRES",
-            help="NWLS weight regularisation epsilon in metres [default: 1e-4].",
-        ),
+        eps_option,
         offsets_option,
         click.option(
             "--ci",
@@ -137,31 +171,26 @@ def estimate_options(f: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def estimate_config(
-    methods: str,
-    eps_m: float | None,
-    offsets: str,
-    ci: str,
-    ci_level: float,
-    jobs: int,
-    *,
-    model: str = "k",
-    velocity_window_s: float | None = None,
-    robot: str | None = None,
-) -> Any:
-    """The EstimateConfig of the options of :func:`estimate_options` (and
-    :func:`model_options`)."""
+    options: Mapping[str, Any], jobs: int, model: str | None = None
+) -> EstimateConfig:
+    """The EstimateConfig of a command's options of :func:`estimate_options` and
+    :func:`model_options` (``options``: its parameters by name, as click passes them) and
+    ``--jobs``; ``model``, when given, in place of ``--model``'s value."""
+    # numpy, pyarrow: loaded when the command runs, not for --help
     from dsest.jobs.estimate import EstimateConfig, robot_dynamics, velocity_window
 
-    chosen = tuple(m.strip() for m in methods.split(",") if m.strip())
+    model = options["model"] if model is None else model
+    chosen = tuple(m.strip() for m in options["methods"].split(",") if m.strip())
+    eps_m, robot = options["eps_m"], options["robot"]
     extra: dict[str, Any] = {} if eps_m is None else {"eps_m": eps_m}
-    extra["velocity_window_s"] = velocity_window(model, velocity_window_s)
+    extra["velocity_window_s"] = velocity_window(model, options["velocity_window_s"])
     if robot is not None:
         extra["robot"] = robot_dynamics(robot)
     return EstimateConfig(
         methods=chosen,
         jobs=jobs,
-        offsets=offsets,
-        ci_level=None if ci == "none" else ci_level,
+        offsets=options["offsets"],
+        ci_level=None if options["ci"] == "none" else options["ci_level"],
         model=model,
         **extra,
     )
@@ -176,20 +205,7 @@ def estimate_config(
 @study_options
 @verbosity_options
 @handle_errors
-def estimate(
-    trials: str,
-    output: str,
-    methods: str,
-    eps_m: float | None,
-    offsets: str,
-    ci: str,
-    ci_level: float,
-    model: str,
-    velocity_window_s: float | None,
-    robot: str | None,
-    jobs: int,
-    **study: Any,
-) -> None:
+def estimate(trials: str, output: str, jobs: int, **options: Any) -> None:
     """Estimate the novice's stiffness in every trial of TRIALS.
 
     TRIALS is a trials file (Parquet, Arrow IPC file or stream; '-' for stdin),
@@ -267,26 +283,15 @@ def estimate(
     A trial whose fit is degenerate (no displacement) gets a null k_hat and a
     warning; the others go on. Bad input exits 3 and writes nothing.
     """
-    config = estimate_config(
-        methods,
-        eps_m,
-        offsets,
-        ci,
-        ci_level,
-        jobs,
-        model=model,
-        velocity_window_s=velocity_window_s,
-        robot=robot,
-    )
-    from dsest.cli.study import check_single_file, is_study, run_study
-
+    config = estimate_config(options, jobs)
+    study = {k: options[k] for k in STUDY_PARAMETERS}
     if is_study(trials):
         run_study("estimate", trials, output, config, jobs, study)
         return
     check_single_file(study)
-    from dsest.jobs.estimate import estimate_file
+    from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
+    from dsest.jobs.estimate import estimate_file  # numpy, pyarrow: not for --help
 
-    count = estimate_file(
-        trials, output, config, command_line(), progress=StderrProgress("estimate"), warn=warn
-    )
+    context = JobContext(command_line(), progress=StderrProgress("estimate"), warn=warn)
+    count = estimate_file(trials, output, config, context)
     info(f"estimate: {count} trials x {len(config.methods)} methods -> {output}", level=1)

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import json
+
 import click
 
 from dsest.cli.common import handle_errors, settings, verbosity_options
+from dsest.errors import InputError
+
+__all__ = ["info"]
 
 
 @click.command()
@@ -55,13 +60,14 @@ def info(files: tuple[str, ...], as_json: bool) -> None:
     """
     if sum(1 for f in files if f == "-") > 1:
         raise click.BadParameter("'-' (stdin) can be given only once", param_hint="FILE")
-    import json
-
-    from dsest.dataset import is_dataset
-    from dsest.errors import InputError
-    from dsest.jobs.info import describe, format_text, to_json
-    from dsest.jobs.info_dataset import dataset_json, describe_dataset, format_dataset_text
-    from dsest.tableio import open_source
+    from dsest.dataset import is_dataset  # numpy, pyarrow: not for --help
+    from dsest.jobs.info import describe, format_text, to_json  # numpy, pyarrow: not for --help
+    from dsest.jobs.info_dataset import (  # numpy, pyarrow: not for --help
+        dataset_json,
+        describe_dataset,
+        format_dataset_text,
+    )
+    from dsest.tableio import open_source  # numpy, pyarrow: not for --help
 
     described = []
     datasets = []

@@ -7,6 +7,9 @@ import click
 from dsest.cli.common import verbosity_options
 from dsest.cli.lazy import LazyGroup
 
+__all__ = ["SOURCES", "ingest"]
+
+
 SOURCES = {
     "synth": (
         "dsest.cli.ingest_synth",

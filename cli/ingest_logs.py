@@ -20,7 +20,12 @@ from dsest.cli.common import (
     verbosity_options,
     warn,
 )
+from dsest.errors import ConfigError
 from dsest.ingest.defaults import DEFAULT_MAX_DELAY_S, DEFAULT_MAX_GAP_S
+from dsest.units import parse_delay
+
+__all__ = ["csv_command", "log_options", "mat_command", "mcap_command", "rosbag_command"]
+
 
 _FORMAT_NOTES = {
     "csv": "CSV logs (H-MAN MATLAB/.NET loggers, HEBI exports), read with polars.",
@@ -78,9 +83,6 @@ def _delay(ctx: click.Context, param: click.Parameter, value: str | None) -> flo
     """``--delay``: seconds, ms (``80ms``) or ``auto``, read by dsest.units as every delay."""
     if value is None or value.strip().lower() == "auto":
         return None if value is None else "auto"
-    from dsest.errors import ConfigError
-    from dsest.units import parse_delay
-
     try:
         return parse_delay(value, param.name or "delay_s", auto=True)
     except ConfigError as exc:
@@ -89,9 +91,6 @@ def _delay(ctx: click.Context, param: click.Parameter, value: str | None) -> flo
 
 def _max_delay(ctx: click.Context, param: click.Parameter, value: str) -> float:
     """``--max-delay``: seconds or ms, as every delay."""
-    from dsest.errors import ConfigError
-    from dsest.units import parse_delay
-
     try:
         return parse_delay(str(value), param.name or "max_delay_s")
     except ConfigError as exc:
@@ -213,8 +212,11 @@ def _make(fmt: str) -> click.Command:
         jobs: int,
         output: str,
     ) -> None:
-        from dsest.ingest.manifest import TrialDefaults
-        from dsest.jobs.ingest_logs import IngestConfig, ingest_files
+        from dsest.ingest.manifest import TrialDefaults  # numpy, pyarrow: not for --help
+        from dsest.jobs.ingest_logs import (  # numpy, pyarrow: not for --help
+            IngestConfig,
+            ingest_files,
+        )
 
         config = IngestConfig(
             default_format=fmt,
@@ -226,17 +228,18 @@ def _make(fmt: str) -> click.Command:
             drift=drift,
         )
         defaults = TrialDefaults(axis=axis, delay_s=delay_s, k0_nominal=k0, repeat=repeat)
+        from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
+
+        context = JobContext(command_line(), progress=StderrProgress(f"ingest {fmt}"), warn=warn)
         ingest_files(
             mapping,
             output,
             config,
-            command_line(),
+            context,
             files=files,
             manifest=manifest,
             defaults=defaults,
             trial_id=trial_id,
-            progress=StderrProgress(f"ingest {fmt}"),
-            warn=warn,
         )
 
     command.__doc__ = _HELP.format(fmt=fmt, name=_NAME[fmt], note=_FORMAT_NOTES[fmt], ext=_EXT[fmt])

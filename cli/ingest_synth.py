@@ -12,6 +12,7 @@ from typing import Any
 import click
 
 from dsest.cli.common import (
+    FC,
     StderrProgress,
     command_line,
     handle_errors,
@@ -20,14 +21,17 @@ from dsest.cli.common import (
     output_option,
     verbosity_options,
 )
+from dsest.provenance import input_record
+
+__all__ = ["config_inputs", "emit_logs_options", "synth", "synth_options"]
 
 
-def synth_options(f: Callable[..., Any]) -> Callable[..., Any]:
+def synth_options(f: FC) -> FC:
     """Add every simulator option: ``--protocol --config --axes --k0 --delays --repeats --duration
     --rate --seed --ideal/--no-ideal --set``, with the parameter names of
     :data:`dsest.ingest.synth.options.OPTION_NAMES`; read them back with its
     :func:`~dsest.ingest.synth.options.config_from_options`."""
-    decorators = [
+    decorators: list[Callable[[FC], FC]] = [
         click.option(
             "--protocol",
             "protocol",
@@ -81,22 +85,33 @@ def synth_options(f: Callable[..., Any]) -> Callable[..., Any]:
     return f
 
 
+def config_inputs(config: str | None) -> list[dict[str, str]]:
+    """The provenance of ``--config FILE`` as a step's ``inputs``: its record (none without one)."""
+    return [input_record(config)] if config else []
+
+
+def emit_logs_options(f: FC) -> FC:
+    """Add ``--emit-logs DIR`` and ``--log-format`` (parameters ``emit_logs``, ``log_format``):
+    the simulated trials also as hardware-style logs."""
+    f = click.option(
+        "--log-format",
+        type=click.Choice(["csv", "mcap", "mat"]),
+        default="csv",
+        show_default=True,
+        help="Format of the --emit-logs files.",
+    )(f)
+    return click.option(
+        "--emit-logs",
+        "emit_logs",
+        metavar="DIR",
+        help="Also write per-trial hardware-style logs (and a manifest) into DIR.",
+    )(f)
+
+
 @click.command()
 @output_option
 @synth_options
-@click.option(
-    "--emit-logs",
-    "emit_logs",
-    metavar="DIR",
-    help="Also write per-trial hardware-style logs (and a manifest) into DIR.",
-)
-@click.option(
-    "--log-format",
-    type=click.Choice(["csv", "mcap", "mat"]),
-    default="csv",
-    show_default=True,
-    help="Format of the --emit-logs files.",
-)
+@emit_logs_options
 @jobs_option
 @verbosity_options
 @handle_errors
@@ -127,21 +142,17 @@ def synth(output: str, emit_logs: str | None, log_format: str, jobs: int, **opti
     delay and what to change; invalid parameters exit 2 naming the key.
     Nothing is written in either case.
     """
-    # (imported here: the simulator's modules load numpy, which --help need not pay)
-    from dsest.ingest.synth.options import config_from_options
-    from dsest.jobs.synth import synth_file
+    from dsest.ingest.synth.options import config_from_options  # numpy, pyarrow: not for --help
+    from dsest.jobs.synth import synth_file  # numpy, pyarrow: not for --help
 
     config = config_from_options(**options)
-    inputs = []
-    if options.get("config"):
-        from dsest.provenance import input_record
+    inputs = config_inputs(options.get("config"))
+    from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
 
-        inputs.append(input_record(options["config"]))
     n = synth_file(
         config,
         output,
-        command_line(),
-        progress=StderrProgress("synth"),
+        JobContext(command_line(), progress=StderrProgress("synth")),
         jobs=jobs,
         inputs=inputs,
         logs_dir=emit_logs,

@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import sys
+from collections.abc import Sequence
+from typing import Any
 
 import click
+
+__all__ = ["LazyGroup"]
 
 
 class LazyGroup(click.Group):
@@ -16,14 +21,20 @@ class LazyGroup(click.Group):
     not listed.
     """
 
-    def __init__(self, *args, lazy: dict[str, tuple[str, str, str]] | None = None, **kwargs):
+    def __init__(
+        self, *args: Any, lazy: dict[str, tuple[str, str, str]] | None = None, **kwargs: Any
+    ) -> None:
         super().__init__(*args, **kwargs)
         self.lazy = dict(lazy or {})
 
-    def main(self, args=None, prog_name=None, *rest, **kwargs):
+    def main(
+        self,
+        args: Sequence[str] | None = None,
+        prog_name: str | None = None,
+        *rest: Any,
+        **kwargs: Any,
+    ) -> Any:
         """Run the group, remembering the arguments for provenance (``command_line``)."""
-        import sys
-
         self.invoked_args = list(sys.argv[1:] if args is None else args)
         return super().main(args, prog_name, *rest, **kwargs)
 
@@ -46,6 +57,8 @@ class LazyGroup(click.Group):
             return None
         module, attr, _ = self.lazy[cmd_name]
         command = getattr(importlib.import_module(module), attr)
+        if not isinstance(command, click.Command):
+            raise TypeError(f"{module}.{attr} is not a click command")
         self.add_command(command, cmd_name)
         return command
 

@@ -10,8 +10,19 @@ from typing import Any
 
 import click
 
-from dsest.cli.common import one_line_errors, verbosity_options
+from dsest.cli.common import (
+    Settings,
+    echo_err,
+    float_warning_options,
+    interrupted,
+    on_interrupt,
+    one_line_errors,
+    verbosity_options,
+)
 from dsest.cli.lazy import LazyGroup
+
+__all__ = ["COMMANDS", "DsestGroup", "cli", "install_signal_handlers", "main", "quiet_workers"]
+
 
 COMMANDS = {
     "ingest": (
@@ -97,8 +108,6 @@ def install_signal_handlers() -> None:
     fails instead of killing the process. On stderr (``dsest … 2>&1 | head -1``) the work
     goes on without messages (:func:`dsest.cli.common.echo_err`); on stdout (``-o -``)
     the command ends quietly, its output unwritten."""
-    from dsest.cli.common import on_interrupt
-
     signal.signal(signal.SIGINT, on_interrupt)
     signal.signal(signal.SIGTERM, on_interrupt)
     try:
@@ -111,8 +120,6 @@ def quiet_workers() -> None:
     """Worker processes (local pools, spawned ingest workers) inherit the filter of numpy's
     floating-point warnings through ``PYTHONWARNINGS``: nothing of theirs reaches stderr
     either."""
-    from dsest.cli.common import float_warning_options
-
     if "--debug" in sys.argv[1:]:
         return
     entries = [e for e in os.environ.get("PYTHONWARNINGS", "").split(",") if e]
@@ -121,8 +128,6 @@ def quiet_workers() -> None:
 
 def main() -> None:
     """Console-script entry point."""
-    from dsest.cli.common import Settings, echo_err, interrupted
-
     install_signal_handlers()
     quiet_workers()
     code = 0

@@ -10,21 +10,20 @@ import click
 from dsest.cli.common import (
     StderrProgress,
     command_line,
+    dpi_option,
     handle_errors,
     info,
     jobs_option,
+    output_dir_option,
     verbosity_options,
     warn,
 )
-from dsest.cli.study import engine_spec, study_options
+from dsest.cli.ingest_synth import config_inputs
+from dsest.cli.study import engine_options, engine_spec
+from dsest.errors import ConfigError
+from dsest.units import parse_delays, parse_durations
 
-
-def engine_options(f: Callable) -> Callable:
-    """``--scheduler`` and the SLURM options (a plan is not incremental: no ``--force``)."""
-    f = study_options(f)
-    params = getattr(f, "__click_params__", [])
-    params[:] = [p for p in params if p.name != "force"]
-    return f
+__all__ = ["parse_counts", "plan"]
 
 
 def parse_counts(
@@ -36,8 +35,6 @@ def parse_counts(
     largest before any list is made (the plan's size guard: ``2..1000000000`` is refused
     there, not after a billion integers).
     """
-    from dsest.errors import ConfigError
-
     spans: list[range] = []
     for item in (i.strip() for i in text.split(",") if i.strip()):
         low, sep, high = item.partition("..")
@@ -152,22 +149,10 @@ def parse_counts(
 )
 @click.option("--seed", type=int, metavar="N", help="Seed of every random draw.")
 @click.option("--rate", type=float, metavar="HZ", help="Output sample rate in Hz.")
-@click.option(
-    "-o",
-    "--output",
-    required=True,
-    metavar="DIR",
-    help="Plan folder: power.csv, power.md, power.png, estimates.parquet.",
-)
-@click.option(
-    "--dpi",
-    type=click.IntRange(50, 1200),
-    default=200,
-    show_default=True,
-    help="Resolution of the figure.",
-)
+@output_dir_option("Plan folder: power.csv, power.md, power.png, estimates.parquet.")
+@dpi_option(200, "Resolution of the figure.")
 @jobs_option
-@engine_options
+@engine_options(None)  # a plan is not incremental: no --force
 @verbosity_options
 @handle_errors
 def plan(
@@ -206,16 +191,13 @@ def plan(
       dsest plan --from 60 --to 63 --delay 320ms --duration 10,20,40 --repeats 5 \\
                  --rate 200 -o length/
     """
-    from dsest.ingest.synth.options import config_from_options
-    from dsest.jobs.plan import PlanSpec, answer, check_size
-    from dsest.jobs.plan import plan as run
-    from dsest.units import parse_delays, parse_durations
+    from dsest.ingest.synth.options import config_from_options  # numpy, pyarrow: not for --help
+    from dsest.jobs.plan import PlanSpec, answer, check_size  # numpy, polars, scipy: not for --help
+    from dsest.jobs.plan import plan as run  # numpy, polars, scipy: not for --help
 
     base = config_from_options(config=config, set_values=set_values, seed=seed, rate=rate)
     delay = parse_delays(delay_s, "delay_s")
     if len(delay) != 1:
-        from dsest.errors import ConfigError
-
         raise ConfigError(f"one delay, got {delay_s!r}", key="delay_s")
     lengths = () if durations_s is None else tuple(parse_durations(durations_s, "durations_s"))
     engine = engine_spec(jobs, study)
@@ -245,21 +227,11 @@ def plan(
     )
     for d in spec.lengths:  # every simulator key checked before any work
         spec.protocol_config(d)
-    inputs = []
-    if config:
-        from dsest.provenance import input_record
+    inputs = config_inputs(config)
+    from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
 
-        inputs.append(input_record(config))
-    outcome = run(
-        spec,
-        output,
-        command_line(),
-        engine,
-        dpi=dpi,
-        inputs=inputs,
-        progress=StderrProgress("plan"),
-        warn=warn,
-    )
+    context = JobContext(command_line(), progress=StderrProgress("plan"), warn=warn)
+    outcome = run(spec, output, context, engine, dpi=dpi, inputs=inputs)
     for duration in outcome.points:
         info(f"plan: {answer(spec, outcome, duration)}")
     info(

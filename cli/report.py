@@ -2,20 +2,31 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
+
 import click
 
 from dsest.cli.common import (
+    FC,
     StderrProgress,
     command_line,
+    dpi_option,
     handle_errors,
     info,
     jobs_option,
+    output_dir_option,
     verbosity_options,
     warn,
 )
 
+if TYPE_CHECKING:
+    from dsest.jobs.report import ReportConfig, ReportOutcome
 
-def report_options(f):
+__all__ = ["print_outcome", "report", "report_config", "report_options"]
+
+
+def report_options(f: FC) -> FC:
     """The options shared by ``dsest report`` and ``dsest run`` (test, alpha, marks, figures)."""
     f = click.option(
         "--observer",
@@ -34,13 +45,7 @@ def report_options(f):
         help="Give every panel its own vertical scale (default: shared along "
         "each row of panels that compare the same quantity).",
     )(f)
-    f = click.option(
-        "--dpi",
-        type=click.IntRange(50, 1200),
-        default=300,
-        show_default=True,
-        help="Resolution of the PNG figures.",
-    )(f)
+    f = dpi_option(300, "Resolution of the PNG figures.")(f)
     f = click.option(
         "--vector",
         type=click.Choice(["pdf", "svg"]),
@@ -77,7 +82,25 @@ def report_options(f):
     return f
 
 
-def print_outcome(outcome) -> None:
+def report_config(options: Mapping[str, Any], jobs: int) -> ReportConfig:
+    """The ReportConfig of a command's options of :func:`report_options` (``options``: its
+    parameters by name, as click passes them; ``by`` if it has ``--by``) and ``--jobs``."""
+    from dsest.jobs.report import ReportConfig  # numpy, polars, scipy: not for --help
+
+    return ReportConfig(
+        test=options["test"],
+        alpha=options["alpha"],
+        vector=options["vector"],
+        dpi=options["dpi"],
+        jobs=jobs,
+        p_adjust=options["p_adjust"],
+        free_y=options["free_y"],
+        observer=options["observer"],
+        by=tuple(options.get("by", ())),
+    )
+
+
+def print_outcome(outcome: ReportOutcome) -> None:
     """One line on stderr saying where the report is, its trial count(s) and its notes."""
     notes = len(outcome.notes)
     extra = f"; {notes} note(s), see summary.md" if notes else ""
@@ -119,13 +142,7 @@ def print_outcome(outcome) -> None:
     "(repeatable: per combination) in DIR/KEY=VALUE/, and the groups compared "
     "on the top page (groups.csv). Default: every partition pooled.",
 )
-@click.option(
-    "-o",
-    "--output",
-    required=True,
-    metavar="DIR",
-    help="Report folder (created if needed; the report's files in it are replaced).",
-)
+@output_dir_option("Report folder (created if needed; the report's files in it are replaced).")
 @report_options
 @jobs_option
 @verbosity_options
@@ -135,15 +152,8 @@ def report(
     samples: str | None,
     tracks: str | None,
     output: str,
-    test: str,
-    alpha: float,
-    p_adjust: str,
-    vector: str,
-    dpi: int,
-    free_y: bool,
-    observer: str | None,
-    by: tuple[str, ...],
     jobs: int,
+    **options: Any,
 ) -> None:
     """Figures, Wilcoxon statistics and an HTML page from results.
 
@@ -198,27 +208,11 @@ def report(
       dsest report results/ --samples study/ --by subject -o by_subject/
       dsest report 'results/site=A/**/*.parquet' --by subject --by session -o site_A/
     """
-    from dsest.jobs.report import ReportConfig, report_dir
+    from dsest.jobs.report import report_dir  # numpy, polars, scipy: not for --help
 
-    config = ReportConfig(
-        test=test,
-        alpha=alpha,
-        vector=vector,
-        dpi=dpi,
-        jobs=jobs,
-        p_adjust=p_adjust,
-        free_y=free_y,
-        observer=observer,
-        by=tuple(by),
-    )
-    outcome = report_dir(
-        results,
-        output,
-        config,
-        command_line(),
-        samples=samples,
-        tracks=tracks,
-        progress=StderrProgress("report"),
-        warn=warn,
-    )
+    config = report_config(options, jobs)
+    from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
+
+    context = JobContext(command_line(), progress=StderrProgress("report"), warn=warn)
+    outcome = report_dir(results, output, config, context, samples=samples, tracks=tracks)
     print_outcome(outcome)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import click
+from click.core import ParameterSource
 
 from dsest.cli.common import (
     StderrProgress,
@@ -12,66 +13,31 @@ from dsest.cli.common import (
     handle_errors,
     info,
     jobs_option,
+    output_dir_option,
     verbosity_options,
     warn,
 )
 from dsest.cli.estimate import estimate_config, estimate_options, model_options
-from dsest.cli.ingest_synth import synth_options
-from dsest.cli.report import print_outcome, report_options
+from dsest.cli.ingest_synth import config_inputs, emit_logs_options, synth_options
+from dsest.cli.report import print_outcome, report_config, report_options
+
+__all__ = ["run"]
 
 
 @click.command()
-@click.option(
-    "-o",
-    "--output",
-    "output",
-    required=True,
-    metavar="DIR",
-    help="Folder for trials.parquet, results.parquet and the report (created if "
-    "needed; these files in it are replaced, others kept).",
+@output_dir_option(
+    "Folder for trials.parquet, results.parquet and the report (created if "
+    "needed; these files in it are replaced, others kept)."
 )
 @synth_options
-@click.option(
-    "--emit-logs",
-    "emit_logs",
-    metavar="DIR",
-    help="Also write per-trial hardware-style logs (and a manifest) into DIR.",
-)
-@click.option(
-    "--log-format",
-    type=click.Choice(["csv", "mcap", "mat"]),
-    default="csv",
-    show_default=True,
-    help="Format of the --emit-logs files.",
-)
+@emit_logs_options
 @estimate_options
 @model_options
 @report_options
 @jobs_option
 @verbosity_options
 @handle_errors
-def run(
-    output: str,
-    emit_logs: str | None,
-    log_format: str,
-    methods: str,
-    eps_m: float | None,
-    offsets: str,
-    ci: str,
-    ci_level: float,
-    model: str,
-    velocity_window_s: float | None,
-    robot: str | None,
-    test: str,
-    alpha: float,
-    p_adjust: str,
-    vector: str,
-    dpi: int,
-    free_y: bool,
-    observer: str | None,
-    jobs: int,
-    **options: Any,
-) -> None:
+def run(output: str, emit_logs: str | None, log_format: str, jobs: int, **options: Any) -> None:
     """Simulate, estimate and report in one go (the paper's protocol by default).
 
     The same as
@@ -114,51 +80,31 @@ def run(
       dsest run --axes y --delays 0,320ms --repeats 5 -o quick/
       dsest run --config lab.toml --seed 3 --test signed-rank -o out/
     """
-    from click.core import ParameterSource
-
-    from dsest.ingest.synth.options import OPTION_NAMES, config_from_options
-    from dsest.jobs.report import ReportConfig
-    from dsest.jobs.run import run_dir, run_model, with_simulated_robots
+    from dsest.ingest.synth.options import (  # numpy, pyarrow: not for --help
+        OPTION_NAMES,
+        config_from_options,
+    )
+    from dsest.jobs.run import (  # numpy, polars, scipy: not for --help
+        run_dir,
+        run_model,
+        with_simulated_robots,
+    )
 
     synth = {k: v for k, v in options.items() if k in OPTION_NAMES}
     config = config_from_options(**synth)
     given = click.get_current_context().get_parameter_source("model") is not ParameterSource.DEFAULT
-    model = run_model(config, model if given else None)
-    estimate_cfg = estimate_config(
-        methods,
-        eps_m,
-        offsets,
-        ci,
-        ci_level,
-        jobs,
-        model=model,
-        velocity_window_s=velocity_window_s,
-        robot=robot,
-    )
-    estimate_cfg = with_simulated_robots(config, estimate_cfg)
-    report_config = ReportConfig(
-        test=test,
-        alpha=alpha,
-        vector=vector,
-        dpi=dpi,
-        jobs=jobs,
-        p_adjust=p_adjust,
-        free_y=free_y,
-        observer=observer,
-    )
-    inputs = []
-    if synth.get("config"):
-        from dsest.provenance import input_record
+    model = run_model(config, options["model"] if given else None)
+    estimate_cfg = with_simulated_robots(config, estimate_config(options, jobs, model=model))
+    report_cfg = report_config(options, jobs)
+    inputs = config_inputs(synth.get("config"))
+    from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
 
-        inputs.append(input_record(synth["config"]))
     outcome = run_dir(
         config,
         output,
-        command_line(),
+        JobContext(command_line(), warn=warn, stage_progress=StderrProgress),
         estimate_cfg,
-        report_config,
-        progress=StderrProgress,
-        warn=warn,
+        report_cfg,
         synth_inputs=inputs,
         logs_dir=emit_logs,
         log_format=log_format,

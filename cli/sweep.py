@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import click
@@ -10,35 +9,28 @@ import click
 from dsest.cli.common import (
     StderrProgress,
     command_line,
+    dpi_option,
     handle_errors,
     info,
     jobs_option,
+    output_dir_option,
     verbosity_options,
     warn,
 )
-from dsest.cli.study import engine_spec, study_options
+from dsest.cli.study import engine_options, engine_spec
+from dsest.provenance import input_record
+
+__all__ = ["FORCE_HELP", "sweep"]
+
 
 FORCE_HELP = "Compute every configuration again, even those whose results are in the sweep folder."
 
 
-def engine_options(f: Callable) -> Callable:
-    """``--scheduler``, the SLURM options and ``--force`` (said of configurations)."""
-    f = study_options(f)
-    for param in getattr(f, "__click_params__", []):
-        if param.name == "force":
-            param.help = FORCE_HELP
-    return f
-
-
 @click.command()
 @click.argument("grid", metavar="GRID.toml")
-@click.option(
-    "-o",
-    "--output",
-    required=True,
-    metavar="DIR",
-    help="Sweep folder: parts/ (kept between runs), results.parquet, summary.csv, "
-    "summary.md and a figure per swept key.",
+@output_dir_option(
+    "Sweep folder: parts/ (kept between runs), results.parquet, summary.csv, "
+    "summary.md and a figure per swept key."
 )
 @click.option(
     "--chunk",
@@ -48,15 +40,9 @@ def engine_options(f: Callable) -> Callable:
     metavar="N",
     help="Configurations per engine task and per part [default: about 1 s of work per task].",
 )
-@click.option(
-    "--dpi",
-    type=click.IntRange(50, 1200),
-    default=200,
-    show_default=True,
-    help="Resolution of the figures.",
-)
+@dpi_option(200, "Resolution of the figures.")
 @jobs_option
-@engine_options
+@engine_options(FORCE_HELP)
 @verbosity_options
 @handle_errors
 def sweep(grid: str, output: str, chunk: int | None, dpi: int, jobs: int, **study: Any) -> None:
@@ -81,23 +67,22 @@ def sweep(grid: str, output: str, chunk: int | None, dpi: int, jobs: int, **stud
       dsest sweep grid.toml -o sweep/ --jobs 2
       dsest sweep grid.toml -o sweep/ --scheduler dask://scheduler.example.org:8786
     """
-    from dsest.jobs.sweep import load_grid
-    from dsest.jobs.sweep import sweep as run
-    from dsest.provenance import input_record
+    from dsest.jobs.sweep import load_grid  # numpy, pyarrow, polars: not for --help
+    from dsest.jobs.sweep import sweep as run  # numpy, pyarrow, polars: not for --help
 
     spec = load_grid(grid)
     engine = engine_spec(jobs, study)
+    from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
+
     summary = run(
         spec,
         output,
-        command_line(),
+        JobContext(command_line(), progress=StderrProgress("sweep"), warn=warn),
         engine,
         chunk=chunk,
         force=bool(study.get("force")),
         dpi=dpi,
         grid_record=input_record(grid),
-        progress=StderrProgress("sweep"),
-        warn=warn,
     )
     tasks = f" in {summary.tasks} tasks of up to {summary.chunk}" if summary.tasks else ""
     info(

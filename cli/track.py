@@ -9,21 +9,25 @@ import click
 from dsest.cli.common import (
     StderrProgress,
     command_line,
+    default_text,
     handle_errors,
     jobs_option,
     output_option,
     verbosity_options,
     warn,
 )
-from dsest.cli.estimate import model_options_for, offsets_option
-from dsest.cli.study import study_options
+from dsest.cli.estimate import eps_option, model_options_for, offsets_option
+from dsest.cli.study import check_single_file, is_study, run_study, study_options
 from dsest.estimators.defaults import (
     DEFAULT_EPS_M,
     DEFAULT_MIN_EXCITATION_M,
     DEFAULT_RATE_HZ,
     DEFAULT_TAU_S,
+    DEFAULT_VELOCITY_WINDOW_S,
 )
 from dsest.estimators.methods import METHODS
+
+__all__ = ["track"]
 
 
 @click.command()
@@ -64,14 +68,7 @@ from dsest.estimators.methods import METHODS
     show_default=True,
     help="Comma-separated estimators to track: naive, ols, nwls.",
 )
-@click.option(
-    "--eps",
-    "eps_m",
-    type=float,
-    default=None,
-    metavar="METRES",
-    help="NWLS weight regularisation epsilon in metres [default: 1e-4].",
-)
+@eps_option
 @click.option(
     "--min-excitation",
     "min_excitation_m",
@@ -80,7 +77,7 @@ from dsest.estimators.methods import METHODS
     metavar="METRES",
     help="Dead zone: samples whose regressor amplitude is below this neither "
     "update nor age the estimate, so it holds while the robot rests "
-    "[default: 1e-3].",
+    f"[default: {default_text(DEFAULT_MIN_EXCITATION_M)}].",
 )
 @click.option(
     "--follow",
@@ -109,7 +106,7 @@ from dsest.estimators.methods import METHODS
     "only, the paper's). 'kb': a spring and a damper: every method tracks stiffness and "
     "damping together (delay compensation carried to the velocity) and the tracks gain "
     "b_hat, b_ref and b_true, in N·s/m. With kb the rows of --follow come half a velocity "
-    "window (25 ms by default) after their samples."
+    f"window ({DEFAULT_VELOCITY_WINDOW_S / 2 * 1000:g} ms by default) after their samples."
 )
 @jobs_option
 @study_options
@@ -164,8 +161,12 @@ def track(
     Bad input exits 3 and writes nothing (with --follow and -o -, rows already
     written stay written).
     """
-    from dsest.jobs.estimate import robot_dynamics, velocity_window
-    from dsest.jobs.track import TrackConfig, follow_stream, track_file
+    from dsest.jobs.estimate import robot_dynamics, velocity_window  # numpy: not for --help
+    from dsest.jobs.track import (  # numpy, pyarrow: not for --help
+        TrackConfig,
+        follow_stream,
+        track_file,
+    )
 
     chosen = tuple(m.strip() for m in methods.split(",") if m.strip())
     if tau_s is None and window_s is None:
@@ -185,11 +186,11 @@ def track(
         velocity_window_s=velocity_window(model, velocity_window_s),
         robot=None if robot is None else robot_dynamics(robot),
     )
-    from dsest.cli.study import check_single_file, is_study, run_study
-
     if is_study(trials):  # a folder or glob: a tracks folder, as dsest estimate (docs/studies.md)
         run_study("track", trials, output, config, jobs, study, follow=follow)
         return
     check_single_file(study)
     run = follow_stream if follow else track_file
-    run(trials, output, config, command_line(), progress=StderrProgress("track"), warn=warn)
+    from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
+
+    run(trials, output, config, JobContext(command_line(), StderrProgress("track"), warn))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -77,6 +79,47 @@ def write_trials(path: Path, tables: list[pa.Table], steps: list | None = None) 
     return path
 
 
+def protocol_options(
+    delays: str = "0",
+    repeats: int = 2,
+    duration: float | None = 10,
+    *,
+    axes: str = "x",
+    k0: str = "60",
+) -> list[str]:
+    """The options of a small simulated protocol, for ``dsest run`` and ``dsest ingest
+    synth``: ``--axes AXES --k0 K0 --delays DELAYS --repeats N --duration S`` (no
+    ``--duration`` with ``duration=None``: the command's default length)."""
+    options = ["--axes", axes, "--k0", k0, "--delays", delays, "--repeats", str(repeats)]
+    return options if duration is None else [*options, "--duration", f"{duration:g}"]
+
+
+def plan_options(experiments: int, delay: str | None = None) -> list[str]:
+    """The options of a small ``dsest plan``: from 60 to 72 N/m, 3 repeats of 3 s at
+    100 Hz, ``experiments`` simulated experiments, at ``--delay`` when given."""
+    at = [] if delay is None else ["--delay", delay]
+    protocol = ["--repeats", "3", "--duration", "3", "--rate", "100"]
+    return ["--from", "60", "--to", "72", *at, *protocol, "--experiments", str(experiments)]
+
+
+def sweep_grid(grid: str, duration_s: float = 2.0, delay_s: float = 0.16) -> str:
+    """The text of a ``dsest sweep`` grid file: a base protocol of one trial (x axis, k0
+    60 N/m, ``delay_s``, ``duration_s`` at 100 Hz) and ``grid``, the lines of its
+    ``[grid]`` table (and of any table after it)."""
+    return f"""
+[base]
+duration_s = {duration_s!r}
+sample_rate_hz = 100.0
+[base.protocol]
+axes = ["x"]
+k0 = [60.0]
+delays_s = [{delay_s!r}]
+repeats = 1
+[grid]
+{grid}
+"""
+
+
 #: A meta-path finder that records every attempt to import pandas, whether it is installed
 #: or not (pyarrow's ``pyarrow.array`` and ``Array.to_numpy`` look for it: 0.3-0.6 s).
 _PANDAS_HOOK = (
@@ -91,9 +134,6 @@ _PANDAS_HOOK = (
 
 def tries_to_import_pandas(code: str) -> bool:
     """Whether running ``code`` in a fresh interpreter tries to import pandas."""
-    import subprocess
-    import sys
-
     out = subprocess.run(
         [sys.executable, "-c", _PANDAS_HOOK + code + "\nprint(Hook.seen)\n"],
         capture_output=True,

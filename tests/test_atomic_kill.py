@@ -13,7 +13,8 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from tests.builders import trial
+from tests.builders import protocol_options, trial
+from tests.jobs.studies import write_study
 
 CHILD = """
 import sys, time
@@ -54,22 +55,7 @@ def test_sigterm_during_write_removes_temporary_and_keeps_good_file(tmp_path):
 # -- a user's files in an output folder survive Ctrl-C and SIGKILL in the middle -------------
 
 DSEST = shutil.which("dsest") or str(Path(sys.executable).parent / "dsest")
-RUN = [
-    "run",
-    "--axes",
-    "x",
-    "--k0",
-    "60",
-    "--delays",
-    "0",
-    "--repeats",
-    "2",
-    "--duration",
-    "10",
-    "--dpi",
-    "50",
-    "-q",
-]
+RUN = ["run", *protocol_options(), "--dpi", "50", "-q"]
 MINE = {
     "notes.txt": b"mine",
     "data/subject=S01/session=1/trials.parquet": b"my data",
@@ -116,7 +102,6 @@ def test_a_run_interrupted_in_the_middle_keeps_the_users_files_and_the_old_folde
 
 
 def test_a_study_killed_in_the_middle_keeps_the_users_files_and_the_next_run_cleans_up(tmp_path):
-    from tests.jobs.studies import write_study
 
     study, out = tmp_path / "study", tmp_path / "results"
     write_study(study, subjects=6, sessions=2)

@@ -24,24 +24,12 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
+from tests.builders import protocol_options
+
 DSEST = shutil.which("dsest")
 POINTS = 21  # per command: 7 instants for each of the three signals
 SIGNALS = (signal.SIGKILL, signal.SIGINT, signal.SIGTERM)
-SYNTH = [
-    "ingest",
-    "synth",
-    "--axes",
-    "x",
-    "--k0",
-    "60",
-    "--delays",
-    "0,0.16",
-    "--repeats",
-    "2",
-    "--duration",
-    "8",
-    "-q",
-]
+SYNTH = ["ingest", "synth", *protocol_options("0,0.16", duration=8), "-q"]
 
 pytestmark = pytest.mark.slow
 
@@ -160,22 +148,7 @@ def _check_run_folder(folder: Path, seed: int) -> None:
 
 def test_killed_run_leaves_the_old_report_or_the_new_one(tmp_path):
     dest = tmp_path / "report"
-    base = [
-        "run",
-        "--axes",
-        "x",
-        "--k0",
-        "60",
-        "--delays",
-        "0,0.16",
-        "--repeats",
-        "3",
-        "--duration",
-        "8",
-        "--dpi",
-        "50",
-        "-q",
-    ]
+    base = ["run", *protocol_options("0,0.16", repeats=3, duration=8), "--dpi", "50", "-q"]
     duration = _timed([*base, "--seed", "1", "-o", str(dest)])
     (dest / "my_notes.txt").write_text("the user's own file")
     names = sorted(os.listdir(dest))
@@ -198,24 +171,7 @@ def test_killed_run_leaves_the_old_report_or_the_new_one(tmp_path):
 
 def test_two_runs_into_one_folder_never_mix(tmp_path):
     dest = tmp_path / "report"
-    base = [
-        "run",
-        "--axes",
-        "x",
-        "--k0",
-        "60",
-        "--delays",
-        "0",
-        "--repeats",
-        "2",
-        "--duration",
-        "8",
-        "--dpi",
-        "50",
-        "-q",
-        "-o",
-        str(dest),
-    ]
+    base = ["run", *protocol_options(duration=8), "--dpi", "50", "-q", "-o", str(dest)]
     procs = [
         subprocess.Popen([DSEST, *base, "--seed", str(seed)], stderr=subprocess.PIPE, text=True)
         for seed in (1, 2)

@@ -14,6 +14,7 @@ from dsest.estimators import schema as results_schema
 from dsest.estimators import tracks_schema
 from dsest.ingest import schema as trials_schema
 from dsest.jobs import info
+from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import EstimateConfig, estimate_file
 from tests.builders import trial, write_trials
 
@@ -58,7 +59,12 @@ def trials_file(tmp_path):
 @pytest.fixture
 def results_file(trials_file, tmp_path):
     out = tmp_path / "results.parquet"
-    estimate_file(trials_file, out, EstimateConfig(), "dsest estimate trials.parquet -o r")
+    estimate_file(
+        trials_file,
+        out,
+        EstimateConfig(),
+        JobContext("dsest estimate trials.parquet -o r"),
+    )
     return out
 
 

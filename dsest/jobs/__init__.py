@@ -5,3 +5,6 @@ schema, calls the pure numerical packages and writes its output with
 provenance. The click commands in :mod:`dsest.cli` only parse options and call
 one job function.
 """
+
+#: The jobs are this package's modules (``dsest.jobs.estimate``, …); it exports no names.
+__all__: list[str] = []

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import os
+import tomllib
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -16,13 +18,33 @@ from dsest.errors import ConfigError, InputError
 from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
 from dsest.estimators.diagnostics import describe, k0_range, k0_varies_note, outlier_flags
 from dsest.estimators.driver import DEFAULT_CI_LEVEL, Trial, estimate_trial
-from dsest.estimators.methods import METHODS, MODELS, OFFSETS
+from dsest.estimators.methods import METHODS, OFFSETS
+from dsest.estimators.models import DEFAULT_MODEL, MODELS, model_of
 from dsest.estimators.nwls import DEFAULT_EPS_M
 from dsest.estimators.robot import RobotDynamics
 from dsest.estimators.schema import results_schema
 from dsest.ingest import schema
+from dsest.jobs.context import JobContext
 from dsest.parallel import ordered_map
-from dsest.progress import Progress, no_progress
+
+__all__ = [
+    "HMAN_ROBOT",
+    "OPTIONAL",
+    "REQUIRED",
+    "EstimateConfig",
+    "TrialFit",
+    "check_model",
+    "estimate_file",
+    "fit_row_groups",
+    "flag_warnings",
+    "model_record",
+    "robot_dynamics",
+    "robot_of_axis",
+    "trial_fitter",
+    "trial_from_table",
+    "trial_total",
+    "velocity_window",
+]
 
 #: Columns an estimate reads; x2/f2 (reference) and k0_true are read when present.
 OPTIONAL = ("x2", "f2", "k0_true")
@@ -31,8 +53,9 @@ REQUIRED = tuple(c for c in schema.NAMES if c not in OPTIONAL)
 
 def check_model(model: str, velocity_window_s: float, robot: Any) -> None:
     """Check the model options shared by estimate and track: ``model`` one of
-    :data:`~dsest.estimators.methods.MODELS`, ``velocity_window_s`` a positive number of
-    seconds, ``robot`` (the robots' dynamics, or None) only with ``kb``. ConfigError by key.
+    :data:`~dsest.estimators.models.MODELS`, ``velocity_window_s`` a positive number of
+    seconds, ``robot`` (the robots' dynamics, or None) only with a model that takes it
+    (``kb``). ConfigError by key.
     """
     if model not in MODELS:
         raise ConfigError(f"must be one of {', '.join(MODELS)}, got {model!r}", key="model")
@@ -41,7 +64,7 @@ def check_model(model: str, velocity_window_s: float, robot: Any) -> None:
             f"must be a positive number of seconds, got {velocity_window_s}",
             key="velocity_window_s",
         )
-    if robot is not None and model != "kb":
+    if robot is not None and not model_of(model).takes_robot:
         raise ConfigError(
             "needs the stiffness-and-damping model (kb): the robots' "
             "dynamics are removed from its fits only",
@@ -55,7 +78,8 @@ def velocity_window(model: str, velocity_window_s: float | None) -> float:
     ``velocity_window_s``: only kb uses velocities)."""
     if velocity_window_s is None:
         return DEFAULT_VELOCITY_WINDOW_S
-    if model != "kb":
+    known = MODELS.get(model)
+    if known is None or not known.uses_velocity:
         raise ConfigError(
             "the velocities are used by the stiffness-and-damping model (kb) only",
             key="velocity_window_s",
@@ -66,11 +90,12 @@ def velocity_window(model: str, velocity_window_s: float | None) -> float:
 def model_record(
     model: str, velocity_window_s: float, robot: tuple[tuple[str, RobotDynamics], ...] | None
 ) -> dict[str, Any]:
-    """The model's keys of a provenance record: none for ``k`` (so that a stiffness-only
-    run records what it always did); ``model`` and ``velocity_window_s`` (s) for ``kb``,
-    and ``robot`` (per axis, the dynamics in kg, N·s/m, N) when given."""
+    """The model's keys of a provenance record: none for ``k`` (a model not ``recorded``, so
+    that a stiffness-only run records what it always did); ``model`` and
+    ``velocity_window_s`` (s) for ``kb``, and ``robot`` (per axis, the dynamics in kg,
+    N·s/m, N) when given."""
     out: dict[str, Any] = {}
-    if model != "k":
+    if model_of(model).recorded:
         out.update(model=model, velocity_window_s=velocity_window_s)
     if robot is not None:
         out["robot"] = {axis: {k: getattr(r, k) for k in RobotDynamics.keys()} for axis, r in robot}
@@ -118,7 +143,7 @@ class EstimateConfig:
     jobs: int = 1
     offsets: str = "start"
     ci_level: float | None = DEFAULT_CI_LEVEL
-    model: str = "k"
+    model: str = DEFAULT_MODEL.name
     velocity_window_s: float = DEFAULT_VELOCITY_WINDOW_S
     robot: tuple[tuple[str, RobotDynamics], ...] | None = None
 
@@ -144,7 +169,7 @@ class EstimateConfig:
             )
         check_model(self.model, self.velocity_window_s, self.robot)
 
-    def record(self) -> dict:
+    def record(self) -> dict[str, Any]:
         """The resolved configuration for the provenance (the model's keys only with kb,
         so that a stiffness-only run records what it always did)."""
         out = {
@@ -161,28 +186,26 @@ class EstimateConfig:
 HMAN_ROBOT = "h-man"
 
 
-def robot_dynamics(spec: str | Path) -> tuple[tuple[str, RobotDynamics], ...]:
+def robot_dynamics(spec: str | os.PathLike[str]) -> tuple[tuple[str, RobotDynamics], ...]:
     """The robots' dynamics per axis from ``spec``: ``h-man`` (the simulator's preset) or a
     TOML file with an ``[axis.<a>]`` table per axis holding ``m1``, ``b1``, ``coulomb1``,
     ``m2``, ``b2``, ``coulomb2`` (kg, N·s/m, N; the simulator's keys, so a simulator
     configuration that sets them all serves). Raises :class:`ConfigError` (key ``robot``).
     """
     if str(spec) == HMAN_ROBOT:
-        from dsest.ingest.synth.preset import hman
+        from dsest.ingest.synth.preset import hman  # start-up time: only for --robot h-man
 
-        tables = {
+        tables: Any = {
             a: {k: getattr(c, k) for k in RobotDynamics.keys()} for a, c in hman().axis.items()
         }
     else:
-        import tomllib
-
         try:
             data = tomllib.loads(Path(spec).read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
             raise ConfigError(
                 f"cannot read the robot file {str(spec)!r}: {exc}", key="robot"
             ) from None
-        tables = data.get("axis")
+        tables = data.get("axis")  # a TOML table, checked below
         if not isinstance(tables, dict) or not tables:
             raise ConfigError(
                 f"{spec}: no [axis.<a>] tables (e.g. [axis.x] with "
@@ -232,7 +255,7 @@ def trial_from_table(table: pa.Table, file: str) -> Trial:
 
 
 #: What the per-trial step gives: the trial's result rows and its warnings, in order.
-TrialFit = tuple[list[dict], list[str]]
+TrialFit = tuple[list[dict[str, Any]], list[str]]
 
 
 def trial_fitter(config: EstimateConfig, file: str) -> Callable[[pa.Table], TrialFit]:
@@ -271,7 +294,7 @@ def trial_fitter(config: EstimateConfig, file: str) -> Callable[[pa.Table], Tria
     return fit
 
 
-def _mark_k0_varies(rows: list[dict], lo: float, hi: float) -> None:
+def _mark_k0_varies(rows: list[dict[str, Any]], lo: float, hi: float) -> None:
     """Flag the rows of a trial whose true stiffness goes from ``lo`` to ``hi`` N/m within
     it ``k0_varies``, with the note that says how to read their k_hat and APE (in place)."""
     note = k0_varies_note(lo, hi)
@@ -341,11 +364,7 @@ def estimate_file(
     src: str | Path,
     dest: str | Path,
     config: EstimateConfig,
-    command: str,
-    progress: Progress = no_progress,
-    warn: Callable[[str], None] | None = None,
-    stdin: IO[bytes] | None = None,
-    stdout: IO[bytes] | None = None,
+    context: JobContext,
     *,
     record_as: str | None = None,
     fitted: Sequence[TrialFit] | None = None,
@@ -354,10 +373,11 @@ def estimate_file(
     """Estimate every trial of ``src`` and write the results to ``dest``; returns the trial count.
 
     Reads one trial (row group) at a time. Any bad trial raises
-    :class:`InputError` before ``dest`` is created or replaced. ``warn`` gets the
-    trials' warnings (null estimates, flags), in trial order, once ``dest`` is written
-    (a refused run gives its one error only); ``progress`` counts trials (their total
-    when the file's footer says it, :func:`trial_total`). ``record_as``: the
+    :class:`InputError` before ``dest`` is created or replaced. The context's ``warn``
+    gets the trials' warnings (null estimates, flags), in trial order, once ``dest`` is
+    written (a refused run gives its one error only); its ``progress`` counts trials
+    (their total when the file's footer says it, :func:`trial_total`); its ``stdin`` and
+    ``stdout`` are what ``-`` means. ``record_as``: the
     name of ``src`` in errors and in the provenance, when it differs from the path
     read (``dsest run`` reads DIR/trials.parquet from a staging folder).
     ``fitted``: the outcomes of :func:`trial_fitter` on every trial of ``src``, in
@@ -368,8 +388,8 @@ def estimate_file(
     the :class:`~dsest.tableio.FileIdentity` of the file the ``fitted`` trials were read
     from; :class:`InputError` if ``src`` is another version of it now.
     """
-    tableio.check_output(dest, "results", inputs=[src], stdout=stdout)
-    source = tableio.open_source(src, stdin=stdin)
+    tableio.check_output(dest, "results", inputs=[src], stdout=context.stdout)
+    source = tableio.open_source(src, stdin=context.stdin)
     if record_as is not None:
         source.name = record_as
     if identity is not None:
@@ -386,31 +406,30 @@ def estimate_file(
         total = trial_total(source)
     else:
         outcomes, total = fitted, len(fitted)
-    rows: list[dict] = []
+    rows: list[dict[str, Any]] = []
     warnings: list[str] = []
     count = 0
     for trial_rows, messages in outcomes:
         rows.extend(trial_rows)
         warnings += messages
         count += 1
-        progress(count, total, "trials")
+        context.progress(count, total, "trials")
     if count == 0:
         raise InputError("no trials (the table has no rows)", file=source.name)
     if total != count:  # the count was not known: say what was done
-        progress(count, count, "trials")
+        context.progress(count, count, "trials")
     _flag_outliers(rows, warnings.append)
     results = table_from_rows(rows, results_schema(config.model))
-    step = provenance.step("estimate", command, config.record(), [source.input_record()])
+    step = provenance.step("estimate", context.command, config.record(), [source.input_record()])
     meta = provenance.encode(provenance.extend(source.provenance, "results", step))
-    tableio.write_table(dest, results, meta, stdout=stdout)
+    tableio.write_table(dest, results, meta, stdout=context.stdout)
     # Given once the results are written: a refused run prints its one error line only.
-    if warn is not None:
-        for message in warnings:
-            warn(message)
+    for message in warnings:
+        context.warning(message)
     return count
 
 
-def _flag_outliers(rows: list[dict], warn: Callable[[str], None]) -> None:
+def _flag_outliers(rows: list[dict[str, Any]], warn: Callable[[str], None]) -> None:
     """Add the ``outlier`` flag across the repeats of each condition x method (in place)."""
     keys = [(r["axis"], r["k0_nominal"], r["delay_s"], r["method"]) for r in rows]
     for row, out in zip(rows, outlier_flags(keys, [r["k_hat"] for r in rows]), strict=True):

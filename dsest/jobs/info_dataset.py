@@ -160,7 +160,7 @@ def describe_dataset(source: str, exclude: Sequence[str] = ()) -> DatasetInfo:
 def dataset_json(info: DatasetInfo) -> dict[str, Any]:
     """One dataset of ``dsest info --json`` (the ``datasets`` list): the fields of
     :class:`DatasetInfo` and ``problems``, the count of unreadable files."""
-    out = strict(asdict(info))
+    out: dict[str, Any] = strict(asdict(info))
     out["problems"] = len(info.problems)
     return out
 

@@ -30,7 +30,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -39,11 +39,32 @@ from dsest import provenance, tableio
 from dsest.arrays import from_numpy
 from dsest.errors import ConfigError, DsestError, InputError, excerpt
 from dsest.ingest import align, drift, guards, schema
+from dsest.ingest.drift import DriftSetting
 from dsest.ingest.manifest import ManifestEntry, TrialDefaults, read_manifest, single_trial
 from dsest.ingest.mapping import FORMATS, STAMPS, LogMapping, SourceSpec, load_mapping
 from dsest.ingest.readers.registry import reader_for
+from dsest.jobs.context import JobContext
+from dsest.jobs.ingest_drift import correct_drift, drift_problem, estimate_drift
 from dsest.parallel import ordered_map
-from dsest.progress import Progress, no_progress
+
+__all__ = [
+    "DELAY_COLUMNS",
+    "DRIFT_FIELD",
+    "EXTRA_SCHEMA",
+    "OUTPUT_SCHEMA",
+    "PARQUET",
+    "STAMPED_SCHEMA",
+    "IngestConfig",
+    "IngestedTrial",
+    "has_stamps",
+    "ingest_files",
+    "ingest_logs",
+    "ingest_trial",
+    "iter_ingested",
+    "observers",
+    "output_schema",
+    "trial_warnings",
+]
 
 #: Columns added to the canonical trials columns.
 EXTRA_SCHEMA = pa.schema(
@@ -115,7 +136,7 @@ class IngestConfig:
     drift: str | float = "none"
 
     @property
-    def drift_setting(self) -> drift.DriftSetting:
+    def drift_setting(self) -> DriftSetting:
         """``drift`` parsed."""
         return drift.parse_drift(self.drift)
 
@@ -212,102 +233,6 @@ def _unreadable(path: Path, fmt: str, exc: BaseException, trial: str) -> InputEr
     )
 
 
-def _novice_clocked(mapping: LogMapping) -> tuple[set[str], set[str]]:
-    """The channels whose timestamps are on the novice's clock (those of ``novice``
-    sources) and the packet stamps whose values are (their ``clock`` is a novice source)."""
-    times: set[str] = set()
-    values: set[str] = set()
-    for source in mapping.sources:
-        for name, channel in source.channels.items():
-            if source.role == "novice":
-                times.add(name)
-            if channel.clock is not None and mapping.source(channel.clock).role == "novice":
-                values.add(name)
-    return times, values
-
-
-def reference_time(
-    spec: ManifestEntry, channels: dict[str, tuple[np.ndarray, np.ndarray]]
-) -> float:
-    """The instant (s, expert clock) at which the clock offsets hold exactly and from which
-    the drift accumulates: the trial window's start, else the expert's first x1 sample."""
-    start = spec.window[0]
-    return float(channels["x1"][0][0]) if start is None else float(start)
-
-
-def drift_problem(mapping: LogMapping) -> str | None:
-    """Why ``drift = auto`` cannot work with ``mapping`` (None: it can): it needs the packet
-    stamps ``x2_hat_sent`` on a novice source's clock, or both a logged ``x2_hat`` and ``x2``."""
-    if "x2_hat_sent" in _novice_clocked(mapping)[1]:
-        return None
-    if mapping.has("x2_hat") and mapping.has("x2"):
-        return None
-    missing = " and ".join(c for c in ("x2_hat", "x2") if not mapping.has(c))
-    return (
-        f"auto needs the packet stamps x2_hat_sent on the novice's clock, or both the "
-        f"received x2_hat and the novice's own x2; the mapping {mapping.path} has no "
-        f"{missing}: give the drift in ppm instead"
-    )
-
-
-def estimate_drift(
-    spec: ManifestEntry,
-    mapping: LogMapping,
-    config: IngestConfig,
-    channels: dict[str, tuple[np.ndarray, np.ndarray]],
-) -> drift.DriftEstimate:
-    """The novice clock's drift of one trial (``drift = auto``): from the packet stamps
-    ``x2_hat_sent`` when they are on the novice's clock, else from the cross-correlation of
-    the logged ``x2_hat`` and ``x2`` over windows; from the samples in the trial's window
-    (``start_s``, ``end_s``) when the manifest cuts it out of longer logs (the novice's
-    with a margin of ``max_delay_s`` for the lags). Raises :class:`InputError`."""
-    t0 = reference_time(spec, channels)
-    lo, hi = spec.window
-
-    def cut(name: str, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        t, v = channels[name]
-        keep = np.ones(t.size, dtype=bool)
-        if lo is not None:
-            keep &= t >= lo - margin
-        if hi is not None:
-            keep &= t <= hi + margin
-        return t[keep], v[keep]
-
-    _, stamped = _novice_clocked(mapping)
-    if "x2_hat_sent" in stamped:
-        return drift.drift_from_stamps(*cut("x2_hat_sent"), t0)
-    if "x2_hat" not in channels or "x2" not in channels:
-        missing = "x2" if "x2_hat" in channels else "x2_hat"
-        raise InputError(
-            f"the clock drift cannot be estimated without a logged {missing}: "
-            "automatic drift needs the packet stamps x2_hat_sent, or both the "
-            "novice's own x2 and the received x2_hat; give the drift in ppm "
-            "instead",
-            column=missing,
-        )
-    (t_recv, received), (t_own, own) = cut("x2_hat"), cut("x2", config.max_delay_s + 1.0)
-    return drift.drift_from_lags(t_recv, received, t_own, own, t0, max_lag_s=config.max_delay_s)
-
-
-def correct_drift(
-    spec: ManifestEntry,
-    mapping: LogMapping,
-    channels: dict[str, tuple[np.ndarray, np.ndarray]],
-    drift_ppm: float,
-) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """``channels`` with the novice's timestamps and novice-clock stamps on the expert
-    clock (:func:`dsest.ingest.drift.to_expert_clock`, from :func:`reference_time`)."""
-    t0 = reference_time(spec, channels)
-    times, values = _novice_clocked(mapping)
-    out = {}
-    for name, (t, v) in channels.items():
-        out[name] = (
-            drift.to_expert_clock(t, drift_ppm, t0) if name in times else t,
-            drift.to_expert_clock(v, drift_ppm, t0) if name in values else v,
-        )
-    return out
-
-
 def ingest_trial(spec: ManifestEntry, mapping: LogMapping, config: IngestConfig) -> IngestedTrial:
     """Read, align and validate one trial. Raises :class:`InputError` naming file and trial."""
     channels: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -319,7 +244,7 @@ def ingest_trial(spec: ManifestEntry, mapping: LogMapping, config: IngestConfig)
             raise exc.located(file=path, trial=spec.trial_id) from exc
         except DsestError:
             raise
-        except Exception as exc:  # noqa: BLE001 - a decoder's own error: the file is bad
+        except Exception as exc:  # a decoder's own error: the file is bad
             raise _unreadable(path, source.format, exc, spec.trial_id) from exc
         except BaseException as exc:  # polars' PanicException is a BaseException
             if type(exc).__name__ != "PanicException":
@@ -342,7 +267,7 @@ def ingest_trial(spec: ManifestEntry, mapping: LogMapping, config: IngestConfig)
     estimate: drift.DriftEstimate | None = None
     try:
         if setting.mode == "auto":
-            estimate = estimate_drift(spec, mapping, config, channels)
+            estimate = estimate_drift(spec, mapping, config.max_delay_s, channels)
         elif setting.mode == "given":
             assert setting.ppm is not None
             estimate = drift.DriftEstimate(setting.ppm, "given", 0, 0.0)
@@ -367,7 +292,9 @@ def ingest_trial(spec: ManifestEntry, mapping: LogMapping, config: IngestConfig)
             ) from exc
         file = _file_of(spec, mapping, exc.column)
         if exc.column in STAMPS:  # name the mapping key, as the readers do
-            key = mapping.channel_source(exc.column).channels[exc.column].key
+            stamped = mapping.channel_source(exc.column)
+            assert stamped is not None  # the channel was read: it is mapped
+            key = stamped.channels[exc.column].key
             raise InputError(
                 f"mapping key {key}: {exc.problem}", file=file, trial=spec.trial_id
             ) from exc
@@ -439,14 +366,13 @@ def ingest_logs(
     trials: Sequence[ManifestEntry],
     dest: str | Path,
     config: IngestConfig,
-    command: str,
+    context: JobContext,
     *,
     manifest: str | Path | None = None,
-    progress: Progress = no_progress,
-    warn: Callable[[str], None] | None = None,
-    stdout: IO[bytes] | None = None,
 ) -> list[IngestedTrial]:
-    """Ingest every trial and write the trials file ``dest`` (``-``: Arrow stream on stdout).
+    """Ingest every trial and write the trials file ``dest`` (``-``: Arrow stream on the
+    context's ``stdout``); the context's ``warn`` gets each trial's warnings as it is
+    written (:func:`trial_warnings`), its ``progress`` counts trials.
 
     Returns one :class:`IngestedTrial` per trial, in output order, with an empty
     table (the samples are in ``dest``; memory stays bounded by a few trials).
@@ -467,11 +393,11 @@ def ingest_logs(
         paths.append(Path(manifest))
     for spec in ordered:
         paths.extend(spec.files[n] for n in mapping.names)
-    tableio.check_output(dest, "trials", inputs=paths, stdout=stdout)
+    tableio.check_output(dest, "trials", inputs=paths, stdout=context.stdout)
     inputs = _input_records(paths, config.jobs)
     step = provenance.step(
         f"ingest {config.default_format}",
-        command,
+        context.command,
         {
             **asdict(config),
             **observers(mapping),
@@ -487,7 +413,7 @@ def ingest_logs(
         dest,
         output_schema(mapping, config.drift_setting.active),
         meta,
-        stdout=stdout,
+        stdout=context.stdout,
         options=PARQUET,
     ) as sink:
         for done, trial in enumerate(iter_ingested(ordered, mapping, config), start=1):
@@ -499,39 +425,8 @@ def ingest_logs(
             if problem is not None:
                 raise ConfigError(problem, key="output")
             sink.write(trial.table)
-            if (
-                warn is not None
-                and (
-                    note := guards.delay_warning(
-                        trial.delay_s, trial.table.num_rows / trial.rate_hz
-                    )
-                )
-                is not None
-            ):
-                warn(f"trial {schema.trial_id_of(trial.table)!r}: {note}")
-            if (
-                warn is not None
-                and trial.delay_nominal_s is not None
-                and abs(trial.delay_s - trial.delay_nominal_s) > 2.0 / trial.rate_hz
-            ):
-                warn(
-                    f"trial {schema.trial_id_of(trial.table)!r}: estimated delay "
-                    f"{trial.delay_s:.4f} s differs from the nominal "
-                    f"{trial.delay_nominal_s:.4f} s by more than two samples"
-                )
-            found = trial.drift
-            if (
-                warn is not None
-                and found is not None
-                and found.method != "given"
-                and abs(found.ppm) > drift.WARN_DRIFT_PPM
-            ):
-                warn(
-                    f"trial {schema.trial_id_of(trial.table)!r}: the novice's clock drifts "
-                    f"{found.ppm:+.1f} ppm from the expert's (estimated from the "
-                    f"{found.method}, corrected), more than the "
-                    f"±{drift.WARN_DRIFT_PPM:g} ppm of a quartz clock: check the loggers"
-                )
+            for message in trial_warnings(trial):
+                context.warning(message)
             summary.append(
                 IngestedTrial(
                     trial.table.slice(0, 0),
@@ -543,23 +438,47 @@ def ingest_logs(
                     trial.drift,
                 )
             )
-            progress(done, len(ordered), "trials")
+            context.progress(done, len(ordered), "trials")
     return summary
+
+
+def trial_warnings(trial: IngestedTrial) -> list[str]:
+    """The warnings of one ingested trial, in order: a delay long against the trial
+    (:func:`dsest.ingest.guards.delay_warning`), an estimated delay more than two samples
+    from the nominal one, a clock drift estimated beyond a quartz clock's."""
+    name = f"trial {schema.trial_id_of(trial.table)!r}"
+    out = []
+    note = guards.delay_warning(trial.delay_s, trial.table.num_rows / trial.rate_hz)
+    if note is not None:
+        out.append(f"{name}: {note}")
+    if (
+        trial.delay_nominal_s is not None
+        and abs(trial.delay_s - trial.delay_nominal_s) > 2.0 / trial.rate_hz
+    ):
+        out.append(
+            f"{name}: estimated delay {trial.delay_s:.4f} s differs from the nominal "
+            f"{trial.delay_nominal_s:.4f} s by more than two samples"
+        )
+    found = trial.drift
+    if found is not None and found.method != "given" and abs(found.ppm) > drift.WARN_DRIFT_PPM:
+        out.append(
+            f"{name}: the novice's clock drifts {found.ppm:+.1f} ppm from the expert's "
+            f"(estimated from the {found.method}, corrected), more than the "
+            f"±{drift.WARN_DRIFT_PPM:g} ppm of a quartz clock: check the loggers"
+        )
+    return out
 
 
 def ingest_files(
     mapping_path: str | Path,
     dest: str | Path,
     config: IngestConfig,
-    command: str,
+    context: JobContext,
     *,
     files: Sequence[str | Path] = (),
     manifest: str | Path | None = None,
     defaults: TrialDefaults | None = None,
     trial_id: str | None = None,
-    progress: Progress = no_progress,
-    warn: Callable[[str], None] | None = None,
-    stdout: IO[bytes] | None = None,
 ) -> list[IngestedTrial]:
     """The whole command: load the mapping, list the trials (manifest or ``files``), ingest.
 
@@ -570,7 +489,7 @@ def ingest_files(
     tableio.check_output(
         dest,
         "trials",
-        stdout=stdout,
+        stdout=context.stdout,
         inputs=[mapping_path, *files, *([] if manifest is None else [manifest])],
     )
     defaults = defaults or TrialDefaults()
@@ -592,14 +511,4 @@ def ingest_files(
         trials = read_manifest(manifest, mapping, defaults)
     else:
         trials = [single_trial(files, mapping, defaults, trial_id)]
-    return ingest_logs(
-        mapping,
-        trials,
-        dest,
-        config,
-        command,
-        manifest=manifest,
-        progress=progress,
-        warn=warn,
-        stdout=stdout,
-    )
+    return ingest_logs(mapping, trials, dest, config, context, manifest=manifest)

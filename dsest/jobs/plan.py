@@ -23,7 +23,7 @@ import dataclasses
 import json
 import math
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -41,13 +41,38 @@ from dsest.ingest.synth import simulator
 from dsest.ingest.synth.config import SynthConfig
 from dsest.ingest.synth.protocol import SimTrialSpec
 from dsest.ingest.synth.simulator import check_stability
+from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import EstimateConfig, trial_fitter
 from dsest.jobs.sweep_costs import FIT_S, FIT_SAMPLE_S, STEP_S
 from dsest.jobs.synth import SPEC_BYTES, TABLES_IN_FLIGHT, iter_synth_trials, specs_of
-from dsest.progress import Progress, no_progress
 from dsest.reports.figures_power import power_figure
 from dsest.reports.tables import md_table
 from dsest.stats.power import POWER_CI_LEVEL, PowerPoint, power_curve, smallest_n
+
+__all__ = [
+    "ESTIMATES",
+    "MIN_TASK_TRIALS",
+    "OUTPUTS",
+    "PLAN_TRIAL_BYTES",
+    "POWER_COLUMNS",
+    "POWER_CSV",
+    "POWER_MD",
+    "POWER_PNG",
+    "STEPPED_TOGETHER",
+    "TEST_S",
+    "PlanOutcome",
+    "PlanSpec",
+    "PlanTask",
+    "answer",
+    "check_size",
+    "estimate_matrix",
+    "fit_trials",
+    "plan",
+    "plan_record",
+    "power_markdown",
+    "power_table",
+    "tasks_of",
+]
 
 POWER_CSV, POWER_MD, POWER_PNG, ESTIMATES = (
     "power.csv",
@@ -327,18 +352,18 @@ def estimate_matrix(
 def plan(
     spec: PlanSpec,
     dest: str | Path,
-    command: str,
+    context: JobContext,
     engine: EngineSpec | None = None,
     *,
     dpi: int = 200,
     inputs: Sequence[Mapping[str, str]] = (),
-    progress: Progress = no_progress,
-    warn: Callable[[str], None] | None = None,
 ) -> PlanOutcome:
     """Estimate the power curve of ``spec`` by simulation and write the plan folder ``dest``.
 
-    Raises :class:`ConfigError` for a bad ``dest``, engine or simulator key, or a plan too
-    big for the memory or the time (:func:`check_size`), before any work,
+    The context's ``progress`` counts the simulated trials; its ``warn`` gets, per trial
+    length, how many fits gave no estimate. Raises :class:`ConfigError` for a bad
+    ``dest``, engine or simulator key, or a plan too big for the memory or the time
+    (:func:`check_size`), before any work,
     :class:`~dsest.errors.InputError` for a protocol the simulator cannot run (unstable)
     before any work.
     """
@@ -367,21 +392,21 @@ def plan(
         d: [] for d in configs
     }
     done = 0
-    progress(0, total, "trials")
+    context.progress(0, total, "trials")
     with open_engine(run_spec) as runner:
         for (duration, _), fitted in zip(
             tasks, runner.map(fit_trials, [t for _, t in tasks]), strict=True
         ):
             rows[duration].extend(fitted)
             done += len(fitted)
-            progress(done, total, "trials")
+            context.progress(done, total, "trials")
     outcome = PlanOutcome({}, {}, {}, trials=total, tasks=len(tasks))
     estimates = []
     for duration, fitted in rows.items():
         a, b = estimate_matrix(fitted, spec)
         missing = int(np.isnan(a).sum() + np.isnan(b).sum())
-        if missing and warn is not None:
-            warn(
+        if missing:
+            context.warning(
                 f"{missing} of {a.size + b.size} fits at {duration:g} s gave no estimate "
                 "(left out of their experiments)"
             )
@@ -417,7 +442,7 @@ def plan(
         )
     table = power_table(outcome)
     record = plan_record(spec)
-    step = provenance.step("plan", command, record, inputs)
+    step = provenance.step("plan", context.command, record, inputs)
     meta = provenance.encode(provenance.build("plan", [step]))
     with publish.staged_folder(out, OUTPUTS) as staging:
         table.write_csv(staging / POWER_CSV)
@@ -431,8 +456,8 @@ def plan(
 
 def plan_record(spec: PlanSpec) -> dict[str, Any]:
     """The plan's resolved parameters for the provenance (simulator configuration in full)."""
-    out = {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec) if f.name != "base"}
-    out = json.loads(json.dumps(out))
+    given = {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec) if f.name != "base"}
+    out: dict[str, Any] = json.loads(json.dumps(given))  # JSON-safe (tuples as lists)
     out["base"] = spec.base.to_dict()
     out["test"] = "rank-sum, two-sided"
     out["power_ci"] = f"Clopper-Pearson {POWER_CI_LEVEL:g}"

@@ -18,7 +18,8 @@ signed-rank tests; ``ReportConfig.observer`` picks one observer instead. With
 ``ReportConfig.by``, one report per group of partition keys, in ``KEY=VALUE/``, and the
 top page compares the groups.
 
-The names a report writes and its configuration are :mod:`dsest.jobs.report_config`,
+The names a report writes and its configuration are :mod:`dsest.jobs.report_config`; the
+configuration and the outcome (:class:`ReportConfig`, :class:`ReportOutcome`) are
 re-exported here with the job's entry points (:func:`report_dir`, :func:`build_report`).
 """
 
@@ -28,7 +29,7 @@ import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import polars as pl
 
@@ -36,37 +37,17 @@ from dsest import provenance, publish, tableio
 from dsest.dataset import glob_root, is_dataset
 from dsest.errors import ConfigError
 from dsest.jobs import report_data
+from dsest.jobs.context import JobContext
 from dsest.jobs.report_config import (
-    BINS_CSV,
-    BINS_SUMMARY_CSV,
-    BOXPLOT,
     CSS_PX_PER_IN,
-    DELAYS_CSV,
-    DESIGN_COLUMNS,
-    GRID,
-    GRID_CSV,
-    GRID_MD,
     GROUPS_CSV,
     GROUPS_FIGURE,
     INDEX_HTML,
-    METHODS_CSV,
     OBSERVER_DIR,
     OBSERVERS_CSV,
-    OWNED,
-    P_ADJUST,
-    REGRESSION,
     REPORT_WRITES,
-    RESISTANCE,
-    SEPARATION_CSV,
-    SIGNED,
-    SUMMARY_CSV,
     SUMMARY_MD,
-    TRACKING,
-    TRACKING_CSV,
     TRIALS_CSV,
-    VDI_CSV,
-    VDI_FIGURE,
-    VECTOR_FORMATS,
     ReportConfig,
     ReportOutcome,
 )
@@ -81,69 +62,28 @@ from dsest.jobs.report_sections import (
 )
 from dsest.jobs.report_standard import standard_report, trials_csv
 from dsest.jobs.report_tracks import Tracks, read_tracks
-from dsest.progress import Progress, no_progress
 from dsest.reports import groups as groups_mod
 from dsest.reports import html, tables
 from dsest.reports import observers as obs_mod
+from dsest.reports.figures_ape import Mark
 from dsest.reports.figures_groups import group_caption, group_figure
 from dsest.reports.sample_density import SampleDensity
 
-__all__ = [
-    # the job
-    "build_report",
-    "check_not_input",
-    "report_dir",
-    # re-exported from dsest.jobs.report_config
-    "BINS_CSV",
-    "BINS_SUMMARY_CSV",
-    "BOXPLOT",
-    "CSS_PX_PER_IN",
-    "DELAYS_CSV",
-    "DESIGN_COLUMNS",
-    "GRID",
-    "GRID_CSV",
-    "GRID_MD",
-    "GROUPS_CSV",
-    "GROUPS_FIGURE",
-    "INDEX_HTML",
-    "METHODS_CSV",
-    "OBSERVERS_CSV",
-    "OBSERVER_DIR",
-    "OWNED",
-    "P_ADJUST",
-    "REGRESSION",
-    "REPORT_WRITES",
-    "RESISTANCE",
-    "SEPARATION_CSV",
-    "SIGNED",
-    "SUMMARY_CSV",
-    "SUMMARY_MD",
-    "TRACKING",
-    "TRACKING_CSV",
-    "TRIALS_CSV",
-    "VDI_CSV",
-    "VDI_FIGURE",
-    "VECTOR_FORMATS",
-    "ReportConfig",
-    "ReportOutcome",
-]
+__all__ = ["ReportConfig", "ReportOutcome", "build_report", "check_not_input", "report_dir"]
 
 
 def report_dir(
     results: str | Path,
     dest: str | Path,
     config: ReportConfig,
-    command: str,
+    context: JobContext,
     samples: str | Path | None = None,
     tracks: str | Path | None = None,
-    progress: Progress = no_progress,
-    warn: Callable[[str], None] | None = None,
-    stdin: IO[bytes] | None = None,
     names: Mapping[str, str] | None = None,
 ) -> ReportOutcome:
     """Write the report of ``results`` (and ``samples``, its trials) as folder ``dest``.
 
-    ``results``, ``samples`` and ``tracks`` are each a file (``-``: ``stdin``) or a
+    ``results``, ``samples`` and ``tracks`` are each a file (``-``: the context's ``stdin``) or a
     dataset (a folder, recursively, or a glob: see :mod:`dsest.jobs.report_data`).
     ``tracks`` (of ``dsest track``) adds the tracking figure, the tracking metrics per
     trial x method (``tracking_metrics.csv``) and their summary. ``names`` maps a path
@@ -161,12 +101,9 @@ def report_dir(
             results,
             staging,
             config,
-            command,
+            context,
             samples=samples,
             tracks=tracks,
-            progress=progress,
-            warn=warn,
-            stdin=stdin,
             directory=dest,
             names=names,
         )
@@ -246,12 +183,9 @@ def build_report(
     results: str | Path,
     folder: Path,
     config: ReportConfig,
-    command: str,
+    context: JobContext,
     samples: str | Path | None = None,
     tracks: str | Path | None = None,
-    progress: Progress = no_progress,
-    warn: Callable[[str], None] | None = None,
-    stdin: IO[bytes] | None = None,
     directory: Path | None = None,
     names: Mapping[str, str] | None = None,
 ) -> ReportOutcome:
@@ -260,8 +194,10 @@ def build_report(
     ``directory``: where the folder will be published (for the outcome; a dataset
     input skips it); ``names``: path read -> name recorded in the provenance and the
     errors. ``config.by``: partition keys to split the report by (ConfigError for a
-    key that is not one).
+    key that is not one). The context's ``progress`` counts the samples' trials read, its
+    ``warn`` gets each section skipped.
     """
+    stdin = context.stdin
     names = names or {}
     _check_stdio(results, samples, tracks)
     exclude = [p for p in (directory, folder) if p is not None]
@@ -279,7 +215,7 @@ def build_report(
             samples,
             res,
             config.jobs,
-            progress,
+            context.progress,
             stdin=stdin,
             names=names,
             velocity=velocity_spec(res.origin.provenance, frame, res.origin.name),
@@ -304,7 +240,7 @@ def build_report(
             records += extra.origin.records
     step = provenance.step(
         "report",
-        command,
+        context.command,
         {
             **asdict(config),
             "samples": None if samples is None else names.get(str(samples), str(samples)),
@@ -324,9 +260,8 @@ def build_report(
         node = _by_node(frame, folder, job, by)
     else:
         node = _node(frame, folder, job, group=None, tracked=tracked, up=None, label=None)
-    if warn is not None:
-        for s in node.skipped:
-            warn(s)
+    for s in node.skipped:
+        context.warning(s)
     return ReportOutcome(
         directory or folder, node.files, node.notes, node.verdicts, node.counts, node.marks
     )
@@ -518,7 +453,7 @@ def _by_node(frame: pl.DataFrame, folder: Path, job: Job, by: Sequence[str]) -> 
     if job.tracked is not None:
         notes += job.tracked.notes
     counts: dict[str | None, int] = {}
-    marks: dict[str | None, list[tuple]] = {}
+    marks: dict[str | None, list[Mark]] = {}
     verdicts: dict[str, str] = {}
     for n in nodes:
         counts.update(n.counts)

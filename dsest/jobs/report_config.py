@@ -10,12 +10,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from dsest import publish
 from dsest.errors import ConfigError
 from dsest.stats.compare import TESTS
+
+if TYPE_CHECKING:  # start-up time: the figures' module only where a report is drawn
+    from dsest.reports.figures_ape import Mark
 
 __all__ = [
     "BINS_CSV",
@@ -191,4 +195,4 @@ class ReportOutcome:
     notes: list[str] = field(default_factory=list)
     verdicts: dict[str, str] = field(default_factory=dict)
     trials: dict[str | None, int] = field(default_factory=dict)
-    marks: dict[str | None, list[tuple]] = field(default_factory=dict)
+    marks: dict[str | None, list[Mark]] = field(default_factory=dict)

@@ -161,7 +161,8 @@ def estimate_options(prov: Mapping[str, Any] | None) -> dict[str, Any] | None:
     options = {k: v for k, v in config.items() if k not in NOT_OPTIONS}
     options[VERSION_OPTION] = (prov or {}).get("dsest_version")
     # Through JSON, so that tuples and lists (and float spellings) compare alike.
-    return json.loads(json.dumps(options, sort_keys=True, default=str))
+    checked: dict[str, Any] = json.loads(json.dumps(options, sort_keys=True, default=str))
+    return checked
 
 
 def _differing(a: Mapping[str, Any], b: Mapping[str, Any]) -> str:

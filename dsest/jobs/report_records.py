@@ -20,6 +20,7 @@ from dsest.jobs.report_samples import Samples
 from dsest.jobs.report_tracks import Tracks
 from dsest.reports import captions, html
 from dsest.reports.claims import Claim
+from dsest.reports.figures_ape import Mark
 
 __all__ = ["Job", "Node", "Standard"]
 
@@ -69,7 +70,7 @@ class Standard:
     context: str
     n_trials: int
     flagged: list[list[str]]
-    marks: list[tuple] = field(default_factory=list)
+    marks: list[Mark] = field(default_factory=list)
     label: str | None = None  # the --by group
 
 
@@ -84,7 +85,7 @@ class Node:
     notes: list[str]
     verdicts: dict[str, str]
     counts: dict[str | None, int]
-    marks: dict[str | None, list[tuple]]
+    marks: dict[str | None, list[Mark]]
     skipped: list[str]
     n_trials: int
     std: Standard | None = None  # a standard report (not split further)

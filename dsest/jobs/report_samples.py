@@ -25,6 +25,7 @@ from dsest.errors import InputError
 from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
 from dsest.estimators.driver import DEFAULT_CI_LEVEL
 from dsest.estimators.methods import METHODS
+from dsest.estimators.models import DEFAULT_MODEL, MODELS
 from dsest.estimators.regressions import DEFAULT_EPS_M
 from dsest.estimators.robot import RobotDynamics
 from dsest.estimators.velocity import velocity_measures
@@ -80,11 +81,11 @@ def velocity_spec(
             for axis, v in cfg["robot"].items()
         }
     elif steps:
-        model = cfg.get("model", "k")
+        model = MODELS.get(cfg.get("model", DEFAULT_MODEL.name))
         notes.append(
             (
-                "The results are stiffness-only (--model k)"
-                if model == "k"
+                f"The results are stiffness-only (--model {model.name})"
+                if model is not None and not model.takes_robot
                 else "The results were estimated without the robots' dynamics (no --robot)"
             )
             + ": the velocity index and bins are computed without them too (robot=None), so "

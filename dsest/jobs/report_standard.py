@@ -28,7 +28,7 @@ from dsest.jobs.report_sections import tracking_section
 from dsest.jobs.report_tracks import Tracks, schedules
 from dsest.reports import captions, html, tables
 from dsest.reports import claims as claims_mod
-from dsest.reports.figures_ape import ape_boxplot, signed_error_boxplot
+from dsest.reports.figures_ape import Mark, ape_boxplot, signed_error_boxplot
 from dsest.reports.figures_regression import regression_figure
 from dsest.reports.k0_labels import K0Labels, k0_labels
 from dsest.reports.sample_density import SampleDensity
@@ -110,7 +110,7 @@ def standard_report(
             )
         )
 
-    marks: list[tuple] = []
+    marks: list[Mark] = []
     if frame["ape_pct"].is_not_null().any():
         marks = ape_boxplot(
             frame,

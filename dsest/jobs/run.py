@@ -25,24 +25,33 @@ and :func:`dsest.run` both follow.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TypeAlias
 
 from dsest import manifest, publish
+from dsest.estimators.models import DEFAULT_MODEL, KB, model_of
 from dsest.estimators.robot import RobotDynamics
 from dsest.ingest.synth.config import SynthConfig
+from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import EstimateConfig, TrialFit, estimate_file, trial_fitter
-from dsest.jobs.report import (
-    GRID,
-    OWNED,
-    REPORT_WRITES,
-    ReportConfig,
-    ReportOutcome,
-    build_report,
-)
-from dsest.progress import Progress, no_progress
+from dsest.jobs.report import ReportConfig, ReportOutcome, build_report
+from dsest.jobs.report_config import GRID, OWNED, REPORT_WRITES
+from dsest.jobs.synth import synth_file
+
+__all__ = [
+    "RESULTS",
+    "RUN_WRITES",
+    "TRIALS",
+    "Robots",
+    "RunOutcome",
+    "default_estimate_config",
+    "run_dir",
+    "run_model",
+    "simulated_robots",
+    "with_simulated_robots",
+]
 
 TRIALS, RESULTS = "trials.parquet", "results.parquet"
 #: Where a run writes in its folder: the report's places, and the trials and results.
@@ -82,7 +91,7 @@ def run_model(synth_config: SynthConfig, model: str | None = None) -> str:
     and damping) when the novice is a simulated limb, ``k`` (the paper's) otherwise."""
     if model is not None:
         return model
-    return "kb" if synth_config.limb_model else "k"
+    return (KB if synth_config.limb_model else DEFAULT_MODEL).name
 
 
 def with_simulated_robots(
@@ -91,7 +100,11 @@ def with_simulated_robots(
     """``estimate_config`` for a run of ``synth_config``: a kb fit of simulated limbs that
     names no robots takes the simulated robots' own dynamics off (:func:`simulated_robots`);
     any other is returned as it is."""
-    if estimate_config.robot is None and estimate_config.model == "kb" and synth_config.limb_model:
+    if (
+        estimate_config.robot is None
+        and model_of(estimate_config.model).takes_robot
+        and synth_config.limb_model
+    ):
         return replace(estimate_config, robot=simulated_robots(synth_config))
     return estimate_config
 
@@ -108,11 +121,9 @@ def default_estimate_config(synth_config: SynthConfig, jobs: int = 1) -> Estimat
 def run_dir(
     synth_config: SynthConfig,
     dest: str | Path,
-    command: str,
+    context: JobContext,
     estimate_config: EstimateConfig | None = None,
     report_config: ReportConfig | None = None,
-    progress: Callable[[str], Progress] = lambda stage: no_progress,
-    warn: Callable[[str], None] | None = None,
     synth_inputs: Sequence[Mapping[str, str]] = (),
     logs_dir: str | Path | None = None,
     log_format: str = "csv",
@@ -121,12 +132,11 @@ def run_dir(
     """Run synth → estimate → report into folder ``dest``; returns what was written.
 
     ``synth_config`` is a :class:`dsest.ingest.synth.config.SynthConfig`;
-    ``estimate_config``: :func:`default_estimate_config` when None; ``progress(stage)``
-    gives the progress reporter of a stage ("synth", "estimate", "report"). Errors are those
+    ``estimate_config``: :func:`default_estimate_config` when None; each stage ("synth",
+    "estimate", "report") runs in ``context.stage(name)``, its progress the context's
+    ``stage_progress(name)``; the warnings go to the context's ``warn``. Errors are those
     of the three steps (unstable simulation: InputError; bad parameters: ConfigError).
     """
-    from dsest.jobs.synth import synth_file
-
     estimate_config = estimate_config or default_estimate_config(synth_config, jobs)
     report_config = report_config or ReportConfig(jobs=jobs)
     dest = publish.check_folder_destination(dest)
@@ -141,8 +151,7 @@ def run_dir(
         n = synth_file(
             synth_config,
             trials,
-            command,
-            progress=progress("synth"),
+            context.stage("synth"),
             jobs=jobs,
             inputs=synth_inputs,
             logs_dir=logs_dir,
@@ -153,9 +162,7 @@ def run_dir(
             trials,
             results,
             estimate_config,
-            command,
-            progress=progress("estimate"),
-            warn=warn,
+            context.stage("estimate"),
             record_as=str(final_trials),
             fitted=fitted,
         )
@@ -164,10 +171,8 @@ def run_dir(
             results,
             staging,
             report_config,
-            command,
+            context.stage("report"),
             samples=trials,
-            progress=progress("report"),
-            warn=warn,
             directory=dest,
             names={str(trials): str(final_trials), str(results): str(final_results)},
         )

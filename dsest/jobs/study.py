@@ -48,11 +48,12 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from dsest import publish, tableio
 from dsest.engine import EngineSpec, check_engine, open_engine
 from dsest.errors import ConfigError, InputError
+from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import EstimateConfig
 from dsest.jobs.study_job import NOT_OPTIONS, Job, job
 from dsest.jobs.study_plan import CHECK_THREADS, check_partitions, check_study_output, plan
@@ -76,18 +77,18 @@ from dsest.jobs.study_tasks import (
 )
 from dsest.jobs.study_worker import estimate_group, estimate_partition, gather_partition, run_task
 from dsest.parallel import ordered_map
-from dsest.progress import Progress, no_progress
+
+if TYPE_CHECKING:  # start-up time: an estimate batch does not load the tracker
+    from dsest.jobs.track_config import TrackConfig
 
 
 def estimate_study(
     source: str | Path,
     dest: str | Path,
     config: EstimateConfig,
-    command: str,
+    context: JobContext,
     engine: EngineSpec | None = None,
     force: bool = False,
-    progress: Progress = no_progress,
-    warn: Callable[[str], None] | None = None,
     error: Callable[[str], None] | None = None,
     trials_per_task: int | str | None = AUTO,
 ) -> StudySummary:
@@ -95,8 +96,9 @@ def estimate_study(
 
     ``engine``: where the tasks run (None: inline on this machine). ``force``:
     estimate every file, even those whose results are up to date.
-    ``warn`` gets the estimates' warnings (prefixed with their file), ``error``
-    each bad input file as it fails. ``trials_per_task``: ``"auto"`` splits a file of
+    The context's ``warn`` gets the estimates' warnings (prefixed with their file), its
+    ``progress`` counts the files done; ``error`` gets each bad input file as it fails.
+    ``trials_per_task``: ``"auto"`` splits a file of
     more than :data:`SAMPLES_PER_TASK` samples into tasks of about that many samples; a
     number, a file with more trials into tasks of groups of about that many trials
     (:func:`trial_groups`); None: one task per file. The results are the same. Raises
@@ -105,59 +107,33 @@ def estimate_study(
     and, after the batch, when some files failed.
     """
     return run_study(
-        "estimate",
-        source,
-        dest,
-        config,
-        command,
-        engine,
-        force,
-        progress,
-        warn,
-        error,
-        trials_per_task,
+        "estimate", source, dest, config, context, engine, force, error, trials_per_task
     )
 
 
 def track_study(
     source: str | Path,
     dest: str | Path,
-    config: Any,
-    command: str,
+    config: TrackConfig,
+    context: JobContext,
     engine: EngineSpec | None = None,
     force: bool = False,
-    progress: Progress = no_progress,
-    warn: Callable[[str], None] | None = None,
     error: Callable[[str], None] | None = None,
     trials_per_task: int | str | None = AUTO,
 ) -> StudySummary:
     """Track every trials file of a study into the tracks folder ``dest`` (``config``: a
     :class:`~dsest.jobs.track.TrackConfig`); otherwise as :func:`estimate_study`."""
-    return run_study(
-        "track",
-        source,
-        dest,
-        config,
-        command,
-        engine,
-        force,
-        progress,
-        warn,
-        error,
-        trials_per_task,
-    )
+    return run_study("track", source, dest, config, context, engine, force, error, trials_per_task)
 
 
 def run_study(
     job_name: str,
     source: str | Path,
     dest: str | Path,
-    config: Any,
-    command: str,
+    config: EstimateConfig | TrackConfig,
+    context: JobContext,
     engine: EngineSpec | None = None,
     force: bool = False,
-    progress: Progress = no_progress,
-    warn: Callable[[str], None] | None = None,
     error: Callable[[str], None] | None = None,
     trials_per_task: int | str | None = AUTO,
 ) -> StudySummary:
@@ -173,7 +149,7 @@ def run_study(
             key="trials_per_task",
         )
     out = check_study_output(dest, source)
-    _, tasks = plan(source, out, config, command, force, job_name)
+    _, tasks = plan(source, out, config, context.command, force, job_name)
     spec = engine or EngineSpec()
     check_engine(spec)
     check_partitions(out, tasks)
@@ -204,13 +180,11 @@ def run_study(
                 spec = replace(spec, jobs=min(spec.jobs, len(items)))
             with open_engine(spec) as runner:
                 out.mkdir(exist_ok=True)
-                _gather(
-                    runner.map(run_task, items), items, summary, progress, len(todo), warn, error
-                )
+                _gather(runner.map(run_task, items), items, summary, context, len(todo), error)
     summary.orphans = orphans(out, {t.output for t in tasks})
-    if warn is not None and summary.orphans:
+    if summary.orphans:
         shown = ", ".join(summary.orphans[:3]) + (", …" if len(summary.orphans) > 3 else "")
-        warn(
+        context.warning(
             f"{len(summary.orphans)} results files in {dest} have no input in {source} "
             f"(kept as they are): {shown}"
         )
@@ -230,9 +204,8 @@ def _gather(
     outcomes: Iterator[PartitionOutcome | GroupOutcome],
     items: list[PartitionTask | GroupTask],
     summary: StudySummary,
-    progress: Progress,
+    context: JobContext,
     files: int,
-    warn: Callable[[str], None] | None,
     error: Callable[[str], None] | None,
 ) -> None:
     """Tally the tasks' outcomes in order; a split file's partition is written here once
@@ -257,9 +230,9 @@ def _gather(
             else:
                 task = item
             assert isinstance(outcome, PartitionOutcome)
-            _tally(summary, task, outcome, warn, error)
+            _tally(summary, task, outcome, context, error)
             done += 1
-            progress(done, files, "files")
+            context.progress(done, files, "files")
     finally:
         if hashing is not None:
             hashing.close()
@@ -289,13 +262,12 @@ def _tally(
     summary: StudySummary,
     task: PartitionTask,
     outcome: PartitionOutcome,
-    warn: Callable[[str], None] | None,
+    context: JobContext,
     error: Callable[[str], None] | None,
 ) -> None:
     """Count one outcome, and pass on its warnings and error."""
-    if warn is not None:
-        for message in outcome.warnings:
-            warn(f"{task.name}: {message}")
+    for message in outcome.warnings:
+        context.warning(f"{task.name}: {message}")
     if outcome.error is not None:
         summary.failed.append(outcome.error)
         if error is not None:

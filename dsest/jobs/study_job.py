@@ -4,13 +4,13 @@ file or its per-trial step on a group of a big file's trials."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import IO, Any
+from typing import Any
 
 from dsest import tableio
 from dsest.estimators.schema import RESULT_NAMES
 from dsest.estimators.tracks_schema import TRACK_NAMES
+from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import estimate_file, fit_row_groups
 from dsest.jobs.study_tasks import Parts
 
@@ -34,16 +34,14 @@ class Job:
         self,
         src: str,
         config: Any,
-        command: str,
-        warn: Callable[[str], None],
-        stdout: IO[bytes],
+        context: JobContext,
         name: str,
         parts: Parts | None = None,
     ) -> int:
-        """The job's own function on one file, its output as an Arrow stream on ``stdout``;
-        returns the trial count. ``parts``: the per-trial outcomes of the whole file,
-        computed by its group tasks (:meth:`run_part`); the file is then read for its
-        schema, provenance and SHA-256 only."""
+        """The job's own function on one file, its output as an Arrow stream on the
+        context's ``stdout``; returns the trial count. ``parts``: the per-trial outcomes of
+        the whole file, computed by its group tasks (:meth:`run_part`); the file is then
+        read for its schema, provenance and SHA-256 only."""
         fitted = None if parts is None else parts.outcomes
         identity = None if parts is None else parts.identity
         if self.name == "estimate":
@@ -51,9 +49,7 @@ class Job:
                 src,
                 tableio.STDIO,
                 config,
-                command,
-                warn=warn,
-                stdout=stdout,
+                context,
                 record_as=name,
                 fitted=fitted,
                 identity=identity,
@@ -61,16 +57,7 @@ class Job:
         # start-up time: an estimate batch does not load the tracker (60 ms)
         from dsest.jobs.track import track_file
 
-        return track_file(
-            src,
-            tableio.STDIO,
-            config,
-            command,
-            warn=warn,
-            stdout=stdout,
-            tracked=fitted,
-            identity=identity,
-        )
+        return track_file(src, tableio.STDIO, config, context, tracked=fitted, identity=identity)
 
     def run_part(
         self, src: str, config: Any, name: str, row_groups: range, identity: tableio.FileIdentity

@@ -17,6 +17,7 @@ import pyarrow.ipc as ipc
 
 from dsest import dataset, provenance, tableio
 from dsest.errors import DegenerateFitError, InputError
+from dsest.jobs.context import JobContext
 from dsest.jobs.study_job import job
 from dsest.jobs.study_records import PARTITION_KEY, partition_record
 from dsest.jobs.study_tasks import GroupOutcome, GroupTask, PartitionOutcome, PartitionTask, Parts
@@ -41,9 +42,8 @@ def estimate_partition(task: PartitionTask, parts: Parts | None = None) -> Parti
     out = io.BytesIO()
     work = job(task.job)
     try:
-        count = work.run(
-            task.input, task.config, task.command, messages.append, out, task.name, parts
-        )
+        context = JobContext(task.command, warn=messages.append, stdout=out)
+        count = work.run(task.input, task.config, context, task.name, parts)
     except (InputError, DegenerateFitError) as exc:
         return PartitionOutcome(
             task.relative, "failed", warnings=tuple(messages), error=_bad_input(exc, task)

@@ -32,7 +32,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -41,6 +41,7 @@ import polars as pl
 from dsest import provenance, publish, tableio
 from dsest.engine import EngineSpec, check_engine, open_engine
 from dsest.errors import ConfigError
+from dsest.jobs.context import JobContext
 from dsest.jobs.sweep_costs import check_count, check_resources, estimated_seconds
 from dsest.jobs.sweep_grid import load_grid, parse_grid
 from dsest.jobs.sweep_parts import (
@@ -66,7 +67,6 @@ from dsest.jobs.sweep_results import (
     summary_rows,
 )
 from dsest.jobs.sweep_spec import Factor, SweepSpec, resolved_base
-from dsest.progress import Progress, no_progress
 from dsest.reports.figures_sweep import FIGURE_GLOB, figure_name, sweep_figure
 from dsest.stats.sweep_summary import marginal_summary
 
@@ -124,25 +124,23 @@ def sweep_writes() -> publish.Layout:
 def sweep(
     spec: SweepSpec,
     dest: str | Path,
-    command: str,
+    context: JobContext,
     engine: EngineSpec | None = None,
     *,
     chunk: int | None = None,
     force: bool = False,
     dpi: int = 200,
     grid_record: Mapping[str, str] | None = None,
-    progress: Progress = no_progress,
-    warn: Callable[[str], None] | None = None,
 ) -> SweepSummary:
     """Run the sweep ``spec`` into the folder ``dest``; returns what it did.
 
     ``engine``: where the tasks run (None: inline). ``chunk``: configurations per task
     (None: :func:`auto_chunk`). ``force``: compute every configuration again.
-    ``grid_record``: the grid file's provenance record (path, SHA-256). ``progress`` is
-    told the configurations done; ``warn`` gets one line per failed configuration (the
-    first few) and a count. Raises :class:`ConfigError` before any work, and before
-    anything is created, for a bad ``dest`` or chunk, a sweep that would not fit in the
-    memory or the time (:func:`check_resources`), or an engine that cannot start (a
+    ``grid_record``: the grid file's provenance record (path, SHA-256). The context's
+    ``progress`` is told the configurations done; its ``warn`` gets one line per failed
+    configuration (the first few) and a count. Raises :class:`ConfigError` before any
+    work, and before anything is created, for a bad ``dest`` or chunk, a sweep that would
+    not fit in the memory or the time (:func:`check_resources`), or an engine that cannot start (a
     ``dask://`` address that is not a dask scheduler: :func:`dsest.engine.check_engine`).
     """
     started = time.perf_counter()
@@ -187,7 +185,7 @@ def sweep(
             run_spec = spec_engine
             if run_spec.kind == "local":  # never more processes than tasks
                 run_spec = replace(run_spec, jobs=min(run_spec.jobs, len(tasks)))
-            progress(0, len(todo), "configurations")
+            context.progress(0, len(todo), "configurations")
             count = 0
             with open_engine(run_spec) as runner:
                 parts_dir.mkdir(parents=True, exist_ok=True)  # once the engine is up
@@ -196,17 +194,16 @@ def sweep(
                     summary.computed += outcome.configurations
                     summary.trials += outcome.trials
                     summary.task_seconds += outcome.seconds
-                    progress(count, len(todo), "configurations")
+                    context.progress(count, len(todo), "configurations")
         summary.files = finish(
             spec,
             configs,
             staging,
-            command,
+            context,
             parts_dir=parts_dir,
             dpi=dpi,
             grid_record=grid_record,
             summary=summary,
-            warn=warn,
         )
     summary.seconds = time.perf_counter() - started
     return summary
@@ -216,13 +213,12 @@ def finish(
     spec: SweepSpec,
     configs: Sequence[Configuration],
     out: Path,
-    command: str,
+    context: JobContext,
     *,
     parts_dir: Path | None = None,
     dpi: int = 200,
     grid_record: Mapping[str, str] | None = None,
     summary: SweepSummary | None = None,
-    warn: Callable[[str], None] | None = None,
 ) -> list[str]:
     """Write the sweep's results table, summary tables and figures from its parts.
 
@@ -240,10 +236,10 @@ def finish(
             f"configuration {r['config']}: {r['error']}"
             for r in failed.head(3).iter_rows(named=True)
         ]
-    if warn is not None and failed.height:
+    if failed.height:
         for line in summary.failures if summary is not None else []:
-            warn(line)
-        warn(
+            context.warning(line)
+        context.warning(
             f"{failed.height} of {len(configs)} configurations failed (listed in "
             f"{SUMMARY_MD}, marked in the figures; status 'failed' in {RESULTS}, with the "
             "simulator's message)"
@@ -255,7 +251,9 @@ def finish(
         "estimate": {k: v for k, v in spec.estimate.record().items() if k != "jobs"},
         "base": json.loads(json.dumps(spec.base)),
     }
-    step = provenance.step("sweep", command, record, [dict(grid_record)] if grid_record else [])
+    step = provenance.step(
+        "sweep", context.command, record, [dict(grid_record)] if grid_record else []
+    )
     meta = provenance.encode(provenance.build("sweep", [step]))
     tableio.write_table(out / RESULTS, results.to_arrow(), meta)
     written = [RESULTS]

@@ -38,10 +38,10 @@ def results_frame(
     for path, digests in parts.items():
         if wanted.keys() & set(digests):
             frames.append(pl.read_parquet(path))
+    empty = pl.from_arrow(PART_SCHEMA.empty_table())
+    assert isinstance(empty, pl.DataFrame)  # a table gives a frame, not a series
     rows = (
-        pl.concat(frames, how="vertical_relaxed")
-        if frames
-        else pl.DataFrame(schema=pl.from_arrow(PART_SCHEMA.empty_table()).schema)
+        pl.concat(frames, how="vertical_relaxed") if frames else pl.DataFrame(schema=empty.schema)
     )
     rows = rows.filter(pl.col("config_hash").is_in(list(wanted)))
     keys = key_frame(spec, configs)

@@ -12,7 +12,7 @@ import dataclasses
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -25,8 +25,27 @@ from dsest.ingest.synth import simulator
 from dsest.ingest.synth.config import SynthConfig, base_delays
 from dsest.ingest.synth.protocol import SimTrialSpec, trial_specs
 from dsest.ingest.synth.simulator import SimulatedTrial, check_stability, simulate_trials
+from dsest.jobs.context import JobContext
 from dsest.parallel import background
-from dsest.progress import Progress, no_progress
+
+__all__ = [
+    "EXTRA_SCHEMA",
+    "LOGS_LAYOUT",
+    "LOG_FORMATS",
+    "NETWORK_FIELDS",
+    "SCHEDULE_FIELD",
+    "SPEC_BYTES",
+    "SYNTH_SCHEMA",
+    "TABLES_IN_FLIGHT",
+    "ProtocolSize",
+    "check_resources",
+    "iter_synth_trials",
+    "protocol_size",
+    "simulated_table",
+    "specs_of",
+    "synth_file",
+    "synth_schema",
+]
 
 #: The extra column of simulated trials: the stiffness the novice really had (N/m).
 EXTRA_SCHEMA = pa.schema([schema.extra_field("k0_true", nullable=False)])
@@ -236,9 +255,7 @@ LOGS_LAYOUT = publish.Layout(
 def synth_file(
     config: SynthConfig,
     dest: str | Path,
-    command: str,
-    progress: Progress = no_progress,
-    stdout: IO[bytes] | None = None,
+    context: JobContext,
     *,
     jobs: int = 1,
     inputs: Sequence[Mapping[str, str]] = (),
@@ -247,36 +264,39 @@ def synth_file(
     log_drift_ppm: float = 0.0,
     tap: Callable[[pa.Table], object] | None = None,
 ) -> int:
-    """Simulate ``config`` and write the trials file ``dest`` (``-``: Arrow stream on stdout).
+    """Simulate ``config`` and write the trials file ``dest`` (``-``: Arrow stream on the
+    context's ``stdout``).
 
-    Returns the number of trials written. ``inputs`` are provenance records of
-    the files the configuration came from. With ``logs_dir``, the same trial
-    tables are also handed to :func:`dsest.ingest.emit.emit_logs` (per-trial
-    hardware-style logs in ``log_format``; network trials with their packet stamps
-    and echo; the novice's logger clock ``log_drift_ppm`` ppm fast, a test case for
-    clock-drift correction). An unstable configuration raises
-    :class:`~dsest.errors.InputError` before anything is written; any error
-    leaves no file behind. ``tap(table)`` is called with each trial table in file
+    Returns the number of trials written; the context's ``progress`` counts them.
+    ``inputs`` are provenance records of the files the configuration came from. With
+    ``logs_dir``, the same trial tables are also handed to
+    :func:`dsest.ingest.emit.emit_logs` (per-trial hardware-style logs in ``log_format``;
+    network trials with their packet stamps and echo; the novice's logger clock
+    ``log_drift_ppm`` ppm fast, a test case for clock-drift correction). An unstable
+    configuration raises :class:`~dsest.errors.InputError` before anything is written;
+    any error leaves no file behind. ``tap(table)`` is called with each trial table in file
     order, in the simulation's thread, before the table is written (``dsest run``
     fits the trials there while the writer encodes the previous ones).
     """
     tableio.check_output(
-        dest, "trials", inputs=[r["path"] for r in inputs if "path" in r], stdout=stdout
+        dest, "trials", inputs=[r["path"] for r in inputs if "path" in r], stdout=context.stdout
     )
-    emit = None
+    emit: Callable[..., Path] | None = None
     if logs_dir is not None:
         if log_format not in LOG_FORMATS:
             raise ConfigError(
                 f"must be one of {', '.join(LOG_FORMATS)}, got {log_format!r}", key="log_format"
             )
         try:
-            from dsest.ingest.emit import emit_logs as emit
+            # an optional part: an installation may lack dsest.ingest.emit (said below)
+            from dsest.ingest.emit import emit_logs
         except ImportError:
             raise ConfigError(
                 "writing hardware-style logs is not available in this "
                 "installation (dsest.ingest.emit is missing)",
                 key="emit_logs",
             ) from None
+        emit = emit_logs
     size = check_resources(config, dest)  # before the trial list exists
     # Every condition of the protocol is in its first repeat: check them before anything
     # is opened or printed, then say how far we are from the start (a large protocol's
@@ -286,9 +306,11 @@ def synth_file(
     )
     check_stability(config.effective(), specs_of(one_repeat))
     total = size.tables
-    progress(0, total, "trials")
+    context.progress(0, total, "trials")
     specs = specs_of(config)
-    step = provenance.step("ingest synth", command, _provenance_config(config, jobs), inputs)
+    step = provenance.step(
+        "ingest synth", context.command, _provenance_config(config, jobs), inputs
+    )
     meta = provenance.encode(provenance.build("trials", [step]))
     count = 0
     table_schema = synth_schema(config)
@@ -299,11 +321,11 @@ def synth_file(
     with contextlib.ExitStack() as stack:
         logs = (
             None
-            if emit is None
+            if emit is None or logs_dir is None
             else stack.enter_context(publish.staged_folder(logs_dir, LOGS_LAYOUT))
         )
         sink = stack.enter_context(
-            tableio.TableSink(dest, table_schema, meta, stdout=stdout, options=options)
+            tableio.TableSink(dest, table_schema, meta, stdout=context.stdout, options=options)
         )
 
         def written(tables: Iterable[pa.Table]) -> Iterator[pa.Table]:
@@ -311,7 +333,7 @@ def synth_file(
             for table in tables:
                 sink.write(table)
                 count += 1
-                progress(count, total, "trials")
+                context.progress(count, total, "trials")
                 yield table
 
         simulated = iter_synth_trials(config, jobs, specs)

@@ -53,6 +53,13 @@ def _split(text: str) -> tuple[str, ...]:
     return tuple(m.strip() for m in text.split(",") if m.strip())
 
 
+def _same(source: Any, *names: str) -> dict[str, Lib | Words]:
+    """The options named as fields of the dataclass ``source`` (or as parameters of the
+    function ``source``) whose defaults are those fields' (parameters') defaults."""
+    default = _field if dataclasses.is_dataclass(source) else _parameter
+    return {name: Lib(default(source, name)) for name in names}
+
+
 def library_defaults() -> dict[str, dict[str, Lib | Words]]:
     """Per command, per option (its parameter name): the library value of its default."""
     from dsest import api
@@ -69,94 +76,62 @@ def library_defaults() -> dict[str, dict[str, Lib | Words]]:
     from dsest.jobs.track import TrackConfig
     from dsest.units import parse_delay
 
+    slurm = ("workers", "cores_per_worker", "memory", "walltime")
     engine = {
-        "scheduler": Lib(EngineSpec().scheduler),
-        "workers": Lib(SLURM_DEFAULTS["workers"]),
-        "cores_per_worker": Lib(SLURM_DEFAULTS["cores_per_worker"]),
-        "memory": Lib(SLURM_DEFAULTS["memory"]),
-        "walltime": Lib(SLURM_DEFAULTS["walltime"]),
-        "queue": Words(EngineSpec().queue),
+        **_same(EngineSpec, "scheduler"),
+        **{name: Lib(SLURM_DEFAULTS[name]) for name in slurm},
+        "queue": Words(_field(EngineSpec, "queue")),
     }
+    model = ("offsets", "model", "velocity_window_s")
     estimate = {
+        **_same(EstimateConfig, "eps_m", "ci_level", *model),
         "methods": Lib(_field(EstimateConfig, "methods"), _split),
-        "eps_m": Lib(_field(EstimateConfig, "eps_m")),
-        "offsets": Lib(_field(EstimateConfig, "offsets")),
         # --ci cycles|none: intervals or not; the library gives them unless ci_level is None
         "ci": Lib(
             _field(EstimateConfig, "ci_level") is not None,
             lambda ci: {"cycles": True, "none": False}[ci],
         ),
-        "ci_level": Lib(_field(EstimateConfig, "ci_level")),
-        "model": Lib(_field(EstimateConfig, "model")),
-        "velocity_window_s": Lib(_field(EstimateConfig, "velocity_window_s")),
     }
     report = {
-        "test": Lib(_field(ReportConfig, "test")),
-        "alpha": Lib(_field(ReportConfig, "alpha")),
-        "p_adjust": Lib(_field(ReportConfig, "p_adjust")),
-        "vector": Lib(_field(ReportConfig, "vector")),
-        "dpi": Lib(_field(ReportConfig, "dpi")),
-        "free_y": Lib(_field(ReportConfig, "free_y")),
+        **_same(ReportConfig, "test", "alpha", "p_adjust", "vector", "dpi", "free_y"),
         "observer": Words(_field(ReportConfig, "observer")),
     }
     logs = {
+        **_same(IngestConfig, "max_gap_s", "drift", "history", "jobs"),
         "trial_id": Words(_parameter(ingest_files, "trial_id")),
         "rate_hz": Words(_field(IngestConfig, "rate_hz")),
-        "max_gap_s": Lib(_field(IngestConfig, "max_gap_s")),
         "max_delay_s": Lib(
             _field(IngestConfig, "max_delay_s"), lambda text: parse_delay(text, "max_delay_s")
         ),
-        "drift": Lib(_field(IngestConfig, "drift")),
-        "history": Lib(_field(IngestConfig, "history")),
-        "jobs": Lib(_field(IngestConfig, "jobs")),
     }
     return {
-        "estimate": {**estimate, **engine, "jobs": Lib(_field(EstimateConfig, "jobs"))},
+        "estimate": {**estimate, **engine, **_same(EstimateConfig, "jobs")},
         "track": {
-            "tau_s": Lib(_field(TrackConfig, "tau_s")),
-            "rate_hz": Lib(_field(TrackConfig, "rate_hz")),
+            **_same(TrackConfig, "tau_s", "rate_hz", "eps_m", "min_excitation_m", "jobs", *model),
             "methods": Lib(_field(TrackConfig, "methods"), _split),
-            "eps_m": Lib(_field(TrackConfig, "eps_m")),
-            "min_excitation_m": Lib(_field(TrackConfig, "min_excitation_m")),
             "idle_timeout_s": Words(_field(TrackConfig, "idle_timeout_s")),
             "reference": Words(_field(TrackConfig, "reference")),
-            "offsets": Lib(_field(TrackConfig, "offsets")),
-            "model": Lib(_field(TrackConfig, "model")),
-            "velocity_window_s": Lib(_field(TrackConfig, "velocity_window_s")),
-            "jobs": Lib(_field(TrackConfig, "jobs")),
             **engine,
         },
-        "run": {
-            "log_format": Lib(_parameter(run_dir, "log_format")),
-            **estimate,
-            **report,
-            "jobs": Lib(_parameter(run_dir, "jobs")),
-        },
-        "report": {**report, "jobs": Lib(_field(ReportConfig, "jobs"))},
-        "ingest synth": {
-            "log_format": Lib(_parameter(synth_file, "log_format")),
-            "jobs": Lib(_parameter(synth_file, "jobs")),
-        },
+        "run": {**_same(run_dir, "log_format", "jobs"), **estimate, **report},
+        "report": {**report, **_same(ReportConfig, "jobs")},
+        "ingest synth": _same(synth_file, "log_format", "jobs"),
         **{f"ingest {fmt}": logs for fmt in ("csv", "mcap", "mat", "rosbag")},
         "plan": {
+            **_same(PlanSpec, "method", "target", "alpha", "experiments", "axis"),
             "delay_s": Lib(
                 _parameter(api.plan, "delay_s"), lambda text: parse_delay(text, "delay_s")
             ),
-            "method": Lib(_field(PlanSpec, "method")),
-            "target": Lib(_field(PlanSpec, "target")),
-            "alpha": Lib(_field(PlanSpec, "alpha")),
             "repeats": Lib(_field(PlanSpec, "repeats"), parse_counts),
             "durations_s": Words(_field(PlanSpec, "durations_s")),
-            "experiments": Lib(_field(PlanSpec, "experiments")),
-            "axis": Lib(_field(PlanSpec, "axis")),
-            "dpi": Lib(_parameter(plan_job, "dpi")),
-            "jobs": Lib(EngineSpec().jobs),
+            **_same(plan_job, "dpi"),
+            **_same(EngineSpec, "jobs"),
             **engine,
         },
         "sweep": {
             "chunk": Words(_parameter(sweep_job, "chunk")),
-            "dpi": Lib(_parameter(sweep_job, "dpi")),
-            "jobs": Lib(EngineSpec().jobs),
+            **_same(sweep_job, "dpi"),
+            **_same(EngineSpec, "jobs"),
             **engine,
         },
         "info": {},

@@ -15,6 +15,7 @@ from distributed import LocalCluster
 
 from dsest.cli.main import cli
 from dsest.engine import EngineSpec
+from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import EstimateConfig
 from dsest.jobs.study import SAMPLES_PER_TASK, estimate_study, trial_groups
 from tests.jobs.studies import session_path, write_long_session, write_study
@@ -186,7 +187,7 @@ def test_sigkill_mid_batch_then_rerun_gives_the_uninterrupted_results(tmp_path):
     root = tmp_path / "study"
     write_study(root, subjects=20, sessions=10)
     reference = tmp_path / "reference"
-    estimate_study(root, reference, EstimateConfig(), "reference", EngineSpec(jobs=2))
+    estimate_study(root, reference, EstimateConfig(), JobContext("reference"), EngineSpec(jobs=2))
     out = tmp_path / "results"
     proc = subprocess.Popen(
         [DSEST, "estimate", str(root), "-o", str(out), "--jobs", "2", "-q"], stderr=subprocess.PIPE

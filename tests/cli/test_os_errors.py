@@ -16,41 +16,17 @@ import subprocess
 import uuid
 from pathlib import Path
 
+import matplotlib.figure
 import polars as pl
 import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
 
 from dsest.cli.main import cli
+from tests.builders import protocol_options, sweep_grid
 
-TINY = [
-    "--axes",
-    "x",
-    "--k0",
-    "60",
-    "--delays",
-    "0",
-    "--repeats",
-    "2",
-    "--duration",
-    "10",
-    "--rate",
-    "200",
-]
-GRID = """
-[base]
-duration_s = 2.0
-sample_rate_hz = 100.0
-[base.protocol]
-axes = ["x"]
-k0 = [60.0]
-delays_s = [0.0]
-repeats = 1
-[grid]
-seed = [1, 2]
-[estimate]
-methods = ["nwls"]
-"""
+TINY = [*protocol_options(), "--rate", "200"]
+GRID = sweep_grid('seed = [1, 2]\n[estimate]\nmethods = ["nwls"]', delay_s=0.0)
 #: Words that must never reach the user for an error of the OS.
 PYTHON = (
     "OSError",
@@ -319,8 +295,6 @@ def test_an_injected_full_disk_mid_write_exits_2_and_leaves_nothing(inputs, tmp_
     ]:
         _one_line(invoke("-q", *args), f"error: {given}: no space left on the device; ")
     monkeypatch.undo()
-    import matplotlib.figure
-
     monkeypatch.setattr(matplotlib.figure.Figure, "savefig", full)  # names no file
     _one_line(
         invoke("-q", "report", inputs / "results.parquet", "-o", out / "rep"),

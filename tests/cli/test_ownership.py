@@ -17,51 +17,18 @@ from typing import Any
 import pytest
 from click.testing import CliRunner
 
+from dsest import manifest, publish
 from dsest.cli.main import cli
+from dsest.jobs.plan import OUTPUTS
+from dsest.jobs.report_config import REPORT_WRITES
+from dsest.jobs.run import RUN_WRITES
+from dsest.jobs.sweep import sweep_writes
+from tests.builders import plan_options, protocol_options, sweep_grid
 from tests.jobs.studies import write_study
 
-GRID = """
-[base]
-duration_s = 2.0
-sample_rate_hz = 100.0
-[base.protocol]
-axes = ["x"]
-k0 = [60.0]
-delays_s = [0.16]
-repeats = 1
-[grid]
-"noise.force_sd" = [0.05, 0.3]
-"""
-RUN = [
-    "--axes",
-    "x",
-    "--k0",
-    "60",
-    "--delays",
-    "0",
-    "--repeats",
-    "2",
-    "--duration",
-    "10",
-    "--dpi",
-    "50",
-]
-PLAN = [
-    "--from",
-    "60",
-    "--to",
-    "72",
-    "--delay",
-    "160ms",
-    "--repeats",
-    "3",
-    "--duration",
-    "3",
-    "--rate",
-    "100",
-    "--experiments",
-    "8",
-]
+GRID = sweep_grid('"noise.force_sd" = [0.05, 0.3]')
+RUN = [*protocol_options(), "--dpi", "50"]
+PLAN = plan_options(8, delay="160ms")
 
 
 def invoke(*args: object) -> Any:
@@ -201,8 +168,6 @@ def test_a_users_files_elsewhere_survive_runs_reruns_and_force(inputs, tmp_path,
     if kind in ("report", "run", "sweep", "plan"):
         # What it wrote is in its manifest, and all of it at the places it declares (which
         # the check before any work looks at), the user's files not.
-        from dsest import manifest
-
         written = manifest.Manifest.read(out)
         assert written is not None and written.files
         assert not set(written.files) & set(mine)
@@ -211,12 +176,6 @@ def test_a_users_files_elsewhere_survive_runs_reruns_and_force(inputs, tmp_path,
 
 def layout(kind: str) -> Any:
     """The :class:`dsest.publish.Layout` of a kind of folder output."""
-    from dsest import publish
-    from dsest.jobs.plan import OUTPUTS
-    from dsest.jobs.report import REPORT_WRITES
-    from dsest.jobs.run import RUN_WRITES
-    from dsest.jobs.sweep import sweep_writes
-
     return {
         "report": REPORT_WRITES,
         "report --by": REPORT_WRITES,
@@ -233,8 +192,6 @@ def test_the_users_files_in_dsests_own_sub_folders_survive_and_its_edits_are_ref
     """In a report's per-group folder (KEY=VALUE, made by dsest), a user's note is kept;
     one of dsest's files there edited since is the user's: refused, not replaced."""
     out = tmp_path / "rep"
-    from dsest import manifest
-
     assert invoke(*command("report --by", inputs, out)).exit_code == 0
     listed = manifest.Manifest.read(out)
     assert listed is not None and "subject=S01/index.html" in listed.files

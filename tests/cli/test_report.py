@@ -10,6 +10,7 @@ from click.testing import CliRunner
 
 from dsest import manifest
 from dsest.cli.main import cli
+from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import EstimateConfig, estimate_file
 from tests.reports import fake
 
@@ -21,7 +22,7 @@ def files(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("cli-report")
     trials = fake.write(tmp / "trials.parquet", fake.trials(repeats=3, n=500, axes=("x",)))
     results = tmp / "results.parquet"
-    estimate_file(trials, results, EstimateConfig(), "dsest estimate")
+    estimate_file(trials, results, EstimateConfig(), JobContext("dsest estimate"))
     return trials, results
 
 
@@ -145,7 +146,7 @@ def step_files(tmp_path_factory):
         ],
     )
     results = tmp / "results.parquet"
-    estimate_file(trials, results, EstimateConfig(), "dsest estimate")
+    estimate_file(trials, results, EstimateConfig(), JobContext("dsest estimate"))
     tracks = tmp / "tracks.parquet"
     assert invoke("track", trials, "-o", tracks, "--tau", "1", "-q").exit_code == 0
     return trials, results, tracks

@@ -14,23 +14,13 @@ from click.testing import CliRunner
 
 from dsest import engine
 from dsest.cli.main import cli
+from tests.builders import plan_options, sweep_grid
 from tests.fakeservers import closed_port, fake_server
 from tests.jobs.studies import write_study
 
 ROOT = Path(__file__).resolve().parents[2]
 
-GRID = """
-[base]
-duration_s = 2.0
-sample_rate_hz = 100.0
-[base.protocol]
-axes = ["x"]
-k0 = [60.0]
-delays_s = [0.16]
-repeats = 1
-[grid]
-"noise.force_sd" = [0.05, 0.3]
-"""
+GRID = sweep_grid('"noise.force_sd" = [0.05, 0.3]')
 
 
 def _address(kind: str) -> contextlib.AbstractContextManager[str]:
@@ -43,23 +33,7 @@ def _command(name: str, tmp_path: Path) -> list[str]:
         grid.write_text(GRID)
         return ["sweep", str(grid), "-o", str(tmp_path / "out")]
     if name == "plan":
-        return [
-            "plan",
-            "--from",
-            "60",
-            "--to",
-            "72",
-            "--repeats",
-            "3",
-            "--duration",
-            "3",
-            "--rate",
-            "100",
-            "--experiments",
-            "4",
-            "-o",
-            str(tmp_path / "out"),
-        ]
+        return ["plan", *plan_options(4), "-o", str(tmp_path / "out")]
     write_study(tmp_path / "study", 1, 1, n=200)
     return ["estimate", str(tmp_path / "study"), "-o", str(tmp_path / "out")]
 

@@ -14,6 +14,7 @@ from distributed import LocalCluster
 
 from dsest import manifest
 from dsest.cli.main import cli
+from dsest.jobs.context import JobContext
 from dsest.jobs.sweep import PARTS, RESULTS, load_grid, sweep
 
 DSEST = shutil.which("dsest") or str(Path(sys.executable).parent / "dsest")
@@ -124,7 +125,7 @@ def test_sigkill_mid_sweep_then_rerun_equals_an_uninterrupted_sweep(tmp_path):
     grid = tmp_path / "kill.toml"
     grid.write_text(KILL)
     reference = tmp_path / "reference"
-    sweep(load_grid(grid), reference, "test", chunk=1)
+    sweep(load_grid(grid), reference, JobContext("test"), chunk=1)
     out = tmp_path / "sweep"
     mine = {"notes.txt": b"mine", f"{PARTS}/notes.txt": b"mine", "index.html": b"mine"}
     for name, data in mine.items():

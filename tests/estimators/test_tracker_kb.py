@@ -301,8 +301,8 @@ def test_stream_accelerations_equal_the_batch_ones():
 @pytest.fixture(scope="module")
 def limb_trial(tmp_path_factory):
     from dsest.cli.main import cli
-    from dsest.jobs.track import TrackConfig, _signals
-    from dsest.jobs.track import _columns as track_columns
+    from dsest.jobs.track import TrackConfig
+    from dsest.jobs.track_trial import read_columns, signals_of
     from dsest.tableio import open_source
 
     path = tmp_path_factory.mktemp("limb") / "limb.parquet"
@@ -337,8 +337,8 @@ def limb_trial(tmp_path_factory):
     assert result.exit_code == 0, result.output
     source = open_source(path)
     config = TrackConfig(model="kb", reference=True)
-    (table,) = list(source.iter_trials(track_columns(source.schema.names, config)))
-    return _signals(table)
+    (table,) = list(source.iter_trials(read_columns(source.schema.names, config)))
+    return signals_of(table)
 
 
 def test_limb_nwls_tracks_the_limb(limb_trial):

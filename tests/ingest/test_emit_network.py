@@ -20,6 +20,7 @@ from dsest.errors import ConfigError
 from dsest.ingest.emit import emit_logs
 from dsest.ingest.synth import config as synth_config
 from dsest.ingest.synth.preset import hman
+from dsest.jobs.context import JobContext
 from dsest.jobs.synth import synth_file
 
 #: k_hat of the logs vs the simulator's trials (the 1 kHz simulation resampled at the
@@ -55,7 +56,7 @@ def _run(args):
 
 def _roundtrip(root, fmt, config):
     logs = root / "logs"
-    synth_file(config, root / "direct.parquet", "test", logs_dir=logs, log_format=fmt)
+    synth_file(config, root / "direct.parquet", JobContext("test"), logs_dir=logs, log_format=fmt)
     for suffix in ("", "_shift"):
         _run(
             [

@@ -15,6 +15,7 @@ from dsest.errors import ConfigError, InputError
 from dsest.ingest import guards, schema
 from dsest.ingest.synth.preset import hman
 from dsest.jobs import synth
+from dsest.jobs.context import JobContext
 from tests.builders import trial
 
 
@@ -189,8 +190,7 @@ def test_progress_starts_before_the_trial_list_is_built(tmp_path: Path, monkeypa
     synth.synth_file(
         config,
         tmp_path / "t.parquet",
-        "test",
-        progress=lambda done, total, label="": events.append(f"{done}/{total}"),
+        JobContext("test", progress=lambda done, total, label="": events.append(f"{done}/{total}")),
     )
     assert events[:3] == ["specs x1", "0/48", "specs x3"]
     assert events[-1] == "48/48"

@@ -20,6 +20,7 @@ from dsest.ingest.synth.config import merge, validate
 from dsest.ingest.synth.preset import NON_SPASTIC, SPASTIC, hman, with_protocol
 from dsest.ingest.synth.protocol import trial_specs
 from dsest.ingest.synth.simulator import linear_dyad, simulate_trials
+from dsest.jobs.context import JobContext
 from dsest.jobs.synth import synth_file
 
 H = 1e-3
@@ -212,7 +213,7 @@ def test_stability_carries_the_limb_and_a_runaway_reflex_is_refused():
 
 def test_the_trials_file_has_b_true_for_limbs_only(tmp_path: Path):
     out = tmp_path / "limb.parquet"
-    synth_file(limb_config(duration=2.0), out, "dsest ingest synth")
+    synth_file(limb_config(duration=2.0), out, JobContext("dsest ingest synth"))
     table = pq.read_table(out)
     assert "b_true" in table.column_names
     assert set(table.column("b_true").to_pylist()) == {NON_SPASTIC.b}
@@ -228,7 +229,7 @@ def test_the_trials_file_has_b_true_for_limbs_only(tmp_path: Path):
             )
         ),
         robot,
-        "x",
+        JobContext("x"),
     )
     assert "b_true" not in pq.read_schema(robot).names
 

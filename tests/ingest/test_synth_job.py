@@ -20,6 +20,7 @@ from dsest.ingest import schema
 from dsest.ingest.synth.config import merge, validate
 from dsest.ingest.synth.preset import hman
 from dsest.ingest.synth.protocol import trial_specs
+from dsest.jobs.context import JobContext
 from dsest.jobs.synth import SYNTH_SCHEMA, iter_synth_trials, synth_file
 
 
@@ -45,7 +46,7 @@ def sig(table: pa.Table, name: str) -> np.ndarray:
 def test_writes_a_valid_trials_file_with_provenance(tmp_path: Path):
     config = small(seed=11)
     out = tmp_path / "trials.parquet"
-    n = synth_file(config, out, "dsest ingest synth --seed 11")
+    n = synth_file(config, out, JobContext("dsest ingest synth --seed 11"))
     assert n == 12
     source = tableio.open_source(out)
     schema.validate_schema(source.schema, str(out))
@@ -71,7 +72,7 @@ def test_writes_a_valid_trials_file_with_provenance(tmp_path: Path):
 def test_trials_are_written_with_the_trials_encoding(tmp_path: Path):
     """zstd but on the forces, byte-stream-split times, dictionary-encoded constants."""
     out = tmp_path / "trials.parquet"
-    synth_file(small(), out, "dsest ingest synth")
+    synth_file(small(), out, JobContext("dsest ingest synth"))
     meta = pq.ParquetFile(out).metadata
     group = meta.row_group(0)
     chunks = {group.column(i).path_in_schema: group.column(i) for i in range(group.num_columns)}
@@ -89,9 +90,9 @@ def test_trials_are_written_with_the_trials_encoding(tmp_path: Path):
 
 def test_same_seed_same_samples_other_seed_other_samples(tmp_path: Path):
     a, b, c = (tmp_path / f"{x}.parquet" for x in "abc")
-    synth_file(small(seed=3), a, "x")
-    synth_file(small(seed=3), b, "x", jobs=2)
-    synth_file(small(seed=4), c, "x")
+    synth_file(small(seed=3), a, JobContext("x"))
+    synth_file(small(seed=3), b, JobContext("x"), jobs=2)
+    synth_file(small(seed=4), c, JobContext("x"))
     ta, tb, tc = (pq.read_table(p) for p in (a, b, c))
     assert ta.equals(tb)
     assert not ta.column("f1").equals(tc.column("f1"))
@@ -169,7 +170,7 @@ def test_unstable_configuration_raises_naming_the_condition_and_writes_nothing(t
     out.write_bytes(b"good old file")
     config = small(axis={"y": {"b1": 3.0, "b2": 3.0}}, protocol={"delays_s": [0.0, 0.32]})
     with pytest.raises(InputError) as info:
-        synth_file(config, out, "x")
+        synth_file(config, out, JobContext("x"))
     text = str(info.value)
     assert "axis y" in text and "k0 = 60 N/m" in text and "delay 320 ms" in text
     assert "damping" in text and "coupling" in text and "axis.y.b1" in text
@@ -193,7 +194,11 @@ def test_runtime_divergence_is_an_input_error_too(monkeypatch):
 
 def test_arrow_stream_to_stdout():
     buffer = io.BytesIO()
-    n = synth_file(small(protocol={"axes": ["x"], "delays_s": [0.0]}), "-", "x", stdout=buffer)
+    n = synth_file(
+        small(protocol={"axes": ["x"], "delays_s": [0.0]}),
+        "-",
+        JobContext("x", stdout=buffer),
+    )
     assert n == 2
     table = ipc.open_stream(buffer.getvalue()).read_all()
     assert table.schema.remove_metadata().equals(SYNTH_SCHEMA)
@@ -205,8 +210,7 @@ def test_progress_counts_trials(tmp_path: Path):
     synth_file(
         small(),
         tmp_path / "t.parquet",
-        "x",
-        progress=lambda done, total, label="": seen.append((done, total)),
+        JobContext("x", progress=lambda done, total, label="": seen.append((done, total))),
     )
     assert seen[0] == (0, 12) and seen[-1] == (12, 12)
     assert [d for d, _ in seen] == list(range(13))
@@ -228,7 +232,7 @@ def test_emit_logs_receives_the_same_tables(tmp_path: Path, monkeypatch):
     monkeypatch.setitem(sys.modules, "dsest.ingest.emit", fake)
     out = tmp_path / "t.parquet"
     config = small(seed=9)
-    n = synth_file(config, out, "x", logs_dir=tmp_path / "logs", log_format="mcap")
+    n = synth_file(config, out, JobContext("x"), logs_dir=tmp_path / "logs", log_format="mcap")
     assert n == len(received) == 12
     written = list(tableio.open_source(out).iter_trials())
     for a, b in zip(written, received, strict=True):
@@ -245,14 +249,14 @@ def test_failing_emitter_leaves_no_trials_file(tmp_path: Path, monkeypatch):
     fake.emit_logs = emit_logs
     monkeypatch.setitem(sys.modules, "dsest.ingest.emit", fake)
     with pytest.raises(InputError):
-        synth_file(small(), tmp_path / "t.parquet", "x", logs_dir=tmp_path / "logs")
+        synth_file(small(), tmp_path / "t.parquet", JobContext("x"), logs_dir=tmp_path / "logs")
     assert not (tmp_path / "t.parquet").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
 
 
 def test_paper_protocol_writes_160_valid_trials(tmp_path: Path):
     out = tmp_path / "paper.parquet"
-    assert synth_file(hman(), out, "dsest ingest synth") == 160
+    assert synth_file(hman(), out, JobContext("dsest ingest synth")) == 160
     source = tableio.open_source(out)
     assert source.num_row_groups == 160
     count = 0

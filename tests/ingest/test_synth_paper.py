@@ -14,6 +14,7 @@ import pytest
 from scipy.stats import mannwhitneyu
 
 from dsest.ingest.synth.preset import hman
+from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import EstimateConfig, estimate_file
 from dsest.jobs.synth import synth_file
 
@@ -22,8 +23,8 @@ from dsest.jobs.synth import synth_file
 def results(tmp_path_factory) -> dict:
     folder = tmp_path_factory.mktemp("paper")
     trials, res = folder / "trials.parquet", folder / "results.parquet"
-    synth_file(hman(), trials, "dsest ingest synth")
-    estimate_file(trials, res, EstimateConfig(), "dsest estimate")
+    synth_file(hman(), trials, JobContext("dsest ingest synth"))
+    estimate_file(trials, res, EstimateConfig(), JobContext("dsest estimate"))
     rows = pq.read_table(res).to_pylist()
     groups: dict = {}
     for r in rows:

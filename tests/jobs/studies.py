@@ -9,6 +9,7 @@ import numpy as np
 import pyarrow as pa
 
 from dsest.ingest import schema
+from dsest.jobs.context import JobContext
 from tests.builders import spring_signals, write_trials
 
 #: (delay_s, k0) of the trials of a session, in order.
@@ -66,7 +67,7 @@ def estimated_study(tmp: Path, subjects: int, sessions: int, n: int = 1250) -> t
 
     root, results = tmp / "study", tmp / "results"
     write_study(root, subjects, sessions, n)
-    estimate_study(root, results, EstimateConfig(), "dsest estimate study/ -o results/")
+    estimate_study(root, results, EstimateConfig(), JobContext("dsest estimate study/ -o results/"))
     return root, results
 
 

@@ -28,6 +28,7 @@ from dsest.cli.main import cli
 from dsest.ingest.emit import emit_logs
 from dsest.ingest.synth import config as synth_config
 from dsest.ingest.synth.preset import hman
+from dsest.jobs.context import JobContext
 from dsest.jobs.synth import synth_file
 from tests.ingest.logdata import dyad_trials
 
@@ -294,7 +295,7 @@ def stamped(tmp_path_factory):
         synth_file(
             config,
             root / f"{name}_direct.parquet",
-            "test",
+            JobContext("test"),
             logs_dir=root / name,
             log_format="csv",
             log_drift_ppm=ppm,
@@ -345,7 +346,7 @@ def test_uncorrected_drift_breaks_the_stamps_at_500_hz(tmp_path):
     synth_file(
         config,
         tmp_path / "direct.parquet",
-        "test",
+        JobContext("test"),
         logs_dir=tmp_path / "logs",
         log_format="mat",
         log_drift_ppm=PPM,

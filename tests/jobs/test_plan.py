@@ -13,6 +13,7 @@ from scipy.stats import mannwhitneyu
 from dsest.engine import EngineSpec
 from dsest.errors import ConfigError, InputError
 from dsest.ingest.synth import config as synth_config
+from dsest.jobs.context import JobContext
 from dsest.jobs.plan import ESTIMATES, POWER_CSV, PlanSpec, fit_trials, plan, tasks_of
 
 #: Short trials (4 s at 100 Hz): about 2 ms per trial in batches.
@@ -28,7 +29,7 @@ def test_a_large_change_is_detected_exactly_from_4_repeats(tmp_path):
     spec = PlanSpec(
         k_from=60.0, k_to=72.0, delay_s=0.16, repeats=(2, 3, 4, 5), experiments=30, base=BASE
     )
-    outcome = plan(spec, tmp_path / "plan", "test")
+    outcome = plan(spec, tmp_path / "plan", JobContext("test"))
     powers = [p.power for p in outcome.points[4.0]]
     assert powers == [1.0 if 2 / math.comb(2 * n, n) < 0.05 else 0.0 for n in (2, 3, 4, 5)]
     assert outcome.smallest[4.0] == 4
@@ -51,7 +52,7 @@ def test_a_small_change_matches_scipy_on_normal_draws_within_monte_carlo_error(t
     spec = PlanSpec(
         k_from=60.0, k_to=62.0, delay_s=0.16, repeats=(5, 8), experiments=experiments, base=BASE
     )
-    outcome = plan(spec, tmp_path / "plan", "test", EngineSpec(jobs=2))
+    outcome = plan(spec, tmp_path / "plan", JobContext("test"), EngineSpec(jobs=2))
     k = pl.read_parquet(tmp_path / "plan" / ESTIMATES)
     a = k.filter(pl.col("k0_nominal") == 60.0)["k_hat"].to_numpy()
     b = k.filter(pl.col("k0_nominal") == 62.0)["k_hat"].to_numpy()
@@ -120,7 +121,7 @@ def test_an_unstable_protocol_is_refused_before_any_work(tmp_path):
         k_from=60.0, k_to=72.0, delay_s=0.32, repeats=(2,), experiments=2, base=unstable
     )
     with pytest.raises(InputError, match="unstable"):
-        plan(spec, tmp_path / "plan", "test")
+        plan(spec, tmp_path / "plan", JobContext("test"))
     assert not (tmp_path / "plan").exists()
 
 
@@ -210,6 +211,6 @@ def test_plan_checks_its_size_before_any_work(monkeypatch, tmp_path):
     monkeypatch.setattr(engine, "MAX_RUN_S", 0.01, raising=False)
     spec = PlanSpec(k_from=60.0, k_to=72.0, delay_s=0.16, repeats=(2, 3), experiments=2, base=BASE)
     with pytest.raises(ConfigError, match="more than the 0.01 s a run may take") as err:
-        plan(spec, tmp_path / "plan", "test")
+        plan(spec, tmp_path / "plan", JobContext("test"))
     assert err.value.key == "repeats"
     assert list(tmp_path.iterdir()) == []

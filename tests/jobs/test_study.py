@@ -19,6 +19,7 @@ import dsest
 from dsest import provenance, publish
 from dsest.engine import EngineSpec
 from dsest.errors import ConfigError, InputError
+from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import EstimateConfig, estimate_file
 from dsest.jobs.study import PARTITION_KEY, estimate_study, read_record
 from tests.jobs.studies import CONDITIONS, session_path, write_session, write_study
@@ -48,7 +49,7 @@ def partitions(out) -> dict[str, bytes]:
 def single_file_results(trials, tmp_path) -> pa.Table:
     """What ``dsest estimate FILE -o results.parquet`` writes for one file."""
     dest = tmp_path / f"single-{os.getpid()}-{time.monotonic_ns()}.parquet"
-    estimate_file(trials, dest, CONFIG, COMMAND)
+    estimate_file(trials, dest, CONFIG, JobContext(COMMAND))
     return pq.read_table(dest)
 
 
@@ -70,11 +71,21 @@ def cluster():
 @pytest.mark.slow
 def test_200_sessions_local_and_dask_are_identical_and_incremental(big_study, cluster, tmp_path):
     assert len(list(big_study.rglob("*.parquet"))) == 200
-    local = estimate_study(big_study, tmp_path / "local", CONFIG, COMMAND, EngineSpec(jobs=2))
+    local = estimate_study(
+        big_study,
+        tmp_path / "local",
+        CONFIG,
+        JobContext(COMMAND),
+        EngineSpec(jobs=2),
+    )
     assert (local.files, local.estimated, local.skipped, local.trials) == (200, 200, 0, 400)
     address = cluster.scheduler_address.replace("tcp://", "dask://")
     dask = estimate_study(
-        big_study, tmp_path / "dask", CONFIG, COMMAND, EngineSpec(scheduler=address)
+        big_study,
+        tmp_path / "dask",
+        CONFIG,
+        JobContext(COMMAND),
+        EngineSpec(scheduler=address),
     )
     assert (dask.estimated, dask.trials) == (200, 400)
     by_local, by_dask = partitions(tmp_path / "local"), partitions(tmp_path / "dask")
@@ -94,7 +105,13 @@ def test_200_sessions_local_and_dask_are_identical_and_incremental(big_study, cl
     # One more session: only it is estimated.
     write_session(big_study, 21, 1)
     start = time.perf_counter()
-    again = estimate_study(big_study, tmp_path / "local", CONFIG, COMMAND, EngineSpec(jobs=2))
+    again = estimate_study(
+        big_study,
+        tmp_path / "local",
+        CONFIG,
+        JobContext(COMMAND),
+        EngineSpec(jobs=2),
+    )
     seconds = time.perf_counter() - start
     assert (again.files, again.estimated, again.skipped) == (201, 1, 200)
     print(
@@ -113,8 +130,8 @@ def study(tmp_path):
     return root
 
 
-def _run(study, out, config=CONFIG, **kwargs):
-    return estimate_study(study, out, config, COMMAND, **kwargs)
+def _run(study, out, config=CONFIG, warn=None, **kwargs):
+    return estimate_study(study, out, config, JobContext(COMMAND, warn=warn), **kwargs)
 
 
 def _stamps(out):
@@ -349,18 +366,18 @@ def test_track_a_study_like_one_file(study, tmp_path):
 
     config = TrackConfig(tau_s=2.0, rate_hz=10.0)
     out = tmp_path / "tracks"
-    summary = track_study(study, out, config, "dsest track study -o tracks")
+    summary = track_study(study, out, config, JobContext("dsest track study -o tracks"))
     assert (summary.files, summary.estimated, summary.trials) == (4, 4, 8)
     trials = session_path(study, 2, 1)
     single = tmp_path / "single.parquet"
-    track_file(trials, single, config, "dsest track FILE")
+    track_file(trials, single, config, JobContext("dsest track FILE"))
     part = pq.read_table(out / "subject=S02" / "session=1" / "trials.parquet")
     assert part.column_names[:2] == KEYS and set(part.column("session").to_pylist()) == {1}
     assert ipc_bytes(part.drop_columns(KEYS)) == ipc_bytes(pq.read_table(single))
     record = read_record(out / "subject=S02" / "session=1" / "trials.parquet")
     assert record["job"] == "track" and record["options"]["tau_s"] == 2.0
     assert "jobs" not in record["options"]
-    assert track_study(study, out, config, "again").skipped == 4
+    assert track_study(study, out, config, JobContext("again")).skipped == 4
     # estimate into the tracks folder: another job, every partition is made again
     assert _run(study, out).estimated == 4
     assert read_record(out / "subject=S02" / "session=1" / "trials.parquet")["job"] == "estimate"

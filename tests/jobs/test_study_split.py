@@ -15,6 +15,7 @@ from dsest.engine import EngineSpec
 from dsest.errors import ConfigError, InputError
 from dsest.jobs import study as study_mod
 from dsest.jobs import study_worker
+from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import EstimateConfig
 from dsest.jobs.study import GroupTask, estimate_study, read_record, track_study, trial_groups
 from dsest.jobs.track import TrackConfig
@@ -122,7 +123,13 @@ def cluster():
 
 
 def test_split_is_the_unsplit_partition_on_every_engine(study, tmp_path, cluster):
-    whole = estimate_study(study, tmp_path / "whole", CONFIG, COMMAND, trials_per_task=None)
+    whole = estimate_study(
+        study,
+        tmp_path / "whole",
+        CONFIG,
+        JobContext(COMMAND),
+        trials_per_task=None,
+    )
     reference = outputs(tmp_path / "whole")
     flags = pq.read_table(tmp_path / "whole" / BIG).column("flags").to_pylist()
     assert any("outlier" in f for f in flags)  # flagged over the whole file, not a group
@@ -133,7 +140,14 @@ def test_split_is_the_unsplit_partition_on_every_engine(study, tmp_path, cluster
         ("jobs2", EngineSpec(jobs=2)),
         ("dask", EngineSpec(scheduler=address)),
     ]:
-        summary = estimate_study(study, tmp_path / name, CONFIG, COMMAND, spec, trials_per_task=6)
+        summary = estimate_study(
+            study,
+            tmp_path / name,
+            CONFIG,
+            JobContext(COMMAND),
+            spec,
+            trials_per_task=6,
+        )
         assert (summary.files, summary.estimated, summary.trials) == (2, 2, whole.trials)
         assert outputs(tmp_path / name) == reference, name
     assert read_record(tmp_path / "dask" / BIG)["trials"] == 20
@@ -141,10 +155,17 @@ def test_split_is_the_unsplit_partition_on_every_engine(study, tmp_path, cluster
 
 def test_track_split_is_the_unsplit_partition(study, tmp_path, cluster):
     config = TrackConfig(tau_s=2.0, rate_hz=5.0)
-    track_study(study, tmp_path / "whole", config, "dsest track", trials_per_task=None)
+    track_study(study, tmp_path / "whole", config, JobContext("dsest track"), trials_per_task=None)
     address = cluster.scheduler_address.replace("tcp://", "dask://")
     for name, spec in [("inline", EngineSpec()), ("dask", EngineSpec(scheduler=address))]:
-        track_study(study, tmp_path / name, config, "dsest track", spec, trials_per_task=3)
+        track_study(
+            study,
+            tmp_path / name,
+            config,
+            JobContext("dsest track"),
+            spec,
+            trials_per_task=3,
+        )
         assert outputs(tmp_path / name) == outputs(tmp_path / "whole"), name
     assert len(outputs(tmp_path / "whole")[BIG]["row_groups"]) == 20  # one per trial
 
@@ -164,7 +185,7 @@ def test_a_split_file_is_hashed_once(study, tmp_path, monkeypatch):
     monkeypatch.setattr(
         study_worker, "estimate_group", lambda g: groups.append(g.part) or real_group(g)
     )
-    estimate_study(study, tmp_path / "results", CONFIG, COMMAND, trials_per_task=4)
+    estimate_study(study, tmp_path / "results", CONFIG, JobContext(COMMAND), trials_per_task=4)
     assert groups == [0, 1, 2, 3, 4]  # the big file in 5 tasks, the small one whole
     assert sorted(os.path.basename(os.path.dirname(c)) for c in calls) == [
         "session=1",
@@ -201,20 +222,26 @@ def _rewrite_after(monkeypatch, study, part):
 @pytest.mark.parametrize("part", [-1, 0, 4])
 def test_a_file_changed_between_groups_fails_alone(study, tmp_path, monkeypatch, part):
     out = tmp_path / "results"
-    estimate_study(study, out, CONFIG, COMMAND, trials_per_task=None)
+    estimate_study(study, out, CONFIG, JobContext(COMMAND), trials_per_task=None)
     kept = (out / BIG).read_bytes()
     _rewrite_after(monkeypatch, study, part)
     errors = []
     with pytest.raises(InputError, match="1 of 2 input files failed"):
         estimate_study(
-            study, out, CONFIG, COMMAND, force=True, error=errors.append, trials_per_task=4
+            study,
+            out,
+            CONFIG,
+            JobContext(COMMAND),
+            force=True,
+            error=errors.append,
+            trials_per_task=4,
         )
     (line,) = errors
     assert line.startswith(f"{study / BIG}: the file was modified while dsest was reading it")
     assert (out / BIG).read_bytes() == kept  # the old partition, of the old version, stays
     assert read_record(out / SMALL)["trials"] == 2  # the other file was estimated
     monkeypatch.undo()
-    redo = estimate_study(study, out, CONFIG, COMMAND, trials_per_task=4)
+    redo = estimate_study(study, out, CONFIG, JobContext(COMMAND), trials_per_task=4)
     assert (redo.estimated, redo.skipped) == (1, 1)  # the changed file, as a whole
 
 
@@ -227,12 +254,24 @@ def test_a_bad_trial_in_one_group_fails_the_file_only(study, tmp_path):
     errors = []
     out = tmp_path / "results"
     with pytest.raises(InputError, match="1 of 2 input files failed"):
-        estimate_study(study, out, CONFIG, COMMAND, error=errors.append, trials_per_task=4)
+        estimate_study(
+            study,
+            out,
+            CONFIG,
+            JobContext(COMMAND),
+            error=errors.append,
+            trials_per_task=4,
+        )
     # the line the file estimated whole gives
     whole = []
     with pytest.raises(InputError):
         estimate_study(
-            study, tmp_path / "whole", CONFIG, COMMAND, error=whole.append, trials_per_task=None
+            study,
+            tmp_path / "whole",
+            CONFIG,
+            JobContext(COMMAND),
+            error=whole.append,
+            trials_per_task=None,
         )
     assert errors == whole and errors[0].startswith(f"{study / BIG}: trial 't017'")
     assert not (out / BIG).exists() and (out / SMALL).exists()
@@ -249,12 +288,12 @@ def test_a_batch_stopped_mid_file_leaves_no_partition_of_it(study, tmp_path, mon
 
     monkeypatch.setattr(study_worker, "estimate_group", group)
     with pytest.raises(KeyboardInterrupt):
-        estimate_study(study, out, CONFIG, COMMAND, trials_per_task=4)
+        estimate_study(study, out, CONFIG, JobContext(COMMAND), trials_per_task=4)
     assert [p.name for p in out.rglob("*") if p.is_file()] == []  # nothing, not a part
     monkeypatch.undo()
-    redo = estimate_study(study, out, CONFIG, COMMAND, trials_per_task=4)
+    redo = estimate_study(study, out, CONFIG, JobContext(COMMAND), trials_per_task=4)
     assert redo.estimated == 2
-    again = estimate_study(study, out, CONFIG, COMMAND, trials_per_task=4)
+    again = estimate_study(study, out, CONFIG, JobContext(COMMAND), trials_per_task=4)
     assert (again.estimated, again.skipped) == (0, 2)  # up to date as a whole
     assert outputs(out)[BIG] == contents(tmp_path / "results" / BIG)
 
@@ -262,5 +301,11 @@ def test_a_batch_stopped_mid_file_leaves_no_partition_of_it(study, tmp_path, mon
 @pytest.mark.parametrize("bad", [0, "sometimes"])
 def test_a_bad_trials_per_task_is_refused_before_any_work(study, tmp_path, bad):
     with pytest.raises(ConfigError, match=">= 1") as err:
-        estimate_study(study, tmp_path / "results", CONFIG, COMMAND, trials_per_task=bad)
+        estimate_study(
+            study,
+            tmp_path / "results",
+            CONFIG,
+            JobContext(COMMAND),
+            trials_per_task=bad,
+        )
     assert err.value.key == "trials_per_task" and not (tmp_path / "results").exists()

@@ -8,6 +8,7 @@ import pytest
 
 from dsest.errors import ConfigError
 from dsest.ingest.synth import config as synth_config
+from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import EstimateConfig, estimate_file
 from dsest.jobs.sweep import (
     PARTS,
@@ -134,8 +135,8 @@ def test_one_configuration_equals_ingest_synth_then_estimate(tmp_path):
     estimate = EstimateConfig(ci_level=None)
     rows, trials = evaluate(config, estimate)
     assert trials == 6 and rows.height == 2 * 3
-    synth_file(config, tmp_path / "t.parquet", "test")
-    estimate_file(tmp_path / "t.parquet", tmp_path / "r.parquet", estimate, "test")
+    synth_file(config, tmp_path / "t.parquet", JobContext("test"))
+    estimate_file(tmp_path / "t.parquet", tmp_path / "r.parquet", estimate, JobContext("test"))
     results = pl.read_parquet(tmp_path / "r.parquet")
     for r in rows.iter_rows(named=True):
         mine = results.filter(
@@ -158,7 +159,7 @@ def test_reruns_do_only_what_is_missing_and_any_chunking_gives_the_same_results(
     levels = [0.0, 0.05, 0.1, 0.2]
     spec = parse_grid(grid(grid={"axis.x.coulomb1": levels, "noise.force_sd": [0.05, 0.3]}))
     out = tmp_path / "sweep"
-    first = sweep(spec, out, "test", chunk=3)
+    first = sweep(spec, out, JobContext("test"), chunk=3)
     assert (first.configurations, first.computed, first.skipped, first.tasks) == (8, 8, 0, 3)
     results = _results(out)
     assert results.height == 8 * 3 and set(results["status"]) == {"ok"}
@@ -166,14 +167,14 @@ def test_reruns_do_only_what_is_missing_and_any_chunking_gives_the_same_results(
     assert {"summary.csv", "summary.md", "ape_axis.x.coulomb1.png", "ape_noise.force_sd.png"} <= {
         p.name for p in out.iterdir()
     }
-    again = sweep(spec, out, "test")
+    again = sweep(spec, out, JobContext("test"))
     assert (again.computed, again.skipped, again.tasks) == (0, 8, 0)
     assert _results(out).equals(results)
     # one level more: only its configurations are computed; the old ones are kept
     wider = parse_grid(
         grid(grid={"axis.x.coulomb1": [*levels, 0.3], "noise.force_sd": [0.05, 0.3]})
     )
-    grown = sweep(wider, out, "test")
+    grown = sweep(wider, out, JobContext("test"))
     assert (grown.computed, grown.skipped) == (2, 8)
     grown_results = _results(out)
     assert grown_results.height == 10 * 3
@@ -184,10 +185,10 @@ def test_reruns_do_only_what_is_missing_and_any_chunking_gives_the_same_results(
     # every configuration alone in its task, on two local processes: the same numbers
     from dsest.engine import EngineSpec
 
-    single = sweep(spec, tmp_path / "single", "test", EngineSpec(jobs=2), chunk=1)
+    single = sweep(spec, tmp_path / "single", JobContext("test"), EngineSpec(jobs=2), chunk=1)
     assert single.tasks == 8
     assert _results(tmp_path / "single").equals(results)
-    forced = sweep(spec, out, "test", force=True)
+    forced = sweep(spec, out, JobContext("test"), force=True)
     assert (forced.computed, forced.skipped) == (8, 0)
     assert _results(out).equals(results)
     # --force replaced the parts of this sweep's configurations, kept the wider grid's extra
@@ -200,7 +201,7 @@ def test_a_failed_configuration_is_recorded_and_the_sweep_goes_on(tmp_path):
     # With no damping the delayed dyad is unstable at 160 ms: the simulator refuses it.
     spec = parse_grid(grid(linked=[{"axis.x.b1": [20.0, 0.0], "axis.x.b2": [20.0, 0.0]}]))
     messages = []
-    summary = sweep(spec, tmp_path / "s", "test", warn=messages.append)
+    summary = sweep(spec, tmp_path / "s", JobContext("test", warn=messages.append))
     assert summary.failed == 1 and summary.computed == 2
     results = _results(tmp_path / "s")
     failed = results.filter(pl.col("status") == "failed")
@@ -209,7 +210,7 @@ def test_a_failed_configuration_is_recorded_and_the_sweep_goes_on(tmp_path):
     assert results.filter(pl.col("status") == "ok").height == 3
     assert any("1 of 2 configurations failed" in m for m in messages)
     # a failed configuration is a result: it is not computed again
-    assert sweep(spec, tmp_path / "s", "test").computed == 0
+    assert sweep(spec, tmp_path / "s", JobContext("test")).computed == 0
 
 
 def test_marginal_summary_against_numpy():
@@ -276,7 +277,7 @@ def test_a_named_linked_group_is_summarised_by_its_labels(tmp_path):
     )
     assert spec.summary_keys == ("noise.force_sd", "plant")
     assert [spec.labels(i)["plant"] for i in range(4)] == ["light", "heavy", "light", "heavy"]
-    sweep(spec, tmp_path / "s", "test")
+    sweep(spec, tmp_path / "s", JobContext("test"))
     results = _results(tmp_path / "s")
     assert set(zip(results["plant"], results["axis.x.m1"], strict=True)) == {
         ("light", 1.0),
@@ -342,7 +343,7 @@ def test_an_interrupted_finish_keeps_the_old_outputs_whole_and_the_new_parts(tmp
     out = tmp_path / "sweep"
     (tmp_path / "sweep").mkdir()
     (out / "notes.txt").write_text("mine")
-    sweep(parse_grid(grid(grid={"noise.force_sd": [0.05, 0.3]})), out, "test")
+    sweep(parse_grid(grid(grid={"noise.force_sd": [0.05, 0.3]})), out, JobContext("test"))
     before = {
         name: (out / name).read_bytes()
         for name in (RESULTS, "summary.csv", "summary.md", "ape_noise.force_sd.png")
@@ -356,12 +357,12 @@ def test_an_interrupted_finish_keeps_the_old_outputs_whole_and_the_new_parts(tmp
     monkeypatch.setattr(sweep_module, "finish", interrupted)
     other = parse_grid(grid(grid={"axis.x.coulomb1": [0.0, 0.1]}))
     with pytest.raises(KeyboardInterrupt):
-        sweep(other, out, "test")
+        sweep(other, out, JobContext("test"))
     assert {name: (out / name).read_bytes() for name in before} == before
     assert not (out / "ape_axis.x.coulomb1.png").exists()
     assert len(existing_parts(out / PARTS)) == 4  # both grids' parts kept: the new one resumes
     monkeypatch.setattr(sweep_module, "finish", real)
-    resumed = sweep(other, out, "test")
+    resumed = sweep(other, out, JobContext("test"))
     assert (resumed.computed, resumed.skipped) == (0, 2)
     names = {p.name for p in out.iterdir()}
     assert "ape_axis.x.coulomb1.png" in names
@@ -389,7 +390,7 @@ def test_the_users_files_in_a_sweep_folder_survive_runs_reruns_and_force(tmp_pat
         (out / name).write_text(text)
     spec = parse_grid(grid(grid={"noise.force_sd": [0.05, 0.3]}))
     for force in (False, False, True):
-        done = sweep(spec, out, "test", force=force)
+        done = sweep(spec, out, JobContext("test"), force=force)
         assert done.computed == (0 if done.skipped else 2)
         assert {name: (out / name).read_text() for name in mine} == mine
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep"]  # no lock file
@@ -401,14 +402,14 @@ def test_a_file_dsest_did_not_write_in_a_sweeps_place_is_refused_before_any_work
     out.mkdir()
     (out / name).write_text("the user's")
     with pytest.raises(ConfigError, match="move it out") as refused:
-        sweep(parse_grid(grid(grid={"noise.force_sd": [0.05, 0.3]})), out, "test")
+        sweep(parse_grid(grid(grid={"noise.force_sd": [0.05, 0.3]})), out, JobContext("test"))
     assert str(out / name) in str(refused.value)
     assert sorted(p.name for p in out.iterdir()) == [name]  # no part computed
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep"]
     (out / name).unlink()
     (out / PARTS).write_text("the user's")
     with pytest.raises(ConfigError, match="not a folder"):
-        sweep(parse_grid(grid(grid={"noise.force_sd": [0.05, 0.3]})), out, "test")
+        sweep(parse_grid(grid(grid={"noise.force_sd": [0.05, 0.3]})), out, JobContext("test"))
 
 
 # -- size guards: counted before anything is built, refused with the estimate ---------------
@@ -523,7 +524,7 @@ def test_a_sweep_over_the_time_limit_creates_nothing(monkeypatch, tmp_path):
     monkeypatch.setattr(engine, "MAX_RUN_S", 0.01, raising=False)
     spec = parse_grid(grid(grid={"noise.force_sd": [0.05, 0.3]}))
     with pytest.raises(ConfigError, match="more than the 0.01 s a run may take"):
-        sweep(spec, tmp_path / "sweep", "test")
+        sweep(spec, tmp_path / "sweep", JobContext("test"))
     assert list(tmp_path.iterdir()) == []
 
 
@@ -561,7 +562,7 @@ def test_failed_configurations_are_in_the_summary_table_and_summary_md(tmp_path)
         }
     )
     out = tmp_path / "s"
-    summary = sweep(spec, out, "test")
+    summary = sweep(spec, out, JobContext("test"))
     assert summary.failed == 2
     table = pl.read_csv(out / "summary.csv", schema_overrides={"level": pl.String})
     status = {
@@ -599,7 +600,7 @@ def test_a_level_where_every_configuration_failed_says_so_and_has_no_median(tmp_
             "grid": {"coupling.k": [100.0, 350.0]},
         }
     )
-    sweep(spec, tmp_path / "s", "test")
+    sweep(spec, tmp_path / "s", JobContext("test"))
     table = pl.read_csv(tmp_path / "s" / "summary.csv", schema_overrides={"level": pl.String})
     failed = table.filter(pl.col("level") == "350")
     assert failed["status"].to_list() == ["failed (unstable)"] * 3
@@ -610,7 +611,11 @@ def test_a_level_where_every_configuration_failed_says_so_and_has_no_median(tmp_
 
 
 def test_a_sweep_without_failures_says_ok_everywhere(tmp_path):
-    sweep(parse_grid(grid(grid={"noise.force_sd": [0.05, 0.3]})), tmp_path / "s", "test")
+    sweep(
+        parse_grid(grid(grid={"noise.force_sd": [0.05, 0.3]})),
+        tmp_path / "s",
+        JobContext("test"),
+    )
     table = pl.read_csv(tmp_path / "s" / "summary.csv")
     assert set(table["status"]) == {"ok"} and set(table["failed"]) == {0}
     md = (tmp_path / "s" / "summary.md").read_text()

@@ -8,6 +8,7 @@ import pytest
 from click.testing import CliRunner
 
 from dsest.cli.main import cli
+from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import EstimateConfig, estimate_file
 from dsest.jobs.report import ReportConfig, report_dir
 from dsest.reports import tables
@@ -189,14 +190,14 @@ def step(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("k0_varies")
     trials = write_trials(tmp / "trials.parquet", _step_trials())
     results = tmp / "results.parquet"
-    estimate_file(trials, results, EstimateConfig(), "dsest estimate trials.parquet")
+    estimate_file(trials, results, EstimateConfig(), JobContext("dsest estimate trials.parquet"))
     return tmp, trials, results
 
 
 def test_a_report_names_step_trials_by_their_schedule_and_says_what_their_ape_is(step, tmp_path):
     _, trials, results = step
     rep = tmp_path / "rep"
-    report_dir(results, rep, FAST, "dsest report", samples=trials)
+    report_dir(results, rep, FAST, JobContext("dsest report"), samples=trials)
     md = (rep / "summary.md").read_text()
     assert "in 3 conditions (X axis; K0 60→120 N/m at 6 s, 120 N/m;" in md
     assert "| X | 60→120 N/m at 6 s | 0.16 |" in md  # the error table and the tests
@@ -219,7 +220,7 @@ def test_a_report_names_step_trials_by_their_schedule_and_says_what_their_ape_is
 def test_without_samples_the_results_flag_still_names_them(step, tmp_path):
     _, _, results = step
     rep = tmp_path / "rep"
-    report_dir(results, rep, FAST, "dsest report")
+    report_dir(results, rep, FAST, JobContext("dsest report"))
     md = (rep / "summary.md").read_text()
     assert "| X | varying from 60 N/m | 0.16 |" in md and "X axis, K0 = 60 N/m" not in md
     assert "4 trial(s) have a stiffness that changes within the trial" in md
@@ -231,7 +232,7 @@ def test_the_tracks_give_the_schedule_when_the_samples_are_not_given(step, tmp_p
     r = CliRunner().invoke(cli, ["track", str(trials), "-o", str(tracks), "-q"])
     assert r.exit_code == 0, r.output
     rep = tmp_path / "rep"
-    report_dir(results, rep, FAST, "dsest report --tracks", tracks=tracks)
+    report_dir(results, rep, FAST, JobContext("dsest report --tracks"), tracks=tracks)
     md = (rep / "summary.md").read_text()
     errors = md.split("## Error by condition")[1].split("## Tracking")[0]  # not the tracking's
     assert "| X | 60→120 N/m at 6 s | 0.16 |" in errors and "varying from" not in md

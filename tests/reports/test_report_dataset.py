@@ -12,6 +12,7 @@ from scipy import stats as sps
 
 from dsest.cli.main import cli
 from dsest.errors import ConfigError, InputError
+from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import EstimateConfig, estimate_file
 from dsest.jobs.report import ReportConfig, report_dir
 from dsest.jobs.study import estimate_study
@@ -54,9 +55,12 @@ def concatenated(results, dest):
 
 def test_pooled_folder_equals_the_concatenated_file(study, tmp_path):
     _, results = study
-    pooled = report_dir(results, tmp_path / "pooled", CONFIG, "t")
+    pooled = report_dir(results, tmp_path / "pooled", CONFIG, JobContext("t"))
     single = report_dir(
-        concatenated(results, tmp_path / "all.parquet"), tmp_path / "single", CONFIG, "t"
+        concatenated(results, tmp_path / "all.parquet"),
+        tmp_path / "single",
+        CONFIG,
+        JobContext("t"),
     )
     a = pl.read_csv(tmp_path / "pooled" / SUMMARY)
     b = pl.read_csv(tmp_path / "single" / SUMMARY)
@@ -78,21 +82,27 @@ def test_pooled_folder_equals_the_concatenated_file(study, tmp_path):
 
 def test_a_glob_is_a_dataset_too(study, tmp_path):
     _, results = study
-    report_dir(f"{results}/**/*.parquet", tmp_path / "glob", CONFIG, "t")
-    report_dir(results, tmp_path / "dir", CONFIG, "t")
+    report_dir(f"{results}/**/*.parquet", tmp_path / "glob", CONFIG, JobContext("t"))
+    report_dir(results, tmp_path / "dir", CONFIG, JobContext("t"))
     assert pl.read_csv(tmp_path / "glob" / SUMMARY).equals(pl.read_csv(tmp_path / "dir" / SUMMARY))
 
 
 def test_by_subject_gives_the_report_of_each_subject_alone(study, tmp_path):
     root, results = study
     out = tmp_path / "by"
-    outcome = report_dir(results, out, ReportConfig(dpi=50, by=("subject",)), "t", samples=root)
+    outcome = report_dir(
+        results,
+        out,
+        ReportConfig(dpi=50, by=("subject",)),
+        JobContext("t"),
+        samples=root,
+    )
     assert outcome.trials == {"subject=S01": 6, "subject=S02": 6}
     for subject in ("S01", "S02"):
         sub = out / f"subject={subject}"
         assert (sub / "index.html").exists() and (sub / "regression.png").exists()
         alone = tmp_path / f"alone_{subject}"
-        report_dir(f"{results}/subject={subject}/**/*.parquet", alone, CONFIG, "t")
+        report_dir(f"{results}/subject={subject}/**/*.parquet", alone, CONFIG, JobContext("t"))
         assert pl.read_csv(sub / SUMMARY).equals(pl.read_csv(alone / SUMMARY))
         assert pl.read_csv(sub / "trials.csv")["subject"].to_list() == [subject] * 6
     # the groups side by side, and the rank test between them (scipy's)
@@ -128,7 +138,10 @@ def test_by_two_keys_nests_the_folders(study, tmp_path):
     _, results = study
     out = tmp_path / "by2"
     outcome = report_dir(
-        results, out, ReportConfig(dpi=50, vector="svg", by=("subject", "session")), "t"
+        results,
+        out,
+        ReportConfig(dpi=50, vector="svg", by=("subject", "session")),
+        JobContext("t"),
     )
     assert len(outcome.trials) == 6
     assert (out / "subject=S02" / "session=3" / SUMMARY).exists()
@@ -137,7 +150,7 @@ def test_by_two_keys_nests_the_folders(study, tmp_path):
     # a rerun into the same folder with one key drops the old nested groups, but not the
     # user's own file in one of them
     (out / "subject=S02" / "session=3" / "notes.txt").write_text("mine")
-    report_dir(results, out, ReportConfig(dpi=50, vector="svg", by=("session",)), "t")
+    report_dir(results, out, ReportConfig(dpi=50, vector="svg", by=("session",)), JobContext("t"))
     assert sorted(p.name for p in out.iterdir() if p.is_dir()) == [
         "session=1",
         "session=2",
@@ -156,7 +169,7 @@ def test_by_an_unknown_key_exits_2_listing_the_keys(study, tmp_path):
     assert not (tmp_path / "r").exists()
     one = next(results.rglob("*.parquet"))
     with pytest.raises(ConfigError, match="a file, not a dataset"):
-        report_dir(one, tmp_path / "r", ReportConfig(by=("subject",)), "t")
+        report_dir(one, tmp_path / "r", ReportConfig(by=("subject",)), JobContext("t"))
 
 
 def test_results_of_different_options_are_refused(study, tmp_path):
@@ -164,7 +177,7 @@ def test_results_of_different_options_are_refused(study, tmp_path):
     mixed = tmp_path / "mixed"
     shutil.copytree(results, mixed)
     target = mixed / "subject=S02" / "session=2" / "trials.parquet"
-    estimate_file(session_path(root, 2, 2), target, EstimateConfig(eps_m=2e-4), "t")
+    estimate_file(session_path(root, 2, 2), target, EstimateConfig(eps_m=2e-4), JobContext("t"))
     r = invoke("report", mixed, "-o", tmp_path / "r")
     assert r.exit_code == 3, r.output
     line = r.stderr.strip()
@@ -181,13 +194,13 @@ def test_the_same_trial_ids_in_one_partition_are_refused(study, tmp_path):
     part = dup / "subject=S01" / "session=1"
     shutil.copy(part / "trials.parquet", part / "again.parquet")
     with pytest.raises(InputError, match="same partition keys"):
-        report_dir(dup, tmp_path / "r", CONFIG, "t")
+        report_dir(dup, tmp_path / "r", CONFIG, JobContext("t"))
 
 
 def test_samples_study_matched_by_keys(study, tmp_path):
     root, results = study
     out = tmp_path / "rep"
-    outcome = report_dir(results, out, CONFIG, "t", samples=root)
+    outcome = report_dir(results, out, CONFIG, JobContext("t"), samples=root)
     assert "regression.png" in outcome.files
     assert not any("not in the results" in n or "not in the samples" in n for n in outcome.notes)
     # a results partition whose trials file is missing
@@ -225,7 +238,13 @@ def test_tracks_dataset_of_dsest_track(study, tmp_path):
     r = invoke("track", root, "-o", tracks, "-q")
     assert r.exit_code == 0, r.output
     out = tmp_path / "rep"
-    outcome = report_dir(results, out, ReportConfig(dpi=50, by=("subject",)), "t", tracks=tracks)
+    outcome = report_dir(
+        results,
+        out,
+        ReportConfig(dpi=50, by=("subject",)),
+        JobContext("t"),
+        tracks=tracks,
+    )
     assert "tracking_metrics.csv" in outcome.files
     metrics = pl.read_csv(out / "tracking_metrics.csv")
     # every trial of every session, told apart by its keys
@@ -241,10 +260,15 @@ def test_a_partition_made_alone_with_the_same_options_mixes(study, tmp_path):
     mixed = tmp_path / "mixed"
     shutil.copytree(results, mixed)
     target = mixed / "subject=S02" / "session=2" / "trials.parquet"
-    estimate_file(session_path(root, 2, 2), target, EstimateConfig(), "dsest estimate one")
+    estimate_file(
+        session_path(root, 2, 2),
+        target,
+        EstimateConfig(),
+        JobContext("dsest estimate one"),
+    )
     assert "subject" not in pq.read_schema(target).names
-    report_dir(mixed, tmp_path / "a", CONFIG, "t")
-    report_dir(results, tmp_path / "b", CONFIG, "t")
+    report_dir(mixed, tmp_path / "a", CONFIG, JobContext("t"))
+    report_dir(results, tmp_path / "b", CONFIG, JobContext("t"))
     assert pl.read_csv(tmp_path / "a" / SUMMARY).equals(pl.read_csv(tmp_path / "b" / SUMMARY))
     trials = pl.read_csv(tmp_path / "a" / "trials.csv")
     assert trials.filter((pl.col("subject") == "S02") & (pl.col("session") == 2)).height == 2
@@ -278,8 +302,8 @@ def test_limb_separation_pairs_limbs_within_a_session(tmp_path):
         )
         assert r.exit_code == 0, r.output
     results = tmp_path / "results"
-    estimate_study(study, results, EstimateConfig(), "t")
-    report_dir(results, tmp_path / "rep", CONFIG, "t", samples=study)
+    estimate_study(study, results, EstimateConfig(), JobContext("t"))
+    report_dir(results, tmp_path / "rep", CONFIG, JobContext("t"), samples=study)
     sep = pl.read_csv(tmp_path / "rep" / "velocity_separation.csv")
     assert sep.height and sep["n_pairs"].to_list() == [4] * sep.height  # 2 subjects x 2
     index = pl.read_csv(tmp_path / "rep" / "velocity_index.csv")

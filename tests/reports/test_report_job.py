@@ -4,11 +4,12 @@ import json
 
 import polars as pl
 import pyarrow as pa
-import pyarrow.compute  # noqa: F401  (pa.compute)
+import pyarrow.compute  # makes pa.compute available
 import pytest
 
 from dsest import manifest, provenance, tableio
 from dsest.errors import ConfigError, InputError
+from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import EstimateConfig, estimate_file
 from dsest.jobs.report import ReportConfig, report_dir
 from dsest.stats.compare import delay_tests, method_tests
@@ -44,7 +45,7 @@ DELAY_COLUMNS = (
 def make(tmp, tables, name="t"):
     trials = fake.write(tmp / f"{name}.parquet", tables)
     results = tmp / f"{name}-results.parquet"
-    estimate_file(trials, results, EstimateConfig(), "dsest estimate t.parquet")
+    estimate_file(trials, results, EstimateConfig(), JobContext("dsest estimate t.parquet"))
     return trials, results
 
 
@@ -56,7 +57,13 @@ def paper(tmp_path_factory):
 
 def test_full_report(paper, tmp_path):
     trials, results = paper
-    out = report_dir(results, tmp_path / "rep", ReportConfig(), "dsest report r", samples=trials)
+    out = report_dir(
+        results,
+        tmp_path / "rep",
+        ReportConfig(),
+        JobContext("dsest report r"),
+        samples=trials,
+    )
     rep = tmp_path / "rep"
     assert {p.name for p in rep.iterdir()} == FILES | {manifest.NAME}
     assert set(manifest.Manifest.read(rep).files) == FILES == set(out.files)
@@ -105,9 +112,14 @@ def test_full_report(paper, tmp_path):
 def test_without_samples_skips_regression_and_removes_a_stale_one(paper, tmp_path):
     trials, results = paper
     rep = tmp_path / "rep"
-    report_dir(results, rep, FAST, "x", samples=trials)
+    report_dir(results, rep, FAST, JobContext("x"), samples=trials)
     warnings = []
-    out = report_dir(results, rep, ReportConfig(vector="svg", dpi=60), "x", warn=warnings.append)
+    out = report_dir(
+        results,
+        rep,
+        ReportConfig(vector="svg", dpi=60),
+        JobContext("x", warn=warnings.append),
+    )
     names = {p.name for p in rep.iterdir()}
     assert "regression.png" not in names and "regression.pdf" not in names
     assert "ape_boxplot.svg" in names and "ape_boxplot.pdf" not in names
@@ -127,7 +139,7 @@ def test_without_samples_skips_regression_and_removes_a_stale_one(paper, tmp_pat
 )
 def test_subsets(tmp_path, subset):
     trials, results = make(tmp_path, fake.trials(repeats=3, n=600, **subset))
-    out = report_dir(results, tmp_path / "rep", FAST, "x", samples=trials)
+    out = report_dir(results, tmp_path / "rep", FAST, JobContext("x"), samples=trials)
     assert FILES <= {p.name for p in (tmp_path / "rep").iterdir()}
     delays = pl.read_csv(tmp_path / "rep" / "wilcoxon_delays.csv")
     if len(subset.get("delays", (0, 1))) == 1:
@@ -140,7 +152,11 @@ def test_unequal_repeats_and_one_trial_conditions(tmp_path):
         tmp_path, fake.trials(repeats=repeats, n=600, k0s=(60.0,), delays=(0.0, 0.32))
     )
     out = report_dir(
-        results, tmp_path / "rep", ReportConfig(test="signed-rank", dpi=60), "x", samples=trials
+        results,
+        tmp_path / "rep",
+        ReportConfig(test="signed-rank", dpi=60),
+        JobContext("x"),
+        samples=trials,
     )
     methods = pl.read_csv(tmp_path / "rep" / "wilcoxon_methods.csv")
     assert (
@@ -155,7 +171,7 @@ def test_unequal_repeats_and_one_trial_conditions(tmp_path):
 
 def test_one_trial_per_condition(tmp_path):
     trials, results = make(tmp_path, fake.trials(repeats=1, n=600))
-    out = report_dir(results, tmp_path / "rep", FAST, "x", samples=trials)
+    out = report_dir(results, tmp_path / "rep", FAST, JobContext("x"), samples=trials)
     assert pl.read_csv(tmp_path / "rep" / "wilcoxon_methods.csv")["p_value"].is_null().all()
     # C1-C5 need a test within a condition; C6 pools each axis's trials per method
     assert {k: v for k, v in out.verdicts.items() if k != "C6"} == dict.fromkeys(
@@ -169,7 +185,7 @@ def test_results_without_reference(tmp_path):
         axes=("x",), k0s=(60.0,), delays=(0.0, 0.08), repeats=3, n=600, with_reference=False
     )
     trials, results = make(tmp_path, tables)
-    out = report_dir(results, tmp_path / "rep", FAST, "x", samples=trials)
+    out = report_dir(results, tmp_path / "rep", FAST, JobContext("x"), samples=trials)
     names = {p.name for p in (tmp_path / "rep").iterdir()}
     assert "ape_boxplot.png" not in names and "regression.png" in names  # expert-side data
     assert any("no novice sensors" in n or "no recorded" in n for n in out.notes)
@@ -181,7 +197,13 @@ def test_expert_side_fallback_without_novice_columns(paper, tmp_path):
     table = tableio.open_source(trials).read_all().drop(["x2", "f2"])
     meta = tableio.open_source(trials).metadata
     tableio.write_table(tmp_path / "nox2.parquet", table, meta)
-    out = report_dir(results, tmp_path / "rep", FAST, "x", samples=tmp_path / "nox2.parquet")
+    out = report_dir(
+        results,
+        tmp_path / "rep",
+        FAST,
+        JobContext("x"),
+        samples=tmp_path / "nox2.parquet",
+    )
     assert any("what the expert sees" in n for n in out.notes)
     assert "regression.png" in out.files
 
@@ -195,16 +217,16 @@ def _rewrite(src, dest, fn):
 def test_bad_inputs_leave_the_destination_alone(paper, tmp_path):
     trials, results = paper
     rep = tmp_path / "rep"
-    report_dir(results, rep, FAST, "x", samples=trials)
+    report_dir(results, rep, FAST, JobContext("x"), samples=trials)
     before = {p.name: p.read_bytes() for p in rep.iterdir()}
 
     with pytest.raises(InputError, match="trials file, not a results file"):
-        report_dir(trials, rep, FAST, "x")
+        report_dir(trials, rep, FAST, JobContext("x"))
     dup = _rewrite(
         results, tmp_path / "dup.parquet", lambda t: pa.concat_tables([t, t.slice(0, 1)])
     )
     with pytest.raises(InputError, match="rows for method"):
-        report_dir(dup, rep, FAST, "x")
+        report_dir(dup, rep, FAST, JobContext("x"))
     unknown = _rewrite(
         results,
         tmp_path / "unk.parquet",
@@ -213,13 +235,13 @@ def test_bad_inputs_leave_the_destination_alone(paper, tmp_path):
         ),
     )
     with pytest.raises(InputError, match="'lms'"):
-        report_dir(unknown, rep, FAST, "x")
+        report_dir(unknown, rep, FAST, JobContext("x"))
     missing = _rewrite(results, tmp_path / "miss.parquet", lambda t: t.drop(["k_ref"]))
     with pytest.raises(InputError, match="k_ref"):
-        report_dir(missing, rep, FAST, "x")
+        report_dir(missing, rep, FAST, JobContext("x"))
     empty = _rewrite(results, tmp_path / "empty.parquet", lambda t: t.slice(0, 0))
     with pytest.raises(InputError, match="no results"):
-        report_dir(empty, rep, FAST, "x")
+        report_dir(empty, rep, FAST, JobContext("x"))
     # samples from other trials (a different delay under the same id)
     other = _rewrite(
         trials,
@@ -231,9 +253,9 @@ def test_bad_inputs_leave_the_destination_alone(paper, tmp_path):
         ),
     )
     with pytest.raises(InputError, match="not the trials these results"):
-        report_dir(results, rep, FAST, "x", samples=other)
+        report_dir(results, rep, FAST, JobContext("x"), samples=other)
     with pytest.raises(InputError, match="no such file"):
-        report_dir(results, rep, FAST, "x", samples=tmp_path / "nope.parquet")
+        report_dir(results, rep, FAST, JobContext("x"), samples=tmp_path / "nope.parquet")
 
     assert {p.name: p.read_bytes() for p in rep.iterdir()} == before
     # no staging folder, temporary or lock file left
@@ -248,13 +270,16 @@ def test_bad_parameters(paper, tmp_path):
         ReportConfig(alpha=1.5)
     (tmp_path / "file").write_text("x")
     with pytest.raises(ConfigError, match="not a folder"):
-        report_dir(results, tmp_path / "file", FAST, "x")
+        report_dir(results, tmp_path / "file", FAST, JobContext("x"))
 
 
 def test_report_step_config_is_json(paper, tmp_path):
     _, results = paper
     report_dir(
-        results, tmp_path / "rep", ReportConfig(alpha=0.01, dpi=60), "dsest report --alpha 0.01"
+        results,
+        tmp_path / "rep",
+        ReportConfig(alpha=0.01, dpi=60),
+        JobContext("dsest report --alpha 0.01"),
     )
     page = (tmp_path / "rep" / "index.html").read_text()
     assert "&quot;alpha&quot;: 0.01" in page

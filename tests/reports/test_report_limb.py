@@ -9,8 +9,10 @@ import pytest
 
 from dsest import tableio
 from dsest.ingest.synth.options import config_from_options
+from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import EstimateConfig, estimate_file, robot_dynamics
-from dsest.jobs.report import (
+from dsest.jobs.report import ReportConfig, report_dir
+from dsest.jobs.report_config import (
     BINS_CSV,
     BINS_SUMMARY_CSV,
     INDEX_HTML,
@@ -19,8 +21,6 @@ from dsest.jobs.report import (
     SUMMARY_MD,
     VDI_CSV,
     VDI_FIGURE,
-    ReportConfig,
-    report_dir,
 )
 from dsest.jobs.run import default_estimate_config, run_dir, simulated_robots
 from dsest.reports import velocity_claims as vc
@@ -49,7 +49,12 @@ VELOCITY = {
 @pytest.fixture(scope="module")
 def limb_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("limb") / "run"
-    run = run_dir(config_from_options(**SMALL), out, "test", report_config=ReportConfig(dpi=60))
+    run = run_dir(
+        config_from_options(**SMALL),
+        out,
+        JobContext("test"),
+        report_config=ReportConfig(dpi=60),
+    )
     return out, run
 
 
@@ -124,9 +129,13 @@ def test_separation_csv_is_the_hand_count_of_velocity_index_csv(limb_run):
 def test_k_only_results_get_the_index_without_robots_and_say_so(limb_run, tmp_path):
     out, _ = limb_run
     results = tmp_path / "k.parquet"
-    estimate_file(out / "trials.parquet", results, EstimateConfig(), "test")
+    estimate_file(out / "trials.parquet", results, EstimateConfig(), JobContext("test"))
     report = report_dir(
-        results, tmp_path / "rep", ReportConfig(dpi=60), "test", samples=out / "trials.parquet"
+        results,
+        tmp_path / "rep",
+        ReportConfig(dpi=60),
+        JobContext("test"),
+        samples=out / "trials.parquet",
     )
     assert VELOCITY <= set(report.files)
     md = (tmp_path / "rep" / SUMMARY_MD).read_text(encoding="utf-8")
@@ -146,7 +155,7 @@ def test_no_velocity_section_without_limbs(tmp_path):
         axes="x", k0="60", delays="0,160ms", repeats=2, duration=10.0, rate=200.0
     )
     assert default_estimate_config(cfg) == EstimateConfig()
-    run = run_dir(cfg, tmp_path / "paper", "test", report_config=ReportConfig(dpi=60))
+    run = run_dir(cfg, tmp_path / "paper", JobContext("test"), report_config=ReportConfig(dpi=60))
     assert not VELOCITY & set(run.report.files)
     assert not VELOCITY & {p.name for p in (tmp_path / "paper").iterdir()}
     assert "Limb trials" not in (tmp_path / "paper" / SUMMARY_MD).read_text(encoding="utf-8")
@@ -175,7 +184,11 @@ def test_other_limb_names_get_the_measures_and_a_note_instead_of_the_separation(
         out, tmp_path, lambda f: f.with_columns(pl.col("limb").replace({"spastic": "mine"}))
     )
     report_dir(
-        out / "results.parquet", tmp_path / "rep", ReportConfig(dpi=60), "test", samples=samples
+        out / "results.parquet",
+        tmp_path / "rep",
+        ReportConfig(dpi=60),
+        JobContext("test"),
+        samples=samples,
     )
     assert pl.read_csv(tmp_path / "rep" / SEPARATION_CSV).height == 0
     md = (tmp_path / "rep" / SUMMARY_MD).read_text(encoding="utf-8")
@@ -201,7 +214,11 @@ def test_a_trial_off_its_uniform_grid_is_an_input_error_naming_file_and_trial(li
     )
     with pytest.raises(InputError) as err:
         report_dir(
-            out / "results.parquet", tmp_path / "rep", ReportConfig(dpi=60), "test", samples=samples
+            out / "results.parquet",
+            tmp_path / "rep",
+            ReportConfig(dpi=60),
+            JobContext("test"),
+            samples=samples,
         )
     assert err.value.file == str(samples) and err.value.trial == first
     assert err.value.column == "t" and not (tmp_path / "rep").exists()

@@ -13,6 +13,7 @@ from click.testing import CliRunner
 from dsest import manifest, provenance, tableio
 from dsest.cli.main import cli
 from dsest.errors import ConfigError, InputError
+from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import EstimateConfig, estimate_file
 from dsest.jobs.report import ReportConfig, report_dir
 from dsest.reports import tables
@@ -78,14 +79,21 @@ def step(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("tracks")
     trials = write_trials(tmp / "trials.parquet", _step_trials())
     results = tmp / "results.parquet"
-    estimate_file(trials, results, EstimateConfig(), "dsest estimate trials.parquet")
+    estimate_file(trials, results, EstimateConfig(), JobContext("dsest estimate trials.parquet"))
     return trials, results, _track(trials, tmp / "tracks.parquet")
 
 
 def test_report_with_tracks(step, tmp_path):
     trials, results, tracks = step
     rep = tmp_path / "rep"
-    out = report_dir(results, rep, FAST, "dsest report r --tracks t", samples=trials, tracks=tracks)
+    out = report_dir(
+        results,
+        rep,
+        FAST,
+        JobContext("dsest report r --tracks t"),
+        samples=trials,
+        tracks=tracks,
+    )
     names = {p.name for p in rep.iterdir()} - {manifest.NAME}
     assert TRACKING_FILES <= names and TRACKING_FILES <= set(out.files)
     assert names == set(out.files) == set(manifest.Manifest.read(rep).files)
@@ -140,7 +148,7 @@ def test_report_with_tracks(step, tmp_path):
 def test_figure_is_drawn_from_the_tracks(step, tmp_path):
     _, results, tracks = step
     rep = tmp_path / "rep"
-    report_dir(results, rep, ReportConfig(dpi=60, vector="svg"), "x", tracks=tracks)
+    report_dir(results, rep, ReportConfig(dpi=60, vector="svg"), JobContext("x"), tracks=tracks)
     names = {p.name for p in rep.iterdir()}
     assert {"tracking.png", "tracking.svg"} <= names and "tracking.pdf" not in names
     assert b"<svg" in (rep / "tracking.svg").read_bytes()[:500]
@@ -152,9 +160,9 @@ def test_figure_is_drawn_from_the_tracks(step, tmp_path):
 def test_without_tracks_nothing_changes_and_stale_tracking_files_go(step, tmp_path):
     _, results, tracks = step
     rep = tmp_path / "rep"
-    report_dir(results, rep, FAST, "x", tracks=tracks)
+    report_dir(results, rep, FAST, JobContext("x"), tracks=tracks)
     assert TRACKING_FILES <= {p.name for p in rep.iterdir()}
-    out = report_dir(results, rep, FAST, "x")
+    out = report_dir(results, rep, FAST, JobContext("x"))
     names = {p.name for p in rep.iterdir()}
     assert not names & TRACKING_FILES and not set(out.files) & TRACKING_FILES
     assert "Tracking" not in (rep / "summary.md").read_text()
@@ -166,9 +174,9 @@ def test_without_tracks_nothing_changes_and_stale_tracking_files_go(step, tmp_pa
 def test_hardware_tracks_are_scored_against_the_reference(tmp_path):
     trials = write_trials(tmp_path / "hw.parquet", _step_trials(with_truth=False))
     results = tmp_path / "results.parquet"
-    estimate_file(trials, results, EstimateConfig(), "e")
+    estimate_file(trials, results, EstimateConfig(), JobContext("e"))
     tracks = _track(trials, tmp_path / "tracks.parquet")
-    out = report_dir(results, tmp_path / "rep", FAST, "x", tracks=tracks)
+    out = report_dir(results, tmp_path / "rep", FAST, JobContext("x"), tracks=tracks)
     metrics = pl.read_csv(tmp_path / "rep" / "tracking_metrics.csv")
     assert set(metrics["truth"]) == {"k_ref"} and metrics["settling_s"].null_count() == 12
     assert any("scored against the novice-side reference" in n for n in out.notes)
@@ -185,8 +193,8 @@ def test_tracks_of_other_trials_get_a_note(step, tmp_path):
         fake.trials(repeats=2, n=400, axes=("x",), k0s=(60.0,), delays=(0.0, 0.16)),
     )
     results = tmp_path / "o-results.parquet"
-    estimate_file(other, results, EstimateConfig(), "e")
-    out = report_dir(results, tmp_path / "rep", FAST, "x", tracks=tracks)
+    estimate_file(other, results, EstimateConfig(), JobContext("e"))
+    out = report_dir(results, tmp_path / "rep", FAST, JobContext("x"), tracks=tracks)
     assert any("none of the 4 tracked trial(s) is in the results" in n for n in out.notes)
     assert (tmp_path / "rep" / "tracking.png").exists()
 
@@ -200,7 +208,13 @@ def test_tracks_without_any_estimate_skip_the_figure(step, tmp_path):
     path = tmp_path / "blank.parquet"
     tableio.write_table(path, blank, dict(table.schema.metadata or {}))
     warnings = []
-    out = report_dir(results, tmp_path / "rep", FAST, "x", tracks=path, warn=warnings.append)
+    out = report_dir(
+        results,
+        tmp_path / "rep",
+        FAST,
+        JobContext("x", warn=warnings.append),
+        tracks=path,
+    )
     assert "tracking_metrics.csv" in out.files and "tracking.png" not in out.files
     assert any("Tracking figure skipped" in w for w in warnings)
     assert pl.read_csv(tmp_path / "rep" / "tracking_metrics.csv")["ss_ape_pct"].null_count() == 12
@@ -269,12 +283,12 @@ BAD = {
 def test_bad_tracks_are_refused_and_leave_the_report_as_it_was(step, tmp_path, case):
     _, results, tracks = step
     rep = tmp_path / "rep"
-    report_dir(results, rep, FAST, "first")
+    report_dir(results, rep, FAST, JobContext("first"))
     before = {p.name: p.read_bytes() for p in rep.iterdir()}
     edit, message, column = BAD[case]
     path = _edited(tracks, tmp_path, edit)
     with pytest.raises(InputError) as err:
-        report_dir(results, rep, FAST, "second", tracks=path)
+        report_dir(results, rep, FAST, JobContext("second"), tracks=path)
     text = str(err.value)
     assert message in text and str(path) in text, text
     if column:
@@ -286,18 +300,18 @@ def test_bad_tracks_are_refused_and_leave_the_report_as_it_was(step, tmp_path, c
 def test_wrong_kind_of_file_as_tracks(step, tmp_path):
     trials, results, _ = step
     with pytest.raises(InputError, match="results file, not a tracks file"):
-        report_dir(results, tmp_path / "rep", FAST, "x", tracks=results)
+        report_dir(results, tmp_path / "rep", FAST, JobContext("x"), tracks=results)
     with pytest.raises(InputError, match="trials file, not a tracks file"):
-        report_dir(results, tmp_path / "rep", FAST, "x", tracks=trials)
+        report_dir(results, tmp_path / "rep", FAST, JobContext("x"), tracks=trials)
     assert not (tmp_path / "rep").exists()
 
 
 def test_only_one_input_from_stdin(step, tmp_path):
     _, results, _ = step
     with pytest.raises(ConfigError, match="RESULTS and --tracks"):
-        report_dir("-", tmp_path / "rep", FAST, "x", tracks="-")
+        report_dir("-", tmp_path / "rep", FAST, JobContext("x"), tracks="-")
     with pytest.raises(ConfigError, match="--samples and --tracks"):
-        report_dir(results, tmp_path / "rep", FAST, "x", samples="-", tracks="-")
+        report_dir(results, tmp_path / "rep", FAST, JobContext("x"), samples="-", tracks="-")
 
 
 def test_schedule_labels():
@@ -377,7 +391,7 @@ def test_report_with_kb_tracks_and_the_damping_rows_of_the_figure(step, tmp_path
     trials, results, _ = step
     kb = _track(trials, tmp_path / "kb.parquet", "--model", "kb")
     rep = tmp_path / "rep"
-    out = report_dir(results, rep, FAST, "x", tracks=kb)
+    out = report_dir(results, rep, FAST, JobContext("x"), tracks=kb)
     assert TRACKING_FILES <= set(out.files)
     frame = pl.from_arrow(tableio.open_source(kb).read_all())
     assert isinstance(frame, pl.DataFrame)
@@ -393,7 +407,7 @@ def test_report_with_kb_tracks_and_the_damping_rows_of_the_figure(step, tmp_path
     png = tracking_figure(nulls, tmp_path / "nulls", vector=None, dpi=60)[0]
     assert imread(png).shape == imread(k_png).shape
     # ... and the report's own figure is the kb one: the report keeps the damping columns.
-    k_rep = report_dir(results, tmp_path / "rep_k", FAST, "x", tracks=step[2])
+    k_rep = report_dir(results, tmp_path / "rep_k", FAST, JobContext("x"), tracks=step[2])
     assert TRACKING_FILES <= set(k_rep.files)
     assert (
         imread(rep / "tracking.png").shape[0]

@@ -15,6 +15,7 @@ from dsest.errors import ConfigError, InputError
 from dsest.ingest.emit import emit_logs
 from dsest.ingest.readers import mat_v73
 from dsest.ingest.readers.mat import read
+from dsest.jobs.context import JobContext
 from dsest.jobs.ingest_logs import IngestConfig, ingest_files
 from tests.ingest.logdata import dyad_trials
 from tests.ingest.readers.matlab73 import savemat73
@@ -170,7 +171,13 @@ def test_emitted_logs_and_their_v73_twins_ingest_to_the_same_trials(tmp_path):
     out = []
     for name, m in (("v7", manifest), ("v73", twin)):
         dest = tmp_path / f"{name}.parquet"
-        ingest_files(m.parent / "mapping.toml", dest, IngestConfig("mat"), "test", manifest=m)
+        ingest_files(
+            m.parent / "mapping.toml",
+            dest,
+            IngestConfig("mat"),
+            JobContext("test"),
+            manifest=m,
+        )
         out.append(pl.read_parquet(dest))
     a, b = out
     assert a.height == b.height > 2 * 4.0 * 400 and a.columns == b.columns

@@ -1,0 +1,227 @@
+"""The configuration of ``dsest track`` (:class:`TrackConfig`) and the columns it reads.
+
+:class:`TrackConfig` checks the options, makes each trial's tracker
+(:class:`dsest.estimators.tracker.TrialTracker`), states the tracks schema and records
+itself in the provenance; the tracking of a trial is :mod:`dsest.jobs.track_trial`, the
+jobs :mod:`dsest.jobs.track` (batch) and :mod:`dsest.jobs.track_follow` (a live stream).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import pyarrow as pa
+
+from dsest.errors import ConfigError
+from dsest.estimators.defaults import DEFAULT_RATE_HZ
+from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
+from dsest.estimators.methods import METHODS, OFFSETS
+from dsest.estimators.models import DEFAULT_MODEL, model_of
+from dsest.estimators.nwls import DEFAULT_EPS_M
+from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M, DEFAULT_TAU_S
+from dsest.estimators.robot import RobotDynamics
+from dsest.estimators.tracker import TrialTracker
+from dsest.estimators.tracks_schema import tracks_schema
+from dsest.ingest import guards
+from dsest.jobs.estimate import check_model, model_record, robot_of_axis
+
+__all__ = [
+    "DEFAULT_RATE_HZ",
+    "OPTIONAL",
+    "OPTIONAL_KB",
+    "RECORDED",
+    "REQUIRED",
+    "SIGNALS",
+    "TrackConfig",
+    "TrialTrack",
+]
+
+#: Columns a track reads; the others of OPTIONAL are read when present.
+REQUIRED = (
+    "trial_id",
+    "axis",
+    "delay_s",
+    "k0_nominal",
+    "repeat",
+    "t",
+    "x1",
+    "f1",
+    "x2_hat",
+    "x1_tilde",
+)
+OPTIONAL = ("x2", "f2", "k0_true", "k0_schedule")
+#: Read when present with a model that tracks them (``kb``: ``b_true``) only.
+OPTIONAL_KB = ("b_true",)
+SIGNALS = ("t", "x1", "f1", "x2_hat", "x1_tilde", "x2", "f2", "k0_true", "b_true")
+#: Signals a trial may leave unrecorded (all null).
+RECORDED = ("x2", "f2", "k0_true", "b_true")
+#: Columns of a tracks row, in float64 words (the tracks schema, strings as pointers).
+_GRID_COLUMNS = 16
+#: What tracking one trial gives: its tracks (a table of the tracks schema) and its
+#: warnings, in order (handed on by the caller, in trial order, from one thread).
+TrialTrack = tuple[pa.Table, list[str]]
+
+
+@dataclass(frozen=True)
+class TrackConfig:
+    """Parameters of a track run (stored in the provenance).
+
+    Exactly one of ``tau_s`` (exponential forgetting, s; ``inf`` = running batch)
+    and ``window_s`` (sliding window, s) is set. ``rate_hz`` is the output rate,
+    ``eps_m`` the NWLS regularisation (m), ``min_excitation_m`` the dead-zone
+    threshold of the regressor amplitude (m). ``idle_timeout_s`` (follow mode
+    only): stop when a followed file has not grown for that long (None: wait).
+    ``reference``: also track the reference fit on the novice's own sensors
+    (``k_ref``; reads ``x2``, ``f2``); None = only when the input has no ``k0_true``.
+    ``offsets``: ``start`` (the paper's form) or ``fit`` (the novice's rest position
+    and the force bias fitted with k, as in ``dsest estimate``). ``model``: ``k``
+    (stiffness) or ``kb`` (stiffness and damping, as ``dsest estimate --model kb``),
+    with the velocities' centred differentiator over ``velocity_window_s`` seconds;
+    ``robot``: ``(axis, RobotDynamics)`` pairs, the robots' own dynamics taken off the kb
+    fits as ``dsest estimate --robot`` does (:func:`dsest.jobs.estimate.robot_dynamics`).
+    """
+
+    methods: tuple[str, ...] = METHODS
+    tau_s: float | None = DEFAULT_TAU_S
+    window_s: float | None = None
+    rate_hz: float = DEFAULT_RATE_HZ
+    eps_m: float = DEFAULT_EPS_M
+    min_excitation_m: float = DEFAULT_MIN_EXCITATION_M
+    jobs: int = 1
+    idle_timeout_s: float | None = None
+    reference: bool | None = None
+    offsets: str = "start"
+    model: str = DEFAULT_MODEL.name
+    velocity_window_s: float = DEFAULT_VELOCITY_WINDOW_S
+    robot: tuple[tuple[str, RobotDynamics], ...] | None = None
+
+    def __post_init__(self) -> None:
+        unknown = [m for m in self.methods if m not in METHODS]
+        if unknown or not self.methods or len(set(self.methods)) != len(self.methods):
+            raise ConfigError(
+                f"unknown or repeated method(s) {', '.join(unknown) or '(none)'};"
+                f" choose from {', '.join(METHODS)}",
+                key="methods",
+            )
+        if (self.tau_s is None) == (self.window_s is None):
+            raise ConfigError(
+                "set either a forgetting time constant or a window length, not both", key="window_s"
+            )
+        if self.tau_s is not None and not self.tau_s > 0:
+            raise ConfigError(
+                f"must be a positive number of seconds (or inf), got {self.tau_s}", key="tau_s"
+            )
+        if self.window_s is not None and not self.window_s > 0:
+            raise ConfigError(
+                f"must be a positive number of seconds, got {self.window_s}", key="window_s"
+            )
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise ConfigError(
+                f"must be a positive number of hertz, got {self.rate_hz}", key="rate_hz"
+            )
+        if not (math.isfinite(self.eps_m) and self.eps_m > 0):
+            raise ConfigError(f"must be a positive number of metres, got {self.eps_m}", key="eps_m")
+        if not (math.isfinite(self.min_excitation_m) and self.min_excitation_m >= 0):
+            raise ConfigError(
+                f"must be a number of metres >= 0, got {self.min_excitation_m}",
+                key="min_excitation_m",
+            )
+        if self.jobs < 1:
+            raise ConfigError(f"must be >= 1, got {self.jobs}", key="jobs")
+        if self.idle_timeout_s is not None and not self.idle_timeout_s > 0:
+            raise ConfigError(
+                f"must be a positive number of seconds, got {self.idle_timeout_s}",
+                key="idle_timeout_s",
+            )
+        if self.offsets not in OFFSETS:
+            raise ConfigError(
+                f"must be one of {', '.join(OFFSETS)}, got {self.offsets!r}", key="offsets"
+            )
+        check_model(self.model, self.velocity_window_s, self.robot)
+
+    @property
+    def estimator(self) -> str:
+        return "ew" if self.window_s is None else "window"
+
+    @property
+    def horizon_s(self) -> float:
+        horizon = self.tau_s if self.window_s is None else self.window_s
+        assert horizon is not None  # one of the two is set (__post_init__)
+        return float(horizon)
+
+    def tracker(
+        self,
+        delay_s: float | None = None,
+        axis: str | None = None,
+        file: str = "",
+        trial: str | None = None,
+    ) -> TrialTracker:
+        """A fresh tracker for one trial (``delay_s``: its one-way delay; ``axis``: its
+        axis, for the robots' dynamics). Raises :class:`InputError` (``file``, ``trial``)
+        when ``robot`` has no dynamics for the axis."""
+        robot = robot_of_axis(self.robot, axis, file, trial)
+        return TrialTracker(
+            self.methods,
+            estimator=self.estimator,
+            horizon_s=self.horizon_s,
+            rate_hz=self.rate_hz,
+            eps_m=self.eps_m,
+            min_excitation_m=self.min_excitation_m,
+            offsets=self.offsets,
+            delay_s=delay_s,
+            model=self.model,
+            velocity_window_s=self.velocity_window_s,
+            robot=robot,
+        )
+
+    @property
+    def schema(self) -> pa.Schema:
+        """The tracks schema of this run (the damping columns only with ``kb``)."""
+        return tracks_schema(self.model)
+
+    def check_grid(self, span_s: float, file: str, trial: str) -> None:
+        """Refuse an output grid over ``span_s`` seconds that cannot fit in memory.
+
+        The grid holds ``span_s * rate_hz + 1`` times x methods rows of the tracks
+        columns (float64); raises :class:`ConfigError` on ``rate_hz`` before allocating.
+        """
+        rows = (span_s * self.rate_hz + 1) * len(self.methods)
+        extra = len(model_of(self.model).track_columns)  # kb: b_hat, b_ref, b_true
+        need = guards.grid_bytes(rows, columns=_GRID_COLUMNS + extra)
+        problem = guards.memory_problem(
+            need,
+            f"the output grid of trial {trial!r} in {file} ({span_s:g} s at {self.rate_hz:g} Hz)",
+        )
+        if problem is not None:
+            raise ConfigError(f"{problem}; lower the output rate", key="rate_hz")
+
+    def record(self, follow: bool) -> dict[str, Any]:
+        """The resolved configuration for the provenance (JSON-safe: inf as a string; the
+        model's keys only with kb, so that a stiffness-only run records what it always did)."""
+
+        def num(v: float | None) -> float | str | None:
+            return None if v is None else (str(v) if math.isinf(v) else v)
+
+        out = {
+            "methods": list(self.methods),
+            "estimator": self.estimator,
+            "tau_s": num(self.tau_s),
+            "window_s": num(self.window_s),
+            "rate_hz": self.rate_hz,
+            "eps_m": self.eps_m,
+            "min_excitation_m": self.min_excitation_m,
+            "jobs": self.jobs,
+            "follow": follow,
+            "idle_timeout_s": self.idle_timeout_s,
+            "reference": self.reference,
+            "offsets": self.offsets,
+        }
+        return {**out, **model_record(self.model, self.velocity_window_s, self.robot)}
+
+    def wants_reference(self, names: list[str]) -> bool:
+        """Whether to track ``k_ref`` for an input with columns ``names``."""
+        if self.reference is None:
+            return "k0_true" not in names and "x2" in names and "f2" in names
+        return self.reference
