@@ -280,15 +280,34 @@ def open_source(
     if stat.S_ISDIR(mode):
         os.close(fd)
         raise InputError("is a folder, not a table file", file=name)
-    pinned = PinnedFile(name, fd, hashing)
+    return _open_pinned(PinnedFile(name, fd, hashing))
+
+
+def _open_pinned(pinned: PinnedFile) -> TableSource:
+    """The table of the pinned file; the file is closed when it cannot be read as one."""
     try:
-        return _open_pinned(pinned)
+        return _read_pinned(pinned)
     except BaseException:
         pinned.close()
         raise
 
 
-def _open_pinned(pinned: PinnedFile) -> TableSource:
+def _arrow_source(
+    name: str,
+    fmt: Format,
+    schema: pa.Schema,
+    batches: Iterator[pa.RecordBatch],
+    *,
+    file: PinnedFile | None = None,
+    hasher: HashingReader | None = None,
+) -> TableSource:
+    """An Arrow IPC input (a file or a stream) of ``schema``, read batch by batch."""
+    return TableSource(
+        name, fmt, schema, dict(schema.metadata or {}), _batches=batches, _hasher=hasher, _file=file
+    )
+
+
+def _read_pinned(pinned: PinnedFile) -> TableSource:
     name = pinned.name
     head = os.pread(pinned.fd, 8, 0)
     if not head:
@@ -308,23 +327,9 @@ def _open_pinned(pinned: PinnedFile) -> TableSource:
         if fmt == "arrow_file":
             reader = ipc.open_file(mapped)
             batches = (reader.get_batch(i) for i in range(reader.num_record_batches))
-            return TableSource(
-                name,
-                fmt,
-                reader.schema,
-                dict(reader.schema.metadata or {}),
-                _batches=batches,
-                _file=pinned,
-            )
+            return _arrow_source(name, fmt, reader.schema, batches, file=pinned)
         stream = ipc.open_stream(mapped)
-        return TableSource(
-            name,
-            fmt,
-            stream.schema,
-            dict(stream.schema.metadata or {}),
-            _batches=iter(stream),
-            _file=pinned,
-        )
+        return _arrow_source(name, fmt, stream.schema, iter(stream), file=pinned)
     except (pa.ArrowException, OSError) as exc:
         if pinned.changed():
             raise InputError(MODIFIED, file=name) from exc
@@ -400,14 +405,7 @@ def _open_stream_input(raw: IO[bytes], name: str) -> TableSource:
     try:
         if fmt == "arrow_stream":
             reader = ipc.open_stream(buffered)
-            return TableSource(
-                name,
-                fmt,
-                reader.schema,
-                dict(reader.schema.metadata or {}),
-                _batches=iter(reader),
-                _hasher=hasher,
-            )
+            return _arrow_source(name, fmt, reader.schema, iter(reader), hasher=hasher)
         if fmt in ("parquet", "arrow_file"):
             # Both need random access: spool the input to an unnamed temporary file (memory
             # stays bounded by a trial, as for a file) and read it as a file.
@@ -416,11 +414,7 @@ def _open_stream_input(raw: IO[bytes], name: str) -> TableSource:
             spool.flush()
             pinned = PinnedFile(name, os.dup(spool.fileno()))
             spool.close()
-            try:
-                source = _open_pinned(pinned)
-            except BaseException:
-                pinned.close()
-                raise
+            source = _open_pinned(pinned)
             source._hasher = hasher  # the digest of what came through the pipe
             return source
     except (pa.ArrowException, OSError) as exc:

@@ -31,6 +31,7 @@ import numpy as np
 from dsest.errors import DegenerateFitError, InputError
 from dsest.estimators.derivative import NonUniformSampling, sampling_step, velocity
 from dsest.estimators.inference import GramFit, batch_means_se, fit_gram, influences, interval
+from dsest.estimators.methods import check_fits
 from dsest.estimators.regressions import DEFAULT_EPS_M, FITS, TrackTerms, weights
 from dsest.estimators.robot import (
     RobotDynamics,
@@ -109,8 +110,7 @@ def fit_terms(
     :func:`dsest.estimators.robot.novice_robot_force`, taken off the expert-side balance
     (with ``f1`` then the compensated force); None: the paper's balance.
     """
-    if fit not in FITS:
-        raise ValueError(f"unknown fit {fit!r}; expected one of {', '.join(FITS)}")
+    check_fits((fit,))
     if fit == "reference":
         if f2 is None or x2 is None or v2 is None:
             raise ValueError("the reference needs f2, x2 and v2")
@@ -171,9 +171,7 @@ def trial_grams_kb(
     :func:`fit_terms`. ``FitSums.start`` is unused here (NaN): the kb fits are solved
     from the Gram matrices.
     """
-    unknown = [f for f in fits if f not in FITS]
-    if unknown:
-        raise ValueError(f"unknown fit {unknown[0]!r}; expected one of {', '.join(FITS)}")
+    check_fits(fits)
     out: dict[str, FitSums] = {}
     for fit in (f for f in FITS if f in fits):
         ref = fit == "reference"

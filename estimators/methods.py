@@ -6,15 +6,18 @@ This module imports nothing heavy (no numpy, no pyarrow: only
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 from dsest.estimators import models
 
-__all__ = ["FITS", "FLAGS", "METHODS", "MODELS", "OFFSETS"]
+__all__ = ["FITS", "FLAGS", "METHODS", "MODELS", "OFFSETS", "check_fits"]
 
 #: The expert-side estimators, in the order of the results table.
 METHODS: tuple[str, ...] = ("naive", "ols", "nwls")
 
 #: Every regression: the estimators plus ``reference``, the fit on the novice's own sensors.
 FITS: tuple[str, ...] = (*METHODS, "reference")
+
 
 #: How the origins of displacement and force are set: ``start`` (the paper's form: the
 #: displacement is measured from the trial's first sample and the forces are unbiased) or
@@ -35,3 +38,11 @@ FLAGS: tuple[str, ...] = (
     "k0_varies",
     "outlier",
 )
+
+
+def check_fits(fits: Iterable[str], noun: str = "fit") -> None:
+    """ValueError naming the first of ``fits`` that is not one of :data:`FITS`, called a
+    ``noun`` (``fit``, or ``method`` where the caller's parameter says so)."""
+    unknown = [f for f in fits if f not in FITS]
+    if unknown:
+        raise ValueError(f"unknown {noun} {unknown[0]!r}; expected one of {', '.join(FITS)}")

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dsest.estimators.defaults import DEFAULT_EPS_M
-from dsest.estimators.methods import FITS
+from dsest.estimators.methods import FITS, check_fits
 from dsest.estimators.trial import Signal
 
 __all__ = [
@@ -120,8 +120,7 @@ def regression_terms(
             raise ValueError("the reference needs f2 and x2")
         x2 = np.asarray(x2, dtype=np.float64)
         return -np.asarray(f2, dtype=np.float64), x2 - (x2[0] if x2_0 is None else x2_0), None
-    if method not in FITS:
-        raise ValueError(f"unknown method {method!r}; expected one of {', '.join(FITS)}")
+    check_fits((method,), "method")
     if f1 is None or x2_hat is None:
         raise ValueError(f"{method} needs f1 and x2_hat")
     x2_hat = np.asarray(x2_hat, dtype=np.float64)

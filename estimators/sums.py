@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dsest.estimators.lsq import BLAS_MAX, dot, weighted_sums
+from dsest.estimators.methods import check_fits
 from dsest.estimators.regressions import (
     DEFAULT_EPS_M,
     FITS,
@@ -87,9 +88,7 @@ def trial_grams(
     cluster); the Gram matrices are summed per cluster, for the cluster-robust
     variance of :mod:`dsest.estimators.inference`.
     """
-    unknown = [f for f in fits if f not in FITS]
-    if unknown:
-        raise ValueError(f"unknown fit {unknown[0]!r}; expected one of {', '.join(FITS)}")
+    check_fits(fits)
     wanted = [f for f in FITS if f in fits]
     expert = [f for f in wanted if f != "reference"]
     delay_comp = [f for f in expert if f in ("ols", "nwls")]

@@ -51,7 +51,7 @@ from dsest.estimators.derivative import (
 )
 from dsest.estimators.diagnostics import movement_cycles
 from dsest.estimators.inference import batch_means_se, fit_gram, influences, interval
-from dsest.estimators.methods import FITS
+from dsest.estimators.methods import FITS, check_fits
 from dsest.estimators.regressions import DEFAULT_EPS_M
 from dsest.estimators.robot import RobotDynamics, robot_forces
 from dsest.estimators.sums import add_grams, cluster_starts
@@ -139,9 +139,7 @@ def stretch_velocity(d: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def _check(fits: Sequence[str], has_ref: bool) -> list[str]:
-    unknown = [f for f in fits if f not in FITS]
-    if unknown:
-        raise ValueError(f"unknown method {unknown[0]!r}; expected one of {', '.join(FITS)}")
+    check_fits(fits, "method")
     return [f for f in fits if f != "reference" or has_ref]
 
 

@@ -75,6 +75,11 @@ class Claim:
     tested: int = 0
     exceptions: list[str] = field(default_factory=list)
 
+    @classmethod
+    def untestable(cls, key: str, title: str, rule: str, text: str) -> Claim:
+        """The claim ``key`` when the data cannot test it: ``text`` says why."""
+        return cls(key, title, rule, UNTESTABLE, text)
+
     @property
     def holds(self) -> str:
         """yes / no / agree/tested / not testable."""
@@ -152,11 +157,10 @@ def naive_grows_with_delay(delays: pl.DataFrame, alpha: float) -> Claim:
         if not ok:
             exceptions.append(label)
     if tested == 0:
-        return Claim(
+        return Claim.untestable(
             "C1",
             title,
             rule,
-            UNTESTABLE,
             "No axis × K0 has naive trials at two or more delays > 0 with at least 2 trials each.",
         )
     return Claim(
@@ -214,12 +218,8 @@ def _pair(
             exceptions.append(item)
     tested = rows.height
     if tested == 0:
-        return Claim(
-            key,
-            title,
-            rule,
-            UNTESTABLE,
-            f"The data has no tested {name} vs naive comparison for it.",
+        return Claim.untestable(
+            key, title, rule, f"The data has no tested {name} vs naive comparison for it."
         )
     if want == "not worse":
         text = (
@@ -275,11 +275,10 @@ def ols_beats_naive_at_largest_delay(methods: pl.DataFrame, alpha: float) -> Cla
     )
     largest = tested["delay_s"].max() if tested.height else None
     if largest is None or not isinstance(largest, float) or largest <= 0:
-        return Claim(
+        return Claim.untestable(
             "C4",
             title,
             f"at the largest delay > 0, OLS has the lower median APE, p < {alpha:g}",
-            UNTESTABLE,
             "The data has no tested OLS vs naive comparison at a delay > 0.",
         )
     return _pair(
@@ -321,7 +320,7 @@ def y_higher_than_x(results: pl.DataFrame, alpha: float) -> Claim:
     data = results.filter(pl.col("ape_pct").is_not_null())
     axes = set(data["axis"].unique().to_list())
     if not {"x", "y"} <= axes:
-        return Claim("C6", title, rule, UNTESTABLE, "The data does not have both axes.")
+        return Claim.untestable("C6", title, rule, "The data does not have both axes.")
     med = data.group_by("axis", "k0_nominal", "delay_s", "method").agg(
         pl.col("ape_pct").median().alias("m")
     )
@@ -351,12 +350,8 @@ def y_higher_than_x(results: pl.DataFrame, alpha: float) -> Claim:
         if not ok:
             exceptions.append(METHOD_NAMES[m])
     if tested == 0:
-        return Claim(
-            "C6",
-            title,
-            rule,
-            UNTESTABLE,
-            "No K0 × delay condition has both axes for two or more conditions.",
+        return Claim.untestable(
+            "C6", title, rule, "No K0 × delay condition has both axes for two or more conditions."
         )
     return Claim(
         "C6",

@@ -31,6 +31,7 @@ from dsest.reports.k0_labels import K0Labels
 if TYPE_CHECKING:
     from matplotlib.artist import Artist
     from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 __all__ = [
     "BETTER_MARK",
@@ -313,41 +314,11 @@ def _boxplot(
                 ylims[(axis, k0)] = ax.get_ylim()
         fig.supxlabel("Delay δ (ms)", y=0.0, va="bottom", fontsize=style.RC["axes.labelsize"])
         if legend_rows == 1:
-            fig.legend(
-                handles=handles,
-                loc="upper center",
-                ncol=len(handles),
-                frameon=False,
-                bbox_to_anchor=(0.5, 1.0),
-                handlelength=1.1,
-                columnspacing=0.8,
-                handletextpad=0.3,
-                borderaxespad=0.15,
-            )
+            _legend_row(fig, handles)
         else:  # the methods on one line, the marks on the next
             y2 = 1 - 0.15 / fig.get_figheight()
-            fig.legend(
-                handles=handles[: len(methods)],
-                loc="upper center",
-                ncol=len(methods),
-                frameon=False,
-                bbox_to_anchor=(0.5, 1.0),
-                handlelength=1.1,
-                columnspacing=0.8,
-                handletextpad=0.3,
-                borderaxespad=0.15,
-            )
-            fig.legend(
-                handles=handles[len(methods) :],
-                loc="upper center",
-                ncol=max(1, len(handles) - len(methods)),
-                frameon=False,
-                bbox_to_anchor=(0.5, y2),
-                handlelength=1.1,
-                columnspacing=0.8,
-                handletextpad=0.3,
-                borderaxespad=0.15,
-            )
+            _legend_row(fig, handles[: len(methods)], len(methods))
+            _legend_row(fig, handles[len(methods) :], max(1, len(handles) - len(methods)), y2)
         fig.text(
             0.5,
             1 - (0.10 + 0.13 * legend_rows + 0.06) / fig.get_figheight(),
@@ -364,6 +335,23 @@ def _boxplot(
 
 #: One box of a panel: (x position, method, its box, its condition, the panel's delay count).
 _Box = tuple[float, str, BoxStats, MarkKey, int]
+
+
+def _legend_row(
+    fig: Figure, handles: Sequence[Artist], ncol: int | None = None, y: float = 1.0
+) -> None:
+    """A row of the legend over the panels (:func:`~dsest.reports.style.legend_row`), tightly
+    spaced."""
+    style.legend_row(
+        fig,
+        handles,
+        ncol=ncol,
+        y=y,
+        handlelength=1.1,
+        columnspacing=0.8,
+        handletextpad=0.3,
+        borderaxespad=0.15,
+    )
 
 
 def _panel_boxes(

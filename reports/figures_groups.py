@@ -108,13 +108,7 @@ def group_figure(
             grid[i][0].set_ylim(0, highest * 1.08 if highest > 0 else 1.0)
         fig.supxlabel("Delay δ (ms)", y=0.01, fontsize=7)
         if legend and handles:
-            fig.legend(
-                handles=handles,
-                loc="upper center",
-                ncol=min(4, len(handles)),
-                frameon=False,
-                bbox_to_anchor=(0.5, 1.0),
-            )
+            style.legend_row(fig, handles, ncol=min(4, len(handles)))
         style.save(fig, png, vector, dpi)
 
 

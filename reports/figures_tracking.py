@@ -399,12 +399,10 @@ def tracking_figure(
         what = ("τ = " if estimator == ["ew"] else "window = ") + ", ".join(
             f"{h:g} s" if math.isfinite(h) else "∞" for h in sorted(horizon)
         )
-        fig.legend(
-            handles=handles,
-            loc="upper center",
+        style.legend_row(
+            fig,
+            handles,
             ncol=len(handles) if ncols > 1 or len(handles) <= 4 else 3,
-            frameon=False,
-            bbox_to_anchor=(0.5, 1.0),
             handlelength=1.4 if ncols > 1 else 1.1,
             columnspacing=0.9 if ncols > 1 else 0.6,
             handletextpad=0.4,

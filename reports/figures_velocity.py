@@ -191,13 +191,7 @@ def resistance_figure(summary: pl.DataFrame, png: Path, vector: Path | None, dpi
                     label=limb,
                 )
             )
-        fig.legend(
-            handles=handles,
-            loc="lower center",
-            ncol=len(handles),
-            frameon=False,
-            bbox_to_anchor=(0.5, 0.0),
-        )
+        style.legend_row(fig, handles, y=0.0, loc="lower center")
         style.save(fig, png, vector, dpi)
 
 
@@ -321,13 +315,7 @@ def index_figure(index: pl.DataFrame, png: Path, vector: Path | None, dpi: int) 
             for x in limbs
         ]
         handles.append(Line2D([], [], color="#333333", linewidth=1.2, label="median over repeats"))
-        fig.legend(
-            handles=handles,
-            loc="lower center",
-            ncol=len(handles),
-            frameon=False,
-            bbox_to_anchor=(0.5, 0.0),
-        )
+        style.legend_row(fig, handles, y=0.0, loc="lower center")
         style.save(fig, png, vector, dpi)
 
 

@@ -23,8 +23,8 @@ from scipy import stats as sps
 
 from dsest.dataset import value_text
 from dsest.reports import style
-from dsest.reports.tables import fmt_k0, fmt_num, fmt_p, fmt_s
-from dsest.stats.holm import holm
+from dsest.reports.tables import fmt_k0, fmt_num, fmt_p, fmt_s, p_cell
+from dsest.stats.compare import holm_table
 from dsest.stats.ranktests import rank_sum
 from dsest.stats.summary import CONDITION, sort_conditions
 
@@ -140,8 +140,6 @@ def comparison(frame: pl.DataFrame, by: Sequence[str], groups: Sequence[Group]) 
             }
         )
         rows.append(row)
-    for row, adj in zip(rows, holm([r["p_value"] for r in rows]), strict=True):
-        row["p_holm"] = adj
     schema: dict[str, Any] = {
         "axis": pl.String,
         "k0_nominal": pl.Float64,
@@ -162,7 +160,7 @@ def comparison(frame: pl.DataFrame, by: Sequence[str], groups: Sequence[Group]) 
             "p_holm": pl.Float64,
         }
     )
-    return pl.DataFrame(rows, schema=schema, orient="row") if rows else pl.DataFrame(schema=schema)
+    return holm_table(rows, schema)
 
 
 def _observer(frame: pl.DataFrame) -> list[str]:
@@ -195,7 +193,6 @@ def comparison_rows(
     ]
     rows = []
     for r in table.iter_rows(named=True):
-        p = fmt_p(r["p_value"])
         cells = [
             str(r["axis"]).upper(),
             fmt_k0(r["k0_nominal"]),
@@ -209,7 +206,7 @@ def comparison_rows(
         what = {RANK_SUM: "U", KRUSKAL: "H"}.get(r["test"] or "", "")
         cells += [
             f"{what} = {fmt_num(r['statistic'], 4)}" if r["statistic"] is not None else "–",
-            f"**{p}**" if r["p_value"] is not None and r["p_value"] < alpha else p,
+            p_cell(r["p_value"], alpha),
             fmt_p(r["p_holm"]),
         ]
         rows.append(cells)

@@ -19,9 +19,8 @@ import polars as pl
 from dsest.dataset import LOCAL_ID
 from dsest.estimators.methods import METHODS
 from dsest.reports import style
-from dsest.reports.tables import fmt_k0, fmt_num, fmt_p, fmt_s
-from dsest.stats.compare import SIGNED_RANK, Family, method_tests
-from dsest.stats.holm import holm
+from dsest.reports.tables import fmt_k0, fmt_num, fmt_p, fmt_s, p_cell
+from dsest.stats.compare import SIGNED_RANK, STATS_SCHEMA, Family, holm_table, method_tests
 from dsest.stats.summary import CONDITION
 
 __all__ = [
@@ -52,14 +51,7 @@ _SCHEMA = {
     "method": pl.String,
     "observer_a": pl.String,
     "observer_b": pl.String,
-    "n_a": pl.Int64,
-    "n_b": pl.Int64,
-    "u": pl.Float64,
-    "p_value": pl.Float64,
-    "p_holm": pl.Float64,
-    "effect_size": pl.Float64,
-    "median_a": pl.Float64,
-    "median_b": pl.Float64,
+    **STATS_SCHEMA,
 }
 
 
@@ -137,26 +129,10 @@ def observer_tests(results: pl.DataFrame, alpha: float = 0.05) -> Family:
                         "method": m,
                         "observer_a": other,
                         "observer_b": first,
-                        **{
-                            c: r[c]
-                            for c in (
-                                "n_a",
-                                "n_b",
-                                "u",
-                                "p_value",
-                                "effect_size",
-                                "median_a",
-                                "median_b",
-                            )
-                        },
+                        **{c: r[c] for c in STATS_SCHEMA if c != "p_holm"},
                     }
                 )
-    for row, p in zip(rows, holm([r["p_value"] for r in rows]), strict=True):
-        row["p_holm"] = p
-    table = (
-        pl.DataFrame(rows, schema=_SCHEMA, orient="row") if rows else pl.DataFrame(schema=_SCHEMA)
-    )
-    return Family(table, SIGNED_RANK, notes)
+    return Family(holm_table(rows, _SCHEMA), SIGNED_RANK, notes)
 
 
 def observer_rows(table: pl.DataFrame, alpha: float) -> tuple[list[str], list[list[str]]]:
@@ -176,7 +152,6 @@ def observer_rows(table: pl.DataFrame, alpha: float) -> tuple[list[str], list[li
     ]
     rows = []
     for r in table.iter_rows(named=True):
-        p = fmt_p(r["p_value"])
         rows.append(
             [
                 str(r["axis"]).upper(),
@@ -186,7 +161,7 @@ def observer_rows(table: pl.DataFrame, alpha: float) -> tuple[list[str], list[li
                 f"{r['observer_a']} vs {r['observer_b']}",
                 str(r["n_a"]),
                 fmt_num(r["u"], 4),
-                f"**{p}**" if r["p_value"] is not None and r["p_value"] < alpha else p,
+                p_cell(r["p_value"], alpha),
                 fmt_p(r["p_holm"]),
                 fmt_num(r["effect_size"], 2),
                 f"{_pct(r['median_a'])} / {_pct(r['median_b'])}",

@@ -8,12 +8,14 @@ Agg canvas and no pyplot, so no display is needed and no global state changes.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:
+    from matplotlib.artist import Artist
     from matplotlib.figure import Figure
 
 __all__ = [
@@ -21,9 +23,12 @@ __all__ = [
     "METHOD_LABELS",
     "RC",
     "REFERENCE_COLOUR",
+    "Margins",
     "ci_label",
     "colour",
+    "grid_figure",
     "label",
+    "legend_row",
     "method_colour",
     "method_label",
     "new_figure",
@@ -102,32 +107,6 @@ def new_figure(width_in: float, height_in: float) -> Figure:
     return fig
 
 
-def place_grid(
-    fig: Figure,
-    *,
-    left: float,
-    right: float,
-    bottom: float,
-    top: float,
-    wspace: float,
-    hspace: float,
-    nrows: int,
-    ncols: int,
-) -> None:
-    """Fixed margins and gaps in inches (no tight/constrained layout: one draw per file)."""
-    w, h = fig.get_figwidth(), fig.get_figheight()
-    cell_w = (w - left - right - wspace * (ncols - 1)) / ncols
-    cell_h = (h - top - bottom - hspace * (nrows - 1)) / nrows
-    fig.subplots_adjust(
-        left=left / w,
-        right=1 - right / w,
-        bottom=bottom / h,
-        top=1 - top / h,
-        wspace=wspace / cell_w,
-        hspace=hspace / cell_h,
-    )
-
-
 @dataclass(frozen=True)
 class Margins:
     """A figure's fixed margins around its grid of panels and the gaps between the panels,
@@ -141,24 +120,52 @@ class Margins:
     hspace: float = 0.1
 
 
+def place_grid(fig: Figure, margins: Margins, nrows: int = 1, ncols: int = 1) -> None:
+    """Fixed margins and gaps in inches (no tight/constrained layout: one draw per file)."""
+    w, h = fig.get_figwidth(), fig.get_figheight()
+    cell_w = (w - margins.left - margins.right - margins.wspace * (ncols - 1)) / ncols
+    cell_h = (h - margins.top - margins.bottom - margins.hspace * (nrows - 1)) / nrows
+    fig.subplots_adjust(
+        left=margins.left / w,
+        right=1 - margins.right / w,
+        bottom=margins.bottom / h,
+        top=1 - margins.top / h,
+        wspace=margins.wspace / cell_w,
+        hspace=margins.hspace / cell_h,
+    )
+
+
 def grid_figure(
     width_in: float, height_in: float, margins: Margins, nrows: int = 1, ncols: int = 1
 ) -> Figure:
     """A new figure (:func:`new_figure`) laid out for ``nrows`` x ``ncols`` panels with
     ``margins`` (:func:`place_grid`)."""
     fig = new_figure(width_in, height_in)
-    place_grid(
-        fig,
-        left=margins.left,
-        right=margins.right,
-        bottom=margins.bottom,
-        top=margins.top,
-        wspace=margins.wspace,
-        hspace=margins.hspace,
-        nrows=nrows,
-        ncols=ncols,
-    )
+    place_grid(fig, margins, nrows, ncols)
     return fig
+
+
+def legend_row(
+    fig: Figure,
+    handles: Sequence[Artist],
+    *,
+    ncol: int | None = None,
+    y: float = 1.0,
+    loc: Literal["upper center", "lower center"] = "upper center",
+    **options: Any,
+) -> None:
+    """A frameless legend of ``handles`` centred across ``fig`` in ``ncol`` columns (None:
+    all in one row), its ``loc`` at height ``y`` (a fraction of the figure: 1.0 is its top;
+    ``y=0.0, loc="lower center"`` its bottom). ``options``: more keywords of matplotlib's
+    ``Figure.legend`` (spacings, a handler map)."""
+    fig.legend(
+        handles=handles,
+        loc=loc,
+        ncol=len(handles) if ncol is None else ncol,
+        frameon=False,
+        bbox_to_anchor=(0.5, y),
+        **options,
+    )
 
 
 def save(fig: Figure, png: Path, vector: Path | None, dpi: int) -> None:

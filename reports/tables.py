@@ -41,6 +41,7 @@ __all__ = [
     "fmt_s",
     "md_table",
     "method_rows",
+    "p_cell",
     "summary_markdown",
     "summary_rows",
     "test_description",
@@ -342,14 +343,15 @@ def _test_cells(r: Mapping[str, Any], alpha: float) -> list[str]:
     return [
         f"{r['n_a']} / {r['n_b']}",
         fmt_num(r["u"], 4),
-        _p_cell(r["p_value"], alpha),
-        _p_cell(r["p_holm"], alpha),
+        p_cell(r["p_value"], alpha),
+        p_cell(r["p_holm"], alpha),
         fmt_num(r["effect_size"], 2),
         f"{fmt_pct(r['median_a'])} / {fmt_pct(r['median_b'])}",
     ]
 
 
-def _p_cell(p: float | None, alpha: float) -> str:
+def p_cell(p: float | None, alpha: float) -> str:
+    """A p-value's table cell: :func:`fmt_p`, in bold below ``alpha``."""
     text = fmt_p(p)
     return f"**{text}**" if p is not None and p < alpha else text
 

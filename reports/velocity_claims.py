@@ -21,7 +21,7 @@ import polars as pl
 
 from dsest.estimators.methods import FITS
 from dsest.estimators.velocity import BIN_UNITS, INDEX_UNITS
-from dsest.reports.claims import UNTESTABLE, Claim, verdict
+from dsest.reports.claims import Claim, verdict
 from dsest.reports.style import method_label
 
 __all__ = [
@@ -206,11 +206,10 @@ def _separation_claim(sep: pl.DataFrame, key: str, method: str, column: str, pro
         "axis", "delay_s"
     )
     if g.height == 0:
-        return Claim(
+        return Claim.untestable(
             key,
             title,
             rule,
-            UNTESTABLE,
             f"The data has no {profile} trials of both limbs with a {method_label(method)} index.",
         )
     parts, exceptions = [], []
@@ -259,11 +258,10 @@ def _lost_claim(sep: pl.DataFrame, key: str, profile: str, method: str = "naive"
         if not lost:
             exceptions.append(axis)
     if tested == 0:
-        return Claim(
+        return Claim.untestable(
             key,
             title,
             rule,
-            UNTESTABLE,
             f"The data has no {profile} trials of both limbs at two or more delays.",
         )
     return Claim(

@@ -41,9 +41,11 @@ __all__ = [
     "MIN_N",
     "RANK_SUM",
     "SIGNED_RANK",
+    "STATS_SCHEMA",
     "TESTS",
     "condition_label",
     "delay_tests",
+    "holm_table",
     "method_tests",
 ]
 
@@ -56,7 +58,9 @@ METHOD_PAIRS: tuple[tuple[str, str], ...] = (("ols", "naive"), ("nwls", "naive")
 #: Fewest trials per group (or pairs) for a test.
 MIN_N = 2
 
-_STATS_SCHEMA = {
+#: The statistics columns of a table of tests (after its own key columns): the group sizes,
+#: the statistic, p, Holm's p, the effect size and the groups' median APE (%).
+STATS_SCHEMA = {
     "n_a": pl.Int64,
     "n_b": pl.Int64,
     "u": pl.Float64,
@@ -72,7 +76,7 @@ METHODS_SCHEMA = {
     "delay_s": pl.Float64,
     "method_a": pl.String,
     "method_b": pl.String,
-    **_STATS_SCHEMA,
+    **STATS_SCHEMA,
 }
 DELAYS_SCHEMA = {
     "axis": pl.String,
@@ -80,7 +84,7 @@ DELAYS_SCHEMA = {
     "method": pl.String,
     "delay_a_s": pl.Float64,
     "delay_b_s": pl.Float64,
-    **_STATS_SCHEMA,
+    **STATS_SCHEMA,
 }
 
 
@@ -137,7 +141,10 @@ def _empty_stats(n_a: int, n_b: int, a: np.ndarray, b: np.ndarray) -> dict[str, 
     }
 
 
-def _finish(rows: list[dict[str, Any]], schema: Mapping[str, type[pl.DataType]]) -> pl.DataFrame:
+def holm_table(rows: list[dict[str, Any]], schema: Mapping[str, type[pl.DataType]]) -> pl.DataFrame:
+    """``rows`` (dicts with a ``p_value``, None for a test not performed) as one family of
+    tests: each row gets ``p_holm``, Holm's adjustment over all the rows (in place), and the
+    rows become a frame of ``schema`` (an empty one without rows)."""
     adjusted = holm([r["p_value"] for r in rows])
     for row, p in zip(rows, adjusted, strict=True):
         row["p_holm"] = p
@@ -242,7 +249,7 @@ def method_tests(
                 f"{label}: no test where a group has fewer than {MIN_N} trials with an "
                 f"APE ({'; '.join(untested)})"
             )
-    return Family(_finish(rows, METHODS_SCHEMA), test, notes)
+    return Family(holm_table(rows, METHODS_SCHEMA), test, notes)
 
 
 def delay_tests(results: pl.DataFrame, alpha: float = 0.05) -> Family:
@@ -298,4 +305,4 @@ def delay_tests(results: pl.DataFrame, alpha: float = 0.05) -> Family:
                     )
                     if note:
                         notes.append(note)
-    return Family(_finish(rows, DELAYS_SCHEMA), RANK_SUM, notes)
+    return Family(holm_table(rows, DELAYS_SCHEMA), RANK_SUM, notes)

@@ -50,7 +50,7 @@ from dsest.errors import InputError, excerpt
 from dsest.ingest.guards import name_list
 from dsest.ingest.mapping import ChannelSpec, SourceSpec
 from dsest.ingest.readers.base import Series
-from dsest.ingest.readers.messages import TopicPart, topic_series
+from dsest.ingest.readers.messages import TopicPart, decode_each, topic_series
 
 __all__ = [
     "Decoder",
@@ -233,6 +233,13 @@ def _quiet() -> Iterator[None]:
         yield
 
 
+def _schema_text(raw: _Raw) -> str:
+    """The channel's schema for messages: ``no schema`` or its name and encoding."""
+    if raw.schema is None:
+        return "no schema"
+    return f"schema {excerpt(raw.schema.name)} ({excerpt(raw.schema.encoding)})"
+
+
 def _decoder_for(raw: _Raw, factories: Sequence[DecoderFactory], file: str) -> Any:
     """The first factory's decoder for ``raw``'s channel (None: no factory decodes it).
 
@@ -244,13 +251,8 @@ def _decoder_for(raw: _Raw, factories: Sequence[DecoderFactory], file: str) -> A
             with _quiet():
                 decoder = factory.decoder_for(raw.channel.message_encoding, raw.schema)
         except Exception as exc:  # any parser failure is a bad schema
-            schema = (
-                "no schema"
-                if raw.schema is None
-                else f"schema {excerpt(raw.schema.name)} ({excerpt(raw.schema.encoding)})"
-            )
             raise InputError(
-                f"topic {excerpt(raw.channel.topic)}: {schema} is not a valid "
+                f"topic {excerpt(raw.channel.topic)}: {_schema_text(raw)} is not a valid "
                 f"message definition for {excerpt(raw.channel.message_encoding)} "
                 f"messages ({type(exc).__name__}: {excerpt(str(exc))})",
                 file=file,
@@ -264,14 +266,9 @@ def _decode(raw: _Raw, factories: Sequence[DecoderFactory], file: str) -> list[A
     decoder = _decoder_for(raw, factories, file)
     topic = raw.channel.topic
     if decoder is None:
-        schema = (
-            "no schema"
-            if raw.schema is None
-            else f"schema {excerpt(raw.schema.name)} ({excerpt(raw.schema.encoding)})"
-        )
         raise InputError(
             f"topic {topic!r}: no decoder for message encoding "
-            f"{excerpt(raw.channel.message_encoding)} with {schema}; dsest reads json "
+            f"{excerpt(raw.channel.message_encoding)} with {_schema_text(raw)}; dsest reads json "
             "and ROS 2 cdr (ros2msg schema) messages",
             file=file,
         )
@@ -281,19 +278,19 @@ def _decode(raw: _Raw, factories: Sequence[DecoderFactory], file: str) -> list[A
             return many(raw.data) if many is not None else [decoder(d) for d in raw.data]
     except Exception:  # locate the first message that does not decode
         pass
-    out = []
-    for i, data in enumerate(raw.data):
-        try:
-            with _quiet():
-                out.append(decoder(data))
-        except Exception as exc:  # any decoder failure is bad input
-            raise InputError(
-                f"topic {topic!r}: message {i + 1} (file order) does not decode "
-                f"as {raw.channel.message_encoding}: {type(exc).__name__}: "
-                f"{excerpt(str(exc))}",
-                file=file,
-            ) from exc
-    return out
+
+    def decode_quietly(data: bytes) -> Any:
+        with _quiet():
+            return decoder(data)
+
+    return decode_each(
+        decode_quietly,
+        raw.data,
+        topic=topic,
+        order="file order",
+        what=raw.channel.message_encoding,
+        file=file,
+    )
 
 
 def read(

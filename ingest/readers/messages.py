@@ -22,14 +22,15 @@ the samples are sorted by time per topic.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
 from operator import attrgetter, itemgetter
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from dsest.errors import InputError
+from dsest.errors import InputError, excerpt
 from dsest.ingest.guards import name_list
 from dsest.ingest.mapping import ChannelSpec, SourceSpec, TimeSpec
 from dsest.ingest.readers.base import (
@@ -48,6 +49,7 @@ from dsest.ingest.readers.base import (
 __all__ = [
     "TopicPart",
     "channel_values",
+    "decode_each",
     "extract",
     "getter",
     "ns_to_seconds",
@@ -66,6 +68,34 @@ class TopicPart:
 
     messages: list[Any]
     record_ns: Sequence[int]
+
+
+def decode_each(
+    decode: Callable[[Any], Any],
+    data: Iterable[Any],
+    *,
+    topic: str,
+    order: str,
+    what: str,
+    file: str | Path,
+) -> list[Any]:
+    """The raw messages ``data`` of the topic ``topic``, each decoded by ``decode``.
+
+    The first that does not decode is an :class:`InputError` naming the file, the topic,
+    the message's number counted in ``order`` (``file order``, ``bag order``) and what it
+    should have decoded as (``what``: the message encoding or type, as the reader says it).
+    """
+    out = []
+    for i, raw in enumerate(data):
+        try:
+            out.append(decode(raw))
+        except Exception as exc:  # any decoder failure is bad input
+            raise InputError(
+                f"topic {topic!r}: message {i + 1} ({order}) does not decode as {what}: "
+                f"{type(exc).__name__}: {excerpt(str(exc))}",
+                file=file,
+            ) from exc
+    return out
 
 
 def ns_to_seconds(ns: Sequence[int]) -> np.ndarray:

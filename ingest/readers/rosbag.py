@@ -34,7 +34,7 @@ from dsest.errors import ConfigError, InputError, excerpt
 from dsest.ingest.guards import name_list
 from dsest.ingest.mapping import ChannelSpec, SourceSpec
 from dsest.ingest.readers.base import Series
-from dsest.ingest.readers.messages import TopicPart, topic_series
+from dsest.ingest.readers.messages import TopicPart, decode_each, topic_series
 
 __all__ = [
     "INSTALL_HINT",
@@ -127,18 +127,14 @@ def _decode(reader: Any, connection: Any, data: Sequence[bytes], file: Path) -> 
             file=file,
         )
     deserialize = reader.deserialize
-    out = []
-    for i, raw in enumerate(data):
-        try:
-            out.append(deserialize(raw, msgtype))
-        except Exception as exc:  # any decoder failure is bad input
-            raise InputError(
-                f"topic {connection.topic!r}: message {i + 1} (bag order) does "
-                f"not decode as {excerpt(msgtype)}: {type(exc).__name__}: "
-                f"{excerpt(str(exc))}",
-                file=file,
-            ) from exc
-    return out
+    return decode_each(
+        lambda raw: deserialize(raw, msgtype),
+        data,
+        topic=connection.topic,
+        order="bag order",
+        what=excerpt(msgtype),
+        file=file,
+    )
 
 
 def read(path: Path, source: SourceSpec) -> dict[str, Series]:

@@ -161,3 +161,13 @@ def test_a_model_is_a_frozen_value():
     with pytest.raises(AttributeError):
         K.name = "x"  # type: ignore[misc]  # assigning to a frozen field is the point
     assert isinstance(K, Model) and K == model_of("k")
+
+
+def test_check_fits_names_the_first_unknown_fit_in_the_callers_word():
+    methods.check_fits(("naive", "reference"))
+    methods.check_fits(())
+    with pytest.raises(ValueError) as err:
+        methods.check_fits(("ols", "magic", "other"))
+    assert str(err.value) == "unknown fit 'magic'; expected one of naive, ols, nwls, reference"
+    with pytest.raises(ValueError, match=r"^unknown method 'x'; expected one of naive, "):
+        methods.check_fits(["x"], "method")

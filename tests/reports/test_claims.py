@@ -8,6 +8,7 @@ from dsest.reports.claims import (
     PARTLY,
     SUPPORTED,
     UNTESTABLE,
+    Claim,
     evaluate,
     naive_grows_with_delay,
     nwls_beats_naive_with_delay,
@@ -180,3 +181,15 @@ def test_evaluate_gives_six_claims_in_order():
     assert [c.key for c in claims] == ["C1", "C2", "C3", "C4", "C5", "C6"]
     assert [c.verdict for c in claims[:5]] == [UNTESTABLE] * 5
     assert all(c.rule for c in claims)
+
+
+def test_an_untestable_claim_says_why_and_holds_nothing():
+    c = Claim.untestable("C9", "A title", "the rule", "No data for it.")
+    assert (c.key, c.title, c.rule, c.verdict, c.text) == (
+        "C9",
+        "A title",
+        "the rule",
+        UNTESTABLE,
+        "No data for it.",
+    )
+    assert (c.agree, c.tested, c.exceptions, c.holds) == (0, 0, [], "not testable")

@@ -234,3 +234,23 @@ def test_the_interval_level_is_named_from_the_results():
     assert ci_label([0.9]) == "90 %"
     assert ci_label([0.9, 0.95]) == "per-trial level"
     assert ci_label([None]) == ""
+
+
+def test_legend_row_is_one_frameless_row_at_the_height_asked():
+    from matplotlib.lines import Line2D
+
+    from dsest.reports import style
+
+    fig = style.new_figure(3.0, 2.0)
+    handles = [Line2D([], [], label=name) for name in ("a", "b", "c")]
+    style.legend_row(fig, handles)
+    style.legend_row(fig, handles[:2], ncol=1, y=0.0, loc="lower center", handlelength=0.5)
+    top, bottom = fig.legends
+    assert [t.get_text() for t in top.get_texts()] == ["a", "b", "c"]
+    assert (top._ncols, bottom._ncols) == (3, 1)
+    assert (top._loc, bottom._loc) == (9, 8)  # upper center, lower center
+    assert not top.get_frame_on() and not bottom.get_frame_on()
+    assert bottom.handlelength == 0.5
+    width, height = fig.get_figwidth() * fig.dpi, fig.get_figheight() * fig.dpi
+    assert tuple(top.get_bbox_to_anchor().bounds[:2]) == (width / 2, height)
+    assert tuple(bottom.get_bbox_to_anchor().bounds[:2]) == (width / 2, 0.0)

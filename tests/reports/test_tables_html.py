@@ -29,6 +29,13 @@ def test_fmt_p(p, text):
     assert tables.fmt_p(p) == text
 
 
+@pytest.mark.parametrize(
+    ("p", "text"), [(0.01, "**0.01**"), (0.05, "0.05"), (0.2, "0.20"), (None, "–")]
+)
+def test_p_cell_is_bold_below_alpha_only(p, text):
+    assert tables.p_cell(p, 0.05) == text
+
+
 def test_md_table_escapes_pipes():
     out = tables.md_table(["a", "b"], [["1|2", "x"]])
     assert out.splitlines() == ["| a | b |", "|---|---|", "| 1\\|2 | x |"]

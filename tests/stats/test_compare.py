@@ -7,8 +7,10 @@ import pytest
 from dsest.stats.compare import (
     DELAYS_SCHEMA,
     METHODS_SCHEMA,
+    STATS_SCHEMA,
     condition_label,
     delay_tests,
+    holm_table,
     method_tests,
 )
 from dsest.stats.ranktests import rank_sum, signed_rank
@@ -178,3 +180,20 @@ def test_null_k0_is_its_own_condition():
 def test_unknown_test_name():
     with pytest.raises(ValueError):
         method_tests(make({("x", 60.0, 0.0): 3}), test="t-test")
+
+
+def test_holm_table_adjusts_over_all_rows_and_keeps_the_schema():
+    schema = {"name": pl.String, **STATS_SCHEMA}
+    rows = [
+        {"name": "a", "n_a": 5, "n_b": 5, "u": 1.0, "p_value": 0.01, "effect_size": -0.9},
+        {"name": "b", "n_a": 1, "n_b": 5, "u": None, "p_value": None, "effect_size": None},
+        {"name": "c", "n_a": 5, "n_b": 5, "u": 9.0, "p_value": 0.04, "effect_size": 0.3},
+    ]
+    table = holm_table(rows, schema)
+    assert dict(table.schema) == schema
+    # Holm over the two tests performed: 2 x 0.01, then max(0.02, 1 x 0.04)
+    assert table["p_holm"].to_list() == [0.02, None, 0.04]
+    assert [r["p_holm"] for r in rows] == [0.02, None, 0.04]
+    assert table["median_a"].null_count() == 3
+    empty = holm_table([], schema)
+    assert empty.height == 0 and dict(empty.schema) == schema

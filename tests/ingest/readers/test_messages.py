@@ -4,7 +4,8 @@ from types import SimpleNamespace as NS
 
 import pytest
 
-from dsest.ingest.readers.messages import getter
+from dsest.errors import InputError
+from dsest.ingest.readers.messages import decode_each, getter
 
 JSON = {"pose": {"position": {"x": 1.5}}, "data": [3.0, 4.0], "from": 9}
 ROS = NS(pose=NS(position=NS(x=2.5)), data=[5.0, 6.0], header=NS(stamp=NS(sec=1, nanosec=2)))
@@ -46,3 +47,18 @@ def test_a_message_of_another_shape_raises_for_the_caller_to_diagnose(path, othe
         getter(path, JSON)(other)
     with pytest.raises(AttributeError):
         getter(("pose", "position", "x"), ROS)(NS(pose=NS()))
+
+
+def test_decode_each_decodes_in_order_and_names_the_first_message_that_fails():
+    assert decode_each(int, ["1", "2"], topic="/t", order="file order", what="x", file="f") == [
+        1,
+        2,
+    ]
+    with pytest.raises(InputError) as err:
+        decode_each(int, ["1", "b", "c"], topic="/pose", order="bag order", what="int", file="a")
+    assert err.value.file == "a"
+    assert err.value.problem == (
+        "topic '/pose': message 2 (bag order) does not decode as int: ValueError: "
+        "\"invalid literal for int() with base 10: 'b'\""
+    )
+    assert isinstance(err.value.__cause__, ValueError)
