@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import IO, Any
 
 import polars as pl
+import pyarrow as pa
 
 from dsest import publish, tableio
 from dsest.api_args import (
@@ -50,14 +51,12 @@ from dsest.api_args import (
     call_text,
     estimate_config_of,
     integer_arg,
-    methods_arg,
-    number_arg,
-    optional_number_arg,
     rekeyed,
     report_config_of,
     shown_as,
     string_arg,
     synth_config_of,
+    track_config_of,
 )
 from dsest.api_studies import plan, sweep
 from dsest.api_tables import (
@@ -83,7 +82,6 @@ from dsest.estimators.defaults import (
     DEFAULT_EPS_M,
     DEFAULT_MIN_EXCITATION_M,
     DEFAULT_RATE_HZ,
-    DEFAULT_TAU_S,
 )
 from dsest.estimators.methods import METHODS
 from dsest.estimators.models import model_of
@@ -157,6 +155,19 @@ def simulate(
     return captured(out)
 
 
+def _trials_job(
+    trials: TableArg, table: pa.Table | None, command: str
+) -> tuple[str, JobContext, io.BytesIO]:
+    """What a job on ``trials`` reads (its path, or ``-``: the in-memory ``table`` streamed
+    as the context's stdin), its context (warnings at the caller) and the buffer its output
+    table is written into."""
+    out = io.BytesIO()
+    if table is None:
+        return path_arg(trials, "trials"), JobContext(command, warn=warn_at_caller, stdout=out), out
+    context = JobContext(command, warn=warn_at_caller, stdin=table_stream(table), stdout=out)
+    return tableio.STDIO, context, out
+
+
 def estimate(
     trials: TableArg,
     *,
@@ -204,19 +215,9 @@ def estimate(
         **({"model": config.model} if model_of(config.model).recorded else {}),
         **({} if robot is None else {"robot": str(robot)}),
     )
-    out = io.BytesIO()
-    if table is None:
-        context = JobContext(command, warn=warn_at_caller, stdout=out)
-        estimate_file(path_arg(trials, "trials"), tableio.STDIO, config, context)
-    else:
-        context = JobContext(command, warn=warn_at_caller, stdin=table_stream(table), stdout=out)
-        estimate_file(
-            tableio.STDIO,
-            tableio.STDIO,
-            config,
-            context,
-            record_as=LABEL.format("trials"),
-        )
+    src, context, out = _trials_job(trials, table, command)
+    record_as = None if table is None else LABEL.format("trials")
+    estimate_file(src, tableio.STDIO, config, context, record_as=record_as)
     return captured(out)
 
 
@@ -258,31 +259,21 @@ def track(
     docs/files.md; method: docs/tracking.md). Errors as :func:`estimate`. The
     command line's ``--follow`` (live streams) has no Python form.
     """
-    from dsest.jobs.estimate import (  # start-up time: loaded by the call
-        robot_dynamics,
-        velocity_window,
-    )
-    from dsest.jobs.track import TrackConfig, track_file  # start-up time: loaded by the call
+    from dsest.jobs.track import track_file  # start-up time: loaded by the call
 
-    if tau_s is None and window_s is None:
-        tau_s = DEFAULT_TAU_S
-    if reference is not None and not isinstance(reference, bool):
-        raise ConfigError(f"must be True, False or None, got {reference!r}", key="reference")
-    config = TrackConfig(
-        methods=methods_arg(methods),
-        tau_s=optional_number_arg(tau_s, "tau_s"),
-        window_s=optional_number_arg(window_s, "window_s"),
-        rate_hz=number_arg(rate_hz, "rate_hz"),
-        eps_m=number_arg(eps_m, "eps_m"),
-        min_excitation_m=number_arg(min_excitation_m, "min_excitation_m"),
-        reference=reference,
-        offsets=string_arg(offsets, "offsets"),
-        jobs=integer_arg(jobs, "jobs"),
-        model=string_arg(model, "model"),
-        velocity_window_s=velocity_window(
-            string_arg(model, "model"), optional_number_arg(velocity_window_s, "velocity_window_s")
-        ),
-        robot=None if robot is None else robot_dynamics(robot),
+    config = track_config_of(
+        methods,
+        tau_s,
+        window_s,
+        rate_hz,
+        eps_m,
+        min_excitation_m,
+        reference,
+        offsets,
+        jobs,
+        model,
+        velocity_window_s,
+        robot,
     )
     table = table_of(trials, "trials")
     # The model's keywords when the provenance names the model (not for the default one).
@@ -307,15 +298,13 @@ def track(
         offsets=config.offsets,
         **kb,
     )
-    out = io.BytesIO()
+    src, context, out = _trials_job(trials, table, command)
     if table is None:
-        context = JobContext(command, warn=warn_at_caller, stdout=out)
-        track_file(path_arg(trials, "trials"), tableio.STDIO, config, context)
+        track_file(src, tableio.STDIO, config, context)
         return captured(out)
     label = LABEL.format("trials")
     try:
-        context = JobContext(command, warn=warn_at_caller, stdin=table_stream(table), stdout=out)
-        track_file(tableio.STDIO, tableio.STDIO, config, context)
+        track_file(src, tableio.STDIO, config, context)
     except InputError as exc:
         raise stdin_label(exc, label) from None
     frame = captured(out)

@@ -1,6 +1,6 @@
 """The keyword arguments of :mod:`dsest.api`, checked: each a :class:`ConfigError` naming
 the keyword when it is not what the function takes, and the job configurations they make
-(estimate, report, simulator, engine); also how a call is shown in the provenance.
+(estimate, track, report, simulator, engine); also how a call is shown in the provenance.
 """
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Iterator, Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import polars as pl
 import pyarrow as pa
@@ -16,20 +16,25 @@ import pyarrow as pa
 from dsest import provenance
 from dsest.api_tables import LABEL, PathArg, path_arg
 from dsest.errors import ConfigError
+from dsest.estimators.defaults import DEFAULT_TAU_S
 
 if TYPE_CHECKING:  # (the job modules are imported by the calls that run them)
+    from dsest.estimators.robot import RobotDynamics
     from dsest.ingest.synth.config import SynthConfig
     from dsest.jobs.estimate import EstimateConfig
     from dsest.jobs.report import ReportConfig
+    from dsest.jobs.track import TrackConfig
 
 
 __all__ = [
+    "ModelKeywords",
     "Shown",
     "call_text",
     "engine_of",
     "estimate_config_of",
     "integer_arg",
     "methods_arg",
+    "model_keywords",
     "number_arg",
     "optional_number_arg",
     "rekeyed",
@@ -37,6 +42,7 @@ __all__ = [
     "shown_as",
     "string_arg",
     "synth_config_of",
+    "track_config_of",
 ]
 
 
@@ -110,11 +116,7 @@ def estimate_config_of(
     velocity_window_s: float | None = None,
 ) -> EstimateConfig:
     """The EstimateConfig of :func:`estimate`'s (and :func:`run`'s) keywords, each checked."""
-    from dsest.jobs.estimate import (  # start-up time: loaded by the call
-        EstimateConfig,
-        robot_dynamics,
-        velocity_window,
-    )
+    from dsest.jobs.estimate import EstimateConfig  # start-up time: loaded by the call
 
     return EstimateConfig(
         methods=methods_arg(methods),
@@ -122,9 +124,70 @@ def estimate_config_of(
         ci_level=optional_number_arg(ci_level, "ci_level"),
         eps_m=number_arg(eps_m, "eps_m"),
         jobs=integer_arg(jobs, "jobs"),
-        model=string_arg(model, "model"),
+        **model_keywords(model, velocity_window_s, robot),
+    )
+
+
+def track_config_of(
+    methods: str | Sequence[str],
+    tau_s: float | None,
+    window_s: float | None,
+    rate_hz: float,
+    eps_m: float,
+    min_excitation_m: float,
+    reference: bool | None,
+    offsets: str,
+    jobs: int,
+    model: str,
+    velocity_window_s: float | None,
+    robot: str | os.PathLike[str] | None,
+) -> TrackConfig:
+    """The TrackConfig of :func:`track`'s keywords, each checked (neither ``tau_s`` nor
+    ``window_s``: the default time constant)."""
+    from dsest.jobs.track import TrackConfig  # start-up time: loaded by the call
+
+    if tau_s is None and window_s is None:
+        tau_s = DEFAULT_TAU_S
+    if reference is not None and not isinstance(reference, bool):
+        raise ConfigError(f"must be True, False or None, got {reference!r}", key="reference")
+    return TrackConfig(
+        methods=methods_arg(methods),
+        tau_s=optional_number_arg(tau_s, "tau_s"),
+        window_s=optional_number_arg(window_s, "window_s"),
+        rate_hz=number_arg(rate_hz, "rate_hz"),
+        eps_m=number_arg(eps_m, "eps_m"),
+        min_excitation_m=number_arg(min_excitation_m, "min_excitation_m"),
+        reference=reference,
+        offsets=string_arg(offsets, "offsets"),
+        jobs=integer_arg(jobs, "jobs"),
+        **model_keywords(model, velocity_window_s, robot),
+    )
+
+
+class ModelKeywords(TypedDict):
+    """The model's fields of an estimate's or a track's configuration."""
+
+    model: str
+    velocity_window_s: float
+    robot: tuple[tuple[str, RobotDynamics], ...] | None
+
+
+def model_keywords(
+    model: str, velocity_window_s: float | None, robot: str | os.PathLike[str] | None
+) -> ModelKeywords:
+    """The keywords ``model``, ``velocity_window_s`` (None: the default window) and
+    ``robot`` (None: no robot dynamics) of :func:`estimate`, :func:`track` and :func:`run`,
+    checked in that order, as the configuration's fields."""
+    from dsest.jobs.estimate import (  # start-up time: loaded by the call
+        robot_dynamics,
+        velocity_window,
+    )
+
+    name = string_arg(model, "model")
+    return ModelKeywords(
+        model=name,
         velocity_window_s=velocity_window(
-            model, optional_number_arg(velocity_window_s, "velocity_window_s")
+            name, optional_number_arg(velocity_window_s, "velocity_window_s")
         ),
         robot=None if robot is None else robot_dynamics(robot),
     )

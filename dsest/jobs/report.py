@@ -39,7 +39,6 @@ from dsest.errors import ConfigError
 from dsest.jobs import report_data
 from dsest.jobs.context import JobContext
 from dsest.jobs.report_config import (
-    CSS_PX_PER_IN,
     GROUPS_CSV,
     GROUPS_FIGURE,
     INDEX_HTML,
@@ -56,6 +55,7 @@ from dsest.jobs.report_pages import groups_page, observers_page, standard_page
 from dsest.jobs.report_records import Job, Node
 from dsest.jobs.report_samples import Samples, attach_design, read_samples, velocity_spec
 from dsest.jobs.report_sections import (
+    figure_block,
     network_grid_section,
     tracking_section,
     velocity_section,
@@ -63,8 +63,8 @@ from dsest.jobs.report_sections import (
 from dsest.jobs.report_standard import standard_report, trials_csv
 from dsest.jobs.report_tracks import Tracks, read_tracks
 from dsest.reports import groups as groups_mod
-from dsest.reports import html, tables
 from dsest.reports import observers as obs_mod
+from dsest.reports import tables
 from dsest.reports.figures_ape import Mark
 from dsest.reports.figures_groups import group_caption, group_figure
 from dsest.reports.sample_density import SampleDensity
@@ -435,16 +435,10 @@ def _by_node(frame: pl.DataFrame, folder: Path, job: Job, by: Sequence[str]) -> 
             folder / f"{GROUPS_FIGURE}.{vec}",
             config.dpi,
         )
-        names = [f"{GROUPS_FIGURE}.png", f"{GROUPS_FIGURE}.{vec}"]
-        written += names
-        figure = html.FigureBlock(
-            title="Median APE per group",
-            caption=group_caption(labels, by),
-            png=(folder / names[0]).read_bytes(),
-            files=names,
-            css_px_per_in=CSS_PX_PER_IN,
-            dpi=config.dpi,
+        figure = figure_block(
+            folder, GROUPS_FIGURE, config, "Median APE per group", group_caption(labels, by)
         )
+        written += figure.files
     page, md = groups_page(frame, by, groups, nodes, table, job, track_block, skipped, figure)
     (folder / INDEX_HTML).write_text(page, encoding="utf-8")
     (folder / SUMMARY_MD).write_text(md, encoding="utf-8")

@@ -6,7 +6,8 @@ groups compared).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import replace
 from html import escape as _escape
 from typing import Any
 
@@ -118,64 +119,29 @@ def observers_page(
         )
     )
     claims_head, claims_rows = observers.claims_by_observer(per)
-    figs = []
-    for s in per:
-        for f in s.figures[:1]:
-            figs.append(
-                html.FigureBlock(
-                    title=f"{f.title} — {s.observer} observer",
-                    caption=f.caption,
-                    png=f.png,
-                    files=[f"{OBSERVER_DIR}{s.observer}/{x}" for x in f.files],
-                    css_px_per_in=f.css_px_per_in,
-                    dpi=f.dpi,
-                )
-            )
+    figs = _first_figures((f"{s.observer} observer", f"{OBSERVER_DIR}{s.observer}", s) for s in per)
     links = "".join(
         f'<li><a href="{OBSERVER_DIR}{s.observer}/{INDEX_HTML}">{s.observer} '
         f"observer</a>: {s.n_trials} trials</li>"
         for s in per
     )
     sections.append(
-        html.SectionBlock(
-            title="Per observer",
-            anchor="per-observer",
-            paragraphs=[
-                "The full standard report of each observer (figures, tables, claims, per-"
-                "trial table) is in its own folder:"
-            ],
-            tables=[
-                html.TableBlock(
-                    "Claims of the paper per observer",
-                    "The verdict of each claim in each observer's report.",
-                    claims_head,
-                    claims_rows,
-                    None,
-                )
-            ],
-            figures=figs,
-            extra_html=f"<ul>{links}</ul>",
-            first_html=True,
+        _per_part_section(
+            "observer",
+            "The full standard report of each observer (figures, tables, claims, per-"
+            "trial table) is in its own folder:",
+            (claims_head, claims_rows),
+            figs,
+            links,
         )
     )
     if tracking is not None:
         sections.append(tracking)
     notes = [f"{s.observer}: {x}" for s in per for x in s.notes] + paired.notes
     title = "dsest report — " + (f"{label} — " if label else "") + "observers"
-    page = html.render(
-        title=title,
-        context=context,
-        claims=[],
-        figures=[],
-        skipped_figures=skipped,
-        tables=[],
-        notes=notes,
-        provenance=html.provenance_html(files_prov, step),
-        version=__version__,
-        sections=sections,
-        flagged=[r for s in per for r in s.flagged],
-        up=up,
-    )
+    flagged = [r for s in per for r in s.flagged]
+    provenance = html.provenance_html(files_prov, step)
+    page = _overview_html(title, context, sections, notes, skipped, provenance, flagged, up)
     md = [
         f"# {title}",
         "",
@@ -257,21 +223,11 @@ def groups_page(
         claims_head, claims_rows = groups_mod.claims_by_group(
             [g.label for g in groups], [s.claims for s in standard]
         )
-    figs = []
-    for g, node in zip(groups[:MAX_GROUP_FIGURES], nodes[:MAX_GROUP_FIGURES], strict=False):
-        if node.std is None:
-            continue
-        for f in node.std.figures[:1]:
-            figs.append(
-                html.FigureBlock(
-                    title=f"{f.title} — {g.label}",
-                    caption=f.caption,
-                    png=f.png,
-                    files=[f"{g.path}/{x}" for x in f.files],
-                    css_px_per_in=f.css_px_per_in,
-                    dpi=f.dpi,
-                )
-            )
+    figs = _first_figures(
+        (g.label, g.path, node.std)
+        for g, node in zip(groups[:MAX_GROUP_FIGURES], nodes[:MAX_GROUP_FIGURES], strict=False)
+        if node.std is not None
+    )
     links = "".join(
         f'<li><a href="{_escape(g.path)}/{INDEX_HTML}">{_escape(g.label)}'
         f"</a>: {node.n_trials} trials</li>"
@@ -283,46 +239,22 @@ def groups_page(
         else ""
     )
     sections.append(
-        html.SectionBlock(
-            title="Per group",
-            anchor="per-group",
-            paragraphs=[
-                "The full report of each group (figures, tables, claims, per-trial "
-                "table) is in its own folder:" + more
-            ],
-            tables=[
-                html.TableBlock(
-                    "Claims of the paper per group",
-                    "The verdict of each claim in each group's report.",
-                    claims_head,
-                    claims_rows,
-                    None,
-                )
-            ]
-            if claims_rows
-            else [],
-            figures=figs,
-            extra_html=f"<ul>{links}</ul>",
-            first_html=True,
+        _per_part_section(
+            "group",
+            "The full report of each group (figures, tables, claims, per-trial "
+            "table) is in its own folder:" + more,
+            (claims_head, claims_rows) if claims_rows else None,
+            figs,
+            links,
         )
     )
     if tracking is not None:
         sections.append(tracking)
     notes = [f"{node.label}: {x}" for node in nodes for x in node.notes]
     title = f"dsest report — by {', '.join(by)}"
-    page = html.render(
-        title=title,
-        context=context,
-        claims=[],
-        figures=[],
-        skipped_figures=skipped,
-        tables=[],
-        notes=notes,
-        provenance=html.provenance_html(job.files_prov, job.step),
-        version=__version__,
-        sections=sections,
-        flagged=[r for node in nodes for r in node.flagged],
-    )
+    flagged = [r for node in nodes for r in node.flagged]
+    provenance = html.provenance_html(job.files_prov, job.step)
+    page = _overview_html(title, context, sections, notes, skipped, provenance, flagged)
     md = [
         f"# {title}",
         "",
@@ -349,3 +281,75 @@ def groups_page(
     if notes:
         md += ["## Notes", "", *[f"- {x}" for x in notes], ""]
     return page, "\n".join(md)
+
+
+def _first_figures(
+    parts: Iterable[tuple[str, str, Standard]],
+) -> list[html.FigureBlock]:
+    """The first figure of each sub-report, for a page above them: ``parts`` are (the
+    name added to its title, the folder its files are in, the sub-report)."""
+    return [
+        replace(f, title=f"{f.title} — {name}", files=[f"{folder}/{x}" for x in f.files])
+        for name, folder, std in parts
+        for f in std.figures[:1]
+    ]
+
+
+def _per_part_section(
+    part: str,
+    paragraph: str,
+    claims: tuple[list[str], list[list[str]]] | None,
+    figures: list[html.FigureBlock],
+    links: str,
+) -> html.SectionBlock:
+    """The section "Per ``part``" of a page above sub-reports: the links to them
+    (``links``: the ``<li>`` items), the claims of each (None: no table), their first
+    figures."""
+    tables = []
+    if claims is not None:
+        tables.append(
+            html.TableBlock(
+                f"Claims of the paper per {part}",
+                f"The verdict of each claim in each {part}'s report.",
+                claims[0],
+                claims[1],
+                None,
+            )
+        )
+    return html.SectionBlock(
+        title=f"Per {part}",
+        anchor=f"per-{part}",
+        paragraphs=[paragraph],
+        tables=tables,
+        figures=figures,
+        extra_html=f"<ul>{links}</ul>",
+        first_html=True,
+    )
+
+
+def _overview_html(
+    title: str,
+    context: str,
+    sections: list[html.SectionBlock],
+    notes: list[str],
+    skipped: list[str],
+    provenance: str,
+    flagged: list[list[str]],
+    up: str | None = None,
+) -> str:
+    """The page above sub-reports: its sections only (no claims, figures or tables of
+    its own)."""
+    return html.render(
+        title=title,
+        context=context,
+        claims=[],
+        figures=[],
+        skipped_figures=skipped,
+        tables=[],
+        notes=notes,
+        provenance=provenance,
+        version=__version__,
+        sections=sections,
+        flagged=flagged,
+        up=up,
+    )

@@ -34,7 +34,22 @@ from dsest.reports import network_grid as grid_mod
 from dsest.reports import velocity_claims as vc
 from dsest.reports.figures_tracking import tracking_figure
 
-__all__ = ["network_grid_section", "tracking_section", "velocity_section"]
+__all__ = ["figure_block", "network_grid_section", "tracking_section", "velocity_section"]
+
+
+def figure_block(
+    folder: Path, stem: str, config: ReportConfig, title: str, caption: str
+) -> html.FigureBlock:
+    """The page's block of a figure drawn into ``folder`` as ``stem``.png and
+    ``stem``.<the report's vector format> (its ``files``, the names written)."""
+    return html.FigureBlock(
+        title=title,
+        caption=caption,
+        png=(folder / f"{stem}.png").read_bytes(),
+        files=[f"{stem}.png", f"{stem}.{config.vector}"],
+        css_px_per_in=CSS_PX_PER_IN,
+        dpi=config.dpi,
+    )
 
 
 def tracking_section(
@@ -145,13 +160,12 @@ def network_grid_section(
         anchor="network-grid",
         paragraphs=[grid_mod.INTRO],
         figures=[
-            html.FigureBlock(
-                title="Median APE across delay × jitter × loss",
-                caption=captions.network_grid_caption(observers),
-                png=(folder / f"{GRID}.png").read_bytes(),
-                files=[f"{GRID}.png", f"{GRID}.{vec}"],
-                css_px_per_in=CSS_PX_PER_IN,
-                dpi=config.dpi,
+            figure_block(
+                folder,
+                GRID,
+                config,
+                "Median APE across delay × jitter × loss",
+                captions.network_grid_caption(observers),
             )
         ],
         tables=[
@@ -242,18 +256,9 @@ def velocity_section(
             notes.append(f"{title}: no trial has an estimate to draw.")
             continue
         draw(data, folder / f"{stem}.png", folder / f"{stem}.{vec}", config.dpi)
-        names = [f"{stem}.png", f"{stem}.{vec}"]
-        written.extend(names)
-        figures.append(
-            html.FigureBlock(
-                title=title,
-                caption=caption,
-                png=(folder / names[0]).read_bytes(),
-                files=names,
-                css_px_per_in=CSS_PX_PER_IN,
-                dpi=config.dpi,
-            )
-        )
+        block = figure_block(folder, stem, config, title, caption)
+        written.extend(block.files)
+        figures.append(block)
     intro = vc.intro(vel.trials, vel.spec.robot is not None, vel.spec.window_s)
     c_head, c_rows = vc.claim_rows(claim_list)
     s_head, s_rows = vc.separation_rows(sep)

@@ -13,7 +13,6 @@ import polars as pl
 from dsest.dataset import LOCAL_ID
 from dsest.jobs.report_config import (
     BOXPLOT,
-    CSS_PX_PER_IN,
     DELAYS_CSV,
     METHODS_CSV,
     REGRESSION,
@@ -24,7 +23,7 @@ from dsest.jobs.report_config import (
     ReportConfig,
 )
 from dsest.jobs.report_records import Job, Standard
-from dsest.jobs.report_sections import tracking_section
+from dsest.jobs.report_sections import figure_block, tracking_section
 from dsest.jobs.report_tracks import Tracks, schedules
 from dsest.reports import captions, html, tables
 from dsest.reports import claims as claims_mod
@@ -97,18 +96,9 @@ def standard_report(
     figures: list[html.FigureBlock] = []
 
     def figure(stem: str, title: str, caption: str) -> None:
-        names = [f"{stem}.png", f"{stem}.{vec}"]
-        files.extend(names)
-        figures.append(
-            html.FigureBlock(
-                title=title,
-                caption=caption,
-                png=(folder / names[0]).read_bytes(),
-                files=names,
-                css_px_per_in=CSS_PX_PER_IN,
-                dpi=config.dpi,
-            )
-        )
+        block = figure_block(folder, stem, config, title, caption)
+        files.extend(block.files)
+        figures.append(block)
 
     marks: list[Mark] = []
     if frame["ape_pct"].is_not_null().any():

@@ -18,6 +18,7 @@ import polars as pl
 
 from dsest.jobs.sweep_parts import PART_SCHEMA, Configuration, existing_parts
 from dsest.jobs.sweep_spec import SweepSpec
+from dsest.reports.tables import md_table
 from dsest.stats.sweep_summary import markdown_table
 
 RESULTS = "results.parquet"
@@ -130,8 +131,6 @@ def summary_markdown(spec: SweepSpec, table: pl.DataFrame, failed: pl.DataFrame,
     reason and the message; the first :data:`MAX_LISTED_FAILURES`)."""
     if failed.height == 0:
         return markdown_table(table)
-    from dsest.reports.tables import md_table  # start-up: it imports scipy.stats (1.2 s)
-
     rows = [
         [
             str(r["config"]),
