@@ -13,7 +13,7 @@ import sys
 import time
 import traceback
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, ParamSpec, TypeVar
 
@@ -28,6 +28,9 @@ from dsest.errors import (
     os_problem,
     user_path,
 )
+from dsest.jobs.context import JobContext, no_stage_progress
+from dsest.jobs.defaults import DEFAULT_JOBS
+from dsest.progress import no_progress
 
 __all__ = [
     "EXIT_BAD_INPUT",
@@ -40,6 +43,8 @@ __all__ = [
     "P",
     "Settings",
     "StderrProgress",
+    "add_options",
+    "choice_option",
     "click_error_line",
     "command_line",
     "default_text",
@@ -51,6 +56,7 @@ __all__ = [
     "ignore_float_warnings",
     "info",
     "interrupted",
+    "job_context",
     "jobs_option",
     "line",
     "on_interrupt",
@@ -131,35 +137,38 @@ def _set_debug(ctx: click.Context, param: click.Parameter, value: bool) -> bool:
     return value
 
 
+#: The verbosity options, as they are listed: flags, whether the option counts its
+#: repeats (else it is a flag), the callback that records it in :class:`Settings`, help.
+_VERBOSITY: tuple[tuple[tuple[str, ...], bool, Callable[..., Any], str], ...] = (
+    (("-q", "--quiet"), False, _set_quiet, "No progress or warnings on stderr; errors only."),
+    (("-v", "--verbose"), True, _set_verbose, "More messages on stderr (repeatable)."),
+    (("--debug",), False, _set_debug, "Show a traceback on errors."),
+)
+
+
+def add_options(f: FC, options: Sequence[Callable[[FC], FC]]) -> FC:
+    """``f`` with the click ``options`` (decorators: options, arguments) applied as if
+    stacked above it in this order, so that its help lists them in this order."""
+    for option in reversed(options):
+        f = option(f)
+    return f
+
+
 def verbosity_options(f: FC) -> FC:
     """Add ``-q``, ``-v`` and ``--debug`` to a command (also accepted before the command)."""
-    f = click.option(
-        "--debug",
-        is_flag=True,
-        expose_value=False,
-        is_eager=True,
-        callback=_set_debug,
-        help="Show a traceback on errors.",
-    )(f)
-    f = click.option(
-        "-v",
-        "--verbose",
-        count=True,
-        expose_value=False,
-        is_eager=True,
-        callback=_set_verbose,
-        help="More messages on stderr (repeatable).",
-    )(f)
-    f = click.option(
-        "-q",
-        "--quiet",
-        is_flag=True,
-        expose_value=False,
-        is_eager=True,
-        callback=_set_quiet,
-        help="No progress or warnings on stderr; errors only.",
-    )(f)
-    return f
+    options = [
+        click.option(
+            *flags,
+            count=count,
+            is_flag=not count,
+            expose_value=False,
+            is_eager=True,
+            callback=callback,
+            help=text,
+        )
+        for flags, count, callback, text in _VERBOSITY
+    ]
+    return add_options(f, options)
 
 
 def jobs_option(f: FC) -> FC:
@@ -168,10 +177,20 @@ def jobs_option(f: FC) -> FC:
         "--jobs",
         "-j",
         type=click.IntRange(min=1),
-        default=1,
+        default=DEFAULT_JOBS,
         show_default=True,
         help="Parallel workers. The output does not depend on it.",
     )(f)
+
+
+def choice_option(
+    *decls: str, choices: Sequence[str], default: str, text: str
+) -> Callable[[FC], FC]:
+    """An option (``decls``: its flags and parameter name) that takes one of ``choices``,
+    ``default`` unless given, with the help ``text`` (which shows the default)."""
+    return click.option(
+        *decls, type=click.Choice(choices), default=default, show_default=True, help=text
+    )
 
 
 def output_option(f: FC, required: bool = True) -> FC:
@@ -211,6 +230,21 @@ def command_line() -> str:
     ctx = click.get_current_context(silent=True)
     args = getattr(ctx.find_root().command, "invoked_args", None) if ctx else None
     return shlex.join(["dsest", *(sys.argv[1:] if args is None else args)])
+
+
+def job_context(
+    label: str | None = None, *, warnings: bool = True, stages: bool = False
+) -> JobContext:
+    """The context a command runs its job in: its command line (:func:`command_line`) for
+    provenance, the progress on stderr (:class:`StderrProgress`) labelled ``label`` (None:
+    no progress), with ``stages`` each stage's own, labelled with its name; the warnings
+    on stderr (:func:`warn`), or dropped when not ``warnings``."""
+    return JobContext(
+        command_line(),
+        progress=no_progress if label is None else StderrProgress(label),
+        warn=warn if warnings else None,
+        stage_progress=StderrProgress if stages else no_stage_progress,
+    )
 
 
 # ------------------------------------------------------------------------ stderr

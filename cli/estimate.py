@@ -9,14 +9,14 @@ import click
 
 from dsest.cli.common import (
     FC,
-    StderrProgress,
-    command_line,
+    add_options,
+    choice_option,
     default_text,
     handle_errors,
     info,
+    job_context,
     jobs_option,
     verbosity_options,
-    warn,
 )
 from dsest.cli.study import (
     STUDY_PARAMETERS,
@@ -26,7 +26,13 @@ from dsest.cli.study import (
     run_study,
     study_options,
 )
-from dsest.estimators.defaults import DEFAULT_CI_LEVEL, DEFAULT_EPS_M, DEFAULT_VELOCITY_WINDOW_S
+from dsest.estimators.defaults import (
+    DEFAULT_CI,
+    DEFAULT_CI_LEVEL,
+    DEFAULT_EPS_M,
+    DEFAULT_OFFSETS,
+    DEFAULT_VELOCITY_WINDOW_S,
+)
 from dsest.estimators.methods import METHODS, MODELS, OFFSETS
 from dsest.estimators.models import DEFAULT_MODEL
 
@@ -71,13 +77,8 @@ def eps_option(f: FC) -> FC:
 
 def offsets_option(f: FC) -> FC:
     """Add ``--offsets start|fit`` (parameter ``offsets``)."""
-    return click.option(
-        "--offsets",
-        "offsets",
-        type=click.Choice(OFFSETS),
-        default="start",
-        show_default=True,
-        help=OFFSETS_HELP,
+    return choice_option(
+        "--offsets", "offsets", choices=OFFSETS, default=DEFAULT_OFFSETS, text=OFFSETS_HELP
     )(f)
 
 
@@ -116,13 +117,8 @@ def model_options_for(model_help: str) -> Callable[[FC], FC]:
             "differentiator (degree 2) that gives the velocities, in "
             f"seconds [default: {DEFAULT_VELOCITY_WINDOW_S:g}].",
         )(f)
-        return click.option(
-            "--model",
-            "model",
-            type=click.Choice(MODELS),
-            default=DEFAULT_MODEL.name,
-            show_default=True,
-            help=model_help,
+        return choice_option(
+            "--model", "model", choices=MODELS, default=DEFAULT_MODEL.name, text=model_help
         )(f)
 
     return add
@@ -145,13 +141,12 @@ def estimate_options(f: FC) -> FC:
         ),
         eps_option,
         offsets_option,
-        click.option(
+        choice_option(
             "--ci",
             "ci",
-            type=click.Choice(["cycles", "none"]),
-            default="cycles",
-            show_default=True,
-            help="Confidence intervals of k_hat: 'cycles' (robust to the samples' "
+            choices=["cycles", "none"],
+            default=DEFAULT_CI,
+            text="Confidence intervals of k_hat: 'cycles' (robust to the samples' "
             "autocorrelation: the half-swings of the movement are the "
             "independent units) or 'none'.",
         ),
@@ -165,9 +160,7 @@ def estimate_options(f: FC) -> FC:
             help="Confidence level of the intervals, in (0, 1).",
         ),
     ]
-    for option in reversed(options):
-        f = option(f)
-    return f
+    return add_options(f, options)
 
 
 def estimate_config(
@@ -196,17 +189,11 @@ def estimate_config(
     )
 
 
-@click.command()
-@click.argument("trials", metavar="TRIALS")
-@output_option
-@estimate_options
-@model_options
-@jobs_option
-@study_options
-@verbosity_options
-@handle_errors
-def estimate(trials: str, output: str, jobs: int, **options: Any) -> None:
-    """Estimate the novice's stiffness in every trial of TRIALS.
+_WINDOW_MS = f"{DEFAULT_VELOCITY_WINDOW_S * 1000:g}"  # the velocity window, in ms
+_CI_PERCENT = f"{DEFAULT_CI_LEVEL * 100:g}"  # the confidence level, in %
+
+#: The help of ``dsest estimate``, with the library's defaults.
+_HELP = f"""Estimate the novice's stiffness in every trial of TRIALS.
 
     TRIALS is a trials file (Parquet, Arrow IPC file or stream; '-' for stdin),
     as written by 'dsest ingest'. For each trial and method the output holds
@@ -244,14 +231,14 @@ def estimate(trials: str, output: str, jobs: int, **options: Any) -> None:
     each method gains the velocity regressor that matches its stiffness
     regressor, and the rows gain b_hat, b_ref (N·s/m) and b's interval. The
     velocities come from a centred Savitzky-Golay differentiator (no lag; window
-    --velocity-window, 50 ms by default), so the trials must be uniformly sampled.
+    --velocity-window, {_WINDOW_MS} ms by default), so the trials must be uniformly sampled.
     b_ref is the limb's damping, from the novice's own sensors. b_hat also holds
     the robots' own damping and dry friction (on the H-MAN, several times a
     limb's) unless --robot gives their masses, damping and friction, which are
     then taken off the expert-side balance.
 
     \b
-    Intervals: se, ci_low and ci_high (95 % by default) say how well the trial's
+    Intervals: se, ci_low and ci_high ({_CI_PERCENT} % by default) say how well the trial's
     data pin k down against sensor noise. The samples are strongly
     autocorrelated, so each half-swing of the movement counts as one
     independent unit (a trial needs about two movement cycles for an
@@ -282,16 +269,27 @@ def estimate(trials: str, output: str, jobs: int, **options: Any) -> None:
 
     A trial whose fit is degenerate (no displacement) gets a null k_hat and a
     warning; the others go on. Bad input exits 3 and writes nothing.
-    """
+"""
+
+
+@click.command(help=_HELP)
+@click.argument("trials", metavar="TRIALS")
+@output_option
+@estimate_options
+@model_options
+@jobs_option
+@study_options
+@verbosity_options
+@handle_errors
+def estimate(trials: str, output: str, jobs: int, **options: Any) -> None:
+    """The body of ``dsest estimate`` (its help: ``_HELP``)."""
     config = estimate_config(options, jobs)
     study = {k: options[k] for k in STUDY_PARAMETERS}
     if is_study(trials):
         run_study("estimate", trials, output, config, jobs, study)
         return
     check_single_file(study)
-    from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
     from dsest.jobs.estimate import estimate_file  # numpy, pyarrow: not for --help
 
-    context = JobContext(command_line(), progress=StderrProgress("estimate"), warn=warn)
-    count = estimate_file(trials, output, config, context)
+    count = estimate_file(trials, output, config, job_context("estimate"))
     info(f"estimate: {count} trials x {len(config.methods)} methods -> {output}", level=1)

@@ -12,16 +12,21 @@ from typing import Any
 import click
 
 from dsest.cli.common import (
-    StderrProgress,
-    command_line,
+    add_options,
+    choice_option,
     handle_errors,
+    job_context,
     jobs_option,
     output_option,
     verbosity_options,
-    warn,
 )
 from dsest.errors import ConfigError
-from dsest.ingest.defaults import DEFAULT_MAX_DELAY_S, DEFAULT_MAX_GAP_S
+from dsest.ingest.defaults import (
+    DEFAULT_DRIFT,
+    DEFAULT_HISTORY,
+    DEFAULT_MAX_DELAY_S,
+    DEFAULT_MAX_GAP_S,
+)
 from dsest.units import parse_delay
 
 __all__ = ["csv_command", "log_options", "mat_command", "mcap_command", "rosbag_command"]
@@ -164,7 +169,7 @@ def log_options(f: Callable[..., Any]) -> Callable[..., Any]:
         click.option(
             "--drift",
             "drift",
-            default="none",
+            default=DEFAULT_DRIFT,
             show_default=True,
             metavar="none|auto|PPM",
             help="Clock drift of the novice's loggers against the expert's "
@@ -175,12 +180,11 @@ def log_options(f: Callable[..., Any]) -> Callable[..., Any]:
             "clock calibration). The drift used goes to the clock_drift_ppm "
             "column.",
         ),
-        click.option(
+        choice_option(
             "--history",
-            type=click.Choice(["zero", "hold"]),
-            default="zero",
-            show_default=True,
-            help="Value before a channel's first sample when shifting by the delay: "
+            choices=["zero", "hold"],
+            default=DEFAULT_HISTORY,
+            text="Value before a channel's first sample when shifting by the delay: "
             "zero (the dyad rests at 0) or hold the first sample "
             "(logs whose positions do not start at 0).",
         ),
@@ -189,9 +193,7 @@ def log_options(f: Callable[..., Any]) -> Callable[..., Any]:
         verbosity_options,
         handle_errors,
     ]
-    for decorator in reversed(decorators):
-        f = decorator(f)
-    return f
+    return add_options(f, decorators)
 
 
 def _make(fmt: str) -> click.Command:
@@ -228,14 +230,11 @@ def _make(fmt: str) -> click.Command:
             drift=drift,
         )
         defaults = TrialDefaults(axis=axis, delay_s=delay_s, k0_nominal=k0, repeat=repeat)
-        from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
-
-        context = JobContext(command_line(), progress=StderrProgress(f"ingest {fmt}"), warn=warn)
         ingest_files(
             mapping,
             output,
             config,
-            context,
+            job_context(f"ingest {fmt}"),
             files=files,
             manifest=manifest,
             defaults=defaults,

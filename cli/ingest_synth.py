@@ -13,14 +13,16 @@ import click
 
 from dsest.cli.common import (
     FC,
-    StderrProgress,
-    command_line,
+    add_options,
+    choice_option,
     handle_errors,
     info,
+    job_context,
     jobs_option,
     output_option,
     verbosity_options,
 )
+from dsest.ingest.defaults import DEFAULT_LOG_FORMAT
 from dsest.provenance import input_record
 
 __all__ = ["config_inputs", "emit_logs_options", "synth", "synth_options"]
@@ -80,9 +82,7 @@ def synth_options(f: FC) -> FC:
             help="Set any configuration key, e.g. --set axis.y.b1=30 (repeatable).",
         ),
     ]
-    for decorator in reversed(decorators):
-        f = decorator(f)
-    return f
+    return add_options(f, decorators)
 
 
 def config_inputs(config: str | None) -> list[dict[str, str]]:
@@ -93,12 +93,11 @@ def config_inputs(config: str | None) -> list[dict[str, str]]:
 def emit_logs_options(f: FC) -> FC:
     """Add ``--emit-logs DIR`` and ``--log-format`` (parameters ``emit_logs``, ``log_format``):
     the simulated trials also as hardware-style logs."""
-    f = click.option(
+    f = choice_option(
         "--log-format",
-        type=click.Choice(["csv", "mcap", "mat"]),
-        default="csv",
-        show_default=True,
-        help="Format of the --emit-logs files.",
+        choices=["csv", "mcap", "mat"],
+        default=DEFAULT_LOG_FORMAT,
+        text="Format of the --emit-logs files.",
     )(f)
     return click.option(
         "--emit-logs",
@@ -147,12 +146,10 @@ def synth(output: str, emit_logs: str | None, log_format: str, jobs: int, **opti
 
     config = config_from_options(**options)
     inputs = config_inputs(options.get("config"))
-    from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
-
     n = synth_file(
         config,
         output,
-        JobContext(command_line(), progress=StderrProgress("synth")),
+        job_context("synth", warnings=False),
         jobs=jobs,
         inputs=inputs,
         logs_dir=emit_logs,

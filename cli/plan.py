@@ -8,19 +8,21 @@ from typing import Any
 import click
 
 from dsest.cli.common import (
-    StderrProgress,
-    command_line,
+    choice_option,
     dpi_option,
     handle_errors,
     info,
+    job_context,
     jobs_option,
     output_dir_option,
     verbosity_options,
-    warn,
 )
 from dsest.cli.ingest_synth import config_inputs
 from dsest.cli.study import engine_options, engine_spec
 from dsest.errors import ConfigError
+from dsest.estimators.methods import METHODS
+from dsest.ingest.defaults import DEFAULT_DURATION_S
+from dsest.jobs import defaults
 from dsest.units import parse_delays, parse_durations
 
 __all__ = ["parse_counts", "plan"]
@@ -72,24 +74,23 @@ def parse_counts(
 @click.option(
     "--delay",
     "delay_s",
-    default="0",
+    default=f"{defaults.DEFAULT_PLAN_DELAY_S:g}",
     show_default=True,
     metavar="DELAY",
     help="One-way delay, in s or with ms (e.g. 160ms).",
 )
-@click.option(
+@choice_option(
     "--method",
     "method",
-    type=click.Choice(["naive", "ols", "nwls"]),
-    default="nwls",
-    show_default=True,
-    help="Estimator whose k_hat is compared.",
+    choices=METHODS,
+    default=defaults.DEFAULT_PLAN_METHOD,
+    text="Estimator whose k_hat is compared.",
 )
 @click.option(
     "--power",
     "target",
     type=float,
-    default=0.8,
+    default=defaults.DEFAULT_PLAN_POWER,
     show_default=True,
     help="Power to reach, in (0, 1).",
 )
@@ -97,14 +98,14 @@ def parse_counts(
     "--alpha",
     "alpha",
     type=float,
-    default=0.05,
+    default=defaults.DEFAULT_ALPHA,
     show_default=True,
     help="Level of the two-sided rank-sum test.",
 )
 @click.option(
     "--repeats",
     "repeats",
-    default="2..20",
+    default=f"{defaults.DEFAULT_PLAN_REPEATS[0]}..{defaults.DEFAULT_PLAN_REPEATS[-1]}",
     show_default=True,
     metavar="COUNTS",
     help="Repeats per stiffness to try: a range 2..20 or a list 2,4,8.",
@@ -115,23 +116,22 @@ def parse_counts(
     default=None,
     metavar="SECONDS",
     help="Trial length(s) in s, e.g. 30 or 10,20,40 [default: the simulator's, "
-    "60 s, or --config's].",
+    f"{DEFAULT_DURATION_S:g} s, or --config's].",
 )
 @click.option(
     "--experiments",
     "experiments",
     type=click.IntRange(min=2),
-    default=200,
+    default=defaults.DEFAULT_PLAN_EXPERIMENTS,
     show_default=True,
     help="Simulated experiments per point (the power's Monte Carlo sample).",
 )
-@click.option(
+@choice_option(
     "--axis",
     "axis",
-    type=click.Choice(["x", "y"]),
-    default="x",
-    show_default=True,
-    help="Axis of the H-MAN the trials use.",
+    choices=["x", "y"],
+    default=defaults.DEFAULT_PLAN_AXIS,
+    text="Axis of the H-MAN the trials use.",
 )
 @click.option(
     "--config",
@@ -150,7 +150,7 @@ def parse_counts(
 @click.option("--seed", type=int, metavar="N", help="Seed of every random draw.")
 @click.option("--rate", type=float, metavar="HZ", help="Output sample rate in Hz.")
 @output_dir_option("Plan folder: power.csv, power.md, power.png, estimates.parquet.")
-@dpi_option(200, "Resolution of the figure.")
+@dpi_option(defaults.DEFAULT_PLAN_DPI, "Resolution of the figure.")
 @jobs_option
 @engine_options(None)  # a plan is not incremental: no --force
 @verbosity_options
@@ -228,10 +228,7 @@ def plan(
     for d in spec.lengths:  # every simulator key checked before any work
         spec.protocol_config(d)
     inputs = config_inputs(config)
-    from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
-
-    context = JobContext(command_line(), progress=StderrProgress("plan"), warn=warn)
-    outcome = run(spec, output, context, engine, dpi=dpi, inputs=inputs)
+    outcome = run(spec, output, job_context("plan"), engine, dpi=dpi, inputs=inputs)
     for duration in outcome.points:
         info(f"plan: {answer(spec, outcome, duration)}")
     info(

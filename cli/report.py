@@ -9,15 +9,21 @@ import click
 
 from dsest.cli.common import (
     FC,
-    StderrProgress,
-    command_line,
+    choice_option,
     dpi_option,
     handle_errors,
     info,
+    job_context,
     jobs_option,
     output_dir_option,
     verbosity_options,
-    warn,
+)
+from dsest.jobs.defaults import (
+    DEFAULT_ALPHA,
+    DEFAULT_P_ADJUST,
+    DEFAULT_REPORT_DPI,
+    DEFAULT_TEST,
+    DEFAULT_VECTOR,
 )
 
 if TYPE_CHECKING:
@@ -45,41 +51,37 @@ def report_options(f: FC) -> FC:
         help="Give every panel its own vertical scale (default: shared along "
         "each row of panels that compare the same quantity).",
     )(f)
-    f = dpi_option(300, "Resolution of the PNG figures.")(f)
-    f = click.option(
+    f = dpi_option(DEFAULT_REPORT_DPI, "Resolution of the PNG figures.")(f)
+    f = choice_option(
         "--vector",
-        type=click.Choice(["pdf", "svg"]),
-        default="pdf",
-        show_default=True,
-        help="Format of the figures' vector copy.",
+        choices=["pdf", "svg"],
+        default=DEFAULT_VECTOR,
+        text="Format of the figures' vector copy.",
     )(f)
     f = click.option(
         "--alpha",
         type=click.FloatRange(0, 1, min_open=True, max_open=True),
-        default=0.05,
+        default=DEFAULT_ALPHA,
         show_default=True,
         help="Significance level of the marks and the claims.",
     )(f)
-    f = click.option(
+    f = choice_option(
         "--p-adjust",
         "p_adjust",
-        type=click.Choice(["none", "holm"]),
-        default="none",
-        show_default=True,
-        help="Which p the boxplot's better/worse marks use: unadjusted (the "
+        choices=["none", "holm"],
+        default=DEFAULT_P_ADJUST,
+        text="Which p the boxplot's better/worse marks use: unadjusted (the "
         "paper's rule) or Holm-adjusted over the methods table. The CSV "
         "files keep both.",
     )(f)
-    f = click.option(
+    return choice_option(
         "--test",
         "test",
-        type=click.Choice(["rank-sum", "signed-rank"]),
-        default="rank-sum",
-        show_default=True,
-        help="Test between estimators within a condition: the paper's rank-sum "
+        choices=["rank-sum", "signed-rank"],
+        default=DEFAULT_TEST,
+        text="Test between estimators within a condition: the paper's rank-sum "
         "test, or the signed-rank test paired by trial.",
     )(f)
-    return f
 
 
 def report_config(options: Mapping[str, Any], jobs: int) -> ReportConfig:
@@ -211,8 +213,6 @@ def report(
     from dsest.jobs.report import report_dir  # numpy, polars, scipy: not for --help
 
     config = report_config(options, jobs)
-    from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
-
-    context = JobContext(command_line(), progress=StderrProgress("report"), warn=warn)
+    context = job_context("report")
     outcome = report_dir(results, output, config, context, samples=samples, tracks=tracks)
     print_outcome(outcome)

@@ -8,14 +8,12 @@ import click
 from click.core import ParameterSource
 
 from dsest.cli.common import (
-    StderrProgress,
-    command_line,
     handle_errors,
     info,
+    job_context,
     jobs_option,
     output_dir_option,
     verbosity_options,
-    warn,
 )
 from dsest.cli.estimate import estimate_config, estimate_options, model_options
 from dsest.cli.ingest_synth import config_inputs, emit_logs_options, synth_options
@@ -97,12 +95,10 @@ def run(output: str, emit_logs: str | None, log_format: str, jobs: int, **option
     estimate_cfg = with_simulated_robots(config, estimate_config(options, jobs, model=model))
     report_cfg = report_config(options, jobs)
     inputs = config_inputs(synth.get("config"))
-    from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
-
     outcome = run_dir(
         config,
         output,
-        JobContext(command_line(), warn=warn, stage_progress=StderrProgress),
+        job_context(stages=True),
         estimate_cfg,
         report_cfg,
         synth_inputs=inputs,

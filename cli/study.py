@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from dsest.cli.common import FC, StderrProgress, command_line, echo_err, info, line, warn
+from dsest.cli.common import FC, add_options, echo_err, info, job_context, line
 from dsest.engine import SLURM_DEFAULTS, EngineSpec
 from dsest.errors import ConfigError
 
@@ -115,9 +115,7 @@ def engine_options(force_help: str | None) -> Callable[[FC], FC]:
         ]
         if force_help is not None:
             options.append(click.option("--force", "force", is_flag=True, help=force_help))
-        for option in reversed(options):
-            f = option(f)
-        return f
+        return add_options(f, options)
 
     return add
 
@@ -175,11 +173,15 @@ def run_study(
     def error(message: str) -> None:
         echo_err(line(f"error: {message}"))  # escaped, and a closed stderr is no stop
 
-    from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
-
-    context = JobContext(command_line(), progress=StderrProgress(job), warn=warn)
     summary = run(
-        job, trials, output, config, context, spec, force=bool(study.get("force")), error=error
+        job,
+        trials,
+        output,
+        config,
+        job_context(job),
+        spec,
+        force=bool(study.get("force")),
+        error=error,
     )
     done = "estimated" if job == "estimate" else "tracked"
     info(

@@ -7,17 +7,16 @@ from typing import Any
 import click
 
 from dsest.cli.common import (
-    StderrProgress,
-    command_line,
     dpi_option,
     handle_errors,
     info,
+    job_context,
     jobs_option,
     output_dir_option,
     verbosity_options,
-    warn,
 )
 from dsest.cli.study import engine_options, engine_spec
+from dsest.jobs.defaults import DEFAULT_SWEEP_DPI
 from dsest.provenance import input_record
 
 __all__ = ["FORCE_HELP", "sweep"]
@@ -40,7 +39,7 @@ FORCE_HELP = "Compute every configuration again, even those whose results are in
     metavar="N",
     help="Configurations per engine task and per part [default: about 1 s of work per task].",
 )
-@dpi_option(200, "Resolution of the figures.")
+@dpi_option(DEFAULT_SWEEP_DPI, "Resolution of the figures.")
 @jobs_option
 @engine_options(FORCE_HELP)
 @verbosity_options
@@ -72,12 +71,10 @@ def sweep(grid: str, output: str, chunk: int | None, dpi: int, jobs: int, **stud
 
     spec = load_grid(grid)
     engine = engine_spec(jobs, study)
-    from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
-
     summary = run(
         spec,
         output,
-        JobContext(command_line(), progress=StderrProgress("sweep"), warn=warn),
+        job_context("sweep"),
         engine,
         chunk=chunk,
         force=bool(study.get("force")),

@@ -7,14 +7,12 @@ from typing import Any
 import click
 
 from dsest.cli.common import (
-    StderrProgress,
-    command_line,
     default_text,
     handle_errors,
+    job_context,
     jobs_option,
     output_option,
     verbosity_options,
-    warn,
 )
 from dsest.cli.estimate import eps_option, model_options_for, offsets_option
 from dsest.cli.study import check_single_file, is_study, run_study, study_options
@@ -191,6 +189,4 @@ def track(
         return
     check_single_file(study)
     run = follow_stream if follow else track_file
-    from dsest.jobs.context import JobContext  # with its job: dsest.jobs not for --help
-
-    run(trials, output, config, JobContext(command_line(), StderrProgress("track"), warn))
+    run(trials, output, config, job_context("track"))

@@ -23,6 +23,17 @@ from dsest.api_args import (
 from dsest.api_tables import PathArg, path_arg, warn_at_caller
 from dsest.errors import ConfigError
 from dsest.jobs.context import JobContext
+from dsest.jobs.defaults import (
+    DEFAULT_ALPHA,
+    DEFAULT_JOBS,
+    DEFAULT_PLAN_AXIS,
+    DEFAULT_PLAN_DELAY_S,
+    DEFAULT_PLAN_DPI,
+    DEFAULT_PLAN_EXPERIMENTS,
+    DEFAULT_PLAN_METHOD,
+    DEFAULT_PLAN_POWER,
+    DEFAULT_PLAN_REPEATS,
+)
 
 __all__ = ["plan", "sweep"]
 
@@ -89,18 +100,18 @@ def plan(
     k_from: float,
     k_to: float,
     out_dir: PathArg,
-    delay_s: float = 0.0,
-    method: str = "nwls",
-    power: float = 0.8,
-    alpha: float = 0.05,
-    repeats: Sequence[int] = tuple(range(2, 21)),
+    delay_s: float = DEFAULT_PLAN_DELAY_S,
+    method: str = DEFAULT_PLAN_METHOD,
+    power: float = DEFAULT_PLAN_POWER,
+    alpha: float = DEFAULT_ALPHA,
+    repeats: Sequence[int] = DEFAULT_PLAN_REPEATS,
     durations_s: Sequence[float] = (),
-    experiments: int = 200,
-    axis: str = "x",
+    experiments: int = DEFAULT_PLAN_EXPERIMENTS,
+    axis: str = DEFAULT_PLAN_AXIS,
     config: PathArg | Mapping[str, Any] | None = None,
     scheduler: str = "local",
-    jobs: int = 1,
-    dpi: int = 200,
+    jobs: int = DEFAULT_JOBS,
+    dpi: int = DEFAULT_PLAN_DPI,
     **overrides: Any,
 ) -> pl.DataFrame:
     """How many repeats (or how long a trial) detect ``k_from`` -> ``k_to`` (``dsest plan``).

@@ -1,19 +1,21 @@
 """The estimators' and trackers' default parameters, with their units and reasons.
 
-Plain numbers and no imports, so that the command line takes its option defaults (and
+Plain values and no imports, so that the command line takes its option defaults (and
 the defaults its help states) from here without loading numpy. The modules that use them
 import them from here: :mod:`dsest.estimators.regressions` (ε), :mod:`~dsest.estimators.driver`
 (the confidence level), :mod:`~dsest.estimators.derivative` (the velocity window),
-:mod:`~dsest.estimators.recursive` (τ and the dead zone) and :mod:`dsest.jobs.track` (the
-tracks' rate).
+:mod:`~dsest.estimators.recursive` (τ and the dead zone), :mod:`dsest.jobs.track` (the
+tracks' rate) and the estimate and track configurations (the offsets).
 """
 
 from __future__ import annotations
 
 __all__ = [
+    "DEFAULT_CI",
     "DEFAULT_CI_LEVEL",
     "DEFAULT_EPS_M",
     "DEFAULT_MIN_EXCITATION_M",
+    "DEFAULT_OFFSETS",
     "DEFAULT_RATE_HZ",
     "DEFAULT_TAU_S",
     "DEFAULT_VELOCITY_WINDOW_S",
@@ -30,6 +32,15 @@ DEFAULT_EPS_M = 1e-4
 
 #: Default confidence level of the intervals.
 DEFAULT_CI_LEVEL = 0.95
+
+#: Default intervals of k_hat: ``cycles`` (each half-swing of the movement one
+#: independent unit, robust to the samples' autocorrelation), not ``none`` (no interval:
+#: a ``ci_level`` of None).
+DEFAULT_CI = "cycles"
+
+#: Default origins of displacement and force: ``start`` (the paper's form: the
+#: displacement from the trial's first sample, the forces unbiased), not ``fit``.
+DEFAULT_OFFSETS = "start"
 
 #: Default length of the differentiator's window, in seconds (the window holds the
 #: samples within ± half of it, rounded to an odd number of samples).

@@ -31,9 +31,8 @@ KNOWN_MODULE_CYCLES: tuple[tuple[frozenset[str], str], ...] = ()
 #: Cycles between packages through module-level imports: none.
 KNOWN_PACKAGE_CYCLES: tuple[tuple[frozenset[str], str], ...] = ()
 
-#: Cycles between modules once function-local imports count, each with its issue.
-KNOWN_FUNCTION_CYCLES: tuple[tuple[frozenset[str], str], ...] = (
-)
+#: Cycles between modules once function-local imports count: none (list one with its issue).
+KNOWN_FUNCTION_CYCLES: tuple[tuple[frozenset[str], str], ...] = ()
 
 Graph = dict[str, set[str]]
 

@@ -3,7 +3,7 @@
 A job (``estimate_file``, ``report_dir``, ``run_dir``, …) takes a :class:`JobContext`
 that holds what is not the job's own input or configuration: the command line recorded
 in provenance, where progress and warnings go, and the streams ``-`` stands for. The
-CLI builds one per command (:func:`dsest.cli.common`); the Python API builds one that
+CLI builds one per command (:func:`dsest.cli.common.job_context`); the Python API builds one that
 reports nothing; a job that runs stages (``dsest run``) gives each stage its own
 progress through :meth:`JobContext.stage`.
 """

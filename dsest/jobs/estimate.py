@@ -15,6 +15,7 @@ import pyarrow as pa
 from dsest import provenance, tableio
 from dsest.arrays import table_from_rows
 from dsest.errors import ConfigError, InputError
+from dsest.estimators.defaults import DEFAULT_OFFSETS
 from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
 from dsest.estimators.diagnostics import describe, k0_range, k0_varies_note, outlier_flags
 from dsest.estimators.driver import DEFAULT_CI_LEVEL, Trial, estimate_trial
@@ -25,6 +26,7 @@ from dsest.estimators.robot import RobotDynamics
 from dsest.estimators.schema import results_schema
 from dsest.ingest import schema
 from dsest.jobs.context import JobContext
+from dsest.jobs.defaults import DEFAULT_JOBS
 from dsest.parallel import ordered_map
 
 __all__ = [
@@ -140,8 +142,8 @@ class EstimateConfig:
 
     methods: tuple[str, ...] = METHODS
     eps_m: float = DEFAULT_EPS_M
-    jobs: int = 1
-    offsets: str = "start"
+    jobs: int = DEFAULT_JOBS
+    offsets: str = DEFAULT_OFFSETS
     ci_level: float | None = DEFAULT_CI_LEVEL
     model: str = DEFAULT_MODEL.name
     velocity_window_s: float = DEFAULT_VELOCITY_WINDOW_S

@@ -39,11 +39,13 @@ from dsest import provenance, tableio
 from dsest.arrays import from_numpy
 from dsest.errors import ConfigError, DsestError, InputError, excerpt
 from dsest.ingest import align, drift, guards, schema
+from dsest.ingest.defaults import DEFAULT_DRIFT, DEFAULT_HISTORY
 from dsest.ingest.drift import DriftSetting
 from dsest.ingest.manifest import ManifestEntry, TrialDefaults, read_manifest, single_trial
 from dsest.ingest.mapping import FORMATS, STAMPS, LogMapping, SourceSpec, load_mapping
 from dsest.ingest.readers.registry import reader_for
 from dsest.jobs.context import JobContext
+from dsest.jobs.defaults import DEFAULT_JOBS
 from dsest.jobs.ingest_drift import correct_drift, drift_problem, estimate_drift
 from dsest.parallel import ordered_map
 
@@ -131,9 +133,9 @@ class IngestConfig:
     rate_hz: float | None = None
     max_gap_s: float = align.DEFAULT_MAX_GAP_S
     max_delay_s: float = align.DEFAULT_MAX_DELAY_S
-    history: str = "zero"
-    jobs: int = 1
-    drift: str | float = "none"
+    history: str = DEFAULT_HISTORY
+    jobs: int = DEFAULT_JOBS
+    drift: str | float = DEFAULT_DRIFT
 
     @property
     def drift_setting(self) -> DriftSetting:

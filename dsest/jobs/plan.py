@@ -42,6 +42,15 @@ from dsest.ingest.synth.config import SynthConfig
 from dsest.ingest.synth.protocol import SimTrialSpec
 from dsest.ingest.synth.simulator import check_stability
 from dsest.jobs.context import JobContext
+from dsest.jobs.defaults import (
+    DEFAULT_ALPHA,
+    DEFAULT_PLAN_AXIS,
+    DEFAULT_PLAN_DPI,
+    DEFAULT_PLAN_EXPERIMENTS,
+    DEFAULT_PLAN_METHOD,
+    DEFAULT_PLAN_POWER,
+    DEFAULT_PLAN_REPEATS,
+)
 from dsest.jobs.estimate import EstimateConfig, trial_fitter
 from dsest.jobs.sweep_costs import FIT_S, FIT_SAMPLE_S, STEP_S
 from dsest.jobs.synth import SPEC_BYTES, TABLES_IN_FLIGHT, iter_synth_trials, specs_of
@@ -117,13 +126,13 @@ class PlanSpec:
     k_from: float
     k_to: float
     delay_s: float
-    method: str = "nwls"
-    target: float = 0.8
-    alpha: float = 0.05
-    repeats: tuple[int, ...] = tuple(range(2, 21))
+    method: str = DEFAULT_PLAN_METHOD
+    target: float = DEFAULT_PLAN_POWER
+    alpha: float = DEFAULT_ALPHA
+    repeats: tuple[int, ...] = DEFAULT_PLAN_REPEATS
     durations_s: tuple[float, ...] = ()
-    experiments: int = 200
-    axis: str = "x"
+    experiments: int = DEFAULT_PLAN_EXPERIMENTS
+    axis: str = DEFAULT_PLAN_AXIS
     base: SynthConfig = field(default_factory=lambda: synth_config.load())
 
     def __post_init__(self) -> None:
@@ -355,7 +364,7 @@ def plan(
     context: JobContext,
     engine: EngineSpec | None = None,
     *,
-    dpi: int = 200,
+    dpi: int = DEFAULT_PLAN_DPI,
     inputs: Sequence[Mapping[str, str]] = (),
 ) -> PlanOutcome:
     """Estimate the power curve of ``spec`` by simulation and write the plan folder ``dest``.

@@ -16,6 +16,14 @@ import numpy as np
 
 from dsest import publish
 from dsest.errors import ConfigError
+from dsest.jobs.defaults import (
+    DEFAULT_ALPHA,
+    DEFAULT_JOBS,
+    DEFAULT_P_ADJUST,
+    DEFAULT_REPORT_DPI,
+    DEFAULT_TEST,
+    DEFAULT_VECTOR,
+)
 from dsest.stats.compare import TESTS
 
 if TYPE_CHECKING:  # start-up time: the figures' module only where a report is drawn
@@ -151,12 +159,12 @@ class ReportConfig:
     compared on the top page).
     """
 
-    test: str = "rank-sum"
-    alpha: float = 0.05
-    vector: str = "pdf"
-    dpi: int = 300
-    jobs: int = 1
-    p_adjust: str = "none"
+    test: str = DEFAULT_TEST
+    alpha: float = DEFAULT_ALPHA
+    vector: str = DEFAULT_VECTOR
+    dpi: int = DEFAULT_REPORT_DPI
+    jobs: int = DEFAULT_JOBS
+    p_adjust: str = DEFAULT_P_ADJUST
     free_y: bool = False
     observer: str | None = None
     by: tuple[str, ...] = ()

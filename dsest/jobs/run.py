@@ -33,8 +33,10 @@ from typing import TypeAlias
 from dsest import manifest, publish
 from dsest.estimators.models import DEFAULT_MODEL, KB, model_of
 from dsest.estimators.robot import RobotDynamics
+from dsest.ingest.defaults import DEFAULT_LOG_FORMAT
 from dsest.ingest.synth.config import SynthConfig
 from dsest.jobs.context import JobContext
+from dsest.jobs.defaults import DEFAULT_JOBS
 from dsest.jobs.estimate import EstimateConfig, TrialFit, estimate_file, trial_fitter
 from dsest.jobs.report import ReportConfig, ReportOutcome, build_report
 from dsest.jobs.report_config import GRID, OWNED, REPORT_WRITES
@@ -126,8 +128,8 @@ def run_dir(
     report_config: ReportConfig | None = None,
     synth_inputs: Sequence[Mapping[str, str]] = (),
     logs_dir: str | Path | None = None,
-    log_format: str = "csv",
-    jobs: int = 1,
+    log_format: str = DEFAULT_LOG_FORMAT,
+    jobs: int = DEFAULT_JOBS,
 ) -> RunOutcome:
     """Run synth → estimate → report into folder ``dest``; returns what was written.
 

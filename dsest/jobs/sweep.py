@@ -42,6 +42,7 @@ from dsest import provenance, publish, tableio
 from dsest.engine import EngineSpec, check_engine, open_engine
 from dsest.errors import ConfigError
 from dsest.jobs.context import JobContext
+from dsest.jobs.defaults import DEFAULT_SWEEP_DPI
 from dsest.jobs.sweep_costs import check_count, check_resources, estimated_seconds
 from dsest.jobs.sweep_grid import load_grid, parse_grid
 from dsest.jobs.sweep_parts import (
@@ -129,7 +130,7 @@ def sweep(
     *,
     chunk: int | None = None,
     force: bool = False,
-    dpi: int = 200,
+    dpi: int = DEFAULT_SWEEP_DPI,
     grid_record: Mapping[str, str] | None = None,
 ) -> SweepSummary:
     """Run the sweep ``spec`` into the folder ``dest``; returns what it did.
@@ -216,7 +217,7 @@ def finish(
     context: JobContext,
     *,
     parts_dir: Path | None = None,
-    dpi: int = 200,
+    dpi: int = DEFAULT_SWEEP_DPI,
     grid_record: Mapping[str, str] | None = None,
     summary: SweepSummary | None = None,
 ) -> list[str]:

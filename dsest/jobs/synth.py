@@ -21,11 +21,13 @@ from dsest import provenance, publish, tableio
 from dsest.arrays import from_numpy
 from dsest.errors import ConfigError
 from dsest.ingest import guards, schema
+from dsest.ingest.defaults import DEFAULT_LOG_FORMAT
 from dsest.ingest.synth import simulator
 from dsest.ingest.synth.config import SynthConfig, base_delays
 from dsest.ingest.synth.protocol import SimTrialSpec, trial_specs
 from dsest.ingest.synth.simulator import SimulatedTrial, check_stability, simulate_trials
 from dsest.jobs.context import JobContext
+from dsest.jobs.defaults import DEFAULT_JOBS
 from dsest.parallel import background
 
 __all__ = [
@@ -257,10 +259,10 @@ def synth_file(
     dest: str | Path,
     context: JobContext,
     *,
-    jobs: int = 1,
+    jobs: int = DEFAULT_JOBS,
     inputs: Sequence[Mapping[str, str]] = (),
     logs_dir: str | Path | None = None,
-    log_format: str = "csv",
+    log_format: str = DEFAULT_LOG_FORMAT,
     log_drift_ppm: float = 0.0,
     tap: Callable[[pa.Table], object] | None = None,
 ) -> int:

@@ -15,7 +15,7 @@ from typing import Any
 import pyarrow as pa
 
 from dsest.errors import ConfigError
-from dsest.estimators.defaults import DEFAULT_RATE_HZ
+from dsest.estimators.defaults import DEFAULT_OFFSETS, DEFAULT_RATE_HZ
 from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
 from dsest.estimators.methods import METHODS, OFFSETS
 from dsest.estimators.models import DEFAULT_MODEL, model_of
@@ -25,6 +25,7 @@ from dsest.estimators.robot import RobotDynamics
 from dsest.estimators.tracker import TrialTracker
 from dsest.estimators.tracks_schema import tracks_schema
 from dsest.ingest import guards
+from dsest.jobs.defaults import DEFAULT_JOBS
 from dsest.jobs.estimate import check_model, model_record, robot_of_axis
 
 __all__ = [
@@ -89,10 +90,10 @@ class TrackConfig:
     rate_hz: float = DEFAULT_RATE_HZ
     eps_m: float = DEFAULT_EPS_M
     min_excitation_m: float = DEFAULT_MIN_EXCITATION_M
-    jobs: int = 1
+    jobs: int = DEFAULT_JOBS
     idle_timeout_s: float | None = None
     reference: bool | None = None
-    offsets: str = "start"
+    offsets: str = DEFAULT_OFFSETS
     model: str = DEFAULT_MODEL.name
     velocity_window_s: float = DEFAULT_VELOCITY_WINDOW_S
     robot: tuple[tuple[str, RobotDynamics], ...] | None = None

@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Annotated, Any
 
+from dsest.ingest.defaults import DEFAULT_DURATION_S
 from dsest.ingest.synth.config_kinds import Schedule
 from dsest.ingest.synth.schedule import K0Schedule, parse_schedule
 
@@ -194,7 +195,7 @@ class SynthConfig:
     """A complete simulator configuration. Use :func:`load` or :func:`from_dict` to build one."""
 
     seed: int = 0
-    duration_s: float = 60.0
+    duration_s: float = DEFAULT_DURATION_S
     sample_rate_hz: float = 1000.0
     ideal: bool = False
     protocol: ProtocolConfig = field(default_factory=ProtocolConfig)

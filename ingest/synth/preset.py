@@ -13,6 +13,7 @@ from dataclasses import replace
 from typing import Any
 
 from dsest.errors import ConfigError
+from dsest.ingest.defaults import DEFAULT_DURATION_S
 from dsest.ingest.synth.config_toml import merge
 from dsest.ingest.synth.config_types import (
     AxisConfig,
@@ -87,7 +88,7 @@ def hman() -> SynthConfig:
     """The built-in H-MAN preset with the paper's protocol (160 trials, 60 s at 1 kHz)."""
     return SynthConfig(
         seed=0,
-        duration_s=60.0,
+        duration_s=DEFAULT_DURATION_S,
         sample_rate_hz=1000.0,
         ideal=False,
         protocol=ProtocolConfig(),

@@ -13,6 +13,7 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 import click
+from click.testing import CliRunner
 
 from dsest.cli.main import cli
 
@@ -221,3 +222,93 @@ def test_the_simulator_options_are_the_ones_the_library_reads() -> None:
     for name, command in commands():
         if name in ("ingest synth", "run"):
             assert set(OPTION_NAMES) <= {p.name for p in command.params}, name
+
+
+def constant_readers() -> dict[str, list[Any]]:
+    """Per constant of the numpy-free defaults modules (which the command line reads):
+    the library defaults that must equal it (each configuration's and job's own)."""
+    from dsest import api
+    from dsest.engine import EngineSpec
+    from dsest.ingest.synth import config as synth_config
+    from dsest.ingest.synth.config import SynthConfig
+    from dsest.jobs.estimate import EstimateConfig
+    from dsest.jobs.ingest_logs import IngestConfig
+    from dsest.jobs.plan import PlanSpec
+    from dsest.jobs.plan import plan as plan_job
+    from dsest.jobs.report import ReportConfig
+    from dsest.jobs.run import run_dir
+    from dsest.jobs.sweep import sweep as sweep_job
+    from dsest.jobs.synth import synth_file
+    from dsest.jobs.track import TrackConfig
+
+    jobs = [_field(c, "jobs") for c in (EngineSpec, EstimateConfig, TrackConfig, IngestConfig)]
+    jobs += [_field(ReportConfig, "jobs"), _parameter(run_dir, "jobs")]
+    jobs += [_parameter(synth_file, "jobs"), _parameter(api.plan, "jobs")]
+    return {
+        "DEFAULT_JOBS": jobs,
+        "DEFAULT_OFFSETS": [_field(EstimateConfig, "offsets"), _field(TrackConfig, "offsets")],
+        # --ci cycles: intervals, which the library gives unless ci_level is None
+        "DEFAULT_CI": ["cycles" if _field(EstimateConfig, "ci_level") is not None else "none"],
+        "DEFAULT_CI_LEVEL": [_field(EstimateConfig, "ci_level")],
+        "DEFAULT_VELOCITY_WINDOW_S": [_field(EstimateConfig, "velocity_window_s")]
+        + [_field(TrackConfig, "velocity_window_s")],
+        "DEFAULT_EPS_M": [_field(EstimateConfig, "eps_m"), _field(TrackConfig, "eps_m")],
+        "DEFAULT_MIN_EXCITATION_M": [_field(TrackConfig, "min_excitation_m")],
+        "DEFAULT_RATE_HZ": [_field(TrackConfig, "rate_hz")],
+        "DEFAULT_TAU_S": [_field(TrackConfig, "tau_s")],
+        "DEFAULT_MAX_GAP_S": [_field(IngestConfig, "max_gap_s")],
+        "DEFAULT_MAX_DELAY_S": [_field(IngestConfig, "max_delay_s")],
+        "DEFAULT_TEST": [_field(ReportConfig, "test")],
+        "DEFAULT_ALPHA": [_field(ReportConfig, "alpha"), _field(PlanSpec, "alpha")],
+        "DEFAULT_P_ADJUST": [_field(ReportConfig, "p_adjust")],
+        "DEFAULT_VECTOR": [_field(ReportConfig, "vector")],
+        "DEFAULT_REPORT_DPI": [_field(ReportConfig, "dpi")],
+        "DEFAULT_PLAN_METHOD": [_field(PlanSpec, "method"), _parameter(api.plan, "method")],
+        "DEFAULT_PLAN_POWER": [_field(PlanSpec, "target"), _parameter(api.plan, "power")],
+        "DEFAULT_PLAN_DELAY_S": [_parameter(api.plan, "delay_s")],
+        "DEFAULT_PLAN_REPEATS": [_field(PlanSpec, "repeats"), _parameter(api.plan, "repeats")],
+        "DEFAULT_PLAN_EXPERIMENTS": [_field(PlanSpec, "experiments")],
+        "DEFAULT_PLAN_AXIS": [_field(PlanSpec, "axis"), _parameter(api.plan, "axis")],
+        "DEFAULT_PLAN_DPI": [_parameter(plan_job, "dpi"), _parameter(api.plan, "dpi")],
+        "DEFAULT_SWEEP_DPI": [_parameter(sweep_job, "dpi")],
+        "DEFAULT_HISTORY": [_field(IngestConfig, "history")],
+        "DEFAULT_DRIFT": [_field(IngestConfig, "drift")],
+        "DEFAULT_LOG_FORMAT": [_parameter(run_dir, "log_format")]
+        + [_parameter(synth_file, "log_format")],
+        # the simulator's trial length: the preset's (the paper's protocol) and a config's
+        "DEFAULT_DURATION_S": [synth_config.load().duration_s, _field(SynthConfig, "duration_s")],
+    }
+
+
+def test_the_defaults_constants_are_the_library_defaults() -> None:
+    """The constants the command line takes its defaults from are the library's defaults:
+    changing one changes both, and a library default that leaves its constant fails."""
+    from dsest.estimators import defaults as estimators
+    from dsest.ingest import defaults as ingest
+    from dsest.jobs import defaults as jobs
+
+    readers = constant_readers()
+    names = [(module, name) for module in (estimators, ingest, jobs) for name in module.__all__]
+    assert {name for _, name in names} == set(readers)  # every constant, each in one module
+    assert len(names) == len(readers)
+    for module, name in names:
+        for value in readers[name]:
+            assert value == getattr(module, name), (module.__name__, name, value)
+
+
+def test_the_help_prose_states_the_library_defaults() -> None:
+    """The defaults that a command's help states in words: estimate's velocity window and
+    confidence level, the trial length plan's ``--duration`` falls back to."""
+    from dsest.ingest.synth import config as synth_config
+    from dsest.jobs.estimate import EstimateConfig
+
+    def shown(*args: str) -> str:
+        output = CliRunner().invoke(cli, [*args, "--help"], terminal_width=400).output
+        return " ".join(output.split())
+
+    estimate = shown("estimate")
+    window_ms = _field(EstimateConfig, "velocity_window_s") * 1000
+    assert f"--velocity-window, {window_ms:g} ms by default)" in estimate
+    assert f"({_field(EstimateConfig, 'ci_level') * 100:g} % by default)" in estimate
+    duration = f"[default: the simulator's, {synth_config.load().duration_s:g} s, or --config's]"
+    assert duration in shown("plan")

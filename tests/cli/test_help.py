@@ -12,13 +12,24 @@ import click
 import pytest
 from click.testing import CliRunner
 
-from dsest.cli.common import default_text, dpi_option, output_dir_option
+from dsest.cli.common import (
+    StderrProgress,
+    add_options,
+    choice_option,
+    default_text,
+    dpi_option,
+    job_context,
+    output_dir_option,
+    warn,
+)
 from dsest.cli.estimate import eps_option, estimate_config, estimate_options, model_options
 from dsest.cli.ingest_synth import config_inputs, emit_logs_options
 from dsest.cli.main import cli
 from dsest.cli.report import report_config, report_options
 from dsest.cli.study import engine_options, study_options
 from dsest.estimators.defaults import DEFAULT_EPS_M, DEFAULT_MIN_EXCITATION_M
+from dsest.jobs.context import JobContext
+from dsest.progress import no_progress
 
 
 @pytest.mark.parametrize(
@@ -53,6 +64,51 @@ def test_output_dir_and_dpi_options() -> None:
     )
     assert (dpi.default, dpi.show_default, dpi.help) == (123, True, "How fine.")
     assert isinstance(dpi.type, click.IntRange) and (dpi.type.min, dpi.type.max) == (50, 1200)
+
+
+def test_add_options_keeps_their_order() -> None:
+    def body(**_: Any) -> None:
+        """A command body."""
+
+    flags = ["--first", "--second", "--third"]
+    command = click.command()(add_options(body, [click.option(flag) for flag in flags]))
+    assert [p.opts[0] for p in command.params] == flags
+
+
+def test_choice_option() -> None:
+    pick = _options(choice_option("--pick", "pick", choices=["a", "b"], default="b", text="Which."))
+    option = pick["pick"]
+    assert (option.opts, option.default, option.show_default, option.help) == (
+        ["--pick"],
+        "b",
+        True,
+        "Which.",
+    )
+    assert isinstance(option.type, click.Choice) and list(option.type.choices) == ["a", "b"]
+
+
+def test_job_context_reports_on_stderr() -> None:
+    """A command's job context: its command line, progress on stderr under the label (or
+    each stage's own), warnings on stderr unless dropped."""
+    made: dict[str, JobContext] = {}
+
+    @click.command()
+    def body() -> None:
+        made["plain"] = job_context("estimate")
+        made["silent"] = job_context("synth", warnings=False)
+        made["stages"] = job_context(stages=True)
+        made["report"] = made["stages"].stage("report")  # a stage's progress: in the command
+        made["unstaged"] = made["plain"].stage("report")
+
+    assert CliRunner().invoke(body, []).exit_code == 0
+    plain, silent, stages = made["plain"], made["silent"], made["stages"]
+    assert plain.command.startswith("dsest")
+    assert isinstance(plain.progress, StderrProgress) and plain.progress.label == "estimate"
+    assert plain.warn is warn and made["unstaged"].progress is no_progress
+    assert silent.warn is None and isinstance(silent.progress, StderrProgress)
+    assert stages.progress is no_progress and stages.warn is warn
+    stage = made["report"].progress
+    assert isinstance(stage, StderrProgress) and stage.label == "report"
 
 
 def test_engine_options_with_and_without_force() -> None:
