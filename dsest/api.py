@@ -81,10 +81,13 @@ from dsest.estimators.defaults import (
     DEFAULT_CI_LEVEL,
     DEFAULT_EPS_M,
     DEFAULT_MIN_EXCITATION_M,
+    DEFAULT_OFFSETS,
     DEFAULT_RATE_HZ,
 )
 from dsest.estimators.methods import METHODS
 from dsest.estimators.models import model_of
+from dsest.ingest.defaults import DEFAULT_LOG_FORMAT
+from dsest.jobs import defaults as jobs_defaults
 from dsest.jobs.context import JobContext
 
 __all__ = [
@@ -105,7 +108,7 @@ def simulate(
     config: PathArg | Mapping[str, Any] | None = None,
     *,
     protocol_preset: str = "paper",
-    jobs: int = 1,
+    jobs: int = jobs_defaults.DEFAULT_JOBS,
     **overrides: Any,
 ) -> pl.DataFrame:
     """Simulate trials with the built-in delayed dyad (``dsest ingest synth``).
@@ -172,10 +175,10 @@ def estimate(
     trials: TableArg,
     *,
     methods: str | Sequence[str] = METHODS,
-    offsets: str = "start",
+    offsets: str = DEFAULT_OFFSETS,
     ci_level: float | None = DEFAULT_CI_LEVEL,
     eps_m: float = DEFAULT_EPS_M,
-    jobs: int = 1,
+    jobs: int = jobs_defaults.DEFAULT_JOBS,
     model: str = "k",
     robot: str | os.PathLike[str] | None = None,
 ) -> pl.DataFrame:
@@ -231,8 +234,8 @@ def track(
     eps_m: float = DEFAULT_EPS_M,
     min_excitation_m: float = DEFAULT_MIN_EXCITATION_M,
     reference: bool | None = None,
-    offsets: str = "start",
-    jobs: int = 1,
+    offsets: str = DEFAULT_OFFSETS,
+    jobs: int = jobs_defaults.DEFAULT_JOBS,
     model: str = "k",
     velocity_window_s: float | None = None,
     robot: str | os.PathLike[str] | None = None,
@@ -318,15 +321,15 @@ def report(
     *,
     out_dir: PathArg,
     tracks: TableArg | None = None,
-    test: str = "rank-sum",
-    alpha: float = 0.05,
-    p_adjust: str = "none",
-    vector: str = "pdf",
-    dpi: int = 300,
+    test: str = jobs_defaults.DEFAULT_TEST,
+    alpha: float = jobs_defaults.DEFAULT_ALPHA,
+    p_adjust: str = jobs_defaults.DEFAULT_P_ADJUST,
+    vector: str = jobs_defaults.DEFAULT_VECTOR,
+    dpi: int = jobs_defaults.DEFAULT_REPORT_DPI,
     free_y: bool = False,
     observer: str | None = None,
     by: Sequence[str] = (),
-    jobs: int = 1,
+    jobs: int = jobs_defaults.DEFAULT_JOBS,
 ) -> Path:
     """Write the report folder of ``results`` (``dsest report``); returns its path.
 
@@ -418,22 +421,22 @@ def run(
     out_dir: PathArg,
     protocol_preset: str = "paper",
     methods: str | Sequence[str] = METHODS,
-    offsets: str = "start",
+    offsets: str = DEFAULT_OFFSETS,
     ci_level: float | None = DEFAULT_CI_LEVEL,
     eps_m: float = DEFAULT_EPS_M,
     model: str | None = None,
     velocity_window_s: float | None = None,
     robot: str | os.PathLike[str] | None = None,
-    test: str = "rank-sum",
-    alpha: float = 0.05,
-    p_adjust: str = "none",
-    vector: str = "pdf",
-    dpi: int = 300,
+    test: str = jobs_defaults.DEFAULT_TEST,
+    alpha: float = jobs_defaults.DEFAULT_ALPHA,
+    p_adjust: str = jobs_defaults.DEFAULT_P_ADJUST,
+    vector: str = jobs_defaults.DEFAULT_VECTOR,
+    dpi: int = jobs_defaults.DEFAULT_REPORT_DPI,
     free_y: bool = False,
     observer: str | None = None,
     emit_logs: PathArg | None = None,
-    log_format: str = "csv",
-    jobs: int = 1,
+    log_format: str = DEFAULT_LOG_FORMAT,
+    jobs: int = jobs_defaults.DEFAULT_JOBS,
     **overrides: Any,
 ) -> pl.DataFrame:
     """Simulate, estimate and report into the folder ``out_dir`` (``dsest run``).

@@ -33,6 +33,7 @@ from dsest.jobs.defaults import (
     DEFAULT_PLAN_METHOD,
     DEFAULT_PLAN_POWER,
     DEFAULT_PLAN_REPEATS,
+    DEFAULT_SWEEP_DPI,
 )
 
 __all__ = ["plan", "sweep"]
@@ -43,10 +44,10 @@ def sweep(
     *,
     out_dir: PathArg,
     scheduler: str = "local",
-    jobs: int = 1,
+    jobs: int = DEFAULT_JOBS,
     chunk: int | None = None,
     force: bool = False,
-    dpi: int = 200,
+    dpi: int = DEFAULT_SWEEP_DPI,
 ) -> pl.DataFrame:
     """Run a simulation study over simulator keys into ``out_dir`` (``dsest sweep``).
 

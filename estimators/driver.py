@@ -19,6 +19,7 @@ import numpy as np
 from dsest.errors import DegenerateFitError
 from dsest.estimators.ape import ape_pct
 from dsest.estimators.defaults import DEFAULT_CI_LEVEL as DEFAULT_CI_LEVEL  # re-exported
+from dsest.estimators.defaults import DEFAULT_OFFSETS
 from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
 from dsest.estimators.diagnostics import movement_cycles, null_warning, trial_flags
 from dsest.estimators.fitters import Fitted, fitter_of
@@ -42,7 +43,7 @@ def estimate_trial(
     eps: float = DEFAULT_EPS_M,
     warn: Callable[[str], None] | None = None,
     *,
-    offsets: str = "start",
+    offsets: str = DEFAULT_OFFSETS,
     ci_level: float | None = DEFAULT_CI_LEVEL,
     model: Model | str = DEFAULT_MODEL,
     velocity_window_s: float = DEFAULT_VELOCITY_WINDOW_S,

@@ -27,6 +27,7 @@ from typing import Any, TypedDict
 
 import numpy as np
 
+from dsest.estimators.defaults import DEFAULT_OFFSETS
 from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
 from dsest.estimators.fitters import fitter_of
 from dsest.estimators.methods import OFFSETS
@@ -119,7 +120,7 @@ class TrialTracker:
         rate_hz: float = 50.0,
         eps_m: float = DEFAULT_EPS_M,
         min_excitation_m: float = DEFAULT_MIN_EXCITATION_M,
-        offsets: str = "start",
+        offsets: str = DEFAULT_OFFSETS,
         delay_s: float | None = None,
         model: Model | str = DEFAULT_MODEL,
         velocity_window_s: float = DEFAULT_VELOCITY_WINDOW_S,
