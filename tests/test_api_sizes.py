@@ -49,6 +49,8 @@ def test_the_api_refuses_absurd_sizes_at_once(tmp_path, case):
         import time
         import dsest
         from dsest.errors import ConfigError
+        # the jobs' imports (scipy.stats: 1-2 s on a loaded machine) are not the refusal
+        import dsest.jobs.plan, dsest.jobs.sweep
         OUT = {str(tmp_path / "out")!r}
         start = time.monotonic()
         try:
