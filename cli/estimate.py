@@ -27,8 +27,10 @@ from dsest.cli.study import (
     study_options,
 )
 from dsest.estimators.defaults import (
+    CONTACT_MODES,
     DEFAULT_CI,
     DEFAULT_CI_LEVEL,
+    DEFAULT_CONTACT,
     DEFAULT_EPS_M,
     DEFAULT_OFFSETS,
     DEFAULT_VELOCITY_WINDOW_S,
@@ -50,6 +52,7 @@ __all__ = [
     "model_options",
     "model_options_for",
     "offsets_option",
+    "selection_options",
 ]
 
 
@@ -163,6 +166,32 @@ def estimate_options(f: FC) -> FC:
     return add_options(f, options)
 
 
+SELECT_HELP = (
+    "Fit only the samples where EXPR holds, e.g. 'x2 > 0' (the samples inside a wall at "
+    "x2 = 0) or 'abs(f2) > 0.05 N and t > 500 ms': comparisons, abs, and/or/not and "
+    "numbers with units over the channels t, x1, x2_hat, x1_tilde, x2, f1, f2, v1, v2, a2 "
+    "(grammar: docs/selection.md). It replaces a trial's own select (from its mapping). "
+    "All selected samples of a trial are fitted together as one estimate with one "
+    "interval; results record n_selected and segments."
+)
+
+CONTACT_HELP = (
+    "'auto': fit only the contact samples, where the force is off its free-motion level "
+    "(threshold 5 noise SDs, at least 1 % of the largest force; rule: docs/selection.md): "
+    "f1 for the expert-side methods, f2 for the reference (the novice's or device's own "
+    "sensors). With --select too, the samples both keep. 'off': every sample."
+)
+
+
+def selection_options(f: FC) -> FC:
+    """Add ``--select EXPR`` and ``--contact off|auto`` (parameters ``select``,
+    ``contact``): the samples the fits take, shared by estimate and track."""
+    f = choice_option(
+        "--contact", "contact", choices=CONTACT_MODES, default=DEFAULT_CONTACT, text=CONTACT_HELP
+    )(f)
+    return click.option("--select", "select", default=None, metavar="EXPR", help=SELECT_HELP)(f)
+
+
 def estimate_config(
     options: Mapping[str, Any], jobs: int, model: str | None = None
 ) -> EstimateConfig:
@@ -179,6 +208,9 @@ def estimate_config(
     extra["velocity_window_s"] = velocity_window(model, options["velocity_window_s"])
     if robot is not None:
         extra["robot"] = robot_dynamics(robot)
+    if options.get("select") is not None:
+        extra["select"] = options["select"]
+    extra["contact"] = options.get("contact") or DEFAULT_CONTACT
     return EstimateConfig(
         methods=chosen,
         jobs=jobs,
@@ -238,6 +270,17 @@ _HELP = f"""Estimate the novice's stiffness in every trial of TRIALS.
     then taken off the expert-side balance.
 
     \b
+    Samples: by default every sample of a trial is fitted. A wall, a limb or
+    foam pushes back only while touched: --select EXPR keeps the samples where
+    EXPR holds (e.g. 'x2 > 0', 'abs(f2) > 0.05 N and t > 500 ms'), --contact
+    auto those where the force is off its free-motion level (f1 for the
+    methods, f2 for the reference). The selected samples of all segments are
+    fitted together as one estimate with one interval (clustered by the
+    segments' half-swings); n_selected and segments record them. A bad
+    expression exits 2 naming its position; one that selects nothing, 3.
+    Grammar and rule: docs/selection.md.
+
+    \b
     Intervals: se, ci_low and ci_high ({_CI_PERCENT} % by default) say how well the trial's
     data pin k down against sensor noise. The samples are strongly
     autocorrelated, so each half-swing of the movement counts as one
@@ -251,8 +294,10 @@ _HELP = f"""Estimate the novice's stiffness in every trial of TRIALS.
       low_excitation     fewer than 2 movement cycles or under 1 mm of motion
       delay_vs_duration  the round trip 2 x delay is over a tenth of the trial
                          (a delay in the wrong unit?)
-      offset_suspect     start and fit offsets disagree beyond the interval and
-                         by over 1 %: the trial did not start at rest
+      offset_suspect     the fitted offsets carry over 5 % of the force level:
+                         the trial did not start at rest or a sensor is biased
+      one_sided, misfit, ref_gap, implausible_units: the model does not fit
+                         (contact, curvature, reference gap, a unit); see the note
       outlier            far from the other repeats of its condition
 
     \b
@@ -262,6 +307,8 @@ _HELP = f"""Estimate the novice's stiffness in every trial of TRIALS.
       dsest ingest synth -o - | dsest estimate - -o results.parquet
       dsest estimate trials.parquet --methods nwls --eps 5e-4 --ci-level 0.9 -o nwls.parquet
       dsest estimate limb_trials.parquet --model kb --robot h-man -o damped.parquet
+      dsest estimate wall.parquet --select 'x2 > 0' --offsets fit -o wall_results.parquet
+      dsest estimate wall.parquet --contact auto --offsets fit -o wall_results.parquet
       dsest estimate study/ -o results/ --jobs 2
       dsest estimate 'study/site=A/**/*.parquet' -o results_A/
       dsest estimate study/ -o results/ --scheduler dask://scheduler.example.org:8786
@@ -277,6 +324,7 @@ _HELP = f"""Estimate the novice's stiffness in every trial of TRIALS.
 @output_option
 @estimate_options
 @model_options
+@selection_options
 @jobs_option
 @study_options
 @verbosity_options

@@ -29,7 +29,13 @@ from typing import Any
 import numpy as np
 
 from dsest.errors import DegenerateFitError, InputError
-from dsest.estimators.derivative import NonUniformSampling, sampling_step, velocity
+from dsest.estimators.derivative import (
+    NonUniformSampling,
+    acceleration,
+    own_velocity,
+    sampling_step,
+    velocity,
+)
 from dsest.estimators.inference import GramFit, batch_means_se, fit_gram, influences, interval
 from dsest.estimators.methods import check_fits
 from dsest.estimators.regressions import DEFAULT_EPS_M, FITS, TrackTerms, weights
@@ -51,6 +57,7 @@ __all__ = [
     "fit_kb",
     "fit_terms",
     "trial_grams_kb",
+    "velocity_notes",
 ]
 
 
@@ -163,13 +170,16 @@ def trial_grams_kb(
     clusters: np.ndarray | None = None,
     reference_clusters: np.ndarray | None = None,
     block: int = BLOCK,
+    mask: np.ndarray | None = None,
+    reference_mask: np.ndarray | None = None,
 ) -> dict[str, FitSums]:
     """``{fit: FitSums}`` of the kb fits over a whole trial, summed in blocks of samples.
 
     Arguments as :func:`dsest.estimators.sums.trial_grams`, plus the velocities
     ``v2_hat`` (of ``x2_hat``) and ``v2`` (of ``x2``) in m/s, and ``robot2`` as in
-    :func:`fit_terms`. ``FitSums.start`` is unused here (NaN): the kb fits are solved
-    from the Gram matrices.
+    :func:`fit_terms`, and the sample masks ``mask``, ``reference_mask`` as there (the
+    velocities are of the whole trial). ``FitSums.start`` is unused here (NaN): the kb
+    fits are solved from the Gram matrices.
     """
     check_fits(fits)
     out: dict[str, FitSums] = {}
@@ -203,7 +213,11 @@ def trial_grams_kb(
                 eps_m=eps_m,
                 robot2=None if ref else cut(robot2),
             )
-            add_grams(grams, starts, part.start, part.stop, z, z if w is None else z * w)
+            zw = z if w is None else z * w
+            keep = reference_mask if ref else mask
+            if keep is not None:
+                zw = zw * keep[part]
+            add_grams(grams, starts, part.start, part.stop, z, zw)
         out[fit] = FitSums(start=(float("nan"), float("nan")), grams=grams, origin=origin)
     return out
 
@@ -289,6 +303,9 @@ class DampedFit:
             f1, robot2 = robot_forces(
                 trial.f1, trial.x1, trial.x2_hat, v2_hat, step, robot, window_s
             )
+            if trial.v1 is not None:  # the expert's logged velocity, not the differentiator
+                a1 = acceleration(trial.x1, step, window_s)
+                f1 = np.asarray(trial.f1, dtype=np.float64) - expert_own_force(trial.v1, a1, robot)
         return trial_grams_kb(
             fits,
             f1=f1,
@@ -298,11 +315,13 @@ class DampedFit:
             v2_hat=v2_hat,
             f2=trial.f2,
             x2=trial.x2,
-            v2=velocity(trial.x2, step, window_s) if has_ref and trial.x2 is not None else None,
+            v2=own_velocity(trial.x2, trial.v2, step, window_s) if has_ref else None,
             robot2=robot2,
             eps_m=options.eps_m,
             clusters=clusters,
             reference_clusters=None,
+            mask=options.mask,
+            reference_mask=options.reference_mask,
         )
 
     #: One fit in one offsets mode: :func:`fit_kb`.
@@ -385,6 +404,20 @@ def _streamed_robot_forces(
     v2, a2 = velocities["x2_hat"], velocities["x2_hat" + ACCELERATION]
     f1 = np.asarray(signals["f1"], dtype=np.float64) - expert_own_force(v1, a1, robot)
     return f1, novice_own_force(v2, a2, robot)
+
+
+def velocity_notes(trial: Trial, robot: bool = False) -> list[str]:
+    """What the kb fits of ``trial`` take as velocities, for the results' ``note`` (empty
+    when every velocity is differentiated, as always before logged velocities): the logged
+    ``v2`` for the reference (b_ref, k_ref), the logged ``v1`` for the expert robot's own
+    force (``robot``: the robots' dynamics are removed). The expert-side fits always
+    differentiate the received ``x2_hat`` (its velocity is not logged)."""
+    out = []
+    if trial.v2 is not None and trial.x2 is not None and trial.f2 is not None:
+        out.append("reference: logged v2 (not differentiated)")
+    if robot and trial.v1 is not None:
+        out.append("expert robot's own force: logged v1 (not differentiated)")
+    return out
 
 
 #: The stiffness-and-damping model's fits.

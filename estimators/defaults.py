@@ -13,6 +13,8 @@ from __future__ import annotations
 __all__ = [
     "DEFAULT_CI",
     "DEFAULT_CI_LEVEL",
+    "DEFAULT_CONTACT",
+    "CONTACT_MODES",
     "DEFAULT_EPS_M",
     "DEFAULT_MIN_EXCITATION_M",
     "DEFAULT_OFFSETS",
@@ -41,6 +43,11 @@ DEFAULT_CI = "cycles"
 #: Default origins of displacement and force: ``start`` (the paper's form: the
 #: displacement from the trial's first sample, the forces unbiased), not ``fit``.
 DEFAULT_OFFSETS = "start"
+
+#: The ``--contact`` modes: ``off`` (every sample, or the ``--select`` ones) or ``auto``
+#: (the contact samples: :mod:`dsest.estimators.contact`); ``off`` by default, the paper's.
+CONTACT_MODES = ("off", "auto")
+DEFAULT_CONTACT = "off"
 
 #: Default length of the differentiator's window, in seconds (the window holds the
 #: samples within ± half of it, rounded to an odd number of samples).

@@ -33,6 +33,7 @@ __all__ = [
     "POLYORDER",
     "UNIFORM_TOLERANCE",
     "acceleration",
+    "own_velocity",
     "sampling_step",
     "savgol_derivative",
     "velocity",
@@ -119,6 +120,22 @@ def velocity(
     if w <= POLYORDER:
         return np.gradient(x, step_s) if n >= 2 else np.zeros(n)
     return savgol_derivative(x, w, step_s, 1)
+
+
+def own_velocity(
+    x: np.ndarray | None,
+    logged: np.ndarray | None,
+    step_s: float,
+    window_s: float = DEFAULT_VELOCITY_WINDOW_S,
+) -> np.ndarray | None:
+    """A signal's velocity (m/s, shape (n,)): the ``logged`` one when the log has it (the
+    device's own, which its force was computed from, lag and filter included), else
+    :func:`velocity` of the positions ``x`` (m); None without positions."""
+    if x is None:
+        return None
+    if logged is not None:
+        return np.asarray(logged, dtype=np.float64)
+    return velocity(x, step_s, window_s)
 
 
 def acceleration(

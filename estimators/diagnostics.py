@@ -5,20 +5,26 @@ a file's repeats). The flags (:data:`dsest.estimators.methods.FLAGS`):
 
 * ``negative``: k̂ <= 0 N/m, not a spring.
 * ``low_excitation``: fewer than :data:`MIN_CYCLES` movement cycles, or a
-  displacement range below :data:`MIN_RANGE_M`: too little motion to pin k down.
+  displacement range below :data:`MIN_RANGE_M`: too little motion to pin k down (not on
+  a row whose estimate is null: its note says why).
 * ``delay_vs_duration``: the round trip 2δ is more than :data:`MAX_DELAY_FRACTION`
   of the trial, so the round-trip-delayed signals cover little of it (a delay typed
   in the wrong unit looks like this).
-* ``offset_suspect``: the estimates with offsets measured from the start and with
-  offsets fitted differ by more than the interval (and by more than
-  :data:`OFFSET_TOLERANCE` of k̂): the trial did not start at rest or its force
-  sensor is biased, so the paper's form is not to be trusted.
+* ``offset_suspect``: the offsets fitted with k (``--offsets fit``, fitted whichever mode
+  the row reports) account for a constant force ``|k (x̂2(0) − rest) + bias|`` above
+  :data:`OFFSET_FORCE_FRACTION` of the trial's force level (the 99th percentile of
+  ``|f1|``): the trial did not start at rest or its force sensor is biased, so the
+  paper's form is not to be trusted.
 * ``k0_varies``: the trial's true stiffness (``k0_true``, simulated trials) changes within
   it (a step or ramp schedule, a limb's tone): k̂ is one stiffness fitted over the whole
   trial and its APE is against the whole-trial reference fit, not a score of k0 at each
   moment (:func:`k0_range`; ``dsest track`` follows the change).
 * ``outlier``: far from the other repeats of its condition (a robust z-score,
   :func:`outlier_flags`).
+
+The model checks ``one_sided``, ``misfit``, ``ref_gap``, ``implausible_units`` (and
+``negative`` on ``k_ref``) are :mod:`dsest.estimators.model_checks`, wired into a row by
+:mod:`dsest.estimators.trial_checks`.
 """
 
 from __future__ import annotations
@@ -38,12 +44,13 @@ __all__ = [
     "MAX_DELAY_FRACTION",
     "MIN_CYCLES",
     "MIN_RANGE_M",
-    "OFFSET_TOLERANCE",
+    "OFFSET_FORCE_FRACTION",
     "OUTLIER_MIN_REPEATS",
     "OUTLIER_Z",
     "describe",
     "k0_range",
     "k0_varies_note",
+    "length_text",
     "movement_cycles",
     "null_warning",
     "outlier_flags",
@@ -57,10 +64,12 @@ MIN_CYCLES = 2.0
 MIN_RANGE_M = 1e-3
 #: A round trip 2δ longer than this fraction of the trial flags ``delay_vs_duration``.
 MAX_DELAY_FRACTION = 0.1
-#: ``offset_suspect`` needs start and fit to differ by at least this fraction of k̂ too:
-#: the intervals measure sensor noise only, and a model misfit (damping, friction) alone
-#: moves the two forms apart by a few tenths of a per cent.
-OFFSET_TOLERANCE = 0.01
+#: ``offset_suspect``: the constant force the fitted offsets account for, above this
+#: fraction of the force level. Clean simulated trials (paper, network, limb protocols and
+#: their 20 s emitted logs) stay below 0.05 (naive's phase lag gives it a spurious rest
+#: offset worth up to 0.048); a 5 mm rest offset or a 0.3 N bias gives 0.055-0.50 on
+#: OLS and NWLS (docs/estimators.md).
+OFFSET_FORCE_FRACTION = 0.05
 #: Modified z-score ``0.6745 |k - median| / MAD`` above which a repeat is an ``outlier``
 #: (Iglewicz and Hoaglin's rule).
 OUTLIER_Z = 3.5
@@ -122,26 +131,29 @@ def trial_flags(
     range_m: float,
     delay_s: float,
     duration_s: float,
-    other_k: float | None = None,
-    half_width: float | None = None,
+    offset_force: float | None = None,
+    force_level: float | None = None,
+    null_estimate: bool = False,
 ) -> list[str]:
-    """The flags of one estimate (all but ``outlier``, which needs the other repeats).
+    """The flags of one estimate (all but ``outlier``, which needs the other repeats, and
+    the model checks of :mod:`dsest.estimators.trial_checks`).
 
-    ``k_hat`` and ``other_k``: the estimate and the one with the other offsets mode
-    (N/m); ``half_width``: the larger half-width of their intervals (N/m; None
-    without intervals); ``cycles``, ``range_m`` (m): the trial's motion;
-    ``delay_s``, ``duration_s``: the one-way delay and the trial's length (s).
+    ``k_hat``: the estimate (N/m; None: none to check); ``cycles``, ``range_m`` (m): the
+    trial's motion; ``delay_s``, ``duration_s``: the one-way delay and the trial's length
+    (s); ``offset_force``: the constant force the fitted offsets account for (N,
+    :func:`dsest.estimators.trial_checks.offset_force`; None: not fitted) and
+    ``force_level`` the trial's (N); ``null_estimate``: the row's fit failed (no
+    ``low_excitation`` then: the note says why).
     """
     flags = []
     if k_hat is not None and k_hat <= 0:
         flags.append("negative")
-    if cycles < MIN_CYCLES or not range_m >= MIN_RANGE_M:
+    if not null_estimate and (cycles < MIN_CYCLES or not range_m >= MIN_RANGE_M):
         flags.append("low_excitation")
     if duration_s > 0 and 2 * delay_s > MAX_DELAY_FRACTION * duration_s:
         flags.append("delay_vs_duration")
-    if k_hat is not None and other_k is not None:
-        gap = abs(k_hat - other_k)
-        if gap > OFFSET_TOLERANCE * abs(k_hat) and (half_width is None or gap > half_width):
+    if offset_force is not None and force_level is not None and force_level > 0:
+        if offset_force > OFFSET_FORCE_FRACTION * force_level:
             flags.append("offset_suspect")
     return flags
 
@@ -202,28 +214,66 @@ def outlier_flags(keys: Sequence[Hashable], k_hat: Sequence[float | None]) -> li
     return out
 
 
+def length_text(value: float, units: str = "linear") -> str:
+    """A displacement ``value`` (m, or rad for ``units = "rotary"``) in a unit that fits
+    its size, without an exponent: mm below 0.5 m (else m); mrad below 0.1 rad (else
+    rad)."""
+    if not math.isfinite(value):
+        return f"{value} {'rad' if units == 'rotary' else 'm'}"
+    size = abs(value)
+    if units == "rotary":
+        return f"{1e3 * value:.3g} mrad" if size < 0.1 else f"{value:.3g} rad"
+    if size < 0.5:
+        text = f"{1e3 * value:.3g}"
+        return f"{1e3 * value:.2f} mm" if "e" in text else f"{text} mm"
+    return f"{value:.3g} m" if size < 1e3 else f"{value:.0f} m"
+
+
+#: What each model check flags, for its warning line (the row's ``note`` has the numbers).
+_CHECKS = {
+    "one_sided": "the force answers the displacement on one side only (contact), or the "
+    "two sides' stiffnesses differ",
+    "misfit": "the force is not proportional to the displacement (RESET-like test)",
+    "ref_gap": "k_hat and the novice's own reference k_ref differ beyond both intervals",
+    "implausible_units": "a displacement range, force level or k_hat no hand-held robot or "
+    "limb produces (is a scale missing?)",
+}
+
+
 def describe(flag: str, row: Mapping[str, Any]) -> str:
-    """A short explanation of one flag of a results row, for a warning line."""
+    """A short explanation of one flag of a results row, for a warning line (in the units
+    of the row's ``units``, ``linear`` when it has none)."""
     k = row.get("k_hat")
+    units = row.get("units") or "linear"
+    stiffness = "N·m/rad" if units == "rotary" else "N/m"
     if flag == "negative":
-        return f"k_hat = {k:.4g} N/m is not positive"
+        if k is not None and k <= 0:
+            return f"k_hat = {k:.4g} {stiffness} is not positive"
+        ref = row.get("k_ref")
+        return f"k_ref = {ref:.4g} {stiffness} is not positive (the sign of f2?)"
     if flag == "low_excitation":
-        return (
-            f"{row.get('cycles', 0):.1f} movement cycles, displacement range "
-            f"{1e3 * (row.get('disp_range_m') or 0):.3g} mm: too little motion"
-        )
+        cycles, span = row.get("cycles") or 0.0, row.get("disp_range_m") or 0.0
+        why = []
+        if cycles < MIN_CYCLES:
+            why.append(f"{cycles:.1f} movement cycles (fewer than {MIN_CYCLES:g})")
+        if not span >= MIN_RANGE_M:
+            limit = length_text(MIN_RANGE_M, units)
+            why.append(f"displacement range {length_text(span, units)} (under {limit})")
+        return f"{' and '.join(why) or 'little motion'}: too little motion to pin k down"
     if flag == "delay_vs_duration":
         return (
             f"the round trip 2 x {row['delay_s']:.4g} s is long against the "
             f"{row['duration_s']:.4g} s trial (is the delay in the right unit?)"
         )
     if flag == "offset_suspect":
+        above = f"the fitted offsets carry a constant force above {100 * OFFSET_FORCE_FRACTION:g} %"
+        fix = ": fit the offsets" if row.get("offsets") == "start" else ""
         return (
-            "the estimate changes with the offsets mode (the trial did not start at "
-            "rest or a force sensor is biased: fit the offsets)"
-            if row.get("offsets") == "start"
-            else "the estimate changes with the offsets mode (start vs fit)"
+            f"{above} of the force level (the trial did not start at rest or a force "
+            f"sensor is biased{fix})"
         )
+    if flag in _CHECKS:
+        return f"{_CHECKS[flag]} (the note gives the numbers)"
     if flag == "k0_varies":
         mean, ref = row.get("k0_true"), row.get("k_ref")
         what = f" (mean k0_true {mean:.4g} N/m)" if mean is not None else ""

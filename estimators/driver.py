@@ -18,6 +18,7 @@ import numpy as np
 
 from dsest.errors import DegenerateFitError
 from dsest.estimators.ape import ape_pct
+from dsest.estimators.damping import velocity_notes
 from dsest.estimators.defaults import DEFAULT_CI_LEVEL as DEFAULT_CI_LEVEL  # re-exported
 from dsest.estimators.defaults import DEFAULT_OFFSETS
 from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
@@ -27,9 +28,23 @@ from dsest.estimators.methods import METHODS, OFFSETS
 from dsest.estimators.models import DEFAULT_MODEL, MODELS, Model, model_of
 from dsest.estimators.regressions import DEFAULT_EPS_M
 from dsest.estimators.robot import RobotDynamics
+from dsest.estimators.sample_masks import (
+    CONTACT_OFF,
+    sample_masks,
+    segment_ranges,
+    selection_clusters,
+)
+from dsest.estimators.selection import Selection
 from dsest.estimators.stiffness import Estimate as Estimate  # re-exported
 from dsest.estimators.trial import FitOptions
 from dsest.estimators.trial import Trial as Trial  # re-exported
+from dsest.estimators.trial_checks import (
+    expert_scale,
+    offset_force,
+    reference_interval,
+    row_checks,
+    side_checks,
+)
 
 __all__ = ["DEFAULT_CI_LEVEL", "Estimate", "Trial", "estimate_trial"]
 
@@ -48,6 +63,9 @@ def estimate_trial(
     model: Model | str = DEFAULT_MODEL,
     velocity_window_s: float = DEFAULT_VELOCITY_WINDOW_S,
     robot: RobotDynamics | None = None,
+    selection: Selection | None = None,
+    contact: str = CONTACT_OFF,
+    units: str = "linear",
 ) -> list[dict[str, Any]]:
     """Results rows (dicts keyed by the results columns) for one trial, one per method.
 
@@ -61,10 +79,16 @@ def estimate_trial(
     must be uniformly sampled, else :class:`InputError` naming it). ``robot``: the
     robots' own dynamics on this trial's axis, removed from the kb expert-side
     regressions (:mod:`dsest.estimators.robot`); None: the paper's balance.
+    ``selection`` (``--select``) and ``contact`` (``--contact auto``): the samples the
+    fits take (:func:`dsest.estimators.sample_masks.sample_masks`), fitted together as
+    one estimate whose interval clusters are the selected segments' half-swings; the rows
+    record ``n_selected`` and ``segments`` (``n`` and 1 without).
     A degenerate fit gives ``k_hat = None``, a ``note`` and a call of ``warn``
     with a message naming the trial; the other methods still run. ``flags`` lists
     this trial's diagnostic flags, comma-separated (``outlier`` is added by the
-    caller, which sees the other repeats: :func:`dsest.estimators.diagnostics.outlier_flags`).
+    caller, which sees the other repeats: :func:`dsest.estimators.diagnostics.outlier_flags`),
+    with the model checks of :mod:`dsest.estimators.trial_checks` (their notes in the
+    trial's ``units``, ``linear`` or ``rotary``).
     """
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
@@ -78,19 +102,33 @@ def estimate_trial(
         raise ValueError(f"the robots' dynamics are removed by the {_ROBOT_MODELS} model only")
     fitter = fitter_of(model)
     other_mode = "fit" if offsets == "start" else "start"
-    notes: list[str] = []
+    notes = velocity_notes(trial, robot is not None) if model.uses_velocity else []
     k_ref: float | None = None
     has_ref = trial.x2 is not None and trial.f2 is not None
     with np.errstate(all="ignore"):
         motion = movement_cycles(trial.x2_hat)
         with_ci = ci_level is not None
         fits = (*methods, "reference") if has_ref else tuple(methods)
-        clusters = motion.batches if with_ci else None
-        options = FitOptions(eps_m=eps, velocity_window_s=velocity_window_s, robot=robot)
+        n = len(trial.t)
+        masks = sample_masks(trial, selection, contact)
+        if masks is None:
+            batches, sizes = motion.batches, np.diff(np.append(motion.batches, n))
+            n_selected, segments = n, 1
+        else:
+            batches, sizes = selection_clusters(masks.expert, trial.x2_hat)
+            n_selected = int(masks.expert.sum())
+            segments = len(segment_ranges(masks.expert))
+        clusters = batches if with_ci else None
+        lengths = sizes if with_ci else None
+        options = FitOptions(
+            eps_m=eps,
+            velocity_window_s=velocity_window_s,
+            robot=robot,
+            mask=None if masks is None else masks.expert,
+            reference_mask=None if masks is None else masks.reference,
+        )
         sums = fitter.trial_sums(trial, fits, clusters, options)
         fit = fitter.fit
-        n = len(trial.t)
-        lengths = np.diff(np.append(motion.batches, n)) if with_ci else None
         ref: Fitted | None = None
         if has_ref:
             try:
@@ -101,6 +139,15 @@ def estimate_trial(
                 if warn:
                     warn(f"trial {trial.trial_id!r}: no reference stiffness: {exc}")
         duration = float(trial.t[-1] - trial.t[0]) if len(trial.t) else 0.0
+        ref_mask = None if masks is None else masks.reference
+        ci_ref = (
+            reference_interval(trial, offsets, ci_level, ref_mask)
+            if ci_level is not None and k_ref is not None
+            else None
+        )
+        shared = side_checks(trial, k_ref, units=units, mask=options.mask, reference_mask=ref_mask)
+        scale = expert_scale(trial, options.mask)
+        origin = float(trial.x2_hat[0]) if len(trial.t) else 0.0
         rows = []
         for method in methods:
             note = list(notes)
@@ -118,16 +165,31 @@ def estimate_trial(
                 except DegenerateFitError:
                     other = None
             k_hat = None if est is None else est.k
-            widths = [(e.ci[1] - e.ci[0]) / 2 for e in (est, other) if e and e.ci]
+            fitted = est if offsets == "fit" else other
             flags = trial_flags(
                 k_hat,
                 cycles=motion.count,
                 range_m=motion.range_m,
                 delay_s=trial.delay_s,
                 duration_s=duration,
-                other_k=None if other is None else other.k,
-                half_width=max(widths) if widths else None,
+                offset_force=None
+                if fitted is None
+                else offset_force(fitted.k, fitted.rest_m, fitted.f_bias_n, origin),
+                force_level=scale[1],
+                null_estimate=est is None,
             )
+            checked = shared + row_checks(
+                method,
+                k_hat,
+                None if est is None else est.ci,
+                k_ref,
+                ci_ref,
+                scale=scale,
+                k0_nominal=trial.k0_nominal,
+                units=units,
+            )
+            flags += [f for f in checked.flags if f not in flags]
+            note += checked.notes
             row: dict[str, Any] = {
                 "trial_id": trial.trial_id,
                 "axis": trial.axis,
@@ -139,6 +201,8 @@ def estimate_trial(
                 "k_ref": k_ref,
                 "ape_pct": ape_pct(k_hat, k_ref),
                 "n": int(len(trial.t)),
+                "n_selected": n_selected,
+                "segments": segments,
                 "offsets": offsets,
                 "rest_m": None if est is None else est.rest_m,
                 "f_bias_n": None if est is None else est.f_bias_n,

@@ -37,6 +37,10 @@ FLAGS: tuple[str, ...] = (
     "offset_suspect",
     "k0_varies",
     "outlier",
+    "one_sided",
+    "misfit",
+    "ref_gap",
+    "implausible_units",
 )
 
 

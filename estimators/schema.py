@@ -53,6 +53,9 @@ ALL_RESULTS_SCHEMA = pa.schema(
         pa.field("b_hat", pa.float64()),  # N·s/m, damping estimate (kb only)
         pa.field("b_ref", pa.float64()),  # N·s/m, reference damping from x2/f2 (kb only)
         pa.field("n", pa.int64(), nullable=False),  # samples used
+        # the samples the fits took (--select, --contact auto): n without a selection
+        pa.field("n_selected", pa.int64(), nullable=False),
+        pa.field("segments", pa.int64(), nullable=False),  # runs of selected samples (1: none)
         # offsets
         pa.field("offsets", pa.string(), nullable=False),  # start | fit
         pa.field("rest_m", pa.float64()),  # m, fitted rest position (null under start)
@@ -120,6 +123,8 @@ UNITS: dict[str, str] = {
     "k_ref": "N/m",
     "ape_pct": "%",
     "n": "",
+    "n_selected": "",
+    "segments": "",
     "rest_m": "m",
     "f_bias_n": "N",
     "se": "N/m",
@@ -153,7 +158,9 @@ MEANINGS: dict[str, str] = {
     "b_se": "--model kb only: standard error of b_hat (as se)",
     "b_ci_low": "--model kb only: lower end of the interval of b_hat",
     "b_ci_high": "--model kb only: upper end of the interval of b_hat",
-    "n": "samples used",
+    "n": "samples of the trial",
+    "n_selected": "samples the fits took (--select, --contact auto; n without a selection)",
+    "segments": "runs of consecutive selected samples, fitted together (1 without a selection)",
     "offsets": "start (displacement from the first sample, unbiased forces) or fit",
     "rest_m": "fitted rest position of the novice (fit; the zero-force position where "
     "bias and rest cannot be told apart)",
@@ -166,7 +173,7 @@ MEANINGS: dict[str, str] = {
     "disp_range_m": "peak-to-peak received novice displacement",
     "cycles": "movement cycles in the trial",
     "flags": "comma-separated: negative, low_excitation, delay_vs_duration, "
-    "offset_suspect, k0_varies, outlier",
+    "offset_suspect, k0_varies, outlier, one_sided, misfit, ref_gap, implausible_units",
     "k0_true": "realised novice stiffness, when the trial has it (simulator)",
     "eps_m": "NWLS weight regularisation (nwls rows)",
     "duration_s": "t[-1] - t[0]",

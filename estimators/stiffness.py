@@ -108,7 +108,8 @@ class StiffnessFit:
         self, trial: Trial, fits: tuple[str, ...], clusters: np.ndarray | None, options: FitOptions
     ) -> dict[str, FitSums]:
         """The sums of ``fits`` over ``trial`` (:func:`dsest.estimators.sums.trial_grams`;
-        ``clusters``: the batches' first samples); of ``options`` only ``eps_m`` applies."""
+        ``clusters``: the batches' first samples); of ``options`` only ``eps_m`` and the
+        masks apply."""
         return trial_grams(
             fits,
             f1=trial.f1,
@@ -119,6 +120,8 @@ class StiffnessFit:
             x2=trial.x2,
             eps_m=options.eps_m,
             clusters=clusters,
+            mask=options.mask,
+            reference_mask=options.reference_mask,
         )
 
     #: One fit in one offsets mode: :func:`fit_one`.

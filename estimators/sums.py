@@ -79,6 +79,8 @@ def trial_grams(
     clusters: np.ndarray | None = None,
     reference_clusters: np.ndarray | None = None,
     block: int = BLOCK,
+    mask: np.ndarray | None = None,
+    reference_mask: np.ndarray | None = None,
 ) -> dict[str, FitSums]:
     """``{fit: FitSums}`` over a whole trial in one cache-blocked pass.
 
@@ -86,7 +88,11 @@ def trial_grams(
     (expert-side fits) and ``reference_clusters`` (the reference) are the sorted
     first-sample indices of consecutive clusters, starting with 0 (default: one
     cluster); the Gram matrices are summed per cluster, for the cluster-robust
-    variance of :mod:`dsest.estimators.inference`.
+    variance of :mod:`dsest.estimators.inference`. ``mask`` (expert-side fits) and
+    ``reference_mask`` (the reference): bool arrays of shape (n,), the samples the sums
+    take (``--select``, ``--contact auto``: :mod:`dsest.estimators.sample_masks`); the
+    others get weight zero, so that every method, the offsets and the intervals see the
+    selected samples only. None: every sample (the sums bit for bit as without).
     """
     check_fits(fits)
     wanted = [f for f in FITS if f in fits]
@@ -121,6 +127,7 @@ def trial_grams(
         m = e - b
         part = slice(b, e)
         terms: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # fit: (z, z times w)
+        keep = None if mask is None else mask[part]
         if expert:
             # The same operations, in the same order, as regression_set and weighted_sums,
             # so that the start sums are bit for bit those of the blockwise weighted_sums.
@@ -134,8 +141,9 @@ def trial_grams(
                 np.multiply(z[1], d, out=z[0])
                 y, phi = z[4], z[0]
                 if "ols" in delay_comp:
-                    totals["ols"] += weighted_sums(y, phi)
-                    terms["ols"] = (z, z)
+                    zo = _kept(z, keep)
+                    totals["ols"] += weighted_sums(zo[4], zo[0])
+                    terms["ols"] = (z, zo)
                 if "nwls" in delay_comp:
                     # regressions.weights, into scratch memory (geom and local are kept)
                     w = np.multiply(z[2], z[2], out=scratch[0, :m])
@@ -144,6 +152,8 @@ def trial_grams(
                     w += eps_m
                     np.reciprocal(w, out=w)
                     zwm = np.multiply(z, w, out=zw[:, :m])
+                    if keep is not None:
+                        zwm *= keep
                     totals["nwls"] += (dot(zwm[0], y), dot(zwm[0], phi))
                     terms["nwls"] = (z, zwm)
             else:
@@ -152,14 +162,16 @@ def trial_grams(
                 z = zn[:, :m]
                 z[0] = d
                 z[2] = f1_a[part]
-                totals["naive"] += weighted_sums(z[2], z[0])
-                terms["naive"] = (z, z)
+                zo = _kept(z, keep)
+                totals["naive"] += weighted_sums(zo[2], zo[0])
+                terms["naive"] = (z, zo)
         if reference:
             z = zr[:, :m]
             np.negative(f2_a[part], out=z[2])
             np.subtract(x2_a[part], x2_0, out=z[0])
-            totals["reference"] += weighted_sums(z[2], z[0])
-            terms["reference"] = (z, z)
+            zo = _kept(z, None if reference_mask is None else reference_mask[part])
+            totals["reference"] += weighted_sums(zo[2], zo[0])
+            terms["reference"] = (z, zo)
         for fit, (z, zwf) in terms.items():
             add_grams(grams[fit], starts[fit], b, e, z, zwf)
     return {
@@ -170,6 +182,12 @@ def trial_grams(
         )
         for f in wanted
     }
+
+
+def _kept(z: np.ndarray, keep: np.ndarray | None) -> np.ndarray:
+    """``z`` (q, m) with the samples not in ``keep`` (bool, (m,)) zeroed, in a new array;
+    ``z`` itself when ``keep`` is None."""
+    return z if keep is None else z * keep
 
 
 def _needed(signal: np.ndarray | None, name: str, fits: list[str]) -> np.ndarray:

@@ -11,7 +11,7 @@ and the velocity measures (:mod:`dsest.estimators.velocity`) read.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -19,9 +19,11 @@ import numpy.typing as npt
 
 from dsest.estimators.robot import RobotDynamics
 
-__all__ = ["FitOptions", "Signal", "TrackChunk", "Trial"]
+__all__ = ["FitOptions", "Mask", "Signal", "TrackChunk", "Trial"]
 
 Signal = npt.NDArray[np.float64]
+#: A selection of samples: bool, shape (n,).
+Mask = npt.NDArray[np.bool_]
 
 
 @dataclass(frozen=True)
@@ -29,7 +31,8 @@ class Trial:
     """One trial's identity and signals (1-D float64 arrays of shape (n,), SI units).
 
     ``x2`` and ``f2`` are None when the novice's own sensors were not recorded;
-    ``k0_true`` is the realised stiffness when known (simulated trials).
+    ``k0_true`` is the realised stiffness when known (simulated trials); ``v1``, ``v2``
+    (m/s) and ``a2`` (m/s²) the logged velocities and acceleration, None when not logged.
     """
 
     trial_id: str
@@ -45,10 +48,13 @@ class Trial:
     x2: Signal | None = None
     f2: Signal | None = None
     k0_true: float | None = None
+    v1: Signal | None = None
+    v2: Signal | None = None
+    a2: Signal | None = None
 
     def __post_init__(self) -> None:
         n = self.t.shape
-        for name in ("x1", "f1", "x2_hat", "x1_tilde", "x2", "f2"):
+        for name in ("x1", "f1", "x2_hat", "x1_tilde", "x2", "f2", "v1", "v2", "a2"):
             value = getattr(self, name)
             if value is not None and value.shape != n:
                 raise ValueError(f"{name} has shape {value.shape}, t has {n}")
@@ -58,11 +64,19 @@ class Trial:
 class FitOptions:
     """What every model's fits of a trial take: ``eps_m`` the NWLS regularisation (m),
     ``velocity_window_s`` the differentiator's window (s; models with velocity), ``robot``
-    the robots' own dynamics taken off the expert-side balance (None: the paper's)."""
+    the robots' own dynamics taken off the expert-side balance (None: the paper's).
+
+    ``mask`` and ``reference_mask``: the samples (bool, shape (n,)) that the expert-side
+    fits and the reference take (``--select``, ``--contact auto``:
+    :mod:`dsest.estimators.sample_masks`); None: every sample. Velocities are still
+    computed on the whole trial.
+    """
 
     eps_m: float
     velocity_window_s: float
     robot: RobotDynamics | None = None
+    mask: Mask | None = field(default=None, compare=False)
+    reference_mask: Mask | None = field(default=None, compare=False)
 
 
 @dataclass(frozen=True)

@@ -73,6 +73,7 @@ EXPERT_CHANNELS: tuple[str, ...] = (
     "x1_tilde",
     "x2_hat_sent",
     "x1_tilde_sent",
+    "v1",
 )
 #: Packet timestamps -> (the channel they stamp, the own channel it is sampled from,
 #: the realised-delay column they give).
@@ -80,7 +81,7 @@ STAMPED: dict[str, tuple[str, str, str]] = {
     "x2_hat_sent": ("x2_hat", "x2", "delay_x2_hat_s"),
     "x1_tilde_sent": ("x1_tilde", "x1", "delay_x1_tilde_s"),
 }
-NOVICE_CHANNELS: tuple[str, ...] = ("x2", "f2")
+NOVICE_CHANNELS: tuple[str, ...] = ("x2", "f2", "v2", "a2")
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,9 @@ Columns:
 - ``<source>_offset_s``: this trial's clock offset of that source (s, added to
   its timestamps to put them on the expert clock), replacing the mapping's
   ``time.offset_s``;
-- ``start_s`` / ``end_s``: cut the trial out of longer logs (expert clock, s).
+- ``start_s`` / ``end_s``: cut the trial out of longer logs (expert clock, s);
+- ``select``: the samples of this trial that carry the stiffness (an expression of
+  docs/estimators.md, e.g. ``x2 > 0``), replacing the mapping's ``select``.
 
 Any other column is an error, so a misspelt column is not silently ignored.
 """
@@ -83,6 +85,8 @@ class ManifestEntry:
     window: tuple[float | None, float | None] = (None, None)
     #: The manifest the entry comes from (None: files and options of the command line).
     manifest: Path | None = None
+    #: The row's ``select`` (the samples that carry the stiffness; None: the mapping's).
+    select: str | None = None
 
 
 def _columns(mapping: LogMapping) -> tuple[tuple[str, ...], tuple[str, ...]]:
@@ -94,6 +98,7 @@ def _columns(mapping: LogMapping) -> tuple[tuple[str, ...], tuple[str, ...]]:
         "repeat",
         "start_s",
         "end_s",
+        "select",
         *(f"{n}_offset_s" for n in mapping.names),
     )
     return required, optional
@@ -260,7 +265,9 @@ def read_manifest(
             delay_auto,
             fail_for,
         )
-        trials.append(replace(entry, manifest=path))
+        cell = row.get("select")
+        select = cell.strip() if isinstance(cell, str) else None
+        trials.append(replace(entry, manifest=path, select=select or None))
     return trials
 
 

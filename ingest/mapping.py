@@ -21,8 +21,14 @@ base and one inline table per channel it holds::
     x2 = { topic = "/novice/joint_states", field = "position", joint = "axis_{axis}" }
     f2 = { topic = "/novice/joint_states", field = "effort", joint = "axis_{axis}" }
 
-Expert sources may hold ``x1``, ``f1``, ``x2_hat`` (what the expert received)
-and ``x1_tilde`` (a logged round-trip echo); novice sources ``x2`` and ``f2``.
+Expert sources may hold ``x1``, ``f1``, ``x2_hat`` (what the expert received),
+``x1_tilde`` (a logged round-trip echo) and ``v1`` (the expert's logged velocity); novice
+sources ``x2``, ``f2``, ``v2`` and ``a2`` (the novice's logged velocity and acceleration:
+:data:`DERIVATIVES`, converted with ``scale`` as positions are). Two top-level keys apply
+to every trial: ``units = "linear" | "rotary"`` (:data:`UNIT_SYSTEMS`; rotary: positions
+in rad, forces are torques in N·m) and ``select = "EXPR"`` (the samples that carry the
+stiffness, :mod:`dsest.estimators.selection`; checked by the ingest job, which may
+import the estimators).
 Expert sources may also hold packet timestamps (:data:`STAMPS`), one per row:
 ``x2_hat_sent``, the novice's send time of the ``x2_hat`` sample held at that
 row (on the novice's clock), and ``x1_tilde_sent``, the expert's own time at
@@ -62,6 +68,7 @@ from dsest.ingest.mapping_keys import (
     CHANNEL_KEYS,
     CHANNELS,
     CONVERSION,
+    DERIVATIVES,
     DOCUMENT,
     FOLDER_FORMATS,
     FORMATS,
@@ -81,6 +88,7 @@ from dsest.ingest.mapping_keys import (
     TIME_KEYS,
     TIME_LOCATION,
     TIME_UNITS,
+    UNIT_SYSTEMS,
     file_dialect,
 )
 from dsest.tomlschema import TABLE, At, Dialect
@@ -92,6 +100,7 @@ __all__ = [
     "CHANNELS",
     "CHANNEL_KEYS",
     "CONVERSION",
+    "DERIVATIVES",
     "FOLDER_FORMATS",
     "FORMATS",
     "MESSAGE_FORMATS",
@@ -104,6 +113,7 @@ __all__ = [
     "STAMP_KEYS",
     "TIME_KEYS",
     "TIME_UNITS",
+    "UNIT_SYSTEMS",
     "ChannelSpec",
     "LogMapping",
     "SourceSpec",
@@ -199,6 +209,9 @@ class ChannelSpec:
             if position
             else "0.001 for millinewtons, the newtons per count for an ADC"
         )
+        if self.name in DERIVATIVES:
+            unit = "metres per second" if self.name.startswith("v") else "metres per second²"
+            likely, per = "millimetres or counts", "0.001 for millimetres"
         return (
             f"mapping key {self.key}: {self.location} holds integers ({likely}, most "
             f"likely), not float {unit}; say how to convert them: add scale = ... to "
@@ -258,6 +271,10 @@ class LogMapping:
     path: str
     sources: tuple[SourceSpec, ...]
     document: dict[str, Any]
+    #: The unit system (:data:`UNIT_SYSTEMS`): ``linear`` (m, N) or ``rotary`` (rad, N·m).
+    units: str = "linear"
+    #: The mapping's selection of samples (``select``), checked by the ingest job.
+    select: str | None = None
 
     def source(self, name: str) -> SourceSpec:
         for s in self.sources:
@@ -349,7 +366,13 @@ def parse_mapping(
             "the novice's own x2 to derive it from",
         )
     sources = [_resolve_clocks(dialect, s, sources, owner) for s in sources]
-    return LogMapping(file, tuple(sources), document)
+    top = DOCUMENT.read(
+        {k: v for k, v in document.items() if k != "source"}, "", dialect, known=False
+    )
+    select = top.get("select")
+    return LogMapping(
+        file, tuple(sources), document, str(top["units"]), None if select is None else str(select)
+    )
 
 
 def _resolve_clocks(

@@ -12,6 +12,7 @@ from typing import Any
 
 from dsest.errors import InputError, excerpt
 from dsest.ingest.guards import clip
+from dsest.ingest.units import UNIT_SYSTEMS
 from dsest.tomlschema import (
     CHAR,
     FLAG,
@@ -33,6 +34,7 @@ __all__ = [
     "CHANNELS",
     "CHANNEL_KEYS",
     "CONVERSION",
+    "DERIVATIVES",
     "DOCUMENT",
     "FOLDER_FORMATS",
     "FORMATS",
@@ -55,6 +57,7 @@ __all__ = [
     "TIME_KEYS",
     "TIME_LOCATION",
     "TIME_UNITS",
+    "UNIT_SYSTEMS",
     "file_dialect",
 ]
 
@@ -66,9 +69,12 @@ FOLDER_FORMATS: tuple[str, ...] = ("rosbag",)
 ROLES: tuple[str, ...] = ("expert", "novice")
 #: Canonical channels each role may hold.
 ROLE_CHANNELS: dict[str, tuple[str, ...]] = {
-    "expert": ("x1", "f1", "x2_hat", "x1_tilde", "x2_hat_sent", "x1_tilde_sent"),
-    "novice": ("x2", "f2"),
+    "expert": ("x1", "f1", "x2_hat", "x1_tilde", "x2_hat_sent", "x1_tilde_sent", "v1"),
+    "novice": ("x2", "f2", "v2", "a2"),
 }
+#: Logged derivatives (optional): the expert's velocity ``v1``, the novice's velocity ``v2``
+#: and acceleration ``a2``, in m/s and m/s² (rotary: rad/s, rad/s²) once scaled.
+DERIVATIVES: tuple[str, ...] = ("v1", "v2", "a2")
 #: Packet timestamps (s once read) -> the received channel whose samples they stamp.
 STAMPS: dict[str, str] = {"x2_hat_sent": "x2_hat", "x1_tilde_sent": "x1_tilde"}
 CHANNELS: tuple[str, ...] = ROLE_CHANNELS["expert"] + ROLE_CHANNELS["novice"]
@@ -219,14 +225,25 @@ STAMP = Table(
     Key("clock", LABEL, help="the source whose clock offset applies"),
     Key("monotonic", FLAG, default=True, help="the stamps may not go backwards"),
 )
-#: The mapping file's one key.
+#: The mapping file's keys: its sources, its unit system and a selection of samples.
 DOCUMENT = Table(
     Key(
         "source",
         Array(nonempty=True),
         wrong="must be an array of tables ([[source]])",
         help="one table per log file of a trial",
-    )
+    ),
+    Key(
+        "units",
+        Choice(UNIT_SYSTEMS),
+        default="linear",
+        help="linear (positions in m, forces in N) or rotary (rad, torques in N·m)",
+    ),
+    Key(
+        "select",
+        Text(),
+        help="the samples that carry the stiffness (docs/estimators.md), e.g. 'x2 > 0'",
+    ),
 )
 
 #: Keys of a channel's inline table, per format (besides ``scale`` and ``offset``).
@@ -238,4 +255,13 @@ SOURCE_OPTIONS: dict[str, tuple[str, ...]] = {f: t.names for f, t in SOURCE_FORM
 #: Keys of a packet timestamp's table (besides the format's location keys).
 STAMP_KEYS: tuple[str, ...] = STAMP.names
 #: Source names that would clash with manifest columns.
-RESERVED_NAMES = ("trial_id", "axis", "delay_s", "k0_nominal", "repeat", "start_s", "end_s")
+RESERVED_NAMES = (
+    "trial_id",
+    "axis",
+    "delay_s",
+    "k0_nominal",
+    "repeat",
+    "start_s",
+    "end_s",
+    "select",
+)

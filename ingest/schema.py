@@ -18,28 +18,36 @@ import pyarrow as pa
 from dsest.arrays import from_numpy, repeated, repeated_string, same_bytes_throughout, to_numpy
 from dsest.errors import InputError, excerpt
 from dsest.ingest.guards import clip, delay_problem
+from dsest.ingest.units import ROTARY_UNITS, UNIT_SYSTEMS, UNITS_KEY, unit_system
 from dsest.tableio import ParquetOptions
 
 __all__ = [
     "AXES",
     "BY_NAME",
+    "DERIVATIVE_COLUMNS",
     "EXTRAS_BY_NAME",
     "EXTRA_COLUMNS",
     "FLOAT_ONLY",
     "NAMES",
     "PER_TRIAL",
+    "ROTARY_UNITS",
     "SIGNALS",
     "TRIALS_COLUMNS",
     "TRIALS_PARQUET",
     "TRIALS_SCHEMA",
+    "UNITS_KEY",
+    "UNIT_SYSTEMS",
     "Column",
     "extra_field",
     "has_signal",
     "output_schema",
     "signal_array",
     "trial_id_of",
+    "trial_selection",
     "trial_table",
     "trials_parquet",
+    "unit_system",
+    "units_of",
     "validate_schema",
     "validate_trial",
 ]
@@ -179,6 +187,27 @@ EXTRA_COLUMNS: tuple[Column, ...] = (
         "jitter_sd_s", pa.float64(), "s", True, "network jitter standard deviation", per_trial=True
     ),
     Column("loss_rate", pa.float64(), "", True, "network packet loss rate (0-1)", per_trial=True),
+    Column("v1", pa.float64(), "m/s", True, "expert velocity, as logged (v1)", signal=True),
+    Column(
+        "v2",
+        pa.float64(),
+        "m/s",
+        True,
+        "novice velocity at t, as logged (v2; --model kb fits the reference with it)",
+        signal=True,
+    ),
+    Column(
+        "a2", pa.float64(), "m/s²", True, "novice acceleration at t, as logged (a2)", signal=True
+    ),
+    Column(
+        "select",
+        pa.string(),
+        "",
+        True,
+        "the samples that carry the stiffness (a selection expression, docs/estimators.md) "
+        "of the mapping's or the manifest's select",
+        per_trial=True,
+    ),
     Column(
         "clock_drift_ppm",
         pa.float64(),
@@ -192,6 +221,31 @@ EXTRA_COLUMNS: tuple[Column, ...] = (
 
 BY_NAME: dict[str, Column] = {c.name: c for c in TRIALS_COLUMNS}
 EXTRAS_BY_NAME: dict[str, Column] = {c.name: c for c in EXTRA_COLUMNS}
+#: The logged derivatives a log ingest may add (mapping keys of the same names).
+DERIVATIVE_COLUMNS: tuple[str, ...] = ("v1", "v2", "a2")
+
+
+def units_of(system: str) -> dict[str, str]:
+    """The unit of every trials column (canonical and extra) in the unit system
+    ``system`` (:data:`UNIT_SYSTEMS`), plus the units of the fitted quantities under the
+    keys ``k`` (stiffness) and ``b`` (damping): the one table readers and reports label
+    with. Raises ValueError for an unknown system."""
+    if system not in UNIT_SYSTEMS:
+        raise ValueError(f"unknown unit system {system!r}; expected one of {UNIT_SYSTEMS}")
+    linear = {c.name: c.unit for c in (*TRIALS_COLUMNS, *EXTRA_COLUMNS)}
+    linear.update(k="N/m", b="N·s/m")
+    if system == "linear":
+        return linear
+    return {name: ROTARY_UNITS.get(unit, unit) for name, unit in linear.items()}
+
+
+def trial_selection(table: pa.Table) -> str | None:
+    """The selection expression of a one-trial table (its per-trial ``select`` column,
+    from the mapping's or the manifest's ``select``), or None when it has none."""
+    if "select" not in table.column_names or table.num_rows == 0:
+        return None
+    value = table.column("select")[0].as_py()
+    return str(value) if value else None
 
 
 def extra_field(name: str, nullable: bool = True) -> pa.Field:

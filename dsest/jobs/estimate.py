@@ -15,7 +15,7 @@ import pyarrow as pa
 from dsest import provenance, tableio
 from dsest.arrays import table_from_rows
 from dsest.errors import ConfigError, InputError
-from dsest.estimators.defaults import DEFAULT_OFFSETS
+from dsest.estimators.defaults import DEFAULT_CONTACT, DEFAULT_OFFSETS
 from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
 from dsest.estimators.diagnostics import describe, k0_range, k0_varies_note, outlier_flags
 from dsest.estimators.driver import DEFAULT_CI_LEVEL, Trial, estimate_trial
@@ -23,7 +23,9 @@ from dsest.estimators.methods import METHODS, OFFSETS
 from dsest.estimators.models import DEFAULT_MODEL, MODELS, model_of
 from dsest.estimators.nwls import DEFAULT_EPS_M
 from dsest.estimators.robot import RobotDynamics
+from dsest.estimators.sample_masks import CONTACT_CHOICES, CONTACT_OFF
 from dsest.estimators.schema import results_schema
+from dsest.estimators.selection import Selection, parse
 from dsest.ingest import schema
 from dsest.jobs.context import JobContext
 from dsest.jobs.defaults import DEFAULT_JOBS
@@ -42,6 +44,7 @@ __all__ = [
     "model_record",
     "robot_dynamics",
     "robot_of_axis",
+    "selection_of",
     "trial_fitter",
     "trial_from_table",
     "trial_total",
@@ -51,6 +54,9 @@ __all__ = [
 #: Columns an estimate reads; x2/f2 (reference) and k0_true are read when present.
 OPTIONAL = ("x2", "f2", "k0_true")
 REQUIRED = tuple(c for c in schema.NAMES if c not in OPTIONAL)
+#: Extra columns an estimate reads when present: the logged derivatives (for --select)
+#: and the trial's own selection (a mapping's ``select``).
+_EXTRA = (*schema.DERIVATIVE_COLUMNS, "select")
 
 
 def check_model(model: str, velocity_window_s: float, robot: Any) -> None:
@@ -137,7 +143,10 @@ class EstimateConfig:
     (stiffness and damping), ``velocity_window_s``: the window of the velocities' centred
     differentiator in s (``kb`` only); ``robot``: ``(axis, RobotDynamics)`` pairs, the
     robots' own dynamics removed from the kb regressions (:func:`robot_dynamics` reads
-    them), or None (the paper's balance).
+    them), or None (the paper's balance); ``select``: a selection expression
+    (:mod:`dsest.estimators.selection`; the samples the fits take, in place of a trial's
+    own ``select`` from its mapping) or None; ``contact``: ``off`` or ``auto`` (fit the
+    contact samples only, :mod:`dsest.estimators.sample_masks`).
     """
 
     methods: tuple[str, ...] = METHODS
@@ -148,6 +157,8 @@ class EstimateConfig:
     model: str = DEFAULT_MODEL.name
     velocity_window_s: float = DEFAULT_VELOCITY_WINDOW_S
     robot: tuple[tuple[str, RobotDynamics], ...] | None = None
+    select: str | None = None
+    contact: str = DEFAULT_CONTACT
 
     def __post_init__(self) -> None:
         unknown = [m for m in self.methods if m not in METHODS]
@@ -170,6 +181,13 @@ class EstimateConfig:
                 f"must be between 0 and 1 (e.g. 0.95), got {self.ci_level}", key="ci_level"
             )
         check_model(self.model, self.velocity_window_s, self.robot)
+        if self.contact not in CONTACT_CHOICES:
+            raise ConfigError(
+                f"must be one of {', '.join(CONTACT_CHOICES)}, got {self.contact!r}",
+                key="contact",
+            )
+        if self.select is not None:
+            _parse_any(self.select)
 
     def record(self) -> dict[str, Any]:
         """The resolved configuration for the provenance (the model's keys only with kb,
@@ -181,7 +199,39 @@ class EstimateConfig:
             "offsets": self.offsets,
             "ci_level": self.ci_level,
         }
-        return {**out, **model_record(self.model, self.velocity_window_s, self.robot)}
+        out.update(model_record(self.model, self.velocity_window_s, self.robot))
+        # only when given, so that a run without a selection records what it always did
+        if self.select is not None:
+            out["select"] = self.select
+        if self.contact != CONTACT_OFF:
+            out["contact"] = self.contact
+        return out
+
+
+def _parse_any(text: str) -> None:
+    """Check a selection before any file is read: its text read as on a linear trial, or
+    as on a rotary one (its units fit one of them); the linear error otherwise."""
+    try:
+        parse(text)
+    except ConfigError as linear:
+        try:
+            parse(text, units="rotary")
+        except ConfigError:
+            raise linear from None
+
+
+def selection_of(
+    config: EstimateConfig, table: pa.Table, units: str, parsed: dict[str, Selection]
+) -> Selection | None:
+    """The selection of one trial's table: ``config.select``, else the trial's own
+    (:func:`dsest.ingest.schema.trial_selection`), parsed for the file's unit system
+    ``units`` (``parsed`` caches them by text); None without either."""
+    text = config.select if config.select is not None else schema.trial_selection(table)
+    if text is None:
+        return None
+    if text not in parsed:
+        parsed[text] = parse(text, units=units)
+    return parsed[text]
 
 
 #: The name of the built-in robots: the simulator's H-MAN preset (docs/simulator.md).
@@ -253,6 +303,9 @@ def trial_from_table(table: pa.Table, file: str) -> Trial:
         x2=sig("x2") if has_ref else None,
         f2=sig("f2") if has_ref else None,
         k0_true=k0_true,
+        v1=sig("v1") if schema.has_signal(table, "v1") else None,
+        v2=sig("v2") if schema.has_signal(table, "v2") else None,
+        a2=sig("a2") if schema.has_signal(table, "a2") else None,
     )
 
 
@@ -260,18 +313,24 @@ def trial_from_table(table: pa.Table, file: str) -> Trial:
 TrialFit = tuple[list[dict[str, Any]], list[str]]
 
 
-def trial_fitter(config: EstimateConfig, file: str) -> Callable[[pa.Table], TrialFit]:
+def trial_fitter(
+    config: EstimateConfig, file: str, units: str = "linear"
+) -> Callable[[pa.Table], TrialFit]:
     """The per-trial step of an estimate: one trial's table -> its result rows and warnings.
 
-    ``file`` names the trials file in errors. Warnings are collected, not given, so that
-    the caller can hand them on in trial order from one thread.
+    ``file`` names the trials file in errors; ``units`` is its unit system
+    (:func:`dsest.ingest.schema.unit_system`, for the selections). Warnings are
+    collected, not given, so that the caller can hand them on in trial order from one
+    thread.
     """
+    parsed: dict[str, Selection] = {}
 
     def fit(table: pa.Table) -> TrialFit:
         messages: list[str] = []
         trial = trial_from_table(table, file)
         robot = robot_of_axis(config.robot, trial.axis, file, trial.trial_id)
         try:
+            selection = selection_of(config, table, units, parsed)
             trial_rows = estimate_trial(
                 trial,
                 config.methods,
@@ -282,9 +341,11 @@ def trial_fitter(config: EstimateConfig, file: str) -> Callable[[pa.Table], Tria
                 model=config.model,
                 velocity_window_s=config.velocity_window_s,
                 robot=robot,
+                selection=selection,
+                contact=config.contact,
             )
         except InputError as exc:
-            raise exc.located(file=file) from None
+            raise exc.located(file=file, trial=trial.trial_id) from None
         varies = k0_range(
             schema.signal_array(table, "k0_true") if schema.has_signal(table, "k0_true") else None
         )
@@ -324,7 +385,7 @@ def trial_total(source: tableio.TableSource) -> int | None:
 
 def _columns(names: Sequence[str]) -> list[str]:
     """The columns an estimate reads from an input with columns ``names``."""
-    return list(REQUIRED) + [c for c in OPTIONAL if c in names]
+    return list(REQUIRED) + [c for c in (*OPTIONAL, *_EXTRA) if c in names]
 
 
 def fit_row_groups(
@@ -356,10 +417,20 @@ def fit_row_groups(
         trials = source.iter_trials(
             _columns(source.schema.names), jobs=config.jobs, row_groups=row_groups
         )
-        fits = list(ordered_map(trial_fitter(config, source.name), trials, config.jobs))
+        fitter = trial_fitter(config, source.name, _units(source, config))
+        fits = list(ordered_map(fitter, trials, config.jobs))
         read_from = source.identity()
     assert read_from is not None  # a file, not a stream
     return fits, read_from
+
+
+def _units(source: tableio.TableSource, config: EstimateConfig) -> str:
+    """The unit system of ``source``'s trials; ``config.select`` parsed for it (its error,
+    naming the position, before any trial is read)."""
+    units = schema.unit_system(source.provenance)
+    if config.select is not None:
+        parse(config.select, units=units)
+    return units
 
 
 def estimate_file(
@@ -403,7 +474,7 @@ def estimate_file(
         # input's hash takes the other core).
         trials = source.iter_trials(columns, jobs=config.jobs)
         outcomes: Iterable[TrialFit] = ordered_map(
-            trial_fitter(config, source.name), trials, config.jobs
+            trial_fitter(config, source.name, _units(source, config)), trials, config.jobs
         )
         total = trial_total(source)
     else:

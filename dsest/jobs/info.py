@@ -26,6 +26,7 @@ from dsest import provenance
 from dsest.estimators import schema as results_schema
 from dsest.estimators import tracks_schema
 from dsest.ingest import schema as trials_schema
+from dsest.ingest import units as unit_systems
 from dsest.jobs.info_format import flatten, is_plain, strict, text_table, value_text, wrapped
 from dsest.tableio import TableSource
 
@@ -222,9 +223,12 @@ def _type_name(dtype: pa.DataType) -> str:
     return str(dtype)
 
 
-def columns_of(schema: pa.Schema, kind: str) -> list[ColumnInfo]:
-    """The columns of ``schema`` with type, unit and meaning for a file of ``kind``."""
+def columns_of(schema: pa.Schema, kind: str, system: str = "linear") -> list[ColumnInfo]:
+    """The columns of ``schema`` with type, unit and meaning for a file of ``kind``, the
+    units in the unit ``system`` its provenance records (rotary: rad, N·m, N·m/rad)."""
     units = units_of(kind)
+    if system == "rotary":
+        units = {c: unit_systems.ROTARY_UNITS.get(u, u) for c, u in units.items()}
     meanings = _meanings(kind)
     optional = {
         "trials": tuple(trials_schema.EXTRAS_BY_NAME),
@@ -379,7 +383,7 @@ def describe(source: TableSource) -> FileInfo:
         sha256=source.sha256(),
         methods=methods,
         conditions=conditions,
-        columns=columns_of(source.schema, kind),
+        columns=columns_of(source.schema, kind, unit_systems.unit_system(prov)),
         provenance_schema=prov_schema,
         dsest_version=dsest_version,
         steps=steps,

@@ -20,7 +20,13 @@ s, per sample): ``t - sent`` for a stamped channel, δ or 2δ for a shifted one,
 null for a logged channel without stamps (the simulator's columns of the same
 names mean the same). With a clock-drift correction (``drift`` ``auto`` or a
 number of ppm; docs/clock-drift.md), also ``clock_drift_ppm`` (float64, per
-trial): the drift of the novice's clock that was corrected before alignment.
+trial): the drift of the novice's clock that was corrected before alignment. When the
+mapping maps logged derivatives (``v1``, ``v2``, ``a2``), also those columns (float64, SI
+units, per sample). When the mapping or a manifest row gives ``select``, also ``select``
+(string, per trial; null for a trial without one): the selection expression, checked here
+with :func:`dsest.estimators.selection.parse` in the mapping's unit system and read back
+by :func:`dsest.ingest.schema.trial_selection`. The provenance's step records the unit
+system (:data:`dsest.ingest.units.UNITS_KEY`).
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ from __future__ import annotations
 import multiprocessing
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +44,8 @@ import pyarrow as pa
 from dsest import provenance, tableio
 from dsest.arrays import from_numpy
 from dsest.errors import ConfigError, DsestError, InputError, excerpt
-from dsest.ingest import align, drift, guards, schema
+from dsest.estimators.selection import SelectionError, parse
+from dsest.ingest import align, drift, guards, schema, units
 from dsest.ingest.defaults import DEFAULT_DRIFT, DEFAULT_HISTORY
 from dsest.ingest.drift import DriftSetting
 from dsest.ingest.manifest import ManifestEntry, TrialDefaults, read_manifest, single_trial
@@ -55,6 +62,7 @@ __all__ = [
     "EXTRA_SCHEMA",
     "OUTPUT_SCHEMA",
     "PARQUET",
+    "SELECT_FIELD",
     "STAMPED_SCHEMA",
     "IngestConfig",
     "IngestedTrial",
@@ -63,6 +71,7 @@ __all__ = [
     "ingest_logs",
     "ingest_trial",
     "iter_ingested",
+    "check_selections",
     "observers",
     "output_schema",
     "trial_warnings",
@@ -82,6 +91,8 @@ STAMPED_SCHEMA = schema.output_schema(
 
 #: The per-trial column of a drift-corrected ingest.
 DRIFT_FIELD = schema.extra_field("clock_drift_ppm", nullable=False)
+#: The per-trial column of an ingest whose mapping or manifest selects samples.
+SELECT_FIELD = schema.extra_field("select")
 
 
 def has_stamps(mapping: LogMapping) -> bool:
@@ -89,12 +100,44 @@ def has_stamps(mapping: LogMapping) -> bool:
     return any(mapping.has(s) for s in STAMPS)
 
 
-def output_schema(mapping: LogMapping, drift_corrected: bool = False) -> pa.Schema:
+def output_schema(
+    mapping: LogMapping, drift_corrected: bool = False, select: bool = False
+) -> pa.Schema:
     """The trials schema of an ingest through ``mapping`` (:data:`STAMPED_SCHEMA` when it
-    has packet timestamps, else :data:`OUTPUT_SCHEMA`), with ``clock_drift_ppm`` last when
-    the clock drift is corrected."""
+    has packet timestamps, else :data:`OUTPUT_SCHEMA`), then the logged derivatives it maps
+    (:data:`dsest.ingest.schema.DERIVATIVE_COLUMNS`), ``select`` when trials select
+    samples, and ``clock_drift_ppm`` last when the clock drift is corrected."""
     base = STAMPED_SCHEMA if has_stamps(mapping) else OUTPUT_SCHEMA
+    for name in schema.DERIVATIVE_COLUMNS:
+        if mapping.has(name):
+            base = base.append(schema.extra_field(name))
+    if select:
+        base = base.append(SELECT_FIELD)
     return base.append(DRIFT_FIELD) if drift_corrected else base
+
+
+def check_selections(mapping: LogMapping, trials: Sequence[ManifestEntry]) -> None:
+    """Check the mapping's ``select`` and every manifest row's with
+    :func:`dsest.estimators.selection.parse` in the mapping's unit system; a mistake is a
+    :class:`ConfigError` (exit 2) of the key ``select`` naming the mapping file or the
+    manifest and trial, the position and the token."""
+    if mapping.select is not None:
+        try:
+            parse(mapping.select, units=mapping.units)
+        except SelectionError as exc:
+            raise ConfigError(
+                f"mapping {mapping.path}: {exc.problem}", key=SELECT_FIELD.name
+            ) from None
+    for spec in trials:
+        if spec.select is None or spec.select == mapping.select:
+            continue
+        try:
+            parse(spec.select, units=mapping.units)
+        except SelectionError as exc:
+            raise ConfigError(
+                f"manifest {spec.manifest}, trial {spec.trial_id!r}: {exc.problem}",
+                key=SELECT_FIELD.name,
+            ) from None
 
 
 def observers(mapping: LogMapping) -> dict[str, str]:
@@ -176,7 +219,7 @@ class IngestedTrial:
 
 
 #: The trials encoding of :mod:`dsest.ingest.schema`, with the log ingest's extra columns.
-PARQUET = schema.trials_parquet((*EXTRA_SCHEMA.names, DRIFT_FIELD.name))
+PARQUET = schema.trials_parquet((*EXTRA_SCHEMA.names, DRIFT_FIELD.name, SELECT_FIELD.name))
 
 
 def _file_of(spec: ManifestEntry, mapping: LogMapping, column: str | None) -> Path | None:
@@ -203,6 +246,11 @@ def _table(
     }
     if DRIFT_FIELD.name in table_schema.names:
         extra[DRIFT_FIELD.name] = drift_ppm
+    if SELECT_FIELD.name in table_schema.names:
+        extra[SELECT_FIELD.name] = spec.select or None
+    for c in schema.DERIVATIVE_COLUMNS:
+        if c in table_schema.names:
+            extra[c] = aligned.signals[c]
     for c in DELAY_COLUMNS:
         values = delays.get(c)
         extra[c] = None if values is None else from_numpy(values, nan_is_null=True)
@@ -304,7 +352,7 @@ def ingest_trial(spec: ManifestEntry, mapping: LogMapping, config: IngestConfig)
     table = _table(
         spec,
         aligned,
-        output_schema(mapping, setting.active),
+        output_schema(mapping, setting.active, spec.select is not None),
         None if estimate is None else estimate.ppm,
     )
     first = spec.files[mapping.sources[0].name]
@@ -389,6 +437,10 @@ def ingest_logs(
         raise InputError("duplicate trial id", file=manifest, trial=dup)
     if config.drift_setting.mode == "auto" and (problem := drift_problem(mapping)) is not None:
         raise ConfigError(problem, key="drift")
+    check_selections(mapping, trials)
+    selecting = mapping.select is not None or any(t.select is not None for t in trials)
+    if selecting:  # every trial has the column ("": none, written as null)
+        trials = [replace(t, select=t.select or mapping.select or "") for t in trials]
     ordered = sorted(trials, key=lambda t: t.trial_id)
     paths: list[Path] = [Path(mapping.path)]
     if manifest is not None:
@@ -403,6 +455,7 @@ def ingest_logs(
         {
             **asdict(config),
             **observers(mapping),
+            units.UNITS_KEY: mapping.units,
             "mapping": mapping.document,
             "manifest": None if manifest is None else str(manifest),
             "trials": [_trial_config(t) for t in ordered],
@@ -413,7 +466,7 @@ def ingest_logs(
     summary: list[IngestedTrial] = []
     with tableio.TableSink(
         dest,
-        output_schema(mapping, config.drift_setting.active),
+        output_schema(mapping, config.drift_setting.active, selecting),
         meta,
         stdout=context.stdout,
         options=PARQUET,

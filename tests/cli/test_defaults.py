@@ -106,7 +106,7 @@ def library_defaults() -> dict[str, dict[str, Lib | Words]]:
         ),
     }
     return {
-        "estimate": {**estimate, **engine, **_same(EstimateConfig, "jobs")},
+        "estimate": {**estimate, **engine, **_same(EstimateConfig, "jobs", "contact")},
         "track": {
             **_same(TrackConfig, "tau_s", "rate_hz", "eps_m", "min_excitation_m", "jobs", *model),
             "methods": Lib(_field(TrackConfig, "methods"), _split),
@@ -229,6 +229,7 @@ def constant_readers() -> dict[str, list[Any]]:
     the library defaults that must equal it (each configuration's and job's own)."""
     from dsest import api
     from dsest.engine import EngineSpec
+    from dsest.estimators import sample_masks
     from dsest.ingest.synth import config as synth_config
     from dsest.ingest.synth.config import SynthConfig
     from dsest.jobs.estimate import EstimateConfig
@@ -247,6 +248,8 @@ def constant_readers() -> dict[str, list[Any]]:
     return {
         "DEFAULT_JOBS": jobs,
         "DEFAULT_OFFSETS": [_field(EstimateConfig, "offsets"), _field(TrackConfig, "offsets")],
+        "DEFAULT_CONTACT": [_field(EstimateConfig, "contact"), sample_masks.CONTACT_OFF],
+        "CONTACT_MODES": [sample_masks.CONTACT_CHOICES],
         # --ci cycles: intervals, which the library gives unless ci_level is None
         "DEFAULT_CI": ["cycles" if _field(EstimateConfig, "ci_level") is not None else "none"],
         "DEFAULT_CI_LEVEL": [_field(EstimateConfig, "ci_level")],

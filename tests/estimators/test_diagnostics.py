@@ -9,6 +9,7 @@ from dsest.estimators.diagnostics import (
     describe,
     k0_range,
     k0_varies_note,
+    length_text,
     movement_cycles,
     null_warning,
     outlier_flags,
@@ -88,22 +89,53 @@ def test_offset_suspect():
     for offsets in ("start", "fit"):
         flags = _flags(estimate_trial(_trial(biased), offsets=offsets))
         assert {"ols", "nwls"} <= {m for m, f in flags.items() if "offset_suspect" in f}
-    # Within the interval, or within 1 %: not suspect.
+    # The rule: the offsets' constant force above 5 % of the force level.
+    motion = {"cycles": 5, "range_m": 0.05, "delay_s": 0, "duration_s": 60}
+    assert trial_flags(60.0, **motion, offset_force=0.09, force_level=2.0) == []
+    assert trial_flags(60.0, **motion, offset_force=0.11, force_level=2.0) == ["offset_suspect"]
+    assert trial_flags(60.0, **motion, offset_force=None, force_level=2.0) == []
+
+
+def test_offset_suspect_not_on_clean_short_trials_in_either_mode():
+    # Two cycles (no interval): naive's phase lag moves start and fit apart by several %,
+    # which raised offset_suspect on every naive row before; its offsets stay below 5 %.
+    s = dyad(60.0, delay_s=0.16, duration_s=12.0, noise_m=1e-5, noise_n=0.05)
+    for offsets in ("start", "fit"):
+        flags = _flags(estimate_trial(_trial(s), offsets=offsets))
+        assert not any("offset_suspect" in f for f in flags.values()), (offsets, flags)
+
+
+def test_offset_suspect_on_a_rest_offset():
+    s = dyad(60.0, delay_s=0.16, duration_s=60.0, noise_m=1e-5, noise_n=0.05)
+    first = int(np.argmax(np.abs(s["x2"] - s["x2"][0]) >= 0.005))  # 5 mm from rest
+    cut = {k: v[first:] for k, v in s.items()}
+    for offsets in ("start", "fit"):
+        flags = _flags(estimate_trial(_trial(cut), offsets=offsets))
+        assert {"ols", "nwls"} <= {m for m, f in flags.items() if "offset_suspect" in f}
+
+
+def test_low_excitation_never_on_a_null_estimate():
+    assert trial_flags(None, cycles=0.5, range_m=0.0, delay_s=0, duration_s=1) == ["low_excitation"]
     assert (
-        trial_flags(
-            60.0, cycles=5, range_m=0.05, delay_s=0, duration_s=60, other_k=60.3, half_width=0.1
-        )
+        trial_flags(None, cycles=0.5, range_m=0.0, delay_s=0, duration_s=1, null_estimate=True)
         == []
     )
-    assert (
-        trial_flags(
-            60.0, cycles=5, range_m=0.05, delay_s=0, duration_s=60, other_k=61.0, half_width=2.0
-        )
-        == []
-    )
-    assert trial_flags(
-        60.0, cycles=5, range_m=0.05, delay_s=0, duration_s=60, other_k=61.0, half_width=0.1
-    ) == ["offset_suspect"]
+    s = dyad(60.0, delay_s=0.16, duration_s=20.0)
+    still = {k: v if k in ("t", "f1", "f2") else np.zeros_like(v) for k, v in s.items()}
+    rows = estimate_trial(_trial(still))
+    assert all(r["k_hat"] is None and "low_excitation" not in r["flags"] for r in rows)
+
+
+def test_low_excitation_message_in_units_that_fit():
+    row = {"cycles": 1.5, "disp_range_m": 0.00025}
+    text = describe("low_excitation", row)
+    assert "1.5 movement cycles (fewer than 2)" in text and "0.25 mm (under 1 mm)" in text
+    rotary = describe("low_excitation", {"cycles": 3, "disp_range_m": 5e-4, "units": "rotary"})
+    assert "0.5 mrad (under 1 mrad)" in rotary and "mm" not in rotary
+    big = describe("low_excitation", {"cycles": 1.0, "disp_range_m": 1.4})  # cycles only
+    assert "displacement range" not in big and "e+" not in big
+    assert length_text(1.4) == "1.4 m" and length_text(2.5e-4) == "0.25 mm"
+    assert length_text(1.4, "rotary") == "1.4 rad"
 
 
 def test_outlier_is_robust_and_per_condition():
@@ -123,6 +155,10 @@ def test_every_flag_is_known():
         "offset_suspect",
         "k0_varies",
         "outlier",
+        "one_sided",
+        "misfit",
+        "ref_gap",
+        "implausible_units",
     }
 
 

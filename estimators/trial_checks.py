@@ -1,0 +1,212 @@
+"""The model checks of one trial, as the driver wires them into its results rows.
+
+:func:`dsest.estimators.driver.estimate_trial` asks this module for the flags that
+:mod:`dsest.estimators.model_checks` computes, with the ``note`` of each that applies (in
+the trial's own units), and for the reference's interval that ``ref_gap`` compares with:
+
+* :func:`side_checks`: ``one_sided`` on the expert side (``f1`` against ``x̂2 − x̂2(0)``,
+  the half-swings of ``x̂2``) and on the novice's own sensors (``−f2`` against
+  ``x2 − x2(0)``, the half-swings of ``x2``), ``misfit`` on the novice's sensors (on the
+  expert side only when the trial has none: with a delay, ``f1`` against ``x̂2`` is a
+  loop, naive's phase lag, that the test reads as curvature), ``implausible_units`` and
+  ``negative`` on ``k_ref``: the same for every method's row of the trial;
+* :func:`row_checks`: ``implausible_units`` of the expert side (its range and force level,
+  :func:`expert_scale`, and the row's ``k_hat`` against ``k0_nominal``) and ``ref_gap``
+  (OLS and NWLS only: naive's model has no delay and is biased by design at long delays,
+  :data:`REF_GAP_METHODS`);
+* :func:`reference_interval`: the reference's interval, from the stiffness-only reference
+  fit with clusters over the novice's own half-swings (the row's ``k_ref`` is not
+  touched: its value comes from the unclustered fit, as before);
+* :func:`offset_force`: what ``offset_suspect`` measures (:mod:`dsest.estimators.diagnostics`).
+
+The checks read at most :data:`CHECK_SAMPLES` samples of a trial (every ``m``-th,
+``m = ⌈n / CHECK_SAMPLES⌉``, each keeping its half-swing): their thresholds are on
+spreads, slopes and a cluster-robust test over half-swings, which a 60 000-sample trial
+decimated to 4 096 samples gives the same, at a tenth of the time of the fits.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from dsest.errors import DegenerateFitError
+from dsest.estimators import model_checks as mc
+from dsest.estimators.diagnostics import movement_cycles
+from dsest.estimators.stiffness import fit_one
+from dsest.estimators.sums import trial_grams
+from dsest.estimators.trial import Mask, Signal, Trial
+
+__all__ = [
+    "CHECK_SAMPLES",
+    "REF_GAP_METHODS",
+    "Flagged",
+    "expert_scale",
+    "offset_force",
+    "reference_interval",
+    "row_checks",
+    "side_checks",
+]
+
+#: The most samples of a trial the checks read (every m-th sample beyond).
+CHECK_SAMPLES = 4096
+#: The methods whose rows get ``ref_gap``: naive is biased by design at long delays
+#: (20-43 % below ``k_ref`` at 320 ms on the paper protocol).
+REF_GAP_METHODS: tuple[str, ...] = ("ols", "nwls")
+
+
+@dataclass(frozen=True)
+class Flagged:
+    """The checks that apply to a row: their flag names (in order, no repeats) and the
+    note of each (``flag (where): reason``)."""
+
+    flags: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+
+    def __add__(self, other: Flagged) -> Flagged:
+        flags = self.flags + tuple(f for f in other.flags if f not in self.flags)
+        return Flagged(flags, self.notes + other.notes)
+
+
+def _flagged(checks: Sequence[tuple[mc.Check, str]]) -> Flagged:
+    """The checks that apply, each with its ``where`` (empty: none) in its note."""
+    out = Flagged()
+    for check, where in checks:
+        if check.applies:
+            label = f"{check.flag} ({where})" if where else check.flag
+            out = out + Flagged((check.flag,), (f"{label}: {check.reason}",))
+    return out
+
+
+def _decimated(
+    position: Signal, mask: Mask | None
+) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """The sample indices the checks read (of the selected samples, at most
+    :data:`CHECK_SAMPLES`) and the first-sample indices of their half-swings (those of
+    ``position`` over the selected samples), as indices into the decimated samples."""
+    index = np.arange(position.size) if mask is None else np.flatnonzero(mask)
+    step = max(1, math.ceil(index.size / CHECK_SAMPLES))
+    index = index[::step]
+    starts = movement_cycles(position[index]).batches
+    return index, np.asarray(starts, dtype=np.intp)
+
+
+def _side(
+    position: Signal, force: Signal, mask: Mask | None, units: str
+) -> tuple[mc.Check, mc.Check]:
+    """``one_sided`` and ``misfit`` of one side: ``force`` against the displacement of
+    ``position`` from its first sample."""
+    index, batches = _decimated(position, mask)
+    d = position[index] - position[0]
+    f = force[index]
+    checks = []
+    for check in (mc.one_sided, mc.misfit):
+        try:
+            checks.append(check(d, f, batches, units=units))
+        except np.linalg.LinAlgError:  # a design singular in floating point: no verdict
+            checks.append(mc.Check(check.__name__, False, "not testable: singular design"))
+    return checks[0], checks[1]
+
+
+def side_checks(
+    trial: Trial,
+    k_ref: float | None,
+    *,
+    units: str = "linear",
+    mask: Mask | None = None,
+    reference_mask: Mask | None = None,
+) -> Flagged:
+    """The checks of a trial that every method's row shares: ``one_sided`` and ``misfit``
+    on each side, ``implausible_units`` of the novice side (its range, force level and
+    ``k_ref`` against ``k0_nominal``) and ``negative`` on ``k_ref``. ``mask`` and
+    ``reference_mask``: the samples the expert-side and the reference fits take (None:
+    all)."""
+    checks: list[tuple[mc.Check, str]] = []
+    has_novice = trial.x2 is not None and trial.f2 is not None
+    expert = _side(trial.x2_hat, trial.f1, mask, units)
+    # The expert side's misfit only without the novice's sensors: with a delay, f1 against
+    # x̂2 is a loop (naive's phase lag) that the curvature terms fit (up to 20 % at 320 ms).
+    checks += [(c, "expert side") for c in expert if c.flag != "misfit" or not has_novice]
+    if trial.x2 is not None and trial.f2 is not None:
+        novice = _side(trial.x2, -trial.f2, reference_mask, units)
+        checks += [(c, "novice side") for c in novice]
+        x2, f2 = _masked(trial.x2, reference_mask), _masked(trial.f2, reference_mask)
+        plausible = mc.implausible_units(
+            float(np.ptp(x2)) if x2.size else 0.0,
+            mc.force_level(f2),
+            k_hat=k_ref,
+            k0_nominal=trial.k0_nominal,
+            units=units,
+        )
+        checks.append((plausible, "novice side"))
+        checks.append((mc.negative(k_ref, units=units), ""))
+    return _flagged(checks)
+
+
+def expert_scale(trial: Trial, mask: Mask | None = None) -> tuple[float, float]:
+    """The expert side's displacement range (peak to peak of ``x̂2``) and force level
+    (:func:`~dsest.estimators.model_checks.force_level` of ``f1``) over the samples of
+    ``mask`` (None: all), for :func:`row_checks`."""
+    x2_hat, f1 = _masked(trial.x2_hat, mask), _masked(trial.f1, mask)
+    return (float(np.ptp(x2_hat)) if x2_hat.size else 0.0), mc.force_level(f1)
+
+
+def _masked(signal: Signal, mask: Mask | None) -> Signal:
+    return signal if mask is None else signal[mask]
+
+
+def row_checks(
+    method: str,
+    k_hat: float | None,
+    ci: tuple[float, float] | None,
+    k_ref: float | None,
+    ci_ref: tuple[float, float] | None,
+    *,
+    scale: tuple[float, float],
+    k0_nominal: float | None,
+    units: str = "linear",
+) -> Flagged:
+    """The checks of one method's row: ``implausible_units`` of the expert side (``scale``:
+    its range and force level, :func:`expert_scale`) and of ``k_hat`` against
+    ``k0_nominal``, and for :data:`REF_GAP_METHODS` ``ref_gap`` of ``k_hat`` (interval
+    ``ci``) against ``k_ref`` (interval ``ci_ref``). ``k_hat`` None (not estimated): the
+    expert side's range and level only."""
+    plausible = mc.implausible_units(*scale, k_hat=k_hat, k0_nominal=k0_nominal, units=units)
+    checks: list[tuple[mc.Check, str]] = [(plausible, "expert side")]
+    if k_hat is not None and method in REF_GAP_METHODS and k_ref is not None:
+        checks.append((mc.ref_gap(k_hat, ci, k_ref, ci_ref, units=units), method))
+    return _flagged(checks)
+
+
+def reference_interval(
+    trial: Trial, offsets: str, ci_level: float, mask: Mask | None = None
+) -> tuple[float, float] | None:
+    """The reference's ``ci_level`` interval for ``ref_gap``: the stiffness-only reference
+    fit in mode ``offsets`` with clusters over the half-swings of the novice's own
+    position ``x2`` (None without the novice's sensors or with too few half-swings).
+    ``mask``: the samples the reference takes (None: all; with a selection the interval
+    is not computed: None)."""
+    if trial.x2 is None or trial.f2 is None or mask is not None or not len(trial.t):
+        return None
+    batches = movement_cycles(trial.x2).batches
+    lengths = np.diff(np.append(batches, len(trial.t)))
+    sums = trial_grams(("reference",), f2=trial.f2, x2=trial.x2, reference_clusters=batches)
+    try:
+        return fit_one("reference", sums["reference"], offsets, ci_level, lengths).ci
+    except DegenerateFitError:
+        return None
+
+
+def offset_force(
+    k_fit: float, rest_m: float | None, f_bias_n: float | None, origin: float
+) -> float:
+    """The constant force the fitted offsets account for (N): ``k (x0 − rest) + bias``
+    (``k_fit``, ``rest_m`` and ``f_bias_n`` from the ``fit`` mode, ``origin`` the first
+    received position ``x̂2(0)``); 0 when the fit has no offsets."""
+    if rest_m is None or not math.isfinite(k_fit):
+        return 0.0
+    return abs(k_fit * (origin - rest_m) + (f_bias_n or 0.0))
