@@ -15,7 +15,12 @@ from dsest.cli.common import (
     output_dir_option,
     verbosity_options,
 )
-from dsest.cli.estimate import estimate_config, estimate_options, model_options
+from dsest.cli.estimate import (
+    estimate_config,
+    estimate_options,
+    model_options,
+    selection_options,
+)
 from dsest.cli.ingest_synth import config_inputs, emit_logs_options, synth_options
 from dsest.cli.report import print_outcome, report_config, report_options
 
@@ -31,6 +36,7 @@ __all__ = ["run"]
 @emit_logs_options
 @estimate_options
 @model_options
+@selection_options
 @report_options
 @jobs_option
 @verbosity_options

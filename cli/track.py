@@ -14,7 +14,12 @@ from dsest.cli.common import (
     output_option,
     verbosity_options,
 )
-from dsest.cli.estimate import eps_option, model_options_for, offsets_option
+from dsest.cli.estimate import (
+    eps_option,
+    model_options_for,
+    offsets_option,
+    selection_options,
+)
 from dsest.cli.study import check_single_file, is_study, run_study, study_options
 from dsest.estimators.defaults import (
     DEFAULT_EPS_M,
@@ -106,6 +111,7 @@ __all__ = ["track"]
     "b_hat, b_ref and b_true, in N·s/m. With kb the rows of --follow come half a velocity "
     f"window ({DEFAULT_VELOCITY_WINDOW_S / 2 * 1000:g} ms by default) after their samples."
 )
+@selection_options
 @jobs_option
 @study_options
 @verbosity_options
@@ -126,6 +132,8 @@ def track(
     model: str,
     velocity_window_s: float | None,
     robot: str | None,
+    select: str | None,
+    contact: str,
     jobs: int,
     **study: Any,
 ) -> None:
@@ -148,6 +156,7 @@ def track(
     Examples:
       dsest track trials.parquet -o tracks.parquet
       dsest track trials.parquet --tau 2 --methods nwls -o tracks.parquet
+      dsest track wall.parquet --contact auto --offsets fit -o tracks.parquet
       dsest ingest synth -o - | dsest track - -o tracks.parquet
       logger | dsest track - --follow -o - | viewer        (live)
 
@@ -155,6 +164,15 @@ def track(
     force bias along with k, as 'dsest estimate --offsets fit' does. With
     --model kb every method tracks stiffness and damping together (b_hat,
     b_ref, b_true in N·s/m), as 'dsest estimate --model kb' fits them.
+
+    \b
+    Samples: --select EXPR and --contact auto keep the samples that carry the
+    stiffness, as in 'dsest estimate' (a trial's own select from its mapping
+    applies too; --select replaces it); the others carry no information, and
+    the estimate holds through them. A bad expression exits 2 naming its
+    position; one that selects nothing, 3. With --follow, --select works
+    sample by sample and --contact auto is refused (its rule needs the whole
+    recording). Grammar and rule: docs/selection.md.
 
     Bad input exits 3 and writes nothing (with --follow and -o -, rows already
     written stay written).
@@ -183,6 +201,8 @@ def track(
         model=model,
         velocity_window_s=velocity_window(model, velocity_window_s),
         robot=None if robot is None else robot_dynamics(robot),
+        select=select,
+        contact=contact,
     )
     if is_study(trials):  # a folder or glob: a tracks folder, as dsest estimate (docs/studies.md)
         run_study("track", trials, output, config, jobs, study, follow=follow)

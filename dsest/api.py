@@ -53,6 +53,7 @@ from dsest.api_args import (
     integer_arg,
     rekeyed,
     report_config_of,
+    selection_shown,
     shown_as,
     string_arg,
     synth_config_of,
@@ -181,6 +182,8 @@ def estimate(
     jobs: int = jobs_defaults.DEFAULT_JOBS,
     model: str = "k",
     robot: str | os.PathLike[str] | None = None,
+    select: str | None = None,
+    contact: str | None = None,
 ) -> pl.DataFrame:
     """Estimate the novice's stiffness in every trial (``dsest estimate``).
 
@@ -195,6 +198,11 @@ def estimate(
     ``model``: ``"k"`` (stiffness only, the paper's) or ``"kb"`` (stiffness and damping:
     ``b_hat``, ``b_ref`` and b's interval in N·s/m too); ``robot``: with ``"kb"``, the
     robots' own dynamics to take off the fits, ``"h-man"`` or a TOML file (``--robot``).
+    ``select``: fit only the samples where this expression holds (``--select``, e.g.
+    ``"x2 > 0"``; grammar: docs/selection.md; it replaces the trials' own ``select``);
+    ``contact``: ``"auto"`` to fit only the contact samples (``--contact auto``), None or
+    ``"off"`` for every sample. The selected samples of a trial are one estimate
+    (``n_selected``, ``segments``).
 
     Returns one row per trial × method: ``k_hat`` and ``k_ref`` in N/m,
     ``ape_pct`` in %, ``se``/``ci_low``/``ci_high`` in N/m, diagnostics and
@@ -206,7 +214,9 @@ def estimate(
     """
     from dsest.jobs.estimate import estimate_file  # start-up time: loaded by the call
 
-    config = estimate_config_of(methods, offsets, ci_level, eps_m, jobs, model, robot)
+    config = estimate_config_of(
+        methods, offsets, ci_level, eps_m, jobs, model, robot, select=select, contact=contact
+    )
     table = table_of(trials, "trials")
     command = call_text(
         "estimate",
@@ -217,6 +227,7 @@ def estimate(
         eps_m=config.eps_m,
         **({"model": config.model} if model_of(config.model).recorded else {}),
         **({} if robot is None else {"robot": str(robot)}),
+        **selection_shown(config.select, config.contact),
     )
     src, context, out = _trials_job(trials, table, command)
     record_as = None if table is None else LABEL.format("trials")
@@ -239,6 +250,8 @@ def track(
     model: str = "k",
     velocity_window_s: float | None = None,
     robot: str | os.PathLike[str] | None = None,
+    select: str | None = None,
+    contact: str | None = None,
 ) -> pl.DataFrame:
     """Track the stiffness (and damping) over time in every trial (``dsest track``).
 
@@ -255,7 +268,8 @@ def track(
     ``b_ref``, ``b_true`` in N·s/m too), with ``velocity_window_s`` the velocity's
     centred differentiator window in s (None: the default, 0.05 s; ``"kb"`` only) and
     ``robot`` the robots' own dynamics taken off (``"h-man"`` or a TOML file, as
-    ``--robot``; ``"kb"`` only).
+    ``--robot``; ``"kb"`` only). ``select`` and ``contact``: the samples the trackers take,
+    as in :func:`estimate` (``--select``, ``--contact``); the others hold the estimate.
 
     Returns the tracks: per trial, method and grid time ``t`` (s), ``k_hat`` in
     N/m with ``k0_true`` (N/m), ``memory_s`` and ``stale_s`` (s) (columns:
@@ -277,6 +291,8 @@ def track(
         model,
         velocity_window_s,
         robot,
+        select=select,
+        contact=contact,
     )
     table = table_of(trials, "trials")
     # The model's keywords when the provenance names the model (not for the default one).
@@ -300,6 +316,7 @@ def track(
         reference=config.reference,
         offsets=config.offsets,
         **kb,
+        **selection_shown(config.select, config.contact),
     )
     src, context, out = _trials_job(trials, table, command)
     if table is None:
@@ -427,6 +444,8 @@ def run(
     model: str | None = None,
     velocity_window_s: float | None = None,
     robot: str | os.PathLike[str] | None = None,
+    select: str | None = None,
+    contact: str | None = None,
     test: str = jobs_defaults.DEFAULT_TEST,
     alpha: float = jobs_defaults.DEFAULT_ALPHA,
     p_adjust: str = jobs_defaults.DEFAULT_P_ADJUST,
@@ -469,7 +488,16 @@ def run(
     estimate_config = with_simulated_robots(
         cfg,
         estimate_config_of(
-            methods, offsets, ci_level, eps_m, jobs, chosen, robot, velocity_window_s
+            methods,
+            offsets,
+            ci_level,
+            eps_m,
+            jobs,
+            chosen,
+            robot,
+            velocity_window_s,
+            select=select,
+            contact=contact,
         ),
     )
     report_config = report_config_of(test, alpha, p_adjust, vector, dpi, free_y, observer, jobs)
@@ -482,6 +510,7 @@ def run(
         model_keys["velocity_window_s"] = estimate_config.velocity_window_s
     if robot is not None:
         model_keys["robot"] = str(robot)
+    model_keys.update(selection_shown(estimate_config.select, estimate_config.contact))
     logs = {} if emit_logs is None else {"emit_logs": emit_logs, "log_format": log_format}
     command = call_text(
         "run",

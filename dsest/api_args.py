@@ -16,7 +16,7 @@ import pyarrow as pa
 from dsest import provenance
 from dsest.api_tables import LABEL, PathArg, path_arg
 from dsest.errors import ConfigError
-from dsest.estimators.defaults import DEFAULT_TAU_S
+from dsest.estimators.defaults import DEFAULT_CONTACT, DEFAULT_TAU_S
 
 if TYPE_CHECKING:  # (the job modules are imported by the calls that run them)
     from dsest.estimators.robot import RobotDynamics
@@ -39,6 +39,8 @@ __all__ = [
     "optional_number_arg",
     "rekeyed",
     "report_config_of",
+    "selection_keywords",
+    "selection_shown",
     "shown_as",
     "string_arg",
     "synth_config_of",
@@ -114,6 +116,8 @@ def estimate_config_of(
     model: str,
     robot: str | os.PathLike[str] | None,
     velocity_window_s: float | None = None,
+    select: str | None = None,
+    contact: str | None = None,
 ) -> EstimateConfig:
     """The EstimateConfig of :func:`estimate`'s (and :func:`run`'s) keywords, each checked."""
     from dsest.jobs.estimate import EstimateConfig  # start-up time: loaded by the call
@@ -125,6 +129,7 @@ def estimate_config_of(
         eps_m=number_arg(eps_m, "eps_m"),
         jobs=integer_arg(jobs, "jobs"),
         **model_keywords(model, velocity_window_s, robot),
+        **selection_keywords(select, contact),
     )
 
 
@@ -141,6 +146,8 @@ def track_config_of(
     model: str,
     velocity_window_s: float | None,
     robot: str | os.PathLike[str] | None,
+    select: str | None = None,
+    contact: str | None = None,
 ) -> TrackConfig:
     """The TrackConfig of :func:`track`'s keywords, each checked (neither ``tau_s`` nor
     ``window_s``: the default time constant)."""
@@ -161,7 +168,35 @@ def track_config_of(
         offsets=string_arg(offsets, "offsets"),
         jobs=integer_arg(jobs, "jobs"),
         **model_keywords(model, velocity_window_s, robot),
+        **selection_keywords(select, contact),
     )
+
+
+class SelectionKeywords(TypedDict):
+    """The selection's fields of an estimate's or a track's configuration."""
+
+    select: str | None
+    contact: str
+
+
+def selection_keywords(select: str | None, contact: str | None) -> SelectionKeywords:
+    """The keywords ``select`` (None: no selection; the trials' own ``select`` applies)
+    and ``contact`` (None: ``"off"``) of :func:`estimate`, :func:`track` and :func:`run`,
+    checked as strings (the configuration checks their values), as the configuration's
+    fields."""
+    return SelectionKeywords(
+        select=None if select is None else string_arg(select, "select"),
+        contact=DEFAULT_CONTACT if contact is None else string_arg(contact, "contact"),
+    )
+
+
+def selection_shown(select: str | None, contact: str) -> dict[str, str]:
+    """The selection's keywords as a call shows them: those given only (a call without a
+    selection shows what it always did)."""
+    out = {} if select is None else {"select": select}
+    if contact != DEFAULT_CONTACT:
+        out["contact"] = contact
+    return out
 
 
 class ModelKeywords(TypedDict):

@@ -6,7 +6,7 @@ what each means is in docs/estimators.md.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import pyarrow as pa
 
@@ -31,6 +31,7 @@ __all__ = [
     "UNITS",
     "model_schemas",
     "results_schema",
+    "with_conditions",
 ]
 
 #: Columns copied from the trial (types from the trials schema), in results and tracks.
@@ -97,6 +98,17 @@ def model_schemas(
 
 
 _RESULTS_SCHEMAS = model_schemas(ALL_RESULTS_SCHEMA, lambda m: m.result_columns)
+
+
+def with_conditions(table_schema: pa.Schema, fields: Sequence[pa.Field]) -> pa.Schema:
+    """``table_schema`` (a results or tracks schema) with the trials' conditions ``fields``
+    (the manifest's extra columns, :mod:`dsest.ingest.conditions`) after the key columns
+    (:data:`KEY_COLUMNS`); ``table_schema`` itself without any."""
+    if not fields:
+        return table_schema
+    keys = [f for f in table_schema if f.name in KEY_COLUMNS]
+    rest = [f for f in table_schema if f.name not in KEY_COLUMNS]
+    return pa.schema([*keys, *fields, *rest], metadata=table_schema.metadata)
 
 
 def results_schema(model: Model | str) -> pa.Schema:

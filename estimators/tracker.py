@@ -16,6 +16,12 @@ velocities gets them from the centred Savitzky–Golay derivative of
 :mod:`dsest.estimators.derivative` (no lag), computed chunk by chunk by
 :class:`dsest.estimators.velocity_stream.StreamVelocity`: a sample is tracked once the
 half window after it has arrived, and the last half window at :meth:`TrialTracker.finish`.
+
+A selection of samples (``dsest track --select``, ``--contact auto``:
+:mod:`dsest.estimators.sample_masks`) enters as the signals :data:`MASK` (the expert-side
+fits) and :data:`REFERENCE_MASK` (the reference): an unselected sample gets weight zero, so
+that it is not excited and, as a sample of the dead zone, neither updates nor ages the
+estimate (the estimate holds; the velocities are still computed on every sample).
 """
 
 from __future__ import annotations
@@ -46,11 +52,16 @@ from dsest.estimators.trial import FitOptions, Signal, TrackChunk
 from dsest.estimators.velocity_stream import StreamVelocity
 from dsest.estimators.window import WindowState, window_track, window_track_offsets
 
-__all__ = ["GRID_TOLERANCE_S", "GridRows", "TrialTracker"]
+__all__ = ["GRID_TOLERANCE_S", "MASK", "REFERENCE_MASK", "GridRows", "TrialTracker"]
 
 #: A grid time is covered by a sample at most this much later (s): timestamps
 #: such as 0.02 s computed two ways may differ in the last bit.
 GRID_TOLERANCE_S = 1e-9
+
+#: The signals of a selection of samples (bool, or 0/1, shape (n,)): the samples the
+#: expert-side fits (``MASK``) and the reference (``REFERENCE_MASK``) take; absent or
+#: None: every sample.
+MASK, REFERENCE_MASK = "mask", "reference_mask"
 
 #: The models that can take the robots' own dynamics off the balance, for the error.
 _ROBOT_MODELS = " or ".join(repr(m.name) for m in MODELS.values() if m.takes_robot)
@@ -109,6 +120,8 @@ class TrialTracker:
     expert-side balance as ``dsest estimate --model kb --robot`` does
     (:mod:`dsest.estimators.robot`; it needs the velocity and acceleration of ``x1`` and
     ``x2_hat``, from the same streamed differentiator).
+    The signals :data:`MASK` and :data:`REFERENCE_MASK` select the samples the fits take
+    (the others hold the estimate, as the dead zone does).
     """
 
     def __init__(
@@ -301,7 +314,7 @@ class TrialTracker:
             options=self._options,
         )
         fits = (*self.methods, "reference") if has_ref else self.methods
-        terms = self._fitter.track_terms(fits, chunk)
+        terms = _masked(self._fitter.track_terms(fits, chunk), signals)
         for i, method in enumerate(self.methods):
             values = self._hold(method, self._track(method, t, terms[method], at), pos, before)
             k_hat[i], memory[i], stale[i] = values[:3]
@@ -378,3 +391,22 @@ class TrialTracker:
             b_ref=z if kb else None,
             b_true=z if kb else None,
         )
+
+
+def _masked(terms: dict[str, TrackTerms], signals: Mapping[str, Any]) -> dict[str, TrackTerms]:
+    """``terms`` with the weights of the samples :data:`MASK` (the methods) and
+    :data:`REFERENCE_MASK` (the reference) leave out set to zero (``terms`` itself when
+    the signals select no samples)."""
+    out = dict(terms)
+    for name, (y, phi, w, extra) in terms.items():
+        mask = signals.get(REFERENCE_MASK if name == "reference" else MASK)
+        if mask is None:
+            continue
+        keep = np.asarray(mask, dtype=np.bool_)
+        out[name] = (
+            y,
+            phi,
+            keep.astype(np.float64) if w is None else np.where(keep, w, 0.0),
+            extra,
+        )
+    return out

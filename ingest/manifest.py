@@ -19,19 +19,33 @@ Columns:
   ``time.offset_s``;
 - ``start_s`` / ``end_s``: cut the trial out of longer logs (expert clock, s);
 - ``select``: the samples of this trial that carry the stiffness (an expression of
-  docs/estimators.md, e.g. ``x2 > 0``), replacing the mapping's ``select``.
+  docs/estimators.md, e.g. ``x2 > 0``), replacing the mapping's ``select``;
+- ``segment``: a label of each window of a trial (below).
 
-Any other column is an error, so a misspelt column is not silently ignored.
+**Several windows of one trial.** Rows that repeat a ``trial_id`` (each with its own
+``start_s``/``end_s``; with a ``segment`` column, each ``(trial_id, segment)`` once) are
+the windows of one trial: the trial is cut from the first window's start to the last
+one's end and its ``select`` keeps the samples inside a window (:func:`windows_select`),
+so that an estimate fits them together. Every other cell of those rows must agree.
+
+**Conditions.** Any other column is a condition of the trial
+(:mod:`dsest.ingest.conditions`): typed like a dataset's partition keys, validated (name
+and cells), carried into the trials and the results.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import polars as pl
+
+from dsest.dataset import typed_value
 from dsest.errors import ConfigError, InputError, excerpt
+from dsest.ingest import schema
+from dsest.ingest.conditions import Condition, name_problem, type_column
 from dsest.ingest.guards import clip
 from dsest.ingest.mapping import LogMapping
 from dsest.ingest.schema import AXES
@@ -39,12 +53,20 @@ from dsest.ingest.schema import AXES
 __all__ = [
     "AUTO",
     "ManifestEntry",
+    "SEGMENT",
     "TrialDefaults",
+    "Window",
+    "condition_types",
     "read_manifest",
     "single_trial",
+    "windows_select",
 ]
 
 AUTO = "auto"
+#: The manifest column that labels the windows of a trial.
+SEGMENT = "segment"
+#: A window of a trial on the expert clock (s): start, end (None: the logs' own).
+Window = tuple[float | None, float | None]
 
 #: Makes the error of a problem (its text) with one cell or option.
 _Fail = Callable[[str], Exception]
@@ -87,6 +109,11 @@ class ManifestEntry:
     manifest: Path | None = None
     #: The row's ``select`` (the samples that carry the stiffness; None: the mapping's).
     select: str | None = None
+    #: The windows of a trial given by several rows, in start order (empty: one row; its
+    #: window is ``window``, here the span of them all).
+    windows: tuple[Window, ...] = ()
+    #: The trial's conditions (the manifest's extra columns), in column order.
+    conditions: tuple[Condition, ...] = ()
 
 
 def _columns(mapping: LogMapping) -> tuple[tuple[str, ...], tuple[str, ...]]:
@@ -99,6 +126,7 @@ def _columns(mapping: LogMapping) -> tuple[tuple[str, ...], tuple[str, ...]]:
         "start_s",
         "end_s",
         "select",
+        SEGMENT,
         *(f"{n}_offset_s" for n in mapping.names),
     )
     return required, optional
@@ -150,17 +178,22 @@ def _finish(
 
 
 def read_manifest(
-    path: str | Path, mapping: LogMapping, defaults: TrialDefaults = TrialDefaults()
+    path: str | Path,
+    mapping: LogMapping,
+    defaults: TrialDefaults = TrialDefaults(),
+    reserved: Collection[str] = (),
 ) -> list[ManifestEntry]:
-    """The trials of a manifest CSV (see module docstring), in file order.
+    """The trials of a manifest CSV (see module docstring), in file order (of each
+    trial's first row).
 
     ``defaults.delay_s == "auto"`` estimates every trial's delay and keeps the
     manifest's ``delay_s`` as the nominal value. Raises :class:`InputError`
-    naming the manifest, the trial and the column for any bad cell, unknown
-    column, duplicate trial id or missing file.
+    naming the manifest, the trial and the column for any bad cell, repeated trial id
+    without a window, disagreeing window rows or missing file; :class:`ConfigError`
+    (a usage error) naming the manifest, the row and the column for a condition whose
+    name is invalid or collides with a trials column or one of ``reserved`` (the
+    results columns), or whose cell cannot be a condition's value.
     """
-    import polars as pl  # start-up time: polars only when a manifest is read
-
     path = Path(path)
     name = str(path)
     if not path.is_file():
@@ -175,14 +208,6 @@ def read_manifest(
             f"not a readable CSV file: {excerpt(lines[0] if lines else str(exc))}", file=name
         ) from exc
     required, optional = _columns(mapping)
-    for column in frame.columns:
-        if column not in required + optional:
-            raise InputError(
-                f"unknown manifest column; expected {', '.join(required)} and "
-                f"optionally {', '.join(optional)}",
-                file=name,
-                column=clip(column),
-            )
     for column in required:
         if column not in frame.columns:
             what = (
@@ -193,10 +218,10 @@ def read_manifest(
             raise InputError(f"missing manifest column ({what})", file=name, column=column)
     if frame.height == 0:
         raise InputError("the manifest has no trials", file=name)
+    kinds = _condition_types(frame, name, (*required, *optional), reserved)
     folder = path.parent
     delay_auto = defaults.delay_s == AUTO
-    trials: list[ManifestEntry] = []
-    seen: dict[str, int] = {}
+    rows: list[tuple[int, dict[str, str | None], ManifestEntry]] = []
     for i, row in enumerate(frame.iter_rows(named=True)):
         tid = row["trial_id"]
         row_no = i + 1
@@ -216,9 +241,6 @@ def read_manifest(
             raise InputError(
                 f"empty trial_id (manifest row {row_no})", file=name, column="trial_id"
             )
-        if tid in seen:
-            raise fail_for("trial_id")(f"duplicate trial id (also in row {seen[tid]})")
-        seen[tid] = row_no
         files: dict[str, Path] = {}
         for source in mapping.names:
             cell = row[source]
@@ -267,8 +289,131 @@ def read_manifest(
         )
         cell = row.get("select")
         select = cell.strip() if isinstance(cell, str) else None
-        trials.append(replace(entry, manifest=path, select=select or None))
-    return trials
+        conditions = tuple(
+            (column, kind, typed_value(_cell(row.get(column)), kind))
+            for column, kind in kinds.items()
+        )
+        entry = replace(entry, manifest=path, select=select or None, conditions=conditions)
+        rows.append((row_no, row, entry))
+    return _trials(rows, name)
+
+
+def condition_types(trials: Sequence[ManifestEntry]) -> dict[str, str]:
+    """The conditions of the entries of one manifest (name -> type, in column order; every
+    entry has the same ones); empty without conditions."""
+    return {name: kind for name, kind, _ in trials[0].conditions} if trials else {}
+
+
+def _cell(value: str | None) -> str | None:
+    """A manifest cell as a condition reads it: stripped, None when empty."""
+    text = None if value is None else value.strip()
+    return text or None
+
+
+def _condition_types(
+    frame: pl.DataFrame, name: str, known: Sequence[str], reserved: Collection[str]
+) -> dict[str, str]:
+    """The conditions of a manifest (its columns not in ``known``), name -> type, in column
+    order; :class:`ConfigError` naming the manifest, the row and the column for a bad name
+    or cell (:mod:`dsest.ingest.conditions`)."""
+    taken = {*schema.NAMES, *schema.EXTRAS_BY_NAME, *reserved}
+    kinds: dict[str, str] = {}
+    for column in frame.columns:
+        if column in known:
+            continue
+        key = f"manifest column {clip(column)!r}"
+        problem = name_problem(column, taken)
+        if problem is not None:
+            raise ConfigError(f"{name} (header row): {problem}", key=key)
+
+        def fail(i: int, problem: str, key: str = key) -> ConfigError:
+            return ConfigError(f"{name} (manifest row {i + 1}): {problem}", key=key)
+
+        kinds[column] = type_column([_cell(c) for c in frame[column].to_list()], fail)
+    return kinds
+
+
+def _trials(
+    rows: Sequence[tuple[int, dict[str, str | None], ManifestEntry]], name: str
+) -> list[ManifestEntry]:
+    """One entry per trial from the manifest's rows: the rows that repeat a trial id are
+    the windows of one trial (see the module docstring)."""
+    groups: dict[str, list[tuple[int, dict[str, str | None], ManifestEntry]]] = {}
+    for item in rows:
+        groups.setdefault(item[2].trial_id, []).append(item)
+    out: list[ManifestEntry] = []
+    for tid, group in groups.items():
+        first_no, first_row, entry = group[0]
+        if len(group) == 1:
+            out.append(entry)
+            continue
+        labels: dict[str | None, int] = {}
+        for row_no, row, other in group:
+
+            def fail(column: str, problem: str, row_no: int = row_no, tid: str = tid) -> InputError:
+                return InputError(
+                    f"{problem} (manifest row {row_no})", file=name, trial=clip(tid), column=column
+                )
+
+            if other.window == (None, None):
+                raise fail(
+                    "trial_id",
+                    f"duplicate trial id (also in row {first_no}); the rows of one trial are "
+                    "its windows: give each start_s and/or end_s",
+                )
+            label = _cell(row.get(SEGMENT))
+            if SEGMENT in row and label in labels:
+                raise fail(
+                    SEGMENT, f"duplicate segment of this trial (also in row {labels[label]})"
+                )
+            labels[label] = row_no
+            for column, value in row.items():
+                if column in _PER_WINDOW or _cell(value) == _cell(first_row.get(column)):
+                    continue
+                raise fail(
+                    column,
+                    f"is {excerpt(str(value))} here and {excerpt(str(first_row.get(column)))} "
+                    f"in row {first_no}; the rows of one trial are its windows, only "
+                    f"{', '.join(_PER_WINDOW)} may differ",
+                )
+        windows = tuple(sorted((g[2].window for g in group), key=_window_order))
+        starts = [w[0] for w in windows]
+        ends = [w[1] for w in windows]
+        span = (
+            None if None in starts else min(s for s in starts if s is not None),
+            None if None in ends else max(e for e in ends if e is not None),
+        )
+        out.append(replace(entry, window=span, windows=windows))
+    return out
+
+
+#: The cells that may differ between the rows of one trial (its windows).
+_PER_WINDOW: tuple[str, ...] = ("start_s", "end_s", SEGMENT)
+
+
+def _window_order(window: Window) -> tuple[float, float]:
+    start, end = window
+    return (-math.inf if start is None else start, math.inf if end is None else end)
+
+
+def windows_select(windows: Sequence[Window], start_s: float) -> str:
+    """The selection expression over ``t`` (s from the trial's start, which is ``start_s``
+    on the expert clock) that keeps the samples inside any of ``windows`` (expert clock,
+    s; None: open), e.g. ``(t >= 1.2 and t <= 1.7) or (t >= 3 and t <= 3.5)``."""
+    terms = []
+    for lo, hi in windows:
+        bounds = []
+        if lo is not None and lo > start_s:
+            bounds.append(f"t >= {_seconds(lo - start_s)}")
+        if hi is not None:
+            bounds.append(f"t <= {_seconds(hi - start_s)}")
+        terms.append("(" + " and ".join(bounds or ["t >= 0"]) + ")")
+    return " or ".join(terms)
+
+
+def _seconds(value: float) -> str:
+    """A time of a window's expression: 12 significant digits (well below a sample)."""
+    return format(value, ".12g")
 
 
 def single_trial(

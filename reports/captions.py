@@ -21,6 +21,7 @@ __all__ = [
     "boxplot_caption",
     "context",
     "data_notes",
+    "estimates_caption",
     "network_grid_caption",
     "p_words",
     "pooled_text",
@@ -87,8 +88,10 @@ def context(
     alpha: float,
     conditions_text: str,
     observer: str | None = None,
+    reference: bool = True,
 ) -> str:
-    """The paragraph at the top of the report: data, methods, APE, tests."""
+    """The paragraph at the top of the report: data, methods, APE, tests (``reference``
+    False: no trial has a reference stiffness, and the paragraph stops at the data)."""
     methods = [m for m in METHODS if m in set(results["method"].to_list())]
     tests = (
         "Wilcoxon rank-sum (Mann–Whitney U) tests"
@@ -96,6 +99,13 @@ def context(
         else "Wilcoxon signed-rank tests paired by trial (methods) and rank-sum tests (delays)"
     )
     who = f" with the {observer} observer" if observer else ""
+    if not reference:
+        return (
+            f"Results: {source_name}, {results['trial_id'].n_unique()} trials{who} × "
+            f"{len(methods)} method(s) ({', '.join(label(m) for m in methods)}) in "
+            f"{conditions_text}, without a reference stiffness (k_ref): the report gives "
+            "the estimates with their intervals."
+        )
     return (
         f"Results: {source_name}, {results['trial_id'].n_unique()} trials{who} × "
         f"{len(methods)} method(s) ({', '.join(label(m) for m in methods)}) in "
@@ -141,6 +151,22 @@ def signed_caption(varies: bool = False) -> str:
     )
 
 
+def estimates_caption(quantities: Sequence[str], ci_text: str, units: str = "linear") -> str:
+    """Caption of the estimates figure (``quantities``: ``k_hat``, and ``b_hat`` when drawn;
+    ``units``: the results' unit system)."""
+    k_unit, b_unit = ("N·m/rad", "N·m·s/rad") if units == "rotary" else ("N/m", "N·s/m")
+    what = f"k̂ ({k_unit})" + (f" and b̂ ({b_unit})" if "b_hat" in quantities else "")
+    bars = f"vertical bars: its {ci_text} confidence interval" if ci_text else "no intervals"
+    return (
+        f"Every trial's estimate {what} per condition (axis, K0, delay) and method: naive "
+        f"(blue), OLS (red), NWLS (yellow), one dot per trial, {bars}; black line: the "
+        "median over the condition's trials; black dots, when the results have it: the "
+        "reference k_ref fitted on the novice's own sensors. No reference is needed: these "
+        "are the results as estimated (estimates.csv has the medians, quartiles and median "
+        "bounds)."
+    )
+
+
 def regression_caption(mode: str, with_intervals: bool, ci_text: str = "95 %") -> str:
     """Caption of the regression figure (``ci_text``: the intervals' level, e.g. "95 %")."""
     what = (
@@ -156,8 +182,10 @@ def regression_caption(mode: str, with_intervals: bool, ci_text: str = "95 %") -
     return (
         f"Per condition: {what} of every repeat (grey, 2-D histogram: darker = more "
         f"samples). Bands: {band}, per method (naive blue, OLS red dashed, NWLS yellow); "
-        "lines: the mean estimate. Displacement axis fixed to ±20 mm; force axis shared "
-        "along each row."
+        "lines: the mean estimate. Displacement axis from the data (a round number above the "
+        "largest displacement drawn, the same in every panel; a panel with samples beyond "
+        "it, or beyond its force axis, is marked clipped in red); force axis shared along "
+        "each row."
     )
 
 

@@ -7,8 +7,10 @@ PDF). Coloured: per method a band from the smallest to the largest estimated
 slope over the repeats (or, when the results have intervals, from the
 lowest lower to the highest upper bound) and a line at the mean; OLS's line is
 dashed so that it stays visible where it lies on NWLS's. The displacement axis
-is fixed to ±20 mm (ticks in mm); the force axis is shared along a row (same
-axis and K0).
+comes from the data (:func:`display_limit`: a round number above the largest
+displacement drawn, the same in every panel; ticks in mm, or mrad for a rotary joint);
+the force axis is shared along a row (same axis and K0). A panel with samples outside
+what it shows is marked "clipped" in red, with their count.
 
 What is plotted: the novice's own sensors,
 ``-f2`` against ``e = x2 - x2(0)``. ``f2`` is the force the novice exerts on
@@ -46,6 +48,9 @@ __all__ = [
     "NOVICE",
     "X_LIMIT_M",
     "DensityGrid",
+    "clipped_count",
+    "display_limit",
+    "nice_limit",
     "Panel",
     "RegressionInfo",
     "force_limit",
@@ -53,8 +58,12 @@ __all__ = [
     "trial_xy",
 ]
 
-#: Displacement window (m) of every panel, as in the paper.
+#: The smallest displacement window (m) a trials file's density is gathered over (the paper's
+#: ±20 mm); the figure shows the part of it that holds samples.
 X_LIMIT_M = 0.02
+#: The round numbers a displacement axis ends at (times a power of ten).
+NICE_STEPS = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0)
+CLIP_COLOUR = "#C00000"
 
 NOVICE, EXPERT = "novice", "expert"
 DENSITY_COLOURS = ("#e3e3e3", "#9a9a9a", "#5a5a5a")  # one sample -> densest bin
@@ -62,6 +71,14 @@ BAND_ALPHA = 0.4
 AXIS_LABELS = {
     NOVICE: ("Novice displacement $x_2 - x_2(0)$ (mm)", "Novice force $-f_2$ (N)"),
     EXPERT: (r"Received displacement $\hat{x}_2 - \hat{x}_2(0)$ (mm)", "Expert force $f_1$ (N)"),
+}
+#: The same labels for a rotary joint (angles in mrad, torques in N·m).
+ROTARY_LABELS = {
+    mode: (
+        x.replace("displacement", "angle").replace("(mm)", "(mrad)"),
+        y.replace("force", "torque").replace("(N)", "(N·m)"),
+    )
+    for mode, (x, y) in AXIS_LABELS.items()
 }
 #: Line style of each method's mean line: OLS dashed, so it shows where it lies on NWLS.
 LINE_STYLES: dict[str, Any] = {"naive": "-", "ols": (0, (3.0, 1.6)), "nwls": "-"}
@@ -152,6 +169,45 @@ class Panel:
     intervals: dict[str, np.ndarray] = field(default_factory=dict)
 
 
+def nice_limit(x: float) -> float:
+    """The smallest round number (:data:`NICE_STEPS` times a power of ten) >= ``x`` > 0."""
+    if not (x > 0 and np.isfinite(x)):
+        return X_LIMIT_M
+    power = 10.0 ** np.floor(np.log10(x))
+    for step in NICE_STEPS:
+        if step * power >= x * (1 - 1e-9):
+            return float(step * power)
+    return float(10 * power)
+
+
+def display_limit(panels: list[Panel]) -> float:
+    """The half-width (m) of the displacement axis of every panel: a round number
+    (:func:`nice_limit`) above the largest |displacement| of a cell with samples, never
+    beyond the grids' window (±X_LIMIT_M without samples)."""
+    widest, extent = 0.0, 0.0
+    for p in panels:
+        g = p.grid
+        widest = max(widest, abs(g.xlim[0]), abs(g.xlim[1]))
+        cols = np.flatnonzero(g.counts.any(axis=0))
+        if cols.size:
+            edges = np.linspace(g.xlim[0], g.xlim[1], g.nx + 1)
+            extent = max(extent, abs(edges[cols[0]]), abs(edges[cols[-1] + 1]))
+    if extent == 0.0:
+        return min(X_LIMIT_M, widest) if widest else X_LIMIT_M
+    return min(nice_limit(extent), widest)
+
+
+def clipped_count(grid: DensityGrid, xlim: float, ylim: float) -> int:
+    """The samples a panel showing ±``xlim`` x ±``ylim`` does not show: those outside the
+    grid and those in cells whose centre is outside the shown window."""
+    xc = np.linspace(grid.xlim[0], grid.xlim[1], grid.nx + 1)
+    yc = np.linspace(grid.ylim[0], grid.ylim[1], grid.ny + 1)
+    xin = np.abs((xc[:-1] + xc[1:]) / 2) <= xlim
+    yin = np.abs((yc[:-1] + yc[1:]) / 2) <= ylim
+    shown = int(grid.counts[np.ix_(yin, xin)].sum())
+    return grid.outside + int(grid.counts.sum()) - shown
+
+
 def force_limit(estimates: list[float], x_limit: float = X_LIMIT_M, margin: float = 1.25) -> float:
     """Half-height (N) of a row's force axis: the steepest slope (N/m) over the window, + margin."""
     finite = [abs(k) for k in estimates if k is not None and np.isfinite(k)]
@@ -167,6 +223,8 @@ class RegressionInfo:
     ncols: int
     limits: dict[tuple[str, float | None, float], tuple[tuple[float, float], tuple[float, float]]]
     size_in: tuple[float, float]
+    #: per panel the samples it does not show (0: nothing clipped)
+    clipped: dict[tuple[str, float | None, float], int] = field(default_factory=dict)
 
 
 def _title(axis: str, k0: float | None, delay: float, k0_labels: K0Labels | None) -> str:
@@ -186,8 +244,11 @@ def regression_figure(
     mode: str = NOVICE,
     ci_text: str = "95 %",
     k0_labels: K0Labels | None = None,
+    units: str = "linear",
 ) -> RegressionInfo:
     """Draw the regression figure; returns what was drawn.
+
+    ``units``: the trials' unit system (``rotary``: angles in mrad, torques in N·m).
 
     ``ci_text`` names the intervals' confidence level in the legend (:func:`style.ci_label`);
     ``k0_labels``: the names of the conditions whose trials' stiffness varies (their
@@ -209,7 +270,9 @@ def regression_figure(
     cols = sorted({p.delay_s for p in panels})
     by_key = {(p.axis, p.k0_nominal, p.delay_s): p for p in panels}
     methods = [m for m in METHODS if any(m in p.estimates for p in panels)]
-    xlabel, ylabel = AXIS_LABELS[mode]
+    xlabel, ylabel = (ROTARY_LABELS if units == "rotary" else AXIS_LABELS)[mode]
+    x_limit = display_limit(panels)
+    clipped: dict[tuple[str, float | None, float], int] = {}
     ncols, nrows = len(cols), len(rows)
     width = {1: 3.0, 2: 3.6}.get(ncols, 7.0)
     top, bottom, row_h, gap = 0.50, 0.36, 1.12, 0.20
@@ -234,7 +297,7 @@ def regression_figure(
                 if panel is None:
                     ax.set_axis_off()
                     continue
-                _draw_panel(ax, panel, methods)
+                clipped[(axis, k0, delay)] = _draw_panel(ax, panel, methods, x_limit)
                 ax.set_title(titles[(axis, k0, delay)], pad=2, y=1.0)
                 ax.tick_params(
                     labelleft=j == 0 or (axis, k0, cols[j - 1]) not in by_key,
@@ -295,15 +358,24 @@ def regression_figure(
         }
         style.save(fig, png, vector, dpi)
         size = (fig.get_figwidth(), fig.get_figheight())
-    return RegressionInfo(nrows, ncols, limits, size)
+    return RegressionInfo(nrows, ncols, limits, size, clipped)
 
 
-def _draw_panel(ax: Axes, panel: Panel, methods: list[str]) -> None:
+def _draw_panel(ax: Axes, panel: Panel, methods: list[str], x_limit: float) -> int:
+    """Draw one panel showing ±``x_limit`` (the force window scaled with it); the number of
+    its samples not shown (marked "clipped" on the panel when any)."""
     # matplotlib loads when a figure is drawn, not when the module is imported.
     import matplotlib.colors as mcolors
 
     grid = panel.grid
-    counts = grid.counts
+    # the force window was set for the grid's displacement window: scale it to the shown one
+    y_limit = grid.ylim[1] * x_limit / max(abs(grid.xlim[0]), abs(grid.xlim[1]))
+    # only the cells that overlap the shown window are drawn (the PDF embeds what shows)
+    xe = np.linspace(grid.xlim[0], grid.xlim[1], grid.nx + 1)
+    ye = np.linspace(grid.ylim[0], grid.ylim[1], grid.ny + 1)
+    cols = np.flatnonzero((xe[1:] > -x_limit) & (xe[:-1] < x_limit))
+    rows = np.flatnonzero((ye[1:] > -y_limit) & (ye[:-1] < y_limit))
+    counts = grid.counts[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
     if counts.any():
         shade = np.ma.masked_equal(np.log1p(counts.astype(float)), 0.0)
         # light grey for one sample, mid grey for the densest bin: the bands stay visible on top
@@ -311,7 +383,7 @@ def _draw_panel(ax: Axes, panel: Panel, methods: list[str]) -> None:
         norm = mcolors.Normalize(vmin=float(shade.min()), vmax=max(float(shade.max()), 1.0))
         ax.imshow(
             shade,
-            extent=(*grid.xlim, *grid.ylim),
+            extent=(xe[cols[0]], xe[cols[-1] + 1], ye[rows[0]], ye[rows[-1] + 1]),
             origin="lower",
             aspect="auto",
             cmap=cmap,
@@ -319,7 +391,7 @@ def _draw_panel(ax: Axes, panel: Panel, methods: list[str]) -> None:
             interpolation="none",
             zorder=1,
         )
-    x = np.array([grid.xlim[0], grid.xlim[1]])
+    x = np.array([-x_limit, x_limit])
     for m in methods:
         k = panel.estimates.get(m)
         if k is None or k.size == 0:
@@ -340,12 +412,28 @@ def _draw_panel(ax: Axes, panel: Panel, methods: list[str]) -> None:
             zorder=LINE_ORDER.get(m, 3),
             linestyle=LINE_STYLES.get(m, "-"),
         )
-    ax.set_xlim(*grid.xlim)
-    ax.set_ylim(*grid.ylim)
+    ax.set_xlim(-x_limit, x_limit)
+    ax.set_ylim(-y_limit, y_limit)
     # ticks inside the window so neighbouring panels' labels cannot collide; the window
-    # itself is ±X_LIMIT_M (the panel edges); labels in mm
-    half = X_LIMIT_M / 2
-    ax.set_xticks([-X_LIMIT_M, -half, 0.0, half, X_LIMIT_M])
+    # itself is ±x_limit (the panel edges); labels in mm (mrad)
+    half = x_limit / 2
+    ax.set_xticks([-x_limit, -half, 0.0, half, x_limit])
     ax.set_xticklabels(["", f"−{half * 1e3:g}", "0", f"{half * 1e3:g}", ""])
     ax.axhline(0, color="0.8", linewidth=0.4, zorder=0)
     ax.axvline(0, color="0.8", linewidth=0.4, zorder=0)
+    hidden = clipped_count(grid, x_limit, y_limit)
+    if hidden:
+        ax.text(
+            0.97,
+            0.04,
+            f"clipped: {hidden:,} samples",
+            transform=ax.transAxes,
+            ha="right",
+            va="bottom",
+            color=CLIP_COLOUR,
+            fontsize=4.5,
+            zorder=6,
+        )
+        for spine in ax.spines.values():
+            spine.set_edgecolor(CLIP_COLOUR)
+    return hidden

@@ -269,12 +269,14 @@ def render(
     sections: Sequence[SectionBlock] = (),
     flagged: Sequence[Sequence[str]] = (),
     up: str | None = None,
+    left_out: Sequence[str] = (),
 ) -> str:
     """The whole page as a string, with a table of contents after the context paragraph.
 
     Order: claims, figures, tables, ``sections`` (network grid, tracking, …),
     flagged trials (``flagged``: [trial, condition, flags] rows), notes,
-    provenance. ``up``: a link back to an overview page.
+    provenance. ``up``: a link back to an overview page. ``left_out``: one line per
+    section that cannot apply to the data (saying why), under the context paragraph.
     """
     toc: list[tuple[str, str, list[tuple[str, str]]]] = []
     body: list[str] = []
@@ -327,7 +329,9 @@ def render(
     head = [f"<h1>{escape(title)}</h1>"]
     if up:
         head.append(f'<p><a href="{escape(up)}">← overview of all observers</a></p>')
-    head += [f"<p>{escape(context)}</p>", _toc(toc)]
+    head.append(f"<p>{escape(context)}</p>")
+    head += [f'<p class="note">{escape(line)}</p>' for line in left_out]
+    head.append(_toc(toc))
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         f'<meta name="viewport" content="width=device-width, initial-scale=1">'

@@ -9,6 +9,7 @@ a 2-D histogram of the samples plus the per-trial estimates (N/m) by method.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -27,7 +28,7 @@ from dsest.reports.figures_regression import (
 )
 from dsest.stats.summary import CONDITION
 
-__all__ = ["SIGNALS", "Condition", "SampleDensity", "mode_for"]
+__all__ = ["MAX_SHAPE", "SIGNALS", "Condition", "SampleDensity", "grid_window", "mode_for"]
 
 #: The signals drawn, per mode: (displacement source, force source).
 SIGNALS = {NOVICE: ("x2", "f2"), EXPERT: ("x2_hat", "f1")}
@@ -37,6 +38,31 @@ Condition = tuple[str, float | None, float]
 
 def _is(col: str, value: Any) -> pl.Expr:
     return pl.col(col).is_null() if value is None else pl.col(col) == value
+
+
+#: The largest grid of a panel (columns, rows): a unit slip (43 m of displacement) gets a
+#: coarse grid, not a huge one.
+MAX_SHAPE = (2400, 1000)
+
+
+def grid_window(results: pl.DataFrame) -> tuple[float, tuple[int, int]]:
+    """The half-width (m) of every panel's displacement window and the grid's (nx, ny): the
+    window holds every trial's peak-to-peak displacement (``disp_range_m``, +10 %; at least
+    ±X_LIMIT_M), and the grid is fine enough that the half of it a symmetric movement
+    fills has about 240 x 200 cells, as the fixed ±X_LIMIT_M window had."""
+    ranges = (
+        results["disp_range_m"].drop_nulls().to_numpy()
+        if "disp_range_m" in results.columns
+        else np.array([])
+    )
+    ranges = ranges[np.isfinite(ranges) & (ranges > 0)]
+    if ranges.size == 0:
+        return X_LIMIT_M, (240, 200)
+    widest = float(ranges.max())
+    window = max(X_LIMIT_M, 1.1 * widest)
+    scale = max(1.0, window / max(0.5 * widest, 1e-12) if window > X_LIMIT_M else 1.0)
+    nx, ny = min(MAX_SHAPE[0], math.ceil(240 * scale)), min(MAX_SHAPE[1], math.ceil(200 * scale))
+    return window, (nx, ny)
 
 
 def mode_for(columns: set[str]) -> str:
@@ -50,7 +76,10 @@ class SampleDensity:
     ``results``: the checked results (one row per trial x method, k in N/m);
     ``mode``: :data:`NOVICE` (−f2 against x2 − x2(0)) or :data:`EXPERT` (f1
     against x̂2 − x̂2(0)). The force window of each axis x K0 row is set by
-    the steepest estimate of the row, the displacement window is ±X_LIMIT_M.
+    the steepest estimate of the row over the displacement window, which is wide enough
+    for every trial's peak-to-peak displacement (``disp_range_m``; at least ±X_LIMIT_M):
+    the figure then shows the part that holds samples (:func:`~dsest.reports.
+    figures_regression.display_limit`).
     Interval columns (``ci_low``, ``ci_high``) of the results, when present,
     go to each panel's ``intervals``.
     """
@@ -61,13 +90,14 @@ class SampleDensity:
             r["trial_id"]: r
             for r in results.select(*CONDITION, "trial_id").unique("trial_id").iter_rows(named=True)
         }
+        self.x_window, self.shape = grid_window(results)
         limits: dict[tuple[str, float | None], float] = {}
         for axis, k0 in results.select("axis", "k0_nominal").unique().rows():
             sub = results.filter(_is("axis", axis) & _is("k0_nominal", k0))
             values = sub["k_hat"].to_list() + sub["k_ref"].to_list()
             if "ci_high" in sub.columns:
                 values += sub["ci_high"].to_list() + sub["ci_low"].to_list()
-            limits[(axis, k0)] = force_limit(values)
+            limits[(axis, k0)] = force_limit(values, self.x_window)
         self.panels: dict[Condition, Panel] = {}
         self._limits = limits
         self.has_intervals = False
@@ -112,7 +142,7 @@ class SampleDensity:
                     r["axis"],
                     r["k0_nominal"],
                     r["delay_s"],
-                    DensityGrid((-X_LIMIT_M, X_LIMIT_M), (-ylim, ylim)),
+                    DensityGrid((-self.x_window, self.x_window), (-ylim, ylim), *self.shape),
                     estimates,
                 )
             panel.estimates, panel.intervals = estimates, intervals

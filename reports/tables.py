@@ -495,21 +495,25 @@ def summary_markdown(
     tracking: tuple[pl.DataFrame, str] | None = None,
     flagged: Sequence[Sequence[str]] = (),
     k0: K0Labels = _NO_LABELS,
+    estimates: tuple[list[str], list[list[str]]] | None = None,
+    left_out: Sequence[str] = (),
+    errors: bool = True,
 ) -> str:
     """The text of summary.md; ``tracking``: (tracking summary, its context) for its section;
     ``flagged``: rows of :func:`flagged_rows`; ``k0``: the names of the conditions whose
-    trials' stiffness varies."""
+    trials' stiffness varies; ``estimates``: the estimates table's header and rows (first
+    when ``errors`` is False: no reference, and the error tables are left out);
+    ``left_out``: one line per section left out, saying why (no claims: none shown)."""
     head, rows = summary_rows(summary, k0)
-    parts = [
-        "# dsest report",
-        "",
-        context,
-        "",
-        "## Claims of the paper",
-        "",
-    ]
+    parts = ["# dsest report", "", context, ""]
+    parts += [*[f"*{line}*" for line in left_out], ""] if left_out else []
+    est = [] if estimates is None else ["## Estimates by condition", "", md_table(*estimates), ""]
+    if claims:
+        parts += ["## Claims of the paper", ""]
     for c in claims:
         parts.append(f"- **{c.key} {c.title}: {c.verdict}** ({c.holds}). Rule: {c.rule}. {c.text}")
+    if not errors:
+        parts += est
     parts += [
         "",
         "## Error by condition",
@@ -536,6 +540,10 @@ def summary_markdown(
         md_table(*delay_rows(delays, alpha, k0)),
         "",
     ]
+    if not errors:  # no reference: the error tables are all "–"
+        parts = parts[: parts.index("## Error by condition")]
+    if errors:
+        parts += est
     if flagged:
         parts += [
             "## Flagged trials",

@@ -1,4 +1,9 @@
-"""``dsest estimate``: a trials file in, a results file out, streamed trial by trial."""
+"""``dsest estimate``: a trials file in, a results file out, streamed trial by trial.
+
+A trials file whose provenance records conditions (a manifest's extra columns,
+:mod:`dsest.ingest.conditions`) gets them copied onto every results row of the trial, after
+the key columns, and recorded again in the estimate's step (name -> type); a file without
+gives the results it always did."""
 
 from __future__ import annotations
 
@@ -24,9 +29,15 @@ from dsest.estimators.models import DEFAULT_MODEL, MODELS, model_of
 from dsest.estimators.nwls import DEFAULT_EPS_M
 from dsest.estimators.robot import RobotDynamics
 from dsest.estimators.sample_masks import CONTACT_CHOICES, CONTACT_OFF
-from dsest.estimators.schema import results_schema
+from dsest.estimators.schema import results_schema, with_conditions
 from dsest.estimators.selection import Selection, parse
 from dsest.ingest import schema
+from dsest.ingest.conditions import (
+    CONDITIONS_KEY,
+    condition_fields,
+    conditions_of,
+    conditions_record,
+)
 from dsest.jobs.context import JobContext
 from dsest.jobs.defaults import DEFAULT_JOBS
 from dsest.parallel import ordered_map
@@ -39,6 +50,7 @@ __all__ = [
     "TrialFit",
     "check_model",
     "estimate_file",
+    "file_conditions",
     "fit_row_groups",
     "flag_warnings",
     "model_record",
@@ -314,12 +326,13 @@ TrialFit = tuple[list[dict[str, Any]], list[str]]
 
 
 def trial_fitter(
-    config: EstimateConfig, file: str, units: str = "linear"
+    config: EstimateConfig, file: str, units: str = "linear", conditions: Sequence[str] = ()
 ) -> Callable[[pa.Table], TrialFit]:
     """The per-trial step of an estimate: one trial's table -> its result rows and warnings.
 
     ``file`` names the trials file in errors; ``units`` is its unit system
-    (:func:`dsest.ingest.schema.unit_system`, for the selections). Warnings are
+    (:func:`dsest.ingest.schema.unit_system`, for the selections); ``conditions``: the
+    trial columns copied onto each of its rows (:func:`file_conditions`). Warnings are
     collected, not given, so that the caller can hand them on in trial order from one
     thread.
     """
@@ -352,6 +365,10 @@ def trial_fitter(
         if varies is not None:
             _mark_k0_varies(trial_rows, *varies)
         messages += flag_warnings(trial_rows, skip=("outlier",))
+        if conditions:
+            values = {c: table.column(c)[0].as_py() for c in conditions}
+            for row in trial_rows:
+                row.update(values)
         return trial_rows, messages
 
     return fit
@@ -383,9 +400,17 @@ def trial_total(source: tableio.TableSource) -> int | None:
     return sum(1 for i, tid in enumerate(ids) if i == 0 or tid != ids[i - 1])
 
 
-def _columns(names: Sequence[str]) -> list[str]:
-    """The columns an estimate reads from an input with columns ``names``."""
-    return list(REQUIRED) + [c for c in (*OPTIONAL, *_EXTRA) if c in names]
+def _columns(names: Sequence[str], conditions: Sequence[str] = ()) -> list[str]:
+    """The columns an estimate reads from an input with columns ``names`` (and the
+    trials' ``conditions``)."""
+    return list(REQUIRED) + [c for c in (*OPTIONAL, *_EXTRA) if c in names] + list(conditions)
+
+
+def file_conditions(source: tableio.TableSource) -> dict[str, str]:
+    """The conditions (name -> type) of a trials file that its provenance records and its
+    schema has (:func:`dsest.ingest.conditions.conditions_of`); empty for most files."""
+    names = set(source.schema.names)
+    return {n: k for n, k in conditions_of(source.provenance).items() if n in names}
 
 
 def fit_row_groups(
@@ -414,10 +439,13 @@ def fit_row_groups(
         if identity is not None:
             source.check_identity(identity)
         schema.validate_schema(source.schema, source.name, required=REQUIRED)
+        conditions = file_conditions(source)
         trials = source.iter_trials(
-            _columns(source.schema.names), jobs=config.jobs, row_groups=row_groups
+            _columns(source.schema.names, tuple(conditions)),
+            jobs=config.jobs,
+            row_groups=row_groups,
         )
-        fitter = trial_fitter(config, source.name, _units(source, config))
+        fitter = trial_fitter(config, source.name, _units(source, config), tuple(conditions))
         fits = list(ordered_map(fitter, trials, config.jobs))
         read_from = source.identity()
     assert read_from is not None  # a file, not a stream
@@ -468,14 +496,14 @@ def estimate_file(
     if identity is not None:
         source.check_identity(identity)
     schema.validate_schema(source.schema, source.name, required=REQUIRED)
+    conditions = file_conditions(source)
     if fitted is None:
-        columns = _columns(source.schema.names)
+        columns = _columns(source.schema.names, tuple(conditions))
         # Each trial is read in this thread and fitted while it is still in the cache (the
         # input's hash takes the other core).
         trials = source.iter_trials(columns, jobs=config.jobs)
-        outcomes: Iterable[TrialFit] = ordered_map(
-            trial_fitter(config, source.name, _units(source, config)), trials, config.jobs
-        )
+        fitter = trial_fitter(config, source.name, _units(source, config), tuple(conditions))
+        outcomes: Iterable[TrialFit] = ordered_map(fitter, trials, config.jobs)
         total = trial_total(source)
     else:
         outcomes, total = fitted, len(fitted)
@@ -492,8 +520,13 @@ def estimate_file(
     if total != count:  # the count was not known: say what was done
         context.progress(count, count, "trials")
     _flag_outliers(rows, warnings.append)
-    results = table_from_rows(rows, results_schema(config.model))
-    step = provenance.step("estimate", context.command, config.record(), [source.input_record()])
+    results = table_from_rows(
+        rows, with_conditions(results_schema(config.model), condition_fields(conditions))
+    )
+    record = config.record()
+    if conditions:  # only then, so that a file without them records what it always did
+        record[CONDITIONS_KEY] = conditions_record(conditions)
+    step = provenance.step("estimate", context.command, record, [source.input_record()])
     meta = provenance.encode(provenance.extend(source.provenance, "results", step))
     tableio.write_table(dest, results, meta, stdout=context.stdout)
     # Given once the results are written: a refused run prints its one error line only.

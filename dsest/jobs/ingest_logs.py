@@ -25,8 +25,13 @@ mapping maps logged derivatives (``v1``, ``v2``, ``a2``), also those columns (fl
 units, per sample). When the mapping or a manifest row gives ``select``, also ``select``
 (string, per trial; null for a trial without one): the selection expression, checked here
 with :func:`dsest.estimators.selection.parse` in the mapping's unit system and read back
-by :func:`dsest.ingest.schema.trial_selection`. The provenance's step records the unit
-system (:data:`dsest.ingest.units.UNITS_KEY`).
+by :func:`dsest.ingest.schema.trial_selection`. A trial given by several manifest rows (its
+windows) gets the ``select`` that keeps the samples inside them
+(:func:`dsest.ingest.manifest.windows_select`, and the trial's own ``select`` with
+``and``). A manifest's conditions (its extra columns, :mod:`dsest.ingest.conditions`) come
+last, one per-trial column each, typed by the partition keys' rule; the provenance's step
+records them (name -> type) under :data:`dsest.ingest.conditions.CONDITIONS_KEY`. The
+provenance's step records the unit system (:data:`dsest.ingest.units.UNITS_KEY`).
 """
 
 from __future__ import annotations
@@ -44,100 +49,45 @@ import pyarrow as pa
 from dsest import provenance, tableio
 from dsest.arrays import from_numpy
 from dsest.errors import ConfigError, DsestError, InputError, excerpt
-from dsest.estimators.selection import SelectionError, parse
+from dsest.estimators.schema import ALL_RESULTS_SCHEMA
 from dsest.ingest import align, drift, guards, schema, units
+from dsest.ingest.conditions import CONDITIONS_KEY, conditions_record
 from dsest.ingest.defaults import DEFAULT_DRIFT, DEFAULT_HISTORY
 from dsest.ingest.drift import DriftSetting
-from dsest.ingest.manifest import ManifestEntry, TrialDefaults, read_manifest, single_trial
+from dsest.ingest.manifest import (
+    ManifestEntry,
+    TrialDefaults,
+    condition_types,
+    read_manifest,
+    single_trial,
+    windows_select,
+)
 from dsest.ingest.mapping import FORMATS, STAMPS, LogMapping, SourceSpec, load_mapping
 from dsest.ingest.readers.registry import reader_for
 from dsest.jobs.context import JobContext
 from dsest.jobs.defaults import DEFAULT_JOBS
+from dsest.jobs.ingest_columns import (
+    DELAY_COLUMNS,
+    DRIFT_FIELD,
+    OUTPUT_SCHEMA,
+    SELECT_FIELD,
+    check_selections,
+    output_schema,
+    parquet_options,
+)
 from dsest.jobs.ingest_drift import correct_drift, drift_problem, estimate_drift
 from dsest.parallel import ordered_map
 
 __all__ = [
-    "DELAY_COLUMNS",
-    "DRIFT_FIELD",
-    "EXTRA_SCHEMA",
-    "OUTPUT_SCHEMA",
-    "PARQUET",
-    "SELECT_FIELD",
-    "STAMPED_SCHEMA",
     "IngestConfig",
     "IngestedTrial",
-    "has_stamps",
     "ingest_files",
     "ingest_logs",
     "ingest_trial",
     "iter_ingested",
-    "check_selections",
     "observers",
-    "output_schema",
     "trial_warnings",
 ]
-
-#: Columns added to the canonical trials columns.
-EXTRA_SCHEMA = pa.schema(
-    [schema.extra_field("delay_nominal_s"), schema.extra_field("observer", nullable=False)]
-)
-OUTPUT_SCHEMA = schema.output_schema(EXTRA_SCHEMA)
-#: Columns added when the mapping has packet timestamps: the realised delays.
-DELAY_COLUMNS: tuple[str, ...] = ("delay_x2_hat_s", "delay_x1_tilde_s")
-STAMPED_SCHEMA = schema.output_schema(
-    pa.schema([*EXTRA_SCHEMA, *(schema.extra_field(c) for c in DELAY_COLUMNS)])
-)
-
-
-#: The per-trial column of a drift-corrected ingest.
-DRIFT_FIELD = schema.extra_field("clock_drift_ppm", nullable=False)
-#: The per-trial column of an ingest whose mapping or manifest selects samples.
-SELECT_FIELD = schema.extra_field("select")
-
-
-def has_stamps(mapping: LogMapping) -> bool:
-    """Whether ``mapping`` maps a packet timestamp (``x2_hat_sent`` or ``x1_tilde_sent``)."""
-    return any(mapping.has(s) for s in STAMPS)
-
-
-def output_schema(
-    mapping: LogMapping, drift_corrected: bool = False, select: bool = False
-) -> pa.Schema:
-    """The trials schema of an ingest through ``mapping`` (:data:`STAMPED_SCHEMA` when it
-    has packet timestamps, else :data:`OUTPUT_SCHEMA`), then the logged derivatives it maps
-    (:data:`dsest.ingest.schema.DERIVATIVE_COLUMNS`), ``select`` when trials select
-    samples, and ``clock_drift_ppm`` last when the clock drift is corrected."""
-    base = STAMPED_SCHEMA if has_stamps(mapping) else OUTPUT_SCHEMA
-    for name in schema.DERIVATIVE_COLUMNS:
-        if mapping.has(name):
-            base = base.append(schema.extra_field(name))
-    if select:
-        base = base.append(SELECT_FIELD)
-    return base.append(DRIFT_FIELD) if drift_corrected else base
-
-
-def check_selections(mapping: LogMapping, trials: Sequence[ManifestEntry]) -> None:
-    """Check the mapping's ``select`` and every manifest row's with
-    :func:`dsest.estimators.selection.parse` in the mapping's unit system; a mistake is a
-    :class:`ConfigError` (exit 2) of the key ``select`` naming the mapping file or the
-    manifest and trial, the position and the token."""
-    if mapping.select is not None:
-        try:
-            parse(mapping.select, units=mapping.units)
-        except SelectionError as exc:
-            raise ConfigError(
-                f"mapping {mapping.path}: {exc.problem}", key=SELECT_FIELD.name
-            ) from None
-    for spec in trials:
-        if spec.select is None or spec.select == mapping.select:
-            continue
-        try:
-            parse(spec.select, units=mapping.units)
-        except SelectionError as exc:
-            raise ConfigError(
-                f"manifest {spec.manifest}, trial {spec.trial_id!r}: {exc.problem}",
-                key=SELECT_FIELD.name,
-            ) from None
 
 
 def observers(mapping: LogMapping) -> dict[str, str]:
@@ -218,10 +168,6 @@ class IngestedTrial:
     drift: drift.DriftEstimate | None = None
 
 
-#: The trials encoding of :mod:`dsest.ingest.schema`, with the log ingest's extra columns.
-PARQUET = schema.trials_parquet((*EXTRA_SCHEMA.names, DRIFT_FIELD.name, SELECT_FIELD.name))
-
-
 def _file_of(spec: ManifestEntry, mapping: LogMapping, column: str | None) -> Path | None:
     channel = {"delay_s": "x2_hat"}.get(column or "", column)
     source = mapping.channel_source(channel) if channel else None
@@ -248,6 +194,8 @@ def _table(
         extra[DRIFT_FIELD.name] = drift_ppm
     if SELECT_FIELD.name in table_schema.names:
         extra[SELECT_FIELD.name] = spec.select or None
+    for name, _, value in spec.conditions:
+        extra[name] = value
     for c in schema.DERIVATIVE_COLUMNS:
         if c in table_schema.names:
             extra[c] = aligned.signals[c]
@@ -284,7 +232,10 @@ def _unreadable(path: Path, fmt: str, exc: BaseException, trial: str) -> InputEr
 
 
 def ingest_trial(spec: ManifestEntry, mapping: LogMapping, config: IngestConfig) -> IngestedTrial:
-    """Read, align and validate one trial. Raises :class:`InputError` naming file and trial."""
+    """Read, align and validate one trial. Raises :class:`InputError` naming file and trial.
+
+    A trial of several windows (``spec.windows``) is aligned over their span and gets the
+    ``select`` that keeps the samples inside them (and its own ``select``, if any)."""
     channels: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for source in mapping.sources:
         path = spec.files[source.name]
@@ -349,10 +300,14 @@ def ingest_trial(spec: ManifestEntry, mapping: LogMapping, config: IngestConfig)
                 f"mapping key {key}: {exc.problem}", file=file, trial=spec.trial_id
             ) from exc
         raise InputError(exc.problem, file=file, trial=spec.trial_id, column=exc.column) from exc
+    if spec.windows:
+        inside = windows_select(spec.windows, aligned.start_s)
+        own = spec.select or mapping.select
+        spec = replace(spec, select=f"({inside}) and ({own})" if own else inside)
     table = _table(
         spec,
         aligned,
-        output_schema(mapping, setting.active, spec.select is not None),
+        output_schema(mapping, setting.active, spec.select is not None, condition_types([spec])),
         None if estimate is None else estimate.ppm,
     )
     first = spec.files[mapping.sources[0].name]
@@ -408,6 +363,13 @@ def _trial_config(spec: ManifestEntry) -> dict[str, Any]:
     d["files"] = {k: str(v) for k, v in spec.files.items()}
     d["window"] = list(spec.window)
     d["manifest"] = None if spec.manifest is None else str(spec.manifest)
+    # only when given, so that a manifest without them records what it always did
+    for key in ("windows", "conditions"):
+        del d[key]
+    if spec.windows:
+        d["windows"] = [list(w) for w in spec.windows]
+    if spec.conditions:
+        d["conditions"] = {name: value for name, _, value in spec.conditions}
     return d
 
 
@@ -438,7 +400,8 @@ def ingest_logs(
     if config.drift_setting.mode == "auto" and (problem := drift_problem(mapping)) is not None:
         raise ConfigError(problem, key="drift")
     check_selections(mapping, trials)
-    selecting = mapping.select is not None or any(t.select is not None for t in trials)
+    selecting = mapping.select is not None or any(t.select is not None or t.windows for t in trials)
+    conditions = condition_types(trials)
     if selecting:  # every trial has the column ("": none, written as null)
         trials = [replace(t, select=t.select or mapping.select or "") for t in trials]
     ordered = sorted(trials, key=lambda t: t.trial_id)
@@ -456,6 +419,7 @@ def ingest_logs(
             **asdict(config),
             **observers(mapping),
             units.UNITS_KEY: mapping.units,
+            **({CONDITIONS_KEY: conditions_record(conditions)} if conditions else {}),
             "mapping": mapping.document,
             "manifest": None if manifest is None else str(manifest),
             "trials": [_trial_config(t) for t in ordered],
@@ -466,10 +430,10 @@ def ingest_logs(
     summary: list[IngestedTrial] = []
     with tableio.TableSink(
         dest,
-        output_schema(mapping, config.drift_setting.active, selecting),
+        output_schema(mapping, config.drift_setting.active, selecting, conditions),
         meta,
         stdout=context.stdout,
-        options=PARQUET,
+        options=parquet_options(conditions),
     ) as sink:
         for done, trial in enumerate(iter_ingested(ordered, mapping, config), start=1):
             # The output's size is known trial by trial: each must fit on the disk (an
@@ -563,7 +527,7 @@ def ingest_files(
         )
     mapping = load_mapping(mapping_path, config.default_format)
     if manifest is not None:
-        trials = read_manifest(manifest, mapping, defaults)
+        trials = read_manifest(manifest, mapping, defaults, reserved=ALL_RESULTS_SCHEMA.names)
     else:
         trials = [single_trial(files, mapping, defaults, trial_id)]
     return ingest_logs(mapping, trials, dest, config, context, manifest=manifest)

@@ -33,6 +33,8 @@ __all__ = [
     "BINS_CSV",
     "BINS_SUMMARY_CSV",
     "BOXPLOT",
+    "ESTIMATES",
+    "ESTIMATES_CSV",
     "CSS_PX_PER_IN",
     "DELAYS_CSV",
     "DESIGN_COLUMNS",
@@ -78,6 +80,9 @@ TRIALS_CSV, OBSERVERS_CSV, TRACKING_CSV = (
     "tracking_metrics.csv",
 )
 GRID_CSV, GRID_MD = "network_grid.csv", "network_grid.md"
+#: The estimates with their intervals, per trial (figure) and per condition (CSV): in
+#: every standard report, the first figure when the trials have no reference.
+ESTIMATES, ESTIMATES_CSV = "estimates", "estimates.csv"
 #: The groups compared, on the top page of a report split by partition keys (``by``).
 GROUPS_CSV, GROUPS_FIGURE = "groups.csv", "groups"
 #: The velocity section of limb trials (docs/report.md, "Limb trials: velocity dependence").
@@ -113,6 +118,7 @@ OWNED: frozenset[str] = frozenset(
             RESISTANCE,
             VDI_FIGURE,
             GROUPS_FIGURE,
+            ESTIMATES,
         )
         for ext in ("png", *VECTOR_FORMATS)
     }
@@ -132,6 +138,7 @@ OWNED: frozenset[str] = frozenset(
         BINS_SUMMARY_CSV,
         SEPARATION_CSV,
         GROUPS_CSV,
+        ESTIMATES_CSV,
     }
 )
 

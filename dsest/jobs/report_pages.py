@@ -57,7 +57,7 @@ def standard_page(
     return html.render(
         title=title,
         context=std.context,
-        claims=std.claims,
+        claims=std.claims if std.claims_shown else [],
         figures=std.figures,
         skipped_figures=skipped or [],
         tables=std.tables,
@@ -67,6 +67,7 @@ def standard_page(
         sections=sections,
         flagged=std.flagged,
         up=up,
+        left_out=std.left_out,
     )
 
 

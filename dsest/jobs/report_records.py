@@ -14,6 +14,7 @@ from typing import Any
 
 import polars as pl
 
+from dsest.ingest.units import unit_system
 from dsest.jobs.report_config import ReportConfig
 from dsest.jobs.report_data import ResultsInput
 from dsest.jobs.report_samples import Samples
@@ -50,6 +51,12 @@ class Job:
         """The results' partition keys (none for one file)."""
         return tuple(self.results.keys)
 
+    @property
+    def units(self) -> str:
+        """The results' unit system (``linear`` or ``rotary``) as their provenance records
+        it (:func:`dsest.ingest.units.unit_system`)."""
+        return unit_system(self.results.origin.provenance)
+
     def pooled(self, frame: pl.DataFrame) -> str | None:
         """What a page says of the partitions ``frame`` pools (None for results from one
         file)."""
@@ -72,6 +79,10 @@ class Standard:
     flagged: list[list[str]]
     marks: list[Mark] = field(default_factory=list)
     label: str | None = None  # the --by group
+    #: the sections that cannot apply to these data, one line each saying why
+    left_out: list[str] = field(default_factory=list)
+    #: whether the page shows the paper's claims (False: none can be tested here)
+    claims_shown: bool = True
 
 
 @dataclass

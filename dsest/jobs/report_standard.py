@@ -6,6 +6,7 @@ summary.md and what its page shows (:class:`~dsest.jobs.report_records.Standard`
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import polars as pl
@@ -14,6 +15,8 @@ from dsest.dataset import LOCAL_ID
 from dsest.jobs.report_config import (
     BOXPLOT,
     DELAYS_CSV,
+    ESTIMATES,
+    ESTIMATES_CSV,
     METHODS_CSV,
     REGRESSION,
     SIGNED,
@@ -27,7 +30,9 @@ from dsest.jobs.report_sections import figure_block, tracking_section
 from dsest.jobs.report_tracks import Tracks, schedules
 from dsest.reports import captions, html, tables
 from dsest.reports import claims as claims_mod
+from dsest.reports.estimates import ESTIMATES_INTRO, estimates_rows, estimates_table, in_units
 from dsest.reports.figures_ape import Mark, ape_boxplot, signed_error_boxplot
+from dsest.reports.figures_estimates import estimates_figure
 from dsest.reports.figures_regression import regression_figure
 from dsest.reports.k0_labels import K0Labels, k0_labels
 from dsest.reports.sample_density import SampleDensity
@@ -100,8 +105,30 @@ def standard_report(
         files.extend(block.files)
         figures.append(block)
 
+    ci_text = ci_label(frame["ci_level"].to_list() if "ci_level" in frame.columns else [])
+    has_reference = bool(frame["ape_pct"].is_not_null().any())
+    shows_claims = not all(c.verdict == claims_mod.UNTESTABLE for c in claim_list)
+    left_out = _left_out(shows_claims, has_reference)
+
+    def estimates() -> None:
+        info = estimates_figure(
+            frame,
+            folder / f"{ESTIMATES}.png",
+            folder / f"{ESTIMATES}.{vec}",
+            config.dpi,
+            units=job.units,
+            ci_text=ci_text,
+        )
+        figure(
+            ESTIMATES,
+            "Estimates per trial",
+            captions.estimates_caption(info.quantities, ci_text, job.units),
+        )
+
+    if not has_reference:  # the estimates are all these data have: they come first
+        estimates()
     marks: list[Mark] = []
-    if frame["ape_pct"].is_not_null().any():
+    if has_reference:
         marks = ape_boxplot(
             frame,
             meth.table,
@@ -128,11 +155,6 @@ def standard_report(
             k0_labels=k0,
         )
         figure(SIGNED, "Signed error per trial", captions.signed_caption(bool(k0)))
-    else:
-        skipped.append(
-            "APE and signed-error figures skipped: no trial has an APE (no reference stiffness)."
-        )
-    ci_text = ci_label(frame["ci_level"].to_list() if "ci_level" in frame.columns else [])
     if density is not None:
         regression_figure(
             density.sorted_panels(),
@@ -142,12 +164,15 @@ def standard_report(
             density.mode,
             ci_text,
             k0_labels=k0,
+            units=job.units,
         )
         figure(
             REGRESSION,
             "Force–displacement regression",
             captions.regression_caption(density.mode, density.has_intervals, ci_text),
         )
+    if has_reference:
+        estimates()
     sections = []
     if tracked is not None:
         sections.append(tracking_section(tracked, folder, config, files, skipped))
@@ -157,7 +182,9 @@ def standard_report(
     tables.write_csv(meth.table, folder / METHODS_CSV)
     tables.write_csv(dels.table, folder / DELAYS_CSV)
     tables.write_csv(trials_csv(frame, job.keys, trial_frame), folder / TRIALS_CSV)
-    files += [SUMMARY_CSV, METHODS_CSV, DELAYS_CSV, TRIALS_CSV]
+    est_table = estimates_table(frame)
+    tables.write_csv(est_table, folder / ESTIMATES_CSV)
+    files += [SUMMARY_CSV, METHODS_CSV, DELAYS_CSV, TRIALS_CSV, ESTIMATES_CSV]
     context = captions.context(
         frame,
         source_name if label is None else f"{source_name}, the group {label}",
@@ -165,7 +192,9 @@ def standard_report(
         config.alpha,
         tables.condition_count_text(summary, k0),
         observer,
+        reference=has_reference,
     )
+    context = in_units(context, job.units)
     pooled = job.pooled(frame)
     if pooled:
         context += " " + pooled
@@ -175,7 +204,7 @@ def standard_report(
         summary,
         meth,
         dels,
-        claim_list,
+        claim_list if shows_claims else [],
         notes,
         config.alpha,
         context,
@@ -187,10 +216,22 @@ def standard_report(
         ),
         flagged=flagged,
         k0=k0,
+        estimates=estimates_rows(est_table, job.units, k0),
+        left_out=left_out,
+        errors=has_reference,
     )
-    (folder / SUMMARY_MD).write_text(md, encoding="utf-8")
+    (folder / SUMMARY_MD).write_text(in_units(md, job.units), encoding="utf-8")
     files.append(SUMMARY_MD)
-    blocks = _table_blocks(summary, meth, dels, config, k0)
+    est_block = html.TableBlock(
+        "Estimates by condition",
+        ESTIMATES_INTRO,
+        *estimates_rows(est_table, job.units, k0),
+        ESTIMATES_CSV,
+        anchor="estimates",
+    )
+    blocks = [*_table_blocks(summary, meth, dels, config, k0), est_block]
+    if not has_reference:
+        blocks = [est_block]
     blocks.append(
         html.TableBlock(
             "Per trial",
@@ -205,6 +246,7 @@ def standard_report(
             anchor="per-trial",
         )
     )
+    blocks = [replace(b, header=[in_units(h, job.units) for h in b.header]) for b in blocks]
     return Standard(
         observer,
         files,
@@ -218,7 +260,30 @@ def standard_report(
         flagged,
         marks,
         label,
+        left_out,
+        shows_claims,
     )
+
+
+def _left_out(claims_testable: bool, ape: bool) -> list[str]:
+    """One line per section that cannot apply to these data, saying why (``claims_testable``:
+    any of C1–C6 can be tested; ``ape``: any trial has an APE)."""
+    out = []
+    if not claims_testable:
+        why = (
+            "there is no reference stiffness (no novice sensors: k_ref is null), so no APE"
+            if not ape
+            else "these trials are not the paper's design (no condition has the methods or "
+            "delays the claims compare)"
+        )
+        out.append(f"The paper's claims C1–C6 are left out: {why}.")
+    if not ape:
+        out.append(
+            "The error sections (APE, signed error, the methods and delays compared) are "
+            "left out: no trial has a reference stiffness k_ref; the estimates with their "
+            "intervals are reported instead."
+        )
+    return out
 
 
 def _table_blocks(

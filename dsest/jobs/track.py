@@ -25,6 +25,7 @@ import pyarrow as pa
 
 from dsest import provenance, tableio
 from dsest.errors import InputError
+from dsest.estimators.selection import parse
 from dsest.ingest import schema
 from dsest.jobs.context import JobContext
 from dsest.jobs.estimate import trial_total
@@ -85,6 +86,7 @@ def track_file(
         source.check_identity(identity)
     schema.validate_schema(source.schema, source.name, required=REQUIRED)
     columns = read_columns(source.schema.names, config)
+    units = _units(source, config)
     total = trial_total(source) if tracked is None else len(tracked)
     from_file = str(src) != tableio.STDIO
     output = _Output(
@@ -99,7 +101,7 @@ def track_file(
     warnings: list[str] = []
     with output:
         count = 0
-        tracks = _tracked(source, columns, config) if tracked is None else tracked
+        tracks = _tracked(source, columns, config, units=units) if tracked is None else tracked
         for table, messages in tracks:
             count += 1
             output.put(table)
@@ -138,7 +140,7 @@ def track_row_groups(
             source.check_identity(identity)
         schema.validate_schema(source.schema, source.name, required=REQUIRED)
         columns = read_columns(source.schema.names, config)
-        tracks = list(_tracked(source, columns, config, row_groups))
+        tracks = list(_tracked(source, columns, config, row_groups, _units(source, config)))
         read_from = source.identity()
     assert read_from is not None  # a file, not a stream
     return tracks, read_from
@@ -245,13 +247,23 @@ def _tracked(
     columns: list[str],
     config: TrackConfig,
     row_groups: range | None = None,
+    units: str = "linear",
 ) -> Iterator[TrialTrack]:
     """Tracks and warnings per trial, in file order (of ``row_groups`` only, if given);
-    ``jobs > 1`` tracks that many trials at once."""
+    ``jobs > 1`` tracks that many trials at once; ``units``: the file's unit system."""
     # One reading thread: concurrent read_row_group calls on one ParquetFile can fail
     # ("ReadRangeCache did not find matching cache entry"); the tracking is what runs on
     # ``jobs`` threads.
     trials = source.iter_trials(columns, jobs=1, row_groups=row_groups)
     yield from ordered_map(
-        lambda table: track_trial(table, source.name, config), trials, config.jobs
+        lambda table: track_trial(table, source.name, config, units), trials, config.jobs
     )
+
+
+def _units(source: tableio.TableSource, config: TrackConfig) -> str:
+    """The unit system of ``source``'s trials; ``config.select`` parsed for it (its error,
+    exit 2, before any trial is read)."""
+    units = schema.unit_system(source.provenance)
+    if config.select is not None:
+        parse(config.select, units=units)
+    return units

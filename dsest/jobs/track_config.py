@@ -8,6 +8,7 @@ jobs :mod:`dsest.jobs.track` (batch) and :mod:`dsest.jobs.track_follow` (a live 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -15,18 +16,20 @@ from typing import Any
 import pyarrow as pa
 
 from dsest.errors import ConfigError
-from dsest.estimators.defaults import DEFAULT_OFFSETS, DEFAULT_RATE_HZ
+from dsest.estimators.defaults import DEFAULT_CONTACT, DEFAULT_OFFSETS, DEFAULT_RATE_HZ
 from dsest.estimators.derivative import DEFAULT_VELOCITY_WINDOW_S
 from dsest.estimators.methods import METHODS, OFFSETS
 from dsest.estimators.models import DEFAULT_MODEL, model_of
 from dsest.estimators.nwls import DEFAULT_EPS_M
 from dsest.estimators.recursive import DEFAULT_MIN_EXCITATION_M, DEFAULT_TAU_S
 from dsest.estimators.robot import RobotDynamics
+from dsest.estimators.sample_masks import CONTACT_OFF
+from dsest.estimators.selection import Selection, parse
 from dsest.estimators.tracker import TrialTracker
 from dsest.estimators.tracks_schema import tracks_schema
-from dsest.ingest import guards
+from dsest.ingest import guards, schema
 from dsest.jobs.defaults import DEFAULT_JOBS
-from dsest.jobs.estimate import check_model, model_record, robot_of_axis
+from dsest.jobs.estimate import EstimateConfig, check_model, model_record, robot_of_axis
 
 __all__ = [
     "DEFAULT_RATE_HZ",
@@ -34,6 +37,7 @@ __all__ = [
     "OPTIONAL_KB",
     "RECORDED",
     "REQUIRED",
+    "SELECTION_CHANNELS",
     "SIGNALS",
     "TrackConfig",
     "TrialTrack",
@@ -56,6 +60,10 @@ OPTIONAL = ("x2", "f2", "k0_true", "k0_schedule")
 #: Read when present with a model that tracks them (``kb``: ``b_true``) only.
 OPTIONAL_KB = ("b_true",)
 SIGNALS = ("t", "x1", "f1", "x2_hat", "x1_tilde", "x2", "f2", "k0_true", "b_true")
+#: Columns read when present for a selection (``--select``, ``--contact auto``, a trial's
+#: own ``select``): the novice's sensors (channels of the expression and the reference's
+#: contact force) and the logged derivatives.
+SELECTION_CHANNELS = ("x2", "f2", *schema.DERIVATIVE_COLUMNS)
 #: Signals a trial may leave unrecorded (all null).
 RECORDED = ("x2", "f2", "k0_true", "b_true")
 #: Columns of a tracks row, in float64 words (the tracks schema, strings as pointers).
@@ -82,6 +90,10 @@ class TrackConfig:
     with the velocities' centred differentiator over ``velocity_window_s`` seconds;
     ``robot``: ``(axis, RobotDynamics)`` pairs, the robots' own dynamics taken off the kb
     fits as ``dsest estimate --robot`` does (:func:`dsest.jobs.estimate.robot_dynamics`).
+    ``select`` (an expression of :mod:`dsest.estimators.selection`, in place of a trial's
+    own ``select``) and ``contact`` (``off`` or ``auto``): the samples the trackers take,
+    as in ``dsest estimate`` (:mod:`dsest.estimators.sample_masks`); the others hold the
+    estimate.
     """
 
     methods: tuple[str, ...] = METHODS
@@ -97,6 +109,8 @@ class TrackConfig:
     model: str = DEFAULT_MODEL.name
     velocity_window_s: float = DEFAULT_VELOCITY_WINDOW_S
     robot: tuple[tuple[str, RobotDynamics], ...] | None = None
+    select: str | None = None
+    contact: str = DEFAULT_CONTACT
 
     def __post_init__(self) -> None:
         unknown = [m for m in self.methods if m not in METHODS]
@@ -141,6 +155,20 @@ class TrackConfig:
                 f"must be one of {', '.join(OFFSETS)}, got {self.offsets!r}", key="offsets"
             )
         check_model(self.model, self.velocity_window_s, self.robot)
+        # estimate's checks of the two (its messages, the expression's before any file)
+        EstimateConfig(select=self.select, contact=self.contact)
+
+    @property
+    def selects(self) -> bool:
+        """Whether ``select`` or ``contact`` is set (a trial's own ``select`` aside)."""
+        return self.select is not None or self.contact != CONTACT_OFF
+
+    def selection(self, table: pa.Table, units: str) -> Selection | None:
+        """The selection of one trial's ``table``: ``select``, else the trial's own
+        (:func:`dsest.ingest.schema.trial_selection`), parsed for the file's unit system
+        ``units``; None without either."""
+        text = self.select if self.select is not None else schema.trial_selection(table)
+        return None if text is None else _parsed(text, units)
 
     @property
     def estimator(self) -> str:
@@ -219,10 +247,20 @@ class TrackConfig:
             "reference": self.reference,
             "offsets": self.offsets,
         }
-        return {**out, **model_record(self.model, self.velocity_window_s, self.robot)}
+        out.update(model_record(self.model, self.velocity_window_s, self.robot))
+        # the selection's keys as estimate records them (only when given)
+        selected = EstimateConfig(select=self.select, contact=self.contact).record()
+        out.update({k: selected[k] for k in ("select", "contact") if k in selected})
+        return out
 
     def wants_reference(self, names: list[str]) -> bool:
         """Whether to track ``k_ref`` for an input with columns ``names``."""
         if self.reference is None:
             return "k0_true" not in names and "x2" in names and "f2" in names
         return self.reference
+
+
+@functools.lru_cache(maxsize=64)
+def _parsed(text: str, units: str) -> Selection:
+    """``text`` parsed for ``units`` (cached: the trials of a file share their selection)."""
+    return parse(text, units=units)

@@ -17,8 +17,10 @@ import pyarrow as pa
 import pyarrow.ipc as ipc
 
 from dsest import provenance, tableio
-from dsest.errors import InputError
-from dsest.estimators.tracker import GridRows, TrialTracker
+from dsest.errors import ConfigError, InputError
+from dsest.estimators.sample_masks import CONTACT_OFF
+from dsest.estimators.selection import CHANNELS, Selection, parse
+from dsest.estimators.tracker import MASK, REFERENCE_MASK, GridRows, TrialTracker
 from dsest.ingest import guards, schema
 from dsest.jobs.context import JobContext
 from dsest.jobs.track_config import RECORDED, REQUIRED, TrackConfig
@@ -52,6 +54,9 @@ class _Current:
     #: output times so far, and per method how many of them have a k_hat
     times: int = 0
     estimated: np.ndarray | None = None
+    #: the trial's selection (``--select`` or its own ``select``) and its samples so far
+    selection: Selection | None = None
+    selected: int = 0
 
     def count(self, rows: GridRows) -> None:
         """Count the output rows ``rows`` of this trial (for the null-track warning)."""
@@ -124,8 +129,17 @@ def follow_stream(
     when the output starts, so its provenance records ``sha256: null``. The context's
     ``warn`` gets, as each trial ends, a line per method whose k_hat(t) was null throughout
     (the motion flags of :func:`dsest.jobs.track.track_file` need the whole trial, which a
-    stream does not keep); its ``progress`` counts the trials ended.
+    stream does not keep); its ``progress`` counts the trials ended. A selection
+    (``config.select`` or a trial's own ``select``) is applied sample by sample; the
+    contact rule (``config.contact``) needs the whole recording and is refused
+    (:class:`ConfigError`, key ``contact``).
     """
+    if config.contact != CONTACT_OFF:
+        raise ConfigError(
+            "needs the whole recording (its free-motion level) and cannot follow a stream: "
+            "use dsest track without --follow, or --select",
+            key="contact",
+        )
     stdout = context.stdout
     out_stream = stdout if stdout is not None else sys.stdout.buffer
     tableio.check_output(dest, "tracks", inputs=[src], stdout=out_stream)
@@ -147,11 +161,14 @@ def follow_stream(
             raise InputError(f"not a readable Arrow stream: {exc}", file=name) from exc
         schema.validate_schema(reader.schema, name, required=REQUIRED)
         prov = provenance.decode(dict(reader.schema.metadata or {}))
+        units = schema.unit_system(prov)
+        if config.select is not None:  # its error (exit 2) before any row is tracked
+            parse(config.select, units=units)
         inputs = [{"path": name, "sha256": None, "mode": "follow"}]
         meta = track_metadata(prov, context.command, config, inputs, True)
         with tableio.TableSink(dest, config.schema, meta, stdout=stdout) as sink:
             live_out = str(dest) == tableio.STDIO
-            count = _follow(reader, name, config, sink, live_out, out_stream, context)
+            count = _follow(reader, name, config, sink, live_out, out_stream, context, units)
         if live.timed_out:
             context.warning(f"{name}: no new data for {config.idle_timeout_s} s; stopped following")
         return count
@@ -167,9 +184,11 @@ def _follow(
     live_out: bool,
     out_stream: IO[bytes],
     context: JobContext,
+    units: str,
 ) -> int:
     """Track the batches of ``reader`` trial by trial into ``sink`` (flushed after each
-    batch when ``live_out``); returns the number of trials."""
+    batch when ``live_out``; ``units``: the stream's unit system, for a selection);
+    returns the number of trials."""
     seen: set[str] = set()
     cur: _Current | None = None
     held: list[pa.Table] = []
@@ -184,6 +203,13 @@ def _follow(
                 trial=c.keys.trial_id,
             )
         _check_delay(c, name)
+        if c.selection is not None and not c.selected:
+            raise InputError(
+                f"--select {c.selection.text!r} selects no sample of the trial "
+                f"(of {c.rows}); loosen the selection",
+                file=name,
+                trial=c.keys.trial_id,
+            )
         last = tracked_rows(c.tracker, {}, name, c.keys.trial_id, finish=True)
         if last.size:
             c.count(last)
@@ -243,16 +269,21 @@ def _follow(
                     )
                 keys = TrialKeys.of(chunk)
                 cur = _Current(keys, config.tracker(keys.delay_s, keys.axis, name, tid), first)
+                cur.selection = config.selection(chunk, units)
             checked = _checked(chunk, name, cur)
             if checked is None:
                 continue
             chunk = checked
             if cur.rows == 0:
                 cur.t_first = float(schema.signal_array(chunk, "t")[0])
-            signals = signals_of(chunk)
+            signals = signals_of(chunk, config)
             for col in RECORDED:
                 if not cur.first[f"has_{col}"]:
                     signals.pop(col, None)
+            if cur.selection is not None:
+                mask = cur.selection.mask(_channels(chunk, cur.t_first))
+                cur.selected += int(mask.sum())
+                signals[MASK] = signals[REFERENCE_MASK] = mask  # the others hold the estimate
             t = signals["t"]
             assert t is not None  # a required column
             config.check_grid(float(t[-1] - max(cur.t_last, t[0])), name, cur.keys.trial_id)
@@ -267,3 +298,15 @@ def _follow(
     if count == 0:
         raise InputError("no trials (the stream has no rows)", file=name)
     return count
+
+
+def _channels(chunk: pa.Table, t_first: float) -> dict[str, np.ndarray | None]:
+    """The selection channels of a chunk of a trial (``t`` from the trial's first sample
+    ``t_first``, s); those the chunk lacks or leaves unrecorded are None."""
+    out: dict[str, np.ndarray | None] = {
+        c: schema.signal_array(chunk, c) if schema.has_signal(chunk, c) else None
+        for c in CHANNELS
+        if c in chunk.column_names
+    }
+    out["t"] = schema.signal_array(chunk, "t") - t_first
+    return out

@@ -21,13 +21,17 @@ from dsest.errors import InputError
 from dsest.estimators.derivative import NonUniformSampling
 from dsest.estimators.diagnostics import movement_cycles, null_warning, trial_flags
 from dsest.estimators.models import model_of
-from dsest.estimators.tracker import GridRows, TrialTracker
+from dsest.estimators.sample_masks import SampleMasks, sample_masks
+from dsest.estimators.tracker import MASK, REFERENCE_MASK, GridRows, TrialTracker
+from dsest.estimators.trial import Trial
+from dsest.estimators.trial_checks import expert_scale, row_checks
 from dsest.ingest import schema
-from dsest.jobs.estimate import flag_warnings
+from dsest.jobs.estimate import flag_warnings, trial_from_table
 from dsest.jobs.track_config import (
     OPTIONAL,
     OPTIONAL_KB,
     REQUIRED,
+    SELECTION_CHANNELS,
     SIGNALS,
     TrackConfig,
     TrialTrack,
@@ -40,7 +44,9 @@ __all__ = [
     "motion_warnings",
     "null_track_warnings",
     "read_columns",
+    "selected_samples",
     "signals_of",
+    "tracked_signals",
     "track_metadata",
     "track_trial",
     "tracked_rows",
@@ -125,13 +131,27 @@ def tracks_table(keys: TrialKeys, rows: GridRows, config: TrackConfig) -> pa.Tab
     return pa.Table.from_arrays(columns, schema=config.schema)
 
 
-def signals_of(table: pa.Table) -> dict[str, np.ndarray | None]:
-    """The signals of one trial's ``table`` as arrays (None for one it leaves unrecorded)."""
-    return {
+def signals_of(table: pa.Table, config: TrackConfig | None = None) -> dict[str, np.ndarray | None]:
+    """The signals of one trial's ``table`` as arrays (None for one it leaves unrecorded);
+    with ``config``, without the novice's sensors when they were read for a selection only
+    (:func:`tracked_signals`)."""
+    signals = {
         name: schema.signal_array(table, name) if schema.has_signal(table, name) else None
         for name in SIGNALS
         if name in table.column_names
     }
+    return signals if config is None else tracked_signals(signals, table.column_names, config)
+
+
+def tracked_signals(
+    signals: dict[str, np.ndarray | None], names: Sequence[str], config: TrackConfig
+) -> dict[str, np.ndarray | None]:
+    """``signals`` without the novice's sensors when the run tracks no reference for an
+    input of columns ``names`` (:meth:`TrackConfig.wants_reference`: they were read for a
+    selection only)."""
+    if config.wants_reference(list(names)):
+        return signals
+    return {k: v for k, v in signals.items() if k not in ("x2", "f2")}
 
 
 def check_truths(table: pa.Table, file: str, trial: str) -> None:
@@ -161,11 +181,41 @@ def _check_truth(table: pa.Table, file: str, trial: str, column: str) -> None:
 
 
 def read_columns(names: list[str], config: TrackConfig) -> list[str]:
-    """The columns to read from an input with columns ``names``."""
+    """The columns to read from an input with columns ``names``: with a selection
+    (``config.select``, ``config.contact``, or a ``select`` column) also its channels
+    (:data:`~dsest.jobs.track_config.SELECTION_CHANNELS`) and the ``select`` column."""
     skip = () if config.wants_reference(names) else ("x2", "f2")
     tracked = model_of(config.model).track_columns
     optional = OPTIONAL + tuple(c for c in OPTIONAL_KB if c in tracked)
-    return list(REQUIRED) + [c for c in optional if c in names and c not in skip]
+    columns = list(REQUIRED) + [c for c in optional if c in names and c not in skip]
+    if config.selects or "select" in names:
+        wanted = (*SELECTION_CHANNELS, "select")
+        columns += [c for c in wanted if c in names and c not in columns]
+    return columns
+
+
+def selected_samples(
+    table: pa.Table,
+    file: str,
+    config: TrackConfig,
+    units: str = "linear",
+    signals: dict[str, np.ndarray | None] | None = None,
+) -> SampleMasks | None:
+    """The samples of one trial's ``table`` that its trackers take
+    (:func:`dsest.estimators.sample_masks.sample_masks` of ``config.select`` or the
+    trial's own ``select``, and ``config.contact``), parsed for the file's unit system
+    ``units``; None without a selection (every sample). ``signals``: the trial's
+    :func:`signals_of`, when the table was checked (:func:`dsest.ingest.schema.
+    validate_trial`; else it is checked here). :class:`InputError` naming ``file`` and
+    the trial when a fit is left with no sample."""
+    selection = config.selection(table, units)
+    if selection is None and not config.selects:
+        return None
+    trial = trial_from_table(table, file) if signals is None else _trial(table, signals)
+    try:
+        return sample_masks(trial, selection, config.contact)
+    except InputError as exc:
+        raise exc.located(file=file, trial=trial.trial_id) from None
 
 
 def tracked_rows(
@@ -208,13 +258,55 @@ def concat_rows(parts: list[GridRows]) -> GridRows:
     )
 
 
-def track_trial(table: pa.Table, file: str, config: TrackConfig) -> TrialTrack:
-    """Track one whole trial: its tracks table and its warnings (null tracks, motion flags)."""
+def _trial(table: pa.Table, signals: dict[str, np.ndarray | None]) -> Trial:
+    """The :class:`Trial` of a checked trial's ``table`` and its ``signals``, for its
+    selection (the logged derivatives from the table, when present)."""
+
+    def signal(name: str) -> np.ndarray:
+        values = signals[name]
+        assert values is not None  # a required column
+        return values
+
+    def logged(name: str) -> np.ndarray | None:
+        present = name in table.column_names and schema.has_signal(table, name)
+        return schema.signal_array(table, name) if present else None
+
+    keys = TrialKeys.of(table)
+    return Trial(
+        trial_id=keys.trial_id,
+        axis=keys.axis,
+        delay_s=keys.delay_s,
+        k0_nominal=keys.k0_nominal,
+        repeat=keys.repeat,
+        t=signal("t"),
+        x1=signal("x1"),
+        f1=signal("f1"),
+        x2_hat=signal("x2_hat"),
+        x1_tilde=signal("x1_tilde"),
+        x2=signals.get("x2"),
+        f2=signals.get("f2"),
+        v1=logged("v1"),
+        v2=logged("v2"),
+        a2=logged("a2"),
+    )
+
+
+def track_trial(
+    table: pa.Table, file: str, config: TrackConfig, units: str = "linear"
+) -> TrialTrack:
+    """Track one whole trial: its tracks table and its warnings (null tracks, motion flags).
+
+    ``units``: the file's unit system (:func:`dsest.ingest.schema.unit_system`), for the
+    selection (:func:`selected_samples`), whose unselected samples hold the estimate."""
     present = tuple(c for c in schema.NAMES if c in table.column_names)
     schema.validate_trial(table, file, required=present)
     keys = TrialKeys.of(table)
     check_truths(table, file, keys.trial_id)
-    signals = signals_of(table)
+    every = signals_of(table)
+    masks = selected_samples(table, file, config, units, every)
+    signals = tracked_signals(every, table.column_names, config)
+    if masks is not None:  # the unselected samples hold the estimate
+        signals[MASK], signals[REFERENCE_MASK] = masks.expert, masks.reference
     t = signals["t"]
     assert t is not None
     config.check_grid(float(t[-1] - t[0]), file, keys.trial_id)
@@ -224,11 +316,18 @@ def track_trial(table: pa.Table, file: str, config: TrackConfig) -> TrialTrack:
         rows = concat_rows([rows, tracked_rows(tracker, signals, file, keys.trial_id, finish=True)])
     x2_hat = signals["x2_hat"]
     assert x2_hat is not None
-    messages = null_track_warnings(
-        keys.trial_id, config, rows.size, np.count_nonzero(np.isfinite(rows.k_hat), axis=1)
-    )
+    estimated = np.count_nonzero(np.isfinite(rows.k_hat), axis=1)
+    messages = null_track_warnings(keys.trial_id, config, rows.size, estimated)
     messages += motion_warnings(
-        keys.trial_id, config.methods, x2_hat, keys.delay_s, float(t[-1] - t[0])
+        keys.trial_id,
+        config.methods,
+        x2_hat,
+        keys.delay_s,
+        float(t[-1] - t[0]),
+        null=[bool(rows.size) and not n for n in estimated],
+        scale=expert_scale(_trial(table, every), None if masks is None else masks.expert),
+        k0_nominal=keys.k0_nominal,
+        units=units,
     )
     return tracks_table(keys, rows, config), messages
 
@@ -255,35 +354,54 @@ def null_track_warnings(
 
 
 def motion_warnings(
-    trial_id: str, methods: Sequence[str], x2_hat: np.ndarray, delay_s: float, duration_s: float
+    trial_id: str,
+    methods: Sequence[str],
+    x2_hat: np.ndarray,
+    delay_s: float,
+    duration_s: float,
+    *,
+    null: Sequence[bool] | None = None,
+    scale: tuple[float, float] | None = None,
+    k0_nominal: float | None = None,
+    units: str = "linear",
 ) -> list[str]:
     """The warnings of ``dsest estimate``'s motion flags of a trial (``low_excitation``,
     ``delay_vs_duration``: :func:`~dsest.estimators.diagnostics.trial_flags` on the whole
     trial's ``x2_hat``, m), one line per method, in its wording
-    (:func:`dsest.jobs.estimate.flag_warnings`)."""
+    (:func:`dsest.jobs.estimate.flag_warnings`). ``null``: per method, whether its track
+    is null throughout (no ``low_excitation`` then, as on a null estimate: the null-track
+    line says why); ``scale``: the expert side's range and force level
+    (:func:`~dsest.estimators.trial_checks.expert_scale`), for estimate's
+    ``implausible_units`` of the expert side (with ``k0_nominal``, in ``units``)."""
     with np.errstate(all="ignore"):
         motion = movement_cycles(x2_hat)
-    flags = ",".join(
-        trial_flags(
+    rows = []
+    for i, method in enumerate(methods):
+        flags = trial_flags(
             None,
             cycles=motion.count,
             range_m=motion.range_m,
             delay_s=delay_s,
             duration_s=duration_s,
+            null_estimate=bool(null[i]) if null is not None else False,
         )
-    )
-    return flag_warnings(
-        {
-            "trial_id": trial_id,
-            "method": method,
-            "flags": flags,
-            "cycles": motion.count,
-            "disp_range_m": motion.range_m,
-            "delay_s": delay_s,
-            "duration_s": duration_s,
-        }
-        for method in methods
-    )
+        if scale is not None:
+            checked = row_checks(
+                method, None, None, None, None, scale=scale, k0_nominal=k0_nominal, units=units
+            )
+            flags += [f for f in checked.flags if f not in flags]
+        rows.append(
+            {
+                "trial_id": trial_id,
+                "method": method,
+                "flags": ",".join(flags),
+                "cycles": motion.count,
+                "disp_range_m": motion.range_m,
+                "delay_s": delay_s,
+                "duration_s": duration_s,
+            }
+        )
+    return flag_warnings(rows)
 
 
 def track_metadata(

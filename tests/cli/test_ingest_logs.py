@@ -337,7 +337,6 @@ def test_manifest_errors(logs, tmp_path):
         (manifest.with_columns(pl.lit("soon").alias("delay_s")), "is 'soon', not a number"),
         (manifest.with_columns(pl.lit("x").alias("trial_id")), "duplicate trial id"),
         (manifest.with_columns(pl.lit("nowhere.csv").alias("novice")), "no such file"),
-        (manifest.with_columns(pl.lit(1).alias("subject")), "unknown manifest column"),
         (manifest.drop("novice"), "missing manifest column"),
     ]
     for i, (frame, expect) in enumerate(cases):

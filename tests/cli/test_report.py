@@ -42,6 +42,9 @@ def test_report_with_samples(files, tmp_path):
         "signed_error.pdf",
         "regression.png",
         "regression.pdf",
+        "estimates.png",
+        "estimates.pdf",
+        "estimates.csv",
         "summary.csv",
         "wilcoxon_methods.csv",
         "wilcoxon_delays.csv",
@@ -173,9 +176,9 @@ def test_report_with_tracks(step_files, tmp_path):
     assert {"tracking.png", "tracking.svg", "tracking_metrics.csv", "regression.png"} <= {
         p.name for p in out.iterdir()
     }
-    assert "warning" not in r.stderr and "15 files" in r.stderr
+    assert "warning" not in r.stderr and "18 files" in r.stderr
     r = invoke("report", results, "--samples", trials, "-o", tmp_path / "plain", "--dpi", 60)
-    assert r.exit_code == 0 and "12 files" in r.stderr
+    assert r.exit_code == 0 and "15 files" in r.stderr
     assert not (tmp_path / "plain" / "tracking.png").exists()
 
 

@@ -31,3 +31,13 @@ def test_the_stiffness_only_results_have_no_damping_column():
         schema.RESULT_NAMES
     )
     assert all(schema.UNITS[c] == "N·s/m" for c in schema.DAMPING_COLUMNS)
+
+
+def test_conditions_come_after_the_key_columns():
+    fields = [pa.field("speed", pa.int64()), pa.field("env", pa.string())]
+    got = schema.with_conditions(schema.RESULTS_SCHEMA_KB, fields)
+    keys = list(schema.KEY_COLUMNS)
+    assert got.names[: len(keys) + 2] == [*keys, "speed", "env"]
+    assert [n for n in got.names if n not in ("speed", "env")] == list(schema.RESULT_NAMES_KB)
+    assert got.field("speed").type == pa.int64()
+    assert schema.with_conditions(schema.RESULTS_SCHEMA, []) is schema.RESULTS_SCHEMA

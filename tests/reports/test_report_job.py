@@ -25,6 +25,9 @@ FILES = {
     "signed_error.pdf",
     "regression.png",
     "regression.pdf",
+    "estimates.png",
+    "estimates.pdf",
+    "estimates.csv",
     "summary.csv",
     "wilcoxon_methods.csv",
     "wilcoxon_delays.csv",
@@ -81,7 +84,7 @@ def test_full_report(paper, tmp_path):
     assert got["u"].to_list() == expected["u"].to_list()
     assert pl.read_csv(rep / "wilcoxon_delays.csv").height == delay_tests(frame).table.height
     page = (rep / "index.html").read_text()
-    assert page.count("data:image/png;base64,") == 3
+    assert page.count("data:image/png;base64,") == 4  # APE, signed error, regression, estimates
     assert provenance.sha256_file(results) in page and provenance.sha256_file(trials) in page
     assert "dsest estimate t.parquet" in page and "dsest report r" in page
     assert list(out.verdicts) == ["C1", "C2", "C3", "C4", "C5", "C6"]

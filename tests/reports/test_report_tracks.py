@@ -128,7 +128,7 @@ def test_report_with_tracks(step, tmp_path):
     assert "τ = 1 s" in section and "one estimate every 20 ms" in section
 
     page = (rep / "index.html").read_text()
-    assert page.count("data:image/png;base64,") == 4  # boxplot, signed, regression, tracking
+    assert page.count("data:image/png;base64,") == 5  # APE, signed, regression, estimates, tracks
     png = base64.b64encode((rep / "tracking.png").read_bytes()).decode("ascii")
     assert png in page  # the tracking figure itself is embedded
     tracking = page.split('<h2 id="tracking">Tracking</h2>')[1].split("<h2>")[0]
@@ -168,7 +168,7 @@ def test_without_tracks_nothing_changes_and_stale_tracking_files_go(step, tmp_pa
     assert "Tracking" not in (rep / "summary.md").read_text()
     page = (rep / "index.html").read_text()
     assert 'id="tracking"' not in page and "Tracks" not in page
-    assert page.count("data:image/png;base64,") == 2  # boxplot and signed error
+    assert page.count("data:image/png;base64,") == 3  # boxplot, signed error and the estimates
 
 
 def test_hardware_tracks_are_scored_against_the_reference(tmp_path):
