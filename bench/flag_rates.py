@@ -23,6 +23,7 @@ and a single device's recording of a one-sided wall (K = 100 N/m, B = −2 N·s/
 pushes with free motion between).
 
     .venv/bin/python bench/flag_rates.py [--network-every 4] [--paper FILE] [--network FILE]
+    .venv/bin/python bench/flag_rates.py --results results.parquet ...   # the driver's flags
 """
 
 from __future__ import annotations
@@ -229,13 +230,36 @@ def wall_recording(seed: int) -> tuple[np.ndarray, np.ndarray]:
     return x, force
 
 
+def results_rates(path: Path) -> dict[str, dict[str, tuple[int, int]]]:
+    """``{method: {flag: (rows flagged, rows)}}`` of a results file: the driver's own
+    flags, as ``dsest estimate`` wrote them."""
+    out: dict[str, dict[str, tuple[int, int]]] = {}
+    rows = pq.read_table(path, columns=["method", "flags"]).to_pylist()
+    for method in sorted({r["method"] for r in rows}):
+        mine = [
+            set(filter(None, (r["flags"] or "").split(","))) for r in rows if r["method"] == method
+        ]
+        names = sorted(set().union(*mine))
+        out[method] = {f: (sum(f in m for m in mine), len(mine)) for f in names}
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--results", type=Path, nargs="+", help="count the flags of results files and stop"
+    )
     parser.add_argument("--paper", type=Path, help="a paper-protocol trials file")
     parser.add_argument("--network", type=Path, help="a network-protocol trials file")
     parser.add_argument("--network-every", type=int, default=4, help="every n-th network trial")
     parser.add_argument("--power-every", type=int, default=2, help="every n-th paper trial")
     args = parser.parse_args()
+    if args.results:
+        for path in args.results:
+            for method, flags in results_rates(path).items():
+                shown = ", ".join(f"{f} {k}/{n}" for f, (k, n) in flags.items()) or "none"
+                print(f"{path.name} {method}: {shown}")
+        return
     with tempfile.TemporaryDirectory(dir="/tmp") as tmp:
         paper = args.paper or Path(tmp) / "paper.parquet"
         network = args.network or Path(tmp) / "network.parquet"

@@ -35,11 +35,14 @@ from dsest.estimators.sample_masks import (
     selection_clusters,
 )
 from dsest.estimators.selection import Selection
+from dsest.estimators.short_fallback import NOTE as SHORT_NOTE
+from dsest.estimators.short_fallback import fallback
 from dsest.estimators.stiffness import Estimate as Estimate  # re-exported
 from dsest.estimators.trial import FitOptions
 from dsest.estimators.trial import Trial as Trial  # re-exported
 from dsest.estimators.trial_checks import (
     expert_scale,
+    gap_possible,
     offset_force,
     reference_interval,
     row_checks,
@@ -140,13 +143,11 @@ def estimate_trial(
                     warn(f"trial {trial.trial_id!r}: no reference stiffness: {exc}")
         duration = float(trial.t[-1] - trial.t[0]) if len(trial.t) else 0.0
         ref_mask = None if masks is None else masks.reference
-        ci_ref = (
-            reference_interval(trial, offsets, ci_level, ref_mask)
-            if ci_level is not None and k_ref is not None
-            else None
-        )
+        # The reference's interval only where ref_gap can apply (it is not needed otherwise).
+        ci_ref: tuple[float, float] | None = None
+        ci_ref_known = ci_level is None or k_ref is None
         shared = side_checks(trial, k_ref, units=units, mask=options.mask, reference_mask=ref_mask)
-        scale = expert_scale(trial, options.mask)
+        scale = expert_scale(trial, options.mask, motion.range_m if masks is None else None)
         origin = float(trial.x2_hat[0]) if len(trial.t) else 0.0
         rows = []
         for method in methods:
@@ -158,6 +159,20 @@ def estimate_trial(
                 note.append(f"{method}: {exc}")
                 if warn:
                     warn(null_warning(trial.trial_id, method, str(exc)))
+            if est is not None and ci_level is not None and est.ci is None and len(sizes) < 5:
+                short = fallback(
+                    fitter,
+                    trial,
+                    method,
+                    est,
+                    offsets=offsets,
+                    level=ci_level,
+                    options=options,
+                    mask=options.mask,
+                )
+                if short is not None:
+                    est = short
+                    note.append(SHORT_NOTE)
             other: Fitted | None = None
             if est is not None:
                 try:
@@ -178,6 +193,9 @@ def estimate_trial(
                 force_level=scale[1],
                 null_estimate=est is None,
             )
+            if not ci_ref_known and ci_level is not None and gap_possible(method, k_hat, k_ref):
+                ci_ref = reference_interval(trial, offsets, ci_level, ref_mask)
+                ci_ref_known = True
             checked = shared + row_checks(
                 method,
                 k_hat,

@@ -57,6 +57,7 @@ sensor whose sign is the opposite of the model's.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -187,7 +188,9 @@ def _labels(displacement: Array, batches: npt.ArrayLike | None) -> npt.NDArray[n
     first = np.asarray(starts, dtype=np.intp)
     if first.ndim != 1 or (first.size and (first[0] != 0 or np.any(np.diff(first) <= 0))):
         raise ValueError("batches must be sorted first-sample indices starting with 0")
-    return np.asarray(np.searchsorted(first, np.arange(n), side="right") - 1, dtype=np.intp)
+    if not first.size or first[-1] >= n:
+        return np.asarray(np.searchsorted(first, np.arange(n), side="right") - 1, dtype=np.intp)
+    return np.repeat(np.arange(first.size, dtype=np.intp), np.diff(first, append=n))
 
 
 def _samples(
@@ -200,6 +203,8 @@ def _samples(
         raise ValueError(f"displacement {d.shape} and force {f.shape} must be 1-D, equal shapes")
     groups = _labels(d, batches)
     finite = np.isfinite(d) & np.isfinite(f)
+    if bool(finite.all()):
+        return d, f, groups
     return d[finite], f[finite], groups[finite]
 
 
@@ -216,17 +221,27 @@ def cluster_ols(
     n, p = x.shape
     gram = x.T @ x
     beta: Array = np.asarray(np.linalg.solve(gram, x.T @ y), dtype=np.float64)
-    _, inverse_labels = np.unique(groups, return_inverse=True)
-    count = int(inverse_labels.max()) + 1 if n else 0
-    if count < 2 or n <= p:
-        return beta, None, count
-    contributions = x * (y - x @ beta)[:, None]
-    scores = np.column_stack(
-        [
-            np.bincount(inverse_labels, weights=contributions[:, j], minlength=count)
-            for j in range(p)
-        ]
-    )
+    labels = np.asarray(groups)
+    changes = np.flatnonzero(labels[1:] != labels[:-1]) + 1
+    if n and bool((labels[changes] > labels[changes - 1]).all()):
+        # sorted labels (the half-swings in time order): each cluster is one run of samples
+        starts = np.concatenate([[0], changes])
+        count = starts.size
+        if count < 2 or n <= p:
+            return beta, None, count
+        scores = np.add.reduceat(x * (y - x @ beta)[:, None], starts, axis=0)
+    else:
+        _, inverse_labels = np.unique(labels, return_inverse=True)
+        count = int(inverse_labels.max()) + 1 if n else 0
+        if count < 2 or n <= p:
+            return beta, None, count
+        contributions = x * (y - x @ beta)[:, None]
+        scores = np.column_stack(
+            [
+                np.bincount(inverse_labels, weights=contributions[:, j], minlength=count)
+                for j in range(p)
+            ]
+        )
     bread = np.linalg.inv(gram)
     factor = count / (count - 1) * (n - 1) / (n - p)
     cov = factor * bread @ (scores.T @ scores) @ bread
@@ -260,8 +275,49 @@ def _side(d: Array, f: Array, groups: npt.NDArray[np.intp]) -> _Side | None:
     half = None
     if cov is not None and count >= MIN_SIDE_BATCHES and cov[1, 1] >= 0:
         half = t_quantile(0.975, count - 1) * math.sqrt(float(cov[1, 1]))
-    spread = float(np.percentile(np.abs(f - np.median(f)), 95))
+    spread = _spread(f)
     return _Side(float(beta[1]), half, spread, float(np.ptp(d)))
+
+
+def _order_statistics(a: Array, ranks: Sequence[int]) -> list[float]:
+    """The values of ``a`` at ``ranks`` (0-based) in sorted order, from one partition."""
+    part = np.partition(a, sorted(set(ranks)))
+    return [float(part[r]) for r in ranks]
+
+
+def _linear_quantile(a: Array, q: float) -> float:
+    """``np.percentile(a, 100 q)`` (the linear method, numpy's interpolation formula) of a
+    non-empty ``a``, from one partition instead of a sort."""
+    h = q * (a.size - 1)
+    lo = math.floor(h)
+    hi = min(lo + 1, a.size - 1)
+    below, above = _order_statistics(a, [lo, hi])
+    g = h - lo
+    diff = above - below
+    return above - diff * (1 - g) if g >= 0.5 else below + diff * g
+
+
+def _spread(f: Array) -> float:
+    """``P95 |f − median f|``: the force's spread of :func:`one_sided`."""
+    n = f.size
+    middle = _order_statistics(f, [(n - 1) // 2, n // 2])
+    median = (middle[0] + middle[1]) / 2
+    return _linear_quantile(np.abs(f - median), 0.95)
+
+
+def _rank(x: Array) -> int:
+    """``np.linalg.matrix_rank(x)`` of a tall ``x`` (n, p), n ≥ p: the singular values of
+    its QR's triangle are those of ``x``, at a fraction of the cost."""
+    s = np.linalg.svd(np.linalg.qr(x, mode="r"), compute_uv=False)
+    return int((s > s.max() * max(x.shape) * np.finfo(np.float64).eps).sum())
+
+
+def _line(d: Array, f: Array) -> Array:
+    """The least-squares line ``f ≈ a + k d``: ``(a, k)``, on the centred displacement."""
+    mean_d = float(np.mean(d))
+    dc = d - mean_d
+    k = float(dc @ f) / float(dc @ dc)
+    return np.array([float(np.mean(f)) - k * mean_d, k])
 
 
 def _interval(side: _Side, u: Units) -> str:
@@ -344,9 +400,9 @@ def misfit(
     ones = np.ones_like(d)
     line = np.column_stack([ones, d])
     full = np.column_stack([ones, d, z * z, z * np.abs(z)])
-    if np.linalg.matrix_rank(full) < 4:
+    if _rank(full) < 4:
         return Check("misfit", False, "not testable: too few distinct displacements")
-    beta0 = np.linalg.lstsq(line, f, rcond=None)[0]
+    beta0 = _line(d, f)
     beta, cov, count = cluster_ols(full, f, groups)
     change = full @ beta - line @ beta0
     size = math.sqrt(float(np.mean(change * change)))

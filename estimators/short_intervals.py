@@ -327,6 +327,47 @@ def _result(
     return ShortFit(coef, se, coef - half, coef + half, df, level, bandwidth, filt.order, method)
 
 
+@dataclass(frozen=True)
+class _Whitened:
+    """What both estimators start from: the fit (``coef``, ``inv`` = H⁻¹), the whitened
+    regressors ``xt`` and innovations ``eta`` with the scores ``u = xt η``, the filter
+    and the bandwidth ``S``."""
+
+    coef: Array
+    inv: Array
+    xt: Array
+    eta: Array
+    u: Array
+    filt: Prewhitening
+    bandwidth: int
+
+
+def _whitened_fit(
+    x: npt.ArrayLike,
+    y: npt.ArrayLike,
+    w: npt.ArrayLike | None,
+    *,
+    level: float,
+    bandwidth: int | None,
+    prewhiten: bool,
+    what: str,
+) -> _Whitened:
+    """The shared prologue of :func:`hac_fit` and :func:`block_bootstrap_fit`: the checks,
+    the fit, the prewhitening and the bandwidth (Andrews' rule when None; ``what`` names
+    it in the error)."""
+    _check_level(level)
+    xa, ya, wa = _design(x, y, w)
+    n = xa.shape[0]
+    coef, inv, resid = _solve(xa, ya, wa)
+    xt, eta, filt = _whitened(xa, wa, resid, prewhiten)
+    u = xt * eta[:, None]
+    if bandwidth is None:
+        bandwidth = andrews_bandwidth(u)
+    if not 1 <= bandwidth <= n:
+        raise ValueError(f"need {what} in 1..{n}, got {bandwidth}")
+    return _Whitened(coef, inv, xt, eta, u, filt, bandwidth)
+
+
 def hac_fit(
     x: npt.ArrayLike,
     y: npt.ArrayLike,
@@ -339,19 +380,13 @@ def hac_fit(
     """The weighted fit of ``y`` on ``x`` with (prewhitened) Newey–West standard errors and
     t_ν intervals (module docstring); ``bandwidth`` S in samples (lags S − 1), Andrews'
     rule when None. Raises as :func:`hac_covariance`."""
-    _check_level(level)
-    xa, ya, wa = _design(x, y, w)
-    n, p = xa.shape
-    coef, inv, resid = _solve(xa, ya, wa)
-    xt, eta, filt = _whitened(xa, wa, resid, prewhiten)
-    u = xt * eta[:, None]
-    if bandwidth is None:
-        bandwidth = andrews_bandwidth(u)
-    if not 1 <= bandwidth <= n:
-        raise ValueError(f"need a bandwidth in 1..{n}, got {bandwidth}")
-    cov = inv @ _long_run(u, bandwidth - 1) @ inv.T * (n / (n - p))
+    fit = _whitened_fit(
+        x, y, w, level=level, bandwidth=bandwidth, prewhiten=prewhiten, what="a bandwidth"
+    )
+    n, p = fit.u.shape
+    cov = fit.inv @ _long_run(fit.u, fit.bandwidth - 1) @ fit.inv.T * (n / (n - p))
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    return _result(coef, se, level, n, bandwidth, filt, "hac")
+    return _result(fit.coef, se, level, n, fit.bandwidth, fit.filt, "hac")
 
 
 def block_bootstrap_fit(
@@ -369,20 +404,16 @@ def block_bootstrap_fit(
     errors and t_ν intervals (module docstring); ``bandwidth`` the block length in
     samples, Andrews' rule when None; ``resamples`` and ``seed`` of the deterministic
     generator. Raises as :func:`hac_covariance`."""
-    _check_level(level)
     if resamples < 2:
         raise ValueError(f"need at least 2 resamples, got {resamples}")
-    xa, ya, wa = _design(x, y, w)
-    n, p = xa.shape
-    coef, inv, resid = _solve(xa, ya, wa)
-    xt, eta, filt = _whitened(xa, wa, resid, prewhiten)
-    if bandwidth is None:
-        bandwidth = andrews_bandwidth(xt * eta[:, None])
-    if not 1 <= bandwidth <= n:
-        raise ValueError(f"need a block length in 1..{n}, got {bandwidth}")
-    centred = eta - eta.mean()
+    fit = _whitened_fit(
+        x, y, w, level=level, bandwidth=bandwidth, prewhiten=prewhiten, what="a block length"
+    )
+    n, p = fit.u.shape
+    bandwidth = fit.bandwidth
+    centred = fit.eta - fit.eta.mean()
     blocks = -(-n // bandwidth)
-    proj = xt @ inv.T  # (n, p): β̂* − β̂ = η* @ proj
+    proj = fit.xt @ fit.inv.T  # (n, p): β̂* − β̂ = η* @ proj
     rng = np.random.default_rng(seed)
     offsets = np.arange(bandwidth)
     draws = np.empty((resamples, p))
@@ -393,7 +424,7 @@ def block_bootstrap_fit(
         idx = (starts[:, :, None] + offsets).reshape(m, -1)[:, :n]
         draws[start : start + m] = centred[idx] @ proj
     se = np.sqrt(draws.var(axis=0, ddof=1) * (n / (n - p)))
-    return _result(coef, se, level, n, bandwidth, filt, "block-bootstrap")
+    return _result(fit.coef, se, level, n, bandwidth, fit.filt, "block-bootstrap")
 
 
 def short_fit(

@@ -20,15 +20,20 @@ the trial's own units), and for the reference's interval that ``ref_gap`` compar
 * :func:`offset_force`: what ``offset_suspect`` measures (:mod:`dsest.estimators.diagnostics`).
 
 The checks read at most :data:`CHECK_SAMPLES` samples of a trial (every ``m``-th,
-``m = ⌈n / CHECK_SAMPLES⌉``, each keeping its half-swing): their thresholds are on
-spreads, slopes and a cluster-robust test over half-swings, which a 60 000-sample trial
-decimated to 4 096 samples gives the same, at a tenth of the time of the fits.
+``m = ⌈n / CHECK_SAMPLES⌉``, a strided view without a selection, each keeping its
+half-swing): ``one_sided`` and ``misfit``, the force levels (of ``implausible_units``
+and, through :func:`expert_scale`, of ``offset_suspect``) and the reference's interval;
+the displacement ranges are over every selected sample. Their thresholds are on spreads,
+slopes, percentiles and a cluster-robust test over half-swings, which a 60 000-sample
+trial decimated to 2 048 samples gives the same (on the paper, network and limb
+protocols, flags and notes are those of 4 096 samples with the force levels and the
+reference's interval over every sample), at a fraction of the time of the fits.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,6 +51,7 @@ __all__ = [
     "REF_GAP_METHODS",
     "Flagged",
     "expert_scale",
+    "gap_possible",
     "offset_force",
     "reference_interval",
     "row_checks",
@@ -53,7 +59,7 @@ __all__ = [
 ]
 
 #: The most samples of a trial the checks read (every m-th sample beyond).
-CHECK_SAMPLES = 4096
+CHECK_SAMPLES = 2048
 #: The methods whose rows get ``ref_gap``: naive is biased by design at long delays
 #: (20-43 % below ``k_ref`` at 320 ms on the paper protocol).
 REF_GAP_METHODS: tuple[str, ...] = ("ols", "nwls")
@@ -82,34 +88,50 @@ def _flagged(checks: Sequence[tuple[mc.Check, str]]) -> Flagged:
     return out
 
 
-def _decimated(
-    position: Signal, mask: Mask | None
-) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
-    """The sample indices the checks read (of the selected samples, at most
-    :data:`CHECK_SAMPLES`) and the first-sample indices of their half-swings (those of
-    ``position`` over the selected samples), as indices into the decimated samples."""
-    index = np.arange(position.size) if mask is None else np.flatnonzero(mask)
-    step = max(1, math.ceil(index.size / CHECK_SAMPLES))
-    index = index[::step]
+#: Which samples of a trial the checks read: a slice (every sample selected) or indices.
+Index = slice | npt.NDArray[np.intp]
+
+
+def _index(size: int, mask: Mask | None) -> Index:
+    """The samples the checks read: of the selected samples (``mask``; None: all ``size``,
+    as a slice, which reads a view), every ``m``-th, ``m = ⌈selected / CHECK_SAMPLES⌉``."""
+    if mask is None:
+        return slice(None, None, max(1, math.ceil(size / CHECK_SAMPLES)))
+    index = np.flatnonzero(mask)
+    return index[:: max(1, math.ceil(index.size / CHECK_SAMPLES))]
+
+
+def _decimated(position: Signal, mask: Mask | None) -> tuple[Index, npt.NDArray[np.intp]]:
+    """The samples the checks read (:func:`_index`) and the first-sample indices of their
+    half-swings (those of ``position`` over the selected samples), as indices into the
+    decimated samples."""
+    index = _index(position.size, mask)
     starts = movement_cycles(position[index]).batches
     return index, np.asarray(starts, dtype=np.intp)
 
 
 def _side(
-    position: Signal, force: Signal, mask: Mask | None, units: str
-) -> tuple[mc.Check, mc.Check]:
-    """``one_sided`` and ``misfit`` of one side: ``force`` against the displacement of
-    ``position`` from its first sample."""
+    position: Signal,
+    force: Signal,
+    mask: Mask | None,
+    units: str,
+    checks: Sequence[Callable[..., mc.Check]] = (mc.one_sided, mc.misfit),
+    *,
+    negate: bool = False,
+) -> list[mc.Check]:
+    """``checks`` (``one_sided`` and ``misfit``) of one side: ``force`` (``−force`` when
+    ``negate``) against the displacement of ``position`` from its first sample, on the
+    checks' samples."""
     index, batches = _decimated(position, mask)
     d = position[index] - position[0]
-    f = force[index]
-    checks = []
-    for check in (mc.one_sided, mc.misfit):
+    f = -force[index] if negate else force[index]
+    out = []
+    for check in checks:
         try:
-            checks.append(check(d, f, batches, units=units))
+            out.append(check(d, f, batches, units=units))
         except np.linalg.LinAlgError:  # a design singular in floating point: no verdict
-            checks.append(mc.Check(check.__name__, False, "not testable: singular design"))
-    return checks[0], checks[1]
+            out.append(mc.Check(check.__name__, False, "not testable: singular design"))
+    return out
 
 
 def side_checks(
@@ -127,17 +149,17 @@ def side_checks(
     all)."""
     checks: list[tuple[mc.Check, str]] = []
     has_novice = trial.x2 is not None and trial.f2 is not None
-    expert = _side(trial.x2_hat, trial.f1, mask, units)
     # The expert side's misfit only without the novice's sensors: with a delay, f1 against
     # x̂2 is a loop (naive's phase lag) that the curvature terms fit (up to 20 % at 320 ms).
-    checks += [(c, "expert side") for c in expert if c.flag != "misfit" or not has_novice]
+    expert_checks = (mc.one_sided,) if has_novice else (mc.one_sided, mc.misfit)
+    expert = _side(trial.x2_hat, trial.f1, mask, units, expert_checks)
+    checks += [(c, "expert side") for c in expert]
     if trial.x2 is not None and trial.f2 is not None:
-        novice = _side(trial.x2, -trial.f2, reference_mask, units)
+        novice = _side(trial.x2, trial.f2, reference_mask, units, negate=True)
         checks += [(c, "novice side") for c in novice]
-        x2, f2 = _masked(trial.x2, reference_mask), _masked(trial.f2, reference_mask)
         plausible = mc.implausible_units(
-            float(np.ptp(x2)) if x2.size else 0.0,
-            mc.force_level(f2),
+            _range(trial.x2, reference_mask),
+            mc.force_level(trial.f2[_index(trial.f2.size, reference_mask)]),
             k_hat=k_ref,
             k0_nominal=trial.k0_nominal,
             units=units,
@@ -147,16 +169,22 @@ def side_checks(
     return _flagged(checks)
 
 
-def expert_scale(trial: Trial, mask: Mask | None = None) -> tuple[float, float]:
-    """The expert side's displacement range (peak to peak of ``x̂2``) and force level
-    (:func:`~dsest.estimators.model_checks.force_level` of ``f1``) over the samples of
-    ``mask`` (None: all), for :func:`row_checks`."""
-    x2_hat, f1 = _masked(trial.x2_hat, mask), _masked(trial.f1, mask)
-    return (float(np.ptp(x2_hat)) if x2_hat.size else 0.0), mc.force_level(f1)
+def expert_scale(
+    trial: Trial, mask: Mask | None = None, range_m: float | None = None
+) -> tuple[float, float]:
+    """The expert side's displacement range (peak to peak of ``x̂2`` over the samples of
+    ``mask``; None: all) and force level (:func:`~dsest.estimators.model_checks.force_level`
+    of ``f1`` over the checks' samples of ``mask``), for :func:`row_checks`. ``range_m``:
+    the range when known already (the driver's, without a selection)."""
+    f1 = trial.f1[_index(trial.f1.size, mask)]
+    span = _range(trial.x2_hat, mask) if range_m is None else range_m
+    return span, mc.force_level(f1)
 
 
-def _masked(signal: Signal, mask: Mask | None) -> Signal:
-    return signal if mask is None else signal[mask]
+def _range(position: Signal, mask: Mask | None) -> float:
+    """The peak-to-peak of ``position`` over the samples of ``mask`` (None: all; 0: none)."""
+    values = position if mask is None else position[mask]
+    return float(np.ptp(values)) if values.size else 0.0
 
 
 def row_checks(
@@ -182,19 +210,33 @@ def row_checks(
     return _flagged(checks)
 
 
+def gap_possible(method: str, k_hat: float | None, k_ref: float | None) -> bool:
+    """Whether ``ref_gap`` can apply to ``method``'s row whatever the intervals: a method of
+    :data:`REF_GAP_METHODS`, ``k_hat`` and ``k_ref`` finite, positive and more than
+    :data:`~dsest.estimators.model_checks.REF_GAP_RATIO` apart (else the reference's
+    interval, :func:`reference_interval`, is not needed)."""
+    if method not in REF_GAP_METHODS or k_hat is None or k_ref is None:
+        return False
+    if not (math.isfinite(k_hat) and math.isfinite(k_ref) and k_hat > 0 and k_ref > 0):
+        return False
+    return max(k_hat / k_ref, k_ref / k_hat) > mc.REF_GAP_RATIO
+
+
 def reference_interval(
     trial: Trial, offsets: str, ci_level: float, mask: Mask | None = None
 ) -> tuple[float, float] | None:
     """The reference's ``ci_level`` interval for ``ref_gap``: the stiffness-only reference
-    fit in mode ``offsets`` with clusters over the half-swings of the novice's own
-    position ``x2`` (None without the novice's sensors or with too few half-swings).
+    fit in mode ``offsets`` on the checks' samples with clusters over the half-swings of
+    the novice's own position ``x2`` (None without the novice's sensors or with too few
+    half-swings).
     ``mask``: the samples the reference takes (None: all; with a selection the interval
     is not computed: None)."""
     if trial.x2 is None or trial.f2 is None or mask is not None or not len(trial.t):
         return None
-    batches = movement_cycles(trial.x2).batches
-    lengths = np.diff(np.append(batches, len(trial.t)))
-    sums = trial_grams(("reference",), f2=trial.f2, x2=trial.x2, reference_clusters=batches)
+    index, batches = _decimated(trial.x2, None)
+    x2, f2 = trial.x2[index], trial.f2[index]
+    lengths = np.diff(np.append(batches, x2.size))
+    sums = trial_grams(("reference",), f2=f2, x2=x2, reference_clusters=batches)
     try:
         return fit_one("reference", sums["reference"], offsets, ci_level, lengths).ci
     except DegenerateFitError:

@@ -92,6 +92,8 @@ def test_ci_level_and_none():
     assert off["k_hat"] == r90["k_hat"]
 
 
-def test_too_few_cycles_give_no_interval():
+def test_too_few_cycles_give_no_batch_means_interval_but_the_short_trial_one():
     r = _rows(duration=8.0)["ols"]  # two thirds of a cycle
-    assert r["k_hat"] is not None and r["se"] is None and r["ci_low"] is None
+    assert r["k_hat"] is not None and r["se"] is not None
+    assert "the short-trial interval" in r["note"]  # not batch means (fewer than 3)
+    assert r["ci_low"] + r["ci_high"] == pytest.approx(2 * r["k_hat"], rel=1e-12)

@@ -5,7 +5,12 @@ import dataclasses
 import numpy as np
 
 from dsest.estimators.driver import Trial, estimate_trial
-from dsest.estimators.trial_checks import CHECK_SAMPLES, offset_force, reference_interval
+from dsest.estimators.trial_checks import (
+    CHECK_SAMPLES,
+    gap_possible,
+    offset_force,
+    reference_interval,
+)
 from tests.estimators.dyad import dyad
 
 NEW = {"one_sided", "misfit", "ref_gap", "implausible_units"}
@@ -74,3 +79,10 @@ def test_offset_force():
     assert offset_force(60.0, 0.005, None, 0.0) == 60.0 * 0.005
     assert offset_force(60.0, 0.0, 0.3, 0.0) == 0.3
     assert offset_force(60.0, None, None, 0.0) == 0.0
+
+
+def test_gap_possible_only_beyond_the_ratio_on_ols_and_nwls():
+    assert gap_possible("ols", 100.0, 60.0) and gap_possible("nwls", 60.0, 100.0)
+    assert not gap_possible("naive", 100.0, 60.0)  # naive rows get no ref_gap
+    assert not gap_possible("ols", 70.0, 60.0)  # within the factor: no interval needed
+    assert not gap_possible("ols", None, 60.0) and not gap_possible("ols", -100.0, 60.0)
