@@ -48,6 +48,7 @@ from dsest.ingest import schema
 from dsest.ingest.conditions import Condition, name_problem, type_column
 from dsest.ingest.guards import clip
 from dsest.ingest.mapping import LogMapping
+from dsest.ingest.mapping_keys import RESERVED_NAMES
 from dsest.ingest.schema import AXES
 
 __all__ = [
@@ -118,14 +119,9 @@ class ManifestEntry:
 
 def _columns(mapping: LogMapping) -> tuple[tuple[str, ...], tuple[str, ...]]:
     required = ("trial_id", *mapping.names)
+    # the manifest's own columns are the names a source may not take
     optional = (
-        "axis",
-        "delay_s",
-        "k0_nominal",
-        "repeat",
-        "start_s",
-        "end_s",
-        "select",
+        *(c for c in RESERVED_NAMES if c != "trial_id"),
         SEGMENT,
         *(f"{n}_offset_s" for n in mapping.names),
     )
