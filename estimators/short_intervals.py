@@ -297,11 +297,13 @@ def _whitened(
     eta = resid.copy()
     for i in range(1, q + 1):
         eta[i:] -= a[i - 1] * resid[:-i]
-    n = resid.size
-    xt = np.zeros((n + q, xa.shape[1]))
-    for s in range(n - 1, -1, -1):  # the anti-causal recursion x̃_s = w x_s + Σ a_i x̃_{s+i}
-        xt[s] = wx[s] + a @ xt[s + 1 : s + q + 1]
-    return xt[:n], eta, filt
+    # start-up time: scipy.signal (~1 s) only when a short trial is fitted
+    from scipy.signal import lfilter
+
+    # the anti-causal recursion x̃_s = w x_s + Σ a_i x̃_{s+i}: a causal all-pole filter run
+    # backwards (a Python loop over the samples took 50 ms per fit of 20 000 samples)
+    xt = lfilter([1.0], np.concatenate(([1.0], -a)), wx[::-1], axis=0)[::-1]
+    return np.ascontiguousarray(xt), eta, filt
 
 
 def equivalent_df(n: int, p: int, bandwidth: int, phi: float = 0.0) -> int:
