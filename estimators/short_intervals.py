@@ -281,6 +281,11 @@ def prewhitening(resid: npt.ArrayLike, max_order: int | None = None) -> Prewhite
     phi = float(best.sum())
     if phi > PHI_MAX:
         best, phi = best * (PHI_MAX / phi), PHI_MAX
+    # The whitening runs the filter's inverse, an all-pole recursion: with a pole (a root of
+    # z^q − Σ a_i z^(q−i)) on or outside the unit circle it diverges (1e98 on a short bag
+    # trial), and the rule then falls back to no prewhitening.
+    if np.any(np.abs(np.roots(np.concatenate(([1.0], -best)))) >= 1.0):
+        return Prewhitening(np.zeros(0), 0.0)
     return Prewhitening(best, phi)
 
 

@@ -227,3 +227,16 @@ def test_innovation_scores_match_statsmodels_inner_matrix(push_data):
     inv = np.linalg.inv(x.T @ (x * w[:, None]))
     cov = inv @ S_hac_simple(u, nlags=8) @ inv * (400 / 398)
     np.testing.assert_allclose(fit.se, np.sqrt(np.diag(cov)), rtol=1e-10)
+
+
+def test_an_explosive_ar_fit_is_not_used_to_whiten():
+    # residuals of an oscillating explosive AR(2) (poles 0.5 and -2: the sum -0.5 is under
+    # the cap, which bounds positive sums only)
+    rng = np.random.default_rng(3)
+    e = np.zeros(80)
+    for i in range(2, e.size):
+        e[i] = -1.5 * e[i - 1] + 1.0 * e[i - 2] + rng.normal()
+    assert prewhitening(e).order == 0
+    x = np.linspace(-1.0, 1.0, e.size)[:, None]
+    fit = hac_fit(x, 3.0 * x[:, 0] + e)
+    assert np.all(np.isfinite(fit.se)) and fit.ar_order == 0
