@@ -47,6 +47,7 @@ quotes the expression, the 1-based position and the token and says what was expe
 from __future__ import annotations
 
 import dataclasses
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
@@ -94,7 +95,7 @@ _COMPARE: dict[str, np.ufunc] = {
 
 
 @dataclass(frozen=True)
-class _Node:
+class _Node(ABC):
     start: int
     end: int
 
@@ -105,8 +106,9 @@ class _Num(_Node):
 
     dims: Dims | None
 
+    @abstractmethod
     def value(self, channels: Mapping[str, _Floats]) -> _Floats:
-        raise NotImplementedError
+        """The node's value per sample, in SI units."""
 
 
 @dataclass(frozen=True)
@@ -151,8 +153,9 @@ class _Arithmetic(_Num):
 class _Cond(_Node):
     """A condition per sample."""
 
+    @abstractmethod
     def holds(self, channels: Mapping[str, _Floats]) -> _Bools:
-        raise NotImplementedError
+        """Whether the condition holds, per sample."""
 
 
 @dataclass(frozen=True)
